@@ -1,0 +1,295 @@
+"""Dense per-point labels on the tool surface: soft contact probability and extrapolated forces.
+
+DESIGN 5.4 / 5.5 and the seed's appendix ("Soft Contact Probability Labeling", "Dense Force
+Labeling by Extrapolation"). Pure numerics: no I/O; stages feed arrays in and store arrays out.
+
+Sign convention (seed erratum, docs/seed-errata.md): s is Open3D's signed distance to the
+environment (s < 0 inside it); the paper's d is the penetration depth d = -s (d > 0 penetrating).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import open3d as o3d
+import trimesh
+
+from physics.environment import Environment
+
+# Keeps the (contacts x points) temporaries of extrapolate_forces at about 50 MB: per pair we hold
+# the offset vector (3), the weight (1) and the weighted force (3) in float64, ~64 B with slack.
+_MAX_PAIRS = 750_000
+# clip_magnitudes sorts (frames x points) magnitudes; bound that block to ~50 MB of float64.
+_MAX_CLIP_ELEMS = 6_000_000
+
+
+# ---------------------------------------------------------------------------------------------
+# Soft contact probability (DESIGN 5.4)
+# ---------------------------------------------------------------------------------------------
+
+
+def prob_length_scale(half_gap: float = 0.005, k: float = 1.7) -> float:
+    """λ such that exp(-(half_gap/λ)^k) = 0.5, i.e. λ = half_gap / (ln 2)^(1/k)."""
+    return float(half_gap / np.log(2.0) ** (1.0 / k))
+
+
+def contact_probability(sdf: np.ndarray, k: float = 1.7, half_gap: float = 0.005) -> np.ndarray:
+    """c = exp(-(max(s, 0)/λ)^k): 1 when penetrating (s <= 0), 0.5 at a `half_gap` gap.
+
+    Uses max(s, 0) = max(-d, 0) with d = -s; the paper's literal "d < 0 is penetration" would give
+    c = 1 to every far point (see docs/seed-errata.md).
+    """
+    lam = prob_length_scale(half_gap, k)
+    gap = np.maximum(np.asarray(sdf, dtype=np.float64), 0.0)
+    return np.exp(-((gap / lam) ** k))
+
+
+def depth_modulation(sdf: np.ndarray, d_thresh: float = -0.005) -> np.ndarray:
+    """S(d) = sqrt(ReLU(1 - d/d_thresh)) with d = -s: 1 at the surface, 0 at a |d_thresh| gap.
+
+    Grows as sqrt(1 + depth/|d_thresh|) with penetration (sqrt(2) at 5 mm), so deeper points carry
+    more of the interpolated force; points beyond the gap threshold carry none.
+    """
+    if d_thresh >= 0.0:
+        raise ValueError(f"d_thresh must be negative (a gap), got {d_thresh}")
+    d = -np.asarray(sdf, dtype=np.float64)
+    return np.sqrt(np.maximum(1.0 - d / d_thresh, 0.0))
+
+
+class EnvironmentSDF:
+    """Signed distance to a closed environment mesh via Open3D's RaycastingScene (s < 0 inside).
+
+    Open3D decides inside/outside by counting ray crossings, so every mesh must be watertight and
+    the meshes must not intersect each other; pass a single union (Environment.mesh()) when parts
+    touch. Picklable (rebuilds the scene from the stored triangles) so it can ship to dask workers.
+    """
+
+    __slots__ = ("_vertices", "_triangles", "_scene", "nsamples", "nthreads")
+
+    def __init__(
+        self,
+        meshes: trimesh.Trimesh | Sequence[trimesh.Trimesh],
+        nsamples: int = 1,
+        nthreads: int = 0,
+    ) -> None:
+        mesh_list = [meshes] if isinstance(meshes, trimesh.Trimesh) else list(meshes)
+        if not mesh_list:
+            raise ValueError("EnvironmentSDF needs at least one mesh")
+        for m in mesh_list:
+            if not m.is_watertight:
+                raise ValueError("compute_signed_distance needs watertight meshes (sign by ray parity)")
+        # nsamples: odd number of rays voting on inside/outside (Open3D 0.20 signature).
+        if nsamples < 1 or nsamples % 2 == 0:
+            raise ValueError(f"nsamples must be a positive odd number, got {nsamples}")
+        self.nsamples = int(nsamples)
+        self.nthreads = int(nthreads)
+        self._vertices = [np.ascontiguousarray(m.vertices, dtype=np.float32) for m in mesh_list]
+        self._triangles = [np.ascontiguousarray(m.faces, dtype=np.uint32) for m in mesh_list]
+        self._scene = self._build()
+
+    def _build(self) -> o3d.t.geometry.RaycastingScene:
+        scene = o3d.t.geometry.RaycastingScene()
+        for v, f in zip(self._vertices, self._triangles, strict=True):
+            scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+        return scene
+
+    @classmethod
+    def from_environment(cls, env: Environment, nsamples: int = 1, nthreads: int = 0) -> EnvironmentSDF:
+        # The union, not env.meshes(): the cylinder touches the table top, and touching separate
+        # meshes break the ray-parity sign test along the contact line.
+        return cls(env.mesh(), nsamples=nsamples, nthreads=nthreads)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) points → (...) float64 signed distance; one Open3D call for the whole batch."""
+        pts = np.asarray(points)
+        if pts.shape[-1] != 3:
+            raise ValueError(f"points must have shape (..., 3), got {pts.shape}")
+        lead = pts.shape[:-1]
+        if pts.size == 0:
+            return np.zeros(lead, dtype=np.float64)
+        # Open3D wants a float32 tensor with >= 2 dims; flatten so a single point also works.
+        q = o3d.core.Tensor(np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float32))
+        s = self._scene.compute_signed_distance(q, nthreads=self.nthreads, nsamples=self.nsamples)
+        return s.numpy().astype(np.float64).reshape(lead)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "vertices": self._vertices,
+            "triangles": self._triangles,
+            "nsamples": self.nsamples,
+            "nthreads": self.nthreads,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._vertices = state["vertices"]
+        self._triangles = state["triangles"]
+        self.nsamples = state["nsamples"]
+        self.nthreads = state["nthreads"]
+        self._scene = self._build()
+
+
+# ---------------------------------------------------------------------------------------------
+# Placing tool points at recorded poses
+# ---------------------------------------------------------------------------------------------
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions xyzw (pybullet order) → (..., 3, 3) rotation matrices.
+
+    Normalizes first: recorded quaternions drift off unit length in float32 storage.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    r = np.stack(
+        [
+            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
+        ],
+        axis=-1,
+    )  # fmt: skip
+    return r.reshape(q.shape[:-1] + (3, 3))
+
+
+def place_points(points_tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Tool-frame points (P, 3) at poses (F, 7) = xyz + quaternion xyzw → world points (F, P, 3)."""
+    pts = np.asarray(points_tool, dtype=np.float64)
+    poses = np.asarray(poses, dtype=np.float64)
+    rot = quat_to_matrix(poses[:, 3:7])
+    return np.einsum("fij,pj->fpi", rot, pts) + poses[:, None, :3]
+
+
+# ---------------------------------------------------------------------------------------------
+# Dense force labels (DESIGN 5.5)
+# ---------------------------------------------------------------------------------------------
+
+
+def _check_offsets(offsets: np.ndarray, n_frames: int, n_contacts: int) -> np.ndarray:
+    offsets = np.asarray(offsets, dtype=np.int64)
+    if offsets.shape != (n_frames + 1,):
+        raise ValueError(f"offsets must have shape ({n_frames + 1},), got {offsets.shape}")
+    if offsets[0] != 0 or offsets[-1] != n_contacts or np.any(np.diff(offsets) < 0):
+        raise ValueError("offsets must start at 0, be non-decreasing and end at the number of contacts")
+    return offsets
+
+
+def _frame_chunks(offsets: np.ndarray, n_points: int, max_pairs: int) -> list[tuple[int, int]]:
+    """Consecutive frame ranges whose contacts x points stay under max_pairs (>= 1 frame each)."""
+    cap = max(max_pairs // max(n_points, 1), 1)
+    n_frames = len(offsets) - 1
+    chunks: list[tuple[int, int]] = []
+    f0 = 0
+    while f0 < n_frames:
+        f1 = int(np.searchsorted(offsets, offsets[f0] + cap, side="right")) - 1
+        f1 = min(max(f1, f0 + 1), n_frames)  # a frame with more contacts than cap goes alone
+        chunks.append((f0, f1))
+        f0 = f1
+    return chunks
+
+
+def extrapolate_forces(
+    points: np.ndarray,
+    sdf: np.ndarray,
+    contact_pos: np.ndarray,
+    contact_force: np.ndarray,
+    offsets: np.ndarray,
+    lambda_dist: float = 50.0,
+    d_thresh: float = -0.005,
+    max_pairs: int = _MAX_PAIRS,
+) -> np.ndarray:
+    """f_i = S(d_i) Σ_j w_ij F_j n_j / Σ_j w_ij, w_ij = 1/(1 + (λ_dist ‖x_j − p_i‖)²).
+
+    points (F, P, 3) world, sdf (F, P), contact_pos (C, 3) world, contact_force (C, 3) = F_j n_j
+    on the tool, offsets (F+1,) ragged contacts per frame. Sums run over the point's own frame's
+    contacts; frames without contacts get zero force. Returns (F, P, 3) float64.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    sdf = np.asarray(sdf, dtype=np.float64)
+    contact_pos = np.asarray(contact_pos, dtype=np.float64).reshape(-1, 3)
+    contact_force = np.asarray(contact_force, dtype=np.float64).reshape(-1, 3)
+    n_frames, n_points, _ = points.shape
+    if sdf.shape != (n_frames, n_points):
+        raise ValueError(f"sdf must have shape {(n_frames, n_points)}, got {sdf.shape}")
+    if contact_pos.shape != contact_force.shape:
+        raise ValueError("contact_pos and contact_force must both be (C, 3)")
+    offsets = _check_offsets(offsets, n_frames, len(contact_pos))
+
+    out = np.zeros((n_frames, n_points, 3), dtype=np.float64)
+    lam2 = lambda_dist * lambda_dist
+    for f0, f1 in _frame_chunks(offsets, n_points, max_pairs):
+        c0, c1 = int(offsets[f0]), int(offsets[f1])
+        if c1 == c0:
+            continue
+        counts = np.diff(offsets[f0 : f1 + 1])
+        frame_of_contact = np.repeat(np.arange(f0, f1), counts)  # (Cc,)
+        diff = points[frame_of_contact] - contact_pos[c0:c1, None, :]  # (Cc, P, 3)
+        w = 1.0 / (1.0 + lam2 * np.einsum("cpk,cpk->cp", diff, diff))  # (Cc, P)
+        wf = w[:, :, None] * contact_force[c0:c1, None, :]  # (Cc, P, 3)
+        # Segment sums per frame: reduceat over the start of every nonempty frame; empty frames
+        # have no rows, so consecutive nonempty starts bound exactly one frame's contacts.
+        nonempty = counts > 0
+        starts = offsets[f0:f1][nonempty] - c0
+        num = np.add.reduceat(wf, starts, axis=0)  # (Fn, P, 3)
+        den = np.add.reduceat(w, starts, axis=0)  # (Fn, P), > 0 since every w > 0
+        frames = np.arange(f0, f1)[nonempty]
+        scale = depth_modulation(sdf[frames], d_thresh) / den
+        out[frames] = num * scale[:, :, None]
+    return out
+
+
+def clip_magnitudes(forces: np.ndarray, percentile: float = 98.0) -> np.ndarray:
+    """Per frame, scale force magnitudes above the frame's `percentile` down to it (directions kept).
+
+    The percentile is taken over the frame's nonzero-magnitude points only: most tool points are
+    beyond the 5 mm gap and carry exactly zero force, so a percentile over all points would be 0
+    for a small contact patch and clipping would erase it. Frames with < 2 nonzero points are
+    left unchanged (nothing to call an outlier). Matches np.percentile's default linear method.
+    """
+    forces = np.asarray(forces, dtype=np.float64)
+    n_frames, n_points, _ = forces.shape
+    out = forces.copy()
+    step = max(_MAX_CLIP_ELEMS // max(n_points, 1), 1)
+    q = percentile / 100.0
+    for f0 in range(0, n_frames, step):
+        block = out[f0 : f0 + step]
+        mag = np.linalg.norm(block, axis=-1)  # (B, P)
+        n = np.count_nonzero(mag > 0.0, axis=1)  # (B,)
+        # Sorted ascending, a frame's n nonzero magnitudes occupy the last n slots.
+        srt = np.sort(mag, axis=1)
+        pos = (np.maximum(n, 1) - 1) * q  # numpy 'linear': virtual index (n-1)·q
+        lo = np.floor(pos).astype(np.int64)
+        hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+        base = n_points - n
+        v_lo = np.take_along_axis(srt, np.clip(base + lo, 0, n_points - 1)[:, None], axis=1)[:, 0]
+        v_hi = np.take_along_axis(srt, np.clip(base + hi, 0, n_points - 1)[:, None], axis=1)[:, 0]
+        t = pos - lo
+        # numpy's _lerp, including its switch to the upper end for t >= 0.5, so caps match
+        # np.percentile bit for bit.
+        cap = np.where(t >= 0.5, v_hi - (v_hi - v_lo) * (1.0 - t), v_lo + (v_hi - v_lo) * t)  # (B,)
+        cap = np.where(n >= 2, cap, np.inf)
+        over = mag > cap[:, None]
+        factor = np.ones_like(mag)
+        np.divide(np.broadcast_to(cap[:, None], mag.shape), mag, out=factor, where=over)
+        block *= factor[:, :, None]
+    return out
+
+
+def label_forces(
+    points: np.ndarray,
+    sdf: np.ndarray,
+    contact_pos: np.ndarray,
+    contact_force: np.ndarray,
+    offsets: np.ndarray,
+    lambda_dist: float = 50.0,
+    d_thresh: float = -0.005,
+    percentile: float = 98.0,
+) -> np.ndarray:
+    """Dense force labels (F, P, 3): kernel extrapolation, then per-frame outlier clipping."""
+    forces = extrapolate_forces(points, sdf, contact_pos, contact_force, offsets, lambda_dist, d_thresh)
+    return clip_magnitudes(forces, percentile)

@@ -1,0 +1,223 @@
+"""`scf`: run stages, inspect the DAG and artifacts, keep dvc.yaml in sync with the registry."""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.errors import UserError
+from pipeline.registry import STAGES, artifact, artifact_for_path
+
+app = typer.Typer(help="SCF: Semantic-Contact Fields pipeline", no_args_is_help=True, add_completion=False)
+run_app = typer.Typer(help="Run the pipeline: the whole DAG through `dvc repro`, or one stage now.")
+dvc_app = typer.Typer(help="DVC wiring derived from the stage registry.")
+app.add_typer(run_app, name="run")
+app.add_typer(dvc_app, name="dvc")
+
+out = Console()
+err = Console(stderr=True)
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def user_errors(fn: F) -> F:
+    """Bad input → its one message on stderr and exit code 2, no traceback."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except UserError as exc:
+            err.print(f"[bold red]error:[/] {exc}", markup=True, highlight=False, soft_wrap=True)
+            raise typer.Exit(exc.exit_code) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _tool(name: str) -> str:
+    """An executable of this environment (dvc, scf), falling back to PATH."""
+    local = Path(sys.executable).parent / name
+    return str(local) if local.exists() else (shutil.which(name) or name)
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env.setdefault("DVC_NO_ANALYTICS", "1")
+    return env
+
+
+def _human(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024:
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TiB"
+
+
+def _size(path: Path) -> int:
+    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def _print_artifacts(keys: list[str]) -> None:
+    table = Table(title="artifacts", show_header=True)
+    for col in ("artifact", "path", "size"):
+        table.add_column(col)
+    for key in keys:
+        path = Path(artifact(key).path)
+        if path.exists():
+            table.add_row(key, str(path), _human(_size(path)))
+    out.print(table)
+
+
+@run_app.callback(invoke_without_command=True)
+@user_errors
+def run_all(
+    ctx: typer.Context,
+    force: Annotated[bool, typer.Option("--force", "-f", help="rerun every stage even if cached")] = False,
+) -> None:
+    """Without a subcommand: reproduce the whole DAG with `dvc repro` (only stale stages rerun)."""
+    if ctx.invoked_subcommand is not None:
+        return
+    if not Path("dvc.yaml").is_file():
+        raise UserError("dvc.yaml not found: run from the repository root (or `scf dvc sync` to create it)")
+    cmd = [_tool("dvc"), "repro"] + (["--force"] if force else [])
+    code = subprocess.call(cmd, env=_env())
+    if code != 0:
+        raise typer.Exit(code)
+    _print_artifacts([k for s in STAGES for k in s.outputs])
+
+
+@run_app.command("stage")
+@user_errors
+def run_stage_cmd(
+    name: Annotated[str, typer.Argument(help="stage name, e.g. tools, label-real")],
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file")] = Path("params.yaml"),
+) -> None:
+    """Run one stage now, regardless of the cache (`dvc repro` calls this)."""
+    from pipeline.context import run_stage
+
+    paths = run_stage(name, params)
+    for p in paths:
+        out.print(f"[green]wrote[/] {os.path.relpath(p)}")
+
+
+@app.command("stages")
+def stages_cmd() -> None:
+    """The DAG as a table: stage, inputs, outputs, params section."""
+    table = Table(show_header=True)
+    for col in ("stage", "inputs", "outputs", "params", "what"):
+        table.add_column(col)
+    for s in STAGES:
+        table.add_row(
+            s.name,
+            "\n".join(artifact(k).path for k in s.inputs) or "-",
+            "\n".join(artifact(k).path for k in s.outputs),
+            ", ".join(["seed"] + ([s.section] if s.section else [])),
+            s.description,
+        )
+    out.print(table)
+
+
+@app.command("status")
+@user_errors
+def status_cmd() -> None:
+    """Which stages are stale (asks `dvc status`)."""
+    if not Path("dvc.yaml").is_file():
+        raise UserError("dvc.yaml not found: run from the repository root")
+    res = subprocess.run([_tool("dvc"), "status", "--json"], capture_output=True, text=True, env=_env())
+    if res.returncode != 0:
+        raise UserError(f"dvc status failed: {res.stderr.strip()}")
+    report: dict[str, Any] = json.loads(res.stdout or "{}")
+    table = Table(show_header=True)
+    table.add_column("stage")
+    table.add_column("state")
+    for s in STAGES:
+        changes = report.get(s.name)
+        if not changes:
+            table.add_row(s.name, "[green]up to date[/]")
+            continue
+        what = []
+        for change in changes:
+            if isinstance(change, dict):
+                for kind, detail in change.items():
+                    items = ", ".join(f"{k} ({v})" for k, v in detail.items()) if isinstance(detail, dict) else str(detail)
+                    what.append(f"{kind}: {items}")
+            else:
+                what.append(str(change))
+        table.add_row(s.name, "[yellow]stale[/] " + "; ".join(what))
+    out.print(table)
+
+
+@app.command("show")
+@user_errors
+def show_cmd(path: Annotated[Path, typer.Argument(help="an artifact, e.g. artifacts/tools.zarr")]) -> None:
+    """An artifact's arrays (shape, dtype, dims, units, chunks, shards) and its provenance."""
+    import zarr
+
+    from pipeline.store import PROVENANCE_KEY, iter_arrays, open_artifact
+
+    if not (path / "zarr.json").is_file():
+        raise UserError(f"{path}: not a zarr v3 artifact (no zarr.json)")
+    ref = artifact_for_path(str(path))
+    group = open_artifact(path, ref.spec).group if ref is not None and ref.spec is not None else zarr.open_group(str(path), mode="r")
+    table = Table(title=str(path), show_header=True)
+    for col in ("array", "shape", "dtype", "dims", "units", "chunks", "shards"):
+        table.add_column(col, overflow="fold")
+    for name, arr in iter_arrays(group):
+        table.add_row(
+            name,
+            str(tuple(arr.shape)),
+            str(arr.dtype),
+            ", ".join(arr.metadata.dimension_names or ()),
+            str(arr.attrs.get("units", "")),
+            str(tuple(arr.chunks)),
+            str(tuple(arr.shards)) if arr.shards else "-",
+        )
+    out.print(table)
+    attrs = dict(group.attrs)
+    prov = attrs.pop(PROVENANCE_KEY, None)
+    for k, v in sorted(attrs.items()):
+        out.print(f"[bold]{k}[/]: {json.dumps(v)}", soft_wrap=True)
+    if prov is not None:
+        out.print("[bold]provenance[/]:")
+        out.print_json(json.dumps(prov))
+
+
+@dvc_app.command("sync")
+@user_errors
+def dvc_sync_cmd(
+    check: Annotated[bool, typer.Option("--check", help="exit 1 and show the diff when dvc.yaml is stale")] = False,
+    path: Annotated[Path, typer.Option("--file", help="dvc.yaml to write or check")] = Path("dvc.yaml"),
+) -> None:
+    """Write dvc.yaml from the stage registry (or check that it is current)."""
+    from pipeline.dvcsync import diff, render
+
+    delta = diff(path)
+    if check:
+        if delta:
+            out.print(delta, markup=False, highlight=False)
+            err.print(f"{path} has drifted from the stage registry: run `scf dvc sync`")
+            raise typer.Exit(1)
+        out.print(f"{path} is in sync with the registry ({len(STAGES)} stages)")
+        return
+    path.write_text(render())
+    out.print(f"wrote {path} ({len(STAGES)} stages)" + ("" if delta else ", unchanged"))
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

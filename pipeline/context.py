@@ -1,0 +1,102 @@
+"""What a stage's `run(ctx)` sees: its params, its inputs (validated), writers for its outputs.
+
+`run_stage` owns the lifecycle: params are validated before anything is touched, outputs are built in
+a private staging dir, provenance is stamped, and only a stage that returns cleanly gets committed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import pipeline
+from pipeline.errors import SchemaError, UserError
+from pipeline.params import load_params
+from pipeline.registry import Stage, artifact, get_stage
+from pipeline.runtime import item_rng
+from pipeline.store import Artifact, ArtifactWriter, Staging, content_hash, open_artifact, recover
+from schemas.params import Params
+
+ARTIFACTS_DIR = "artifacts"
+
+
+@dataclass
+class StageContext:
+    stage: Stage
+    params: Params
+    root: Path
+    staging: Staging
+    inputs_seen: dict[str, dict[str, str]] = field(default_factory=dict)
+    writers: dict[str, ArtifactWriter] = field(default_factory=dict)
+
+    @property
+    def section(self) -> Any:
+        return getattr(self.params, self.stage.section) if self.stage.section else None
+
+    @property
+    def seed(self) -> int:
+        return self.params.seed
+
+    def rng(self, index: int) -> np.random.Generator:
+        return item_rng(self.seed, self.stage.name, index)
+
+    def read(self, key: str) -> Artifact:
+        if key not in self.stage.inputs:
+            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
+        ref = artifact(key)
+        path = self.root / ref.path
+        if not path.exists():
+            raise UserError(f"{ref.path}: input of stage {self.stage.name} is missing; run the stage that writes it first")
+        self.inputs_seen[key] = {"path": ref.path, "hash": content_hash(path)}
+        if ref.spec is None:
+            raise RuntimeError(f"{key} is not a zarr artifact; use input_path")
+        return open_artifact(path, ref.spec)
+
+    def writer(self, key: str) -> ArtifactWriter:
+        if key not in self.stage.outputs:
+            raise RuntimeError(f"stage {self.stage.name} writes {key!r} but does not declare it as an output")
+        ref = artifact(key)
+        if ref.spec is None:
+            raise RuntimeError(f"{key} is not a zarr artifact; use output_path")
+        w = ArtifactWriter(self.staging.path_for(self.root / ref.path), ref.spec)
+        self.writers[key] = w
+        return w
+
+    def provenance(self, key: str) -> dict[str, Any]:
+        spec = artifact(key).spec
+        section = {self.stage.section: self.section.model_dump(mode="json")} if self.stage.section else {}
+        return {
+            "stage": self.stage.name,
+            "schema": {"name": spec.name, "version": spec.version} if spec else None,
+            "params": {"seed": self.seed, **section},
+            "inputs": dict(sorted(self.inputs_seen.items())),
+            "package_version": pipeline.__version__,
+        }
+
+
+def run_stage(name: str, params_path: Path | str = "params.yaml", root: Path | str = ".") -> list[Path]:
+    """Run one stage now; returns the committed output paths."""
+    stage = get_stage(name)
+    params = load_params(Path(root) / params_path if not Path(params_path).is_absolute() else params_path)
+    root = Path(root).resolve()
+    artifacts_dir = root / ARTIFACTS_DIR
+    artifacts_dir.mkdir(exist_ok=True)
+    recover(artifacts_dir)
+    run = stage.run_function()
+    staging = Staging(artifacts_dir, stage.name)
+    try:
+        ctx = StageContext(stage=stage, params=params, root=root, staging=staging)
+        run(ctx)
+        for key in stage.outputs:
+            if key not in ctx.writers and artifact(key).spec is not None:
+                raise SchemaError(f"stage {stage.name} finished without writing its output {key!r}")
+        for key, w in ctx.writers.items():
+            w.finalize(ctx.provenance(key))
+        staging.commit()
+    except BaseException:
+        staging.discard()
+        raise
+    return [root / artifact(k).path for k in stage.outputs]

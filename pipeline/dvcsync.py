@@ -1,0 +1,114 @@
+"""dvc.yaml, derived from the stage registry; `--check` fails when the committed file has drifted.
+
+A stage's code deps are its own module plus every project module it imports, transitively (found by
+parsing imports, not by importing), plus the schema modules of its artifacts and its params section.
+The wiring modules (registry, CLI, this file, the params aggregator) are not traversed: what they say
+about a stage — its inputs, outputs and params — is already in the stage's dvc.yaml entry, so editing
+them (say, adding a stage) must not rerun every stage.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import io
+from functools import lru_cache
+from pathlib import Path
+
+from ruamel.yaml import YAML
+
+from pipeline.registry import STAGES, Stage, artifact
+
+PACKAGES = ("pipeline", "schemas", "stages", "physics", "learning")
+WIRING = frozenset({"pipeline.registry", "pipeline.cli", "pipeline.dvcsync", "schemas.params"})
+HEADER = "# Generated from pipeline/registry.py by `scf dvc sync`; do not edit by hand.\n"
+
+
+def project_root() -> Path:
+    return Path(__file__).resolve().parent.parent
+
+
+def module_file(module: str, root: Path) -> Path | None:
+    base = root.joinpath(*module.split("."))
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@lru_cache(maxsize=None)
+def _imports(module: str, root: Path) -> tuple[str, ...]:
+    """Project modules imported by `module` (absolute imports only; the project uses no relative ones)."""
+    path = module_file(module, root)
+    if path is None:
+        return ()
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        for name in names:
+            if name.split(".")[0] in PACKAGES and module_file(name, root) is not None:
+                found.add(name)
+    return tuple(sorted(found))
+
+
+def module_deps(roots: list[str], root: Path) -> list[str]:
+    """Files of `roots` and of every project module they import, transitively, with their packages' __init__."""
+    seen: set[str] = set()
+    todo = list(roots)
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        seen.add(mod)
+        parts = mod.split(".")
+        todo.extend(".".join(parts[:i]) for i in range(1, len(parts)))  # parent packages run on import
+        if mod not in WIRING or mod in roots:
+            todo.extend(_imports(mod, root))
+    files = {module_file(m, root) for m in seen if m not in WIRING or m in roots}
+    return sorted(str(f.relative_to(root)) for f in files if f is not None)
+
+
+def stage_code_modules(stage: Stage) -> list[str]:
+    from schemas.params import Params
+
+    mods = [stage.module]
+    mods += [m for k in (*stage.inputs, *stage.outputs) if (m := artifact(k).schema_module)]
+    if stage.section:
+        mods.append(Params.model_fields[stage.section].annotation.__module__)  # type: ignore[union-attr]
+    return mods
+
+
+def stage_entry(stage: Stage, root: Path, params_file: str = "params.yaml") -> dict:
+    deps = module_deps(stage_code_modules(stage), root) + [artifact(k).path for k in stage.inputs]
+    params = ["seed"] + ([stage.section] if stage.section else [])
+    entry: dict = {"cmd": f"scf run stage {stage.name}" + (f" --params {params_file}" if params_file != "params.yaml" else "")}
+    entry["deps"] = deps
+    entry["params"] = params if params_file == "params.yaml" else [{params_file: params}]
+    outs = [artifact(k).path for k in stage.outputs if k not in stage.metrics]
+    if outs:
+        entry["outs"] = outs
+    if stage.metrics:
+        entry["metrics"] = [{artifact(k).path: {"cache": False}} for k in stage.metrics]
+    return entry
+
+
+def render(root: Path | None = None) -> str:
+    root = root or project_root()
+    doc = {"stages": {s.name: stage_entry(s, root) for s in STAGES}}
+    yaml = YAML()
+    yaml.default_flow_style = False
+    yaml.indent(mapping=2, sequence=4, offset=2)
+    buf = io.StringIO()
+    yaml.dump(doc, buf)
+    return HEADER + buf.getvalue()
+
+
+def diff(path: Path, root: Path | None = None) -> str:
+    """Unified diff from the file on disk to the generated text; empty when in sync."""
+    want = render(root)
+    have = path.read_text() if path.is_file() else ""
+    return "".join(difflib.unified_diff(have.splitlines(True), want.splitlines(True), str(path), "generated"))

@@ -1,0 +1,87 @@
+"""The stage registry: the single source of truth for the DAG.
+
+The CLI (`scf run stage`, `scf stages`) and dvc.yaml (`scf dvc sync`) are both derived from the two
+tables below. Stage modules are imported lazily by name, so listing the DAG never imports pybullet,
+torch or open3d.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+from pipeline.errors import UserError
+from schemas.artifacts import ArtifactSpec
+
+if TYPE_CHECKING:
+    from pipeline.context import StageContext
+
+
+@dataclass(frozen=True)
+class ArtifactRef:
+    key: str
+    path: str  # relative to the repository root
+    schema: str | None = None  # "module:NAME" of its ArtifactSpec; None for plain files and directories
+    kind: Literal["zarr", "json", "dir", "file"] = "zarr"
+
+    @property
+    def spec(self) -> ArtifactSpec | None:
+        if self.schema is None:
+            return None
+        module, name = self.schema.split(":")
+        return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
+
+    @property
+    def schema_module(self) -> str | None:
+        return self.schema.split(":")[0] if self.schema else None
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str  # kebab-case, as typed in `scf run stage NAME`
+    module: str  # python module holding `run(ctx)`
+    section: str | None  # params.yaml section (snake_case) the stage reads, besides `seed`
+    inputs: tuple[str, ...]  # artifact keys
+    outputs: tuple[str, ...]
+    description: str
+    metrics: tuple[str, ...] = ()  # output keys DVC should treat as metrics
+
+    def run_function(self) -> Callable[[StageContext], None]:
+        return importlib.import_module(self.module).run  # type: ignore[no-any-return]
+
+
+ARTIFACTS: dict[str, ArtifactRef] = {
+    a.key: a
+    for a in (
+        ArtifactRef("tools", "artifacts/tools.zarr", "schemas.tools:TOOLS"),
+    )
+}
+
+STAGES: tuple[Stage, ...] = (
+    Stage(
+        name="tools",
+        module="stages.tools",
+        section="tools",
+        inputs=(),
+        outputs=("tools",),
+        description="procedural scrapers, crayons and peelers: meshes, hulls, points, parts, mass, grasp",
+    ),
+)
+
+
+def get_stage(name: str) -> Stage:
+    for stage in STAGES:
+        if stage.name == name:
+            return stage
+    raise UserError(f"unknown stage {name!r}; known stages: {', '.join(s.name for s in STAGES)}")
+
+
+def artifact(key: str) -> ArtifactRef:
+    return ARTIFACTS[key]
+
+
+def artifact_for_path(path: str) -> ArtifactRef | None:
+    norm = path.rstrip("/")
+    return next((a for a in ARTIFACTS.values() if norm.endswith(a.path)), None)

@@ -1,0 +1,18 @@
+"""The whole params.yaml: `seed` plus one section per stage, each section in its own module.
+
+Bounds are physical or practical limits; a value outside them is rejected with the key path and the
+allowed range (pipeline.params formats the message). Keeping each section in its own module lets a
+stage depend (in dvc.yaml) on its own section's code only.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from schemas.base import StrictModel
+from schemas.params.tools import ToolsParams
+
+
+class Params(StrictModel):
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="global seed; every item derives its own from it")
+    tools: ToolsParams = ToolsParams()

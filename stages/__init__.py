@@ -1,0 +1,1 @@
+"""One module per stage, each with `run(ctx)`: read inputs, call domain code, write outputs."""
