@@ -174,9 +174,9 @@ class ArtifactWriter:
         _check_array(self.spec.name, name, spec, tuple(values.shape), spec.dtype, None)
         shape = tuple(int(s) for s in values.shape)
         if isinstance(values, da.Array):
-            arr, shard = self._create(name, shape)
             values = values.rechunk({i: -1 for i in range(1, values.ndim)})
-            check_block_alignment(name, values.chunks[0], shard)
+            check_block_alignment(name, values.chunks[0], chunk_rows(shape, np.dtype(spec.dtype).itemsize)[1])
+            arr, _ = self._create(name, shape)
             da.store(values.map_blocks(_checked, where=where, spec=spec, dtype=spec.dtype), arr, lock=False)
         else:
             values = _checked(np.asarray(values), where, spec)

@@ -1,0 +1,57 @@
+"""Shared fixtures: tiny params files and a tiny tools artifact built once per session."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+TINY_PARAMS = """\
+seed: 7
+tools:
+  per_category: 1
+  dense_samples: 2048
+"""
+
+
+@pytest.fixture(autouse=True)
+def _synchronous_dask(monkeypatch: pytest.MonkeyPatch) -> None:
+    """In-process scheduler by default: tests that compare schedulers set SCF_DASK_ADDRESS themselves."""
+    monkeypatch.setenv("SCF_DASK_ADDRESS", "sync")
+
+
+@pytest.fixture
+def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty working directory (the 'repository root' for a stage run) with a tiny params.yaml."""
+    (tmp_path / "params.yaml").write_text(TINY_PARAMS)
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+@pytest.fixture(scope="session")
+def tiny_tools(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """artifacts/tools.zarr of the tiny params, built once; copy it before modifying."""
+    import os
+
+    from pipeline.context import run_stage
+
+    root = tmp_path_factory.mktemp("tiny")
+    (root / "params.yaml").write_text(TINY_PARAMS)
+    old = os.environ.get("SCF_DASK_ADDRESS")
+    os.environ["SCF_DASK_ADDRESS"] = "sync"
+    try:
+        run_stage("tools", "params.yaml", root=root)
+    finally:
+        if old is None:
+            os.environ.pop("SCF_DASK_ADDRESS")
+        else:
+            os.environ["SCF_DASK_ADDRESS"] = old
+    return root / "artifacts" / "tools.zarr"
+
+
+def copy_tree(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst

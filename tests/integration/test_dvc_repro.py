@@ -1,0 +1,53 @@
+"""dvc repro in a scratch git repo: runs, then caches, then reruns exactly what a param change invalidates."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO, TINY_PARAMS
+
+DVC = str(Path(sys.executable).parent / "dvc")
+
+
+def _sh(cmd: list[str], cwd: Path) -> str:
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+               DVC_NO_ANALYTICS="1", SCF_DASK_ADDRESS="sync", GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t",
+               GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t")
+    res = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
+    assert res.returncode == 0, f"{cmd}: {res.stdout}\n{res.stderr}"
+    return res.stdout + res.stderr
+
+
+@pytest.fixture
+def scratch_repo(tmp_path: Path) -> Path:
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    for pkg in ("pipeline", "schemas", "stages", "physics", "learning"):
+        if (REPO / pkg).exists():
+            shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")
+    (repo / "params.yaml").write_text(TINY_PARAMS)
+    _sh(["git", "init", "-q"], repo)
+    _sh([DVC, "init", "-q"], repo)
+    _sh([DVC, "config", "core.analytics", "false"], repo)
+    return repo
+
+
+def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
+    out = _sh([DVC, "repro"], scratch_repo)
+    assert "Running stage 'tools'" in out
+    assert (scratch_repo / "artifacts" / "tools.zarr" / "zarr.json").is_file()
+
+    out = _sh([DVC, "repro"], scratch_repo)
+    assert "Running stage" not in out and "didn't change" in out
+
+    params = scratch_repo / "params.yaml"
+    params.write_text(params.read_text().replace("dense_samples: 2048", "dense_samples: 3000"))
+    out = _sh([DVC, "repro"], scratch_repo)
+    assert "Running stage 'tools'" in out

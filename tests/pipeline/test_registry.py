@@ -1,0 +1,45 @@
+"""The registry is the single source of truth: names, sections, modules and dvc.yaml agree with it."""
+
+from __future__ import annotations
+
+import re
+
+from ruamel.yaml import YAML
+
+from pipeline.dvcsync import module_deps, project_root, render
+from pipeline.registry import ARTIFACTS, STAGES
+from schemas.params import Params
+from tests.conftest import REPO
+
+
+def test_names_sections_modules_and_artifacts_are_consistent() -> None:
+    outputs = [k for s in STAGES for k in s.outputs]
+    assert len(outputs) == len(set(outputs)), "an artifact has two writers"
+    for s in STAGES:
+        assert re.fullmatch(r"[a-z]+(-[a-z]+)*(@[a-z0-9-]+)?", s.name)
+        assert s.section is None or (re.fullmatch(r"[a-z_]+", s.section) and s.section in Params.model_fields)
+        assert callable(s.run_function())
+        for key in (*s.inputs, *s.outputs):
+            assert key in ARTIFACTS
+        for key in s.inputs:
+            assert key in outputs, f"{s.name} reads {key}, which no stage writes"
+    for ref in ARTIFACTS.values():
+        assert ref.path.startswith("artifacts/")
+        assert ref.kind != "zarr" or ref.spec is not None
+
+
+def test_committed_dvc_yaml_is_the_rendered_registry() -> None:
+    assert (REPO / "dvc.yaml").read_text() == render()
+    doc = YAML(typ="safe").load(render())
+    assert list(doc["stages"]) == [s.name for s in STAGES]
+    for s in STAGES:
+        entry = doc["stages"][s.name]
+        assert entry["cmd"] == f"scf run stage {s.name}"
+        assert f"{s.module.replace('.', '/')}.py" in entry["deps"]
+
+
+def test_code_deps_follow_imports_but_not_the_wiring() -> None:
+    deps = module_deps(["stages.tools"], project_root())
+    assert "physics/tools.py" in deps and "pipeline/store.py" in deps
+    assert "pipeline/registry.py" not in deps and "pipeline/cli.py" not in deps
+    assert "physics/scene.py" not in deps  # tools does not simulate

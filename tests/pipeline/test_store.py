@@ -1,0 +1,177 @@
+"""The artifact store: round trips, schema violations, shard alignment, atomic commit, recovery."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import dask.array as da
+import numpy as np
+import pytest
+import xarray as xr
+import zarr
+
+from pipeline.errors import AlignmentError, SchemaError
+from pipeline.store import (
+    ArtifactWriter,
+    Staging,
+    check_block_alignment,
+    chunk_rows,
+    content_hash,
+    open_artifact,
+    recover,
+)
+from schemas.artifacts import ArraySpec, ArtifactSpec, RaggedSpec, offsets_dim
+
+SPEC = ArtifactSpec(
+    name="demo",
+    version=2,
+    sizes={"xyz": 3},
+    arrays={
+        "pos": ArraySpec(dims=("frame", "xyz"), dtype="float32", units="m"),
+        "prob": ArraySpec(dims=("frame",), dtype="float64", units="1", bounds=(0.0, 1.0)),
+        "label": ArraySpec(dims=("frame",), dtype="int8", units="index"),
+        "item": ArraySpec(dims=("contact", "xyz"), dtype="float64", units="N"),
+        "item_offsets": ArraySpec(dims=(offsets_dim("frame"),), dtype="int64", units="index"),
+    },
+    ragged=(RaggedSpec(offsets="item_offsets", over="frame", data=("item",)),),
+    attrs=("note",),
+)
+
+
+def _write(path: Path, n: int = 5, **overrides) -> None:
+    rng = np.random.default_rng(0)
+    w = ArtifactWriter(path, SPEC)
+    w.write("pos", overrides.get("pos", rng.normal(size=(n, 3))))
+    w.write("prob", overrides.get("prob", rng.uniform(size=n)))
+    w.write("label", overrides.get("label", np.arange(n)))
+    w.write_ragged("item_offsets", {"item": overrides.get("items", [rng.normal(size=(i % 3, 3)) for i in range(n)])})
+    w.set_attrs(note="hello")
+    w.finalize({"stage": "test"})
+
+
+def test_round_trip_values_dims_units_and_provenance(tmp_path: Path) -> None:
+    items = [np.full((k, 3), float(k)) for k in (0, 2, 1, 0, 3)]
+    pos = np.arange(15.0).reshape(5, 3)
+    _write(tmp_path / "a.zarr", pos=pos, items=items)
+    art = open_artifact(tmp_path / "a.zarr", SPEC)
+    np.testing.assert_array_equal(art.numpy("pos"), pos.astype(np.float32))
+    assert art.array("pos").metadata.dimension_names == ("frame", "xyz")
+    assert art.array("item").attrs["units"] == "N"
+    np.testing.assert_array_equal(art.numpy("item_offsets"), [0, 0, 2, 3, 3, 6])
+    for i, expected in enumerate(items):
+        np.testing.assert_array_equal(art.ragged("item_offsets", "item", i), expected)
+    assert art.attrs["note"] == "hello" and art.provenance == {"stage": "test"}
+    ds = xr.open_zarr(tmp_path / "a.zarr", consolidated=False)
+    assert ds["pos"].dims == ("frame", "xyz") and ds.sizes["contact"] == 6
+    np.testing.assert_array_equal(da.from_zarr(art.array("pos")).compute(), art.numpy("pos"))
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"pos": np.zeros((5, 4))}, r"demo\.pos: dim 'xyz' expected size 3"),
+        ({"pos": np.zeros(5)}, r"demo\.pos: expected 2 dims"),
+        ({"prob": np.full(5, 1.5)}, r"demo\.prob: expected values within \[0.0, 1.0\]"),
+        ({"prob": np.zeros(4)}, r"dim 'frame' expected size"),
+        ({"label": np.array([0, 1, 2, 3, 300])}, r"demo\.label: values do not fit dtype int8"),
+        ({"label": np.zeros(5, dtype=np.float64)}, r"demo\.label: expected dtype int8, found float64"),
+        ({"items": [np.zeros((1, 3))] * 4}, r"item_offsets: expected length frame\+1 = 6, found 5"),
+    ],
+)
+def test_schema_violations_are_refused_with_the_array_named(tmp_path: Path, overrides: dict, match: str) -> None:
+    with pytest.raises(SchemaError, match=match):
+        _write(tmp_path / "bad.zarr", **overrides)
+
+
+def test_missing_array_and_attrs_and_unknown_array(tmp_path: Path) -> None:
+    w = ArtifactWriter(tmp_path / "m.zarr", SPEC)
+    with pytest.raises(SchemaError, match="array 'nope' is not in the schema"):
+        w.write("nope", np.zeros(3))
+    w.write("pos", np.zeros((2, 3)))
+    with pytest.raises(SchemaError, match="arrays missing from the output: prob, label, item, item_offsets"):
+        w.finalize({})
+
+
+def test_read_validation_catches_a_tampered_artifact(tmp_path: Path) -> None:
+    _write(tmp_path / "a.zarr")
+    g = zarr.open_group(str(tmp_path / "a.zarr"), mode="a")
+    del g["label"]
+    g.create_array("label", shape=(5,), dtype="float32", dimension_names=("frame",))
+    with pytest.raises(SchemaError, match=r"label: expected dtype int8, found float32"):
+        open_artifact(tmp_path / "a.zarr", SPEC)
+    other = SPEC.model_copy(update={"version": 3})
+    with pytest.raises(SchemaError, match="not a zarr v3 group"):
+        open_artifact(tmp_path / "missing.zarr", other)
+
+
+def test_chunks_and_shards_along_the_leading_axis() -> None:
+    chunk, shard = chunk_rows((10_000_000, 126, 3), 4)
+    assert chunk * 126 * 3 * 4 <= 4 * 2**20 and shard % chunk == 0
+    assert shard * 126 * 3 * 4 <= 128 * 2**20
+    assert chunk_rows((0, 3), 8) == (1, 1)
+    assert chunk_rows((10, 3), 8) == (10, 10)
+
+
+def test_dask_blocks_must_align_with_shards(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pipeline.store as store
+
+    monkeypatch.setattr(store, "CHUNK_BYTES", 12 * 4)  # 4 rows of 3 float32 per chunk
+    monkeypatch.setattr(store, "SHARD_BYTES", 12 * 8)  # 8 rows per shard
+    w = ArtifactWriter(tmp_path / "d.zarr", SPEC)
+    data = np.arange(60, dtype=np.float32).reshape(20, 3)
+    with pytest.raises(AlignmentError, match=r"not multiples of the shard size 8"):
+        w.write("pos", da.from_array(data, chunks=(5, 3)))
+    w.write("pos", da.from_array(data, chunks=(8, 3)))
+    np.testing.assert_array_equal(zarr.open_array(str(tmp_path / "d.zarr" / "pos"))[...], data)
+    check_block_alignment("x", (8, 8, 3), 8)  # a short last block is fine
+    with pytest.raises(AlignmentError):
+        check_block_alignment("x", (8, 4, 8), 8)
+
+
+def test_same_content_same_hash(tmp_path: Path) -> None:
+    _write(tmp_path / "a.zarr")
+    _write(tmp_path / "b.zarr")
+    assert content_hash(tmp_path / "a.zarr") == content_hash(tmp_path / "b.zarr")
+    _write(tmp_path / "c.zarr", label=np.array([0, 1, 2, 3, 5]))
+    assert content_hash(tmp_path / "c.zarr") != content_hash(tmp_path / "a.zarr")
+
+
+def test_commit_replaces_and_discard_keeps_the_previous(tmp_path: Path) -> None:
+    root = tmp_path / "artifacts"
+    root.mkdir()
+    target = root / "x.zarr"
+    s = Staging(root, "x")
+    _write(s.path_for(target), label=np.array([1, 1, 1, 1, 1]))
+    s.commit()
+    first = content_hash(target)
+    s2 = Staging(root, "x")
+    _write(s2.path_for(target), label=np.array([2, 2, 2, 2, 2]))
+    s2.discard()  # a failed run
+    assert content_hash(target) == first
+    s3 = Staging(root, "x")
+    _write(s3.path_for(target), label=np.array([3, 3, 3, 3, 3]))
+    s3.commit()
+    assert open_artifact(target, SPEC).numpy("label").tolist() == [3] * 5
+    assert [p.name for p in root.iterdir()] == ["x.zarr"]
+
+
+def test_recover_restores_an_artifact_cut_between_the_two_renames(tmp_path: Path) -> None:
+    root = tmp_path / "artifacts"
+    root.mkdir()
+    target = root / "x.zarr"
+    s = Staging(root, "x")
+    _write(s.path_for(target))
+    s.commit()
+    before = content_hash(target)
+    # simulate a run killed after moving the old artifact aside, before moving the new one in
+    dead = Staging(root, "x")
+    built = dead.path_for(target)
+    _write(built)
+    (dead.dir / "old").mkdir()
+    os.replace(target, dead.dir / "old" / built.name)
+    dead_name = dead.dir.with_name(dead.dir.name.replace(f"-{os.getpid()}-", "-999999999-"))
+    os.replace(dead.dir, dead_name)
+    recover(root)
+    assert content_hash(target) == before
+    assert [p.name for p in root.iterdir()] == ["x.zarr"]
