@@ -23,3 +23,127 @@ stages:
       - tools
     outs:
       - artifacts/tools.zarr
+  simulate:
+    cmd: scf run stage simulate
+    deps:
+      - physics/__init__.py
+      - physics/environment.py
+      - physics/pads.py
+      - physics/scene.py
+      - physics/tasks.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/params/scene.py
+      - schemas/tools.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/simulate.py
+      - artifacts/tools.zarr
+    params:
+      - seed
+      - scene
+      - episodes
+    outs:
+      - artifacts/sim/dynamics.zarr
+  tactile:
+    cmd: scf run stage tactile
+    deps:
+      - physics/__init__.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/pads.py
+      - physics/sensor.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/params/sensor.py
+      - schemas/tactile.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/tactile.py
+      - artifacts/sim/dynamics.zarr
+    params:
+      - seed
+      - sensor
+    outs:
+      - artifacts/sim/tactile.zarr
+  label-prob:
+    cmd: scf run stage label-prob
+    deps:
+      - physics/__init__.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/labels.py
+      - schemas/params/labels.py
+      - schemas/tools.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/label_prob.py
+      - artifacts/tools.zarr
+      - artifacts/sim/dynamics.zarr
+    params:
+      - seed
+      - label_prob
+    outs:
+      - artifacts/sim/label_prob.zarr
+  label-force:
+    cmd: scf run stage label-force
+    deps:
+      - physics/__init__.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/labels.py
+      - schemas/params/labels.py
+      - schemas/tools.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/label_force.py
+      - artifacts/tools.zarr
+      - artifacts/sim/dynamics.zarr
+    params:
+      - seed
+      - label_force
+    outs:
+      - artifacts/sim/label_force.zarr

@@ -1,5 +1,5 @@
 # Default (small) configuration: runs end to end on a 2-core laptop in minutes.
-# Every value is spelled out; the bounds of each are in schemas/params/.
+# Every value is spelled out; bounds and units are in schemas/params/ (`scf params check` validates).
 seed: 0
 tools:
   per_category: 4
@@ -31,3 +31,65 @@ tools:
     arm_spread: [20.0, 35.0]
     blade_height: [0.008, 0.012]
     blade_thickness: [0.001, 0.002]
+scene:
+  physics_hz: 240.0
+  record_hz: 30.0
+  substeps: 4
+  gravity: 9.81
+  friction: 0.5
+  spinning_friction: 0.0001
+  rolling_friction: 1e-05
+  restitution: 0.0
+  solver_iterations: 50
+  collision_margin: 0.0001
+  link_mass: 1e-06
+  hand_mass: 1.0
+  hand_inertia: 0.01
+  damping_ratio: 1.0
+  coupling: implicit
+  contact_distance: 0.0001
+  max_delta_translation: 0.02
+  max_delta_rotation: 1.0
+  ranges:
+    kp_trans: [300.0, 800.0]
+    kp_rot: [20.0, 60.0]
+    pad_stiffness: [1400.0, 1500.0]
+    pad_damping: [1.5, 2.5]
+    normal_ratio: [3.0, 5.0]
+    preload: [2.0, 5.0]
+    grasp_offset: [-0.005, 0.005]
+    grasp_rotation: [-0.05, 0.05]
+    centre_xy: [-0.05, 0.05]
+    heading: [-3.141592653589793, 3.141592653589793]
+    peel_heading_jitter: [-0.15, 0.15]
+    tilt_scrape: [0.25, 0.55]
+    tilt_draw: [0.15, 0.45]
+    tilt_peel: [0.3, 0.6]
+    press_depth: [0.002, 0.005]
+    stroke_scrape: [0.04, 0.08]
+    stroke_draw: [0.02, 0.04]
+    stroke_peel: [0.04, 0.07]
+    stroke_speed: [0.03, 0.06]
+    approach_height: [0.015, 0.03]
+    lift_height: [0.02, 0.04]
+episodes:
+  per_tool: 2
+  table_heights: [0.0, 0.02, 0.04]
+  held_out_heights: [0.01, 0.03]
+sensor:
+  filters:
+    spatial_sigma: 0.25
+    savgol_window: 7
+    savgol_order: 1
+    phase_smoothing: true
+  effects: []
+  plugins: []
+label_prob:
+  k: 1.7
+  half_gap: 0.005
+  frames_per_call: 4096
+label_force:
+  lambda_dist: 50.0
+  d_thresh: -0.005
+  percentile: 98.0
+  frames_per_call: 4096

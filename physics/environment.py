@@ -84,3 +84,21 @@ class Environment:
         if len(parts) == 1:
             return parts[0]
         return trimesh.boolean.union(parts, engine="manifold")
+
+
+def draw_environment(
+    category: str,
+    table_heights: tuple[float, ...],
+    rng: np.random.Generator,
+    carrot_radius: tuple[float, float] = (0.012, 0.02),
+    carrot_half_length: tuple[float, float] = (0.06, 0.1),
+) -> Environment:
+    """An episode's environment: a table at one of the given heights; for peelers a carrot on it."""
+    table_z = float(table_heights[int(rng.integers(len(table_heights)))])
+    if category != "peeler":
+        return Environment(table_z=table_z)
+    return Environment(
+        table_z=table_z,
+        cylinder_radius=float(rng.uniform(*carrot_radius)),
+        cylinder_half_length=float(rng.uniform(*carrot_half_length)),
+    )

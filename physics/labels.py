@@ -10,6 +10,7 @@ environment (s < 0 inside it); the paper's d is the penetration depth d = -s (d 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -293,3 +294,72 @@ def label_forces(
     """Dense force labels (F, P, 3): kernel extrapolation, then per-frame outlier clipping."""
     forces = extrapolate_forces(points, sdf, contact_pos, contact_force, offsets, lambda_dist, d_thresh)
     return clip_magnitudes(forces, percentile)
+
+
+# ---------------------------------------------------------------------------------------- per episode
+@dataclass(frozen=True)
+class EpisodeGeometry:
+    """What the labelers need of one episode: tool points (tool frame), tool poses, the environment."""
+
+    points_tool: np.ndarray  # (P, 3)
+    poses: np.ndarray  # (F, 7) xyz + quaternion xyzw
+    environment: np.ndarray  # Environment.to_vector()
+
+
+def episode_sdf(geo: EpisodeGeometry, frames_per_call: int = 4096) -> np.ndarray:
+    """Signed distance (F, P) of the episode's tool points to its environment, batched over frames."""
+    sdf_fn = EnvironmentSDF.from_environment(Environment.from_vector(geo.environment))
+    sdf = np.zeros((len(geo.poses), len(geo.points_tool)))
+    for i in range(0, len(geo.poses), frames_per_call):
+        sdf[i : i + frames_per_call] = sdf_fn.signed_distance(place_points(geo.points_tool, geo.poses[i : i + frames_per_call]))
+    return sdf
+
+
+def episode_probabilities(
+    geo: EpisodeGeometry, k: float = 1.7, half_gap: float = 0.005, frames_per_call: int = 4096
+) -> tuple[np.ndarray, np.ndarray]:
+    """(prob (F, P), sdf (F, P)) of one episode."""
+    sdf = episode_sdf(geo, frames_per_call)
+    return contact_probability(sdf, k=k, half_gap=half_gap), sdf
+
+
+@dataclass(frozen=True)
+class EpisodeContacts:
+    """The episode's contact manifolds, ragged per frame: world positions, normals onto the tool, forces."""
+
+    offsets: np.ndarray  # (F + 1,)
+    pos_world: np.ndarray  # (C, 3)
+    normal: np.ndarray  # (C, 3)
+    normal_force: np.ndarray  # (C,)
+
+
+def episode_forces(
+    geo: EpisodeGeometry,
+    contacts: EpisodeContacts,
+    lambda_dist: float = 50.0,
+    d_thresh: float = -0.005,
+    percentile: float = 98.0,
+    frames_per_call: int = 4096,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(force (F, P, 3), manifold normal total (F,), label total along the mean normal (F,)) of one episode.
+
+    The extrapolation is not force-conserving (a weighted average copied to every nearby point, then
+    depth-modulated and clipped); the two totals measure by how much.
+    """
+    sdf = episode_sdf(geo, frames_per_call)
+    points = place_points(geo.points_tool, geo.poses)
+    contact_force = contacts.normal * contacts.normal_force[:, None]
+    forces = label_forces(
+        points, sdf, contacts.pos_world, contact_force, contacts.offsets,
+        lambda_dist=lambda_dist, d_thresh=d_thresh, percentile=percentile,
+    )
+    frames = len(geo.poses)
+    counts = np.diff(contacts.offsets)
+    frame_of = np.repeat(np.arange(frames), counts)
+    manifold_total = np.bincount(frame_of, weights=contacts.normal_force, minlength=frames)
+    mean_dir = np.zeros((frames, 3))
+    np.add.at(mean_dir, frame_of, contact_force)
+    norm = np.linalg.norm(mean_dir, axis=1, keepdims=True)
+    mean_dir = np.divide(mean_dir, norm, out=np.zeros_like(mean_dir), where=norm > 0)
+    label_total = np.einsum("fpk,fk->f", forces, mean_dir)
+    return forces, manifold_total, label_total

@@ -128,7 +128,8 @@ def _peeler(d: Mapping[str, float]) -> Built:
     for side in (-1.0, 1.0):
         root = np.array([0.0, 0.0, z_root + _ARM])
         tip = np.array([side * half_span, 0.0, z_end])
-        cross = np.array([[dx, dy, 0.0] for dx in (-_ARM / 2, _ARM / 2) for dy in (-_ARM / 2, _ARM / 2)])
+        # arms as thick as the blade, so their ends do not poke out of its faces as sharp wedges
+        cross = np.array([[dx, dy, 0.0] for dx in (-_ARM / 2, _ARM / 2) for dy in (-bt / 2, bt / 2)])
         parts.append(ConvexPart("handle", np.concatenate([root + cross, tip + cross])))
     parts.append(ConvexPart("blade", _box([-half_span - _ARM, -bt / 2, 0.0], [half_span + _ARM, bt / 2, bh])))
     parts.append(
@@ -152,6 +153,8 @@ def _hull_signed_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarra
 
 def farthest_point_sampling(points: np.ndarray, count: int) -> np.ndarray:
     """Indices of `count` farthest-point samples, starting from index 0 (deterministic)."""
+    if not 0 < count <= len(points):
+        raise ValueError(f"farthest point sampling: expected 0 < count <= {len(points)} points, found count {count}")
     chosen = np.empty(count, dtype=np.int64)
     chosen[0] = 0
     dist = np.sum((points - points[0]) ** 2, axis=1)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import inspect
 import json
 import os
 import shutil
@@ -24,6 +25,8 @@ run_app = typer.Typer(help="Run the pipeline: the whole DAG through `dvc repro`,
 dvc_app = typer.Typer(help="DVC wiring derived from the stage registry.")
 app.add_typer(run_app, name="run")
 app.add_typer(dvc_app, name="dvc")
+effects_app = typer.Typer(help="The sensor-effect library: what each effect models and its bounded params.")
+app.add_typer(effects_app, name="effects")
 
 out = Console()
 err = Console(stderr=True)
@@ -123,7 +126,7 @@ def stages_cmd() -> None:
             s.name,
             "\n".join(artifact(k).path for k in s.inputs) or "-",
             "\n".join(artifact(k).path for k in s.outputs),
-            ", ".join(["seed"] + ([s.section] if s.section else [])),
+            ", ".join(("seed", *s.sections)),
             s.description,
         )
     out.print(table)
@@ -213,6 +216,95 @@ def dvc_sync_cmd(
         return
     path.write_text(render())
     out.print(f"wrote {path} ({len(STAGES)} stages)" + ("" if delta else ", unchanged"))
+
+
+params_app = typer.Typer(help="params.yaml: defaults and validation.")
+app.add_typer(params_app, name="params")
+PARAMS_HEADER = (
+    "# Default (small) configuration: runs end to end on a 2-core laptop in minutes.\n"
+    "# Every value is spelled out; bounds and units are in schemas/params/ (`scf params check` validates).\n"
+)
+
+
+@params_app.command("defaults")
+def params_defaults_cmd() -> None:
+    """Print a params.yaml with every section at its defaults."""
+    from pipeline.params import defaults_yaml
+
+    sys.stdout.write(defaults_yaml(PARAMS_HEADER))
+
+
+@params_app.command("check")
+@user_errors
+def params_check_cmd(params: Annotated[Path, typer.Argument(help="params file")] = Path("params.yaml")) -> None:
+    """Validate a params file (exit 2 with every problem named)."""
+    from pipeline.params import load_params
+
+    load_params(params)
+    out.print(f"{params}: valid")
+
+
+def _effect_registry(params: Path) -> dict[str, Any]:
+    """Built-in effects plus the plugins named in the params file's `sensor.plugins` (if it exists)."""
+    from physics.effects import BUILTIN, EffectError, load_plugins
+    from pipeline.params import load_params
+
+    plugins: tuple[str, ...] = ()
+    if params.is_file():
+        plugins = load_params(params).sensor.plugins
+    try:
+        return load_plugins(plugins) if plugins else dict(BUILTIN)
+    except EffectError as exc:
+        raise UserError(f"{params}: {exc}") from None
+
+
+def _effect_table(rows: list[dict[str, Any]]) -> Table:
+    table = Table(show_header=True)
+    for col in ("effect", "level", "params: default \\[lower, upper] unit", "residual follows"):
+        table.add_column(col, overflow="fold")
+    for r in rows:
+        ps = "\n".join(f"{p['name']} = {p['default']} [{p['lower']}, {p['upper']}] {p['unit']}" for p in r["params"])
+        table.add_row(r["name"], r["level"], ps, r["signature"])
+    return table
+
+
+@effects_app.command("list")
+@user_errors
+def effects_list_cmd(
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file naming plugins")] = Path("params.yaml"),
+) -> None:
+    """Every effect: name, level, params with bounds and defaults, signature."""
+    from physics.effects import describe
+
+    rows = describe(_effect_registry(params))
+    if as_json:
+        out.print_json(json.dumps(rows))
+    else:
+        out.print(_effect_table(rows))
+
+
+@effects_app.command("show")
+@user_errors
+def effects_show_cmd(
+    name: Annotated[str, typer.Argument(help="effect name, e.g. viscoelastic")],
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file naming plugins")] = Path("params.yaml"),
+) -> None:
+    """One effect in full: its model, params and the covariates its residual follows."""
+    from physics.effects import describe
+
+    registry = _effect_registry(params)
+    if name not in registry:
+        raise UserError(f"unknown effect {name!r}; known effects: {', '.join(registry)}")
+    row = next(r for r in describe(registry) if r["name"] == name)
+    if as_json:
+        out.print_json(json.dumps(row))
+        return
+    out.print(f"[bold]{name}[/] ({row['level']} level)")
+    out.print(inspect.cleandoc(registry[name].__doc__ or row["summary"]), markup=False, highlight=False)
+    out.print(f"residual follows: {row['signature']}  (covariates: {', '.join(row['covariates']) or '-'})")
+    out.print(_effect_table([row]))
 
 
 def main() -> None:

@@ -27,6 +27,7 @@ ARTIFACTS_DIR = "artifacts"
 class StageContext:
     stage: Stage
     params: Params
+    params_path: Path
     root: Path
     staging: Staging
     inputs_seen: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -67,11 +68,11 @@ class StageContext:
 
     def provenance(self, key: str) -> dict[str, Any]:
         spec = artifact(key).spec
-        section = {self.stage.section: self.section.model_dump(mode="json")} if self.stage.section else {}
+        sections = {s: getattr(self.params, s).model_dump(mode="json") for s in self.stage.sections}
         return {
             "stage": self.stage.name,
             "schema": {"name": spec.name, "version": spec.version} if spec else None,
-            "params": {"seed": self.seed, **section},
+            "params": {"seed": self.seed, **sections},
             "inputs": dict(sorted(self.inputs_seen.items())),
             "package_version": pipeline.__version__,
         }
@@ -80,15 +81,16 @@ class StageContext:
 def run_stage(name: str, params_path: Path | str = "params.yaml", root: Path | str = ".") -> list[Path]:
     """Run one stage now; returns the committed output paths."""
     stage = get_stage(name)
-    params = load_params(Path(root) / params_path if not Path(params_path).is_absolute() else params_path)
     root = Path(root).resolve()
+    params_path = Path(params_path) if Path(params_path).is_absolute() else root / params_path
+    params = load_params(params_path)
     artifacts_dir = root / ARTIFACTS_DIR
     artifacts_dir.mkdir(exist_ok=True)
     recover(artifacts_dir)
     run = stage.run_function()
     staging = Staging(artifacts_dir, stage.name)
     try:
-        ctx = StageContext(stage=stage, params=params, root=root, staging=staging)
+        ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging)
         run(ctx)
         for key in stage.outputs:
             if key not in ctx.writers and artifact(key).spec is not None:

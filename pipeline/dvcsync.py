@@ -77,14 +77,13 @@ def stage_code_modules(stage: Stage) -> list[str]:
 
     mods = [stage.module]
     mods += [m for k in (*stage.inputs, *stage.outputs) if (m := artifact(k).schema_module)]
-    if stage.section:
-        mods.append(Params.model_fields[stage.section].annotation.__module__)  # type: ignore[union-attr]
+    mods += [Params.model_fields[s].annotation.__module__ for s in stage.sections]  # type: ignore[union-attr]
     return mods
 
 
 def stage_entry(stage: Stage, root: Path, params_file: str = "params.yaml") -> dict:
     deps = module_deps(stage_code_modules(stage), root) + [artifact(k).path for k in stage.inputs]
-    params = ["seed"] + ([stage.section] if stage.section else [])
+    params = ["seed", *stage.sections]
     entry: dict = {"cmd": f"scf run stage {stage.name}" + (f" --params {params_file}" if params_file != "params.yaml" else "")}
     entry["deps"] = deps
     entry["params"] = params if params_file == "params.yaml" else [{params_file: params}]

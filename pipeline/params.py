@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +76,31 @@ def read_yaml(path: Path) -> dict[str, Any]:
 
 def load_params(path: Path | str = "params.yaml") -> Params:
     path = Path(path)
+    shown = os.path.relpath(path) if path.is_absolute() else str(path)
     try:
         return Params.model_validate(read_yaml(path))
     except ValidationError as exc:
-        raise ParamsError(format_validation_error(exc, Params, str(path))) from None
+        raise ParamsError(format_validation_error(exc, Params, shown)) from None
+
+
+def defaults_yaml(header: str = "") -> str:
+    """params.yaml with every section at its defaults, every value spelled out (lists in flow style)."""
+    import io
+
+    from ruamel.yaml.comments import CommentedSeq
+
+    def flow(obj: Any) -> Any:
+        if isinstance(obj, dict):
+            return {k: flow(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            seq = CommentedSeq([flow(v) for v in obj])
+            if all(not isinstance(v, dict) for v in obj):
+                seq.fa.set_flow_style()
+            return seq
+        return obj
+
+    yaml = YAML()
+    yaml.indent(mapping=2, sequence=4, offset=2)
+    buf = io.StringIO()
+    yaml.dump(flow(Params().model_dump(mode="json")), buf)
+    return header + buf.getvalue()

@@ -42,11 +42,16 @@ class ArtifactRef:
 class Stage:
     name: str  # kebab-case, as typed in `scf run stage NAME`
     module: str  # python module holding `run(ctx)`
-    section: str | None  # params.yaml section (snake_case) the stage reads, besides `seed`
+    sections: tuple[str, ...]  # params.yaml sections (snake_case) the stage reads, besides `seed`
     inputs: tuple[str, ...]  # artifact keys
     outputs: tuple[str, ...]
     description: str
     metrics: tuple[str, ...] = ()  # output keys DVC should treat as metrics
+
+    @property
+    def section(self) -> str | None:
+        """The stage's main section (the first)."""
+        return self.sections[0] if self.sections else None
 
     def run_function(self) -> Callable[[StageContext], None]:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
@@ -56,6 +61,10 @@ ARTIFACTS: dict[str, ArtifactRef] = {
     a.key: a
     for a in (
         ArtifactRef("tools", "artifacts/tools.zarr", "schemas.tools:TOOLS"),
+        ArtifactRef("dynamics", "artifacts/sim/dynamics.zarr", "schemas.dynamics:DYNAMICS"),
+        ArtifactRef("tactile", "artifacts/sim/tactile.zarr", "schemas.tactile:TACTILE"),
+        ArtifactRef("label_prob", "artifacts/sim/label_prob.zarr", "schemas.labels:LABEL_PROB"),
+        ArtifactRef("label_force", "artifacts/sim/label_force.zarr", "schemas.labels:LABEL_FORCE"),
     )
 }
 
@@ -63,10 +72,42 @@ STAGES: tuple[Stage, ...] = (
     Stage(
         name="tools",
         module="stages.tools",
-        section="tools",
+        sections=("tools",),
         inputs=(),
         outputs=("tools",),
         description="procedural scrapers, crayons and peelers: meshes, hulls, points, parts, mass, grasp",
+    ),
+    Stage(
+        name="simulate",
+        module="stages.simulate",
+        sections=("scene", "episodes"),
+        inputs=("tools",),
+        outputs=("dynamics",),
+        description="pybullet episodes: poses, in-hand displacement, grasp wrench, pad loads, contact manifolds",
+    ),
+    Stage(
+        name="tactile",
+        module="stages.tactile",
+        sections=("sensor",),
+        inputs=("dynamics",),
+        outputs=("tactile",),
+        description="GelSight marker field from the pad loads: base model, effects, seed filters",
+    ),
+    Stage(
+        name="label-prob",
+        module="stages.label_prob",
+        sections=("label_prob",),
+        inputs=("tools", "dynamics"),
+        outputs=("label_prob",),
+        description="contact probability of every tool point from its Open3D signed distance",
+    ),
+    Stage(
+        name="label-force",
+        module="stages.label_force",
+        sections=("label_force",),
+        inputs=("tools", "dynamics"),
+        outputs=("label_force",),
+        description="contact forces extrapolated from the manifold to every tool point",
     ),
 )
 

@@ -80,13 +80,13 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
     with _progress() as progress:
         task = progress.add_task(label, total=len(items))
         if name == "distributed":
-            from distributed import as_completed
-
             client = _client(os.environ[ENV].strip())
             futures = client.compute(delayed)
-            for _ in as_completed(futures):
+            results = []
+            for fut in futures:  # in item order; the bar still moves as the cluster finishes them
+                results.append(fut.result())
                 progress.advance(task)
-            return client.gather(futures)
+            return results
         with _TaskProgress(progress, task):
             kw: dict[str, Any] = {"scheduler": name}
             if name == "processes":

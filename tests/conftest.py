@@ -9,12 +9,35 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-TINY_PARAMS = """\
-seed: 7
-tools:
-  per_category: 1
-  dense_samples: 2048
-"""
+TINY = {"seed": 7, "tools": {"per_category": 1, "dense_samples": 2048}, "episodes": {"per_tool": 1}}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+    return out
+
+
+def params_text(*overrides: dict) -> str:
+    """A complete params.yaml (DVC needs every section present): defaults, then the tiny config, then overrides."""
+    import io
+
+    from ruamel.yaml import YAML
+
+    from schemas.params import Params
+
+    doc = Params().model_dump(mode="json")
+    for over in (TINY, *overrides):
+        doc = _merge(doc, over)
+    buf = io.StringIO()
+    YAML(typ="safe").dump(doc, buf)
+    return buf.getvalue()
+
+
+def write_params(path: Path, *overrides: dict) -> Path:
+    path.write_text(params_text(*overrides))
+    return path
 
 
 @pytest.fixture(autouse=True)
@@ -26,7 +49,7 @@ def _synchronous_dask(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.fixture
 def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """An empty working directory (the 'repository root' for a stage run) with a tiny params.yaml."""
-    (tmp_path / "params.yaml").write_text(TINY_PARAMS)
+    write_params(tmp_path / "params.yaml")
     monkeypatch.chdir(tmp_path)
     return tmp_path
 
@@ -39,7 +62,7 @@ def tiny_tools(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from pipeline.context import run_stage
 
     root = tmp_path_factory.mktemp("tiny")
-    (root / "params.yaml").write_text(TINY_PARAMS)
+    write_params(root / "params.yaml")
     old = os.environ.get("SCF_DASK_ADDRESS")
     os.environ["SCF_DASK_ADDRESS"] = "sync"
     try:

@@ -10,9 +10,17 @@ from __future__ import annotations
 from pydantic import Field
 
 from schemas.base import StrictModel
+from schemas.params.labels import LabelForceParams, LabelProbParams
+from schemas.params.scene import EpisodesParams, SceneParams
+from schemas.params.sensor import SensorParams
 from schemas.params.tools import ToolsParams
 
 
 class Params(StrictModel):
     seed: int = Field(0, ge=0, le=2**31 - 1, description="global seed; every item derives its own from it")
     tools: ToolsParams = ToolsParams()
+    scene: SceneParams = SceneParams()
+    episodes: EpisodesParams = EpisodesParams()
+    sensor: SensorParams = SensorParams()
+    label_prob: LabelProbParams = LabelProbParams()
+    label_force: LabelForceParams = LabelForceParams()

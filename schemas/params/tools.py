@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.base import Range, StrictModel
 
@@ -49,3 +49,9 @@ class ToolsParams(StrictModel):
     scraper: ScraperDims = ScraperDims()
     crayon: CrayonDims = CrayonDims()
     peeler: PeelerDims = PeelerDims()
+
+    @model_validator(mode="after")
+    def _enough_dense_samples(self) -> ToolsParams:
+        if self.points > self.dense_samples:
+            raise ValueError(f"expected points ≤ dense_samples, found points {self.points} > dense_samples {self.dense_samples}")
+        return self

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -10,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPO, TINY_PARAMS
+from pipeline.registry import STAGES
+from tests.conftest import REPO, write_params
 
 DVC = str(Path(sys.executable).parent / "dvc")
 
@@ -32,22 +34,33 @@ def scratch_repo(tmp_path: Path) -> Path:
         if (REPO / pkg).exists():
             shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")
-    (repo / "params.yaml").write_text(TINY_PARAMS)
+    write_params(repo / "params.yaml")
     _sh(["git", "init", "-q"], repo)
     _sh([DVC, "init", "-q"], repo)
     _sh([DVC, "config", "core.analytics", "false"], repo)
     return repo
 
 
+def _ran(out: str) -> set[str]:
+    return set(re.findall(r"Running stage '([a-z@-]+)'", out))
+
+
 def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     out = _sh([DVC, "repro"], scratch_repo)
-    assert "Running stage 'tools'" in out
+    assert _ran(out) == {s.name for s in STAGES}
     assert (scratch_repo / "artifacts" / "tools.zarr" / "zarr.json").is_file()
 
     out = _sh([DVC, "repro"], scratch_repo)
-    assert "Running stage" not in out and "didn't change" in out
+    assert _ran(out) == set()
 
+    # a sensor effect reruns the sensor response, never pybullet, the tools or the labels
     params = scratch_repo / "params.yaml"
-    params.write_text(params.read_text().replace("dense_samples: 2048", "dense_samples: 3000"))
+    effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
+    write_params(params, effect)
     out = _sh([DVC, "repro"], scratch_repo)
-    assert "Running stage 'tools'" in out
+    assert _ran(out) == {"tactile"}
+
+    # a tool parameter reruns everything downstream of tools
+    write_params(params, effect, {"tools": {"dense_samples": 3000}})
+    out = _sh([DVC, "repro"], scratch_repo)
+    assert {"tools", "simulate"} <= _ran(out)

@@ -12,6 +12,7 @@ import zarr
 
 from pipeline.context import run_stage
 from pipeline.store import content_hash
+from tests.conftest import write_params
 
 
 def test_two_runs_and_two_schedulers_give_identical_bytes(workdir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -21,7 +22,7 @@ def test_two_runs_and_two_schedulers_give_identical_bytes(workdir: Path, monkeyp
     monkeypatch.setenv("SCF_DASK_ADDRESS", "")  # local process pool
     run_stage("tools")
     assert content_hash(workdir / "artifacts/tools.zarr") == first
-    (workdir / "params.yaml").write_text((workdir / "params.yaml").read_text().replace("seed: 7", "seed: 8"))
+    write_params(workdir / "params.yaml", {"seed": 8})
     run_stage("tools")
     assert content_hash(workdir / "artifacts/tools.zarr") != first
 

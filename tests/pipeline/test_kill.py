@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from pipeline.store import content_hash
+from tests.conftest import write_params
 
 CMD = [sys.executable, "-m", "pipeline.cli", "run", "stage", "tools"]
 ENV = dict(os.environ, SCF_DASK_ADDRESS="sync")
@@ -42,7 +43,7 @@ def test_sigkill_leaves_previous_or_none_never_partial(workdir: Path, tmp_path: 
     ref.mkdir()
     shutil.copy(workdir / "params.yaml", ref / "params.yaml")
     good7 = _run(ref)
-    (ref / "params.yaml").write_text((ref / "params.yaml").read_text().replace("seed: 7", "seed: 9"))
+    write_params(ref / "params.yaml", {"seed": 9})
     shutil.rmtree(ref / "artifacts")
     good9 = _run(ref)
 
@@ -53,7 +54,7 @@ def test_sigkill_leaves_previous_or_none_never_partial(workdir: Path, tmp_path: 
     assert _run(workdir) == good7
     assert not list((workdir / "artifacts").glob(".tmp-*")), "the rerun cleaned the dead run's staging dir"
 
-    (workdir / "params.yaml").write_text((workdir / "params.yaml").read_text().replace("seed: 7", "seed: 9"))
+    write_params(workdir / "params.yaml", {"seed": 9})
     kills = 0
     for delay in (0.0, 0.02, 0.05, 0.1, 0.2, 0.4):
         kills += _kill_after_staging_starts(workdir, delay)

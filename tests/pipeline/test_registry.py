@@ -17,7 +17,8 @@ def test_names_sections_modules_and_artifacts_are_consistent() -> None:
     assert len(outputs) == len(set(outputs)), "an artifact has two writers"
     for s in STAGES:
         assert re.fullmatch(r"[a-z]+(-[a-z]+)*(@[a-z0-9-]+)?", s.name)
-        assert s.section is None or (re.fullmatch(r"[a-z_]+", s.section) and s.section in Params.model_fields)
+        for section in s.sections:
+            assert re.fullmatch(r"[a-z_]+", section) and section in Params.model_fields
         assert callable(s.run_function())
         for key in (*s.inputs, *s.outputs):
             assert key in ARTIFACTS

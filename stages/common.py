@@ -1,0 +1,66 @@
+"""Helpers shared by stages that map over the episodes of dynamics.zarr."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from physics.tools import ConvexPart, ToolGeometry
+from pipeline.store import Artifact
+
+
+def episode_slices(dyn: Artifact) -> Iterator[tuple[int, slice]]:
+    """(episode index, frame slice) for every episode, in order."""
+    off = dyn.numpy("frame_offsets")
+    for e in range(len(off) - 1):
+        yield e, slice(int(off[e]), int(off[e + 1]))
+
+
+def episode_contacts(dyn: Artifact, frames: slice) -> dict[str, np.ndarray]:
+    """The contact manifold arrays of a frame range, offsets rebased to start at 0."""
+    off = dyn.numpy("contact_offsets")[frames.start : frames.stop + 1]
+    lo, hi = int(off[0]), int(off[-1])
+    return {
+        "offsets": off - lo,
+        "pos_world": dyn.numpy("contact_pos_world")[lo:hi],
+        "normal": dyn.numpy("contact_normal")[lo:hi],
+        "normal_force": dyn.numpy("contact_normal_force")[lo:hi],
+    }
+
+
+def tool_geometry(tools: Artifact, i: int) -> ToolGeometry:
+    """Rebuild tool `i` of tools.zarr as the domain object the simulator takes."""
+    names = tools.attrs["part_names"]
+    cats = tools.attrs["category_names"]
+    dims = {n: float(v) for n, v in zip(tools.attrs["dim_names"], tools.numpy("dims")[i], strict=True) if np.isfinite(v)}
+    hull_lo, hull_hi = tools.numpy("hull_offsets")[i : i + 2]
+    hv_off = tools.numpy("hull_vertex_offsets")
+    hulls = tuple(
+        ConvexPart(names[int(tools.numpy("hull_part")[h])], tools.numpy("hull_vertices")[hv_off[h] : hv_off[h + 1]])
+        for h in range(int(hull_lo), int(hull_hi))
+    )
+    return ToolGeometry(
+        category=cats[int(tools.numpy("category")[i])],
+        dims=dims,
+        vertices=tools.ragged("vertex_offsets", "vertices", i),
+        faces=tools.ragged("face_offsets", "faces", i).astype(np.int64),
+        hulls=hulls,
+        points=tools.numpy("points")[i].astype(np.float64),
+        normals=tools.numpy("normals")[i].astype(np.float64),
+        part=tools.numpy("part")[i].astype(np.int64),
+        mass=float(tools.numpy("mass")[i]),
+        com=tools.numpy("com")[i],
+        inertia=tools.numpy("inertia")[i],
+        grasp_pose=tools.numpy("grasp_pose")[i],
+        grasp_half_gap=float(tools.numpy("grasp_half_gap")[i]),
+    )
+
+
+def concat_offsets(parts: list[np.ndarray]) -> np.ndarray:
+    """Join per-episode ragged offsets (each starting at 0) into one offsets array over all frames."""
+    out, base = [np.zeros(1, dtype=np.int64)], 0
+    for off in parts:
+        out.append(np.asarray(off[1:], dtype=np.int64) + base)
+        base += int(off[-1])
+    return np.concatenate(out)

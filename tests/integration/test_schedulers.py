@@ -1,0 +1,31 @@
+"""The scheduler is a runtime setting: sync and a two-worker LocalCluster write byte-identical artifacts."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from pipeline.context import run_stage
+from pipeline.store import content_hash
+
+SIM_STAGES = ("tools", "simulate", "tactile")
+OUTPUTS = ("tools.zarr", "sim/dynamics.zarr", "sim/tactile.zarr")
+
+
+def _run_all(monkeypatch: pytest.MonkeyPatch, address: str) -> dict[str, str]:
+    monkeypatch.setenv("SCF_DASK_ADDRESS", address)
+    for stage in SIM_STAGES:
+        run_stage(stage)
+    return {o: content_hash(Path("artifacts") / o) for o in OUTPUTS}
+
+
+def test_sync_and_local_cluster_give_identical_bytes(workdir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from distributed import LocalCluster
+
+    sync = _run_all(monkeypatch, "sync")
+    shutil.rmtree(workdir / "artifacts")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        distributed = _run_all(monkeypatch, cluster.scheduler_address)
+    assert distributed == sync

@@ -1,0 +1,69 @@
+"""label-prob and label-force on a hand-made dynamics artifact with known geometry."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from physics.labels import contact_probability, depth_modulation
+from pipeline.context import run_stage
+from pipeline.store import open_artifact
+from schemas.labels import LABEL_FORCE, LABEL_PROB
+from schemas.tools import TOOLS
+from tests.fixtures import write_dynamics
+
+HEIGHTS = [np.array([0.05, 0.004, 0.0, -0.001]), np.array([0.002, 0.02])]
+
+
+@pytest.fixture
+def labelled(workdir: Path, tiny_tools: Path) -> tuple[Path, np.ndarray]:
+    shutil.copytree(tiny_tools, workdir / "artifacts" / "tools.zarr")
+    points = open_artifact(workdir / "artifacts" / "tools.zarr", TOOLS).numpy("points")
+    tools = [0, 1]
+    contacts = []
+    for e, hs in enumerate(HEIGHTS):
+        lowest = points[tools[e]][np.argmin(points[tools[e]][:, 2])].astype(float)
+        contacts.append([
+            np.array([lowest + [0.0, 0.0, 0.02 + h]]) if h <= 0.004 else np.zeros((0, 3)) for h in hs
+        ])
+    write_dynamics(workdir / "artifacts" / "sim" / "dynamics.zarr", HEIGHTS, tools, table_z=0.02, contacts=contacts)
+    return workdir, points
+
+
+def _expected_sdf(points: np.ndarray) -> np.ndarray:
+    """Tool upright over a big table: the signed distance is the height of each point above the top."""
+    return np.concatenate([points[t][None, :, 2] + hs[:, None] for t, hs in zip([0, 1], HEIGHTS, strict=True)])
+
+
+def test_label_prob_matches_the_plane_sdf_and_the_closed_form(labelled: tuple[Path, np.ndarray]) -> None:
+    root, points = labelled
+    run_stage("label-prob")
+    art = open_artifact(root / "artifacts/sim/label_prob.zarr", LABEL_PROB)
+    sdf, prob = art.numpy("sdf"), art.numpy("prob")
+    expected = _expected_sdf(points)
+    np.testing.assert_allclose(sdf, expected, atol=2e-6)
+    np.testing.assert_allclose(prob, contact_probability(expected), atol=1e-4)
+    assert prob[3].max() == 1.0  # the penetrating frame
+    assert prob[0].max() < 1e-6  # 5 cm above the table
+    assert art.provenance["params"]["label_prob"]["k"] == 1.7
+    assert set(art.provenance["inputs"]) == {"tools", "dynamics"}
+
+
+def test_label_force_follows_the_single_contact(labelled: tuple[Path, np.ndarray]) -> None:
+    root, points = labelled
+    run_stage("label-force")
+    art = open_artifact(root / "artifacts/sim/label_force.zarr", LABEL_FORCE)
+    force = art.numpy("force").astype(float)
+    s = depth_modulation(_expected_sdf(points))
+    np.testing.assert_array_equal(force[[0, 5]], 0.0)  # frames with no contact
+    for f in (1, 2, 3, 4):
+        mag = np.linalg.norm(force[f], axis=1)
+        np.testing.assert_allclose(force[f][:, :2], 0.0, atol=1e-7)  # straight up, as the contact
+        assert np.all(mag <= s[f] + 1e-5)  # one 1 N contact: |f_i| = S(d_i), then clipped
+        nz = s[f] > 0
+        assert np.sum(mag[nz] < s[f][nz] - 1e-5) <= max(1, int(np.ceil(0.02 * nz.sum())) + 1)
+        assert np.all(mag[~nz] == 0)
+    np.testing.assert_array_equal(art.numpy("manifold_normal_total"), [0, 1, 1, 1, 1, 0])
