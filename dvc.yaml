@@ -29,6 +29,7 @@ stages:
       - physics/__init__.py
       - physics/environment.py
       - physics/pads.py
+      - physics/quiet.py
       - physics/scene.py
       - physics/tasks.py
       - physics/tools.py
@@ -147,3 +148,53 @@ stages:
       - label_force
     outs:
       - artifacts/sim/label_force.zarr
+  measure:
+    cmd: scf run stage measure
+    deps:
+      - physics/__init__.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/quiet.py
+      - physics/scene.py
+      - physics/sensor.py
+      - physics/tasks.py
+      - physics/tools.py
+      - physics/world.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/measurement.py
+      - schemas/oracle.py
+      - schemas/params/labels.py
+      - schemas/params/measure.py
+      - schemas/params/scene.py
+      - schemas/params/sensor.py
+      - schemas/params/tools.py
+      - schemas/world.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/measure.py
+      - stages/simulate.py
+      - worlds
+    params:
+      - seed
+      - measure
+      - label_prob
+      - label_force
+    outs:
+      - artifacts/real/measured.zarr
+      - artifacts/real/calibration.zarr
+      - artifacts/real/oracle.zarr

@@ -45,9 +45,11 @@ scene:
   link_mass: 1e-06
   hand_mass: 1.0
   hand_inertia: 0.01
+  compensate_tool_weight: false
   damping_ratio: 1.0
   coupling: implicit
   contact_distance: 0.0001
+  settle_initial: true
   max_delta_translation: 0.02
   max_delta_rotation: 1.0
   ranges:
@@ -62,10 +64,10 @@ scene:
     centre_xy: [-0.05, 0.05]
     heading: [-3.141592653589793, 3.141592653589793]
     peel_heading_jitter: [-0.15, 0.15]
-    tilt_scrape: [0.25, 0.55]
+    tilt_scrape: [0.6, 0.9]
     tilt_draw: [0.15, 0.45]
-    tilt_peel: [0.3, 0.6]
-    press_depth: [0.002, 0.005]
+    tilt_peel: [0.6, 0.9]
+    press_depth: [0.002, 0.006]
     stroke_scrape: [0.04, 0.08]
     stroke_draw: [0.02, 0.04]
     stroke_peel: [0.04, 0.07]
@@ -93,3 +95,7 @@ label_force:
   d_thresh: -0.005
   percentile: 98.0
   frames_per_call: 4096
+measure:
+  source: world
+  world: default
+  path:

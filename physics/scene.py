@@ -20,18 +20,30 @@ Conventions (SI; quaternions xyzw; poses are xyz + quaternion, 7 numbers):
   D delta_dot = K delta exactly. Rate effects are the sensor's business (physics 5.3 'hysteresis').
 - Contact manifolds come from getContactPoints(tool, environment body) with the tool as body A:
   contact_normal is pybullet's contactNormalOnB, which points from the environment onto the tool, and the
-  force of contact j on the tool is normal_force_j normal_j + sum_k friction_jk friction_dir_jk.
+  force of contact j on the tool is normal_force_j normal_j + sum_k friction_jk friction_dir_jk. Frame k
+  holds the manifold of the last internal step before t_k; points farther than cfg.contact_distance
+  (pybullet keeps speculative ones) are dropped. phase: 0 before the first frame with a contact, 2 after
+  the last, 1 in between (a crayon's hop between strokes stays 1).
+- Coupling: pybullet steps at physics_hz * substeps and the pad force is re-applied every step. Explicit
+  spring-damper forces blow up on light tools (a crayon spinning about its axis: sqrt(K/I) ~ 2e3 rad/s,
+  damping rate (c/k) K/I ~ 8e3 /s), so by default the force is backward Euler on the tool's relative
+  motion (see _simulate). It equals -(K delta + D delta_dot) at rest and differs by O(dt) while moving;
+  the recorded wrench is always the model's K delta + D delta_dot.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
-from pybullet_utils import bullet_client
+from physics.quiet import quiet_stdout
+
+with quiet_stdout():  # pybullet prints its build time on import
+    import pybullet as p
+    from pybullet_utils import bullet_client
 
 from physics.environment import Environment
 from physics.pads import PadModel, skew
@@ -41,7 +53,6 @@ from physics.tasks import (
     Trajectory,
     hand_trajectory,
     matrix_to_quat,
-    matrix_to_rotvec,
     quat_to_matrix,
     rotvec_to_matrix,
     tool_trajectory,
@@ -67,7 +78,7 @@ class EpisodeRanges:
     pad_stiffness: tuple[float, float] = (1400.0, 1500.0)  # N/m overall tangential (TacSL)
     pad_damping: tuple[float, float] = (1.5, 2.5)  # N s/m overall (TacSL)
     normal_ratio: tuple[float, float] = (3.0, 5.0)  # k_n / k_t per marker (a thin, nearly incompressible gel)
-    preload: tuple[float, float] = (2.0, 5.0)  # N per pad: 1-2 mm of gel indentation
+    preload: tuple[float, float] = (2.0, 5.0)  # N per pad: ~0.5-2.5 mm of gel indentation
     grasp_offset: tuple[float, float] = (-0.005, 0.005)  # m along the tool axis
     grasp_rotation: tuple[float, float] = (-0.05, 0.05)  # rad, per rotation-vector component
     centre_xy: tuple[float, float] = (-0.05, 0.05)  # m, stroke centre on the table
@@ -104,6 +115,7 @@ class SceneConfig:
     link_mass: float = 1e-6  # kg of each extra hull link (the base carries the tool's mass and inertia)
     hand_mass: float = 1.0  # kg of the virtual hand (its own weight is compensated by the controller)
     hand_inertia: float = 0.01  # kg m^2, isotropic
+    compensate_tool_weight: bool = False  # True: the controller also feeds forward the tool's static weight
     damping_ratio: float = 1.0  # impedance: kd = 2 zeta sqrt(kp m)
     coupling: str = "implicit"  # 'implicit' (backward Euler on the pad spring) or 'explicit'
     contact_distance: float = 1e-4  # m: a manifold point is a contact when its distance is at most this
@@ -161,7 +173,7 @@ class EpisodeSpec:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compare field by field, not with ==
 class EpisodeRecord:
     """What simulate_episode recorded; per-frame arrays lead with T, contact arrays with C (ragged by offsets)."""
 
@@ -290,9 +302,7 @@ def draw_episode(
 
 
 def _with_duration(spec: EpisodeSpec, tool: ToolGeometry) -> EpisodeSpec:
-    values = {f.name: getattr(spec, f.name) for f in fields(spec)}
-    values["duration"] = plan_trajectories(tool, spec)[1].duration
-    return EpisodeSpec(**values)
+    return dataclasses.replace(spec, duration=plan_trajectories(tool, spec)[1].duration)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -483,10 +493,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _initial_sag(k: np.ndarray, tool: ToolGeometry, grasp: np.ndarray, r_hand: np.ndarray, g: float) -> np.ndarray:
-    """delta that holds the tool's weight at rest, so the episode does not start with a drop transient."""
-    c_g = grasp[:3, :3].T @ (np.asarray(tool.com) - grasp[:3, 3])  # COM in G at rest
-    weight = r_hand.T @ np.array([0.0, 0.0, -tool.mass * g])
+def _initial_sag(k: np.ndarray, c_g: np.ndarray, mass: float, r_hand: np.ndarray, g: float) -> np.ndarray:
+    """delta that holds the tool's weight at rest (COM at c_g in G), so episodes start without a drop."""
+    weight = r_hand.T @ np.array([0.0, 0.0, -mass * g])
     w = np.concatenate([weight, np.cross(c_g, weight)])  # the weight's wrench on the gripper, about G
     return np.linalg.solve(k, w)
 
@@ -494,7 +503,8 @@ def _initial_sag(k: np.ndarray, tool: ToolGeometry, grasp: np.ndarray, r_hand: n
 def simulate_episode(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None) -> EpisodeRecord:
     """Run one episode in a private DIRECT pybullet client; deterministic for a given (tool, spec, cfg)."""
     cfg = cfg or SceneConfig()
-    client = bullet_client.BulletClient(connection_mode=p.DIRECT)
+    with quiet_stdout():  # and "argv[0]=" on every connect
+        client = bullet_client.BulletClient(connection_mode=p.DIRECT)
     try:
         return _simulate(client, tool, spec, cfg)
     finally:
@@ -518,13 +528,16 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
     kp, kr = spec.kp_trans, spec.kp_rot
     kd = 2.0 * cfg.damping_ratio * math.sqrt(kp * cfg.hand_mass)
     kdr = 2.0 * cfg.damping_ratio * math.sqrt(kr * cfg.hand_inertia)
+    # feed-forward of the tool's weight (world force, and its moment about G at the rest grasp)
+    c_g = grasp[:3, :3].T @ (np.asarray(tool.com) - grasp[:3, 3])
+    ff_force = np.array([0.0, 0.0, tool.mass * cfg.gravity if cfg.compensate_tool_weight else 0.0])
     r_h, p_h = tgt_r[0].copy(), tgt_p[0].copy()
     delta0 = np.zeros(6)
     for _ in range(3 if cfg.settle_initial else 0):
-        delta0 = _initial_sag(k_mat, tool, grasp, r_h, cfg.gravity)
+        delta0 = _initial_sag(k_mat, c_g, tool.mass, r_h, cfg.gravity)
         w0 = k_mat @ delta0
-        p_h = tgt_p[0] + r_h @ w0[:3] / kp
-        r_h = _expmap3(r_h @ w0[3:] / kr) @ tgt_r[0]
+        p_h = tgt_p[0] + (r_h @ w0[:3] + ff_force) / kp
+        r_h = _expmap3((r_h @ w0[3:] + np.cross(r_h @ c_g, ff_force)) / kr) @ tgt_r[0]
     x_wg = _pose_matrix(p_h + r_h @ delta0[:3], r_h @ rotvec_to_matrix(delta0[3:]))
     x_wt = x_wg @ np.linalg.inv(grasp)
     world = _build_world(c, tool, spec.environment, cfg, x_wt)
@@ -549,8 +562,8 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
     body, world_frame = world.tool, p.WORLD_FRAME
     inv_m, inv_i = 1.0 / cfg.hand_mass, 1.0 / cfg.hand_inertia
 
-    def relative(pc: tuple, qc: tuple, vc: tuple, wc: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """delta and delta_dot from pybullet's COM state and the hand state; also the COM position and R."""
+    def relative(pc: tuple, qc: tuple, vc: tuple, wc: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """delta and delta_dot from pybullet's COM state and the (current) hand state."""
         pc_a = np.asarray(pc)
         r_c = _quat3(qc)
         p_g = pc_a + r_c @ p_cg
@@ -560,7 +573,7 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
         wc_a = np.asarray(wc)
         v_g = np.asarray(vc) + _cross(wc_a, p_g - pc_a)
         nu = np.concatenate([rt @ (v_g - v_h - _cross(w_h, off)), rt @ (wc_a - w_h)])
-        return delta, nu, pc_a, r_c
+        return delta, nu
 
     rec_com = np.zeros((n_frames, 3))
     rec_comq = np.zeros((n_frames, 4))
@@ -575,7 +588,7 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
     for frame in range(n_frames):
         pc, qc = get_pose(body)
         vc, wc = get_vel(body)
-        delta, nu, _, _ = relative(pc, qc, vc, wc)
+        delta, nu = relative(pc, qc, vc, wc)
         if not (np.all(np.isfinite(delta)) and np.linalg.norm(delta[:3]) <= cfg.max_delta_translation
                 and np.linalg.norm(delta[3:]) <= cfg.max_delta_rotation):  # fmt: skip
             raise SimulationUnstable(
@@ -592,7 +605,7 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
             if i > frame * spf:
                 pc, qc = get_pose(body)
                 vc, wc = get_vel(body)
-                delta, nu, _, _ = relative(pc, qc, vc, wc)
+                delta, nu = relative(pc, qc, vc, wc)
             kd_delta = k_mat @ delta
             if implicit:
                 f_other = m_over_dt @ (nu - nu_prev) - f_prev
@@ -608,8 +621,8 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
             apply_t(body, -1, (torque + _cross(p_h - pc_a, force)).tolist(), world_frame)
             # hand: impedance toward the target, plus the grasp wrench (the reaction), own weight compensated
             e_r = _rotvec3(tgt_r[i] @ r_h.T)
-            acc = (kp * (tgt_p[i] - p_h) + kd * (tgt_v[i] - v_h) - force) * inv_m
-            alpha = (kr * e_r + kdr * (tgt_w[i] - w_h) - torque) * inv_i
+            acc = (kp * (tgt_p[i] - p_h) + kd * (tgt_v[i] - v_h) - force + ff_force) * inv_m
+            alpha = (kr * e_r + kdr * (tgt_w[i] - w_h) - torque + _cross(r_h @ c_g, ff_force)) * inv_i
             v_h = v_h + dt * acc
             p_h = p_h + dt * v_h
             w_h = w_h + dt * alpha
@@ -702,7 +715,8 @@ def bare_step_rate(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | Non
     For the benchmark's ratio against simulate_episode; this is the only place that reads a clock.
     """
     cfg = cfg or SceneConfig()
-    c = bullet_client.BulletClient(connection_mode=p.DIRECT)
+    with quiet_stdout():
+        c = bullet_client.BulletClient(connection_mode=p.DIRECT)
     try:
         _, hand_traj = plan_trajectories(tool, spec)
         tp, _, tr, _ = hand_traj.evaluate(np.zeros(1))

@@ -82,7 +82,7 @@ def stage_code_modules(stage: Stage) -> list[str]:
 
 
 def stage_entry(stage: Stage, root: Path, params_file: str = "params.yaml") -> dict:
-    deps = module_deps(stage_code_modules(stage), root) + [artifact(k).path for k in stage.inputs]
+    deps = module_deps(stage_code_modules(stage), root) + list(stage.extra_deps) + [artifact(k).path for k in stage.inputs]
     params = ["seed", *stage.sections]
     entry: dict = {"cmd": f"scf run stage {stage.name}" + (f" --params {params_file}" if params_file != "params.yaml" else "")}
     entry["deps"] = deps

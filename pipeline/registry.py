@@ -47,6 +47,7 @@ class Stage:
     outputs: tuple[str, ...]
     description: str
     metrics: tuple[str, ...] = ()  # output keys DVC should treat as metrics
+    extra_deps: tuple[str, ...] = ()  # data paths read besides artifacts (e.g. worlds/)
 
     @property
     def section(self) -> str | None:
@@ -65,6 +66,9 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("tactile", "artifacts/sim/tactile.zarr", "schemas.tactile:TACTILE"),
         ArtifactRef("label_prob", "artifacts/sim/label_prob.zarr", "schemas.labels:LABEL_PROB"),
         ArtifactRef("label_force", "artifacts/sim/label_force.zarr", "schemas.labels:LABEL_FORCE"),
+        ArtifactRef("measured", "artifacts/real/measured.zarr", "schemas.measurement:MEASURED"),
+        ArtifactRef("calibration_recording", "artifacts/real/calibration.zarr", "schemas.measurement:CALIBRATION"),
+        ArtifactRef("oracle", "artifacts/real/oracle.zarr", "schemas.oracle:ORACLE"),
     )
 }
 
@@ -108,6 +112,15 @@ STAGES: tuple[Stage, ...] = (
         inputs=("tools", "dynamics"),
         outputs=("label_force",),
         description="contact forces extrapolated from the manifold to every tool point",
+    ),
+    Stage(
+        name="measure",
+        module="stages.measure",
+        sections=("measure", "label_prob", "label_force"),
+        inputs=(),
+        outputs=("measured", "calibration_recording", "oracle"),
+        description="real measurements: a recording directory (import) or a synthetic world with hidden effects",
+        extra_deps=("worlds",),
     ),
 )
 

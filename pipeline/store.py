@@ -112,7 +112,12 @@ def _checked(values: np.ndarray, where: str, spec: ArraySpec) -> np.ndarray:
 
 
 def _check_bounds(where: str, spec: ArraySpec, values: np.ndarray) -> None:
-    if spec.bounds is None or values.size == 0:
+    if values.size == 0:
+        return
+    if spec.finite and values.dtype.kind == "f" and not np.all(np.isfinite(values)):
+        bad = np.argwhere(~np.isfinite(values))[0]
+        raise SchemaError(f"{where}: expected finite values, found {values[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+    if spec.bounds is None:
         return
     lo, hi = spec.bounds
     vmin, vmax = np.nanmin(values), np.nanmax(values)

@@ -13,6 +13,7 @@ class ArraySpec(StrictModel):
     units: str = Field(description="SI unit, '1' for dimensionless, 'index' for integer labels")
     description: str = ""
     bounds: tuple[float, float] | None = Field(default=None, description="inclusive value range, checked on write")
+    finite: bool = Field(default=False, description="refuse NaN and inf")
 
 
 class RaggedSpec(StrictModel):

@@ -9,7 +9,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-TINY = {"seed": 7, "tools": {"per_category": 1, "dense_samples": 2048}, "episodes": {"per_tool": 1}}
+TINY = {
+    "seed": 7,
+    "tools": {"per_category": 1, "dense_samples": 2048},
+    "episodes": {"per_tool": 1},
+    "measure": {"world": str(REPO / "worlds" / "tiny.yaml")},
+}
 
 
 def _merge(base: dict, over: dict) -> dict:

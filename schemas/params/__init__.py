@@ -11,6 +11,7 @@ from pydantic import Field
 
 from schemas.base import StrictModel
 from schemas.params.labels import LabelForceParams, LabelProbParams
+from schemas.params.measure import MeasureParams
 from schemas.params.scene import EpisodesParams, SceneParams
 from schemas.params.sensor import SensorParams
 from schemas.params.tools import ToolsParams
@@ -24,3 +25,4 @@ class Params(StrictModel):
     sensor: SensorParams = SensorParams()
     label_prob: LabelProbParams = LabelProbParams()
     label_force: LabelForceParams = LabelForceParams()
+    measure: MeasureParams = MeasureParams()

@@ -30,11 +30,11 @@ def _sh(cmd: list[str], cwd: Path) -> str:
 def scratch_repo(tmp_path: Path) -> Path:
     repo = tmp_path / "repo"
     repo.mkdir()
-    for pkg in ("pipeline", "schemas", "stages", "physics", "learning"):
+    for pkg in ("pipeline", "schemas", "stages", "physics", "learning", "worlds"):
         if (REPO / pkg).exists():
             shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")
-    write_params(repo / "params.yaml")
+    write_params(repo / "params.yaml", {"measure": {"world": "tiny"}})
     _sh(["git", "init", "-q"], repo)
     _sh([DVC, "init", "-q"], repo)
     _sh([DVC, "config", "core.analytics", "false"], repo)
@@ -56,11 +56,11 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     # a sensor effect reruns the sensor response, never pybullet, the tools or the labels
     params = scratch_repo / "params.yaml"
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
-    write_params(params, effect)
+    write_params(params, {"measure": {"world": "tiny"}}, effect)
     out = _sh([DVC, "repro"], scratch_repo)
     assert _ran(out) == {"tactile"}
 
     # a tool parameter reruns everything downstream of tools
-    write_params(params, effect, {"tools": {"dense_samples": 3000}})
+    write_params(params, {"measure": {"world": "tiny"}}, effect, {"tools": {"dense_samples": 3000}})
     out = _sh([DVC, "repro"], scratch_repo)
     assert {"tools", "simulate"} <= _ran(out)

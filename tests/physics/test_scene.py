@@ -229,14 +229,18 @@ def test_drag_shear_opposes_the_drag(sideways_crayon):
         assert lag_world @ d < 0, "the tool's grasp point lags behind the hand"
 
 
-def test_offset_friction_twists_the_tool_in_the_pads(sideways_scraper):
-    """Sideways friction at the edge, far below G, is a torque about the pads' normal (G y).
+@pytest.mark.parametrize("which", ["crayon", "scraper"])
+def test_offset_friction_twists_the_tool_in_the_pads(which, sideways_crayon, sideways_scraper):
+    """Sideways friction far below G is a moment about the pads' normal (G y): the tool twists in the pads.
 
-    Friction -F x at the edge (0, 0, -L) below G gives the tool a moment (0, L F, 0) about G, which the
-    pads take: the grasp wrench has M_y = L F > 0, and each pad's shear, less its mean, is a rotation about
-    the pad's normal: pad 1 (normal +y) counter-clockwise in its (e1, e2) axes, pad 0 (normal -y) clockwise.
+    Friction -F x_T at the working end (L below G) gives the tool +L F about G y; the pads take what the
+    contact forces and the weight leave, so the grasp moment equals the contact + weight moment about G
+    (quasi-static). For the crayon's point-like tip that is mostly the friction moment; the scraper's wide
+    edge also shifts its normal load onto the trailing corner, which carries much of it. Either way
+    M_y > 0, and each pad's shear, less its mean, is a rotation about the pad's normal: pad 1 (normal +y)
+    counter-clockwise in its (e1, e2) axes, pad 0 (normal -y) clockwise.
     """
-    tool, rec = sideways_scraper
+    tool, rec = (sideways_crayon[0], sideways_crayon[1]) if which == "crayon" else sideways_scraper
     frames = frames_between(rec, DRAG_START + 0.3, DRAG_START + 0.8)
     assert len(frames) >= 10
     a, b = marker_grid()[:, 0], marker_grid()[:, 1]
@@ -245,13 +249,19 @@ def test_offset_friction_twists_the_tool_in_the_pads(sideways_scraper):
     for k in frames:
         s = rec.contacts_at(k)
         assert s.stop > s.start
-        p_g = rec.hand_pose[k, :3]
-        lever = p_g[2] - rec.contact_pos_world[s, 2].mean()
-        friction_x = float(forces[s, 0].sum())
-        assert friction_x < 0
+        r_g, p_g = hand_rot(rec, k), rec.hand_pose[k, :3]
+        r_t = quat_to_matrix(rec.tool_pose[k, 3:])
+        arm = rec.contact_pos_world[s] - p_g
+        friction = forces[s] - rec.contact_normal_force[s, None] * rec.contact_normal[s]
+        friction_moment = r_g.T @ np.cross(arm, friction).sum(axis=0)
+        assert friction_moment[1] > 0
         m_y = rec.wrench[k, 4]
-        assert m_y > 0
-        assert m_y == pytest.approx(-lever * friction_x, rel=0.25)
+        assert m_y > 0, "the pads resist the friction moment"
+        com = rec.tool_pose[k, :3] + r_t @ tool.com
+        balance = r_g.T @ (np.cross(arm, forces[s]).sum(axis=0) + np.cross(com - p_g, [0.0, 0.0, -tool.mass * G]))
+        np.testing.assert_allclose(balance, rec.wrench[k, 3:], atol=0.1 * m_y)
+        if which == "crayon":
+            assert friction_moment[1] > 0.5 * m_y
         coeff = []
         for pad in range(2):
             res = rec.traction[k, pad] - rec.traction[k, pad].mean(axis=0)
@@ -260,9 +270,10 @@ def test_offset_friction_twists_the_tool_in_the_pads(sideways_scraper):
             assert explained > 0.95
             coeff.append(c)
         assert coeff[1] > 0 > coeff[0]
-        # the twist moment of the shear field about G y is the wrench's M_y (pressure has no y moment)
+        # the shear field's moment about G y is the wrench's M_y (the pressures act along y: no y moment)
         f = shear_force_g(rec, k)
-        assert np.cross(rec.pad.marker_positions, f).sum(axis=(0, 1))[1] == pytest.approx(m_y, rel=1e-6)
+        elastic_m_y = m_y - (rec.delta_dot[k] @ rec.pad.damping_matrix().T)[4]
+        assert np.cross(rec.pad.marker_positions, f).sum(axis=(0, 1))[1] == pytest.approx(elastic_m_y, rel=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -382,3 +393,29 @@ def test_every_task_makes_contact_in_its_contact_phase(category, task):
     np.testing.assert_allclose(back, rec.contact_pos_world, atol=1e-9)
     assert np.all((rec.contact_hull >= 0) & (rec.contact_hull < len(tool.hulls)))
     assert np.all(np.isfinite(rec.delta)) and np.abs(rec.delta[:, 3:]).max() < 1.0
+
+
+def test_draw_episode_stays_in_the_paper_ranges():
+    cfg = SceneConfig()
+    for category in CATEGORIES:
+        tool = make_tool(category)
+        env = CARROT if category == "peeler" else TABLE
+        for seed in range(10):
+            spec = draw_episode(category, tool, env, np.random.default_rng(seed), cfg)
+            assert 300 <= spec.kp_trans <= 800 and 20 <= spec.kp_rot <= 60
+            assert 1400 <= spec.pad_stiffness <= 1500 and 1.5 <= spec.pad_damping <= 2.5
+            assert spec.duration == pytest.approx(plan_trajectories(tool, spec)[1].duration)
+            assert 2.0 < spec.duration < 8.0
+            if category == "peeler":  # blade across the carrot, stroke along its axis, within its length
+                assert abs(np.cos(spec.heading)) < np.sin(0.2)
+                assert spec.stroke_length <= 1.6 * env.cylinder_half_length
+
+
+def test_tool_weight_feed_forward_removes_the_hand_sag():
+    tool = make_tool("scraper", "hi", density=2500.0)
+    spec = spec_for(tool, "hold", approach_height=0.05, duration=0.5, kp_trans=300.0)
+    sag = simulate_episode(tool, spec)
+    held = simulate_episode(tool, spec, SceneConfig(compensate_tool_weight=True))
+    drop = sag.target_pose[:, 2] - sag.hand_pose[:, 2]
+    assert drop.min() == pytest.approx(tool.mass * G / spec.kp_trans, rel=0.05)
+    assert np.abs(held.target_pose[:, :3] - held.hand_pose[:, :3]).max() < 1e-3 * drop.min()

@@ -1,0 +1,269 @@
+"""Pure-array assembly of the network's input cloud, augmentations, and batching (no zarr here).
+
+Cloud layout (DESIGN 7), N = 256 + 512 + 126 = 894 points, in this order:
+    rows [0, 256)      tool points (world frame), the points labels and predictions live on
+    rows [256, 768)    environment surface points around the tool
+    rows [768, 894)    tactile markers in the world frame: pad 0 markers 0..62, then pad 1 markers 0..62
+                       (marker index = row * 9 + col, physics/pads.py)
+
+Feature layout, C_in = 16 channels per point:
+    channel 0                 type: 0 tool, 1 environment, 2 tactile
+    channel 1 + 3 s + c       marker history step s in 0..4 (0 oldest, 4 = the current frame),
+                              component c in (u_x, u_y, e) (pad frame, as the sensor reports them);
+                              tactile rows only, zeros elsewhere.
+The `no-tactile` variant is the same cloud with the history zeroed (marker_history=None).
+The `tactile-2d` variant keeps the marker positions in the cloud (type 2, zero history) and carries the
+history as grids (2, 15, 7, 9) for the CNN, channel 3 s + c as above.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from learning.ops import precompute_indices
+from learning.pointnet2 import GRID_COLS, GRID_ROWS, PADS, NetConfig
+
+TYPE_TOOL, TYPE_ENV, TYPE_TACTILE = 0.0, 1.0, 2.0
+HISTORY_STEPS = 5
+MARKER_CHANNELS = 3  # u_x, u_y, e
+MARKERS_PER_PAD = GRID_ROWS * GRID_COLS
+IN_CHANNELS = 1 + HISTORY_STEPS * MARKER_CHANNELS
+
+
+def compose_cloud(
+    tool_points_world: np.ndarray,
+    env_points: np.ndarray,
+    marker_positions_world: np.ndarray,
+    marker_history: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stack tool, environment and tactile points -> xyz (N, 3), feats (N, 16), float32 (layout above).
+
+    marker_history: (5, 2, 63, 3) from `marker_history`, or None for zero tactile features.
+    """
+    tool = np.asarray(tool_points_world, dtype=np.float32).reshape(-1, 3)
+    env = np.asarray(env_points, dtype=np.float32).reshape(-1, 3)
+    mk = np.asarray(marker_positions_world, dtype=np.float32).reshape(-1, 3)
+    if mk.shape[0] != PADS * MARKERS_PER_PAD:
+        raise ValueError(f"marker_positions_world: expected {PADS * MARKERS_PER_PAD} markers, got {mk.shape[0]}")
+    xyz = np.concatenate([tool, env, mk])
+    feats = np.zeros((xyz.shape[0], IN_CHANNELS), dtype=np.float32)
+    feats[len(tool) : len(tool) + len(env), 0] = TYPE_ENV
+    feats[len(tool) + len(env) :, 0] = TYPE_TACTILE
+    if marker_history is not None:
+        h = np.asarray(marker_history, dtype=np.float32)
+        if h.shape != (HISTORY_STEPS, PADS, MARKERS_PER_PAD, MARKER_CHANNELS):
+            raise ValueError(f"marker_history: expected {(HISTORY_STEPS, PADS, MARKERS_PER_PAD, 3)}, got {h.shape}")
+        # (s, pad, m, c) -> (pad * 63 + m, 3 s + c)
+        feats[len(tool) + len(env) :, 1:] = h.transpose(1, 2, 0, 3).reshape(PADS * MARKERS_PER_PAD, -1)
+    return xyz, feats
+
+
+def marker_history(markers: np.ndarray, t_index: int, steps: int = HISTORY_STEPS) -> np.ndarray:
+    """The last `steps` frames up to t_index (oldest first) of one episode's markers (T, 2, 63, 3).
+
+    Frames before the episode start repeat the first frame (clamped), so early frames still get a
+    full-length history.
+    """
+    t = markers.shape[0]
+    if not 0 <= t_index < t:
+        raise IndexError(f"t_index {t_index} outside the episode's {t} frames")
+    idx = np.clip(np.arange(t_index - steps + 1, t_index + 1), 0, t - 1)
+    return np.asarray(markers[idx])
+
+
+def tactile_grid(history: np.ndarray) -> np.ndarray:
+    """History (5, 2, 63, 3) -> per-pad grids (2, 15, 7, 9) for the tactile-2d CNN (channel 3 s + c)."""
+    h = np.asarray(history, dtype=np.float32)
+    s, pads, m, c = h.shape
+    return np.ascontiguousarray(h.transpose(1, 0, 3, 2).reshape(pads, s * c, GRID_ROWS, GRID_COLS))
+
+
+def _sample_triangles(tri: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n area-weighted uniform points on the triangles (K, 3, 3)."""
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    k = rng.choice(len(tri), size=n, p=area / area.sum())
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1.0  # fold the unit square onto the triangle
+    u, v = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - v, v)
+    t = tri[k]
+    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+
+
+def sample_environment_points(
+    env_mesh_vertices: np.ndarray,
+    env_mesh_faces: np.ndarray,
+    centre: np.ndarray,
+    rng: np.random.Generator,
+    n: int = 512,
+    radius: float = 0.1,
+    max_rounds: int = 64,
+) -> np.ndarray:
+    """n points uniform on the environment surface within `radius` of `centre` (the tool), (n, 3).
+
+    Area-weighted sampling of the triangles that reach the ball, keeping the draws inside it (rounds
+    of rejection sampling, deterministic given rng). When no surface is within `radius`, the ball
+    grows to d_min + radius / 2 (d_min: distance to the nearest surface), so the cloud always shows
+    the nearest environment patch.
+    """
+    import trimesh.triangles
+
+    v = np.asarray(env_mesh_vertices, dtype=np.float64)
+    tri = v[np.asarray(env_mesh_faces, dtype=np.int64)]
+    c = np.asarray(centre, dtype=np.float64).reshape(3)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    tri = tri[area > 0]
+    near = trimesh.triangles.closest_point(tri, np.broadcast_to(c, (len(tri), 3)))
+    d = np.linalg.norm(near - c, axis=1)
+    r = max(radius, float(d.min()) + 0.5 * radius)
+    cand = tri[d <= r]
+    kept: list[np.ndarray] = []
+    count = 0
+    for _ in range(max_rounds):
+        p = _sample_triangles(cand, 4 * n, rng)
+        p = p[np.linalg.norm(p - c, axis=1) <= r]
+        kept.append(p)
+        count += len(p)
+        if count >= n:
+            break
+    pts = np.concatenate(kept)
+    if len(pts) < n:  # sliver intersections: repeat what was found rather than fail
+        pts = pts[np.arange(n) % max(len(pts), 1)] if len(pts) else np.broadcast_to(near[d.argmin()], (n, 3))
+    return np.ascontiguousarray(pts[:n], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One training/evaluation sample, numpy arrays (float32).
+
+    xyz (N, 3), feats (N, 16); prob (T,) soft contact labels and force (T, 3) N on the T tool points
+    (None at inference); grid (2, 15, 7, 9) for tactile-2d; indices from `with_indices`.
+    """
+
+    xyz: np.ndarray
+    feats: np.ndarray
+    prob: np.ndarray | None = None
+    force: np.ndarray | None = None
+    grid: np.ndarray | None = None
+    indices: dict[str, torch.Tensor] | None = None
+
+
+@dataclass(frozen=True)
+class Augment:
+    """Augmentation ranges (seed appendix): uniform translation per axis in +-translation (m), uniform
+    rotation about z in +-rotation_deg, Gaussian jitter on coordinates (m), Gaussian tactile noise."""
+
+    translation: float = 0.1
+    rotation_deg: float = 30.0
+    jitter: float = 0.01
+    tactile_noise: float = 0.001
+
+    @classmethod
+    def stage1(cls) -> Augment:
+        return cls(0.1, 30.0, 0.01, 0.001)
+
+    @classmethod
+    def stage2(cls) -> Augment:
+        return cls(0.05, 15.0, 0.01, 0.001)
+
+    @classmethod
+    def none(cls) -> Augment:
+        return cls(0.0, 0.0, 0.0, 0.0)
+
+
+def rotation_z(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def augment(sample: Sample, aug: Augment, rng: np.random.Generator) -> Sample:
+    """Randomly move one sample as a rigid whole, then add noise; deterministic given rng.
+
+    The rotation (about z through the cloud's centroid) and the translation act on every point alike,
+    and the rotation turns the force targets too (world-frame vectors); marker features are pad-frame
+    quantities and stay as they are. Jitter is per point and coordinate; tactile noise goes on the
+    history channels of the tactile rows and on the grids, unless they are all zero (masked: the
+    no-tactile and tactile-2d clouds stay masked). Precompute indices after this, never before.
+    """
+    theta = math.radians(aug.rotation_deg) * rng.uniform(-1.0, 1.0)
+    shift = aug.translation * rng.uniform(-1.0, 1.0, size=3)
+    rot = rotation_z(theta)
+    xyz = sample.xyz.astype(np.float64)
+    centre = xyz.mean(0)
+    xyz = (xyz - centre) @ rot.T + centre + shift
+    if aug.jitter > 0:
+        xyz = xyz + rng.normal(0.0, aug.jitter, size=xyz.shape)
+    feats, grid = sample.feats, sample.grid
+    if aug.tactile_noise > 0:
+        feats = feats.copy()
+        rows = feats[:, 0] == TYPE_TACTILE
+        block = feats[rows, 1:]
+        if np.any(block):
+            feats[rows, 1:] = block + rng.normal(0.0, aug.tactile_noise, size=block.shape)
+        if grid is not None and np.any(grid):
+            grid = (grid + rng.normal(0.0, aug.tactile_noise, size=grid.shape)).astype(np.float32)
+    force = None if sample.force is None else (sample.force.astype(np.float64) @ rot.T).astype(np.float32)
+    return replace(sample, xyz=xyz.astype(np.float32), feats=feats, force=force, grid=grid, indices=None)
+
+
+def with_indices(sample: Sample, config: NetConfig) -> Sample:
+    """The sample with its network indices precomputed (meant for the data loader's workers)."""
+    return replace(sample, indices=precompute_indices(sample.xyz, config))
+
+
+@dataclass
+class Batch:
+    """A collated batch: xyz (B, N, 3), feats (B, N, C), prob (B, T), force (B, T, 3), tactile grids
+    (B, 2, 15, 7, 9) and precomputed indices (batched) where the samples had them."""
+
+    xyz: torch.Tensor
+    feats: torch.Tensor
+    prob: torch.Tensor | None = None
+    force: torch.Tensor | None = None
+    tactile: torch.Tensor | None = None
+    indices: dict[str, torch.Tensor] | None = None
+
+    @property
+    def size(self) -> int:
+        return self.xyz.shape[0]
+
+    def to(self, device: torch.device | str) -> Batch:
+        mv = lambda t: None if t is None else t.to(device)  # noqa: E731
+        ix = None if self.indices is None else {k: v.to(device) for k, v in self.indices.items()}
+        return Batch(mv(self.xyz), mv(self.feats), mv(self.prob), mv(self.force), mv(self.tactile), ix)
+
+
+def _stack(arrays: list[np.ndarray | None], name: str) -> torch.Tensor | None:
+    if all(a is None for a in arrays):
+        return None
+    if any(a is None for a in arrays):
+        raise ValueError(f"collate: '{name}' is missing on some samples only")
+    return torch.from_numpy(np.stack([np.asarray(a, dtype=np.float32) for a in arrays]))
+
+
+def collate(samples: Sequence[Sample]) -> Batch:
+    """Stack samples into a Batch; indices are kept only if every sample has them."""
+    ix = None
+    if all(s.indices is not None for s in samples):
+        ix = {k: torch.stack([s.indices[k] for s in samples]) for k in samples[0].indices}  # type: ignore[index]
+    return Batch(
+        xyz=_stack([s.xyz for s in samples], "xyz"),  # type: ignore[arg-type]
+        feats=_stack([s.feats for s in samples], "feats"),  # type: ignore[arg-type]
+        prob=_stack([s.prob for s in samples], "prob"),
+        force=_stack([s.force for s in samples], "force"),
+        tactile=_stack([s.grid for s in samples], "grid"),
+        indices=ix,
+    )
+
+
+def iterate_batches(
+    samples: Sequence[Sample], batch_size: int, rng: np.random.Generator | None = None
+) -> Iterator[Batch]:
+    """Batches in order, or shuffled by rng (deterministic given it); the last batch may be short."""
+    order = np.arange(len(samples)) if rng is None else rng.permutation(len(samples))
+    for i in range(0, len(order), batch_size):
+        yield collate([samples[j] for j in order[i : i + batch_size]])

@@ -1,0 +1,212 @@
+"""The contact-field network: PointNet++ SSG encoder-decoder with two per-point heads (seed appendix).
+
+    input (B, N=894, 3 + C_in=16)
+    SA1  512 centres, r 0.02 m, 32 samples, MLP [32, 32, 64]      (relative xyz ++ input features)
+    SA2  128 centres, r 0.04 m, 64 samples, MLP [64, 64, 128]     (relative xyz ++ SA1 features)
+    SA3  global, MLP [128, 128, 256]                              (absolute xyz ++ SA2 features, max-pool)
+    [tactile-2d: CNN embedding of the two 7x9 marker grids concatenated to the global feature]
+    FP1  SA3 -> SA2, MLP [256, 256]       (global feature broadcast ++ SA2 skip)
+    FP2  FP1 -> SA1, MLP [256, 128]       (3-NN interpolation ++ SA1 skip)
+    FP3  FP2 -> all N points, [128, 128, 128]  (3-NN interpolation ++ input-feature skip)
+    heads  prob [64, 32, 1] + sigmoid,  force [64, 32, 3] (no activation)
+
+Shared MLPs are 1x1 convolutions + BatchNorm + ReLU; the last layer of each head is a bare 1x1 conv.
+The network predicts on all N points; the first `n_tool` (256) are the tool points the labels live on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from torch import nn
+
+from learning.ops import compute_indices, index_points, three_interpolate
+
+#: cloud layout (DESIGN 7): tool points first, then environment, then tactile markers
+N_TOOL, N_ENV, N_TACTILE = 256, 512, 126
+N_POINTS = N_TOOL + N_ENV + N_TACTILE
+#: marker grid of one pad (physics/pads.py: 7 rows x 9 columns, index = row * 9 + col), 2 pads
+PADS, GRID_ROWS, GRID_COLS = 2, 7, 9
+
+
+@dataclass(frozen=True)
+class SAConfig:
+    npoint: int
+    radius: float
+    nsample: int
+    mlp: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Network hyperparameters; the defaults are the seed appendix's numbers."""
+
+    in_channels: int = 16  # 1 type channel + 15 tactile-history channels
+    sa1: SAConfig = field(default_factory=lambda: SAConfig(512, 0.02, 32, (32, 32, 64)))
+    sa2: SAConfig = field(default_factory=lambda: SAConfig(128, 0.04, 64, (64, 64, 128)))
+    sa3_mlp: tuple[int, ...] = (128, 128, 256)
+    fp1_mlp: tuple[int, ...] = (256, 256)
+    fp2_mlp: tuple[int, ...] = (256, 128)
+    fp3_mlp: tuple[int, ...] = (128, 128, 128)
+    prob_head: tuple[int, ...] = (64, 32, 1)
+    force_head: tuple[int, ...] = (64, 32, 3)
+    n_tool: int = N_TOOL
+    # relative offsets divided by the ball radius: world coordinates in metres make raw offsets
+    # (<= 2 cm) ~100x smaller than the type channel they are concatenated with
+    normalize_xyz: bool = True
+    # tactile-2d variant: CNN over the marker grids, embedding concatenated to the global feature
+    tactile_2d: bool = False
+    tactile_channels: int = 15  # per pad: 5 history steps x (u_x, u_y, e)
+    tactile_cnn: tuple[int, ...] = (32, 64)
+    tactile_embed: int = 64
+
+    def __post_init__(self) -> None:
+        if self.prob_head[-1] != 1 or self.force_head[-1] != 3:
+            raise ValueError("heads must end in 1 (probability) and 3 (force) channels")
+
+
+def _shared_mlp(c_in: int, widths: tuple[int, ...], dim: int) -> nn.Sequential:
+    """1x1 conv + BN + ReLU stack over (B, C, ...) with dim 1 (Conv1d) or 2 (Conv2d) spatial axes."""
+    conv, bn = (nn.Conv1d, nn.BatchNorm1d) if dim == 1 else (nn.Conv2d, nn.BatchNorm2d)
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [conv(c_in, w, 1, bias=False), bn(w), nn.ReLU(inplace=True)]
+        c_in = w
+    return nn.Sequential(*layers)
+
+
+def _head(c_in: int, widths: tuple[int, ...]) -> nn.Sequential:
+    """Per-point head: shared MLP on all but the last width, then a bare 1x1 conv (raw outputs)."""
+    mlp = _shared_mlp(c_in, widths[:-1], 1)
+    return nn.Sequential(*mlp, nn.Conv1d(widths[-2] if len(widths) > 1 else c_in, widths[-1], 1))
+
+
+class SetAbstraction(nn.Module):
+    """SSG set abstraction on given centres and groups: relative xyz ++ features -> MLP -> max-pool."""
+
+    def __init__(self, cfg: SAConfig, c_in: int, normalize_xyz: bool) -> None:
+        super().__init__()
+        self.scale = 1.0 / cfg.radius if normalize_xyz else 1.0
+        self.mlp = _shared_mlp(c_in + 3, cfg.mlp, 2)
+
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor, idx: torch.Tensor, group: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        new_xyz = index_points(xyz, idx)  # (B, M, 3)
+        rel = (index_points(xyz, group) - new_xyz.unsqueeze(2)) * self.scale  # (B, M, K, 3)
+        x = torch.cat([rel, index_points(feats, group)], dim=-1)  # (B, M, K, 3 + C)
+        x = self.mlp(x.permute(0, 3, 2, 1))  # (B, C', K, M)
+        return new_xyz, x.max(dim=2).values.transpose(1, 2)  # (B, M, C')
+
+
+class GlobalAbstraction(nn.Module):
+    """SA3: all points as one group around the origin (absolute xyz ++ features), max-pooled."""
+
+    def __init__(self, c_in: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.mlp = _shared_mlp(c_in + 3, widths, 1)
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
+        x = self.mlp(torch.cat([xyz, feats], dim=-1).transpose(1, 2))  # (B, C', M)
+        return x.max(dim=2).values  # (B, C')
+
+
+class FeaturePropagation(nn.Module):
+    """Interpolated coarse features ++ skip features of the fine level -> shared MLP."""
+
+    def __init__(self, c_in: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.mlp = _shared_mlp(c_in, widths, 1)
+
+    def forward(self, interpolated: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([interpolated, skip], dim=-1).transpose(1, 2)
+        return self.mlp(x).transpose(1, 2)  # (B, N_fine, C')
+
+
+class TactileGridEncoder(nn.Module):
+    """tactile-2d variant: a small CNN shared by the two pads over their 7x9 grids (history channels)."""
+
+    def __init__(self, c_in: int, widths: tuple[int, ...], embed: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        c = c_in
+        for w in widths:
+            layers += [nn.Conv2d(c, w, 3, padding=1, bias=False), nn.BatchNorm2d(w), nn.ReLU(inplace=True)]
+            c = w
+        self.cnn = nn.Sequential(*layers)
+        self.proj = nn.Sequential(nn.Linear(PADS * c, embed), nn.ReLU(inplace=True))
+
+    def forward(self, grid: torch.Tensor) -> torch.Tensor:
+        """grid (B, 2, C, 7, 9) -> embedding (B, embed)."""
+        b = grid.shape[0]
+        x = self.cnn(grid.flatten(0, 1)).amax(dim=(-2, -1))  # (B * 2, C')
+        return self.proj(x.view(b, -1))
+
+
+class ContactFieldNet(nn.Module):
+    """PointNet++ contact-field network; `forward` -> (prob (B, N), force (B, N, 3))."""
+
+    def __init__(self, config: NetConfig | None = None) -> None:
+        super().__init__()
+        cfg = self.config = config or NetConfig()
+        c1, c2, c3 = cfg.sa1.mlp[-1], cfg.sa2.mlp[-1], cfg.sa3_mlp[-1]
+        self.sa1 = SetAbstraction(cfg.sa1, cfg.in_channels, cfg.normalize_xyz)
+        self.sa2 = SetAbstraction(cfg.sa2, c1, cfg.normalize_xyz)
+        self.sa3 = GlobalAbstraction(c2, cfg.sa3_mlp)
+        self.tactile = (
+            TactileGridEncoder(cfg.tactile_channels, cfg.tactile_cnn, cfg.tactile_embed) if cfg.tactile_2d else None
+        )
+        g = c3 + (cfg.tactile_embed if cfg.tactile_2d else 0)
+        self.fp1 = FeaturePropagation(g + c2, cfg.fp1_mlp)
+        self.fp2 = FeaturePropagation(cfg.fp1_mlp[-1] + c1, cfg.fp2_mlp)
+        self.fp3 = FeaturePropagation(cfg.fp2_mlp[-1] + cfg.in_channels, cfg.fp3_mlp)
+        self.prob_head = _head(cfg.fp3_mlp[-1], cfg.prob_head)
+        self.force_head = _head(cfg.fp3_mlp[-1], cfg.force_head)
+
+    def forward_raw(
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor,
+        indices: dict[str, torch.Tensor] | None = None,
+        tactile: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Contact logits (B, N) and forces (B, N, 3); the losses work on logits for stability.
+
+        indices: the dict of `ops.precompute_indices` (batched), or None to compute it here.
+        tactile: (B, 2, C, 7, 9) marker grids, required by the tactile-2d variant only.
+        """
+        ix = indices if indices is not None else compute_indices(xyz, self.config)
+        xyz1, f1 = self.sa1(xyz, feats, ix["sa1_idx"], ix["sa1_group"])
+        xyz2, f2 = self.sa2(xyz1, f1, ix["sa2_idx"], ix["sa2_group"])
+        g = self.sa3(xyz2, f2)  # (B, C3)
+        if self.tactile is not None:
+            if tactile is None:
+                raise ValueError("the tactile-2d network needs the marker grids (tactile=...)")
+            g = torch.cat([g, self.tactile(tactile)], dim=-1)
+        u2 = self.fp1(g.unsqueeze(1).expand(-1, xyz2.shape[1], -1), f2)  # one source: broadcast
+        u1 = self.fp2(three_interpolate(u2, ix["fp2_idx"], ix["fp2_w"]), f1)
+        u0 = self.fp3(three_interpolate(u1, ix["fp3_idx"], ix["fp3_w"]), feats)  # (B, N, C)
+        x = u0.transpose(1, 2)
+        return self.prob_head(x).squeeze(1), self.force_head(x).transpose(1, 2)
+
+    def forward(
+        self,
+        xyz: torch.Tensor,
+        feats: torch.Tensor,
+        indices: dict[str, torch.Tensor] | None = None,
+        tactile: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Contact probability (B, N) in [0, 1] and force (B, N, 3) on every input point."""
+        logits, force = self.forward_raw(xyz, feats, indices, tactile)
+        return torch.sigmoid(logits), force
+
+
+def tool_points(x: torch.Tensor, n_tool: int = N_TOOL) -> torch.Tensor:
+    """The tool-point slice (the first n_tool points) of a per-point output (B, N, ...)."""
+    return x[:, :n_tool]
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)

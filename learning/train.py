@@ -1,0 +1,198 @@
+"""Training loop of the contact-field network (seed appendix "Contact Field Training Schedule").
+
+AdamW + ReduceLROnPlateau (on the validation loss when there is one, else the training loss).
+Stage 1 (sim) lr 1e-4; stage 2 (real alignment) fine-tunes from the stage-1 state_dict at lr 5e-6.
+Deterministic on CPU given the seed and a deterministic loader: the run seeds torch and turns on
+deterministic algorithms for its duration (restoring the caller's setting afterwards).
+The loss is computed on the tool points only: the first T points, T = the labels' length.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from learning.data import Batch
+from learning.losses import LossConfig, total_loss
+from learning.pointnet2 import ContactFieldNet
+
+#: loader_fn(split, epoch) -> batches; split is "train" or "val" (an empty iterable: no validation).
+#: The epoch lets the loader reshuffle/augment deterministically (e.g. rng seeded by (seed, epoch)).
+LoaderFn = Callable[[str, int], Iterable[Batch]]
+LogFn = Callable[[dict[str, Any]], None]
+TERMS = ("prob", "mag", "dir", "total")
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    lr: float = 1e-4
+    weight_decay: float = 1e-2  # AdamW's default; the seed does not give one
+    plateau_patience: int = 10
+    plateau_factor: float = 0.5
+    min_lr: float = 0.0
+    grad_clip: float | None = None  # max gradient norm, None: no clipping
+
+    @classmethod
+    def stage1(cls) -> OptimConfig:
+        return cls(lr=1e-4)
+
+    @classmethod
+    def stage2(cls) -> OptimConfig:
+        return cls(lr=5e-6)
+
+
+@dataclass
+class History:
+    """Per-epoch losses for plotting; val_* are NaN when the loader has no validation split."""
+
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    lr: list[float] = field(default_factory=list)
+    train_terms: list[dict[str, float]] = field(default_factory=list)
+    val_terms: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = -1
+    best_loss: float = math.inf
+    best_state: dict[str, torch.Tensor] | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record (without the weights)."""
+        return {
+            "train_loss": self.train_loss,
+            "val_loss": self.val_loss,
+            "lr": self.lr,
+            "train_terms": self.train_terms,
+            "val_terms": self.val_terms,
+            "best_epoch": self.best_epoch,
+            "best_loss": self.best_loss,
+        }
+
+
+def batch_loss(model: ContactFieldNet, batch: Batch, loss_cfg: LossConfig) -> dict[str, torch.Tensor]:
+    """Loss terms of one batch (already on the model's device), on its tool points."""
+    if batch.prob is None or batch.force is None:
+        raise ValueError("training batches need prob and force labels")
+    logits, force = model.forward_raw(batch.xyz, batch.feats, batch.indices, batch.tactile)
+    t = batch.prob.shape[1]
+    return total_loss(logits[:, :t], force[:, :t], batch.prob, batch.force, loss_cfg, from_logits=True)
+
+
+def _run_epoch(
+    model: ContactFieldNet,
+    batches: Iterable[Batch],
+    loss_cfg: LossConfig,
+    device: torch.device,
+    opt: torch.optim.Optimizer | None,
+    grad_clip: float | None,
+) -> dict[str, float] | None:
+    """One pass; trains when given an optimizer. Sample-weighted mean of each term, None if empty."""
+    sums = dict.fromkeys(TERMS, 0.0)
+    count = 0
+    model.train(opt is not None)
+    with torch.set_grad_enabled(opt is not None):
+        for batch in batches:
+            b = batch.to(device)
+            terms = batch_loss(model, b, loss_cfg)
+            if opt is not None:
+                opt.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                if grad_clip is not None:
+                    nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+                opt.step()
+            for k in TERMS:
+                sums[k] += float(terms[k].detach()) * b.size
+            count += b.size
+    return None if count == 0 else {k: v / count for k, v in sums.items()}
+
+
+def train(
+    model: ContactFieldNet,
+    loader_fn: LoaderFn,
+    loss_cfg: LossConfig,
+    optim_cfg: OptimConfig,
+    epochs: int,
+    device: str | torch.device = "cpu",
+    seed: int = 0,
+    log_fn: LogFn | None = None,
+    init_state: Mapping[str, torch.Tensor] | None = None,
+) -> History:
+    """Train `model` in place for `epochs`; returns the per-epoch history (and the best weights).
+
+    init_state: a state_dict to start from (stage-2 fine-tuning from the stage-1 checkpoint).
+    The best epoch is the one with the lowest validation loss (training loss without validation).
+    """
+    dev = torch.device(device)
+    prev_det, prev_warn = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        torch.manual_seed(seed)
+        if init_state is not None:
+            model.load_state_dict(init_state)
+        model.to(dev)
+        opt = torch.optim.AdamW(model.parameters(), lr=optim_cfg.lr, weight_decay=optim_cfg.weight_decay)
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            opt, mode="min", factor=optim_cfg.plateau_factor, patience=optim_cfg.plateau_patience, min_lr=optim_cfg.min_lr
+        )
+        hist = History()
+        nan_terms = dict.fromkeys(TERMS, float("nan"))
+        for epoch in range(epochs):
+            tr = _run_epoch(model, loader_fn("train", epoch), loss_cfg, dev, opt, optim_cfg.grad_clip)
+            if tr is None:
+                raise ValueError(f"epoch {epoch}: the train loader yielded no batch")
+            va = _run_epoch(model, loader_fn("val", epoch), loss_cfg, dev, None, None)
+            monitor = va["total"] if va is not None else tr["total"]
+            hist.lr.append(opt.param_groups[0]["lr"])
+            sched.step(monitor)
+            hist.train_loss.append(tr["total"])
+            hist.val_loss.append(va["total"] if va is not None else float("nan"))
+            hist.train_terms.append(tr)
+            hist.val_terms.append(va or nan_terms)
+            if monitor < hist.best_loss:
+                hist.best_epoch, hist.best_loss = epoch, monitor
+                hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+            if log_fn is not None:
+                log_fn({"epoch": epoch, "lr": hist.lr[-1], "train": tr, "val": va})
+        return hist
+    finally:
+        torch.use_deterministic_algorithms(prev_det, warn_only=prev_warn)
+
+
+@torch.no_grad()
+def predict(
+    model: ContactFieldNet, batches: Iterable[Batch], device: str | torch.device = "cpu"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eval-mode predictions on every point: prob (F, N) and force (F, N, 3), numpy."""
+    model.eval()
+    dev = torch.device(device)
+    probs, forces = [], []
+    for batch in batches:
+        b = batch.to(dev)
+        p, f = model(b.xyz, b.feats, b.indices, b.tactile)
+        probs.append(p.cpu().numpy())
+        forces.append(f.cpu().numpy())
+    return np.concatenate(probs), np.concatenate(forces)
+
+
+def save_checkpoint(model: nn.Module, path: str | Path) -> None:
+    """Weights only (a state_dict), loadable with weights_only=True."""
+    torch.save(model.state_dict(), Path(path))
+
+
+def load_checkpoint(path: str | Path, model: nn.Module | None = None) -> dict[str, torch.Tensor]:
+    """The state_dict at path (CPU tensors), loaded into model when given."""
+    state = torch.load(Path(path), map_location="cpu", weights_only=True)
+    if model is not None:
+        model.load_state_dict(state)
+    return state
+
+
+def clone_state(model: nn.Module) -> dict[str, torch.Tensor]:
+    """A detached copy of the model's state_dict (e.g. the stage-1 weights kept for stage 2)."""
+    return copy.deepcopy({k: v.detach().cpu() for k, v in model.state_dict().items()})

@@ -1,0 +1,99 @@
+"""Scalar tactile-wrench scale from a calibration recording (DESIGN 5.7, seed appendix
+"Real-World Sensor Calibration").
+
+The rig grasps a reference block and known weights are placed on it. Per frame we have the tactile
+wrench W_tac (from the markers by the inverse linear model, `tactile_wrench`) and the known wrench
+W_known at the gripper (G frame, about G's origin, the physics.pads convention). The fit uses the
+CHANGE relative to the unloaded reference of the same recording,
+
+    ΔW_tac = W_tac − mean(W_tac[unloaded]),   ΔW_known = W_known − mean(W_known[unloaded]),
+
+so the block's own weight, the preload imbalance and any sensor offset cancel (the seed monitors "the
+change in the total wrench"), and whether W_known includes the block's weight does not matter. The
+unloaded frames only set the reference: fitted as rows they would add pure noise to Σ ΔW_tac² and pull
+the scale towards 0 (errors in variables). Closed form, least squares through the origin:
+
+    s = Σ ΔW_tac · ΔW_known / Σ ΔW_tac²,   minimizing Σ ‖s ΔW_tac − ΔW_known‖²  over loaded frames,
+
+on the force rows by default (torques in N·m weigh ~100x less and carry the lever-arm error of where the
+weight sits). R² is the uncentered one that matches a no-intercept fit: 1 − Σ res² / Σ ΔW_known².
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from physics.pads import PadModel
+
+
+@dataclass
+class CalibrationResult:
+    """scale s (W_known ≈ s W_tac); r2; rmse and max_residual over the fitted rows (N, or N and N·m);
+    n_frames: loaded frames fitted; n_unloaded: reference frames; rows: 'force' or 'wrench'."""
+
+    scale: float
+    r2: float
+    rmse: float
+    n_frames: int
+    n_unloaded: int = 0
+    max_residual: float = 0.0
+    rows: str = "force"
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return {k: (v if isinstance(v, str | int) else float(v)) for k, v in asdict(self).items()}
+
+
+def tactile_wrench(markers: np.ndarray, pad: PadModel) -> np.ndarray:
+    """(..., 6) grasp wrench in G from marker fields (..., 2, 63, 3) by the inverse linear model."""
+    pressure, traction = pad.loads_from_markers(np.asarray(markers, dtype=np.float64))
+    return pad.wrench_from_loads(pressure, traction)
+
+
+def fit_scale(
+    w_tac: np.ndarray,
+    w_known: np.ndarray,
+    unloaded: np.ndarray,
+    recording: np.ndarray | None = None,
+    force_only: bool = True,
+) -> CalibrationResult:
+    """Fit s over frames; w_tac, w_known (F, 6); unloaded (F,) bool marks no added weight.
+
+    recording (F,) ids: each recording gets its own unloaded reference (sensors drift between them).
+    Frames with non-finite values are dropped. Raises ValueError when a recording has no unloaded
+    frame or nothing is left to fit: a calibration that cannot be computed must not pass silently.
+    """
+    wt = np.asarray(w_tac, dtype=np.float64)
+    wk = np.asarray(w_known, dtype=np.float64)
+    unl = np.asarray(unloaded, dtype=bool)
+    if wt.ndim != 2 or wt.shape[1] != 6 or wk.shape != wt.shape or unl.shape != wt.shape[:1]:
+        raise ValueError(f"need w_tac, w_known (F, 6) and unloaded (F,); got {wt.shape}, {wk.shape}, {unl.shape}")
+    rec = np.zeros(len(wt), dtype=np.int64) if recording is None else np.asarray(recording)
+    ok = np.all(np.isfinite(wt), axis=1) & np.all(np.isfinite(wk), axis=1)
+    wt, wk, unl, rec = wt[ok], wk[ok], unl[ok], rec[ok]
+    ids, inv = np.unique(rec, return_inverse=True)
+    n_ref = np.bincount(inv[unl], minlength=len(ids))
+    if np.any(n_ref == 0):
+        raise ValueError(f"recordings without an unloaded frame: {ids[n_ref == 0].tolist()}")
+    ref_t = np.stack([np.bincount(inv[unl], wt[unl, j], len(ids)) for j in range(6)], axis=1) / n_ref[:, None]
+    ref_k = np.stack([np.bincount(inv[unl], wk[unl, j], len(ids)) for j in range(6)], axis=1) / n_ref[:, None]
+    cols = slice(0, 3) if force_only else slice(0, 6)
+    loaded = ~unl
+    x = (wt - ref_t[inv])[loaded, cols]
+    y = (wk - ref_k[inv])[loaded, cols]
+    sxx = float(np.sum(x * x))
+    if not loaded.any() or sxx <= 0.0:
+        raise ValueError("no loaded frame with a tactile change to fit")
+    s = float(np.sum(x * y)) / sxx
+    res = y - s * x
+    syy = float(np.sum(y * y))
+    return CalibrationResult(
+        scale=s,
+        r2=1.0 - float(np.sum(res * res)) / syy if syy > 0 else float("nan"),
+        rmse=float(np.sqrt(np.mean(res * res))),
+        n_frames=int(loaded.sum()),
+        n_unloaded=int(unl.sum()),
+        max_residual=float(np.abs(res).max()),
+        rows="force" if force_only else "wrench",
+    )

@@ -1,0 +1,105 @@
+"""Heuristic contact probability for real frames (DESIGN 5.7, seed "Heuristic Contact Probability").
+
+1. Candidates: tool points with p_z < z_table + ε (world frame; a flat table of known height).
+2. Gate: a frame is in contact only if its contact signal — the mean over all 2 x 63 markers of
+   ‖m_f − m_first‖ (the full (u_x, u_y, e) vector, relative to the episode's first frame) — exceeds
+   the episode's noise threshold  mean + k·std  of that signal over the episode's pre-contact frames
+   1..N (frame 0 is the reference itself, identically 0, so it is left out). For Gaussian noise and
+   large N the gate's false-positive rate is 1 − Φ(k) (k = 3: 0.13 %); with N samples the exact rate
+   is P(t_{N−1} > k / sqrt(1 + 1/N)), a little higher. An episode with fewer than 2 pre-contact frames
+   gets an infinite threshold: no frame of it is called in contact rather than a guess.
+3. Soft labels on candidates of in-contact frames, the sim label's form on the height above the table,
+   h = p_z − z_table, standing in for the signed distance (physics.labels.contact_probability):
+       c = exp(−(max(h, 0)/λ)^k),  λ = half_gap / (ln 2)^{1/k}   (k = 1.7, half_gap = 5 mm),
+   so a real point and a sim point at the same gap get the same label (1 on or below the table,
+   0.5 at 5 mm). Points at or above z_table + ε and frames out of contact get 0; with ε = half_gap
+   the cut falls where sim labels cross 0.5, the contact decision threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from physics.labels import contact_probability
+
+
+@dataclass(frozen=True)
+class HeuristicParams:
+    """eps: candidate band above the table (m); k_shape, half_gap: the sim label's shape and 0.5 point;
+    noise_frames N: pre-contact frames (after the first) that set the threshold; noise_k: k in mean + k·std."""
+
+    eps: float = 0.005
+    k_shape: float = 1.7
+    half_gap: float = 0.005
+    noise_frames: int = 10
+    noise_k: float = 3.0
+
+
+def candidate_mask(points_world: np.ndarray, table_z: np.ndarray | float, eps: float = 0.005) -> np.ndarray:
+    """(F, P) bool: p_z < z_table + eps; table_z scalar or (F,)."""
+    z = np.asarray(points_world, dtype=np.float64)[..., 2]
+    table = np.broadcast_to(np.asarray(table_z, dtype=np.float64), z.shape[:1])
+    return z < table[:, None] + eps
+
+
+def _episode_rank(episode: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(unique ids (E,), episode index per frame (F,), position of each frame within its episode (F,)).
+
+    Frames are taken in their given order within an episode (they need not be contiguous)."""
+    ids, inv = np.unique(np.asarray(episode), return_inverse=True)
+    order = np.argsort(inv, kind="stable")
+    counts = np.bincount(inv, minlength=len(ids))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.empty(len(inv), dtype=np.int64)
+    rank[order] = np.arange(len(inv)) - np.repeat(starts, counts)
+    return ids, inv, rank
+
+
+def contact_signal(markers: np.ndarray, episode: np.ndarray) -> np.ndarray:
+    """(F,) mean marker displacement magnitude relative to each episode's first frame; markers (F, 2, 63, 3)."""
+    m = np.asarray(markers, dtype=np.float64)
+    ids, inv, rank = _episode_rank(episode)
+    first = np.empty(len(ids), dtype=np.int64)
+    first[inv[rank == 0]] = np.flatnonzero(rank == 0)
+    d = m - m[first[inv]]
+    return np.linalg.norm(d, axis=-1).reshape(len(m), -1).mean(axis=1)
+
+
+def noise_thresholds(signal: np.ndarray, episode: np.ndarray, noise_frames: int = 10,
+                     noise_k: float = 3.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(unique episode ids (E,), threshold (E,)): mean + k·std (ddof 1) of the signal over frames 1..N."""
+    s = np.asarray(signal, dtype=np.float64)
+    ids, inv, rank = _episode_rank(episode)
+    pre = (rank >= 1) & (rank <= noise_frames)
+    n = np.bincount(inv[pre], minlength=len(ids)).astype(np.float64)
+    total = np.bincount(inv[pre], weights=s[pre], minlength=len(ids))
+    mean = np.divide(total, n, out=np.zeros_like(total), where=n > 0)
+    sq = np.bincount(inv[pre], weights=(s[pre] - mean[inv[pre]]) ** 2, minlength=len(ids))
+    std = np.sqrt(np.divide(sq, n - 1.0, out=np.zeros_like(sq), where=n > 1))
+    return ids, np.where(n >= 2, mean + noise_k * std, np.inf)
+
+
+def heuristic_probability(
+    points_world: np.ndarray,
+    table_z: np.ndarray | float,
+    markers: np.ndarray,
+    episode: np.ndarray,
+    params: HeuristicParams | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(prob (F, P), in_contact (F,), threshold (E,) aligned with np.unique(episode)).
+
+    points_world (F, P, 3), table_z scalar or (F,), markers (F, 2, 63, 3), episode (F,) ids.
+    """
+    p = params or HeuristicParams()
+    pts = np.asarray(points_world, dtype=np.float64)
+    signal = contact_signal(markers, episode)
+    _, thresholds = noise_thresholds(signal, episode, p.noise_frames, p.noise_k)
+    _, inv, _ = _episode_rank(episode)
+    in_contact = signal > thresholds[inv]
+    table = np.broadcast_to(np.asarray(table_z, dtype=np.float64), pts.shape[:1])
+    height = pts[..., 2] - table[:, None]
+    label = contact_probability(height, k=p.k_shape, half_gap=p.half_gap)
+    keep = candidate_mask(pts, table, p.eps) & in_contact[:, None]
+    return np.where(keep, label, 0.0), in_contact, thresholds

@@ -1,0 +1,67 @@
+"""A synthetic world (worlds/*.yaml): the simulator plus physics the model does not know.
+
+A world stands in for a real rig: its own tool instances (the real split), its own episodes, hidden
+sensor effects, a camera gain error, tracking noise and an observation model. It writes exactly what a
+rig observes (schemas.measurement) plus the truth (oracle) that only evaluation reads.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.base import StrictModel
+from schemas.params.scene import SceneParams
+from schemas.params.sensor import EffectSpec
+from schemas.params.tools import ToolsParams
+
+Category = Literal["scraper", "crayon", "peeler"]
+
+
+class WorldEpisodes(StrictModel):
+    heights: tuple[float, ...] = Field(min_length=1, description="table-top heights (m); one episode set per height")
+    per_height: int = Field(1, ge=1, le=100, description="episodes per tool and height")
+
+
+class NoiseModel(StrictModel):
+    sigma: float = Field(2e-5, ge=0.0, le=1e-3, description="marker tracking noise (m)")
+    dropout: float = Field(0.01, ge=0.0, le=0.5, description="probability a marker repeats its last value")
+
+
+class ObservationModel(StrictModel):
+    tool_point_noise: float = Field(3e-4, ge=0.0, le=0.01, description="noise of the observed tool points (m)")
+    table_height_error: float = Field(1e-3, ge=0.0, le=0.02, description="std of the per-episode table-height error (m)")
+
+
+class CalibrationProtocol(StrictModel):
+    block_mass: float = Field(0.1, ge=0.01, le=5.0, description="reference block (kg)")
+    block_half_gap: float = Field(0.01, ge=0.002, le=0.05, description="half the block's grasped width (m)")
+    block_com_z: float = Field(-0.03, ge=-0.2, le=0.2, description="block centre of mass along G z (m)")
+    weights: tuple[float, ...] = Field((0.05, 0.1, 0.2, 0.5), min_length=2, description="masses placed in turn (kg)")
+    frames_per_level: int = Field(20, ge=2, le=1000, description="frames held at each load")
+    ramp_frames: int = Field(6, ge=1, le=100, description="frames to load or unload one weight")
+    record_hz: float = Field(30.0, ge=1.0, le=240.0)
+
+
+class SensorModel(StrictModel):
+    """The rig's nominal linear sensor model: what it uses to turn markers into a wrench."""
+
+    stiffness: float = Field(1450.0, ge=100.0, le=20000.0, description="overall tangential stiffness (N/m)")
+    normal_ratio: float = Field(4.0, ge=0.5, le=20.0, description="per-marker k_n / k_t")
+
+
+class WorldConfig(StrictModel):
+    name: str
+    seed: int = Field(ge=0, le=2**31 - 1)
+    description: str = ""
+    tools: dict[Category, int] = Field(description="tool instances per category (the real split)")
+    tool_params: ToolsParams = ToolsParams()
+    episodes: dict[Category, WorldEpisodes]
+    hidden_effects: tuple[EffectSpec, ...] = Field(default=(), description="gel/camera effects of the world's sensor")
+    gain_error: float = Field(1.0, ge=0.5, le=2.0, description="camera gain miscalibration on every channel")
+    noise: NoiseModel = NoiseModel()
+    observation: ObservationModel = ObservationModel()
+    calibration: CalibrationProtocol = CalibrationProtocol()
+    sensor_model: SensorModel = SensorModel()
+    scene: SceneParams = SceneParams()

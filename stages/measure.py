@@ -1,0 +1,269 @@
+"""Stage `measure`: real measurements from a recording directory (`import`) or a synthetic world.
+
+Both sources end in the same writer calls, so `scf world export` + `source: import` reproduces
+`source: world` array for array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from physics.environment import draw_environment
+from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces, episode_probabilities
+from physics.pads import PadModel
+from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, simulate_episode
+from physics.sensor import SensorState
+from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
+from physics.world import Protocol, calibration_recording, measured_markers, observe_points, observe_table, world_effects
+from pipeline.context import StageContext
+from pipeline.errors import ParamsError, SchemaError
+from pipeline.params import format_validation_error, read_yaml
+from pipeline.runtime import item_rng, map_items
+from pipeline.store import ArtifactWriter, open_artifact
+from schemas.measurement import (
+    CALIBRATION,
+    FORMAT_VERSION,
+    MEASURED,
+    SENSOR_LAYOUT,
+    MeasurementError,
+    check_calibration,
+    check_measured,
+)
+from schemas.world import WorldConfig
+from stages.common import concat_offsets
+from stages.simulate import SESSION_GAP
+
+ORACLE_KEYS = ("prob", "force", "wrench")
+
+
+# ---------------------------------------------------------------------------------------- worlds
+def load_world(name_or_path: str, root: Path) -> WorldConfig:
+    """A world by name (worlds/NAME.yaml) or by path, validated; errors name the file and the key."""
+    path = Path(name_or_path)
+    if path.suffix not in {".yaml", ".yml"}:
+        path = root / "worlds" / f"{name_or_path}.yaml"
+    elif not path.is_absolute():
+        path = root / path
+    if not path.is_file():
+        known = sorted(p.stem for p in (root / "worlds").glob("*.yaml"))
+        raise ParamsError(f"measure.world: expected a world name ({', '.join(known)}) or a YAML path, found {name_or_path!r}")
+    from pydantic import ValidationError
+
+    try:
+        return WorldConfig.model_validate(read_yaml(path))
+    except ValidationError as exc:
+        raise ParamsError(format_validation_error(exc, WorldConfig, str(path))) from None
+
+
+@dataclass
+class Recording:
+    """Arrays and attrs of the three measurement artifacts, ready for the writer."""
+
+    measured: dict[str, np.ndarray]
+    measured_attrs: dict[str, Any]
+    calibration: dict[str, np.ndarray]
+    calibration_attrs: dict[str, Any]
+    oracle: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _scene(world: WorldConfig) -> SceneConfig:
+    s = world.scene
+    return SceneConfig(**s.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**s.ranges.model_dump()))
+
+
+def _nominal_pad(world: WorldConfig, half_gap: float) -> PadModel:
+    m = world.sensor_model
+    return PadModel.from_overall(m.stiffness, 2.0, m.normal_ratio, 0.0, half_gap)
+
+
+def _world_tools(world: WorldConfig) -> list[ToolGeometry]:
+    tp = world.tool_params
+    order = [c for c in CATEGORIES for _ in range(world.tools.get(c, 0))]
+    requests = [
+        ToolRequest(c, getattr(tp, c).model_dump(), getattr(tp.density, c), tp.grasp_fraction, tp.points,
+                    tp.dense_samples, item_rng(world.seed, "world-tools", i))
+        for i, c in enumerate(order)
+    ]
+    return map_items(generate_tool, requests, label="world tools")
+
+
+def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:
+    plan = []
+    for i, tool in enumerate(tools):
+        eps = world.episodes.get(tool.category)  # type: ignore[call-overload]
+        for h in eps.heights if eps else ():
+            for _ in range(eps.per_height):
+                rng = item_rng(world.seed, "world-episodes", len(plan))
+                plan.append((i, draw_episode(tool.category, tool, draw_environment(tool.category, (h,), rng), rng, cfg)))
+    return plan
+
+
+def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator], effects: list) -> np.ndarray:
+    record, session_t, rng = item
+    state = SensorState(t=record.t, session_time=session_t, pressure=record.pressure, traction=record.traction,
+                        slip_velocity=record.slip_velocity, phase=record.phase, pad=record.pad, rng=rng)
+    return measured_markers(state, effects)
+
+
+def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict) -> tuple[np.ndarray, np.ndarray]:
+    geo, contacts = item
+    return episode_probabilities(geo, **prob)[0], episode_forces(geo, contacts, **force)[0]
+
+
+def _simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
+    return simulate_episode(*item, cfg)
+
+
+def build_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Recording:
+    """Run a world end to end: tools, episodes, its sensor, observations, oracle labels, calibration."""
+    cfg = _scene(world)
+    tools = _world_tools(world)
+    plan = _world_plan(world, tools, cfg)
+    if not plan:
+        raise ParamsError(f"world {world.name}: no episodes (check its tools and episodes sections)")
+    records = map_items(_simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
+    frames = np.array([r.n_frames for r in records])
+    starts = np.concatenate([[0.0], np.cumsum(frames / cfg.record_hz + SESSION_GAP)[:-1]])
+    session = [r.t + s for r, s in zip(records, starts, strict=True)]
+    effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error,
+                            world.noise.sigma, world.noise.dropout)
+    markers = map_items(_sense, [(r, st, item_rng(world.seed, "world-sensor", e))
+                                 for e, (r, st) in enumerate(zip(records, session, strict=True))],
+                        label="world sensor", effects=effects)
+    geos = [
+        (EpisodeGeometry(tools[i].points, r.tool_pose, s.environment.to_vector()),
+         EpisodeContacts(r.contact_offsets, r.contact_pos_world, r.contact_normal, r.contact_normal_force))
+        for (i, s), r in zip(plan, records, strict=True)
+    ]
+    oracle = map_items(_oracle, geos, label="world oracle", prob=label_prob, force=label_force)
+
+    obs_rng = item_rng(world.seed, "world-observation", 0)
+    points = [observe_points(t.points, world.observation.tool_point_noise, obs_rng) for t in tools]
+    table = [observe_table(s.environment.table_z, world.observation.table_height_error, obs_rng) for _, s in plan]
+    ep_tool = np.array([i for i, _ in plan])
+    measured = {
+        "t": np.concatenate(session),
+        "episode": np.repeat(np.arange(len(plan)), frames),
+        "tool": np.repeat(ep_tool, frames),
+        "hand_pose": np.concatenate([r.hand_pose for r in records]),
+        "tool_pose": np.concatenate([r.tool_pose for r in records]),
+        "command_pose": np.concatenate([r.target_pose for r in records]),
+        "markers": np.concatenate(markers),
+        "table_z": np.repeat(table, frames),
+        "frame_offsets": np.concatenate([[0], np.cumsum(frames)]),
+        "episode_tool": ep_tool,
+        "grasp_half_gap": np.array([r.pad.half_gap for r in records]),
+        "tool_category": np.array([CATEGORIES.index(t.category) for t in tools]),
+        "tool_points": np.stack(points),
+        "tool_normals": np.stack([t.normals for t in tools]),
+        "vertices": np.concatenate([t.vertices for t in tools]),
+        "vertex_offsets": concat_offsets([np.array([0, len(t.vertices)]) for t in tools]),
+        "faces": np.concatenate([t.faces for t in tools]),
+        "face_offsets": concat_offsets([np.array([0, len(t.faces)]) for t in tools]),
+    }
+    model = world.sensor_model.model_dump()
+    sensor_model = {**model, "k_t": model["stiffness"] / 126, "k_n": model["normal_ratio"] * model["stiffness"] / 126}
+    rig = {"kind": "synthetic world", "world": world.name, "description": world.description}
+    measured_attrs = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
+                      "rig": rig, "category_names": list(CATEGORIES)}
+
+    pr = world.calibration
+    protocol = Protocol(pr.block_mass, pr.block_com_z, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
+    true_pad = PadModel.from_overall(float(np.mean(cfg.ranges.pad_stiffness)), float(np.mean(cfg.ranges.pad_damping)),
+                                     float(np.mean(cfg.ranges.normal_ratio)), float(np.mean(cfg.ranges.preload)),
+                                     pr.block_half_gap)
+    calibration = calibration_recording(protocol, true_pad, effects, item_rng(world.seed, "world-calibration", 0))
+    calibration_attrs = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
+                         "block": {**pr.model_dump(mode="json"), "grasp_half_gap": pr.block_half_gap}}
+    oracle_arrays = {
+        "prob": np.concatenate([o[0] for o in oracle]),
+        "force": np.concatenate([o[1] for o in oracle]),
+        "wrench": np.concatenate([r.wrench for r in records]),
+    }
+    return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays)
+
+
+# ---------------------------------------------------------------------------------------- import
+def _safe_tree(root: Path) -> None:
+    """Refuse a recording that reaches outside its directory: symlinks anywhere, or paths escaping it."""
+    real_root = root.resolve()
+    for p in [root, *sorted(root.rglob("*"))]:
+        if p.is_symlink():
+            raise SchemaError(f"{p}: symlinks are refused in a recording (it must be self-contained)")
+        if not p.resolve().is_relative_to(real_root):
+            raise SchemaError(f"{p}: path escapes the recording directory {root}")
+
+
+def read_recording(directory: Path) -> Recording:
+    """Validate a recording directory (both groups) completely and return its arrays."""
+    if ".." in Path(directory).parts:
+        raise SchemaError(f"measure.path: expected a directory without '..' components, found {directory}")
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise SchemaError(f"measure.path: expected a recording directory, found {directory} (missing)")
+    _safe_tree(directory)
+    out: dict[str, tuple[dict[str, np.ndarray], dict[str, Any]]] = {}
+    for name, spec in (("measured", MEASURED), ("calibration", CALIBRATION)):
+        path = directory / f"{name}.zarr"
+        art = open_artifact(path, spec)
+        extra = sorted(set(art.group.array_keys()) - set(spec.arrays)) + sorted(set(art.group.group_keys()))
+        if extra:
+            raise SchemaError(f"{path}: unexpected arrays or groups {extra} (the format has {', '.join(spec.arrays)})")
+        arrays = {k: art.numpy(k) for k in spec.arrays if k in art}
+        attrs = {k: v for k, v in art.attrs.items() if k != "scf"}
+        out[name] = (arrays, attrs)
+    return Recording(out["measured"][0], out["measured"][1], out["calibration"][0], out["calibration"][1])
+
+
+# ---------------------------------------------------------------------------------------- writing
+def write_group(w: ArtifactWriter, arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> None:
+    for name, values in arrays.items():
+        w.write(name, values)
+    w.set_attrs(**attrs)
+
+
+def check_recording(rec: Recording) -> None:
+    try:
+        check_measured(rec.measured.__getitem__)
+        check_calibration(rec.calibration.__getitem__)
+    except MeasurementError as exc:
+        raise SchemaError(str(exc)) from None
+    except KeyError as exc:
+        raise SchemaError(f"recording: missing array {exc}") from None
+
+
+def export_recording(rec: Recording, out: Path) -> list[Path]:
+    """Write a recording in the import format (no oracle): out/measured.zarr, out/calibration.zarr."""
+    check_recording(rec)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, spec, arrays, attrs in (("measured", MEASURED, rec.measured, rec.measured_attrs),
+                                      ("calibration", CALIBRATION, rec.calibration, rec.calibration_attrs)):
+        w = ArtifactWriter(out / f"{name}.zarr", spec)
+        write_group(w, arrays, attrs)
+        w.finalize({"exported_by": "scf world export"})
+        paths.append(out / f"{name}.zarr")
+    return paths
+
+
+def run(ctx: StageContext) -> None:
+    p = ctx.section
+    if p.source == "import":
+        rec = read_recording(Path(p.path) if Path(p.path).is_absolute() else ctx.root / p.path)
+    else:
+        world = load_world(p.world, ctx.root)
+        rec = build_world(world, ctx.params.label_prob.model_dump(), ctx.params.label_force.model_dump())
+    check_recording(rec)
+    write_group(ctx.writer("measured"), rec.measured, rec.measured_attrs)
+    write_group(ctx.writer("calibration_recording"), rec.calibration, rec.calibration_attrs)
+    # an imported recording has no truth: its oracle is empty and says so, never a stale world's
+    w = ctx.writer("oracle")
+    n_points = rec.measured["tool_points"].shape[1]
+    empty = {"prob": np.zeros((0, n_points)), "force": np.zeros((0, n_points, 3)), "wrench": np.zeros((0, 6))}
+    for name in ORACLE_KEYS:
+        w.write(name, rec.oracle.get(name, empty[name]))
+    w.set_attrs(available=bool(rec.oracle), source=p.source)

@@ -1,0 +1,269 @@
+"""Per-frame SOCP for real pseudo-forces (DESIGN 5.7): grasp matrix signs, statics, cone, solver plumbing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from cvxpy.reductions.solvers.conic_solvers.ecos_conif import ECOS
+from scipy.spatial.transform import Rotation
+
+import physics.socp as socp
+from physics.pads import PadModel
+from physics.socp import (
+    SocpConfig,
+    SocpSolver,
+    grasp_matrix,
+    gravity_wrench,
+    select_candidates,
+    slots_for,
+    solve_frame,
+    solve_frames,
+)
+
+UP = np.array([0.0, 0.0, 1.0])
+TRUE_IDX = [2, 7, 13]
+
+
+def hand_pose(xyz=(0.01, 0.02, 0.15), euler=(0.3, -0.2, 0.5)) -> np.ndarray:
+    return np.concatenate([xyz, Rotation.from_euler("xyz", euler).as_quat()])
+
+
+def table_frame(n: int = 20, seed: int = 0):
+    """n candidates on a table at z = 0 (normals up into the tool), 3 true compressive forces inside the cone."""
+    rng = np.random.default_rng(seed)
+    pts = np.c_[rng.uniform(-0.03, 0.03, (n, 2)), np.zeros(n)]
+    normals = np.tile(UP, (n, 1))
+    c = np.zeros(n)
+    c[TRUE_IDX] = 1.0
+    f_true = np.zeros((n, 3))
+    f_true[TRUE_IDX] = [[0.3, 0.1, 2.0], [-0.2, 0.4, 1.5], [0.1, -0.3, 3.0]]  # ≤ 17° off the normal
+    return pts, normals, c, f_true
+
+
+def cone_violation(forces: np.ndarray, normals: np.ndarray, ratio: float = 2.0) -> float:
+    unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    return float(np.max(np.linalg.norm(forces, axis=1) - ratio * np.einsum("ij,ij->i", forces, unit)))
+
+
+# --- grasp matrix and statics -------------------------------------------------------------------
+
+
+def test_grasp_matrix_maps_unit_force_to_force_and_moment_in_g() -> None:
+    # G turned 90° about world z: G's x is world y, G's y is world -x.
+    pose = np.concatenate([[0.1, 0.0, 0.2], Rotation.from_euler("z", 90, degrees=True).as_quat()])
+    point = np.array([[0.1, 0.0, 0.1]])  # 10 cm below the gripper origin
+    w = grasp_matrix(point, pose) @ np.array([1.0, 0.0, 0.0])  # push along world +x
+    # force in G: world x = -G y; moment r x f with r = (0, 0, -0.1) in G.
+    np.testing.assert_allclose(w, [0.0, -1.0, 0.0, -0.1, 0.0, 0.0], atol=1e-12)
+
+
+def test_grasp_matrix_matches_rigid_body_wrench_for_random_pose() -> None:
+    rng = np.random.default_rng(3)
+    pose = hand_pose(rng.normal(size=3) * 0.1, rng.uniform(-np.pi, np.pi, 3))
+    pts, f = rng.normal(size=(5, 3)) * 0.05, rng.normal(size=(5, 3))
+    rot = Rotation.from_quat(pose[3:]).as_matrix()
+    force_w = f.sum(0)
+    moment_w = np.cross(pts - pose[:3], f).sum(0)
+    np.testing.assert_allclose(grasp_matrix(pts, pose) @ f.ravel(), np.r_[rot.T @ force_w, rot.T @ moment_w], atol=1e-12)
+
+
+def test_hanging_tool_with_weight_term_gets_zero_contact_force() -> None:
+    pts, normals, c, _ = table_frame()
+    pose = hand_pose()
+    mass, com = 0.25, np.array([0.005, -0.004, 0.08])
+    w_tac = gravity_wrench(pose, mass, com)  # what the pads feel holding the tool in the air
+    assert w_tac[:3] @ (Rotation.from_quat(pose[3:]).as_matrix().T @ UP) < 0  # the weight pulls the gripper down
+    sol = solve_frame(pts, normals, c, pose, w_tac, mass=mass, com_world=com)
+    assert sol.valid and sol.status == "optimal"
+    assert np.abs(sol.forces).max() < 1e-7
+    assert sol.residual_norm < 1e-7
+    # Without the weight term the weight reads as a pull the cone cannot explain: no force, big residual.
+    bare = solve_frame(pts, normals, c, pose, w_tac)
+    assert np.abs(bare.forces).max() < 1e-6 * mass * 9.81
+    assert bare.residual_norm == pytest.approx(np.linalg.norm(w_tac), rel=1e-6)
+
+
+def test_pad_marker_wrench_of_a_contact_force_is_explained_by_that_force() -> None:
+    """Contact force on the tool → in-hand displacement → marker loads → integrated wrench → SOCP → the force."""
+    pad = PadModel.from_overall(4000.0, 4.0, 2.0, 10.0, 0.008)
+    pose = np.r_[0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 1.0]  # G = W orientation, 20 cm above the table
+    tip = np.array([[0.004, -0.002, 0.0]])
+    f = np.array([0.3, -0.2, 2.5])
+    w_contact = grasp_matrix(tip, pose) @ f
+    # Tool statics: contact + pads on tool (-K delta) = 0, and the pads read K delta.
+    delta = np.linalg.solve(pad.stiffness(), w_contact)
+    pressure, traction = pad.marker_loads(delta)
+    w_tac = pad.wrench_from_loads(pressure, traction)
+    np.testing.assert_allclose(w_tac, w_contact, atol=1e-10)
+    sol = solve_frame(tip, UP[None], np.ones(1), pose, w_tac, config=SocpConfig(lam=1e-10))
+    np.testing.assert_allclose(sol.forces[0], f, rtol=1e-5)
+
+
+# --- the optimization ---------------------------------------------------------------------------
+
+
+def test_three_known_forces_reproduce_the_wrench_and_total_force() -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    mass, com = 0.2, np.array([0.0, 0.01, 0.09])
+    w_tac = grasp_matrix(pts, pose) @ f_true.ravel() + gravity_wrench(pose, mass, com)
+    target = w_tac - gravity_wrench(pose, mass, com)
+    sol = solve_frame(pts, normals, c, pose, w_tac, mass=mass, com_world=com, config=SocpConfig(lam=1e-9))
+    assert sol.valid and sol.solver == "ECOS" and sol.status == "optimal" and sol.reason == ""
+    assert sol.residual_norm < 1e-6 * np.linalg.norm(target)
+    np.testing.assert_allclose(sol.forces.sum(0), f_true.sum(0), rtol=1e-5)
+    assert cone_violation(sol.forces, normals) < 1e-6 * np.abs(sol.forces).max()
+    # The c = 0 points carry next to nothing: the regularizer puts the load where contact is likely.
+    others = np.setdiff1d(np.arange(len(pts)), TRUE_IDX)
+    assert np.linalg.norm(sol.forces[others], axis=1).sum() < 1e-2 * np.linalg.norm(f_true, axis=1).sum()
+
+
+def test_every_solution_stays_in_the_cone() -> None:
+    pts, normals, c, _ = table_frame(seed=1)
+    rng = np.random.default_rng(5)
+    tilted = normals + rng.normal(scale=0.3, size=normals.shape)  # cones that point every which way
+    solver = SocpSolver()
+    for _ in range(8):
+        sol = solver.solve_frame(pts, tilted, rng.uniform(0, 1, len(pts)), hand_pose(), rng.normal(size=6) * 3)
+        assert sol.valid
+        assert cone_violation(sol.forces, tilted) <= 1e-6 * max(1.0, np.abs(sol.forces).max())
+
+
+def test_tensile_wrench_cannot_be_explained() -> None:
+    pts, normals, c, _ = table_frame()
+    pose = hand_pose()
+    rot = Rotation.from_quat(pose[3:]).as_matrix()
+    pull = np.r_[rot.T @ np.array([0.0, 0.0, -5.0]), np.zeros(3)]  # the table would have to pull the tool down
+    sol = solve_frame(pts, normals, np.ones(len(pts)), pose, pull)
+    assert sol.valid  # solved fine: it is the physics that says no
+    assert np.abs(sol.forces).max() < 1e-6 * 5.0
+    assert sol.residual_norm == pytest.approx(5.0, rel=1e-6)
+    assert cone_violation(sol.forces, normals) < 1e-6
+
+
+def test_larger_lambda_shrinks_forces() -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w_tac = grasp_matrix(pts, pose) @ f_true.ravel()
+    energy = []
+    for lam in (1e-6, 1e-3, 1e-1, 10.0):
+        sol = solve_frame(pts, normals, np.ones(len(pts)), pose, w_tac, config=SocpConfig(lam=lam))
+        energy.append(float(np.sum(sol.forces**2)))
+    assert all(a > b for a, b in zip(energy, energy[1:]))
+    assert energy[-1] < 0.1 * energy[0]
+
+
+def test_zero_probability_twin_gets_eps_over_one_plus_eps_of_the_load() -> None:
+    pts, normals, c, f_true = table_frame()
+    idx = np.array(TRUE_IDX)
+    pts2, normals2 = np.r_[pts[idx], pts[idx]], np.r_[normals[idx], normals[idx]]  # each contact + a c=0 twin
+    c2 = np.r_[np.ones(3), np.zeros(3)]
+    pose = hand_pose()
+    w_tac = grasp_matrix(pts[idx], pose) @ f_true[idx].ravel()
+    cfg = SocpConfig(lam=1e-8, eps=1e-3)
+    sol = solve_frame(pts2, normals2, c2, pose, w_tac, config=cfg)
+    # Identical columns and cones: the split minimizing Σ ‖f‖²/(c+ε) is proportional to c + ε.
+    ratio = np.linalg.norm(sol.forces[3:], axis=1) / np.linalg.norm(sol.forces[:3], axis=1)
+    np.testing.assert_allclose(ratio, cfg.eps / (1.0 + cfg.eps), rtol=1e-2)
+
+
+# --- degenerate frames and solver plumbing -----------------------------------------------------------
+
+
+def test_degenerate_frames_are_invalid_with_a_reason() -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel()
+    bad = w.copy()
+    bad[2] = np.nan
+    sol = solve_frame(pts, normals, c, pose, bad)
+    assert not sol.valid and "w_tac" in sol.reason and sol.status == "invalid_input"
+    assert sol.forces.shape == (len(pts), 3) and not sol.forces.any()
+    empty = solve_frame(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), pose, w)
+    assert not empty.valid and "no candidate" in empty.reason and empty.forces.shape == (0, 3)
+    # In a batch, the degenerate frames are flagged and the good one is solved.
+    frames = solve_frames(
+        np.stack([pts] * 3), np.stack([normals] * 3), np.stack([c, np.zeros_like(c), c]),
+        np.stack([pose] * 3), np.stack([w, w, bad]),
+    )  # fmt: skip
+    assert frames.valid.tolist() == [True, False, False]
+    assert frames.status.tolist()[1:] == ["no_candidates", "invalid_input"]
+    assert frames.forces[0, TRUE_IDX].any() and not frames.forces[1:].any()
+
+
+def test_missing_primary_solver_falls_back_to_clarabel() -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel()
+    sol = solve_frame(pts, normals, c, pose, w, config=SocpConfig(solver="NOT_A_SOLVER"))
+    assert sol.valid and sol.solver == "CLARABEL" and sol.status == "optimal"
+    assert "NOT_A_SOLVER" in sol.reason
+
+
+def test_ecos_failure_falls_back_and_matches_ecos(monkeypatch: pytest.MonkeyPatch) -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel()
+    reference = solve_frame(pts, normals, c, pose, w)
+    assert reference.solver == "ECOS"
+    fatal = {"info": {"exitFlag": -7, "timing": {"tsolve": 0.0, "tsetup": 0.0}, "iter": 0}}  # ECOS_FATAL
+    monkeypatch.setattr(ECOS, "solve_via_data", lambda self, *a, **k: fatal)
+    sol = solve_frame(pts, normals, c, pose, w)
+    assert sol.valid and sol.solver == "CLARABEL" and "ECOS" in sol.reason
+    np.testing.assert_allclose(sol.forces, reference.forces, atol=1e-5 * np.abs(reference.forces).max())
+    # No fallback: the frame is invalid, with the failure recorded, and nothing raises.
+    none = solve_frame(pts, normals, c, pose, w, config=SocpConfig(fallback=None))
+    assert not none.valid and none.solver == "" and "SolverError" in none.reason
+
+
+def test_compiles_once_per_size_and_reuses_cvxpy_cache() -> None:
+    pts, normals, c, f_true = table_frame(n=40)
+    pose = hand_pose()
+    solver = SocpSolver()
+    w = grasp_matrix(pts[:20], pose) @ f_true[:20].ravel()
+    solver.solve_frame(pts[:20], normals[:20], c[:20], pose, w)
+    prob = solver.compiled[32].problem("ECOS")
+    assert prob.is_dcp(dpp=True)
+    cached = prob._cache.param_prog  # cvxpy's parameter → cone-data map (private, checked to pin reuse)
+    assert cached is not None
+    for k in range(4):
+        solver.solve_frame(pts[: 17 + k], normals[: 17 + k], c[: 17 + k], pose, w * (1 + k))
+        solver.solve_frame(pts, normals, c, pose, w)
+    assert solver.compilations == {32: 1, 64: 1}
+    assert solver.compiled[32].problem("ECOS")._cache.param_prog is cached
+
+
+def test_padding_does_not_change_the_solution(monkeypatch: pytest.MonkeyPatch) -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel() + np.r_[0.1, -0.2, 0.0, 0.01, 0.0, -0.005]
+    exact = SocpSolver(SocpConfig(max_points=20))  # 20 slots: no dummies
+    padded = SocpSolver(SocpConfig(max_points=64))  # 32 slots: 12 dummies
+    a = exact.solve_frame(pts, normals, c, pose, w)
+    b = padded.solve_frame(pts, normals, c, pose, w)
+    monkeypatch.setattr(socp, "slots_for", lambda n, max_points: max_points)  # 64 slots: 44 dummies
+    d = SocpSolver(SocpConfig(max_points=64)).solve_frame(pts, normals, c, pose, w)
+    assert set(exact.compiled) == {20} and set(padded.compiled) == {32}
+    scale = np.abs(a.forces).max()
+    np.testing.assert_allclose(b.forces, a.forces, atol=1e-6 * scale)
+    np.testing.assert_allclose(d.forces, a.forces, atol=1e-6 * scale)
+    assert b.residual_norm == pytest.approx(a.residual_norm, rel=1e-4, abs=1e-9)
+
+
+def test_slot_buckets() -> None:
+    assert [slots_for(n, 64) for n in (1, 4, 5, 8, 9, 32, 33, 64)] == [4, 4, 8, 8, 16, 32, 64, 64]
+    assert slots_for(20, 20) == 20
+
+
+def test_candidate_selection_is_deterministic_and_capped() -> None:
+    prob = np.array([[0.2, 0.9, 0.9, 0.0, 0.5, 0.9]])
+    np.testing.assert_array_equal(select_candidates(prob, 2), [[False, True, True, False, False, False]])
+    np.testing.assert_array_equal(select_candidates(prob, 10), prob > 0)  # c = 0 is not a candidate
+    # A frame with more than max_points candidates solves the top-c ones and zeroes the rest.
+    pts, normals, c, f_true = table_frame(n=70)
+    c = np.linspace(1.0, 0.01, 70)
+    pose = hand_pose()
+    sol = solve_frame(pts, normals, c, pose, grasp_matrix(pts[:3], pose) @ f_true[TRUE_IDX].ravel())
+    assert sol.valid and "kept 64 of 70" in sol.reason
+    assert not sol.forces[64:].any()
+
