@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 import torch
@@ -210,6 +211,31 @@ def augment(sample: Sample, aug: Augment, rng: np.random.Generator) -> Sample:
     return replace(sample, xyz=xyz.astype(np.float32), feats=feats, force=force, grid=grid, indices=None)
 
 
+def _f32(a: np.ndarray | None) -> np.ndarray | None:
+    return None if a is None else np.asarray(a, dtype=np.float32)
+
+
+#: how a sample carries the marker history: in the cloud (the paper's model and most variants),
+#: nowhere (`no-tactile`), or as grids for the CNN (`tactile-2d`)
+TactileMode = Literal["cloud", "none", "grid"]
+
+
+def make_sample(
+    tool_points_world: np.ndarray,
+    env_points: np.ndarray,
+    marker_positions_world: np.ndarray,
+    history: np.ndarray,
+    prob: np.ndarray | None = None,
+    force: np.ndarray | None = None,
+    tactile: TactileMode = "cloud",
+) -> Sample:
+    """One sample in the layout of the chosen tactile mode (history (5, 2, 63, 3) from `marker_history`)."""
+    if tactile not in ("cloud", "none", "grid"):
+        raise ValueError(f"tactile must be 'cloud', 'none' or 'grid', not {tactile!r}")
+    xyz, feats = compose_cloud(tool_points_world, env_points, marker_positions_world, history if tactile == "cloud" else None)
+    return Sample(xyz, feats, _f32(prob), _f32(force), tactile_grid(history) if tactile == "grid" else None)
+
+
 def with_indices(sample: Sample, config: NetConfig) -> Sample:
     """The sample with its network indices precomputed (meant for the data loader's workers)."""
     return replace(sample, indices=precompute_indices(sample.xyz, config))
@@ -232,9 +258,11 @@ class Batch:
         return self.xyz.shape[0]
 
     def to(self, device: torch.device | str) -> Batch:
-        mv = lambda t: None if t is None else t.to(device)  # noqa: E731
+        def mv(t: torch.Tensor | None) -> torch.Tensor | None:
+            return None if t is None else t.to(device)
+
         ix = None if self.indices is None else {k: v.to(device) for k, v in self.indices.items()}
-        return Batch(mv(self.xyz), mv(self.feats), mv(self.prob), mv(self.force), mv(self.tactile), ix)
+        return Batch(mv(self.xyz), mv(self.feats), mv(self.prob), mv(self.force), mv(self.tactile), ix)  # type: ignore[arg-type]
 
 
 def _stack(arrays: list[np.ndarray | None], name: str) -> torch.Tensor | None:

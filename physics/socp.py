@@ -1,8 +1,8 @@
 """Per-frame SOCP that explains the tactile wrench with point forces on candidate contact points.
 
-DESIGN 5.7 / the seed's "Analytical Contact Force Optimization":
+DESIGN 5.7 / the seed's "Analytical Contact Force Optimization" (κ = 2: a 60° cone):
 
-    min_f ‖G f − W‖² + λ Σ_i ‖f_i‖² / (c_i + ε)   s.t.  ‖f_i‖ ≤ κ (f_i · n_i)   (κ = 2: a 60° cone)
+    min_f ‖G f − W‖² + λ Σ_i ‖f_i‖² / (c_i + ε)   s.t.  ‖f_i‖ ≤ κ (f_i · n_i)
 
 Conventions (SI; physics.pads / physics.scene):
 - f_i is the force the environment applies to the tool at p_i, in the WORLD frame (like the sim force
@@ -16,18 +16,23 @@ Conventions (SI; physics.pads / physics.scene):
   c = R^T (com − p_G); the same weight wrench physics.scene uses for the initial sag. The SOCP fits
   W = W_tac − W_grav, so a tool hanging in the air (W_tac = W_grav) gets zero contact force.
 
-Solver: one cvxpy problem per slot count, with G, W, the weights sqrt(λ/(c+ε)) and the scaled
-normals κ n as Parameters (DPP, so cvxpy compiles the parameter→cone-data map on the first solve and
-reuses it). Slot counts are powers of two up to max_points; a frame with fewer candidates is padded
-with dummy points that have zero G columns and a unit weight: the problem separates, so their optimal
-force is exactly 0 and the real points' solution is unchanged (tested). Buckets bound the number of
-compilations (≤ log2(max_points) + 1) while wasting at most 2x in problem size; exact-size caching
-would compile up to max_points problems, padding everything to max_points would solve 64-point
-problems for 3-point frames.
-
-cvxpy keys its compiled cache on the solver name (Problem._cache.make_key(solver, gp, ignore_dpp,
-use_quad_obj), cvxpy 1.9 problems/problem.py), so each solver gets its own cp.Problem over the
-shared expressions: falling back to Clarabel never throws away ECOS's compiled map.
+Numerics:
+- Each frame is solved for f/‖W‖ (the problem is homogeneous in (f, W)), so the solvers' absolute
+  tolerances act relative to the frame's load. The objective is one sum of squares, minimized as its
+  norm (same minimizer; see CompiledSocp). The optimal value is accurate to ~1e-8; the forces, on an
+  objective as flat as λ = 1e-3 makes it, to ~1e-5 of the largest force, and points the optimum puts
+  at the cone apex keep ~1e-6 (relative) of interior-point slack. ECOS returns optimal_inaccurate
+  for λ ≲ 1e-8; Clarabel then takes over.
+- One cvxpy problem per slot count, with G, W, the weights sqrt(λ/(c+ε)) and the scaled normals κ n as
+  Parameters (DPP: cvxpy compiles the parameter → cone-data map on the first solve and reuses it).
+  Slot counts are powers of two up to max_points; a frame with fewer candidates is padded with dummy
+  points that have zero G columns and a unit weight: the problem separates, so their optimal force is
+  0 and the real points' problem is unchanged (tested). Buckets bound the compilations to
+  log2(max_points) − 1 while wasting at most 2x in size; exact-size caching would compile up to
+  max_points problems, padding everything to max_points would solve 64-point problems for 3-point frames.
+- cvxpy keys its compiled cache on the solver name (Cache.make_key(solver, gp, ignore_dpp,
+  use_quad_obj), cvxpy 1.9 problems/problem.py), so each solver gets its own cp.Problem over the
+  shared expressions: falling back to Clarabel never throws away ECOS's compiled map.
 """
 
 from __future__ import annotations
@@ -44,8 +49,8 @@ from physics.pads import skew
 
 GRAVITY = 9.81
 _MIN_SLOTS = 4
-# Accepted cone violation (‖f‖ − κ f·n), relative to the frame's wrench scale: the solvers stop at
-# ~1e-8 feasibility on the normalized problem; anything much larger means a broken solution.
+# Accepted cone violation (‖f‖ − κ f·n) on the normalized problem (‖W‖ = 1): the solvers stop at ~1e-8
+# feasibility, so anything much larger means a broken solution, not a tolerance.
 _CONE_TOL = 1e-6
 
 
@@ -70,7 +75,8 @@ class SocpConfig:
 @dataclass(frozen=True)
 class FrameSolution:
     """forces (n, 3) world, on the tool (zeros for an invalid frame); status: the accepted solver's cvxpy
-    status, or why nothing was accepted; solver: who solved it ('' if none); residual_norm:
+    status, or why nothing was accepted; solver: who solved it ('' if none, 'exact' when W_tac − W_grav
+    is zero and f = 0 needs no solver); residual_norm:
     ‖G f + W_grav − W_tac‖ (NaN if invalid); reason: '' when clean, else what went wrong / fell back."""
 
     forces: np.ndarray
@@ -113,8 +119,9 @@ def grasp_matrix(points_world: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:
     return blocks.transpose(1, 0, 2).reshape(6, 3 * len(pts))
 
 
-def gravity_wrench(hand_pose: np.ndarray, mass: float, com_world: np.ndarray | None,
-                   gravity: float = GRAVITY) -> np.ndarray:  # fmt: skip
+def gravity_wrench(
+    hand_pose: np.ndarray, mass: float, com_world: np.ndarray | None, gravity: float = GRAVITY
+) -> np.ndarray:
     """The tool weight's wrench on the gripper (6,), in G about G's origin; zero when mass is 0 or com unknown."""
     if mass == 0.0 or com_world is None:
         return np.zeros(6)
@@ -148,8 +155,12 @@ class CompiledSocp:
         self.normals = cp.Parameter((slots, 3), name="kappa_n")  # κ n_i, so κ is data, not structure
         self.f = cp.Variable(3 * slots, name="f")
         forces = cp.reshape(self.f, (slots, 3), order="C")
+        # The objective is one sum of squares ‖[G f − W; sqrt(w) ∘ f]‖², so its norm has the same minimizer.
+        # As a plain SOC epigraph the solvers' absolute gap tolerance (1e-8) then bounds the norm, not the
+        # square: with the square, a frame whose optimum is ~1e-9 (small λ, an explainable wrench) stops
+        # before the regularizer has any say in where the force goes.
         self._objective = cp.Minimize(
-            cp.sum_squares(self.g @ self.f - self.w) + cp.sum_squares(cp.multiply(self.sqrt_weight, self.f))
+            cp.norm(cp.hstack([self.g @ self.f - self.w, cp.multiply(self.sqrt_weight, self.f)]), 2)
         )
         self._constraints = [cp.SOC(cp.sum(cp.multiply(self.normals, forces), axis=1), forces, axis=1)]
         self.problems: dict[str, cp.Problem] = {}
@@ -179,7 +190,34 @@ class CompiledSocp:
         with warnings.catch_warnings():  # inaccurate results are reported through the status instead
             warnings.simplefilter("ignore")
             prob.solve(solver=solver, **opts)
-        return prob.status, (None if self.f.value is None else np.asarray(self.f.value, dtype=np.float64))
+        # A copy: the variable is shared by the per-solver problems, and the fallback overwrites its value.
+        return prob.status, (None if self.f.value is None else np.array(self.f.value, dtype=np.float64))
+
+
+_FrameArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
+
+
+def _frame_arrays(
+    points: np.ndarray,
+    normals: np.ndarray,
+    prob: np.ndarray,
+    hand_pose: np.ndarray,
+    w_tac: np.ndarray,
+    com: np.ndarray | None,
+) -> _FrameArrays:
+    """Float arrays of one frame's inputs, or ValueError naming the one with the wrong shape."""
+    pts = np.asarray(points, dtype=np.float64)
+    nrm = np.asarray(normals, dtype=np.float64)
+    c = np.asarray(prob, dtype=np.float64)
+    pose = np.asarray(hand_pose, dtype=np.float64)
+    w = np.asarray(w_tac, dtype=np.float64)
+    com = None if com is None else np.asarray(com, dtype=np.float64)
+    n = len(c) if c.ndim == 1 else -1
+    for name, arr, shape in (("prob", c, (n,)), ("points", pts, (n, 3)), ("normals", nrm, (n, 3)),
+                             ("hand_pose", pose, (7,)), ("w_tac", w, (6,)), ("com", com, (3,))):  # fmt: skip
+        if arr is not None and arr.shape != shape:
+            raise ValueError(f"{name} has shape {arr.shape}, expected {shape}")
+    return pts, nrm, c, pose, w, com
 
 
 def slots_for(n: int, max_points: int) -> int:
@@ -220,40 +258,37 @@ class SocpSolver:
         More than max_points candidates: the highest-c max_points are solved, the rest get zero force.
         """
         cfg = self.config
-        pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-        nrm = np.asarray(normals_world, dtype=np.float64).reshape(-1, 3)
-        c = np.asarray(prob, dtype=np.float64).reshape(-1)
+        try:
+            arrays_in = _frame_arrays(points_world, normals_world, prob, hand_pose, w_tac, com_world)
+        except (TypeError, ValueError) as exc:
+            n_guess = int(np.size(prob)) if np.ndim(prob) == 1 else 0
+            return FrameSolution(np.zeros((n_guess, 3)), "invalid_input", "", float("nan"), False, str(exc))
+        pts, nrm, c, pose, w_tac, com = arrays_in
         n = len(pts)
         zeros = np.zeros((n, 3))
 
         def invalid(status: str, reason: str) -> FrameSolution:
             return FrameSolution(zeros, status, "", float("nan"), False, reason)
 
-        if len(nrm) != n or len(c) != n:
-            return invalid("invalid_input", f"points {pts.shape}, normals {nrm.shape}, prob {c.shape} disagree")
         if n == 0:
             return invalid("no_candidates", "no candidate points")
-        arrays = {"points": pts, "normals": nrm, "prob": c, "hand_pose": hand_pose, "w_tac": w_tac}
-        if com_world is not None:
-            arrays["com"] = com_world
+        arrays = {"points": pts, "normals": nrm, "prob": c, "hand_pose": pose, "w_tac": w_tac, "mass": mass}
+        if com is not None:
+            arrays["com"] = com
         for name, arr in arrays.items():
-            if not np.all(np.isfinite(np.asarray(arr, dtype=np.float64))):
+            if not np.all(np.isfinite(arr)):
                 return invalid("invalid_input", f"non-finite values in {name}")
-        if not np.isfinite(mass):
-            return invalid("invalid_input", "non-finite mass")
         norms = np.linalg.norm(nrm, axis=1)
-        if np.any(norms < 1e-9):
-            return invalid("invalid_input", "zero-length normal")
+        if np.any(norms < 1e-9) or np.linalg.norm(pose[3:]) < 1e-9:
+            return invalid("invalid_input", "zero-length normal or quaternion")
 
         notes: list[str] = []
         keep = np.arange(n)
         if n > cfg.max_points:
             keep = np.flatnonzero(select_candidates(c, cfg.max_points, min_prob=-np.inf))
             notes.append(f"kept {cfg.max_points} of {n} candidates")
-        hand_pose = np.asarray(hand_pose, dtype=np.float64)
-        g = grasp_matrix(pts[keep], hand_pose)
-        w_tac = np.asarray(w_tac, dtype=np.float64)
-        w_grav = gravity_wrench(hand_pose, mass, com_world)
+        g = grasp_matrix(pts[keep], pose)
+        w_grav = gravity_wrench(pose, float(mass), com)
         target = w_tac - w_grav
         # Solve for f / scale: the problem is homogeneous in (f, W), and O(1) data makes the solvers'
         # absolute tolerances relative to the frame's load, from 0.1 N to 100 N alike.
@@ -284,7 +319,8 @@ class SocpSolver:
                 notes.append(f"{name}: status {status}")
                 continue
             f = f[: 3 * len(keep)].reshape(-1, 3)
-            violation = float(np.max(np.linalg.norm(f, axis=1) - cfg.cone_ratio * np.einsum("ij,ij->i", f, unit_n)))
+            along = cfg.cone_ratio * np.einsum("ij,ij->i", f, unit_n)
+            violation = float(np.max(np.linalg.norm(f, axis=1) - along))
             if violation > _CONE_TOL * max(1.0, float(np.abs(f).max())):
                 notes.append(f"{name}: cone violated by {violation:.2e}")
                 continue
@@ -346,15 +382,32 @@ class SocpSolver:
         )
 
 
-def solve_frame(points_world, normals_world, prob, hand_pose, w_tac, mass=0.0, com_world=None,
-                config: SocpConfig | None = None) -> FrameSolution:  # fmt: skip
+def solve_frame(
+    points_world: np.ndarray,
+    normals_world: np.ndarray,
+    prob: np.ndarray,
+    hand_pose: np.ndarray,
+    w_tac: np.ndarray,
+    mass: float = 0.0,
+    com_world: np.ndarray | None = None,
+    config: SocpConfig | None = None,
+) -> FrameSolution:
     """One-off convenience; for many frames keep a SocpSolver (or call solve_frames) to reuse compilations."""
-    return SocpSolver(config or SocpConfig()).solve_frame(points_world, normals_world, prob, hand_pose, w_tac,
-                                                          mass, com_world)  # fmt: skip
+    solver = SocpSolver(config or SocpConfig())
+    return solver.solve_frame(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world)
 
 
-def solve_frames(points_world, normals_world, prob, hand_pose, w_tac, mass=0.0, com_world=None,
-                 config: SocpConfig | None = None, min_prob: float = 0.0) -> FramesSolution:  # fmt: skip
+def solve_frames(
+    points_world: np.ndarray,
+    normals_world: np.ndarray,
+    prob: np.ndarray,
+    hand_pose: np.ndarray,
+    w_tac: np.ndarray,
+    mass: float = 0.0,
+    com_world: np.ndarray | None = None,
+    config: SocpConfig | None = None,
+    min_prob: float = 0.0,
+) -> FramesSolution:
     """All frames with one SocpSolver, so each slot count compiles once."""
-    return SocpSolver(config or SocpConfig()).solve_frames(points_world, normals_world, prob, hand_pose, w_tac,
-                                                           mass, com_world, min_prob)  # fmt: skip
+    solver = SocpSolver(config or SocpConfig())
+    return solver.solve_frames(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world, min_prob)

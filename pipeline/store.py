@@ -58,8 +58,7 @@ def _describe(arr_shape: tuple[int, ...], dtype: Any) -> str:
     return f"shape {arr_shape} dtype {np.dtype(dtype).name}"
 
 
-def _check_array(spec_name: str, name: str, spec: ArraySpec, shape: tuple[int, ...], dtype: Any, dims: Sequence[str] | None) -> None:
-    where = f"{spec_name}.{name}"
+def _check_array(where: str, spec: ArraySpec, shape: tuple[int, ...], dtype: Any, dims: Sequence[str] | None) -> None:
     if len(shape) != len(spec.dims):
         raise SchemaError(f"{where}: expected {len(spec.dims)} dims {spec.dims}, found {_describe(shape, dtype)}")
     if dims is not None and tuple(dims) != spec.dims:
@@ -176,7 +175,7 @@ class ArtifactWriter:
         """Write a whole array (numpy, or dask whose blocks along axis 0 align with shards)."""
         spec = self._spec(name)
         where = f"{self.spec.name}.{name}"
-        _check_array(self.spec.name, name, spec, tuple(values.shape), spec.dtype, None)
+        _check_array(where, spec, tuple(values.shape), spec.dtype, None)
         shape = tuple(int(s) for s in values.shape)
         if isinstance(values, da.Array):
             values = values.rechunk({i: -1 for i in range(1, values.ndim)})
@@ -279,7 +278,7 @@ def open_artifact(path: Path | str, spec: ArtifactSpec) -> Artifact:
                 continue
             raise SchemaError(f"{path}: array {name!r} missing (schema {spec.name} v{spec.version})")
         arr = group[name]
-        _check_array(str(path), name, aspec, tuple(arr.shape), arr.dtype, arr.metadata.dimension_names)
+        _check_array(f"{path}: {spec.name}.{name}", aspec, tuple(arr.shape), arr.dtype, arr.metadata.dimension_names)
         shapes[name] = tuple(arr.shape)
         if name in ragged_offsets:
             offsets[name] = arr[...]

@@ -81,7 +81,7 @@ def test_three_nn_interpolation_linear_at_sources_and_weights_sum_to_one() -> No
     rng = np.random.default_rng(3)
     src = torch.from_numpy(rng.random((2, 50, 3))).float()
     lin = lambda p: p @ torch.tensor([[1.0], [-2.0], [0.5]]) + 0.25  # noqa: E731
-    dst = torch.cat([src[:, :20], torch.rand(2, 10, 3)], dim=1)
+    dst = torch.cat([src[:, :20], torch.from_numpy(rng.random((2, 10, 3))).float()], dim=1)
     out = three_nn_interpolate(dst, src, lin(src))
     torch.testing.assert_close(out[:, :20], lin(src[:, :20]), rtol=0, atol=1e-6)
     idx, w = three_nn(dst, src)
@@ -91,8 +91,10 @@ def test_three_nn_interpolation_linear_at_sources_and_weights_sum_to_one() -> No
     d2 = square_distance(dst, src)
     ref = d2.sort(-1).values[..., :3]
     torch.testing.assert_close(torch.gather(d2, 2, idx), ref)
-    far = 1.0 / (ref[:, 20:] + 1e-12)
-    torch.testing.assert_close(w[:, 20:], far / far.sum(-1, keepdim=True), rtol=1e-4, atol=1e-6)
+    # weights 1/d^2 from the exact (direct) distances, float64 so the check is tight
+    d64 = ((index_points(src.double(), idx) - dst.double().unsqueeze(2)) ** 2).sum(-1)
+    far = 1.0 / (d64[:, 20:] + 1e-12)
+    torch.testing.assert_close(w[:, 20:].double(), far / far.sum(-1, keepdim=True), rtol=1e-5, atol=1e-6)
     # a constant field is reproduced everywhere
     torch.testing.assert_close(three_nn_interpolate(dst, src, torch.full((2, 50, 2), 3.0)), torch.full((2, 30, 2), 3.0))
 

@@ -1,0 +1,98 @@
+"""A tiny training run learns a rule, is bitwise reproducible, and checkpoints round-trip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from learning.data import Batch, Sample, iterate_batches, with_indices
+from learning.losses import LossConfig
+from learning.metrics import f1_aggregate
+from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
+from learning.train import History, OptimConfig, load_checkpoint, predict, save_checkpoint, train
+
+CFG = NetConfig(
+    sa1=SAConfig(32, 0.01, 16, (16, 16)),
+    sa2=SAConfig(8, 0.03, 16, (16, 32)),
+    sa3_mlp=(32,),
+    fp1_mlp=(32,),
+    fp2_mlp=(32,),
+    fp3_mlp=(32,),
+    prob_head=(16, 1),
+    force_head=(16, 3),
+    n_tool=32,
+)
+N_TOOL = 32
+EPOCHS = 50
+
+
+def _sample(rng: np.random.Generator) -> Sample:
+    """32 tool points above a table patch of 32 points; contact (and a 1 N normal force) where z < 2 mm."""
+    tool = np.c_[rng.uniform(0, 0.03, (N_TOOL, 2)), rng.uniform(0, 0.006, N_TOOL)]
+    env = np.c_[rng.uniform(0, 0.03, (32, 2)), np.zeros(32)]
+    feats = np.zeros((64, 16), np.float32)
+    feats[N_TOOL:, 0] = 1.0
+    contact = (tool[:, 2] < 0.002).astype(np.float32)
+    force = np.zeros((N_TOOL, 3), np.float32)
+    force[:, 2] = contact
+    return with_indices(Sample(np.concatenate([tool, env]).astype(np.float32), feats, contact, force), CFG)
+
+
+SAMPLES = [_sample(np.random.default_rng(i)) for i in range(8)]
+
+
+def _loader(split: str, epoch: int) -> list[Batch]:
+    if split == "val":
+        return list(iterate_batches(SAMPLES[:4], 4))
+    return list(iterate_batches(SAMPLES, 4, np.random.default_rng(epoch)))
+
+
+def _run(epochs: int = EPOCHS, init: dict[str, torch.Tensor] | None = None, lr: float = 3e-3) -> tuple[ContactFieldNet, History]:
+    torch.manual_seed(0)
+    model = ContactFieldNet(CFG)
+    hist = train(model, _loader, LossConfig(), OptimConfig(lr=lr, weight_decay=0.0), epochs, seed=0, init_state=init)
+    return model, hist
+
+
+@pytest.fixture(scope="module")
+def two_runs() -> tuple[tuple[ContactFieldNet, History], tuple[ContactFieldNet, History]]:
+    return _run(), _run()
+
+
+def test_training_learns_the_rule(two_runs: tuple) -> None:
+    (model, hist), _ = two_runs
+    assert len(hist.train_loss) == len(hist.val_loss) == len(hist.lr) == EPOCHS
+    assert hist.train_loss[-1] < hist.train_loss[0] / 5
+    assert hist.val_loss[-1] < hist.val_loss[0] / 5
+    prob, force = predict(model, iterate_batches(SAMPLES, 4))
+    gt = np.stack([s.prob for s in SAMPLES])
+    assert prob.shape == (8, 64) and force.shape == (8, 64, 3)
+    assert f1_aggregate(prob[:, :N_TOOL], gt) > 0.7
+    assert hist.best_state is not None and 0 <= hist.best_epoch < EPOCHS
+
+
+def test_training_is_bitwise_deterministic(two_runs: tuple) -> None:
+    (m1, h1), (m2, h2) = two_runs
+    assert h1.train_loss == h2.train_loss and h1.val_loss == h2.val_loss
+    s1, s2 = m1.state_dict(), m2.state_dict()
+    assert all(torch.equal(s1[k], s2[k]) for k in s1)
+    assert not torch.are_deterministic_algorithms_enabled()  # the caller's setting is restored
+
+
+def test_checkpoint_round_trip_and_stage2_fine_tuning(two_runs: tuple, tmp_path: Path) -> None:
+    (model, hist), _ = two_runs
+    path = tmp_path / "stage1.pt"
+    save_checkpoint(model, path)
+    state = load_checkpoint(path)
+    fresh = ContactFieldNet(CFG)
+    load_checkpoint(path, fresh)
+    batch = next(iterate_batches(SAMPLES, 8))
+    a, b = predict(model, [batch]), predict(fresh, [batch])
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    # stage 2 starts where stage 1 ended: its first epoch is already near the stage-1 loss
+    _, h2 = _run(epochs=2, init=state, lr=5e-6)
+    assert h2.train_loss[0] < hist.train_loss[0] / 3
+    assert h2.lr[0] == 5e-6

@@ -1,0 +1,115 @@
+"""Heuristic contact probability for real frames (DESIGN 5.7): candidate band, noise gate, soft labels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from physics.labels import contact_probability
+from physics.pseudo_labels import (
+    HeuristicParams,
+    candidate_mask,
+    contact_signal,
+    heuristic_probability,
+    noise_thresholds,
+)
+
+TABLE_Z = 0.1
+SIGMA = 1e-5  # marker noise per component (m)
+
+
+def noisy_markers(rng: np.random.Generator, frames: int, sigma: float = SIGMA) -> np.ndarray:
+    rest = rng.normal(scale=1e-3, size=(1, 2, 63, 3))  # an arbitrary rest field: only changes matter
+    return rest + rng.normal(scale=sigma, size=(frames, 2, 63, 3))
+
+
+def column_points(heights: np.ndarray, frames: int) -> np.ndarray:
+    pts = np.stack([np.zeros_like(heights), np.linspace(0, 0.01, len(heights)), TABLE_Z + heights], axis=-1)
+    return np.broadcast_to(pts, (frames, *pts.shape)).copy()
+
+
+def pressed_episode(rng: np.random.Generator, frames: int = 60, onset: int = 30) -> np.ndarray:
+    m = noisy_markers(rng, frames)
+    m[onset:] += 20 * SIGMA  # a press: every marker moves well beyond the noise
+    return m
+
+
+def test_candidates_are_strictly_below_the_band() -> None:
+    heights = np.array([-0.002, 0.0, 0.002, 0.0049, 0.005, 0.0051, 0.02])
+    pts = column_points(heights, 2)
+    expected = [True, True, True, True, False, False, False]
+    np.testing.assert_array_equal(candidate_mask(pts, TABLE_Z, 0.005), [expected] * 2)
+    # A per-frame table height shifts the band with it.
+    np.testing.assert_array_equal(candidate_mask(pts, np.array([TABLE_Z, TABLE_Z + 0.01]), 0.005)[1], heights < 0.015)
+    rng = np.random.default_rng(0)
+    prob, in_contact, _ = heuristic_probability(pts.repeat(30, axis=0)[:60], TABLE_Z, pressed_episode(rng),
+                                                np.zeros(60, dtype=int))  # fmt: skip
+    assert in_contact[40:].all()
+    np.testing.assert_array_equal(prob[40:] > 0, np.broadcast_to(expected, (20, len(heights))))
+
+
+def test_labels_are_the_sim_labels_and_decrease_with_height() -> None:
+    heights = np.linspace(-0.003, 0.0049, 80)
+    rng = np.random.default_rng(1)
+    prob, in_contact, _ = heuristic_probability(column_points(heights, 60), TABLE_Z, pressed_episode(rng), np.zeros(60))
+    label = prob[in_contact][0]
+    np.testing.assert_allclose(label, contact_probability(heights), rtol=1e-12)  # same c(gap) as sim
+    assert np.all(label[heights <= 0] == 1.0)
+    assert np.all(np.diff(label[heights > 0]) < 0)
+    assert label[-1] == pytest.approx(0.5, abs=0.02)  # ~0.5 at the 5 mm band edge
+
+
+def test_no_contact_frames_give_all_zero_labels() -> None:
+    rng = np.random.default_rng(2)
+    pts = column_points(np.linspace(-0.002, 0.004, 10), 50)
+    still = np.broadcast_to(noisy_markers(rng, 1), (50, 2, 63, 3))  # no change at all
+    prob, in_contact, thr = heuristic_probability(pts, TABLE_Z, still, np.zeros(50))
+    assert not in_contact.any() and not prob.any() and thr.tolist() == [0.0]
+    noise = noisy_markers(rng, 50)
+    prob, in_contact, _ = heuristic_probability(pts, TABLE_Z, noise, np.zeros(50), HeuristicParams(noise_k=10.0))
+    assert not in_contact.any() and not prob.any()
+
+
+def test_gate_false_positive_rate_on_pure_noise_is_nominal() -> None:
+    rng = np.random.default_rng(3)
+    episodes, frames, n_pre, k = 150, 100, 30, 2.0
+    markers = np.concatenate([noisy_markers(rng, frames) for _ in range(episodes)])
+    episode = np.repeat(np.arange(episodes), frames)
+    points = np.zeros((len(episode), 1, 3))
+    params = HeuristicParams(noise_frames=n_pre, noise_k=k)
+    _, in_contact, thr = heuristic_probability(points, 0.0, markers, episode, params)
+    assert thr.shape == (episodes,) and np.all(np.isfinite(thr))
+    after = np.tile(np.arange(frames) > n_pre, episodes)  # frames not used for the threshold
+    fpr = in_contact[after].mean()
+    # Prediction bound for Gaussian noise from n samples: P(t_{n-1} > k / sqrt(1 + 1/n)); nominal 1 - Φ(k).
+    expected = stats.t.sf(k / np.sqrt(1 + 1 / n_pre), n_pre - 1)
+    nominal = stats.norm.sf(k)
+    assert fpr == pytest.approx(expected, abs=0.006)
+    assert 0.6 * nominal < fpr < 1.6 * nominal
+
+
+def test_signal_is_relative_to_each_episodes_first_frame_in_any_frame_order() -> None:
+    rng = np.random.default_rng(4)
+    a, b = pressed_episode(rng), noisy_markers(rng, 60) + 0.01  # b sits at a different rest field
+    episode = np.repeat([7, 3], 60)
+    markers = np.concatenate([a, b])
+    signal = contact_signal(markers, episode)
+    assert signal[0] == 0.0 and signal[60] == 0.0
+    assert signal[40] == pytest.approx(np.linalg.norm(a[40] - a[0], axis=-1).mean())
+    # Interleaving the two episodes' frames changes nothing (order within an episode is kept).
+    perm = np.stack([np.arange(60), np.arange(60, 120)], axis=1).ravel()
+    np.testing.assert_allclose(contact_signal(markers[perm], episode[perm]), signal[perm])
+    ids, thr = noise_thresholds(signal, episode, 10, 3.0)
+    ids2, thr2 = noise_thresholds(signal[perm], episode[perm], 10, 3.0)
+    assert ids.tolist() == [3, 7] and ids2.tolist() == [3, 7]
+    np.testing.assert_allclose(thr2, thr)
+    pre = signal[61:71]  # episode 3's frames 1..10
+    assert thr[0] == pytest.approx(pre.mean() + 3.0 * pre.std(ddof=1))
+
+
+def test_episode_too_short_for_a_threshold_is_never_in_contact() -> None:
+    rng = np.random.default_rng(5)
+    markers = pressed_episode(rng, frames=2, onset=1)
+    _, in_contact, thr = heuristic_probability(np.zeros((2, 1, 3)), 0.0, markers, np.zeros(2))
+    assert np.isinf(thr[0]) and not in_contact.any()
