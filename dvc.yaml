@@ -152,6 +152,7 @@ stages:
     cmd: scf run stage measure
     deps:
       - physics/__init__.py
+      - physics/calibration.py
       - physics/effects/__init__.py
       - physics/effects/base.py
       - physics/effects/camera.py
@@ -198,3 +199,74 @@ stages:
       - artifacts/real/measured.zarr
       - artifacts/real/calibration.zarr
       - artifacts/real/oracle.zarr
+  calibrate:
+    cmd: scf run stage calibrate
+    deps:
+      - physics/__init__.py
+      - physics/calibration.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/pads.py
+      - physics/sensor.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/measurement.py
+      - schemas/params/real.py
+      - stages/__init__.py
+      - stages/calibrate.py
+      - artifacts/real/calibration.zarr
+    params:
+      - seed
+      - calibrate
+    outs:
+      - artifacts/real/calibration.json
+  label-real:
+    cmd: scf run stage label-real
+    deps:
+      - physics/__init__.py
+      - physics/calibration.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/pseudo_labels.py
+      - physics/sensor.py
+      - physics/socp.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/measurement.py
+      - schemas/params/real.py
+      - schemas/real.py
+      - stages/__init__.py
+      - stages/calibrate.py
+      - stages/common.py
+      - stages/label_real.py
+      - artifacts/real/measured.zarr
+      - artifacts/real/calibration.json
+    params:
+      - seed
+      - label_real
+    outs:
+      - artifacts/real/labels.zarr

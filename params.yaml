@@ -99,3 +99,15 @@ measure:
   source: world
   world: default
   path:
+calibrate:
+  force_only: true
+  settle_fraction: 0.5
+label_real:
+  eps: 0.005
+  noise_frames: 10
+  noise_k: 3.0
+  lam: 0.001
+  socp_eps: 0.001
+  cone_ratio: 2.0
+  max_points: 64
+  frames_per_block: 256

@@ -137,7 +137,7 @@ def sample_environment_points(
     return np.ascontiguousarray(pts[:n], dtype=np.float32)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Sample:
     """One training/evaluation sample, numpy arrays (float32).
 
@@ -241,7 +241,7 @@ def with_indices(sample: Sample, config: NetConfig) -> Sample:
     return replace(sample, indices=precompute_indices(sample.xyz, config))
 
 
-@dataclass
+@dataclass(eq=False)
 class Batch:
     """A collated batch: xyz (B, N, 3), feats (B, N, C), prob (B, T), force (B, T, 3), tactile grids
     (B, 2, 15, 7, 9) and precomputed indices (batched) where the samples had them."""

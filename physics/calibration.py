@@ -2,7 +2,7 @@
 "Real-World Sensor Calibration").
 
 The rig grasps a reference block and known weights are placed on it. Per frame we have the tactile
-wrench W_tac (from the markers by the inverse linear model, `tactile_wrench`) and the known wrench
+wrench W_tac (from the markers by the inverse linear model, `physics.sensor.tactile_wrench`) and the known wrench
 W_known at the gripper (G frame, about G's origin, the physics.pads convention). The fit uses the
 CHANGE relative to the unloaded reference of the same recording,
 
@@ -25,7 +25,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from physics.pads import PadModel
+GRAVITY = 9.81  # m/s^2
+
 
 
 @dataclass
@@ -43,12 +44,6 @@ class CalibrationResult:
 
     def to_dict(self) -> dict[str, float | int | str]:
         return {k: (v if isinstance(v, str | int) else float(v)) for k, v in asdict(self).items()}
-
-
-def tactile_wrench(markers: np.ndarray, pad: PadModel) -> np.ndarray:
-    """(..., 6) grasp wrench in G from marker fields (..., 2, 63, 3) by the inverse linear model."""
-    pressure, traction = pad.loads_from_markers(np.asarray(markers, dtype=np.float64))
-    return pad.wrench_from_loads(pressure, traction)
 
 
 def fit_scale(
@@ -97,3 +92,31 @@ def fit_scale(
         max_residual=float(np.abs(res).max()),
         rows="force" if force_only else "wrench",
     )
+
+
+def loading_unloading_gap(w_z: np.ndarray, load: np.ndarray, loading: np.ndarray, scale: float) -> dict[str, object]:
+    """Difference of the calibrated vertical wrench between the way up and the way down, per load level.
+
+    The protocol visits each intermediate load twice (stacking, then unstacking); a rate-dependent or
+    relaxing gel reads differently on the two visits. Relative to the weight of that load; positive when
+    unloading reads higher.
+    """
+    rest = loading == 0
+    up = np.arange(len(load)) < int(np.argmax(load))
+    levels, gaps = [], []
+    for m in np.unique(load[rest]):
+        a, b = rest & up & (load == m), rest & ~up & (load == m)
+        if m > 0 and a.any() and b.any():
+            levels.append(float(m))
+            gaps.append(float(scale * (w_z[b].mean() - w_z[a].mean()) / (GRAVITY * m)))
+    return {"levels_kg": levels, "relative": gaps, "mean_abs_relative": float(np.mean(np.abs(gaps))) if gaps else 0.0}
+
+
+def settled_frames(loading: np.ndarray, fraction: float) -> np.ndarray:
+    """Rest frames past the first `fraction` of their hold: a viscoelastic gel must settle before it is read."""
+    rest = np.asarray(loading) == 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], rest.astype(np.int8), [0]])))
+    mask = np.zeros(len(rest), dtype=bool)
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        mask[start + int(np.ceil(fraction * (stop - start))) : stop] = True
+    return mask

@@ -171,6 +171,12 @@ def place_points(points_tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
+def place_points_per_frame(points_tool: np.ndarray, tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Each frame's own tool's points, (T, P, 3): points_tool (tools, P, 3) indexed by tool (T,), poses (T, 7)."""
+    rot = quat_to_matrix(poses[:, 3:])
+    return np.einsum("fij,fpj->fpi", rot, points_tool[tool]) + poses[:, None, :3]
+
+
 def _check_offsets(offsets: np.ndarray, n_frames: int, n_contacts: int) -> np.ndarray:
     offsets = np.asarray(offsets, dtype=np.int64)
     if offsets.shape != (n_frames + 1,):

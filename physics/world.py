@@ -14,12 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from physics.calibration import GRAVITY
 from physics.effects import BUILTIN, resolve
 from physics.pads import PadModel
 from physics.sensor import FilterConfig, SensorState, respond
-
-GRAVITY = 9.81
-
 
 def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma: float, dropout: float) -> list:
     """The world's sensor chain: its hidden effects, then the camera's gain error and tracking noise."""

@@ -6,6 +6,7 @@ a private staging dir, provenance is stamped, and only a stage that returns clea
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ class StageContext:
     staging: Staging
     inputs_seen: dict[str, dict[str, str]] = field(default_factory=dict)
     writers: dict[str, ArtifactWriter] = field(default_factory=dict)
+    documents: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def section(self) -> Any:
@@ -55,6 +57,22 @@ class StageContext:
         if ref.spec is None:
             raise RuntimeError(f"{key} is not a zarr artifact; use input_path")
         return open_artifact(path, ref.spec)
+
+    def read_json(self, key: str) -> dict[str, Any]:
+        """A JSON artifact input (its content hash goes into the provenance like any other input)."""
+        if key not in self.stage.inputs:
+            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
+        path = self.root / artifact(key).path
+        if not path.is_file():
+            raise UserError(f"{artifact(key).path}: input of stage {self.stage.name} is missing; run the stage that writes it first")
+        self.inputs_seen[key] = {"path": artifact(key).path, "hash": content_hash(path)}
+        return json.loads(path.read_text())
+
+    def write_json(self, key: str, document: dict[str, Any]) -> None:
+        """A JSON artifact output; written with the provenance under `scf` when the stage commits."""
+        if key not in self.stage.outputs or artifact(key).kind != "json":
+            raise RuntimeError(f"stage {self.stage.name} does not declare the JSON output {key!r}")
+        self.documents[key] = document
 
     def writer(self, key: str) -> ArtifactWriter:
         if key not in self.stage.outputs:
@@ -93,10 +111,13 @@ def run_stage(name: str, params_path: Path | str = "params.yaml", root: Path | s
         ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging)
         run(ctx)
         for key in stage.outputs:
-            if key not in ctx.writers and artifact(key).spec is not None:
+            if key not in ctx.writers and key not in ctx.documents:
                 raise SchemaError(f"stage {stage.name} finished without writing its output {key!r}")
         for key, w in ctx.writers.items():
             w.finalize(ctx.provenance(key))
+        for key, doc in ctx.documents.items():
+            text = json.dumps({**doc, "scf": ctx.provenance(key)}, indent=2, sort_keys=True, default=float)
+            staging.path_for(root / artifact(key).path).write_text(text + "\n")
         staging.commit()
     except BaseException:
         staging.discard()

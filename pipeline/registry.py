@@ -69,6 +69,8 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("measured", "artifacts/real/measured.zarr", "schemas.measurement:MEASURED"),
         ArtifactRef("calibration_recording", "artifacts/real/calibration.zarr", "schemas.measurement:CALIBRATION"),
         ArtifactRef("oracle", "artifacts/real/oracle.zarr", "schemas.oracle:ORACLE"),
+        ArtifactRef("calibration", "artifacts/real/calibration.json", kind="json"),
+        ArtifactRef("real_labels", "artifacts/real/labels.zarr", "schemas.real:REAL_LABELS"),
     )
 }
 
@@ -121,6 +123,22 @@ STAGES: tuple[Stage, ...] = (
         outputs=("measured", "calibration_recording", "oracle"),
         description="real measurements: a recording directory (import) or a synthetic world with hidden effects",
         extra_deps=("worlds",),
+    ),
+    Stage(
+        name="calibrate",
+        module="stages.calibrate",
+        sections=("calibrate",),
+        inputs=("calibration_recording",),
+        outputs=("calibration",),
+        description="scalar scale between the tactile wrench and the known applied wrench",
+    ),
+    Stage(
+        name="label-real",
+        module="stages.label_real",
+        sections=("label_real",),
+        inputs=("measured", "calibration"),
+        outputs=("real_labels",),
+        description="pseudo ground truth: heuristic contact probability and per-frame SOCP forces",
     ),
 )
 

@@ -12,4 +12,4 @@ hidden_effects:
   - {name: viscoelastic, params: {g: 0.35, tau_r: 0.4}}
   - {name: coupling, params: {w: 0.3, ell: 0.003}}
 gain_error: 1.12
-calibration: {weights: [0.1, 0.2], frames_per_level: 10}
+calibration: {weights: [0.1, 0.2]}

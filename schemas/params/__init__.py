@@ -12,6 +12,7 @@ from pydantic import Field
 from schemas.base import StrictModel
 from schemas.params.labels import LabelForceParams, LabelProbParams
 from schemas.params.measure import MeasureParams
+from schemas.params.real import CalibrateParams, LabelRealParams
 from schemas.params.scene import EpisodesParams, SceneParams
 from schemas.params.sensor import SensorParams
 from schemas.params.tools import ToolsParams
@@ -26,3 +27,5 @@ class Params(StrictModel):
     label_prob: LabelProbParams = LabelProbParams()
     label_force: LabelForceParams = LabelForceParams()
     measure: MeasureParams = MeasureParams()
+    calibrate: CalibrateParams = CalibrateParams()
+    label_real: LabelRealParams = LabelRealParams()

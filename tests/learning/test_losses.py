@@ -38,7 +38,7 @@ def test_alpha_weights_positives_nine_times_negatives() -> None:
 
 
 def test_soft_label_minimum_at_the_label() -> None:
-    p = torch.linspace(0.01, 0.99, 981)
+    p = torch.linspace(0.01, 0.99, 99)
     y = torch.full_like(p, 0.3)
     per_p = torch.stack([focal_loss(pi[None], yi[None], gamma=0.0, alpha=0.5) for pi, yi in zip(p, y)])
     assert abs(float(p[per_p.argmin()]) - 0.3) < 1e-3

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from physics.calibration import CalibrationResult, fit_scale, tactile_wrench
+from physics.calibration import CalibrationResult, fit_scale
+from physics.sensor import tactile_wrench
 from physics.pads import PadModel
 
 G = 9.81

@@ -294,3 +294,44 @@ def test_malformed_shapes_are_invalid_not_raised() -> None:
     assert not sol.valid and "hand_pose" in sol.reason
     sol = solve_frame(pts, normals, c, np.r_[pose[:3], 0.0, 0.0, 0.0, 0.0], w)
     assert not sol.valid and "quaternion" in sol.reason
+
+
+# --- acceptance: against an independent formulation ---------------------------------------------
+
+
+def _objective(g: np.ndarray, w: np.ndarray, f: np.ndarray, c: np.ndarray, lam: float, eps: float) -> float:
+    return float(np.sum((g @ f.reshape(-1) - w) ** 2) + lam * np.sum(np.sum(f**2, axis=1) / (c + eps)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_objective_matches_an_independent_clarabel_solve(seed: int) -> None:
+    import cvxpy as cp
+
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(14, 40))
+    pts, normals, _, _ = table_frame(n, seed)
+    c = rng.uniform(0.0, 1.0, n)
+    pose = hand_pose(euler=tuple(rng.uniform(-0.5, 0.5, 3)))
+    g = grasp_matrix(pts, pose)
+    f_true = np.zeros((n, 3))
+    f_true[:, 2] = rng.uniform(0.0, 2.0, n) * (c > 0.5)
+    w = g @ f_true.reshape(-1) + rng.normal(0, 0.05, 6)  # slightly inconsistent, as measurements are
+    cfg = SocpConfig(lam=1e-3, eps=1e-3, fallback=None)
+    sol = solve_frame(pts, normals, c, pose, w, config=cfg)
+    assert sol.valid and sol.solver == "ECOS"
+
+    f = cp.Variable((n, 3))
+    cons = [cp.norm(f[i]) <= 2 * (f[i] @ normals[i]) for i in range(n)]
+    obj = cp.sum_squares(g @ cp.vec(f, order="C") - w) + cfg.lam * cp.sum(
+        cp.multiply(1.0 / (c + cfg.eps), cp.sum(cp.square(f), axis=1)))
+    ref = cp.Problem(cp.Minimize(obj), cons)
+    ref.solve(solver="CLARABEL")
+    ours = _objective(g, w, sol.forces, c, cfg.lam, cfg.eps)
+    assert ours == pytest.approx(ref.value, rel=1e-4, abs=1e-9)
+    assert cone_violation(sol.forces, normals) <= 1e-6
+
+
+def test_zero_wrench_gives_zero_forces() -> None:
+    pts, normals, c, _ = table_frame()
+    sol = solve_frame(pts, normals, c, hand_pose(), np.zeros(6))
+    assert sol.valid and np.array_equal(sol.forces, np.zeros_like(sol.forces))

@@ -1,0 +1,91 @@
+"""Stage `label-real`: pseudo ground truth for the measured frames (heuristic probability + SOCP forces)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from physics.labels import place_points_per_frame, quat_to_matrix
+from physics.pseudo_labels import HeuristicParams, heuristic_probability
+from physics.sensor import tactile_wrench
+from physics.socp import SocpConfig, SocpSolver
+from pipeline.context import StageContext
+from pipeline.runtime import map_items
+from schemas.real import STATUS_NAMES
+from stages.calibrate import nominal_pad
+from stages.common import episode_slices
+
+
+@dataclass(frozen=True)
+class Block:
+    """A run of frames to solve: world points and inward normals of the candidates, poses, wrenches."""
+
+    points: np.ndarray  # (F, P, 3)
+    normals: np.ndarray  # (F, P, 3) inward
+    prob: np.ndarray  # (F, P)
+    hand_pose: np.ndarray  # (F, 7)
+    wrench: np.ndarray  # (F, 6)
+    solve: np.ndarray  # (F,) bool: frames in contact
+
+
+def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """(forces, status index, residual, reasons) of one block; frames out of contact get zero force."""
+    n = len(block.prob)
+    forces = np.zeros(block.points.shape)
+    status = np.zeros(n, dtype=np.int8)  # no_contact
+    residual = np.zeros(n)
+    reasons = [""] * n
+    idx = np.flatnonzero(block.solve)
+    if idx.size:
+        sol = SocpSolver(config).solve_frames(block.points[idx], block.normals[idx], block.prob[idx],
+                                              block.hand_pose[idx], block.wrench[idx])
+        forces[idx] = sol.forces
+        residual[idx] = sol.residual_norm
+        for j, i in enumerate(idx):
+            s = str(sol.status[j])
+            status[i] = STATUS_NAMES.index(s) if sol.valid[j] and s in STATUS_NAMES else (
+                STATUS_NAMES.index("no_candidates") if s == "no_candidates" else STATUS_NAMES.index("invalid"))
+            reasons[i] = str(sol.reason[j])
+    return forces, status, residual, reasons
+
+
+def run(ctx: StageContext) -> None:
+    p = ctx.section
+    m = ctx.read("measured")
+    cal = ctx.read_json("calibration")
+    tool, pose = m.numpy("tool"), m.numpy("tool_pose")
+    points = place_points_per_frame(m.numpy("tool_points").astype(np.float64), tool, pose)
+    rot = quat_to_matrix(pose[:, 3:])
+    normals = -np.einsum("fij,fpj->fpi", rot, m.numpy("tool_normals").astype(np.float64)[tool])
+    markers = m.numpy("markers").astype(np.float64)
+    prob, in_contact, _ = heuristic_probability(
+        points, m.numpy("table_z"), markers, m.numpy("episode"),
+        HeuristicParams(eps=p.eps, noise_frames=p.noise_frames, noise_k=p.noise_k),
+    )
+    # the rig zeroes its wrench on the episode's first frame (tool in the air), then calibrates the scale
+    half_gap = m.numpy("grasp_half_gap")
+    wrench = np.zeros((len(tool), 6))
+    for e, frames in episode_slices(m):
+        w = tactile_wrench(markers[frames], nominal_pad(m.attrs["sensor_model"], float(half_gap[e])))
+        wrench[frames] = cal["scale"] * (w - w[0])
+    config = SocpConfig(lam=p.lam, eps=p.socp_eps, cone_ratio=p.cone_ratio, max_points=p.max_points)
+    step = p.frames_per_block
+    blocks = [
+        Block(points[i : i + step], normals[i : i + step], prob[i : i + step], m.numpy("hand_pose")[i : i + step],
+              wrench[i : i + step], in_contact[i : i + step])
+        for i in range(0, len(tool), step)
+    ]
+    results = map_items(solve_block, blocks, label="label-real", config=config)
+    status = np.concatenate([r[1] for r in results])
+    w = ctx.writer("real_labels")
+    w.write("prob", prob)
+    w.write("force", np.concatenate([r[0] for r in results]))
+    w.write("in_contact", in_contact.astype(np.int8))
+    w.write("valid", np.isin(status, [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]).astype(np.int8))
+    w.write("status", status)
+    w.write("wrench_residual", np.concatenate([r[2] for r in results]))
+    w.write("wrench_tac", wrench)
+    reasons = sorted({r for res in results for r in res[3] if r})
+    w.set_attrs(status_names=list(STATUS_NAMES), reasons=reasons, calibration_scale=cal["scale"])
+
