@@ -270,3 +270,75 @@ stages:
       - label_real
     outs:
       - artifacts/real/labels.zarr
+  train:
+    foreach:
+      aligned:
+        reads: artifacts/models/sim-only
+      sim-only:
+        reads: artifacts/real/labels.zarr
+      real-only:
+        reads: artifacts/real/labels.zarr
+      no-tactile:
+        reads: artifacts/real/labels.zarr
+      no-prob:
+        reads: artifacts/real/labels.zarr
+      bce:
+        reads: artifacts/real/labels.zarr
+      tactile-2d:
+        reads: artifacts/real/labels.zarr
+      ncf:
+        reads: artifacts/real/labels.zarr
+    do:
+      cmd: scf run stage train@${key}
+      deps:
+        - learning/__init__.py
+        - learning/data.py
+        - learning/losses.py
+        - learning/ops.py
+        - learning/pointnet2.py
+        - learning/samples.py
+        - learning/train.py
+        - learning/variants.py
+        - physics/__init__.py
+        - physics/environment.py
+        - physics/labels.py
+        - physics/pads.py
+        - physics/tools.py
+        - pipeline/__init__.py
+        - pipeline/context.py
+        - pipeline/errors.py
+        - pipeline/params.py
+        - pipeline/runtime.py
+        - pipeline/store.py
+        - schemas/__init__.py
+        - schemas/artifacts.py
+        - schemas/base.py
+        - schemas/dynamics.py
+        - schemas/labels.py
+        - schemas/measurement.py
+        - schemas/params/train.py
+        - schemas/real.py
+        - schemas/tactile.py
+        - schemas/tools.py
+        - stages/__init__.py
+        - stages/common.py
+        - stages/train.py
+        - artifacts/tools.zarr
+        - artifacts/sim/dynamics.zarr
+        - artifacts/sim/tactile.zarr
+        - artifacts/sim/label_prob.zarr
+        - artifacts/sim/label_force.zarr
+        - artifacts/real/measured.zarr
+        - artifacts/real/calibration.json
+        - artifacts/real/labels.zarr
+        - ${item.reads}
+      params:
+        - seed
+        - train
+      outs:
+        - artifacts/models/${key}
+      plots:
+        - artifacts/plots/train-${key}.json:
+            cache: false
+            x: epoch
+            y: train_loss

@@ -111,3 +111,28 @@ label_real:
   cone_ratio: 2.0
   max_points: 64
   frames_per_block: 256
+train:
+  device: cpu
+  sim:
+    frames: 160
+    epochs: 2
+    batch: 16
+    lr: 0.0001
+    translation: 0.1
+    rotation_deg: 30.0
+  real:
+    frames: 96
+    epochs: 2
+    batch: 16
+    lr: 5e-06
+    translation: 0.05
+    rotation_deg: 15.0
+  val_fraction: 0.2
+  jitter: 0.001
+  tactile_noise: 0.001
+  env_points: 512
+  env_radius: 0.1
+  weight_decay: 0.01
+  plateau_patience: 10
+  plateau_factor: 0.5
+  threads: 1

@@ -106,11 +106,14 @@ def run_all(
 def run_stage_cmd(
     name: Annotated[str, typer.Argument(help="stage name, e.g. tools, label-real")],
     params: Annotated[Path, typer.Option("--params", "-p", help="params file")] = Path("params.yaml"),
+    device: Annotated[str | None, typer.Option("--device", help="training device: cpu or cuda (train@* only)")] = None,
 ) -> None:
     """Run one stage now, regardless of the cache (`dvc repro` calls this)."""
     from pipeline.context import run_stage
 
-    paths = run_stage(name, params)
+    if device not in (None, "cpu", "cuda"):
+        raise UserError(f"--device: expected cpu or cuda, found {device!r}")
+    paths = run_stage(name, params, options={"device": device} if device else None)
     for p in paths:
         out.print(f"[green]wrote[/] {os.path.relpath(p)}")
 

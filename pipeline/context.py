@@ -34,6 +34,8 @@ class StageContext:
     inputs_seen: dict[str, dict[str, str]] = field(default_factory=dict)
     writers: dict[str, ArtifactWriter] = field(default_factory=dict)
     documents: dict[str, dict[str, Any]] = field(default_factory=dict)
+    directories: dict[str, Path] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)  # run-time options from the CLI (e.g. device)
 
     @property
     def section(self) -> Any:
@@ -50,23 +52,39 @@ class StageContext:
         if key not in self.stage.inputs:
             raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
         ref = artifact(key)
-        path = self.root / ref.path
-        if not path.exists():
-            raise UserError(f"{ref.path}: input of stage {self.stage.name} is missing; run the stage that writes it first")
-        self.inputs_seen[key] = {"path": ref.path, "hash": content_hash(path)}
         if ref.spec is None:
-            raise RuntimeError(f"{key} is not a zarr artifact; use input_path")
-        return open_artifact(path, ref.spec)
+            raise RuntimeError(f"{key} is not a zarr artifact")
+        return open_artifact(self._input(key), ref.spec)
+
+    def _input(self, key: str, variant: str | None = None) -> Path:
+        """Check an input exists and record its content hash for the provenance."""
+        rel = self.stage.path(key, variant)
+        path = self.root / rel
+        if not path.exists():
+            raise UserError(f"{rel}: input of stage {self.stage.run_name} is missing; run the stage that writes it first")
+        self.inputs_seen[key if variant is None else f"{key}@{variant}"] = {"path": rel, "hash": content_hash(path)}
+        return path
+
+    def read_variant_dir(self, key: str, variant: str) -> Path:
+        """Another variant's directory output this variant builds on (declared in `variant_inputs`)."""
+        if variant not in self.stage.variant_inputs.get(self.stage.variant or "", ()):
+            raise RuntimeError(f"{self.stage.run_name} does not declare that it reads {key}@{variant}")
+        return self._input(key, variant)
+
+    def output_dir(self, key: str) -> Path:
+        """A directory output, built in staging and committed with the rest."""
+        if key not in self.stage.outputs or artifact(key).kind != "dir":
+            raise RuntimeError(f"stage {self.stage.name} does not declare the directory output {key!r}")
+        path = self.staging.path_for(self.root / self.stage.path(key))
+        path.mkdir(parents=True)
+        self.directories[key] = path
+        return path
 
     def read_json(self, key: str) -> dict[str, Any]:
         """A JSON artifact input (its content hash goes into the provenance like any other input)."""
         if key not in self.stage.inputs:
             raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        path = self.root / artifact(key).path
-        if not path.is_file():
-            raise UserError(f"{artifact(key).path}: input of stage {self.stage.name} is missing; run the stage that writes it first")
-        self.inputs_seen[key] = {"path": artifact(key).path, "hash": content_hash(path)}
-        return json.loads(path.read_text())
+        return json.loads(self._input(key).read_text())
 
     def write_json(self, key: str, document: dict[str, Any]) -> None:
         """A JSON artifact output; written with the provenance under `scf` when the stage commits."""
@@ -80,7 +98,7 @@ class StageContext:
         ref = artifact(key)
         if ref.spec is None:
             raise RuntimeError(f"{key} is not a zarr artifact; use output_path")
-        w = ArtifactWriter(self.staging.path_for(self.root / ref.path), ref.spec)
+        w = ArtifactWriter(self.staging.path_for(self.root / self.stage.path(key)), ref.spec)
         self.writers[key] = w
         return w
 
@@ -88,7 +106,7 @@ class StageContext:
         spec = artifact(key).spec
         sections = {s: getattr(self.params, s).model_dump(mode="json") for s in self.stage.sections}
         return {
-            "stage": self.stage.name,
+            "stage": self.stage.run_name,
             "schema": {"name": spec.name, "version": spec.version} if spec else None,
             "params": {"seed": self.seed, **sections},
             "inputs": dict(sorted(self.inputs_seen.items())),
@@ -96,7 +114,9 @@ class StageContext:
         }
 
 
-def run_stage(name: str, params_path: Path | str = "params.yaml", root: Path | str = ".") -> list[Path]:
+def run_stage(
+    name: str, params_path: Path | str = "params.yaml", root: Path | str = ".", options: dict[str, Any] | None = None
+) -> list[Path]:
     """Run one stage now; returns the committed output paths."""
     stage = get_stage(name)
     root = Path(root).resolve()
@@ -106,20 +126,21 @@ def run_stage(name: str, params_path: Path | str = "params.yaml", root: Path | s
     artifacts_dir.mkdir(exist_ok=True)
     recover(artifacts_dir)
     run = stage.run_function()
-    staging = Staging(artifacts_dir, stage.name)
+    staging = Staging(artifacts_dir, stage.run_name.replace("@", "-"))
     try:
-        ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging)
+        ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
+                           options=dict(options or {}))
         run(ctx)
         for key in stage.outputs:
-            if key not in ctx.writers and key not in ctx.documents:
+            if key not in ctx.writers and key not in ctx.documents and key not in ctx.directories:
                 raise SchemaError(f"stage {stage.name} finished without writing its output {key!r}")
         for key, w in ctx.writers.items():
             w.finalize(ctx.provenance(key))
         for key, doc in ctx.documents.items():
             text = json.dumps({**doc, "scf": ctx.provenance(key)}, indent=2, sort_keys=True, default=float)
-            staging.path_for(root / artifact(key).path).write_text(text + "\n")
+            staging.path_for(root / stage.path(key)).write_text(text + "\n")
         staging.commit()
     except BaseException:
         staging.discard()
         raise
-    return [root / artifact(k).path for k in stage.outputs]
+    return [root / stage.path(k) for k in stage.outputs]

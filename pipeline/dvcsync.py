@@ -81,18 +81,30 @@ def stage_code_modules(stage: Stage) -> list[str]:
     return mods
 
 
-def stage_entry(stage: Stage, root: Path, params_file: str = "params.yaml") -> dict:
-    deps = module_deps(stage_code_modules(stage), root) + list(stage.extra_deps) + [artifact(k).path for k in stage.inputs]
-    params = ["seed", *stage.sections]
-    entry: dict = {"cmd": f"scf run stage {stage.name}" + (f" --params {params_file}" if params_file != "params.yaml" else "")}
-    entry["deps"] = deps
-    entry["params"] = params if params_file == "params.yaml" else [{params_file: params}]
-    outs = [artifact(k).path for k in stage.outputs if k not in stage.metrics]
+def stage_entry(stage: Stage, root: Path) -> dict:
+    """The dvc.yaml entry of a stage; a stage with variants becomes a `foreach` over them."""
+    inputs = [stage.path(k) for k in stage.inputs]
+    deps = module_deps(stage_code_modules(stage), root) + list(stage.extra_deps) + inputs
+    entry: dict = {"cmd": f"scf run stage {stage.name}" + ("@${key}" if stage.variants else "")}
+    if stage.variants:
+        # a variant that builds on another (aligned on sim-only) depends on its output; the others name an
+        # input they read anyway, so every item has the same keys
+        entry["deps"] = deps + ["${item.reads}"]
+    else:
+        entry["deps"] = deps
+    entry["params"] = ["seed", *stage.sections]
+    outs = [stage.path(k) for k in stage.outputs if k not in stage.metrics and k not in stage.plots]
     if outs:
         entry["outs"] = outs
     if stage.metrics:
-        entry["metrics"] = [{artifact(k).path: {"cache": False}} for k in stage.metrics]
-    return entry
+        entry["metrics"] = [{stage.path(k): {"cache": False}} for k in stage.metrics]
+    if stage.plots:
+        entry["plots"] = [{stage.path(k): {"cache": False, "x": "epoch", "y": "train_loss"}} for k in stage.plots]
+    if not stage.variants:
+        return entry
+    reads = {v: next((stage.path(k, r) for r in stage.variant_inputs.get(v, ()) for k in stage.outputs
+                      if artifact(k).kind == "dir"), inputs[-1]) for v in stage.variants}
+    return {"foreach": {v: {"reads": reads[v]} for v in stage.variants}, "do": entry}
 
 
 def render(root: Path | None = None) -> str:

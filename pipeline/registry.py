@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
 from pipeline.errors import UserError
@@ -48,6 +48,18 @@ class Stage:
     description: str
     metrics: tuple[str, ...] = ()  # output keys DVC should treat as metrics
     extra_deps: tuple[str, ...] = ()  # data paths read besides artifacts (e.g. worlds/)
+    variants: tuple[str, ...] = ()  # a DVC foreach stage: one run per variant, named NAME@VARIANT
+    variant_inputs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # variant -> variants it reads
+    plots: tuple[str, ...] = ()  # output keys DVC should treat as plots
+    variant: str | None = None  # set on the instance `get_stage("NAME@VARIANT")` returns
+
+    @property
+    def run_name(self) -> str:
+        return f"{self.name}@{self.variant}" if self.variant else self.name
+
+    def path(self, key: str, variant: str | None = None) -> str:
+        """An artifact's path, with {variant} filled in for this run (or for `variant`)."""
+        return artifact(key).path.format(variant=variant or self.variant or "${key}")
 
     @property
     def section(self) -> str | None:
@@ -71,6 +83,8 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("oracle", "artifacts/real/oracle.zarr", "schemas.oracle:ORACLE"),
         ArtifactRef("calibration", "artifacts/real/calibration.json", kind="json"),
         ArtifactRef("real_labels", "artifacts/real/labels.zarr", "schemas.real:REAL_LABELS"),
+        ArtifactRef("model", "artifacts/models/{variant}", kind="dir"),
+        ArtifactRef("curves", "artifacts/plots/train-{variant}.json", kind="json"),
     )
 }
 
@@ -140,14 +154,33 @@ STAGES: tuple[Stage, ...] = (
         outputs=("real_labels",),
         description="pseudo ground truth: heuristic contact probability and per-frame SOCP forces",
     ),
+    Stage(
+        name="train",
+        module="stages.train",
+        sections=("train",),
+        inputs=("tools", "dynamics", "tactile", "label_prob", "label_force", "measured", "calibration", "real_labels"),
+        outputs=("model", "curves"),
+        plots=("curves",),
+        description="contact-field model, one variant per run: sim pre-training, real alignment",
+        variants=("aligned", "sim-only", "real-only", "no-tactile", "no-prob", "bce", "tactile-2d", "ncf"),
+        variant_inputs={"aligned": ("sim-only",)},
+    ),
 )
 
 
+def stage_names() -> list[str]:
+    """Every runnable name: plain stages, and NAME@VARIANT for each variant of a foreach stage."""
+    return [n for s in STAGES for n in ([f"{s.name}@{v}" for v in s.variants] or [s.name])]
+
+
 def get_stage(name: str) -> Stage:
+    base, _, variant = name.partition("@")
     for stage in STAGES:
-        if stage.name == name:
-            return stage
-    raise UserError(f"unknown stage {name!r}; known stages: {', '.join(s.name for s in STAGES)}")
+        if stage.name == base and bool(variant) == bool(stage.variants):
+            if variant and variant not in stage.variants:
+                raise UserError(f"unknown variant {variant!r} of {base}; known: {', '.join(stage.variants)}")
+            return replace(stage, variant=variant or None)
+    raise UserError(f"unknown stage {name!r}; known stages: {', '.join(stage_names())}")
 
 
 def artifact(key: str) -> ArtifactRef:

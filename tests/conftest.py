@@ -14,6 +14,10 @@ TINY = {
     "tools": {"per_category": 1, "dense_samples": 2048},
     "episodes": {"per_tool": 1},
     "measure": {"world": str(REPO / "worlds" / "tiny.yaml")},
+    "train": {
+        "sim": {"frames": 8, "epochs": 1, "batch": 4},
+        "real": {"frames": 8, "epochs": 1, "batch": 4},
+    },
 }
 
 
@@ -57,6 +61,25 @@ def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     write_params(tmp_path / "params.yaml")
     monkeypatch.chdir(tmp_path)
     return tmp_path
+
+
+@pytest.fixture(scope="session")
+def tiny_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A root with every data stage run on the tiny config (sim and the tiny world); train stages not run."""
+    import os
+
+    from pipeline.context import run_stage
+
+    root = tmp_path_factory.mktemp("pipeline")
+    write_params(root / "params.yaml")
+    old = os.environ.get("SCF_DASK_ADDRESS")
+    os.environ["SCF_DASK_ADDRESS"] = "sync"
+    try:
+        for stage in ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real"):
+            run_stage(stage, "params.yaml", root=root)
+    finally:
+        os.environ.pop("SCF_DASK_ADDRESS") if old is None else os.environ.__setitem__("SCF_DASK_ADDRESS", old)
+    return root
 
 
 @pytest.fixture(scope="session")

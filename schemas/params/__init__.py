@@ -16,6 +16,7 @@ from schemas.params.real import CalibrateParams, LabelRealParams
 from schemas.params.scene import EpisodesParams, SceneParams
 from schemas.params.sensor import SensorParams
 from schemas.params.tools import ToolsParams
+from schemas.params.train import TrainParams
 
 
 class Params(StrictModel):
@@ -29,3 +30,4 @@ class Params(StrictModel):
     measure: MeasureParams = MeasureParams()
     calibrate: CalibrateParams = CalibrateParams()
     label_real: LabelRealParams = LabelRealParams()
+    train: TrainParams = TrainParams()

@@ -45,22 +45,26 @@ def _ran(out: str) -> set[str]:
     return set(re.findall(r"Running stage '([a-z@-]+)'", out))
 
 
+# every data stage; the train@* variants have their own stage tests and run in `make demo`
+TARGETS = [s.name for s in STAGES if not s.variants]
+
+
 def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
-    out = _sh([DVC, "repro"], scratch_repo)
-    assert _ran(out) == {s.name for s in STAGES}
+    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
+    assert _ran(out) == set(TARGETS)
     assert (scratch_repo / "artifacts" / "tools.zarr" / "zarr.json").is_file()
 
-    out = _sh([DVC, "repro"], scratch_repo)
+    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert _ran(out) == set()
 
     # a sensor effect reruns the sensor response, never pybullet, the tools or the labels
     params = scratch_repo / "params.yaml"
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
     write_params(params, {"measure": {"world": "tiny"}}, effect)
-    out = _sh([DVC, "repro"], scratch_repo)
+    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert _ran(out) == {"tactile"}
 
     # a tool parameter reruns everything downstream of tools
     write_params(params, {"measure": {"world": "tiny"}}, effect, {"tools": {"dense_samples": 3000}})
-    out = _sh([DVC, "repro"], scratch_repo)
+    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert {"tools", "simulate"} <= _ran(out)

@@ -419,3 +419,72 @@ def test_tool_weight_feed_forward_removes_the_hand_sag():
     drop = sag.target_pose[:, 2] - sag.hand_pose[:, 2]
     assert drop.min() == pytest.approx(tool.mass * G / spec.kp_trans, rel=0.05)
     assert np.abs(held.target_pose[:, :3] - held.hand_pose[:, :3]).max() < 1e-3 * drop.min()
+
+
+# ---------------------------------------------------------------------------------------------
+# a pure normal press: the contact load along the pads' normal
+# ---------------------------------------------------------------------------------------------
+
+
+def _mirror_error(field: np.ndarray, axis: int) -> float:
+    """Largest |f - mirror(f)| of per-pad marker fields (2, 63), mirrored about the centre row (1) or column (2)."""
+    grid = field.reshape(2, 7, 9)
+    return float(np.abs(grid - np.flip(grid, axis=axis)).max())
+
+
+@pytest.mark.parametrize("tilt", [np.pi / 2, -np.pi / 2], ids=["pad0-up", "pad1-up"])
+def test_flat_press_along_the_pad_normal_changes_depth_only_symmetrically(tilt):
+    """A scraper lying flat on its handle face, pads above and below it (G y vertical), pressed onto the table.
+
+    tilt = +-pi/2 turns the tool's thin axis (T y = G y, the pads' normal) vertical with its long axis flat,
+    and the grasp sits at the tool's centre of mass, so the weight has no moment about G: in air the tool
+    only sags along G y, and on the table the flat handle face pins its rotation. The table's normal force
+    thus reaches the gel purely along the pads' normal. Against the first (in-air) frame:
+    (1) the depth change e - e_rest is uniform-signed and opposite on the pads: the tool is pushed toward
+        the upper pad (compressing it) and away from the lower one, by the table force over the pads'
+        total normal stiffness 2 * 63 * k_n (the frame-0 weight sag is undone in the same move);
+    (2) the shear change |u - u_rest| is ~0: nothing loads the pad planes (measured <= 1.3e-3 of the depth);
+    (3) the depth change is mirror-symmetric about the centre column (the scraper is mirror-symmetric in
+        T x = G x = e1: no moment about G z) and about the centre row (no moment about G x: COM over G, a
+        flat face on a flat table). A mirror error of 1% of the mean |de| (the tolerance) needs an in-hand
+        roll about G z of ~3e-4 rad (columns span +-8 mm) or a pitch about G x of ~4e-4 rad (rows +-6 mm),
+        ~10x what the contact solver leaves (measured <= 3e-5 rad, mirror errors <= 0.1%);
+    (4) the manifold's normal forces carry the grasp wrench's G y component plus the weight.
+    The hand and pads have no collision shapes, so the lower pad's overlap with the table is notional.
+    """
+    tool = make_tool("scraper")
+    offset = float(tool.com[2] - tool.grasp_pose[2])  # grasp at the COM (mirror-symmetric tool: com x = y = 0)
+    spec = spec_for(tool, "press", tilt=tilt, heading=0.0, grasp_offset=offset, press_depth=0.004,
+                    stroke_length=0.02, stroke_speed=0.04)  # fmt: skip
+    rec = simulate_episode(tool, spec)
+    pad = rec.pad
+    depth = rec.pressure / pad.k_n  # e = p / k_n, (T, 2, 63)
+    shear = rec.traction / pad.k_t  # (u_x, u_y) = tau / k_t, (T, 2, 63, 2)
+    assert rec.contacts_at(0).stop == rec.contacts_at(0).start, "frame 0 is the in-air rest"
+    e_rest = pad.preload / 63 / pad.k_n
+    for k in range(rec.n_frames - 5, rec.n_frames):
+        s = rec.contacts_at(k)
+        assert s.stop > s.start, "the settled press must be in contact"
+        gy_up = hand_rot(rec, k)[2, 1]  # world z component of G's y axis
+        assert abs(gy_up) > 0.999, "G y (the pads' normal) is vertical"
+        upper, lower = (0, 1) if gy_up > 0 else (1, 0)  # pad 0 sits at +G y
+        fn = float(rec.contact_normal_force[s].sum())
+        assert np.all(rec.contact_normal[s, 2] > 0.999)
+
+        de = depth[k] - depth[0]
+        du = np.linalg.norm(shear[k] - shear[0], axis=-1)
+        scale = float(np.abs(de).mean())
+        # (1) opposite, clearly non-zero depth changes: table force over the pads' normal stiffness
+        assert np.all(de[upper] > 0) and np.all(de[lower] < 0)
+        assert scale > 0.2 * e_rest
+        np.testing.assert_allclose(de[upper].mean(), fn / (2 * 63 * pad.k_n), rtol=0.02)
+        np.testing.assert_allclose(de[lower].mean(), -de[upper].mean(), rtol=1e-6)
+        # (2) no shear change
+        assert du.max() < 0.05 * scale
+        # (3) mirror symmetry about the centre column (x-symmetric tool) and the centre row (no pitch)
+        assert _mirror_error(de, axis=2) < 0.01 * scale
+        assert _mirror_error(de, axis=1) < 0.01 * scale
+        # (4) normal forces = grasp wrench along G y (made vertical) + weight; the wrench is along G y only
+        w = rec.wrench[k]
+        assert fn == pytest.approx(w[1] * gy_up + tool.mass * G, rel=0.02)
+        assert np.abs(w[[0, 2]]).max() < 0.02 * abs(w[1])

@@ -35,7 +35,10 @@ def test_committed_dvc_yaml_is_the_rendered_registry() -> None:
     assert list(doc["stages"]) == [s.name for s in STAGES]
     for s in STAGES:
         entry = doc["stages"][s.name]
-        assert entry["cmd"] == f"scf run stage {s.name}"
+        if s.variants:
+            assert list(entry["foreach"]) == list(s.variants)
+            entry = entry["do"]
+        assert entry["cmd"] == f"scf run stage {s.name}" + ("@${key}" if s.variants else "")
         assert f"{s.module.replace('.', '/')}.py" in entry["deps"]
 
 
@@ -44,3 +47,17 @@ def test_code_deps_follow_imports_but_not_the_wiring() -> None:
     assert "physics/tools.py" in deps and "pipeline/store.py" in deps
     assert "pipeline/registry.py" not in deps and "pipeline/cli.py" not in deps
     assert "physics/scene.py" not in deps  # tools does not simulate
+
+
+def test_dvc_accepts_the_generated_file() -> None:
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    dvc = str(Path(sys.executable).parent / "dvc")
+    res = subprocess.run([dvc, "stage", "list"], cwd=REPO, capture_output=True, text=True,
+                         env=dict(os.environ, DVC_NO_ANALYTICS="1"))
+    assert res.returncode == 0, res.stderr
+    for name in ("tools", "label-real", "train@aligned", "train@ncf"):
+        assert name in res.stdout

@@ -1,0 +1,86 @@
+"""label_force: frames/s of physics.labels.episode_forces on a simulated scraper episode with contacts.
+
+Ours: episode_forces(EpisodeGeometry, EpisodeContacts) with the stage's defaults (lambda_dist 50,
+d_thresh -5 mm, percentile 98): the whole per-episode label-force call (environment SDF of every point,
+placing, kernel extrapolation, per-frame clipping, the two totals). Raw (reference, no target): the bare
+extrapolation core in numpy on the same already-placed points, the same SDF and the same contacts, one
+shot with no chunking or checks: w_ij = 1/(1 + (lambda |x_j - p_i|)^2), per-frame segment sums by
+np.add.reduceat, depth modulation. Its ratio says how much of an episode's labelling the extrapolation
+itself is; the JSON also splits ours into SDF / extrapolation / clipping.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bench._common import compare, measure, record, row, spec, tool
+
+CATEGORY = "scraper"
+
+
+def run() -> dict[str, Any]:
+    from physics.labels import (
+        EpisodeContacts,
+        EpisodeGeometry,
+        clip_magnitudes,
+        episode_forces,
+        episode_sdf,
+        extrapolate_forces,
+        place_points,
+    )
+
+    rec, t, s = record(CATEGORY), tool(CATEGORY), spec(CATEGORY)
+    geo = EpisodeGeometry(t.points.astype(np.float64), rec.tool_pose, s.environment.to_vector())
+    contacts = EpisodeContacts(offsets=rec.contact_offsets, pos_world=rec.contact_pos_world,
+                               normal=rec.contact_normal, normal_force=rec.contact_normal_force)
+    frames = rec.n_frames
+    lam, d_thresh = 50.0, -0.005
+
+    # the raw core's inputs, prepared outside its timed region
+    points = place_points(geo.points_tool, geo.poses)
+    sdf = episode_sdf(geo)
+    cforce = contacts.normal * contacts.normal_force[:, None]
+    counts = np.diff(contacts.offsets)
+    frame_of = np.repeat(np.arange(frames), counts)
+    nonempty = counts > 0
+    starts = contacts.offsets[:-1][nonempty]
+    hit = np.flatnonzero(nonempty)
+    mod = np.sqrt(np.maximum(1.0 + sdf[hit] / d_thresh, 0.0))  # S(d), d = -s
+
+    def raw() -> np.ndarray:
+        diff = points[frame_of] - contacts.pos_world[:, None, :]
+        w = 1.0 / (1.0 + lam * lam * np.einsum("cpk,cpk->cp", diff, diff))
+        num = np.add.reduceat(w[:, :, None] * cforce[:, None, :], starts, axis=0)
+        den = np.add.reduceat(w, starts, axis=0)
+        out = np.zeros(points.shape)
+        out[hit] = num * (mod / den)[:, :, None]
+        return out
+
+    ref = extrapolate_forces(points, sdf, contacts.pos_world, cforce, contacts.offsets, lam, d_thresh)
+    if not np.allclose(raw(), ref, rtol=1e-10, atol=1e-12):
+        raise AssertionError("bench label_force: the raw core disagrees with extrapolate_forces")
+
+    t_ours, t_raw = compare(lambda: episode_forces(geo, contacts), raw)
+    t_extra = measure(lambda: extrapolate_forces(points, sdf, contacts.pos_world, cforce, contacts.offsets,
+                                                 lam, d_thresh))
+    t_sdf = measure(lambda: episode_sdf(geo))
+    t_clip = measure(lambda: clip_magnitudes(ref, 98.0))
+    return {
+        "rows": [row("label_force", "frames/s", frames / t_ours.wall, frames / t_raw.wall)],
+        "episode": {"category": CATEGORY, "frames": frames, "frames_with_contacts": int(nonempty.sum()),
+                    "contacts": int(len(contacts.normal_force)), "points_per_frame": int(len(geo.points_tool))},
+        "breakdown_frames_per_s": {
+            "episode_forces": frames / t_ours.wall,
+            "episode_sdf": frames / t_sdf.wall,
+            "extrapolate_forces": frames / t_extra.wall,
+            "clip_magnitudes": frames / t_clip.wall,
+            "raw_core": frames / t_raw.wall,
+        },
+        "ratio_extrapolate_forces_vs_raw_core": t_raw.wall / t_extra.wall,
+        "timing": {"episode_forces": t_ours.as_dict(), "raw_core": t_raw.as_dict(), "extrapolate_forces": t_extra.as_dict(),
+                   "episode_sdf": t_sdf.as_dict(), "clip_magnitudes": t_clip.as_dict()},
+        "note": "ratio = ours / raw frames per second; ours includes the SDF and clipping the raw core does not do "
+                "(reference only, no target)",
+    }

@@ -1,0 +1,41 @@
+"""Turn one frame's arrays (sim or real, already read) into a network sample of a given variant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from learning.data import Augment, Sample, augment, make_sample, sample_environment_points, with_indices
+from learning.pointnet2 import NetConfig
+from learning.variants import Variant
+
+FEATURE_SCALE = 1e3  # marker features in mm: metres would put the signal (~1e-4) under every noise floor
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    """A frame as the model sees it, whatever its source: all positions in the world frame."""
+
+    tool_points: np.ndarray  # (P, 3)
+    env_vertices: np.ndarray  # (V, 3) environment mesh the cloud samples
+    env_faces: np.ndarray  # (F, 3)
+    marker_positions: np.ndarray  # (2, 63, 3)
+    history: np.ndarray  # (5, 2, 63, 3) marker field in metres, oldest first
+    prob: np.ndarray | None = None  # (P,)
+    force: np.ndarray | None = None  # (P, 3) world frame
+
+
+def build_sample(
+    frame: FrameInputs, variant: Variant, rng: np.random.Generator, aug: Augment, net: NetConfig, n_env: int = 512,
+    env_radius: float = 0.1,
+) -> Sample:
+    """Compose, augment and index one sample (deterministic given rng)."""
+    env = sample_environment_points(frame.env_vertices, frame.env_faces, frame.tool_points.mean(0), rng, n=n_env,
+                                    radius=env_radius)
+    sample = make_sample(frame.tool_points, env, frame.marker_positions.reshape(-1, 3),
+                         frame.history * FEATURE_SCALE, frame.prob, frame.force, tactile=variant.tactile)
+    if variant.drop_tactile_points:
+        keep = sample.feats[:, 0] != 2.0
+        sample = replace(sample, xyz=sample.xyz[keep], feats=sample.feats[keep])
+    return with_indices(augment(sample, aug, rng), net)

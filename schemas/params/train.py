@@ -1,0 +1,36 @@
+"""Params section `train`: the two-stage schedule (seed appendix table), sized for the demo by default.
+
+Paper scale (params/paper.yaml): 400 + 60 epochs, batch 320 / 128, every frame.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.base import StrictModel
+
+
+class StageSchedule(StrictModel):
+    frames: int = Field(ge=1, le=10_000_000, description="frames drawn for training (all if fewer exist)")
+    epochs: int = Field(ge=0, le=10_000)
+    batch: int = Field(ge=1, le=4096)
+    lr: float = Field(gt=0.0, le=1.0)
+    translation: float = Field(ge=0.0, le=1.0, description="augmentation: uniform shift per axis (m)")
+    rotation_deg: float = Field(ge=0.0, le=180.0, description="augmentation: rotation about z (deg)")
+
+
+class TrainParams(StrictModel):
+    device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
+    sim: StageSchedule = StageSchedule(frames=160, epochs=2, batch=16, lr=1e-4, translation=0.1, rotation_deg=30.0)
+    real: StageSchedule = StageSchedule(frames=96, epochs=2, batch=16, lr=5e-6, translation=0.05, rotation_deg=15.0)
+    val_fraction: float = Field(0.2, ge=0.0, le=0.5, description="episodes held out for validation")
+    jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the seed's 0.01 exceeds the 5 mm contact scale")
+    tactile_noise: float = Field(0.001, ge=0.0, le=1.0, description="noise on marker features (mm)")
+    env_points: int = Field(512, ge=16, le=4096)
+    env_radius: float = Field(0.1, ge=0.01, le=1.0, description="environment points within this of the tool (m)")
+    weight_decay: float = Field(1e-2, ge=0.0, le=1.0)
+    plateau_patience: int = Field(10, ge=0, le=1000)
+    plateau_factor: float = Field(0.5, gt=0.0, lt=1.0)
+    threads: int = Field(1, ge=0, le=256, description="torch CPU threads (0: torch's default); 1 keeps runs bitwise reproducible")

@@ -1,0 +1,45 @@
+"""The appendix network can fit a 4-frame batch: F1 > 0.95 and near-zero force MSE in a fixed budget."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from learning.data import Sample, collate, make_sample, with_indices
+from learning.losses import LossConfig, total_loss
+from learning.metrics import f1_aggregate, force_mse
+from learning.pointnet2 import ContactFieldNet, NetConfig, tool_points
+
+STEPS = 150
+
+
+def _frame(rng: np.random.Generator) -> Sample:
+    """A flat tool hovering over a table; points under 2 mm are in contact and carry 1 N straight up."""
+    tool = np.c_[rng.uniform(-0.03, 0.03, (256, 2)), rng.uniform(0.0, 0.01, 256)]
+    env = np.c_[rng.uniform(-0.05, 0.05, (512, 2)), np.zeros(512)]
+    markers = np.c_[rng.uniform(-0.01, 0.01, (126, 2)), np.full(126, 0.05)]
+    history = rng.normal(0, 1.0, (5, 2, 63, 3))
+    contact = (tool[:, 2] < 0.002).astype(np.float32)
+    force = np.zeros((256, 3), np.float32)
+    force[:, 2] = contact
+    return with_indices(make_sample(tool, env, markers, history, contact, force), NetConfig())
+
+
+def test_four_frames_overfit_with_the_appendix_network() -> None:
+    torch.manual_seed(0)
+    batch = collate([_frame(np.random.default_rng(i)) for i in range(4)])
+    model = ContactFieldNet(NetConfig())
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=0.0)
+    cfg = LossConfig()
+    for _ in range(STEPS):
+        prob, force = model(batch.xyz, batch.feats, batch.indices)
+        loss = total_loss(tool_points(prob), tool_points(force), batch.prob, batch.force, cfg)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    with torch.no_grad():
+        prob, force = model(batch.xyz, batch.feats, batch.indices)
+    p, f = tool_points(prob).numpy(), tool_points(force).numpy()
+    assert f1_aggregate(p, batch.prob.numpy()) > 0.95
+    assert force_mse(f, batch.force.numpy()) < 0.02  # N^2, against a mean |f_gt|^2 of ~0.2
