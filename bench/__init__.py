@@ -1,3 +1,3 @@
 """Benchmarks of the SCF pipeline: throughput as ratios against the raw library calls (see bench/README.md)."""
 
-BENCHMARKS: tuple[str, ...] = ("simulate", "tactile", "label_prob", "label_force", "label_real")
+BENCHMARKS: tuple[str, ...] = ("simulate", "tactile", "label_prob", "label_force", "label_real", "train")

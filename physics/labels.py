@@ -163,7 +163,7 @@ def place_points(points_tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
     pts = np.asarray(points_tool, dtype=np.float64)
     poses = np.asarray(poses, dtype=np.float64)
     rot = quat_to_matrix(poses[:, 3:7])
-    return np.einsum("fij,pj->fpi", rot, pts) + poses[:, None, :3]
+    return np.matmul(pts, rot.transpose(0, 2, 1)) + poses[:, None, :3]  # matmul uses BLAS; einsum here did not
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,7 +174,7 @@ def place_points(points_tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
 def place_points_per_frame(points_tool: np.ndarray, tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Each frame's own tool's points, (T, P, 3): points_tool (tools, P, 3) indexed by tool (T,), poses (T, 7)."""
     rot = quat_to_matrix(poses[:, 3:])
-    return np.einsum("fij,fpj->fpi", rot, points_tool[tool]) + poses[:, None, :3]
+    return np.matmul(points_tool[tool], rot.transpose(0, 2, 1)) + poses[:, None, :3]
 
 
 def _check_offsets(offsets: np.ndarray, n_frames: int, n_contacts: int) -> np.ndarray:

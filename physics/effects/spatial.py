@@ -76,7 +76,7 @@ class Coupling(Effect):
         ell: float = param(2e-3, 2e-4, 2e-2, "m", "coupling length")
 
     def apply(self, field: np.ndarray, state: SensorState, params: Params) -> np.ndarray:
-        smeared = np.einsum("ij,tsjc->tsic", coupling_kernel(float(params.ell)), field)
+        smeared = np.matmul(coupling_kernel(float(params.ell)), field)  # (63, 63) @ (T, 2, 63, 3) over markers
         return (1.0 - params.w) * field + params.w * smeared
 
 
