@@ -30,6 +30,7 @@ stages:
       - physics/environment.py
       - physics/pads.py
       - physics/quiet.py
+      - physics/rotations.py
       - physics/scene.py
       - physics/tasks.py
       - physics/tools.py
@@ -64,8 +65,13 @@ stages:
       - physics/effects/camera.py
       - physics/effects/material.py
       - physics/effects/spatial.py
+      - physics/environment.py
       - physics/pads.py
+      - physics/quiet.py
+      - physics/rotations.py
+      - physics/scene.py
       - physics/sensor.py
+      - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -77,6 +83,7 @@ stages:
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/dynamics.py
+      - schemas/params/scene.py
       - schemas/params/sensor.py
       - schemas/tactile.py
       - stages/__init__.py
@@ -94,6 +101,11 @@ stages:
       - physics/__init__.py
       - physics/environment.py
       - physics/labels.py
+      - physics/pads.py
+      - physics/quiet.py
+      - physics/rotations.py
+      - physics/scene.py
+      - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -107,6 +119,7 @@ stages:
       - schemas/dynamics.py
       - schemas/labels.py
       - schemas/params/labels.py
+      - schemas/params/scene.py
       - schemas/tools.py
       - stages/__init__.py
       - stages/common.py
@@ -124,6 +137,11 @@ stages:
       - physics/__init__.py
       - physics/environment.py
       - physics/labels.py
+      - physics/pads.py
+      - physics/quiet.py
+      - physics/rotations.py
+      - physics/scene.py
+      - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -137,6 +155,7 @@ stages:
       - schemas/dynamics.py
       - schemas/labels.py
       - schemas/params/labels.py
+      - schemas/params/scene.py
       - schemas/tools.py
       - stages/__init__.py
       - stages/common.py
@@ -162,6 +181,7 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
+      - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
       - physics/tasks.py
@@ -176,7 +196,6 @@ stages:
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
-      - schemas/dynamics.py
       - schemas/measurement.py
       - schemas/oracle.py
       - schemas/params/labels.py
@@ -188,7 +207,6 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/measure.py
-      - stages/simulate.py
       - worlds
     params:
       - seed
@@ -210,6 +228,7 @@ stages:
       - physics/effects/material.py
       - physics/effects/spatial.py
       - physics/pads.py
+      - physics/rotations.py
       - physics/sensor.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -234,7 +253,6 @@ stages:
     cmd: scf run stage label-real
     deps:
       - physics/__init__.py
-      - physics/calibration.py
       - physics/effects/__init__.py
       - physics/effects/base.py
       - physics/effects/camera.py
@@ -244,9 +262,9 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/pseudo_labels.py
+      - physics/rotations.py
       - physics/sensor.py
       - physics/socp.py
-      - physics/tools.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -257,17 +275,17 @@ stages:
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/measurement.py
+      - schemas/params/labels.py
       - schemas/params/real.py
       - schemas/real.py
       - stages/__init__.py
-      - stages/calibrate.py
-      - stages/common.py
       - stages/label_real.py
       - artifacts/real/measured.zarr
       - artifacts/real/calibration.json
     params:
       - seed
       - label_real
+      - label_prob
     outs:
       - artifacts/real/labels.zarr
   train:
@@ -303,7 +321,7 @@ stages:
         - physics/environment.py
         - physics/labels.py
         - physics/pads.py
-        - physics/tools.py
+        - physics/rotations.py
         - pipeline/__init__.py
         - pipeline/context.py
         - pipeline/errors.py
@@ -321,7 +339,6 @@ stages:
         - schemas/tactile.py
         - schemas/tools.py
         - stages/__init__.py
-        - stages/common.py
         - stages/train.py
         - artifacts/tools.zarr
         - artifacts/sim/dynamics.zarr

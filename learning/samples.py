@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from learning.data import Augment, Sample, augment, make_sample, sample_environment_points, with_indices
+from learning.data import TYPE_TACTILE, Augment, Sample, augment, make_sample, sample_environment_points, with_indices
 from learning.pointnet2 import NetConfig
 from learning.variants import Variant
 
@@ -36,6 +36,6 @@ def build_sample(
     sample = make_sample(frame.tool_points, env, frame.marker_positions.reshape(-1, 3),
                          frame.history * FEATURE_SCALE, frame.prob, frame.force, tactile=variant.tactile)
     if variant.drop_tactile_points:
-        keep = sample.feats[:, 0] != 2.0
+        keep = sample.feats[:, 0] != TYPE_TACTILE
         sample = replace(sample, xyz=sample.xyz[keep], feats=sample.feats[keep])
     return with_indices(augment(sample, aug, rng), net)

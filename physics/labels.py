@@ -18,6 +18,7 @@ import open3d as o3d
 import trimesh
 
 from physics.environment import Environment
+from physics.rotations import quat_to_matrix
 
 # Keeps the (contacts x points) temporaries of extrapolate_forces at about 50 MB: per pair we hold
 # the offset vector (3), the weight (1) and the weighted force (3) in float64, ~64 B with slack.
@@ -134,28 +135,6 @@ class EnvironmentSDF:
 # ---------------------------------------------------------------------------------------------
 # Placing tool points at recorded poses
 # ---------------------------------------------------------------------------------------------
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(..., 4) quaternions xyzw (pybullet order) → (..., 3, 3) rotation matrices.
-
-    Normalizes first: recorded quaternions drift off unit length in float32 storage.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    r = np.stack(
-        [
-            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
-        ],
-        axis=-1,
-    )  # fmt: skip
-    return r.reshape(q.shape[:-1] + (3, 3))
 
 
 def place_points(points_tool: np.ndarray, poses: np.ndarray) -> np.ndarray:

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from physics.rotations import quat_to_matrix
+
 ROWS = 7
 COLS = 9
 MARKERS = ROWS * COLS
@@ -85,6 +87,16 @@ class PadModel:
         """Split an overall tangential stiffness/damping (TacSL's convention) evenly over all markers."""
         n = PADS * MARKERS
         return cls(stiffness / n, normal_ratio * stiffness / n, damping / n, preload, half_gap)
+
+    @classmethod
+    def nominal(cls, k_t: float, k_n: float, half_gap: float) -> PadModel:
+        """A rig's nominal linear model (no damping, no preload): what turns markers into a wrench."""
+        return cls(k_t, k_n, 0.0, 0.0, half_gap)
+
+    def marker_positions_world(self, hand_pose: np.ndarray) -> np.ndarray:
+        """Marker positions (2, 63, 3) in the world for a gripper pose (7: xyz + quaternion xyzw)."""
+        rot = quat_to_matrix(np.asarray(hand_pose[3:7], dtype=float))
+        return self.marker_positions @ rot.T + np.asarray(hand_pose[:3], dtype=float)
 
     @property
     def marker_positions(self) -> np.ndarray:

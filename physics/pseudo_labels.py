@@ -23,6 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from physics.labels import contact_probability
+from physics.pads import PadModel
+from physics.rotations import quat_to_matrix
+from physics.sensor import tactile_wrench
 
 
 @dataclass(frozen=True)
@@ -103,3 +106,26 @@ def heuristic_probability(
     label = contact_probability(height, k=p.k_shape, half_gap=p.half_gap)
     keep = candidate_mask(pts, table, p.eps) & in_contact[:, None]
     return np.where(keep, label, 0.0), in_contact, thresholds
+
+
+def inward_normals(normals_tool: np.ndarray, tool: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Each frame's tool normals turned into the world and flipped inward (the direction a push acts), (T, P, 3)."""
+    rot = quat_to_matrix(np.asarray(poses)[:, 3:])
+    return -np.matmul(np.asarray(normals_tool, dtype=np.float64)[tool], rot.transpose(0, 2, 1))
+
+
+def zeroed_tactile_wrench(
+    markers: np.ndarray, frame_offsets: np.ndarray, pads: list[PadModel], scale: float
+) -> np.ndarray:
+    """The rig's calibrated wrench (T, 6), each episode zeroed on its first frame (the tool in the air).
+
+    Zeroing removes the tool's unknown weight and the grip preload; the scale is the calibration's.
+    """
+    wrench = np.zeros((len(markers), 6))
+    for e, pad in enumerate(pads):  # one inverse model per episode: the gripper opening differs
+        lo, hi = int(frame_offsets[e]), int(frame_offsets[e + 1])
+        if hi > lo:
+            w = tactile_wrench(np.asarray(markers[lo:hi], dtype=np.float64), pad)
+            wrench[lo:hi] = scale * (w - w[0])
+    return wrench
+

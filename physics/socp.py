@@ -19,33 +19,47 @@ Conventions (SI; physics.pads / physics.scene):
 Numerics:
 - Each frame is solved for f/‖W‖ (the problem is homogeneous in (f, W)), so the solvers' absolute
   tolerances act relative to the frame's load. The objective is one sum of squares, minimized as its
-  norm (same minimizer; see CompiledSocp). The optimal value is accurate to ~1e-8; the forces, on an
-  objective as flat as λ = 1e-3 makes it, to ~1e-5 of the largest force, and points the optimum puts
-  at the cone apex keep ~1e-6 (relative) of interior-point slack. ECOS returns optimal_inaccurate
+  norm (same minimizer; see EcosCones / CompiledSocp). The optimal value is accurate to ~1e-8; the forces,
+  on an objective as flat as λ = 1e-3 makes it, to ~1e-5 of the largest force (up to ~1e-4 on random
+  frames with tilted cones, tested), and points the optimum puts at the cone apex keep ~1e-6 (relative)
+  of interior-point slack. ECOS returns optimal_inaccurate
   for λ ≲ 1e-8; Clarabel then takes over.
-- One cvxpy problem per slot count, with G, W, the weights sqrt(λ/(c+ε)) and the scaled normals κ n as
-  Parameters (DPP: cvxpy compiles the parameter → cone-data map on the first solve and reuses it).
-  Slot counts are powers of two up to max_points; a frame with fewer candidates is padded with dummy
-  points that have zero G columns and a unit weight: the problem separates, so their optimal force is
-  0 and the real points' problem is unchanged (tested). Buckets bound the compilations to
-  log2(max_points) − 1 while wasting at most 2x in size; exact-size caching would compile up to
-  max_points problems, padding everything to max_points would solve 64-point problems for 3-point frames.
+- ECOS (the default) is called directly (ecos.solve) on cone data built here: variables x = (t, f),
+  min t s.t. ‖[G f − W; sqrt(w) ∘ f]‖ ≤ t (one SOC of size 7 + 3n) and ‖f_i‖ ≤ κ n_i·f_i (n SOCs of
+  size 4). The sparsity pattern depends only on n, so EcosCones builds its index arrays once per
+  candidate count and a frame only refills the values (no padding: exact sizes are cheap). This is the
+  cone data cvxpy builds for the same problem (tested), without cvxpy's per-frame canonicalization,
+  which cost about as much as ECOS itself. Exit flags map to cvxpy's statuses (ECOS_STATUS); a solver
+  error raises cvxpy's SolverError, as cvxpy would, so the fallback and the reasons read the same.
+- Other solvers (the Clarabel fallback, a config naming another solver, or direct_ecos=False) go
+  through cvxpy: one cvxpy problem per slot count, with G, W, the weights sqrt(λ/(c+ε)) and the scaled
+  normals κ n as Parameters (DPP: cvxpy compiles the parameter → cone-data map on the first solve and
+  reuses it). Slot counts are powers of two up to max_points; a frame with fewer candidates is padded
+  with dummy points that have zero G columns and a unit weight: the problem separates, so their
+  optimal force is 0 and the real points' problem is unchanged (tested). Buckets bound the
+  compilations to log2(max_points) − 1 while wasting at most 2x in size.
 - cvxpy keys its compiled cache on the solver name (Cache.make_key(solver, gp, ignore_dpp,
   use_quad_obj), cvxpy 1.9 problems/problem.py), so each solver gets its own cp.Problem over the
-  shared expressions: falling back to Clarabel never throws away ECOS's compiled map.
+  shared expressions: falling back to Clarabel never throws away another solver's compiled map.
+- SocpSolver(config) shares its compiled problems with every other SocpSolver of an equal config in
+  the same thread (a module-level, per-thread cache), so a stage that builds one per block compiles
+  nothing after its first block. Per thread, because a compiled problem holds the frame being solved.
 """
 
 from __future__ import annotations
 
+import math
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
 
 import cvxpy as cp
+import ecos
 import numpy as np
+from scipy import sparse
 
-from physics.labels import quat_to_matrix
-from physics.pads import skew
+from physics.rotations import quat_to_matrix
 
 GRAVITY = 9.81
 _MIN_SLOTS = 4
@@ -58,7 +72,9 @@ _CONE_TOL = 1e-6
 class SocpConfig:
     """lam, eps: regularizer λ Σ ‖f_i‖²/(c_i + ε); cone_ratio κ: ‖f‖ ≤ κ f·n (half-angle acos(1/κ));
     max_points: candidates kept per frame (highest c); solver / fallback: cvxpy solver names, tried in
-    order (fallback None: no second try); solver_opts: per-solver keyword options for cvxpy's solve."""
+    order (fallback None: no second try); solver_opts: per-solver keyword options for cvxpy's solve (for
+    ECOS: ecos.solve's); direct_ecos: solve "ECOS" on cone data built here (EcosCones) instead of through
+    cvxpy (False: cvxpy, padded to the slot buckets, like every other solver)."""
 
     lam: float = 1e-3
     eps: float = 1e-3
@@ -67,6 +83,7 @@ class SocpConfig:
     solver: str = "ECOS"
     fallback: str | None = "CLARABEL"
     solver_opts: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
+    direct_ecos: bool = True
 
     def opts_for(self, solver: str) -> dict[str, float]:
         return dict(dict(self.solver_opts).get(solver, ()))
@@ -107,16 +124,36 @@ class FramesSolution:
 # ---------------------------------------------------------------------------------------------
 
 
+def _rotation_t(q: np.ndarray) -> np.ndarray:
+    """R^T (world → G) of one quaternion xyzw: quat_to_matrix's formula on Python floats (a 3x3 in numpy's
+    vector ops costs more than the whole grasp matrix); quat_to_matrix itself for a zero or non-finite q."""
+    x, y, z, w = q.tolist()
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (norm > 0.0 and math.isfinite(norm)):
+        return quat_to_matrix(q).T
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    return np.array([
+        [1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)],
+        [2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)],
+        [2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)],
+    ])  # fmt: skip
+
+
 def grasp_matrix(points_world: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:
     """G (6, 3n): world-frame point forces at world points (n, 3) → wrench on the gripper in G about its origin."""
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
     pose = np.asarray(hand_pose, dtype=np.float64)
-    rot_t = quat_to_matrix(pose[3:7]).T  # world → G
+    rot_t = _rotation_t(pose[3:7])  # world → G
     r = (pts - pose[:3]) @ rot_t.T  # (n, 3) in G
-    top = np.broadcast_to(rot_t, (len(pts), 3, 3))
-    bottom = skew(r) @ rot_t  # [r]x R^T, (n, 3, 3)
-    blocks = np.concatenate([top, bottom], axis=1)  # (n, 6, 3)
-    return blocks.transpose(1, 0, 2).reshape(6, 3 * len(pts))
+    # G[:, 3i + k] = [R^T e_k ; [r_i]x R^T e_k], written row by row: out[a, i, k]
+    out = np.empty((6, len(pts), 3))
+    out[:3] = rot_t[:, None, :]
+    rx, ry, rz = r[:, 0:1], r[:, 1:2], r[:, 2:3]
+    np.subtract(ry * rot_t[2], rz * rot_t[1], out=out[3])
+    np.subtract(rz * rot_t[0], rx * rot_t[2], out=out[4])
+    np.subtract(rx * rot_t[1], ry * rot_t[0], out=out[5])
+    return out.reshape(6, 3 * len(pts))
 
 
 def gravity_wrench(
@@ -143,12 +180,84 @@ def select_candidates(prob: np.ndarray, max_points: int, min_prob: float = 0.0) 
 # Compiled problem
 # ---------------------------------------------------------------------------------------------
 
+_OK = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+# ECOS exit flags → cvxpy's statuses (cvxpy 1.9 ecos_conif.ECOS.STATUS_MAP); any other flag (-2 numerics,
+# -3 out of cone, -4 interrupted, -7 fatal) is a solver error, which cvxpy raises as SolverError.
+ECOS_STATUS = {0: cp.OPTIMAL, 1: cp.INFEASIBLE, 2: cp.UNBOUNDED, 10: cp.OPTIMAL_INACCURATE,
+               11: cp.INFEASIBLE_INACCURATE, 12: cp.UNBOUNDED_INACCURATE, -1: cp.USER_LIMIT}  # fmt: skip
+_ECOS_FAILED = "Solver 'ECOS' failed. Try another solver, or solve with verbose=True for more information."
 
-class CompiledSocp:
-    """The SOCP for a fixed number of slots, Parameters for all frame data, one cp.Problem per solver."""
+
+class EcosCones:
+    """ECOS's cone data for `slots` points: min c·x s.t. h − G x ∈ K, x = (t, f) (1 + 3 slots), no equalities,
+    K = Q(7 + 3 slots) × Q(4)^slots:
+
+        s_0 = t,  s_1..6 = G f − W,  s_7.. = sqrt_w ∘ f       ‖[G f − W; sqrt_w ∘ f]‖ ≤ t (the norm objective)
+        s = (κ n_i · f_i, f_i) for each i                     ‖f_i‖ ≤ κ n_i · f_i
+
+    G is CSC: −1 at (0, 0), then 9 entries per force column j = 3i + k, rows ascending: 1..6 (−G[:, j]),
+    7 + j (−sqrt_w_j), the cone head 7 + 3 slots + 4i (−κ n_ik) and its row + 1 + k (−1). The pattern
+    depends only on the size, so it is built once; a frame only fills the values. cvxpy builds the same
+    data for CompiledSocp (tested)."""
 
     def __init__(self, slots: int) -> None:
-        self.slots = slots
+        s = self.slots = int(slots)
+        j = np.arange(3 * s)
+        head = 7 + 3 * s + 4 * (j // 3)
+        rows = np.empty((3 * s, 9), dtype=np.int64)
+        rows[:, :6] = np.arange(1, 7)
+        rows[:, 6] = 7 + j
+        rows[:, 7] = head
+        rows[:, 8] = head + 1 + j % 3
+        self.indices = np.r_[0, rows.ravel()]
+        self.indptr = np.r_[0, 1 + 9 * np.arange(3 * s + 1)]
+        self.shape = (7 + 7 * s, 1 + 3 * s)
+        self.dims = {"l": 0, "q": [7 + 3 * s] + [4] * s, "e": 0}
+        # One matrix whose values each solve replaces (a thread's own, see _shared_cache): building a
+        # csc_matrix per frame would check the format again each time.
+        self._matrix = sparse.csc_matrix((np.zeros(len(self.indices)), self.indices, self.indptr), shape=self.shape)
+
+    def values(
+        self, g: np.ndarray, w: np.ndarray, sqrt_weight3: np.ndarray, normals: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(c, G's CSC values, h) for G (6, 3 slots), W (6,), sqrt_w per coordinate (3 slots,), κ n (slots, 3)."""
+        s = self.slots
+        data = np.empty(1 + 27 * s)
+        data[0] = -1.0
+        cols = data[1:].reshape(3 * s, 9)
+        np.negative(g.T, out=cols[:, :6])
+        np.negative(sqrt_weight3, out=cols[:, 6])
+        np.negative(normals.reshape(-1), out=cols[:, 7])
+        cols[:, 8] = -1.0
+        h = np.zeros(self.shape[0])
+        np.negative(w, out=h[1:7])
+        c = np.zeros(self.shape[1])
+        c[0] = 1.0
+        return c, data, h
+
+    def cone_data(self, *frame: np.ndarray) -> dict[str, object]:
+        """ecos.solve's arguments (c, G, h, dims) for a frame (see values), as new objects."""
+        c, data, h = self.values(*frame)
+        g = sparse.csc_matrix((data, self.indices.copy(), self.indptr.copy()), shape=self.shape)
+        return {"c": c, "G": g, "h": h, "dims": {"l": 0, "q": list(self.dims["q"]), "e": 0}}
+
+    def solve(self, *frame: np.ndarray, opts: dict[str, float]) -> tuple[str, np.ndarray | None]:
+        """(cvxpy status, f (3 slots,) or None) from ecos.solve; SolverError where cvxpy would raise one."""
+        c, data, h = self.values(*frame)
+        self._matrix.data = data
+        sol = ecos.solve(c, self._matrix, h, self.dims, **{"verbose": False, **opts})
+        status = ECOS_STATUS.get(int(sol["info"]["exitFlag"]), cp.SOLVER_ERROR)
+        if status == cp.SOLVER_ERROR:
+            raise cp.error.SolverError(_ECOS_FAILED)
+        if status not in _OK:  # no solution to report, as cvxpy leaves the variable's value None
+            return status, None
+        return status, np.array(sol["x"][1:], dtype=np.float64)
+
+
+class _CvxpyForm:
+    """The cvxpy expressions of the SOCP for `slots` points, with Parameters for all frame data."""
+
+    def __init__(self, slots: int) -> None:
         self.g = cp.Parameter((6, 3 * slots), name="G")
         self.w = cp.Parameter(6, name="W")
         self.sqrt_weight = cp.Parameter(3 * slots, nonneg=True, name="sqrt_weight")
@@ -159,39 +268,122 @@ class CompiledSocp:
         # As a plain SOC epigraph the solvers' absolute gap tolerance (1e-8) then bounds the norm, not the
         # square: with the square, a frame whose optimum is ~1e-9 (small λ, an explainable wrench) stops
         # before the regularizer has any say in where the force goes.
-        self._objective = cp.Minimize(
+        self.objective = cp.Minimize(
             cp.norm(cp.hstack([self.g @ self.f - self.w, cp.multiply(self.sqrt_weight, self.f)]), 2)
         )
-        self._constraints = [cp.SOC(cp.sum(cp.multiply(self.normals, forces), axis=1), forces, axis=1)]
+        self.constraints = [cp.SOC(cp.sum(cp.multiply(self.normals, forces), axis=1), forces, axis=1)]
+
+
+class CompiledSocp:
+    """The SOCP for a fixed number of slots and the frame being solved (set). solve('ECOS') with direct_ecos
+    goes straight to ECOS on EcosCones' data; any other solver (or direct_ecos=False) through cvxpy, one
+    cp.Problem per solver over shared expressions. Both forms are built on first use."""
+
+    def __init__(self, slots: int, direct_ecos: bool = True) -> None:
+        self.slots = slots
+        self.direct_ecos = direct_ecos
         self.problems: dict[str, cp.Problem] = {}
+        self._cones: EcosCones | None = None
+        self._form: _CvxpyForm | None = None
+        self._frame: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._stale = False  # the frame is not in the Parameters yet (written only when cvxpy solves)
+
+    @property
+    def cones(self) -> EcosCones:
+        if self._cones is None:
+            self._cones = EcosCones(self.slots)
+        return self._cones
+
+    @property
+    def form(self) -> _CvxpyForm:
+        if self._form is None:
+            self._form = _CvxpyForm(self.slots)
+        return self._form
+
+    @property
+    def f(self) -> cp.Variable:
+        """The cvxpy variable (its value: the last cvxpy solve's, padded)."""
+        return self.form.f
 
     def problem(self, solver: str) -> cp.Problem:
+        """The cvxpy problem for `solver`, with the current frame in its Parameters."""
+        form = self.form
+        if self._stale:
+            gp, w, sw, nn = self.padded()
+            form.g.value, form.w.value, form.sqrt_weight.value, form.normals.value = gp, w, sw, nn
+            self._stale = False
         if solver not in self.problems:
-            prob = cp.Problem(self._objective, self._constraints)
+            prob = cp.Problem(form.objective, form.constraints)
             if not prob.is_dcp(dpp=True):  # guards the compile-once promise
                 raise AssertionError("SOCP is not DPP")
             self.problems[solver] = prob
         return self.problems[solver]
 
     def set(self, g: np.ndarray, w: np.ndarray, sqrt_weight: np.ndarray, normals: np.ndarray) -> None:
-        """Fill the parameters for n ≤ slots points; pad with decoupled dummies (zero G, unit weight)."""
+        """The frame: G (6, 3n), W (6,), sqrt_w per point (n,), κ n (n, 3), n ≤ slots."""
+        if normals.shape[0] > self.slots:
+            raise ValueError(f"{normals.shape[0]} points for {self.slots} slots")
+        self._frame = (g, w, sqrt_weight, normals)
+        self._stale = True
+
+    def padded(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The frame over all slots: (G, W, sqrt_w per coordinate, κ n), padded with decoupled dummies
+        (zero G, unit weight, any unit normal: f = 0 is the dummy's optimum whatever its cone)."""
+        if self._frame is None:
+            raise ValueError("no frame set")
+        g, w, sqrt_weight, normals = self._frame
         n = normals.shape[0]
+        if n == self.slots:
+            return g, w, np.repeat(sqrt_weight, 3), normals
         gp = np.zeros((6, 3 * self.slots))
         gp[:, : 3 * n] = g
         sw = np.ones(3 * self.slots)
         sw[: 3 * n] = np.repeat(sqrt_weight, 3)
         nn = np.zeros((self.slots, 3))
-        nn[:, 2] = 1.0  # any unit normal: f = 0 is the dummy's optimum whatever its cone
+        nn[:, 2] = 1.0
         nn[:n] = normals
-        self.g.value, self.w.value, self.sqrt_weight.value, self.normals.value = gp, w, sw, nn
+        return gp, w, sw, nn
 
     def solve(self, solver: str, opts: dict[str, float]) -> tuple[str, np.ndarray | None]:
+        """(status, f over all slots or None) for the frame set last."""
+        if solver == "ECOS" and self.direct_ecos:
+            return self.cones.solve(*self.padded(), opts=opts)
         prob = self.problem(solver)
         with warnings.catch_warnings():  # inaccurate results are reported through the status instead
             warnings.simplefilter("ignore")
             prob.solve(solver=solver, **opts)
         # A copy: the variable is shared by the per-solver problems, and the fallback overwrites its value.
-        return prob.status, (None if self.f.value is None else np.array(self.f.value, dtype=np.float64))
+        f = self.form.f.value
+        return prob.status, (None if f is None else np.array(f, dtype=np.float64))
+
+
+# Per thread: SocpConfig → (compiled, compilations, direct) of SocpSolver, for the last few configs.
+_LOCAL = threading.local()
+_SHARED_CONFIGS = 8
+
+
+def _shared_cache(config: SocpConfig) -> tuple[dict, dict, dict] | None:
+    try:
+        hash(config)
+    except TypeError:  # e.g. lists in solver_opts: nothing to key on, so nothing shared
+        return None
+    caches: dict[SocpConfig, tuple[dict, dict, dict]] | None = getattr(_LOCAL, "caches", None)
+    if caches is None:
+        caches = _LOCAL.caches = {}
+    if config not in caches:
+        if len(caches) >= _SHARED_CONFIGS:
+            caches.pop(next(iter(caches)))  # the oldest
+        caches[config] = ({}, {}, {})
+    return caches[config]
+
+
+class _DefaultCache(dict):
+    """An empty cache SocpSolver made itself (not one passed in), so it may take the shared one instead."""
+
+
+def clear_shared_caches() -> None:
+    """Forget this thread's shared compiled problems (SocpSolver(shared=True) builds them again)."""
+    _LOCAL.caches = {}
 
 
 _FrameArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]
@@ -220,27 +412,75 @@ def _frame_arrays(
     return pts, nrm, c, pose, w, com
 
 
+def _first_non_finite(
+    pts: np.ndarray, nrm: np.ndarray, c: np.ndarray, pose: np.ndarray, w: np.ndarray, mass: object,
+    com: np.ndarray | None,
+) -> str:
+    """'' when every input is finite, else 'non-finite values in <name>' for the first one that is not."""
+    try:  # one sum: NaN and inf propagate (inf − inf is NaN); only if it is not finite, look closer
+        total = float(pts.sum() + nrm.sum() + c.sum() + pose.sum() + w.sum()) + float(mass)  # type: ignore[arg-type]
+        if com is not None:
+            total += float(com.sum())
+        if math.isfinite(total):
+            return ""
+    except (TypeError, ValueError):
+        pass
+    arrays = {"points": pts, "normals": nrm, "prob": c, "hand_pose": pose, "w_tac": w, "mass": mass, "com": com}
+    for name, arr in arrays.items():
+        if arr is None:
+            continue
+        try:
+            finite = bool(np.all(np.isfinite(arr)))  # type: ignore[arg-type]
+        except TypeError:
+            return f"{name} is not a number"
+        if not finite:
+            return f"non-finite values in {name}"
+    return ""  # finite values whose sum overflowed
+
+
 def slots_for(n: int, max_points: int) -> int:
     """Power-of-two bucket ≥ n (at least _MIN_SLOTS), capped at max_points."""
     return int(min(max(_MIN_SLOTS, 1 << max(int(n) - 1, 0).bit_length()), max_points))
 
 
-_OK = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-
-
 @dataclass
 class SocpSolver:
-    """Solves frames with compiled problems cached by slot count; `compilations` counts builds per size."""
+    """Solves frames with compiled problems cached by size: `direct` holds the direct-ECOS problems by
+    candidate count, `compiled` the cvxpy ones by slot bucket, `compilations` counts those builds per
+    bucket. shared: take this thread's caches for an equal config (see _shared_cache), so building a
+    SocpSolver per block compiles nothing after the first; shared=False (or caches passed in) keeps
+    this solver's own."""
 
     config: SocpConfig = field(default_factory=SocpConfig)
-    compiled: dict[int, CompiledSocp] = field(default_factory=dict)
-    compilations: dict[int, int] = field(default_factory=dict)
+    compiled: dict[int, CompiledSocp] = field(default_factory=_DefaultCache)
+    compilations: dict[int, int] = field(default_factory=_DefaultCache)
+    direct: dict[int, CompiledSocp] = field(default_factory=_DefaultCache)
+    shared: bool = True
+
+    def __post_init__(self) -> None:
+        if self.shared and all(type(d) is _DefaultCache for d in (self.compiled, self.compilations, self.direct)):
+            cache = _shared_cache(self.config)
+            if cache is not None:
+                self.compiled, self.compilations, self.direct = cache
 
     def _get(self, slots: int) -> CompiledSocp:
+        """The cvxpy-path problem for a slot bucket."""
         if slots not in self.compiled:
-            self.compiled[slots] = CompiledSocp(slots)
+            self.compiled[slots] = CompiledSocp(slots, direct_ecos=False)
             self.compilations[slots] = self.compilations.get(slots, 0) + 1
         return self.compiled[slots]
+
+    def _direct(self, n: int) -> CompiledSocp:
+        """The direct-ECOS problem for exactly n points."""
+        if n not in self.direct:
+            self.direct[n] = CompiledSocp(n, direct_ecos=True)
+        return self.direct[n]
+
+    def problem_for(self, solver: str, n: int) -> CompiledSocp:
+        """Where `solver` solves a frame of n kept candidates: direct ECOS at n, else the cvxpy bucket."""
+        if solver == "ECOS" and self.config.direct_ecos:
+            return self._direct(n)
+        return self._get(slots_for(n, self.config.max_points))
 
     def solve_frame(
         self,
@@ -265,62 +505,67 @@ class SocpSolver:
             return FrameSolution(np.zeros((n_guess, 3)), "invalid_input", "", float("nan"), False, str(exc))
         pts, nrm, c, pose, w_tac, com = arrays_in
         n = len(pts)
-        zeros = np.zeros((n, 3))
 
         def invalid(status: str, reason: str) -> FrameSolution:
-            return FrameSolution(zeros, status, "", float("nan"), False, reason)
+            return FrameSolution(np.zeros((n, 3)), status, "", float("nan"), False, reason)
 
         if n == 0:
             return invalid("no_candidates", "no candidate points")
-        arrays = {"points": pts, "normals": nrm, "prob": c, "hand_pose": pose, "w_tac": w_tac, "mass": mass}
-        if com is not None:
-            arrays["com"] = com
-        for name, arr in arrays.items():
-            if not np.all(np.isfinite(arr)):
-                return invalid("invalid_input", f"non-finite values in {name}")
-        norms = np.linalg.norm(nrm, axis=1)
-        if np.any(norms < 1e-9) or np.linalg.norm(pose[3:]) < 1e-9:
+        bad = _first_non_finite(pts, nrm, c, pose, w_tac, mass, com)
+        if bad:
+            return invalid("invalid_input", bad)
+        norms2 = np.einsum("ij,ij->i", nrm, nrm)
+        quat = pose[3:]
+        if norms2.min() < 1e-18 or float(quat @ quat) < 1e-18:  # ‖·‖ < 1e-9
             return invalid("invalid_input", "zero-length normal or quaternion")
 
         notes: list[str] = []
-        keep = np.arange(n)
+        keep: np.ndarray | None = None  # None: all n
         if n > cfg.max_points:
             keep = np.flatnonzero(select_candidates(c, cfg.max_points, min_prob=-np.inf))
             notes.append(f"kept {cfg.max_points} of {n} candidates")
-        g = grasp_matrix(pts[keep], pose)
-        w_grav = gravity_wrench(pose, float(mass), com)
-        target = w_tac - w_grav
+            pts, nrm, c, norms2 = pts[keep], nrm[keep], c[keep], norms2[keep]
+        g = grasp_matrix(pts, pose)
+        mass = float(mass)
+        if mass == 0.0 or com is None:
+            target, grav_norm = w_tac, 0.0
+        else:
+            w_grav = gravity_wrench(pose, mass, com)
+            target, grav_norm = w_tac - w_grav, math.sqrt(float(w_grav @ w_grav))
         # Solve for f / scale: the problem is homogeneous in (f, W), and O(1) data makes the solvers'
         # absolute tolerances relative to the frame's load, from 0.1 N to 100 N alike.
-        scale = float(np.linalg.norm(target))
-        if scale <= 1e-12 * (np.linalg.norm(w_tac) + np.linalg.norm(w_grav)):
+        scale = math.sqrt(float(target @ target))
+        if scale <= 1e-12 * (math.sqrt(float(w_tac @ w_tac)) + grav_norm):
             # Nothing to explain (e.g. a tool hanging in the air): the strictly convex objective's exact
             # optimum is f = 0, which an interior-point solver would only approach to its tolerance.
-            return FrameSolution(zeros, cp.OPTIMAL, "exact", 0.0, True, "zero target wrench")
-        unit_n = nrm[keep] / norms[keep, None]
-        sqrt_w = np.sqrt(cfg.lam / (np.clip(c[keep], 0.0, None) + cfg.eps))
+            return FrameSolution(np.zeros((n, 3)), cp.OPTIMAL, "exact", 0.0, True, "zero target wrench")
+        unit_n = nrm / np.sqrt(norms2)[:, None]
+        sqrt_w = np.sqrt(cfg.lam / (np.maximum(c, 0.0) + cfg.eps))
+        m = len(c)
 
         solvers = [cfg.solver] + ([cfg.fallback] if cfg.fallback and cfg.fallback != cfg.solver else [])
         best: tuple[str, str, np.ndarray] | None = None
         last_status = "solver_error"
-        try:
-            compiled = self._get(slots_for(len(keep), cfg.max_points))
-            compiled.set(g, target / scale, sqrt_w, cfg.cone_ratio * unit_n)
-        except Exception as exc:  # noqa: BLE001 - a frame must never take the run down
-            return invalid("solver_error", f"setup failed: {type(exc).__name__}: {exc}")
+        frame = (g, target / scale, sqrt_w, cfg.cone_ratio * unit_n)
         for name in solvers:
+            try:
+                compiled = self.problem_for(name, m)
+                compiled.set(*frame)
+            except Exception as exc:  # noqa: BLE001 - a frame must never take the run down
+                notes.append(f"{name}: setup failed: {type(exc).__name__}: {exc}")
+                continue
             try:
                 status, f = compiled.solve(name, cfg.opts_for(name))
             except Exception as exc:  # noqa: BLE001 - SolverError, ValueError from solver interfaces, ...
                 notes.append(f"{name}: {type(exc).__name__}: {exc}")
                 continue
             last_status = status
-            if status not in _OK or f is None or not np.all(np.isfinite(f)):
+            if status not in _OK or f is None or not np.isfinite(f).all():
                 notes.append(f"{name}: status {status}")
                 continue
-            f = f[: 3 * len(keep)].reshape(-1, 3)
+            f = f[: 3 * m].reshape(m, 3)
             along = cfg.cone_ratio * np.einsum("ij,ij->i", f, unit_n)
-            violation = float(np.max(np.linalg.norm(f, axis=1) - along))
+            violation = float((np.sqrt(np.einsum("ij,ij->i", f, f)) - along).max())
             if violation > _CONE_TOL * max(1.0, float(np.abs(f).max())):
                 notes.append(f"{name}: cone violated by {violation:.2e}")
                 continue
@@ -333,9 +578,14 @@ class SocpSolver:
         if best is None:
             return invalid(last_status, "; ".join(notes) or "no solver accepted")
         status, name, f = best
-        forces = zeros.copy()
-        forces[keep] = f * scale
-        residual = float(np.linalg.norm(g @ forces[keep].reshape(-1) - target))
+        f = f * scale
+        r = g @ f.reshape(-1) - target
+        residual = math.sqrt(float(r @ r))
+        if keep is None:
+            forces = f
+        else:
+            forces = np.zeros((n, 3))
+            forces[keep] = f
         return FrameSolution(forces, status, name, residual, True, "; ".join(notes))
 
     def solve_frames(
@@ -392,7 +642,7 @@ def solve_frame(
     com_world: np.ndarray | None = None,
     config: SocpConfig | None = None,
 ) -> FrameSolution:
-    """One-off convenience; for many frames keep a SocpSolver (or call solve_frames) to reuse compilations."""
+    """One-off convenience (compiled problems are shared per config and thread, see SocpSolver)."""
     solver = SocpSolver(config or SocpConfig())
     return solver.solve_frame(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world)
 
@@ -408,6 +658,6 @@ def solve_frames(
     config: SocpConfig | None = None,
     min_prob: float = 0.0,
 ) -> FramesSolution:
-    """All frames with one SocpSolver, so each slot count compiles once."""
+    """All frames with one SocpSolver (compiled problems shared per config and thread)."""
     solver = SocpSolver(config or SocpConfig())
     return solver.solve_frames(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world, min_prob)

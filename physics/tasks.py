@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from physics.rotations import matrix_to_quat, matrix_to_rotvec, quat_to_matrix, rot_x, rot_z, rotvec_to_matrix  # noqa: F401
+
 TASKS: tuple[str, ...] = ("scrape", "draw", "peel", "press", "hold")
 DEFAULT_TASK: dict[str, str] = {"scraper": "scrape", "crayon": "draw", "peeler": "peel"}
 
@@ -31,64 +33,6 @@ TRAVEL_S = 0.5
 # ---------------------------------------------------------------------------------------------
 # rotations (vectorized, float64)
 # ---------------------------------------------------------------------------------------------
-
-
-def rotvec_to_matrix(rv: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation vectors (..., 3) -> matrices (..., 3, 3)."""
-    rv = np.asarray(rv, dtype=np.float64)
-    theta = np.linalg.norm(rv, axis=-1)[..., None, None]
-    k = np.zeros_like(rv)
-    nz = theta[..., 0, 0] > 1e-12
-    k[nz] = rv[nz] / theta[nz][..., 0]
-    kx = np.zeros(rv.shape[:-1] + (3, 3))
-    kx[..., 0, 1], kx[..., 0, 2], kx[..., 1, 2] = -k[..., 2], k[..., 1], -k[..., 0]
-    kx[..., 1, 0], kx[..., 2, 0], kx[..., 2, 1] = k[..., 2], -k[..., 1], k[..., 0]
-    return np.eye(3) + np.sin(theta) * kx + (1.0 - np.cos(theta)) * (kx @ kx)
-
-
-def matrix_to_rotvec(r: np.ndarray) -> np.ndarray:
-    """Inverse of rotvec_to_matrix for angles below pi (atan2 form: accurate near zero)."""
-    r = np.asarray(r, dtype=np.float64)
-    v = 0.5 * np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
-    s = np.linalg.norm(v, axis=-1)
-    c = 0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0)
-    theta = np.arctan2(s, c)
-    scale = np.where(s > 1e-12, theta / np.maximum(s, 1e-300), 1.0)
-    return v * scale[..., None]
-
-
-def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4) xyzw with w >= 0 (one sign, deterministic)."""
-    r = np.asarray(r, dtype=np.float64)
-    rv = matrix_to_rotvec(r)
-    theta = np.linalg.norm(rv, axis=-1, keepdims=True)
-    half = 0.5 * theta
-    axis_scale = np.where(theta > 1e-12, np.sin(half) / np.maximum(theta, 1e-300), 0.5)
-    return np.concatenate([rv * axis_scale, np.cos(half)], axis=-1)
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) xyzw -> rotation matrices (..., 3, 3)."""
-    q = np.asarray(q, dtype=np.float64)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -27,6 +27,18 @@ def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma:
     return resolve(specs, BUILTIN, where="world.hidden_effects")
 
 
+def nominal_sensor_model(stiffness: float, normal_ratio: float) -> dict[str, float]:
+    """The rig's nominal linear model, per marker, as a recording's attrs carry it."""
+    pad = PadModel.from_overall(stiffness, 0.0, normal_ratio, 0.0, 0.0)
+    return {"stiffness": stiffness, "normal_ratio": normal_ratio, "k_t": pad.k_t, "k_n": pad.k_n}
+
+
+def calibration_pad(ranges: Any, half_gap: float) -> PadModel:
+    """The world's true pads while holding the reference block: the middle of its scene's ranges."""
+    mid = {name: float(np.mean(getattr(ranges, name))) for name in ("pad_stiffness", "pad_damping", "normal_ratio", "preload")}
+    return PadModel.from_overall(mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap)
+
+
 def measured_markers(state: SensorState, effects: list) -> np.ndarray:
     """What the world's camera reports for one episode: no seed filters (see the module docstring)."""
     return respond(state, effects, FilterConfig.off())

@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.errors import UserError
-from pipeline.registry import STAGES, artifact, artifact_for_path
+from pipeline.registry import STAGES, artifact, artifact_for_path, stage_names
 
 app = typer.Typer(help="SCF: Semantic-Contact Fields pipeline", no_args_is_help=True, add_completion=False)
 run_app = typer.Typer(help="Run the pipeline: the whole DAG through `dvc repro`, or one stage now.")
@@ -72,14 +72,19 @@ def _size(path: Path) -> int:
     return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
-def _print_artifacts(keys: list[str]) -> None:
+def _print_artifacts() -> None:
+    """Every output of every stage (each variant's too) that exists, with its size."""
+    from pipeline.registry import get_stage
+
     table = Table(title="artifacts", show_header=True)
-    for col in ("artifact", "path", "size"):
+    for col in ("stage", "path", "size"):
         table.add_column(col)
-    for key in keys:
-        path = Path(artifact(key).path)
-        if path.exists():
-            table.add_row(key, str(path), _human(_size(path)))
+    for name in stage_names():
+        stage = get_stage(name)
+        for key in stage.outputs:
+            path = Path(stage.path(key))
+            if path.exists():
+                table.add_row(name, str(path), _human(_size(path)))
     out.print(table)
 
 
@@ -98,7 +103,7 @@ def run_all(
     code = subprocess.call(cmd, env=_env())
     if code != 0:
         raise typer.Exit(code)
-    _print_artifacts([k for s in STAGES for k in s.outputs])
+    _print_artifacts()
 
 
 @run_app.command("stage")
@@ -148,10 +153,10 @@ def status_cmd() -> None:
     table = Table(show_header=True)
     table.add_column("stage")
     table.add_column("state")
-    for s in STAGES:
-        changes = report.get(s.name)
+    for name in stage_names():
+        changes = report.get(name)
         if not changes:
-            table.add_row(s.name, "[green]up to date[/]")
+            table.add_row(name, "[green]up to date[/]")
             continue
         what = []
         for change in changes:
@@ -161,7 +166,7 @@ def status_cmd() -> None:
                     what.append(f"{kind}: {items}")
             else:
                 what.append(str(change))
-        table.add_row(s.name, "[yellow]stale[/] " + "; ".join(what))
+        table.add_row(name, "[yellow]stale[/] " + "; ".join(what))
     out.print(table)
 
 

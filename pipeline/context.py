@@ -97,7 +97,7 @@ class StageContext:
             raise RuntimeError(f"stage {self.stage.name} writes {key!r} but does not declare it as an output")
         ref = artifact(key)
         if ref.spec is None:
-            raise RuntimeError(f"{key} is not a zarr artifact; use output_path")
+            raise RuntimeError(f"{key} is not a zarr artifact; use write_json or output_dir")
         w = ArtifactWriter(self.staging.path_for(self.root / self.stage.path(key)), ref.spec)
         self.writers[key] = w
         return w

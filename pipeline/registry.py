@@ -149,7 +149,7 @@ STAGES: tuple[Stage, ...] = (
     Stage(
         name="label-real",
         module="stages.label_real",
-        sections=("label_real",),
+        sections=("label_real", "label_prob"),  # the same probability shape as the sim labels
         inputs=("measured", "calibration"),
         outputs=("real_labels",),
         description="pseudo ground truth: heuristic contact probability and per-frame SOCP forces",

@@ -24,7 +24,7 @@ import numpy as np
 import zarr
 
 from pipeline.errors import AlignmentError, SchemaError
-from schemas.artifacts import ArraySpec, ArtifactSpec, offsets_dim
+from schemas.artifacts import ArraySpec, ArtifactSpec
 
 CHUNK_BYTES = 4 * 2**20  # inner chunks of ~4 MiB
 SHARD_BYTES = 128 * 2**20  # shards of ~128 MiB
@@ -310,29 +310,56 @@ class Staging:
         """Where to build `target` (a path relative to the repository root)."""
         key = f"{len(self.targets)}-{Path(target).name}"
         self.targets[key] = Path(target)
-        (self.dir / "targets.json").write_text(json.dumps({k: str(v) for k, v in self.targets.items()}))
+        _write_atomic(self.dir / "targets.json", json.dumps({k: str(v) for k, v in self.targets.items()}))
         return self.dir / "new" / key
 
     def commit(self) -> None:
-        """Move every output into place. Each target is replaced by two renames; `recover` undoes a half swap."""
+        """Move every output into place as one unit: all old targets aside, all new ones in, then `done`.
+
+        A run killed before `done` is rolled back by `recover` (every target back to its old version, or
+        absent if it had none), so a stage's outputs never mix two runs.
+        """
         old = self.dir / "old"
         old.mkdir(exist_ok=True)
         for key, target in self.targets.items():
-            built = self.dir / "new" / key
-            if not built.exists():
+            if not (self.dir / "new" / key).exists():
                 raise RuntimeError(f"stage declared output {target} but did not write it")
-            target.parent.mkdir(parents=True, exist_ok=True)
+        for key, target in self.targets.items():
             if target.exists() or target.is_symlink():
                 os.replace(target, old / key)
-            os.replace(built, target)
+        for key, target in self.targets.items():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(self.dir / "new" / key, target)
+        _write_atomic(self.dir / "done", "")
         self.discard()
 
     def discard(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _rollback(tmp: Path) -> None:
+    """Undo a commit cut short: each target returns to its old version, or goes if it had none."""
+    targets_file = tmp / "targets.json"
+    if not targets_file.is_file() or (tmp / "done").exists() or not (tmp / "old").exists():
+        return  # never started committing (nothing touched), or finished
+    for key, target in json.loads(targets_file.read_text()).items():
+        target, saved = Path(target), tmp / "old" / key
+        if saved.exists():
+            if target.exists():
+                shutil.rmtree(target) if target.is_dir() else target.unlink()
+            os.replace(saved, target)
+        elif not (tmp / "new" / key).exists() and target.exists():
+            shutil.rmtree(target) if target.is_dir() else target.unlink()  # moved in by the cut commit
+
+
 def recover(root: Path) -> None:
-    """Clean staging dirs of dead runs; put back an old artifact whose swap was cut between its two renames."""
+    """Clean staging dirs of dead runs, rolling back a commit that was cut short."""
     root = Path(root)
     if not root.is_dir():
         return
@@ -343,12 +370,7 @@ def recover(root: Path) -> None:
             pid = -1
         if pid > 0 and _pid_alive(pid) and pid != os.getpid():
             continue
-        targets_file = tmp / "targets.json"
-        if targets_file.is_file():
-            for key, target in json.loads(targets_file.read_text()).items():
-                saved = tmp / "old" / key
-                if saved.exists() and not Path(target).exists():
-                    os.replace(saved, target)
+        _rollback(tmp)
         shutil.rmtree(tmp, ignore_errors=True)
 
 

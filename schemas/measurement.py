@@ -122,6 +122,21 @@ def check_measured(get: Callable[[str], np.ndarray]) -> None:
         raise MeasurementError(f"measured.tool_normals: expected unit vectors, found norms in [{norms.min():.4g}, {norms.max():.4g}]")
 
 
+def check_attrs(group: str, attrs: dict, required: dict[str, tuple[str, ...]]) -> None:
+    """Attributes the pipeline reads (e.g. sensor_model.k_t) must be there, with numbers."""
+    for key, fields in required.items():
+        value = attrs.get(key)
+        if not isinstance(value, dict):
+            raise MeasurementError(f"{group}.attrs.{key}: expected a mapping with {', '.join(fields)}, found {value!r}")
+        for f in fields:
+            if not isinstance(value.get(f), int | float) or isinstance(value.get(f), bool) or not value.get(f) > 0:
+                raise MeasurementError(f"{group}.attrs.{key}.{f}: expected a positive number, found {value.get(f)!r}")
+
+
+MEASURED_ATTRS = {"sensor_model": ("k_t", "k_n")}
+CALIBRATION_ATTRS = {"sensor_model": ("k_t", "k_n"), "block": ("mass", "grasp_half_gap")}
+
+
 def check_calibration(get: Callable[[str], np.ndarray]) -> None:
     t = get("t")
     if np.any(np.diff(t) <= 0):

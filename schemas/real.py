@@ -19,7 +19,7 @@ REAL_LABELS = ArtifactSpec(
         "valid": ArraySpec(dims=("frame",), dtype="int8", units="1", bounds=(0, 1), description="labels usable"),
         "status": ArraySpec(dims=("frame",), dtype="int8", units="index", description="index into attrs status_names"),
         "wrench_residual": ArraySpec(dims=("frame",), dtype="float64", units="N | N m",
-                                     description="|G f - W_tac| of the solution (NaN when not solved)"),
+                                     description="|G f - W_tac| of the solution (0 out of contact, NaN when no solver solved it)"),
         "wrench_tac": ArraySpec(dims=("frame", "dof"), dtype="float64", units="N | N m",
                                 description="calibrated tactile wrench change from the episode's first frame, in G"),
     },

@@ -9,14 +9,10 @@ from pipeline.context import StageContext
 from pipeline.errors import UserError
 
 
-def nominal_pad(sensor_model: dict, half_gap: float) -> PadModel:
-    """The rig's nominal linear sensor model (what turns markers into a wrench on the rig)."""
-    return PadModel(k_t=sensor_model["k_t"], k_n=sensor_model["k_n"], damping=0.0, preload=0.0, half_gap=half_gap)
-
-
 def run(ctx: StageContext) -> None:
     rec = ctx.read("calibration_recording")
-    pad = nominal_pad(rec.attrs["sensor_model"], float(rec.attrs["block"]["grasp_half_gap"]))
+    model = rec.attrs["sensor_model"]
+    pad = PadModel.nominal(model["k_t"], model["k_n"], float(rec.attrs["block"]["grasp_half_gap"]))
     w_tac = tactile_wrench(rec.numpy("markers"), pad)
     load, loading = rec.numpy("load_mass"), rec.numpy("loading")
     ref = w_tac[load == 0].mean(axis=0)

@@ -6,8 +6,13 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, SimulationUnstable, simulate_episode
 from physics.tools import ConvexPart, ToolGeometry
+from pipeline.errors import UserError
 from pipeline.store import Artifact
+from schemas.params.scene import SceneParams
+
+SESSION_GAP = 1.0  # s between episodes on the session clock
 
 
 def episode_slices(dyn: Artifact) -> Iterator[tuple[int, slice]]:
@@ -55,6 +60,30 @@ def tool_geometry(tools: Artifact, i: int) -> ToolGeometry:
         grasp_pose=tools.numpy("grasp_pose")[i],
         grasp_half_gap=float(tools.numpy("grasp_half_gap")[i]),
     )
+
+
+def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
+    """One episode on a worker; an unstable one is a clear error naming it, not a traceback."""
+    tool, spec = item
+    try:
+        return simulate_episode(tool, spec, cfg)
+    except SimulationUnstable as exc:
+        raise UserError(
+            f"simulate: a {spec.category} episode ({spec.task}, table at {spec.environment.table_z} m) left the "
+            f"pad model's range: {exc}. Lower scene.ranges.press_depth or check the scene params."
+        ) from None
+
+
+def scene_config(p: SceneParams) -> SceneConfig:
+    """The physics scene config of a params section (the stage's params, or a world's own)."""
+    return SceneConfig(**p.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**p.ranges.model_dump()))
+
+
+def session_times(records: list[EpisodeRecord], record_hz: float) -> list[np.ndarray]:
+    """Each episode's times on one session clock: episodes back to back, SESSION_GAP apart."""
+    frames = np.array([r.n_frames for r in records])
+    starts = np.concatenate([[0.0], np.cumsum(frames / record_hz + SESSION_GAP)[:-1]])
+    return [r.t + s for r, s in zip(records, starts, strict=True)]
 
 
 def concat_offsets(parts: list[np.ndarray]) -> np.ndarray:

@@ -6,15 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from physics.labels import place_points_per_frame, quat_to_matrix
-from physics.pseudo_labels import HeuristicParams, heuristic_probability
-from physics.sensor import tactile_wrench
+from physics.labels import place_points_per_frame
+from physics.pads import PadModel
+from physics.pseudo_labels import HeuristicParams, heuristic_probability, inward_normals, zeroed_tactile_wrench
 from physics.socp import SocpConfig, SocpSolver
 from pipeline.context import StageContext
 from pipeline.runtime import map_items
 from schemas.real import STATUS_NAMES
-from stages.calibrate import nominal_pad
-from stages.common import episode_slices
 
 
 @dataclass(frozen=True)
@@ -56,19 +54,16 @@ def run(ctx: StageContext) -> None:
     cal = ctx.read_json("calibration")
     tool, pose = m.numpy("tool"), m.numpy("tool_pose")
     points = place_points_per_frame(m.numpy("tool_points").astype(np.float64), tool, pose)
-    rot = quat_to_matrix(pose[:, 3:])
-    normals = -np.einsum("fij,fpj->fpi", rot, m.numpy("tool_normals").astype(np.float64)[tool])
+    normals = inward_normals(m.numpy("tool_normals"), tool, pose)
     markers = m.numpy("markers").astype(np.float64)
     prob, in_contact, _ = heuristic_probability(
         points, m.numpy("table_z"), markers, m.numpy("episode"),
-        HeuristicParams(eps=p.eps, noise_frames=p.noise_frames, noise_k=p.noise_k),
+        HeuristicParams(eps=p.eps, k_shape=ctx.params.label_prob.k, half_gap=ctx.params.label_prob.half_gap,
+                        noise_frames=p.noise_frames, noise_k=p.noise_k),
     )
-    # the rig zeroes its wrench on the episode's first frame (tool in the air), then calibrates the scale
-    half_gap = m.numpy("grasp_half_gap")
-    wrench = np.zeros((len(tool), 6))
-    for e, frames in episode_slices(m):
-        w = tactile_wrench(markers[frames], nominal_pad(m.attrs["sensor_model"], float(half_gap[e])))
-        wrench[frames] = cal["scale"] * (w - w[0])
+    model = m.attrs["sensor_model"]
+    pads = [PadModel.nominal(model["k_t"], model["k_n"], float(g)) for g in m.numpy("grasp_half_gap")]
+    wrench = zeroed_tactile_wrench(markers, m.numpy("frame_offsets"), pads, cal["scale"])
     config = SocpConfig(lam=p.lam, eps=p.socp_eps, cone_ratio=p.cone_ratio, max_points=p.max_points)
     step = p.frames_per_block
     blocks = [

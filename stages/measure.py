@@ -6,21 +6,33 @@ Both sources end in the same writer calls, so `scf world export` + `source: impo
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from physics.effects import EffectError
 from physics.environment import draw_environment
 from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces, episode_probabilities
-from physics.pads import PadModel
-from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, simulate_episode
+from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
 from physics.sensor import SensorState
 from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
-from physics.world import Protocol, calibration_recording, measured_markers, observe_points, observe_table, world_effects
+from physics.world import (
+    Protocol,
+    calibration_pad,
+    calibration_recording,
+    measured_markers,
+    nominal_sensor_model,
+    observe_points,
+    observe_table,
+    world_effects,
+)
 from pipeline.context import StageContext
-from pipeline.errors import ParamsError, SchemaError
+from pipeline.errors import ParamsError, SchemaError, UserError
 from pipeline.params import format_validation_error, read_yaml
 from pipeline.runtime import item_rng, map_items
 from pipeline.store import ArtifactWriter, open_artifact
@@ -29,13 +41,15 @@ from schemas.measurement import (
     FORMAT_VERSION,
     MEASURED,
     SENSOR_LAYOUT,
+    CALIBRATION_ATTRS,
+    MEASURED_ATTRS,
     MeasurementError,
+    check_attrs,
     check_calibration,
     check_measured,
 )
 from schemas.world import WorldConfig
-from stages.common import concat_offsets
-from stages.simulate import SESSION_GAP
+from stages.common import concat_offsets, scene_config, session_times, simulate
 
 ORACLE_KEYS = ("prob", "force", "wrench")
 
@@ -68,16 +82,6 @@ class Recording:
     calibration: dict[str, np.ndarray]
     calibration_attrs: dict[str, Any]
     oracle: dict[str, np.ndarray] = field(default_factory=dict)
-
-
-def _scene(world: WorldConfig) -> SceneConfig:
-    s = world.scene
-    return SceneConfig(**s.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**s.ranges.model_dump()))
-
-
-def _nominal_pad(world: WorldConfig, half_gap: float) -> PadModel:
-    m = world.sensor_model
-    return PadModel.from_overall(m.stiffness, 2.0, m.normal_ratio, 0.0, half_gap)
 
 
 def _world_tools(world: WorldConfig) -> list[ToolGeometry]:
@@ -114,23 +118,21 @@ def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: di
     return episode_probabilities(geo, **prob)[0], episode_forces(geo, contacts, **force)[0]
 
 
-def _simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
-    return simulate_episode(*item, cfg)
-
-
 def build_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Recording:
     """Run a world end to end: tools, episodes, its sensor, observations, oracle labels, calibration."""
-    cfg = _scene(world)
+    cfg = scene_config(world.scene)
     tools = _world_tools(world)
     plan = _world_plan(world, tools, cfg)
     if not plan:
         raise ParamsError(f"world {world.name}: no episodes (check its tools and episodes sections)")
-    records = map_items(_simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
+    records = map_items(simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
     frames = np.array([r.n_frames for r in records])
-    starts = np.concatenate([[0.0], np.cumsum(frames / cfg.record_hz + SESSION_GAP)[:-1]])
-    session = [r.t + s for r, s in zip(records, starts, strict=True)]
-    effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error,
-                            world.noise.sigma, world.noise.dropout)
+    session = session_times(records, cfg.record_hz)
+    try:
+        effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error,
+                                world.noise.sigma, world.noise.dropout)
+    except EffectError as exc:
+        raise ParamsError(f"world {world.name}: {exc}") from None
     markers = map_items(_sense, [(r, st, item_rng(world.seed, "world-sensor", e))
                                  for e, (r, st) in enumerate(zip(records, session, strict=True))],
                         label="world sensor", effects=effects)
@@ -165,20 +167,17 @@ def build_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Reco
         "faces": np.concatenate([t.faces for t in tools]),
         "face_offsets": concat_offsets([np.array([0, len(t.faces)]) for t in tools]),
     }
-    model = world.sensor_model.model_dump()
-    sensor_model = {**model, "k_t": model["stiffness"] / 126, "k_n": model["normal_ratio"] * model["stiffness"] / 126}
+    sensor_model = nominal_sensor_model(world.sensor_model.stiffness, world.sensor_model.normal_ratio)
     rig = {"kind": "synthetic world", "world": world.name, "description": world.description}
     measured_attrs = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
                       "rig": rig, "category_names": list(CATEGORIES)}
 
     pr = world.calibration
     protocol = Protocol(pr.block_mass, pr.block_com_z, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
-    true_pad = PadModel.from_overall(float(np.mean(cfg.ranges.pad_stiffness)), float(np.mean(cfg.ranges.pad_damping)),
-                                     float(np.mean(cfg.ranges.normal_ratio)), float(np.mean(cfg.ranges.preload)),
-                                     pr.block_half_gap)
-    calibration = calibration_recording(protocol, true_pad, effects, item_rng(world.seed, "world-calibration", 0))
+    calibration = calibration_recording(protocol, calibration_pad(cfg.ranges, pr.block_half_gap), effects,
+                                        item_rng(world.seed, "world-calibration", 0))
     calibration_attrs = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
-                         "block": {**pr.model_dump(mode="json"), "grasp_half_gap": pr.block_half_gap}}
+                         "block": {**pr.model_dump(mode="json"), "mass": pr.block_mass, "grasp_half_gap": pr.block_half_gap}}
     oracle_arrays = {
         "prob": np.concatenate([o[0] for o in oracle]),
         "force": np.concatenate([o[1] for o in oracle]),
@@ -230,6 +229,8 @@ def check_recording(rec: Recording) -> None:
     try:
         check_measured(rec.measured.__getitem__)
         check_calibration(rec.calibration.__getitem__)
+        check_attrs("measured", rec.measured_attrs, MEASURED_ATTRS)
+        check_attrs("calibration", rec.calibration_attrs, CALIBRATION_ATTRS)
     except MeasurementError as exc:
         raise SchemaError(str(exc)) from None
     except KeyError as exc:
@@ -237,17 +238,26 @@ def check_recording(rec: Recording) -> None:
 
 
 def export_recording(rec: Recording, out: Path) -> list[Path]:
-    """Write a recording in the import format (no oracle): out/measured.zarr, out/calibration.zarr."""
+    """Write a recording in the import format (no oracle): out/measured.zarr, out/calibration.zarr.
+
+    Built beside `out` and renamed into place, so an interrupted export leaves no half recording; an
+    existing `out` is never overwritten.
+    """
     check_recording(rec)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, spec, arrays, attrs in (("measured", MEASURED, rec.measured, rec.measured_attrs),
-                                      ("calibration", CALIBRATION, rec.calibration, rec.calibration_attrs)):
-        w = ArtifactWriter(out / f"{name}.zarr", spec)
-        write_group(w, arrays, attrs)
-        w.finalize({"exported_by": "scf world export"})
-        paths.append(out / f"{name}.zarr")
-    return paths
+    if out.exists():
+        raise UserError(f"--out: expected a new directory, found {out} (it exists; remove it or choose another)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        for name, spec, arrays, attrs in (("measured", MEASURED, rec.measured, rec.measured_attrs),
+                                          ("calibration", CALIBRATION, rec.calibration, rec.calibration_attrs)):
+            w = ArtifactWriter(tmp / f"{name}.zarr", spec)
+            write_group(w, arrays, attrs)
+            w.finalize({"exported_by": "scf world export"})
+        os.replace(tmp, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [out / "measured.zarr", out / "calibration.zarr"]
 
 
 def run(ctx: StageContext) -> None:

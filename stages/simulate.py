@@ -5,20 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from physics.environment import VECTOR_FIELDS, draw_environment
-from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, simulate_episode
+from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
-from stages.common import concat_offsets, tool_geometry
-
-SESSION_GAP = 1.0  # s between episodes on the session clock
-
-
-def scene_config(ctx: StageContext) -> SceneConfig:
-    p = ctx.params.scene
-    return SceneConfig(**p.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**p.ranges.model_dump()))
-
+from stages.common import concat_offsets, scene_config, session_times, simulate, tool_geometry
 
 def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:
     """(tool index, spec) of every episode; episode e draws everything from its own generator."""
@@ -37,10 +29,9 @@ def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpe
     """Concatenate episode records into the dynamics schema (also used by the measurement worlds)."""
     w = ctx.writer(key)
     frames = [r.n_frames for r in records]
-    starts = np.concatenate([[0.0], np.cumsum([n / record_hz + SESSION_GAP for n in frames])[:-1]])
     for name in EpisodeRecord.FRAME_FIELDS:
         w.write(name, np.concatenate([getattr(r, name) for r in records]))
-    w.write("session_time", np.concatenate([r.t + s for r, s in zip(records, starts, strict=True)]))
+    w.write("session_time", np.concatenate(session_times(records, record_hz)))
     w.write("episode", np.repeat(np.arange(len(records)), frames))
     w.write("tool", np.repeat([i for i, _ in plan], frames))
     w.write("contact_offsets", concat_offsets([r.contact_offsets for r in records]))
@@ -58,13 +49,9 @@ def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpe
 
 
 def run(ctx: StageContext) -> None:
-    cfg = scene_config(ctx)
+    cfg = scene_config(ctx.params.scene)
     art = ctx.read("tools")
     tools = [tool_geometry(art, i) for i in range(len(art.numpy("category")))]
     plan = plan_episodes(ctx, tools, cfg)
-    records = map_items(_simulate, [(tools[i], spec) for i, spec in plan], label="simulate", cfg=cfg)
+    records = map_items(simulate, [(tools[i], spec) for i, spec in plan], label="simulate", cfg=cfg)
     write_dynamics(ctx, "dynamics", plan, records, cfg.record_hz)
-
-
-def _simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
-    return simulate_episode(*item, cfg)

@@ -16,14 +16,13 @@ from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
 from learning.samples import FrameInputs, build_sample
 from learning.train import OptimConfig, load_checkpoint, save_checkpoint, train
 from learning.variants import VARIANTS, Variant
-from physics.environment import Environment, VECTOR_FIELDS
-from physics.labels import place_points_per_frame, quat_to_matrix
+from physics.environment import Environment
+from physics.labels import place_points_per_frame
 from physics.pads import PadModel
 from pipeline.context import StageContext
 from pipeline.store import Artifact
 from schemas.dynamics import PAD_FIELDS
 from schemas.params.train import StageSchedule
-from stages.common import episode_slices
 
 WEIGHTS = "weights.pt"
 
@@ -38,12 +37,6 @@ def _pick(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarra
     return np.sort(rng.permutation(candidates)[: min(n, len(candidates))])
 
 
-def _world_markers(hand_pose: np.ndarray, half_gap: float) -> np.ndarray:
-    pad = PadModel(k_t=1.0, k_n=1.0, damping=0.0, preload=0.0, half_gap=half_gap)
-    rot = quat_to_matrix(hand_pose[3:])
-    return pad.marker_positions @ rot.T + hand_pose[:3]
-
-
 def _frames(
     frames: np.ndarray, episode: np.ndarray, offsets: np.ndarray, points: np.ndarray, markers: np.ndarray,
     hand: np.ndarray, half_gap: np.ndarray, meshes: dict[int, tuple[np.ndarray, np.ndarray]], prob: np.ndarray,
@@ -54,7 +47,7 @@ def _frames(
         e = int(episode[f])
         lo, hi = int(offsets[e]), int(offsets[e + 1])
         verts, faces = meshes[e]
-        out.append(FrameInputs(points[k], verts, faces, _world_markers(hand[f], float(half_gap[e])),
+        out.append(FrameInputs(points[k], verts, faces, PadModel.nominal(1.0, 1.0, float(half_gap[e])).marker_positions_world(hand[f]),
                                marker_history(markers[lo:hi], int(f - lo)), prob[k], force[k]))
     return out
 
@@ -137,7 +130,8 @@ def _stage(
     compose = lambda fs: [build_sample(f, variant, rng, none, net, p.env_points, p.env_radius) for f in fs]  # noqa: E731
     base, val = compose(frames[0]), compose(frames[1])
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
-    loader = _loader(base, val, sched, aug, net, lambda epoch: ctx.rng(100 * stage_seed + epoch))
+    # epoch streams of the two stages never meet: sim epochs 1_000_000+, real epochs 2_000_000+
+    loader = _loader(base, val, sched, aug, net, lambda epoch: ctx.rng(1_000_000 * (stage_seed - 10) + epoch))
     optim = OptimConfig(lr=sched.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
                         plateau_factor=p.plateau_factor)
     t0 = time.perf_counter()
@@ -162,8 +156,17 @@ def run(ctx: StageContext) -> None:
         from pipeline.errors import UserError
 
         raise UserError("train: --device cuda requested, but torch sees no CUDA device")
-    if p.threads:
-        torch.set_num_threads(p.threads)
+    threads = torch.get_num_threads()
+    try:
+        if p.threads:
+            torch.set_num_threads(p.threads)
+        _train_variant(ctx, variant, device)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
+    p = ctx.section
     torch.manual_seed(ctx.seed)
     net = variant.net_config(NetConfig())
     loss = variant.loss_config(LossConfig())

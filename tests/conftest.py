@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -63,44 +66,41 @@ def workdir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return tmp_path
 
 
-@pytest.fixture(scope="session")
-def tiny_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A root with every data stage run on the tiny config (sim and the tiny world); train stages not run."""
-    import os
-
-    from pipeline.context import run_stage
-
-    root = tmp_path_factory.mktemp("pipeline")
-    write_params(root / "params.yaml")
+@contextlib.contextmanager
+def _synchronous() -> Iterator[None]:
+    """SCF_DASK_ADDRESS=sync for a session fixture (monkeypatch is function-scoped)."""
     old = os.environ.get("SCF_DASK_ADDRESS")
     os.environ["SCF_DASK_ADDRESS"] = "sync"
     try:
-        for stage in ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real"):
-            run_stage(stage, "params.yaml", root=root)
+        yield
     finally:
-        os.environ.pop("SCF_DASK_ADDRESS") if old is None else os.environ.__setitem__("SCF_DASK_ADDRESS", old)
+        if old is None:
+            os.environ.pop("SCF_DASK_ADDRESS", None)
+        else:
+            os.environ["SCF_DASK_ADDRESS"] = old
+
+
+def _run_tiny(root: Path, stages: tuple[str, ...]) -> Path:
+    from pipeline.context import run_stage
+
+    write_params(root / "params.yaml")
+    with _synchronous():
+        for stage in stages:
+            run_stage(stage, "params.yaml", root=root)
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A root with every data stage run on the tiny config (sim and the tiny world); train stages not run."""
+    stages = ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real")
+    return _run_tiny(tmp_path_factory.mktemp("pipeline"), stages)
 
 
 @pytest.fixture(scope="session")
 def tiny_tools(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """artifacts/tools.zarr of the tiny params, built once; copy it before modifying."""
-    import os
-
-    from pipeline.context import run_stage
-
-    root = tmp_path_factory.mktemp("tiny")
-    write_params(root / "params.yaml")
-    old = os.environ.get("SCF_DASK_ADDRESS")
-    os.environ["SCF_DASK_ADDRESS"] = "sync"
-    try:
-        run_stage("tools", "params.yaml", root=root)
-    finally:
-        if old is None:
-            os.environ.pop("SCF_DASK_ADDRESS")
-        else:
-            os.environ["SCF_DASK_ADDRESS"] = old
-    return root / "artifacts" / "tools.zarr"
+    return _run_tiny(tmp_path_factory.mktemp("tiny"), ("tools",)) / "artifacts" / "tools.zarr"
 
 
 def copy_tree(src: Path, dst: Path) -> Path:

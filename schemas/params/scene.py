@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.base import Range, StrictModel
 
@@ -60,6 +60,14 @@ class SceneParams(StrictModel):
     max_delta_translation: float = Field(0.02, ge=0.001, le=0.1, description="m; beyond it the episode is unstable")
     max_delta_rotation: float = Field(1.0, ge=0.01, le=3.0, description="rad")
     ranges: EpisodeRanges = EpisodeRanges()
+
+    @model_validator(mode="after")
+    def _rates(self) -> SceneParams:
+        steps = self.physics_hz * self.substeps / self.record_hz
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"expected record_hz to divide physics_hz * substeps, found {self.physics_hz} * "
+                             f"{self.substeps} / {self.record_hz} = {steps:g} steps per frame")
+        return self
 
 
 class EpisodesParams(StrictModel):

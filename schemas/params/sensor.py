@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.base import StrictModel
 
@@ -18,6 +18,13 @@ class FilterParams(StrictModel):
     savgol_window: int = Field(7, ge=0, le=101, description="Savitzky-Golay window in frames (odd); 0 = off")
     savgol_order: int = Field(1, ge=0, le=5, description="Savitzky-Golay polynomial order")
     phase_smoothing: bool = Field(True, description="linear ramps from the phase median over approach and lift")
+
+    @model_validator(mode="after")
+    def _savgol(self) -> FilterParams:
+        if self.savgol_window and (self.savgol_window % 2 == 0 or self.savgol_order >= self.savgol_window):
+            raise ValueError(f"expected an odd savgol_window > savgol_order, found window {self.savgol_window}, "
+                             f"order {self.savgol_order}")
+        return self
 
 
 class EffectSpec(StrictModel):

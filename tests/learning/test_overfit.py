@@ -32,14 +32,16 @@ def test_four_frames_overfit_with_the_appendix_network() -> None:
     opt = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=0.0)
     cfg = LossConfig()
     for _ in range(STEPS):
-        prob, force = model(batch.xyz, batch.feats, batch.indices)
-        loss = total_loss(tool_points(prob), tool_points(force), batch.prob, batch.force, cfg)["total"]
+        logits, force = model.forward_raw(batch.xyz, batch.feats, batch.indices)
+        loss = total_loss(tool_points(logits), tool_points(force), batch.prob, batch.force, cfg, from_logits=True)["total"]
         opt.zero_grad()
         loss.backward()
         opt.step()
     model.eval()
     with torch.no_grad():
         prob, force = model(batch.xyz, batch.feats, batch.indices)
+    assert batch.xyz.shape == (4, 894, 3) and batch.feats.shape == (4, 894, 16)
     p, f = tool_points(prob).numpy(), tool_points(force).numpy()
+    assert p.shape == (4, 256) and f.shape == (4, 256, 3)
     assert f1_aggregate(p, batch.prob.numpy()) > 0.95
     assert force_mse(f, batch.force.numpy()) < 0.02  # N^2, against a mean |f_gt|^2 of ~0.2

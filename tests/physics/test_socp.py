@@ -201,26 +201,66 @@ def test_missing_primary_solver_falls_back_to_clarabel() -> None:
     assert "NOT_A_SOLVER" in sol.reason
 
 
-def test_ecos_failure_falls_back_and_matches_ecos(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("direct", [True, False])
+def test_ecos_failure_falls_back_and_matches_ecos(monkeypatch: pytest.MonkeyPatch, direct: bool) -> None:
     pts, normals, c, f_true = table_frame()
     pose = hand_pose()
     w = grasp_matrix(pts, pose) @ f_true.ravel()
-    reference = solve_frame(pts, normals, c, pose, w)
+    cfg = SocpConfig(direct_ecos=direct)
+    reference = solve_frame(pts, normals, c, pose, w, config=cfg)
     assert reference.solver == "ECOS"
     fatal = {"info": {"exitFlag": -7, "timing": {"tsolve": 0.0, "tsetup": 0.0}, "iter": 0}}  # ECOS_FATAL
-    monkeypatch.setattr(ECOS, "solve_via_data", lambda self, *a, **k: fatal)
-    sol = solve_frame(pts, normals, c, pose, w)
+    if direct:  # the direct path calls ecos.solve itself
+        monkeypatch.setattr(socp.ecos, "solve", lambda *a, **k: fatal)
+    else:
+        monkeypatch.setattr(ECOS, "solve_via_data", lambda self, *a, **k: fatal)
+    sol = solve_frame(pts, normals, c, pose, w, config=cfg)
     assert sol.valid and sol.solver == "CLARABEL" and "ECOS" in sol.reason
     np.testing.assert_allclose(sol.forces, reference.forces, atol=1e-4 * np.abs(reference.forces).max())
     # No fallback: the frame is invalid, with the failure recorded, and nothing raises.
-    none = solve_frame(pts, normals, c, pose, w, config=SocpConfig(fallback=None))
+    none = solve_frame(pts, normals, c, pose, w, config=SocpConfig(fallback=None, direct_ecos=direct))
     assert not none.valid and none.solver == "" and "SolverError" in none.reason
 
 
-def test_compiles_once_per_size_and_reuses_cvxpy_cache() -> None:
+@pytest.mark.parametrize(
+    ("flag", "status"),
+    [(10, "optimal_inaccurate"), (-1, "user_limit"), (1, "infeasible"), (12, "unbounded_inaccurate"),
+     (-2, "solver_error"), (-3, "solver_error"), (-4, "solver_error"), (99, "solver_error")],
+)  # fmt: skip
+def test_ecos_exit_flags_map_to_cvxpy_statuses(monkeypatch: pytest.MonkeyPatch, flag: int, status: str) -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel()
+    clean = solve_frame(pts, normals, c, pose, w)
+    real_solve = socp.ecos.solve
+
+    def flagged(*args, **kwargs):
+        sol = real_solve(*args, **kwargs)
+        sol["info"]["exitFlag"] = flag
+        return sol
+
+    monkeypatch.setattr(socp.ecos, "solve", flagged)
+    alone = solve_frame(pts, normals, c, pose, w, config=SocpConfig(fallback=None))
+    backed = solve_frame(pts, normals, c, pose, w)
+    if status == "optimal_inaccurate":  # kept (the cone check passes), but Clarabel gets a try for a clean one
+        assert alone.valid and alone.status == status and alone.solver == "ECOS"
+        np.testing.assert_array_equal(alone.forces, clean.forces)
+        assert backed.valid and backed.status == "optimal" and backed.solver == "CLARABEL"
+        assert "ECOS: status optimal_inaccurate" in backed.reason
+        return
+    assert not alone.valid and alone.solver == "" and not alone.forces.any()
+    if status == "solver_error":  # cvxpy raises SolverError for these, and so does the direct path
+        assert alone.status == "solver_error" and "ECOS: SolverError" in alone.reason
+    else:
+        assert alone.status == status and f"ECOS: status {status}" in alone.reason
+    assert backed.valid and backed.status == "optimal" and backed.solver == "CLARABEL"
+    np.testing.assert_allclose(backed.forces, clean.forces, atol=1e-4 * np.abs(clean.forces).max())
+
+
+def test_cvxpy_path_compiles_once_per_size_and_reuses_cvxpy_cache() -> None:
     pts, normals, c, f_true = table_frame(n=40)
     pose = hand_pose()
-    solver = SocpSolver()
+    solver = SocpSolver(SocpConfig(direct_ecos=False), shared=False)
     w = grasp_matrix(pts[:20], pose) @ f_true[:20].ravel()
     solver.solve_frame(pts[:20], normals[:20], c[:20], pose, w)
     prob = solver.compiled[32].problem("ECOS")
@@ -230,8 +270,62 @@ def test_compiles_once_per_size_and_reuses_cvxpy_cache() -> None:
     for k in range(4):
         solver.solve_frame(pts[: 17 + k], normals[: 17 + k], c[: 17 + k], pose, w * (1 + k))
         solver.solve_frame(pts, normals, c, pose, w)
-    assert solver.compilations == {32: 1, 64: 1}
+    assert solver.compilations == {32: 1, 64: 1} and solver.direct == {}
     assert solver.compiled[32].problem("ECOS")._cache.param_prog is cached
+
+
+def test_direct_ecos_builds_once_per_size_and_never_compiles_cvxpy() -> None:
+    pts, normals, c, f_true = table_frame(n=40)
+    pose = hand_pose()
+    solver = SocpSolver(shared=False)
+    w = grasp_matrix(pts[:20], pose) @ f_true[:20].ravel()
+    sizes = (17, 18, 19, 20, 40)
+    for n in sizes:
+        sol = solver.solve_frame(pts[:n], normals[:n], c[:n], pose, w)
+        assert sol.valid and sol.solver == "ECOS" and sol.status == "optimal"
+    assert set(solver.direct) == set(sizes)  # exact sizes, no padding
+    built = {n: solver.direct[n].cones for n in sizes}
+    for k in range(3):
+        for n in sizes:
+            solver.solve_frame(pts[:n], normals[:n], c[:n], pose, w * (1 + k))
+    assert all(solver.direct[n].cones is built[n] for n in sizes)
+    assert all(solver.direct[n]._form is None for n in sizes)  # no cvxpy expressions were even built
+    assert solver.compiled == {} and solver.compilations == {}
+
+
+def test_solvers_of_an_equal_config_share_compiled_problems_per_thread() -> None:
+    import threading
+
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel()
+    c = np.linspace(1.0, 0.05, len(c))  # all candidates, so solve_frames solves the same frame
+    cfg = SocpConfig(lam=1.234e-3)  # a config no other test uses
+    socp.clear_shared_caches()
+    first = SocpSolver(cfg)
+    a = first.solve_frame(pts, normals, c, pose, w)
+    compiled = first.direct[len(pts)]
+    # A new solver per block (as stages.label_real builds them) finds the problems already built.
+    second = SocpSolver(SocpConfig(lam=1.234e-3))
+    assert second.direct is first.direct and second.compiled is first.compiled
+    b = second.solve_frame(pts, normals, c, pose, w)
+    assert second.direct[len(pts)] is compiled
+    np.testing.assert_array_equal(a.forces, b.forces)
+    frames = solve_frames(pts[None], normals[None], c[None], pose[None], w[None], config=cfg)
+    np.testing.assert_array_equal(frames.forces[0], a.forces)
+    assert set(first.direct) == {len(pts)}
+    # Not shared: another config, shared=False, caches passed in, another thread.
+    assert SocpSolver(SocpConfig(lam=2e-3)).direct is not first.direct
+    assert SocpSolver(cfg, shared=False).direct == {}
+    own: dict = {}
+    assert SocpSolver(cfg, direct=own).direct is own
+    other: list[SocpSolver] = []
+    thread = threading.Thread(target=lambda: other.append(SocpSolver(cfg)))
+    thread.start()
+    thread.join()
+    assert other[0].direct is not first.direct and other[0].direct == {}
+    socp.clear_shared_caches()
+    assert SocpSolver(cfg).direct is not first.direct
 
 
 def objective(sol, pts, c, pose, w, cfg: SocpConfig) -> float:
@@ -242,20 +336,25 @@ def objective(sol, pts, c, pose, w, cfg: SocpConfig) -> float:
 def test_padding_does_not_change_the_solution(monkeypatch: pytest.MonkeyPatch) -> None:
     """Dummies decouple (zero G column, own penalty, own cone): their optimal force is 0 and the real points
     see the same problem. The optimal value is pinned to the gap tolerance; the argmin, on this flat
-    (λ = 1e-3) objective, to ~1e-5."""
+    (λ = 1e-3) objective, to ~1e-5. Padding is the cvxpy path's (slot buckets); the direct ECOS path solves
+    the exact size, and pads the same way when asked to."""
     pts, normals, c, f_true = table_frame()
     pose = hand_pose()
     w = grasp_matrix(pts, pose) @ f_true.ravel() + np.r_[0.1, -0.2, 0.0, 0.01, 0.0, -0.005]
     cfg = SocpConfig()
-    exact = SocpSolver(SocpConfig(max_points=20))  # 20 slots: no dummies
-    padded = SocpSolver(SocpConfig(max_points=64))  # 32 slots: 12 dummies
+    exact = SocpSolver(SocpConfig(max_points=20, direct_ecos=False), shared=False)  # 20 slots: no dummies
+    padded = SocpSolver(SocpConfig(max_points=64, direct_ecos=False), shared=False)  # 32 slots: 12 dummies
+    direct = SocpSolver(SocpConfig(max_points=64), shared=False)  # direct ECOS: 20, exact
     a = exact.solve_frame(pts, normals, c, pose, w)
     b = padded.solve_frame(pts, normals, c, pose, w)
+    e = direct.solve_frame(pts, normals, c, pose, w)
     monkeypatch.setattr(socp, "slots_for", lambda n, max_points: max_points)  # 64 slots: 44 dummies
-    wide = SocpSolver(SocpConfig(max_points=64))
+    wide = SocpSolver(SocpConfig(max_points=64, direct_ecos=False), shared=False)
     d = wide.solve_frame(pts, normals, c, pose, w)
-    assert a.status == b.status == d.status == "optimal" and a.solver == b.solver == d.solver == "ECOS"
+    assert a.status == b.status == d.status == e.status == "optimal"
+    assert a.solver == b.solver == d.solver == e.solver == "ECOS"
     assert set(exact.compiled) == {20} and set(padded.compiled) == {32} and set(wide.compiled) == {64}
+    assert set(direct.direct) == {20} and direct.compiled == {}
     scale = np.abs(a.forces).max()
     for solver, sol in ((padded, b), (wide, d)):
         (compiled,) = solver.compiled.values()
@@ -263,6 +362,15 @@ def test_padding_does_not_change_the_solution(monkeypatch: pytest.MonkeyPatch) -
         assert np.abs(dummies).max() < 1e-5  # normalized units (‖W‖ = 1): interior-point slack at the apex
         assert objective(sol, pts, c, pose, w, cfg) == pytest.approx(objective(a, pts, c, pose, w, cfg), rel=1e-7)
         np.testing.assert_allclose(sol.forces, a.forces, atol=5e-5 * scale)
+    assert objective(e, pts, c, pose, w, cfg) == pytest.approx(objective(a, pts, c, pose, w, cfg), rel=1e-7)
+    np.testing.assert_allclose(e.forces, a.forces, atol=1e-5 * scale)
+    # The direct path padded to 32 slots: dummies at 0, the real points' forces unchanged.
+    (same,) = direct.direct.values()
+    wide_direct = socp.CompiledSocp(32, direct_ecos=True)
+    wide_direct.set(*same._frame)
+    status, f = wide_direct.solve("ECOS", {})
+    assert status == "optimal" and np.abs(f[3 * len(pts) :]).max() < 1e-5
+    np.testing.assert_allclose(f[: 3 * len(pts)].reshape(-1, 3) * np.linalg.norm(w), e.forces, atol=5e-5 * scale)
 
 
 def test_slot_buckets() -> None:
@@ -329,6 +437,93 @@ def test_objective_matches_an_independent_clarabel_solve(seed: int) -> None:
     ours = _objective(g, w, sol.forces, c, cfg.lam, cfg.eps)
     assert ours == pytest.approx(ref.value, rel=1e-4, abs=1e-9)
     assert cone_violation(sol.forces, normals) <= 1e-6
+
+
+def random_frame(n: int, seed: int):
+    """n candidates on a bumpy table with tilted normals, random c, and a slightly inconsistent wrench."""
+    rng = np.random.default_rng(seed)
+    pts = np.c_[rng.uniform(-0.04, 0.04, (n, 2)), rng.uniform(-0.003, 0.003, n)]
+    normals = UP + rng.normal(scale=0.2, size=(n, 3))
+    c = rng.uniform(0.0, 1.0, n) * (rng.uniform(size=n) < 0.7)
+    pose = hand_pose(euler=tuple(rng.uniform(-0.6, 0.6, 3)))
+    f_true = np.zeros((n, 3))
+    on = rng.choice(n, size=max(1, n // 4), replace=False)
+    f_true[on] = np.c_[rng.normal(scale=0.3, size=(len(on), 2)), rng.uniform(0.5, 3.0, len(on))]
+    g = grasp_matrix(pts, pose)
+    w = g @ f_true.ravel() + rng.normal(0, 0.05, 6)
+    return pts, normals, c, pose, w
+
+
+@pytest.mark.parametrize("n", [1, 3, 7, 16, 21, 33, 64])
+def test_direct_ecos_matches_the_cvxpy_path(n: int) -> None:
+    """The direct path against cvxpy's ECOS on random frames: at the same size (max_points = n, so cvxpy
+    does not pad) the cone data are the same and so is the answer; against cvxpy's padded bucket the two
+    are different ECOS runs on equivalent problems, equal in the objective, and in the forces to what ECOS's
+    default tolerances leave of this flat (λ = 1e-3) objective's argmin (~1e-4 of the largest force here)."""
+    cfg = SocpConfig(fallback=None)
+    direct = SocpSolver(cfg, shared=False)
+    same_size = SocpSolver(SocpConfig(fallback=None, direct_ecos=False, max_points=n), shared=False)
+    padded = SocpSolver(SocpConfig(fallback=None, direct_ecos=False), shared=False)
+    for seed in range(4):
+        pts, normals, c, pose, w = random_frame(n, 1000 * n + seed)
+        a = direct.solve_frame(pts, normals, c, pose, w)
+        b = same_size.solve_frame(pts, normals, c, pose, w)
+        p = padded.solve_frame(pts, normals, c, pose, w)
+        assert a.valid and b.valid and p.valid and a.solver == b.solver == p.solver == "ECOS"
+        assert a.status == b.status == p.status == "optimal" and a.reason == b.reason == ""
+        scale = np.abs(b.forces).max()
+        np.testing.assert_allclose(a.forces, b.forces, rtol=0, atol=1e-5 * scale)
+        assert objective(a, pts, c, pose, w, cfg) == pytest.approx(objective(b, pts, c, pose, w, cfg), rel=1e-6)
+        assert a.residual_norm == pytest.approx(b.residual_norm, rel=1e-6, abs=1e-12)
+        assert objective(a, pts, c, pose, w, cfg) == pytest.approx(objective(p, pts, c, pose, w, cfg), rel=1e-6)
+        np.testing.assert_allclose(a.forces, p.forces, rtol=0, atol=3e-4 * scale)
+        assert cone_violation(a.forces, normals) <= 1e-6 * max(1.0, np.abs(a.forces).max())
+    assert set(direct.direct) == {n} and direct.compiled == {}
+    assert set(same_size.compiled) == {n} and set(padded.compiled) == {slots_for(n, 64)}
+
+
+@pytest.mark.parametrize("n", [1, 5, 20])
+def test_direct_cone_data_is_the_data_cvxpy_builds(n: int) -> None:
+    import cvxpy as cp
+    from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver
+    from cvxpy.reductions.solvers.conic_solvers.ecos_conif import dims_to_solver_dict
+
+    rng = np.random.default_rng(n)
+    frame = (rng.normal(size=(6, 3 * n)), rng.normal(size=6), rng.uniform(0.01, 2.0, n), rng.normal(size=(n, 3)))
+    compiled = socp.CompiledSocp(n)
+    compiled.set(*frame)
+    ours = compiled.cones.cone_data(*compiled.padded())
+    data, _, _ = compiled.problem("ECOS").get_problem_data(cp.ECOS)
+    assert data["A"] is None and data["b"] is None  # no equalities either way
+    assert ours["dims"] == dims_to_solver_dict(data[ConicSolver.DIMS])
+    np.testing.assert_array_equal(ours["c"], data["c"])
+    np.testing.assert_allclose(ours["h"], data["h"], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(ours["G"].toarray(), data["G"].toarray(), rtol=0, atol=1e-15)
+    # Values refilled per frame; the pattern (and ecos's view of it) is not disturbed by solving.
+    indices, indptr = compiled.cones.indices.copy(), compiled.cones.indptr.copy()
+    first = compiled.solve("ECOS", {})
+    second = compiled.solve("ECOS", {})
+    np.testing.assert_array_equal(first[1], second[1])
+    np.testing.assert_array_equal(compiled.cones.indices, indices)
+    np.testing.assert_array_equal(compiled.cones.indptr, indptr)
+
+
+def test_solver_options_reach_ecos(monkeypatch: pytest.MonkeyPatch) -> None:
+    pts, normals, c, f_true = table_frame()
+    pose = hand_pose()
+    w = grasp_matrix(pts, pose) @ f_true.ravel()
+    seen: list[dict] = []
+    real_solve = socp.ecos.solve
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs)
+        return real_solve(*args, **kwargs)
+
+    monkeypatch.setattr(socp.ecos, "solve", recording)
+    cfg = SocpConfig(solver_opts=(("ECOS", (("max_iters", 3),)),), fallback=None)
+    sol = solve_frame(pts, normals, c, pose, w, config=cfg)
+    assert seen == [{"verbose": False, "max_iters": 3}]
+    assert not sol.valid and sol.status == "user_limit" and "ECOS: status user_limit" in sol.reason
 
 
 def test_zero_wrench_gives_zero_forces() -> None:

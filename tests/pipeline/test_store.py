@@ -175,3 +175,27 @@ def test_recover_restores_an_artifact_cut_between_the_two_renames(tmp_path: Path
     recover(root)
     assert content_hash(target) == before
     assert [p.name for p in root.iterdir()] == ["x.zarr"]
+
+
+def test_a_commit_cut_short_rolls_back_every_output(tmp_path: Path) -> None:
+    root = tmp_path / "artifacts"
+    root.mkdir()
+    a, b = root / "a.zarr", root / "b.zarr"
+    s = Staging(root, "x")
+    _write(s.path_for(a), label=np.array([1] * 5))
+    _write(s.path_for(b), label=np.array([1] * 5))
+    s.commit()
+    before = content_hash(a), content_hash(b)
+    # a second run killed after both old outputs moved aside and the first new one moved in
+    dead = Staging(root, "x")
+    ka, kb = dead.path_for(a), dead.path_for(b)
+    _write(ka, label=np.array([2] * 5))
+    _write(kb, label=np.array([2] * 5))
+    (dead.dir / "old").mkdir()
+    os.replace(a, dead.dir / "old" / ka.name)
+    os.replace(b, dead.dir / "old" / kb.name)
+    os.replace(ka, a)
+    os.replace(dead.dir, dead.dir.with_name(dead.dir.name.replace(f"-{os.getpid()}-", "-999999999-")))
+    recover(root)
+    assert (content_hash(a), content_hash(b)) == before
+    assert sorted(p.name for p in root.iterdir()) == ["a.zarr", "b.zarr"]

@@ -213,3 +213,11 @@ def test_dotdot_path_refused(workdir: Path, exported: Path) -> None:
     write_params(workdir / "params.yaml", {"measure": {"source": "import", "path": str(exported) + "/../rec"}})
     res = runner.invoke(app, ["run", "stage", "measure"])
     assert res.exit_code == 2 and "without '..'" in res.output
+
+
+def test_attrs_the_pipeline_reads_are_required(workdir: Path, exported: Path) -> None:
+    def drop_k_t(rec: Path) -> None:
+        g = zarr.open_group(str(rec / "calibration.zarr"), mode="a")
+        g.attrs["sensor_model"] = {"k_n": 46.0}
+
+    _import_fails(workdir, exported, drop_k_t, "calibration.attrs.sensor_model.k_t: expected a positive number", "a")

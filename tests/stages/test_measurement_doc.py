@@ -18,7 +18,8 @@ def test_doc_example_imports(workdir: Path) -> None:
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     exec(compile(code, "measurement-format.md", "exec"), {})
     write_params(workdir / "params.yaml", {"measure": {"source": "import", "path": "my_recording"}})
-    run_stage("measure")
+    for stage in ("measure", "calibrate", "label-real"):
+        run_stage(stage)
     art = open_artifact(workdir / "artifacts/real/measured.zarr", MEASURED)
     assert art.numpy("markers").shape == (40, 2, 63, 3)
     assert np.array_equal(art.numpy("frame_offsets"), [0, 20, 40])

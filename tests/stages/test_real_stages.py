@@ -11,26 +11,18 @@ import pytest
 
 from learning.metrics import f1_aggregate
 from physics.labels import quat_to_matrix
-from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.measurement import MEASURED
 from schemas.oracle import ORACLE
 from schemas.real import REAL_LABELS, STATUS_NAMES
 from stages.measure import load_world
-from tests.conftest import REPO, write_params
+from tests.conftest import REPO
 
 
 @pytest.fixture(scope="session")
-def tiny_real(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """artifacts/real of the tiny world after measure, calibrate and label-real (built once)."""
-    import os
-
-    root = tmp_path_factory.mktemp("real")
-    write_params(root / "params.yaml")
-    os.environ["SCF_DASK_ADDRESS"] = "sync"
-    for stage in ("measure", "calibrate", "label-real"):
-        run_stage(stage, "params.yaml", root=root)
-    return root / "artifacts" / "real"
+def tiny_real(tiny_pipeline: Path) -> Path:
+    """artifacts/real of the tiny world after measure, calibrate and label-real."""
+    return tiny_pipeline / "artifacts" / "real"
 
 
 def test_calibration_recovers_the_planted_gain(tiny_real: Path) -> None:
@@ -58,7 +50,9 @@ def test_real_labels_obey_the_cone_and_the_gate(tiny_real: Path) -> None:
     assert np.all(status[off] == STATUS_NAMES.index("no_contact"))
     solved = status == STATUS_NAMES.index("optimal")
     assert solved.sum() > 20
-    assert np.all(labels.numpy("wrench_residual")[solved] < np.linalg.norm(labels.numpy("wrench_tac")[solved], axis=1) + 1e-9)
+    # the forces explain the measured wrench (f = 0 would leave a relative residual of 1)
+    relative = labels.numpy("wrench_residual")[solved] / np.linalg.norm(labels.numpy("wrench_tac")[solved], axis=1)
+    assert np.median(relative) < 0.05
 
 
 def test_pseudo_labels_agree_with_the_oracle(tiny_real: Path) -> None:
