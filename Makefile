@@ -8,14 +8,18 @@ STAMP  := $(VENV)/.installed
 
 setup: sysdeps $(STAMP)
 
-# open3d's wheel links libusb-1.0 at import time.
+# open3d's wheel links libusb-1.0 at import time; the report test renders the page in headless Chromium.
+APT_PKGS := $(shell ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || echo libusb-1.0-0) \
+            $(shell command -v chromium >/dev/null 2>&1 || echo chromium)
 sysdeps:
-	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	@if [ -n "$(strip $(APT_PKGS))" ]; then \
 	  if [ "$$(id -u)" = "0" ]; then \
-	    echo "installing libusb-1.0-0 (needed by open3d)"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null; \
+	    echo "installing $(strip $(APT_PKGS)) with apt"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PKGS) >/dev/null; \
+	  elif echo "$(APT_PKGS)" | grep -q libusb; then \
+	    echo "open3d needs libusb-1.0: run  sudo apt-get update && sudo apt-get install -y $(strip $(APT_PKGS))"; exit 1; \
 	  else \
-	    echo "open3d needs libusb-1.0: run  sudo apt-get update && sudo apt-get install -y libusb-1.0-0"; exit 1; \
+	    echo "note: chromium is missing (the report browser test will be skipped): sudo apt-get install -y chromium"; \
 	  fi; \
 	fi
 

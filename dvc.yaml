@@ -315,6 +315,7 @@ stages:
         - learning/ops.py
         - learning/pointnet2.py
         - learning/samples.py
+        - learning/splits.py
         - learning/train.py
         - learning/variants.py
         - physics/__init__.py
@@ -334,11 +335,13 @@ stages:
         - schemas/dynamics.py
         - schemas/labels.py
         - schemas/measurement.py
+        - schemas/params/scene.py
         - schemas/params/train.py
         - schemas/real.py
         - schemas/tactile.py
         - schemas/tools.py
         - stages/__init__.py
+        - stages/datasets.py
         - stages/train.py
         - artifacts/tools.zarr
         - artifacts/sim/dynamics.zarr
@@ -352,6 +355,7 @@ stages:
       params:
         - seed
         - train
+        - episodes
       outs:
         - artifacts/models/${key}
       plots:
@@ -359,3 +363,108 @@ stages:
             cache: false
             x: epoch
             y: train_loss
+  evaluate:
+    cmd: scf run stage evaluate
+    deps:
+      - learning/__init__.py
+      - learning/data.py
+      - learning/evaluation.py
+      - learning/losses.py
+      - learning/ops.py
+      - learning/pointnet2.py
+      - learning/report.py
+      - learning/samples.py
+      - learning/splits.py
+      - learning/train.py
+      - learning/variants.py
+      - physics/__init__.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/rotations.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/evaluation.py
+      - schemas/labels.py
+      - schemas/measurement.py
+      - schemas/oracle.py
+      - schemas/params/evaluate.py
+      - schemas/params/scene.py
+      - schemas/params/train.py
+      - schemas/real.py
+      - schemas/tactile.py
+      - schemas/tools.py
+      - stages/__init__.py
+      - stages/datasets.py
+      - stages/evaluate.py
+      - artifacts/tools.zarr
+      - artifacts/sim/dynamics.zarr
+      - artifacts/sim/tactile.zarr
+      - artifacts/sim/label_prob.zarr
+      - artifacts/sim/label_force.zarr
+      - artifacts/real/measured.zarr
+      - artifacts/real/calibration.json
+      - artifacts/real/labels.zarr
+      - artifacts/real/oracle.zarr
+      - artifacts/models/aligned
+      - artifacts/models/sim-only
+      - artifacts/models/real-only
+      - artifacts/models/no-tactile
+      - artifacts/models/no-prob
+      - artifacts/models/bce
+      - artifacts/models/tactile-2d
+      - artifacts/models/ncf
+    params:
+      - seed
+      - evaluate
+      - train
+      - episodes
+    outs:
+      - artifacts/eval/tables.md
+      - artifacts/eval/frames.zarr
+      - artifacts/eval/views
+    metrics:
+      - artifacts/eval/metrics.json:
+          cache: false
+  report:
+    cmd: scf run stage report
+    deps:
+      - learning/__init__.py
+      - learning/report.py
+      - physics/__init__.py
+      - physics/rotations.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - stages/__init__.py
+      - stages/report.py
+      - artifacts/eval/metrics.json
+      - artifacts/eval/tables.md
+      - artifacts/eval/views
+      - artifacts/real/calibration.json
+      - artifacts/plots/train-aligned.json
+      - artifacts/plots/train-sim-only.json
+      - artifacts/plots/train-real-only.json
+      - artifacts/plots/train-no-tactile.json
+      - artifacts/plots/train-no-prob.json
+      - artifacts/plots/train-bce.json
+      - artifacts/plots/train-tactile-2d.json
+      - artifacts/plots/train-ncf.json
+    params:
+      - seed
+    outs:
+      - artifacts/report/index.html

@@ -136,3 +136,8 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   threads: 1
+evaluate:
+  frames: 48
+  bootstrap: 1000
+  level: 0.95
+  batch: 16

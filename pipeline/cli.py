@@ -340,6 +340,22 @@ def effects_show_cmd(
     out.print(_effect_table([row]))
 
 
+@app.command("report")
+@user_errors
+def report_cmd(
+    open_: Annotated[bool, typer.Option("--open", help="open it in the default browser")] = False,
+) -> None:
+    """Where the offline HTML report is (after `scf run`); --open shows it."""
+    path = Path("artifacts/report/index.html")
+    if not path.is_file():
+        raise UserError(f"{path}: no report yet; run `scf run` (or `scf run stage report`)")
+    out.print(f"report: {path.resolve()}")
+    if open_:
+        import webbrowser
+
+        webbrowser.open(path.resolve().as_uri())
+
+
 def main() -> None:
     app()
 

@@ -66,10 +66,22 @@ class StageContext:
         return path
 
     def read_variant_dir(self, key: str, variant: str) -> Path:
-        """Another variant's directory output this variant builds on (declared in `variant_inputs`)."""
-        if variant not in self.stage.variant_inputs.get(self.stage.variant or "", ()):
+        """A variant's output this stage reads (declared in `variant_inputs` or `every_variant`)."""
+        if variant not in self.stage.variant_inputs.get(self.stage.variant or "", ()) and key not in self.stage.every_variant:
             raise RuntimeError(f"{self.stage.run_name} does not declare that it reads {key}@{variant}")
         return self._input(key, variant)
+
+    def read_text(self, key: str) -> str:
+        """A plain-file input (e.g. a markdown table)."""
+        if key not in self.stage.inputs:
+            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
+        return self._input(key).read_text()
+
+    def read_dir(self, key: str) -> Path:
+        """A directory input (its content hash goes into the provenance)."""
+        if key not in self.stage.inputs:
+            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
+        return self._input(key)
 
     def output_dir(self, key: str) -> Path:
         """A directory output, built in staging and committed with the rest."""
@@ -86,11 +98,24 @@ class StageContext:
             raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
         return json.loads(self._input(key).read_text())
 
+    def read_variant_json(self, key: str, variant: str) -> dict[str, Any]:
+        return json.loads(self.read_variant_dir(key, variant).read_text())
+
     def write_json(self, key: str, document: dict[str, Any]) -> None:
-        """A JSON artifact output; written with the provenance under `scf` when the stage commits."""
+        """A JSON artifact output; written with the provenance under `scf` when the stage commits —
+        except metrics, which stay flat numbers for `dvc metrics` (their provenance is in the stage's
+        other outputs)."""
         if key not in self.stage.outputs or artifact(key).kind != "json":
             raise RuntimeError(f"stage {self.stage.name} does not declare the JSON output {key!r}")
         self.documents[key] = document
+
+    def output_file(self, key: str) -> Path:
+        """A plain file output (e.g. a markdown table), built in staging and committed with the rest."""
+        if key not in self.stage.outputs or artifact(key).kind != "file":
+            raise RuntimeError(f"stage {self.stage.name} does not declare the file output {key!r}")
+        path = self.staging.path_for(self.root / self.stage.path(key))
+        self.directories[key] = path
+        return path
 
     def writer(self, key: str) -> ArtifactWriter:
         if key not in self.stage.outputs:
@@ -137,7 +162,8 @@ def run_stage(
         for key, w in ctx.writers.items():
             w.finalize(ctx.provenance(key))
         for key, doc in ctx.documents.items():
-            text = json.dumps({**doc, "scf": ctx.provenance(key)}, indent=2, sort_keys=True, default=float)
+            body = doc if key in stage.metrics else {**doc, "scf": ctx.provenance(key)}
+            text = json.dumps(body, indent=2, sort_keys=True, default=float)
             staging.path_for(root / stage.path(key)).write_text(text + "\n")
         staging.commit()
     except BaseException:

@@ -51,6 +51,7 @@ class Stage:
     variants: tuple[str, ...] = ()  # a DVC foreach stage: one run per variant, named NAME@VARIANT
     variant_inputs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # variant -> variants it reads
     plots: tuple[str, ...] = ()  # output keys DVC should treat as plots
+    every_variant: tuple[str, ...] = ()  # variant artifacts (e.g. model) the stage reads for every variant
     variant: str | None = None  # set on the instance `get_stage("NAME@VARIANT")` returns
 
     @property
@@ -70,6 +71,8 @@ class Stage:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
 
 
+VARIANTS = ("aligned", "sim-only", "real-only", "no-tactile", "no-prob", "bce", "tactile-2d", "ncf")
+
 ARTIFACTS: dict[str, ArtifactRef] = {
     a.key: a
     for a in (
@@ -85,6 +88,11 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("real_labels", "artifacts/real/labels.zarr", "schemas.real:REAL_LABELS"),
         ArtifactRef("model", "artifacts/models/{variant}", kind="dir"),
         ArtifactRef("curves", "artifacts/plots/train-{variant}.json", kind="json"),
+        ArtifactRef("eval_metrics", "artifacts/eval/metrics.json", kind="json"),
+        ArtifactRef("eval_tables", "artifacts/eval/tables.md", kind="file"),
+        ArtifactRef("eval_frames", "artifacts/eval/frames.zarr", "schemas.evaluation:EVAL_FRAMES"),
+        ArtifactRef("eval_views", "artifacts/eval/views", kind="dir"),
+        ArtifactRef("report", "artifacts/report/index.html", kind="file"),
     )
 }
 
@@ -157,13 +165,33 @@ STAGES: tuple[Stage, ...] = (
     Stage(
         name="train",
         module="stages.train",
-        sections=("train",),
+        sections=("train", "episodes"),  # episodes: the training and held-out heights of the real split
         inputs=("tools", "dynamics", "tactile", "label_prob", "label_force", "measured", "calibration", "real_labels"),
         outputs=("model", "curves"),
         plots=("curves",),
         description="contact-field model, one variant per run: sim pre-training, real alignment",
-        variants=("aligned", "sim-only", "real-only", "no-tactile", "no-prob", "bce", "tactile-2d", "ncf"),
+        variants=VARIANTS,
         variant_inputs={"aligned": ("sim-only",)},
+    ),
+    Stage(
+        name="evaluate",
+        module="stages.evaluate",
+        sections=("evaluate", "train", "episodes"),  # train/episodes: the shared splits
+        inputs=("tools", "dynamics", "tactile", "label_prob", "label_force", "measured", "calibration", "real_labels",
+                "oracle"),
+        outputs=("eval_metrics", "eval_tables", "eval_frames", "eval_views"),
+        metrics=("eval_metrics",),
+        description="every variant on sim, real scrapers, real crayons, real peelers; intervals, paired tests",
+        every_variant=("model",),
+    ),
+    Stage(
+        name="report",
+        module="stages.report",
+        sections=(),
+        inputs=("eval_metrics", "eval_tables", "eval_views", "calibration"),
+        outputs=("report",),
+        description="one offline HTML page: tables, training curves, views, calibration",
+        every_variant=("curves",),
     ),
 )
 

@@ -21,6 +21,7 @@ TINY = {
         "sim": {"frames": 8, "epochs": 1, "batch": 4},
         "real": {"frames": 8, "epochs": 1, "batch": 4},
     },
+    "evaluate": {"frames": 8, "bootstrap": 200, "batch": 8},
 }
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pydantic import Field
 
 from schemas.base import StrictModel
+from schemas.params.evaluate import EvaluateParams
 from schemas.params.labels import LabelForceParams, LabelProbParams
 from schemas.params.measure import MeasureParams
 from schemas.params.real import CalibrateParams, LabelRealParams
@@ -31,3 +32,4 @@ class Params(StrictModel):
     calibrate: CalibrateParams = CalibrateParams()
     label_real: LabelRealParams = LabelRealParams()
     train: TrainParams = TrainParams()
+    evaluate: EvaluateParams = EvaluateParams()

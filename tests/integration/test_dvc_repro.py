@@ -45,8 +45,8 @@ def _ran(out: str) -> set[str]:
     return set(re.findall(r"Running stage '([a-z@-]+)'", out))
 
 
-# every data stage; the train@* variants have their own stage tests and run in `make demo`
-TARGETS = [s.name for s in STAGES if not s.variants]
+# every data stage; train@*, evaluate and report have their own stage tests and run in `make demo`
+TARGETS = [s.name for s in STAGES if not s.variants and not s.every_variant]
 
 
 def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:

@@ -14,9 +14,7 @@ from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.train import load_checkpoint
 from pipeline.cli import app
 from pipeline.context import run_stage
-
-pytestmark = pytest.mark.usefixtures("_one_thread")
-
+from pipeline.registry import VARIANTS
 
 @pytest.fixture(scope="module")
 def _one_thread():
@@ -30,9 +28,16 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def test_sim_only_then_aligned(tiny_pipeline: Path) -> None:
-    root = tiny_pipeline
-    run_stage("train@sim-only", "params.yaml", root=root)
+@pytest.fixture(scope="module")
+def trained(tiny_pipeline: Path, _one_thread: None) -> Path:
+    """Every variant trained on the tiny pipeline (sim-only first: aligned builds on it)."""
+    for variant in sorted(VARIANTS, key=lambda v: v != "sim-only"):
+        run_stage(f"train@{variant}", "params.yaml", root=tiny_pipeline)
+    return tiny_pipeline
+
+
+def test_sim_only_then_aligned(trained: Path) -> None:
+    root = trained
     model_dir = root / "artifacts/models/sim-only"
     first = _sha(model_dir / "weights.pt")
     # weights load without unpickling code, into the architecture the config names
@@ -46,17 +51,53 @@ def test_sim_only_then_aligned(tiny_pipeline: Path) -> None:
     run_stage("train@sim-only", "params.yaml", root=root)
     assert _sha(model_dir / "weights.pt") == first, "same params and seed must give the same weights"
 
-    run_stage("train@aligned", "params.yaml", root=root)
     curves = json.loads((root / "artifacts/plots/train-aligned.json").read_text())
     assert [c["stage"] for c in curves["curves"]] == ["real"]
     assert curves["scf"]["inputs"]["model@sim-only"]["path"] == "artifacts/models/sim-only"
     assert _sha(root / "artifacts/models/aligned/weights.pt") != first
 
 
-def test_unknown_variant_and_missing_cuda(tiny_pipeline: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.chdir(tiny_pipeline)
+def test_unknown_variant_and_missing_cuda(trained: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(trained)
     res = CliRunner().invoke(app, ["run", "stage", "train@bogus"])
     assert res.exit_code == 2 and "unknown variant 'bogus' of train; known: aligned, sim-only" in res.output
     if not torch.cuda.is_available():
         res = CliRunner().invoke(app, ["run", "stage", "train@real-only", "--device", "cuda"])
         assert res.exit_code == 2 and "no CUDA device" in res.output
+
+
+def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
+    run_stage("evaluate", "params.yaml", root=trained)
+    metrics = json.loads((trained / "artifacts/eval/metrics.json").read_text())
+    for split in ("sim", "real_scraper", "real_crayon"):
+        for variant in VARIANTS:
+            assert 0.0 <= metrics[f"{split}.{variant}.f1"] <= 1.0 or metrics[f"{split}.{variant}.f1"] is None
+            assert metrics[f"{split}.{variant}.force_mse"] >= 0.0
+    assert "real_scraper.aligned.f1_oracle" in metrics and "sim.aligned.f1_oracle" not in metrics
+    assert not any(k.startswith("real_peeler.") for k in metrics)  # qualitative only
+    tables = (trained / "artifacts/eval/tables.md").read_text()
+    assert "real_crayon — the class unseen" in tables and "p vs aligned" in tables
+
+
+def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: Path, tmp_path: Path) -> None:
+    from tests.integration.test_report_browser import _chromium, _run, _with_probe, console_errors
+
+    if not (trained / "artifacts/eval/metrics.json").exists():
+        run_stage("evaluate", "params.yaml", root=trained)
+    run_stage("report", "params.yaml", root=trained)
+    page = (trained / "artifacts/report/index.html").read_text()
+    assert "<table>" in page and "real_crayon" in page and "Training curves" in page
+    from learning.report import plotly_js
+
+    outside_bundle = page.replace(plotly_js(), "")
+    assert page.count(plotly_js()) == 1  # plotly.js inline, once
+    assert 'src="http' not in outside_bundle and 'href="http' not in outside_bundle
+    exe = _chromium()
+    probed = tmp_path / "index.html"
+    probed.write_text(_with_probe(page))
+    proc = _run(exe, tmp_path, "dom", "--dump-dom", probed.resolve().as_uri())
+    assert "<table>" in proc.stdout and "js-plotly-plot" in proc.stdout
+    assert console_errors(proc.stderr, proc.stdout) == []
+    shot = tmp_path / "report.png"
+    _run(exe, tmp_path, "shot", f"--screenshot={shot}", "--window-size=1200,1600", probed.resolve().as_uri())
+    assert shot.stat().st_size > 20_000

@@ -1,0 +1,49 @@
+"""Which episodes train, validate and test (DESIGN 7): one definition for training and evaluation.
+
+sim: whole tools are held out (the seed's "held-out sim tools"); their episodes are the validation set
+during training and the `sim` test split afterwards.
+real: the model is aligned on scrapers at the training heights only; scrapers of held-out episodes and
+at the held-out heights form `real_scraper`, every crayon episode `real_crayon` (the class unseen in
+real training), every peeler episode `real_peeler` (qualitative).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+CATEGORIES = ("scraper", "crayon", "peeler")
+
+
+def sim_splits(episode_tool: np.ndarray, val_fraction: float, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """{'train', 'test'} episode indices; test = every episode of a random val_fraction of the tools."""
+    tools = np.unique(episode_tool)
+    n_test = int(round(val_fraction * len(tools))) if len(tools) > 1 else 0
+    test_tools = rng.permutation(tools)[:n_test]
+    test = np.isin(episode_tool, test_tools)
+    return {"train": np.flatnonzero(~test), "test": np.flatnonzero(test)}
+
+
+def real_splits(
+    episode_category: np.ndarray,
+    episode_table_z: np.ndarray,
+    train_heights: tuple[float, ...],
+    held_out_heights: tuple[float, ...],
+    val_fraction: float,
+    rng: np.random.Generator,
+) -> dict[str, np.ndarray]:
+    """{'train', 'real_scraper', 'real_crayon', 'real_peeler'} episode indices (measured heights carry
+    an error, so an episode belongs to the nearest of the declared heights)."""
+    heights = np.array([*train_heights, *held_out_heights])
+    nearest = np.abs(np.asarray(episode_table_z)[:, None] - heights[None, :]).argmin(axis=1)
+    at_train_height = nearest < len(train_heights)
+    scraper = episode_category == CATEGORIES.index("scraper")
+    candidates = np.flatnonzero(scraper & at_train_height)
+    n_val = int(round(val_fraction * len(candidates))) if len(candidates) > 1 else 0
+    val = rng.permutation(candidates)[:n_val]
+    train = np.setdiff1d(candidates, val)
+    return {
+        "train": train,
+        "real_scraper": np.sort(np.concatenate([val, np.flatnonzero(scraper & ~at_train_height)])),
+        "real_crayon": np.flatnonzero(episode_category == CATEGORIES.index("crayon")),
+        "real_peeler": np.flatnonzero(episode_category == CATEGORIES.index("peeler")),
+    }

@@ -1,0 +1,24 @@
+"""Schema of artifacts/eval/frames.zarr: per-frame scores, for drilling down from the tables."""
+
+from __future__ import annotations
+
+from schemas.artifacts import ArraySpec, ArtifactSpec
+
+SPLITS = ("sim", "real_scraper", "real_crayon", "real_peeler")
+
+EVAL_FRAMES = ArtifactSpec(
+    name="eval_frames",
+    version=1,
+    description="One row per (split, variant, frame): contact counts and squared force errors",
+    arrays={
+        "split": ArraySpec(dims=("row",), dtype="int8", units="index", description="index into attrs split_names"),
+        "variant": ArraySpec(dims=("row",), dtype="int8", units="index", description="index into attrs variant_names"),
+        "frame": ArraySpec(dims=("row",), dtype="int64", units="index", description="frame of the split's source"),
+        "episode": ArraySpec(dims=("row",), dtype="int32", units="index"),
+        "f1": ArraySpec(dims=("row",), dtype="float64", units="1", description="per-frame F1 (NaN: no contact either side)"),
+        "force_sq_err": ArraySpec(dims=("row",), dtype="float64", units="N^2", description="sum over points"),
+        "f1_oracle": ArraySpec(dims=("row",), dtype="float64", units="1", description="against the oracle (NaN: none)"),
+        "force_sq_err_oracle": ArraySpec(dims=("row",), dtype="float64", units="N^2"),
+    },
+    attrs=("split_names", "variant_names"),
+)

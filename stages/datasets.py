@@ -1,0 +1,144 @@
+"""Frames for training and evaluation, read from the artifacts (the I/O side of learning.samples).
+
+One source per side: the simulator's (dynamics, tactile, sim labels) and the rig's (measured, real
+labels, calibration). The episode splits come from learning.splits with a generator keyed only on the
+global seed, so every train@<variant> and evaluate see the same split.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from learning.data import marker_history
+from learning.samples import FrameInputs
+from learning.splits import real_splits, sim_splits
+from physics.environment import Environment
+from physics.labels import place_points_per_frame
+from physics.pads import PadModel
+from pipeline.context import StageContext
+from pipeline.runtime import item_rng
+from pipeline.store import Artifact
+from schemas.dynamics import PAD_FIELDS
+
+
+@dataclass
+class Source:
+    """Per-frame arrays of one side and the episodes they belong to; labels read only where asked."""
+
+    kind: str  # "sim" | "real"
+    episode: np.ndarray  # (F,)
+    offsets: np.ndarray  # (E + 1,)
+    points_tool: np.ndarray  # (tools, P, 3)
+    tool: np.ndarray  # (F,)
+    tool_pose: np.ndarray  # (F, 7)
+    hand_pose: np.ndarray  # (F, 7)
+    half_gap: np.ndarray  # (E,)
+    markers: np.ndarray  # (F, 2, 63, 3) in the simulator's scale
+    environments: list[Environment]  # (E,)
+    labels: Artifact  # arrays prob (F, P), force (F, P, 3)
+    usable: np.ndarray  # (F,) frames with labels worth scoring
+    episode_tool: np.ndarray  # (E,)
+    episode_category: np.ndarray  # (E,)
+    _meshes: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def mesh(self, e: int) -> tuple[np.ndarray, np.ndarray]:
+        if e not in self._meshes:
+            m = self.environments[e].mesh()
+            self._meshes[e] = (np.asarray(m.vertices), np.asarray(m.faces))
+        return self._meshes[e]
+
+    @cached_property
+    def episode_table_z(self) -> np.ndarray:
+        return np.array([env.table_z for env in self.environments])
+
+    def frames_of(self, episodes: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(np.isin(self.episode, episodes) & self.usable)
+
+    def inputs(self, frames: np.ndarray) -> list[FrameInputs]:
+        """FrameInputs of the given frames (labels read for those rows only, chunk by chunk)."""
+        frames = np.sort(np.asarray(frames, dtype=np.int64))
+        points = place_points_per_frame(self.points_tool, self.tool[frames], self.tool_pose[frames])
+        prob = self.labels.array("prob").get_orthogonal_selection((frames,))
+        force = self.labels.array("force").get_orthogonal_selection((frames,))
+        out = []
+        for k, f in enumerate(frames):
+            e = int(self.episode[f])
+            lo, hi = int(self.offsets[e]), int(self.offsets[e + 1])
+            verts, faces = self.mesh(e)
+            markers_world = PadModel.nominal(1.0, 1.0, float(self.half_gap[e])).marker_positions_world(self.hand_pose[f])
+            out.append(FrameInputs(points[k], verts, faces, markers_world,
+                                   marker_history(self.markers[lo:hi], int(f - lo)), prob[k], force[k]))
+        return out
+
+
+def sim_source(ctx: StageContext) -> Source:
+    tools, dyn, tac = ctx.read("tools"), ctx.read("dynamics"), ctx.read("tactile")
+    ep_tool = dyn.numpy("episode_tool")
+    return Source(
+        kind="sim",
+        episode=dyn.numpy("episode"),
+        offsets=dyn.numpy("frame_offsets"),
+        points_tool=tools.numpy("points").astype(np.float64),
+        tool=dyn.numpy("tool"),
+        tool_pose=dyn.numpy("tool_pose"),
+        hand_pose=dyn.numpy("hand_pose"),
+        half_gap=dyn.numpy("pad")[:, PAD_FIELDS.index("half_gap")],
+        markers=tac.numpy("markers"),
+        environments=[Environment.from_vector(v) for v in dyn.numpy("environment")],
+        labels=_SimLabels(ctx.read("label_prob"), ctx.read("label_force")),  # type: ignore[arg-type]
+        usable=np.ones(len(dyn.numpy("t")), dtype=bool),
+        episode_tool=ep_tool,
+        episode_category=tools.numpy("category")[ep_tool],
+    )
+
+
+def real_source(ctx: StageContext) -> Source:
+    m, labels = ctx.read("measured"), ctx.read("real_labels")
+    scale = ctx.read_json("calibration")["scale"]
+    off = m.numpy("frame_offsets")
+    table = m.numpy("table_z")
+    ep_tool = m.numpy("episode_tool")
+    return Source(
+        kind="real",
+        episode=m.numpy("episode"),
+        offsets=off,
+        points_tool=m.numpy("tool_points").astype(np.float64),
+        tool=m.numpy("tool"),
+        tool_pose=m.numpy("tool_pose"),
+        hand_pose=m.numpy("hand_pose"),
+        half_gap=m.numpy("grasp_half_gap"),
+        markers=m.numpy("markers").astype(np.float64) * scale,  # calibrated to the simulator's scale
+        environments=[Environment(table_z=float(table[lo])) for lo in off[:-1]],  # the rig knows the table only
+        labels=labels,
+        usable=labels.numpy("valid") == 1,
+        episode_tool=ep_tool,
+        episode_category=m.numpy("tool_category")[ep_tool],
+    )
+
+
+class _SimLabels:
+    """label_prob.prob and label_force.force behind one `array(name)` like a single artifact."""
+
+    def __init__(self, prob: Artifact, force: Artifact) -> None:
+        self._arrays = {"prob": prob.array("prob"), "force": force.array("force")}
+
+    def array(self, name: str):  # noqa: ANN201 - a zarr array
+        return self._arrays[name]
+
+
+def splits(ctx: StageContext, source: Source) -> dict[str, np.ndarray]:
+    """Episode splits of a source: the same for every variant and for evaluation."""
+    p = ctx.params
+    rng = item_rng(ctx.seed, "splits", 0 if source.kind == "sim" else 1)
+    if source.kind == "sim":
+        return sim_splits(source.episode_tool, p.train.val_fraction, rng)
+    return real_splits(source.episode_category, source.episode_table_z, p.episodes.table_heights,
+                       p.episodes.held_out_heights, p.train.val_fraction, rng)
+
+
+def pick(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarray:
+    """Up to n of the candidate frames, drawn without replacement, in frame order."""
+    return np.sort(rng.permutation(candidates)[: min(n, len(candidates))])

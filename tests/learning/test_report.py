@@ -1,0 +1,292 @@
+"""The presentation layer (learning/report.py): torque convention, correlation, markdown tables, figures
+and the one offline page."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import plotly.graph_objects as go
+import pytest
+from scipy.spatial.transform import Rotation
+
+from learning import report as R
+from physics.socp import grasp_matrix
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+
+
+def _pose(xyz, rotvec) -> np.ndarray:
+    return np.concatenate([xyz, Rotation.from_rotvec(rotvec).as_quat()])  # xyzw
+
+
+# --------------------------------------------------------------------------------------------- torque
+
+
+def test_torque_identity_pose_is_r_cross_f() -> None:
+    # a unit force along +x at (0, 0, 0.1): r x f = (0, 0.1, 0)
+    tau = R.torque_from_forces(np.array([[[0.0, 0.0, 0.1]]]), np.array([[[1.0, 0.0, 0.0]]]), IDENTITY[None])
+    np.testing.assert_allclose(tau, [[0.0, 0.1, 0.0]], atol=1e-15)
+
+
+def test_torque_about_the_gripper_origin_in_g() -> None:
+    # gripper at (1, 2, 3) rotated +90° about z: G's x is world y, G's y is world -x
+    pose = _pose([1.0, 2.0, 3.0], [0.0, 0.0, math.pi / 2])
+    point = np.array([1.0, 2.0, 3.1])  # 0.1 above the origin: r_G = (0, 0, 0.1)
+    force = np.array([0.0, 1.0, 0.0])  # world +y = G +x
+    tau = R.torque_from_forces(point[None, None], force[None, None], pose[None])
+    # in G: r x f = (0, 0, 0.1) x (1, 0, 0) = (0, 0.1, 0)
+    np.testing.assert_allclose(tau[0], [0.0, 0.1, 0.0], atol=1e-12)
+    # the world torque (-0.1, 0, 0) rotated into G is the same
+    tau_world = np.cross(point - pose[:3], force)
+    np.testing.assert_allclose(tau[0], Rotation.from_quat(pose[3:]).inv().apply(tau_world), atol=1e-12)
+
+
+def test_torque_matches_grasp_matrix_torque_rows() -> None:
+    rng = np.random.default_rng(3)
+    frames, npts = 4, 9
+    pts = rng.normal(scale=0.05, size=(frames, npts, 3)) + [0.4, 0.0, 0.2]
+    forces = rng.normal(size=(frames, npts, 3))
+    poses = np.stack([_pose(rng.normal(scale=0.1, size=3) + [0.4, 0, 0.3], rng.normal(size=3)) for _ in range(frames)])
+    tau = R.torque_from_forces(pts, forces, poses)
+    assert tau.shape == (frames, 3)
+    for k in range(frames):
+        wrench = grasp_matrix(pts[k], poses[k]) @ forces[k].ravel()
+        np.testing.assert_allclose(tau[k], wrench[3:], rtol=1e-10, atol=1e-12)
+    # one frame without the leading axis
+    np.testing.assert_allclose(R.torque_from_forces(pts[0], forces[0], poses[0]), tau[0])
+
+
+def test_torque_tolerates_unnormalized_float32_quaternions() -> None:
+    pose = _pose([0.1, 0.0, 0.2], [0.2, -0.4, 1.0])
+    drifted = pose.copy()
+    drifted[3:] *= 1.001
+    pts = np.array([[[0.12, 0.03, 0.1], [0.05, -0.02, 0.15]]])
+    f = np.array([[[0.0, 0.5, 2.0], [1.0, 0.0, -0.3]]])
+    np.testing.assert_allclose(
+        R.torque_from_forces(pts, f, drifted[None].astype(np.float32)), R.torque_from_forces(pts, f, pose[None]),
+        rtol=1e-6, atol=1e-8,
+    )  # fmt: skip
+
+
+def test_torque_rejects_mismatched_shapes() -> None:
+    with pytest.raises(ValueError):
+        R.torque_from_forces(np.zeros((2, 5, 3)), np.zeros((2, 4, 3)), np.tile(IDENTITY, (2, 1)))
+    with pytest.raises(ValueError):
+        R.torque_from_forces(np.zeros((2, 5, 3)), np.zeros((2, 5, 3)), np.tile(IDENTITY, (3, 1)))
+
+
+# --------------------------------------------------------------------------------------------- correlation
+
+
+def test_correlation_of_identical_series_is_one() -> None:
+    x = np.random.default_rng(0).normal(size=(30, 3))
+    assert R.torque_correlation(x, x) == pytest.approx(1.0)
+    assert R.torque_correlation(x, -x) == pytest.approx(-1.0)
+    assert R.torque_correlation(x, 2.0 * x + 0.3) == pytest.approx(1.0)
+
+
+def test_correlation_matches_numpy_and_drops_non_finite() -> None:
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(20, 3)), rng.normal(size=(20, 3))
+    assert R.torque_correlation(a, b) == pytest.approx(np.corrcoef(a.ravel(), b.ravel())[0, 1])
+    a2 = a.copy()
+    a2[4, 1] = np.nan
+    keep = np.isfinite(a2.ravel())
+    assert R.torque_correlation(a2, b) == pytest.approx(np.corrcoef(a2.ravel()[keep], b.ravel()[keep])[0, 1])
+
+
+def test_correlation_undefined_cases_are_nan() -> None:
+    assert math.isnan(R.torque_correlation(np.ones((5, 3)), np.random.default_rng(0).normal(size=(5, 3))))
+    assert math.isnan(R.torque_correlation(np.zeros((0, 3)), np.zeros((0, 3))))
+    with pytest.raises(ValueError):
+        R.torque_correlation(np.zeros((4, 3)), np.zeros((5, 3)))
+
+
+def test_torque_figure_one_trace_per_variant_with_r_in_legend() -> None:
+    rng = np.random.default_rng(2)
+    ref = rng.normal(size=(12, 3))
+    fig = R.torque_figure({"aligned": (ref, ref), "sim-only": (rng.normal(size=(12, 3)), ref)})
+    names = [t.name for t in fig.data]
+    assert names[0] == "aligned (r = 1.000)"
+    assert names[1].startswith("sim-only (r = ")
+    assert names[2] == "y = x"
+    assert len(fig.data[0].x) == 36
+    np.testing.assert_array_equal(fig.data[0].x, ref.ravel())
+
+
+# --------------------------------------------------------------------------------------------- figures
+
+
+def _frame(n: int = 64, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    pts = np.c_[rng.uniform(-0.04, 0.04, n), rng.uniform(0.0, 0.1, n), np.zeros(n)]
+    c = rng.uniform(size=n)
+    f = np.zeros((n, 3))
+    f[:5] = [0.0, 0.2, 0.5]
+    f[5] = [0.001, 0.0, 0.0]  # below the 5 mN threshold: no arrow
+    return pts, c, f
+
+
+def test_contact_view_two_scenes_fixed_colour_scale_and_cones() -> None:
+    pts, c, f = _frame()
+    fig = R.contact_view(pts, c, f, c, 2 * f, "scraper frame 0")
+    scatters = [t for t in fig.data if isinstance(t, go.Scatter3d) and t.mode == "markers"]
+    cones = [t for t in fig.data if isinstance(t, go.Cone)]
+    assert [t.scene for t in scatters] == ["scene", "scene2"]
+    for t in scatters:
+        assert (t.marker.cmin, t.marker.cmax) == (0.0, 1.0)
+        np.testing.assert_array_equal(t.marker.color, c)
+    assert [t.scene for t in cones] == ["scene", "scene2"]
+    assert [len(t.x) for t in cones] == [5, 5]  # the sub-threshold force has none
+    # same metres per newton on both sides: ground truth forces are twice as long
+    pred_len = np.linalg.norm(np.c_[cones[0].u, cones[0].v, cones[0].w], axis=1)
+    gt_len = np.linalg.norm(np.c_[cones[1].u, cones[1].v, cones[1].w], axis=1)
+    np.testing.assert_allclose(gt_len, 2 * pred_len)
+    # equal aspect: aspect ratios proportional to the (shared) ranges
+    for scene in (fig.layout.scene, fig.layout.scene2):
+        spans = np.array([np.diff(ax.range)[0] for ax in (scene.xaxis, scene.yaxis, scene.zaxis)])
+        ratio = np.array([scene.aspectratio.x, scene.aspectratio.y, scene.aspectratio.z])
+        np.testing.assert_allclose(ratio, spans / spans.max())
+    assert fig.layout.scene.xaxis.range == fig.layout.scene2.xaxis.range
+
+
+def test_contact_view_without_forces_has_no_cones() -> None:
+    pts, c, _ = _frame()
+    fig = R.contact_view(pts, c, np.zeros_like(pts), c, np.zeros_like(pts), "empty")
+    assert not any(isinstance(t, go.Cone) for t in fig.data)
+    R.figure_div(fig)  # serializable
+
+
+def test_curves_figure_concatenates_stages_and_skips_missing_val() -> None:
+    sim = [{"epoch": e, "stage": "sim", "train_loss": 1.0 / (e + 1), "val_loss": 1.5 / (e + 1)} for e in range(3)]
+    real = [{"epoch": e, "stage": "real", "train_loss": 0.2, "val_loss": float("nan")} for e in range(2)]
+    fig = R.curves_figure({"aligned": sim + real, "real-only": real})
+    names = [t.name for t in fig.data]
+    assert names == ["aligned train", "aligned val", "real-only train"]
+    assert list(fig.data[0].x) == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert list(fig.data[2].x) == [0.0, 1.0]
+
+
+# --------------------------------------------------------------------------------------------- markdown
+
+TABLES_MD = """# Sim test
+
+Aggregate F1 at c ≥ 0.5; `force MSE` in N².
+
+| Model | F1 Score | Force MSE |
+|:------|---------:|:---------:|
+| NCF | 0.043 | N/A |
+| **aligned** | 0.587 [0.55, 0.62] | 0.0147 |
+| a \\| b | 1 |
+
+## Real
+Model | F1
+--- | ---
+Sim-Only | 0.002
+"""
+
+
+def test_split_row_and_escaped_pipes() -> None:
+    assert R.split_row("| a | b |c|") == ["a", "b", "c"]
+    assert R.split_row("a | b") == ["a", "b"]
+    assert R.split_row("| x \\| y | z |") == ["x | y", "z"]
+
+
+def test_parse_pipe_table_rows_cells_alignment() -> None:
+    lines = TABLES_MD.splitlines()[4:9]
+    header, aligns, rows = R.parse_pipe_table(lines)
+    assert header == ["Model", "F1 Score", "Force MSE"]
+    assert aligns == ["left", "right", "center"]
+    assert rows == [
+        ["NCF", "0.043", "N/A"],
+        ["**aligned**", "0.587 [0.55, 0.62]", "0.0147"],
+        ["a | b", "1", ""],  # short rows are padded to the header's width
+    ]
+    with pytest.raises(ValueError):
+        R.parse_pipe_table(["| a |", "| b |"])
+
+
+def test_markdown_to_html_tables_headings_paragraphs() -> None:
+    out = R.markdown_to_html(TABLES_MD)
+    assert out.count("<table>") == 2
+    assert "<h3>Sim test</h3>" in out and "<h4>Real</h4>" in out
+    assert "<p>Aggregate F1 at c ≥ 0.5; <code>force MSE</code> in N².</p>" in out
+    first = out[out.index("<table>") : out.index("</table>")]
+    assert first.count("<tr>") == 4  # header + 3 body rows
+    assert re.findall(r"<th[^>]*>([^<]*)</th>", first) == ["Model", "F1 Score", "Force MSE"]
+    assert '<td style="text-align:right">0.043</td>' in first
+    assert "<strong>aligned</strong>" in first
+    assert "<td style=\"text-align:left\">a | b</td>" in first
+    second = out[out.rindex("<table>") :]
+    assert "<td>Sim-Only</td>" in second and '<td class="num">0.002</td>' in second
+
+
+def test_markdown_escapes_html() -> None:
+    out = R.markdown_to_html("| a |\n|---|\n| <script>x</script> |\n")
+    assert "<script>" not in out and "&lt;script&gt;" in out
+
+
+# --------------------------------------------------------------------------------------------- page
+
+
+def _no_external_refs(page: str) -> None:
+    text = page.replace(R.plotly_js(), "")  # the bundle's own text mentions URLs; it references none
+    low = text.lower()
+    for bad in ('src="http', "src='http", 'href="http', "href='http", 'src="//', 'href="//', "<link"):
+        assert bad not in low, bad
+    assert re.search(r"<script[^>]*\bsrc=", low) is None
+
+
+@pytest.fixture(scope="module")
+def page() -> str:
+    pts, c, f = _frame()
+    ref = np.random.default_rng(0).normal(size=(10, 3))
+    sections = [
+        ("Torque vs tactile wrench", R.figure_div(R.torque_figure({"aligned": (ref * 1.1, ref)}))),
+        ("Scraper frame 0", R.figure_div(R.contact_view(pts, c, f, c, f, "scraper"))),
+        ("Curves", R.figure_div(R.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0,
+                                                              "val_loss": 1.2}]}))),
+        ("Diagnose", "<p>not yet</p>"),
+    ]  # fmt: skip
+    return R.render_report("SCF <report>", sections, TABLES_MD)
+
+
+def test_render_report_structure(page: str) -> None:
+    assert page.startswith("<!DOCTYPE html>")
+    assert "<title>SCF &lt;report&gt;</title>" in page
+    assert page.count("<section") == 5  # tables + 4
+    for h in ("Tables", "Torque vs tactile wrench", "Scraper frame 0", "Curves", "Diagnose"):
+        assert f"<h2>{h}</h2>" in page
+    assert page.count("<table>") == 2
+    assert page.count('class="plotly-graph-div"') == 3
+
+
+def test_render_report_embeds_plotly_once_in_head(page: str) -> None:
+    bundle = R.plotly_js()
+    assert page.count(bundle) == 1
+    assert page.count(bundle[:200]) == 1
+    assert page.index(bundle) < page.index("</head>")
+    assert page.count("<script") == 1 + 3  # the bundle + one newPlot per figure
+
+
+def test_render_report_has_no_external_references(page: str) -> None:
+    _no_external_refs(page)
+
+
+def test_standalone_html_is_offline(page: str) -> None:
+    pts, c, f = _frame()
+    out = R.standalone_html(R.contact_view(pts, c, f, c, f, "crayon"), "Crayon frame 2")
+    assert out.count(R.plotly_js()) == 1 and "<title>Crayon frame 2</title>" in out
+    _no_external_refs(out)
+
+
+def test_figure_div_is_deterministic_and_has_no_bundle() -> None:
+    pts, c, f = _frame()
+    a = R.figure_div(R.contact_view(pts, c, f, c, f, "x"))
+    b = R.figure_div(R.contact_view(pts, c, f, c, f, "x"))
+    assert a == b
+    assert R.plotly_js()[:200] not in a
+    assert 'id="fig-' in a
+    assert R.figure_div(R.contact_view(pts, c, f, c, f, "x"), div_id="mine").count('id="mine"') == 1
