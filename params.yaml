@@ -114,7 +114,7 @@ label_real:
 train:
   device: cpu
   sim:
-    frames: 160
+    frames: 128
     epochs: 2
     batch: 16
     lr: 0.0001
@@ -137,7 +137,7 @@ train:
   plateau_factor: 0.5
   threads: 1
 evaluate:
-  frames: 48
+  frames: 32
   bootstrap: 1000
   level: 0.95
   batch: 16

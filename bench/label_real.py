@@ -9,9 +9,9 @@ contact frames); the wrench is G f for known forces on the lowest edge points (n
 among them, friction 0.4 against the motion) through physics.socp.grasp_matrix, plus 2 % noise.
 
 Ours: solve_block(block, SocpConfig(...label_real defaults)), the stage's per-block function as the dask
-task runs it (a fresh SocpSolver, so every slot bucket compiles once per block). Raw: the exact ECOS cone
-data cvxpy builds for each solved frame (CompiledSocp.problem('ECOS').get_problem_data(cp.ECOS),
-captured in an untimed pass), solved with ecos.solve(c, G, h, dims, A, b) directly, the same options.
+task runs it (SocpSolver shares its compiled problems per thread, so repeated blocks compile nothing).
+Raw: the exact ECOS cone data of each solved frame, captured in an untimed pass from the problem the
+solver solves, passed to ecos.solve(c, G, h, dims, A, b) directly with the same options.
 Both are per solved (in-contact) frame. The JSON also reports a warm SocpSolver (compilations reused).
 """
 

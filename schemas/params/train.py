@@ -23,7 +23,7 @@ class StageSchedule(StrictModel):
 
 class TrainParams(StrictModel):
     device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
-    sim: StageSchedule = StageSchedule(frames=160, epochs=2, batch=16, lr=1e-4, translation=0.1, rotation_deg=30.0)
+    sim: StageSchedule = StageSchedule(frames=128, epochs=2, batch=16, lr=1e-4, translation=0.1, rotation_deg=30.0)
     real: StageSchedule = StageSchedule(frames=96, epochs=2, batch=16, lr=5e-6, translation=0.05, rotation_deg=15.0)
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description="episodes held out for validation")
     jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the seed's 0.01 exceeds the 5 mm contact scale")
