@@ -228,16 +228,12 @@ def dvc_sync_cmd(
 
 params_app = typer.Typer(help="params.yaml: defaults and validation.")
 app.add_typer(params_app, name="params")
-PARAMS_HEADER = (
-    "# Default (small) configuration: runs end to end on a 2-core laptop in minutes.\n"
-    "# Every value is spelled out; bounds and units are in schemas/params/ (`scf params check` validates).\n"
-)
 
 
 @params_app.command("defaults")
 def params_defaults_cmd() -> None:
     """Print a params.yaml with every section at its defaults."""
-    from pipeline.params import defaults_yaml
+    from pipeline.params import PARAMS_HEADER, defaults_yaml
 
     sys.stdout.write(defaults_yaml(PARAMS_HEADER))
 

@@ -83,6 +83,12 @@ def load_params(path: Path | str = "params.yaml") -> Params:
         raise ParamsError(format_validation_error(exc, Params, shown)) from None
 
 
+PARAMS_HEADER = (
+    "# Default (small) configuration: runs end to end on a 2-core laptop in minutes.\n"
+    "# Every value is spelled out; bounds and units are in schemas/params/ (`scf params check` validates).\n"
+)
+
+
 def defaults_yaml(header: str = "") -> str:
     """params.yaml with every section at its defaults, every value spelled out (lists in flow style)."""
     import io
