@@ -91,6 +91,11 @@ PARAMS_HEADER = (
 
 def defaults_yaml(header: str = "") -> str:
     """params.yaml with every section at its defaults, every value spelled out (lists in flow style)."""
+    return params_yaml(Params().model_dump(mode="json"), header)
+
+
+def params_yaml(doc: dict[str, Any], header: str = "") -> str:
+    """A params document as YAML in the house style (lists of scalars in flow style)."""
     import io
 
     from ruamel.yaml.comments import CommentedSeq
@@ -108,5 +113,5 @@ def defaults_yaml(header: str = "") -> str:
     yaml = YAML()
     yaml.indent(mapping=2, sequence=4, offset=2)
     buf = io.StringIO()
-    yaml.dump(flow(Params().model_dump(mode="json")), buf)
+    yaml.dump(flow(doc), buf)
     return header + buf.getvalue()

@@ -28,3 +28,9 @@ def test_cross_field_rules(doc: dict, expected: str) -> None:
     with pytest.raises(ValidationError) as err:
         Params.model_validate(doc)
     assert expected in format_validation_error(err.value, Params, "params.yaml")
+
+
+def test_paper_scale_params_are_valid_and_at_the_seeds_scale() -> None:
+    p = load_params(REPO / "params" / "paper.yaml")
+    assert 3 * p.tools.per_category == 300
+    assert (p.train.sim.epochs, p.train.real.epochs, p.train.sim.batch, p.train.real.batch) == (400, 60, 320, 128)
