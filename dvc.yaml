@@ -27,11 +27,17 @@ stages:
     cmd: scf run stage simulate
     deps:
       - physics/__init__.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
       - physics/environment.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/sensor.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -99,12 +105,18 @@ stages:
     cmd: scf run stage label-prob
     deps:
       - physics/__init__.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/sensor.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -135,12 +147,18 @@ stages:
     cmd: scf run stage label-force
     deps:
       - physics/__init__.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/sensor.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -288,6 +306,52 @@ stages:
       - label_prob
     outs:
       - artifacts/real/labels.zarr
+  replay:
+    cmd: scf run stage replay
+    deps:
+      - physics/__init__.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/pseudo_labels.py
+      - physics/quiet.py
+      - physics/replay.py
+      - physics/rotations.py
+      - physics/scene.py
+      - physics/sensor.py
+      - physics/tasks.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/measurement.py
+      - schemas/params/replay.py
+      - schemas/params/scene.py
+      - schemas/params/sensor.py
+      - schemas/replay.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/replay.py
+      - artifacts/real/measured.zarr
+    params:
+      - seed
+      - replay
+      - scene
+      - sensor
+    outs:
+      - artifacts/real/replay.zarr
   train:
     foreach:
       aligned:

@@ -141,3 +141,7 @@ evaluate:
   bootstrap: 1000
   level: 0.95
   batch: 16
+replay:
+  rest_frames: 5
+  noise_frames: 10
+  noise_k: 3.0

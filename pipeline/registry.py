@@ -93,6 +93,7 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("eval_frames", "artifacts/eval/frames.zarr", "schemas.evaluation:EVAL_FRAMES"),
         ArtifactRef("eval_views", "artifacts/eval/views", kind="dir"),
         ArtifactRef("report", "artifacts/report/index.html", kind="file"),
+        ArtifactRef("replay", "artifacts/real/replay.zarr", "schemas.replay:REPLAY"),
     )
 }
 
@@ -161,6 +162,14 @@ STAGES: tuple[Stage, ...] = (
         inputs=("measured", "calibration"),
         outputs=("real_labels",),
         description="pseudo ground truth: heuristic contact probability and per-frame SOCP forces",
+    ),
+    Stage(
+        name="replay",
+        module="stages.replay",
+        sections=("replay", "scene", "sensor"),
+        inputs=("measured",),
+        outputs=("replay",),
+        description="measured episodes through the model's pads and sensor, for diagnose",
     ),
     Stage(
         name="train",

@@ -4,25 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from physics.effects import EffectError, load_plugins, resolve
 from physics.pads import PadModel
 from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
 from pipeline.context import StageContext
-from pipeline.errors import ParamsError
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
 from schemas.tactile import CHANNELS
-from stages.common import episode_slices
-
-
-def resolve_effects(ctx: StageContext) -> list:
-    """The effects params.yaml turns on, validated against their bounded models (exit 2 on bad values)."""
-    s = ctx.params.sensor
-    try:
-        registry = load_plugins(s.plugins)
-        return resolve([e.model_dump() for e in s.effects], registry)
-    except EffectError as exc:
-        raise ParamsError(f"{ctx.params_path}: {exc}") from None
+from stages.common import episode_slices, resolve_effects
 
 
 def run(ctx: StageContext) -> None:

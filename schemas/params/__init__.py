@@ -14,6 +14,7 @@ from schemas.params.evaluate import EvaluateParams
 from schemas.params.labels import LabelForceParams, LabelProbParams
 from schemas.params.measure import MeasureParams
 from schemas.params.real import CalibrateParams, LabelRealParams
+from schemas.params.replay import ReplayParams
 from schemas.params.scene import EpisodesParams, SceneParams
 from schemas.params.sensor import SensorParams
 from schemas.params.tools import ToolsParams
@@ -33,3 +34,4 @@ class Params(StrictModel):
     label_real: LabelRealParams = LabelRealParams()
     train: TrainParams = TrainParams()
     evaluate: EvaluateParams = EvaluateParams()
+    replay: ReplayParams = ReplayParams()

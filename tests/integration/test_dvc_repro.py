@@ -57,12 +57,12 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert _ran(out) == set()
 
-    # a sensor effect reruns the sensor response, never pybullet, the tools or the labels
+    # a sensor effect reruns the sensor response (sim and replay), never pybullet, the tools or the labels
     params = scratch_repo / "params.yaml"
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
     write_params(params, {"measure": {"world": "tiny"}}, effect)
     out = _sh([DVC, "repro", *TARGETS], scratch_repo)
-    assert _ran(out) == {"tactile"}
+    assert _ran(out) == {"tactile", "replay"}
 
     # a tool parameter reruns everything downstream of tools
     write_params(params, {"measure": {"world": "tiny"}}, effect, {"tools": {"dense_samples": 3000}})

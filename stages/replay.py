@@ -1,0 +1,55 @@
+"""Stage `replay`: every measured episode through the model's own pads and sensor (DESIGN 8.1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from physics.pads import PadModel
+from physics.pseudo_labels import contact_signal, noise_thresholds
+from physics.replay import in_hand_delta, phases_from_signal
+from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
+from pipeline.context import StageContext
+from pipeline.runtime import map_items
+from schemas.dynamics import PAD_FIELDS
+from stages.common import episode_slices, resolve_effects
+
+
+def model_pad(ctx: StageContext, half_gap: float) -> PadModel:
+    """The model's own pads: the middle of its scene's ranges (the simulator draws around it)."""
+    r = ctx.params.scene.ranges
+    mid = lambda lo_hi: float(np.mean(lo_hi))  # noqa: E731
+    return PadModel.from_overall(mid(r.pad_stiffness), mid(r.pad_damping), mid(r.normal_ratio), mid(r.preload), half_gap)
+
+
+def run(ctx: StageContext) -> None:
+    p = ctx.params.replay
+    m = ctx.read("measured")
+    effects = resolve_effects(ctx)
+    filters = FilterConfig(**ctx.params.sensor.filters.model_dump())
+    signal = contact_signal(m.numpy("markers"), m.numpy("episode"))
+    _, thresholds = noise_thresholds(signal, m.numpy("episode"), p.noise_frames, p.noise_k)
+    states, deltas = [], []
+    for e, frames in episode_slices(m):
+        pad = model_pad(ctx, float(m.numpy("grasp_half_gap")[e]))
+        t = m.numpy("t")[frames]
+        delta = in_hand_delta(m.numpy("hand_pose")[frames], m.numpy("tool_pose")[frames], p.rest_frames)
+        deltas.append(delta)
+        pressure, traction = pad.marker_loads(delta)
+        delta_dot = np.gradient(delta, t, axis=0) if len(t) > 1 else np.zeros_like(delta)
+        states.append(SensorState(t=t - t[0], session_time=t, pressure=pressure, traction=traction,
+                                  slip_velocity=pad.slip_velocity(delta_dot),
+                                  phase=phases_from_signal(signal[frames] > thresholds[e]), pad=pad, rng=ctx.rng(e)))
+    results = map_items(_respond, states, label="replay", effects=effects, filters=filters)
+    w = ctx.writer("replay")
+    w.write("markers", np.concatenate([r[0] for r in results]))
+    w.write("wrench_tac", np.concatenate([r[1] for r in results]))
+    w.write("delta", np.concatenate(deltas))
+    for name in ("pressure", "traction", "slip_velocity", "phase"):
+        w.write(name, np.concatenate([getattr(s, name) for s in states]))
+    w.set_attrs(pad_fields=list(PAD_FIELDS), pads=[[getattr(s.pad, f) for f in PAD_FIELDS] for s in states],
+                effects=[e.model_dump(mode="json") for e in ctx.params.sensor.effects])
+
+
+def _respond(state: SensorState, effects: list, filters: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
+    markers = respond(state, effects, filters)
+    return markers, tactile_wrench(markers, state.pad)
