@@ -27,17 +27,11 @@ stages:
     cmd: scf run stage simulate
     deps:
       - physics/__init__.py
-      - physics/effects/__init__.py
-      - physics/effects/base.py
-      - physics/effects/camera.py
-      - physics/effects/material.py
-      - physics/effects/spatial.py
       - physics/environment.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
-      - physics/sensor.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -94,6 +88,7 @@ stages:
       - schemas/tactile.py
       - stages/__init__.py
       - stages/common.py
+      - stages/sensor_setup.py
       - stages/tactile.py
       - artifacts/sim/dynamics.zarr
     params:
@@ -105,18 +100,12 @@ stages:
     cmd: scf run stage label-prob
     deps:
       - physics/__init__.py
-      - physics/effects/__init__.py
-      - physics/effects/base.py
-      - physics/effects/camera.py
-      - physics/effects/material.py
-      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
-      - physics/sensor.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -147,18 +136,12 @@ stages:
     cmd: scf run stage label-force
     deps:
       - physics/__init__.py
-      - physics/effects/__init__.py
-      - physics/effects/base.py
-      - physics/effects/camera.py
-      - physics/effects/material.py
-      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
-      - physics/sensor.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -344,6 +327,7 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/replay.py
+      - stages/sensor_setup.py
       - artifacts/real/measured.zarr
     params:
       - seed

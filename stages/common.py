@@ -6,11 +6,9 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from physics.effects import EffectError, load_plugins, resolve
 from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, SimulationUnstable, simulate_episode
 from physics.tools import ConvexPart, ToolGeometry
-from pipeline.context import StageContext
-from pipeline.errors import ParamsError, UserError
+from pipeline.errors import UserError
 from pipeline.store import Artifact
 from schemas.params.scene import SceneParams
 
@@ -95,13 +93,3 @@ def concat_offsets(parts: list[np.ndarray]) -> np.ndarray:
         out.append(np.asarray(off[1:], dtype=np.int64) + base)
         base += int(off[-1])
     return np.concatenate(out)
-
-
-def resolve_effects(ctx: StageContext) -> list:
-    """The effects params.yaml turns on, validated against their bounded models (exit 2 on bad values)."""
-    s = ctx.params.sensor
-    try:
-        registry = load_plugins(s.plugins)
-        return resolve([e.model_dump() for e in s.effects], registry)
-    except EffectError as exc:
-        raise ParamsError(f"{ctx.params_path}: {exc}") from None

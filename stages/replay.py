@@ -11,7 +11,8 @@ from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
 from pipeline.context import StageContext
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
-from stages.common import episode_slices, resolve_effects
+from stages.common import episode_slices
+from stages.sensor_setup import resolve_effects
 
 
 def model_pad(ctx: StageContext, half_gap: float) -> PadModel:

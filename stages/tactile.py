@@ -10,7 +10,8 @@ from pipeline.context import StageContext
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
 from schemas.tactile import CHANNELS
-from stages.common import episode_slices, resolve_effects
+from stages.common import episode_slices
+from stages.sensor_setup import resolve_effects
 
 
 def run(ctx: StageContext) -> None:
