@@ -12,6 +12,7 @@ come back in item order, so no output byte depends on the scheduler.
 from __future__ import annotations
 
 import os
+import uuid
 import zlib
 from collections.abc import Callable, Sequence
 from functools import lru_cache
@@ -76,7 +77,10 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
     if not items:
         return []
     name = scheduler_name()
-    delayed = [dask.delayed(fn, pure=False)(item, **kwargs, dask_key_name=("scf-item", i)) for i, item in enumerate(items)]
+    # keys unique to this call: a distributed scheduler treats equal keys as the same result, and would hand
+    # back a previous call's item still held in its memory
+    token = f"scf-item-{uuid.uuid4().hex}"
+    delayed = [dask.delayed(fn, pure=False)(item, **kwargs, dask_key_name=(token, i)) for i, item in enumerate(items)]
     with _progress() as progress:
         task = progress.add_task(label, total=len(items))
         if name == "distributed":

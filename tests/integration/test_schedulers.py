@@ -30,3 +30,23 @@ def test_sync_and_local_cluster_give_identical_bytes(workdir: Path, monkeypatch:
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         distributed = _run_all(monkeypatch, cluster.scheduler_address)
     assert distributed == sync
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def _negate(x: int) -> int:
+    return -x
+
+
+def test_consecutive_maps_on_a_cluster_never_see_each_others_results(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Regression: equal task keys across two calls made a cluster return the first call's items."""
+    from distributed import LocalCluster
+
+    from pipeline.runtime import map_items
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        monkeypatch.setenv("SCF_DASK_ADDRESS", cluster.scheduler_address)
+        assert map_items(_square, [1, 2, 3], label="a") == [1, 4, 9]
+        assert map_items(_negate, [1, 2, 3], label="b") == [-1, -2, -3]
