@@ -9,7 +9,6 @@ The loss is computed on the tool points only: the first T points, T = the labels
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -40,14 +39,6 @@ class OptimConfig:
     min_lr: float = 0.0
     grad_clip: float | None = None  # max gradient norm, None: no clipping
 
-    @classmethod
-    def stage1(cls) -> OptimConfig:
-        return cls(lr=1e-4)
-
-    @classmethod
-    def stage2(cls) -> OptimConfig:
-        return cls(lr=5e-6)
-
 
 @dataclass
 class History:
@@ -61,18 +52,6 @@ class History:
     best_epoch: int = -1
     best_loss: float = math.inf
     best_state: dict[str, torch.Tensor] | None = field(default=None, repr=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready record (without the weights)."""
-        return {
-            "train_loss": self.train_loss,
-            "val_loss": self.val_loss,
-            "lr": self.lr,
-            "train_terms": self.train_terms,
-            "val_terms": self.val_terms,
-            "best_epoch": self.best_epoch,
-            "best_loss": self.best_loss,
-        }
 
 
 def batch_loss(model: ContactFieldNet, batch: Batch, loss_cfg: LossConfig) -> dict[str, torch.Tensor]:
@@ -191,8 +170,3 @@ def load_checkpoint(path: str | Path, model: nn.Module | None = None) -> dict[st
     if model is not None:
         model.load_state_dict(state)
     return state
-
-
-def clone_state(model: nn.Module) -> dict[str, torch.Tensor]:
-    """A detached copy of the model's state_dict (e.g. the stage-1 weights kept for stage 2)."""
-    return copy.deepcopy({k: v.detach().cpu() for k, v in model.state_dict().items()})

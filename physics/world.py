@@ -59,7 +59,6 @@ class Protocol:
     """The reference-block calibration: weights stacked one by one, then taken off in reverse."""
 
     block_mass: float
-    block_com_z: float
     weights: tuple[float, ...]
     frames_per_level: int
     ramp_frames: int

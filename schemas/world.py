@@ -37,7 +37,6 @@ class ObservationModel(StrictModel):
 class CalibrationProtocol(StrictModel):
     block_mass: float = Field(0.1, ge=0.01, le=5.0, description="reference block (kg)")
     block_half_gap: float = Field(0.01, ge=0.002, le=0.05, description="half the block's grasped width (m)")
-    block_com_z: float = Field(-0.03, ge=-0.2, le=0.2, description="block centre of mass along G z (m)")
     weights: tuple[float, ...] = Field((0.05, 0.1, 0.2, 0.5), min_length=2, description="masses placed in turn (kg)")
     frames_per_level: int = Field(45, ge=2, le=1000, description="frames held at each load")
     ramp_frames: int = Field(6, ge=1, le=100, description="frames to load or unload one weight")

@@ -173,7 +173,7 @@ def build_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Reco
                       "rig": rig, "category_names": list(CATEGORIES)}
 
     pr = world.calibration
-    protocol = Protocol(pr.block_mass, pr.block_com_z, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
+    protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
     calibration = calibration_recording(protocol, calibration_pad(cfg.ranges, pr.block_half_gap), effects,
                                         item_rng(world.seed, "world-calibration", 0))
     calibration_attrs = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,

@@ -46,7 +46,7 @@ def _loader(base: list[Sample], val: list[Sample], sched: StageSchedule, aug: Au
 
 def _stage(
     ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig, loss: LossConfig,
-    frames: list[FrameInputs], sched: StageSchedule, device: str, init: dict | None,
+    frames: list[FrameInputs], sched: StageSchedule, device: str,
 ) -> tuple[list[dict], dict]:
     p = ctx.section
     none = Augment.none()
@@ -61,7 +61,7 @@ def _stage(
     optim = OptimConfig(lr=sched.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
                         plateau_factor=p.plateau_factor)
     t0 = time.perf_counter()
-    hist = train(model, loader, loss, optim, sched.epochs, device=device, seed=ctx.seed + stage_seed, init_state=init)
+    hist = train(model, loader, loss, optim, sched.epochs, device=device, seed=ctx.seed + stage_seed)
     seconds = time.perf_counter() - t0
     if hist.best_state is not None:
         model.load_state_dict(hist.best_state)
@@ -99,19 +99,16 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
     model = ContactFieldNet(net)
     curves: list[dict] = []
     summary: dict = {}
-    init = None
-    if variant.init_from:
-        init = load_checkpoint(ctx.read_variant_dir("model", variant.init_from) / WEIGHTS)
-        model.load_state_dict(init)
+    if variant.init_from:  # the model carries these weights into its real stage
+        model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.init_from) / WEIGHTS))
         summary["sim"] = {"from": variant.init_from}
     elif variant.sim_stage:
         c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, training_frames(ctx, "sim", p.sim.frames),
-                                   p.sim, device, None)
+                                   p.sim, device)
         curves += c
     if variant.real_stage:
-        state = {k: v.detach().clone() for k, v in model.state_dict().items()} if (variant.sim_stage or init) else None
         c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, training_frames(ctx, "real", p.real.frames),
-                                    p.real, device, state)
+                                    p.real, device)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
     out = ctx.output_dir("model")
     save_checkpoint(model.cpu(), out / WEIGHTS)
