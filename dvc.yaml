@@ -336,6 +336,62 @@ stages:
       - sensor
     outs:
       - artifacts/real/replay.zarr
+  diagnose:
+    cmd: scf run stage diagnose
+    deps:
+      - learning/__init__.py
+      - learning/report.py
+      - physics/__init__.py
+      - physics/diagnose/__init__.py
+      - physics/diagnose/episodes.py
+      - physics/diagnose/evidence.py
+      - physics/diagnose/figures.py
+      - physics/diagnose/fit.py
+      - physics/diagnose/space.py
+      - physics/diagnose/structure.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/pads.py
+      - physics/rotations.py
+      - physics/sensor.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/measurement.py
+      - schemas/params/diagnose.py
+      - schemas/params/replay.py
+      - schemas/params/sensor.py
+      - schemas/replay.py
+      - stages/__init__.py
+      - stages/diagnose.py
+      - stages/sensor_setup.py
+      - artifacts/real/measured.zarr
+      - artifacts/real/replay.zarr
+    params:
+      - seed
+      - diagnose
+      - sensor
+      - replay
+    outs:
+      - artifacts/diagnose/diagnose.json
+      - artifacts/diagnose/plots
+    metrics:
+      - artifacts/diagnose/metrics.json:
+          cache: false
+    plots:
+      - artifacts/diagnose/steps.json:
+          cache: false
+          x: step
+          y: heldout_rmse
   train:
     foreach:
       aligned:
@@ -504,6 +560,8 @@ stages:
       - artifacts/eval/tables.md
       - artifacts/eval/views
       - artifacts/real/calibration.json
+      - artifacts/diagnose/diagnose.json
+      - artifacts/diagnose/plots
       - artifacts/plots/train-aligned.json
       - artifacts/plots/train-sim-only.json
       - artifacts/plots/train-real-only.json

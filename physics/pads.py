@@ -109,7 +109,7 @@ class PadModel:
             + grid[None, :, 1, None] * PAD_AXES[:, None, 1, :]
         )
 
-    def _jacobians(self) -> np.ndarray:
+    def jacobians(self) -> np.ndarray:
         """d(marker-point displacement)/d(delta): (2, 63, 3, 6), d = t + w x r = [I, -[r]x] delta."""
         r = self.marker_positions
         eye = np.broadcast_to(np.eye(3), r.shape + (3,))
@@ -123,7 +123,7 @@ class PadModel:
 
     def stiffness(self) -> np.ndarray:
         """6x6 in-hand stiffness K: grasp wrench = K delta (the force on the tool is -K delta)."""
-        j = self._jacobians()
+        j = self.jacobians()
         return np.einsum("smai,sab,smbj->ij", j, self._marker_stiffness(), j)
 
     def damping_matrix(self) -> np.ndarray:
@@ -132,7 +132,7 @@ class PadModel:
 
     def _point_motion(self, delta: np.ndarray) -> np.ndarray:
         """Displacement of the tool material at each marker, in pad axes (..., 2, 63, 3)."""
-        d = np.einsum("smai,...i->...sma", self._jacobians(), delta)
+        d = np.einsum("smai,...i->...sma", self.jacobians(), delta)
         return np.einsum("sba,...sma->...smb", PAD_AXES, d)
 
     def marker_loads(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -3,13 +3,20 @@
 The rig measures the hand and the tool poses; the tool's pose in the gripper frame, relative to its rest
 pose before contact, is the in-hand displacement delta the pad model turns into marker loads. So the
 model's sensor can be driven by exactly what was measured, without re-simulating the contact.
+
+Poses only show the motion since rest, not the deformation the grip already carries at rest (the tool
+sags in the hand under its weight). That rest deformation is read from the rest markers by the inverse
+linear model and composed with the motion: markers are linear in the deformation, but composing a
+rotation with an offset is not, so dropping it leaves a residual of (R - I) x rest offset — tens of µm
+in depth when a scraper turns 0.06 rad in the hand.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from physics.rotations import matrix_to_rotvec, quat_to_matrix
+from physics.pads import PAD_AXES, PadModel
+from physics.rotations import matrix_to_rotvec, quat_to_matrix, rotvec_to_matrix
 
 
 def in_hand_pose(hand_pose: np.ndarray, tool_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -47,3 +54,25 @@ def phases_from_signal(in_contact: np.ndarray) -> np.ndarray:
     phase[: idx[0]] = 0
     phase[idx[-1] + 1 :] = 2
     return phase
+
+
+def rest_deformation(rest_markers: np.ndarray, pad: PadModel) -> np.ndarray:
+    """The grasp deformation delta (6,) that explains a rest marker field (2, 63, 3) under the linear model.
+
+    Shear is the tangential motion of the tool material over each marker; depth is a common preload
+    offset minus the normal motion. Least squares over all 378 channels (7 unknowns).
+    """
+    local = np.einsum("sba,smai->smbi", PAD_AXES, pad.jacobians())  # d(local motion)/d(delta), (2, 63, 3, 6)
+    a = np.zeros((*local.shape[:3], 7))
+    a[..., :2, :6] = local[..., :2, :]
+    a[..., 2, :6] = -local[..., 2, :]
+    a[..., 2, 6] = 1.0
+    sol, *_ = np.linalg.lstsq(a.reshape(-1, 7), np.asarray(rest_markers, dtype=float).reshape(-1), rcond=None)
+    return sol[:6]
+
+
+def compose(motion: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Grasp deformation (F, 6) after a motion B (F, 6) of the rest grasp A0 (6,): A = B A0."""
+    r_b, r_0 = rotvec_to_matrix(motion[:, 3:]), rotvec_to_matrix(rest[3:])
+    t = np.einsum("fij,j->fi", r_b, rest[:3]) + motion[:, :3]
+    return np.concatenate([t, matrix_to_rotvec(r_b @ r_0)], axis=1)

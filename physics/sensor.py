@@ -285,9 +285,10 @@ def apply_filters(markers: np.ndarray, state: SensorState, config: FilterConfig)
 
 
 # --- response ------------------------------------------------------------------------------------
-def _apply_level(
+def apply_level(
     field: np.ndarray, state: SensorState, effects: Sequence[tuple[Effect, BaseModel]], level: str
 ) -> np.ndarray:
+    """`field` through the effects of one level ("gel" or "camera"), in list order; others are skipped."""
     for effect, params in effects:
         if effect.level != level:
             continue
@@ -300,17 +301,30 @@ def _apply_level(
     return field
 
 
+def gel_response(state: SensorState, effects: Sequence[tuple[Effect, BaseModel]] = ()) -> np.ndarray:
+    """The gel's field (T, 2, 63, 3) before any post-processing: base model -> gel effects."""
+    markers = state.pad.markers_from_loads(state.pressure, state.traction)
+    return apply_level(markers, state, effects, "gel")
+
+
+def observed_response(
+    gel_field: np.ndarray,
+    state: SensorState,
+    effects: Sequence[tuple[Effect, BaseModel]] = (),
+    filters: FilterConfig | None = None,
+) -> np.ndarray:
+    """What is reported from a gel field: filters -> camera effects (the second half of `respond`)."""
+    filters = FilterConfig() if filters is None else filters
+    return apply_level(apply_filters(gel_field, state, filters), state, effects, "camera")
+
+
 def respond(
     state: SensorState,
     effects: Sequence[tuple[Effect, BaseModel]] = (),
     filters: FilterConfig | None = None,
 ) -> np.ndarray:
     """Marker field (T, 2, 63, 3): base model -> gel effects -> filters -> camera effects."""
-    filters = FilterConfig() if filters is None else filters
-    markers = state.pad.markers_from_loads(state.pressure, state.traction)
-    markers = _apply_level(markers, state, effects, "gel")
-    markers = apply_filters(markers, state, filters)
-    return _apply_level(markers, state, effects, "camera")
+    return observed_response(gel_response(state, effects), state, effects, filters)
 
 
 def tactile_wrench(markers: np.ndarray, pad: PadModel) -> np.ndarray:

@@ -27,6 +27,8 @@ app.add_typer(run_app, name="run")
 app.add_typer(dvc_app, name="dvc")
 effects_app = typer.Typer(help="The sensor-effect library: what each effect models and its bounded params.")
 app.add_typer(effects_app, name="effects")
+diagnose_app = typer.Typer(help="Diagnose results across commits and experiments.")
+app.add_typer(diagnose_app, name="diagnose")
 
 out = Console()
 err = Console(stderr=True)
@@ -334,6 +336,73 @@ def effects_show_cmd(
     out.print(inspect.cleandoc(registry[name].__doc__ or row["summary"]), markup=False, highlight=False)
     out.print(f"residual follows: {row['signature']}  (covariates: {', '.join(row['covariates']) or '-'})")
     out.print(_effect_table([row]))
+
+
+@effects_app.command("add")
+@user_errors
+def effects_add_cmd(
+    name: Annotated[str, typer.Argument(help="effect to switch on, e.g. viscoelastic")],
+    source: Annotated[Path, typer.Option("--from", help="a diagnose.json holding the fitted params")] = Path(
+        "artifacts/diagnose/diagnose.json"),
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
+) -> None:
+    """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
+    from pipeline.effects_edit import add_effect, candidate_from
+
+    cand = candidate_from(source, name)
+    if cand.get("verdict") != "accepted":
+        err.print(f"note: diagnose did not accept {name} (verdict: {cand.get('verdict')}); adding it as asked")
+    what = add_effect(params, name, cand["params"], _effect_registry(params))
+    shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in cand["params"].items())
+    out.print(f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
+              "training and what follows")
+
+
+@effects_app.command("remove")
+@user_errors
+def effects_remove_cmd(
+    name: Annotated[str, typer.Argument(help="effect to switch off")],
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
+) -> None:
+    """Switch an effect off (remove it from sensor.effects in params.yaml)."""
+    from pipeline.effects_edit import remove_effect
+
+    remove_effect(params, name)
+    out.print(f"[green]removed[/] {name} from {params}:sensor.effects")
+
+
+@diagnose_app.command("history")
+@user_errors
+def diagnose_history_cmd(
+    limit: Annotated[int, typer.Option(help="commits to look back")] = 50,
+    plot: Annotated[Path, typer.Option(help="where to write the plot (offline HTML)")] = Path(
+        "artifacts/diagnose-history.html"),
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+) -> None:
+    """Held-out RMSE, noise floor and accepted effects of the workspace, past commits and DVC experiments."""
+    from dataclasses import asdict
+
+    from learning.report import standalone_html
+    from pipeline.history import history, history_figure
+
+    entries = history(Path.cwd(), limit)
+    if not entries:
+        raise UserError("no diagnosis found in the workspace, the git history or DVC experiments; "
+                        "run `scf run stage diagnose` (or `dvc repro diagnose`) first")
+    if as_json:
+        out.print_json(json.dumps([asdict(e) for e in entries]))
+        return
+    table = Table(show_header=True)
+    for col in ("where", "rev", "held-out RMSE (µm)", "floor (µm)", "ratio", "model effects", "accepted", "unexplained"):
+        table.add_column(col, overflow="fold")
+    for e in entries:
+        table.add_row(e.label, e.rev, f"{e.heldout_rmse * 1e6:.2f}", f"{e.noise_floor * 1e6:.2f}",
+                      f"{e.heldout_rmse / e.noise_floor:.2f}", ", ".join(e.model) or "-", ", ".join(e.accepted) or "-",
+                      "yes" if e.unexplained else "no")
+    out.print(table)
+    plot.parent.mkdir(parents=True, exist_ok=True)
+    plot.write_text(standalone_html(history_figure(entries), "diagnose history"))
+    out.print(f"plot: {plot}")
 
 
 @app.command("report")

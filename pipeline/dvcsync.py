@@ -99,12 +99,17 @@ def stage_entry(stage: Stage, root: Path) -> dict:
     if stage.metrics:
         entry["metrics"] = [{stage.path(k): {"cache": False}} for k in stage.metrics]
     if stage.plots:
-        entry["plots"] = [{stage.path(k): {"cache": False, "x": "epoch", "y": "train_loss"}} for k in stage.plots]
+        entry["plots"] = [{stage.path(k): {"cache": False, **_axes(k)}} for k in stage.plots]
     if not stage.variants:
         return entry
     reads = {v: next((stage.path(k, r) for r in stage.variant_inputs.get(v, ()) for k in stage.outputs
                       if artifact(k).kind == "dir"), inputs[-1]) for v in stage.variants}
     return {"foreach": {v: {"reads": reads[v]} for v in stage.variants}, "do": entry}
+
+
+def _axes(key: str) -> dict[str, str]:
+    axes = artifact(key).axes
+    return {"x": axes[0], "y": axes[1]} if axes else {}
 
 
 def render(root: Path | None = None) -> str:

@@ -25,6 +25,7 @@ class ArtifactRef:
     path: str  # relative to the repository root
     schema: str | None = None  # "module:NAME" of its ArtifactSpec; None for plain files and directories
     kind: Literal["zarr", "json", "dir", "file"] = "zarr"
+    axes: tuple[str, str] | None = None  # (x, y) fields of a DVC plot's records
 
     @property
     def spec(self) -> ArtifactSpec | None:
@@ -87,13 +88,17 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("calibration", "artifacts/real/calibration.json", kind="json"),
         ArtifactRef("real_labels", "artifacts/real/labels.zarr", "schemas.real:REAL_LABELS"),
         ArtifactRef("model", "artifacts/models/{variant}", kind="dir"),
-        ArtifactRef("curves", "artifacts/plots/train-{variant}.json", kind="json"),
+        ArtifactRef("curves", "artifacts/plots/train-{variant}.json", kind="json", axes=("epoch", "train_loss")),
         ArtifactRef("eval_metrics", "artifacts/eval/metrics.json", kind="json"),
         ArtifactRef("eval_tables", "artifacts/eval/tables.md", kind="file"),
         ArtifactRef("eval_frames", "artifacts/eval/frames.zarr", "schemas.evaluation:EVAL_FRAMES"),
         ArtifactRef("eval_views", "artifacts/eval/views", kind="dir"),
         ArtifactRef("report", "artifacts/report/index.html", kind="file"),
         ArtifactRef("replay", "artifacts/real/replay.zarr", "schemas.replay:REPLAY"),
+        ArtifactRef("diagnose", "artifacts/diagnose/diagnose.json", kind="json"),
+        ArtifactRef("diagnose_metrics", "artifacts/diagnose/metrics.json", kind="json"),
+        ArtifactRef("diagnose_steps", "artifacts/diagnose/steps.json", kind="json", axes=("step", "heldout_rmse")),
+        ArtifactRef("diagnose_plots", "artifacts/diagnose/plots", kind="dir"),
     )
 }
 
@@ -172,6 +177,16 @@ STAGES: tuple[Stage, ...] = (
         description="measured episodes through the model's pads and sensor, for diagnose",
     ),
     Stage(
+        name="diagnose",
+        module="stages.diagnose",
+        sections=("diagnose", "sensor", "replay"),  # sensor: the model's effects; replay: the filters setting
+        inputs=("measured", "replay"),
+        outputs=("diagnose", "diagnose_metrics", "diagnose_steps", "diagnose_plots"),
+        metrics=("diagnose_metrics",),
+        plots=("diagnose_steps",),
+        description="residual of measured vs replayed markers: where it fails, which effect is missing",
+    ),
+    Stage(
         name="train",
         module="stages.train",
         sections=("train", "episodes"),  # episodes: the training and held-out heights of the real split
@@ -197,9 +212,9 @@ STAGES: tuple[Stage, ...] = (
         name="report",
         module="stages.report",
         sections=(),
-        inputs=("eval_metrics", "eval_tables", "eval_views", "calibration"),
+        inputs=("eval_metrics", "eval_tables", "eval_views", "calibration", "diagnose", "diagnose_plots"),
         outputs=("report",),
-        description="one offline HTML page: tables, training curves, views, calibration",
+        description="one offline HTML page: tables, training curves, views, calibration, diagnose",
         every_variant=("curves",),
     ),
 )

@@ -6,13 +6,13 @@ import numpy as np
 
 from physics.pads import PadModel
 from physics.pseudo_labels import contact_signal, noise_thresholds
-from physics.replay import in_hand_delta, phases_from_signal
+from physics.replay import compose, in_hand_delta, phases_from_signal, rest_deformation
 from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
 from pipeline.context import StageContext
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
 from stages.common import episode_slices
-from stages.sensor_setup import resolve_effects
+from stages.sensor_setup import replay_filters, resolve_effects
 
 
 def model_pad(ctx: StageContext, half_gap: float) -> PadModel:
@@ -26,14 +26,16 @@ def run(ctx: StageContext) -> None:
     p = ctx.params.replay
     m = ctx.read("measured")
     effects = resolve_effects(ctx)
-    filters = FilterConfig(**ctx.params.sensor.filters.model_dump())
-    signal = contact_signal(m.numpy("markers"), m.numpy("episode"))
+    filters = replay_filters(ctx)
+    markers = m.numpy("markers")
+    signal = contact_signal(markers, m.numpy("episode"))
     _, thresholds = noise_thresholds(signal, m.numpy("episode"), p.noise_frames, p.noise_k)
     states, deltas = [], []
     for e, frames in episode_slices(m):
         pad = model_pad(ctx, float(m.numpy("grasp_half_gap")[e]))
         t = m.numpy("t")[frames]
-        delta = in_hand_delta(m.numpy("hand_pose")[frames], m.numpy("tool_pose")[frames], p.rest_frames)
+        motion = in_hand_delta(m.numpy("hand_pose")[frames], m.numpy("tool_pose")[frames], p.rest_frames)
+        delta = compose(motion, rest_deformation(markers[frames][: p.rest_frames].mean(axis=0), pad))
         deltas.append(delta)
         pressure, traction = pad.marker_loads(delta)
         delta_dot = np.gradient(delta, t, axis=0) if len(t) > 1 else np.zeros_like(delta)

@@ -1,20 +1,34 @@
-"""The model's sensor effects from params, shared by the stages that run the sensor (tactile, replay).
+"""The model's sensor effects from params, shared by the stages that run the sensor (tactile, replay, diagnose).
 
 Kept apart from stages/common.py so that the effect library is a dvc dependency of those stages only.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 from physics.effects import EffectError, load_plugins, resolve
+from physics.sensor import FilterConfig
 from pipeline.context import StageContext
 from pipeline.errors import ParamsError
 
 
-def resolve_effects(ctx: StageContext) -> list:
-    """The effects params.yaml turns on, validated against their bounded models (exit 2 on bad values)."""
+def sensor_effects(ctx: StageContext) -> tuple[dict[str, Any], list]:
+    """(the effect library with the params' plugins, the effects params.yaml turns on), exit 2 on bad values."""
     s = ctx.params.sensor
     try:
         registry = load_plugins(s.plugins)
-        return resolve([e.model_dump() for e in s.effects], registry)
+        return registry, resolve([e.model_dump() for e in s.effects], registry)
     except EffectError as exc:
         raise ParamsError(f"{ctx.params_path}: {exc}") from None
+
+
+def resolve_effects(ctx: StageContext) -> list:
+    """The effects params.yaml turns on, validated against their bounded models."""
+    return sensor_effects(ctx)[1]
+
+
+def replay_filters(ctx: StageContext) -> FilterConfig:
+    """The seed's filters only when asked (`replay.filters`): a rig's markers are raw, and diagnose compares
+    measured with replayed like for like."""
+    return FilterConfig(**ctx.params.sensor.filters.model_dump()) if ctx.params.replay.filters else FilterConfig.off()

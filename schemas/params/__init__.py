@@ -10,6 +10,7 @@ from __future__ import annotations
 from pydantic import Field
 
 from schemas.base import StrictModel
+from schemas.params.diagnose import DiagnoseParams
 from schemas.params.evaluate import EvaluateParams
 from schemas.params.labels import LabelForceParams, LabelProbParams
 from schemas.params.measure import MeasureParams
@@ -35,3 +36,4 @@ class Params(StrictModel):
     train: TrainParams = TrainParams()
     evaluate: EvaluateParams = EvaluateParams()
     replay: ReplayParams = ReplayParams()
+    diagnose: DiagnoseParams = DiagnoseParams()

@@ -15,6 +15,7 @@ from pipeline.registry import STAGES
 from tests.conftest import REPO, write_params
 
 DVC = str(Path(sys.executable).parent / "dvc")
+SCF = str(Path(sys.executable).parent / "scf")
 
 
 def _sh(cmd: list[str], cwd: Path) -> str:
@@ -57,12 +58,13 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert _ran(out) == set()
 
-    # a sensor effect reruns the sensor response (sim and replay), never pybullet, the tools or the labels
+    # closing the diagnose loop: an effect switched on from the diagnosis reruns the sensor response (sim and
+    # replay) and the diagnosis, never pybullet, the tools or the labels
     params = scratch_repo / "params.yaml"
-    effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
-    write_params(params, {"measure": {"world": "tiny"}}, effect)
+    _sh([SCF, "effects", "add", "viscoelastic", "--from", "artifacts/diagnose/diagnose.json"], scratch_repo)
     out = _sh([DVC, "repro", *TARGETS], scratch_repo)
-    assert _ran(out) == {"tactile", "replay"}
+    assert _ran(out) == {"tactile", "replay", "diagnose"}
+    effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
 
     # a tool parameter reruns everything downstream of tools
     write_params(params, {"measure": {"world": "tiny"}}, effect, {"tools": {"dense_samples": 3000}})

@@ -1,0 +1,243 @@
+"""Diagnose (DESIGN 8): where the model's sensor fails on measured episodes, and which effect is missing.
+
+    result = diagnose(episodes, current=resolve(specs, registry), registry=registry)
+
+`episodes` pair each measured trial with the model's sensor state for it (the replay stage's output);
+`current` is the model's effect chain. The result is the `diagnose.json` contract (docs/diagnose.md):
+held-out RMSE of the model and the noise floor, ranked candidates with fitted params, held-out gain,
+interval, p-value and verdict, the accepted list (greedy forward selection), ambiguous pairs, the
+unexplained-structure flag with the covariates that carry it, and RMSE by covariate bins.
+
+Evidence is per episode throughout (grouped cross-validation, paired tests on per-episode held-out
+errors, Holm's correction, bootstrap over episodes): marker residuals are spatially correlated, so
+per-marker likelihoods would accept spurious effects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observed
+from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
+from physics.diagnose.fit import CandidateFit, EffectList, Evaluator, Stats, baseline, fit_candidate, group_folds
+from physics.diagnose.space import name_seed
+from physics.diagnose.structure import finite, unexplained, where
+from physics.effects.base import Effect
+from physics.pads import COLS, PADS, ROWS
+from physics.sensor import FilterConfig, covariates
+
+__all__ = ["DiagnoseConfig", "Diagnosis", "Episode", "diagnose", "run"]
+
+Mapper = Callable[..., list]
+
+
+@dataclass(frozen=True)
+class DiagnoseConfig:
+    """folds: grouped CV folds over episodes; alpha: family-wise level (Holm); min_gain: smallest held-out
+    MSE share worth an effect; collinear: |cos| of two candidates' fitted residual shapes above which they
+    are confusable; max_steps: greedy additions; bins: quantile bins per covariate; max_evals: local
+    optimizer evaluations per fit; bootstrap: episode resamples; mu: friction for the shear-ratio
+    covariate; seed: folds, bootstrap and the noise-floor draw."""
+
+    folds: int = 5
+    alpha: float = 0.05
+    min_gain: float = 0.02
+    collinear: float = 0.9
+    max_steps: int = 4
+    bins: int = 8
+    max_evals: int = 40
+    bootstrap: int = 1000
+    mu: float = 1.0
+    seed: int = 0
+
+
+@dataclass
+class Diagnosis:
+    """The contract (`summary`) and, per episode, the fields the plots show: measured and replayed
+    (step-0 model, gain applied) relative to rest, and the final model's."""
+
+    summary: dict[str, Any]
+    measured: list[np.ndarray] = field(repr=False)
+    replayed: list[np.ndarray] = field(repr=False)
+    final: list[np.ndarray] = field(repr=False)
+
+
+def _serial(fn: Callable, items: Sequence, label: str = "", **kwargs: Any) -> list:
+    return [fn(item, **kwargs) for item in items]
+
+
+def _fit(effect: type[Effect], evaluator: Evaluator, folds: np.ndarray, max_evals: int, base: Stats,
+         screen: float) -> CandidateFit:
+    return fit_candidate(evaluator, effect, folds, max_evals, base, screen)
+
+
+def _record(fit: CandidateFit, base: np.ndarray, step: int, cfg: DiagnoseConfig) -> dict[str, Any]:
+    rng = np.random.default_rng([cfg.seed, name_seed(fit.name), step])
+    return {
+        "name": fit.name,
+        "params": fit.params.model_dump(mode="json"),
+        "heldout_gain": relative_gain(base, fit.heldout_mse),
+        "gain_ci": list(bootstrap_gain(base, fit.heldout_mse, cfg.bootstrap, rng)),
+        "p_value": paired_p(base, fit.heldout_mse),
+        "verdict": "rejected",
+        "step": step,
+        "heldout_rmse": float(np.sqrt(np.mean(fit.heldout_mse))),
+        "base_gain": fit.gain,
+        "insample_gain": fit.insample_gain,
+        "refined": fit.refined,
+    }
+
+
+def _cosine(a: list[np.ndarray], b: list[np.ndarray]) -> float:
+    dot = sum(float(np.vdot(x, y)) for x, y in zip(a, b, strict=True))
+    na = np.sqrt(sum(float(np.vdot(x, x)) for x in a))
+    nb = np.sqrt(sum(float(np.vdot(y, y)) for y in b))
+    return dot / (na * nb) if na > 0 and nb > 0 else 0.0
+
+
+def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFit, g0: float,
+           base_fields: list[np.ndarray]) -> list[np.ndarray]:
+    """What a fitted candidate changes in the prediction, per episode (its residual shape)."""
+    fields = ev.fields([(registry[fit.name](), fit.params)])
+    return [fit.gain * f - g0 * b for f, b in zip(fields, base_fields, strict=True)]
+
+
+def _episode_covariates(ep: Episode, index: int, mu: float) -> dict[str, np.ndarray]:
+    covs = covariates(ep.state, mu)
+    covs["episode"] = np.full(next(iter(covs.values())).shape, float(index))
+    return covs
+
+
+def _where(eps: list[Episode], measured: list[np.ndarray], replayed: list[np.ndarray], bins: int,
+           mu: float) -> dict[str, Any]:
+    """RMSE of measured − replayed by covariate bin, on the grid, per episode and category; worst episodes."""
+    sq = [np.mean((m - r) ** 2, axis=-1) for m, r in zip(measured, replayed, strict=True)]  # (T, 2, 63)
+    covs = [_episode_covariates(e, i, mu) for i, e in enumerate(eps)]
+    pooled = {n: finite(np.concatenate([c[n].ravel() for c in covs])) for n in covs[0]}
+    flat = np.concatenate([s.ravel() for s in sq])
+    grid = np.sqrt(np.concatenate(sq).mean(axis=0)).reshape(PADS, ROWS, COLS)
+    per_ep = np.sqrt([float(s.mean()) for s in sq])
+    cats = sorted({e.category for e in eps})
+    by_cat = {c: float(np.sqrt(np.mean([s.mean() for s, e in zip(sq, eps, strict=True) if e.category == c]))) for c in cats}
+    worst = [int(i) for i in np.argsort(-per_ep, kind="stable")[:3]]
+    return {
+        "where": where(flat, pooled, bins),
+        "grid": grid.round(12).tolist(),
+        "episodes": [{"index": i, "name": e.name, "category": e.category, "rmse": float(per_ep[i])}
+                     for i, e in enumerate(eps)],
+        "categories": by_cat,
+        "worst_episodes": worst,
+    }
+
+
+def run(
+    episodes: Sequence[Episode],
+    current: EffectList,
+    registry: Mapping[str, type[Effect]],
+    filters: FilterConfig | None = None,
+    config: DiagnoseConfig = DiagnoseConfig(),
+    mapper: Mapper = _serial,
+) -> Diagnosis:
+    """Diagnose the model `current` on `episodes`; `mapper(fn, items, label=..., **kw)` runs the candidate fits."""
+    eps = list(episodes)
+    if len(eps) < 3:
+        raise ValueError(f"expected at least 3 measured episodes (grouped cross-validation), found {len(eps)}")
+    filters = FilterConfig.off() if filters is None else filters
+    cfg = config
+    # the floor (noise) is a draw, not a response: the model's expectation leaves it out
+    chain = [(e, p) for e, p in current if e.covariates]
+    on = {e.name for e, _ in current}
+    pool = sorted(n for n, cls in registry.items() if n not in on and cls.covariates)
+    meas = [observed(e, filters) for e in eps]
+    folds = group_folds(len(eps), cfg.folds, cfg.seed)
+    sigma = noise_sigma(eps)
+    floor = noise_floor(eps, sigma, filters, cfg.seed)
+
+    records: dict[str, dict[str, Any]] = {}
+    accepted: list[str] = []
+    ambiguous: list[list[str]] = []
+    steps: list[dict[str, Any]] = []
+    first: tuple[float, list[np.ndarray]] | None = None
+    for step in range(cfg.max_steps + 1):
+        ev = Evaluator(eps, meas, chain, filters)
+        base_stats, base = baseline(ev, folds)
+        g0 = base_stats.gain(np.ones(len(eps), dtype=bool))
+        base_fields = ev.fields()
+        if first is None:
+            first = (g0, base_fields)
+        steps.append({"step": step, "effects": [e.name for e, _ in chain], "added": accepted[-1] if step else None,
+                      "heldout_rmse": float(np.sqrt(np.mean(base))), "base_gain": g0})
+        if step == cfg.max_steps or not pool:
+            break
+        fits = {f.name: f for f in mapper(_fit, [registry[n] for n in pool], label=f"diagnose step {step}",
+                                          evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
+                                          screen=cfg.min_gain)}
+        step_records = {n: _record(fits[n], base, step, cfg) for n in pool}
+        records.update(step_records)
+        passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
+        ranked = sorted(pool, key=lambda n: (-step_records[n]["heldout_gain"], n))
+        eligible = [n for n in ranked if passed[n] and step_records[n]["heldout_gain"] >= cfg.min_gain]
+        if not eligible:
+            break
+        best = eligible[0]
+        shape = _shape(ev, registry, fits[best], g0, base_fields)
+        partners = []
+        for n in ranked:
+            if n == best or step_records[n]["heldout_gain"] <= 0:
+                continue
+            if paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:  # the data cannot tell them apart
+                cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields))
+                step_records[n]["collinearity"] = cos
+                if abs(cos) >= cfg.collinear:
+                    partners.append(n)
+        if partners:
+            for n in [best, *partners]:
+                records[n]["verdict"] = "ambiguous"
+            ambiguous += [sorted([best, n]) for n in partners]
+            break
+        rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
+        records[best]["stability"] = selection_stability(
+            base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng)
+        records[best]["verdict"] = "accepted"
+        accepted.append(best)
+        chain.append((registry[best](), fits[best].params))
+        pool.remove(best)
+
+    final_ev = Evaluator(eps, meas, chain, filters)
+    g_final = final_ev.stats().gain(np.ones(len(eps), dtype=bool))
+    final = [g_final * f for f in final_ev.fields()]
+    assert first is not None
+    g0, fields0 = first
+    replayed = [g0 * f for f in fields0]
+    structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final,
+                            [e.state.t for e in eps], [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)],
+                            folds, cfg.bins, cfg.alpha, cfg.min_gain)
+    order = {"accepted": 0, "ambiguous": 1, "rejected": 2}
+    candidates = sorted(records.values(), key=lambda r: (order[r["verdict"]],
+                                                         accepted.index(r["name"]) if r["name"] in accepted else 0,
+                                                         -r["heldout_gain"], r["name"]))
+    located = _where(eps, meas, replayed, cfg.bins, cfg.mu)
+    summary = {
+        "heldout_rmse": {"model": steps[0]["heldout_rmse"], "noise_floor": floor, "final": steps[-1]["heldout_rmse"]},
+        "candidates": candidates,
+        "accepted": accepted,
+        "ambiguous": ambiguous,
+        "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
+                        "global": structure["global"], "tests": structure["tests"]},
+        "where": located.pop("where"),
+        "steps": steps,
+        "noise_sigma": sigma,
+        "folds": int(folds.max() + 1),
+        "episodes_count": len(eps),
+        **located,
+    }
+    return Diagnosis(summary, meas, replayed, final)
+
+
+def diagnose(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    """The `diagnose.json` contract: `run` with the same arguments, its summary only."""
+    return run(*args, **kwargs).summary

@@ -1,0 +1,155 @@
+"""Fitting one candidate effect (with the base gain refitted jointly) under grouped cross-validation.
+
+Per episode e and model response M_e (relative to its rest), with the measured field m_e, three
+numbers are sufficient for any global gain g:
+
+    MSE_e(g) = c_e - 2 g a_e + g^2 b_e,   a_e = <m_e, M_e>,  b_e = <M_e, M_e>,  c_e = <m_e, m_e>   (means)
+
+and the best gain on a set of episodes S (each weighing equally) is g_S = sum_S a / sum_S b. So one
+evaluation of the model on every episode serves every fold: a fold's fit reads its training
+episodes' numbers only, and its held-out score the others' — no refit leaks across folds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel
+from scipy.optimize import Bounds, minimize
+
+from physics.diagnose.episodes import Episode, relative
+from physics.diagnose.space import ParamSpace
+from physics.effects.base import Effect
+from physics.sensor import FilterConfig, apply_level, gel_response, observed_response
+
+EffectList = Sequence[tuple[Effect, BaseModel]]
+
+
+@dataclass(frozen=True)
+class Stats:
+    """Per-episode sufficient statistics of one model response, (E,) each."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+    def gain(self, idx: np.ndarray) -> float:
+        b = float(self.b[idx].sum())
+        return float(self.a[idx].sum()) / b if b > 0 else 0.0
+
+    def mse(self, g: float) -> np.ndarray:
+        return np.maximum(self.c - 2.0 * g * self.a + g * g * self.b, 0.0)
+
+
+class Evaluator:
+    """The model's response on every episode for `current` + extra effects; the current gel part cached."""
+
+    def __init__(self, episodes: Sequence[Episode], observed: Sequence[np.ndarray], current: EffectList,
+                 filters: FilterConfig) -> None:
+        self.episodes = list(episodes)
+        self.observed = list(observed)
+        self.current = list(current)
+        self.filters = filters
+        self._gel = [gel_response(e.state, self.current) for e in self.episodes]
+        self._c = np.array([float(np.mean(m * m)) for m in self.observed])
+
+    def fields(self, extra: EffectList = ()) -> list[np.ndarray]:
+        """Model response relative to rest, per episode; `extra` effects act after the current ones of their level."""
+        chain = self.current + list(extra)
+        out = []
+        for ep, gel in zip(self.episodes, self._gel, strict=True):
+            field = apply_level(gel, ep.state, extra, "gel") if extra else gel
+            out.append(relative(observed_response(field, ep.state, chain, self.filters), ep.rest))
+        return out
+
+    def stats(self, extra: EffectList = ()) -> Stats:
+        fields = self.fields(extra)
+        a = np.array([float(np.mean(m * f)) for m, f in zip(self.observed, fields, strict=True)])
+        b = np.array([float(np.mean(f * f)) for f in fields])
+        return Stats(a, b, self._c)
+
+
+@dataclass(frozen=True)
+class CandidateFit:
+    """A candidate's fits: per fold (held-out MSE per episode) and on all episodes (the reported params).
+
+    insample_gain: share of the baseline's in-sample MSE the all-episode fit removes; refined: whether
+    the folds were refined past their grid start (not when insample_gain shows there is nothing to win).
+    """
+
+    name: str
+    params: BaseModel
+    gain: float
+    heldout_mse: np.ndarray
+    insample_gain: float
+    refined: bool
+    evaluations: int
+
+
+def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int,
+                  base: Stats, screen: float) -> CandidateFit:
+    """Grid start, then bounded Powell, on all episodes and per fold on its training episodes.
+
+    folds: (E,) fold index of each episode. The grid is evaluated once on every episode and shared:
+    each fold picks its start from its own training episodes' numbers. When the all-episode fit removes
+    less than `screen` of the baseline's in-sample MSE (`base`: the current model's statistics), its
+    held-out gain cannot reach it either, and the folds keep their grid starts (a fraction of the cost).
+    """
+    space = ParamSpace.of(effect)
+    instance = effect()
+    cache: dict[bytes, Stats] = {}
+
+    def stats_at(u: np.ndarray) -> Stats:
+        key = np.round(np.clip(u, 0.0, 1.0), 9).tobytes()
+        if key not in cache:
+            cache[key] = evaluator.stats([(instance, space.params(u))])
+        return cache[key]
+
+    def loss(u: np.ndarray, idx: np.ndarray) -> float:
+        s = stats_at(u)
+        return float(s.mse(s.gain(idx))[idx].sum() / max(s.c[idx].sum(), 1e-300))
+
+    grid = space.grid()
+    for u in grid:
+        stats_at(u)
+
+    def best(idx: np.ndarray, evals: int, xtol: float) -> np.ndarray:
+        u0 = min(grid, key=lambda u: loss(u, idx))
+        if space.dim == 0 or evals <= 0:
+            return u0
+        res = minimize(loss, u0, args=(idx,), method="Powell", bounds=Bounds(0.0, 1.0),
+                       options={"maxfev": evals, "xtol": xtol, "ftol": 1e-5})
+        return res.x if res.fun <= loss(u0, idx) else u0
+
+    every = np.ones(len(folds), dtype=bool)
+    u_all = best(every, max_evals, 1e-3)
+    s_all = stats_at(u_all)
+    base_sse = float(base.mse(base.gain(every)).sum())
+    insample = 1.0 - float(s_all.mse(s_all.gain(every)).sum()) / base_sse if base_sse > 0 else 0.0
+    refine = insample >= screen
+    heldout = np.empty(len(folds))
+    for k in np.unique(folds):
+        train, test = folds != k, folds == k
+        s = stats_at(best(train, max_evals // 2 if refine else 0, 1e-2))
+        heldout[test] = s.mse(s.gain(train))[test]
+    return CandidateFit(effect.name, space.params(u_all), s_all.gain(every), heldout, insample, refine, len(cache))
+
+
+def baseline(evaluator: Evaluator, folds: np.ndarray) -> tuple[Stats, np.ndarray]:
+    """The current model with only the gain refitted: (its statistics, held-out MSE per episode)."""
+    s = evaluator.stats()
+    heldout = np.empty(len(folds))
+    for k in np.unique(folds):
+        heldout[folds == k] = s.mse(s.gain(folds != k))[folds == k]
+    return s, heldout
+
+
+def group_folds(n: int, k: int, seed: int) -> np.ndarray:
+    """Fold index per episode: a seeded permutation dealt round-robin into min(k, n) folds."""
+    k = max(2, min(k, n))
+    order = np.random.default_rng(seed).permutation(n)
+    folds = np.empty(n, dtype=int)
+    folds[order] = np.arange(n) % k
+    return folds

@@ -1,0 +1,80 @@
+"""An effect's parameters as a unit cube the fitter searches, from the bounds its Params model declares."""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel
+from scipy.stats import qmc
+
+from physics.effects.base import Effect, param_info
+
+#: bounds spanning at least this ratio (both positive) are searched on a log scale
+LOG_RATIO = 20.0
+
+
+def name_seed(name: str, salt: int = 0) -> int:
+    """A seed from an effect's name, so nothing depends on the order effects are listed in."""
+    return (zlib.crc32(name.encode()) + 7919 * salt) % (2**32)
+
+
+@dataclass(frozen=True)
+class ParamSpace:
+    """The bounded float parameters of one effect, mapped to [0, 1]^d (log-scaled where the range is wide)."""
+
+    effect: type[Effect]
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    log: np.ndarray
+
+    @classmethod
+    def of(cls, effect: type[Effect]) -> ParamSpace:
+        rows = [r for r in param_info(effect.Params)
+                if r["type"] == "float" and r["lower"] is not None and r["upper"] is not None]
+        lo = np.array([float(r["lower"]) for r in rows])
+        hi = np.array([float(r["upper"]) for r in rows])
+        log = (lo > 0) & (hi / np.where(lo > 0, lo, 1.0) >= LOG_RATIO)
+        return cls(effect, tuple(r["name"] for r in rows), lo, hi, log)
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+    def values(self, u: np.ndarray) -> np.ndarray:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        lin = self.lower + u * (self.upper - self.lower)
+        with np.errstate(divide="ignore"):
+            geo = np.exp(np.log(np.where(self.log, self.lower, 1.0)) + u * np.log(np.where(self.log, self.upper / self.lower, 1.0)))
+        return np.clip(np.where(self.log, geo, lin), self.lower, self.upper)  # exp/log round-off at the bounds
+
+    def params(self, u: np.ndarray) -> BaseModel:
+        return self.effect.Params(**dict(zip(self.names, map(float, self.values(u)), strict=True)))
+
+    def unit(self, params: BaseModel) -> np.ndarray:
+        """The inverse of `params`: a Params instance's position in the cube."""
+        v = np.array([float(getattr(params, n)) for n in self.names])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lin = (v - self.lower) / (self.upper - self.lower)
+            geo = np.log(v / self.lower) / np.log(self.upper / self.lower)
+        return np.clip(np.where(self.log, geo, lin), 0.0, 1.0)
+
+    def grid(self) -> np.ndarray:
+        """Starting points: a regular grid in 1-2 dims, a scrambled Sobol set above; the default params too."""
+        d = self.dim
+        if d == 0:
+            return np.zeros((1, 0))
+        if d == 1:
+            pts = np.linspace(0.0, 1.0, 13)[:, None]
+        elif d == 2:
+            g = np.linspace(0.0, 1.0, 6)
+            pts = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+        else:
+            pts = qmc.Sobol(d, scramble=True, seed=name_seed(self.effect.name)).random(32)
+        return np.vstack([pts, self.unit(self.effect.Params())[None]])
+
+    def as_dict(self, params: BaseModel) -> dict[str, Any]:
+        return params.model_dump(mode="json")
