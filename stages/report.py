@@ -1,8 +1,10 @@
-"""Stage `report`: one static, offline HTML page of the evaluation, the training curves and the views."""
+"""Stage `report`: one static, offline HTML page of the evaluation, the training curves, the views and the diagnosis."""
 
 from __future__ import annotations
 
+import html
 import json
+from pathlib import Path
 
 import plotly.io as pio
 
@@ -13,6 +15,40 @@ from pipeline.registry import VARIANTS
 VIEWS = (("torque", "Torque implied by the predicted forces vs the tactile wrench"),
          ("scraper-contact", "A real scraper frame"), ("crayon-contact", "A real crayon frame (class unseen in real training)"),
          ("peeler-contact", "A real peeler frame (qualitative)"))
+
+
+def _um(x: float) -> str:
+    return f"{x * 1e6:.1f} µm"
+
+
+def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
+    """The diagnosis: verdict table, candidates, held-out RMSE by step, where the residual lives, a quiver."""
+    h = d["heldout_rmse"]
+    u = d["unexplained"]
+    summary = (f"<p>held-out RMSE of the model {_um(h['model'])} against a noise floor of {_um(h['noise_floor'])} "
+               f"({h['model'] / h['noise_floor']:.2f}×); after the accepted effects {_um(h['final'])}. "
+               f"Accepted: {', '.join(d['accepted']) or 'none'}. "
+               f"Ambiguous: {'; '.join(' / '.join(p) for p in d['ambiguous']) or 'none'}. "
+               f"Unexplained structure: {'yes, carried by ' + (', '.join(u['covariates']) or 'no single covariate') if u['flag'] else 'no'}."
+               "</p><p>Switch an accepted effect on with <code>scf effects add NAME</code>, then <code>dvc repro</code>.</p>")
+    rows = "".join(
+        f"<tr><td>{c['name']}</td><td>{c['verdict']}</td><td>{c['heldout_gain']:.3f}</td>"
+        f"<td>[{c['gain_ci'][0]:.3f}, {c['gain_ci'][1]:.3f}]</td><td>{c['p_value']:.2g}</td>"
+        f"<td>{html.escape(', '.join(f'{k}={v:.4g}' for k, v in c['params'].items()))}</td></tr>"
+        for c in d["candidates"])
+    table = ("<table><tr><th>effect</th><th>verdict</th><th>held-out gain</th><th>95 % interval</th><th>p</th>"
+             f"<th>fitted params</th></tr>{rows}</table>")
+    out = [("Diagnose: model vs measurements", summary + table)]
+    for name, heading in (("steps", "Held-out RMSE by step"), ("where", "Where the residual lives"),
+                          ("grid", "Residual on the marker grid")):
+        path = plots / f"{name}.json"
+        if path.is_file():
+            out.append((heading, figure_div(pio.from_json(path.read_text()), div_id=f"diagnose-{name}")))
+    worst = plots / f"quiver-{d['worst_episodes'][0]}.json" if d["worst_episodes"] else None
+    if worst is not None and worst.is_file():
+        out.append(("Worst episode: measured, replayed and residual shear",
+                    figure_div(pio.from_json(worst.read_text()), div_id="diagnose-quiver")))
+    return out
 
 
 def run(ctx: StageContext) -> None:
@@ -30,6 +66,7 @@ def run(ctx: StageContext) -> None:
         corr = json.loads(correlation_file.read_text())
         rows = "".join(f"<tr><td>{v}</td><td>{'—' if r is None else f'{r:.3f}'}</td></tr>" for v, r in corr.items())
         sections.append(("Torque correlation", f"<table><tr><th>variant</th><th>Pearson r</th></tr>{rows}</table>"))
+    sections += diagnose_sections(ctx.read_json("diagnose"), ctx.read_dir("diagnose_plots"))
     sections.append(("Calibration", f"<p>gain {cal['gain']:.4f} (scale {cal['scale']:.4f}), R² {cal['fit']['r2']:.4f}; "
                                     f"loading/unloading gap {cal['loading_unloading_gap']['mean_abs_relative']:.1%}</p>"))
     ctx.output_file("report").write_text(render_report("SCF contact-field report", sections, tables))

@@ -84,9 +84,12 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
 
     if not (trained / "artifacts/eval/metrics.json").exists():
         run_stage("evaluate", "params.yaml", root=trained)
+    for stage in ("replay", "diagnose"):
+        run_stage(stage, "params.yaml", root=trained)
     run_stage("report", "params.yaml", root=trained)
     page = (trained / "artifacts/report/index.html").read_text()
     assert "<table>" in page and "real_crayon" in page and "Training curves" in page
+    assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     from learning.report import plotly_js
 
     outside_bundle = page.replace(plotly_js(), "")
