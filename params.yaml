@@ -151,6 +151,7 @@ diagnose:
   alpha: 0.05
   min_gain: 0.02
   collinear: 0.9
+  close: 0.9
   max_steps: 4
   bins: 8
   max_evals: 40

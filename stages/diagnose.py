@@ -76,7 +76,7 @@ def write_plots(ctx: StageContext, d: Diagnosis, worst: int) -> None:
 def run(ctx: StageContext) -> None:
     p = ctx.params.diagnose
     registry, current = sensor_effects(ctx)
-    cfg = DiagnoseConfig(folds=p.folds, alpha=p.alpha, min_gain=p.min_gain, collinear=p.collinear,
+    cfg = DiagnoseConfig(folds=p.folds, alpha=p.alpha, min_gain=p.min_gain, collinear=p.collinear, close=p.close,
                          max_steps=p.max_steps, bins=p.bins, max_evals=p.max_evals, bootstrap=p.bootstrap,
                          mu=p.mu, seed=ctx.seed)
     try:

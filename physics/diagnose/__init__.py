@@ -39,7 +39,8 @@ Mapper = Callable[..., list]
 class DiagnoseConfig:
     """folds: grouped CV folds over episodes; alpha: family-wise level (Holm); min_gain: smallest held-out
     MSE share worth an effect; collinear: |cos| of two candidates' fitted residual shapes above which they
-    are confusable; max_steps: greedy additions; bins: quantile bins per covariate; max_evals: local
+    are confusable when the data cannot tell them apart (the best not significantly better, or the other
+    reaching `close` of its held-out gain); max_steps: greedy additions; bins: quantile bins per covariate; max_evals: local
     optimizer evaluations per fit; bootstrap: episode resamples; mu: friction for the shear-ratio
     covariate; seed: folds, bootstrap and the noise-floor draw."""
 
@@ -47,6 +48,7 @@ class DiagnoseConfig:
     alpha: float = 0.05
     min_gain: float = 0.02
     collinear: float = 0.9
+    close: float = 0.9
     max_steps: int = 4
     bins: int = 8
     max_evals: int = 40
@@ -189,7 +191,9 @@ def run(
         for n in ranked:
             if n == best or step_records[n]["heldout_gain"] <= 0:
                 continue
-            if paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:  # the data cannot tell them apart
+            # the data cannot tell them apart: the best is not significantly better, or barely better
+            close = step_records[n]["heldout_gain"] >= cfg.close * step_records[best]["heldout_gain"]
+            if close or paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:
                 cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields))
                 step_records[n]["collinearity"] = cos
                 if abs(cos) >= cfg.collinear:

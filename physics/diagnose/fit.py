@@ -90,7 +90,7 @@ class CandidateFit:
 
 def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int,
                   base: Stats, screen: float) -> CandidateFit:
-    """Grid start, then bounded Powell, on all episodes and per fold on its training episodes.
+    """Grid start, then a bounded local search, on all episodes and per fold on its training episodes.
 
     folds: (E,) fold index of each episode. The grid is evaluated once on every episode and shared:
     each fold picks its start from its own training episodes' numbers. When the all-episode fit removes
@@ -115,12 +115,19 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
     for u in grid:
         stats_at(u)
 
+    step = space.grid_step()
+
     def best(idx: np.ndarray, evals: int, xtol: float) -> np.ndarray:
+        """Bounded Nelder-Mead from the best grid point, first simplex one grid step wide: a local search
+        that keeps the grid's start (Powell's bounded line search restarts on the whole [0, 1] and misses
+        narrow minima such as partial slip's friction coefficient)."""
         u0 = min(grid, key=lambda u: loss(u, idx))
         if space.dim == 0 or evals <= 0:
             return u0
-        res = minimize(loss, u0, args=(idx,), method="Powell", bounds=Bounds(0.0, 1.0),
-                       options={"maxfev": evals, "xtol": xtol, "ftol": 1e-5})
+        sign = np.where(u0 + step <= 1.0, 1.0, -1.0)
+        simplex = np.vstack([u0, u0 + np.diag(sign * step)])
+        res = minimize(loss, u0, args=(idx,), method="Nelder-Mead", bounds=Bounds(0.0, 1.0),
+                       options={"maxfev": evals, "xatol": xtol, "fatol": 1e-6, "initial_simplex": simplex})
         return res.x if res.fun <= loss(u0, idx) else u0
 
     every = np.ones(len(folds), dtype=bool)

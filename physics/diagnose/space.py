@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 from pydantic import BaseModel
 from scipy.stats import qmc
@@ -14,6 +12,9 @@ from physics.effects.base import Effect, param_info
 
 #: bounds spanning at least this ratio (both positive) are searched on a log scale
 LOG_RATIO = 20.0
+#: a physical quantity bounded below by 0 is searched on hi (R^u - 1) / (R - 1): log-like from hi/R up
+#: (a lag of 0.03 s in [0, 1] s sits at u = 0.5, not in the first grid cell)
+ZERO_RATIO = 1000.0
 
 
 def name_seed(name: str, salt: int = 0) -> int:
@@ -30,6 +31,7 @@ class ParamSpace:
     lower: np.ndarray
     upper: np.ndarray
     log: np.ndarray
+    expo: np.ndarray  # zero lower bound, physical unit: the log-like map above
 
     @classmethod
     def of(cls, effect: type[Effect]) -> ParamSpace:
@@ -38,7 +40,8 @@ class ParamSpace:
         lo = np.array([float(r["lower"]) for r in rows])
         hi = np.array([float(r["upper"]) for r in rows])
         log = (lo > 0) & (hi / np.where(lo > 0, lo, 1.0) >= LOG_RATIO)
-        return cls(effect, tuple(r["name"] for r in rows), lo, hi, log)
+        expo = (lo == 0) & (hi > 0) & np.array([r["unit"] not in ("", "1") for r in rows], dtype=bool)
+        return cls(effect, tuple(r["name"] for r in rows), lo, hi, log, expo)
 
     @property
     def dim(self) -> int:
@@ -47,9 +50,11 @@ class ParamSpace:
     def values(self, u: np.ndarray) -> np.ndarray:
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         lin = self.lower + u * (self.upper - self.lower)
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             geo = np.exp(np.log(np.where(self.log, self.lower, 1.0)) + u * np.log(np.where(self.log, self.upper / self.lower, 1.0)))
-        return np.clip(np.where(self.log, geo, lin), self.lower, self.upper)  # exp/log round-off at the bounds
+        expo = self.upper * np.expm1(u * np.log(ZERO_RATIO)) / (ZERO_RATIO - 1.0)
+        out = np.where(self.log, geo, np.where(self.expo, expo, lin))
+        return np.clip(out, self.lower, self.upper)  # exp/log round-off at the bounds
 
     def params(self, u: np.ndarray) -> BaseModel:
         return self.effect.Params(**dict(zip(self.names, map(float, self.values(u)), strict=True)))
@@ -60,7 +65,12 @@ class ParamSpace:
         with np.errstate(divide="ignore", invalid="ignore"):
             lin = (v - self.lower) / (self.upper - self.lower)
             geo = np.log(v / self.lower) / np.log(self.upper / self.lower)
-        return np.clip(np.where(self.log, geo, lin), 0.0, 1.0)
+            expo = np.log1p(v * (ZERO_RATIO - 1.0) / self.upper) / np.log(ZERO_RATIO)
+        return np.clip(np.where(self.log, geo, np.where(self.expo, expo, lin)), 0.0, 1.0)
+
+    def grid_step(self) -> float:
+        """Spacing of the starting grid, in the cube: the local search's first step."""
+        return {0: 0.0, 1: 1.0 / 12, 2: 1.0 / 5}.get(self.dim, 32 ** (-1.0 / max(self.dim, 1)))
 
     def grid(self) -> np.ndarray:
         """Starting points: a regular grid in 1-2 dims, a scrambled Sobol set above; the default params too."""
@@ -76,5 +86,3 @@ class ParamSpace:
             pts = qmc.Sobol(d, scramble=True, seed=name_seed(self.effect.name)).random(32)
         return np.vstack([pts, self.unit(self.effect.Params())[None]])
 
-    def as_dict(self, params: BaseModel) -> dict[str, Any]:
-        return params.model_dump(mode="json")

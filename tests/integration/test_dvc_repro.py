@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -61,9 +62,16 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     # closing the diagnose loop: an effect switched on from the diagnosis reruns the sensor response (sim and
     # replay) and the diagnosis, never pybullet, the tools or the labels
     params = scratch_repo / "params.yaml"
+    _sh(["git", "add", "dvc.lock", "dvc.yaml", "params.yaml"], scratch_repo)
+    _sh(["git", "commit", "-qm", "base model"], scratch_repo)
     _sh([SCF, "effects", "add", "viscoelastic", "--from", "artifacts/diagnose/diagnose.json"], scratch_repo)
     out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert _ran(out) == {"tactile", "replay", "diagnose"}
+    # the history finds the committed diagnosis in the DVC cache beside the workspace's
+    history = json.loads(_sh([SCF, "diagnose", "history", "--json"], scratch_repo))
+    assert [h["label"] for h in history] == ["workspace", "base model"]
+    assert history[0]["model"] == ["viscoelastic"] and history[1]["model"] == []
+    assert history[0]["heldout_rmse"] < history[1]["heldout_rmse"]
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
 
     # a tool parameter reruns everything downstream of tools
