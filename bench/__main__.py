@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from bench import BENCHMARKS
+from bench import BENCHMARKS, OPT_IN
 from bench._common import fmt, machine
 
 OUT = Path(__file__).resolve().parent / "out"
@@ -43,12 +43,13 @@ def _clean(x: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n", 1)[0])
-    ap.add_argument("names", nargs="*", metavar="NAME", help=f"benchmarks to run (default all): {', '.join(BENCHMARKS)}")
+    ap.add_argument("names", nargs="*", metavar="NAME",
+                    help=f"benchmarks to run (default all): {', '.join(BENCHMARKS)}; only when named: {', '.join(OPT_IN)}")
     ap.add_argument("--profile", action="store_true", help="also write bench/out/<name>.prof.txt (cProfile)")
     args = ap.parse_args(argv)
-    unknown = [n for n in args.names if n not in BENCHMARKS]
+    unknown = [n for n in args.names if n not in BENCHMARKS + OPT_IN]
     if unknown:
-        ap.error(f"unknown benchmark(s) {', '.join(unknown)}; expected some of {', '.join(BENCHMARKS)}")
+        ap.error(f"unknown benchmark(s) {', '.join(unknown)}; expected some of {', '.join(BENCHMARKS + OPT_IN)}")
     names = args.names or list(BENCHMARKS)
     OUT.mkdir(parents=True, exist_ok=True)
     m = machine()

@@ -11,17 +11,25 @@ come back in item order, so no output byte depends on the scheduler.
 
 from __future__ import annotations
 
+import collections
 import os
 import uuid
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from functools import lru_cache
 from typing import Any, TypeVar
 
 import dask
 import numpy as np
 from dask.callbacks import Callback
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 from pipeline.errors import UserError
 
@@ -96,3 +104,81 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
             if name == "processes":
                 kw["num_workers"] = min(len(items), os.cpu_count() or 1)
             return list(dask.compute(*delayed, **kw))
+
+
+def _apply(fn: Callable[..., T], item: Any, kwargs: dict[str, Any]) -> T:
+    """fn(item, **kwargs) on a cluster worker (kwargs kept apart from Client.submit's own keywords)."""
+    return fn(item, **kwargs)
+
+
+def _call_pickled(payload: bytes) -> Any:
+    """Worker side of iter_items' local pools: cloudpickle carries fn and kwargs as dask's own pool does."""
+    import cloudpickle
+
+    fn, item, kwargs = cloudpickle.loads(payload)
+    return fn(item, **kwargs)
+
+
+def _local_pool(name: str, workers: int) -> Executor:
+    if name == "threads":
+        return ThreadPoolExecutor(workers)
+    import multiprocessing
+
+    # the context dask's local process scheduler uses (spawn by default: pybullet/open3d state is not forked)
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(dask.config.get("multiprocessing.context", "spawn")))
+
+
+def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total: int | None = None,
+               window: int | None = None, **kwargs: Any) -> Iterator[T]:
+    """fn(item, **kwargs) for every item, yielded in item order, with at most `window` items in flight.
+
+    The streaming form of map_items: items are pulled from the iterable only as slots free up and each result
+    is handed back as soon as it and all earlier ones are done, so inputs, tasks and results in memory stay
+    bounded by the window (default 4 per worker), not by the number of items. Same scheduler choice and the
+    same bytes as map_items: results never depend on where or in what order the items ran.
+    """
+    name = scheduler_name()
+    with _progress() as progress:
+        task = progress.add_task(label, total=total)
+        if name == "sync":
+            for item in items:
+                out = fn(item, **kwargs)
+                progress.advance(task)
+                yield out
+            return
+        if name == "distributed":
+            client = _client(os.environ[ENV].strip())
+            workers = max(1, sum(client.nthreads().values()))
+            token = f"scf-item-{uuid.uuid4().hex}"  # keys unique to this call (see map_items)
+
+            def submit(i: int, item: Any) -> Any:
+                return client.submit(_apply, fn, item, kwargs, key=f"{token}-{i}", pure=False)
+        else:
+            workers = os.cpu_count() or 1
+            if total is not None:
+                workers = max(1, min(workers, total))
+            pool = _local_pool(name, workers)
+            if name == "threads":
+                def submit(i: int, item: Any) -> Future:
+                    return pool.submit(fn, item, **kwargs)
+            else:
+                import cloudpickle
+
+                def submit(i: int, item: Any) -> Future:
+                    return pool.submit(_call_pickled, cloudpickle.dumps((fn, item, kwargs)))
+        limit = window or 4 * workers
+        pending: collections.deque = collections.deque()
+        try:
+            for i, item in enumerate(items):
+                pending.append(submit(i, item))
+                if len(pending) >= limit:  # the head first: results leave in item order
+                    yield pending.popleft().result()
+                    progress.advance(task)
+            while pending:
+                yield pending.popleft().result()
+                progress.advance(task)
+        finally:
+            for fut in pending:
+                fut.cancel()
+            if name != "distributed":
+                pool.shutdown(wait=True, cancel_futures=True)

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import shutil
+import tempfile
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -149,6 +150,7 @@ class ArtifactWriter:
         self._shapes: dict[str, tuple[int, ...]] = {}
         self._offsets: dict[str, np.ndarray] = {}
         self._attrs: dict[str, Any] = {}
+        self._appenders: dict[str, RowAppender] = {}
 
     def _spec(self, name: str) -> ArraySpec:
         if name not in self.spec.arrays:
@@ -175,6 +177,8 @@ class ArtifactWriter:
         """Write a whole array (numpy, or dask whose blocks along axis 0 align with shards)."""
         spec = self._spec(name)
         where = f"{self.spec.name}.{name}"
+        if name in self._appenders:
+            raise SchemaError(f"{where}: written twice (an appender is open for it)")
         _check_array(where, spec, tuple(values.shape), spec.dtype, None)
         shape = tuple(int(s) for s in values.shape)
         if isinstance(values, da.Array):
@@ -204,10 +208,26 @@ class ArtifactWriter:
             data = np.concatenate(seq) if len(seq) else np.zeros((0, *tail), dtype=spec.dtype)
             self.write(name, data)
 
+    def appender(self, name: str, rows: int | None = None) -> RowAppender:
+        """An array written block by block in row order, so a stage never holds the whole of it.
+
+        rows known: the array is created with its final layout and every full inner chunk is written as soon
+        as it is buffered (memory: one chunk). rows None (a length only known at the end, e.g. contacts):
+        blocks are spooled raw next to the artifact and copied in, chunk by chunk, at `close`. Either way the
+        array gets the same layout and bytes as `write` of the concatenation.
+        """
+        if name in self._appenders or name in self._shapes:
+            raise SchemaError(f"{self.spec.name}.{name}: written twice")
+        app = RowAppender(self, name, rows)
+        self._appenders[name] = app
+        return app
+
     def set_attrs(self, **attrs: Any) -> None:
         self._attrs.update(attrs)
 
     def finalize(self, provenance: Mapping[str, Any]) -> None:
+        for app in list(self._appenders.values()):
+            app.close()
         missing = [n for n in self.spec.arrays if n not in self._shapes and n not in self.spec.optional]
         if missing:
             raise SchemaError(f"{self.spec.name}: arrays missing from the output: {', '.join(missing)}")
@@ -216,6 +236,117 @@ class ArtifactWriter:
             raise SchemaError(f"{self.spec.name}: attributes missing from the output: {', '.join(absent)}")
         check_relations(self.spec, self._shapes, self._offsets)
         self.group.attrs.update(_jsonable({**dict(sorted(self._attrs.items())), PROVENANCE_KEY: dict(provenance)}))
+
+
+class RowAppender:
+    """Rows of one array appended in order (see ArtifactWriter.appender); `close` completes the array.
+
+    Writes only ever start on an inner-chunk boundary and come from this one process, so each chunk is encoded
+    once with its final content: a shard written in several pieces ends byte-identical to one written at once.
+    """
+
+    def __init__(self, writer: ArtifactWriter, name: str, rows: int | None) -> None:
+        self.writer, self.name, self.rows = writer, name, rows
+        self.spec = writer._spec(name)
+        self.where = f"{writer.spec.name}.{name}"
+        self.dtype = np.dtype(self.spec.dtype)
+        self.tail: tuple[int, ...] | None = None
+        self.count = 0  # rows received
+        self._pending: list[np.ndarray] = []
+        self._pending_rows = 0
+        self._written = 0  # rows in the zarr array
+        self._arr: zarr.Array | None = None
+        self._chunk = 0
+        self._spool: Path | None = None
+        self._offsets: list[np.ndarray] | None = [] if any(r.offsets == name for r in writer.spec.ragged) else None
+        self.closed = False
+
+    def append(self, values: np.ndarray) -> None:
+        if self.closed:
+            raise SchemaError(f"{self.where}: appended after close")
+        values = np.asarray(values)
+        if values.ndim != len(self.spec.dims):
+            raise SchemaError(f"{self.where}: expected {len(self.spec.dims)} dims {self.spec.dims}, "
+                              f"found {_describe(values.shape, values.dtype)}")
+        tail = tuple(int(s) for s in values.shape[1:])
+        if self.tail is None:
+            self.tail = tail
+        elif tail != self.tail:
+            raise SchemaError(f"{self.where}: appended rows of shape {tail}, earlier rows had {self.tail}")
+        values = np.ascontiguousarray(_checked(values, self.where, self.spec))
+        if self.rows is not None and self.count + len(values) > self.rows:
+            raise SchemaError(f"{self.where}: expected {self.rows} rows, found more ({self.count + len(values)})")
+        self.count += len(values)
+        if self._offsets is not None:
+            self._offsets.append(values.astype(np.int64))
+        if not len(values):
+            return
+        if self.rows is None:
+            self._spool_write(values)
+        else:
+            self._push(values)
+
+    # ---- direct path: the final length is known, the layout fixed from the start
+    def _open(self, rows: int) -> None:
+        tail = self.tail if self.tail is not None else tuple(self.writer.spec.sizes.get(d, 0) for d in self.spec.dims[1:])
+        self.tail = tail
+        self._arr, _ = self.writer._create(self.name, (rows, *tail))
+        self._chunk = int(self._arr.chunks[0])
+
+    def _push(self, values: np.ndarray) -> None:
+        if self._arr is None:
+            self._open(int(self.rows))  # type: ignore[arg-type]
+        self._pending.append(values)
+        self._pending_rows += len(values)
+        if self._pending_rows >= self._chunk:
+            self._flush(final=False)
+
+    def _flush(self, final: bool) -> None:
+        if not self._pending_rows:
+            return
+        block = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
+        n = len(block) if final else (len(block) // self._chunk) * self._chunk  # whole chunks until the end
+        if n:
+            self._arr[self._written : self._written + n] = block[:n]  # type: ignore[index]
+            self._written += n
+        rest = block[n:]
+        self._pending = [rest] if len(rest) else []
+        self._pending_rows = len(rest)
+
+    # ---- spooled path: raw rows in a file beside the artifact, copied in once the length is known
+    def _spool_write(self, values: np.ndarray) -> None:
+        if self._spool is None:
+            self._spool = Path(tempfile.mkdtemp(prefix=f".{self.writer.path.name}.spool-", dir=self.writer.path.parent))
+        with open(self._spool / "rows.bin", "ab") as fh:
+            values.tofile(fh)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        if self.rows is not None and self.count != self.rows:
+            raise SchemaError(f"{self.where}: expected {self.rows} rows, found {self.count}")
+        if self.rows is None:
+            self.rows = self.count
+            spool = self._spool
+            self._open(self.count)
+            if spool is not None:
+                row_bytes = self.dtype.itemsize * math.prod(self.tail or ())
+                with open(spool / "rows.bin", "rb") as fh:
+                    for lo in range(0, self.count, self._chunk):  # one chunk in memory at a time
+                        n = min(self._chunk, self.count - lo)
+                        block = np.fromfile(fh, dtype=self.dtype, count=n * row_bytes // self.dtype.itemsize)
+                        self._arr[lo : lo + n] = block.reshape((n, *(self.tail or ())))  # type: ignore[index]
+                shutil.rmtree(spool, ignore_errors=True)
+                self._spool = None
+        elif self._arr is None:
+            self._open(self.count)  # zero rows expected and given
+        self._flush(final=True)
+        self.closed = True
+        w = self.writer
+        w._shapes[self.name] = (self.count, *(self.tail or ()))
+        if self._offsets is not None:
+            w._offsets[self.name] = np.concatenate(self._offsets) if self._offsets else np.zeros(0, dtype=np.int64)
+        w._appenders.pop(self.name, None)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -252,12 +383,48 @@ class Artifact:
     def dask(self, name: str) -> da.Array:
         return da.from_zarr(self.array(name))
 
+    def reader(self, name: str) -> RowReader:
+        """Row ranges of an array read in (roughly) increasing order, one decoded chunk span at a time."""
+        return RowReader(self.array(name))
+
     def ragged(self, offsets: str, name: str, index: int) -> np.ndarray:
         off = self.numpy(offsets)
         return self.array(name)[int(off[index]) : int(off[index + 1])]
 
     def __contains__(self, name: str) -> bool:
         return name in self.group
+
+
+class RowReader:
+    """Serves rows [lo, hi) of a zarr array, decoding one inner chunk at a time.
+
+    Per-episode slices read straight from zarr would decode a whole chunk (~4 MiB) for every ~120-frame
+    episode; read through this in (roughly) increasing order, each chunk is decoded about once. Only the
+    current chunk is held and every read is a copy, so memory stays at one chunk per array, whatever the
+    array's length and however long the caller keeps the rows.
+    """
+
+    def __init__(self, array: zarr.Array) -> None:
+        self.array = array
+        self.n = int(array.shape[0])
+        self.chunk = max(1, int(array.chunks[0]))
+        self._index = -1
+        self._data: np.ndarray | None = None
+
+    def _chunk(self, i: int) -> np.ndarray:
+        if i != self._index:
+            self._data, self._index = None, -1  # drop the old chunk before decoding the next
+            self._data, self._index = self.array[i * self.chunk : min(self.n, (i + 1) * self.chunk)], i
+        return self._data  # type: ignore[return-value]
+
+    def read(self, lo: int, hi: int) -> np.ndarray:
+        lo, hi = int(lo), min(int(hi), self.n)
+        if hi <= lo:
+            return np.asarray(self.array[lo:lo])
+        first, last = lo // self.chunk, (hi - 1) // self.chunk
+        parts = [self._chunk(i)[max(lo, i * self.chunk) - i * self.chunk : min(hi, (i + 1) * self.chunk) - i * self.chunk].copy()
+                 for i in range(first, last + 1)]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 def open_artifact(path: Path | str, spec: ArtifactSpec) -> Artifact:

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import ClassVar
 
 import numpy as np
 
-from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, SimulationUnstable, simulate_episode
+from physics.scene import (
+    EpisodeRanges,
+    EpisodeRecord,
+    EpisodeSpec,
+    SceneConfig,
+    SimulationUnstable,
+    simulate_episode,
+)
 from physics.tools import ConvexPart, ToolGeometry
 from pipeline.errors import UserError
-from pipeline.store import Artifact
+from pipeline.store import Artifact, RowReader
 from schemas.params.scene import SceneParams
 
 SESSION_GAP = 1.0  # s between episodes on the session clock
@@ -32,6 +40,21 @@ def episode_contacts(dyn: Artifact, frames: slice) -> dict[str, np.ndarray]:
         "normal": dyn.numpy("contact_normal")[lo:hi],
         "normal_force": dyn.numpy("contact_normal_force")[lo:hi],
     }
+
+
+class ContactReader:
+    """episode_contacts for episodes read in order, streaming: only the chunks around the episode are decoded."""
+
+    NAMES: ClassVar[dict[str, str]] = {"pos_world": "contact_pos_world", "normal": "contact_normal", "normal_force": "contact_normal_force"}
+
+    def __init__(self, dyn: Artifact) -> None:
+        self.offsets = dyn.reader("contact_offsets")
+        self.rows: dict[str, RowReader] = {k: dyn.reader(v) for k, v in self.NAMES.items()}
+
+    def read(self, frames: slice) -> dict[str, np.ndarray]:
+        off = self.offsets.read(frames.start, frames.stop + 1)
+        lo, hi = int(off[0]), int(off[-1])
+        return {"offsets": off - lo, **{k: r.read(lo, hi) for k, r in self.rows.items()}}
 
 
 def tool_geometry(tools: Artifact, i: int) -> ToolGeometry:

@@ -6,29 +6,32 @@ import numpy as np
 
 from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces
 from pipeline.context import StageContext
-from pipeline.runtime import map_items
-from stages.common import episode_contacts, episode_slices
+from pipeline.runtime import iter_items
+from stages.common import ContactReader, episode_slices
 
 
 def run(ctx: StageContext) -> None:
     p = ctx.section
     tools, dyn = ctx.read("tools"), ctx.read("dynamics")
     points, env, ep_tool = tools.numpy("points"), dyn.numpy("environment"), dyn.numpy("episode_tool")
-    items = [
+    poses, n = dyn.reader("tool_pose"), int(dyn.numpy("frame_offsets")[-1])
+    contacts = ContactReader(dyn)
+    items = (  # lazily, episode by episode
         (
-            EpisodeGeometry(points[ep_tool[e]].astype(np.float64), dyn.numpy("tool_pose")[frames], env[e]),
-            EpisodeContacts(**episode_contacts(dyn, frames)),
+            EpisodeGeometry(points[ep_tool[e]].astype(np.float64), poses.read(frames.start, frames.stop), env[e]),
+            EpisodeContacts(**contacts.read(frames)),
         )
         for e, frames in episode_slices(dyn)
-    ]
-    results = map_items(
-        _label, items, label="label-force",
-        lambda_dist=p.lambda_dist, d_thresh=p.d_thresh, percentile=p.percentile, frames_per_call=p.frames_per_call,
     )
     w = ctx.writer("label_force")
-    w.write("force", np.concatenate([r[0] for r in results]))
-    w.write("manifold_normal_total", np.concatenate([r[1] for r in results]))
-    w.write("label_normal_total", np.concatenate([r[2] for r in results]))
+    force, manifold, label = (w.appender(k, n) for k in ("force", "manifold_normal_total", "label_normal_total"))
+    for f, m, lt in iter_items(
+        _label, items, label="label-force", total=len(env),
+        lambda_dist=p.lambda_dist, d_thresh=p.d_thresh, percentile=p.percentile, frames_per_call=p.frames_per_call,
+    ):
+        force.append(f)
+        manifold.append(m)
+        label.append(lt)
 
 
 def _label(item: tuple[EpisodeGeometry, EpisodeContacts], **kwargs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

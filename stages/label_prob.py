@@ -6,7 +6,7 @@ import numpy as np
 
 from physics.labels import EpisodeGeometry, episode_probabilities
 from pipeline.context import StageContext
-from pipeline.runtime import map_items
+from pipeline.runtime import iter_items
 from stages.common import episode_slices
 
 
@@ -14,13 +14,14 @@ def run(ctx: StageContext) -> None:
     p = ctx.section
     tools, dyn = ctx.read("tools"), ctx.read("dynamics")
     points, env, ep_tool = tools.numpy("points"), dyn.numpy("environment"), dyn.numpy("episode_tool")
-    geos = [
-        EpisodeGeometry(points[ep_tool[e]].astype(np.float64), dyn.numpy("tool_pose")[frames], env[e])
+    poses, n = dyn.reader("tool_pose"), int(dyn.numpy("frame_offsets")[-1])
+    geos = (  # lazily, episode by episode: a few in flight, never the whole run's poses
+        EpisodeGeometry(points[ep_tool[e]].astype(np.float64), poses.read(frames.start, frames.stop), env[e])
         for e, frames in episode_slices(dyn)
-    ]
-    results = map_items(
-        episode_probabilities, geos, label="label-prob", k=p.k, half_gap=p.half_gap, frames_per_call=p.frames_per_call
     )
     w = ctx.writer("label_prob")
-    w.write("prob", np.concatenate([r[0] for r in results]))
-    w.write("sdf", np.concatenate([r[1] for r in results]))
+    prob, sdf = w.appender("prob", n), w.appender("sdf", n)
+    for pr, sd in iter_items(episode_probabilities, geos, label="label-prob", total=len(env),
+                             k=p.k, half_gap=p.half_gap, frames_per_call=p.frames_per_call):
+        prob.append(pr)
+        sdf.append(sd)

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from physics.labels import place_points_per_frame
 from physics.pads import PadModel
-from physics.pseudo_labels import HeuristicParams, heuristic_probability, inward_normals, zeroed_tactile_wrench
+from physics.pseudo_labels import (
+    HeuristicParams,
+    heuristic_probability,
+    inward_normals,
+    zeroed_tactile_wrench,
+)
 from physics.socp import SocpConfig, SocpSolver
 from pipeline.context import StageContext
-from pipeline.runtime import map_items
+from pipeline.runtime import iter_items
 from schemas.real import STATUS_NAMES
 
 
@@ -48,39 +54,83 @@ def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarra
     return forces, status, residual, reasons
 
 
+def episode_groups(frame_offsets: np.ndarray, rows: int) -> Iterator[tuple[int, int]]:
+    """(first, end) episode ranges of consecutive whole episodes, each of at least `rows` frames but the last."""
+    start, lo = 0, int(frame_offsets[0]) if len(frame_offsets) else 0
+    for e in range(len(frame_offsets) - 1):
+        if int(frame_offsets[e + 1]) - lo >= rows:
+            yield start, e + 1
+            start, lo = e + 1, int(frame_offsets[e + 1])
+    if start < len(frame_offsets) - 1:
+        yield start, len(frame_offsets) - 1
+
+
+class _Pending:
+    """Per-frame block inputs carried across episode groups, so SOCP blocks keep their global frame ranges."""
+
+    FIELDS = ("points", "normals", "prob", "hand_pose", "wrench", "solve")
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, ...]] = []
+        self.rows = 0
+
+    def add(self, *arrays: np.ndarray) -> None:
+        self.parts.append(arrays)
+        self.rows += len(arrays[0])
+
+    def take(self, n: int) -> Block:
+        cols = [np.concatenate(c) if len(self.parts) > 1 else c[0] for c in zip(*self.parts, strict=True)]
+        rest = tuple(c[n:] for c in cols)
+        self.parts, self.rows = ([rest] if len(rest[0]) else []), len(rest[0])
+        return Block(**{f: c[:n] for f, c in zip(self.FIELDS, cols, strict=True)})
+
+
 def run(ctx: StageContext) -> None:
     p = ctx.section
     m = ctx.read("measured")
     cal = ctx.read_json("calibration")
-    tool, pose = m.numpy("tool"), m.numpy("tool_pose")
-    points = place_points_per_frame(m.numpy("tool_points").astype(np.float64), tool, pose)
-    normals = inward_normals(m.numpy("tool_normals"), tool, pose)
-    markers = m.numpy("markers").astype(np.float64)
-    prob, in_contact, _ = heuristic_probability(
-        points, m.numpy("table_z"), markers, m.numpy("episode"),
-        HeuristicParams(eps=p.eps, k_shape=ctx.params.label_prob.k, half_gap=ctx.params.label_prob.half_gap,
-                        noise_frames=p.noise_frames, noise_k=p.noise_k),
-    )
+    off = m.numpy("frame_offsets")
+    n = int(off[-1])
+    tool_points, tool_normals = m.numpy("tool_points").astype(np.float64), m.numpy("tool_normals")
+    rows = {k: m.reader(k) for k in ("tool", "tool_pose", "markers", "table_z", "episode", "hand_pose")}
+    heuristic = HeuristicParams(eps=p.eps, k_shape=ctx.params.label_prob.k, half_gap=ctx.params.label_prob.half_gap,
+                                noise_frames=p.noise_frames, noise_k=p.noise_k)
     model = m.attrs["sensor_model"]
     pads = [PadModel.nominal(model["k_t"], model["k_n"], float(g)) for g in m.numpy("grasp_half_gap")]
-    wrench = zeroed_tactile_wrench(markers, m.numpy("frame_offsets"), pads, cal["scale"])
     config = SocpConfig(lam=p.lam, eps=p.socp_eps, cone_ratio=p.cone_ratio, max_points=p.max_points)
     step = p.frames_per_block
-    blocks = [
-        Block(points[i : i + step], normals[i : i + step], prob[i : i + step], m.numpy("hand_pose")[i : i + step],
-              wrench[i : i + step], in_contact[i : i + step])
-        for i in range(0, len(tool), step)
-    ]
-    results = map_items(solve_block, blocks, label="label-real", config=config)
-    status = np.concatenate([r[1] for r in results])
     w = ctx.writer("real_labels")
-    w.write("prob", prob)
-    w.write("force", np.concatenate([r[0] for r in results]))
-    w.write("in_contact", in_contact.astype(np.int8))
-    w.write("valid", np.isin(status, [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]).astype(np.int8))
-    w.write("status", status)
-    w.write("wrench_residual", np.concatenate([r[2] for r in results]))
-    w.write("wrench_tac", wrench)
-    reasons = sorted({r for res in results for r in res[3] if r})
-    w.set_attrs(status_names=list(STATUS_NAMES), reasons=reasons, calibration_scale=cal["scale"])
+    out = {k: w.appender(k, n) for k in ("prob", "force", "in_contact", "valid", "status", "wrench_residual", "wrench_tac")}
 
+    def blocks() -> Iterator[Block]:
+        """Whole episodes at a time (the heuristic's noise floor and the wrench zero are per episode), cut into
+        the same `step`-frame blocks as one pass over every frame would give."""
+        pending = _Pending()
+        for e_lo, e_hi in episode_groups(off, step):
+            lo, hi = int(off[e_lo]), int(off[e_hi])
+            tool, pose = rows["tool"].read(lo, hi), rows["tool_pose"].read(lo, hi)
+            points = place_points_per_frame(tool_points, tool, pose)
+            markers = rows["markers"].read(lo, hi).astype(np.float64)
+            prob, in_contact, _ = heuristic_probability(points, rows["table_z"].read(lo, hi), markers,
+                                                        rows["episode"].read(lo, hi), heuristic)
+            wrench = zeroed_tactile_wrench(markers, off[e_lo : e_hi + 1] - lo, pads[e_lo:e_hi], cal["scale"])
+            out["prob"].append(prob)
+            out["in_contact"].append(in_contact.astype(np.int8))
+            out["wrench_tac"].append(wrench)
+            pending.add(points, inward_normals(tool_normals, tool, pose), prob, rows["hand_pose"].read(lo, hi),
+                        wrench, in_contact)
+            while pending.rows >= step:
+                yield pending.take(step)
+        if pending.rows:
+            yield pending.take(pending.rows)
+
+    valid = [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]
+    reasons: set[str] = set()
+    for force, status, residual, why in iter_items(solve_block, blocks(), label="label-real", total=-(-n // step),
+                                                   config=config):
+        out["force"].append(force)
+        out["status"].append(status)
+        out["valid"].append(np.isin(status, valid).astype(np.int8))
+        out["wrench_residual"].append(residual)
+        reasons.update(r for r in why if r)
+    w.set_attrs(status_names=list(STATUS_NAMES), reasons=sorted(reasons), calibration_scale=cal["scale"])

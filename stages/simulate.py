@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from physics.environment import VECTOR_FIELDS, draw_environment
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
-from pipeline.runtime import map_items
+from pipeline.runtime import iter_items
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
-from stages.common import concat_offsets, scene_config, session_times, simulate, tool_geometry
+from stages.common import SESSION_GAP, scene_config, simulate, tool_geometry
+
 
 def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:
     """(tool index, spec) of every episode; episode e draws everything from its own generator."""
@@ -24,25 +27,36 @@ def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig
     return plan
 
 
-def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpec]], records: list[EpisodeRecord],
+def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpec]], records: Iterable[EpisodeRecord],
                    record_hz: float) -> None:
-    """Concatenate episode records into the dynamics schema (also used by the measurement worlds)."""
+    """Episode records, in plan order, into the dynamics schema as they arrive: each episode's rows are appended
+    and dropped, so memory holds a chunk per array, not the run (same bytes as concatenating them all)."""
     w = ctx.writer(key)
-    frames = [r.n_frames for r in records]
-    for name in EpisodeRecord.FRAME_FIELDS:
-        w.write(name, np.concatenate([getattr(r, name) for r in records]))
-    w.write("session_time", np.concatenate(session_times(records, record_hz)))
-    w.write("episode", np.repeat(np.arange(len(records)), frames))
-    w.write("tool", np.repeat([i for i, _ in plan], frames))
-    w.write("contact_offsets", concat_offsets([r.contact_offsets for r in records]))
-    for name in EpisodeRecord.CONTACT_FIELDS:
-        w.write(name, np.concatenate([getattr(r, name) for r in records]))
-    w.write("frame_offsets", np.concatenate([[0], np.cumsum(frames)]))
+    # lengths are only known once simulated (contacts), so rows are spooled and laid out at the end
+    frame = {n: w.appender(n) for n in (*EpisodeRecord.FRAME_FIELDS, "session_time", "episode", "tool")}
+    contact = {n: w.appender(n) for n in EpisodeRecord.CONTACT_FIELDS}
+    contact_offsets = w.appender("contact_offsets")
+    contact_offsets.append(np.zeros(1, dtype=np.int64))
+    frames, pads, start, contact_base = [0], [], 0.0, 0
+    for e, ((i, _), r) in enumerate(zip(plan, records, strict=True)):
+        for name in EpisodeRecord.FRAME_FIELDS:
+            frame[name].append(getattr(r, name))
+        frame["session_time"].append(r.t + start)  # one session clock, episodes SESSION_GAP apart (session_times)
+        start += r.n_frames / record_hz + SESSION_GAP
+        frame["episode"].append(np.full(r.n_frames, e))
+        frame["tool"].append(np.full(r.n_frames, i))
+        contact_offsets.append(np.asarray(r.contact_offsets[1:], dtype=np.int64) + contact_base)  # concat_offsets
+        contact_base += int(r.contact_offsets[-1])
+        for name in EpisodeRecord.CONTACT_FIELDS:
+            contact[name].append(getattr(r, name))
+        frames.append(frames[-1] + r.n_frames)
+        pads.append([getattr(r.pad, f) for f in PAD_FIELDS])
+    w.write("frame_offsets", np.array(frames))
     w.write("episode_tool", np.array([i for i, _ in plan]))
     w.write("episode_task", np.array([TASKS.index(s.task) for _, s in plan]))
     w.write("table_z", np.array([s.environment.table_z for _, s in plan]))
     w.write("environment", np.stack([s.environment.to_vector() for _, s in plan]))
-    w.write("pad", np.array([[getattr(r.pad, f) for f in PAD_FIELDS] for r in records]))
+    w.write("pad", np.array(pads))
     w.write("gains", np.array([[s.kp_trans, s.kp_rot] for _, s in plan]))
     w.set_attrs(phase_names=list(PHASES), task_names=list(TASKS), environment_fields=list(VECTOR_FIELDS),
                 pad_fields=list(PAD_FIELDS), record_hz=record_hz)
@@ -53,5 +67,6 @@ def run(ctx: StageContext) -> None:
     art = ctx.read("tools")
     tools = [tool_geometry(art, i) for i in range(len(art.numpy("category")))]
     plan = plan_episodes(ctx, tools, cfg)
-    records = map_items(simulate, [(tools[i], spec) for i, spec in plan], label="simulate", cfg=cfg)
+    items = ((tools[i], spec) for i, spec in plan)
+    records = iter_items(simulate, items, label="simulate", total=len(plan), cfg=cfg)
     write_dynamics(ctx, "dynamics", plan, records, cfg.record_hz)

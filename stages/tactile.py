@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from physics.pads import PadModel
 from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
 from pipeline.context import StageContext
-from pipeline.runtime import map_items
+from pipeline.runtime import iter_items
 from schemas.dynamics import PAD_FIELDS
 from schemas.tactile import CHANNELS
 from stages.common import episode_slices
@@ -19,24 +21,28 @@ def run(ctx: StageContext) -> None:
     effects = resolve_effects(ctx)
     filters = FilterConfig(**s.filters.model_dump())
     dyn = ctx.read("dynamics")
-    pads = dyn.numpy("pad")
-    states = [
-        SensorState(
-            t=dyn.numpy("t")[frames],
-            session_time=dyn.numpy("session_time")[frames],
-            pressure=dyn.numpy("pressure")[frames],
-            traction=dyn.numpy("traction")[frames],
-            slip_velocity=dyn.numpy("slip_velocity")[frames],
-            phase=dyn.numpy("phase")[frames],
-            pad=PadModel(**dict(zip(PAD_FIELDS, pads[e], strict=True))),
-            rng=ctx.rng(e),
-        )
-        for e, frames in episode_slices(dyn)
-    ]
-    results = map_items(_respond, states, label="tactile", effects=effects, filters=filters)
+    pads, off = dyn.numpy("pad"), dyn.numpy("frame_offsets")
+    rows = {n: dyn.reader(n) for n in ("t", "session_time", "pressure", "traction", "slip_velocity", "phase")}
+
+    def states() -> Iterator[SensorState]:  # built as the window frees up: only a few episodes held at once
+        for e, frames in episode_slices(dyn):
+            lo, hi = frames.start, frames.stop
+            yield SensorState(
+                t=rows["t"].read(lo, hi),
+                session_time=rows["session_time"].read(lo, hi),
+                pressure=rows["pressure"].read(lo, hi),
+                traction=rows["traction"].read(lo, hi),
+                slip_velocity=rows["slip_velocity"].read(lo, hi),
+                phase=rows["phase"].read(lo, hi),
+                pad=PadModel(**dict(zip(PAD_FIELDS, pads[e], strict=True))),
+                rng=ctx.rng(e),
+            )
+
     w = ctx.writer("tactile")
-    w.write("markers", np.concatenate([r[0] for r in results]))
-    w.write("wrench_tac", np.concatenate([r[1] for r in results]))
+    markers, wrench = w.appender("markers", int(off[-1])), w.appender("wrench_tac", int(off[-1]))
+    for m, wr in iter_items(_respond, states(), label="tactile", total=len(off) - 1, effects=effects, filters=filters):
+        markers.append(m)
+        wrench.append(wr)
     w.set_attrs(channels=list(CHANNELS), effects=[e.model_dump(mode="json") for e in s.effects])
 
 

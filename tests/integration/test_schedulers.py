@@ -1,12 +1,16 @@
-"""The scheduler is a runtime setting: sync and a two-worker LocalCluster write byte-identical artifacts."""
+"""The scheduler is a runtime setting: sync and a two-worker LocalCluster write byte-identical artifacts, and the
+streaming writes give the same data whatever the chunk layout they are cut into."""
 
 from __future__ import annotations
 
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
+import zarr
 
+from pipeline import store
 from pipeline.context import run_stage
 from pipeline.store import content_hash
 
@@ -22,14 +26,42 @@ def _run_all(monkeypatch: pytest.MonkeyPatch, address: str) -> dict[str, str]:
     return {o: content_hash(Path("artifacts") / o) for o in OUTPUTS}
 
 
+def _contents(root: Path) -> dict[str, object]:
+    """Every array's values and every attribute but the provenance (which holds the inputs' hashes)."""
+    out: dict[str, object] = {}
+    for o in OUTPUTS:
+        if not o.endswith(".zarr"):
+            continue
+        g = zarr.open_group(str(root / "artifacts" / o), mode="r")
+        out[o] = {k: v for k, v in g.attrs.items() if k != "scf"}
+        out.update({f"{o}/{n}": a[...] for n, a in g.arrays()})
+    return out
+
+
 def test_sync_and_local_cluster_give_identical_bytes(workdir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from distributed import LocalCluster
 
     sync = _run_all(monkeypatch, "sync")
+    contents = _contents(workdir)
     shutil.rmtree(workdir / "artifacts")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         distributed = _run_all(monkeypatch, cluster.scheduler_address)
-    assert distributed == sync
+        assert distributed == sync
+        # a layout of many chunks and shards: episodes finish out of order on the cluster and are appended
+        # across chunk and shard boundaries; the data must not change (the bytes do: the layout is in them)
+        shutil.rmtree(workdir / "artifacts")
+        monkeypatch.setattr(store, "CHUNK_BYTES", 32 * 2**10)
+        monkeypatch.setattr(store, "SHARD_BYTES", 128 * 2**10)
+        _run_all(monkeypatch, cluster.scheduler_address)
+    small = _contents(workdir)
+    force = zarr.open_group(str(workdir / "artifacts/sim/label_force.zarr"), mode="r")["force"]
+    assert force.shards[0] < force.shape[0]  # the small layout did cut the run into several shards
+    assert small.keys() == contents.keys()
+    for key, value in contents.items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(small[key], value, err_msg=key)
+        else:
+            assert small[key] == value, key
 
 
 def _square(x: int) -> int:

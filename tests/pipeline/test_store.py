@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -199,3 +200,93 @@ def test_a_commit_cut_short_rolls_back_every_output(tmp_path: Path) -> None:
     recover(root)
     assert (content_hash(a), content_hash(b)) == before
     assert sorted(p.name for p in root.iterdir()) == ["a.zarr", "b.zarr"]
+
+
+# ---------------------------------------------------------------------------------------- streaming writes
+def _appended(path: Path, pos: np.ndarray, items: list[np.ndarray], pieces: list[int], *, known: bool) -> None:
+    """The artifact of _write, written with appenders in ragged pieces (rows known up front, or spooled)."""
+    rng = np.random.default_rng(0)
+    n = len(pos)
+    rng.normal(size=(n, 3))  # the draws _write makes (its defaults are evaluated even when overridden)
+    prob, label = rng.uniform(size=n), np.arange(n)
+    w = ArtifactWriter(path, SPEC)
+    apps = {k: w.appender(k, n if known else None) for k in ("pos", "prob", "label")}
+    item_off, item = w.appender("item_offsets", n + 1 if known else None), w.appender("item")
+    item_off.append(np.zeros(1, dtype=np.int64))
+    bounds = np.concatenate([[0], np.cumsum(pieces)])
+    base = 0
+    for lo, hi in itertools.pairwise(bounds):
+        for k, v in (("pos", pos), ("prob", prob), ("label", label)):
+            apps[k].append(v[lo:hi])
+        lengths = np.array([len(a) for a in items[lo:hi]], dtype=np.int64)
+        item_off.append(base + np.cumsum(lengths))
+        base += int(lengths.sum())
+        item.append(np.concatenate(items[lo:hi]) if hi > lo else np.zeros((0, 3)))
+    w.set_attrs(note="hello")
+    w.finalize({"stage": "test"})  # closes the appenders: the tail, and the spooled copy
+
+
+@pytest.mark.parametrize("known", [True, False])
+def test_appended_in_pieces_is_byte_identical_to_one_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                           known: bool) -> None:
+    from pipeline import store
+
+    monkeypatch.setattr(store, "CHUNK_BYTES", 48)  # 4 rows of pos per chunk, 16 per shard: many of both
+    monkeypatch.setattr(store, "SHARD_BYTES", 192)
+    n = 37
+    rng = np.random.default_rng(0)
+    pos = rng.normal(size=(n, 3))
+    pos[8:16] = 0.0  # whole chunks of fill value: left out of the shard in both writes
+    items = [rng.normal(size=(i % 3, 3)) for i in range(n)]
+    _write(tmp_path / "one.zarr", n=n, pos=pos, items=items)
+    _appended(tmp_path / "app.zarr", pos, items, [1, 5, 0, 11, 3, 17], known=known)
+    assert content_hash(tmp_path / "app.zarr") == content_hash(tmp_path / "one.zarr")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["app.zarr", "one.zarr"]  # no spool left behind
+    art = open_artifact(tmp_path / "app.zarr", SPEC)
+    assert art.array("pos").chunks[0] < art.array("pos").shards[0] < n
+
+
+def test_appender_refuses_wrong_counts_shapes_and_values(tmp_path: Path) -> None:
+    w = ArtifactWriter(tmp_path / "a.zarr", SPEC)
+    pos = w.appender("pos", 4)
+    pos.append(np.zeros((3, 3)))
+    with pytest.raises(SchemaError, match="expected 4 rows, found more"):
+        pos.append(np.zeros((2, 3)))
+    with pytest.raises(SchemaError, match="expected 4 rows, found 3"):
+        pos.close()
+    with pytest.raises(SchemaError, match=r"demo\.prob: expected values within \[0.0, 1.0\]"):
+        w.appender("prob").append(np.array([0.5, 2.0]))
+    label = w.appender("label")
+    label.append(np.zeros(2, dtype=np.int64))
+    with pytest.raises(SchemaError, match="expected 1 dims"):
+        label.append(np.zeros((2, 1), dtype=np.int64))
+    with pytest.raises(SchemaError, match="expected dtype int8, found float64"):
+        label.append(np.zeros(2))
+    with pytest.raises(SchemaError, match="written twice"):
+        w.appender("label")
+
+
+def test_a_run_that_dies_mid_stream_leaves_the_previous_artifact(tmp_path: Path) -> None:
+    """Appended blocks land in staging like any write: nothing reaches the target before commit."""
+    root = tmp_path / "artifacts"
+    root.mkdir()
+    _write(root / "a.zarr")
+    before = content_hash(root / "a.zarr")
+    staging = Staging(root, "stage")
+    w = ArtifactWriter(staging.path_for(root / "a.zarr"), SPEC)
+    w.appender("pos", 10).append(np.ones((9, 3)))
+    w.appender("item").append(np.ones((4, 3)))  # spooled beside the staged artifact
+    staging.discard()  # what run_stage does when run(ctx) raises
+    assert content_hash(root / "a.zarr") == before
+    assert sorted(p.name for p in root.iterdir()) == ["a.zarr"]
+
+
+def test_row_reader_serves_forward_reads_from_decoded_chunks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pipeline import store
+
+    monkeypatch.setattr(store, "CHUNK_BYTES", 48)
+    pos = np.arange(37 * 3, dtype=np.float32).reshape(37, 3)
+    _write(tmp_path / "a.zarr", n=37, pos=pos)
+    reader = open_artifact(tmp_path / "a.zarr", SPEC).reader("pos")
+    for lo, hi in ((0, 3), (3, 3), (2, 11), (11, 37), (5, 6), (36, 37)):  # forward, overlapping, then back
+        np.testing.assert_array_equal(reader.read(lo, hi), pos[lo:hi])
