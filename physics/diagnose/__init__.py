@@ -108,6 +108,25 @@ def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFi
     return [fit.gain * f - g0 * b for f, b in zip(fields, base_fields, strict=True)]
 
 
+def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
+                records: dict[str, dict[str, Any]], ranked: list[str], best: str, g0: float,
+                base_fields: list[np.ndarray], cfg: DiagnoseConfig) -> list[str]:
+    """Candidates the data cannot tell apart from `best`: nearly collinear fitted residual shapes, and the
+    best is not significantly better (paired) or barely better (the other reaches `close` of its gain)."""
+    shape = _shape(ev, registry, fits[best], g0, base_fields)
+    partners = []
+    for n in ranked:
+        if n == best or records[n]["heldout_gain"] <= 0:
+            continue
+        close = records[n]["heldout_gain"] >= cfg.close * records[best]["heldout_gain"]
+        if close or paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:
+            cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields))
+            records[n]["collinearity"] = cos
+            if abs(cos) >= cfg.collinear:
+                partners.append(n)
+    return partners
+
+
 def _episode_covariates(ep: Episode, index: int, mu: float) -> dict[str, np.ndarray]:
     covs = covariates(ep.state, mu)
     covs["episode"] = np.full(next(iter(covs.values())).shape, float(index))
@@ -186,18 +205,7 @@ def run(
         if not eligible:
             break
         best = eligible[0]
-        shape = _shape(ev, registry, fits[best], g0, base_fields)
-        partners = []
-        for n in ranked:
-            if n == best or step_records[n]["heldout_gain"] <= 0:
-                continue
-            # the data cannot tell them apart: the best is not significantly better, or barely better
-            close = step_records[n]["heldout_gain"] >= cfg.close * step_records[best]["heldout_gain"]
-            if close or paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:
-                cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields))
-                step_records[n]["collinearity"] = cos
-                if abs(cos) >= cfg.collinear:
-                    partners.append(n)
+        partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg)
         if partners:
             for n in [best, *partners]:
                 records[n]["verdict"] = "ambiguous"
