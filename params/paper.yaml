@@ -141,3 +141,20 @@ evaluate:
   bootstrap: 1000
   level: 0.95
   batch: 16
+replay:
+  rest_frames: 5
+  noise_frames: 10
+  noise_k: 3.0
+  filters: false
+diagnose:
+  folds: 5
+  alpha: 0.05
+  min_gain: 0.02
+  collinear: 0.9
+  close: 0.9
+  max_steps: 4
+  bins: 8
+  max_evals: 40
+  bootstrap: 1000
+  mu: 1.0
+  worst: 3

@@ -31,6 +31,10 @@ def test_cross_field_rules(doc: dict, expected: str) -> None:
 
 
 def test_paper_scale_params_are_valid_and_at_the_seeds_scale() -> None:
+    from ruamel.yaml import YAML
+
+    doc = YAML(typ="safe").load((REPO / "params" / "paper.yaml").read_text())
+    assert set(doc) == set(Params.model_fields)  # DVC reads every section a stage names from the file itself
     p = load_params(REPO / "params" / "paper.yaml")
     assert 3 * p.tools.per_category == 300
     assert (p.train.sim.epochs, p.train.real.epochs, p.train.sim.batch, p.train.real.batch) == (400, 60, 320, 128)
