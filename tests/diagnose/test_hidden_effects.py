@@ -6,7 +6,7 @@ the engine is never told what was planted. A world is one recording session of 1
 "measured" = 1.1 * planted(base) + N(0, (2e-5 m)^2). Each planted effect contributes 2-3 sigma RMS after
 one refitted global gain (see `hidden.contribution` and test_generators.py).
 
-Default run: seed 0 of every world; seeds 1 and 2 of the library sweep are marked `slow`.
+Default run: seed 0 of six library worlds and of the other tests; the rest of the sweep is marked `slow`.
 """
 
 from __future__ import annotations
@@ -62,14 +62,17 @@ def run(
     current: Sequence[Mapping[str, Any]] = (),
     registry: Mapping[str, Any] = BUILTIN,
     seed: int = 0,
+    search: bool = True,
 ) -> dict[str, Any]:
+    """diagnose with the default config; search=False only scores the current model (its held-out RMSE)."""
     engine = _engine()
+    config = engine.DiagnoseConfig(seed=seed) if search else engine.DiagnoseConfig(seed=seed, max_steps=0)
     return engine.diagnose(
         list(episodes),
         current=resolve(list(current), registry),
         registry=registry,
         filters=FilterConfig.off(),
-        config=engine.DiagnoseConfig(seed=seed),
+        config=config,
     )
 
 
@@ -106,9 +109,13 @@ def fitted(result: Mapping[str, Any], name: str) -> dict[str, Any]:
     raise AssertionError(f"no candidate {name!r}\n{summary(result)}")
 
 
+#: seed 0 of these runs in the default suite (at least six effects); the rest of the sweep is `slow`
+DEFAULT_RUN = ("stiffening", "viscoelastic", "hysteresis", "partial-slip", "coupling", "edge-clamp")
+
+
 def _sweep(worlds: Sequence[str]) -> list[Any]:
     return [
-        pytest.param(w, s, id=f"{w}-seed{s}", marks=[pytest.mark.slow] if s else [])
+        pytest.param(w, s, id=f"{w}-seed{s}", marks=[] if s == 0 and w in DEFAULT_RUN else [pytest.mark.slow])
         for w in worlds
         for s in (0, 1, 2)
     ]
@@ -127,7 +134,7 @@ def test_planted_library_effect_is_found_and_closes_the_gap(world: str, seed: in
     assert res["accepted"][:1] == [planted], f"planted {planted!r} not accepted first\n{summary(res)}"
 
     # "effects add" with the fitted params, rerun on the same episodes
-    again = run(world_episodes(world, seed), current=[fitted(res, planted)])
+    again = run(world_episodes(world, seed), current=[fitted(res, planted)], search=False)
     new, floor2 = again["heldout_rmse"]["model"], again["heldout_rmse"]["noise_floor"]
     assert new <= END_FACTOR * floor2, (
         f"after adding {planted!r}: {new:.3e} > {END_FACTOR} x floor {floor2:.3e}\n{summary(again)}"
@@ -161,7 +168,7 @@ def test_plugin_effect_is_found_and_closes_the_gap() -> None:
     res = run(episodes, registry=registry)
     assert "load-anisotropy" in res["accepted"], summary(res)
     current = [fitted(res, name) for name in res["accepted"]]
-    again = run(episodes, current=current, registry=registry)
+    again = run(episodes, current=current, registry=registry, search=False)
     new, floor = again["heldout_rmse"]["model"], again["heldout_rmse"]["noise_floor"]
     assert new <= END_FACTOR * floor, f"after adding {res['accepted']}: {new:.3e} vs floor {floor:.3e}\n{summary(again)}"
 

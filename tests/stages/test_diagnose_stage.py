@@ -36,7 +36,10 @@ def _world(root: Path) -> Path:
 def diagnosed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("diagnose")
     params = root / "params.yaml"
-    write_params(params, {"measure": {"world": str(_world(root))}})
+    # a lighter search than the defaults (fewer steps, evaluations, resamples): the stage's contract, not the
+    # engine's power, is what this file tests (tests/diagnose holds the engine's acceptance)
+    light = {"diagnose": {"max_steps": 2, "max_evals": 20, "bootstrap": 200}}
+    write_params(params, {"measure": {"world": str(_world(root))}}, light)
     params.write_text("# my notes on this config\n" + params.read_text())
     with _synchronous():
         for stage in ("measure", "replay", "diagnose"):
