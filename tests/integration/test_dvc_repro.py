@@ -17,6 +17,8 @@ from tests.conftest import REPO, write_params
 
 DVC = str(Path(sys.executable).parent / "dvc")
 SCF = str(Path(sys.executable).parent / "scf")
+# the tiny world, and a short diagnose search (what reruns is under test here, not the search)
+BASE = ({"measure": {"world": "tiny"}}, {"diagnose": {"max_steps": 1, "max_evals": 10, "bootstrap": 100}})
 
 
 def _sh(cmd: list[str], cwd: Path) -> str:
@@ -36,7 +38,7 @@ def scratch_repo(tmp_path: Path) -> Path:
         if (REPO / pkg).exists():
             shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")
-    write_params(repo / "params.yaml", {"measure": {"world": "tiny"}})
+    write_params(repo / "params.yaml", *BASE)
     _sh(["git", "init", "-q"], repo)
     _sh([DVC, "init", "-q"], repo)
     _sh([DVC, "config", "core.analytics", "false"], repo)
@@ -73,8 +75,9 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     assert history[0]["model"] == ["viscoelastic"] and history[1]["model"] == []
     assert history[0]["heldout_rmse"] < history[1]["heldout_rmse"]
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
-
-    # a tool parameter reruns everything downstream of tools
-    write_params(params, {"measure": {"world": "tiny"}}, effect, {"tools": {"dense_samples": 3000}})
-    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
-    assert {"tools", "simulate"} <= _ran(out)
+    # a tool parameter invalidates what is downstream of tools: reproducing simulate reruns both
+    write_params(params, *BASE, effect, {"tools": {"dense_samples": 3000}})
+    out = _sh([DVC, "repro", "simulate"], scratch_repo)
+    assert _ran(out) == {"tools", "simulate"}
+    status = _sh([DVC, "status", "tactile", "label-prob", "label-force"], scratch_repo)
+    assert all(f"{s}:" in status for s in ("tactile", "label-prob", "label-force"))  # stale, not yet rerun
