@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from typing import ClassVar
 
 import numpy as np
@@ -102,11 +102,16 @@ def scene_config(p: SceneParams) -> SceneConfig:
     return SceneConfig(**p.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**p.ranges.model_dump()))
 
 
+def session_clock(records: Iterable[EpisodeRecord], record_hz: float) -> Iterator[tuple[EpisodeRecord, np.ndarray]]:
+    """Each record with its times on one session clock: episodes back to back, SESSION_GAP apart (lazy)."""
+    start = 0.0
+    for r in records:
+        yield r, r.t + start
+        start += r.n_frames / record_hz + SESSION_GAP
+
+
 def session_times(records: list[EpisodeRecord], record_hz: float) -> list[np.ndarray]:
-    """Each episode's times on one session clock: episodes back to back, SESSION_GAP apart."""
-    frames = np.array([r.n_frames for r in records])
-    starts = np.concatenate([[0.0], np.cumsum(frames / record_hz + SESSION_GAP)[:-1]])
-    return [r.t + s for r, s in zip(records, starts, strict=True)]
+    return [t for _, t in session_clock(records, record_hz)]
 
 
 def concat_offsets(parts: list[np.ndarray]) -> np.ndarray:

@@ -12,7 +12,7 @@ from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
-from stages.common import SESSION_GAP, scene_config, simulate, tool_geometry
+from stages.common import scene_config, session_clock, simulate, tool_geometry
 
 
 def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:
@@ -37,12 +37,11 @@ def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpe
     contact = {n: w.appender(n) for n in EpisodeRecord.CONTACT_FIELDS}
     contact_offsets = w.appender("contact_offsets")
     contact_offsets.append(np.zeros(1, dtype=np.int64))
-    frames, pads, start, contact_base = [0], [], 0.0, 0
-    for e, ((i, _), r) in enumerate(zip(plan, records, strict=True)):
+    frames, pads, contact_base = [0], [], 0
+    for e, ((i, _), (r, session_t)) in enumerate(zip(plan, session_clock(records, record_hz), strict=True)):
         for name in EpisodeRecord.FRAME_FIELDS:
             frame[name].append(getattr(r, name))
-        frame["session_time"].append(r.t + start)  # one session clock, episodes SESSION_GAP apart (session_times)
-        start += r.n_frames / record_hz + SESSION_GAP
+        frame["session_time"].append(session_t)
         frame["episode"].append(np.full(r.n_frames, e))
         frame["tool"].append(np.full(r.n_frames, i))
         contact_offsets.append(np.asarray(r.contact_offsets[1:], dtype=np.int64) + contact_base)  # concat_offsets
