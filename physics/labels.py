@@ -3,6 +3,11 @@
 DESIGN 5.4 / 5.5 and the seed's appendix ("Soft Contact Probability Labeling", "Dense Force
 Labeling by Extrapolation"). Pure numerics: no I/O; stages feed arrays in and store arrays out.
 
+Force labels follow one convention wherever they are made: a frame's labels add up to the net contact
+force. Here (label-force and the world oracle of measure) that is ‖Σ_i f_i‖ = ‖Σ_j F_j n_j‖
+(conserve_total; seed erratum 4); the SOCP pseudo-labels of label-real meet it by construction, with
+the measured wrench's force (friction included) as the total.
+
 Sign convention (seed erratum, docs/seed-errata.md): s is Open3D's signed distance to the
 environment (s < 0 inside it); the paper's d is the penetration depth d = -s (d > 0 penetrating).
 """
@@ -266,6 +271,46 @@ def clip_magnitudes(forces: np.ndarray, percentile: float = 98.0) -> np.ndarray:
     return out
 
 
+def frame_totals(forces: np.ndarray, contact_force: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(manifold total (F,), label total (F,)): ‖Σ_j F_j n_j‖ over a frame's contacts, ‖Σ_i f_i‖ over its points.
+
+    "Total" is the norm of the vector sum, the net force a wrench sensor reads (the SOCP pseudo-labels
+    of physics.socp explain exactly that: Σ_i f_i is the measured wrench's force part). forces (F, P, 3),
+    contact_force (C, 3) = F_j n_j, offsets (F+1,) ragged contacts per frame; a frame without
+    contacts has manifold total 0.
+    """
+    forces = np.asarray(forces, dtype=np.float64)
+    contact_force = np.asarray(contact_force, dtype=np.float64).reshape(-1, 3)
+    n_frames = forces.shape[0]
+    offsets = _check_offsets(offsets, n_frames, len(contact_force))
+    manifold = np.zeros((n_frames, 3))
+    np.add.at(manifold, np.repeat(np.arange(n_frames), np.diff(offsets)), contact_force)
+    return np.linalg.norm(manifold, axis=1), np.linalg.norm(forces.sum(axis=1), axis=1)
+
+
+def conserve_total(forces: np.ndarray, contact_force: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Each frame's labels times one positive scalar, so that ‖Σ_i f_i‖ = ‖Σ_j F_j n_j‖ (frame_totals).
+
+    The seed's extrapolation is not force-conserving: every point within the gap gets S(d_i) times a
+    weighted *average* of the contact forces (with one contact, f_i = S(d_i) F n), so a frame's labels
+    add up to about Σ_i S(d_i) times the manifold's force (median 4.05x on the default run,
+    docs/seed-errata.md §4). The SOCP pseudo-labels of real frames are scaled by the wrench they
+    explain (their Σ_i f_i is the measured net force), and the model is trained on both; so the sim
+    labels (and the world oracle, made by the same function) carry the manifold's net normal force.
+    The SOCP's total also holds the friction the normal-only manifold forces leave out: on a flat
+    table up to sqrt(1 + μ²) more (1.118 when sliding at μ = 0.5).
+
+    One scalar per frame keeps the seed's spatial profile (every ratio between two points of a frame,
+    directions included) and commutes with the percentile clipping (the cap scales with it). Frames
+    with no contact stay zero; a frame whose labels sum to zero (no point within the gap) cannot be
+    scaled and stays zero, so its label total reads 0 against the manifold's.
+    """
+    forces = np.asarray(forces, dtype=np.float64)
+    manifold, label = frame_totals(forces, contact_force, offsets)
+    scale = np.divide(manifold, label, out=np.zeros_like(manifold), where=label > 0)
+    return forces * scale[:, None, None]
+
+
 def label_forces(
     points: np.ndarray,
     sdf: np.ndarray,
@@ -276,9 +321,11 @@ def label_forces(
     d_thresh: float = -0.005,
     percentile: float = 98.0,
 ) -> np.ndarray:
-    """Dense force labels (F, P, 3): kernel extrapolation, then per-frame outlier clipping."""
+    """Dense force labels (F, P, 3): kernel extrapolation, per-frame outlier clipping, then each frame
+    scaled so its labels' net force has the manifold's magnitude (conserve_total: the one force-label
+    convention the sim labels, the world oracle and the SOCP pseudo-labels share)."""
     forces = extrapolate_forces(points, sdf, contact_pos, contact_force, offsets, lambda_dist, d_thresh)
-    return clip_magnitudes(forces, percentile)
+    return conserve_total(clip_magnitudes(forces, percentile), contact_force, offsets)
 
 
 # ---------------------------------------------------------------------------------------- per episode
@@ -326,10 +373,11 @@ def episode_forces(
     percentile: float = 98.0,
     frames_per_call: int = 4096,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(force (F, P, 3), manifold normal total (F,), label total along the mean normal (F,)) of one episode.
+    """(force (F, P, 3), manifold total ‖Σ_j F_j n_j‖ (F,), label total ‖Σ_i f_i‖ (F,)) of one episode.
 
-    The extrapolation is not force-conserving (a weighted average copied to every nearby point, then
-    depth-modulated and clipped); the two totals measure by how much.
+    label_forces makes the labels force-conserving (conserve_total), so the two totals are equal in
+    every frame with a point within the gap; they are returned (and stored) so the invariant stays
+    inspectable on the artifact.
     """
     sdf = episode_sdf(geo, frames_per_call)
     points = place_points(geo.points_tool, geo.poses)
@@ -338,13 +386,5 @@ def episode_forces(
         points, sdf, contacts.pos_world, contact_force, contacts.offsets,
         lambda_dist=lambda_dist, d_thresh=d_thresh, percentile=percentile,
     )
-    frames = len(geo.poses)
-    counts = np.diff(contacts.offsets)
-    frame_of = np.repeat(np.arange(frames), counts)
-    manifold_total = np.bincount(frame_of, weights=contacts.normal_force, minlength=frames)
-    mean_dir = np.zeros((frames, 3))
-    np.add.at(mean_dir, frame_of, contact_force)
-    norm = np.linalg.norm(mean_dir, axis=1, keepdims=True)
-    mean_dir = np.divide(mean_dir, norm, out=np.zeros_like(mean_dir), where=norm > 0)
-    label_total = np.einsum("fpk,fk->f", forces, mean_dir)
+    manifold_total, label_total = frame_totals(forces, contact_force, contacts.offsets)
     return forces, manifold_total, label_total

@@ -18,14 +18,16 @@ LABEL_PROB = ArtifactSpec(
 LABEL_FORCE = ArtifactSpec(
     name="label_force",
     version=1,
-    description="Per-frame contact force on every tool point, extrapolated from the contact manifold",
+    description="Per-frame contact force on every tool point, extrapolated from the contact manifold and scaled "
+                "so each frame's labels add up to the manifold's net normal force",
     sizes={"xyz": 3},
     arrays={
         "force": ArraySpec(dims=("frame", "point", "xyz"), dtype="float32", units="N",
                            description="force on the tool at the point, world frame"),
         "manifold_normal_total": ArraySpec(dims=("frame",), dtype="float64", units="N",
-                                           description="sum of the manifold's normal forces"),
+                                           description="norm of the vector sum of the manifold's normal forces F_j n_j"),
         "label_normal_total": ArraySpec(dims=("frame",), dtype="float64", units="N",
-                                        description="sum over points of the labels' component along the manifold's mean normal"),
+                                        description="norm of the vector sum of the labels over points; equals "
+                                                    "manifold_normal_total wherever a point is within the gap"),
     },
 )

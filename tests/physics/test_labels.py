@@ -12,14 +12,17 @@ from physics.environment import Environment
 from physics.labels import (
     EnvironmentSDF,
     clip_magnitudes,
+    conserve_total,
     contact_probability,
     depth_modulation,
     extrapolate_forces,
+    frame_totals,
     label_forces,
     place_points,
     prob_length_scale,
     quat_to_matrix,
 )
+from physics.socp import grasp_matrix, solve_frames
 
 K = 1.7
 LAM = 0.005 / np.log(2.0) ** (1.0 / K)
@@ -333,13 +336,106 @@ def test_clipping_matches_per_frame_percentile() -> None:
         np.testing.assert_allclose(out[f], forces[f] * scale[:, None], rtol=1e-13, atol=0)
 
 
-def test_label_forces_is_extrapolate_then_clip() -> None:
-    rng = np.random.default_rng(9)
+def random_labelling_frames(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Four frames (one empty), 60 points, 7 contacts with tilted normals: points, sdf, xs, F_j n_j, offsets."""
     counts = np.array([1, 0, 4, 2])
     offsets = np.concatenate([[0], np.cumsum(counts)])
     pts = rng.uniform(-0.02, 0.02, size=(4, 60, 3))
     sdf = rng.uniform(-0.004, 0.006, size=(4, 60))
     xs = rng.uniform(-0.02, 0.02, size=(7, 3))
-    fs = rng.normal(size=(7, 3))
-    expected = clip_magnitudes(extrapolate_forces(pts, sdf, xs, fs, offsets))
+    normals = random_dirs(rng, 7) * 0.3 + [0.0, 0.0, 1.0]
+    fs = rng.uniform(0.5, 3.0, size=(7, 1)) * normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    return pts, sdf, xs, fs, offsets
+
+
+def test_label_forces_is_extrapolate_clip_then_conserve() -> None:
+    pts, sdf, xs, fs, offsets = random_labelling_frames(np.random.default_rng(9))
+    expected = conserve_total(clip_magnitudes(extrapolate_forces(pts, sdf, xs, fs, offsets)), fs, offsets)
     np.testing.assert_array_equal(label_forces(pts, sdf, xs, fs, offsets), expected)
+
+
+# --- one force-label convention: labels add up to the manifold's net normal force (seed erratum 4) ---
+
+
+def test_frame_totals_are_norms_of_vector_sums() -> None:
+    # Two contacts at right angles, 3 N and 4 N: the net force is 5 N, not the 7 N of the magnitudes.
+    fs = np.array([[3.0, 0.0, 0.0], [0.0, 0.0, 4.0], [0.0, 1.0, 0.0]])
+    forces = np.zeros((3, 2, 3))
+    forces[0] = [[1.0, 2.0, 0.0], [1.0, 0.0, 2.0]]  # Σ = (2, 2, 2)
+    manifold, label = frame_totals(forces, fs, np.array([0, 2, 2, 3]))
+    np.testing.assert_allclose(manifold, [5.0, 0.0, 1.0], rtol=1e-15)
+    np.testing.assert_allclose(label, [np.sqrt(12.0), 0.0, 0.0], rtol=1e-15)
+
+
+def test_one_contact_spreads_its_force_in_proportion_to_the_depth_modulation() -> None:
+    """One 2 N contact: the seed gives f_i = S(d_i) F n (sum 2·ΣS); conserved, f_i = F n S_i / Σ_k S_k."""
+    pts = points_above_table(np.array([0.0, 0.0, 0.0, 0.0025, 0.006]))[None]
+    sdf = np.array([[0.0, 0.0, 0.0, 0.0025, 0.006]])  # S = 1, 1, 1, sqrt(1/2), 0
+    n = np.array([0.0, 0.6, 0.8])
+    f = label_forces(pts, sdf, pts[0, :1], 2.0 * n[None], np.array([0, 1]))[0]
+    s_mod = np.array([1.0, 1.0, 1.0, np.sqrt(0.5), 0.0])
+    np.testing.assert_allclose(f, 2.0 * (s_mod / s_mod.sum())[:, None] * n, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(f.sum(0), 2.0 * n, rtol=1e-14)  # one direction: the vector sum itself matches
+    seed = extrapolate_forces(pts, sdf, pts[0, :1], 2.0 * n[None], np.array([0, 1]))[0]
+    assert np.linalg.norm(seed.sum(0)) / 2.0 == pytest.approx(3.0 + np.sqrt(0.5), rel=1e-14)  # what it fixes
+
+
+def test_labels_carry_the_manifold_total_with_the_seed_profile() -> None:
+    pts, sdf, xs, fs, offsets = random_labelling_frames(np.random.default_rng(10))
+    got = label_forces(pts, sdf, xs, fs, offsets)
+    seed = clip_magnitudes(extrapolate_forces(pts, sdf, xs, fs, offsets))
+    manifold, label = frame_totals(got, fs, offsets)
+    by_hand = [np.linalg.norm(fs[a:b].sum(0)) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    np.testing.assert_allclose(manifold, by_hand, rtol=1e-14)
+    assert manifold[1] == 0.0 and np.all(manifold[[0, 2, 3]] > 0.5)
+    np.testing.assert_allclose(label, manifold, rtol=1e-12)
+    seed_total = frame_totals(seed, fs, offsets)[1]
+    assert np.all(seed_total[[0, 2, 3]] > 2.0 * manifold[[0, 2, 3]])  # the seed's sum is several times too big
+    np.testing.assert_array_equal(got[1], 0.0)  # no contact: no force
+    for f in (0, 2, 3):
+        on = np.linalg.norm(seed[f], axis=-1) > 0
+        assert 5 < on.sum() < 60
+        np.testing.assert_array_equal(got[f][~on], 0.0)
+        # one positive scalar per frame: every component of every point scaled alike
+        scale = manifold[f] / seed_total[f]
+        np.testing.assert_allclose(got[f], scale * seed[f], rtol=1e-13, atol=0)
+
+
+def test_a_frame_with_contacts_but_no_point_in_the_gap_stays_zero() -> None:
+    pts = points_above_table(np.array([0.01, 0.02]))[None]
+    sdf = np.array([[0.01, 0.02]])  # both beyond the 5 mm gap: S = 0
+    f = label_forces(pts, sdf, pts[0, :1], np.array([[0.0, 0.0, 1.5]]), np.array([0, 1]))
+    np.testing.assert_array_equal(f, 0.0)
+    manifold, label = frame_totals(f, np.array([[0.0, 0.0, 1.5]]), np.array([0, 1]))
+    assert manifold[0] == 1.5 and label[0] == 0.0  # visible on the artifact's totals
+
+
+def test_conserve_total_is_deterministic_and_scale_free() -> None:
+    pts, sdf, xs, fs, offsets = random_labelling_frames(np.random.default_rng(11))
+    seed = clip_magnitudes(extrapolate_forces(pts, sdf, xs, fs, offsets))
+    a = conserve_total(seed, fs, offsets)
+    np.testing.assert_array_equal(a, conserve_total(seed.copy(), fs, offsets))
+    np.testing.assert_allclose(conserve_total(7.0 * seed, fs, offsets), a, rtol=1e-14)  # the seed's scale drops out
+    np.testing.assert_allclose(conserve_total(seed, 3.0 * fs, offsets), 3.0 * a, rtol=1e-14)  # the manifold's stays
+
+
+def test_sim_labels_and_socp_pseudo_labels_share_the_total() -> None:
+    """The same contacts labelled both ways: the sim labels (extrapolated, conserved) and the SOCP's
+    explanation of the wrench those contacts put on the gripper add up to the same net force."""
+    gx, gy = np.meshgrid(np.linspace(-0.01, 0.01, 5), np.linspace(-0.004, 0.004, 3))
+    bottom = np.stack([gx.ravel(), gy.ravel(), np.zeros(15)], axis=-1)  # a flat face on the table (z = 0)
+    above = bottom[:6] + [0.0, 0.0, 0.02]
+    pts = np.concatenate([bottom, above])[None]
+    sdf = pts[..., 2]
+    xs, fs = bottom[[0, 9]], np.array([[0.0, 0.0, 1.5], [0.0, 0.0, 0.5]])  # manifold: 2 N up
+    offsets = np.array([0, 2])
+    sim = label_forces(pts, sdf, xs, fs, offsets)
+    pose = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0])
+    w_tac = (grasp_matrix(xs, pose) @ fs.ravel())[None]
+    up = np.broadcast_to([0.0, 0.0, 1.0], pts.shape)
+    real = solve_frames(pts, up, contact_probability(sdf), pose[None], w_tac)
+    assert real.valid[0]
+    for labels, rtol in ((sim, 1e-12), (real.forces, 1e-4)):
+        manifold, label = frame_totals(labels, fs, offsets)
+        assert manifold[0] == pytest.approx(2.0, rel=1e-15)
+        assert label[0] == pytest.approx(manifold[0], rel=rtol)

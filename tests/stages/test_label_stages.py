@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from physics.labels import contact_probability, depth_modulation
+from physics.labels import clip_magnitudes, contact_probability, depth_modulation
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.labels import LABEL_FORCE, LABEL_PROB
@@ -53,17 +53,24 @@ def test_label_prob_matches_the_plane_sdf_and_the_closed_form(labelled: tuple[Pa
 
 
 def test_label_force_follows_the_single_contact(labelled: tuple[Path, np.ndarray]) -> None:
-    root, points = labelled
+    """One 1 N contact straight up: the seed's labels S(d_i) ẑ, clipped, scaled so they add up to 1 N."""
+    root, _ = labelled
+    run_stage("label-prob")  # its sdf is label-force's own (the same Open3D call), stored
     run_stage("label-force")
     art = open_artifact(root / "artifacts/sim/label_force.zarr", LABEL_FORCE)
     force = art.numpy("force").astype(float)
-    s = depth_modulation(_expected_sdf(points))
+    sdf = open_artifact(root / "artifacts/sim/label_prob.zarr", LABEL_PROB).numpy("sdf").astype(float)
+    seed = clip_magnitudes(depth_modulation(sdf)[:, :, None] * np.array([0.0, 0.0, 1.0]))
     np.testing.assert_array_equal(force[[0, 5]], 0.0)  # frames with no contact
+    manifold, label = art.numpy("manifold_normal_total"), art.numpy("label_normal_total")
+    np.testing.assert_array_equal(manifold, [0, 1, 1, 1, 1, 0])
+    np.testing.assert_allclose(label, manifold, rtol=1e-12, atol=0)  # force-conserving labels
+    np.testing.assert_allclose(np.linalg.norm(force.sum(axis=1), axis=1), manifold, rtol=1e-6)  # as stored (float32)
     for f in (1, 2, 3, 4):
-        mag = np.linalg.norm(force[f], axis=1)
+        on = seed[f, :, 2] > 0
+        assert on.sum() >= 2
         np.testing.assert_allclose(force[f][:, :2], 0.0, atol=1e-7)  # straight up, as the contact
-        assert np.all(mag <= s[f] + 1e-5)  # one 1 N contact: |f_i| = S(d_i), then clipped
-        nz = s[f] > 0
-        assert np.sum(mag[nz] < s[f][nz] - 1e-5) <= max(1, int(np.ceil(0.02 * nz.sum())) + 1)
-        assert np.all(mag[~nz] == 0)
-    np.testing.assert_array_equal(art.numpy("manifold_normal_total"), [0, 1, 1, 1, 1, 0])
+        np.testing.assert_array_equal(force[f][~on], 0.0)
+        # the seed's spatial profile, times one scalar: 1 N over the seed's sum
+        np.testing.assert_allclose(force[f][on, 2], seed[f, on, 2] / seed[f, :, 2].sum(), rtol=1e-6)
+    assert seed[3, :, 2].sum() > 2.0  # the penetrating frame: the seed's labels would add up to over 2 N
