@@ -4,24 +4,33 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup sysdeps demo test test-all bench clean-artifacts
+.PHONY: setup sysdeps browser demo test test-all bench clean-artifacts
 
 setup: sysdeps $(STAMP)
 
-# open3d's wheel links libusb-1.0 at import time; the report test renders the page in headless Chromium.
-APT_PKGS := $(shell ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || echo libusb-1.0-0) \
-            $(shell command -v chromium >/dev/null 2>&1 || echo chromium)
-sysdeps:
-	@if [ -n "$(strip $(APT_PKGS))" ]; then \
-	  if [ "$$(id -u)" = "0" ]; then \
-	    echo "installing $(strip $(APT_PKGS)) with apt"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(APT_PKGS) >/dev/null; \
-	  elif echo "$(APT_PKGS)" | grep -q libusb; then \
-	    echo "open3d needs libusb-1.0: run  sudo apt-get update && sudo apt-get install -y $(strip $(APT_PKGS))"; exit 1; \
-	  else \
-	    echo "note: chromium is missing (the report browser test will be skipped): sudo apt-get install -y chromium"; \
-	  fi; \
+# open3d's wheel links libusb-1.0 at import time (every command needs it); only the report browser test
+# renders the page in headless Chromium, so only `make test` installs the browser.
+LIBUSB := $(shell ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || echo libusb-1.0-0)
+BROWSER := $(shell command -v chromium >/dev/null 2>&1 || echo chromium)
+
+define apt_install
+	@if [ "$$(id -u)" = "0" ]; then \
+	  echo "installing $(1) with apt"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(1) >/dev/null; \
+	else \
+	  echo "$(2): run  sudo apt-get update && sudo apt-get install -y $(1)"; $(3); \
 	fi
+endef
+
+sysdeps:
+ifneq ($(strip $(LIBUSB)),)
+	$(call apt_install,$(LIBUSB),open3d needs libusb-1.0,exit 1)
+endif
+
+browser:
+ifneq ($(strip $(BROWSER)),)
+	$(call apt_install,$(BROWSER),note: chromium is missing (the report browser test will be skipped),true)
+endif
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,10 +41,10 @@ $(STAMP): pyproject.toml
 demo: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/scf run
 
-test: setup
+test: setup browser
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -q
 
-test-all: setup
+test-all: setup browser
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -q -m ''
 
 bench: setup

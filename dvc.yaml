@@ -416,10 +416,12 @@ stages:
         - learning/__init__.py
         - learning/data.py
         - learning/losses.py
+        - learning/metrics.py
         - learning/ops.py
         - learning/pointnet2.py
         - learning/samples.py
         - learning/splits.py
+        - learning/threshold.py
         - learning/train.py
         - learning/variants.py
         - physics/__init__.py
@@ -474,6 +476,7 @@ stages:
       - learning/data.py
       - learning/evaluation.py
       - learning/losses.py
+      - learning/metrics.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/report.py

@@ -115,18 +115,22 @@ train:
   device: cpu
   sim:
     frames: 128
-    epochs: 2
-    batch: 16
-    lr: 0.0001
+    epochs: 6
+    batch: 8
+    lr: 0.001
     translation: 0.1
     rotation_deg: 30.0
+    warmup_steps: 8
   real:
     frames: 96
-    epochs: 2
-    batch: 16
-    lr: 5e-06
+    epochs: 3
+    batch: 8
+    lr: 0.0002
     translation: 0.05
     rotation_deg: 15.0
+    warmup_steps: 4
+  scratch_lr:
+  scratch_epochs:
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -135,7 +139,8 @@ train:
   weight_decay: 0.01
   plateau_patience: 10
   plateau_factor: 0.5
-  threads: 1
+  force_unit: 0.01
+  threads: 0
 evaluate:
   frames: 32
   bootstrap: 1000

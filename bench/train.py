@@ -1,16 +1,24 @@
-"""train: training samples per second of the contact-field model at batch 32 (appendix network, CPU).
+"""train: training samples per second of the contact-field model at batch 32 (appendix network).
 
-Ours: one full training step of the stage's loop for a batch of 32 default-sized samples (894 points):
-augmentation (stage-1 ranges), sampling/grouping indices (FPS, ball query, 3-NN), collation, forward,
-the seed's loss, backward, AdamW. Raw: forward + backward + AdamW of the same torch model on the same,
-already indexed and collated batch with a plain MSE — what torch alone costs. The share of the step
-spent in sampling/grouping is reported, and the time per epoch of the default config (params.yaml
-train.sim.frames) follows from the throughput.
+Rows (each a ratio measured in this run, on the same 32 default-sized samples of 894 points):
+- `train (batch 32)`: the stage's step — fresh augmentation of indexed samples (stage-1 ranges, indices
+  kept: rigid motions preserve them), collation, forward, the paper's loss, backward, AdamW — against
+  bare torch forward + backward + AdamW of the same model on an already collated batch with a plain
+  MSE (target >= 0.9: the loader and the loss cost little beside the network).
+- `train vs reference`: the same step against the path the stage took before (`train[reference]`:
+  indices recomputed for every augmented sample, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
+  NaN-filled buffers of deterministic mode), target >= 3.
+- `train cuda (batch 32)`: the stage's step on a GPU against bare torch there; skipped with its
+  reason on a machine without CUDA.
+The breakdown (`breakdown_s` in bench/out/train.json) times each part of the stage's step once per
+repeat: indices (what the reference pays per step), augmentation, collation, forward, backward, optimizer.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -31,55 +39,180 @@ def _samples(n: int) -> list:
         markers = np.c_[rng.uniform(-0.01, 0.01, (126, 2)), np.full(126, 0.05)]
         contact = (tool[:, 2] < 0.002).astype(np.float32)
         force = np.zeros((256, 3), np.float32)
-        force[:, 2] = contact
+        force[:, 2] = 0.05 * contact
         out.append(make_sample(tool, env, markers, rng.normal(0, 0.1, (5, 2, 63, 3)), contact, force))
     return out
+
+
+@contextlib.contextmanager
+def _training_mode(threads: int, fill: bool) -> Iterator[None]:
+    """Deterministic algorithms as learning.train runs them, at a thread count, NaN-filling on or off."""
+    import torch
+
+    prev = (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled(),
+            torch.utils.deterministic.fill_uninitialized_memory)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.utils.deterministic.fill_uninitialized_memory = fill
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev[0])
+        torch.use_deterministic_algorithms(prev[1], warn_only=True)
+        torch.utils.deterministic.fill_uninitialized_memory = prev[2]
+
+
+def _conv_layout(model: Any) -> None:
+    """Run every SharedMLP of `model` as the 1x1 convolutions of the old layout (same weights).
+
+    The reference path: channels-first (B, C, *spatial) tensors through conv + BatchNorm + ReLU.
+    """
+    import torch
+    import torch.nn.functional as F
+
+    from learning.pointnet2 import SharedMLP
+
+    def forward(self: SharedMLP, x: torch.Tensor) -> torch.Tensor:
+        y = x.movedim(-1, 1)  # (B, C, ...) as the old modules permuted their inputs
+        mods = list(self.layers)
+        for lin, bn in zip(mods[0::3], mods[1::3], strict=True):
+            w = lin.weight.view(*lin.weight.shape, *([1] * (y.dim() - 2)))
+            conv = F.conv2d if y.dim() == 4 else F.conv1d
+            y = F.relu(bn(conv(y, w)), inplace=True)
+        return y.movedim(1, -1)
+
+    for m in model.modules():
+        if isinstance(m, SharedMLP):
+            m.forward = forward.__get__(m)
+
+
+def _stage_step(model: Any, opt: Any, base: list, aug: Any, rng: np.random.Generator, net: Any,
+                reindex: bool, device: str = "cpu", parts: dict[str, list[float]] | None = None) -> Callable[[], None]:
+    """One optimizer step of the stage on fresh augmentations of `base` (indices recomputed if reindex)."""
+    import torch
+
+    from learning.data import augment, collate, with_indices
+    from learning.losses import LossConfig
+    from learning.train import batch_loss
+
+    loss_cfg = LossConfig()
+
+    def lap(name: str, t0: float) -> float:
+        if device != "cpu":
+            torch.cuda.synchronize()
+        t1 = time.perf_counter()
+        if parts is not None:
+            parts.setdefault(name, []).append(t1 - t0)
+        return t1
+
+    def step() -> None:
+        t = time.perf_counter()
+        moved = [augment(s, aug, rng) for s in base]
+        t = lap("augmentation", t)
+        if reindex:
+            moved = [with_indices(s, net) for s in moved]
+            t = lap("indices", t)
+        batch = collate(moved).to(device)
+        t = lap("collation", t)
+        terms = batch_loss(model, batch, loss_cfg)
+        t = lap("forward", t)
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        t = lap("backward", t)
+        opt.step()
+        lap("optimizer", t)
+
+    return step
+
+
+def _bare_step(model: Any, opt: Any, fixed: Any) -> Callable[[], None]:
+    from learning.pointnet2 import tool_points
+
+    def step() -> None:
+        logits, force = model.forward_raw(fixed.xyz, fixed.feats, fixed.indices)
+        loss = ((tool_points(logits) - fixed.prob) ** 2).mean() + ((tool_points(force) - fixed.force) ** 2).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    return step
+
+
+def _setup(device: str) -> tuple[Any, Any, list, Any, Any]:
+    import torch
+
+    from learning.data import collate, index_samples
+    from learning.pointnet2 import ContactFieldNet, NetConfig
+
+    torch.manual_seed(0)
+    net = NetConfig()
+    model = ContactFieldNet(net).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    base = index_samples(_samples(BATCH), net)
+    return net, model, base, opt, collate(base).to(device)
+
+
+def _cuda_row() -> tuple[dict[str, Any] | None, str]:
+    import torch
+
+    from learning.data import Augment
+
+    if not torch.cuda.is_available():
+        return None, "skipped: torch sees no CUDA device on this machine"
+    net, model, base, opt, fixed = _setup("cuda")
+    with _training_mode(torch.get_num_threads(), False):
+        ours = _stage_step(model, opt, base, Augment.stage1(), np.random.default_rng(1), net, False, "cuda")
+
+        def synced(fn: Callable[[], None]) -> Callable[[], None]:
+            def call() -> None:
+                fn()
+                torch.cuda.synchronize()
+
+            return call
+
+        t_ours, t_raw = compare(synced(ours), synced(_bare_step(model, opt, fixed)), repeats=5, min_time=0.5)
+    return row("train cuda (batch 32)", "samples/s", BATCH / t_ours.wall, BATCH / t_raw.wall, target=0.9), \
+        torch.cuda.get_device_name(0)
 
 
 def run() -> dict[str, Any]:
     import torch
 
-    from learning.data import Augment, augment, collate, with_indices
-    from learning.losses import LossConfig, total_loss
-    from learning.pointnet2 import ContactFieldNet, NetConfig, tool_points
+    from learning.data import Augment
     from schemas.params import Params
 
-    torch.manual_seed(0)
-    net = NetConfig()
-    model = ContactFieldNet(net)
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    base = _samples(BATCH)
-    aug, rng, loss_cfg = Augment.stage1(), np.random.default_rng(1), LossConfig()
-    fixed = collate([with_indices(s, net) for s in base])
-    index_time: list[float] = []
+    threads = torch.get_num_threads()  # the stage's default (train.threads: 0)
+    aug = Augment.stage1()
+    net, model, base, opt, fixed = _setup("cpu")
+    parts: dict[str, list[float]] = {}
+    with _training_mode(threads, False):
+        ours = _stage_step(model, opt, base, aug, np.random.default_rng(1), net, False, parts=parts)
+        t_ours, t_raw = compare(ours, _bare_step(model, opt, fixed), repeats=3, min_time=0.5)
+        # the indices the reference recomputes each step, timed once per repeat in the current layout
+        _stage_step(model, opt, base, aug, np.random.default_rng(2), net, True, parts=parts)()
 
-    def ours() -> None:
-        t0 = time.perf_counter()
-        batch = collate([with_indices(augment(s, aug, rng), net) for s in base])
-        index_time.append(time.perf_counter() - t0)
-        prob, force = model(batch.xyz, batch.feats, batch.indices)
-        loss = total_loss(tool_points(prob), tool_points(force), batch.prob, batch.force, loss_cfg)["total"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    ref_net, ref_model, ref_base, ref_opt, _ = _setup("cpu")
+    _conv_layout(ref_model)
+    with _training_mode(1, True):
+        reference = _stage_step(ref_model, ref_opt, ref_base, aug, np.random.default_rng(1), ref_net, True)
+        t_ref, _ = compare(reference, lambda: None, repeats=3, min_time=0.5)
 
-    def raw() -> None:
-        prob, force = model(fixed.xyz, fixed.feats, fixed.indices)
-        loss = ((tool_points(prob) - fixed.prob) ** 2).mean() + ((tool_points(force) - fixed.force) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    t_ours, t_raw = compare(ours, raw, repeats=3, min_time=0.5)
-    share = float(np.median(index_time)) / t_ours.wall
-    sps_ours, sps_raw = BATCH / t_ours.wall, BATCH / t_raw.wall
-    frames = Params().train.sim.frames
+    sps, sps_raw, sps_ref = BATCH / t_ours.wall, BATCH / t_raw.wall, BATCH / t_ref.wall
+    rows = [row("train (batch 32)", "samples/s", sps, sps_raw, target=0.9),
+            row("train vs reference", "samples/s", sps, sps_ref, target=3.0)]
+    cuda, cuda_note = _cuda_row()
+    if cuda is not None:
+        rows.append(cuda)
+    frames, epochs = Params().train.sim.frames, Params().train.sim.epochs
+    breakdown = {k: float(np.median(v)) for k, v in parts.items()}
     return {
-        "rows": [row("train (batch 32)", "samples/s", sps_ours, sps_raw)],
-        "torch_threads": torch.get_num_threads(),
-        "step_s": {"ours": t_ours.as_dict(), "raw": t_raw.as_dict()},
-        "sampling_grouping_share": share,
-        "default_epoch_s": frames / sps_ours,
-        "note": f"{share:.0%} of a step is sampling/grouping + augmentation + collation; "
-                f"a default sim epoch ({frames} frames) takes {frames / sps_ours:.1f} s",
+        "rows": rows,
+        "torch_threads": threads,
+        "step_s": {"ours": t_ours.as_dict(), "raw": t_raw.as_dict(), "reference": t_ref.as_dict()},
+        "breakdown_s": breakdown,
+        "cuda": cuda_note,
+        "default_sim_stage_s": frames * epochs / sps,
+        "note": (f"{threads} threads; step {t_ours.wall:.2f} s (" + ", ".join(f"{k} {v:.3f}" for k, v in breakdown.items())
+                 + f"); reference {t_ref.wall:.2f} s; the default sim stage ({frames} frames x {epochs} epochs) "
+                 f"takes {frames * epochs / sps:.0f} s of steps; cuda: {cuda_note}"),
     }

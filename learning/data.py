@@ -188,7 +188,13 @@ def augment(sample: Sample, aug: Augment, rng: np.random.Generator) -> Sample:
     and the rotation turns the force targets too (world-frame vectors); marker features are pad-frame
     quantities and stay as they are. Jitter is per point and coordinate; tactile noise goes on the
     history channels of the tactile rows and on the grids, unless they are all zero (masked: the
-    no-tactile and tactile-2d clouds stay masked). Precompute indices after this, never before.
+    no-tactile and tactile-2d clouds stay masked).
+
+    Precomputed indices are kept: farthest point sampling, ball groups and 3-NN depend only on
+    distances, which a rigid motion preserves, so the indices of the un-augmented cloud are the ones
+    of the moved cloud; the jitter (1 mm against 20-40 mm balls) is left out of the grouping, as
+    if the sensor noise arrived after the neighbourhoods were formed. Computing them once per sample
+    instead of once per epoch is most of the loader's cost (docs/decisions.md).
     """
     theta = math.radians(aug.rotation_deg) * rng.uniform(-1.0, 1.0)
     shift = aug.translation * rng.uniform(-1.0, 1.0, size=3)
@@ -208,7 +214,7 @@ def augment(sample: Sample, aug: Augment, rng: np.random.Generator) -> Sample:
         if grid is not None and np.any(grid):
             grid = (grid + rng.normal(0.0, aug.tactile_noise, size=grid.shape)).astype(np.float32)
     force = None if sample.force is None else (sample.force.astype(np.float64) @ rot.T).astype(np.float32)
-    return replace(sample, xyz=xyz.astype(np.float32), feats=feats, force=force, grid=grid, indices=None)
+    return replace(sample, xyz=xyz.astype(np.float32), feats=feats, force=force, grid=grid)
 
 
 def _f32(a: np.ndarray | None) -> np.ndarray | None:
@@ -239,6 +245,29 @@ def make_sample(
 def with_indices(sample: Sample, config: NetConfig) -> Sample:
     """The sample with its network indices precomputed (meant for the data loader's workers)."""
     return replace(sample, indices=precompute_indices(sample.xyz, config))
+
+
+#: clouds indexed per call of `index_samples`: the FPS loop runs once for all of them
+INDEX_CHUNK = 64
+
+
+def index_samples(samples: Sequence[Sample], config: NetConfig, chunk: int = INDEX_CHUNK) -> list[Sample]:
+    """Every sample with its indices, computed `chunk` clouds at a time (same-sized clouds batch together).
+
+    Batching vectorises farthest point sampling over clouds: ~10x fewer Python iterations per sample
+    than `with_indices` one by one. Each cloud's indices depend only on its own coordinates.
+    """
+    out: list[Sample | None] = [None] * len(samples)
+    by_size: dict[int, list[int]] = {}
+    for i, s in enumerate(samples):
+        by_size.setdefault(s.xyz.shape[0], []).append(i)
+    for members in by_size.values():
+        for c in range(0, len(members), chunk):
+            part = members[c : c + chunk]
+            ix = precompute_indices(np.stack([samples[i].xyz for i in part]), config)
+            for j, i in enumerate(part):
+                out[i] = replace(samples[i], indices={k: v[j] for k, v in ix.items()})
+    return out  # type: ignore[return-value]
 
 
 @dataclass(eq=False)

@@ -2,58 +2,100 @@
 
 Frames of one episode are correlated, so the unit of resampling is the episode: each bootstrap draw
 takes episodes with replacement and recomputes every metric from per-frame sums. The paired test of a
-variant against the reference uses the same draws for both, so their difference is resampled jointly.
+variant against the reference uses the same draws for both, so their difference is resampled jointly:
+each comparison reports the difference (variant − reference) on the data, its percentile interval over
+those draws and the two-sided bootstrap p-value (two identical models: difference 0, interval [0, 0],
+p = 1). One episode alone has no spread to resample: its intervals and p-values are NaN, not a
+zero-width interval and p = 0.
+
+Metrics (`METRICS`):
+- `f1`: aggregate F1 of contact at c >= 0.5 on both sides (the seed's metric), 2 TP / (2 TP + FP + FN)
+  over all points of all frames.
+- `f1_cal`: the same with the prediction thresholded at the model's calibrated decision threshold
+  (`decision_threshold`, chosen on training frames); the truth stays at c >= 0.5.
+- `f1_frame`: mean of the per-frame F1 (at 0.5) over the frames that have contact on some side.
+- `force_mse`, `force_nmse`: as in learning/metrics.py.
+
+The empty case, the same rule as learning/metrics.py: F1 is NaN where neither the prediction nor the
+truth has any contact — a frame (left out of `f1_frame`), or a whole pool (`f1`, `f1_cal`; `f1_frame`
+when every frame is empty). NaN means "nothing to score", not a score of 1 or 0.
+
+A model without a probability head (`Variant.use_prob` False) has no contact prediction to score:
+`frame_scores(None, ...)` gives NaN counts, and every F1 metric, its interval and its comparison is NaN
+(n/a in the tables, null in metrics.json).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-METRICS = ("f1", "f1_frame", "force_mse", "force_nmse")
+from learning.metrics import THRESHOLD, confusion, f1_from_counts
+
+METRICS = ("f1", "f1_cal", "f1_frame", "force_mse", "force_nmse")
+#: the metrics of the contact probability: n/a for a model without a probability head
+F1_METRICS = ("f1", "f1_cal", "f1_frame")
 
 
 @dataclass(frozen=True)
 class FrameScores:
-    """Per-frame sums: contact counts at c >= threshold and squared force errors (N^2)."""
+    """Per-frame sums: contact counts and squared force errors (N^2). Counts are NaN for a model without
+    a probability head."""
 
-    tp: np.ndarray
+    tp: np.ndarray  # prediction and truth at c >= 0.5
     fp: np.ndarray
     fn: np.ndarray
     sq_err: np.ndarray  # sum over points of |f_pred - f_gt|^2
     gt_sq: np.ndarray  # sum over points of |f_gt|^2
     points: np.ndarray  # points per frame
+    tp_cal: np.ndarray  # prediction at the calibrated threshold, truth at c >= 0.5
+    fp_cal: np.ndarray
+    fn_cal: np.ndarray
 
 
-def frame_scores(prob_pred: np.ndarray, prob_gt: np.ndarray, force_pred: np.ndarray, force_gt: np.ndarray,
-                 threshold: float = 0.5) -> FrameScores:
-    pred, gt = prob_pred >= threshold, prob_gt >= threshold
+def frame_scores(prob_pred: np.ndarray | None, prob_gt: np.ndarray, force_pred: np.ndarray, force_gt: np.ndarray,
+                 threshold: float = THRESHOLD, cal_threshold: float | None = None) -> FrameScores:
+    """Scores of (F, T) contact probabilities and (F, T, 3) forces. `threshold` binarizes both sides for
+    `f1`; `cal_threshold` (default: `threshold`) binarizes the prediction only for `f1_cal`, the truth
+    staying at `threshold`. `prob_pred` None: no probability head, every count NaN."""
+    frames = len(force_pred)
+    if prob_pred is None:
+        tp = fp = fn = tp_cal = fp_cal = fn_cal = np.full(frames, np.nan)
+    else:
+        tp, fp, fn = (x.astype(float) for x in confusion(prob_pred, prob_gt, threshold, 1))
+        cal = threshold if cal_threshold is None else cal_threshold
+        tp_cal, fp_cal, fn_cal = (x.astype(float) for x in confusion(prob_pred, prob_gt, cal, 1, threshold))
     return FrameScores(
-        tp=(pred & gt).sum(1).astype(float),
-        fp=(pred & ~gt).sum(1).astype(float),
-        fn=(~pred & gt).sum(1).astype(float),
+        tp=tp, fp=fp, fn=fn,
         sq_err=((force_pred - force_gt) ** 2).sum((1, 2)),
         gt_sq=(force_gt**2).sum((1, 2)),
-        points=np.full(len(prob_pred), float(prob_pred.shape[1])),
-    )
+        points=np.full(frames, float(force_pred.shape[1])),
+        tp_cal=tp_cal, fp_cal=fp_cal, fn_cal=fn_cal,
+    )  # fmt: skip
+
+
+def per_frame_f1(s: FrameScores) -> np.ndarray:
+    """F1 of each frame at c >= 0.5 (F,); NaN where the frame has no contact on either side (or no head)."""
+    return f1_from_counts(s.tp, s.fp, s.fn)
 
 
 def _metrics(s: FrameScores, w: np.ndarray) -> dict[str, np.ndarray]:
     """Metrics under frame weights w (..., F): 1 for the data itself, episode counts for a bootstrap draw."""
-    tp, fp, fn = w @ s.tp, w @ s.fp, w @ s.fn
-    denom = 2 * tp + fp + fn
-    f1 = np.divide(2 * tp, denom, out=np.full_like(denom, np.nan), where=denom > 0)
-    fd = 2 * s.tp + s.fp + s.fn
-    has = fd > 0  # frames with contact in the prediction or the truth
-    f1_frames = np.divide(2 * s.tp, fd, out=np.zeros_like(fd), where=has)
+    f1 = f1_from_counts(w @ s.tp, w @ s.fp, w @ s.fn)
+    f1_cal = f1_from_counts(w @ s.tp_cal, w @ s.fp_cal, w @ s.fn_cal)
+    per_frame = per_frame_f1(s)
+    has = np.isfinite(per_frame)  # frames with contact in the prediction or the truth
     wn = w @ has.astype(float)
-    f1_frame = np.divide(w @ f1_frames, wn, out=np.full_like(wn, np.nan), where=wn > 0)
+    f1_frame = np.divide(w @ np.where(has, per_frame, 0.0), wn, out=np.full_like(wn, np.nan), where=wn > 0)
     n = w @ s.points
     mse = (w @ s.sq_err) / n
     gt = (w @ s.gt_sq) / n
     nmse = np.divide(mse, gt, out=np.full_like(mse, np.nan), where=gt > 0)
-    return {"f1": f1, "f1_frame": f1_frame, "force_mse": mse, "force_nmse": nmse}
+    return {"f1": f1, "f1_cal": f1_cal, "f1_frame": f1_frame, "force_mse": mse, "force_nmse": nmse}
 
 
 def point_estimates(s: FrameScores) -> dict[str, float]:
@@ -68,25 +110,54 @@ def episode_weights(episode: np.ndarray, draws: int, rng: np.random.Generator) -
     return counts[:, inv]
 
 
+def _interval(values: np.ndarray, level: float) -> tuple[float, float]:
+    """Percentile interval of the finite bootstrap values (NaN, NaN when none is finite)."""
+    v = values[np.isfinite(values)]
+    if not v.size:
+        return float("nan"), float("nan")
+    a = (1 - level) / 2
+    lo, hi = np.quantile(v, [a, 1 - a])
+    return float(lo), float(hi)
+
+
 def compare(scores: dict[str, FrameScores], episode: np.ndarray, reference: str, draws: int, rng: np.random.Generator,
             level: float = 0.95) -> dict[str, dict[str, dict[str, float]]]:
-    """{variant: {metric: {value, lo, hi, p}}}: percentile interval, and the paired two-sided bootstrap
-    p-value of the difference to `reference` (NaN for the reference itself)."""
+    """{variant: {metric: {value, lo, hi, diff, diff_lo, diff_hi, p}}}: the value and its percentile
+    interval; against `reference`, the difference variant − reference, its interval and the paired
+    two-sided bootstrap p-value, all from the same draws (NaN for the reference itself, and where
+    either side is n/a). With a single episode there is nothing to resample: intervals and p are NaN."""
     w = episode_weights(episode, draws, rng)
+    if len(np.unique(episode)) < 2:  # every draw is the data itself: no spread to measure, no interval, no p
+        w = np.full_like(w, np.nan)
     boot = {v: _metrics(s, w) for v, s in scores.items()}
-    a = (1 - level) / 2
+    est = {v: point_estimates(s) for v, s in scores.items()}
+    nan = float("nan")
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for v, s in scores.items():
-        est = point_estimates(s)
+    for v in scores:
         out[v] = {}
         for m in METRICS:
-            b = boot[v][m][np.isfinite(boot[v][m])]
-            lo, hi = (np.quantile(b, [a, 1 - a]) if b.size else (np.nan, np.nan))
-            p = np.nan
-            if reference in scores and v != reference:
+            lo, hi = _interval(boot[v][m], level)
+            row = {"value": est[v][m], "lo": lo, "hi": hi, "diff": nan, "diff_lo": nan, "diff_hi": nan, "p": nan}
+            if reference in scores and v != reference and math.isfinite(diff := est[v][m] - est[reference][m]):
                 d = boot[v][m] - boot[reference][m]
                 d = d[np.isfinite(d)]
+                row["diff"] = diff
+                row["diff_lo"], row["diff_hi"] = _interval(d, level)
                 if d.size:
-                    p = float(min(1.0, 2 * min(np.mean(d <= 0), np.mean(d >= 0))))
-            out[v][m] = {"value": est[m], "lo": float(lo), "hi": float(hi), "p": p}
+                    row["p"] = float(min(1.0, 2 * min(np.mean(d <= 0), np.mean(d >= 0))))
+            out[v][m] = row
     return out
+
+
+def decision_threshold(config: Mapping[str, Any], use_prob: bool, where: str = "config.json") -> tuple[float | None, bool]:
+    """(threshold, calibrated) for `f1_cal` from a model's config.json: its top-level `threshold`, a number in
+    (0, 1) chosen on training frames. None for a model without a probability head (whatever the file
+    says); 0.5 with calibrated False when the key is missing or null (a model trained before calibration)."""
+    if not use_prob:
+        return None, False
+    t = config.get("threshold")
+    if t is None:
+        return THRESHOLD, False
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0.0 < float(t) < 1.0:
+        raise ValueError(f"{where}: threshold must be a number in (0, 1) or null, found {t!r}")
+    return float(t), True

@@ -36,6 +36,7 @@ class LossConfig:
     weight_min: float = 1.0
     weight_max: float = 3.0
     cos_eps: float = 1e-8
+    force_unit: float = 1.0  # N: the magnitude loss compares |f| / force_unit (the paper's: 1 N)
 
     def __post_init__(self) -> None:
         if self.prob_loss not in ("focal", "bce"):
@@ -82,9 +83,11 @@ def magnitude_weights(f_gt: torch.Tensor, lo: float = 1.0, hi: float = 3.0) -> t
     return torch.log1p(torch.linalg.vector_norm(f_gt, dim=-1)).clamp(lo, hi)
 
 
-def magnitude_loss(f_pred: torch.Tensor, f_gt: torch.Tensor, lo: float = 1.0, hi: float = 3.0) -> torch.Tensor:
-    """Adaptive-weighted MSE on force norms: mean of w (|f_pred| - |f_gt|)^2 (N^2)."""
-    err = torch.linalg.vector_norm(f_pred, dim=-1) - torch.linalg.vector_norm(f_gt, dim=-1)
+def magnitude_loss(
+    f_pred: torch.Tensor, f_gt: torch.Tensor, lo: float = 1.0, hi: float = 3.0, unit: float = 1.0
+) -> torch.Tensor:
+    """Adaptive-weighted MSE on force norms: mean of w (|f_pred| - |f_gt|)^2 / unit^2 (weights from N)."""
+    err = (torch.linalg.vector_norm(f_pred, dim=-1) - torch.linalg.vector_norm(f_gt, dim=-1)) / unit
     return (magnitude_weights(f_gt, lo, hi) * err.square()).mean()
 
 
@@ -119,7 +122,7 @@ def total_loss(
         lp = focal_loss(prob_pred, prob_gt, cfg.gamma, cfg.alpha, from_logits)
     else:
         lp = bce_loss(prob_pred, prob_gt, from_logits)
-    lm = magnitude_loss(f_pred, f_gt, cfg.weight_min, cfg.weight_max)
+    lm = magnitude_loss(f_pred, f_gt, cfg.weight_min, cfg.weight_max, cfg.force_unit)
     ld = direction_loss(f_pred, f_gt, cfg.dir_threshold, cfg.cos_eps)
     lf = cfg.lambda_mag * lm + cfg.lambda_dir * ld
     total = cfg.lambda_force * lf + (cfg.lambda_prob * lp if cfg.use_prob else 0.0)

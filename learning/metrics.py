@@ -2,9 +2,13 @@
 
 Conventions:
 - Contact is binary at c >= 0.5 on both sides (the soft labels are thresholded like the predictions).
+  `gt_threshold` sets the truth's threshold apart from the prediction's (a calibrated decision
+  threshold thresholds the prediction only; the truth stays at 0.5).
 - Aggregate F1 pools all points of all frames: 2 TP / (2 TP + FP + FN).
-- Per-frame F1 is NaN on frames with no contact in either prediction or label (nothing to score);
-  the mean per frame ignores those frames. A frame with only false positives scores 0.
+- The empty case: F1 is NaN where neither the prediction nor the label has any contact (nothing to
+  score), the same in aggregate and per frame (learning/evaluation.py follows the same rule). The
+  mean per frame ignores those frames; NaN when every frame is empty. A frame or a pool with only
+  false positives (or only false negatives) scores 0.
 - Force MSE is the mean over points of the squared error vector norm |f_pred - f_gt|^2 (N^2), i.e.
   summed over x, y, z, not averaged; the normalized MSE divides it by the mean |f_gt|^2 over the same
   points (1.0 = as bad as predicting zero force everywhere; NaN when all labels are zero).
@@ -17,33 +21,43 @@ import numpy as np
 THRESHOLD = 0.5
 
 
-def _confusion(pred: np.ndarray, gt: np.ndarray, threshold: float, axis: int | None) -> tuple[np.ndarray, ...]:
-    p, g = np.asarray(pred) >= threshold, np.asarray(gt) >= threshold
+def confusion(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, axis: int | None = None,
+              gt_threshold: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(TP, FP, FN) counts summed over `axis`: prediction at c >= threshold, truth at c >= gt_threshold
+    (the same threshold unless given)."""
+    p = np.asarray(pred) >= threshold
+    g = np.asarray(gt) >= (threshold if gt_threshold is None else gt_threshold)
     tp = np.sum(p & g, axis=axis)
     fp = np.sum(p & ~g, axis=axis)
     fn = np.sum(~p & g, axis=axis)
     return tp, fp, fn
 
 
-def f1_aggregate(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD) -> float:
-    """F1 over all points pooled; 1.0 when neither side has any contact."""
-    tp, fp, fn = _confusion(pred, gt, threshold, None)
+def f1_from_counts(tp: np.ndarray, fp: np.ndarray, fn: np.ndarray) -> np.ndarray:
+    """2 TP / (2 TP + FP + FN) elementwise; NaN where the denominator is 0 (no contact on either side)
+    or not finite (counts that do not exist, e.g. a model without a probability head)."""
+    tp, fp, fn = (np.asarray(x, dtype=np.float64) for x in (tp, fp, fn))
     den = 2 * tp + fp + fn
-    return 1.0 if den == 0 else float(2 * tp / den)
+    return np.divide(2 * tp, den, out=np.full(den.shape, np.nan), where=den > 0)
 
 
-def f1_per_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD) -> np.ndarray:
+def f1_aggregate(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
+                 gt_threshold: float | None = None) -> float:
+    """F1 over all points pooled; NaN when neither side has any contact (nothing to score)."""
+    return float(f1_from_counts(*confusion(pred, gt, threshold, None, gt_threshold)))
+
+
+def f1_per_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
+                 gt_threshold: float | None = None) -> np.ndarray:
     """F1 of each frame for (F, T) arrays -> (F,), NaN where a frame has no contact on either side."""
     p, g = np.asarray(pred).reshape(len(pred), -1), np.asarray(gt).reshape(len(gt), -1)
-    tp, fp, fn = _confusion(p, g, threshold, 1)
-    den = 2 * tp + fp + fn
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, 2 * tp / np.maximum(den, 1), np.nan)
+    return f1_from_counts(*confusion(p, g, threshold, 1, gt_threshold))
 
 
-def f1_mean_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD) -> float:
+def f1_mean_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
+                  gt_threshold: float | None = None) -> float:
     """Mean per-frame F1 over the frames that have contact on some side (NaN if none has)."""
-    f = f1_per_frame(pred, gt, threshold)
+    f = f1_per_frame(pred, gt, threshold, gt_threshold=gt_threshold)
     return float(np.nanmean(f)) if np.any(~np.isnan(f)) else float("nan")
 
 

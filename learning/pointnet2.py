@@ -10,12 +10,14 @@
     FP3  FP2 -> all N points, [128, 128, 128]  (3-NN interpolation ++ input-feature skip)
     heads  prob [64, 32, 1] + sigmoid,  force [64, 32, 3] (no activation)
 
-Shared MLPs are 1x1 convolutions + BatchNorm + ReLU; the last layer of each head is a bare 1x1 conv.
+Shared MLPs are per-point Linear + BatchNorm + ReLU on channels-last tensors (1x1 convolutions in the
+usual layout); the last layer of each head is a bare Linear.
 The network predicts on all N points; the first `n_tool` (256) are the tool points the labels live on.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import torch
@@ -52,6 +54,9 @@ class NetConfig:
     prob_head: tuple[int, ...] = (64, 32, 1)
     force_head: tuple[int, ...] = (64, 32, 3)
     n_tool: int = N_TOOL
+    # initial contact probability of every point (RetinaNet's prior init of the focal-loss head): a
+    # random head starts at p = 0.5 everywhere, and its first steps are spent unlearning "all contact"
+    prob_prior: float = 0.02
     # relative offsets divided by the ball radius: world coordinates in metres make raw offsets
     # (<= 2 cm) ~100x smaller than the type channel they are concatenated with
     normalize_xyz: bool = True
@@ -64,22 +69,42 @@ class NetConfig:
     def __post_init__(self) -> None:
         if self.prob_head[-1] != 1 or self.force_head[-1] != 3:
             raise ValueError("heads must end in 1 (probability) and 3 (force) channels")
+        if not 0.0 < self.prob_prior < 1.0:
+            raise ValueError(f"prob_prior must lie in (0, 1), got {self.prob_prior}")
 
 
-def _shared_mlp(c_in: int, widths: tuple[int, ...], dim: int) -> nn.Sequential:
-    """1x1 conv + BN + ReLU stack over (B, C, ...) with dim 1 (Conv1d) or 2 (Conv2d) spatial axes."""
-    conv, bn = (nn.Conv1d, nn.BatchNorm1d) if dim == 1 else (nn.Conv2d, nn.BatchNorm2d)
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [conv(c_in, w, 1, bias=False), bn(w), nn.ReLU(inplace=True)]
-        c_in = w
-    return nn.Sequential(*layers)
+class SharedMLP(nn.Module):
+    """Per-point Linear + BatchNorm + ReLU stack on channels-last tensors (..., C).
+
+    The same maths as the usual 1x1 convolutions over (B, C, ...), laid out as one (points, C) matrix:
+    on the CPU that turns every layer into a single GEMM and a channels-last BatchNorm, 1.4x faster
+    per training step than Conv2d on (B, C, K, M) (bench `train`, docs/decisions.md).
+    """
+
+    def __init__(self, c_in: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        for w in widths:
+            layers += [nn.Linear(c_in, w, bias=False), nn.BatchNorm1d(w), nn.ReLU(inplace=True)]
+            c_in = w
+        self.layers = nn.Sequential(*layers)
+        self.out_channels = c_in
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead = x.shape[:-1]
+        return self.layers(x.reshape(-1, x.shape[-1])).view(*lead, self.out_channels)
 
 
-def _head(c_in: int, widths: tuple[int, ...]) -> nn.Sequential:
-    """Per-point head: shared MLP on all but the last width, then a bare 1x1 conv (raw outputs)."""
-    mlp = _shared_mlp(c_in, widths[:-1], 1)
-    return nn.Sequential(*mlp, nn.Conv1d(widths[-2] if len(widths) > 1 else c_in, widths[-1], 1))
+class Head(nn.Module):
+    """Per-point head: shared MLP on all but the last width, then a bare Linear (raw outputs)."""
+
+    def __init__(self, c_in: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.mlp = SharedMLP(c_in, widths[:-1])
+        self.out = nn.Linear(self.mlp.out_channels, widths[-1])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(self.mlp(x))
 
 
 class SetAbstraction(nn.Module):
@@ -88,7 +113,7 @@ class SetAbstraction(nn.Module):
     def __init__(self, cfg: SAConfig, c_in: int, normalize_xyz: bool) -> None:
         super().__init__()
         self.scale = 1.0 / cfg.radius if normalize_xyz else 1.0
-        self.mlp = _shared_mlp(c_in + 3, cfg.mlp, 2)
+        self.mlp = SharedMLP(c_in + 3, cfg.mlp)
 
     def forward(
         self, xyz: torch.Tensor, feats: torch.Tensor, idx: torch.Tensor, group: torch.Tensor
@@ -96,8 +121,7 @@ class SetAbstraction(nn.Module):
         new_xyz = index_points(xyz, idx)  # (B, M, 3)
         rel = (index_points(xyz, group) - new_xyz.unsqueeze(2)) * self.scale  # (B, M, K, 3)
         x = torch.cat([rel, index_points(feats, group)], dim=-1)  # (B, M, K, 3 + C)
-        x = self.mlp(x.permute(0, 3, 2, 1))  # (B, C', K, M)
-        return new_xyz, x.max(dim=2).values.transpose(1, 2)  # (B, M, C')
+        return new_xyz, self.mlp(x).amax(dim=2)  # (B, M, C')
 
 
 class GlobalAbstraction(nn.Module):
@@ -105,11 +129,10 @@ class GlobalAbstraction(nn.Module):
 
     def __init__(self, c_in: int, widths: tuple[int, ...]) -> None:
         super().__init__()
-        self.mlp = _shared_mlp(c_in + 3, widths, 1)
+        self.mlp = SharedMLP(c_in + 3, widths)
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
-        x = self.mlp(torch.cat([xyz, feats], dim=-1).transpose(1, 2))  # (B, C', M)
-        return x.max(dim=2).values  # (B, C')
+        return self.mlp(torch.cat([xyz, feats], dim=-1)).amax(dim=1)  # (B, C')
 
 
 class FeaturePropagation(nn.Module):
@@ -117,11 +140,10 @@ class FeaturePropagation(nn.Module):
 
     def __init__(self, c_in: int, widths: tuple[int, ...]) -> None:
         super().__init__()
-        self.mlp = _shared_mlp(c_in, widths, 1)
+        self.mlp = SharedMLP(c_in, widths)
 
     def forward(self, interpolated: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([interpolated, skip], dim=-1).transpose(1, 2)
-        return self.mlp(x).transpose(1, 2)  # (B, N_fine, C')
+        return self.mlp(torch.cat([interpolated, skip], dim=-1))  # (B, N_fine, C')
 
 
 class TactileGridEncoder(nn.Module):
@@ -161,8 +183,14 @@ class ContactFieldNet(nn.Module):
         self.fp1 = FeaturePropagation(g + c2, cfg.fp1_mlp)
         self.fp2 = FeaturePropagation(cfg.fp1_mlp[-1] + c1, cfg.fp2_mlp)
         self.fp3 = FeaturePropagation(cfg.fp2_mlp[-1] + cfg.in_channels, cfg.fp3_mlp)
-        self.prob_head = _head(cfg.fp3_mlp[-1], cfg.prob_head)
-        self.force_head = _head(cfg.fp3_mlp[-1], cfg.force_head)
+        self.prob_head = Head(cfg.fp3_mlp[-1], cfg.prob_head)
+        self.force_head = Head(cfg.fp3_mlp[-1], cfg.force_head)
+        # start from the trivial baselines: the prior contact rate, and zero force (most points carry
+        # none; a random force head starts far above the all-zero prediction's error and, in a short
+        # run, never comes down: force nMSE 6-10 against 1 for zero, measured in docs/decisions.md)
+        nn.init.constant_(self.prob_head.out.bias, math.log(cfg.prob_prior / (1.0 - cfg.prob_prior)))
+        nn.init.zeros_(self.force_head.out.weight)
+        nn.init.zeros_(self.force_head.out.bias)
 
     def forward_raw(
         self,
@@ -187,8 +215,7 @@ class ContactFieldNet(nn.Module):
         u2 = self.fp1(g.unsqueeze(1).expand(-1, xyz2.shape[1], -1), f2)  # one source: broadcast
         u1 = self.fp2(three_interpolate(u2, ix["fp2_idx"], ix["fp2_w"]), f1)
         u0 = self.fp3(three_interpolate(u1, ix["fp3_idx"], ix["fp3_w"]), feats)  # (B, N, C)
-        x = u0.transpose(1, 2)
-        return self.prob_head(x).squeeze(1), self.force_head(x).transpose(1, 2)
+        return self.prob_head(u0).squeeze(-1), self.force_head(u0)
 
     def forward(
         self,

@@ -6,7 +6,16 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from learning.data import TYPE_TACTILE, Augment, Sample, augment, make_sample, sample_environment_points, with_indices
+from learning.data import (
+    TYPE_TACTILE,
+    Augment,
+    Sample,
+    augment,
+    index_samples,
+    make_sample,
+    sample_environment_points,
+    with_indices,
+)
 from learning.pointnet2 import NetConfig
 from learning.variants import Variant
 
@@ -26,11 +35,11 @@ class FrameInputs:
     force: np.ndarray | None = None  # (P, 3) world frame
 
 
-def build_sample(
-    frame: FrameInputs, variant: Variant, rng: np.random.Generator, aug: Augment, net: NetConfig, n_env: int = 512,
+def compose_sample(
+    frame: FrameInputs, variant: Variant, rng: np.random.Generator, aug: Augment, n_env: int = 512,
     env_radius: float = 0.1,
 ) -> Sample:
-    """Compose, augment and index one sample (deterministic given rng)."""
+    """Compose and augment one sample, without indices (deterministic given rng)."""
     env = sample_environment_points(frame.env_vertices, frame.env_faces, frame.tool_points.mean(0), rng, n=n_env,
                                     radius=env_radius)
     sample = make_sample(frame.tool_points, env, frame.marker_positions.reshape(-1, 3),
@@ -38,4 +47,20 @@ def build_sample(
     if variant.drop_tactile_points:
         keep = sample.feats[:, 0] != TYPE_TACTILE
         sample = replace(sample, xyz=sample.xyz[keep], feats=sample.feats[keep])
-    return with_indices(augment(sample, aug, rng), net)
+    return augment(sample, aug, rng)
+
+
+def build_sample(
+    frame: FrameInputs, variant: Variant, rng: np.random.Generator, aug: Augment, net: NetConfig, n_env: int = 512,
+    env_radius: float = 0.1,
+) -> Sample:
+    """Compose, augment and index one sample (deterministic given rng)."""
+    return with_indices(compose_sample(frame, variant, rng, aug, n_env, env_radius), net)
+
+
+def build_samples(
+    frames: list[FrameInputs], variant: Variant, rng: np.random.Generator, aug: Augment, net: NetConfig,
+    n_env: int = 512, env_radius: float = 0.1,
+) -> list[Sample]:
+    """`build_sample` of every frame (the same rng stream, frame after frame), indexed in batches."""
+    return index_samples([compose_sample(f, variant, rng, aug, n_env, env_radius) for f in frames], net)

@@ -1,9 +1,17 @@
-"""Training loop of the contact-field network (seed appendix "Contact Field Training Schedule").
+"""Training loop of the contact-field network (paper appendix "Contact Field Training Schedule").
 
-AdamW + ReduceLROnPlateau (on the validation loss when there is one, else the training loss).
-Stage 1 (sim) lr 1e-4; stage 2 (real alignment) fine-tunes from the stage-1 state_dict at lr 5e-6.
-Deterministic on CPU given the seed and a deterministic loader: the run seeds torch and turns on
-deterministic algorithms for its duration (restoring the caller's setting afterwards).
+AdamW + ReduceLROnPlateau (on the validation loss when there is one, else the training loss), after a
+linear lr warm-up over the first `warmup_steps` optimizer steps (small batches start from a random
+network; the paper's batch 320 does not need one). Stage 1 (sim) trains from scratch; stage 2 (real
+alignment) fine-tunes from the stage-1 state_dict.
+
+What `train` returns is what gets saved and evaluated: the best epoch's weights with their BatchNorm
+statistics recalibrated over the training set (`recalibrate_batchnorm`). A few dozen steps at BN
+momentum 0.1 leave the running variances far from the batch variances the weights were trained with,
+and eval-mode outputs then collapse to the head's bias (docs/decisions.md).
+
+Deterministic on CPU given the seed, a deterministic loader and a fixed thread count: the run seeds
+torch and turns on deterministic algorithms for its duration (restoring the caller's settings).
 The loss is computed on the tool points only: the first T points, T = the labels' length.
 """
 
@@ -38,6 +46,7 @@ class OptimConfig:
     plateau_factor: float = 0.5
     min_lr: float = 0.0
     grad_clip: float | None = None  # max gradient norm, None: no clipping
+    warmup_steps: int = 0  # linear lr ramp over the first optimizer steps
 
 
 @dataclass
@@ -63,12 +72,33 @@ def batch_loss(model: ContactFieldNet, batch: Batch, loss_cfg: LossConfig) -> di
     return total_loss(logits[:, :t], force[:, :t], batch.prob, batch.force, loss_cfg, from_logits=True)
 
 
+class _Warmup:
+    """Linear lr warm-up: step k of the first n runs at (k + 1) / n of the lr the scheduler set."""
+
+    def __init__(self, opt: torch.optim.Optimizer, steps: int) -> None:
+        self.opt, self.steps, self.done = opt, steps, 0
+
+    def step(self) -> None:
+        """Run one optimizer step at the warm-up lr (the scheduler's own lr is restored after)."""
+        if self.done >= self.steps:
+            self.opt.step()
+            return
+        frac = (self.done + 1) / self.steps
+        base = [g["lr"] for g in self.opt.param_groups]
+        for g in self.opt.param_groups:
+            g["lr"] *= frac
+        self.opt.step()
+        for g, lr in zip(self.opt.param_groups, base, strict=True):
+            g["lr"] = lr
+        self.done += 1
+
+
 def _run_epoch(
     model: ContactFieldNet,
     batches: Iterable[Batch],
     loss_cfg: LossConfig,
     device: torch.device,
-    opt: torch.optim.Optimizer | None,
+    opt: _Warmup | None,
     grad_clip: float | None,
 ) -> dict[str, float] | None:
     """One pass; trains when given an optimizer. Sample-weighted mean of each term, None if empty."""
@@ -80,7 +110,7 @@ def _run_epoch(
             b = batch.to(device)
             terms = batch_loss(model, b, loss_cfg)
             if opt is not None:
-                opt.zero_grad(set_to_none=True)
+                opt.opt.zero_grad(set_to_none=True)
                 terms["total"].backward()
                 if grad_clip is not None:
                     nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
@@ -101,28 +131,38 @@ def train(
     seed: int = 0,
     log_fn: LogFn | None = None,
     init_state: Mapping[str, torch.Tensor] | None = None,
+    calibration: Callable[[], Iterable[Batch]] | None = None,
 ) -> History:
-    """Train `model` in place for `epochs`; returns the per-epoch history (and the best weights).
+    """Train `model` in place for `epochs`; on return the model holds the best epoch's weights with
+    recalibrated BatchNorm statistics (also in `History.best_state`): the model to save and evaluate.
 
     init_state: a state_dict to start from (stage-2 fine-tuning from the stage-1 checkpoint).
+    calibration: the batches the BatchNorm statistics are recalibrated over; None: one more pass of the
+    training loader (augmented like every epoch: the weights were trained on augmented batch
+    statistics, and un-augmented clouds, with their smaller spread of absolute positions, would
+    rescale what SA3 sees).
     The best epoch is the one with the lowest validation loss (training loss without validation).
     """
     dev = torch.device(device)
     prev_det, prev_warn = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    prev_fill = torch.utils.deterministic.fill_uninitialized_memory
     torch.use_deterministic_algorithms(True, warn_only=True)
+    # every output buffer is written before it is read; NaN-filling each one costs a quarter of a step
+    torch.utils.deterministic.fill_uninitialized_memory = False
     try:
         torch.manual_seed(seed)
         if init_state is not None:
             model.load_state_dict(init_state)
         model.to(dev)
         opt = torch.optim.AdamW(model.parameters(), lr=optim_cfg.lr, weight_decay=optim_cfg.weight_decay)
+        warm = _Warmup(opt, optim_cfg.warmup_steps)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
             opt, mode="min", factor=optim_cfg.plateau_factor, patience=optim_cfg.plateau_patience, min_lr=optim_cfg.min_lr
         )
         hist = History()
         nan_terms = dict.fromkeys(TERMS, float("nan"))
         for epoch in range(epochs):
-            tr = _run_epoch(model, loader_fn("train", epoch), loss_cfg, dev, opt, optim_cfg.grad_clip)
+            tr = _run_epoch(model, loader_fn("train", epoch), loss_cfg, dev, warm, optim_cfg.grad_clip)
             if tr is None:
                 raise ValueError(f"epoch {epoch}: the train loader yielded no batch")
             va = _run_epoch(model, loader_fn("val", epoch), loss_cfg, dev, None, None)
@@ -138,9 +178,43 @@ def train(
                 hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
             if log_fn is not None:
                 log_fn({"epoch": epoch, "lr": hist.lr[-1], "train": tr, "val": va})
+        if hist.best_state is not None:
+            model.load_state_dict(hist.best_state)
+        recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev)
+        hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
         return hist
     finally:
         torch.use_deterministic_algorithms(prev_det, warn_only=prev_warn)
+        torch.utils.deterministic.fill_uninitialized_memory = prev_fill
+
+
+@torch.no_grad()
+def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Batch], device: str | torch.device = "cpu") -> int:
+    """Replace every BatchNorm's running statistics by their exact average over `batches`.
+
+    Train-mode forward passes without gradients, with momentum None (a cumulative average), so the
+    eval-mode network normalises with the statistics its weights were trained with, whatever the
+    number of steps. Weights are untouched; returns the number of batches seen (0: nothing changed).
+    """
+    norms = [m for m in model.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    saved = {m: (m.running_mean.clone(), m.running_var.clone(), m.num_batches_tracked.clone(), m.momentum)
+             for m in norms}  # type: ignore[union-attr]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None
+    model.train()
+    seen = 0
+    for batch in batches:
+        b = batch.to(device)
+        model.forward_raw(b.xyz, b.feats, b.indices, b.tactile)  # type: ignore[operator]
+        seen += 1
+    for m in norms:
+        mean, var, count, momentum = saved[m]
+        m.momentum = momentum
+        if not seen:
+            m.running_mean.copy_(mean), m.running_var.copy_(var), m.num_batches_tracked.copy_(count)  # type: ignore[union-attr]
+    model.eval()
+    return seen
 
 
 @torch.no_grad()

@@ -120,6 +120,7 @@ train:
     lr: 0.0001
     translation: 0.1
     rotation_deg: 30.0
+    warmup_steps: 0
   real:
     frames: 100000
     epochs: 60
@@ -127,6 +128,9 @@ train:
     lr: 5e-06
     translation: 0.05
     rotation_deg: 15.0
+    warmup_steps: 0
+  scratch_lr:
+  scratch_epochs:
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -135,7 +139,8 @@ train:
   weight_decay: 0.01
   plateau_patience: 10
   plateau_factor: 0.5
-  threads: 1
+  force_unit: 1.0
+  threads: 0
 evaluate:
   frames: 4000
   bootstrap: 1000

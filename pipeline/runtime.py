@@ -74,7 +74,8 @@ class _TaskProgress(Callback):
             self._progress.advance(self._task)
 
 
-def _progress() -> Progress:
+def progress_bar() -> Progress:
+    """The progress bar every long step of a stage shows (label, bar, done/total, elapsed)."""
     return Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), transient=False
     )
@@ -89,7 +90,7 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
     # back a previous call's item still held in its memory
     token = f"scf-item-{uuid.uuid4().hex}"
     delayed = [dask.delayed(fn, pure=False)(item, **kwargs, dask_key_name=(token, i)) for i, item in enumerate(items)]
-    with _progress() as progress:
+    with progress_bar() as progress:
         task = progress.add_task(label, total=len(items))
         if name == "distributed":
             client = _client(os.environ[ENV].strip())
@@ -138,7 +139,7 @@ def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total:
     same bytes as map_items: results never depend on where or in what order the items ran.
     """
     name = scheduler_name()
-    with _progress() as progress:
+    with progress_bar() as progress:
         task = progress.add_task(label, total=total)
         if name == "sync":
             for item in items:

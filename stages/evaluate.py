@@ -1,4 +1,13 @@
-"""Stage `evaluate`: every trained variant on the four splits, against the pseudo-GT and the oracle."""
+"""Stage `evaluate`: every trained variant on the four splits, against the pseudo-GT and the oracle.
+
+Metrics and conventions are those of learning/evaluation.py (F1 NaN where nothing is scored; every F1 n/a
+for a variant without a probability head, decided from `Variant.use_prob`). `f1_cal` thresholds each
+model's prediction at the `threshold` its training stage wrote into models/<variant>/config.json (0.5,
+flagged in the tables, when a model has none). metrics.json keys: `{split}.{variant}.{metric}` (and
+`{metric}_oracle` against the world's oracle), and for every variant but the reference
+`{split}.{variant}.{metric}[_oracle].diff`, `.diff_lo`, `.diff_hi`, `.p`: the difference to `aligned`, its
+bootstrap interval and the paired p-value; null where not finite.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +18,11 @@ import numpy as np
 import torch
 
 from learning.data import Augment, iterate_batches
-from learning.evaluation import METRICS, FrameScores, compare, frame_scores
+from learning.evaluation import METRICS, FrameScores, compare, decision_threshold, frame_scores, per_frame_f1
 from learning.pointnet2 import ContactFieldNet, NetConfig
-from learning.report import contact_view, standalone_html, torque_correlation, torque_figure, torque_from_forces
-from learning.samples import FrameInputs, build_sample
+from learning.report import (NA, contact_view, eval_table, standalone_html, threshold_notes, torque_correlation,
+                             torque_figure, torque_from_forces)
+from learning.samples import FrameInputs, build_samples
 from learning.train import load_checkpoint, predict
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
@@ -21,6 +31,8 @@ from schemas.evaluation import SPLITS
 from stages.datasets import Source, pick, real_source, sim_source, splits
 
 REFERENCE = "aligned"
+#: the comparison entries stored in metrics.json beside each value, for every variant but the reference
+COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
 
 
 def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs]) -> tuple[np.ndarray, np.ndarray]:
@@ -28,8 +40,8 @@ def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs]) -> 
     model = ContactFieldNet(net)
     model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.name) / "weights.pt"))
     rng = ctx.rng(7)  # the environment points of a frame are the same for every variant
-    samples = [build_sample(f, variant, rng, Augment.none(), net, ctx.params.train.env_points,
-                            ctx.params.train.env_radius) for f in frames]
+    samples = build_samples(frames, variant, rng, Augment.none(), net, ctx.params.train.env_points,
+                            ctx.params.train.env_radius)
     prob, force = predict(model, iterate_batches(samples, ctx.section.batch))
     return prob[:, : net.n_tool], force[:, : net.n_tool]
 
@@ -51,15 +63,11 @@ TITLES = {
 }
 
 
-def _table(results: dict[str, dict], split: str, suffix: str) -> list[str]:
-    against = " (against the world's oracle)" if suffix else " (against the pseudo-GT)" if split != "sim" else ""
-    rows = [f"### {TITLES[split]}{against}", "",
-            "| variant | " + " | ".join(METRICS) + " | p vs aligned (f1, force_mse) |", "|---" * (len(METRICS) + 2) + "|"]
-    for v, m in results.items():
-        cells = [f"{m[k]['value']:.3f} [{m[k]['lo']:.3f}, {m[k]['hi']:.3f}]" for k in METRICS]
-        p = "—" if v == REFERENCE else f"{m['f1']['p']:.3f}, {m['force_mse']['p']:.3f}"
-        rows.append(f"| {v} | " + " | ".join(cells) + f" | {p} |")
-    return rows + [""]
+def _threshold(ctx: StageContext, variant: Variant) -> tuple[float | None, bool]:
+    """(f1_cal threshold, calibrated) of a trained variant, from the config.json beside its weights."""
+    path = ctx.read_variant_dir("model", variant.name) / "config.json"
+    config = json.loads(path.read_text()) if path.is_file() else {}
+    return decision_threshold(config, variant.use_prob, where=f"models/{variant.name}/config.json")
 
 
 def run(ctx: StageContext) -> None:
@@ -69,11 +77,17 @@ def run(ctx: StageContext) -> None:
     oracle = ctx.read("oracle")
     has_oracle = bool(oracle.attrs.get("available"))
     metrics: dict[str, float] = {}
+    thresholds = {name: _threshold(ctx, VARIANTS[name]) for name in VARIANT_ORDER}
+    header, labels, notes = threshold_notes(thresholds)
     tables = ["# Contact-field evaluation", "",
-              f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]; the last column"
-              f" holds the paired bootstrap p-values against `{REFERENCE}` (the seed's appendix table). F1 of contact"
-              f" at c >= 0.5, aggregate and mean per frame; force MSE in N^2 per point; normalized by the mean"
-              f" squared ground-truth force.", ""]
+              f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
+              f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
+              f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
+              f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
+              f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
+              f" truth at c >= 0.5; an F1 is {NA} where nothing is scored (no contact on either side, or no"
+              f" probability head). force MSE in N^2 per point; normalized by the mean squared ground-truth force.",
+              "", header, ""]
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("split", "variant", "frame", "episode", "f1", "force_sq_err",
                                                           "f1_oracle", "force_sq_err_oracle")}
     views = Views()
@@ -93,17 +107,19 @@ def run(ctx: StageContext) -> None:
             prob, force = _predict(ctx, VARIANTS[name], inputs)
             views.collect(split, name, src, frames, inputs, prob, force,
                           (o_prob, o_force) if use_oracle else None)
-            scores[name] = frame_scores(prob, gt_prob, force, gt_force)
+            scored = prob if VARIANTS[name].use_prob else None  # no head trained: nothing to score
+            cal = thresholds[name][0]
+            scores[name] = frame_scores(scored, gt_prob, force, gt_force, cal_threshold=cal)
             if use_oracle:
-                scores_oracle[name] = frame_scores(prob, o_prob, force, o_force)
+                scores_oracle[name] = frame_scores(scored, o_prob, force, o_force, cal_threshold=cal)
             s, so = scores[name], scores_oracle.get(name)
             rows["split"].append(np.full(len(frames), si))
             rows["variant"].append(np.full(len(frames), vi))
             rows["frame"].append(frames)
             rows["episode"].append(src.episode[frames])
-            rows["f1"].append(_f1(s))
+            rows["f1"].append(per_frame_f1(s))
             rows["force_sq_err"].append(s.sq_err)
-            rows["f1_oracle"].append(_f1(so) if so else np.full(len(frames), np.nan))
+            rows["f1_oracle"].append(per_frame_f1(so) if so else np.full(len(frames), np.nan))
             rows["force_sq_err_oracle"].append(so.sq_err if so else np.full(len(frames), np.nan))
         if split == "real_peeler":
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
@@ -111,10 +127,13 @@ def run(ctx: StageContext) -> None:
             if not sc:
                 continue
             res = compare(sc, src.episode[frames], REFERENCE, p.bootstrap, ctx.rng(200 + si), p.level)
-            tables += _table(res, split, suffix)
+            against = " (against the world's oracle)" if suffix else " (against the pseudo-GT)" if split != "sim" else ""
+            tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, notes)
             for v, m in res.items():
                 for k in METRICS:
                     metrics[f"{split}.{v}.{k}{suffix}"] = m[k]["value"]
+                    if v != REFERENCE:
+                        metrics.update({f"{split}.{v}.{k}{suffix}.{c}": m[k][c] for c in COMPARISON})
     ctx.write_json("eval_metrics", {k: (None if not np.isfinite(v) else round(v, 6)) for k, v in sorted(metrics.items())})
     ctx.output_file("eval_tables").write_text("\n".join(tables) + "\n")
     w = ctx.writer("eval_frames")
@@ -158,8 +177,3 @@ def write_views(out: Path, views: Views) -> None:
         (out / f"{name}.json").write_text(fig.to_json())
     correlations = {v: (r if np.isfinite(r := torque_correlation(*pair)) else None) for v, pair in sorted(views.torque.items())}
     (out / "torque_correlation.json").write_text(json.dumps(correlations, indent=2, sort_keys=True) + "\n")
-
-
-def _f1(s: FrameScores) -> np.ndarray:
-    d = 2 * s.tp + s.fp + s.fn
-    return np.divide(2 * s.tp, d, out=np.full_like(d, np.nan), where=d > 0)

@@ -1,4 +1,10 @@
-"""Stage `train@<variant>`: the contact-field model, sim pre-training then real alignment (DESIGN 7)."""
+"""Stage `train@<variant>`: the contact-field model, sim pre-training then real alignment (docs/architecture.md).
+
+Samples are composed and indexed once per stage; every epoch then draws fresh augmentations of them
+(rigid motions keep the indices, learning/data.py). What is saved is what `evaluate` scores: the best
+epoch's weights with recalibrated BatchNorm statistics, and the decision threshold chosen on the
+training-split frames of the model's last stage that it was not fitted to (`threshold` in config.json).
+"""
 
 from __future__ import annotations
 
@@ -10,68 +16,102 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import torch
 
-from learning.data import Augment, Batch, Sample, augment, iterate_batches, with_indices
+from learning.data import Augment, Batch, Sample, augment, iterate_batches
 from learning.losses import LossConfig
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
-from learning.samples import FrameInputs, build_sample
-from learning.train import OptimConfig, load_checkpoint, save_checkpoint, train
+from learning.samples import FrameInputs, build_samples
+from learning.threshold import best_f1_threshold
+from learning.train import OptimConfig, load_checkpoint, predict, save_checkpoint, train
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
+from pipeline.runtime import progress_bar
 from schemas.params.train import StageSchedule
 from stages.datasets import pick, real_source, sim_source, splits
 
 WEIGHTS = "weights.pt"
 
 
-def training_frames(ctx: StageContext, kind: str, n: int) -> list[FrameInputs]:
-    """Up to n frames of the training episodes of one side (the split every variant shares)."""
+#: frames of the training split, beyond the fitted ones, the decision threshold is chosen on
+CALIBRATION_FRAMES = 64
+
+
+def training_frames(ctx: StageContext, kind: str, n: int) -> tuple[list[FrameInputs], list[FrameInputs]]:
+    """(fit, calibration): up to n frames of the training episodes of one side (the split every variant
+    shares), and up to CALIBRATION_FRAMES others of the same episodes that no gradient step sees.
+
+    The threshold is chosen on the second set: a model is more confident on the frames it was fitted
+    to, and a threshold tuned there overshoots on unseen frames. When the training episodes have no
+    frame left over, the fitted frames are all there is.
+    """
     source = sim_source(ctx) if kind == "sim" else real_source(ctx)
-    return source.inputs(pick(ctx.rng({"sim": 3, "real": 4}[kind]), source.frames_of(splits(ctx, source)["train"]), n))
+    candidates = source.frames_of(splits(ctx, source)["train"])
+    fit = pick(ctx.rng({"sim": 3, "real": 4}[kind]), candidates, n)
+    rest = np.setdiff1d(candidates, fit)
+    calibration = pick(ctx.rng({"sim": 5, "real": 6}[kind]), rest, CALIBRATION_FRAMES) if len(rest) else fit
+    return source.inputs(fit), source.inputs(calibration)
 
 
-def _loader(base: list[Sample], val: list[Sample], sched: StageSchedule, aug: Augment, net: NetConfig,
+def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
             seed_rng: Callable[[int], np.random.Generator]) -> Callable[[str, int], Iterator[Batch]]:
-    """Fresh augmentations every epoch for training; validation samples stay fixed."""
-    val_indexed = [with_indices(s, net) for s in val]
+    """Fresh augmentations of the indexed samples every epoch; no validation split (test episodes stay
+    unseen, and the best epoch is the lowest training loss)."""
 
     def load(split: str, epoch: int) -> Iterator[Batch]:
         if split == "val":
-            return iterate_batches(val_indexed, sched.batch) if val_indexed else iter(())
+            return iter(())
         rng = seed_rng(epoch)
-        samples = [with_indices(augment(s, aug, rng), net) for s in base]
-        return iterate_batches(samples, sched.batch, rng)
+        return iterate_batches([augment(s, aug, rng) for s in base], sched.batch, rng)
 
     return load
 
 
+@dataclasses.dataclass(frozen=True)
+class _Schedule:
+    """One stage's optimisation: the params' schedule, with the from-scratch lr/epochs where it applies."""
+
+    sched: StageSchedule
+    lr: float
+    epochs: int
+
+
 def _stage(
     ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig, loss: LossConfig,
-    frames: list[FrameInputs], sched: StageSchedule, device: str,
+    frames: list[FrameInputs], plan: _Schedule, device: str,
 ) -> tuple[list[dict], dict]:
-    p = ctx.section
-    none = Augment.none()
+    p, sched = ctx.section, plan.sched
     stage_seed = {"sim": 11, "real": 12}[name]
-    rng = ctx.rng(stage_seed)
-    compose = lambda fs: [build_sample(f, variant, rng, none, net, p.env_points, p.env_radius) for f in fs]  # noqa: E731
-    # no validation split: test episodes stay unseen, and the best epoch is the lowest training loss
-    base, val = compose(frames), []
+    base = build_samples(frames, variant, ctx.rng(stage_seed), Augment.none(), net, p.env_points, p.env_radius)
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
     # epoch streams of the two stages never meet: sim epochs 1_000_000+, real epochs 2_000_000+
-    loader = _loader(base, val, sched, aug, net, lambda epoch: ctx.rng(1_000_000 * (stage_seed - 10) + epoch))
-    optim = OptimConfig(lr=sched.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
-                        plateau_factor=p.plateau_factor)
+    loader = _loader(base, sched, aug, lambda epoch: ctx.rng(1_000_000 * (stage_seed - 10) + epoch))
+    optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
+                        plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps)
     t0 = time.perf_counter()
-    hist = train(model, loader, loss, optim, sched.epochs, device=device, seed=ctx.seed + stage_seed)
+    with progress_bar() as bar:
+        task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
+        hist = train(model, loader, loss, optim, plan.epochs, device=device, seed=ctx.seed + stage_seed,
+                     log_fn=lambda _: bar.advance(task))
     seconds = time.perf_counter() - t0
-    if hist.best_state is not None:
-        model.load_state_dict(hist.best_state)
     curves = [
         {"stage": name, "epoch": i, "train_loss": tr, "val_loss": None if np.isnan(va) else va, "lr": lr}
         for i, (tr, va, lr) in enumerate(zip(hist.train_loss, hist.val_loss, hist.lr, strict=True))
     ]
-    summary = {"train_frames": len(base), "val_frames": len(val), "epochs": sched.epochs, "best_epoch": hist.best_epoch,
-               "best_loss": hist.best_loss, "seconds": seconds}
+    summary = {"train_frames": len(base), "val_frames": 0, "epochs": plan.epochs, "lr": plan.lr,
+               "best_epoch": hist.best_epoch, "best_loss": hist.best_loss, "seconds": seconds}
     return curves, summary
+
+
+def _threshold(ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig,
+               frames: list[FrameInputs], batch: int, device: str) -> float | None:
+    """Max-F1 decision threshold on the calibration frames; None without a probability head."""
+    if not variant.use_prob or not frames:
+        return None
+    p = ctx.section
+    samples = build_samples(frames, variant, ctx.rng({"sim": 13, "real": 14}[name]), Augment.none(), net,
+                            p.env_points, p.env_radius)
+    prob, _ = predict(model, iterate_batches(samples, batch), device)
+    gt = np.stack([s.prob for s in samples])  # type: ignore[misc]
+    return best_f1_threshold(prob[:, : gt.shape[1]], gt)
 
 
 def run(ctx: StageContext) -> None:
@@ -95,21 +135,30 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
     p = ctx.section
     torch.manual_seed(ctx.seed)
     net = variant.net_config(NetConfig())
-    loss = variant.loss_config(LossConfig())
+    loss = variant.loss_config(LossConfig(force_unit=p.force_unit))
     model = ContactFieldNet(net)
     curves: list[dict] = []
     summary: dict = {}
+    threshold: float | None = None
     if variant.init_from:  # the model carries these weights into its real stage
-        model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.init_from) / WEIGHTS))
+        source = ctx.read_variant_dir("model", variant.init_from)
+        model.load_state_dict(load_checkpoint(source / WEIGHTS))
+        threshold = json.loads((source / "config.json").read_text()).get("threshold")
         summary["sim"] = {"from": variant.init_from}
     elif variant.sim_stage:
-        c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, training_frames(ctx, "sim", p.sim.frames),
-                                   p.sim, device)
+        fit, cal = training_frames(ctx, "sim", p.sim.frames)
+        c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, fit, _Schedule(p.sim, p.sim.lr, p.sim.epochs),
+                                   device)
         curves += c
+        threshold = _threshold(ctx, "sim", model, variant, net, cal, p.sim.batch, device)
     if variant.real_stage:
-        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, training_frames(ctx, "real", p.real.frames),
-                                    p.real, device)
+        pretrained = variant.sim_stage or variant.init_from is not None
+        plan = (_Schedule(p.real, p.real.lr, p.real.epochs) if pretrained else
+                _Schedule(p.real, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
+        fit, cal = training_frames(ctx, "real", p.real.frames)
+        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, fit, plan, device)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
+        threshold = _threshold(ctx, "real", model, variant, net, cal, p.real.batch, device)
     out = ctx.output_dir("model")
     save_checkpoint(model.cpu(), out / WEIGHTS)
     config = {
@@ -118,6 +167,7 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         "loss": dataclasses.asdict(loss),
         "parameters": count_parameters(model),
         "device": device,
+        "threshold": threshold,
         "summary": {k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
     }
     (out / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")

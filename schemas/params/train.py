@@ -19,12 +19,19 @@ class StageSchedule(StrictModel):
     lr: float = Field(gt=0.0, le=1.0)
     translation: float = Field(ge=0.0, le=1.0, description="augmentation: uniform shift per axis (m)")
     rotation_deg: float = Field(ge=0.0, le=180.0, description="augmentation: rotation about z (deg)")
+    warmup_steps: int = Field(0, ge=0, le=1_000_000, description="optimizer steps of linear lr warm-up (0: none)")
 
 
 class TrainParams(StrictModel):
     device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
-    sim: StageSchedule = StageSchedule(frames=128, epochs=2, batch=16, lr=1e-4, translation=0.1, rotation_deg=30.0)
-    real: StageSchedule = StageSchedule(frames=96, epochs=2, batch=16, lr=5e-6, translation=0.05, rotation_deg=15.0)
+    # demo lrs are the paper's scaled to the demo's batches and step counts (docs/decisions.md); the
+    # paper's 1e-4 / 5e-6 at batch 320 / 128 are in params/paper.yaml
+    sim: StageSchedule = StageSchedule(frames=128, epochs=6, batch=8, lr=1e-3, translation=0.1, rotation_deg=30.0,
+                                       warmup_steps=8)
+    real: StageSchedule = StageSchedule(frames=96, epochs=3, batch=8, lr=2e-4, translation=0.05, rotation_deg=15.0,
+                                        warmup_steps=4)
+    scratch_lr: float | None = Field(None, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")
+    scratch_epochs: int | None = Field(None, ge=0, le=10_000, description="epochs of a real stage trained from scratch; null: sim.epochs")
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description="episodes held out for validation")
     jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the seed's 0.01 exceeds the 5 mm contact scale")
     tactile_noise: float = Field(0.001, ge=0.0, le=1.0, description="noise on marker features (mm)")
@@ -33,4 +40,5 @@ class TrainParams(StrictModel):
     weight_decay: float = Field(1e-2, ge=0.0, le=1.0)
     plateau_patience: int = Field(10, ge=0, le=1000)
     plateau_factor: float = Field(0.5, gt=0.0, lt=1.0)
-    threads: int = Field(1, ge=0, le=256, description="torch CPU threads (0: torch's default); 1 keeps runs bitwise reproducible")
+    force_unit: float = Field(0.01, gt=0.0, le=10.0, description="N: the force-magnitude loss compares |f| / force_unit (the paper's is 1 N)")
+    threads: int = Field(0, ge=0, le=256, description="torch CPU threads (0: torch's default, every core); weights repeat bit for bit at a given count")

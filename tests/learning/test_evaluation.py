@@ -1,11 +1,14 @@
-"""Metrics on hand-made cases, and the episode bootstrap's coverage at about the nominal rate."""
+"""Metrics on hand-made cases, the episode bootstrap's coverage at about the nominal rate, the paired
+comparison's difference and interval, the empty case, models without a probability head, and f1_cal."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from learning.evaluation import compare, frame_scores, point_estimates
+from learning.evaluation import (F1_METRICS, METRICS, compare, decision_threshold, frame_scores, per_frame_f1,
+                                 point_estimates)
+from learning.metrics import f1_aggregate, f1_mean_frame, force_mse
 
 
 def test_known_f1_and_mse() -> None:
@@ -50,3 +53,138 @@ def test_paired_test_separates_a_real_difference_from_none() -> None:
     assert res["worse"]["f1"]["p"] < 0.01
     assert res["same"]["f1"]["p"] == 1.0
     assert np.isnan(res["ref"]["f1"]["p"])
+
+
+# --------------------------------------------------------------------------------------------- conventions
+
+
+def _random_case(rng: np.random.Generator, frames: int = 40, points: int = 12):
+    """(prob_pred, prob_gt, force_pred, force_gt) of a noisy model, with a few frames empty on both sides."""
+    gt = np.where(rng.uniform(size=(frames, points)) < 0.3, rng.uniform(0.5, 1.0, (frames, points)), 0.0)
+    pred = np.clip(gt + rng.normal(0.0, 0.3, gt.shape), 0.0, 1.0)
+    pred[:5], gt[:5] = 0.0, 0.0  # a few empty frames: left out per frame
+    force = rng.normal(size=(frames, points, 3))
+    return pred, gt, force, force + rng.normal(0.0, 0.1, force.shape)
+
+
+def test_empty_case_is_nan_in_aggregate_and_per_frame_like_learning_metrics() -> None:
+    empty = np.zeros((3, 4))
+    f = np.zeros((3, 4, 3))
+    s = frame_scores(empty, empty, f, f, cal_threshold=0.2)
+    est = point_estimates(s)
+    assert np.isnan(est["f1"]) and np.isnan(est["f1_cal"]) and np.isnan(est["f1_frame"])
+    assert np.isnan(per_frame_f1(s)).all()
+    assert np.isnan(f1_aggregate(empty, empty)) and np.isnan(f1_mean_frame(empty, empty))
+    # every bootstrap draw of an empty data set is empty too: no interval, no p
+    res = compare({"aligned": s, "other": s}, np.arange(3), "aligned", 50, np.random.default_rng(0))
+    for key in ("value", "lo", "hi", "diff", "diff_lo", "diff_hi", "p"):
+        assert np.isnan(res["other"]["f1"][key])
+
+
+def test_point_estimates_agree_with_learning_metrics() -> None:
+    pred, gt, force, gt_force = _random_case(np.random.default_rng(4))
+    est = point_estimates(frame_scores(pred, gt, force, gt_force, cal_threshold=0.35))
+    assert est["f1"] == pytest.approx(f1_aggregate(pred, gt))
+    assert est["f1_frame"] == pytest.approx(f1_mean_frame(pred, gt))
+    assert est["f1_cal"] == pytest.approx(f1_aggregate(pred, gt, 0.35, gt_threshold=0.5))
+    assert est["f1_cal"] != pytest.approx(est["f1"])  # the threshold was applied
+    assert est["force_mse"] == pytest.approx(force_mse(force, gt_force))
+
+
+# --------------------------------------------------------------------------------------------- no probability head
+
+
+def test_without_a_probability_head_every_f1_is_nan_and_forces_still_score() -> None:
+    rng = np.random.default_rng(5)
+    pred, gt, force, gt_force = _random_case(rng)
+    scores = {"aligned": frame_scores(pred, gt, force, gt_force),
+              "no-prob": frame_scores(None, gt, 1.5 * force, gt_force, cal_threshold=0.3)}
+    assert np.isnan(per_frame_f1(scores["no-prob"])).all()
+    res = compare(scores, np.arange(len(pred)) // 4, "aligned", 200, rng)
+    for m in F1_METRICS:
+        assert all(np.isnan(v) for v in res["no-prob"][m].values()), m
+        assert np.isfinite(res["aligned"][m]["value"])
+    for m in ("force_mse", "force_nmse"):
+        r = res["no-prob"][m]
+        assert np.isfinite(r["value"]) and r["diff"] > 0 and r["diff_lo"] > 0 and r["p"] < 0.05
+
+
+# --------------------------------------------------------------------------------------------- paired comparison
+
+
+def test_identical_models_differ_by_zero_with_p_one() -> None:
+    rng = np.random.default_rng(6)
+    pred, gt, force, gt_force = _random_case(rng)
+    s = frame_scores(pred, gt, force, gt_force, cal_threshold=0.4)
+    twin = frame_scores(pred.copy(), gt.copy(), force.copy(), gt_force.copy(), cal_threshold=0.4)
+    res = compare({"aligned": s, "twin": twin}, np.arange(len(pred)) // 4, "aligned", 300, rng)
+    for m in METRICS:
+        r = res["twin"][m]
+        assert (r["diff"], r["diff_lo"], r["diff_hi"], r["p"]) == (0.0, 0.0, 0.0, 1.0), m
+        assert r["value"] == res["aligned"][m]["value"] and (r["lo"], r["hi"]) == (res["aligned"][m]["lo"], res["aligned"][m]["hi"])
+        ref = res["aligned"][m]
+        assert all(np.isnan(ref[k]) for k in ("diff", "diff_lo", "diff_hi", "p"))  # the reference is not compared
+
+
+def test_a_clearly_better_model_has_the_right_sign_and_a_small_p() -> None:
+    rng = np.random.default_rng(7)
+    n, t = 160, 20
+    gt = (rng.uniform(size=(n, t)) > 0.7).astype(float)
+    good = np.where(rng.uniform(size=gt.shape) < 0.95, gt, 1 - gt)
+    bad = np.where(rng.uniform(size=gt.shape) < 0.7, gt, 1 - gt)
+    f_gt = rng.normal(size=(n, t, 3))
+    scores = {"aligned": frame_scores(good, gt, f_gt + rng.normal(0, 0.1, f_gt.shape), f_gt, cal_threshold=0.5),
+              "worse": frame_scores(bad, gt, f_gt + rng.normal(0, 0.5, f_gt.shape), f_gt, cal_threshold=0.5)}
+    res = compare(scores, np.arange(n) // 4, "aligned", 500, rng)
+    est = {v: point_estimates(s) for v, s in scores.items()}
+    for m, sign in (("f1", -1), ("f1_cal", -1), ("f1_frame", -1), ("force_mse", 1), ("force_nmse", 1)):
+        r = res["worse"][m]
+        assert r["diff"] == pytest.approx(est["worse"][m] - est["aligned"][m])  # variant - reference
+        assert sign * r["diff"] > 0 and sign * r["diff_lo"] > 0 and sign * r["diff_hi"] > 0, m
+        assert r["diff_lo"] <= r["diff"] <= r["diff_hi"]
+        assert r["p"] < 0.01, m
+
+
+# --------------------------------------------------------------------------------------------- calibrated threshold
+
+
+def test_f1_cal_scores_the_prediction_at_the_model_threshold_and_is_bootstrapped() -> None:
+    """A model whose probabilities are all scaled below 0.5 scores 0 at 0.5 and fully at its own threshold;
+    the paired test sees that difference in f1_cal, not in f1."""
+    rng = np.random.default_rng(8)
+    n, t = 80, 10
+    gt = (rng.uniform(size=(n, t)) > 0.6).astype(float)
+    f = np.zeros((n, t, 3))
+    timid = 0.4 * gt  # contact predicted at 0.4, the rest at 0
+    scores = {"aligned": frame_scores(timid, gt, f, f), "calibrated": frame_scores(timid, gt, f, f, cal_threshold=0.3)}
+    res = compare(scores, np.arange(n) // 4, "aligned", 300, rng)
+    assert res["aligned"]["f1"]["value"] == 0.0 and res["aligned"]["f1_cal"]["value"] == 0.0  # default: at 0.5
+    assert res["calibrated"]["f1"]["value"] == 0.0 and res["calibrated"]["f1_cal"]["value"] == 1.0
+    assert res["calibrated"]["f1_cal"]["diff"] == 1.0 and res["calibrated"]["f1_cal"]["diff_lo"] == 1.0
+    assert res["calibrated"]["f1_cal"]["p"] < 0.01 and res["calibrated"]["f1"]["p"] == 1.0
+    # the truth stays at 0.5: soft labels at 0.35 are no contact even for a threshold of 0.3
+    soft = frame_scores(np.full((1, 2), 0.4), np.array([[0.35, 0.9]]), f[:1, :2], f[:1, :2], cal_threshold=0.3)
+    assert (soft.tp_cal[0], soft.fp_cal[0], soft.fn_cal[0]) == (1.0, 1.0, 0.0)
+
+
+def test_decision_threshold_from_the_model_config() -> None:
+    assert decision_threshold({"threshold": 0.37}, use_prob=True) == (0.37, True)
+    assert decision_threshold({"threshold": 0.37}, use_prob=False) == (None, False)  # decided by the variant
+    assert decision_threshold({"threshold": None}, use_prob=False) == (None, False)
+    assert decision_threshold({}, use_prob=True) == (0.5, False)  # an old model: fall back to 0.5
+    assert decision_threshold({"threshold": None}, use_prob=True) == (0.5, False)
+    for bad in (0.0, 1.0, 1.5, -0.1, float("nan"), "0.4", True):
+        with pytest.raises(ValueError, match="m/config.json: threshold must be a number in"):
+            decision_threshold({"threshold": bad}, use_prob=True, where="m/config.json")
+
+
+def test_a_single_episode_gives_no_interval_and_no_p() -> None:
+    """Every draw of one episode is the data itself: a zero-width interval and p = 0 would claim certainty."""
+    rng = np.random.default_rng(9)
+    pred, gt, force, gt_force = _random_case(rng, frames=12)
+    scores = {"aligned": frame_scores(pred, gt, force, gt_force), "other": frame_scores(1 - pred, gt, 2 * force, gt_force)}
+    res = compare(scores, np.zeros(12, dtype=int), "aligned", 100, rng)
+    for m in METRICS:
+        r = res["other"][m]
+        assert np.isfinite(r["value"]) and np.isfinite(r["diff"]), m
+        assert all(np.isnan(r[k]) for k in ("lo", "hi", "diff_lo", "diff_hi", "p")), m

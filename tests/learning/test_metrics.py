@@ -17,8 +17,33 @@ def test_f1_aggregate_and_per_frame() -> None:
     assert f1_mean_frame(pred, gt) == 0.5
     # pooled: TP 2, FP 2, FN 1 -> 2 TP / (2 TP + FP + FN) = 4 / 7
     assert abs(f1_aggregate(pred, gt) - 4 / 7) < 1e-12
-    assert f1_aggregate(np.zeros(5), np.zeros(5)) == 1.0
     assert np.isnan(f1_mean_frame(np.zeros((2, 3)), np.zeros((2, 3))))
+
+
+def test_empty_case_is_nan_in_aggregate_and_per_frame_alike() -> None:
+    """No contact in truth or prediction: nothing to score, NaN both ways (not 1.0 pooled, NaN per frame)."""
+    empty = np.zeros((3, 4))
+    assert np.isnan(f1_aggregate(empty, empty))
+    assert np.isnan(f1_per_frame(empty, empty)).all()
+    assert np.isnan(f1_mean_frame(empty, empty))
+    # one side with contact is a score, not NaN: only false positives (or negatives) score 0
+    one = empty.copy()
+    one[1, 2] = 0.9
+    assert f1_aggregate(one, empty) == 0.0 and f1_aggregate(empty, one) == 0.0
+    np.testing.assert_array_equal(np.isnan(f1_per_frame(one, empty)), [True, False, True])
+
+
+def test_f1_with_the_truth_thresholded_apart() -> None:
+    """A calibrated threshold moves the prediction's cut only; the truth stays at 0.5."""
+    gt = np.array([[1.0, 0.6, 0.3, 0.0]])
+    pred = np.array([[0.35, 0.32, 0.31, 0.1]])
+    assert f1_aggregate(pred, gt) == 0.0  # nothing predicted at 0.5: FN 2
+    # at 0.3: TP 2, FP 1 (0.31 against a truth of 0.3 < 0.5), FN 0 -> 4 / 5
+    assert abs(f1_aggregate(pred, gt, 0.3, gt_threshold=0.5) - 4 / 5) < 1e-12
+    # the same threshold on both sides would count the truth's 0.3 as contact: TP 3 -> 1.0
+    assert f1_aggregate(pred, gt, 0.3) == 1.0
+    np.testing.assert_allclose(f1_per_frame(pred, gt, 0.3, gt_threshold=0.5), [4 / 5])
+    assert abs(f1_mean_frame(pred, gt, 0.3, gt_threshold=0.5) - 4 / 5) < 1e-12
 
 
 def test_force_mse_and_normalized() -> None:

@@ -290,3 +290,60 @@ def test_figure_div_is_deterministic_and_has_no_bundle() -> None:
     assert R.plotly_js()[:200] not in a
     assert 'id="fig-' in a
     assert R.figure_div(R.contact_view(pts, c, f, c, f, "x"), div_id="mine").count('id="mine"') == 1
+
+
+# --------------------------------------------------------------------------------------------- evaluation tables
+
+NAN = float("nan")
+
+
+def _entry(value, lo, hi, diff=NAN, diff_lo=NAN, diff_hi=NAN, p=NAN) -> dict:
+    return {"value": value, "lo": lo, "hi": hi, "diff": diff, "diff_lo": diff_lo, "diff_hi": diff_hi, "p": p}
+
+
+def _results() -> dict:
+    return {
+        "aligned": {"f1": _entry(0.6, 0.55, 0.65), "force_mse": _entry(0.02, 0.01, 0.03)},
+        "twin": {"f1": _entry(0.6, 0.55, 0.65, 0.0, 0.0, 0.0, 1.0),
+                 "force_mse": _entry(0.02, 0.01, 0.03, 0.0, 0.0, 0.0, 1.0)},
+        "worse": {"f1": _entry(0.4, 0.35, 0.45, -0.2, -0.25, -0.15, 0.0),
+                  "force_mse": _entry(0.05, 0.04, 0.06, 0.03, 0.02, 0.04, 0.004)},
+        "no-prob": {"f1": _entry(NAN, NAN, NAN), "force_mse": _entry(0.03, 0.02, 0.04, 0.01, -0.001, 0.02, 0.08)},
+    }  # fmt: skip
+
+
+def test_eval_table_values_differences_and_n_a() -> None:
+    lines = R.eval_table("Table I · sim", _results(), ("f1", "force_mse"), "aligned", 1000,
+                         labels={"twin": "twin †"}, notes=["† a footnote"])
+    md = "\n".join(lines)
+    assert lines[0] == "### Table I · sim"
+    assert "| aligned | 0.600 [0.550, 0.650] | 0.020 [0.010, 0.030] |" in lines
+    assert "| no-prob | n/a | 0.030 [0.020, 0.040] |" in lines  # not a score of an untrained head
+    assert "| variant | Δ f1 vs aligned [interval], p | Δ force_mse vs aligned [interval], p |" in lines
+    # identical models: difference 0, interval [0, 0], p = 1 (not 0.000)
+    assert "| twin † | +0.000 [+0.000, +0.000] (p = 1.000) | +0.000 [+0.000, +0.000] (p = 1.000) |" in lines
+    # a p of 0 over 1000 draws is below the bootstrap's resolution, not zero
+    assert "| worse | -0.200 [-0.250, -0.150] (p < 0.001) | +0.030 [+0.020, +0.040] (p = 0.004) |" in lines
+    assert "| no-prob | n/a | +0.010 [-0.001, +0.020] (p = 0.080) |" in lines
+    assert md.count("| aligned |") == 1  # the reference is not compared with itself
+    assert lines[-2:] == ["† a footnote", ""]
+    html_ = R.markdown_to_html(md)
+    assert html_.count("<table>") == 2 and "† a footnote" in html_
+    assert '<td class="num">n/a</td>' in html_  # right-aligned with the numbers
+    assert '<td class="num">-0.200 [-0.250, -0.150] (p &lt; 0.001)</td>' in html_
+
+
+def test_eval_table_without_the_reference_has_no_paired_table() -> None:
+    res = {k: v for k, v in _results().items() if k != "aligned"}
+    md = "\n".join(R.eval_table("t", res, ("f1",), "aligned", 100))
+    assert md.count("|---|---|") == 1 and "vs aligned" not in md  # one table
+
+
+def test_threshold_notes_name_each_threshold_and_explain_the_marks() -> None:
+    header, labels, notes = R.threshold_notes({"aligned": (0.4123, True), "old": (0.5, False), "no-prob": (None, False)})
+    assert header == "Decision threshold of f1_cal per variant: aligned 0.412, old 0.500 †, no-prob n/a (no probability head)."
+    assert labels == {"old": "old †"}
+    assert len(notes) == 2 and notes[0].startswith("† no `threshold` in the model's config.json")
+    assert notes[1] == "n/a for no-prob: no probability head is trained, so no F1 is scored."
+    header, labels, notes = R.threshold_notes({"aligned": (0.3, True)})
+    assert "†" not in header and labels == {} and notes == []

@@ -12,7 +12,17 @@ from learning.data import Batch, Sample, iterate_batches, with_indices
 from learning.losses import LossConfig
 from learning.metrics import f1_aggregate
 from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
-from learning.train import History, OptimConfig, load_checkpoint, predict, save_checkpoint, train
+from learning.train import (
+    History,
+    OptimConfig,
+    _Warmup,
+    batch_loss,
+    load_checkpoint,
+    predict,
+    recalibrate_batchnorm,
+    save_checkpoint,
+    train,
+)
 
 CFG = NetConfig(
     sa1=SAConfig(32, 0.01, 16, (16, 16)),
@@ -96,3 +106,56 @@ def test_checkpoint_round_trip_and_stage2_fine_tuning(two_runs: tuple, tmp_path:
     _, h2 = _run(epochs=2, init=state, lr=5e-6)
     assert h2.train_loss[0] < hist.train_loss[0] / 3
     assert h2.lr[0] == 5e-6
+
+
+def test_tiny_run_beats_the_base_rate_by_a_clear_margin(two_runs: tuple) -> None:
+    (model, _), _ = two_runs
+    prob, _ = predict(model, iterate_batches(SAMPLES, 4))
+    gt = np.stack([s.prob for s in SAMPLES])
+    base_rate = float((gt >= 0.5).mean())  # F1 of calling every point a contact = 2 r / (1 + r)
+    assert f1_aggregate(prob[:, :N_TOOL], gt) > 2 * base_rate / (1 + base_rate) + 0.3
+
+
+def test_recalibrated_batchnorm_matches_train_mode_statistics() -> None:
+    """A few steps at momentum 0.1 leave running stats off; recalibration makes eval mode = train mode."""
+    torch.manual_seed(0)
+    model = ContactFieldNet(CFG)
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    batch = next(iterate_batches(SAMPLES, 8))
+    for _ in range(3):
+        loss = batch_loss(model.train(), batch, LossConfig())["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    def outputs(train_mode: bool) -> torch.Tensor:
+        model.train(train_mode)
+        with torch.no_grad():
+            return model.forward_raw(batch.xyz, batch.feats, batch.indices)[0]
+
+    before = (outputs(False) - outputs(True)).abs().max()
+    assert recalibrate_batchnorm(model, [batch]) == 1
+    assert not model.training
+    after = (outputs(False) - outputs(True)).abs().max()
+    assert after < 0.05 * before  # the rest: unbiased running variances against the biased batch ones
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    assert recalibrate_batchnorm(model, []) == 0  # nothing seen: the statistics stay as they were
+    assert all(torch.equal(state[k], v) for k, v in model.state_dict().items())
+
+
+def test_warmup_ramps_the_lr_linearly_then_hands_over() -> None:
+    seen: list[float] = []
+    model = ContactFieldNet(CFG)
+    opt = torch.optim.SGD(model.parameters(), lr=0.1)
+    warm = _Warmup(opt, 4)
+    original = opt.step
+
+    def spy() -> None:
+        seen.append(opt.param_groups[0]["lr"])
+        original()
+
+    opt.step = spy  # type: ignore[method-assign]
+    for _ in range(6):
+        warm.step()
+    assert seen == pytest.approx([0.025, 0.05, 0.075, 0.1, 0.1, 0.1])
+    assert opt.param_groups[0]["lr"] == 0.1  # the scheduler's lr is left as it was

@@ -71,12 +71,37 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     metrics = json.loads((trained / "artifacts/eval/metrics.json").read_text())
     for split in ("sim", "real_scraper", "real_crayon"):
         for variant in VARIANTS:
-            assert 0.0 <= metrics[f"{split}.{variant}.f1"] <= 1.0 or metrics[f"{split}.{variant}.f1"] is None
+            f1 = metrics[f"{split}.{variant}.f1"]
+            assert f1 is None or 0.0 <= f1 <= 1.0
             assert metrics[f"{split}.{variant}.force_mse"] >= 0.0
     assert "real_scraper.aligned.f1_oracle" in metrics and "sim.aligned.f1_oracle" not in metrics
     assert not any(k.startswith("real_peeler.") for k in metrics)  # qualitative only
+    for split in ("sim", "real_scraper", "real_crayon"):
+        for suffix in ("", "_oracle") if split != "sim" else ("",):
+            assert f"{split}.aligned.f1_cal{suffix}" in metrics
+            # no probability head trained: its F1 is n/a, not a score of an untrained head
+            for m in ("f1", "f1_frame", "f1_cal"):
+                assert metrics[f"{split}.no-prob.{m}{suffix}"] is None
+                assert metrics[f"{split}.no-prob.{m}{suffix}.diff"] is None
+            # every other variant against aligned: difference, its interval, p (none for aligned itself)
+            for variant in VARIANTS:
+                for m in ("f1", "f1_cal", "f1_frame", "force_mse", "force_nmse"):
+                    keys = [f"{split}.{variant}.{m}{suffix}.{c}" for c in ("diff", "diff_lo", "diff_hi", "p")]
+                    if variant == "aligned":
+                        assert not any(k in metrics for k in keys)
+                        continue
+                    diff, lo, hi, p = (metrics[k] for k in keys)
+                    if diff is not None and lo is not None:
+                        assert lo <= hi and 0.0 <= p <= 1.0
     tables = (trained / "artifacts/eval/tables.md").read_text()
-    assert "real_crayon — the class unseen" in tables and "p vs aligned" in tables
+    assert "real_crayon — the class unseen" in tables and "Δ f1 vs aligned [interval], p" in tables
+    assert "| no-prob | n/a | n/a | n/a |" in tables  # f1, f1_cal, f1_frame
+    threshold = json.loads((trained / "artifacts/models/aligned/config.json").read_text()).get("threshold")
+    if threshold is None:  # a training stage that writes no threshold yet: the fallback, flagged
+        assert "aligned 0.500 †" in tables and "| aligned † |" in tables
+    else:
+        assert f"aligned {threshold:.3f}," in tables and "| aligned |" in tables
+    assert "no-prob n/a (no probability head)" in tables
 
 
 def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: Path, tmp_path: Path) -> None:
@@ -89,6 +114,7 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     run_stage("report", "params.yaml", root=trained)
     page = (trained / "artifacts/report/index.html").read_text()
     assert "<table>" in page and "real_crayon" in page and "Training curves" in page
+    assert "<td>no-prob</td><td class=\"num\">n/a</td>" in page  # the untrained head's F1
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     from learning.report import plotly_js
 
