@@ -129,7 +129,7 @@ train:
     translation: 0.05
     rotation_deg: 15.0
     warmup_steps: 4
-  scratch_lr:
+  scratch_lr: 0.0005
   scratch_epochs:
   val_fraction: 0.2
   jitter: 0.001

@@ -335,8 +335,12 @@ def _finite(x: float | None) -> bool:
 
 
 def fmt_number(x: float | None, sign: bool = False) -> str:
-    """Three decimals (a sign when asked), or n/a when missing or not finite."""
-    return (f"{x:+.3f}" if sign else f"{x:.3f}") if _finite(x) else NA
+    """Three decimals, or three significant digits below 0.01 (force MSEs in N^2 are ~1e-4), a sign
+    when asked; n/a when missing or not finite."""
+    if not _finite(x):
+        return NA
+    small = x != 0 and abs(x) < 0.01  # type: ignore[arg-type, operator]
+    return f"{x:{'+' if sign else ''}.{'3g' if small else '3f'}}"
 
 
 def fmt_interval(value: float | None, lo: float | None, hi: float | None, sign: bool = False) -> str:

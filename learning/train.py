@@ -5,7 +5,8 @@ linear lr warm-up over the first `warmup_steps` optimizer steps (small batches s
 network; the paper's batch 320 does not need one). Stage 1 (sim) trains from scratch; stage 2 (real
 alignment) fine-tunes from the stage-1 state_dict.
 
-What `train` returns is what gets saved and evaluated: the best epoch's weights with their BatchNorm
+What `train` returns is what gets saved and evaluated: the best epoch's weights (the last without
+validation) with their BatchNorm
 statistics recalibrated over the training set (`recalibrate_batchnorm`). A few dozen steps at BN
 momentum 0.1 leave the running variances far from the batch variances the weights were trained with,
 and eval-mode outputs then collapse to the head's bias (docs/decisions.md).
@@ -141,7 +142,9 @@ def train(
     training loader (augmented like every epoch: the weights were trained on augmented batch
     statistics, and un-augmented clouds, with their smaller spread of absolute positions, would
     rescale what SA3 sees).
-    The best epoch is the one with the lowest validation loss (training loss without validation).
+    The best epoch is the one with the lowest validation loss; without validation it is the last one
+    (a training loss averaged over changing weights and fresh augmentations picks early, undertrained
+    epochs of a short run).
     """
     dev = torch.device(device)
     prev_det, prev_warn = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
@@ -173,7 +176,7 @@ def train(
             hist.val_loss.append(va["total"] if va is not None else float("nan"))
             hist.train_terms.append(tr)
             hist.val_terms.append(va or nan_terms)
-            if monitor < hist.best_loss:
+            if va is None or monitor < hist.best_loss:
                 hist.best_epoch, hist.best_loss = epoch, monitor
                 hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
             if log_fn is not None:

@@ -12,17 +12,18 @@ bootstrap interval and the paired p-value; null where not finite.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from learning.data import Augment, iterate_batches
+from learning.data import Augment, Sample, index_samples, iterate_batches
 from learning.evaluation import METRICS, FrameScores, compare, decision_threshold, frame_scores, per_frame_f1
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.report import (NA, contact_view, eval_table, standalone_html, threshold_notes, torque_correlation,
                              torque_figure, torque_from_forces)
-from learning.samples import FrameInputs, build_samples
+from learning.samples import FrameInputs, compose_sample
 from learning.train import load_checkpoint, predict
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
@@ -35,13 +36,23 @@ REFERENCE = "aligned"
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
 
 
-def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs]) -> tuple[np.ndarray, np.ndarray]:
+def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
+             indexed: dict[int, list[Sample]]) -> tuple[np.ndarray, np.ndarray]:
+    """Predictions of one variant's checkpoint on the frames.
+
+    The environment points of a frame are the same for every variant (the rng restarts), so clouds of
+    the same size share their indices: `indexed` caches them per cloud size across the variants.
+    """
     net = variant.net_config(NetConfig())
     model = ContactFieldNet(net)
     model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.name) / "weights.pt"))
-    rng = ctx.rng(7)  # the environment points of a frame are the same for every variant
-    samples = build_samples(frames, variant, rng, Augment.none(), net, ctx.params.train.env_points,
-                            ctx.params.train.env_radius)
+    rng = ctx.rng(7)
+    samples = [compose_sample(f, variant, rng, Augment.none(), ctx.params.train.env_points, ctx.params.train.env_radius)
+               for f in frames]
+    size = samples[0].xyz.shape[0] if samples else 0
+    if size not in indexed:
+        indexed[size] = index_samples(samples, net)
+    samples = [replace(s, indices=c.indices) for s, c in zip(samples, indexed[size], strict=True)]
     prob, force = predict(model, iterate_batches(samples, ctx.section.batch))
     return prob[:, : net.n_tool], force[:, : net.n_tool]
 
@@ -102,9 +113,10 @@ def run(ctx: StageContext) -> None:
             o_prob = oracle.array("prob").get_orthogonal_selection((frames,))
             o_force = oracle.array("force").get_orthogonal_selection((frames,))
         scores: dict[str, FrameScores] = {}
+        indexed: dict[int, list[Sample]] = {}  # clouds of this split by size, indexed once for every variant
         scores_oracle: dict[str, FrameScores] = {}
         for vi, name in enumerate(VARIANT_ORDER):
-            prob, force = _predict(ctx, VARIANTS[name], inputs)
+            prob, force = _predict(ctx, VARIANTS[name], inputs, indexed)
             views.collect(split, name, src, frames, inputs, prob, force,
                           (o_prob, o_force) if use_oracle else None)
             scored = prob if VARIANTS[name].use_prob else None  # no head trained: nothing to score

@@ -32,7 +32,7 @@ WEIGHTS = "weights.pt"
 
 
 #: frames of the training split, beyond the fitted ones, the decision threshold is chosen on
-CALIBRATION_FRAMES = 64
+CALIBRATION_FRAMES = 32
 
 
 def training_frames(ctx: StageContext, kind: str, n: int) -> tuple[list[FrameInputs], list[FrameInputs]]:
@@ -153,8 +153,9 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         threshold = _threshold(ctx, "sim", model, variant, net, cal, p.sim.batch, device)
     if variant.real_stage:
         pretrained = variant.sim_stage or variant.init_from is not None
+        scratch = p.real.model_copy(update={"warmup_steps": p.sim.warmup_steps})  # from scratch: the sim warm-up
         plan = (_Schedule(p.real, p.real.lr, p.real.epochs) if pretrained else
-                _Schedule(p.real, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
+                _Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
         fit, cal = training_frames(ctx, "real", p.real.frames)
         c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, fit, plan, device)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]

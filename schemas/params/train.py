@@ -30,7 +30,7 @@ class TrainParams(StrictModel):
                                        warmup_steps=8)
     real: StageSchedule = StageSchedule(frames=96, epochs=3, batch=8, lr=2e-4, translation=0.05, rotation_deg=15.0,
                                         warmup_steps=4)
-    scratch_lr: float | None = Field(None, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")
+    scratch_lr: float | None = Field(5e-4, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")
     scratch_epochs: int | None = Field(None, ge=0, le=10_000, description="epochs of a real stage trained from scratch; null: sim.epochs")
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description="episodes held out for validation")
     jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the seed's 0.01 exceeds the 5 mm contact scale")
