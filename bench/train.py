@@ -78,7 +78,9 @@ def _conv_layout(model: Any) -> None:
         for lin, bn in zip(mods[0::3], mods[1::3], strict=True):
             w = lin.weight.view(*lin.weight.shape, *([1] * (y.dim() - 2)))
             conv = F.conv2d if y.dim() == 4 else F.conv1d
-            y = F.relu(bn(conv(y, w)), inplace=True)
+            y = F.batch_norm(conv(y, w), bn.running_mean, bn.running_var, bn.weight, bn.bias, bn.training,
+                             bn.momentum, bn.eps)
+            y = F.relu(y, inplace=True)
         return y.movedim(1, -1)
 
     for m in model.modules():
