@@ -28,6 +28,8 @@ from learning.ops import compute_indices, index_points, three_interpolate
 #: cloud layout (DESIGN 7): tool points first, then environment, then tactile markers
 N_TOOL, N_ENV, N_TACTILE = 256, 512, 126
 N_POINTS = N_TOOL + N_ENV + N_TACTILE
+#: the force head's last layer starts at this fraction of torch's default init (near the all-zero force)
+FORCE_INIT_SCALE = 0.01
 #: marker grid of one pad (physics/pads.py: 7 rows x 9 columns, index = row * 9 + col), 2 pads
 PADS, GRID_ROWS, GRID_COLS = 2, 7, 9
 
@@ -189,7 +191,8 @@ class ContactFieldNet(nn.Module):
         # none; a random force head starts far above the all-zero prediction's error and, in a short
         # run, never comes down: force nMSE 6-10 against 1 for zero, measured in docs/decisions.md)
         nn.init.constant_(self.prob_head.out.bias, math.log(cfg.prob_prior / (1.0 - cfg.prob_prior)))
-        nn.init.zeros_(self.force_head.out.weight)
+        with torch.no_grad():  # near zero, not zero: the cosine loss's gradient grows as 1 / |f_pred|
+            self.force_head.out.weight.mul_(FORCE_INIT_SCALE)
         nn.init.zeros_(self.force_head.out.bias)
 
     def forward_raw(
