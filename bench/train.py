@@ -46,20 +46,18 @@ def _samples(n: int) -> list:
 
 @contextlib.contextmanager
 def _training_mode(threads: int, fill: bool) -> Iterator[None]:
-    """Deterministic algorithms as learning.train runs them, at a thread count, NaN-filling on or off."""
+    """learning.train's deterministic mode at a thread count, NaN-filling on or off."""
     import torch
 
-    prev = (torch.get_num_threads(), torch.are_deterministic_algorithms_enabled(),
-            torch.utils.deterministic.fill_uninitialized_memory)
+    from learning.train import deterministic_mode
+
+    prev = torch.get_num_threads()
     torch.set_num_threads(threads)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    torch.utils.deterministic.fill_uninitialized_memory = fill
     try:
-        yield
+        with deterministic_mode(fill):
+            yield
     finally:
-        torch.set_num_threads(prev[0])
-        torch.use_deterministic_algorithms(prev[1], warn_only=True)
-        torch.utils.deterministic.fill_uninitialized_memory = prev[2]
+        torch.set_num_threads(prev)
 
 
 def _conv_layout(model: Any) -> None:

@@ -18,8 +18,9 @@ The loss is computed on the tool points only: the first T points, T = the labels
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -147,12 +148,7 @@ def train(
     epochs of a short run).
     """
     dev = torch.device(device)
-    prev_det, prev_warn = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
-    prev_fill = torch.utils.deterministic.fill_uninitialized_memory
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    # every output buffer is written before it is read; NaN-filling each one costs a quarter of a step
-    torch.utils.deterministic.fill_uninitialized_memory = False
-    try:
+    with deterministic_mode():
         torch.manual_seed(seed)
         if init_state is not None:
             model.load_state_dict(init_state)
@@ -186,6 +182,21 @@ def train(
         recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev)
         hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
         return hist
+
+
+@contextlib.contextmanager
+def deterministic_mode(fill_uninitialized: bool = False) -> Iterator[None]:
+    """Deterministic torch algorithms for the block, the caller's settings restored afterwards.
+
+    fill_uninitialized: NaN-fill every new buffer (torch's default in deterministic mode). Off for
+    training: every output buffer is written before it is read, and the filling cost a quarter of a step.
+    """
+    prev_det, prev_warn = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    prev_fill = torch.utils.deterministic.fill_uninitialized_memory
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.utils.deterministic.fill_uninitialized_memory = fill_uninitialized
+    try:
+        yield
     finally:
         torch.use_deterministic_algorithms(prev_det, warn_only=prev_warn)
         torch.utils.deterministic.fill_uninitialized_memory = prev_fill
