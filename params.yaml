@@ -117,7 +117,7 @@ train:
     frames: 128
     epochs: 6
     batch: 8
-    lr: 0.001
+    lr: 0.0005
     translation: 0.1
     rotation_deg: 30.0
     warmup_steps: 8
@@ -125,7 +125,7 @@ train:
     frames: 96
     epochs: 3
     batch: 8
-    lr: 0.0002
+    lr: 0.0001
     translation: 0.05
     rotation_deg: 15.0
     warmup_steps: 4
