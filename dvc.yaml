@@ -27,6 +27,7 @@ stages:
     cmd: scf run stage simulate
     deps:
       - physics/__init__.py
+      - physics/coupling.py
       - physics/environment.py
       - physics/pads.py
       - physics/quiet.py
@@ -60,6 +61,7 @@ stages:
     cmd: scf run stage tactile
     deps:
       - physics/__init__.py
+      - physics/coupling.py
       - physics/effects/__init__.py
       - physics/effects/base.py
       - physics/effects/camera.py
@@ -100,6 +102,7 @@ stages:
     cmd: scf run stage label-prob
     deps:
       - physics/__init__.py
+      - physics/coupling.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
@@ -136,6 +139,7 @@ stages:
     cmd: scf run stage label-force
     deps:
       - physics/__init__.py
+      - physics/coupling.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
@@ -163,6 +167,7 @@ stages:
       - stages/label_force.py
       - artifacts/tools.zarr
       - artifacts/sim/dynamics.zarr
+      - artifacts/sim/label_prob.zarr
     params:
       - seed
       - label_force
@@ -173,6 +178,7 @@ stages:
     deps:
       - physics/__init__.py
       - physics/calibration.py
+      - physics/coupling.py
       - physics/effects/__init__.py
       - physics/effects/base.py
       - physics/effects/camera.py
@@ -293,6 +299,7 @@ stages:
     cmd: scf run stage replay
     deps:
       - physics/__init__.py
+      - physics/coupling.py
       - physics/effects/__init__.py
       - physics/effects/base.py
       - physics/effects/camera.py

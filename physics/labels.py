@@ -372,19 +372,40 @@ def episode_forces(
     d_thresh: float = -0.005,
     percentile: float = 98.0,
     frames_per_call: int = 4096,
+    sdf: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(force (F, P, 3), manifold total ‖Σ_j F_j n_j‖ (F,), label total ‖Σ_i f_i‖ (F,)) of one episode.
 
     label_forces makes the labels force-conserving (conserve_total), so the two totals are equal in
     every frame with a point within the gap; they are returned (and stored) so the invariant stays
-    inspectable on the artifact.
+    inspectable on the artifact. sdf (F, P): the signed distances of these points at these poses when
+    already known (the label-prob stage stores them: the same Open3D call on the same float32 points, so
+    the same values); None computes them here (episode_sdf).
     """
-    sdf = episode_sdf(geo, frames_per_call)
-    points = place_points(geo.points_tool, geo.poses)
+    n_frames, n_points = len(geo.poses), len(geo.points_tool)
+    if sdf is not None and np.shape(sdf) != (n_frames, n_points):
+        raise ValueError(f"sdf must have shape {(n_frames, n_points)}, got {np.shape(sdf)}")
+    offsets = _check_offsets(contacts.offsets, n_frames, len(contacts.normal_force))
+    counts = np.diff(offsets)
+    # A frame without contacts has zero labels and zero totals whatever its points do, and every step below is
+    # per frame, so only the frames with contacts are placed, labelled and clipped (same values, bit for bit).
+    hit = np.flatnonzero(counts > 0)
+    forces = np.zeros((n_frames, n_points, 3))
+    manifold_total, label_total = np.zeros(n_frames), np.zeros(n_frames)
+    if len(hit) == 0:
+        return forces, manifold_total, label_total
+    poses = geo.poses[hit]
+    if sdf is None:
+        sdf_hit = episode_sdf(EpisodeGeometry(geo.points_tool, poses, geo.environment), frames_per_call)
+    else:
+        sdf_hit = np.asarray(sdf, dtype=np.float64)[hit]
+    sub_offsets = np.concatenate([[0], np.cumsum(counts[hit])])
+    points = place_points(geo.points_tool, poses)
     contact_force = contacts.normal * contacts.normal_force[:, None]
-    forces = label_forces(
-        points, sdf, contacts.pos_world, contact_force, contacts.offsets,
+    f = label_forces(
+        points, sdf_hit, contacts.pos_world, contact_force, sub_offsets,
         lambda_dist=lambda_dist, d_thresh=d_thresh, percentile=percentile,
     )
-    manifold_total, label_total = frame_totals(forces, contact_force, contacts.offsets)
+    forces[hit] = f
+    manifold_total[hit], label_total[hit] = frame_totals(f, contact_force, sub_offsets)
     return forces, manifold_total, label_total

@@ -35,7 +35,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +48,7 @@ with quiet_stdout():  # pybullet prints its build time on import
     import pybullet as p
     from pybullet_utils import bullet_client
 
+from physics import coupling
 from physics.environment import Environment
 from physics.pads import PadModel, skew
 from physics.tasks import (
@@ -452,17 +456,8 @@ def _build_world(c: bullet_client.BulletClient, tool: ToolGeometry, env: Environ
 # ---------------------------------------------------------------------------------------------
 
 
-def _rotvec3(r: np.ndarray) -> np.ndarray:
-    """Rotation vector of one 3x3 rotation (angle < pi), scalar arithmetic for speed."""
-    vx, vy, vz = 0.5 * (r[2, 1] - r[1, 2]), 0.5 * (r[0, 2] - r[2, 0]), 0.5 * (r[1, 0] - r[0, 1])
-    s = math.sqrt(vx * vx + vy * vy + vz * vz)
-    theta = math.atan2(s, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0))
-    k = theta / s if s > 1e-12 else 1.0
-    return np.array([vx * k, vy * k, vz * k])
-
-
 def _expmap3(w: np.ndarray) -> np.ndarray:
-    """Rodrigues for one rotation vector, scalar arithmetic (this runs every internal step)."""
+    """Rodrigues for one rotation vector (the initial sag; physics.coupling has the per-step one)."""
     x, y, z = float(w[0]), float(w[1]), float(w[2])
     theta = math.sqrt(x * x + y * y + z * z)
     if theta < 1e-12:
@@ -477,22 +472,6 @@ def _expmap3(w: np.ndarray) -> np.ndarray:
     )
 
 
-def _quat3(q: tuple) -> np.ndarray:
-    """Rotation matrix of one unit quaternion xyzw, scalar arithmetic."""
-    x, y, z, w = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
 def _initial_sag(k: np.ndarray, c_g: np.ndarray, mass: float, r_hand: np.ndarray, g: float) -> np.ndarray:
     """delta that holds the tool's weight at rest (COM at c_g in G), so episodes start without a drop."""
     weight = r_hand.T @ np.array([0.0, 0.0, -mass * g])
@@ -500,15 +479,24 @@ def _initial_sag(k: np.ndarray, c_g: np.ndarray, mass: float, r_hand: np.ndarray
     return np.linalg.solve(k, w)
 
 
+_CLIENTS = threading.local()
+
+
+def _client() -> bullet_client.BulletClient:
+    """This thread's DIRECT client, connected once: connecting costs 3-7 ms, a few percent of an episode, and
+    every episode starts with resetSimulation (_build_world), so reuse changes no byte (tests/physics/test_scene.py).
+    Keyed by pid as well: a forked worker must not share its parent's client."""
+    c = getattr(_CLIENTS, "client", None)
+    if c is None or _CLIENTS.pid != os.getpid():
+        with quiet_stdout():  # and "argv[0]=" on every connect
+            c = bullet_client.BulletClient(connection_mode=p.DIRECT)
+        _CLIENTS.client, _CLIENTS.pid = c, os.getpid()
+    return c
+
+
 def simulate_episode(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None) -> EpisodeRecord:
-    """Run one episode in a private DIRECT pybullet client; deterministic for a given (tool, spec, cfg)."""
-    cfg = cfg or SceneConfig()
-    with quiet_stdout():  # and "argv[0]=" on every connect
-        client = bullet_client.BulletClient(connection_mode=p.DIRECT)
-    try:
-        return _simulate(client, tool, spec, cfg)
-    finally:
-        client.disconnect()
+    """Run one episode in this thread's DIRECT pybullet client; deterministic for a given (tool, spec, cfg)."""
+    return _simulate(_client(), tool, spec, cfg or SceneConfig())
 
 
 def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig) -> EpisodeRecord:
@@ -557,77 +545,52 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
     q_mat = dt * a_inv
     m_over_dt = m_sp / dt
 
-    get_pose, get_vel = c.getBasePositionAndOrientation, c.getBaseVelocity
-    apply_f, apply_t, step = c.applyExternalForce, c.applyExternalTorque, c.stepSimulation
-    body, world_frame = world.tool, p.WORLD_FRAME
-    inv_m, inv_i = 1.0 / cfg.hand_mass, 1.0 / cfg.hand_inertia
-
-    def relative(pc: tuple, qc: tuple, vc: tuple, wc: tuple) -> tuple[np.ndarray, np.ndarray]:
-        """delta and delta_dot from pybullet's COM state and the (current) hand state."""
-        pc_a = np.asarray(pc)
-        r_c = _quat3(qc)
-        p_g = pc_a + r_c @ p_cg
-        rt = r_h.T
-        off = p_g - p_h
-        delta = np.concatenate([rt @ off, _rotvec3(rt @ (r_c @ r_cg))])
-        wc_a = np.asarray(wc)
-        v_g = np.asarray(vc) + _cross(wc_a, p_g - pc_a)
-        nu = np.concatenate([rt @ (v_g - v_h - _cross(w_h, off)), rt @ (wc_a - w_h)])
-        return delta, nu
+    # pybullet's functions with the client id passed positionally: bullet_client's partials merge a kwargs
+    # dict on every call, which cost as much as the call
+    get_pose, get_vel = p.getBasePositionAndOrientation, p.getBaseVelocity
+    apply_f, apply_t, step = p.applyExternalForce, p.applyExternalTorque, p.stepSimulation
+    cid, body, world_frame = c._client, world.tool, p.WORLD_FRAME
+    # the per-step arithmetic is one compiled call (physics.coupling): numpy on 3- and 6-vectors cost four
+    # times the pybullet step itself
+    tg = coupling.pack_targets(tgt_p, tgt_v, tgt_r, tgt_w)
+    mats = np.ascontiguousarray(np.stack([k_mat, d_mat, b_mat, p_nu, q_mat, m_over_dt]), dtype=np.float64)
+    cst = coupling.pack_constants(p_cg, r_cg, c_g, ff_force, kp, kd, kr, kdr, 1.0 / cfg.hand_mass,
+                                  1.0 / cfg.hand_inertia, dt, implicit)
+    # f_prev: grasp wrench on the tool in the previous step (G, about G's origin)
+    st = coupling.pack_state(p_h, r_h, v_h, w_h, -(k_mat @ delta0), np.zeros(6))
+    rel = np.zeros(12)
+    relative, substep = coupling.relative, coupling.substep
 
     rec_com = np.zeros((n_frames, 3))
     rec_comq = np.zeros((n_frames, 4))
     rec_hp = np.zeros((n_frames, 3))
     rec_hr = np.zeros((n_frames, 3, 3))
-    rec_delta = np.zeros((n_frames, 6))
-    rec_nu = np.zeros((n_frames, 6))
+    rec_rel = np.zeros((n_frames, 12))
     contacts: list[list[tuple]] = []
 
-    f_prev = -(k_mat @ delta0)  # grasp wrench on the tool in the previous step (G, about G's origin)
-    nu_prev = np.zeros(6)
     for frame in range(n_frames):
-        pc, qc = get_pose(body)
-        vc, wc = get_vel(body)
-        delta, nu = relative(pc, qc, vc, wc)
+        pose = get_pose(body, cid)
+        relative(pose, get_vel(body, cid), st, cst, rel)
+        delta = rel[:6]
         if not (np.all(np.isfinite(delta)) and np.linalg.norm(delta[:3]) <= cfg.max_delta_translation
                 and np.linalg.norm(delta[3:]) <= cfg.max_delta_rotation):  # fmt: skip
             raise SimulationUnstable(
                 f"{spec.category}/{spec.task}: in-hand displacement {delta} at t = {frame / cfg.record_hz:.3f} s "
                 f"(coupling {cfg.coupling}, {cfg.substeps} substeps)"
             )
-        rec_com[frame], rec_comq[frame] = pc, qc
-        rec_hp[frame], rec_hr[frame] = p_h, r_h
-        rec_delta[frame], rec_nu[frame] = delta, nu
-        contacts.append(_read_contacts(c, world, cfg.contact_distance))
+        rec_com[frame], rec_comq[frame] = pose
+        rec_hp[frame], rec_hr[frame] = st[0:3], st[3:12].reshape(3, 3)
+        rec_rel[frame] = rel
+        contacts.append(_read_contacts(c, world, cfg.contact_distance))  # the manifold is only read per frame
         if frame == n_frames - 1:
             break
         for i in range(frame * spf, (frame + 1) * spf):
-            if i > frame * spf:
-                pc, qc = get_pose(body)
-                vc, wc = get_vel(body)
-                delta, nu = relative(pc, qc, vc, wc)
-            kd_delta = k_mat @ delta
-            if implicit:
-                f_other = m_over_dt @ (nu - nu_prev) - f_prev
-                nu_next = p_nu @ nu + q_mat @ (f_other - kd_delta)
-                f_tool = -kd_delta - b_mat @ nu_next
-            else:
-                f_tool = -kd_delta - d_mat @ nu
-            f_prev, nu_prev = f_tool, nu
-            force = r_h @ f_tool[:3]
-            torque = r_h @ f_tool[3:]  # about the hand's G origin
-            pc_a = np.asarray(pc)
-            apply_f(body, -1, force.tolist(), pc, world_frame)
-            apply_t(body, -1, (torque + _cross(p_h - pc_a, force)).tolist(), world_frame)
-            # hand: impedance toward the target, plus the grasp wrench (the reaction), own weight compensated
-            e_r = _rotvec3(tgt_r[i] @ r_h.T)
-            acc = (kp * (tgt_p[i] - p_h) + kd * (tgt_v[i] - v_h) - force + ff_force) * inv_m
-            alpha = (kr * e_r + kdr * (tgt_w[i] - w_h) - torque + _cross(r_h @ c_g, ff_force)) * inv_i
-            v_h = v_h + dt * acc
-            p_h = p_h + dt * v_h
-            w_h = w_h + dt * alpha
-            r_h = _expmap3(w_h * dt) @ r_h
-            step()
+            pose = get_pose(body, cid)
+            force, torque = substep(pose, get_vel(body, cid), i, st, tg, mats, cst, rel)
+            apply_f(body, -1, force, pose[0], world_frame, cid)
+            apply_t(body, -1, torque, world_frame, cid)
+            step(cid)
+    rec_delta, rec_nu = rec_rel[:, :6].copy(), rec_rel[:, 6:].copy()
 
     # ---- assemble the record (vectorized) ----
     t = np.arange(n_frames) / cfg.record_hz
@@ -709,23 +672,21 @@ def _phases(in_contact: np.ndarray) -> np.ndarray:
     return phase
 
 
-def bare_step_rate(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None, steps: int = 2000) -> float:
+def bare_step_rate(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None, steps: int = 2000,
+                   clock: Callable[[], float] = time.perf_counter) -> float:
     """Internal steps per second of bare pybullet stepping of the same scene (no pad forces, no recording).
 
-    For the benchmark's ratio against simulate_episode; this is the only place that reads a clock.
+    For the benchmark's ratio against simulate_episode; this is the only place that reads a clock (`clock`:
+    time.process_time gives steps per CPU-second). Same client and the same direct call as _simulate.
     """
     cfg = cfg or SceneConfig()
-    with quiet_stdout():
-        c = bullet_client.BulletClient(connection_mode=p.DIRECT)
-    try:
-        _, hand_traj = plan_trajectories(tool, spec)
-        tp, _, tr, _ = hand_traj.evaluate(np.zeros(1))
-        x_wt = _pose_matrix(tp[0], tr[0]) @ np.linalg.inv(rest_grasp(tool, spec))
-        _build_world(c, tool, spec.environment, cfg, x_wt)
-        step = c.stepSimulation
-        start = time.perf_counter()
-        for _ in range(steps):
-            step()
-        return steps / (time.perf_counter() - start)
-    finally:
-        c.disconnect()
+    c = _client()
+    _, hand_traj = plan_trajectories(tool, spec)
+    tp, _, tr, _ = hand_traj.evaluate(np.zeros(1))
+    x_wt = _pose_matrix(tp[0], tr[0]) @ np.linalg.inv(rest_grasp(tool, spec))
+    _build_world(c, tool, spec.environment, cfg, x_wt)
+    step, cid = p.stepSimulation, c._client
+    start = clock()
+    for _ in range(steps):
+        step(cid)
+    return steps / (clock() - start)

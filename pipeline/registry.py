@@ -139,7 +139,7 @@ STAGES: tuple[Stage, ...] = (
         name="label-force",
         module="stages.label_force",
         sections=("label_force",),
-        inputs=("tools", "dynamics"),
+        inputs=("tools", "dynamics", "label_prob"),  # reads label-prob's signed distances (docs/decisions.md #13)
         outputs=("label_force",),
         description="contact forces extrapolated from the manifold to every tool point",
     ),

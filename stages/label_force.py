@@ -1,4 +1,8 @@
-"""Stage `label-force`: contact forces extrapolated from the manifold onto every tool point."""
+"""Stage `label-force`: contact forces extrapolated from the manifold onto every tool point.
+
+The signed distance of every point in every frame is read from label-prob's `sdf` (the same Open3D call on the
+same points), not recomputed: that was most of this stage's time (bench/README.md, docs/decisions.md #13).
+"""
 
 from __future__ import annotations
 
@@ -12,14 +16,16 @@ from stages.common import ContactReader, episode_slices
 
 def run(ctx: StageContext) -> None:
     p = ctx.section
-    tools, dyn = ctx.read("tools"), ctx.read("dynamics")
+    tools, dyn, prob = ctx.read("tools"), ctx.read("dynamics"), ctx.read("label_prob")
     points, env, ep_tool = tools.numpy("points"), dyn.numpy("environment"), dyn.numpy("episode_tool")
     poses, n = dyn.reader("tool_pose"), int(dyn.numpy("frame_offsets")[-1])
+    sdf = prob.reader("sdf")
     contacts = ContactReader(dyn)
     items = (  # lazily, episode by episode
         (
             EpisodeGeometry(points[ep_tool[e]].astype(np.float64), poses.read(frames.start, frames.stop), env[e]),
             EpisodeContacts(**contacts.read(frames)),
+            sdf.read(frames.start, frames.stop).astype(np.float64),  # float32 on disk: exact, as episode_sdf made it
         )
         for e, frames in episode_slices(dyn)
     )
@@ -27,12 +33,13 @@ def run(ctx: StageContext) -> None:
     force, manifold, label = (w.appender(k, n) for k in ("force", "manifold_normal_total", "label_normal_total"))
     for f, m, lt in iter_items(
         _label, items, label="label-force", total=len(env),
-        lambda_dist=p.lambda_dist, d_thresh=p.d_thresh, percentile=p.percentile, frames_per_call=p.frames_per_call,
+        lambda_dist=p.lambda_dist, d_thresh=p.d_thresh, percentile=p.percentile,
     ):
         force.append(f)
         manifold.append(m)
         label.append(lt)
 
 
-def _label(item: tuple[EpisodeGeometry, EpisodeContacts], **kwargs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return episode_forces(*item, **kwargs)
+def _label(item: tuple[EpisodeGeometry, EpisodeContacts, np.ndarray], **kwargs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    geo, contacts, sdf = item
+    return episode_forces(geo, contacts, sdf=sdf, **kwargs)

@@ -439,3 +439,33 @@ def test_sim_labels_and_socp_pseudo_labels_share_the_total() -> None:
         manifold, label = frame_totals(labels, fs, offsets)
         assert manifold[0] == pytest.approx(2.0, rel=1e-15)
         assert label[0] == pytest.approx(manifold[0], rel=rtol)
+
+
+def test_episode_forces_labels_only_contact_frames_with_the_same_bits() -> None:
+    """episode_forces labels only the frames with contacts and may take the stored SDF; both give, bit for bit,
+    label_forces + frame_totals over the whole episode (what label_force.zarr held before issue 18)."""
+    from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces, episode_sdf
+
+    rng = np.random.default_rng(11)
+    n_frames, n_pts = 9, 40
+    pts_tool = rng.uniform(-0.01, 0.01, size=(n_pts, 3))
+    poses = np.zeros((n_frames, 7))
+    poses[:, :2] = XY
+    poses[:, 2] = TABLE_Z + np.linspace(0.02, -0.002, n_frames)  # descends through the table top
+    poses[:, 3:] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(n_frames, 3))).as_quat()
+    geo = EpisodeGeometry(pts_tool, poses, Environment(table_z=TABLE_Z).to_vector())
+    counts = np.array([0, 0, 2, 0, 3, 1, 0, 4, 0])
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    c = int(offsets[-1])
+    contacts = EpisodeContacts(offsets=offsets, pos_world=rng.uniform(-0.01, 0.01, size=(c, 3)) + poses[0, :3],
+                               normal=np.tile([0.0, 0.0, 1.0], (c, 1)), normal_force=rng.uniform(0.1, 2.0, size=c))
+    sdf = episode_sdf(geo)
+    cforce = contacts.normal * contacts.normal_force[:, None]
+    want = label_forces(place_points(pts_tool, poses), sdf, contacts.pos_world, cforce, offsets)
+    want_totals = frame_totals(want, cforce, offsets)
+    for got in (episode_forces(geo, contacts), episode_forces(geo, contacts, sdf=sdf.astype(np.float32))):
+        assert got[0].tobytes() == want.tobytes()
+        assert got[1].tobytes() == want_totals[0].tobytes() and got[2].tobytes() == want_totals[1].tobytes()
+    assert np.any(want != 0) and np.all(want[counts == 0] == 0)
+    with pytest.raises(ValueError, match="sdf must have shape"):
+        episode_forces(geo, contacts, sdf=sdf[1:])
