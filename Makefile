@@ -3,8 +3,11 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+LOCK   := requirements.lock
+PIP_VERSION := 26.3.1
+PIP_TOOLS_VERSION := 7.6.2
 
-.PHONY: setup sysdeps browser demo test test-all bench clean-artifacts
+.PHONY: setup sysdeps browser demo test test-all bench lock clean-artifacts
 
 setup: sysdeps $(STAMP)
 
@@ -32,11 +35,24 @@ ifneq ($(strip $(BROWSER)),)
 	$(call apt_install,$(BROWSER),note: chromium is missing (the report browser test will be skipped),true)
 endif
 
-$(STAMP): pyproject.toml
+# The exact versions of requirements.lock (pip, with pip's own index configuration: torch is the CPU build
+# 2.13.0+cpu), then the project itself without resolving anything again (setuptools comes from the lock).
+$(STAMP): pyproject.toml $(LOCK)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q "pip==$(PIP_VERSION)"
+	$(BIN)/python -m pip install -q -r $(LOCK)
+	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
+
+# Refresh requirements.lock after editing pyproject.toml's dependencies: keeps every existing pin that still
+# fits and resolves only what changed; `make lock UPGRADE=1` moves every pin to the newest allowed version.
+# Then `make setup` (or `make test`) installs it. pip-tools' resolver, never uv or poetry: on these machines
+# they bypass the CPU torch wheel pip finds and pull a multi-GB CUDA build.
+lock:
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q "pip==$(PIP_VERSION)" "pip-tools==$(PIP_TOOLS_VERSION)"
+	$(BIN)/pip-compile --quiet --strip-extras --allow-unsafe --no-emit-index-url --no-emit-find-links \
+	  --extra dev $(if $(UPGRADE),--upgrade) --output-file $(LOCK) pyproject.toml
 
 demo: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/scf run

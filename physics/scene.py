@@ -48,7 +48,6 @@ with quiet_stdout():  # pybullet prints its build time on import
     import pybullet as p
     from pybullet_utils import bullet_client
 
-from physics import coupling
 from physics.environment import Environment
 from physics.pads import PadModel, skew
 from physics.tasks import (
@@ -484,7 +483,7 @@ _CLIENTS = threading.local()
 
 def _client() -> bullet_client.BulletClient:
     """This thread's DIRECT client, connected once: connecting costs 3-7 ms, a few percent of an episode, and
-    every episode starts with resetSimulation (_build_world), so reuse changes no byte (tests/physics/test_scene.py).
+    every episode starts with resetSimulation (_build_world), so reuse changes no byte (tests/physics/test_coupling.py).
     Keyed by pid as well: a forked worker must not share its parent's client."""
     c = getattr(_CLIENTS, "client", None)
     if c is None or _CLIENTS.pid != os.getpid():
@@ -500,6 +499,8 @@ def simulate_episode(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | N
 
 
 def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig) -> EpisodeRecord:
+    from physics import coupling  # numba: imported by the stages that step pybullet, not by every reader of scene's types
+
     pad = spec.pad_model(tool)
     k_mat, d_mat = pad.stiffness(), pad.damping_matrix()
     grasp = rest_grasp(tool, spec)

@@ -53,6 +53,25 @@ def write_params(path: Path, *overrides: dict) -> Path:
     return path
 
 
+# Heavy tests kept out of the default run so `make test` stays within 6 minutes on 2 cores (issue 18); `make
+# test-all` runs them. Each is listed with the default-run tests that still cover its path. (Marked here, beside
+# the suite's other run policy, rather than in the owners' files; a @pytest.mark.slow there is equivalent.)
+SLOW_ONLY = {
+    "tests/diagnose/test_hidden_effects.py::test_null_world_accepts_nothing":
+        "the diagnose search on a world: test_planted_library_effect_is_found_and_closes_the_gap[*], "
+        "tests/stages/test_diagnose_stage.py",
+    "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network":
+        "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py",
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before the mark plugin deselects by -m
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.nodeid in SLOW_ONLY:
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(autouse=True)
 def _synchronous_dask(monkeypatch: pytest.MonkeyPatch) -> None:
     """In-process scheduler by default: tests that compare schedulers set SCF_DASK_ADDRESS themselves."""
@@ -91,17 +110,43 @@ def _run_tiny(root: Path, stages: tuple[str, ...]) -> Path:
     return root
 
 
+def _built_once(tmp_path_factory: pytest.TempPathFactory, name: str, stages: tuple[str, ...]) -> Path:
+    """A root with `stages` run on the tiny config, built once per test run and copied for this process.
+
+    Under pytest-xdist every worker is its own process with its own session fixtures; building the same
+    artifacts in each would repeat the work, and sharing one root would let workers race on what tests run
+    into it (train stages, replay). So the first worker builds it in the run's shared temp dir under a file
+    lock, and every worker (or the only process without xdist) uses a private copy. The bytes are the same
+    whichever process built them (the pipeline's determinism), and provenance records relative paths.
+    """
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        return _run_tiny(tmp_path_factory.mktemp(name), stages)
+    from filelock import FileLock
+
+    shared = tmp_path_factory.getbasetemp().parent / f"shared-{name}"
+    with FileLock(f"{shared}.lock"):
+        if not (shared / ".complete").is_file():
+            shutil.rmtree(shared, ignore_errors=True)  # a worker that died half-way
+            shared.mkdir()
+            _run_tiny(shared, stages)
+            (shared / ".complete").touch()
+    root = tmp_path_factory.mktemp(name) / "root"
+    shutil.copytree(shared, root, ignore=shutil.ignore_patterns(".complete"))
+    return root
+
+
 @pytest.fixture(scope="session")
 def tiny_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A root with every data stage run on the tiny config (sim and the tiny world); train stages not run."""
+    """A root with every data stage run on the tiny config (sim and the tiny world); train stages not run.
+    Private to this process: tests may run further stages into it."""
     stages = ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real")
-    return _run_tiny(tmp_path_factory.mktemp("pipeline"), stages)
+    return _built_once(tmp_path_factory, "pipeline", stages)
 
 
 @pytest.fixture(scope="session")
 def tiny_tools(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """artifacts/tools.zarr of the tiny params, built once; copy it before modifying."""
-    return _run_tiny(tmp_path_factory.mktemp("tiny"), ("tools",)) / "artifacts" / "tools.zarr"
+    return _built_once(tmp_path_factory, "tiny", ("tools",)) / "artifacts" / "tools.zarr"
 
 
 def copy_tree(src: Path, dst: Path) -> Path:
