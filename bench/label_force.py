@@ -5,9 +5,10 @@ stage's defaults (lambda_dist 50, d_thresh -5 mm, percentile 98) and the signed 
 them from label_prob.zarr (float32 there, widened): placing, kernel extrapolation, per-frame clipping, force
 conservation, the two totals. Raw: the bare extrapolation core in numpy on the same already-placed points,
 the same SDF and the same contacts, one shot with no chunking or checks: w_ij = 1/(1 + (lambda |x_j - p_i|)^2),
-per-frame segment sums by np.add.reduceat, depth modulation. Target ours/raw >= 0.4 (issue 18). A second
-line, label_force[recompute sdf], is the path before issue 18 (episode_forces computing the SDF itself, as the
-measure stage's world oracle still does); the JSON splits ours into SDF / extrapolation / clipping.
+per-frame segment sums by np.add.reduceat, depth modulation. Both in CPU seconds; target ours/raw >= 0.4
+(issue 18). A second line, label_force[recompute sdf], is the path before issue 18 (episode_forces computing
+the SDF itself, as the measure stage's world oracle still does; its CPU seconds include Open3D's threads); the
+JSON splits ours into SDF / extrapolation / clipping.
 """
 
 from __future__ import annotations
@@ -72,8 +73,12 @@ def run() -> dict[str, Any]:
     t_sdf = measure(lambda: episode_sdf(geo))
     t_clip = measure(lambda: clip_magnitudes(ref, 98.0))
     return {
-        "rows": [row("label_force", "frames/s", frames / t_ours.wall, frames / t_raw.wall, target=0.4),
-                 row("label_force[recompute sdf]", "frames/s", frames / t_full.wall, frames / t_raw_full.wall)],
+        # CPU seconds of this process (both sides are single-threaded numpy; a busy neighbour on the shared
+        # cores inflates wall time at random), wall ratios in the JSON
+        "rows": [row("label_force", "frames/cpu-s", frames / t_ours.cpu, frames / t_raw.cpu, target=0.4),
+                 row("label_force[recompute sdf]", "frames/cpu-s", frames / t_full.cpu, frames / t_raw_full.cpu)],
+        "wall_ratio": t_raw.wall / t_ours.wall,
+        "wall_ratio_recompute_sdf": t_raw_full.wall / t_full.wall,
         "episode": {"category": CATEGORY, "frames": frames, "frames_with_contacts": int(nonempty.sum()),
                     "contacts": int(len(contacts.normal_force)), "points_per_frame": int(len(geo.points_tool))},
         "breakdown_frames_per_s": {

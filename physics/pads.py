@@ -132,8 +132,11 @@ class PadModel:
 
     def _point_motion(self, delta: np.ndarray) -> np.ndarray:
         """Displacement of the tool material at each marker, in pad axes (..., 2, 63, 3)."""
-        d = np.einsum("smai,...i->...sma", self.jacobians(), delta)
-        return np.einsum("sba,...sma->...smb", PAD_AXES, d)
+        # the pad axes folded into the Jacobian once, then one BLAS matmul over all frames: the two einsums
+        # over (frames, 2, 63, 3, 6) it replaced were 10 % of a simulated episode (issue 18)
+        local = np.einsum("sba,smai->smbi", PAD_AXES, self.jacobians()).reshape(PADS * MARKERS * 3, 6)
+        delta = np.asarray(delta, dtype=float)
+        return (delta @ local.T).reshape(delta.shape[:-1] + (PADS, MARKERS, 3))
 
     def marker_loads(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pressure (..., 2, 63) and traction (..., 2, 63, 2) on the gel for in-hand displacement delta (..., 6)."""
