@@ -12,6 +12,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
+# pytest-xdist's workers start with COLUMNS=80 and LINES=24 in their environment; rich reads COLUMNS once, when a
+# Console is made (pipeline.cli's, at import), so a CLI test's env={"COLUMNS": ...} would not reach it there
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("COLUMNS", "LINES"):
+        os.environ.pop(_var, None)
+
 TINY = {
     "seed": 7,
     "tools": {"per_category": 1, "dense_samples": 2048},
