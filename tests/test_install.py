@@ -5,6 +5,7 @@ satisfies the declaration. `make setup` installs the lock; `make lock` refreshes
 from __future__ import annotations
 
 import ast
+import functools
 import importlib.metadata as md
 import re
 import sys
@@ -53,8 +54,13 @@ def _imports(dirs: tuple[str, ...]) -> dict[str, str]:
     return found
 
 
+@functools.cache
+def _module_distributions() -> dict[str, list[str]]:
+    return md.packages_distributions()  # reads every installed distribution's file list: once
+
+
 def _distribution(module: str) -> set[str]:
-    dists = md.packages_distributions().get(module)
+    dists = _module_distributions().get(module)
     if not dists:
         pytest.fail(f"{module!r} is imported but no installed distribution provides it")
     return {canonicalize_name(d) for d in dists}
