@@ -61,8 +61,9 @@ def _rotvec(r00: float, r01: float, r02: float, r10: float, r11: float, r12: flo
 
 
 @njit(cache=True)
-def relative(pose: tuple, vel: tuple, st: np.ndarray, cst: np.ndarray, rel: np.ndarray) -> None:
-    """delta and delta_dot into rel from pybullet's COM state (pose, velocity tuples) and the hand state."""
+def relative(pose: tuple, vel: tuple, st: np.ndarray, cst: np.ndarray, rel: np.ndarray) -> tuple[float, float]:
+    """delta and delta_dot into rel from pybullet's COM state (pose, velocity tuples) and the hand state;
+    returns (|delta translation|, |delta rotation|) for the caller's range check (NaN if delta is not finite)."""
     (px, py, pz), (qx, qy, qz, qw) = pose
     (vx, vy, vz), (wx, wy, wz) = vel
     # R_c from the quaternion
@@ -97,6 +98,8 @@ def relative(pose: tuple, vel: tuple, st: np.ndarray, cst: np.ndarray, rel: np.n
     for i in range(3):
         rel[6 + i] = st[3 + i] * dvx + st[6 + i] * dvy + st[9 + i] * dvz
         rel[9 + i] = st[3 + i] * dwx + st[6 + i] * dwy + st[9 + i] * dwz
+    return (math.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]),
+            math.sqrt(rel[3] * rel[3] + rel[4] * rel[4] + rel[5] * rel[5]))
 
 
 @njit(cache=True)

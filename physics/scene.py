@@ -571,12 +571,10 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
 
     for frame in range(n_frames):
         pose = get_pose(body, cid)
-        relative(pose, get_vel(body, cid), st, cst, rel)
-        delta = rel[:6]
-        if not (np.all(np.isfinite(delta)) and np.linalg.norm(delta[:3]) <= cfg.max_delta_translation
-                and np.linalg.norm(delta[3:]) <= cfg.max_delta_rotation):  # fmt: skip
+        t_norm, r_norm = relative(pose, get_vel(body, cid), st, cst, rel)
+        if not (t_norm <= cfg.max_delta_translation and r_norm <= cfg.max_delta_rotation):  # NaN fails too
             raise SimulationUnstable(
-                f"{spec.category}/{spec.task}: in-hand displacement {delta} at t = {frame / cfg.record_hz:.3f} s "
+                f"{spec.category}/{spec.task}: in-hand displacement {rel[:6]} at t = {frame / cfg.record_hz:.3f} s "
                 f"(coupling {cfg.coupling}, {cfg.substeps} substeps)"
             )
         rec_com[frame], rec_comq[frame] = pose
@@ -624,8 +622,9 @@ def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSp
 def _read_contacts(c: bullet_client.BulletClient, world: _World, max_distance: float) -> list[tuple]:
     """Manifold points of the last step between the tool (body A) and each environment body."""
     out = []
+    get_contacts, cid = p.getContactPoints, c._client  # direct: bullet_client wraps every call in a new partial
     for env_index, e in enumerate(world.env_bodies):
-        for cp in c.getContactPoints(bodyA=world.tool, bodyB=e):
+        for cp in get_contacts(world.tool, e, physicsClientId=cid):
             if cp[8] <= max_distance:  # pybullet keeps speculative points up to its breaking threshold
                 out.append((env_index, *cp[3:]))
     return out
