@@ -77,9 +77,10 @@ def noise_thresholds(signal: np.ndarray, episode: np.ndarray, noise_frames: int 
     ids, inv, rank = _episode_rank(episode)
     pre = (rank >= 1) & (rank <= noise_frames)
     n = np.bincount(inv[pre], minlength=len(ids)).astype(np.float64)
-    total = np.bincount(inv[pre], weights=s[pre], minlength=len(ids))
+    # float always: bincount of no weights at all (one-frame episodes) comes back int64
+    total = np.bincount(inv[pre], weights=s[pre], minlength=len(ids)).astype(np.float64)
     mean = np.divide(total, n, out=np.zeros_like(total), where=n > 0)
-    sq = np.bincount(inv[pre], weights=(s[pre] - mean[inv[pre]]) ** 2, minlength=len(ids))
+    sq = np.bincount(inv[pre], weights=(s[pre] - mean[inv[pre]]) ** 2, minlength=len(ids)).astype(np.float64)
     std = np.sqrt(np.divide(sq, n - 1.0, out=np.zeros_like(sq), where=n > 1))
     return ids, np.where(n >= 2, mean + noise_k * std, np.inf)
 

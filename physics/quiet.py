@@ -1,4 +1,11 @@
-"""Silence C libraries that print to the process's stdout (pybullet), so progress bars stay readable."""
+"""Silence C libraries that print to the process's stdout or stderr (pybullet), so progress bars stay readable.
+
+pybullet writes its build banner ("pybullet build time: ...") to file descriptor 2 on import and
+"argv[0]=" to descriptor 1 on every connect, from C, past Python's sys.stdout/sys.stderr; in a worker
+process (local pool or dask.distributed) those land between the parent's progress bars. So both
+descriptors point at /dev/null for the block; Python-level errors raised inside it still propagate
+(they are printed after the descriptors are back).
+"""
 
 from __future__ import annotations
 
@@ -16,21 +23,40 @@ def _libc_fflush() -> None:
         pass
 
 
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Point file descriptor 1 at /dev/null for the block; Python-level output is flushed first."""
-    sys.stdout.flush()
+def _fileno(stream: object) -> int | None:
     try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # captured stdout (pytest, notebooks): nothing to silence
-        yield
-        return
-    saved = os.dup(fd)
+        return int(stream.fileno())  # type: ignore[attr-defined]
+    except (AttributeError, OSError, ValueError):  # captured streams (pytest, notebooks): no descriptor
+        return None
+
+
+@contextlib.contextmanager
+def quiet_output() -> Iterator[None]:
+    """Point file descriptors 1 and 2 at /dev/null for the block; Python-level output is flushed first."""
+    fds = []
+    for stream, default in ((sys.stdout, 1), (sys.stderr, 2)):
+        if stream is not None:
+            with contextlib.suppress(OSError, ValueError):
+                stream.flush()
+        fd = _fileno(stream)
+        # a captured Python stream still sits on the real descriptor underneath: C writes go there
+        fds.append(default if fd is None else fd)
+    saved: list[tuple[int, int]] = []
     with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), fd)
         try:
+            for fd in dict.fromkeys(fds):
+                try:
+                    saved.append((fd, os.dup(fd)))
+                except OSError:  # descriptor closed (a daemon): nothing prints there anyway
+                    continue
+                os.dup2(devnull.fileno(), fd)
             yield
         finally:
-            _libc_fflush()  # C stdio buffers what it printed; drop it while fd 1 still points at /dev/null
-            os.dup2(saved, fd)
-            os.close(saved)
+            _libc_fflush()  # C stdio buffers what it printed; drop it while the descriptors point at /dev/null
+            for fd, copy in reversed(saved):
+                os.dup2(copy, fd)
+                os.close(copy)
+
+
+#: the old name (physics.scene imports it): stdout and stderr are both silenced now
+quiet_stdout = quiet_output

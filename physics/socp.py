@@ -66,6 +66,9 @@ _MIN_SLOTS = 4
 # Accepted cone violation (‖f‖ − κ f·n) on the normalized problem (‖W‖ = 1): the solvers stop at ~1e-8
 # feasibility, so anything much larger means a broken solution, not a tolerance.
 _CONE_TOL = 1e-6
+# A wrench no gripper of this kind carries (N, N m): a GelSight grasp holds a few N. Beyond this the
+# input is broken (a sensor model 1e300 stiff), and solving it would only return scaled garbage.
+MAX_WRENCH = 1e4
 
 
 @dataclass(frozen=True)
@@ -534,8 +537,17 @@ class SocpSolver:
             target, grav_norm = w_tac - w_grav, math.sqrt(float(w_grav @ w_grav))
         # Solve for f / scale: the problem is homogeneous in (f, W), and O(1) data makes the solvers'
         # absolute tolerances relative to the frame's load, from 0.1 N to 100 N alike.
-        scale = math.sqrt(float(target @ target))
-        if scale <= 1e-12 * (math.sqrt(float(w_tac @ w_tac)) + grav_norm):
+        # w @ w of a finite 1e200 N overflows to inf, and inf <= inf used to send an absurd wrench down the
+        # zero-wrench shortcut as "optimal" with zero force: an overflow is refused first.
+        with np.errstate(over="ignore", invalid="ignore"):
+            scale = math.sqrt(float(target @ target))
+            w_norm = math.sqrt(float(w_tac @ w_tac))
+        if not (math.isfinite(scale) and math.isfinite(w_norm)):
+            return invalid("invalid_input", "wrench overflows (|W|² is not finite)")
+        if max(w_norm, scale) > MAX_WRENCH:
+            return invalid("implausible_wrench", f"|W| = {max(w_norm, scale):.3g} exceeds {MAX_WRENCH:g} (N, N m): "
+                                                 "not a tactile wrench (check the sensor model and calibration)")
+        if scale <= 1e-12 * (w_norm + grav_norm):
             # Nothing to explain (e.g. a tool hanging in the air): the strictly convex objective's exact
             # optimum is f = 0, which an interior-point solver would only approach to its tolerance.
             return FrameSolution(np.zeros((n, 3)), cp.OPTIMAL, "exact", 0.0, True, "zero target wrench")

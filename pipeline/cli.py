@@ -183,11 +183,19 @@ def show_cmd(path: Annotated[Path, typer.Argument(help="an artifact, e.g. artifa
     if not (path / "zarr.json").is_file():
         raise UserError(f"{path}: not a zarr v3 artifact (no zarr.json)")
     ref = artifact_for_path(str(path))
-    group = open_artifact(path, ref.spec).group if ref is not None and ref.spec is not None else zarr.open_group(str(path), mode="r")
+    try:  # malformed metadata (a bad zarr.json, an unknown codec) is an error line, not zarr's traceback
+        group = open_artifact(path, ref.spec).group if ref is not None and ref.spec is not None else zarr.open_group(str(path), mode="r")
+        arrays = list(iter_arrays(group))
+        attrs = dict(group.attrs)
+    except UserError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zarr raises many types for bad metadata
+        raise UserError(f"{path}: expected readable zarr v3 metadata, found {type(exc).__name__}: "
+                        f"{' '.join(str(exc).split())[:200]}") from None
     table = Table(title=str(path), show_header=True)
     for col in ("array", "shape", "dtype", "dims", "units", "chunks", "shards"):
         table.add_column(col, overflow="fold")
-    for name, arr in iter_arrays(group):
+    for name, arr in arrays:
         table.add_row(
             name,
             str(tuple(arr.shape)),
@@ -198,7 +206,6 @@ def show_cmd(path: Annotated[Path, typer.Argument(help="an artifact, e.g. artifa
             str(tuple(arr.shards)) if arr.shards else "-",
         )
     out.print(table)
-    attrs = dict(group.attrs)
     prov = attrs.pop(PROVENANCE_KEY, None)
     for k, v in sorted(attrs.items()):
         out.print(f"[bold]{k}[/]: {json.dumps(v)}", soft_wrap=True)
@@ -243,11 +250,30 @@ def params_defaults_cmd() -> None:
 @params_app.command("check")
 @user_errors
 def params_check_cmd(params: Annotated[Path, typer.Argument(help="params file")] = Path("params.yaml")) -> None:
-    """Validate a params file (exit 2 with every problem named)."""
+    """Validate a params file as the stages will (exit 2 with every problem named): strict types and bounds,
+    then what the stages check when they start — effects resolved against their bounded params, plugins
+    importable, the world file valid."""
     from pipeline.params import load_params
 
-    load_params(params)
+    check_semantics(load_params(params), params)
     out.print(f"{params}: valid")
+
+
+def check_semantics(p: Any, params: Path) -> None:
+    """The checks stages make at start-up beyond the params models (the same functions they call)."""
+    from physics.effects import EffectError, load_plugins, resolve
+
+    try:
+        registry = load_plugins(p.sensor.plugins)
+        resolve([e.model_dump() for e in p.sensor.effects], registry)
+    except EffectError as exc:
+        raise UserError(f"{params}: {exc}") from None
+    if p.measure.source == "world":
+        from stages.measure import load_world
+
+        load_world(p.measure.world, Path.cwd())
+    elif not Path(p.measure.path).is_dir():
+        raise UserError(f"{params}: measure.path: expected a recording directory, found {p.measure.path} (missing)")
 
 
 world_app = typer.Typer(help="Synthetic worlds: the stand-in for a real rig.")

@@ -7,6 +7,7 @@ a private staging dir, provenance is stamped, and only a stage that returns clea
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,16 @@ from pipeline.errors import SchemaError, UserError
 from pipeline.params import load_params
 from pipeline.registry import Stage, artifact, get_stage
 from pipeline.runtime import item_rng
-from pipeline.store import Artifact, ArtifactWriter, Staging, content_hash, open_artifact, recover
+from pipeline.store import (
+    Artifact,
+    ArtifactWriter,
+    FileLock,
+    Staging,
+    artifact_lock,
+    content_hash,
+    open_artifact,
+    recover,
+)
 from schemas.params import Params
 
 ARTIFACTS_DIR = "artifacts"
@@ -36,6 +46,17 @@ class StageContext:
     documents: dict[str, dict[str, Any]] = field(default_factory=dict)
     directories: dict[str, Path] = field(default_factory=dict)
     options: dict[str, Any] = field(default_factory=dict)  # run-time options from the CLI (e.g. device)
+    notes: dict[str, Any] = field(default_factory=dict)  # what the run skipped or flagged, for the provenance
+    pins: dict[str, FileLock] = field(default_factory=dict)  # shared locks on the inputs read, held to the end
+
+    def unpin(self) -> None:
+        for lock in self.pins.values():
+            lock.release()
+        self.pins.clear()
+
+    def note(self, key: str, value: Any) -> None:
+        """Record something a reader of the outputs must know (e.g. empty episodes skipped) in their provenance."""
+        self.notes[key] = value
 
     @property
     def section(self) -> Any:
@@ -60,6 +81,12 @@ class StageContext:
         """Check an input exists and record its content hash for the provenance."""
         rel = self.stage.path(key, variant)
         path = self.root / rel
+        if str(path) not in self.pins:
+            # pinned before it is hashed and read: an upstream commit of this input waits for the end of this
+            # run, so the provenance hash is of exactly what the run reads
+            lock = artifact_lock(self.root / ARTIFACTS_DIR, path)
+            lock.acquire(exclusive=False, blocking=True)
+            self.pins[str(path)] = lock
         if not path.exists():
             raise UserError(f"{rel}: input of stage {self.stage.run_name} is missing; run the stage that writes it first")
         self.inputs_seen[key if variant is None else f"{key}@{variant}"] = {"path": rel, "hash": content_hash(path)}
@@ -130,13 +157,16 @@ class StageContext:
     def provenance(self, key: str) -> dict[str, Any]:
         spec = artifact(key).spec
         sections = {s: getattr(self.params, s).model_dump(mode="json") for s in self.stage.sections}
-        return {
+        prov = {
             "stage": self.stage.run_name,
             "schema": {"name": spec.name, "version": spec.version} if spec else None,
             "params": {"seed": self.seed, **sections},
             "inputs": dict(sorted(self.inputs_seen.items())),
             "package_version": pipeline.__version__,
         }
+        if self.notes:  # only when there is something to say: a clean run's bytes stay as they were
+            prov["notes"] = dict(sorted(self.notes.items()))
+        return prov
 
 
 def run_stage(
@@ -149,12 +179,26 @@ def run_stage(
     params = load_params(params_path)
     artifacts_dir = root / ARTIFACTS_DIR
     artifacts_dir.mkdir(exist_ok=True)
+    # one run of a stage at a time: two would both commit and the last would silently win
+    lock = FileLock(artifacts_dir, f"stage-{stage.run_name}")
+    if not lock.acquire(exclusive=True, blocking=False):
+        raise UserError(f"stage {stage.run_name}: expected no other run of it, found one running ({lock.holder()}; "
+                        f"lock {os.path.relpath(lock.path)}); wait for it to finish or stop it")
+    try:
+        lock.write_holder(f"pid {os.getpid()}, stage {stage.run_name}")
+        return _run_locked(stage, params, params_path, root, artifacts_dir, options)
+    finally:
+        lock.release()
+
+
+def _run_locked(stage: Stage, params: Params, params_path: Path, root: Path, artifacts_dir: Path,
+                options: dict[str, Any] | None) -> list[Path]:
     recover(artifacts_dir)
     run = stage.run_function()
     staging = Staging(artifacts_dir, stage.run_name.replace("@", "-"))
+    ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
+                       options=dict(options or {}))
     try:
-        ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
-                           options=dict(options or {}))
         run(ctx)
         for key in stage.outputs:
             if key not in ctx.writers and key not in ctx.documents and key not in ctx.directories:
@@ -165,8 +209,11 @@ def run_stage(
             body = doc if key in stage.metrics else {**doc, "scf": ctx.provenance(key)}
             text = json.dumps(body, indent=2, sort_keys=True, default=float)
             staging.path_for(root / stage.path(key)).write_text(text + "\n")
+        ctx.unpin()  # before the commit: a stage never reads what it writes, but its outputs' locks are free
         staging.commit()
     except BaseException:
         staging.discard()
         raise
+    finally:
+        ctx.unpin()
     return [root / stage.path(k) for k in stage.outputs]

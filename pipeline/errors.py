@@ -19,3 +19,10 @@ class SchemaError(UserError):
 
 class AlignmentError(UserError):
     """Dask blocks that would write into the same shard from several tasks (silent data loss, zarr #3514)."""
+
+
+def warn(message: str) -> None:
+    """A warning a user should see (a recording accepted without a manifest, episodes skipped): one line on stderr."""
+    import sys
+
+    print(f"warning: {message}", file=sys.stderr, flush=True)

@@ -55,32 +55,95 @@ def format_validation_error(err: ValidationError, model: type[BaseModel], source
         if rng is not None and e["type"] in {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}:
             msg = f"expected {rng}" + (f" ({field.description})" if field.description else "")
         if "found" not in msg:
-            msg = f"{msg}, found {found!r}"
+            shown = repr(found)
+            msg = f"{msg}, found {shown[:80]}{'...' if len(shown) > 80 else ''}"  # bounded: inputs can be huge
         lines.append(f"{source}: {path}: {msg}")
+    if len(lines) > MAX_ERROR_LINES:
+        lines = [*lines[:MAX_ERROR_LINES], f"{source}: ... and {len(lines) - MAX_ERROR_LINES} more problems"]
     return "\n".join(lines)
 
 
+#: bounds on a params file before and after parsing: params.yaml is ~4 KB, 4 levels deep, without aliases
+MAX_PARAMS_BYTES = 1 * 2**20
+MAX_DEPTH = 32
+MAX_NODES = 100_000  # values counted as expanded: a YAML alias bomb is small on disk and huge here
+MAX_ERROR_LINES = 20
+
+
+def _check_shape(data: Any, path: Path) -> None:
+    """Refuse nesting deeper than MAX_DEPTH and more than MAX_NODES values once aliases are expanded.
+
+    Iterative, and stops at the first limit: the walk itself must not be what a bomb blows up.
+    """
+    stack: list[tuple[Any, int, str]] = [(data, 0, "")]
+    nodes = 0
+    while stack:
+        obj, depth, where = stack.pop()
+        nodes += 1
+        if nodes > MAX_NODES:
+            raise ParamsError(f"{path}: expected at most {MAX_NODES} values (aliases expanded), found more "
+                              "(a YAML alias bomb?)")
+        if depth > MAX_DEPTH:
+            raise ParamsError(f"{path}: {where.lstrip('.') or '(top)'}: expected nesting at most {MAX_DEPTH} deep, found deeper")
+        if isinstance(obj, dict):
+            stack.extend((v, depth + 1, f"{where}.{k}") for k, v in obj.items())
+        elif isinstance(obj, list):
+            stack.extend((v, depth + 1, f"{where}[{i}]") for i, v in enumerate(obj))
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
+    """A params (or world) file as a mapping: size, encoding, syntax, depth and alias expansion bounded."""
     if not path.is_file():
         raise ParamsError(f"{path}: params file not found (run from the repository root or pass --params FILE)")
+    size = path.stat().st_size
+    if size > MAX_PARAMS_BYTES:
+        raise ParamsError(f"{path}: expected a params file of at most {MAX_PARAMS_BYTES // 2**20} MiB, found {size} bytes")
+    raw = path.read_bytes()
     try:
-        data = YAML(typ="safe").load(path.read_text())
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParamsError(f"{path}: expected UTF-8 YAML text, found a byte 0x{raw[exc.start]:02x} at offset {exc.start} "
+                          "(a binary file?)") from None
+    if "\x00" in text:
+        raise ParamsError(f"{path}: expected YAML text, found a NUL byte at offset {text.index(chr(0))} (a binary file?)")
+    try:
+        data = YAML(typ="safe").load(text)
     except YAMLError as exc:
-        raise ParamsError(f"{path}: not valid YAML: {exc}") from None
+        first = " ".join(str(exc).split())
+        raise ParamsError(f"{path}: not valid YAML: {first[:300]}") from None
+    except RecursionError:
+        raise ParamsError(f"{path}: expected nesting at most {MAX_DEPTH} deep, found too deep to parse") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ParamsError(f"{path}: expected a mapping of params sections, found {type(data).__name__}")
+    _check_shape(data, path)
     return data
+
+
+def _strict(data: dict[str, Any], model: type[BaseModel], source: str) -> Any:
+    """Validate in pydantic's strict JSON mode: `true` is no 1 and '4' no 4, while lists still fill tuples."""
+    import json
+
+    try:
+        text = json.dumps(data, allow_nan=True)
+    except (TypeError, ValueError) as exc:  # a YAML date, a set, ...: no params value has such a type
+        raise ParamsError(f"{source}: expected numbers, strings, booleans, lists and mappings only, found {exc}") from None
+    return model.model_validate_json(text, strict=True)
+
+
+def validate_document(data: dict[str, Any], model: type[BaseModel], source: str) -> Any:
+    """`model` from a parsed document, strictly; one line per problem (at most MAX_ERROR_LINES)."""
+    try:
+        return _strict(data, model, source)
+    except ValidationError as exc:
+        raise ParamsError(format_validation_error(exc, model, source)) from None
 
 
 def load_params(path: Path | str = "params.yaml") -> Params:
     path = Path(path)
     shown = os.path.relpath(path) if path.is_absolute() else str(path)
-    try:
-        return Params.model_validate(read_yaml(path))
-    except ValidationError as exc:
-        raise ParamsError(format_validation_error(exc, Params, shown)) from None
+    return validate_document(read_yaml(path), Params, shown)
 
 
 PARAMS_HEADER = (

@@ -104,6 +104,7 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
             kw: dict[str, Any] = {"scheduler": name}
             if name == "processes":
                 kw["num_workers"] = min(len(items), os.cpu_count() or 1)
+                kw["initializer"] = _worker_initializer()
             return list(dask.compute(*delayed, **kw))
 
 
@@ -120,13 +121,43 @@ def _call_pickled(payload: bytes) -> Any:
     return fn(item, **kwargs)
 
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int) -> None:
+    """Worker initializer: the kernel SIGKILLs this process when its parent dies (prctl PR_SET_PDEATHSIG).
+
+    Without it a SIGKILL of `scf run stage ...` leaves its pool workers (~250 MB each) running their
+    queued items for minutes. The signal fires when the parent *thread* that started the worker exits;
+    pools are started from the stage's own thread. If the parent died before this ran, exit at once.
+    """
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: nothing to arm (the pool's own shutdown still applies)
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _worker_initializer() -> Callable[[], None]:
+    import functools
+
+    return functools.partial(die_with_parent, os.getpid())
+
+
 def _local_pool(name: str, workers: int) -> Executor:
     if name == "threads":
         return ThreadPoolExecutor(workers)
     import multiprocessing
 
     # the context dask's local process scheduler uses (spawn by default: pybullet/open3d state is not forked)
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(dask.config.get("multiprocessing.context", "spawn")))
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(dask.config.get("multiprocessing.context", "spawn")),
+                               initializer=_worker_initializer())
 
 
 def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total: int | None = None,

@@ -59,9 +59,12 @@ def _describe(arr_shape: tuple[int, ...], dtype: Any) -> str:
     return f"shape {arr_shape} dtype {np.dtype(dtype).name}"
 
 
-def _check_array(where: str, spec: ArraySpec, shape: tuple[int, ...], dtype: Any, dims: Sequence[str] | None) -> None:
+def _check_array(where: str, spec: ArraySpec, shape: tuple[int, ...], dtype: Any, dims: Sequence[str] | None,
+                 require_dims: bool = False) -> None:
     if len(shape) != len(spec.dims):
         raise SchemaError(f"{where}: expected {len(spec.dims)} dims {spec.dims}, found {_describe(shape, dtype)}")
+    if dims is None and require_dims:
+        raise SchemaError(f"{where}: expected dimension_names {spec.dims}, found none")
     if dims is not None and tuple(dims) != spec.dims:
         raise SchemaError(f"{where}: expected dimension_names {spec.dims}, found {tuple(dims)}")
     if np.dtype(dtype) != np.dtype(spec.dtype):
@@ -103,6 +106,11 @@ def _cast(where: str, spec: ArraySpec, values: np.ndarray) -> np.ndarray:
     if target.kind in "iu" and not np.array_equal(out, values):
         raise SchemaError(f"{where}: values do not fit dtype {spec.dtype}")
     return out
+
+
+def check_values(where: str, spec: ArraySpec, values: np.ndarray) -> None:
+    """The value rules of an array spec (finite, bounds) on values read back, e.g. from an import."""
+    _check_bounds(where, spec, values)
 
 
 def _checked(values: np.ndarray, where: str, spec: ArraySpec) -> np.ndarray:
@@ -427,28 +435,91 @@ class RowReader:
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
-def open_artifact(path: Path | str, spec: ArtifactSpec) -> Artifact:
-    """Open and validate an artifact against its schema (dims, dtypes, sizes, offsets)."""
+def _brief(exc: BaseException) -> str:
+    """An exception from zarr or a codec on one line, bounded (a forged file may carry megabytes of text)."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:200]}{'...' if len(text) > 200 else ''}"
+
+
+#: the most an artifact may declare, uncompressed, before anything is allocated (a 1 KB zarr.json can
+#: declare 10^12 frames); the paper-scale recording is ~0.6 GB
+MAX_DECLARED_BYTES = 64 * 2**30
+#: arrays above this declared size must have stored bytes within MAX_EXPANSION of it: zstd on real
+#: sensor data gains 1-3x, and only a forged or truncated array declares gigabytes over nothing
+EXPANSION_FLOOR = 256 * 2**20
+MAX_EXPANSION = 1000
+
+
+def _stored_bytes(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file() and p.name != "zarr.json") if path.is_dir() else 0
+
+
+def check_declared_sizes(art: Artifact) -> None:
+    """Refuse declared shapes too large to hold or far beyond the bytes stored, before reading any chunk."""
+    total = 0
+    for name in sorted(art.spec.arrays):
+        if name not in art:
+            continue
+        arr = art.array(name)
+        declared = math.prod(int(s) for s in arr.shape) * np.dtype(arr.dtype).itemsize
+        total += declared
+        where = f"{art.path}: {art.spec.name}.{name}"
+        if declared > MAX_DECLARED_BYTES:
+            raise SchemaError(f"{where}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared, found shape "
+                              f"{tuple(arr.shape)} = {declared / 2**30:.3g} GiB")
+        stored = _stored_bytes(art.path / name)
+        if declared > EXPANSION_FLOOR and declared > MAX_EXPANSION * stored:
+            raise SchemaError(f"{where}: shape {tuple(arr.shape)} declares {declared / 2**20:.0f} MiB but only {stored} bytes "
+                              f"are stored (more than {MAX_EXPANSION}x expansion: a truncated or forged array)")
+    if total > MAX_DECLARED_BYTES:
+        raise SchemaError(f"{art.path}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared in all, "
+                          f"found {total / 2**30:.3g} GiB")
+
+
+def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = True) -> Artifact:
+    """Open and validate an artifact against its schema (dims, dtypes, sizes, offsets).
+
+    Unreadable metadata (invalid zarr.json, an unknown codec, a forged array) is a SchemaError naming the
+    artifact and the array, never a traceback from zarr.
+    """
     path = Path(path)
     if not (path / "zarr.json").is_file():
         raise SchemaError(f"{path}: not a zarr v3 group (missing zarr.json); has its stage run?")
-    group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
-    meta = group.attrs.get(PROVENANCE_KEY, {}).get("schema", {})
+    try:
+        group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
+        attrs = dict(group.attrs)
+    except Exception as exc:  # noqa: BLE001 - zarr raises many types for a bad zarr.json
+        raise SchemaError(f"{path}/zarr.json: expected zarr v3 group metadata, found unreadable ({_brief(exc)})") from None
+    prov = attrs.get(PROVENANCE_KEY, {})
+    meta = prov.get("schema", {}) if isinstance(prov, dict) else {}
+    meta = meta if isinstance(meta, dict) else {}
     if meta and (meta.get("name"), meta.get("version")) != (spec.name, spec.version):
         raise SchemaError(f"{path}: expected schema {spec.name} v{spec.version}, found {meta.get('name')} v{meta.get('version')}")
     shapes: dict[str, tuple[int, ...]] = {}
     offsets: dict[str, np.ndarray] = {}
     ragged_offsets = {r.offsets for r in spec.ragged}
     for name, aspec in spec.arrays.items():
-        if name not in group:
+        where = f"{path}: {spec.name}.{name}"
+        try:
+            present = name in group
+            arr = group[name] if present else None
+        except Exception as exc:  # noqa: BLE001 - unknown codec, bad array metadata
+            raise SchemaError(f"{where}: expected readable zarr v3 array metadata, found {_brief(exc)}") from None
+        if arr is None:
             if name in spec.optional:
                 continue
             raise SchemaError(f"{path}: array {name!r} missing (schema {spec.name} v{spec.version})")
-        arr = group[name]
-        _check_array(f"{path}: {spec.name}.{name}", aspec, tuple(arr.shape), arr.dtype, arr.metadata.dimension_names)
+        if not isinstance(arr, zarr.Array):
+            raise SchemaError(f"{where}: expected an array, found a group")
+        _check_array(where, aspec, tuple(arr.shape), arr.dtype, arr.metadata.dimension_names, require_dims)
         shapes[name] = tuple(arr.shape)
         if name in ragged_offsets:
-            offsets[name] = arr[...]
+            if math.prod(arr.shape) * 8 > EXPANSION_FLOOR:
+                raise SchemaError(f"{where}: expected an offsets array below {EXPANSION_FLOOR // 2**20} MiB, found shape {tuple(arr.shape)}")
+            try:
+                offsets[name] = arr[...]
+            except Exception as exc:  # noqa: BLE001 - truncated or corrupt chunk, codec failure
+                raise SchemaError(f"{where}: expected readable chunks, found {_brief(exc)}") from None
     check_relations(spec, shapes, offsets)
     return Artifact(path=path, spec=spec, group=group)
 
@@ -491,13 +562,27 @@ class Staging:
         for key, target in self.targets.items():
             if not (self.dir / "new" / key).exists():
                 raise RuntimeError(f"stage declared output {target} but did not write it")
-        for key, target in self.targets.items():
-            if target.exists() or target.is_symlink():
-                os.replace(target, old / key)
-        for key, target in self.targets.items():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(self.dir / "new" / key, target)
-        _write_atomic(self.dir / "done", "")
+        # A running stage that reads a target holds its lock shared: the swap waits for it, so no run ever
+        # reads two versions of one input (deferred, not refused: the new outputs are complete and valid).
+        locks = [artifact_lock(self.root, t) for t in sorted(set(self.targets.values()))]
+        try:
+            for lock in locks:
+                if not lock.acquire(exclusive=True, blocking=False):
+                    import sys
+
+                    print(f"waiting: a running stage reads {lock.path.name[len('artifact-'):-len('.lock')].replace('%', '/')}; "
+                          "committing when it finishes", file=sys.stderr, flush=True)
+                    lock.acquire(exclusive=True, blocking=True)
+            for key, target in self.targets.items():
+                if target.exists() or target.is_symlink():
+                    os.replace(target, old / key)
+            for key, target in self.targets.items():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(self.dir / "new" / key, target)
+            _write_atomic(self.dir / "done", "")
+        finally:
+            for lock in locks:
+                lock.release()
         self.discard()
 
     def discard(self) -> None:
@@ -539,6 +624,64 @@ def recover(root: Path) -> None:
             continue
         _rollback(tmp)
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------------------- locks
+LOCK_DIR = ".locks"  # under artifacts/: lock files, never artifacts (kept, so no unlink race on their inodes)
+
+
+def _lock_path(root: Path, name: str) -> Path:
+    d = Path(root) / LOCK_DIR
+    d.mkdir(parents=True, exist_ok=True)
+    return d / f"{name.replace('/', '%').replace('@', '-')}.lock"
+
+
+class FileLock:
+    """An flock(2) on a lock file under artifacts/.locks: released when closed or when the process dies
+    (SIGKILL included), so a dead run never leaves a stale lock behind."""
+
+    def __init__(self, root: Path, name: str) -> None:
+        self.path = _lock_path(root, name)
+        self._fd: int | None = None
+
+    def acquire(self, exclusive: bool, blocking: bool) -> bool:
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        flags = (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | (0 if blocking else fcntl.LOCK_NB)
+        try:
+            fcntl.flock(fd, flags)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        self._fd = fd
+        return True
+
+    def holder(self) -> str:
+        """What the holder wrote into the file (its pid and stage), for the message of a refused run."""
+        try:
+            return self.path.read_text()[:200].strip() or "unknown"
+        except OSError:
+            return "unknown"
+
+    def write_holder(self, text: str) -> None:
+        if self._fd is not None:
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, text.encode(), 0)
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor drops the flock
+            self._fd = None
+
+
+def artifact_lock(artifacts_root: Path, target: Path) -> FileLock:
+    """The lock of one artifact path: readers hold it shared for a whole run, a commit takes it exclusive."""
+    try:
+        rel = Path(target).resolve().relative_to(Path(artifacts_root).resolve())
+    except ValueError:
+        rel = Path(Path(target).name)
+    return FileLock(artifacts_root, f"artifact-{rel.as_posix()}")
 
 
 def iter_arrays(group: zarr.Group) -> Iterator[tuple[str, zarr.Array]]:

@@ -56,7 +56,7 @@ MEASURED = ArtifactSpec(
         "tool_category": _f(("tool",), "int8", "index", "index into attrs category_names"),
         "tool_points": _f(("tool", "point", "xyz"), "float32", "m", "observed surface points, tool frame", bounds=(-1.0, 1.0)),
         "tool_normals": _f(("tool", "point", "xyz"), "float32", "1", "outward unit normals", bounds=(-1.0, 1.0)),
-        "vertices": _f(("vertex", "xyz"), "float64", "m", "optional tool mesh, tool frame"),
+        "vertices": _f(("vertex", "xyz"), "float64", "m", "optional tool mesh, tool frame", bounds=(-1.0, 1.0)),
         "vertex_offsets": _f((offsets_dim("tool"),), "int64", "index"),
         "faces": _f(("face", "corner"), "int32", "index", "local to the tool's vertex block"),
         "face_offsets": _f((offsets_dim("tool"),), "int64", "index"),
@@ -76,15 +76,31 @@ CALIBRATION = ArtifactSpec(
     description="Reference block grasped and loaded with known weights, unloaded again",
     sizes={"sensor": 2, "marker": 63, "channel": 3, "dof": 6},
     arrays={
-        "t": _f(("frame",), "float64", "s"),
+        "t": _f(("frame",), "float64", "s", bounds=(0.0, 1e5)),
         "markers": _f(("frame", "sensor", "marker", "channel"), "float32", "m", bounds=(-0.05, 0.05)),
         "applied_wrench": _f(("frame", "dof"), "float64", "N | N m",
-                             "known wrench of the weights on the gripper, in G (the grasp-wrench convention)"),
+                             "known wrench of the weights on the gripper, in G (the grasp-wrench convention)",
+                             bounds=(-1e4, 1e4)),
         "load_mass": _f(("frame",), "float64", "kg", "mass on the block", bounds=(0.0, 100.0)),
         "loading": _f(("frame",), "int8", "index", "1 while loading, -1 while unloading, 0 at rest", bounds=(-1, 1)),
     },
     attrs=("format_version", "sensor_layout", "sensor_model", "block"),
 )
+
+
+#: per-marker stiffness of the rig's nominal linear model (N/m). The GelSight Mini's is ~11.5 N/m
+#: tangential and ~46 N/m normal (TacSL's 1400-1500 N/m overall over 126 markers); four decades either
+#: side covers any gel, while 1e300 overflows the tactile wrench to inf.
+STIFFNESS_BOUNDS = (1e-3, 1e5)
+#: the reference block: mass (kg) and half its grasped width (m)
+BLOCK_BOUNDS = {"mass": (1e-4, 100.0), "grasp_half_gap": (1e-4, 0.05)}
+#: the layout fields the pipeline relies on (other keys of sensor_layout are free text)
+LAYOUT_FIELDS = ("pads", "rows", "cols", "pitch_m", "channels")
+#: the weights pull a level gripper down: F_z per kg of load_mass, within 20 % of −g
+GRAVITY = 9.81
+LOAD_SLOPE_TOLERANCE = 0.2
+#: the mesh arrays come together or not at all
+MESH_ARRAYS = ("vertices", "vertex_offsets", "faces", "face_offsets")
 
 
 def _quat_norm_check(name: str, poses: np.ndarray) -> None:
@@ -97,9 +113,27 @@ def _quat_norm_check(name: str, poses: np.ndarray) -> None:
         )
 
 
-def check_measured(get: Callable[[str], np.ndarray]) -> None:
+def check_present(group: str, present: set[str]) -> None:
+    """Optional arrays that only make sense together (the mesh: data and its offsets) are all there or none."""
+    if group != "measured":
+        return
+    have = [n for n in MESH_ARRAYS if n in present]
+    if have and len(have) != len(MESH_ARRAYS):
+        missing = [n for n in MESH_ARRAYS if n not in present]
+        raise MeasurementError(f"measured.{missing[0]}: expected all of the mesh arrays {', '.join(MESH_ARRAYS)} "
+                               f"or none, found only {', '.join(have)}")
+
+
+def check_measured(get: Callable[[str], np.ndarray], attrs: dict | None = None, present: set[str] | None = None) -> None:
     """Semantic rules of measured.zarr over arrays already checked for dims, dtype, sizes and finiteness."""
     t = get("t")
+    n_tools = len(get("tool_category"))
+    if len(t) == 0:
+        raise MeasurementError("measured.t: expected at least 1 frame, found 0 (an empty recording)")
+    if n_tools == 0:
+        raise MeasurementError("measured.tool_category: expected at least 1 tool, found 0")
+    if get("tool_points").shape[1] == 0:
+        raise MeasurementError("measured.tool_points: expected at least 1 point per tool, found 0")
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0])
@@ -111,7 +145,6 @@ def check_measured(get: Callable[[str], np.ndarray]) -> None:
     if not np.array_equal(episode, expected):
         i = int(np.flatnonzero(episode != expected)[0])
         raise MeasurementError(f"measured.episode: expected episode {expected[i]} at frame {i} (from frame_offsets), found {episode[i]}")
-    n_tools = len(get("tool_category"))
     for name, idx in (("tool", get("tool")), ("episode_tool", get("episode_tool"))):
         if idx.size and (idx.min() < 0 or idx.max() >= n_tools):
             raise MeasurementError(f"measured.{name}: expected tool indices in [0, {n_tools - 1}], found [{idx.min()}, {idx.max()}]")
@@ -120,17 +153,68 @@ def check_measured(get: Callable[[str], np.ndarray]) -> None:
     norms = np.linalg.norm(get("tool_normals"), axis=-1)
     if np.any(np.abs(norms - 1.0) > 1e-3):
         raise MeasurementError(f"measured.tool_normals: expected unit vectors, found norms in [{norms.min():.4g}, {norms.max():.4g}]")
+    names = (attrs or {}).get("category_names")
+    if attrs is not None:
+        cat = get("tool_category")
+        n_cat = len(names) if isinstance(names, list) else 0
+        if cat.size and (cat.min() < 0 or cat.max() >= n_cat):
+            raise MeasurementError(f"measured.tool_category: expected indices into attrs category_names [0, {n_cat - 1}], "
+                                   f"found [{cat.min()}, {cat.max()}]")
+    if present is not None and "faces" in present:
+        faces, f_off, v_off = get("faces"), get("face_offsets"), get("vertex_offsets")
+        if faces.size:
+            per_face = np.repeat(np.diff(v_off), np.diff(f_off))  # each face's tool vertex count
+            bad = np.flatnonzero((faces.min(axis=1) < 0) | (faces.max(axis=1) >= per_face))
+            if bad.size:
+                i = int(bad[0])
+                raise MeasurementError(f"measured.faces: expected vertex indices in [0, {per_face[i] - 1}] (local to the "
+                                       f"tool's vertex block), found {faces[i].tolist()} at face {i} ({bad.size} faces)")
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def check_attrs(group: str, attrs: dict, required: dict[str, tuple[str, ...]]) -> None:
-    """Attributes the pipeline reads (e.g. sensor_model.k_t) must be there, with numbers."""
+    """Attributes the pipeline reads (e.g. sensor_model.k_t) must be there, with plausible numbers."""
+    version = attrs.get("format_version")
+    if not _number(version) or version != FORMAT_VERSION:
+        raise MeasurementError(f"{group}.attrs.format_version: expected {FORMAT_VERSION}, found {version!r}")
+    layout = attrs.get("sensor_layout")
+    if not isinstance(layout, dict):
+        raise MeasurementError(f"{group}.attrs.sensor_layout: expected a mapping ({', '.join(LAYOUT_FIELDS)}), found {layout!r}")
+    for key in LAYOUT_FIELDS:
+        want, got = SENSOR_LAYOUT[key], layout.get(key)
+        same = (_number(got) and abs(float(got) - float(want)) <= 1e-9 * abs(float(want))) if _number(want) else got == want
+        if not same:
+            raise MeasurementError(f"{group}.attrs.sensor_layout.{key}: expected {want!r} (2 pads x 7 x 9 markers, "
+                                   f"2 mm pitch), found {got!r}")
     for key, fields in required.items():
         value = attrs.get(key)
         if not isinstance(value, dict):
             raise MeasurementError(f"{group}.attrs.{key}: expected a mapping with {', '.join(fields)}, found {value!r}")
         for f in fields:
-            if not isinstance(value.get(f), int | float) or isinstance(value.get(f), bool) or not value.get(f) > 0:
-                raise MeasurementError(f"{group}.attrs.{key}.{f}: expected a positive number, found {value.get(f)!r}")
+            v = value.get(f)
+            if not _number(v) or not v > 0:
+                raise MeasurementError(f"{group}.attrs.{key}.{f}: expected a positive number, found {v!r}")
+            lo, hi = STIFFNESS_BOUNDS if key == "sensor_model" else BLOCK_BOUNDS.get(f, (0.0, float("inf")))
+            if not lo <= v <= hi:
+                unit = "N/m per marker" if key == "sensor_model" else ("kg" if f == "mass" else "m")
+                raise MeasurementError(f"{group}.attrs.{key}.{f}: expected {lo:g} ≤ value ≤ {hi:g} {unit}, found {v!r}")
+    if group == "measured":
+        names = attrs.get("category_names")
+        if (not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names)
+                or len(set(names)) != len(names)):
+            raise MeasurementError(f"measured.attrs.category_names: expected a list of distinct names, found {names!r}")
+
+
+def check_same_sensor(measured: dict, calibration: dict) -> None:
+    """The calibration must be of the sensor that recorded the episodes (same nominal model)."""
+    for f in MEASURED_ATTRS["sensor_model"]:
+        a, b = measured["sensor_model"][f], calibration["sensor_model"][f]
+        if abs(a - b) > 1e-9 * max(abs(a), abs(b)):
+            raise MeasurementError(f"calibration.attrs.sensor_model.{f}: expected the measured recording's {a!r} "
+                                   f"(one sensor), found {b!r}")
 
 
 MEASURED_ATTRS = {"sensor_model": ("k_t", "k_n")}
@@ -139,7 +223,21 @@ CALIBRATION_ATTRS = {"sensor_model": ("k_t", "k_n"), "block": ("mass", "grasp_ha
 
 def check_calibration(get: Callable[[str], np.ndarray]) -> None:
     t = get("t")
+    if len(t) < 2:
+        raise MeasurementError(f"calibration.t: expected at least 2 frames (unloaded and loaded), found {len(t)}")
     if np.any(np.diff(t) <= 0):
-        raise MeasurementError("calibration.t: expected strictly increasing times")
-    if np.ptp(get("load_mass")) <= 0:
-        raise MeasurementError("calibration.load_mass: expected at least two distinct loads, found one")
+        i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise MeasurementError(f"calibration.t: expected strictly increasing times, found t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}")
+    load = get("load_mass")
+    if np.ptp(load) <= 0:
+        raise MeasurementError(f"calibration.load_mass: expected at least two distinct loads, found one ({load[0]} kg)")
+    if not np.any(load == 0):
+        raise MeasurementError(f"calibration.load_mass: expected unloaded frames (0 kg, the reference), found loads "
+                               f"from {load.min()} kg")
+    # the weights hang below a level gripper: their force on it is −g·m along z (a flipped sign or a wrong
+    # axis would calibrate to a negative or meaningless scale and flip every label downstream)
+    fz, dm = get("applied_wrench")[:, 2], load - load.mean()
+    slope = float(dm @ (fz - fz.mean()) / (dm @ dm))
+    if abs(slope + GRAVITY) > LOAD_SLOPE_TOLERANCE * GRAVITY:
+        raise MeasurementError(f"calibration.applied_wrench: expected F_z ≈ −g·load_mass (slope −{GRAVITY} N/kg within "
+                               f"{LOAD_SLOPE_TOLERANCE:.0%}: the weights pull the level gripper down), found slope {slope:.4g} N/kg")

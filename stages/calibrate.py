@@ -2,11 +2,33 @@
 
 from __future__ import annotations
 
+import math
+
 from physics.calibration import fit_scale, loading_unloading_gap, settled_frames
 from physics.pads import PadModel
 from physics.sensor import tactile_wrench
 from pipeline.context import StageContext
 from pipeline.errors import UserError
+
+#: the scale corrects the rig's nominal sensor model (a camera gain, a stiffer gel batch); one outside a
+#: factor 10 either way means the model or the recording's units are wrong, not a gain to calibrate
+SCALE_RANGE = (0.1, 10.0)
+#: the change of the tactile wrench must explain the weights: below this the fit is noise
+MIN_R2 = 0.5
+
+
+def check_fit(scale: float, r2: float) -> None:
+    """A calibration whose sign, size or fit is implausible stops here: downstream it would flip or
+    rescale every label with exit 0."""
+    lo, hi = SCALE_RANGE
+    if not math.isfinite(scale) or scale <= 0:
+        raise UserError(f"calibrate: scale: expected a positive scale (tactile and applied wrench of the same sign), found "
+                        f"{scale:.4g} (r² {r2:.4g}); check the sign convention of calibration.applied_wrench")
+    if not lo <= scale <= hi:
+        raise UserError(f"calibrate: scale: expected {lo} ≤ scale ≤ {hi} (a gain on the nominal sensor model), found "
+                        f"{scale:.4g}; check calibration.attrs.sensor_model and the units of the markers")
+    if not (math.isfinite(r2) and r2 >= MIN_R2):
+        raise UserError(f"calibrate: fit.r2: expected ≥ {MIN_R2} (the tactile change explains the weights), found {r2:.4g}")
 
 
 def run(ctx: StageContext) -> None:
@@ -22,6 +44,7 @@ def run(ctx: StageContext) -> None:
                         force_only=ctx.section.force_only)
     except ValueError as exc:
         raise UserError(f"{ctx.stage.name}: the calibration recording cannot be fitted: {exc}") from None
+    check_fit(fit.scale, fit.r2)
     ctx.write_json("calibration", {
         "scale": fit.scale,
         "gain": 1.0 / fit.scale,

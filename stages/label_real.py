@@ -17,8 +17,16 @@ from physics.pseudo_labels import (
 )
 from physics.socp import SocpConfig, SocpSolver
 from pipeline.context import StageContext
+from pipeline.errors import UserError, warn
 from pipeline.runtime import iter_items
 from schemas.real import STATUS_NAMES
+
+
+#: a solved frame whose wrench residual exceeds this fraction of |W| is flagged invalid; the default world's
+#: worst solved frame leaves 0.068 of |W| (99th percentile 0.044)
+MAX_RELATIVE_RESIDUAL = 0.5
+#: calibrate refuses a scale outside this range; a hand-edited calibration.json is checked again here
+SCALE_RANGE = (0.1, 10.0)
 
 
 @dataclass(frozen=True)
@@ -46,11 +54,17 @@ def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarra
                                               block.hand_pose[idx], block.wrench[idx])
         forces[idx] = sol.forces
         residual[idx] = sol.residual_norm
+        w_norm = np.linalg.norm(block.wrench[idx], axis=1)
         for j, i in enumerate(idx):
             s = str(sol.status[j])
             status[i] = STATUS_NAMES.index(s) if sol.valid[j] and s in STATUS_NAMES else (
                 STATUS_NAMES.index("no_candidates") if s == "no_candidates" else STATUS_NAMES.index("invalid"))
             reasons[i] = str(sol.reason[j])
+            if sol.valid[j] and sol.residual_norm[j] > MAX_RELATIVE_RESIDUAL * w_norm[j]:
+                # solved, but the forces leave most of the measured wrench unexplained: not a label to train on
+                status[i] = STATUS_NAMES.index("invalid")
+                reasons[i] = (f"implausible wrench residual: |G f - W| > {MAX_RELATIVE_RESIDUAL:g} |W| "
+                              "(the candidates cannot explain the measured wrench)")
     return forces, status, residual, reasons
 
 
@@ -89,6 +103,9 @@ def run(ctx: StageContext) -> None:
     p = ctx.section
     m = ctx.read("measured")
     cal = ctx.read_json("calibration")
+    scale = cal.get("scale")
+    if not isinstance(scale, int | float) or isinstance(scale, bool) or not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
+        raise UserError(f"real/calibration.json: scale: expected {SCALE_RANGE[0]} ≤ scale ≤ {SCALE_RANGE[1]}, found {scale!r}")
     off = m.numpy("frame_offsets")
     n = int(off[-1])
     tool_points, tool_normals = m.numpy("tool_points").astype(np.float64), m.numpy("tool_normals")
@@ -124,6 +141,10 @@ def run(ctx: StageContext) -> None:
         if pending.rows:
             yield pending.take(pending.rows)
 
+    empty = np.flatnonzero(np.diff(off) == 0).tolist()
+    if empty:  # legal in a recording: no frames to label, but say so
+        warn(f"label-real: skipped {len(empty)} empty episode(s) of the recording: {empty[:10]}")
+        ctx.note("empty_episodes", empty)
     valid = [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]
     reasons: set[str] = set()
     for force, status, residual, why in iter_items(solve_block, blocks(), label="label-real", total=-(-n // step),

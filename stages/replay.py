@@ -9,6 +9,7 @@ from physics.pseudo_labels import contact_signal, noise_thresholds
 from physics.replay import compose, in_hand_delta, phases_from_signal, rest_deformation
 from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
 from pipeline.context import StageContext
+from pipeline.errors import warn
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
 from stages.common import episode_slices
@@ -29,10 +30,15 @@ def run(ctx: StageContext) -> None:
     filters = replay_filters(ctx)
     markers = m.numpy("markers")
     signal = contact_signal(markers, m.numpy("episode"))
-    _, thresholds = noise_thresholds(signal, m.numpy("episode"), p.noise_frames, p.noise_k)
-    states, deltas = [], []
+    ids, thresholds = noise_thresholds(signal, m.numpy("episode"), p.noise_frames, p.noise_k)
+    threshold = dict(zip(ids.tolist(), thresholds.tolist(), strict=True))  # by episode id: empty ones have none
+    states, deltas, pads, empty = [], [], [], []
     for e, frames in episode_slices(m):
         pad = model_pad(ctx, float(m.numpy("grasp_half_gap")[e]))
+        pads.append(pad)
+        if frames.stop == frames.start:  # legal in a recording, nothing to replay: its pads still line up by episode
+            empty.append(e)
+            continue
         t = m.numpy("t")[frames]
         motion = in_hand_delta(m.numpy("hand_pose")[frames], m.numpy("tool_pose")[frames], p.rest_frames)
         delta = compose(motion, rest_deformation(markers[frames][: p.rest_frames].mean(axis=0), pad))
@@ -41,7 +47,7 @@ def run(ctx: StageContext) -> None:
         delta_dot = np.gradient(delta, t, axis=0) if len(t) > 1 else np.zeros_like(delta)
         states.append(SensorState(t=t - t[0], session_time=t, pressure=pressure, traction=traction,
                                   slip_velocity=pad.slip_velocity(delta_dot),
-                                  phase=phases_from_signal(signal[frames] > thresholds[e]), pad=pad, rng=ctx.rng(e)))
+                                  phase=phases_from_signal(signal[frames] > threshold[e]), pad=pad, rng=ctx.rng(e)))
     results = map_items(_respond, states, label="replay", effects=effects, filters=filters)
     w = ctx.writer("replay")
     w.write("markers", np.concatenate([r[0] for r in results]))
@@ -49,7 +55,10 @@ def run(ctx: StageContext) -> None:
     w.write("delta", np.concatenate(deltas))
     for name in ("pressure", "traction", "slip_velocity", "phase"):
         w.write(name, np.concatenate([getattr(s, name) for s in states]))
-    w.set_attrs(pad_fields=list(PAD_FIELDS), pads=[[getattr(s.pad, f) for f in PAD_FIELDS] for s in states],
+    if empty:
+        warn(f"replay: skipped {len(empty)} empty episode(s) of the recording: {empty[:10]}")
+        ctx.note("empty_episodes", empty)
+    w.set_attrs(pad_fields=list(PAD_FIELDS), pads=[[getattr(pad, f) for f in PAD_FIELDS] for pad in pads],
                 effects=[e.model_dump(mode="json") for e in ctx.params.sensor.effects])
 
 

@@ -14,6 +14,7 @@ import zarr
 
 from pipeline.errors import AlignmentError, SchemaError
 from pipeline.store import (
+    LOCK_DIR,
     ArtifactWriter,
     Staging,
     check_block_alignment,
@@ -154,7 +155,7 @@ def test_commit_replaces_and_discard_keeps_the_previous(tmp_path: Path) -> None:
     _write(s3.path_for(target), label=np.array([3, 3, 3, 3, 3]))
     s3.commit()
     assert open_artifact(target, SPEC).numpy("label").tolist() == [3] * 5
-    assert [p.name for p in root.iterdir()] == ["x.zarr"]
+    assert [p.name for p in root.iterdir() if p.name != LOCK_DIR] == ["x.zarr"]
 
 
 def test_recover_restores_an_artifact_cut_between_the_two_renames(tmp_path: Path) -> None:
@@ -175,7 +176,7 @@ def test_recover_restores_an_artifact_cut_between_the_two_renames(tmp_path: Path
     os.replace(dead.dir, dead_name)
     recover(root)
     assert content_hash(target) == before
-    assert [p.name for p in root.iterdir()] == ["x.zarr"]
+    assert [p.name for p in root.iterdir() if p.name != LOCK_DIR] == ["x.zarr"]
 
 
 def test_a_commit_cut_short_rolls_back_every_output(tmp_path: Path) -> None:
@@ -199,7 +200,7 @@ def test_a_commit_cut_short_rolls_back_every_output(tmp_path: Path) -> None:
     os.replace(dead.dir, dead.dir.with_name(dead.dir.name.replace(f"-{os.getpid()}-", "-999999999-")))
     recover(root)
     assert (content_hash(a), content_hash(b)) == before
-    assert sorted(p.name for p in root.iterdir()) == ["a.zarr", "b.zarr"]
+    assert sorted(p.name for p in root.iterdir() if p.name != LOCK_DIR) == ["a.zarr", "b.zarr"]
 
 
 # ---------------------------------------------------------------------------------------- streaming writes
@@ -278,7 +279,7 @@ def test_a_run_that_dies_mid_stream_leaves_the_previous_artifact(tmp_path: Path)
     w.appender("item").append(np.ones((4, 3)))  # spooled beside the staged artifact
     staging.discard()  # what run_stage does when run(ctx) raises
     assert content_hash(root / "a.zarr") == before
-    assert sorted(p.name for p in root.iterdir()) == ["a.zarr"]
+    assert sorted(p.name for p in root.iterdir() if p.name != LOCK_DIR) == ["a.zarr"]
 
 
 def test_row_reader_serves_forward_reads_from_decoded_chunks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -179,14 +179,15 @@ def _import_fails(workdir: Path, exported: Path, mutate: Mutation, expected: str
     rec = workdir / f"rec-{tag}"
     shutil.rmtree(rec, ignore_errors=True)
     shutil.copytree(exported, rec)
+    (rec / "manifest.json").unlink()  # the rule itself under test, not the manifest that would catch any edit
     mutate(rec)
     write_params(workdir / "params.yaml", {"measure": {"source": "import", "path": str(rec)}})
-    before = sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*")) if (workdir / "artifacts").exists() else []
+    before = sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*") if ".locks" not in p.parts) if (workdir / "artifacts").exists() else []
     res = runner.invoke(app, ["run", "stage", "measure"])
     assert res.exit_code == 2, res.output
     assert expected in res.output, res.output
     assert "Traceback" not in res.output
-    after = sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*")) if (workdir / "artifacts").exists() else []
+    after = sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*") if ".locks" not in p.parts) if (workdir / "artifacts").exists() else []
     assert after == before, "a refused import must leave artifacts/ untouched"
     shutil.rmtree(rec)
 
