@@ -91,6 +91,20 @@ def _check_shape(data: Any, path: Path) -> None:
             stack.extend((v, depth + 1, f"{where}[{i}]") for i, v in enumerate(obj))
 
 
+def _check_flow_depth(text: str, path: Path) -> None:
+    """Refuse [ { nesting deeper than MAX_DEPTH before parsing: the YAML composer recurses per level, and a
+    few thousand brackets cost it seconds before its RecursionError (quoted strings and comments skipped)."""
+    import re
+
+    bare = re.sub(r'"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*', "", text)
+    depth = 0
+    for m in re.finditer(r"[\[\]{}]", bare):
+        depth += 1 if m.group() in "[{" else -1
+        if depth > MAX_DEPTH:
+            line = bare.count("\n", 0, m.start()) + 1
+            raise ParamsError(f"{path}: line {line}: expected nesting at most {MAX_DEPTH} deep, found deeper")
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """A params (or world) file as a mapping: size, encoding, syntax, depth and alias expansion bounded."""
     if not path.is_file():
@@ -106,6 +120,7 @@ def read_yaml(path: Path) -> dict[str, Any]:
                           "(a binary file?)") from None
     if "\x00" in text:
         raise ParamsError(f"{path}: expected YAML text, found a NUL byte at offset {text.index(chr(0))} (a binary file?)")
+    _check_flow_depth(text, path)
     try:
         data = YAML(typ="safe").load(text)
     except YAMLError as exc:

@@ -32,6 +32,8 @@ CASES = {
     "too large": (b"# " + b"x" * (2 * 2**20) + b"\n", "expected a params file of at most 1 MiB"),
     "deeply nested flow": (b"tools: " + b"[" * 5000 + b"]" * 5000 + b"\n", "nesting"),
     "nested past the limit": (("x: " + "{a: " * 40 + "1" + "}" * 40 + "\n").encode(), "expected nesting at most 32 deep"),
+    "block style nested past the limit": ("".join(f"{' ' * i}k{i}:\n" for i in range(40)).encode() + b" " * 40 + b"1\n",
+                                          "expected nesting at most 32 deep"),
     "alias bomb": (_bomb().encode(), f"expected at most {MAX_NODES} values (aliases expanded)"),
     "not a mapping": (b"- 1\n- 2\n", "expected a mapping of params sections, found list"),
     "invalid YAML": (b"seed: [1, 2\n", "not valid YAML"),
