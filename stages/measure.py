@@ -352,6 +352,17 @@ def export_recording(rec: Recording, out: Path) -> list[Path]:
     return [out / "measured.zarr", out / "calibration.zarr", out / MANIFEST]
 
 
+def drop_empty_episodes(rec: Recording) -> Recording:
+    """The recording without its zero-frame episodes, the rest renumbered in order (frames untouched)."""
+    m = dict(rec.measured)
+    off = m["frame_offsets"]
+    keep = np.diff(off) > 0
+    m["frame_offsets"] = np.concatenate([off[:1], off[1:][keep]]).astype(off.dtype)
+    m["episode_tool"], m["grasp_half_gap"] = m["episode_tool"][keep], m["grasp_half_gap"][keep]
+    m["episode"] = np.repeat(np.arange(int(keep.sum()), dtype=m["episode"].dtype), np.diff(m["frame_offsets"]))
+    return Recording(m, rec.measured_attrs, rec.calibration, rec.calibration_attrs, rec.oracle)
+
+
 def run(ctx: StageContext) -> None:
     p = ctx.section
     if p.source == "import":
@@ -361,9 +372,11 @@ def run(ctx: StageContext) -> None:
         rec = build_world(world, ctx.params.label_prob.model_dump(), ctx.params.label_force.model_dump())
     check_recording(rec)
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
-    if empty:  # legal (a trial the rig aborted): later stages skip them, and say so
-        warn(f"measure: the recording has {len(empty)} empty episode(s): {empty[:10]}")
+    if empty:  # legal (a trial the rig aborted): dropped here, once, so no later stage meets one; said so
+        warn(f"measure: skipping {len(empty)} empty episode(s) of the recording: {empty[:10]} "
+             "(the others are renumbered; the provenance lists the skipped ones)")
         ctx.note("empty_episodes", empty)
+        rec = drop_empty_episodes(rec)
     write_group(ctx.writer("measured"), rec.measured, rec.measured_attrs)
     write_group(ctx.writer("calibration_recording"), rec.calibration, rec.calibration_attrs)
     # an imported recording has no truth: its oracle is empty and says so, never a stale world's

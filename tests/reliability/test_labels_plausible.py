@@ -115,14 +115,34 @@ def test_empty_and_one_frame_episodes_label_and_replay(tmp_path: Path, monkeypat
     results = _run("measure", "calibrate", "label-real", "replay")
     for r in results:
         assert r.exit_code == 0, r.output
-    n = sum(episodes)
+    n, kept = sum(episodes), [e for e, k in enumerate(episodes) if k]
+    empty = [e for e, k in enumerate(episodes) if k == 0]
+    measured = zarr.open_group(str(root / "artifacts/real/measured.zarr"), mode="r")
     labels = zarr.open_group(str(root / "artifacts/real/labels.zarr"), mode="r")
     replay = zarr.open_group(str(root / "artifacts/real/replay.zarr"), mode="r")
+    # measure skips the empty ones once, with a warning and a note; every later stage sees none
+    assert measured.attrs["scf"].get("notes", {}).get("empty_episodes", []) == empty
+    assert ("skipping" in results[0].output and "empty episode" in results[0].output) is bool(empty)
+    np.testing.assert_array_equal(np.diff(measured["frame_offsets"][...]), [episodes[e] for e in kept])
+    np.testing.assert_array_equal(measured["episode"][...], np.repeat(np.arange(len(kept)), [episodes[e] for e in kept]))
     assert labels["prob"].shape[0] == n and replay["markers"].shape[0] == n
-    assert len(replay.attrs["pads"]) == len(episodes)  # one pad per episode, empty ones included
-    empty = [e for e, k in enumerate(episodes) if k == 0]
-    for group in (labels, replay):
-        notes = group.attrs["scf"].get("notes", {})
-        assert notes.get("empty_episodes", []) == empty, notes
-    if empty:
-        assert all("warning:" in r.output and "empty episode" in r.output for r in results if "skipped" in r.output)
+    assert len(replay.attrs["pads"]) == len(kept)
+
+
+def test_label_real_and_replay_skip_empty_episodes_themselves(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Defence in depth: an empty episode that reaches them (a measured.zarr from elsewhere) is skipped too."""
+    root = _root(tmp_path, (20, 20))
+    monkeypatch.chdir(root)
+    assert _run("measure", "calibrate")[1].exit_code == 0
+    m = zarr.open_group(str(root / "artifacts/real/measured.zarr"), mode="a")
+    for name, values in (("frame_offsets", np.array([0, 20, 20, 40])), ("episode_tool", np.array([0, 1, 1], np.int32)),
+                         ("grasp_half_gap", np.full(3, 0.005))):
+        dims, dtype = m[name].metadata.dimension_names, m[name].dtype
+        del m[name]
+        m.create_array(name, shape=values.shape, dtype=dtype, dimension_names=dims)[...] = values
+    m["episode"][...] = np.repeat(np.array([0, 2], np.int32), 20)
+    for r in _run("label-real", "replay"):
+        assert r.exit_code == 0 and "skipped 1 empty episode(s) of the recording: [1]" in r.output, r.output
+    for name in ("labels", "replay"):
+        notes = zarr.open_group(str(root / f"artifacts/real/{name}.zarr"), mode="r").attrs["scf"]["notes"]
+        assert notes == {"empty_episodes": [1]}
