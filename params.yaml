@@ -114,23 +114,24 @@ label_real:
 train:
   device: cpu
   sim:
-    frames: 128
-    epochs: 6
+    frames: 768
+    epochs: 1
     batch: 8
     lr: 0.0005
     translation: 0.1
     rotation_deg: 30.0
     warmup_steps: 8
   real:
-    frames: 96
-    epochs: 3
+    frames: 192
+    epochs: 1
     batch: 8
     lr: 0.0001
     translation: 0.05
     rotation_deg: 15.0
     warmup_steps: 4
   scratch_lr: 0.0005
-  scratch_epochs:
+  scratch_epochs: 4
+  rehearsal_frames: 96
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001

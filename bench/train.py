@@ -5,8 +5,8 @@ Rows (each a ratio measured in this run, on the same 32 default-sized samples of
   kept: rigid motions preserve them), collation, forward, the paper's loss, backward, AdamW — against
   bare torch forward + backward + AdamW of the same model on an already collated batch with a plain
   MSE (target >= 0.9: the loader and the loss cost little beside the network).
-- `train vs reference`: the same step against the path the stage took before (`train[reference]`:
-  indices recomputed for every augmented sample, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
+- `train vs reference`: the same step against the path the stage took before (`train[reference]`: amax pooling,
+  indices recomputed for every augmented sample by the old farthest point sampling, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
   NaN-filled buffers of deterministic mode), target >= 3.
 - `train cuda (batch 32)`: the stage's step on a GPU against bare torch there; skipped with its
   reason on a machine without CUDA.
@@ -60,15 +60,44 @@ def _training_mode(threads: int, fill: bool) -> Iterator[None]:
         torch.set_num_threads(prev)
 
 
+def _reference_fps(xyz: Any, m: int) -> Any:
+    """learning.ops.farthest_point_sample as the old path ran it: differences summed over a trailing
+    axis of size 3 (the same picks, about ten times slower)."""
+    import torch
+
+    batch = torch.arange(xyz.shape[0])
+    far = torch.zeros(xyz.shape[0], dtype=torch.long)
+    dist = torch.full(xyz.shape[:2], float("inf"), dtype=xyz.dtype)
+    picks = []
+    for _ in range(m):
+        picks.append(far)
+        dist = torch.minimum(dist, ((xyz - xyz[batch, far].unsqueeze(1)) ** 2).sum(-1))
+        far = dist.argmax(-1)
+    return torch.stack(picks, dim=1)
+
+
+@contextlib.contextmanager
+def _reference_indices() -> Iterator[None]:
+    from learning import ops
+
+    saved, ops.farthest_point_sample = ops.farthest_point_sample, _reference_fps  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        ops.farthest_point_sample = saved
+
+
 def _conv_layout(model: Any) -> None:
-    """Run every SharedMLP of `model` as the 1x1 convolutions of the old layout (same weights).
+    """Run every SharedMLP of `model` as the 1x1 convolutions of the old layout (same weights), and its
+    max-pools as `amax`, as the old path did.
 
     The reference path: channels-first (B, C, *spatial) tensors through conv + BatchNorm + ReLU.
     """
     import torch
     import torch.nn.functional as F
 
-    from learning.pointnet2 import SharedMLP
+    from learning import pointnet2
+    from learning.pointnet2 import GlobalAbstraction, SetAbstraction, SharedMLP
 
     def forward(self: SharedMLP, x: torch.Tensor) -> torch.Tensor:
         y = x.movedim(-1, 1)  # (B, C, ...) as the old modules permuted their inputs
@@ -81,9 +110,18 @@ def _conv_layout(model: Any) -> None:
             y = F.relu(y, inplace=True)
         return y.movedim(1, -1)
 
+    def abstraction(self: SetAbstraction | GlobalAbstraction, *args: torch.Tensor) -> Any:
+        saved, pointnet2.max_pool = pointnet2.max_pool, torch.amax  # type: ignore[assignment]
+        try:
+            return type(self).forward(self, *args)
+        finally:
+            pointnet2.max_pool = saved
+
     for m in model.modules():
         if isinstance(m, SharedMLP):
             m.forward = forward.__get__(m)
+        elif isinstance(m, SetAbstraction | GlobalAbstraction):
+            m.forward = abstraction.__get__(m)
 
 
 def _stage_step(model: Any, opt: Any, base: list, aug: Any, rng: np.random.Generator, net: Any,
@@ -193,7 +231,7 @@ def run() -> dict[str, Any]:
 
     ref_net, ref_model, ref_base, ref_opt, _ = _setup("cpu")
     _conv_layout(ref_model)
-    with _training_mode(1, True):
+    with _training_mode(1, True), _reference_indices():
         reference = _stage_step(ref_model, ref_opt, ref_base, aug, np.random.default_rng(1), ref_net, True)
         t_ref, _ = compare(reference, lambda: None, repeats=3, min_time=0.5)
 

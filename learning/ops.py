@@ -56,12 +56,15 @@ def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def farthest_point_sample(xyz: torch.Tensor, m: int) -> torch.Tensor:
     """Farthest point sampling (B, N, 3) -> (B, m) indices, starting from index 0 (deterministic).
 
-    The loop runs over the m picks; each pick is vectorized over batch and points. Ties go to the
-    lowest index (argmax returns the first maximum).
+    The loop runs over the m picks; each pick is vectorized over batch and points, on the coordinates
+    stored as three contiguous (B, N) planes: a sum over a trailing axis of size 3 cost ten times the
+    rest of the loop. Ties go to the lowest index (argmax returns the first maximum).
     """
     b, n, _ = xyz.shape
     if m > n:
         raise ValueError(f"farthest_point_sample: cannot pick {m} of {n} points")
+    planes = xyz.permute(2, 0, 1).contiguous()  # (3, B, N)
+    x, y, z = planes
     batch = torch.arange(b, device=xyz.device)
     out = torch.empty(b, m, dtype=torch.long, device=xyz.device)
     dist = torch.full((b, n), float("inf"), dtype=xyz.dtype, device=xyz.device)
@@ -69,8 +72,9 @@ def farthest_point_sample(xyz: torch.Tensor, m: int) -> torch.Tensor:
     for i in range(m):
         out[:, i] = far
         # direct differences, not the matmul expansion: exact zero at the picked point itself
-        d = ((xyz - xyz[batch, far].unsqueeze(1)) ** 2).sum(-1)
-        dist = torch.minimum(dist, d)
+        c = planes[:, batch, far].unsqueeze(-1)  # (3, B, 1)
+        dx, dy, dz = x - c[0], y - c[1], z - c[2]
+        torch.minimum(dist, dx * dx + dy * dy + dz * dz, out=dist)
         far = dist.argmax(-1)
     return out
 

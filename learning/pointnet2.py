@@ -109,6 +109,14 @@ class Head(nn.Module):
         return self.out(self.mlp(x))
 
 
+def max_pool(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """Max over `dim`. `max` rather than `amax`: the same values, and its backward scatters into the
+    arg-max instead of comparing the whole input with the result (3x faster backward on SA1's groups);
+    the gradient to a group's duplicated points then goes to one copy, not split among them, which
+    sums to the same weight gradients."""
+    return x.max(dim=dim).values
+
+
 class SetAbstraction(nn.Module):
     """SSG set abstraction on given centres and groups: relative xyz ++ features -> MLP -> max-pool."""
 
@@ -123,7 +131,7 @@ class SetAbstraction(nn.Module):
         new_xyz = index_points(xyz, idx)  # (B, M, 3)
         rel = (index_points(xyz, group) - new_xyz.unsqueeze(2)) * self.scale  # (B, M, K, 3)
         x = torch.cat([rel, index_points(feats, group)], dim=-1)  # (B, M, K, 3 + C)
-        return new_xyz, self.mlp(x).amax(dim=2)  # (B, M, C')
+        return new_xyz, max_pool(self.mlp(x), 2)  # (B, M, C')
 
 
 class GlobalAbstraction(nn.Module):
@@ -134,7 +142,7 @@ class GlobalAbstraction(nn.Module):
         self.mlp = SharedMLP(c_in + 3, widths)
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor) -> torch.Tensor:
-        return self.mlp(torch.cat([xyz, feats], dim=-1)).amax(dim=1)  # (B, C')
+        return max_pool(self.mlp(torch.cat([xyz, feats], dim=-1)), 1)  # (B, C')
 
 
 class FeaturePropagation(nn.Module):

@@ -2,6 +2,10 @@
 
 sim: whole tools are held out (the seed's "held-out sim tools"); their episodes are the validation set
 during training and the `sim` test split afterwards.
+calibration: inside the training episodes, every episode of a fifth of the groups (sim: tools, real:
+episodes) is held out of fitting; the decision threshold is chosen there, on frames of tools / episodes
+the model never fitted (frames of a fitted episode are near-copies of fitted frames, and a threshold
+tuned on them overshoots).
 real: the model is aligned on scrapers at the training heights only; scrapers of held-out episodes and
 at the held-out heights form `real_scraper`, every crayon episode `real_crayon` (the class unseen in
 real training), every peeler episode `real_peeler` (qualitative).
@@ -47,3 +51,18 @@ def real_splits(
         "real_crayon": np.flatnonzero(episode_category == CATEGORIES.index("crayon")),
         "real_peeler": np.flatnonzero(episode_category == CATEGORIES.index("peeler")),
     }
+
+
+#: fraction of the training groups (sim tools, real episodes) whose episodes calibrate the threshold
+CALIBRATION_FRACTION = 0.2
+
+
+def calibration_split(train: np.ndarray, groups: np.ndarray, rng: np.random.Generator,
+                      fraction: float = CALIBRATION_FRACTION) -> tuple[np.ndarray, np.ndarray]:
+    """(fit, calibration) episode indices of the training episodes `train`, `groups[i]` the group of
+    episode train[i]: calibration = every episode of round(fraction * groups) groups, at least one
+    when there are two or more (a single group is all there is to fit: calibration is then empty)."""
+    names = np.unique(groups)
+    n = max(1, int(round(fraction * len(names)))) if len(names) > 1 else 0
+    held = np.isin(groups, rng.permutation(names)[:n])
+    return np.sort(train[~held]), np.sort(train[held])

@@ -179,7 +179,8 @@ def train(
                 log_fn({"epoch": epoch, "lr": hist.lr[-1], "train": tr, "val": va})
         if hist.best_state is not None:
             model.load_state_dict(hist.best_state)
-        recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev)
+        recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev,
+                              max_samples=RECALIBRATION_SAMPLES)
         hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
         return hist
 
@@ -202,9 +203,16 @@ def deterministic_mode(fill_uninitialized: bool = False) -> Iterator[None]:
         torch.utils.deterministic.fill_uninitialized_memory = prev_fill
 
 
+#: samples the BatchNorm statistics are averaged over after training: a few hundred clouds of ~900
+#: points pin every channel's mean and variance; a full pass of a large training set costs an epoch's forwards
+RECALIBRATION_SAMPLES = 256
+
+
 @torch.no_grad()
-def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Batch], device: str | torch.device = "cpu") -> int:
-    """Replace every BatchNorm's running statistics by their exact average over `batches`.
+def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Batch], device: str | torch.device = "cpu",
+                          max_samples: int | None = None) -> int:
+    """Replace every BatchNorm's running statistics by their exact average over `batches` (the first
+    batches holding max_samples samples, when given).
 
     Train-mode forward passes without gradients, with momentum None (a cumulative average), so the
     eval-mode network normalises with the statistics its weights were trained with, whatever the
@@ -217,11 +225,13 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Batch], device: st
         m.reset_running_stats()
         m.momentum = None
     model.train()
-    seen = 0
+    seen = samples = 0
     for batch in batches:
+        if max_samples is not None and samples >= max_samples:
+            break
         b = batch.to(device)
         model.forward_raw(b.xyz, b.feats, b.indices, b.tactile)  # type: ignore[operator]
-        seen += 1
+        seen, samples = seen + 1, samples + b.size
     for m in norms:
         mean, var, count, momentum = saved[m]
         m.momentum = momentum

@@ -131,6 +131,7 @@ train:
     warmup_steps: 0
   scratch_lr:
   scratch_epochs:
+  rehearsal_frames: 0
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001

@@ -20,35 +20,53 @@ from learning.data import Augment, Batch, Sample, augment, iterate_batches
 from learning.losses import LossConfig
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
 from learning.samples import FrameInputs, build_samples
+from learning.splits import calibration_split
 from learning.threshold import best_f1_threshold
 from learning.train import OptimConfig, load_checkpoint, predict, save_checkpoint, train
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
 from pipeline.runtime import progress_bar
 from schemas.params.train import StageSchedule
-from stages.datasets import pick, real_source, sim_source, splits
+from stages.datasets import Source, pick, real_source, sim_source, splits
 
 WEIGHTS = "weights.pt"
 
 
-#: frames of the training split, beyond the fitted ones, the decision threshold is chosen on
-CALIBRATION_FRAMES = 32
+#: frames of the calibration episodes the threshold is chosen on (inference only: cheap beside training)
+CALIBRATION_FRAMES = 128
 
 
 def training_frames(ctx: StageContext, kind: str, n: int) -> tuple[list[FrameInputs], list[FrameInputs]]:
-    """(fit, calibration): up to n frames of the training episodes of one side (the split every variant
-    shares), and up to CALIBRATION_FRAMES others of the same episodes that no gradient step sees.
-
-    The threshold is chosen on the second set: a model is more confident on the frames it was fitted
-    to, and a threshold tuned there overshoots on unseen frames. When the training episodes have no
-    frame left over, the fitted frames are all there is.
+    """(fit, calibration): up to n frames of the fitted training episodes of one side (the split every
+    variant shares), and up to CALIBRATION_FRAMES of the held-out calibration episodes (learning/splits.py) that
+    the decision threshold is chosen on. Without calibration episodes, the fitted frames are all there is.
     """
-    source = sim_source(ctx) if kind == "sim" else real_source(ctx)
-    candidates = source.frames_of(splits(ctx, source)["train"])
-    fit = pick(ctx.rng({"sim": 3, "real": 4}[kind]), candidates, n)
-    rest = np.setdiff1d(candidates, fit)
-    calibration = pick(ctx.rng({"sim": 5, "real": 6}[kind]), rest, CALIBRATION_FRAMES) if len(rest) else fit
+    source, fit, calibration = _training_ids(ctx, kind, n)
     return source.inputs(fit), source.inputs(calibration)
+
+
+def _training_ids(ctx: StageContext, kind: str, n: int) -> tuple[Source, np.ndarray, np.ndarray]:
+    source = sim_source(ctx) if kind == "sim" else real_source(ctx)
+    train = splits(ctx, source)["train"]
+    groups = source.episode_tool[train] if kind == "sim" else train  # sim holds out tools, real episodes
+    fit_eps, cal_eps = calibration_split(train, groups, ctx.rng({"sim": 16, "real": 17}[kind]))
+    fit = pick(ctx.rng({"sim": 3, "real": 4}[kind]), source.frames_of(fit_eps), n)
+    candidates = source.frames_of(cal_eps)
+    calibration = pick(ctx.rng({"sim": 5, "real": 6}[kind]), candidates, CALIBRATION_FRAMES) if len(candidates) else fit
+    return source, fit, calibration
+
+
+def _rehearsal(ctx: StageContext, n: int) -> list[FrameInputs]:
+    """Up to n of the sim stage's own training frames, replayed in the real stage beside the real ones.
+
+    The real set holds one category (scrapers); fine-tuned on it alone, a small model forgets what the sim
+    stage taught it of the others (crayons) within a few dozen steps. Drawn from the frames the sim stage
+    fitted, so the real stage sees no sim frame the sim stage did not.
+    """
+    if n == 0:
+        return []
+    source, fit, _ = _training_ids(ctx, "sim", ctx.section.sim.frames)
+    return source.inputs(pick(ctx.rng(15), fit, n))
 
 
 def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
@@ -157,7 +175,9 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         plan = (_Schedule(p.real, p.real.lr, p.real.epochs) if pretrained else
                 _Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
         fit, cal = training_frames(ctx, "real", p.real.frames)
-        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, fit, plan, device)
+        rehearsal = _rehearsal(ctx, p.rehearsal_frames) if pretrained else []
+        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, fit + rehearsal, plan, device)
+        summary["real"]["rehearsal_frames"] = len(rehearsal)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
         threshold = _threshold(ctx, "real", model, variant, net, cal, p.real.batch, device)
     out = ctx.output_dir("model")

@@ -141,6 +141,12 @@ def test_recalibrated_batchnorm_matches_train_mode_statistics() -> None:
     state = {k: v.clone() for k, v in model.state_dict().items()}
     assert recalibrate_batchnorm(model, []) == 0  # nothing seen: the statistics stay as they were
     assert all(torch.equal(state[k], v) for k, v in model.state_dict().items())
+    # capped at max_samples: batches after the cap are not read, the statistics are those of the first
+    other = next(iterate_batches(SAMPLES[:4], 4))
+    recalibrate_batchnorm(model, [batch])
+    first = {k: v.clone() for k, v in model.state_dict().items()}
+    assert recalibrate_batchnorm(model, [batch, other], max_samples=batch.size) == 1
+    assert all(torch.equal(first[k], v) for k, v in model.state_dict().items())
 
 
 def test_warmup_ramps_the_lr_linearly_then_hands_over() -> None:

@@ -56,6 +56,14 @@ def test_sim_only_then_aligned(trained: Path) -> None:
     assert curves["scf"]["inputs"]["model@sim-only"]["path"] == "artifacts/models/sim-only"
     assert _sha(root / "artifacts/models/aligned/weights.pt") != first
 
+    # a pre-trained model's real stage rehearses sim frames; the from-scratch baseline sees real data only
+    def real_summary(variant: str) -> dict:
+        return json.loads((root / f"artifacts/models/{variant}/config.json").read_text())["summary"]["real"]
+
+    aligned, scratch = real_summary("aligned"), real_summary("real-only")
+    assert aligned["rehearsal_frames"] > 0 and scratch["rehearsal_frames"] == 0
+    assert aligned["train_frames"] == scratch["train_frames"] + aligned["rehearsal_frames"]
+
 
 def test_unknown_variant_and_missing_cuda(trained: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(trained)
