@@ -114,7 +114,7 @@ label_real:
 train:
   device: cpu
   sim:
-    frames: 768
+    frames: 512
     epochs: 1
     batch: 8
     lr: 0.0005
@@ -122,7 +122,7 @@ train:
     rotation_deg: 30.0
     warmup_steps: 8
   real:
-    frames: 192
+    frames: 128
     epochs: 1
     batch: 8
     lr: 0.0001
@@ -131,7 +131,7 @@ train:
     warmup_steps: 4
   scratch_lr: 0.0005
   scratch_epochs: 4
-  rehearsal_frames: 96
+  rehearsal_frames: 64
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001

@@ -45,11 +45,12 @@ def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
 def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Squared distances (B, N, M) between a (B, N, C) and b (B, M, C), clamped at 0.
 
-    The expansion |a|^2 + |b|^2 - 2 a.b is one matmul instead of a (B, N, M, C) temporary; its
+    The expansion |a|^2 + |b|^2 - 2 a.b is one matmul instead of a (B, N, M, C) temporary, with the
+    sum added inside it (baddbmm: two fewer passes over the (B, N, M) result, the same values); its
     round-off can go slightly negative, hence the clamp.
     """
-    d = (a * a).sum(-1).unsqueeze(-1) + (b * b).sum(-1).unsqueeze(-2) - 2.0 * torch.bmm(a, b.transpose(1, 2))
-    return d.clamp_min_(0.0)
+    norms = (a * a).sum(-1).unsqueeze(-1) + (b * b).sum(-1).unsqueeze(-2)
+    return torch.baddbmm(norms, a, b.transpose(1, 2), alpha=-2.0).clamp_min_(0.0)
 
 
 @torch.no_grad()
@@ -89,11 +90,11 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor, new_xyz: torch.Te
     n = xyz.shape[1]
     d2 = square_distance(new_xyz, xyz)  # (B, M, N)
     inside = d2 <= radius * radius
-    ar = torch.arange(n, device=xyz.device)
+    ar = torch.arange(n, device=xyz.device, dtype=torch.int32)  # int32 keys: a cheaper top-k than int64
     # outside points get the sentinel n, so the k smallest keys are the first k inside points
-    key = torch.where(inside, ar, torch.full_like(ar, n))
+    key = torch.where(inside, ar, n)
     k = min(nsample, n)
-    group = key.topk(k, dim=-1, largest=False, sorted=True).values
+    group = key.topk(k, dim=-1, largest=False, sorted=True).values.long()
     first = group[..., :1]
     first = torch.where(first == n, d2.argmin(-1, keepdim=True), first)
     group = torch.where(group == n, first, group)

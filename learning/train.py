@@ -203,9 +203,9 @@ def deterministic_mode(fill_uninitialized: bool = False) -> Iterator[None]:
         torch.utils.deterministic.fill_uninitialized_memory = prev_fill
 
 
-#: samples the BatchNorm statistics are averaged over after training: a few hundred clouds of ~900
-#: points pin every channel's mean and variance; a full pass of a large training set costs an epoch's forwards
-RECALIBRATION_SAMPLES = 256
+#: samples the BatchNorm statistics are averaged over after training: a hundred clouds of ~900 points
+#: (16k grouped points each in SA1) pin every channel's mean and variance; a full pass of a large training set costs an epoch's forwards
+RECALIBRATION_SAMPLES = 128
 
 
 @torch.no_grad()

@@ -26,13 +26,13 @@ class TrainParams(StrictModel):
     device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
     # demo lrs are the paper's scaled to the demo's batches and step counts (docs/decisions.md); the
     # paper's 1e-4 / 5e-6 at batch 320 / 128 are in params/paper.yaml
-    sim: StageSchedule = StageSchedule(frames=768, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0,
+    sim: StageSchedule = StageSchedule(frames=512, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0,
                                        warmup_steps=8)
-    real: StageSchedule = StageSchedule(frames=192, epochs=1, batch=8, lr=1e-4, translation=0.05, rotation_deg=15.0,
+    real: StageSchedule = StageSchedule(frames=128, epochs=1, batch=8, lr=1e-4, translation=0.05, rotation_deg=15.0,
                                         warmup_steps=4)
     scratch_lr: float | None = Field(5e-4, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")
     scratch_epochs: int | None = Field(4, ge=0, le=10_000, description="epochs of a real stage trained from scratch; null: sim.epochs")
-    rehearsal_frames: int = Field(96, ge=0, le=10_000_000, description=(
+    rehearsal_frames: int = Field(64, ge=0, le=10_000_000, description=(
         "sim training frames mixed into a pre-trained model's real stage, so the categories the real set lacks "
         "stay learned (docs/decisions.md); 0: the paper's pure fine-tune"))
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description="episodes held out for validation")
