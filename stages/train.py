@@ -3,12 +3,13 @@
 Samples are composed and indexed once per stage; every epoch then draws fresh augmentations of them
 (rigid motions keep the indices, learning/data.py). What is saved is what `evaluate` scores: the best
 epoch's weights with recalibrated BatchNorm statistics, and the decision threshold chosen on the
-training-split frames of the model's last stage that it was not fitted to (`threshold` in config.json).
+calibration episodes of the model's last stage, held out of its fitting (`threshold` in config.json).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from collections.abc import Callable, Iterator
@@ -36,16 +37,19 @@ WEIGHTS = "weights.pt"
 CALIBRATION_FRAMES = 128
 
 
-def training_frames(ctx: StageContext, kind: str, n: int) -> tuple[list[FrameInputs], list[FrameInputs]]:
-    """(fit, calibration): up to n frames of the fitted training episodes of one side (the split every
-    variant shares), and up to CALIBRATION_FRAMES of the held-out calibration episodes (learning/splits.py) that
-    the decision threshold is chosen on. Without calibration episodes, the fitted frames are all there is.
-    """
-    source, fit, calibration = _training_ids(ctx, kind, n)
-    return source.inputs(fit), source.inputs(calibration)
+@dataclasses.dataclass(frozen=True)
+class _Side:
+    """The training frames of one side: up to `frames` of the fitted training episodes (the split every
+    variant shares) and up to CALIBRATION_FRAMES of the held-out calibration episodes
+    (learning/splits.py) that the decision threshold is chosen on; without calibration episodes, the
+    fitted frames are all there is."""
+
+    source: Source
+    fit: np.ndarray
+    calibration: np.ndarray
 
 
-def _training_ids(ctx: StageContext, kind: str, n: int) -> tuple[Source, np.ndarray, np.ndarray]:
+def _side(ctx: StageContext, kind: str, n: int) -> _Side:
     source = sim_source(ctx) if kind == "sim" else real_source(ctx)
     train = splits(ctx, source)["train"]
     groups = source.episode_tool[train] if kind == "sim" else train  # sim holds out tools, real episodes
@@ -53,20 +57,17 @@ def _training_ids(ctx: StageContext, kind: str, n: int) -> tuple[Source, np.ndar
     fit = pick(ctx.rng({"sim": 3, "real": 4}[kind]), source.frames_of(fit_eps), n)
     candidates = source.frames_of(cal_eps)
     calibration = pick(ctx.rng({"sim": 5, "real": 6}[kind]), candidates, CALIBRATION_FRAMES) if len(candidates) else fit
-    return source, fit, calibration
+    return _Side(source, fit, calibration)
 
 
-def _rehearsal(ctx: StageContext, n: int) -> list[FrameInputs]:
+def _rehearsal(ctx: StageContext, sim: _Side, n: int) -> list[FrameInputs]:
     """Up to n of the sim stage's own training frames, replayed in the real stage beside the real ones.
 
     The real set holds one category (scrapers); fine-tuned on it alone, a small model forgets what the sim
     stage taught it of the others (crayons) within a few dozen steps. Drawn from the frames the sim stage
     fitted, so the real stage sees no sim frame the sim stage did not.
     """
-    if n == 0:
-        return []
-    source, fit, _ = _training_ids(ctx, "sim", ctx.section.sim.frames)
-    return source.inputs(pick(ctx.rng(15), fit, n))
+    return sim.source.inputs(pick(ctx.rng(15), sim.fit, n))
 
 
 def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
@@ -158,28 +159,32 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
     curves: list[dict] = []
     summary: dict = {}
     threshold: float | None = None
+    # each side's source is read once per run, whichever of the sim stage and the rehearsal needs it
+    sides = functools.cache(lambda kind: _side(ctx, kind, getattr(p, kind).frames))
     if variant.init_from:  # the model carries these weights into its real stage
         source = ctx.read_variant_dir("model", variant.init_from)
         model.load_state_dict(load_checkpoint(source / WEIGHTS))
         threshold = json.loads((source / "config.json").read_text()).get("threshold")
         summary["sim"] = {"from": variant.init_from}
     elif variant.sim_stage:
-        fit, cal = training_frames(ctx, "sim", p.sim.frames)
-        c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, fit, _Schedule(p.sim, p.sim.lr, p.sim.epochs),
-                                   device)
+        sim = sides("sim")
+        c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, sim.source.inputs(sim.fit),
+                                   _Schedule(p.sim, p.sim.lr, p.sim.epochs), device)
         curves += c
-        threshold = _threshold(ctx, "sim", model, variant, net, cal, p.sim.batch, device)
+        threshold = _threshold(ctx, "sim", model, variant, net, sim.source.inputs(sim.calibration), p.sim.batch, device)
     if variant.real_stage:
         pretrained = variant.sim_stage or variant.init_from is not None
         scratch = p.real.model_copy(update={"warmup_steps": p.sim.warmup_steps})  # from scratch: the sim warm-up
         plan = (_Schedule(p.real, p.real.lr, p.real.epochs) if pretrained else
                 _Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
-        fit, cal = training_frames(ctx, "real", p.real.frames)
-        rehearsal = _rehearsal(ctx, p.rehearsal_frames) if pretrained else []
-        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, fit + rehearsal, plan, device)
+        real = sides("real")
+        rehearsal = _rehearsal(ctx, sides("sim"), p.rehearsal_frames) if pretrained and p.rehearsal_frames else []
+        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, real.source.inputs(real.fit) + rehearsal,
+                                    plan, device)
         summary["real"]["rehearsal_frames"] = len(rehearsal)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
-        threshold = _threshold(ctx, "real", model, variant, net, cal, p.real.batch, device)
+        threshold = _threshold(ctx, "real", model, variant, net, real.source.inputs(real.calibration), p.real.batch,
+                               device)
     out = ctx.output_dir("model")
     save_checkpoint(model.cpu(), out / WEIGHTS)
     config = {
