@@ -56,7 +56,3 @@ def quiet_output() -> Iterator[None]:
             for fd, copy in reversed(saved):
                 os.dup2(copy, fd)
                 os.close(copy)
-
-
-#: the old name (physics.scene imports it): stdout and stderr are both silenced now
-quiet_stdout = quiet_output

@@ -42,9 +42,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from physics.quiet import quiet_stdout
+from physics.quiet import quiet_output
 
-with quiet_stdout():  # pybullet prints its build time on import
+with quiet_output():  # pybullet prints its build time on import
     import pybullet as p
     from pybullet_utils import bullet_client
 
@@ -487,7 +487,7 @@ def _client() -> bullet_client.BulletClient:
     Keyed by pid as well: a forked worker must not share its parent's client."""
     c = getattr(_CLIENTS, "client", None)
     if c is None or _CLIENTS.pid != os.getpid():
-        with quiet_stdout():  # and "argv[0]=" on every connect
+        with quiet_output():  # and "argv[0]=" on every connect
             c = bullet_client.BulletClient(connection_mode=p.DIRECT)
         _CLIENTS.client, _CLIENTS.pid = c, os.getpid()
     return c
