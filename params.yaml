@@ -2,7 +2,7 @@
 # Every value is spelled out; bounds and units are in schemas/params/ (`scf params check` validates).
 seed: 0
 tools:
-  per_category: 4
+  per_category: 8
   points: 256
   dense_samples: 8192
   grasp_fraction: 0.6

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -127,3 +128,28 @@ def total_loss(
     lf = cfg.lambda_mag * lm + cfg.lambda_dir * ld
     total = cfg.lambda_force * lf + (cfg.lambda_prob * lp if cfg.use_prob else 0.0)
     return {"prob": lp, "mag": lm, "dir": ld, "force": lf, "total": total}
+
+
+def optimal_constant(target: torch.Tensor | np.ndarray, cfg: LossConfig | None = None) -> float:
+    """The probability p that minimises the probability loss when predicted for every point: the
+    trivial model's answer, where a prior-initialised head should start.
+
+    With focal alpha 0.9 on positives it lies far above the base rate (0.31 at a 3 % contact rate: the
+    positive weight outbids the rare positives), and a head started at RetinaNet's 0.01-0.02 spends a
+    short run climbing towards it, ending below 0.5 on the contacts of one run and above on the next.
+    For BCE it is the mean soft label. target: soft labels in [0, 1], any shape.
+    """
+    from scipy.optimize import minimize_scalar  # noqa: PLC0415 - only the train stage needs it
+
+    cfg = cfg or LossConfig()
+    y = torch.as_tensor(target, dtype=torch.float64).ravel()
+    if y.numel() == 0:
+        raise ValueError("optimal_constant needs at least one label")
+    lo = 1e-4
+    if cfg.prob_loss == "bce":
+        return float(y.mean().clamp(lo, 1.0 - lo))
+
+    def loss(p: float) -> float:
+        return float(focal_loss(torch.full_like(y, p), y, cfg.gamma, cfg.alpha))
+
+    return float(minimize_scalar(loss, bounds=(lo, 1.0 - lo), method="bounded", options={"xatol": 1e-6}).x)

@@ -57,7 +57,8 @@ class NetConfig:
     force_head: tuple[int, ...] = (64, 32, 3)
     n_tool: int = N_TOOL
     # initial contact probability of every point (RetinaNet's prior init of the focal-loss head): a
-    # random head starts at p = 0.5 everywhere, and its first steps are spent unlearning "all contact"
+    # random head starts at p = 0.5 everywhere, and its first steps are spent unlearning "all contact";
+    # the train stage replaces it by the loss's optimal constant on its labels (losses.optimal_constant)
     prob_prior: float = 0.02
     # relative offsets divided by the ball radius: world coordinates in metres make raw offsets
     # (<= 2 cm) ~100x smaller than the type channel they are concatenated with
@@ -198,10 +199,16 @@ class ContactFieldNet(nn.Module):
         # start from the trivial baselines: the prior contact rate, and zero force (most points carry
         # none; a random force head starts far above the all-zero prediction's error and, in a short
         # run, never comes down: force nMSE 6-10 against 1 for zero, measured in docs/decisions.md)
-        nn.init.constant_(self.prob_head.out.bias, math.log(cfg.prob_prior / (1.0 - cfg.prob_prior)))
+        self.set_prior(cfg.prob_prior)
         with torch.no_grad():  # near zero, not zero: the cosine loss's gradient grows as 1 / |f_pred|
             self.force_head.out.weight.mul_(FORCE_INIT_SCALE)
         nn.init.zeros_(self.force_head.out.bias)
+
+    def set_prior(self, prob: float) -> None:
+        """Start the probability head at `prob` on every point (its last bias at logit(prob))."""
+        if not 0.0 < prob < 1.0:
+            raise ValueError(f"prior probability must lie in (0, 1), got {prob}")
+        nn.init.constant_(self.prob_head.out.bias, math.log(prob / (1.0 - prob)))
 
     def forward_raw(
         self,

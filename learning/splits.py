@@ -18,13 +18,32 @@ import numpy as np
 CATEGORIES = ("scraper", "crayon", "peeler")
 
 
-def sim_splits(episode_tool: np.ndarray, val_fraction: float, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """{'train', 'test'} episode indices; test = every episode of a random val_fraction of the tools."""
-    tools = np.unique(episode_tool)
-    n_test = int(round(val_fraction * len(tools))) if len(tools) > 1 else 0
-    test_tools = rng.permutation(tools)[:n_test]
-    test = np.isin(episode_tool, test_tools)
+def sim_splits(episode_tool: np.ndarray, val_fraction: float, rng: np.random.Generator,
+               episode_category: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """{'train', 'test'} episode indices; test = every episode of a val_fraction of the tools, drawn per
+    category when episode_category is given (every category with two or more tools then has a test
+    tool: a random draw of 2 tools from 12 leaves one category out of the sim score half the time)."""
+    held = held_out_groups(episode_tool, val_fraction, rng, episode_category)
+    test = np.isin(episode_tool, held)
     return {"train": np.flatnonzero(~test), "test": np.flatnonzero(test)}
+
+
+def held_out_groups(groups: np.ndarray, fraction: float, rng: np.random.Generator,
+                    strata: np.ndarray | None = None, at_least_one: bool = False) -> np.ndarray:
+    """round(fraction * n) of the distinct groups (at least one of two or more when at_least_one); with
+    strata (one per entry of groups), that many per stratum and at least one of every stratum of two or
+    more groups, unless no stratum has two (the tiny configs: one tool per category), where the draw is
+    over all groups at once."""
+    groups = np.asarray(groups)
+    by_stratum = [np.unique(groups[np.asarray(strata) == s]) for s in np.unique(strata)] if strata is not None else []
+    if not any(len(names) > 1 for names in by_stratum):
+        by_stratum = [np.unique(groups)]
+        n = len(by_stratum[0])
+        counts = [(max(1, int(round(fraction * n))) if at_least_one else int(round(fraction * n))) if n > 1 else 0]
+    else:
+        counts = [max(1, int(round(fraction * len(n)))) if len(n) > 1 and fraction > 0 else 0 for n in by_stratum]
+    held = [rng.permutation(names)[:n] for names, n in zip(by_stratum, counts, strict=True)]
+    return np.sort(np.concatenate(held))
 
 
 def real_splits(
@@ -58,11 +77,11 @@ CALIBRATION_FRACTION = 0.2
 
 
 def calibration_split(train: np.ndarray, groups: np.ndarray, rng: np.random.Generator,
-                      fraction: float = CALIBRATION_FRACTION) -> tuple[np.ndarray, np.ndarray]:
+                      fraction: float = CALIBRATION_FRACTION,
+                      strata: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(fit, calibration) episode indices of the training episodes `train`, `groups[i]` the group of
-    episode train[i]: calibration = every episode of round(fraction * groups) groups, at least one
-    when there are two or more (a single group is all there is to fit: calibration is then empty)."""
-    names = np.unique(groups)
-    n = max(1, int(round(fraction * len(names)))) if len(names) > 1 else 0
-    held = np.isin(groups, rng.permutation(names)[:n])
+    episode train[i]: calibration = every episode of round(fraction * groups) groups (per stratum when
+    strata is given), at least one when there are two or more (a single group is all there is to fit:
+    calibration is then empty)."""
+    held = np.isin(groups, held_out_groups(groups, fraction, rng, strata, at_least_one=True))
     return np.sort(train[~held]), np.sort(train[held])

@@ -134,7 +134,7 @@ def splits(ctx: StageContext, source: Source) -> dict[str, np.ndarray]:
     p = ctx.params
     rng = item_rng(ctx.seed, "splits", 0 if source.kind == "sim" else 1)
     if source.kind == "sim":
-        return sim_splits(source.episode_tool, p.train.val_fraction, rng)
+        return sim_splits(source.episode_tool, p.train.val_fraction, rng, source.episode_category)
     return real_splits(source.episode_category, source.episode_table_z, p.episodes.table_heights,
                        p.episodes.held_out_heights, p.train.val_fraction, rng)
 

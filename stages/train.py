@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from learning.data import Augment, Batch, Sample, augment, iterate_batches
-from learning.losses import LossConfig
+from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
 from learning.samples import FrameInputs, build_samples
 from learning.splits import calibration_split
@@ -52,8 +52,9 @@ class _Side:
 def _side(ctx: StageContext, kind: str, n: int) -> _Side:
     source = sim_source(ctx) if kind == "sim" else real_source(ctx)
     train = splits(ctx, source)["train"]
-    groups = source.episode_tool[train] if kind == "sim" else train  # sim holds out tools, real episodes
-    fit_eps, cal_eps = calibration_split(train, groups, ctx.rng({"sim": 16, "real": 17}[kind]))
+    # sim holds out tools of every category, real holds out episodes (of the one real training category)
+    groups, strata = (source.episode_tool[train], source.episode_category[train]) if kind == "sim" else (train, None)
+    fit_eps, cal_eps = calibration_split(train, groups, ctx.rng({"sim": 16, "real": 17}[kind]), strata=strata)
     fit = pick(ctx.rng({"sim": 3, "real": 4}[kind]), source.frames_of(fit_eps), n)
     candidates = source.frames_of(cal_eps)
     calibration = pick(ctx.rng({"sim": 5, "real": 6}[kind]), candidates, CALIBRATION_FRAMES) if len(candidates) else fit
@@ -120,6 +121,18 @@ def _stage(
     return curves, summary
 
 
+def _start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig,
+                    frames: list[FrameInputs]) -> NetConfig:
+    """A from-scratch model's probability head set to the loss's optimal constant on these frames'
+    labels (docs/decisions.md #27); the returned config records it."""
+    labels = [f.prob for f in frames if f.prob is not None]
+    if not labels or not loss.use_prob:
+        return net
+    prior = optimal_constant(np.stack(labels), loss)
+    model.set_prior(prior)
+    return dataclasses.replace(net, prob_prior=prior)
+
+
 def _threshold(ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig,
                frames: list[FrameInputs], batch: int, device: str) -> float | None:
     """Max-F1 decision threshold on the calibration frames; None without a probability head."""
@@ -168,7 +181,9 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         summary["sim"] = {"from": variant.init_from}
     elif variant.sim_stage:
         sim = sides("sim")
-        c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, sim.source.inputs(sim.fit),
+        frames = sim.source.inputs(sim.fit)
+        net = _start_at_prior(model, net, loss, frames)
+        c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, frames,
                                    _Schedule(p.sim, p.sim.lr, p.sim.epochs), device)
         curves += c
         threshold = _threshold(ctx, "sim", model, variant, net, sim.source.inputs(sim.calibration), p.sim.batch, device)
@@ -179,8 +194,10 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
                 _Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
         real = sides("real")
         rehearsal = _rehearsal(ctx, sides("sim"), p.rehearsal_frames) if pretrained and p.rehearsal_frames else []
-        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, real.source.inputs(real.fit) + rehearsal,
-                                    plan, device)
+        frames = real.source.inputs(real.fit) + rehearsal
+        if not pretrained:
+            net = _start_at_prior(model, net, loss, frames)
+        c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, frames, plan, device)
         summary["real"]["rehearsal_frames"] = len(rehearsal)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
         threshold = _threshold(ctx, "real", model, variant, net, real.source.inputs(real.calibration), p.real.batch,

@@ -41,7 +41,7 @@ class Densities(StrictModel):
 
 
 class ToolsParams(StrictModel):
-    per_category: int = Field(4, ge=1, le=1000, description="tool instances per category")
+    per_category: int = Field(8, ge=1, le=1000, description="tool instances per category")
     points: int = Field(256, ge=16, le=4096, description="surface points per tool (farthest point sampling)")
     dense_samples: int = Field(8192, ge=1024, le=200000, description="dense surface sample FPS draws from")
     grasp_fraction: float = Field(0.6, ge=0.1, le=0.9, description="grasp point along the handle, from its low end")

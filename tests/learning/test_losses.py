@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
 import torch.nn.functional as F
 
 from learning.losses import (
+    optimal_constant,
     LossConfig,
     bce_loss,
     direction_loss,
@@ -90,3 +92,17 @@ def test_total_uses_the_lambdas_and_variants() -> None:
     torch.testing.assert_close(no_prob["total"], 2.0 * t["force"])
     bce = total_loss(z, fp, y, fg, LossConfig(prob_loss="bce"))
     torch.testing.assert_close(bce["prob"], F.binary_cross_entropy_with_logits(z, y))
+
+
+def test_optimal_constant_is_where_the_constant_prediction_stops_improving() -> None:
+    y = np.zeros(1000)
+    y[:30] = 1.0  # a 3 % contact rate
+    p = optimal_constant(y)
+    # focal alpha 0.9 on positives: far above the base rate, and the loss is flat there
+    assert 0.25 < p < 0.35
+    pt = torch.tensor(p, dtype=torch.float64, requires_grad=True)
+    focal_loss(pt.expand(1000), torch.as_tensor(y)).backward()
+    assert abs(float(pt.grad)) < 1e-4
+    assert optimal_constant(y, LossConfig(prob_loss="bce")) == pytest.approx(0.03)  # BCE: the mean label
+    # soft labels count by their value
+    assert optimal_constant(np.full(100, 0.5), LossConfig(prob_loss="bce")) == pytest.approx(0.5)
