@@ -121,6 +121,7 @@ train:
     translation: 0.1
     rotation_deg: 30.0
     warmup_steps: 8
+    average: 0.5
   real:
     frames: 128
     epochs: 1
@@ -129,6 +130,7 @@ train:
     translation: 0.05
     rotation_deg: 15.0
     warmup_steps: 4
+    average: 0.0
   scratch_lr: 0.0005
   scratch_epochs: 4
   rehearsal_frames: 64

@@ -49,6 +49,9 @@ class OptimConfig:
     min_lr: float = 0.0
     grad_clip: float | None = None  # max gradient norm, None: no clipping
     warmup_steps: int = 0  # linear lr ramp over the first optimizer steps
+    # optimizer step from which the weights are averaged (stochastic weight averaging at the constant
+    # lr; None: the last weights). The average, with recalibrated BatchNorm, is the trained model.
+    average_from: int | None = None
 
 
 @dataclass
@@ -77,11 +80,20 @@ def batch_loss(model: ContactFieldNet, batch: Batch, loss_cfg: LossConfig) -> di
 class _Warmup:
     """Linear lr warm-up: step k of the first n runs at (k + 1) / n of the lr the scheduler set."""
 
-    def __init__(self, opt: torch.optim.Optimizer, steps: int) -> None:
-        self.opt, self.steps, self.done = opt, steps, 0
+    def __init__(self, opt: torch.optim.Optimizer, steps: int,
+                 after_step: Callable[[int], None] | None = None) -> None:
+        self.opt, self.steps, self.done, self.count = opt, steps, 0, 0
+        self.after_step = after_step
 
     def step(self) -> None:
-        """Run one optimizer step at the warm-up lr (the scheduler's own lr is restored after)."""
+        """Run one optimizer step at the warm-up lr (the scheduler's own lr is restored after), then
+        the after_step hook with the step's index."""
+        self._step()
+        if self.after_step is not None:
+            self.after_step(self.count)
+        self.count += 1
+
+    def _step(self) -> None:
         if self.done >= self.steps:
             self.opt.step()
             return
@@ -93,6 +105,31 @@ class _Warmup:
         for g, lr in zip(self.opt.param_groups, base, strict=True):
             g["lr"] = lr
         self.done += 1
+
+
+class _WeightAverage:
+    """Equal-weight average of the model's parameters over the optimizer steps from `start` on
+    (torch.optim.swa_utils.AveragedModel); BatchNorm statistics are recalibrated afterwards anyway.
+
+    Why: at the demo's constant lr the last iterate of 64 steps is one noisy draw around where the
+    run is heading, and how its contact probabilities sit against 0.5 changed from run to run."""
+
+    def __init__(self, model: nn.Module, start: int | None) -> None:
+        self.model, self.start = model, start
+        self.avg = torch.optim.swa_utils.AveragedModel(model) if start is not None else None
+
+    def update(self, step: int) -> None:
+        if self.avg is not None and self.start is not None and step >= self.start:
+            self.avg.update_parameters(self.model)
+
+    @torch.no_grad()
+    def load_into(self, model: nn.Module) -> bool:
+        """Copy the averaged parameters into model; False (model untouched) when nothing was averaged."""
+        if self.avg is None or int(self.avg.n_averaged) == 0:
+            return False
+        for p, q in zip(model.parameters(), self.avg.module.parameters(), strict=True):
+            p.copy_(q)
+        return True
 
 
 def _run_epoch(
@@ -154,7 +191,8 @@ def train(
             model.load_state_dict(init_state)
         model.to(dev)
         opt = torch.optim.AdamW(model.parameters(), lr=optim_cfg.lr, weight_decay=optim_cfg.weight_decay)
-        warm = _Warmup(opt, optim_cfg.warmup_steps)
+        average = _WeightAverage(model, optim_cfg.average_from)
+        warm = _Warmup(opt, optim_cfg.warmup_steps, average.update)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
             opt, mode="min", factor=optim_cfg.plateau_factor, patience=optim_cfg.plateau_patience, min_lr=optim_cfg.min_lr
         )
@@ -177,7 +215,9 @@ def train(
                 hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
             if log_fn is not None:
                 log_fn({"epoch": epoch, "lr": hist.lr[-1], "train": tr, "val": va})
-        if hist.best_state is not None:
+        if average.load_into(model):
+            hist.best_epoch = epochs - 1  # the average of the last steps, whatever validation said
+        elif hist.best_state is not None:
             model.load_state_dict(hist.best_state)
         recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev,
                               max_samples=RECALIBRATION_SAMPLES)

@@ -121,6 +121,7 @@ train:
     translation: 0.1
     rotation_deg: 30.0
     warmup_steps: 0
+    average: 0.0
   real:
     frames: 100000
     epochs: 60
@@ -129,6 +130,7 @@ train:
     translation: 0.05
     rotation_deg: 15.0
     warmup_steps: 0
+    average: 0.0
   scratch_lr:
   scratch_epochs:
   rehearsal_frames: 0

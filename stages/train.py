@@ -105,7 +105,8 @@ def _stage(
     # epoch streams of the two stages never meet: sim epochs 1_000_000+, real epochs 2_000_000+
     loader = _loader(base, sched, aug, lambda epoch: ctx.rng(1_000_000 * (stage_seed - 10) + epoch))
     optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
-                        plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps)
+                        plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps,
+                        average_from=_average_from(sched, plan.epochs, len(base)))
     t0 = time.perf_counter()
     with progress_bar() as bar:
         task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
@@ -121,10 +122,16 @@ def _stage(
     return curves, summary
 
 
+def _average_from(sched: StageSchedule, epochs: int, frames: int) -> int | None:
+    """The first averaged optimizer step of a stage (None: no averaging)."""
+    steps = epochs * -(-frames // sched.batch)
+    return None if sched.average <= 0.0 or steps == 0 else steps - max(1, round(sched.average * steps))
+
+
 def _start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig,
                     frames: list[FrameInputs]) -> NetConfig:
     """A from-scratch model's probability head set to the loss's optimal constant on these frames'
-    labels (docs/decisions.md #27); the returned config records it."""
+    labels (docs/decisions.md #31); the returned config records it."""
     labels = [f.prob for f in frames if f.prob is not None]
     if not labels or not loss.use_prob:
         return net
@@ -189,7 +196,8 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         threshold = _threshold(ctx, "sim", model, variant, net, sim.source.inputs(sim.calibration), p.sim.batch, device)
     if variant.real_stage:
         pretrained = variant.sim_stage or variant.init_from is not None
-        scratch = p.real.model_copy(update={"warmup_steps": p.sim.warmup_steps})  # from scratch: the sim warm-up
+        # from scratch: the sim stage's warm-up and weight averaging
+        scratch = p.real.model_copy(update={"warmup_steps": p.sim.warmup_steps, "average": p.sim.average})
         plan = (_Schedule(p.real, p.real.lr, p.real.epochs) if pretrained else
                 _Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
         real = sides("real")

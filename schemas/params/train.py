@@ -20,6 +20,9 @@ class StageSchedule(StrictModel):
     translation: float = Field(ge=0.0, le=1.0, description="augmentation: uniform shift per axis (m)")
     rotation_deg: float = Field(ge=0.0, le=180.0, description="augmentation: rotation about z (deg)")
     warmup_steps: int = Field(0, ge=0, le=1_000_000, description="optimizer steps of linear lr warm-up (0: none)")
+    average: float = Field(0.0, ge=0.0, le=1.0, description=(
+        "fraction of the stage's last optimizer steps whose weights are averaged into the saved model "
+        "(stochastic weight averaging; 0: the last weights, the paper's)"))
 
 
 class TrainParams(StrictModel):
@@ -27,7 +30,7 @@ class TrainParams(StrictModel):
     # demo lrs are the paper's scaled to the demo's batches and step counts (docs/decisions.md); the
     # paper's 1e-4 / 5e-6 at batch 320 / 128 are in params/paper.yaml
     sim: StageSchedule = StageSchedule(frames=512, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0,
-                                       warmup_steps=8)
+                                       warmup_steps=8, average=0.5)
     real: StageSchedule = StageSchedule(frames=128, epochs=1, batch=8, lr=1e-4, translation=0.05, rotation_deg=15.0,
                                         warmup_steps=4)
     scratch_lr: float | None = Field(5e-4, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")

@@ -165,3 +165,26 @@ def test_warmup_ramps_the_lr_linearly_then_hands_over() -> None:
         warm.step()
     assert seen == pytest.approx([0.025, 0.05, 0.075, 0.1, 0.1, 0.1])
     assert opt.param_groups[0]["lr"] == 0.1  # the scheduler's lr is left as it was
+
+
+def test_weight_average_is_the_mean_of_the_averaged_steps() -> None:
+    # record the parameters after every optimizer step of a plain run, then average the last three
+    model = ContactFieldNet(CFG)
+    seen: list[dict[str, torch.Tensor]] = []
+    original = torch.optim.AdamW.step
+
+    def spy(self: torch.optim.AdamW, *args: object, **kwargs: object) -> object:
+        out = original(self, *args, **kwargs)
+        seen.append({k: v.detach().clone() for k, v in model.named_parameters()})
+        return out
+
+    torch.optim.AdamW.step = spy  # type: ignore[method-assign]
+    try:
+        train(model, _loader, LossConfig(), OptimConfig(lr=1e-3, average_from=1), epochs=2, seed=0)
+    finally:
+        torch.optim.AdamW.step = original  # type: ignore[method-assign]
+    assert len(seen) == 4  # 8 samples, batch 4, 2 epochs
+    for name, value in model.named_parameters():
+        expected = torch.stack([s[name] for s in seen[1:]]).mean(0)
+        assert torch.allclose(value, expected, atol=1e-6), name
+    assert not torch.equal(dict(model.named_parameters())["prob_head.out.bias"], seen[-1]["prob_head.out.bias"])
