@@ -2,8 +2,9 @@
 
 Samples are composed and indexed once per stage; every epoch then draws fresh augmentations of them
 (rigid motions keep the indices, learning/data.py). What is saved is what `evaluate` scores: the best
-epoch's weights with recalibrated BatchNorm statistics, and the decision threshold chosen on the
-calibration episodes of the model's last stage, held out of its fitting (`threshold` in config.json).
+epoch's weights (or their average over the last steps) with recalibrated BatchNorm statistics and the
+force gain folded into the force head, and the decision threshold, both chosen on the calibration
+episodes of each stage, held out of its fitting (`threshold` and `force_gain` in config.json).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
 from learning.samples import FrameInputs, build_samples
 from learning.splits import calibration_split
+from learning.force_gain import least_squares_gain, scale_force_head
 from learning.threshold import best_f1_threshold
 from learning.train import OptimConfig, load_checkpoint, predict, save_checkpoint, train
 from learning.variants import VARIANTS, Variant
@@ -140,17 +142,24 @@ def _start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig,
     return dataclasses.replace(net, prob_prior=prior)
 
 
-def _threshold(ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig,
-               frames: list[FrameInputs], batch: int, device: str) -> float | None:
-    """Max-F1 decision threshold on the calibration frames; None without a probability head."""
-    if not variant.use_prob or not frames:
-        return None
+def _calibrate(ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig,
+               frames: list[FrameInputs], batch: int, device: str) -> tuple[float | None, float]:
+    """(decision threshold, force gain) on the calibration frames, the gain folded into the model.
+
+    The threshold is the max-F1 one (None without a probability head); the gain the least-squares
+    scale of the predicted forces (learning/force_gain.py; 1 without frames)."""
+    if not frames:
+        return None, 1.0
     p = ctx.section
     samples = build_samples(frames, variant, ctx.rng({"sim": 13, "real": 14}[name]), Augment.none(), net,
                             p.env_points, p.env_radius)
-    prob, _ = predict(model, iterate_batches(samples, batch), device)
-    gt = np.stack([s.prob for s in samples])  # type: ignore[misc]
-    return best_f1_threshold(prob[:, : gt.shape[1]], gt)
+    prob, force = predict(model, iterate_batches(samples, batch), device)
+    t = net.n_tool
+    gain = least_squares_gain(force[:, :t], np.stack([s.force for s in samples]))  # type: ignore[misc]
+    scale_force_head(model, gain)
+    if not variant.use_prob:
+        return None, gain
+    return best_f1_threshold(prob[:, :t], np.stack([s.prob for s in samples])), gain  # type: ignore[misc]
 
 
 def run(ctx: StageContext) -> None:
@@ -179,6 +188,7 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
     curves: list[dict] = []
     summary: dict = {}
     threshold: float | None = None
+    gains: dict[str, float] = {}  # force gain folded in after each stage (learning/force_gain.py)
     # each side's source is read once per run, whichever of the sim stage and the rehearsal needs it
     sides = functools.cache(lambda kind: _side(ctx, kind, getattr(p, kind).frames))
     if variant.init_from:  # the model carries these weights into its real stage
@@ -193,7 +203,8 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, frames,
                                    _Schedule(p.sim, p.sim.lr, p.sim.epochs), device)
         curves += c
-        threshold = _threshold(ctx, "sim", model, variant, net, sim.source.inputs(sim.calibration), p.sim.batch, device)
+        threshold, gains["sim"] = _calibrate(ctx, "sim", model, variant, net, sim.source.inputs(sim.calibration),
+                                             p.sim.batch, device)
     if variant.real_stage:
         pretrained = variant.sim_stage or variant.init_from is not None
         # from scratch: the sim stage's warm-up and weight averaging
@@ -208,7 +219,7 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, frames, plan, device)
         summary["real"]["rehearsal_frames"] = len(rehearsal)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
-        threshold = _threshold(ctx, "real", model, variant, net, real.source.inputs(real.calibration), p.real.batch,
+        threshold, gains["real"] = _calibrate(ctx, "real", model, variant, net, real.source.inputs(real.calibration), p.real.batch,
                                device)
     out = ctx.output_dir("model")
     save_checkpoint(model.cpu(), out / WEIGHTS)
@@ -219,6 +230,7 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         "parameters": count_parameters(model),
         "device": device,
         "threshold": threshold,
+        "force_gain": gains,
         "summary": {k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
     }
     (out / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")

@@ -110,6 +110,11 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     else:
         assert f"aligned {threshold:.3f}," in tables and "| aligned |" in tables
     assert "no-prob n/a (no probability head)" in tables
+    # each stage's force gain is recorded (and folded into the saved head): aligned's own stage is real
+    gains = {v: json.loads((trained / f"artifacts/models/{v}/config.json").read_text())["force_gain"]
+             for v in ("aligned", "sim-only")}
+    assert set(gains["aligned"]) == {"real"} and set(gains["sim-only"]) == {"sim"}
+    assert all(g >= 0.0 for v in gains.values() for g in v.values())
 
 
 def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: Path, tmp_path: Path) -> None:

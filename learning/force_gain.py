@@ -1,0 +1,36 @@
+"""The force head's output gain, fitted on calibration frames (the force analogue of the decision
+threshold, docs/decisions.md #33).
+
+A short run's force head can ring above the truth on tools it did not fit: its errors then exceed the
+all-zero prediction's (nMSE > 1). The least-squares gain s = Σ f_pred·f_gt / Σ |f_pred|² on frames held
+out of fitting shrinks a head whose predictions are in the right place but too large (s < 1) or too
+small (s > 1), and can only lower the calibration frames' squared error: at s, Σ|s f_pred - f_gt|² =
+Σ|f_gt|² - (Σ f_pred·f_gt)² / Σ|f_pred|² ≤ Σ|f_gt|². The gain is folded into the head's last Linear
+layer, so the saved weights are the evaluated model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from learning.pointnet2 import ContactFieldNet
+
+
+def least_squares_gain(pred: np.ndarray, gt: np.ndarray) -> float:
+    """argmin over s >= 0 of Σ |s pred - gt|² (1 when the prediction is all zero: nothing to scale)."""
+    p = np.asarray(pred, dtype=np.float64)
+    g = np.asarray(gt, dtype=np.float64)
+    if p.shape != g.shape:
+        raise ValueError(f"pred and gt must have the same shape, got {p.shape} and {g.shape}")
+    energy = float(np.sum(p * p))
+    return 1.0 if energy == 0.0 else max(0.0, float(np.sum(p * g)) / energy)
+
+
+@torch.no_grad()
+def scale_force_head(model: ContactFieldNet, gain: float) -> None:
+    """Multiply every force the model predicts by `gain` (the head's last layer is linear)."""
+    if not np.isfinite(gain) or gain < 0.0:
+        raise ValueError(f"force gain must be a finite number >= 0, got {gain}")
+    model.force_head.out.weight.mul_(gain)
+    model.force_head.out.bias.mul_(gain)

@@ -1,0 +1,44 @@
+"""The force gain: the least-squares scale, never worse than the unscaled head on its own frames,
+folded exactly into the network's predictions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from learning.force_gain import least_squares_gain, scale_force_head
+from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
+
+
+def test_gain_recovers_a_known_scale_and_never_raises_the_error() -> None:
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(20, 256, 3))
+    assert least_squares_gain(2.5 * gt, gt) == pytest.approx(0.4)  # a head 2.5x too strong
+    assert least_squares_gain(np.zeros_like(gt), gt) == 1.0
+    assert least_squares_gain(-gt, gt) == 0.0  # anti-correlated: no force beats it
+    for _ in range(5):
+        pred = 3.0 * gt + rng.normal(size=gt.shape) * 4.0  # right place, too large, noisy
+        s = least_squares_gain(pred, gt)
+        raw, scaled = np.sum((pred - gt) ** 2), np.sum((s * pred - gt) ** 2)
+        assert scaled <= raw and scaled <= np.sum(gt**2)  # never worse than unscaled nor than zero
+    with pytest.raises(ValueError, match="same shape"):
+        least_squares_gain(gt[:, :10], gt)
+
+
+def test_scaling_the_head_scales_every_prediction() -> None:
+    cfg = NetConfig(sa1=SAConfig(32, 0.01, 16, (16, 16)), sa2=SAConfig(8, 0.03, 16, (16, 32)), sa3_mlp=(32,),
+                    fp1_mlp=(32,), fp2_mlp=(32,), fp3_mlp=(32,), prob_head=(16, 1), force_head=(16, 3), n_tool=32)
+    torch.manual_seed(0)
+    model = ContactFieldNet(cfg).eval()
+    torch.nn.init.normal_(model.force_head.out.bias)  # a nonzero bias must scale too
+    xyz = torch.rand(2, 64, 3) * 0.03
+    feats = torch.zeros(2, 64, cfg.in_channels)
+    with torch.no_grad():
+        p0, f0 = model(xyz, feats)
+        scale_force_head(model, 0.3)
+        p1, f1 = model(xyz, feats)
+    assert torch.equal(p0, p1)
+    assert torch.allclose(f1, 0.3 * f0, atol=1e-6)
+    with pytest.raises(ValueError, match="force gain"):
+        scale_force_head(model, float("nan"))
