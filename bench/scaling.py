@@ -31,7 +31,7 @@ from bench._common import row
 
 REPO = Path(__file__).resolve().parent.parent
 SCRATCH = REPO / "bench" / "out" / "scaling"
-SCF = [sys.executable, "-m", "pipeline.cli"]
+SCF = [sys.executable, "-m", "commands.cli"]
 DATA_STAGES = ("simulate", "tactile", "label-prob", "label-force", "label-real")
 SETUP = {"simulate": ("tools",), "label-real": ("measure", "calibrate")}  # run (untimed) before the first scale run
 STAGE_MODULE = {s: "stages." + s.replace("-", "_") for s in DATA_STAGES}

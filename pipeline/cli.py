@@ -1,9 +1,12 @@
-"""`scf`: run stages, inspect the DAG and artifacts, keep dvc.yaml in sync with the registry."""
+"""The engine's commands of `scf`: run stages, inspect the DAG and artifacts, keep dvc.yaml in sync with the registry.
+
+They know no domain: the domain's commands (effects, world, diagnose history, report, params check) are in
+commands/, whose `commands.cli:app` adds them to this `app` and is the `scf` entry point.
+"""
 
 from __future__ import annotations
 
 import functools
-import inspect
 import json
 import os
 import shutil
@@ -25,10 +28,6 @@ run_app = typer.Typer(help="Run the pipeline: the whole DAG through `dvc repro`,
 dvc_app = typer.Typer(help="DVC wiring derived from the stage registry.")
 app.add_typer(run_app, name="run")
 app.add_typer(dvc_app, name="dvc")
-effects_app = typer.Typer(help="The sensor-effect library: what each effect models and its bounded params.")
-app.add_typer(effects_app, name="effects")
-diagnose_app = typer.Typer(help="Diagnose results across commits and experiments.")
-app.add_typer(diagnose_app, name="diagnose")
 
 out = Console()
 err = Console(stderr=True)
@@ -245,211 +244,3 @@ def params_defaults_cmd() -> None:
     from pipeline.params import PARAMS_HEADER, defaults_yaml
 
     sys.stdout.write(defaults_yaml(PARAMS_HEADER))
-
-
-@params_app.command("check")
-@user_errors
-def params_check_cmd(params: Annotated[Path, typer.Argument(help="params file")] = Path("params.yaml")) -> None:
-    """Validate a params file as the stages will (exit 2 with every problem named): strict types and bounds,
-    then what the stages check when they start — effects resolved against their bounded params, plugins
-    importable, the world file valid."""
-    from pipeline.params import load_params
-
-    check_semantics(load_params(params), params)
-    out.print(f"{params}: valid")
-
-
-def check_semantics(p: Any, params: Path) -> None:
-    """The checks stages make at start-up beyond the params models (the same functions they call)."""
-    from physics.effects import EffectError, load_plugins, resolve
-
-    try:
-        registry = load_plugins(p.sensor.plugins)
-        resolve([e.model_dump() for e in p.sensor.effects], registry)
-    except EffectError as exc:
-        raise UserError(f"{params}: {exc}") from None
-    if p.measure.source == "world":
-        from stages.measure import load_world
-
-        load_world(p.measure.world, Path.cwd())
-    elif not Path(p.measure.path).is_dir():
-        raise UserError(f"{params}: measure.path: expected a recording directory, found {p.measure.path} (missing)")
-
-
-world_app = typer.Typer(help="Synthetic worlds: the stand-in for a real rig.")
-app.add_typer(world_app, name="world")
-
-
-@world_app.command("export")
-@user_errors
-def world_export_cmd(
-    out_dir: Annotated[Path, typer.Option("--out", help="recording directory to write")],
-    world: Annotated[str | None, typer.Option("--world", help="world name (worlds/NAME.yaml)")] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="world YAML file")] = None,
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file (labeler settings)")] = Path("params.yaml"),
-) -> None:
-    """Write a world's recording in the import format (measured.zarr + calibration.zarr, no oracle)."""
-    from pipeline.params import load_params
-    from schemas.params import Params
-    from stages.measure import build_world, export_recording, load_world
-
-    if (world is None) == (config is None):
-        raise UserError("world export: expected exactly one of --world NAME or --config FILE")
-    p = load_params(params) if params.is_file() else Params()
-    cfg = load_world(world if world is not None else str(config), Path.cwd())
-    for path in export_recording(build_world(cfg, p.label_prob.model_dump(), p.label_force.model_dump()), out_dir):
-        out.print(f"[green]wrote[/] {path}")
-
-
-def _effect_registry(params: Path) -> dict[str, Any]:
-    """Built-in effects plus the plugins named in the params file's `sensor.plugins` (if it exists)."""
-    from physics.effects import BUILTIN, EffectError, load_plugins
-    from pipeline.params import load_params
-
-    plugins: tuple[str, ...] = ()
-    if params.is_file():
-        plugins = load_params(params).sensor.plugins
-    try:
-        return load_plugins(plugins) if plugins else dict(BUILTIN)
-    except EffectError as exc:
-        raise UserError(f"{params}: {exc}") from None
-
-
-def _effect_table(rows: list[dict[str, Any]]) -> Table:
-    table = Table(show_header=True)
-    for col in ("effect", "level", "params: default \\[lower, upper] unit", "residual follows"):
-        table.add_column(col, overflow="fold")
-    for r in rows:
-        ps = "\n".join(f"{p['name']} = {p['default']} [{p['lower']}, {p['upper']}] {p['unit']}" for p in r["params"])
-        table.add_row(r["name"], r["level"], ps, r["signature"])
-    return table
-
-
-@effects_app.command("list")
-@user_errors
-def effects_list_cmd(
-    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file naming plugins")] = Path("params.yaml"),
-) -> None:
-    """Every effect: name, level, params with bounds and defaults, signature."""
-    from physics.effects import describe
-
-    rows = describe(_effect_registry(params))
-    if as_json:
-        out.print_json(json.dumps(rows))
-    else:
-        out.print(_effect_table(rows))
-
-
-@effects_app.command("show")
-@user_errors
-def effects_show_cmd(
-    name: Annotated[str, typer.Argument(help="effect name, e.g. viscoelastic")],
-    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file naming plugins")] = Path("params.yaml"),
-) -> None:
-    """One effect in full: its model, params and the covariates its residual follows."""
-    from physics.effects import describe
-
-    registry = _effect_registry(params)
-    if name not in registry:
-        raise UserError(f"unknown effect {name!r}; known effects: {', '.join(registry)}")
-    row = next(r for r in describe(registry) if r["name"] == name)
-    if as_json:
-        out.print_json(json.dumps(row))
-        return
-    out.print(f"[bold]{name}[/] ({row['level']} level)")
-    out.print(inspect.cleandoc(registry[name].__doc__ or row["summary"]), markup=False, highlight=False)
-    out.print(f"residual follows: {row['signature']}  (covariates: {', '.join(row['covariates']) or '-'})")
-    out.print(_effect_table([row]))
-
-
-@effects_app.command("add")
-@user_errors
-def effects_add_cmd(
-    name: Annotated[str, typer.Argument(help="effect to switch on, e.g. viscoelastic")],
-    source: Annotated[Path, typer.Option("--from", help="a diagnose.json holding the fitted params")] = Path(
-        "artifacts/diagnose/diagnose.json"),
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
-) -> None:
-    """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
-    from pipeline.effects_edit import add_effect, candidate_from
-
-    cand = candidate_from(source, name)
-    if cand.get("verdict") != "accepted":
-        err.print(f"note: diagnose did not accept {name} (verdict: {cand.get('verdict')}); adding it as asked")
-    what = add_effect(params, name, cand["params"], _effect_registry(params))
-    shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in cand["params"].items())
-    out.print(f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
-              "training and what follows")
-
-
-@effects_app.command("remove")
-@user_errors
-def effects_remove_cmd(
-    name: Annotated[str, typer.Argument(help="effect to switch off")],
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
-) -> None:
-    """Switch an effect off (remove it from sensor.effects in params.yaml)."""
-    from pipeline.effects_edit import remove_effect
-
-    remove_effect(params, name)
-    out.print(f"[green]removed[/] {name} from {params}:sensor.effects")
-
-
-@diagnose_app.command("history")
-@user_errors
-def diagnose_history_cmd(
-    limit: Annotated[int, typer.Option(help="commits to look back")] = 50,
-    plot: Annotated[Path, typer.Option(help="where to write the plot (offline HTML)")] = Path(
-        "artifacts/diagnose-history.html"),
-    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
-) -> None:
-    """Held-out RMSE, noise floor and accepted effects of the workspace, past commits and DVC experiments."""
-    from dataclasses import asdict
-
-    from learning.report import standalone_html
-    from pipeline.history import history, history_figure
-
-    entries = history(Path.cwd(), limit)
-    if not entries:
-        raise UserError("no diagnosis found in the workspace, the git history or DVC experiments; "
-                        "run `scf run stage diagnose` (or `dvc repro diagnose`) first")
-    if as_json:
-        out.print_json(json.dumps([asdict(e) for e in entries]))
-        return
-    table = Table(show_header=True)
-    for col in ("where", "rev", "held-out RMSE (µm)", "floor (µm)", "ratio", "model effects", "accepted", "unexplained"):
-        table.add_column(col, overflow="fold")
-    for e in entries:
-        table.add_row(e.label, e.rev, f"{e.heldout_rmse * 1e6:.2f}", f"{e.noise_floor * 1e6:.2f}",
-                      f"{e.heldout_rmse / e.noise_floor:.2f}", ", ".join(e.model) or "-", ", ".join(e.accepted) or "-",
-                      "yes" if e.unexplained else "no")
-    out.print(table)
-    plot.parent.mkdir(parents=True, exist_ok=True)
-    plot.write_text(standalone_html(history_figure(entries), "diagnose history"))
-    out.print(f"plot: {plot}")
-
-
-@app.command("report")
-@user_errors
-def report_cmd(
-    open_: Annotated[bool, typer.Option("--open", help="open it in the default browser")] = False,
-) -> None:
-    """Where the offline HTML report is (after `scf run`); --open shows it."""
-    path = Path("artifacts/report/index.html")
-    if not path.is_file():
-        raise UserError(f"{path}: no report yet; run `scf run` (or `scf run stage report`)")
-    out.print(f"report: {path.resolve()}")
-    if open_:
-        import webbrowser
-
-        webbrowser.open(path.resolve().as_uri())
-
-
-def main() -> None:
-    app()
-
-
-if __name__ == "__main__":
-    main()

@@ -16,7 +16,8 @@ from pipeline.registry import STAGES
 from tests.conftest import REPO, write_params
 
 DVC = str(Path(sys.executable).parent / "dvc")
-SCF = str(Path(sys.executable).parent / "scf")
+# the full CLI by module: an environment installed before commands/ existed has a `scf` script of the engine only
+SCF = [sys.executable, "-m", "commands.cli"]
 # the tiny world, and a short diagnose search (what reruns is under test here, not the search)
 BASE = ({"measure": {"world": "tiny"}}, {"diagnose": {"max_steps": 1, "max_evals": 10, "bootstrap": 100}})
 
@@ -34,7 +35,7 @@ def _sh(cmd: list[str], cwd: Path) -> str:
 def scratch_repo(tmp_path: Path) -> Path:
     repo = tmp_path / "repo"
     repo.mkdir()
-    for pkg in ("pipeline", "schemas", "stages", "physics", "learning", "worlds"):
+    for pkg in ("pipeline", "schemas", "stages", "physics", "learning", "commands", "worlds"):
         if (REPO / pkg).exists():
             shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")
@@ -66,11 +67,11 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     params = scratch_repo / "params.yaml"
     _sh(["git", "add", "dvc.lock", "dvc.yaml", "params.yaml"], scratch_repo)
     _sh(["git", "commit", "-qm", "base model"], scratch_repo)
-    _sh([SCF, "effects", "add", "viscoelastic", "--from", "artifacts/diagnose/diagnose.json"], scratch_repo)
+    _sh([*SCF, "effects", "add", "viscoelastic", "--from", "artifacts/diagnose/diagnose.json"], scratch_repo)
     out = _sh([DVC, "repro", *TARGETS], scratch_repo)
     assert _ran(out) == {"tactile", "replay", "diagnose"}
     # the history finds the committed diagnosis in the DVC cache beside the workspace's
-    history = json.loads(_sh([SCF, "diagnose", "history", "--json"], scratch_repo))
+    history = json.loads(_sh([*SCF, "diagnose", "history", "--json"], scratch_repo))
     assert [h["label"] for h in history] == ["workspace", "base model"]
     assert history[0]["model"] == ["viscoelastic"] and history[1]["model"] == []
     assert history[0]["heldout_rmse"] < history[1]["heldout_rmse"]

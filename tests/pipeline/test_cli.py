@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.registry import STAGES
 from tests.conftest import REPO
 

@@ -13,7 +13,7 @@ from pathlib import Path
 from pipeline.store import content_hash
 from tests.conftest import write_params
 
-CMD = [sys.executable, "-m", "pipeline.cli", "run", "stage", "tools"]
+CMD = [sys.executable, "-m", "commands.cli", "run", "stage", "tools"]
 ENV = dict(os.environ, SCF_DASK_ADDRESS="sync")
 
 

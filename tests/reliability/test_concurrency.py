@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.context import StageContext
 from pipeline.params import load_params
 from pipeline.registry import get_stage

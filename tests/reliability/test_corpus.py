@@ -20,7 +20,7 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.store import LOCK_DIR
 from schemas.measurement import CALIBRATION, MEASURED
 from stages.measure import Recording, export_recording

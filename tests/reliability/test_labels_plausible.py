@@ -12,7 +12,7 @@ import zarr
 from typer.testing import CliRunner
 
 from physics.socp import MAX_WRENCH, SocpConfig, grasp_matrix, solve_frame
-from pipeline.cli import app
+from commands.cli import app
 from stages.calibrate import check_fit
 from stages.label_real import MAX_RELATIVE_RESIDUAL, Block, solve_block
 from pipeline.errors import UserError

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.params import MAX_NODES
 
 runner = CliRunner()

@@ -12,7 +12,7 @@ import pytest
 from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.context import run_stage
 from physics.sensor import COVARIATE_NAMES
 from tests.conftest import REPO, _synchronous, write_params

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.measurement import CALIBRATION, MEASURED

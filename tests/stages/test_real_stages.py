@@ -65,7 +65,7 @@ def test_label_real_needs_calibration(workdir: Path, tiny_real: Path) -> None:
     shutil.copytree(tiny_real, workdir / "artifacts" / "real", ignore=shutil.ignore_patterns("calibration.json"))
     from typer.testing import CliRunner
 
-    from pipeline.cli import app
+    from commands.cli import app
 
     res = CliRunner().invoke(app, ["run", "stage", "label-real"])
     assert res.exit_code == 2 and "artifacts/real/calibration.json: input of stage label-real is missing" in res.output

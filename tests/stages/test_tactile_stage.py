@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.tactile import TACTILE

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.train import load_checkpoint
-from pipeline.cli import app
+from commands.cli import app
 from pipeline.context import run_stage
 from pipeline.registry import VARIANTS
 

@@ -1,0 +1,5 @@
+"""The domain's commands of `scf` (effects, world, diagnose history, report, params check), above stages/.
+
+`commands.cli:app` is the `scf` entry point: the engine's app (pipeline/cli.py, which knows no domain)
+with these groups added by `app.add_typer`.
+"""
