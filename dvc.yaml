@@ -346,13 +346,10 @@ stages:
   diagnose:
     cmd: scf run stage diagnose
     deps:
-      - learning/__init__.py
-      - learning/report.py
       - physics/__init__.py
       - physics/diagnose/__init__.py
       - physics/diagnose/episodes.py
       - physics/diagnose/evidence.py
-      - physics/diagnose/figures.py
       - physics/diagnose/fit.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
@@ -370,6 +367,9 @@ stages:
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store.py
+      - report/__init__.py
+      - report/diagnose_figures.py
+      - report/html.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -486,7 +486,6 @@ stages:
       - learning/metrics.py
       - learning/ops.py
       - learning/pointnet2.py
-      - learning/report.py
       - learning/samples.py
       - learning/splits.py
       - learning/train.py
@@ -502,6 +501,10 @@ stages:
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store.py
+      - report/__init__.py
+      - report/figures.py
+      - report/html.py
+      - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -552,7 +555,7 @@ stages:
     cmd: scf run stage report
     deps:
       - learning/__init__.py
-      - learning/report.py
+      - learning/metrics.py
       - physics/__init__.py
       - physics/rotations.py
       - pipeline/__init__.py
@@ -561,6 +564,9 @@ stages:
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store.py
+      - report/__init__.py
+      - report/figures.py
+      - report/html.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py

@@ -26,8 +26,9 @@ def diagnose_history_cmd(
     """Held-out RMSE, noise floor and accepted effects of the workspace, past commits and DVC experiments."""
     from dataclasses import asdict
 
-    from learning.report import standalone_html
-    from commands.history import history, history_figure
+    from commands.history import history
+    from report.figures import history_figure
+    from report.html import standalone_html
 
     entries = history(Path.cwd(), limit)
     if not entries:

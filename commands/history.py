@@ -90,16 +90,3 @@ def history(root: Path, limit: int = 50) -> list[Entry]:
             out.append(_entry(label, rev, md5, doc))
             seen.add(md5)
     return out
-
-
-def history_figure(entries: list[Entry]) -> Any:
-    """Held-out RMSE per entry (oldest left) with each entry's noise floor."""
-    import plotly.graph_objects as go
-
-    rows = entries[::-1]
-    x = [f"{e.rev or 'ws'}: {'+'.join(e.model) or 'base'}" for e in rows]
-    fig = go.Figure([go.Scatter(x=x, y=[e.heldout_rmse * 1e6 for e in rows], mode="lines+markers", name="held-out RMSE"),
-                     go.Scatter(x=x, y=[e.noise_floor * 1e6 for e in rows], mode="lines", name="noise floor",
-                                line={"dash": "dash", "color": "grey"})])
-    fig.update_layout(title="Diagnose history", yaxis_title="RMSE (µm)", yaxis_rangemode="tozero", template="plotly_white")
-    return fig

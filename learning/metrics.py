@@ -12,11 +12,19 @@ Conventions:
 - Force MSE is the mean over points of the squared error vector norm |f_pred - f_gt|^2 (N^2), i.e.
   summed over x, y, z, not averaged; the normalized MSE divides it by the mean |f_gt|^2 over the same
   points (1.0 = as bad as predicting zero force everywhere; NaN when all labels are zero).
+- `torque_from_forces`: the torque the point forces exert about the gripper origin, in the gripper
+  frame G — the torque rows of `physics.socp.grasp_matrix` applied to the forces, so it compares with
+  the tactile reference wrench's torque rows (`wrench_tac[:, 3:]`); `torque_correlation` is the paper's
+  Fig. 5 bottom right check, predicted against reference torque, as one Pearson r.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from physics.rotations import quat_to_matrix
 
 THRESHOLD = 0.5
 
@@ -89,3 +97,48 @@ def bootstrap_ci(
     a = (1.0 - level) / 2.0
     lo, hi = np.quantile(means, [a, 1.0 - a])
     return float(v.mean()), float(lo), float(hi)
+
+
+def torque_from_forces(points_world: np.ndarray, forces: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:
+    """Torque (F, 3) about the gripper origin in G of world-frame forces (F, P, 3) at world points (F, P, 3).
+
+    hand_pose (F, 7) is the gripper pose in the world, position then quaternion xyzw. The result is
+    sum_i r_i x f_i with r_i = R^T (p_i - t) and f_i rotated into G (R^T f_i), i.e. R^T sum (p_i - t) x f_i:
+    exactly rows 3:6 of `physics.socp.grasp_matrix(points, pose) @ forces.ravel()`, the convention of
+    the tactile reference wrench. A single frame ((P, 3), (P, 3), (7,)) gives (3,).
+    """
+    pts = np.asarray(points_world, dtype=np.float64)
+    f = np.asarray(forces, dtype=np.float64)
+    pose = np.asarray(hand_pose, dtype=np.float64)
+    single = pose.ndim == 1
+    if single:
+        pts, f, pose = pts[None], f[None], pose[None]
+    if pts.shape != f.shape or pts.ndim != 3 or pts.shape[-1] != 3:
+        raise ValueError(f"points {pts.shape} and forces {f.shape} must both be (F, P, 3)")
+    if pose.shape != (len(pts), 7):
+        raise ValueError(f"hand_pose {pose.shape} must be ({len(pts)}, 7)")
+    rot = quat_to_matrix(pose[:, 3:7])  # (F, 3, 3), G → world
+    tau_world = np.cross(pts - pose[:, None, :3], f).sum(axis=1)  # (F, 3)
+    tau = np.einsum("fji,fj->fi", rot, tau_world)  # R^T tau
+    return tau[0] if single else tau
+
+
+def torque_correlation(pred: np.ndarray, ref: np.ndarray) -> float:
+    """Pearson r between predicted and reference torques, all components of all frames pooled.
+
+    Frames where either side is non-finite are dropped; NaN when fewer than two values remain or
+    either side is constant (no correlation to speak of).
+    """
+    p = np.asarray(pred, dtype=np.float64).ravel()
+    r = np.asarray(ref, dtype=np.float64).ravel()
+    if p.shape != r.shape:
+        raise ValueError(f"pred {np.shape(pred)} and ref {np.shape(ref)} differ in shape")
+    ok = np.isfinite(p) & np.isfinite(r)
+    p, r = p[ok], r[ok]
+    if len(p) < 2:
+        return float("nan")
+    dp, dr = p - p.mean(), r - r.mean()
+    den = math.sqrt(float(dp @ dp) * float(dr @ dr))
+    if not den > 0.0:
+        return float("nan")
+    return float(np.clip((dp @ dr) / den, -1.0, 1.0))

@@ -6,14 +6,14 @@ from typing import Any
 
 import numpy as np
 
-from learning.report import standalone_html
 from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
-from physics.diagnose.figures import grid_figure, quiver_figure, steps_figure, where_figure
 from physics.pads import PadModel
 from physics.sensor import SensorState
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
+from report.diagnose_figures import grid_figure, quiver_figure, steps_figure, where_figure
+from report.html import standalone_html
 from stages.sensor_setup import replay_filters, sensor_effects
 
 

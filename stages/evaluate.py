@@ -21,13 +21,15 @@ import torch
 from learning.data import Augment, Sample, index_samples, iterate_batches
 from learning.evaluation import METRICS, FrameScores, compare, decision_threshold, frame_scores, per_frame_f1
 from learning.pointnet2 import ContactFieldNet, NetConfig
-from learning.report import (NA, contact_view, eval_table, standalone_html, threshold_notes, torque_correlation,
-                             torque_figure, torque_from_forces)
+from learning.metrics import torque_correlation, torque_from_forces
 from learning.samples import FrameInputs, compose_sample
 from learning.train import load_checkpoint, predict
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
 from pipeline.registry import VARIANTS as VARIANT_ORDER
+from report.figures import contact_view, torque_figure
+from report.html import standalone_html
+from report.tables import NA, eval_table, threshold_notes
 from schemas.evaluation import SPLITS
 from stages.datasets import Source, pick, real_source, sim_source, splits
 

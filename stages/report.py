@@ -8,9 +8,10 @@ from pathlib import Path
 
 import plotly.io as pio
 
-from learning.report import curves_figure, figure_div, render_report
 from pipeline.context import StageContext
 from pipeline.registry import VARIANTS
+from report.figures import curves_figure
+from report.html import figure_div, render_report
 
 VIEWS = (("torque", "Torque implied by the predicted forces vs the tactile wrench"),
          ("scraper-contact", "A real scraper frame"), ("crayon-contact", "A real crayon frame (class unseen in real training)"),

@@ -18,8 +18,8 @@ from packaging.utils import canonicalize_name
 from packaging.version import Version
 
 REPO = Path(__file__).resolve().parent.parent
-LOCAL = {"pipeline", "schemas", "stages", "physics", "learning", "commands", "worlds", "tests", "bench"}
-RUNTIME_DIRS = ("pipeline", "schemas", "stages", "physics", "learning", "commands", "worlds")  # what `scf` runs
+LOCAL = {"pipeline", "schemas", "stages", "physics", "learning", "commands", "report", "worlds", "tests", "bench"}
+RUNTIME_DIRS = ("pipeline", "schemas", "stages", "physics", "learning", "commands", "report", "worlds")  # what `scf` runs
 DEV_DIRS = ("tests", "bench")  # may also use the dev extra
 
 

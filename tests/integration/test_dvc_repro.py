@@ -35,7 +35,7 @@ def _sh(cmd: list[str], cwd: Path) -> str:
 def scratch_repo(tmp_path: Path) -> Path:
     repo = tmp_path / "repo"
     repo.mkdir()
-    for pkg in ("pipeline", "schemas", "stages", "physics", "learning", "commands", "worlds"):
+    for pkg in ("pipeline", "schemas", "stages", "physics", "learning", "commands", "report", "worlds"):
         if (REPO / pkg).exists():
             shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learning import report as R
+from report import figures as F
+from report import html as H
 
 SKIP_MESSAGE = "Chromium is not installed: run `apt-get install -y chromium` (make setup does this as root)"
 PREFIX = "SCF-CONSOLE-ERROR"
@@ -115,10 +116,10 @@ def _report_page() -> str:
         "| aligned | 0.534 | 0.0254 |\n| sim-only | 0.002 | 0.0435 |\n"
     )
     sections = [
-        ("Scraper, frame 3", R.figure_div(R.contact_view(pts, c, f, np.clip(c - 0.1, 0, 1), 1.2 * f, "scraper"))),
-        ("Training curves", R.figure_div(R.curves_figure(curves))),
+        ("Scraper, frame 3", H.figure_div(F.contact_view(pts, c, f, np.clip(c - 0.1, 0, 1), 1.2 * f, "scraper"))),
+        ("Training curves", H.figure_div(F.curves_figure(curves))),
     ]
-    return R.render_report("SCF report (browser test)", sections, tables)
+    return H.render_report("SCF report (browser test)", sections, tables)
 
 
 @pytest.mark.timeout(120)
@@ -135,7 +136,7 @@ def test_report_page_in_headless_chromium(tmp_path: Path) -> None:
     # plotly ran: newPlot adds js-plotly-plot to the graph div and builds the plot container
     assert re.search(r'class="plotly-graph-div js-plotly-plot"', dom), "plotly did not render a graph div"
     assert dom.count('class="plot-container plotly"') == 2
-    assert "WebGL is not supported" not in dom.replace(R.plotly_js(), "")
+    assert "WebGL is not supported" not in dom.replace(H.plotly_js(), "")
     assert console_errors(proc.stderr, dom) == []
 
     shot = tmp_path / "shot.png"

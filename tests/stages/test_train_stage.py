@@ -124,7 +124,7 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     assert "<table>" in page and "real_crayon" in page and "Training curves" in page
     assert "<td>no-prob</td><td class=\"num\">n/a</td>" in page  # the untrained head's F1
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
-    from learning.report import plotly_js
+    from report.html import plotly_js
 
     outside_bundle = page.replace(plotly_js(), "")
     assert page.count(plotly_js()) == 1  # plotly.js inline, once

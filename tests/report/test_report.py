@@ -1,5 +1,5 @@
-"""The presentation layer (learning/report.py): torque convention, correlation, markdown tables, figures
-and the one offline page."""
+"""The presentation layer (report/) and the torque metrics (learning/metrics.py): torque convention,
+correlation, markdown tables, figures and the one offline page."""
 
 from __future__ import annotations
 
@@ -11,8 +11,11 @@ import plotly.graph_objects as go
 import pytest
 from scipy.spatial.transform import Rotation
 
-from learning import report as R
+from learning import metrics as M
 from physics.socp import grasp_matrix
+from report import figures as F
+from report import html as H
+from report import tables as T
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
@@ -26,7 +29,7 @@ def _pose(xyz, rotvec) -> np.ndarray:
 
 def test_torque_identity_pose_is_r_cross_f() -> None:
     # a unit force along +x at (0, 0, 0.1): r x f = (0, 0.1, 0)
-    tau = R.torque_from_forces(np.array([[[0.0, 0.0, 0.1]]]), np.array([[[1.0, 0.0, 0.0]]]), IDENTITY[None])
+    tau = M.torque_from_forces(np.array([[[0.0, 0.0, 0.1]]]), np.array([[[1.0, 0.0, 0.0]]]), IDENTITY[None])
     np.testing.assert_allclose(tau, [[0.0, 0.1, 0.0]], atol=1e-15)
 
 
@@ -35,7 +38,7 @@ def test_torque_about_the_gripper_origin_in_g() -> None:
     pose = _pose([1.0, 2.0, 3.0], [0.0, 0.0, math.pi / 2])
     point = np.array([1.0, 2.0, 3.1])  # 0.1 above the origin: r_G = (0, 0, 0.1)
     force = np.array([0.0, 1.0, 0.0])  # world +y = G +x
-    tau = R.torque_from_forces(point[None, None], force[None, None], pose[None])
+    tau = M.torque_from_forces(point[None, None], force[None, None], pose[None])
     # in G: r x f = (0, 0, 0.1) x (1, 0, 0) = (0, 0.1, 0)
     np.testing.assert_allclose(tau[0], [0.0, 0.1, 0.0], atol=1e-12)
     # the world torque (-0.1, 0, 0) rotated into G is the same
@@ -49,13 +52,13 @@ def test_torque_matches_grasp_matrix_torque_rows() -> None:
     pts = rng.normal(scale=0.05, size=(frames, npts, 3)) + [0.4, 0.0, 0.2]
     forces = rng.normal(size=(frames, npts, 3))
     poses = np.stack([_pose(rng.normal(scale=0.1, size=3) + [0.4, 0, 0.3], rng.normal(size=3)) for _ in range(frames)])
-    tau = R.torque_from_forces(pts, forces, poses)
+    tau = M.torque_from_forces(pts, forces, poses)
     assert tau.shape == (frames, 3)
     for k in range(frames):
         wrench = grasp_matrix(pts[k], poses[k]) @ forces[k].ravel()
         np.testing.assert_allclose(tau[k], wrench[3:], rtol=1e-10, atol=1e-12)
     # one frame without the leading axis
-    np.testing.assert_allclose(R.torque_from_forces(pts[0], forces[0], poses[0]), tau[0])
+    np.testing.assert_allclose(M.torque_from_forces(pts[0], forces[0], poses[0]), tau[0])
 
 
 def test_torque_tolerates_unnormalized_float32_quaternions() -> None:
@@ -65,16 +68,16 @@ def test_torque_tolerates_unnormalized_float32_quaternions() -> None:
     pts = np.array([[[0.12, 0.03, 0.1], [0.05, -0.02, 0.15]]])
     f = np.array([[[0.0, 0.5, 2.0], [1.0, 0.0, -0.3]]])
     np.testing.assert_allclose(
-        R.torque_from_forces(pts, f, drifted[None].astype(np.float32)), R.torque_from_forces(pts, f, pose[None]),
+        M.torque_from_forces(pts, f, drifted[None].astype(np.float32)), M.torque_from_forces(pts, f, pose[None]),
         rtol=1e-6, atol=1e-8,
     )  # fmt: skip
 
 
 def test_torque_rejects_mismatched_shapes() -> None:
     with pytest.raises(ValueError):
-        R.torque_from_forces(np.zeros((2, 5, 3)), np.zeros((2, 4, 3)), np.tile(IDENTITY, (2, 1)))
+        M.torque_from_forces(np.zeros((2, 5, 3)), np.zeros((2, 4, 3)), np.tile(IDENTITY, (2, 1)))
     with pytest.raises(ValueError):
-        R.torque_from_forces(np.zeros((2, 5, 3)), np.zeros((2, 5, 3)), np.tile(IDENTITY, (3, 1)))
+        M.torque_from_forces(np.zeros((2, 5, 3)), np.zeros((2, 5, 3)), np.tile(IDENTITY, (3, 1)))
 
 
 # --------------------------------------------------------------------------------------------- correlation
@@ -82,32 +85,32 @@ def test_torque_rejects_mismatched_shapes() -> None:
 
 def test_correlation_of_identical_series_is_one() -> None:
     x = np.random.default_rng(0).normal(size=(30, 3))
-    assert R.torque_correlation(x, x) == pytest.approx(1.0)
-    assert R.torque_correlation(x, -x) == pytest.approx(-1.0)
-    assert R.torque_correlation(x, 2.0 * x + 0.3) == pytest.approx(1.0)
+    assert M.torque_correlation(x, x) == pytest.approx(1.0)
+    assert M.torque_correlation(x, -x) == pytest.approx(-1.0)
+    assert M.torque_correlation(x, 2.0 * x + 0.3) == pytest.approx(1.0)
 
 
 def test_correlation_matches_numpy_and_drops_non_finite() -> None:
     rng = np.random.default_rng(1)
     a, b = rng.normal(size=(20, 3)), rng.normal(size=(20, 3))
-    assert R.torque_correlation(a, b) == pytest.approx(np.corrcoef(a.ravel(), b.ravel())[0, 1])
+    assert M.torque_correlation(a, b) == pytest.approx(np.corrcoef(a.ravel(), b.ravel())[0, 1])
     a2 = a.copy()
     a2[4, 1] = np.nan
     keep = np.isfinite(a2.ravel())
-    assert R.torque_correlation(a2, b) == pytest.approx(np.corrcoef(a2.ravel()[keep], b.ravel()[keep])[0, 1])
+    assert M.torque_correlation(a2, b) == pytest.approx(np.corrcoef(a2.ravel()[keep], b.ravel()[keep])[0, 1])
 
 
 def test_correlation_undefined_cases_are_nan() -> None:
-    assert math.isnan(R.torque_correlation(np.ones((5, 3)), np.random.default_rng(0).normal(size=(5, 3))))
-    assert math.isnan(R.torque_correlation(np.zeros((0, 3)), np.zeros((0, 3))))
+    assert math.isnan(M.torque_correlation(np.ones((5, 3)), np.random.default_rng(0).normal(size=(5, 3))))
+    assert math.isnan(M.torque_correlation(np.zeros((0, 3)), np.zeros((0, 3))))
     with pytest.raises(ValueError):
-        R.torque_correlation(np.zeros((4, 3)), np.zeros((5, 3)))
+        M.torque_correlation(np.zeros((4, 3)), np.zeros((5, 3)))
 
 
 def test_torque_figure_one_trace_per_variant_with_r_in_legend() -> None:
     rng = np.random.default_rng(2)
     ref = rng.normal(size=(12, 3))
-    fig = R.torque_figure({"aligned": (ref, ref), "sim-only": (rng.normal(size=(12, 3)), ref)})
+    fig = F.torque_figure({"aligned": (ref, ref), "sim-only": (rng.normal(size=(12, 3)), ref)})
     names = [t.name for t in fig.data]
     assert names[0] == "aligned (r = 1.000)"
     assert names[1].startswith("sim-only (r = ")
@@ -131,7 +134,7 @@ def _frame(n: int = 64, seed: int = 0):
 
 def test_contact_view_two_scenes_fixed_colour_scale_and_cones() -> None:
     pts, c, f = _frame()
-    fig = R.contact_view(pts, c, f, c, 2 * f, "scraper frame 0")
+    fig = F.contact_view(pts, c, f, c, 2 * f, "scraper frame 0")
     scatters = [t for t in fig.data if isinstance(t, go.Scatter3d) and t.mode == "markers"]
     cones = [t for t in fig.data if isinstance(t, go.Cone)]
     assert [t.scene for t in scatters] == ["scene", "scene2"]
@@ -154,15 +157,15 @@ def test_contact_view_two_scenes_fixed_colour_scale_and_cones() -> None:
 
 def test_contact_view_without_forces_has_no_cones() -> None:
     pts, c, _ = _frame()
-    fig = R.contact_view(pts, c, np.zeros_like(pts), c, np.zeros_like(pts), "empty")
+    fig = F.contact_view(pts, c, np.zeros_like(pts), c, np.zeros_like(pts), "empty")
     assert not any(isinstance(t, go.Cone) for t in fig.data)
-    R.figure_div(fig)  # serializable
+    H.figure_div(fig)  # serializable
 
 
 def test_curves_figure_concatenates_stages_and_skips_missing_val() -> None:
     sim = [{"epoch": e, "stage": "sim", "train_loss": 1.0 / (e + 1), "val_loss": 1.5 / (e + 1)} for e in range(3)]
     real = [{"epoch": e, "stage": "real", "train_loss": 0.2, "val_loss": float("nan")} for e in range(2)]
-    fig = R.curves_figure({"aligned": sim + real, "real-only": real})
+    fig = F.curves_figure({"aligned": sim + real, "real-only": real})
     names = [t.name for t in fig.data]
     assert names == ["aligned train", "aligned val", "real-only train"]
     assert list(fig.data[0].x) == [0.0, 1.0, 2.0, 3.0, 4.0]
@@ -189,14 +192,14 @@ Sim-Only | 0.002
 
 
 def test_split_row_and_escaped_pipes() -> None:
-    assert R.split_row("| a | b |c|") == ["a", "b", "c"]
-    assert R.split_row("a | b") == ["a", "b"]
-    assert R.split_row("| x \\| y | z |") == ["x | y", "z"]
+    assert H.split_row("| a | b |c|") == ["a", "b", "c"]
+    assert H.split_row("a | b") == ["a", "b"]
+    assert H.split_row("| x \\| y | z |") == ["x | y", "z"]
 
 
 def test_parse_pipe_table_rows_cells_alignment() -> None:
     lines = TABLES_MD.splitlines()[4:9]
-    header, aligns, rows = R.parse_pipe_table(lines)
+    header, aligns, rows = H.parse_pipe_table(lines)
     assert header == ["Model", "F1 Score", "Force MSE"]
     assert aligns == ["left", "right", "center"]
     assert rows == [
@@ -205,11 +208,11 @@ def test_parse_pipe_table_rows_cells_alignment() -> None:
         ["a | b", "1", ""],  # short rows are padded to the header's width
     ]
     with pytest.raises(ValueError):
-        R.parse_pipe_table(["| a |", "| b |"])
+        H.parse_pipe_table(["| a |", "| b |"])
 
 
 def test_markdown_to_html_tables_headings_paragraphs() -> None:
-    out = R.markdown_to_html(TABLES_MD)
+    out = H.markdown_to_html(TABLES_MD)
     assert out.count("<table>") == 2
     assert "<h3>Sim test</h3>" in out and "<h4>Real</h4>" in out
     assert "<p>Aggregate F1 at c ≥ 0.5; <code>force MSE</code> in N².</p>" in out
@@ -224,7 +227,7 @@ def test_markdown_to_html_tables_headings_paragraphs() -> None:
 
 
 def test_markdown_escapes_html() -> None:
-    out = R.markdown_to_html("| a |\n|---|\n| <script>x</script> |\n")
+    out = H.markdown_to_html("| a |\n|---|\n| <script>x</script> |\n")
     assert "<script>" not in out and "&lt;script&gt;" in out
 
 
@@ -232,7 +235,7 @@ def test_markdown_escapes_html() -> None:
 
 
 def _no_external_refs(page: str) -> None:
-    text = page.replace(R.plotly_js(), "")  # the bundle's own text mentions URLs; it references none
+    text = page.replace(H.plotly_js(), "")  # the bundle's own text mentions URLs; it references none
     low = text.lower()
     for bad in ('src="http', "src='http", 'href="http', "href='http", 'src="//', 'href="//', "<link"):
         assert bad not in low, bad
@@ -244,13 +247,13 @@ def page() -> str:
     pts, c, f = _frame()
     ref = np.random.default_rng(0).normal(size=(10, 3))
     sections = [
-        ("Torque vs tactile wrench", R.figure_div(R.torque_figure({"aligned": (ref * 1.1, ref)}))),
-        ("Scraper frame 0", R.figure_div(R.contact_view(pts, c, f, c, f, "scraper"))),
-        ("Curves", R.figure_div(R.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0,
+        ("Torque vs tactile wrench", H.figure_div(F.torque_figure({"aligned": (ref * 1.1, ref)}))),
+        ("Scraper frame 0", H.figure_div(F.contact_view(pts, c, f, c, f, "scraper"))),
+        ("Curves", H.figure_div(F.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0,
                                                               "val_loss": 1.2}]}))),
         ("Diagnose", "<p>not yet</p>"),
     ]  # fmt: skip
-    return R.render_report("SCF <report>", sections, TABLES_MD)
+    return H.render_report("SCF <report>", sections, TABLES_MD)
 
 
 def test_render_report_structure(page: str) -> None:
@@ -264,7 +267,7 @@ def test_render_report_structure(page: str) -> None:
 
 
 def test_render_report_embeds_plotly_once_in_head(page: str) -> None:
-    bundle = R.plotly_js()
+    bundle = H.plotly_js()
     assert page.count(bundle) == 1
     assert page.count(bundle[:200]) == 1
     assert page.index(bundle) < page.index("</head>")
@@ -277,19 +280,19 @@ def test_render_report_has_no_external_references(page: str) -> None:
 
 def test_standalone_html_is_offline(page: str) -> None:
     pts, c, f = _frame()
-    out = R.standalone_html(R.contact_view(pts, c, f, c, f, "crayon"), "Crayon frame 2")
-    assert out.count(R.plotly_js()) == 1 and "<title>Crayon frame 2</title>" in out
+    out = H.standalone_html(F.contact_view(pts, c, f, c, f, "crayon"), "Crayon frame 2")
+    assert out.count(H.plotly_js()) == 1 and "<title>Crayon frame 2</title>" in out
     _no_external_refs(out)
 
 
 def test_figure_div_is_deterministic_and_has_no_bundle() -> None:
     pts, c, f = _frame()
-    a = R.figure_div(R.contact_view(pts, c, f, c, f, "x"))
-    b = R.figure_div(R.contact_view(pts, c, f, c, f, "x"))
+    a = H.figure_div(F.contact_view(pts, c, f, c, f, "x"))
+    b = H.figure_div(F.contact_view(pts, c, f, c, f, "x"))
     assert a == b
-    assert R.plotly_js()[:200] not in a
+    assert H.plotly_js()[:200] not in a
     assert 'id="fig-' in a
-    assert R.figure_div(R.contact_view(pts, c, f, c, f, "x"), div_id="mine").count('id="mine"') == 1
+    assert H.figure_div(F.contact_view(pts, c, f, c, f, "x"), div_id="mine").count('id="mine"') == 1
 
 
 # --------------------------------------------------------------------------------------------- evaluation tables
@@ -313,7 +316,7 @@ def _results() -> dict:
 
 
 def test_eval_table_values_differences_and_n_a() -> None:
-    lines = R.eval_table("Table I · sim", _results(), ("f1", "force_mse"), "aligned", 1000,
+    lines = T.eval_table("Table I · sim", _results(), ("f1", "force_mse"), "aligned", 1000,
                          labels={"twin": "twin †"}, notes=["† a footnote"])
     md = "\n".join(lines)
     assert lines[0] == "### Table I · sim"
@@ -327,7 +330,7 @@ def test_eval_table_values_differences_and_n_a() -> None:
     assert "| no-prob | n/a | +0.010 [-0.001, +0.020] (p = 0.080) |" in lines
     assert md.count("| aligned |") == 1  # the reference is not compared with itself
     assert lines[-2:] == ["† a footnote", ""]
-    html_ = R.markdown_to_html(md)
+    html_ = H.markdown_to_html(md)
     assert html_.count("<table>") == 2 and "† a footnote" in html_
     assert '<td class="num">n/a</td>' in html_  # right-aligned with the numbers
     assert '<td class="num">-0.200 [-0.250, -0.150] (p &lt; 0.001)</td>' in html_
@@ -335,15 +338,15 @@ def test_eval_table_values_differences_and_n_a() -> None:
 
 def test_eval_table_without_the_reference_has_no_paired_table() -> None:
     res = {k: v for k, v in _results().items() if k != "aligned"}
-    md = "\n".join(R.eval_table("t", res, ("f1",), "aligned", 100))
+    md = "\n".join(T.eval_table("t", res, ("f1",), "aligned", 100))
     assert md.count("|---|---|") == 1 and "vs aligned" not in md  # one table
 
 
 def test_threshold_notes_name_each_threshold_and_explain_the_marks() -> None:
-    header, labels, notes = R.threshold_notes({"aligned": (0.4123, True), "old": (0.5, False), "no-prob": (None, False)})
+    header, labels, notes = T.threshold_notes({"aligned": (0.4123, True), "old": (0.5, False), "no-prob": (None, False)})
     assert header == "Decision threshold of f1_cal per variant: aligned 0.412, old 0.500 †, no-prob n/a (no probability head)."
     assert labels == {"old": "old †"}
     assert len(notes) == 2 and notes[0].startswith("† no `threshold` in the model's config.json")
     assert notes[1] == "n/a for no-prob: no probability head is trained, so no F1 is scored."
-    header, labels, notes = R.threshold_notes({"aligned": (0.3, True)})
+    header, labels, notes = T.threshold_notes({"aligned": (0.3, True)})
     assert "†" not in header and labels == {} and notes == []

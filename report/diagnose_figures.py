@@ -1,4 +1,4 @@
-"""Plotly figures of a diagnosis: residual by covariate, on the marker grid, held-out RMSE by step, quivers."""
+"""Plotly figures of a diagnosis (physics/diagnose): residual by covariate, on the marker grid, by step, quivers."""
 
 from __future__ import annotations
 

@@ -1,0 +1,94 @@
+"""The evaluate stage's markdown: one table per split and the notes naming each variant's f1_cal threshold.
+
+`eval_table` gives value [interval] per metric, then the paired differences to the reference with their
+interval and p; whatever is not finite (a metric with nothing to score, a model without a probability
+head) reads "n/a".
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+NA = "n/a"
+
+
+def _finite(x: float | None) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def fmt_number(x: float | None, sign: bool = False) -> str:
+    """Three decimals, or three significant digits below 0.01 (force MSEs in N^2 are ~1e-4), a sign
+    when asked; n/a when missing or not finite."""
+    if not _finite(x):
+        return NA
+    small = x != 0 and abs(x) < 0.01  # type: ignore[arg-type, operator]
+    return f"{x:{'+' if sign else ''}.{'3g' if small else '3f'}}"
+
+
+def fmt_interval(value: float | None, lo: float | None, hi: float | None, sign: bool = False) -> str:
+    """value [lo, hi]; n/a when the value is."""
+    if not _finite(value):
+        return NA
+    return f"{fmt_number(value, sign)} [{fmt_number(lo, sign)}, {fmt_number(hi, sign)}]"
+
+
+def fmt_p(p: float | None, draws: int) -> str:
+    """p = 0.123; a p of 0 (no draw crossed zero) is below the bootstrap's resolution: p < 1 / draws."""
+    if not _finite(p):
+        return f"p {NA}"
+    return f"p < {1 / draws:.2g}" if p == 0 else f"p = {p:.3f}"
+
+
+#: marks a variant whose f1_cal fell back to 0.5 (no calibrated threshold in its config.json)
+FALLBACK_MARK = "†"
+
+
+def threshold_notes(thresholds: Mapping[str, tuple[float | None, bool]]) -> tuple[str, dict[str, str], list[str]]:
+    """From {variant: (f1_cal threshold or None, calibrated)}: the header line naming each variant's threshold,
+    the row labels that mark a fallback to 0.5 (for `eval_table`), and the footnotes explaining the marks."""
+
+    def entry(v: str, t: float | None, calibrated: bool) -> str:
+        if t is None:
+            return f"{v} {NA} (no probability head)"
+        return f"{v} {fmt_number(t)}" + ("" if calibrated else f" {FALLBACK_MARK}")
+
+    header = "Decision threshold of f1_cal per variant: " + ", ".join(entry(v, *tc) for v, tc in thresholds.items()) + "."
+    fallback = [v for v, (t, calibrated) in thresholds.items() if t is not None and not calibrated]
+    no_head = [v for v, (t, _) in thresholds.items() if t is None]
+    notes = []
+    if fallback:
+        notes.append(f"{FALLBACK_MARK} no `threshold` in the model's config.json (a model trained before"
+                     " calibration): f1_cal at the fallback 0.5, the same as f1.")
+    if no_head:
+        notes.append(f"{NA} for {', '.join(no_head)}: no probability head is trained, so no F1 is scored.")
+    return header, {v: f"{v} {FALLBACK_MARK}" for v in fallback}, notes
+
+
+def eval_table(title: str, results: Mapping[str, Mapping[str, Mapping[str, float]]], metrics: Sequence[str],
+               reference: str, draws: int, labels: Mapping[str, str] | None = None,
+               notes: Sequence[str] = ()) -> list[str]:
+    """Markdown lines of one split: a heading, a table of value [interval] per variant and metric, a table of
+    the paired comparison of every other variant to `reference` (column "Δ METRIC vs REF [interval], p":
+    variant − reference, its interval over the same draws, the two-sided p), then the notes as footnotes.
+    `results` is `learning.evaluation.compare`'s; `labels` renames a variant's row (e.g. a footnote mark)."""
+    labels = labels or {}
+    sep = "|---" * (len(metrics) + 1) + "|"
+    rows = [f"### {title}", "", "| variant | " + " | ".join(metrics) + " |", sep]
+    for v, m in results.items():
+        cells = [fmt_interval(m[k]["value"], m[k]["lo"], m[k]["hi"]) for k in metrics]
+        rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")
+    others = [v for v in results if v != reference]
+    if reference in results and others:
+        rows += ["", f"Paired against `{reference}` (the same bootstrap draws): Δ = variant − {reference} [interval],"
+                     " two-sided p.", "",
+                 "| variant | " + " | ".join(f"Δ {k} vs {reference} [interval], p" for k in metrics) + " |", sep]
+        for v in others:
+            m = results[v]
+            cells = [NA if not _finite(m[k]["diff"]) else
+                     f"{fmt_interval(m[k]['diff'], m[k]['diff_lo'], m[k]['diff_hi'], sign=True)} ({fmt_p(m[k]['p'], draws)})"
+                     for k in metrics]
+            rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")
+    for note in notes:
+        rows += ["", note]
+    return rows + [""]
