@@ -10,7 +10,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -40,7 +47,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -80,7 +94,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -116,7 +137,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -153,7 +181,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -199,7 +234,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -242,7 +284,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -277,7 +326,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -321,7 +377,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -366,7 +429,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - report/__init__.py
       - report/diagnose_figures.py
       - report/html.py
@@ -441,7 +511,14 @@ stages:
         - pipeline/errors.py
         - pipeline/params.py
         - pipeline/runtime.py
-        - pipeline/store.py
+        - pipeline/store/__init__.py
+        - pipeline/store/hashing.py
+        - pipeline/store/layout.py
+        - pipeline/store/locks.py
+        - pipeline/store/reading.py
+        - pipeline/store/staging.py
+        - pipeline/store/validation.py
+        - pipeline/store/writing.py
         - schemas/__init__.py
         - schemas/artifacts.py
         - schemas/base.py
@@ -500,7 +577,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - report/__init__.py
       - report/figures.py
       - report/html.py
@@ -563,7 +647,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - report/__init__.py
       - report/figures.py
       - report/html.py

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import zarr
 
-from pipeline import store
+from pipeline.store import layout as store
 from pipeline.context import run_stage
 from pipeline.store import content_hash
 

@@ -116,7 +116,7 @@ def test_chunks_and_shards_along_the_leading_axis() -> None:
 
 
 def test_dask_blocks_must_align_with_shards(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import pipeline.store as store
+    from pipeline.store import layout as store
 
     monkeypatch.setattr(store, "CHUNK_BYTES", 12 * 4)  # 4 rows of 3 float32 per chunk
     monkeypatch.setattr(store, "SHARD_BYTES", 12 * 8)  # 8 rows per shard
@@ -230,7 +230,7 @@ def _appended(path: Path, pos: np.ndarray, items: list[np.ndarray], pieces: list
 @pytest.mark.parametrize("known", [True, False])
 def test_appended_in_pieces_is_byte_identical_to_one_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                            known: bool) -> None:
-    from pipeline import store
+    from pipeline.store import layout as store
 
     monkeypatch.setattr(store, "CHUNK_BYTES", 48)  # 4 rows of pos per chunk, 16 per shard: many of both
     monkeypatch.setattr(store, "SHARD_BYTES", 192)
@@ -283,7 +283,7 @@ def test_a_run_that_dies_mid_stream_leaves_the_previous_artifact(tmp_path: Path)
 
 
 def test_row_reader_serves_forward_reads_from_decoded_chunks(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from pipeline import store
+    from pipeline.store import layout as store
 
     monkeypatch.setattr(store, "CHUNK_BYTES", 48)
     pos = np.arange(37 * 3, dtype=np.float32).reshape(37, 3)
