@@ -40,6 +40,7 @@ stages:
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/session.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -226,6 +227,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/session.py
       - physics/tasks.py
       - physics/tools.py
       - physics/world.py
@@ -256,6 +258,7 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/measure.py
+      - stages/recording.py
       - worlds
     params:
       - seed
@@ -370,6 +373,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/socp.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -393,6 +397,7 @@ stages:
       - schemas/params/replay.py
       - schemas/params/scene.py
       - schemas/params/sensor.py
+      - schemas/real.py
       - schemas/replay.py
       - stages/__init__.py
       - stages/common.py

@@ -1,4 +1,4 @@
-"""label_real: ms per frame of stages.label_real.solve_block against the bare ECOS solves of the same cones.
+"""label_real: ms per frame of physics.pseudo_labels.solve_block against the bare ECOS solves of the same cones.
 
 Input: one block of 256 frames (label_real.frames_per_block) of a synthetic but realistic scrape with the
 default scraper: the tool leans 0.75 +- 0.15 rad (rocking) and approaches (40 frames), slides its edge 6 cm over a
@@ -39,7 +39,7 @@ def scrape_block(seed: int = 7):
     from physics.pseudo_labels import HeuristicParams, candidate_mask
     from physics.socp import grasp_matrix
     from physics.tasks import matrix_to_quat, rot_x, rot_z
-    from stages.label_real import Block
+    from physics.pseudo_labels import Block
 
     rng = np.random.default_rng(seed)
     t = tool("scraper")
@@ -97,7 +97,7 @@ def capture_ecos_data(block, config) -> list[dict[str, Any]]:
     from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver
 
     from physics.socp import CompiledSocp
-    from stages.label_real import solve_block
+    from physics.pseudo_labels import solve_block
 
     captured: list[dict[str, Any]] = []
     original = CompiledSocp.solve
@@ -181,7 +181,7 @@ def run() -> dict[str, Any]:
     from physics.socp import SocpConfig, SocpSolver
     from schemas.params.real import LabelRealParams
     from schemas.real import STATUS_NAMES
-    from stages.label_real import solve_block
+    from physics.pseudo_labels import solve_block
 
     p = LabelRealParams()
     config = SocpConfig(lam=p.lam, eps=p.socp_eps, cone_ratio=p.cone_ratio, max_points=p.max_points)

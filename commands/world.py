@@ -24,11 +24,12 @@ def world_export_cmd(
     """Write a world's recording in the import format (measured.zarr + calibration.zarr, no oracle)."""
     from pipeline.params import load_params
     from schemas.params import Params
-    from stages.measure import build_world, export_recording, load_world
+    from stages.measure import load_world, measure_world
+    from stages.recording import export_recording
 
     if (world is None) == (config is None):
         raise UserError("world export: expected exactly one of --world NAME or --config FILE")
     p = load_params(params) if params.is_file() else Params()
     cfg = load_world(world if world is not None else str(config), Path.cwd())
-    for path in export_recording(build_world(cfg, p.label_prob.model_dump(), p.label_force.model_dump()), out_dir):
+    for path in export_recording(measure_world(cfg, p.label_prob.model_dump(), p.label_force.model_dump()), out_dir):
         out.print(f"[green]wrote[/] {path}")

@@ -8,16 +8,23 @@ a real camera delivers raw tracked markers.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from physics.calibration import GRAVITY
-from physics.effects import BUILTIN, resolve
+from physics.effects import BUILTIN, EffectError, resolve
+from physics.environment import draw_environment
+from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces, episode_probabilities
 from physics.pads import PadModel
+from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
 from physics.sensor import FilterConfig, SensorState, respond
+from physics.session import concat_offsets, session_times
+from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
+from schemas.measurement import FORMAT_VERSION, SENSOR_LAYOUT
+from schemas.world import WorldConfig
 
 def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma: float, dropout: float) -> list:
     """The world's sensor chain: its hidden effects, then the camera's gain error and tracking noise."""
@@ -104,3 +111,148 @@ def calibration_recording(
         rng=rng,
     )
     return {"t": t, "markers": measured_markers(state, effects), "applied_wrench": applied, "load_mass": load, "loading": loading}
+
+
+# ---------------------------------------------------------------------------------------- a whole world
+class WorldError(ValueError):
+    """A world that cannot run as configured (no episodes, an unknown or out-of-bounds hidden effect)."""
+
+
+@dataclass
+class Recording:
+    """Arrays and attrs of the three measurement artifacts, ready for the writer."""
+
+    measured: dict[str, np.ndarray]
+    measured_attrs: dict[str, Any]
+    calibration: dict[str, np.ndarray]
+    calibration_attrs: dict[str, Any]
+    oracle: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Runner:
+    """What `build_world` asks of whoever runs it (the measure stage, through the engine): `map(fn, items,
+    label=..., **kw)` gives fn(item, **kw) for every item in item order, maybe in parallel (fn and kw
+    picklable); `rng(stream, index)` the generator of item `index` of a named random stream; `simulate`
+    the episode simulator to map (the stage's, which names an episode that leaves the pad model's range)."""
+
+    map: Callable[..., list[Any]]
+    rng: Callable[[str, int], np.random.Generator]
+    simulate: Callable[..., EpisodeRecord]
+
+
+def _world_tools(world: WorldConfig, run: Runner) -> list[ToolGeometry]:
+    tp = world.tool_params
+    order = [c for c in CATEGORIES for _ in range(world.tools.get(c, 0))]
+    requests = [
+        ToolRequest(c, getattr(tp, c).model_dump(), getattr(tp.density, c), tp.grasp_fraction, tp.points,
+                    tp.dense_samples, run.rng("world-tools", i))
+        for i, c in enumerate(order)
+    ]
+    return run.map(generate_tool, requests, label="world tools")
+
+
+def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
+                run: Runner) -> list[tuple[int, EpisodeSpec]]:
+    plan: list[tuple[int, EpisodeSpec]] = []
+    for i, tool in enumerate(tools):
+        eps = world.episodes.get(tool.category)  # type: ignore[call-overload]
+        for h in eps.heights if eps else ():
+            for _ in range(eps.per_height):
+                rng = run.rng("world-episodes", len(plan))
+                plan.append((i, draw_episode(tool.category, tool, draw_environment(tool.category, (h,), rng), rng, cfg)))
+    return plan
+
+
+def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator], effects: list) -> np.ndarray:
+    record, session_t, rng = item
+    state = SensorState(t=record.t, session_time=session_t, pressure=record.pressure, traction=record.traction,
+                        slip_velocity=record.slip_velocity, phase=record.phase, pad=record.pad, rng=rng)
+    return measured_markers(state, effects)
+
+
+def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict) -> tuple[np.ndarray, np.ndarray]:
+    geo, contacts = item
+    return episode_probabilities(geo, **prob)[0], episode_forces(geo, contacts, **force)[0]
+
+
+def _measured(world: WorldConfig, tools: list[ToolGeometry], plan: list[tuple[int, EpisodeSpec]],
+              records: list[EpisodeRecord], session: list[np.ndarray], markers: list[np.ndarray],
+              run: Runner) -> dict[str, np.ndarray]:
+    """The measured group: the rig's clock, poses and markers, and its imperfect view of tools and table."""
+    obs_rng = run.rng("world-observation", 0)
+    points = [observe_points(t.points, world.observation.tool_point_noise, obs_rng) for t in tools]
+    table = [observe_table(s.environment.table_z, world.observation.table_height_error, obs_rng) for _, s in plan]
+    frames = np.array([r.n_frames for r in records])
+    ep_tool = np.array([i for i, _ in plan])
+    return {
+        "t": np.concatenate(session),
+        "episode": np.repeat(np.arange(len(plan)), frames),
+        "tool": np.repeat(ep_tool, frames),
+        "hand_pose": np.concatenate([r.hand_pose for r in records]),
+        "tool_pose": np.concatenate([r.tool_pose for r in records]),
+        "command_pose": np.concatenate([r.target_pose for r in records]),
+        "markers": np.concatenate(markers),
+        "table_z": np.repeat(table, frames),
+        "frame_offsets": np.concatenate([[0], np.cumsum(frames)]),
+        "episode_tool": ep_tool,
+        "grasp_half_gap": np.array([r.pad.half_gap for r in records]),
+        "tool_category": np.array([CATEGORIES.index(t.category) for t in tools]),
+        "tool_points": np.stack(points),
+        "tool_normals": np.stack([t.normals for t in tools]),
+        "vertices": np.concatenate([t.vertices for t in tools]),
+        "vertex_offsets": concat_offsets([np.array([0, len(t.vertices)]) for t in tools]),
+        "faces": np.concatenate([t.faces for t in tools]),
+        "face_offsets": concat_offsets([np.array([0, len(t.faces)]) for t in tools]),
+    }
+
+
+def _attrs(world: WorldConfig) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The attrs of the measured and the calibration group: format, sensor, rig, reference block."""
+    sensor_model = nominal_sensor_model(world.sensor_model.stiffness, world.sensor_model.normal_ratio)
+    rig = {"kind": "synthetic world", "world": world.name, "description": world.description}
+    measured = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
+                "rig": rig, "category_names": list(CATEGORIES)}
+    pr = world.calibration
+    calibration = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
+                   "block": {**pr.model_dump(mode="json"), "mass": pr.block_mass, "grasp_half_gap": pr.block_half_gap}}
+    return measured, calibration
+
+
+def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_force: dict, run: Runner) -> Recording:
+    """Run a world end to end: tools, episodes, its sensor, observations, oracle labels, calibration.
+
+    `cfg` is the world's own scene; label_prob and label_force the labelers' keyword arguments (the oracle is
+    what the sim labels would say of the world's episodes)."""
+    tools = _world_tools(world, run)
+    plan = _world_plan(world, tools, cfg, run)
+    if not plan:
+        raise WorldError(f"world {world.name}: no episodes (check its tools and episodes sections)")
+    records = run.map(run.simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
+    session = session_times(records, cfg.record_hz)
+    try:
+        effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error,
+                                world.noise.sigma, world.noise.dropout)
+    except EffectError as exc:
+        raise WorldError(f"world {world.name}: {exc}") from None
+    markers = run.map(_sense, [(r, st, run.rng("world-sensor", e))
+                               for e, (r, st) in enumerate(zip(records, session, strict=True))],
+                      label="world sensor", effects=effects)
+    geos = [
+        (EpisodeGeometry(tools[i].points, r.tool_pose, s.environment.to_vector()),
+         EpisodeContacts(r.contact_offsets, r.contact_pos_world, r.contact_normal, r.contact_normal_force))
+        for (i, s), r in zip(plan, records, strict=True)
+    ]
+    oracle = run.map(_oracle, geos, label="world oracle", prob=label_prob, force=label_force)
+    measured = _measured(world, tools, plan, records, session, markers, run)
+    pr = world.calibration
+    protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
+    calibration = calibration_recording(protocol, calibration_pad(cfg.ranges, pr.block_half_gap), effects,
+                                        run.rng("world-calibration", 0))
+    oracle_arrays = {
+        "prob": np.concatenate([o[0] for o in oracle]),
+        "force": np.concatenate([o[1] for o in oracle]),
+        "wrench": np.concatenate([r.wrench for r in records]),
+    }
+    measured_attrs, calibration_attrs = _attrs(world)
+    return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from typing import ClassVar
 
 import numpy as np
@@ -20,7 +20,6 @@ from pipeline.errors import UserError
 from pipeline.store import Artifact, RowReader
 from schemas.params.scene import SceneParams
 
-SESSION_GAP = 1.0  # s between episodes on the session clock
 
 
 def episode_slices(dyn: Artifact) -> Iterator[tuple[int, slice]]:
@@ -100,24 +99,3 @@ def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> Episod
 def scene_config(p: SceneParams) -> SceneConfig:
     """The physics scene config of a params section (the stage's params, or a world's own)."""
     return SceneConfig(**p.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**p.ranges.model_dump()))
-
-
-def session_clock(records: Iterable[EpisodeRecord], record_hz: float) -> Iterator[tuple[EpisodeRecord, np.ndarray]]:
-    """Each record with its times on one session clock: episodes back to back, SESSION_GAP apart (lazy)."""
-    start = 0.0
-    for r in records:
-        yield r, r.t + start
-        start += r.n_frames / record_hz + SESSION_GAP
-
-
-def session_times(records: list[EpisodeRecord], record_hz: float) -> list[np.ndarray]:
-    return [t for _, t in session_clock(records, record_hz)]
-
-
-def concat_offsets(parts: list[np.ndarray]) -> np.ndarray:
-    """Join per-episode ragged offsets (each starting at 0) into one offsets array over all frames."""
-    out, base = [np.zeros(1, dtype=np.int64)], 0
-    for off in parts:
-        out.append(np.asarray(off[1:], dtype=np.int64) + base)
-        base += int(off[-1])
-    return np.concatenate(out)

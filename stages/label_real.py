@@ -3,80 +3,28 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
 
 import numpy as np
 
 from physics.labels import place_points_per_frame
 from physics.pads import PadModel
 from physics.pseudo_labels import (
+    Block,
     HeuristicParams,
+    episode_groups,
     heuristic_probability,
     inward_normals,
+    solve_block,
     zeroed_tactile_wrench,
 )
-from physics.socp import SocpConfig, SocpSolver
+from physics.socp import SocpConfig
 from pipeline.context import StageContext
 from pipeline.errors import UserError, warn
 from pipeline.runtime import iter_items
 from schemas.real import STATUS_NAMES
 
-
-#: a solved frame whose wrench residual exceeds this fraction of |W| is flagged invalid; the default world's
-#: worst solved frame leaves 0.068 of |W| (99th percentile 0.044)
-MAX_RELATIVE_RESIDUAL = 0.5
 #: calibrate refuses a scale outside this range; a hand-edited calibration.json is checked again here
 SCALE_RANGE = (0.1, 10.0)
-
-
-@dataclass(frozen=True)
-class Block:
-    """A run of frames to solve: world points and inward normals of the candidates, poses, wrenches."""
-
-    points: np.ndarray  # (F, P, 3)
-    normals: np.ndarray  # (F, P, 3) inward
-    prob: np.ndarray  # (F, P)
-    hand_pose: np.ndarray  # (F, 7)
-    wrench: np.ndarray  # (F, 6)
-    solve: np.ndarray  # (F,) bool: frames in contact
-
-
-def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """(forces, status index, residual, reasons) of one block; frames out of contact get zero force."""
-    n = len(block.prob)
-    forces = np.zeros(block.points.shape)
-    status = np.zeros(n, dtype=np.int8)  # no_contact
-    residual = np.zeros(n)
-    reasons = [""] * n
-    idx = np.flatnonzero(block.solve)
-    if idx.size:
-        sol = SocpSolver(config).solve_frames(block.points[idx], block.normals[idx], block.prob[idx],
-                                              block.hand_pose[idx], block.wrench[idx])
-        forces[idx] = sol.forces
-        residual[idx] = sol.residual_norm
-        w_norm = np.linalg.norm(block.wrench[idx], axis=1)
-        for j, i in enumerate(idx):
-            s = str(sol.status[j])
-            status[i] = STATUS_NAMES.index(s) if sol.valid[j] and s in STATUS_NAMES else (
-                STATUS_NAMES.index("no_candidates") if s == "no_candidates" else STATUS_NAMES.index("invalid"))
-            reasons[i] = str(sol.reason[j])
-            if sol.valid[j] and sol.residual_norm[j] > MAX_RELATIVE_RESIDUAL * w_norm[j]:
-                # solved, but the forces leave most of the measured wrench unexplained: not a label to train on
-                status[i] = STATUS_NAMES.index("invalid")
-                reasons[i] = (f"implausible wrench residual: |G f - W| > {MAX_RELATIVE_RESIDUAL:g} |W| "
-                              "(the candidates cannot explain the measured wrench)")
-    return forces, status, residual, reasons
-
-
-def episode_groups(frame_offsets: np.ndarray, rows: int) -> Iterator[tuple[int, int]]:
-    """(first, end) episode ranges of consecutive whole episodes, each of at least `rows` frames but the last."""
-    start, lo = 0, int(frame_offsets[0]) if len(frame_offsets) else 0
-    for e in range(len(frame_offsets) - 1):
-        if int(frame_offsets[e + 1]) - lo >= rows:
-            yield start, e + 1
-            start, lo = e + 1, int(frame_offsets[e + 1])
-    if start < len(frame_offsets) - 1:
-        yield start, len(frame_offsets) - 1
 
 
 class _Pending:

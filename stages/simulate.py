@@ -8,11 +8,12 @@ import numpy as np
 
 from physics.environment import VECTOR_FIELDS, draw_environment
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
+from physics.session import session_clock
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
-from stages.common import scene_config, session_clock, simulate, tool_geometry
+from stages.common import scene_config, simulate, tool_geometry
 
 
 def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:

@@ -12,7 +12,7 @@ import numpy as np
 import zarr
 
 from schemas.measurement import CALIBRATION, MEASURED, SENSOR_LAYOUT
-from stages.measure import Recording
+from physics.world import Recording
 
 DIMS = {**{k: v.dims for k, v in MEASURED.arrays.items()}}
 CAL_DIMS = {k: v.dims for k, v in CALIBRATION.arrays.items()}
@@ -116,7 +116,7 @@ def write_recording(rec: Rec, directory: Path, manifest: bool = False) -> Path:
             _put(g, k, v, d)
         g.attrs.update(attrs)
     if manifest:
-        from stages.measure import write_manifest
+        from stages.recording import write_manifest
 
         write_manifest(directory)
     return directory

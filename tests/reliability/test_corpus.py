@@ -23,7 +23,8 @@ from typer.testing import CliRunner
 from commands.cli import app
 from pipeline.store import LOCK_DIR
 from schemas.measurement import CALIBRATION, MEASURED
-from stages.measure import Recording, export_recording
+from physics.world import Recording
+from stages.recording import export_recording
 from tests.conftest import write_params
 from tests.reliability.recording import Rec, make_recording, write_recording
 

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from physics.socp import MAX_WRENCH, SocpConfig, grasp_matrix, solve_frame
 from commands.cli import app
 from stages.calibrate import check_fit
-from stages.label_real import MAX_RELATIVE_RESIDUAL, Block, solve_block
+from physics.pseudo_labels import MAX_RELATIVE_RESIDUAL, Block, solve_block
 from pipeline.errors import UserError
 from schemas.real import STATUS_NAMES
 from tests.reliability.recording import make_recording, write_recording

@@ -19,7 +19,8 @@ from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.measurement import CALIBRATION, MEASURED
 from schemas.oracle import ORACLE
-from stages.measure import build_world, export_recording, load_world
+from stages.measure import load_world, measure_world
+from stages.recording import export_recording
 from tests.conftest import REPO, write_params
 
 runner = CliRunner()
@@ -33,7 +34,7 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from schemas.params import Params
 
     p = Params()
-    rec = build_world(world, p.label_prob.model_dump(), p.label_force.model_dump())
+    rec = measure_world(world, p.label_prob.model_dump(), p.label_force.model_dump())
     out = tmp_path_factory.mktemp("export") / "rec"
     export_recording(rec, out)
     return out
