@@ -41,6 +41,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/session.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -88,6 +89,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -131,6 +133,7 @@ stages:
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -175,6 +178,7 @@ stages:
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -228,6 +232,7 @@ stages:
       - physics/scene.py
       - physics/sensor.py
       - physics/session.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - physics/world.py
@@ -373,6 +378,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/simulation.py
       - physics/socp.py
       - physics/tasks.py
       - physics/tools.py

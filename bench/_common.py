@@ -189,7 +189,8 @@ def spec(category: str):  # -> physics.scene.EpisodeSpec
 
 @lru_cache(maxsize=None)
 def record(category: str):  # -> physics.scene.EpisodeRecord
-    from physics.scene import SceneConfig, simulate_episode
+    from physics.scene import SceneConfig
+    from physics.simulation import simulate_episode
 
     return simulate_episode(tool(category), spec(category), SceneConfig())
 

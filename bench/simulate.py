@@ -1,8 +1,8 @@
-"""simulate: recorded frames/s of physics.scene.simulate_episode against bare pybullet stepping.
+"""simulate: recorded frames/s of physics.simulation.simulate_episode against bare pybullet stepping.
 
 Ours: simulate_episode(tool, spec) end to end (client connect, world build, the per-step pad coupling and
 hand integration in Python, contact reads per frame, record assembly) for the first default episode of
-each category, timed per call. Raw: physics.scene.bare_step_rate on the same scene (same tool hulls, environment,
+each category, timed per call. Raw: physics.simulation.bare_step_rate on the same scene (same tool hulls, environment,
 solver settings; no pad forces, no recording) over the same number of internal steps, converted to the
 equivalent recorded frames/s = steps/s / (physics_hz * substeps / record_hz). The repeats of the two
 alternate, both timed in CPU seconds (wall in the JSON); target ours/raw >= 0.5 per category (issue 18).
@@ -22,7 +22,8 @@ REPEATS = 5
 
 
 def run() -> dict[str, Any]:
-    from physics.scene import SceneConfig, bare_step_rate, simulate_episode
+    from physics.scene import SceneConfig
+    from physics.simulation import bare_step_rate, simulate_episode
 
     cfg = SceneConfig()
     spf = cfg.steps_per_frame  # internal steps per recorded frame (32 by default)

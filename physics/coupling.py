@@ -115,7 +115,7 @@ def substep(pose: tuple, vel: tuple, i: int, st: np.ndarray, tg: np.ndarray, mat
         for b in range(6):
             s += mats[K, a, b] * rel[b]
         kd_delta[a] = s
-    if cst[25] > 0.5:  # backward Euler on the relative motion (physics.scene._simulate)
+    if cst[25] > 0.5:  # backward Euler on the relative motion (physics.simulation._setup)
         rhs = np.empty(6)
         for a in range(6):
             s = 0.0

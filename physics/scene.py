@@ -1,7 +1,9 @@
-"""PyBullet scene: a tool held by two compliant pads in a virtual impedance-controlled hand (DESIGN 5.2).
+"""The scene: a tool held by two compliant pads in a virtual impedance-controlled hand (DESIGN 5.2): its
+config, episode specs and records, the drawing of episodes, and the kinematics; physics.simulation steps it in
+pybullet.
 
-The tool is a free pybullet multibody (its hulls as fixed links); the hand is a rigid body integrated here
-in numpy, with no collision, driven by Cartesian impedance toward the scripted targets of physics.tasks.
+The tool is a free pybullet multibody (its hulls as fixed links); the hand is a rigid body integrated in
+numpy (physics.simulation, physics.coupling), with no collision, driven by Cartesian impedance toward the scripted targets of physics.tasks.
 Hand and tool are coupled only through the pad model (physics.pads): the same 6x6 stiffness K that the
 sensor reads, so the grasp wrench and the marker loads agree by construction.
 
@@ -27,7 +29,7 @@ Conventions (SI; quaternions xyzw; poses are xyz + quaternion, 7 numbers):
 - Coupling: pybullet steps at physics_hz * substeps and the pad force is re-applied every step. Explicit
   spring-damper forces blow up on light tools (a crayon spinning about its axis: sqrt(K/I) ~ 2e3 rad/s,
   damping rate (c/k) K/I ~ 8e3 /s), so by default the force is backward Euler on the tool's relative
-  motion (see _simulate). It equals -(K delta + D delta_dot) at rest and differs by O(dt) while moving;
+  motion (physics.simulation). It equals -(K delta + D delta_dot) at rest and differs by O(dt) while moving;
   the recorded wrench is always the model's K delta + D delta_dot.
 """
 
@@ -35,18 +37,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import threading
-import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from physics.quiet import quiet_output
-
-with quiet_output():  # pybullet prints its build time on import
-    import pybullet as p
-    from pybullet_utils import bullet_client
 
 from physics.environment import Environment
 from physics.pads import PadModel, skew
@@ -55,7 +48,6 @@ from physics.tasks import (
     TASKS,
     Trajectory,
     hand_trajectory,
-    matrix_to_quat,
     quat_to_matrix,
     rotvec_to_matrix,
     tool_trajectory,
@@ -313,7 +305,7 @@ def _with_duration(spec: EpisodeSpec, tool: ToolGeometry) -> EpisodeSpec:
 # ---------------------------------------------------------------------------------------------
 
 
-def _pose_matrix(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+def pose_matrix(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = rotation, position
     return m
@@ -324,7 +316,7 @@ def rest_grasp(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
     g = np.asarray(tool.grasp_pose, dtype=np.float64)
     pos = g[:3] + np.array([0.0, 0.0, spec.grasp_offset])
     rot = quat_to_matrix(g[3:]) @ rotvec_to_matrix(np.asarray(spec.grasp_rotation, dtype=np.float64))
-    return _pose_matrix(pos, rot)
+    return pose_matrix(pos, rot)
 
 
 def contact_surface(spec: EpisodeSpec) -> float:
@@ -365,97 +357,7 @@ def spatial_inertia(tool: ToolGeometry, grasp: np.ndarray) -> np.ndarray:
     return np.block([[m * np.eye(3), -m * s], [m * s, ic - m * s @ s]])
 
 
-def _principal_axes(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    evals, evecs = np.linalg.eigh(np.asarray(inertia, dtype=np.float64))
-    if np.linalg.det(evecs) < 0:
-        evecs[:, 2] *= -1.0
-    return evals, evecs
-
-
-# ---------------------------------------------------------------------------------------------
-# pybullet world
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _World:
-    tool: int
-    env_bodies: tuple[int, ...]  # table first, then the cylinder if present
-    com_in_tool: np.ndarray  # 4x4 X_TC: the inertial (COM, principal axes) frame in the tool frame
-
-
-def _build_world(c: bullet_client.BulletClient, tool: ToolGeometry, env: Environment, cfg: SceneConfig,
-                 tool_pose: np.ndarray) -> _World:  # fmt: skip
-    c.resetSimulation()
-    c.setGravity(0.0, 0.0, -cfg.gravity)
-    c.setPhysicsEngineParameter(
-        fixedTimeStep=cfg.dt,
-        numSubSteps=0,  # we step at the internal rate ourselves: the pad forces must be re-applied every step
-        numSolverIterations=cfg.solver_iterations,
-        deterministicOverlappingPairs=1,
-    )
-    # createCollisionShapeArray takes no 'vertices', so a compound of convex hulls from memory is a multibody
-    # with one fixed link per extra hull; the base carries the tool's full mass and principal inertia.
-    shapes = [c.createCollisionShape(p.GEOM_MESH, vertices=h.vertices.tolist()) for h in tool.hulls]
-    evals, evecs = _principal_axes(tool.inertia)
-    com_in_tool = _pose_matrix(np.asarray(tool.com, dtype=np.float64), evecs)
-    n = len(shapes) - 1
-    com = [float(x) for x in tool.com]
-    body = c.createMultiBody(
-        baseMass=tool.mass,
-        baseCollisionShapeIndex=shapes[0],
-        baseInertialFramePosition=com,
-        baseInertialFrameOrientation=matrix_to_quat(evecs).tolist(),
-        basePosition=tool_pose[:3, 3].tolist(),  # createMultiBody places the link (tool) frame
-        baseOrientation=matrix_to_quat(tool_pose[:3, :3]).tolist(),
-        linkMasses=[cfg.link_mass] * n,
-        linkCollisionShapeIndices=shapes[1:],
-        linkVisualShapeIndices=[-1] * n,
-        linkPositions=[[0.0, 0.0, 0.0]] * n,  # relative to the parent's link frame: the tool frame
-        linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
-        linkInertialFramePositions=[com] * n,  # keeps the composite COM at the tool's COM
-        linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
-        linkParentIndices=[0] * n,
-        linkJointTypes=[p.JOINT_FIXED] * n,
-        linkJointAxis=[[0.0, 0.0, 1.0]] * n,
-    )
-    c.changeDynamics(
-        body,
-        -1,
-        localInertiaDiagonal=evals.tolist(),  # createMultiBody would use the hull's box inertia
-        linearDamping=0.0,  # pybullet multibodies default to 0.04 velocity damping
-        angularDamping=0.0,
-        activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,  # a settled press must keep feeling the pads
-    )
-    for link in range(-1, n):
-        c.changeDynamics(
-            body,
-            link,
-            lateralFriction=cfg.friction,
-            spinningFriction=cfg.spinning_friction,
-            rollingFriction=cfg.rolling_friction,
-            restitution=cfg.restitution,
-            collisionMargin=cfg.collision_margin,
-        )
-    env_bodies = [c.createMultiBody(0.0, c.createCollisionShape(
-        p.GEOM_BOX, halfExtents=[env.table_half_x, env.table_half_y, env.table_half_z]),
-        basePosition=env.table_center.tolist())]  # fmt: skip
-    if env.has_cylinder:
-        cyl = c.createCollisionShape(p.GEOM_CYLINDER, radius=env.cylinder_radius, height=2 * env.cylinder_half_length)
-        s = math.sqrt(0.5)  # pybullet cylinders run along z: turn onto world x
-        env_bodies.append(c.createMultiBody(0.0, cyl, basePosition=env.cylinder_center.tolist(),
-                                            baseOrientation=[0.0, s, 0.0, s]))  # fmt: skip
-    for e in env_bodies:  # pybullet multiplies friction and restitution of the pair: the tool's values decide
-        c.changeDynamics(e, -1, lateralFriction=1.0, spinningFriction=0.0, rollingFriction=0.0, restitution=1.0)
-    return _World(body, tuple(env_bodies), com_in_tool)
-
-
-# ---------------------------------------------------------------------------------------------
-# the episode loop
-# ---------------------------------------------------------------------------------------------
-
-
-def _expmap3(w: np.ndarray) -> np.ndarray:
+def expmap3(w: np.ndarray) -> np.ndarray:
     """Rodrigues for one rotation vector (the initial sag; physics.coupling has the per-step one)."""
     x, y, z = float(w[0]), float(w[1]), float(w[2])
     theta = math.sqrt(x * x + y * y + z * z)
@@ -471,222 +373,8 @@ def _expmap3(w: np.ndarray) -> np.ndarray:
     )
 
 
-def _initial_sag(k: np.ndarray, c_g: np.ndarray, mass: float, r_hand: np.ndarray, g: float) -> np.ndarray:
+def initial_sag(k: np.ndarray, c_g: np.ndarray, mass: float, r_hand: np.ndarray, g: float) -> np.ndarray:
     """delta that holds the tool's weight at rest (COM at c_g in G), so episodes start without a drop."""
     weight = r_hand.T @ np.array([0.0, 0.0, -mass * g])
     w = np.concatenate([weight, np.cross(c_g, weight)])  # the weight's wrench on the gripper, about G
     return np.linalg.solve(k, w)
-
-
-_CLIENTS = threading.local()
-
-
-def _client() -> bullet_client.BulletClient:
-    """This thread's DIRECT client, connected once: connecting costs 3-7 ms, a few percent of an episode, and
-    every episode starts with resetSimulation (_build_world), so reuse changes no byte (tests/physics/test_coupling.py).
-    Keyed by pid as well: a forked worker must not share its parent's client."""
-    c = getattr(_CLIENTS, "client", None)
-    if c is None or _CLIENTS.pid != os.getpid():
-        with quiet_output():  # and "argv[0]=" on every connect
-            c = bullet_client.BulletClient(connection_mode=p.DIRECT)
-        _CLIENTS.client, _CLIENTS.pid = c, os.getpid()
-    return c
-
-
-def simulate_episode(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None) -> EpisodeRecord:
-    """Run one episode in this thread's DIRECT pybullet client; deterministic for a given (tool, spec, cfg)."""
-    return _simulate(_client(), tool, spec, cfg or SceneConfig())
-
-
-def _simulate(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig) -> EpisodeRecord:
-    from physics import coupling  # numba: imported by the stages that step pybullet, not by every reader of scene's types
-
-    pad = spec.pad_model(tool)
-    k_mat, d_mat = pad.stiffness(), pad.damping_matrix()
-    grasp = rest_grasp(tool, spec)
-    _, hand_traj = plan_trajectories(tool, spec)
-    duration = spec.duration if spec.duration > 0 else hand_traj.duration
-    spf = cfg.steps_per_frame
-    n_frames = int(math.floor(duration * cfg.record_hz + 1e-9)) + 1
-    n_steps = (n_frames - 1) * spf
-    dt = cfg.dt
-    # targets at every internal step (and at the frames), vectorized once
-    tgt_p, tgt_v, tgt_r, tgt_w = hand_traj.evaluate(np.arange(n_steps + 1) * dt)
-
-    # start at static equilibrium: hand sagging on its impedance under the tool's weight, tool sagging in the pads
-    kp, kr = spec.kp_trans, spec.kp_rot
-    kd = 2.0 * cfg.damping_ratio * math.sqrt(kp * cfg.hand_mass)
-    kdr = 2.0 * cfg.damping_ratio * math.sqrt(kr * cfg.hand_inertia)
-    # feed-forward of the tool's weight (world force, and its moment about G at the rest grasp)
-    c_g = grasp[:3, :3].T @ (np.asarray(tool.com) - grasp[:3, 3])
-    ff_force = np.array([0.0, 0.0, tool.mass * cfg.gravity if cfg.compensate_tool_weight else 0.0])
-    r_h, p_h = tgt_r[0].copy(), tgt_p[0].copy()
-    delta0 = np.zeros(6)
-    for _ in range(3 if cfg.settle_initial else 0):
-        delta0 = _initial_sag(k_mat, c_g, tool.mass, r_h, cfg.gravity)
-        w0 = k_mat @ delta0
-        p_h = tgt_p[0] + (r_h @ w0[:3] + ff_force) / kp
-        r_h = _expmap3((r_h @ w0[3:] + np.cross(r_h @ c_g, ff_force)) / kr) @ tgt_r[0]
-    x_wg = _pose_matrix(p_h + r_h @ delta0[:3], r_h @ rotvec_to_matrix(delta0[3:]))
-    x_wt = x_wg @ np.linalg.inv(grasp)
-    world = _build_world(c, tool, spec.environment, cfg, x_wt)
-    v_h, w_h = tgt_v[0].copy(), tgt_w[0].copy()
-
-    # COM frame -> tool grasp frame, constant
-    x_cg = np.linalg.inv(world.com_in_tool) @ grasp
-    r_cg, p_cg = x_cg[:3, :3], x_cg[:3, 3]
-    m_sp = spatial_inertia(tool, grasp)
-    # backward Euler on the relative motion: solve (M + dt D + dt^2 K) nu' = M nu + dt (f_other - K delta)
-    # for the end-of-step relative twist, with f_other (contacts, gravity, hand acceleration) estimated from
-    # the previous step; the spring-damper then acts as -K delta - (D + dt K) nu'. At rest this is -K delta.
-    implicit = cfg.coupling == "implicit"
-    b_mat = d_mat + dt * k_mat
-    a_inv = np.linalg.inv(m_sp + dt * b_mat)
-    p_nu = a_inv @ m_sp
-    q_mat = dt * a_inv
-    m_over_dt = m_sp / dt
-
-    # pybullet's functions with the client id passed positionally: bullet_client's partials merge a kwargs
-    # dict on every call, which cost as much as the call
-    get_pose, get_vel = p.getBasePositionAndOrientation, p.getBaseVelocity
-    apply_f, apply_t, step = p.applyExternalForce, p.applyExternalTorque, p.stepSimulation
-    cid, body, world_frame = c._client, world.tool, p.WORLD_FRAME
-    # the per-step arithmetic is one compiled call (physics.coupling): numpy on 3- and 6-vectors cost four
-    # times the pybullet step itself
-    tg = coupling.pack_targets(tgt_p, tgt_v, tgt_r, tgt_w)
-    mats = np.ascontiguousarray(np.stack([k_mat, d_mat, b_mat, p_nu, q_mat, m_over_dt]), dtype=np.float64)
-    cst = coupling.pack_constants(p_cg, r_cg, c_g, ff_force, kp, kd, kr, kdr, 1.0 / cfg.hand_mass,
-                                  1.0 / cfg.hand_inertia, dt, implicit)
-    # f_prev: grasp wrench on the tool in the previous step (G, about G's origin)
-    st = coupling.pack_state(p_h, r_h, v_h, w_h, -(k_mat @ delta0), np.zeros(6))
-    rel = np.zeros(12)
-    relative, substep = coupling.relative, coupling.substep
-
-    rec_com = np.zeros((n_frames, 3))
-    rec_comq = np.zeros((n_frames, 4))
-    rec_hp = np.zeros((n_frames, 3))
-    rec_hr = np.zeros((n_frames, 3, 3))
-    rec_rel = np.zeros((n_frames, 12))
-    contacts: list[list[tuple]] = []
-
-    for frame in range(n_frames):
-        pose = get_pose(body, cid)
-        t_norm, r_norm = relative(pose, get_vel(body, cid), st, cst, rel)
-        if not (t_norm <= cfg.max_delta_translation and r_norm <= cfg.max_delta_rotation):  # NaN fails too
-            raise SimulationUnstable(
-                f"{spec.category}/{spec.task}: in-hand displacement {rel[:6]} at t = {frame / cfg.record_hz:.3f} s "
-                f"(coupling {cfg.coupling}, {cfg.substeps} substeps)"
-            )
-        rec_com[frame], rec_comq[frame] = pose
-        rec_hp[frame], rec_hr[frame] = st[0:3], st[3:12].reshape(3, 3)
-        rec_rel[frame] = rel
-        contacts.append(_read_contacts(c, world, cfg.contact_distance))  # the manifold is only read per frame
-        if frame == n_frames - 1:
-            break
-        for i in range(frame * spf, (frame + 1) * spf):
-            pose = get_pose(body, cid)
-            force, torque = substep(pose, get_vel(body, cid), i, st, tg, mats, cst, rel)
-            apply_f(body, -1, force, pose[0], world_frame, cid)
-            apply_t(body, -1, torque, world_frame, cid)
-            step(cid)
-    rec_delta, rec_nu = rec_rel[:, :6].copy(), rec_rel[:, 6:].copy()
-
-    # ---- assemble the record (vectorized) ----
-    t = np.arange(n_frames) / cfg.record_hz
-    r_c = quat_to_matrix(rec_comq)
-    x_ct = np.linalg.inv(world.com_in_tool)
-    tool_p = rec_com + np.einsum("nij,j->ni", r_c, x_ct[:3, 3])
-    tool_r = r_c @ x_ct[:3, :3]
-    frames_idx = np.arange(n_frames) * spf
-    pressure, traction = pad.marker_loads(rec_delta)
-    offsets, carr = _pack_contacts(contacts, tool_p, tool_r)
-    in_contact = np.diff(offsets) > 0
-    return EpisodeRecord(
-        t=t,
-        tool_pose=np.concatenate([tool_p, matrix_to_quat(tool_r)], axis=1),
-        hand_pose=np.concatenate([rec_hp, matrix_to_quat(rec_hr)], axis=1),
-        target_pose=np.concatenate([tgt_p[frames_idx], matrix_to_quat(tgt_r[frames_idx])], axis=1),
-        delta=rec_delta,
-        delta_dot=rec_nu,
-        wrench=rec_delta @ k_mat.T + rec_nu @ d_mat.T,
-        pressure=pressure,
-        traction=traction,
-        slip_velocity=pad.slip_velocity(rec_nu),
-        phase=_phases(in_contact),
-        contact_offsets=offsets,
-        pad=pad,
-        **carr,
-    )
-
-
-def _read_contacts(c: bullet_client.BulletClient, world: _World, max_distance: float) -> list[tuple]:
-    """Manifold points of the last step between the tool (body A) and each environment body."""
-    out = []
-    get_contacts, cid = p.getContactPoints, c._client  # direct: bullet_client wraps every call in a new partial
-    for env_index, e in enumerate(world.env_bodies):
-        for cp in get_contacts(world.tool, e, physicsClientId=cid):
-            if cp[8] <= max_distance:  # pybullet keeps speculative points up to its breaking threshold
-                out.append((env_index, *cp[3:]))
-    return out
-
-
-def _pack_contacts(contacts: list[list[tuple]], tool_p: np.ndarray, tool_r: np.ndarray) -> tuple[np.ndarray, dict]:
-    counts = np.array([len(f) for f in contacts], dtype=np.int64)
-    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    flat = [cp for f in contacts for cp in f]
-    n = len(flat)
-    # tuple layout after (env_index,): linkA, linkB, posA, posB, normalOnB, distance, normalForce,
-    # friction1, dir1, friction2, dir2
-    env = np.array([cp[0] for cp in flat], dtype=np.int8).reshape(n)
-    hull = np.array([cp[1] + 1 for cp in flat], dtype=np.int16).reshape(n)  # link -1 (base) is hull 0
-    pos_w = np.array([cp[3] for cp in flat], dtype=np.float64).reshape(n, 3)
-    normal = np.array([cp[5] for cp in flat], dtype=np.float64).reshape(n, 3)
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
-    dist = np.array([cp[6] for cp in flat], dtype=np.float64).reshape(n)
-    fn = np.array([cp[7] for cp in flat], dtype=np.float64).reshape(n)
-    fric = np.array([[cp[8], cp[10]] for cp in flat], dtype=np.float64).reshape(n, 2)
-    fdir = np.array([[cp[9], cp[11]] for cp in flat], dtype=np.float64).reshape(n, 2, 3)
-    frame_of = np.repeat(np.arange(len(contacts)), counts)
-    pos_t = np.einsum("nji,nj->ni", tool_r[frame_of], pos_w - tool_p[frame_of])
-    return offsets, {
-        "contact_pos_tool": pos_t,
-        "contact_pos_world": pos_w,
-        "contact_normal": normal,
-        "contact_normal_force": fn,
-        "contact_friction": fric,
-        "contact_friction_dir": fdir,
-        "contact_distance": dist,
-        "contact_hull": hull,
-        "contact_env": env,
-    }
-
-
-def _phases(in_contact: np.ndarray) -> np.ndarray:
-    """0 before the first contact frame, 2 after the last, 1 from the first to the last (gaps included)."""
-    phase = np.zeros(len(in_contact), dtype=np.int8)
-    if in_contact.any():
-        first = int(np.argmax(in_contact))
-        last = len(in_contact) - 1 - int(np.argmax(in_contact[::-1]))
-        phase[first : last + 1] = 1
-        phase[last + 1 :] = 2
-    return phase
-
-
-def bare_step_rate(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None, steps: int = 2000,
-                   clock: Callable[[], float] = time.perf_counter) -> float:
-    """Internal steps per second of bare pybullet stepping of the same scene (no pad forces, no recording).
-
-    For the benchmark's ratio against simulate_episode; this is the only place that reads a clock (`clock`:
-    time.process_time gives steps per CPU-second). Same client and the same direct call as _simulate.
-    """
-    cfg = cfg or SceneConfig()
-    c = _client()
-    _, hand_traj = plan_trajectories(tool, spec)
-    tp, _, tr, _ = hand_traj.evaluate(np.zeros(1))
-    x_wt = _pose_matrix(tp[0], tr[0]) @ np.linalg.inv(rest_grasp(tool, spec))
-    _build_world(c, tool, spec.environment, cfg, x_wt)
-    step, cid = p.stepSimulation, c._client
-    start = clock()
-    for _ in range(steps):
-        step(cid)
-    return steps / (clock() - start)

@@ -7,14 +7,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from physics.scene import (
-    EpisodeRanges,
-    EpisodeRecord,
-    EpisodeSpec,
-    SceneConfig,
-    SimulationUnstable,
-    simulate_episode,
-)
+from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, SimulationUnstable
+from physics.simulation import simulate_episode
 from physics.tools import ConvexPart, ToolGeometry
 from pipeline.errors import UserError
 from pipeline.store import Artifact, RowReader

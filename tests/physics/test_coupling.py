@@ -11,7 +11,8 @@ import pytest
 from physics import coupling
 from physics.environment import Environment
 from physics.rotations import matrix_to_quat, rotvec_to_matrix
-from physics.scene import SceneConfig, draw_episode, simulate_episode
+from physics.scene import SceneConfig, draw_episode
+from physics.simulation import simulate_episode
 from tests.physics.test_scene import make_tool
 
 

@@ -20,9 +20,9 @@ from physics.scene import (
     draw_episode,
     plan_trajectories,
     rest_grasp,
-    simulate_episode,
     spatial_inertia,
 )
+from physics.simulation import simulate_episode
 from physics.tasks import HOLD_S, APPROACH_S, PRESS_S, TASKS, quat_to_matrix
 from physics.tools import CATEGORIES, ToolGeometry, build_tool
 

@@ -17,7 +17,7 @@ SCRIPT = textwrap.dedent("""
     sys.path.insert(0, {repo!r})
 
     def connect(i):
-        import physics.scene as scene  # the banner comes with the import, in every fresh worker
+        import physics.simulation as simulation  # the banner comes with the import, in every fresh worker
         return i
 
     if __name__ == "__main__":
