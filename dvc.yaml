@@ -329,6 +329,8 @@ stages:
       - physics/rotations.py
       - physics/sensor.py
       - physics/socp.py
+      - physics/socp_frame.py
+      - physics/socp_problem.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -380,6 +382,8 @@ stages:
       - physics/sensor.py
       - physics/simulation.py
       - physics/socp.py
+      - physics/socp_frame.py
+      - physics/socp_problem.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ecos
 import numpy as np
 import pytest
 from cvxpy.reductions.solvers.conic_solvers.ecos_conif import ECOS
@@ -211,7 +212,7 @@ def test_ecos_failure_falls_back_and_matches_ecos(monkeypatch: pytest.MonkeyPatc
     assert reference.solver == "ECOS"
     fatal = {"info": {"exitFlag": -7, "timing": {"tsolve": 0.0, "tsetup": 0.0}, "iter": 0}}  # ECOS_FATAL
     if direct:  # the direct path calls ecos.solve itself
-        monkeypatch.setattr(socp.ecos, "solve", lambda *a, **k: fatal)
+        monkeypatch.setattr(ecos, "solve", lambda *a, **k: fatal)
     else:
         monkeypatch.setattr(ECOS, "solve_via_data", lambda self, *a, **k: fatal)
     sol = solve_frame(pts, normals, c, pose, w, config=cfg)
@@ -232,14 +233,14 @@ def test_ecos_exit_flags_map_to_cvxpy_statuses(monkeypatch: pytest.MonkeyPatch, 
     pose = hand_pose()
     w = grasp_matrix(pts, pose) @ f_true.ravel()
     clean = solve_frame(pts, normals, c, pose, w)
-    real_solve = socp.ecos.solve
+    real_solve = ecos.solve
 
     def flagged(*args, **kwargs):
         sol = real_solve(*args, **kwargs)
         sol["info"]["exitFlag"] = flag
         return sol
 
-    monkeypatch.setattr(socp.ecos, "solve", flagged)
+    monkeypatch.setattr(ecos, "solve", flagged)
     alone = solve_frame(pts, normals, c, pose, w, config=SocpConfig(fallback=None))
     backed = solve_frame(pts, normals, c, pose, w)
     if status == "optimal_inaccurate":  # kept (the cone check passes), but Clarabel gets a try for a clean one
@@ -513,13 +514,13 @@ def test_solver_options_reach_ecos(monkeypatch: pytest.MonkeyPatch) -> None:
     pose = hand_pose()
     w = grasp_matrix(pts, pose) @ f_true.ravel()
     seen: list[dict] = []
-    real_solve = socp.ecos.solve
+    real_solve = ecos.solve
 
     def recording(*args, **kwargs):
         seen.append(kwargs)
         return real_solve(*args, **kwargs)
 
-    monkeypatch.setattr(socp.ecos, "solve", recording)
+    monkeypatch.setattr(ecos, "solve", recording)
     cfg = SocpConfig(solver_opts=(("ECOS", (("max_iters", 3),)),), fallback=None)
     sol = solve_frame(pts, normals, c, pose, w, config=cfg)
     assert seen == [{"verbose": False, "max_iters": 3}]
