@@ -173,6 +173,7 @@ stages:
       - physics/__init__.py
       - physics/coupling.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
@@ -225,6 +226,7 @@ stages:
       - physics/effects/material.py
       - physics/effects/spatial.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py

@@ -5,7 +5,7 @@ how the three kinds of force labels compare (seed erratum 4, docs/seed-errata.md
 
 - sim (artifacts/sim/label_force.zarr): frames with a positive manifold normal force; `total_ratio` is
   ‖Σ_i f_i‖ / ‖Σ_j F_j n_j‖ per frame, recomputed from the stored forces and the dynamics' contacts
-  (physics.labels.frame_totals), and `stored_ratio` label_normal_total / manifold_normal_total as stored;
+  (physics.force_labels.frame_totals), and `stored_ratio` label_normal_total / manifold_normal_total as stored;
 - real (artifacts/real/labels.zarr, the SOCP pseudo-labels): frames the heuristic calls in contact
   whose SOCP is valid (in_contact & valid);
 - oracle (artifacts/real/oracle.zarr, the world's own sim labels): frames with any nonzero label, and
@@ -39,7 +39,7 @@ def _quantiles(x: np.ndarray) -> dict[str, float]:
 
 
 def force_scales(root: Path) -> dict[str, Any]:
-    from physics.labels import frame_totals
+    from physics.force_labels import frame_totals
     from pipeline.registry import artifact
     from pipeline.store import open_artifact
 

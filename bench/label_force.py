@@ -1,4 +1,4 @@
-"""label_force: frames/s of physics.labels.episode_forces on a simulated scraper episode with contacts.
+"""label_force: frames/s of physics.force_labels.episode_forces on a simulated scraper episode with contacts.
 
 Ours: the stage's per-episode call, episode_forces(EpisodeGeometry, EpisodeContacts, sdf=...) with the
 stage's defaults (lambda_dist 50, d_thresh -5 mm, percentile 98) and the signed distances as the stage reads
@@ -23,15 +23,8 @@ CATEGORY = "scraper"
 
 
 def run() -> dict[str, Any]:
-    from physics.labels import (
-        EpisodeContacts,
-        EpisodeGeometry,
-        clip_magnitudes,
-        episode_forces,
-        episode_sdf,
-        extrapolate_forces,
-        place_points,
-    )
+    from physics.force_labels import EpisodeContacts, clip_magnitudes, episode_forces, extrapolate_forces
+    from physics.labels import EpisodeGeometry, episode_sdf, place_points
 
     rec, t, s = record(CATEGORY), tool(CATEGORY), spec(CATEGORY)
     geo = EpisodeGeometry(t.points.astype(np.float64), rec.tool_pose, s.environment.to_vector())

@@ -17,7 +17,8 @@ import numpy as np
 from physics.calibration import GRAVITY
 from physics.effects import BUILTIN, EffectError, resolve
 from physics.environment import draw_environment
-from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces, episode_probabilities
+from physics.force_labels import EpisodeContacts, episode_forces
+from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
 from physics.sensor import FilterConfig, SensorState, respond
@@ -25,6 +26,7 @@ from physics.session import concat_offsets, session_times
 from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
 from schemas.measurement import FORMAT_VERSION, SENSOR_LAYOUT
 from schemas.world import WorldConfig
+
 
 def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma: float, dropout: float) -> list:
     """The world's sensor chain: its hidden effects, then the camera's gain error and tracking noise."""

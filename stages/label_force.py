@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces
+from physics.force_labels import EpisodeContacts, episode_forces
+from physics.labels import EpisodeGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from stages.common import ContactReader, episode_slices

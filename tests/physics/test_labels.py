@@ -9,15 +9,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from physics.environment import Environment
+from physics.force_labels import clip_magnitudes, conserve_total, extrapolate_forces, frame_totals, label_forces
 from physics.labels import (
     EnvironmentSDF,
-    clip_magnitudes,
-    conserve_total,
     contact_probability,
     depth_modulation,
-    extrapolate_forces,
-    frame_totals,
-    label_forces,
     place_points,
     prob_length_scale,
     quat_to_matrix,
@@ -444,7 +440,8 @@ def test_sim_labels_and_socp_pseudo_labels_share_the_total() -> None:
 def test_episode_forces_labels_only_contact_frames_with_the_same_bits() -> None:
     """episode_forces labels only the frames with contacts and may take the stored SDF; both give, bit for bit,
     label_forces + frame_totals over the whole episode (what label_force.zarr held before issue 18)."""
-    from physics.labels import EpisodeContacts, EpisodeGeometry, episode_forces, episode_sdf
+    from physics.force_labels import EpisodeContacts, episode_forces
+    from physics.labels import EpisodeGeometry, episode_sdf
 
     rng = np.random.default_rng(11)
     n_frames, n_pts = 9, 40

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from physics.labels import clip_magnitudes, contact_probability, depth_modulation
+from physics.force_labels import clip_magnitudes
+from physics.labels import contact_probability, depth_modulation
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.labels import LABEL_FORCE, LABEL_PROB
