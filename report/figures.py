@@ -120,6 +120,20 @@ def _force_traces(points: np.ndarray, force: np.ndarray, scale: float, threshold
     ]  # fmt: skip
 
 
+def _shared_axes(pts: np.ndarray, tips: list[np.ndarray]) -> dict[str, Any]:
+    """One frame for both scenes: the same ranges (points and arrow tips of both sides), equal aspect."""
+    allp = np.concatenate([pts, *tips]) if len(pts) else np.zeros((1, 3))
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
+    lo, hi = (allp.min(axis=0), allp.max(axis=0)) if len(allp) else (np.zeros(3), np.ones(3))
+    span = float((hi - lo).max()) or 1.0
+    lo, hi = lo - 0.05 * span, hi + 0.05 * span
+    ratio = (hi - lo) / float((hi - lo).max())
+    axes: dict[str, Any] = {"aspectmode": "manual", "aspectratio": dict(zip("xyz", ratio.tolist()))}
+    for k, name in enumerate("xyz"):
+        axes[f"{name}axis"] = {"range": [float(lo[k]), float(hi[k])], "title": {"text": f"{name} (m)"}}
+    return axes
+
+
 def contact_view(
     points: np.ndarray,
     prob_pred: np.ndarray,
@@ -169,16 +183,7 @@ def contact_view(
         for trace in _force_traces(pts, f, scale, force_threshold):
             fig.add_trace(trace, row=1, col=col)
         tips.append(pts + np.nan_to_num(f) * scale * (np.linalg.norm(f, axis=1) > force_threshold)[:, None])
-    # one frame for both scenes: the same ranges (points and arrow tips of both sides), equal aspect
-    allp = np.concatenate([pts, *tips]) if len(pts) else np.zeros((1, 3))
-    allp = allp[np.all(np.isfinite(allp), axis=1)]
-    lo, hi = (allp.min(axis=0), allp.max(axis=0)) if len(allp) else (np.zeros(3), np.ones(3))
-    span = float((hi - lo).max()) or 1.0
-    lo, hi = lo - 0.05 * span, hi + 0.05 * span
-    ratio = (hi - lo) / float((hi - lo).max())
-    axes = {"aspectmode": "manual", "aspectratio": dict(zip("xyz", ratio.tolist()))}
-    for k, name in enumerate("xyz"):
-        axes[f"{name}axis"] = {"range": [float(lo[k]), float(hi[k])], "title": {"text": f"{name} (m)"}}
+    axes = _shared_axes(pts, tips)
     fig.update_layout(
         title=title, template=TEMPLATE, height=560, showlegend=False, scene=axes, scene2=axes,
         margin={"l": 0, "r": 0, "t": 60, "b": 0},

@@ -20,17 +20,19 @@ import torch
 
 from learning.data import Augment, Sample, index_samples, iterate_batches
 from learning.evaluation import METRICS, FrameScores, compare, decision_threshold, frame_scores, per_frame_f1
-from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.metrics import torque_correlation, torque_from_forces
+from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.samples import FrameInputs, compose_sample
 from learning.train import load_checkpoint, predict
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
 from pipeline.registry import VARIANTS as VARIANT_ORDER
+from pipeline.store import Artifact
 from report.figures import contact_view, torque_figure
 from report.html import standalone_html
 from report.tables import NA, eval_table, threshold_notes
 from schemas.evaluation import SPLITS
+from schemas.params.evaluate import EvaluateParams
 from stages.datasets import Source, pick, real_source, sim_source, splits
 
 REFERENCE = "aligned"
@@ -83,6 +85,52 @@ def _threshold(ctx: StageContext, variant: Variant) -> tuple[float | None, bool]
     return decision_threshold(config, variant.use_prob, where=f"models/{variant.name}/config.json")
 
 
+def _header(p: EvaluateParams, threshold_header: str) -> list[str]:
+    """The top of tables.md: what a cell and a paired row mean, then the variants' decision thresholds."""
+    return ["# Contact-field evaluation", "",
+            f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
+            f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
+            f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
+            f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
+            f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
+            f" truth at c >= 0.5; an F1 is {NA} where nothing is scored (no contact on either side, or no"
+            f" probability head). force MSE in N^2 per point; normalized by the mean squared ground-truth force.",
+            "", threshold_header, ""]
+
+
+def _score_split(ctx: StageContext, split: str, si: int, src: Source, frames: np.ndarray, oracle: Artifact | None,
+                 thresholds: dict[str, tuple[float | None, bool]], rows: dict[str, list[np.ndarray]],
+                 views: Views) -> tuple[dict[str, FrameScores], dict[str, FrameScores]]:
+    """Every variant's scores on one split's frames (and against the oracle, when given); rows and views grow."""
+    inputs = src.inputs(frames)
+    gt_prob = np.stack([f.prob for f in inputs])
+    gt_force = np.stack([f.force for f in inputs])
+    if oracle is not None:
+        o_prob = oracle.array("prob").get_orthogonal_selection((frames,))
+        o_force = oracle.array("force").get_orthogonal_selection((frames,))
+    scores: dict[str, FrameScores] = {}
+    indexed: dict[int, list[Sample]] = {}  # clouds of this split by size, indexed once for every variant
+    scores_oracle: dict[str, FrameScores] = {}
+    for vi, name in enumerate(VARIANT_ORDER):
+        prob, force = _predict(ctx, VARIANTS[name], inputs, indexed)
+        views.collect(split, name, src, frames, inputs, prob, force, (o_prob, o_force) if oracle is not None else None)
+        scored = prob if VARIANTS[name].use_prob else None  # no head trained: nothing to score
+        cal = thresholds[name][0]
+        scores[name] = frame_scores(scored, gt_prob, force, gt_force, cal_threshold=cal)
+        if oracle is not None:
+            scores_oracle[name] = frame_scores(scored, o_prob, force, o_force, cal_threshold=cal)
+        s, so = scores[name], scores_oracle.get(name)
+        rows["split"].append(np.full(len(frames), si))
+        rows["variant"].append(np.full(len(frames), vi))
+        rows["frame"].append(frames)
+        rows["episode"].append(src.episode[frames])
+        rows["f1"].append(per_frame_f1(s))
+        rows["force_sq_err"].append(s.sq_err)
+        rows["f1_oracle"].append(per_frame_f1(so) if so else np.full(len(frames), np.nan))
+        rows["force_sq_err_oracle"].append(so.sq_err if so else np.full(len(frames), np.nan))
+    return scores, scores_oracle
+
+
 def run(ctx: StageContext) -> None:
     p = ctx.section
     torch.manual_seed(ctx.seed)
@@ -92,49 +140,16 @@ def run(ctx: StageContext) -> None:
     metrics: dict[str, float] = {}
     thresholds = {name: _threshold(ctx, VARIANTS[name]) for name in VARIANT_ORDER}
     header, labels, notes = threshold_notes(thresholds)
-    tables = ["# Contact-field evaluation", "",
-              f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
-              f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
-              f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
-              f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
-              f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
-              f" truth at c >= 0.5; an F1 is {NA} where nothing is scored (no contact on either side, or no"
-              f" probability head). force MSE in N^2 per point; normalized by the mean squared ground-truth force.",
-              "", header, ""]
+    tables = _header(p, header)
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("split", "variant", "frame", "episode", "f1", "force_sq_err",
                                                           "f1_oracle", "force_sq_err_oracle")}
     views = Views()
     for si, (split, (src, frames)) in enumerate(_split_frames(ctx, sim, real).items()):
         if not len(frames):
             continue
-        inputs = src.inputs(frames)
-        gt_prob = np.stack([f.prob for f in inputs])
-        gt_force = np.stack([f.force for f in inputs])
         use_oracle = has_oracle and src.kind == "real"
-        if use_oracle:
-            o_prob = oracle.array("prob").get_orthogonal_selection((frames,))
-            o_force = oracle.array("force").get_orthogonal_selection((frames,))
-        scores: dict[str, FrameScores] = {}
-        indexed: dict[int, list[Sample]] = {}  # clouds of this split by size, indexed once for every variant
-        scores_oracle: dict[str, FrameScores] = {}
-        for vi, name in enumerate(VARIANT_ORDER):
-            prob, force = _predict(ctx, VARIANTS[name], inputs, indexed)
-            views.collect(split, name, src, frames, inputs, prob, force,
-                          (o_prob, o_force) if use_oracle else None)
-            scored = prob if VARIANTS[name].use_prob else None  # no head trained: nothing to score
-            cal = thresholds[name][0]
-            scores[name] = frame_scores(scored, gt_prob, force, gt_force, cal_threshold=cal)
-            if use_oracle:
-                scores_oracle[name] = frame_scores(scored, o_prob, force, o_force, cal_threshold=cal)
-            s, so = scores[name], scores_oracle.get(name)
-            rows["split"].append(np.full(len(frames), si))
-            rows["variant"].append(np.full(len(frames), vi))
-            rows["frame"].append(frames)
-            rows["episode"].append(src.episode[frames])
-            rows["f1"].append(per_frame_f1(s))
-            rows["force_sq_err"].append(s.sq_err)
-            rows["f1_oracle"].append(per_frame_f1(so) if so else np.full(len(frames), np.nan))
-            rows["force_sq_err_oracle"].append(so.sq_err if so else np.full(len(frames), np.nan))
+        scores, scores_oracle = _score_split(ctx, split, si, src, frames, oracle if use_oracle else None, thresholds,
+                                             rows, views)
         if split == "real_peeler":
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
         for suffix, sc in (("", scores), ("_oracle", scores_oracle)):

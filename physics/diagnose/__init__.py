@@ -155,6 +155,19 @@ def _where(eps: list[Episode], measured: list[np.ndarray], replayed: list[np.nda
     }
 
 
+@dataclass
+class _Search:
+    """The forward selection's state: the model's chain, the effects not yet in it, and what each step found."""
+
+    chain: list[tuple[Effect, Any]]
+    pool: list[str]
+    records: dict[str, dict[str, Any]] = field(default_factory=dict)
+    accepted: list[str] = field(default_factory=list)
+    ambiguous: list[list[str]] = field(default_factory=list)
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    first: tuple[float, list[np.ndarray]] | None = None  # the model's gain and fields before any step
+
+
 def run(
     episodes: Sequence[Episode],
     current: EffectList,
@@ -177,71 +190,82 @@ def run(
     folds = group_folds(len(eps), cfg.folds, cfg.seed)
     sigma = noise_sigma(eps)
     floor = noise_floor(eps, sigma, filters, cfg.seed)
-
-    records: dict[str, dict[str, Any]] = {}
-    accepted: list[str] = []
-    ambiguous: list[list[str]] = []
-    steps: list[dict[str, Any]] = []
-    first: tuple[float, list[np.ndarray]] | None = None
+    search = _Search(chain, pool)
     for step in range(cfg.max_steps + 1):
-        ev = Evaluator(eps, meas, chain, filters)
-        base_stats, base = baseline(ev, folds)
-        g0 = base_stats.gain(np.ones(len(eps), dtype=bool))
-        base_fields = ev.fields()
-        if first is None:
-            first = (g0, base_fields)
-        steps.append({"step": step, "effects": [e.name for e, _ in chain], "added": accepted[-1] if step else None,
-                      "heldout_rmse": float(np.sqrt(np.mean(base))), "base_gain": g0})
-        if step == cfg.max_steps or not pool:
+        if not _step(search, step, eps, meas, registry, filters, folds, cfg, mapper):
             break
-        fits = {f.name: f for f in mapper(_fit, [registry[n] for n in pool], label=f"diagnose step {step}",
-                                          evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
-                                          screen=cfg.min_gain)}
-        step_records = {n: _record(fits[n], base, step, cfg) for n in pool}
-        records.update(step_records)
-        passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
-        ranked = sorted(pool, key=lambda n: (-step_records[n]["heldout_gain"], n))
-        eligible = [n for n in ranked if passed[n] and step_records[n]["heldout_gain"] >= cfg.min_gain]
-        if not eligible:
-            break
-        best = eligible[0]
-        partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg)
-        if partners:
-            for n in [best, *partners]:
-                records[n]["verdict"] = "ambiguous"
-            ambiguous += [sorted([best, n]) for n in partners]
-            break
-        rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
-        records[best]["stability"] = selection_stability(
-            base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng)
-        records[best]["verdict"] = "accepted"
-        accepted.append(best)
-        chain.append((registry[best](), fits[best].params))
-        pool.remove(best)
+    return _diagnosis(search, eps, meas, filters, folds, cfg, floor, sigma)
 
-    final_ev = Evaluator(eps, meas, chain, filters)
+
+def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray], registry: Mapping[str, type[Effect]],
+          filters: FilterConfig, folds: np.ndarray, cfg: DiagnoseConfig, mapper: Mapper) -> bool:
+    """One step of the forward selection: score the model, fit every candidate, accept the best that passes
+    (or mark the confusable ones ambiguous); False when the search ends here."""
+    s = search
+    ev = Evaluator(eps, meas, s.chain, filters)
+    base_stats, base = baseline(ev, folds)
+    g0 = base_stats.gain(np.ones(len(eps), dtype=bool))
+    base_fields = ev.fields()
+    if s.first is None:
+        s.first = (g0, base_fields)
+    s.steps.append({"step": step, "effects": [e.name for e, _ in s.chain], "added": s.accepted[-1] if step else None,
+                    "heldout_rmse": float(np.sqrt(np.mean(base))), "base_gain": g0})
+    if step == cfg.max_steps or not s.pool:
+        return False
+    fits = {f.name: f for f in mapper(_fit, [registry[n] for n in s.pool], label=f"diagnose step {step}",
+                                      evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
+                                      screen=cfg.min_gain)}
+    step_records = {n: _record(fits[n], base, step, cfg) for n in s.pool}
+    s.records.update(step_records)
+    passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
+    ranked = sorted(s.pool, key=lambda n: (-step_records[n]["heldout_gain"], n))
+    eligible = [n for n in ranked if passed[n] and step_records[n]["heldout_gain"] >= cfg.min_gain]
+    if not eligible:
+        return False
+    best = eligible[0]
+    partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg)
+    if partners:
+        for n in [best, *partners]:
+            s.records[n]["verdict"] = "ambiguous"
+        s.ambiguous += [sorted([best, n]) for n in partners]
+        return False
+    rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
+    s.records[best]["stability"] = selection_stability(
+        base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng)
+    s.records[best]["verdict"] = "accepted"
+    s.accepted.append(best)
+    s.chain.append((registry[best](), fits[best].params))
+    s.pool.remove(best)
+    return True
+
+
+def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: FilterConfig, folds: np.ndarray,
+               cfg: DiagnoseConfig, floor: float, sigma: float) -> Diagnosis:
+    """The final model's fields, the structure they leave unexplained, and the summary diagnose.json holds."""
+    final_ev = Evaluator(eps, meas, s.chain, filters)
     g_final = final_ev.stats().gain(np.ones(len(eps), dtype=bool))
     final = [g_final * f for f in final_ev.fields()]
-    assert first is not None
-    g0, fields0 = first
+    assert s.first is not None
+    g0, fields0 = s.first
     replayed = [g0 * f for f in fields0]
     structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final,
                             [e.state.t for e in eps], [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)],
                             folds, cfg.bins, cfg.alpha, cfg.min_gain)
     order = {"accepted": 0, "ambiguous": 1, "rejected": 2}
-    candidates = sorted(records.values(), key=lambda r: (order[r["verdict"]],
-                                                         accepted.index(r["name"]) if r["name"] in accepted else 0,
-                                                         -r["heldout_gain"], r["name"]))
+    accepted = s.accepted
+    candidates = sorted(s.records.values(), key=lambda r: (order[r["verdict"]],
+                                                           accepted.index(r["name"]) if r["name"] in accepted else 0,
+                                                           -r["heldout_gain"], r["name"]))
     located = _where(eps, meas, replayed, cfg.bins, cfg.mu)
     summary = {
-        "heldout_rmse": {"model": steps[0]["heldout_rmse"], "noise_floor": floor, "final": steps[-1]["heldout_rmse"]},
+        "heldout_rmse": {"model": s.steps[0]["heldout_rmse"], "noise_floor": floor, "final": s.steps[-1]["heldout_rmse"]},
         "candidates": candidates,
         "accepted": accepted,
-        "ambiguous": ambiguous,
+        "ambiguous": s.ambiguous,
         "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
                         "global": structure["global"], "tests": structure["tests"]},
         "where": located.pop("where"),
-        "steps": steps,
+        "steps": s.steps,
         "noise_sigma": sigma,
         "folds": int(folds.max() + 1),
         "episodes_count": len(eps),
