@@ -31,10 +31,7 @@ def run() -> dict[str, Any]:
     from physics.sensor import FilterConfig, SensorState, respond
 
     rec = record(CATEGORY)
-    state = SensorState(
-        t=rec.t, session_time=rec.t, pressure=rec.pressure, traction=rec.traction,
-        slip_velocity=rec.slip_velocity, phase=rec.phase, pad=rec.pad, rng=np.random.default_rng(0),
-    )
+    state = SensorState.of_episode(rec.t, rec.t, rec.frame_arrays(), rec.pad, np.random.default_rng(0))
     frames = state.frames
     filters = FilterConfig()
     effects = resolve([{"name": "viscoelastic"}, {"name": "coupling"}])

@@ -13,7 +13,7 @@ Pipeline of one episode (DESIGN 5.3):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -25,9 +25,7 @@ from scipy.signal import savgol_filter
 from physics.pads import COLS, MARKERS, PADS, PITCH, ROWS, PadModel, marker_grid, marker_row_col
 
 if TYPE_CHECKING:
-    from pydantic import BaseModel
-
-    from physics.effects.base import Effect
+    from physics.effects.base import EffectChain
 
 PHASE_APPROACH, PHASE_CONTACT, PHASE_LIFT = 0, 1, 2
 
@@ -51,6 +49,16 @@ RATE_DEADBAND = 1e-3
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
+
+
+#: what a state reads of an episode besides its clocks, pad and generator
+LOAD_FIELDS = ("pressure", "traction", "slip_velocity", "phase")
+
+
+def deformation_loads(pad: PadModel, delta: np.ndarray, delta_dot: np.ndarray, phase: np.ndarray) -> dict[str, np.ndarray]:
+    """The loads of pads deformed by delta (T, 6) at the rate delta_dot: elastic pressure and traction, slip."""
+    pressure, traction = pad.marker_loads(delta)
+    return {"pressure": pressure, "traction": traction, "slip_velocity": pad.slip_velocity(delta_dot), "phase": phase}
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +99,13 @@ class SensorState:
             object.__setattr__(self, name, a)
         if n > 1 and not np.all(np.diff(self.t) > 0):
             raise ValueError("SensorState.t: expected strictly increasing times")
+
+    @classmethod
+    def of_episode(cls, t: np.ndarray, session_time: np.ndarray, loads: Mapping[str, np.ndarray], pad: PadModel,
+                   rng: np.random.Generator) -> SensorState:
+        """The one way to build a state: an episode's two clocks, its loads (any mapping holding LOAD_FIELDS:
+        an artifact's rows, `EpisodeRecord.frame_arrays()`, `deformation_loads`), its pad and generator."""
+        return cls(t=t, session_time=session_time, **{k: loads[k] for k in LOAD_FIELDS}, pad=pad, rng=rng)
 
     @property
     def frames(self) -> int:
@@ -286,7 +301,7 @@ def apply_filters(markers: np.ndarray, state: SensorState, config: FilterConfig)
 
 # --- response ------------------------------------------------------------------------------------
 def apply_level(
-    field: np.ndarray, state: SensorState, effects: Sequence[tuple[Effect, BaseModel]], level: str
+    field: np.ndarray, state: SensorState, effects: EffectChain, level: str
 ) -> np.ndarray:
     """`field` through the effects of one level ("gel" or "camera"), in list order; others are skipped."""
     for effect, params in effects:
@@ -301,7 +316,7 @@ def apply_level(
     return field
 
 
-def gel_response(state: SensorState, effects: Sequence[tuple[Effect, BaseModel]] = ()) -> np.ndarray:
+def gel_response(state: SensorState, effects: EffectChain = ()) -> np.ndarray:
     """The gel's field (T, 2, 63, 3) before any post-processing: base model -> gel effects."""
     markers = state.pad.markers_from_loads(state.pressure, state.traction)
     return apply_level(markers, state, effects, "gel")
@@ -310,7 +325,7 @@ def gel_response(state: SensorState, effects: Sequence[tuple[Effect, BaseModel]]
 def observed_response(
     gel_field: np.ndarray,
     state: SensorState,
-    effects: Sequence[tuple[Effect, BaseModel]] = (),
+    effects: EffectChain = (),
     filters: FilterConfig | None = None,
 ) -> np.ndarray:
     """What is reported from a gel field: filters -> camera effects (the second half of `respond`)."""
@@ -320,7 +335,7 @@ def observed_response(
 
 def respond(
     state: SensorState,
-    effects: Sequence[tuple[Effect, BaseModel]] = (),
+    effects: EffectChain = (),
     filters: FilterConfig | None = None,
 ) -> np.ndarray:
     """Marker field (T, 2, 63, 3): base model -> gel effects -> filters -> camera effects."""
@@ -330,3 +345,11 @@ def respond(
 def tactile_wrench(markers: np.ndarray, pad: PadModel) -> np.ndarray:
     """Grasp wrench (..., 6) a rig infers from a marker field by the inverse linear model."""
     return pad.wrench_from_loads(*pad.loads_from_markers(markers))
+
+
+def respond_with_wrench(state: SensorState, effects: EffectChain = (),
+                        filters: FilterConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The marker field of `respond` and the grasp wrench a rig infers from it: the tactile and replay
+    stages' per-episode work (module level, so a dask worker can run it)."""
+    markers = respond(state, effects, filters)
+    return markers, tactile_wrench(markers, state.pad)

@@ -15,20 +15,20 @@ from typing import Any
 import numpy as np
 
 from physics.calibration import GRAVITY
-from physics.effects import BUILTIN, EffectError, resolve
+from physics.effects import BUILTIN, EffectChain, EffectError, resolve
 from physics.environment import draw_environment
 from physics.force_labels import EpisodeContacts, episode_forces
 from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
-from physics.sensor import FilterConfig, SensorState, respond
+from physics.sensor import FilterConfig, SensorState, deformation_loads, respond
 from physics.session import concat_offsets, session_times
 from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
 from schemas.measurement import FORMAT_VERSION, SENSOR_LAYOUT
 from schemas.world import WorldConfig
 
 
-def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma: float, dropout: float) -> list:
+def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma: float, dropout: float) -> EffectChain:
     """The world's sensor chain: its hidden effects, then the camera's gain error and tracking noise."""
     specs = [dict(e) for e in hidden]
     specs.append({"name": "gain", "params": {"s_x": gain_error, "s_y": gain_error, "s_z": gain_error}})
@@ -48,7 +48,7 @@ def calibration_pad(ranges: Any, half_gap: float) -> PadModel:
     return PadModel.from_overall(mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap)
 
 
-def measured_markers(state: SensorState, effects: list) -> np.ndarray:
+def measured_markers(state: SensorState, effects: EffectChain) -> np.ndarray:
     """What the world's camera reports for one episode: no seed filters (see the module docstring)."""
     return respond(state, effects, FilterConfig.off())
 
@@ -86,7 +86,7 @@ class Protocol:
 
 
 def calibration_recording(
-    protocol: Protocol, pad: PadModel, effects: list, rng: np.random.Generator
+    protocol: Protocol, pad: PadModel, effects: EffectChain, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
     """Markers of a grasped block loaded with known weights (quasi-static: K delta = block + load weight).
 
@@ -101,17 +101,8 @@ def calibration_recording(
     total = applied.copy()
     total[:, 2] -= protocol.block_mass * GRAVITY
     delta = np.linalg.solve(pad.stiffness(), total.T).T
-    pressure, traction = pad.marker_loads(delta)
-    state = SensorState(
-        t=t,
-        session_time=t,
-        pressure=pressure,
-        traction=traction,
-        slip_velocity=pad.slip_velocity(np.gradient(delta, t, axis=0)),
-        phase=np.ones(len(t), dtype=np.int8),
-        pad=pad,
-        rng=rng,
-    )
+    loads = deformation_loads(pad, delta, np.gradient(delta, t, axis=0), np.ones(len(t), dtype=np.int8))
+    state = SensorState.of_episode(t, t, loads, pad, rng)
     return {"t": t, "markers": measured_markers(state, effects), "applied_wrench": applied, "load_mass": load, "loading": loading}
 
 
@@ -166,11 +157,9 @@ def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
     return plan
 
 
-def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator], effects: list) -> np.ndarray:
+def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator], effects: EffectChain) -> np.ndarray:
     record, session_t, rng = item
-    state = SensorState(t=record.t, session_time=session_t, pressure=record.pressure, traction=record.traction,
-                        slip_velocity=record.slip_velocity, phase=record.phase, pad=record.pad, rng=rng)
-    return measured_markers(state, effects)
+    return measured_markers(SensorState.of_episode(record.t, session_t, record.frame_arrays(), record.pad, rng), effects)
 
 
 def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ import numpy as np
 
 from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
 from physics.pads import PadModel
-from physics.sensor import SensorState
+from physics.sensor import LOAD_FIELDS, SensorState
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
@@ -28,15 +28,13 @@ def episodes(ctx: StageContext) -> list[Episode]:
     tool_cat = m.numpy("tool_category")
     ep_tool = m.numpy("episode_tool")
     t, markers = m.numpy("t"), m.numpy("markers")
-    arrays = {k: r.numpy(k) for k in ("pressure", "traction", "slip_velocity", "phase")}
+    arrays = {k: r.numpy(k) for k in LOAD_FIELDS}
     offsets = m.numpy("frame_offsets")
     out = []
     for e in range(len(offsets) - 1):
         frames = slice(int(offsets[e]), int(offsets[e + 1]))
-        state = SensorState(t=t[frames] - t[frames][0], session_time=t[frames],
-                            pressure=arrays["pressure"][frames], traction=arrays["traction"][frames],
-                            slip_velocity=arrays["slip_velocity"][frames], phase=arrays["phase"][frames],
-                            pad=PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), rng=ctx.rng(e))
+        state = SensorState.of_episode(t[frames] - t[frames][0], t[frames], {k: a[frames] for k, a in arrays.items()},
+                                       PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), ctx.rng(e))
         out.append(Episode(state, markers[frames], category=str(cats[int(tool_cat[ep_tool[e]])]), name=f"episode {e}"))
     return out
 

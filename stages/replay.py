@@ -7,7 +7,7 @@ import numpy as np
 from physics.pads import PadModel
 from physics.pseudo_labels import contact_signal, noise_thresholds
 from physics.replay import compose, in_hand_delta, phases_from_signal, rest_deformation
-from physics.sensor import FilterConfig, SensorState, respond, tactile_wrench
+from physics.sensor import SensorState, deformation_loads, respond_with_wrench
 from pipeline.context import StageContext
 from pipeline.errors import warn
 from pipeline.runtime import map_items
@@ -43,12 +43,10 @@ def run(ctx: StageContext) -> None:
         motion = in_hand_delta(m.numpy("hand_pose")[frames], m.numpy("tool_pose")[frames], p.rest_frames)
         delta = compose(motion, rest_deformation(markers[frames][: p.rest_frames].mean(axis=0), pad))
         deltas.append(delta)
-        pressure, traction = pad.marker_loads(delta)
         delta_dot = np.gradient(delta, t, axis=0) if len(t) > 1 else np.zeros_like(delta)
-        states.append(SensorState(t=t - t[0], session_time=t, pressure=pressure, traction=traction,
-                                  slip_velocity=pad.slip_velocity(delta_dot),
-                                  phase=phases_from_signal(signal[frames] > threshold[e]), pad=pad, rng=ctx.rng(e)))
-    results = map_items(_respond, states, label="replay", effects=effects, filters=filters)
+        loads = deformation_loads(pad, delta, delta_dot, phases_from_signal(signal[frames] > threshold[e]))
+        states.append(SensorState.of_episode(t - t[0], t, loads, pad, ctx.rng(e)))
+    results = map_items(respond_with_wrench, states, label="replay", effects=effects, filters=filters)
     w = ctx.writer("replay")
     w.write("markers", np.concatenate([r[0] for r in results]))
     w.write("wrench_tac", np.concatenate([r[1] for r in results]))
@@ -61,7 +59,3 @@ def run(ctx: StageContext) -> None:
     w.set_attrs(pad_fields=list(PAD_FIELDS), pads=[[getattr(pad, f) for f in PAD_FIELDS] for pad in pads],
                 effects=[e.model_dump(mode="json") for e in ctx.params.sensor.effects])
 
-
-def _respond(state: SensorState, effects: list, filters: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
-    markers = respond(state, effects, filters)
-    return markers, tactile_wrench(markers, state.pad)

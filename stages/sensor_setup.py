@@ -5,15 +5,13 @@ Kept apart from stages/common.py so that the effect library is a dvc dependency 
 
 from __future__ import annotations
 
-from typing import Any
-
-from physics.effects import EffectError, load_plugins, resolve
+from physics.effects import Effect, EffectChain, EffectError, load_plugins, resolve
 from physics.sensor import FilterConfig
 from pipeline.context import StageContext
 from pipeline.errors import ParamsError
 
 
-def sensor_effects(ctx: StageContext) -> tuple[dict[str, Any], list]:
+def sensor_effects(ctx: StageContext) -> tuple[dict[str, type[Effect]], EffectChain]:
     """(the effect library with the params' plugins, the effects params.yaml turns on), exit 2 on bad values."""
     s = ctx.params.sensor
     try:
@@ -23,7 +21,7 @@ def sensor_effects(ctx: StageContext) -> tuple[dict[str, Any], list]:
         raise ParamsError(f"{ctx.params_path}: {exc}") from None
 
 
-def resolve_effects(ctx: StageContext) -> list:
+def resolve_effects(ctx: StageContext) -> EffectChain:
     """The effects params.yaml turns on, validated against their bounded models."""
     return sensor_effects(ctx)[1]
 

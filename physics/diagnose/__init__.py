@@ -26,7 +26,7 @@ from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_g
 from physics.diagnose.fit import CandidateFit, EffectList, Evaluator, Stats, baseline, fit_candidate, group_folds
 from physics.diagnose.space import name_seed
 from physics.diagnose.structure import finite, unexplained, where
-from physics.effects.base import Effect
+from physics.effects.base import Applied, Effect
 from physics.pads import COLS, PADS, ROWS
 from physics.sensor import FilterConfig, covariates
 
@@ -104,7 +104,7 @@ def _cosine(a: list[np.ndarray], b: list[np.ndarray]) -> float:
 def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFit, g0: float,
            base_fields: list[np.ndarray]) -> list[np.ndarray]:
     """What a fitted candidate changes in the prediction, per episode (its residual shape)."""
-    fields = ev.fields([(registry[fit.name](), fit.params)])
+    fields = ev.fields([Applied(registry[fit.name](), fit.params)])
     return [fit.gain * f - g0 * b for f, b in zip(fields, base_fields, strict=True)]
 
 
@@ -159,7 +159,7 @@ def _where(eps: list[Episode], measured: list[np.ndarray], replayed: list[np.nda
 class _Search:
     """The forward selection's state: the model's chain, the effects not yet in it, and what each step found."""
 
-    chain: list[tuple[Effect, Any]]
+    chain: list[Applied]
     pool: list[str]
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)
@@ -183,7 +183,7 @@ def run(
     filters = FilterConfig.off() if filters is None else filters
     cfg = config
     # the floor (noise) is a draw, not a response: the model's expectation leaves it out
-    chain = [(e, p) for e, p in current if e.covariates]
+    chain = [Applied(e, p) for e, p in current if e.covariates]
     on = {e.name for e, _ in current}
     pool = sorted(n for n, cls in registry.items() if n not in on and cls.covariates)
     meas = [observed(e, filters) for e in eps]
@@ -234,7 +234,7 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
         base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng)
     s.records[best]["verdict"] = "accepted"
     s.accepted.append(best)
-    s.chain.append((registry[best](), fits[best].params))
+    s.chain.append(Applied(registry[best](), fits[best].params))
     s.pool.remove(best)
     return True
 

@@ -21,10 +21,10 @@ from scipy.optimize import Bounds, minimize
 
 from physics.diagnose.episodes import Episode, relative
 from physics.diagnose.space import ParamSpace
-from physics.effects.base import Effect
+from physics.effects.base import Applied, Effect, EffectChain
 from physics.sensor import FilterConfig, apply_level, gel_response, observed_response
 
-EffectList = Sequence[tuple[Effect, BaseModel]]
+EffectList = EffectChain  # the model's chain, or a candidate's one link
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,7 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
     def stats_at(u: np.ndarray) -> Stats:
         key = np.round(np.clip(u, 0.0, 1.0), 9).tobytes()
         if key not in cache:
-            cache[key] = evaluator.stats([(instance, space.params(u))])
+            cache[key] = evaluator.stats([Applied(instance, space.params(u))])
         return cache[key]
 
     def loss(u: np.ndarray, idx: np.ndarray) -> float:

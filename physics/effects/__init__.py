@@ -15,7 +15,9 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from physics.effects.base import (
+    Applied,
     Effect,
+    EffectChain,
     EffectError,
     EffectParams,
     expected_text,
@@ -29,7 +31,9 @@ from physics.effects.spatial import Coupling, Dilation, EdgeClamp, PartialSlip
 
 __all__ = [
     "BUILTIN",
+    "Applied",
     "Effect",
+    "EffectChain",
     "EffectError",
     "EffectParams",
     "describe",
@@ -106,13 +110,13 @@ def resolve(
     specs: Sequence[Mapping[str, Any]],
     registry: Mapping[str, type[Effect]] = BUILTIN,
     where: str = "sensor.effects",
-) -> list[tuple[Effect, BaseModel]]:
-    """Validate `[{name: ..., params: {...}}, ...]` into (effect, params) pairs, in order.
+) -> tuple[Applied, ...]:
+    """Validate `[{name: ..., params: {...}}, ...]` into the chain of (effect, params) links, in order.
 
     Raises EffectError with one message naming the entry, the effect, the field, the expected range and
     the found value; unknown names list the known ones. `params` may be omitted (all defaults).
     """
-    out: list[tuple[Effect, BaseModel]] = []
+    out: list[Applied] = []
     seen: set[str] = set()
     for i, spec in enumerate(specs):
         label = f"{where}[{i}]"
@@ -137,8 +141,8 @@ def resolve(
         except ValidationError as exc:
             lines = [_translate(e, cls.Params, label) for e in exc.errors()]
             raise EffectError("\n".join(lines)) from None
-        out.append((cls(), params))
-    return out
+        out.append(Applied(cls(), params))
+    return tuple(out)
 
 
 def describe(registry: Mapping[str, type[Effect]] = BUILTIN) -> list[dict[str, Any]]:

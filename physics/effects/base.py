@@ -43,7 +43,8 @@ from __future__ import annotations
 import inspect
 import re
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple, TypeAlias
 
 import annotated_types as at
 import numpy as np
@@ -198,3 +199,15 @@ def expected_text(row: dict[str, Any]) -> str:
         parts.append(f"{'<' if row['upper_strict'] else '≤'} {_fmt(row['upper'])}")
     text = " ".join(parts) if len(parts) > 1 else f"a {row['type']}"
     return f"{text} ({row['unit']})" if row["unit"] not in ("", "1") else text
+
+
+class Applied(NamedTuple):
+    """One link of an effect chain: an effect with its validated params (unpacks as `effect, params`)."""
+
+    effect: Effect
+    params: BaseModel
+
+
+#: the effects a sensor applies, in order: what `physics.effects.resolve` returns and `physics.sensor.respond`
+#: takes (the gel's effects act before the filters, the camera's after, each level in chain order)
+EffectChain: TypeAlias = Sequence[Applied]
