@@ -25,6 +25,7 @@ stages:
       - schemas/tools.py
       - stages/__init__.py
       - stages/tools.py
+      - stages/tools_codec.py
     params:
       - seed
       - tools
@@ -66,6 +67,7 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/simulate.py
+      - stages/tools_codec.py
       - artifacts/tools.zarr
     params:
       - seed
@@ -547,6 +549,7 @@ stages:
         - schemas/real.py
         - schemas/tactile.py
         - schemas/tools.py
+        - schemas/variants.py
         - stages/__init__.py
         - stages/datasets.py
         - stages/train.py
@@ -620,6 +623,7 @@ stages:
       - schemas/real.py
       - schemas/tactile.py
       - schemas/tools.py
+      - schemas/variants.py
       - stages/__init__.py
       - stages/datasets.py
       - stages/evaluate.py

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 from learning.losses import LossConfig
 from learning.pointnet2 import NetConfig
+from schemas.variants import INIT_FROM
 
 
 @dataclass(frozen=True)
@@ -39,9 +40,9 @@ class Variant:
 
 
 VARIANTS: dict[str, Variant] = {
-    v.name: v
+    v.name: replace(v, init_from=INIT_FROM.get(v.name))  # lineage and names: schemas/variants.py
     for v in (
-        Variant("aligned", init_from="sim-only"),
+        Variant("aligned"),
         Variant("sim-only", real_stage=False),
         Variant("real-only", sim_stage=False),
         Variant("no-tactile", tactile="none"),

@@ -17,7 +17,7 @@ import numpy as np
 import pipeline
 from pipeline.errors import SchemaError, UserError
 from pipeline.params import load_params
-from pipeline.registry import Stage, artifact, get_stage
+from pipeline.registry import ArtifactRef, Stage, artifact, get_stage
 from pipeline.runtime import item_rng
 from pipeline.store import (
     Artifact,
@@ -32,6 +32,7 @@ from pipeline.store import (
 from schemas.params import Params
 
 ARTIFACTS_DIR = "artifacts"
+_KIND_WORDS = {"zarr": "zarr", "json": "JSON", "file": "file", "dir": "directory"}
 
 
 @dataclass
@@ -70,12 +71,23 @@ class StageContext:
         return item_rng(self.seed, self.stage.name, index)
 
     def read(self, key: str) -> Artifact:
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
         ref = artifact(key)
         if ref.spec is None:
             raise RuntimeError(f"{key} is not a zarr artifact")
-        return open_artifact(self._input(key), ref.spec)
+        return open_artifact(self._declared_input(key), ref.spec)
+
+    def _declared_input(self, key: str) -> Path:
+        """The one guard of every read: the stage must declare what it reads (then `_input`)."""
+        if key not in self.stage.inputs:
+            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
+        return self._input(key)
+
+    def _declared_output(self, key: str, kind: str) -> ArtifactRef:
+        """The one guard of every write: the stage must declare the output, of this kind."""
+        ref = artifact(key)
+        if key not in self.stage.outputs or ref.kind != kind:
+            raise RuntimeError(f"stage {self.stage.name} does not declare the {_KIND_WORDS[kind]} output {key!r}")
+        return ref
 
     def _input(self, key: str, variant: str | None = None) -> Path:
         """Check an input exists and record its content hash for the provenance."""
@@ -100,20 +112,15 @@ class StageContext:
 
     def read_text(self, key: str) -> str:
         """A plain-file input (e.g. a markdown table)."""
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        return self._input(key).read_text()
+        return self._declared_input(key).read_text()
 
     def read_dir(self, key: str) -> Path:
         """A directory input (its content hash goes into the provenance)."""
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        return self._input(key)
+        return self._declared_input(key)
 
     def output_dir(self, key: str) -> Path:
         """A directory output, built in staging and committed with the rest."""
-        if key not in self.stage.outputs or artifact(key).kind != "dir":
-            raise RuntimeError(f"stage {self.stage.name} does not declare the directory output {key!r}")
+        self._declared_output(key, "dir")
         path = self.staging.path_for(self.root / self.stage.path(key))
         path.mkdir(parents=True)
         self.directories[key] = path
@@ -121,9 +128,7 @@ class StageContext:
 
     def read_json(self, key: str) -> dict[str, Any]:
         """A JSON artifact input (its content hash goes into the provenance like any other input)."""
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        return json.loads(self._input(key).read_text())
+        return json.loads(self._declared_input(key).read_text())
 
     def read_variant_json(self, key: str, variant: str) -> dict[str, Any]:
         return json.loads(self.read_variant_dir(key, variant).read_text())
@@ -132,24 +137,20 @@ class StageContext:
         """A JSON artifact output; written with the provenance under `scf` when the stage commits —
         except metrics, which stay flat numbers for `dvc metrics` (their provenance is in the stage's
         other outputs)."""
-        if key not in self.stage.outputs or artifact(key).kind != "json":
-            raise RuntimeError(f"stage {self.stage.name} does not declare the JSON output {key!r}")
+        self._declared_output(key, "json")
         self.documents[key] = document
 
     def output_file(self, key: str) -> Path:
         """A plain file output (e.g. a markdown table), built in staging and committed with the rest."""
-        if key not in self.stage.outputs or artifact(key).kind != "file":
-            raise RuntimeError(f"stage {self.stage.name} does not declare the file output {key!r}")
+        self._declared_output(key, "file")
         path = self.staging.path_for(self.root / self.stage.path(key))
         self.directories[key] = path
         return path
 
     def writer(self, key: str) -> ArtifactWriter:
-        if key not in self.stage.outputs:
-            raise RuntimeError(f"stage {self.stage.name} writes {key!r} but does not declare it as an output")
-        ref = artifact(key)
+        ref = self._declared_output(key, "zarr")
         if ref.spec is None:
-            raise RuntimeError(f"{key} is not a zarr artifact; use write_json or output_dir")
+            raise RuntimeError(f"{key} is a zarr artifact without a schema (pipeline/registry.py)")
         w = ArtifactWriter(self.staging.path_for(self.root / self.stage.path(key)), ref.spec)
         self.writers[key] = w
         return w

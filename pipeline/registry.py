@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pipeline.errors import UserError
 from schemas.artifacts import ArtifactSpec
+from schemas.variants import INIT_FROM, VARIANTS
 
 if TYPE_CHECKING:
     from pipeline.context import StageContext
@@ -72,7 +73,6 @@ class Stage:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
 
 
-VARIANTS = ("aligned", "sim-only", "real-only", "no-tactile", "no-prob", "bce", "tactile-2d", "ncf")
 
 ARTIFACTS: dict[str, ArtifactRef] = {
     a.key: a
@@ -195,7 +195,7 @@ STAGES: tuple[Stage, ...] = (
         plots=("curves",),
         description="contact-field model, one variant per run: sim pre-training, real alignment",
         variants=VARIANTS,
-        variant_inputs={"aligned": ("sim-only",)},
+        variant_inputs={v: (src,) for v, src in INIT_FROM.items()},  # a variant reads the model it starts from
     ),
     Stage(
         name="evaluate",

@@ -9,7 +9,7 @@ import numpy as np
 
 from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, SimulationUnstable
 from physics.simulation import simulate_episode
-from physics.tools import ConvexPart, ToolGeometry
+from physics.tools import ToolGeometry
 from pipeline.errors import UserError
 from pipeline.store import Artifact, RowReader
 from schemas.params.scene import SceneParams
@@ -48,34 +48,6 @@ class ContactReader:
         off = self.offsets.read(frames.start, frames.stop + 1)
         lo, hi = int(off[0]), int(off[-1])
         return {"offsets": off - lo, **{k: r.read(lo, hi) for k, r in self.rows.items()}}
-
-
-def tool_geometry(tools: Artifact, i: int) -> ToolGeometry:
-    """Rebuild tool `i` of tools.zarr as the domain object the simulator takes."""
-    names = tools.attrs["part_names"]
-    cats = tools.attrs["category_names"]
-    dims = {n: float(v) for n, v in zip(tools.attrs["dim_names"], tools.numpy("dims")[i], strict=True) if np.isfinite(v)}
-    hull_lo, hull_hi = tools.numpy("hull_offsets")[i : i + 2]
-    hv_off = tools.numpy("hull_vertex_offsets")
-    hulls = tuple(
-        ConvexPart(names[int(tools.numpy("hull_part")[h])], tools.numpy("hull_vertices")[hv_off[h] : hv_off[h + 1]])
-        for h in range(int(hull_lo), int(hull_hi))
-    )
-    return ToolGeometry(
-        category=cats[int(tools.numpy("category")[i])],
-        dims=dims,
-        vertices=tools.ragged("vertex_offsets", "vertices", i),
-        faces=tools.ragged("face_offsets", "faces", i).astype(np.int64),
-        hulls=hulls,
-        points=tools.numpy("points")[i].astype(np.float64),
-        normals=tools.numpy("normals")[i].astype(np.float64),
-        part=tools.numpy("part")[i].astype(np.int64),
-        mass=float(tools.numpy("mass")[i]),
-        com=tools.numpy("com")[i],
-        inertia=tools.numpy("inertia")[i],
-        grasp_pose=tools.numpy("grasp_pose")[i],
-        grasp_half_gap=float(tools.numpy("grasp_half_gap")[i]),
-    )
 
 
 def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:

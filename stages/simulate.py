@@ -13,7 +13,8 @@ from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
-from stages.common import scene_config, simulate, tool_geometry
+from stages.common import scene_config, simulate
+from stages.tools_codec import tool_geometry
 
 
 def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:

@@ -7,7 +7,7 @@ import re
 from ruamel.yaml import YAML
 
 from pipeline.dvcsync import module_deps, project_root, render
-from pipeline.registry import ARTIFACTS, STAGES
+from pipeline.registry import ARTIFACTS, STAGES, get_stage
 from schemas.params import Params
 from tests.conftest import REPO
 
@@ -44,7 +44,7 @@ def test_committed_dvc_yaml_is_the_rendered_registry() -> None:
 
 def test_code_deps_follow_imports_but_not_the_wiring() -> None:
     deps = module_deps(["stages.tools"], project_root())
-    assert "physics/tools.py" in deps and "pipeline/store.py" in deps
+    assert "physics/tools.py" in deps and "stages/tools_codec.py" in deps and "pipeline/store/writing.py" in deps
     assert "pipeline/registry.py" not in deps and "pipeline/cli.py" not in deps
     assert "physics/scene.py" not in deps  # tools does not simulate
 
@@ -61,3 +61,14 @@ def test_dvc_accepts_the_generated_file() -> None:
     assert res.returncode == 0, res.stderr
     for name in ("tools", "label-real", "train@aligned", "train@ncf"):
         assert name in res.stdout
+
+
+def test_variants_and_what_they_read_have_one_source() -> None:
+    """schemas/variants.py names the variants and their lineage; the domain's variants and the train stage's
+    variant_inputs are derived from it, so the DAG reads exactly the models the training starts from."""
+    from learning.variants import VARIANTS as TRAINED
+    from schemas.variants import VARIANTS as NAMES
+
+    train = get_stage("train@aligned")
+    assert tuple(TRAINED) == NAMES == train.variants
+    assert train.variant_inputs == {v.name: (v.init_from,) for v in TRAINED.values() if v.init_from}
