@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +50,7 @@ class StageContext:
     options: dict[str, Any] = field(default_factory=dict)  # run-time options from the CLI (e.g. device)
     notes: dict[str, Any] = field(default_factory=dict)  # what the run skipped or flagged, for the provenance
     pins: dict[str, FileLock] = field(default_factory=dict)  # shared locks on the inputs read, held to the end
+    streams: Mapping[str, int] = field(default_factory=dict)  # the stage module's RNG_STREAMS (see `rng`)
 
     def unpin(self) -> None:
         for lock in self.pins.values():
@@ -67,8 +69,18 @@ class StageContext:
     def seed(self) -> int:
         return self.params.seed
 
-    def rng(self, index: int) -> np.random.Generator:
-        return item_rng(self.seed, self.stage.name, index)
+    def rng(self, stream: int | str, index: int = 0) -> np.random.Generator:
+        """A generator of the stage's family (`item_rng(seed, stage, i)`): ctx.rng(e) is item e of a per-item
+        stream (episode e, tool i); ctx.rng("name", i) is item i of a stream the stage module names in its
+        RNG_STREAMS table (name -> first index), so a draw says what it is for and each keeps its bytes."""
+        if isinstance(stream, str):
+            if stream not in self.streams:
+                raise RuntimeError(f"stage {self.stage.name}: no random stream {stream!r} in {self.stage.module}."
+                                   f"RNG_STREAMS (it has: {', '.join(self.streams) or 'none'})")
+            stream = self.streams[stream] + index
+        elif index:
+            raise TypeError("ctx.rng(i) takes one index; a second is for a named stream")
+        return item_rng(self.seed, self.stage.name, stream)
 
     def read(self, key: str) -> Artifact:
         ref = artifact(key)
@@ -198,7 +210,7 @@ def _run_locked(stage: Stage, params: Params, params_path: Path, root: Path, art
     run = stage.run_function()
     staging = Staging(artifacts_dir, stage.run_name.replace("@", "-"))
     ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
-                       options=dict(options or {}))
+                       options=dict(options or {}), streams=stage.rng_streams())
     try:
         run(ctx)
         for key in stage.outputs:

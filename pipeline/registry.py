@@ -8,7 +8,7 @@ torch or open3d.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
@@ -71,6 +71,11 @@ class Stage:
 
     def run_function(self) -> Callable[[StageContext], None]:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
+
+    def rng_streams(self) -> Mapping[str, int]:
+        """The module's named random streams, RNG_STREAMS: name -> the first item index of the stage's
+        generators it takes (StageContext.rng); none by default."""
+        return getattr(importlib.import_module(self.module), "RNG_STREAMS", {})  # type: ignore[no-any-return]
 
 
 

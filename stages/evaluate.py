@@ -38,6 +38,9 @@ from stages.datasets import Source, pick, real_source, sim_source, splits
 REFERENCE = "aligned"
 #: the comparison entries stored in metrics.json beside each value, for every variant but the reference
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
+#: the stage's random streams (ctx.rng(name, i): item index + i of the stage's generators, the indices these draws
+#: always had): the environment points of every cloud, each split's frames (i: its place in SPLITS), its bootstrap
+RNG_STREAMS = {"clouds": 7, "split-frames": 100, "bootstrap": 200}
 
 
 def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
@@ -50,7 +53,7 @@ def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
     net = variant.net_config(NetConfig())
     model = ContactFieldNet(net)
     model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.name) / "weights.pt"))
-    rng = ctx.rng(7)
+    rng = ctx.rng("clouds")
     samples = [compose_sample(f, variant, rng, Augment.none(), ctx.params.train.env_points, ctx.params.train.env_radius)
                for f in frames]
     size = samples[0].xyz.shape[0] if samples else 0
@@ -67,7 +70,7 @@ def _split_frames(ctx: StageContext, sim: Source, real: Source) -> dict[str, tup
     out = {}
     for i, (name, (src, episodes)) in enumerate(chosen.items()):
         candidates = src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
-        out[name] = (src, pick(ctx.rng(100 + i), candidates, ctx.section.frames))
+        out[name] = (src, pick(ctx.rng("split-frames", i), candidates, ctx.section.frames))
     return out
 
 
@@ -155,7 +158,7 @@ def run(ctx: StageContext) -> None:
         for suffix, sc in (("", scores), ("_oracle", scores_oracle)):
             if not sc:
                 continue
-            res = compare(sc, src.episode[frames], REFERENCE, p.bootstrap, ctx.rng(200 + si), p.level)
+            res = compare(sc, src.episode[frames], REFERENCE, p.bootstrap, ctx.rng("bootstrap", si), p.level)
             against = " (against the world's oracle)" if suffix else " (against the pseudo-GT)" if split != "sim" else ""
             tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, notes)
             for v, m in res.items():

@@ -35,6 +35,13 @@ WEIGHTS = "weights.pt"
 
 #: frames of the calibration episodes the threshold is chosen on (inference only: cheap beside training)
 CALIBRATION_FRAMES = 128
+#: the stage's random streams (ctx.rng(name, i): item index + i of the stage's generators; the indices are the
+#: ones these draws always had, so the weights stay byte-identical): sim epochs 1_000_000+, real 2_000_000+
+RNG_STREAMS = {"sim-fit": 3, "real-fit": 4, "sim-calibration": 5, "real-calibration": 6, "sim-samples": 11,
+               "real-samples": 12, "sim-threshold": 13, "real-threshold": 14, "rehearsal": 15,
+               "sim-calibration-split": 16, "real-calibration-split": 17, "sim-epoch": 1_000_000, "real-epoch": 2_000_000}
+#: each training stage's torch seed is the global seed plus this (chosen with the streams above)
+TORCH_SEED_OFFSET = {"sim": 11, "real": 12}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,10 +60,10 @@ def _side(ctx: StageContext, kind: str, n: int) -> _Side:
     source = sim_source(ctx) if kind == "sim" else real_source(ctx)
     train = splits(ctx, source)["train"]
     groups = source.episode_tool[train] if kind == "sim" else train  # sim holds out tools, real episodes
-    fit_eps, cal_eps = calibration_split(train, groups, ctx.rng({"sim": 16, "real": 17}[kind]))
-    fit = pick(ctx.rng({"sim": 3, "real": 4}[kind]), source.frames_of(fit_eps), n)
+    fit_eps, cal_eps = calibration_split(train, groups, ctx.rng(f"{kind}-calibration-split"))
+    fit = pick(ctx.rng(f"{kind}-fit"), source.frames_of(fit_eps), n)
     candidates = source.frames_of(cal_eps)
-    calibration = pick(ctx.rng({"sim": 5, "real": 6}[kind]), candidates, CALIBRATION_FRAMES) if len(candidates) else fit
+    calibration = pick(ctx.rng(f"{kind}-calibration"), candidates, CALIBRATION_FRAMES) if len(candidates) else fit
     return _Side(source, fit, calibration)
 
 
@@ -67,7 +74,7 @@ def _rehearsal(ctx: StageContext, sim: _Side, n: int) -> list[FrameInputs]:
     stage taught it of the others (crayons) within a few dozen steps. Drawn from the frames the sim stage
     fitted, so the real stage sees no sim frame the sim stage did not.
     """
-    return sim.source.inputs(pick(ctx.rng(15), sim.fit, n))
+    return sim.source.inputs(pick(ctx.rng("rehearsal"), sim.fit, n))
 
 
 def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
@@ -98,17 +105,15 @@ def _stage(
     frames: list[FrameInputs], plan: _Schedule, device: str,
 ) -> tuple[list[dict], dict]:
     p, sched = ctx.section, plan.sched
-    stage_seed = {"sim": 11, "real": 12}[name]
-    base = build_samples(frames, variant, ctx.rng(stage_seed), Augment.none(), net, p.env_points, p.env_radius)
+    base = build_samples(frames, variant, ctx.rng(f"{name}-samples"), Augment.none(), net, p.env_points, p.env_radius)
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
-    # epoch streams of the two stages never meet: sim epochs 1_000_000+, real epochs 2_000_000+
-    loader = _loader(base, sched, aug, lambda epoch: ctx.rng(1_000_000 * (stage_seed - 10) + epoch))
+    loader = _loader(base, sched, aug, functools.partial(ctx.rng, f"{name}-epoch"))
     optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
                         plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps)
     t0 = time.perf_counter()
     with progress_bar() as bar:
         task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
-        hist = train(model, loader, loss, optim, plan.epochs, device=device, seed=ctx.seed + stage_seed,
+        hist = train(model, loader, loss, optim, plan.epochs, device=device, seed=ctx.seed + TORCH_SEED_OFFSET[name],
                      log_fn=lambda _: bar.advance(task))
     seconds = time.perf_counter() - t0
     curves = [
@@ -126,7 +131,7 @@ def _threshold(ctx: StageContext, name: str, model: ContactFieldNet, variant: Va
     if not variant.use_prob or not frames:
         return None
     p = ctx.section
-    samples = build_samples(frames, variant, ctx.rng({"sim": 13, "real": 14}[name]), Augment.none(), net,
+    samples = build_samples(frames, variant, ctx.rng(f"{name}-threshold"), Augment.none(), net,
                             p.env_points, p.env_radius)
     prob, _ = predict(model, iterate_batches(samples, batch), device)
     gt = np.stack([s.prob for s in samples])  # type: ignore[misc]
