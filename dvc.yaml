@@ -309,6 +309,7 @@ stages:
       - schemas/base.py
       - schemas/measurement.py
       - schemas/params/real.py
+      - schemas/params/sensor.py
       - stages/__init__.py
       - stages/calibrate.py
       - artifacts/real/calibration.zarr
@@ -354,6 +355,7 @@ stages:
       - schemas/measurement.py
       - schemas/params/labels.py
       - schemas/params/real.py
+      - schemas/params/sensor.py
       - schemas/real.py
       - stages/__init__.py
       - stages/label_real.py
@@ -408,6 +410,8 @@ stages:
       - schemas/base.py
       - schemas/dynamics.py
       - schemas/measurement.py
+      - schemas/params/labels.py
+      - schemas/params/real.py
       - schemas/params/replay.py
       - schemas/params/scene.py
       - schemas/params/sensor.py
@@ -544,6 +548,7 @@ stages:
         - schemas/dynamics.py
         - schemas/labels.py
         - schemas/measurement.py
+        - schemas/params/labels.py
         - schemas/params/scene.py
         - schemas/params/train.py
         - schemas/real.py
@@ -618,6 +623,7 @@ stages:
       - schemas/measurement.py
       - schemas/oracle.py
       - schemas/params/evaluate.py
+      - schemas/params/labels.py
       - schemas/params/scene.py
       - schemas/params/train.py
       - schemas/real.py

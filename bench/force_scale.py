@@ -1,7 +1,7 @@
 """Force-label scales of a run: python -m bench.force_scale [ROOT]  (ROOT: a project root, default the cwd).
 
 Not a throughput benchmark (not in `python -m bench`): it reads a run's artifacts and prints, as JSON,
-how the three kinds of force labels compare (seed erratum 4, docs/seed-errata.md):
+how the three kinds of force labels compare (paper erratum 4, docs/paper-errata.md):
 
 - sim (artifacts/sim/label_force.zarr): frames with a positive manifold normal force; `total_ratio` is
   ‖Σ_i f_i‖ / ‖Σ_j F_j n_j‖ per frame, recomputed from the stored forces and the dynamics' contacts

@@ -71,7 +71,7 @@ def scrape_block(seed: int = 7):
     in_contact[FRAMES_APPROACH : FRAMES_APPROACH + FRAMES_CONTACT] = True
     gap = points[..., 2] - TABLE_Z
     keep = candidate_mask(points, TABLE_Z, hp.eps) & in_contact[:, None]
-    prob = np.where(keep, contact_probability(gap, k=hp.k_shape, half_gap=hp.half_gap), 0.0)
+    prob = np.where(keep, contact_probability(gap, k=hp.k, half_gap=hp.half_gap), 0.0)
 
     wrench = np.zeros((n, 6))
     for f in np.flatnonzero(in_contact):

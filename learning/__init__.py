@@ -1,4 +1,4 @@
 """Learning domain: the contact-field network, its losses, data assembly, metrics and training loop.
 
-Pure arrays in, arrays out: nothing here reads zarr, params.yaml or the CLI (DESIGN 7).
+Pure arrays in, arrays out: nothing here reads zarr, params.yaml or the CLI (docs/design.md 7).
 """

@@ -1,6 +1,6 @@
 """Pure-array assembly of the network's input cloud, augmentations, and batching (no zarr here).
 
-Cloud layout (DESIGN 7), N = 256 + 512 + 126 = 894 points, in this order:
+Cloud layout (docs/design.md 7), N = 256 + 512 + 126 = 894 points, in this order:
     rows [0, 256)      tool points (world frame), the points labels and predictions live on
     rows [256, 768)    environment surface points around the tool
     rows [768, 894)    tactile markers in the world frame: pad 0 markers 0..62, then pad 1 markers 0..62
@@ -155,7 +155,7 @@ class Sample:
 
 @dataclass(frozen=True)
 class Augment:
-    """Augmentation ranges (seed appendix): uniform translation per axis in +-translation (m), uniform
+    """Augmentation ranges (paper appendix): uniform translation per axis in +-translation (m), uniform
     rotation about z in +-rotation_deg, Gaussian jitter on coordinates (m), Gaussian tactile noise."""
 
     translation: float = 0.1

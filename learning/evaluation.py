@@ -1,4 +1,4 @@
-"""Scores of predicted contact fields, with episode-bootstrap intervals and paired tests (seed appendix).
+"""Scores of predicted contact fields, with episode-bootstrap intervals and paired tests (paper appendix).
 
 Frames of one episode are correlated, so the unit of resampling is the episode: each bootstrap draw
 takes episodes with replacement and recomputes every metric from per-frame sums. The paired test of a
@@ -9,7 +9,7 @@ p = 1). One episode alone has no spread to resample: its intervals and p-values 
 zero-width interval and p = 0.
 
 Metrics (`METRICS`):
-- `f1`: aggregate F1 of contact at c >= 0.5 on both sides (the seed's metric), 2 TP / (2 TP + FP + FN)
+- `f1`: aggregate F1 of contact at c >= 0.5 on both sides (the paper's metric), 2 TP / (2 TP + FP + FN)
   over all points of all frames.
 - `f1_cal`: the same with the prediction thresholded at the model's calibrated decision threshold
   (`decision_threshold`, chosen on training frames); the truth stays at c >= 0.5.

@@ -1,4 +1,4 @@
-"""Contact-field losses (seed appendix "Contact Field Loss Functions").
+"""Contact-field losses (paper appendix "Contact Field Loss Functions").
 
     L_total = lambda_prob L_prob + lambda_force (lambda_mag L_mag + lambda_dir L_dir)
 

@@ -1,4 +1,4 @@
-"""Evaluation metrics in numpy (DESIGN 7): contact F1 and force MSE, plus a bootstrap interval.
+"""Evaluation metrics in numpy (docs/design.md 7): contact F1 and force MSE, plus a bootstrap interval.
 
 Conventions:
 - Contact is binary at c >= 0.5 on both sides (the soft labels are thresholded like the predictions).

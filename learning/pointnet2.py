@@ -1,4 +1,4 @@
-"""The contact-field network: PointNet++ SSG encoder-decoder with two per-point heads (seed appendix).
+"""The contact-field network: PointNet++ SSG encoder-decoder with two per-point heads (paper appendix).
 
     input (B, N=894, 3 + C_in=16)
     SA1  512 centres, r 0.02 m, 32 samples, MLP [32, 32, 64]      (relative xyz ++ input features)
@@ -25,7 +25,7 @@ from torch import nn
 
 from learning.ops import compute_indices, index_points, three_interpolate
 
-#: cloud layout (DESIGN 7): tool points first, then environment, then tactile markers
+#: cloud layout (docs/design.md 7): tool points first, then environment, then tactile markers
 N_TOOL, N_ENV, N_TACTILE = 256, 512, 126
 N_POINTS = N_TOOL + N_ENV + N_TACTILE
 #: the force head's last layer starts at this fraction of torch's default init (near the all-zero force)
@@ -44,7 +44,7 @@ class SAConfig:
 
 @dataclass(frozen=True)
 class NetConfig:
-    """Network hyperparameters; the defaults are the seed appendix's numbers."""
+    """Network hyperparameters; the defaults are the paper appendix's numbers."""
 
     in_channels: int = 16  # 1 type channel + 15 tactile-history channels
     sa1: SAConfig = field(default_factory=lambda: SAConfig(512, 0.02, 32, (32, 32, 64)))

@@ -1,6 +1,6 @@
-"""Which episodes train, validate and test (DESIGN 7): one definition for training and evaluation.
+"""Which episodes train, validate and test (docs/design.md 7): one definition for training and evaluation.
 
-sim: whole tools are held out (the seed's "held-out sim tools"); their episodes are the validation set
+sim: whole tools are held out (the paper's "held-out sim tools"); their episodes are the validation set
 during training and the `sim` test split afterwards.
 calibration: inside the training episodes, every episode of a fifth of the groups (sim: tools, real:
 episodes) is held out of fitting; the decision threshold is chosen there, on frames of tools / episodes

@@ -1,4 +1,4 @@
-"""The model variants of the seed's tables (DESIGN 7): what each changes, and how it is trained.
+"""The model variants of the paper's tables (docs/design.md 7): what each changes, and how it is trained.
 
 aligned      sim pre-training then real fine-tuning (fine-tunes the sim-only checkpoint)
 sim-only     sim pre-training only

@@ -1,4 +1,4 @@
-"""Scalar tactile-wrench scale from a calibration recording (DESIGN 5.7, seed appendix
+"""Scalar tactile-wrench scale from a calibration recording (docs/design.md 5.7, paper appendix
 "Real-World Sensor Calibration").
 
 The rig grasps a reference block and known weights are placed on it. Per frame we have the tactile
@@ -8,7 +8,7 @@ CHANGE relative to the unloaded reference of the same recording,
 
     ΔW_tac = W_tac − mean(W_tac[unloaded]),   ΔW_known = W_known − mean(W_known[unloaded]),
 
-so the block's own weight, the preload imbalance and any sensor offset cancel (the seed monitors "the
+so the block's own weight, the preload imbalance and any sensor offset cancel (the paper monitors "the
 change in the total wrench"), and whether W_known includes the block's weight does not matter. The
 unloaded frames only set the reference: fitted as rows they would add pure noise to Σ ΔW_tac² and pull
 the scale towards 0 (errors in variables). Closed form, least squares through the origin:

@@ -1,9 +1,9 @@
-"""Dense force labels (DESIGN 5.5, the seed's "Dense Force Labeling by Extrapolation"): manifold forces
+"""Dense force labels (docs/design.md 5.5, the paper's "Dense Force Labeling by Extrapolation"): manifold forces
 extrapolated to every tool point, clipped, and scaled so a frame's labels add up to its net contact force.
 
 Force labels follow one convention wherever they are made: a frame's labels add up to the net contact
 force. Here (label-force and the world oracle of measure) that is ‖Σ_i f_i‖ = ‖Σ_j F_j n_j‖
-(conserve_total; seed erratum 4); the SOCP pseudo-labels of label-real meet it by construction, with
+(conserve_total; paper erratum 4); the SOCP pseudo-labels of label-real meet it by construction, with
 the measured wrench's force (friction included) as the total. Signed distances follow physics.labels.
 """
 
@@ -14,6 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from physics.labels import EpisodeGeometry, depth_modulation, episode_sdf, place_points
+from schemas.params.labels import LabelForceParams
+
+#: the labels' defaults are the params section's (schemas/params/labels.py), stated once there
+_FORCE = LabelForceParams()
 
 # Keeps the (contacts x points) temporaries of extrapolate_forces at about 50 MB: per pair we hold
 # the offset vector (3), the weight (1) and the weighted force (3) in float64, ~64 B with slack.
@@ -51,8 +55,8 @@ def extrapolate_forces(
     contact_pos: np.ndarray,
     contact_force: np.ndarray,
     offsets: np.ndarray,
-    lambda_dist: float = 50.0,
-    d_thresh: float = -0.005,
+    lambda_dist: float = _FORCE.lambda_dist,
+    d_thresh: float = _FORCE.d_thresh,
     max_pairs: int = _MAX_PAIRS,
 ) -> np.ndarray:
     """f_i = S(d_i) Σ_j w_ij F_j n_j / Σ_j w_ij, w_ij = 1/(1 + (λ_dist ‖x_j − p_i‖)²).
@@ -95,7 +99,7 @@ def extrapolate_forces(
     return out
 
 
-def clip_magnitudes(forces: np.ndarray, percentile: float = 98.0) -> np.ndarray:
+def clip_magnitudes(forces: np.ndarray, percentile: float = _FORCE.percentile) -> np.ndarray:
     """Per frame, scale force magnitudes above the frame's `percentile` down to it (directions kept).
 
     The percentile is taken over the frame's nonzero-magnitude points only: most tool points are
@@ -152,16 +156,16 @@ def frame_totals(forces: np.ndarray, contact_force: np.ndarray, offsets: np.ndar
 def conserve_total(forces: np.ndarray, contact_force: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Each frame's labels times one positive scalar, so that ‖Σ_i f_i‖ = ‖Σ_j F_j n_j‖ (frame_totals).
 
-    The seed's extrapolation is not force-conserving: every point within the gap gets S(d_i) times a
+    The paper's extrapolation is not force-conserving: every point within the gap gets S(d_i) times a
     weighted *average* of the contact forces (with one contact, f_i = S(d_i) F n), so a frame's labels
     add up to about Σ_i S(d_i) times the manifold's force (median 4.05x on the default run,
-    docs/seed-errata.md §4). The SOCP pseudo-labels of real frames are scaled by the wrench they
+    docs/paper-errata.md §4). The SOCP pseudo-labels of real frames are scaled by the wrench they
     explain (their Σ_i f_i is the measured net force), and the model is trained on both; so the sim
     labels (and the world oracle, made by the same function) carry the manifold's net normal force.
     The SOCP's total also holds the friction the normal-only manifold forces leave out: on a flat
     table up to sqrt(1 + μ²) more (1.118 when sliding at μ = 0.5).
 
-    One scalar per frame keeps the seed's spatial profile (every ratio between two points of a frame,
+    One scalar per frame keeps the paper's spatial profile (every ratio between two points of a frame,
     directions included) and commutes with the percentile clipping (the cap scales with it). Frames
     with no contact stay zero; a frame whose labels sum to zero (no point within the gap) cannot be
     scaled and stays zero, so its label total reads 0 against the manifold's.
@@ -178,9 +182,9 @@ def label_forces(
     contact_pos: np.ndarray,
     contact_force: np.ndarray,
     offsets: np.ndarray,
-    lambda_dist: float = 50.0,
-    d_thresh: float = -0.005,
-    percentile: float = 98.0,
+    lambda_dist: float = _FORCE.lambda_dist,
+    d_thresh: float = _FORCE.d_thresh,
+    percentile: float = _FORCE.percentile,
 ) -> np.ndarray:
     """Dense force labels (F, P, 3): kernel extrapolation, per-frame outlier clipping, then each frame
     scaled so its labels' net force has the manifold's magnitude (conserve_total: the one force-label
@@ -203,10 +207,10 @@ class EpisodeContacts:
 def episode_forces(
     geo: EpisodeGeometry,
     contacts: EpisodeContacts,
-    lambda_dist: float = 50.0,
-    d_thresh: float = -0.005,
-    percentile: float = 98.0,
-    frames_per_call: int = 4096,
+    lambda_dist: float = _FORCE.lambda_dist,
+    d_thresh: float = _FORCE.d_thresh,
+    percentile: float = _FORCE.percentile,
+    frames_per_call: int = _FORCE.frames_per_call,
     sdf: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(force (F, P, 3), manifold total ‖Σ_j F_j n_j‖ (F,), label total ‖Σ_i f_i‖ (F,)) of one episode.

@@ -1,10 +1,10 @@
 """Dense per-point labels on the tool surface: soft contact probability (here) and extrapolated forces
 (physics.force_labels), and the placing of tool points at recorded poses both use.
 
-DESIGN 5.4 and the seed's appendix ("Soft Contact Probability Labeling"). Pure numerics: no I/O; stages
+docs/design.md 5.4 and the paper's appendix ("Soft Contact Probability Labeling"). Pure numerics: no I/O; stages
 feed arrays in and store arrays out.
 
-Sign convention (seed erratum, docs/seed-errata.md): s is Open3D's signed distance to the
+Sign convention (paper erratum, docs/paper-errata.md): s is Open3D's signed distance to the
 environment (s < 0 inside it); the paper's d is the penetration depth d = -s (d > 0 penetrating).
 """
 
@@ -20,31 +20,35 @@ import trimesh
 
 from physics.environment import Environment
 from physics.rotations import quat_to_matrix
+from schemas.params.labels import LabelForceParams, LabelProbParams
+
+#: the labels' defaults are the params section's (schemas/params/labels.py), stated once there
+_PROB, _FORCE = LabelProbParams(), LabelForceParams()
 
 
 
 # ---------------------------------------------------------------------------------------------
-# Soft contact probability (DESIGN 5.4)
+# Soft contact probability (docs/design.md 5.4)
 # ---------------------------------------------------------------------------------------------
 
 
-def prob_length_scale(half_gap: float = 0.005, k: float = 1.7) -> float:
+def prob_length_scale(half_gap: float = _PROB.half_gap, k: float = _PROB.k) -> float:
     """λ such that exp(-(half_gap/λ)^k) = 0.5, i.e. λ = half_gap / (ln 2)^(1/k)."""
     return float(half_gap / np.log(2.0) ** (1.0 / k))
 
 
-def contact_probability(sdf: np.ndarray, k: float = 1.7, half_gap: float = 0.005) -> np.ndarray:
+def contact_probability(sdf: np.ndarray, k: float = _PROB.k, half_gap: float = _PROB.half_gap) -> np.ndarray:
     """c = exp(-(max(s, 0)/λ)^k): 1 when penetrating (s <= 0), 0.5 at a `half_gap` gap.
 
     Uses max(s, 0) = max(-d, 0) with d = -s; the paper's literal "d < 0 is penetration" would give
-    c = 1 to every far point (see docs/seed-errata.md).
+    c = 1 to every far point (see docs/paper-errata.md).
     """
     lam = prob_length_scale(half_gap, k)
     gap = np.maximum(np.asarray(sdf, dtype=np.float64), 0.0)
     return np.exp(-((gap / lam) ** k))
 
 
-def depth_modulation(sdf: np.ndarray, d_thresh: float = -0.005) -> np.ndarray:
+def depth_modulation(sdf: np.ndarray, d_thresh: float = _FORCE.d_thresh) -> np.ndarray:
     """S(d) = sqrt(ReLU(1 - d/d_thresh)) with d = -s: 1 at the surface, 0 at a |d_thresh| gap.
 
     Grows as sqrt(1 + depth/|d_thresh|) with penetration (sqrt(2) at 5 mm), so deeper points carry
@@ -157,7 +161,7 @@ class EpisodeGeometry:
     environment: np.ndarray  # Environment.to_vector()
 
 
-def episode_sdf(geo: EpisodeGeometry, frames_per_call: int = 4096) -> np.ndarray:
+def episode_sdf(geo: EpisodeGeometry, frames_per_call: int = _PROB.frames_per_call) -> np.ndarray:
     """Signed distance (F, P) of the episode's tool points to its environment, batched over frames."""
     sdf_fn = EnvironmentSDF.from_environment(Environment.from_vector(geo.environment))
     sdf = np.zeros((len(geo.poses), len(geo.points_tool)))
@@ -167,7 +171,8 @@ def episode_sdf(geo: EpisodeGeometry, frames_per_call: int = 4096) -> np.ndarray
 
 
 def episode_probabilities(
-    geo: EpisodeGeometry, k: float = 1.7, half_gap: float = 0.005, frames_per_call: int = 4096
+    geo: EpisodeGeometry, k: float = _PROB.k, half_gap: float = _PROB.half_gap,
+    frames_per_call: int = _PROB.frames_per_call,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(prob (F, P), sdf (F, P)) of one episode."""
     sdf = episode_sdf(geo, frames_per_call)

@@ -1,4 +1,4 @@
-"""Pseudo ground truth of real frames: the heuristic contact probability (DESIGN 5.7, seed "Heuristic Contact
+"""Pseudo ground truth of real frames: the heuristic contact probability (docs/design.md 5.7, paper "Heuristic Contact
 Probability") below, and the SOCP forces by block of frames (`solve_block`, the label-real stage's per-block work).
 
 1. Candidates: tool points with p_z < z_table + ε (world frame; a flat table of known height).
@@ -29,22 +29,27 @@ from physics.pads import PadModel
 from physics.rotations import quat_to_matrix
 from physics.sensor import tactile_wrench
 from physics.socp import SocpConfig, SocpSolver
+from schemas.params.labels import LabelProbParams
+from schemas.params.real import LabelRealParams
 from schemas.real import STATUS_NAMES
+
+_PROB, _REAL = LabelProbParams(), LabelRealParams()
 
 
 @dataclass(frozen=True)
 class HeuristicParams:
-    """eps: candidate band above the table (m); k_shape, half_gap: the sim label's shape and 0.5 point;
-    noise_frames N: pre-contact frames (after the first) that set the threshold; noise_k: k in mean + k·std."""
+    """eps: candidate band above the table (m); k, half_gap: the sim label's shape and its p = 0.5 gap (the
+    label_prob section's); noise_frames N: pre-contact frames (after the first) that set the threshold;
+    noise_k: k in mean + k·std. Defaults: the params sections' (schemas/params/), stated once there."""
 
-    eps: float = 0.005
-    k_shape: float = 1.7
-    half_gap: float = 0.005
-    noise_frames: int = 10
-    noise_k: float = 3.0
+    eps: float = _REAL.eps
+    k: float = _PROB.k
+    half_gap: float = _PROB.half_gap
+    noise_frames: int = _REAL.noise_frames
+    noise_k: float = _REAL.noise_k
 
 
-def candidate_mask(points_world: np.ndarray, table_z: np.ndarray | float, eps: float = 0.005) -> np.ndarray:
+def candidate_mask(points_world: np.ndarray, table_z: np.ndarray | float, eps: float = _REAL.eps) -> np.ndarray:
     """(F, P) bool: p_z < z_table + eps; table_z scalar or (F,)."""
     z = np.asarray(points_world, dtype=np.float64)[..., 2]
     table = np.broadcast_to(np.asarray(table_z, dtype=np.float64), z.shape[:1])
@@ -108,7 +113,7 @@ def heuristic_probability(
     in_contact = signal > thresholds[inv]
     table = np.broadcast_to(np.asarray(table_z, dtype=np.float64), pts.shape[:1])
     height = pts[..., 2] - table[:, None]
-    label = contact_probability(height, k=p.k_shape, half_gap=p.half_gap)
+    label = contact_probability(height, k=p.k, half_gap=p.half_gap)
     keep = candidate_mask(pts, table, p.eps) & in_contact[:, None]
     return np.where(keep, label, 0.0), in_contact, thresholds
 

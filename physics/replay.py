@@ -1,4 +1,4 @@
-"""Replay of a measured episode through the model's pads (DESIGN 8.1): loads from the measured motion.
+"""Replay of a measured episode through the model's pads (docs/design.md 8.1): loads from the measured motion.
 
 The rig measures the hand and the tool poses; the tool's pose in the gripper frame, relative to its rest
 pose before contact, is the in-hand displacement delta the pad model turns into marker loads. So the

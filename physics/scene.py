@@ -1,4 +1,4 @@
-"""The scene: a tool held by two compliant pads in a virtual impedance-controlled hand (DESIGN 5.2): its
+"""The scene: a tool held by two compliant pads in a virtual impedance-controlled hand (docs/design.md 5.2): its
 config, episode specs and records, the drawing of episodes, and the kinematics; physics.simulation steps it in
 pybullet.
 
@@ -68,7 +68,7 @@ class SimulationUnstable(RuntimeError):
 class EpisodeRanges:
     """Uniform ranges (lo, hi) that draw_episode samples; fixed draw order (see draw_episode)."""
 
-    kp_trans: tuple[float, float] = (300.0, 800.0)  # N/m, the seed's kp_min/kp_max
+    kp_trans: tuple[float, float] = (300.0, 800.0)  # N/m, the paper's kp_min/kp_max
     kp_rot: tuple[float, float] = (20.0, 60.0)  # N m/rad
     pad_stiffness: tuple[float, float] = (1400.0, 1500.0)  # N/m overall tangential (TacSL)
     pad_damping: tuple[float, float] = (1.5, 2.5)  # N s/m overall (TacSL)
@@ -99,7 +99,7 @@ class SceneConfig:
 
     physics_hz: float = 240.0
     record_hz: float = 30.0
-    substeps: int = 4  # the seed's; 960 Hz internal steps
+    substeps: int = 4  # the paper's; 960 Hz internal steps
     gravity: float = 9.81
     friction: float = 0.5  # tool-environment Coulomb coefficient (the environment's own is 1: pybullet multiplies)
     spinning_friction: float = 1e-4  # m (torsional friction arm)

@@ -1,14 +1,14 @@
 """Sensor response of the two GelSight-Mini pads: loads -> marker field (u_x, u_y, e).
 
-Pipeline of one episode (DESIGN 5.3):
+Pipeline of one episode (docs/design.md 5.3):
 
     base linear model  u = tau / k_t, e = p / k_n          (pads.PadModel.markers_from_loads)
     -> gel-level effects, in list order                     (physics of the elastomer)
-    -> post-processing filters of the seed's appendix       (spatial Gaussian, Savitzky-Golay, phase smoothing)
+    -> post-processing filters of the paper's appendix       (spatial Gaussian, Savitzky-Golay, phase smoothing)
     -> camera-level effects, in list order                  (gain, drift, noise of the marker tracking)
 
 `SensorState` holds the inputs of one episode and the covariates the diagnose stage bins residuals by
-(DESIGN 8); they are computed once, cached and read-only. No I/O here.
+(docs/design.md 8); they are computed once, cached and read-only. No I/O here.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from scipy.ndimage import gaussian_filter
 from scipy.signal import savgol_filter
 
 from physics.pads import COLS, MARKERS, PADS, PITCH, ROWS, PadModel, marker_grid, marker_row_col
+from schemas.params.sensor import FilterParams
 
 if TYPE_CHECKING:
     from physics.effects.base import EffectChain
@@ -51,6 +52,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
+#: the filters' defaults are the params section's (schemas/params/sensor.py), stated once there
+_FILTERS = FilterParams()
 #: what a state reads of an episode besides its clocks, pad and generator
 LOAD_FIELDS = ("pressure", "traction", "slip_velocity", "phase")
 
@@ -198,7 +201,7 @@ class SensorState:
 
 
 def covariates(state: SensorState, mu: float = 1.0) -> dict[str, np.ndarray]:
-    """All covariates of DESIGN 8 broadcast to (T, 2, 63), keyed by `COVARIATE_NAMES`."""
+    """All covariates of docs/design.md 8 broadcast to (T, 2, 63), keyed by `COVARIATE_NAMES`."""
     shape = (state.frames, PADS, MARKERS)
     raw: dict[str, Any] = {
         "load": state.load,
@@ -216,17 +219,17 @@ def covariates(state: SensorState, mu: float = 1.0) -> dict[str, np.ndarray]:
 # --- filters -------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FilterConfig:
-    """Post-processing of the seed's appendix ("Tactile filtering and smoothing parameters").
+    """Post-processing of the paper's appendix ("Tactile filtering and smoothing parameters").
 
     spatial_sigma: Gaussian sigma in marker units (0 disables); savgol_window: odd window in frames
     (0 disables), clipped to the episode length; savgol_order: polynomial order; phase_smoothing: the
     pre/post-contact linear ramps.
     """
 
-    spatial_sigma: float = 0.25
-    savgol_window: int = 7
-    savgol_order: int = 1
-    phase_smoothing: bool = True
+    spatial_sigma: float = _FILTERS.spatial_sigma
+    savgol_window: int = _FILTERS.savgol_window
+    savgol_order: int = _FILTERS.savgol_order
+    phase_smoothing: bool = _FILTERS.phase_smoothing
 
     def __post_init__(self) -> None:
         if self.spatial_sigma < 0:

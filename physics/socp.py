@@ -1,6 +1,6 @@
 """Per-frame SOCP that explains the tactile wrench with point forces on candidate contact points.
 
-DESIGN 5.7 / the seed's "Analytical Contact Force Optimization" (κ = 2: a 60° cone):
+docs/design.md 5.7 / the paper's "Analytical Contact Force Optimization" (κ = 2: a 60° cone):
 
     min_f ‖G f − W‖² + λ Σ_i ‖f_i‖² / (c_i + ε)   s.t.  ‖f_i‖ ≤ κ (f_i · n_i)
 

@@ -1,8 +1,8 @@
-"""A synthetic world's sensor and observation model, and its calibration protocol (DESIGN 5.6).
+"""A synthetic world's sensor and observation model, and its calibration protocol (docs/design.md 5.6).
 
 The world runs the same simulator as the model; what makes it a stand-in for a real rig is here: the
 sensor has effects the model lacks, a camera gain error and tracking noise, and the rig observes the
-tool and the table imperfectly. No filters: the seed's post-processing is a model of simulated data,
+tool and the table imperfectly. No filters: the paper's post-processing is a model of simulated data,
 a real camera delivers raw tracked markers.
 """
 
@@ -49,7 +49,7 @@ def calibration_pad(ranges: Any, half_gap: float) -> PadModel:
 
 
 def measured_markers(state: SensorState, effects: EffectChain) -> np.ndarray:
-    """What the world's camera reports for one episode: no seed filters (see the module docstring)."""
+    """What the world's camera reports for one episode: no paper's filters (see the module docstring)."""
     return respond(state, effects, FilterConfig.off())
 
 

@@ -130,7 +130,7 @@ STAGES: tuple[Stage, ...] = (
         sections=("sensor",),
         inputs=("dynamics",),
         outputs=("tactile",),
-        description="GelSight marker field from the pad loads: base model, effects, seed filters",
+        description="GelSight marker field from the pad loads: base model, effects, paper's filters",
     ),
     Stage(
         name="label-prob",

@@ -1,8 +1,10 @@
-"""Strict, frozen pydantic base models and bounded field helpers."""
+"""Strict, frozen pydantic base models, bounded field helpers, and the one adapter from a params section to a
+domain config."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import dataclasses
+from typing import Annotated, Any, TypeVar
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
@@ -30,3 +32,24 @@ def Range(lo: float, hi: float, unit: str, default: tuple[float, float], descrip
         AfterValidator(_check_range(lo, hi, unit)),
         Field(default=default, description=f"{description} [{unit}], within [{lo}, {hi}]".strip()),
     ]
+
+
+T = TypeVar("T")
+
+
+def config_from(cls: type[T], *sections: BaseModel, **given: Any) -> T:
+    """The domain config `cls` (a dataclass) from params sections whose fields carry its field names: each
+    field from `given`, else from the first section that has it, else cls's own default (which the domain
+    takes from the section's default, so it is stated once). The one way a value crosses from params into
+    the domain: no renames at the boundary, and a name in `given` that cls lacks is refused. Section fields
+    cls has no use for (a stage's own knobs, e.g. frames_per_block) stay behind."""
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(given) - names)
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no field {', '.join(unknown)}")
+    values = dict(given)
+    for section in sections:
+        for name in type(section).model_fields:
+            if name in names and name not in values:
+                values[name] = getattr(section, name)
+    return cls(**values)

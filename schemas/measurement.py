@@ -1,4 +1,4 @@
-"""The measurement format (DESIGN §6): what a real Franka + GelSight Mini rig records, in SI units.
+"""The measurement format (docs/measurement-format.md): what a real Franka + GelSight Mini rig records, in SI units.
 
 A recording directory holds two zarr v3 groups: `measured.zarr` (the episodes) and `calibration.zarr`
 (the reference-block loading protocol). Both the `import` and the `world` sources write exactly these.

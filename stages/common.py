@@ -12,6 +12,7 @@ from physics.simulation import simulate_episode
 from physics.tools import ToolGeometry
 from pipeline.errors import UserError
 from pipeline.store import Artifact, RowReader
+from schemas.base import config_from
 from schemas.params.scene import SceneParams
 
 
@@ -64,4 +65,4 @@ def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> Episod
 
 def scene_config(p: SceneParams) -> SceneConfig:
     """The physics scene config of a params section (the stage's params, or a world's own)."""
-    return SceneConfig(**p.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**p.ranges.model_dump()))
+    return config_from(SceneConfig, p, ranges=config_from(EpisodeRanges, p.ranges))

@@ -1,4 +1,4 @@
-"""Stage `diagnose`: measured vs replayed markers — where the model fails and which effect is missing (DESIGN 8)."""
+"""Stage `diagnose`: measured vs replayed markers — where the model fails and which effect is missing (docs/design.md 8)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from pipeline.errors import UserError
 from pipeline.runtime import map_items
 from report.diagnose_figures import grid_figure, quiver_figure, steps_figure, where_figure
 from report.html import standalone_html
+from schemas.base import config_from
 from stages.sensor_setup import replay_filters, sensor_effects
 
 
@@ -74,9 +75,7 @@ def write_plots(ctx: StageContext, d: Diagnosis, worst: int) -> None:
 def run(ctx: StageContext) -> None:
     p = ctx.params.diagnose
     registry, current = sensor_effects(ctx)
-    cfg = DiagnoseConfig(folds=p.folds, alpha=p.alpha, min_gain=p.min_gain, collinear=p.collinear, close=p.close,
-                         max_steps=p.max_steps, bins=p.bins, max_evals=p.max_evals, bootstrap=p.bootstrap,
-                         mu=p.mu, seed=ctx.seed)
+    cfg = config_from(DiagnoseConfig, p, seed=ctx.seed)
     try:
         d = diagnose_run(episodes(ctx), current, registry, replay_filters(ctx), cfg, mapper=map_items)
     except ValueError as exc:

@@ -21,6 +21,7 @@ from physics.socp import SocpConfig
 from pipeline.context import StageContext
 from pipeline.errors import UserError, warn
 from pipeline.runtime import iter_items
+from schemas.base import config_from
 from schemas.real import STATUS_NAMES
 
 #: calibrate refuses a scale outside this range; a hand-edited calibration.json is checked again here
@@ -58,11 +59,11 @@ def run(ctx: StageContext) -> None:
     n = int(off[-1])
     tool_points, tool_normals = m.numpy("tool_points").astype(np.float64), m.numpy("tool_normals")
     rows = {k: m.reader(k) for k in ("tool", "tool_pose", "markers", "table_z", "episode", "hand_pose")}
-    heuristic = HeuristicParams(eps=p.eps, k_shape=ctx.params.label_prob.k, half_gap=ctx.params.label_prob.half_gap,
-                                noise_frames=p.noise_frames, noise_k=p.noise_k)
+    heuristic = config_from(HeuristicParams, p, ctx.params.label_prob)  # eps and the gate here, the label's shape there
     model = m.attrs["sensor_model"]
     pads = [PadModel.nominal(model["k_t"], model["k_n"], float(g)) for g in m.numpy("grasp_half_gap")]
-    config = SocpConfig(lam=p.lam, eps=p.socp_eps, cone_ratio=p.cone_ratio, max_points=p.max_points)
+    # the section holds two epsilons (the candidate band's and the SOCP's): the one rename, docs/decisions.md #27
+    config = config_from(SocpConfig, p, eps=p.socp_eps)
     step = p.frames_per_block
     w = ctx.writer("real_labels")
     out = {k: w.appender(k, n) for k in ("prob", "force", "in_contact", "valid", "status", "wrench_residual", "wrench_tac")}

@@ -38,8 +38,8 @@ def load_world(name_or_path: str, root: Path) -> WorldConfig:
 
 
 def measure_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Recording:
-    """`physics.world.build_world` run by the engine: items mapped on dask, each random stream the world
-    seed's, the stage's simulator (it names an unstable episode)."""
+    """`physics.world.build_world` run by the engine: items mapped on dask, every random stream drawn from the
+    world's own seed, the stage's simulator (it names an unstable episode)."""
     run = Runner(map=map_items, rng=functools.partial(item_rng, world.seed), simulate=simulate)
     try:
         return build_world(world, scene_config(world.scene), label_prob, label_force, run)

@@ -1,4 +1,4 @@
-"""Stage `replay`: every measured episode through the model's own pads and sensor (DESIGN 8.1)."""
+"""Stage `replay`: every measured episode through the model's own pads and sensor (docs/design.md 8.1)."""
 
 from __future__ import annotations
 

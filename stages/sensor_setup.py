@@ -9,6 +9,7 @@ from physics.effects import Effect, EffectChain, EffectError, load_plugins, reso
 from physics.sensor import FilterConfig
 from pipeline.context import StageContext
 from pipeline.errors import ParamsError
+from schemas.base import config_from
 
 
 def sensor_effects(ctx: StageContext) -> tuple[dict[str, type[Effect]], EffectChain]:
@@ -27,6 +28,6 @@ def resolve_effects(ctx: StageContext) -> EffectChain:
 
 
 def replay_filters(ctx: StageContext) -> FilterConfig:
-    """The seed's filters only when asked (`replay.filters`): a rig's markers are raw, and diagnose compares
+    """The paper's filters only when asked (`replay.filters`): a rig's markers are raw, and diagnose compares
     measured with replayed like for like."""
-    return FilterConfig(**ctx.params.sensor.filters.model_dump()) if ctx.params.replay.filters else FilterConfig.off()
+    return config_from(FilterConfig, ctx.params.sensor.filters) if ctx.params.replay.filters else FilterConfig.off()

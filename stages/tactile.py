@@ -8,6 +8,7 @@ from physics.pads import PadModel
 from physics.sensor import LOAD_FIELDS, FilterConfig, SensorState, respond_with_wrench
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
+from schemas.base import config_from
 from schemas.dynamics import PAD_FIELDS
 from schemas.tactile import CHANNELS
 from stages.common import episode_slices
@@ -17,7 +18,7 @@ from stages.sensor_setup import resolve_effects
 def run(ctx: StageContext) -> None:
     s = ctx.section
     effects = resolve_effects(ctx)
-    filters = FilterConfig(**s.filters.model_dump())
+    filters = config_from(FilterConfig, s.filters)
     dyn = ctx.read("dynamics")
     pads, off = dyn.numpy("pad"), dyn.numpy("frame_offsets")
     rows = {n: dyn.reader(n) for n in ("t", "session_time", *LOAD_FIELDS)}

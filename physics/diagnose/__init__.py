@@ -1,4 +1,4 @@
-"""Diagnose (DESIGN 8): where the model's sensor fails on measured episodes, and which effect is missing.
+"""Diagnose (docs/design.md 8): where the model's sensor fails on measured episodes, and which effect is missing.
 
     result = diagnose(episodes, current=resolve(specs, registry), registry=registry)
 
@@ -29,6 +29,9 @@ from physics.diagnose.structure import finite, unexplained, where
 from physics.effects.base import Applied, Effect
 from physics.pads import COLS, PADS, ROWS
 from physics.sensor import FilterConfig, covariates
+from schemas.params.diagnose import DiagnoseParams
+
+_PARAMS = DiagnoseParams()
 
 __all__ = ["DiagnoseConfig", "Diagnosis", "Episode", "diagnose", "run"]
 
@@ -44,17 +47,17 @@ class DiagnoseConfig:
     optimizer evaluations per fit; bootstrap: episode resamples; mu: friction for the shear-ratio
     covariate; seed: folds, bootstrap and the noise-floor draw."""
 
-    folds: int = 5
-    alpha: float = 0.05
-    min_gain: float = 0.02
-    collinear: float = 0.9
-    close: float = 0.9
-    max_steps: int = 4
-    bins: int = 8
-    max_evals: int = 40
-    bootstrap: int = 1000
-    mu: float = 1.0
-    seed: int = 0
+    folds: int = _PARAMS.folds  # the defaults are the diagnose section's (schemas/params/diagnose.py)
+    alpha: float = _PARAMS.alpha
+    min_gain: float = _PARAMS.min_gain
+    collinear: float = _PARAMS.collinear
+    close: float = _PARAMS.close
+    max_steps: int = _PARAMS.max_steps
+    bins: int = _PARAMS.bins
+    max_evals: int = _PARAMS.max_evals
+    bootstrap: int = _PARAMS.bootstrap
+    mu: float = _PARAMS.mu
+    seed: int = 0  # the global seed's (params.yaml `seed`)
 
 
 @dataclass

@@ -3,7 +3,7 @@
 Each episode is compared relative to its own rest reference (the mean of its approach frames, before
 contact): a rig zeroes its markers per trial, and the grip preload, which the model does not know
 per trial, only shifts that rest. The comparison is like for like: the measured field gets the same
-post-processing filters as the model's (none by default, DESIGN 8 / docs/decisions.md).
+post-processing filters as the model's (none by default, docs/design.md 8 / docs/decisions.md).
 """
 
 from __future__ import annotations

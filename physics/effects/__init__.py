@@ -42,7 +42,7 @@ __all__ = [
     "resolve",
 ]
 
-#: the built-in effects, in DESIGN 5.3's order
+#: the built-in effects, in docs/design.md 5.3's order
 BUILTIN: dict[str, type[Effect]] = {
     cls.name: validate_effect_class(cls)
     for cls in (Stiffening, Viscoelastic, Hysteresis, PartialSlip, Coupling, Dilation, EdgeClamp, Gain, Drift, Noise)

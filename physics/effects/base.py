@@ -1,6 +1,6 @@
 """The interface of a sensor-response effect, and how to write one.
 
-An effect is one physical term of the tactile response (DESIGN 5.3): a class with a kebab-case `name`,
+An effect is one physical term of the tactile response (docs/design.md 5.3): a class with a kebab-case `name`,
 a `level` ("gel" or "camera"), a one-line `signature` (which covariate its residual follows), the
 `covariates` it is binned by (names from `physics.sensor.COVARIATE_NAMES`), a pydantic `Params` model
 whose fields carry physical bounds, and a pure `apply(field, state, params)`.

@@ -1,4 +1,4 @@
-"""Params section `diagnose`: how residuals are binned, candidates fitted and effects accepted (DESIGN 8)."""
+"""Params section `diagnose`: how residuals are binned, candidates fitted and effects accepted (docs/design.md 8)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Params sections `label_prob` and `label_force` (seed appendix: labeling)."""
+"""Params sections `label_prob` and `label_force` (paper appendix: labeling)."""
 
 from __future__ import annotations
 

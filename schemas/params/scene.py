@@ -1,7 +1,7 @@
 """Params sections `scene` (pybullet scene, controller, randomization ranges) and `episodes` (what to run).
 
 Mirrors physics.scene.SceneConfig / EpisodeRanges field by field (a test keeps them in step); ranges are
-the seed's where it gives them (impedance gains, TacSL compliance).
+the paper's where it gives them (impedance gains, TacSL compliance).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from schemas.base import Range, StrictModel
 
 
 class EpisodeRanges(StrictModel):
-    kp_trans: Range(50.0, 5000.0, "N/m", (300.0, 800.0), "translational impedance stiffness (seed kp_min/kp_max)")
+    kp_trans: Range(50.0, 5000.0, "N/m", (300.0, 800.0), "translational impedance stiffness (the paper's kp_min/kp_max)")
     kp_rot: Range(1.0, 500.0, "N m/rad", (20.0, 60.0), "rotational impedance stiffness")
     pad_stiffness: Range(100.0, 20000.0, "N/m", (1400.0, 1500.0), "overall tangential pad stiffness (TacSL)")
     pad_damping: Range(0.0, 50.0, "N s/m", (1.5, 2.5), "overall pad damping (TacSL)")
@@ -41,7 +41,7 @@ class EpisodeRanges(StrictModel):
 class SceneParams(StrictModel):
     physics_hz: float = Field(240.0, ge=60.0, le=2000.0, description="physics rate (Hz)")
     record_hz: float = Field(30.0, ge=1.0, le=240.0, description="recording rate (Hz); divides physics_hz")
-    substeps: int = Field(4, ge=1, le=32, description="pad-spring substeps per physics step (the seed uses 4)")
+    substeps: int = Field(4, ge=1, le=32, description="pad-spring substeps per physics step (the paper uses 4)")
     gravity: float = Field(9.81, ge=0.0, le=20.0, description="m/s^2")
     friction: float = Field(0.5, ge=0.0, le=3.0, description="tool-environment Coulomb coefficient")
     spinning_friction: float = Field(1e-4, ge=0.0, le=0.01, description="m")

@@ -1,6 +1,6 @@
 """Hidden worlds for the diagnose acceptance tests: synthetic episodes with one planted effect.
 
-Everything here is written from the physical description of each effect (DESIGN 5.3 and the one-line
+Everything here is written from the physical description of each effect (docs/design.md 5.3 and the one-line
 forms of `scf effects show NAME`), deliberately WITHOUT reading or importing the library's effect code
 (`physics.effects.*` formulas) or anything of `physics.diagnose`: if the library and these generators
 agree, it is because both follow the physics, not because one copies the other. Only the data types

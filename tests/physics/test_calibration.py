@@ -1,4 +1,4 @@
-"""Tactile-wrench scale calibration (DESIGN 5.7, seed appendix "Real-World Sensor Calibration")."""
+"""Tactile-wrench scale calibration (docs/design.md 5.7, paper appendix "Real-World Sensor Calibration")."""
 
 from __future__ import annotations
 

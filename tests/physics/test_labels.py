@@ -1,4 +1,4 @@
-"""Contact-probability and force labels against closed forms and a naive reference (DESIGN 5.4/5.5)."""
+"""Contact-probability and force labels against closed forms and a naive reference (docs/design.md 5.4, 5.5)."""
 
 from __future__ import annotations
 
@@ -66,7 +66,7 @@ def test_prob_length_scale_gives_half_at_5mm() -> None:
 
 
 def test_contact_probability_is_one_when_penetrating(table_sdf: EnvironmentSDF) -> None:
-    """Seed erratum, penetrating end: inside the table (s < 0) c is exactly 1."""
+    """Paper erratum, penetrating end: inside the table (s < 0) c is exactly 1."""
     s = table_sdf.signed_distance(points_above_table(np.array([-0.001, -0.003, -0.02])))
     np.testing.assert_allclose(s, [-0.001, -0.003, -0.02], atol=1e-6)
     assert np.all(s < 0)
@@ -74,7 +74,7 @@ def test_contact_probability_is_one_when_penetrating(table_sdf: EnvironmentSDF) 
 
 
 def test_contact_probability_half_at_5mm_gap_and_zero_far(table_sdf: EnvironmentSDF) -> None:
-    """Seed erratum, far end: 0.5 at a 5 mm gap and ~0 at 5 cm (the literal paper formula gives 1)."""
+    """Paper erratum, far end: 0.5 at a 5 mm gap and ~0 at 5 cm (the literal paper formula gives 1)."""
     s = table_sdf.signed_distance(points_above_table(np.array([0.005, 0.05])))
     np.testing.assert_allclose(s, [0.005, 0.05], atol=1e-6)
     c = contact_probability(s)
@@ -350,7 +350,7 @@ def test_label_forces_is_extrapolate_clip_then_conserve() -> None:
     np.testing.assert_array_equal(label_forces(pts, sdf, xs, fs, offsets), expected)
 
 
-# --- one force-label convention: labels add up to the manifold's net normal force (seed erratum 4) ---
+# --- one force-label convention: labels add up to the manifold's net normal force (paper erratum 4) ---
 
 
 def test_frame_totals_are_norms_of_vector_sums() -> None:
@@ -364,7 +364,7 @@ def test_frame_totals_are_norms_of_vector_sums() -> None:
 
 
 def test_one_contact_spreads_its_force_in_proportion_to_the_depth_modulation() -> None:
-    """One 2 N contact: the seed gives f_i = S(d_i) F n (sum 2·ΣS); conserved, f_i = F n S_i / Σ_k S_k."""
+    """One 2 N contact: the paper gives f_i = S(d_i) F n (sum 2·ΣS); conserved, f_i = F n S_i / Σ_k S_k."""
     pts = points_above_table(np.array([0.0, 0.0, 0.0, 0.0025, 0.006]))[None]
     sdf = np.array([[0.0, 0.0, 0.0, 0.0025, 0.006]])  # S = 1, 1, 1, sqrt(1/2), 0
     n = np.array([0.0, 0.6, 0.8])
@@ -386,7 +386,7 @@ def test_labels_carry_the_manifold_total_with_the_seed_profile() -> None:
     assert manifold[1] == 0.0 and np.all(manifold[[0, 2, 3]] > 0.5)
     np.testing.assert_allclose(label, manifold, rtol=1e-12)
     seed_total = frame_totals(seed, fs, offsets)[1]
-    assert np.all(seed_total[[0, 2, 3]] > 2.0 * manifold[[0, 2, 3]])  # the seed's sum is several times too big
+    assert np.all(seed_total[[0, 2, 3]] > 2.0 * manifold[[0, 2, 3]])  # the paper's sum is several times too big
     np.testing.assert_array_equal(got[1], 0.0)  # no contact: no force
     for f in (0, 2, 3):
         on = np.linalg.norm(seed[f], axis=-1) > 0
@@ -411,7 +411,7 @@ def test_conserve_total_is_deterministic_and_scale_free() -> None:
     seed = clip_magnitudes(extrapolate_forces(pts, sdf, xs, fs, offsets))
     a = conserve_total(seed, fs, offsets)
     np.testing.assert_array_equal(a, conserve_total(seed.copy(), fs, offsets))
-    np.testing.assert_allclose(conserve_total(7.0 * seed, fs, offsets), a, rtol=1e-14)  # the seed's scale drops out
+    np.testing.assert_allclose(conserve_total(7.0 * seed, fs, offsets), a, rtol=1e-14)  # the paper's scale drops out
     np.testing.assert_allclose(conserve_total(seed, 3.0 * fs, offsets), 3.0 * a, rtol=1e-14)  # the manifold's stays
 
 

@@ -1,4 +1,4 @@
-"""Heuristic contact probability for real frames (DESIGN 5.7): candidate band, noise gate, soft labels."""
+"""Heuristic contact probability for real frames (docs/design.md 5.7): candidate band, noise gate, soft labels."""
 
 from __future__ import annotations
 

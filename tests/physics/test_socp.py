@@ -1,4 +1,4 @@
-"""Per-frame SOCP for real pseudo-forces (DESIGN 5.7): grasp matrix signs, statics, cone, solver plumbing."""
+"""Per-frame SOCP for real pseudo-forces (docs/design.md 5.7): grasp matrix signs, statics, cone, solver plumbing."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Procedural tools (DESIGN 5.1): contract and geometry of physics.tools.
+"""Procedural tools (docs/design.md 5.1): contract and geometry of physics.tools.
 
 Every expected number here is derived by hand from the builders' construction (the part boxes,
 prisms and 32-gons in physics/tools.py), not read back from the generator.
@@ -37,7 +37,7 @@ from physics.tools import (
 from schemas.params.tools import ToolsParams
 
 PARAMS = ToolsParams()
-PER_CATEGORY = 4  # DESIGN 5.1 default
+PER_CATEGORY = 4  # docs/design.md 5.1 default
 SEEDS = (11, 12, 13, 14)
 H = 1e-4  # normal probe offset (m)
 ARM = 0.004  # peeler arm cross-section, as in physics/tools.py (_ARM)

@@ -54,7 +54,7 @@ def test_label_prob_matches_the_plane_sdf_and_the_closed_form(labelled: tuple[Pa
 
 
 def test_label_force_follows_the_single_contact(labelled: tuple[Path, np.ndarray]) -> None:
-    """One 1 N contact straight up: the seed's labels S(d_i) ẑ, clipped, scaled so they add up to 1 N."""
+    """One 1 N contact straight up: the paper's labels S(d_i) ẑ, clipped, scaled so they add up to 1 N."""
     root, _ = labelled
     run_stage("label-prob")  # its sdf is label-force's own (the same Open3D call), stored
     run_stage("label-force")
@@ -72,6 +72,6 @@ def test_label_force_follows_the_single_contact(labelled: tuple[Path, np.ndarray
         assert on.sum() >= 2
         np.testing.assert_allclose(force[f][:, :2], 0.0, atol=1e-7)  # straight up, as the contact
         np.testing.assert_array_equal(force[f][~on], 0.0)
-        # the seed's spatial profile, times one scalar: 1 N over the seed's sum
+        # the paper's spatial profile, times one scalar: 1 N over the paper's sum
         np.testing.assert_allclose(force[f][on, 2], seed[f, on, 2] / seed[f, :, 2].sum(), rtol=1e-6)
-    assert seed[3, :, 2].sum() > 2.0  # the penetrating frame: the seed's labels would add up to over 2 N
+    assert seed[3, :, 2].sum() > 2.0  # the penetrating frame: the paper's labels would add up to over 2 N
