@@ -38,7 +38,8 @@ def prob_length_scale(half_gap: float = _PROB.half_gap, k: float = _PROB.k) -> f
 
 
 def contact_probability(sdf: np.ndarray, k: float = _PROB.k, half_gap: float = _PROB.half_gap) -> np.ndarray:
-    """c = exp(-(max(s, 0)/λ)^k): 1 when penetrating (s <= 0), 0.5 at a `half_gap` gap.
+    """c = exp(-(max(s, 0)/λ)^k): 1 when penetrating (s <= 0), 0.5 at a `half_gap` gap (the label's half
+    point, not the pads' half grasp thickness of physics.pads).
 
     Uses max(s, 0) = max(-d, 0) with d = -s; the paper's literal "d < 0 is penetration" would give
     c = 1 to every far point (see docs/paper-errata.md).

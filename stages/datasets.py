@@ -133,6 +133,7 @@ def splits(ctx: StageContext, source: Source) -> dict[str, np.ndarray]:
     """Episode splits of a source: the same for every variant and for evaluation."""
     p = ctx.params
     rng = item_rng(ctx.seed, "splits", 0 if source.kind == "sim" else 1)
+    # train.val_fraction sizes the *test* split (its name predates it; docs/decisions.md #28)
     if source.kind == "sim":
         return sim_splits(source.episode_tool, p.train.val_fraction, rng)
     return real_splits(source.episode_category, source.episode_table_z, p.episodes.table_heights,
