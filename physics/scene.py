@@ -3,7 +3,8 @@ config, episode specs and records, the drawing of episodes, and the kinematics; 
 pybullet.
 
 The tool is a free pybullet multibody (its hulls as fixed links); the hand is a rigid body integrated in
-numpy (physics.simulation, physics.coupling), with no collision, driven by Cartesian impedance toward the scripted targets of physics.tasks.
+numpy (physics.simulation, physics.coupling), with no collision, driven by Cartesian impedance toward the
+scripted targets of physics.tasks.
 Hand and tool are coupled only through the pad model (physics.pads): the same 6x6 stiffness K that the
 sensor reads, so the grasp wrench and the marker loads agree by construction.
 

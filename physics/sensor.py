@@ -58,7 +58,8 @@ _FILTERS = FilterParams()
 LOAD_FIELDS = ("pressure", "traction", "slip_velocity", "phase")
 
 
-def deformation_loads(pad: PadModel, delta: np.ndarray, delta_dot: np.ndarray, phase: np.ndarray) -> dict[str, np.ndarray]:
+def deformation_loads(pad: PadModel, delta: np.ndarray, delta_dot: np.ndarray,
+                      phase: np.ndarray) -> dict[str, np.ndarray]:
     """The loads of pads deformed by delta (T, 6) at the rate delta_dot: elastic pressure and traction, slip."""
     pressure, traction = pad.marker_loads(delta)
     return {"pressure": pressure, "traction": traction, "slip_velocity": pad.slip_velocity(delta_dot), "phase": phase}

@@ -159,7 +159,8 @@ def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
 
 def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator], effects: EffectChain) -> np.ndarray:
     record, session_t, rng = item
-    return measured_markers(SensorState.of_episode(record.t, session_t, record.frame_arrays(), record.pad, rng), effects)
+    state = SensorState.of_episode(record.t, session_t, record.frame_arrays(), record.pad, rng)
+    return measured_markers(state, effects)
 
 
 def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict) -> tuple[np.ndarray, np.ndarray]:

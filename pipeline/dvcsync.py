@@ -19,7 +19,8 @@ from ruamel.yaml import YAML
 
 from pipeline.registry import STAGES, VARIANTS, Stage, artifact
 
-PACKAGES = ("pipeline", "schemas", "stages", "physics", "learning", "report", "commands")  # = the import-linter root_packages
+# the project's packages: the import-linter contracts' root_packages (tests/test_architecture.py)
+PACKAGES = ("pipeline", "schemas", "stages", "physics", "learning", "report", "commands")
 WIRING = frozenset({"pipeline.registry", "pipeline.cli", "pipeline.dvcsync", "schemas.params"})
 HEADER = "# Generated from pipeline/registry.py by `scf dvc sync`; do not edit by hand.\n"
 
