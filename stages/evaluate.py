@@ -89,10 +89,11 @@ def _threshold(ctx: StageContext, variant: Variant) -> tuple[float | None, bool]
 
 
 def _header(p: EvaluateParams, threshold_header: str) -> list[str]:
-    """The top of tables.md: what a cell and a paired row mean, then the variants' decision thresholds."""
+    """The top of tables.md: what a cell and a paired row mean, then the variants' decision thresholds. ("the
+    seed's appendix table" is the paper's: output text, so it keeps its bytes; docs/decisions.md #29.)"""
     return ["# Contact-field evaluation", "",
             f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
-            f" table, every variant paired against `{REFERENCE}` over the same draws (the paper's appendix table):"
+            f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
             f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
             f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
             f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
