@@ -10,7 +10,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -18,6 +25,7 @@ stages:
       - schemas/tools.py
       - stages/__init__.py
       - stages/tools.py
+      - stages/tools_codec.py
     params:
       - seed
       - tools
@@ -33,6 +41,8 @@ stages:
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/session.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -40,7 +50,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -50,6 +67,7 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/simulate.py
+      - stages/tools_codec.py
       - artifacts/tools.zarr
     params:
       - seed
@@ -73,6 +91,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -80,7 +99,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -109,6 +135,7 @@ stages:
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -116,7 +143,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -141,11 +175,13 @@ stages:
       - physics/__init__.py
       - physics/coupling.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -153,7 +189,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -185,12 +228,15 @@ stages:
       - physics/effects/material.py
       - physics/effects/spatial.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/session.py
+      - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
       - physics/world.py
@@ -199,7 +245,14 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -214,6 +267,7 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/measure.py
+      - stages/recording.py
       - worlds
     params:
       - seed
@@ -242,12 +296,20 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/measurement.py
       - schemas/params/real.py
+      - schemas/params/sensor.py
       - stages/__init__.py
       - stages/calibrate.py
       - artifacts/real/calibration.zarr
@@ -272,18 +334,28 @@ stages:
       - physics/rotations.py
       - physics/sensor.py
       - physics/socp.py
+      - physics/socp_frame.py
+      - physics/socp_problem.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/measurement.py
       - schemas/params/labels.py
       - schemas/params/real.py
+      - schemas/params/sensor.py
       - schemas/real.py
       - stages/__init__.py
       - stages/label_real.py
@@ -314,6 +386,10 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/simulation.py
+      - physics/socp.py
+      - physics/socp_frame.py
+      - physics/socp_problem.py
       - physics/tasks.py
       - physics/tools.py
       - pipeline/__init__.py
@@ -321,15 +397,25 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/dynamics.py
       - schemas/measurement.py
+      - schemas/params/labels.py
+      - schemas/params/real.py
       - schemas/params/replay.py
       - schemas/params/scene.py
       - schemas/params/sensor.py
+      - schemas/real.py
       - schemas/replay.py
       - stages/__init__.py
       - stages/common.py
@@ -346,13 +432,10 @@ stages:
   diagnose:
     cmd: scf run stage diagnose
     deps:
-      - learning/__init__.py
-      - learning/report.py
       - physics/__init__.py
       - physics/diagnose/__init__.py
       - physics/diagnose/episodes.py
       - physics/diagnose/evidence.py
-      - physics/diagnose/figures.py
       - physics/diagnose/fit.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
@@ -369,7 +452,17 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - report/__init__.py
+      - report/diagnose_figures.py
+      - report/html.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -441,18 +534,27 @@ stages:
         - pipeline/errors.py
         - pipeline/params.py
         - pipeline/runtime.py
-        - pipeline/store.py
+        - pipeline/store/__init__.py
+        - pipeline/store/hashing.py
+        - pipeline/store/layout.py
+        - pipeline/store/locks.py
+        - pipeline/store/reading.py
+        - pipeline/store/staging.py
+        - pipeline/store/validation.py
+        - pipeline/store/writing.py
         - schemas/__init__.py
         - schemas/artifacts.py
         - schemas/base.py
         - schemas/dynamics.py
         - schemas/labels.py
         - schemas/measurement.py
+        - schemas/params/labels.py
         - schemas/params/scene.py
         - schemas/params/train.py
         - schemas/real.py
         - schemas/tactile.py
         - schemas/tools.py
+        - schemas/variants.py
         - stages/__init__.py
         - stages/datasets.py
         - stages/train.py
@@ -486,7 +588,6 @@ stages:
       - learning/metrics.py
       - learning/ops.py
       - learning/pointnet2.py
-      - learning/report.py
       - learning/samples.py
       - learning/splits.py
       - learning/train.py
@@ -501,7 +602,18 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - report/__init__.py
+      - report/figures.py
+      - report/html.py
+      - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -511,11 +623,13 @@ stages:
       - schemas/measurement.py
       - schemas/oracle.py
       - schemas/params/evaluate.py
+      - schemas/params/labels.py
       - schemas/params/scene.py
       - schemas/params/train.py
       - schemas/real.py
       - schemas/tactile.py
       - schemas/tools.py
+      - schemas/variants.py
       - stages/__init__.py
       - stages/datasets.py
       - stages/evaluate.py
@@ -552,7 +666,7 @@ stages:
     cmd: scf run stage report
     deps:
       - learning/__init__.py
-      - learning/report.py
+      - learning/metrics.py
       - physics/__init__.py
       - physics/rotations.py
       - pipeline/__init__.py
@@ -560,7 +674,17 @@ stages:
       - pipeline/errors.py
       - pipeline/params.py
       - pipeline/runtime.py
-      - pipeline/store.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - report/__init__.py
+      - report/figures.py
+      - report/html.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py

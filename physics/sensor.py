@@ -1,19 +1,19 @@
 """Sensor response of the two GelSight-Mini pads: loads -> marker field (u_x, u_y, e).
 
-Pipeline of one episode (DESIGN 5.3):
+Pipeline of one episode (docs/design.md 5.3):
 
     base linear model  u = tau / k_t, e = p / k_n          (pads.PadModel.markers_from_loads)
     -> gel-level effects, in list order                     (physics of the elastomer)
-    -> post-processing filters of the seed's appendix       (spatial Gaussian, Savitzky-Golay, phase smoothing)
+    -> post-processing filters of the paper's appendix       (spatial Gaussian, Savitzky-Golay, phase smoothing)
     -> camera-level effects, in list order                  (gain, drift, noise of the marker tracking)
 
 `SensorState` holds the inputs of one episode and the covariates the diagnose stage bins residuals by
-(DESIGN 8); they are computed once, cached and read-only. No I/O here.
+(docs/design.md 8); they are computed once, cached and read-only. No I/O here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -23,11 +23,10 @@ from scipy.ndimage import gaussian_filter
 from scipy.signal import savgol_filter
 
 from physics.pads import COLS, MARKERS, PADS, PITCH, ROWS, PadModel, marker_grid, marker_row_col
+from schemas.params.sensor import FilterParams
 
 if TYPE_CHECKING:
-    from pydantic import BaseModel
-
-    from physics.effects.base import Effect
+    from physics.effects.base import EffectChain
 
 PHASE_APPROACH, PHASE_CONTACT, PHASE_LIFT = 0, 1, 2
 
@@ -51,6 +50,19 @@ RATE_DEADBAND = 1e-3
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
+
+
+#: the filters' defaults are the params section's (schemas/params/sensor.py), stated once there
+_FILTERS = FilterParams()
+#: what a state reads of an episode besides its clocks, pad and generator
+LOAD_FIELDS = ("pressure", "traction", "slip_velocity", "phase")
+
+
+def deformation_loads(pad: PadModel, delta: np.ndarray, delta_dot: np.ndarray,
+                      phase: np.ndarray) -> dict[str, np.ndarray]:
+    """The loads of pads deformed by delta (T, 6) at the rate delta_dot: elastic pressure and traction, slip."""
+    pressure, traction = pad.marker_loads(delta)
+    return {"pressure": pressure, "traction": traction, "slip_velocity": pad.slip_velocity(delta_dot), "phase": phase}
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +103,13 @@ class SensorState:
             object.__setattr__(self, name, a)
         if n > 1 and not np.all(np.diff(self.t) > 0):
             raise ValueError("SensorState.t: expected strictly increasing times")
+
+    @classmethod
+    def of_episode(cls, t: np.ndarray, session_time: np.ndarray, loads: Mapping[str, np.ndarray], pad: PadModel,
+                   rng: np.random.Generator) -> SensorState:
+        """The one way to build a state: an episode's two clocks, its loads (any mapping holding LOAD_FIELDS:
+        an artifact's rows, `EpisodeRecord.frame_arrays()`, `deformation_loads`), its pad and generator."""
+        return cls(t=t, session_time=session_time, **{k: loads[k] for k in LOAD_FIELDS}, pad=pad, rng=rng)
 
     @property
     def frames(self) -> int:
@@ -183,7 +202,7 @@ class SensorState:
 
 
 def covariates(state: SensorState, mu: float = 1.0) -> dict[str, np.ndarray]:
-    """All covariates of DESIGN 8 broadcast to (T, 2, 63), keyed by `COVARIATE_NAMES`."""
+    """All covariates of docs/design.md 8 broadcast to (T, 2, 63), keyed by `COVARIATE_NAMES`."""
     shape = (state.frames, PADS, MARKERS)
     raw: dict[str, Any] = {
         "load": state.load,
@@ -201,17 +220,17 @@ def covariates(state: SensorState, mu: float = 1.0) -> dict[str, np.ndarray]:
 # --- filters -------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FilterConfig:
-    """Post-processing of the seed's appendix ("Tactile filtering and smoothing parameters").
+    """Post-processing of the paper's appendix ("Tactile filtering and smoothing parameters").
 
     spatial_sigma: Gaussian sigma in marker units (0 disables); savgol_window: odd window in frames
     (0 disables), clipped to the episode length; savgol_order: polynomial order; phase_smoothing: the
     pre/post-contact linear ramps.
     """
 
-    spatial_sigma: float = 0.25
-    savgol_window: int = 7
-    savgol_order: int = 1
-    phase_smoothing: bool = True
+    spatial_sigma: float = _FILTERS.spatial_sigma
+    savgol_window: int = _FILTERS.savgol_window
+    savgol_order: int = _FILTERS.savgol_order
+    phase_smoothing: bool = _FILTERS.phase_smoothing
 
     def __post_init__(self) -> None:
         if self.spatial_sigma < 0:
@@ -286,7 +305,7 @@ def apply_filters(markers: np.ndarray, state: SensorState, config: FilterConfig)
 
 # --- response ------------------------------------------------------------------------------------
 def apply_level(
-    field: np.ndarray, state: SensorState, effects: Sequence[tuple[Effect, BaseModel]], level: str
+    field: np.ndarray, state: SensorState, effects: EffectChain, level: str
 ) -> np.ndarray:
     """`field` through the effects of one level ("gel" or "camera"), in list order; others are skipped."""
     for effect, params in effects:
@@ -301,7 +320,7 @@ def apply_level(
     return field
 
 
-def gel_response(state: SensorState, effects: Sequence[tuple[Effect, BaseModel]] = ()) -> np.ndarray:
+def gel_response(state: SensorState, effects: EffectChain = ()) -> np.ndarray:
     """The gel's field (T, 2, 63, 3) before any post-processing: base model -> gel effects."""
     markers = state.pad.markers_from_loads(state.pressure, state.traction)
     return apply_level(markers, state, effects, "gel")
@@ -310,7 +329,7 @@ def gel_response(state: SensorState, effects: Sequence[tuple[Effect, BaseModel]]
 def observed_response(
     gel_field: np.ndarray,
     state: SensorState,
-    effects: Sequence[tuple[Effect, BaseModel]] = (),
+    effects: EffectChain = (),
     filters: FilterConfig | None = None,
 ) -> np.ndarray:
     """What is reported from a gel field: filters -> camera effects (the second half of `respond`)."""
@@ -320,7 +339,7 @@ def observed_response(
 
 def respond(
     state: SensorState,
-    effects: Sequence[tuple[Effect, BaseModel]] = (),
+    effects: EffectChain = (),
     filters: FilterConfig | None = None,
 ) -> np.ndarray:
     """Marker field (T, 2, 63, 3): base model -> gel effects -> filters -> camera effects."""
@@ -330,3 +349,11 @@ def respond(
 def tactile_wrench(markers: np.ndarray, pad: PadModel) -> np.ndarray:
     """Grasp wrench (..., 6) a rig infers from a marker field by the inverse linear model."""
     return pad.wrench_from_loads(*pad.loads_from_markers(markers))
+
+
+def respond_with_wrench(state: SensorState, effects: EffectChain = (),
+                        filters: FilterConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The marker field of `respond` and the grasp wrench a rig infers from it: the tactile and replay
+    stages' per-episode work (module level, so a dask worker can run it)."""
+    markers = respond(state, effects, filters)
+    return markers, tactile_wrench(markers, state.pad)

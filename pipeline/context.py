@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ import numpy as np
 import pipeline
 from pipeline.errors import SchemaError, UserError
 from pipeline.params import load_params
-from pipeline.registry import Stage, artifact, get_stage
+from pipeline.registry import ArtifactRef, Stage, artifact, get_stage
 from pipeline.runtime import item_rng
 from pipeline.store import (
     Artifact,
@@ -32,6 +33,7 @@ from pipeline.store import (
 from schemas.params import Params
 
 ARTIFACTS_DIR = "artifacts"
+_KIND_WORDS = {"zarr": "zarr", "json": "JSON", "file": "file", "dir": "directory"}
 
 
 @dataclass
@@ -48,6 +50,7 @@ class StageContext:
     options: dict[str, Any] = field(default_factory=dict)  # run-time options from the CLI (e.g. device)
     notes: dict[str, Any] = field(default_factory=dict)  # what the run skipped or flagged, for the provenance
     pins: dict[str, FileLock] = field(default_factory=dict)  # shared locks on the inputs read, held to the end
+    streams: Mapping[str, int] = field(default_factory=dict)  # the stage module's RNG_STREAMS (see `rng`)
 
     def unpin(self) -> None:
         for lock in self.pins.values():
@@ -66,16 +69,37 @@ class StageContext:
     def seed(self) -> int:
         return self.params.seed
 
-    def rng(self, index: int) -> np.random.Generator:
-        return item_rng(self.seed, self.stage.name, index)
+    def rng(self, stream: int | str, index: int = 0) -> np.random.Generator:
+        """A generator of the stage's family (`item_rng(seed, stage, i)`): ctx.rng(e) is item e of a per-item
+        stream (episode e, tool i); ctx.rng("name", i) is item i of a stream the stage module names in its
+        RNG_STREAMS table (name -> first index), so a draw says what it is for and each keeps its bytes."""
+        if isinstance(stream, str):
+            if stream not in self.streams:
+                raise RuntimeError(f"stage {self.stage.name}: no random stream {stream!r} in {self.stage.module}."
+                                   f"RNG_STREAMS (it has: {', '.join(self.streams) or 'none'})")
+            stream = self.streams[stream] + index
+        elif index:
+            raise TypeError("ctx.rng(i) takes one index; a second is for a named stream")
+        return item_rng(self.seed, self.stage.name, stream)
 
     def read(self, key: str) -> Artifact:
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
         ref = artifact(key)
         if ref.spec is None:
             raise RuntimeError(f"{key} is not a zarr artifact")
-        return open_artifact(self._input(key), ref.spec)
+        return open_artifact(self._declared_input(key), ref.spec)
+
+    def _declared_input(self, key: str) -> Path:
+        """The one guard of every read: the stage must declare what it reads (then `_input`)."""
+        if key not in self.stage.inputs:
+            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
+        return self._input(key)
+
+    def _declared_output(self, key: str, kind: str) -> ArtifactRef:
+        """The one guard of every write: the stage must declare the output, of this kind."""
+        ref = artifact(key)
+        if key not in self.stage.outputs or ref.kind != kind:
+            raise RuntimeError(f"stage {self.stage.name} does not declare the {_KIND_WORDS[kind]} output {key!r}")
+        return ref
 
     def _input(self, key: str, variant: str | None = None) -> Path:
         """Check an input exists and record its content hash for the provenance."""
@@ -100,20 +124,15 @@ class StageContext:
 
     def read_text(self, key: str) -> str:
         """A plain-file input (e.g. a markdown table)."""
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        return self._input(key).read_text()
+        return self._declared_input(key).read_text()
 
     def read_dir(self, key: str) -> Path:
         """A directory input (its content hash goes into the provenance)."""
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        return self._input(key)
+        return self._declared_input(key)
 
     def output_dir(self, key: str) -> Path:
         """A directory output, built in staging and committed with the rest."""
-        if key not in self.stage.outputs or artifact(key).kind != "dir":
-            raise RuntimeError(f"stage {self.stage.name} does not declare the directory output {key!r}")
+        self._declared_output(key, "dir")
         path = self.staging.path_for(self.root / self.stage.path(key))
         path.mkdir(parents=True)
         self.directories[key] = path
@@ -121,9 +140,7 @@ class StageContext:
 
     def read_json(self, key: str) -> dict[str, Any]:
         """A JSON artifact input (its content hash goes into the provenance like any other input)."""
-        if key not in self.stage.inputs:
-            raise RuntimeError(f"stage {self.stage.name} reads {key!r} but does not declare it as an input")
-        return json.loads(self._input(key).read_text())
+        return json.loads(self._declared_input(key).read_text())
 
     def read_variant_json(self, key: str, variant: str) -> dict[str, Any]:
         return json.loads(self.read_variant_dir(key, variant).read_text())
@@ -132,24 +149,20 @@ class StageContext:
         """A JSON artifact output; written with the provenance under `scf` when the stage commits —
         except metrics, which stay flat numbers for `dvc metrics` (their provenance is in the stage's
         other outputs)."""
-        if key not in self.stage.outputs or artifact(key).kind != "json":
-            raise RuntimeError(f"stage {self.stage.name} does not declare the JSON output {key!r}")
+        self._declared_output(key, "json")
         self.documents[key] = document
 
     def output_file(self, key: str) -> Path:
         """A plain file output (e.g. a markdown table), built in staging and committed with the rest."""
-        if key not in self.stage.outputs or artifact(key).kind != "file":
-            raise RuntimeError(f"stage {self.stage.name} does not declare the file output {key!r}")
+        self._declared_output(key, "file")
         path = self.staging.path_for(self.root / self.stage.path(key))
         self.directories[key] = path
         return path
 
     def writer(self, key: str) -> ArtifactWriter:
-        if key not in self.stage.outputs:
-            raise RuntimeError(f"stage {self.stage.name} writes {key!r} but does not declare it as an output")
-        ref = artifact(key)
+        ref = self._declared_output(key, "zarr")
         if ref.spec is None:
-            raise RuntimeError(f"{key} is not a zarr artifact; use write_json or output_dir")
+            raise RuntimeError(f"{key} is a zarr artifact without a schema (pipeline/registry.py)")
         w = ArtifactWriter(self.staging.path_for(self.root / self.stage.path(key)), ref.spec)
         self.writers[key] = w
         return w
@@ -197,7 +210,7 @@ def _run_locked(stage: Stage, params: Params, params_path: Path, root: Path, art
     run = stage.run_function()
     staging = Staging(artifacts_dir, stage.run_name.replace("@", "-"))
     ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
-                       options=dict(options or {}))
+                       options=dict(options or {}), streams=stage.rng_streams())
     try:
         run(ctx)
         for key in stage.outputs:

@@ -8,12 +8,13 @@ torch or open3d.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Literal
 
 from pipeline.errors import UserError
 from schemas.artifacts import ArtifactSpec
+from schemas.variants import INIT_FROM, VARIANTS
 
 if TYPE_CHECKING:
     from pipeline.context import StageContext
@@ -71,8 +72,12 @@ class Stage:
     def run_function(self) -> Callable[[StageContext], None]:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
 
+    def rng_streams(self) -> Mapping[str, int]:
+        """The module's named random streams, RNG_STREAMS: name -> the first item index of the stage's
+        generators it takes (StageContext.rng); none by default."""
+        return getattr(importlib.import_module(self.module), "RNG_STREAMS", {})  # type: ignore[no-any-return]
 
-VARIANTS = ("aligned", "sim-only", "real-only", "no-tactile", "no-prob", "bce", "tactile-2d", "ncf")
+
 
 ARTIFACTS: dict[str, ArtifactRef] = {
     a.key: a
@@ -125,7 +130,7 @@ STAGES: tuple[Stage, ...] = (
         sections=("sensor",),
         inputs=("dynamics",),
         outputs=("tactile",),
-        description="GelSight marker field from the pad loads: base model, effects, seed filters",
+        description="GelSight marker field from the pad loads: base model, effects, paper's filters",
     ),
     Stage(
         name="label-prob",
@@ -195,7 +200,7 @@ STAGES: tuple[Stage, ...] = (
         plots=("curves",),
         description="contact-field model, one variant per run: sim pre-training, real alignment",
         variants=VARIANTS,
-        variant_inputs={"aligned": ("sim-only",)},
+        variant_inputs={v: (src,) for v, src in INIT_FROM.items()},  # a variant reads the model it starts from
     ),
     Stage(
         name="evaluate",

@@ -2,25 +2,19 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from typing import ClassVar
 
 import numpy as np
 
-from physics.scene import (
-    EpisodeRanges,
-    EpisodeRecord,
-    EpisodeSpec,
-    SceneConfig,
-    SimulationUnstable,
-    simulate_episode,
-)
-from physics.tools import ConvexPart, ToolGeometry
+from physics.scene import EpisodeRanges, EpisodeRecord, EpisodeSpec, SceneConfig, SimulationUnstable
+from physics.simulation import simulate_episode
+from physics.tools import ToolGeometry
 from pipeline.errors import UserError
 from pipeline.store import Artifact, RowReader
+from schemas.base import config_from
 from schemas.params.scene import SceneParams
 
-SESSION_GAP = 1.0  # s between episodes on the session clock
 
 
 def episode_slices(dyn: Artifact) -> Iterator[tuple[int, slice]]:
@@ -57,34 +51,6 @@ class ContactReader:
         return {"offsets": off - lo, **{k: r.read(lo, hi) for k, r in self.rows.items()}}
 
 
-def tool_geometry(tools: Artifact, i: int) -> ToolGeometry:
-    """Rebuild tool `i` of tools.zarr as the domain object the simulator takes."""
-    names = tools.attrs["part_names"]
-    cats = tools.attrs["category_names"]
-    dims = {n: float(v) for n, v in zip(tools.attrs["dim_names"], tools.numpy("dims")[i], strict=True) if np.isfinite(v)}
-    hull_lo, hull_hi = tools.numpy("hull_offsets")[i : i + 2]
-    hv_off = tools.numpy("hull_vertex_offsets")
-    hulls = tuple(
-        ConvexPart(names[int(tools.numpy("hull_part")[h])], tools.numpy("hull_vertices")[hv_off[h] : hv_off[h + 1]])
-        for h in range(int(hull_lo), int(hull_hi))
-    )
-    return ToolGeometry(
-        category=cats[int(tools.numpy("category")[i])],
-        dims=dims,
-        vertices=tools.ragged("vertex_offsets", "vertices", i),
-        faces=tools.ragged("face_offsets", "faces", i).astype(np.int64),
-        hulls=hulls,
-        points=tools.numpy("points")[i].astype(np.float64),
-        normals=tools.numpy("normals")[i].astype(np.float64),
-        part=tools.numpy("part")[i].astype(np.int64),
-        mass=float(tools.numpy("mass")[i]),
-        com=tools.numpy("com")[i],
-        inertia=tools.numpy("inertia")[i],
-        grasp_pose=tools.numpy("grasp_pose")[i],
-        grasp_half_gap=float(tools.numpy("grasp_half_gap")[i]),
-    )
-
-
 def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
     """One episode on a worker; an unstable one is a clear error naming it, not a traceback."""
     tool, spec = item
@@ -99,25 +65,4 @@ def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> Episod
 
 def scene_config(p: SceneParams) -> SceneConfig:
     """The physics scene config of a params section (the stage's params, or a world's own)."""
-    return SceneConfig(**p.model_dump(exclude={"ranges"}), ranges=EpisodeRanges(**p.ranges.model_dump()))
-
-
-def session_clock(records: Iterable[EpisodeRecord], record_hz: float) -> Iterator[tuple[EpisodeRecord, np.ndarray]]:
-    """Each record with its times on one session clock: episodes back to back, SESSION_GAP apart (lazy)."""
-    start = 0.0
-    for r in records:
-        yield r, r.t + start
-        start += r.n_frames / record_hz + SESSION_GAP
-
-
-def session_times(records: list[EpisodeRecord], record_hz: float) -> list[np.ndarray]:
-    return [t for _, t in session_clock(records, record_hz)]
-
-
-def concat_offsets(parts: list[np.ndarray]) -> np.ndarray:
-    """Join per-episode ragged offsets (each starting at 0) into one offsets array over all frames."""
-    out, base = [np.zeros(1, dtype=np.int64)], 0
-    for off in parts:
-        out.append(np.asarray(off[1:], dtype=np.int64) + base)
-        base += int(off[-1])
-    return np.concatenate(out)
+    return config_from(SceneConfig, p, ranges=config_from(EpisodeRanges, p.ranges))

@@ -1,4 +1,4 @@
-"""Stage `diagnose`: measured vs replayed markers — where the model fails and which effect is missing (DESIGN 8)."""
+"""Stage `diagnose`: measured vs replayed markers — where the model fails and which effect is missing (docs/design.md 8)."""
 
 from __future__ import annotations
 
@@ -6,14 +6,15 @@ from typing import Any
 
 import numpy as np
 
-from learning.report import standalone_html
 from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
-from physics.diagnose.figures import grid_figure, quiver_figure, steps_figure, where_figure
 from physics.pads import PadModel
-from physics.sensor import SensorState
+from physics.sensor import LOAD_FIELDS, SensorState
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
+from report.diagnose_figures import grid_figure, quiver_figure, steps_figure, where_figure
+from report.html import standalone_html
+from schemas.base import config_from
 from stages.sensor_setup import replay_filters, sensor_effects
 
 
@@ -28,15 +29,13 @@ def episodes(ctx: StageContext) -> list[Episode]:
     tool_cat = m.numpy("tool_category")
     ep_tool = m.numpy("episode_tool")
     t, markers = m.numpy("t"), m.numpy("markers")
-    arrays = {k: r.numpy(k) for k in ("pressure", "traction", "slip_velocity", "phase")}
+    arrays = {k: r.numpy(k) for k in LOAD_FIELDS}
     offsets = m.numpy("frame_offsets")
     out = []
     for e in range(len(offsets) - 1):
         frames = slice(int(offsets[e]), int(offsets[e + 1]))
-        state = SensorState(t=t[frames] - t[frames][0], session_time=t[frames],
-                            pressure=arrays["pressure"][frames], traction=arrays["traction"][frames],
-                            slip_velocity=arrays["slip_velocity"][frames], phase=arrays["phase"][frames],
-                            pad=PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), rng=ctx.rng(e))
+        state = SensorState.of_episode(t[frames] - t[frames][0], t[frames], {k: a[frames] for k, a in arrays.items()},
+                                       PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), ctx.rng(e))
         out.append(Episode(state, markers[frames], category=str(cats[int(tool_cat[ep_tool[e]])]), name=f"episode {e}"))
     return out
 
@@ -76,9 +75,7 @@ def write_plots(ctx: StageContext, d: Diagnosis, worst: int) -> None:
 def run(ctx: StageContext) -> None:
     p = ctx.params.diagnose
     registry, current = sensor_effects(ctx)
-    cfg = DiagnoseConfig(folds=p.folds, alpha=p.alpha, min_gain=p.min_gain, collinear=p.collinear, close=p.close,
-                         max_steps=p.max_steps, bins=p.bins, max_evals=p.max_evals, bootstrap=p.bootstrap,
-                         mu=p.mu, seed=ctx.seed)
+    cfg = config_from(DiagnoseConfig, p, seed=ctx.seed)
     try:
         d = diagnose_run(episodes(ctx), current, registry, replay_filters(ctx), cfg, mapper=map_items)
     except ValueError as exc:

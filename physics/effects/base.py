@@ -1,6 +1,6 @@
 """The interface of a sensor-response effect, and how to write one.
 
-An effect is one physical term of the tactile response (DESIGN 5.3): a class with a kebab-case `name`,
+An effect is one physical term of the tactile response (docs/design.md 5.3): a class with a kebab-case `name`,
 a `level` ("gel" or "camera"), a one-line `signature` (which covariate its residual follows), the
 `covariates` it is binned by (names from `physics.sensor.COVARIATE_NAMES`), a pydantic `Params` model
 whose fields carry physical bounds, and a pure `apply(field, state, params)`.
@@ -43,7 +43,8 @@ from __future__ import annotations
 import inspect
 import re
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple, TypeAlias
 
 import annotated_types as at
 import numpy as np
@@ -198,3 +199,15 @@ def expected_text(row: dict[str, Any]) -> str:
         parts.append(f"{'<' if row['upper_strict'] else '≤'} {_fmt(row['upper'])}")
     text = " ".join(parts) if len(parts) > 1 else f"a {row['type']}"
     return f"{text} ({row['unit']})" if row["unit"] not in ("", "1") else text
+
+
+class Applied(NamedTuple):
+    """One link of an effect chain: an effect with its validated params (unpacks as `effect, params`)."""
+
+    effect: Effect
+    params: BaseModel
+
+
+#: the effects a sensor applies, in order: what `physics.effects.resolve` returns and `physics.sensor.respond`
+#: takes (the gel's effects act before the filters, the camera's after, each level in chain order)
+EffectChain: TypeAlias = Sequence[Applied]
