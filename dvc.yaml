@@ -515,6 +515,7 @@ stages:
       deps:
         - learning/__init__.py
         - learning/data.py
+        - learning/force_gain.py
         - learning/losses.py
         - learning/metrics.py
         - learning/ops.py
