@@ -43,7 +43,7 @@ TERMS = ("prob", "mag", "dir", "total")
 @dataclass(frozen=True)
 class OptimConfig:
     lr: float = 1e-4
-    weight_decay: float = 1e-2  # AdamW's default; the seed does not give one
+    weight_decay: float = 1e-2  # AdamW's default; the paper does not give one
     plateau_patience: int = 10
     plateau_factor: float = 0.5
     min_lr: float = 0.0

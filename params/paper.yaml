@@ -1,4 +1,4 @@
-# The seed's scale: 300 tools (100 per category), ~320 000 sim frames (9 episodes per tool of ~120 frames),
+# The paper's scale: 300 tools (100 per category), ~320 000 sim frames (9 episodes per tool of ~120 frames),
 # batch 320 / 128, 400 + 60 epochs. Everything else as params.yaml. See docs/scaling.md.
 seed: 0
 tools:

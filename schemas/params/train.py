@@ -1,4 +1,4 @@
-"""Params section `train`: the two-stage schedule (seed appendix table), sized for the demo by default.
+"""Params section `train`: the two-stage schedule (the paper's appendix table), sized for the demo by default.
 
 Paper scale (params/paper.yaml): 400 + 60 epochs, batch 320 / 128, every frame.
 """
@@ -38,7 +38,9 @@ class TrainParams(StrictModel):
     rehearsal_frames: int = Field(64, ge=0, le=10_000_000, description=(
         "sim training frames mixed into a pre-trained model's real stage, so the categories the real set lacks "
         "stay learned (docs/decisions.md); 0: the paper's pure fine-tune"))
-    val_fraction: float = Field(0.2, ge=0.0, le=0.5, description="episodes held out for validation")
+    val_fraction: float = Field(0.2, ge=0.0, le=0.5, description=(
+        "the test split: this fraction of the sim tools (of every category) and of the real scraper episodes at "
+        "the training heights (the name is the historical one, docs/decisions.md #28)"))
     jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the seed's 0.01 exceeds the 5 mm contact scale")
     tactile_noise: float = Field(0.001, ge=0.0, le=1.0, description="noise on marker features (mm)")
     env_points: int = Field(512, ge=16, le=4096)
