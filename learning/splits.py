@@ -36,14 +36,21 @@ def held_out_groups(groups: np.ndarray, fraction: float, rng: np.random.Generato
     over all groups at once."""
     groups = np.asarray(groups)
     by_stratum = [np.unique(groups[np.asarray(strata) == s]) for s in np.unique(strata)] if strata is not None else []
-    if not any(len(names) > 1 for names in by_stratum):
-        by_stratum = [np.unique(groups)]
-        n = len(by_stratum[0])
-        counts = [(max(1, int(round(fraction * n))) if at_least_one else int(round(fraction * n))) if n > 1 else 0]
+    if any(len(names) > 1 for names in by_stratum):
+        counts = [_count(len(names), fraction, at_least_one=fraction > 0) for names in by_stratum]
     else:
-        counts = [max(1, int(round(fraction * len(n)))) if len(n) > 1 and fraction > 0 else 0 for n in by_stratum]
+        by_stratum = [np.unique(groups)]
+        counts = [_count(len(by_stratum[0]), fraction, at_least_one)]
     held = [rng.permutation(names)[:n] for names, n in zip(by_stratum, counts, strict=True)]
     return np.sort(np.concatenate(held))
+
+
+def _count(n: int, fraction: float, at_least_one: bool) -> int:
+    """round(fraction * n) of n groups (at least one when at_least_one); none of a single group."""
+    if n <= 1:
+        return 0
+    k = int(round(fraction * n))
+    return max(1, k) if at_least_one else k
 
 
 def real_splits(

@@ -82,29 +82,24 @@ class _Warmup:
 
     def __init__(self, opt: torch.optim.Optimizer, steps: int,
                  after_step: Callable[[int], None] | None = None) -> None:
-        self.opt, self.steps, self.done, self.count = opt, steps, 0, 0
-        self.after_step = after_step
+        self.opt, self.steps, self.count, self.after_step = opt, steps, 0, after_step
 
     def step(self) -> None:
         """Run one optimizer step at the warm-up lr (the scheduler's own lr is restored after), then
         the after_step hook with the step's index."""
-        self._step()
+        if self.count >= self.steps:
+            self.opt.step()
+        else:
+            frac = (self.count + 1) / self.steps
+            base = [g["lr"] for g in self.opt.param_groups]
+            for g in self.opt.param_groups:
+                g["lr"] *= frac
+            self.opt.step()
+            for g, lr in zip(self.opt.param_groups, base, strict=True):
+                g["lr"] = lr
         if self.after_step is not None:
             self.after_step(self.count)
         self.count += 1
-
-    def _step(self) -> None:
-        if self.done >= self.steps:
-            self.opt.step()
-            return
-        frac = (self.done + 1) / self.steps
-        base = [g["lr"] for g in self.opt.param_groups]
-        for g in self.opt.param_groups:
-            g["lr"] *= frac
-        self.opt.step()
-        for g, lr in zip(self.opt.param_groups, base, strict=True):
-            g["lr"] = lr
-        self.done += 1
 
 
 class _WeightAverage:
@@ -119,7 +114,7 @@ class _WeightAverage:
         self.avg = torch.optim.swa_utils.AveragedModel(model) if start is not None else None
 
     def update(self, step: int) -> None:
-        if self.avg is not None and self.start is not None and step >= self.start:
+        if self.avg is not None and step >= self.start:  # type: ignore[operator]
             self.avg.update_parameters(self.model)
 
     @torch.no_grad()
