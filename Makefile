@@ -37,10 +37,11 @@ endif
 
 # The exact versions of requirements.lock (pip, with pip's own index configuration: torch is the CPU build
 # 2.13.0+cpu), then the project itself without resolving anything again (setuptools comes from the lock).
+# --no-compile: pip would byte-compile all 2 GB of it (a minute of setup); Python compiles what is imported.
 $(STAMP): pyproject.toml $(LOCK)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q "pip==$(PIP_VERSION)"
-	$(BIN)/python -m pip install -q -r $(LOCK)
+	$(BIN)/python -m pip install -q --no-compile -r $(LOCK)
 	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
 

@@ -8,6 +8,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -48,6 +49,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -97,6 +99,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -141,6 +144,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -187,6 +191,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -243,6 +248,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -294,6 +300,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -339,6 +346,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -395,6 +403,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -450,6 +459,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -533,6 +543,7 @@ stages:
         - pipeline/__init__.py
         - pipeline/context.py
         - pipeline/errors.py
+        - pipeline/memory.py
         - pipeline/params.py
         - pipeline/runtime.py
         - pipeline/store/__init__.py
@@ -601,6 +612,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py
@@ -673,6 +685,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
+      - pipeline/memory.py
       - pipeline/params.py
       - pipeline/runtime.py
       - pipeline/store/__init__.py

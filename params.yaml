@@ -133,7 +133,7 @@ train:
     average: 0.0
   scratch_lr: 0.0005
   scratch_epochs: 4
-  rehearsal_frames: 64
+  rehearsal_frames: 128
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001

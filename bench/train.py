@@ -7,7 +7,8 @@ Rows (each a ratio measured in this run, on the same 32 default-sized samples of
   MSE (target >= 0.9: the loader and the loss cost little beside the network).
 - `train vs reference`: the same step against the path the stage took before (`train[reference]`: amax pooling,
   indices recomputed for every augmented sample by the old farthest point sampling, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
-  NaN-filled buffers of deterministic mode), target >= 3.
+  NaN-filled buffers of deterministic mode, glibc's default allocator: measured in a fresh process of its own,
+  since the stage's processes now keep freed memory, pipeline/memory.py), target >= 3.
 - `train cuda (batch 32)`: the stage's step on a GPU against bare torch there; skipped with its
   reason on a machine without CUDA.
 The breakdown (`breakdown_s` in bench/out/train.json) times each part of the stage's step once per
@@ -17,13 +18,17 @@ repeat: indices (what the reference pays per step), augmentation, collation, for
 from __future__ import annotations
 
 import contextlib
+import json
+import subprocess
+import sys
 import time
+from pathlib import Path
 from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
-from bench._common import compare, row
+from bench._common import Timing, compare, row
 
 BATCH = 32
 
@@ -213,12 +218,34 @@ def _cuda_row() -> tuple[dict[str, Any] | None, str]:
         torch.cuda.get_device_name(0)
 
 
+def reference_timing() -> dict[str, Any]:
+    """The reference step's timing (`train[reference]`), in this process as it is (call it in a fresh one)."""
+    from learning.data import Augment
+
+    ref_net, ref_model, ref_base, ref_opt, _ = _setup("cpu")
+    _conv_layout(ref_model)
+    with _training_mode(1, True), _reference_indices():
+        reference = _stage_step(ref_model, ref_opt, ref_base, Augment.stage1(), np.random.default_rng(1), ref_net, True)
+        t_ref, _ = compare(reference, lambda: None, repeats=3, min_time=0.5)
+    return t_ref.as_dict()
+
+
+def _reference_in_fresh_process() -> Timing:
+    code = "import json; from bench.train import reference_timing; print(json.dumps(reference_timing()))"
+    res = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parent.parent,
+                         capture_output=True, text=True, check=True)
+    d = json.loads(res.stdout.strip().splitlines()[-1])
+    return Timing(d["wall_s"], d["cpu_s"], d["repeats"], d["calls_per_repeat"], tuple(d["wall_samples_s"]))
+
+
 def run() -> dict[str, Any]:
     import torch
 
     from learning.data import Augment
+    from pipeline.memory import retain_freed_memory
     from schemas.params import Params
 
+    retain_freed_memory()  # as every stage process does
     threads = torch.get_num_threads()  # the stage's default (train.threads: 0)
     aug = Augment.stage1()
     net, model, base, opt, fixed = _setup("cpu")
@@ -229,11 +256,7 @@ def run() -> dict[str, Any]:
         # the indices the reference recomputes each step, timed once per repeat in the current layout
         _stage_step(model, opt, base, aug, np.random.default_rng(2), net, True, parts=parts)()
 
-    ref_net, ref_model, ref_base, ref_opt, _ = _setup("cpu")
-    _conv_layout(ref_model)
-    with _training_mode(1, True), _reference_indices():
-        reference = _stage_step(ref_model, ref_opt, ref_base, aug, np.random.default_rng(1), ref_net, True)
-        t_ref, _ = compare(reference, lambda: None, repeats=3, min_time=0.5)
+    t_ref = _reference_in_fresh_process()
 
     sps, sps_raw, sps_ref = BATCH / t_ours.wall, BATCH / t_raw.wall, BATCH / t_ref.wall
     rows = [row("train (batch 32)", "samples/s", sps, sps_raw, target=0.9),

@@ -17,6 +17,7 @@ import numpy as np
 
 import pipeline
 from pipeline.errors import SchemaError, UserError
+from pipeline.memory import retain_freed_memory
 from pipeline.params import load_params
 from pipeline.registry import ArtifactRef, Stage, artifact, get_stage
 from pipeline.runtime import item_rng
@@ -187,6 +188,7 @@ def run_stage(
 ) -> list[Path]:
     """Run one stage now; returns the committed output paths."""
     stage = get_stage(name)
+    retain_freed_memory()  # a stage is a short process with a repeating footprint (pipeline/memory.py)
     root = Path(root).resolve()
     params_path = Path(params_path) if Path(params_path).is_absolute() else root / params_path
     params = load_params(params_path)

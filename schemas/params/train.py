@@ -35,7 +35,7 @@ class TrainParams(StrictModel):
                                         warmup_steps=4)
     scratch_lr: float | None = Field(5e-4, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")
     scratch_epochs: int | None = Field(4, ge=0, le=10_000, description="epochs of a real stage trained from scratch; null: sim.epochs")
-    rehearsal_frames: int = Field(64, ge=0, le=10_000_000, description=(
+    rehearsal_frames: int = Field(128, ge=0, le=10_000_000, description=(
         "sim training frames mixed into a pre-trained model's real stage, so the categories the real set lacks "
         "stay learned (docs/decisions.md); 0: the paper's pure fine-tune"))
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description=(
