@@ -526,6 +526,7 @@ stages:
         - learning/__init__.py
         - learning/data.py
         - learning/force_gain.py
+        - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
         - learning/ops.py
@@ -596,6 +597,7 @@ stages:
       - learning/__init__.py
       - learning/data.py
       - learning/evaluation.py
+      - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
       - learning/ops.py

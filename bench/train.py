@@ -6,7 +6,7 @@ Rows (each a ratio measured in this run, on the same 32 default-sized samples of
   bare torch forward + backward + AdamW of the same model on an already collated batch with a plain
   MSE (target >= 0.9: the loader and the loss cost little beside the network).
 - `train vs reference`: the same step against the path the stage took before (`train[reference]`: amax pooling,
-  indices recomputed for every augmented sample by the old farthest point sampling, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
+  indices recomputed for every augmented sample by the old farthest point sampling and the torch-op ball query, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
   NaN-filled buffers of deterministic mode, glibc's default allocator: measured in a fresh process of its own,
   since the stage's processes now keep freed memory, pipeline/memory.py), target >= 3.
 - `train cuda (batch 32)`: the stage's step on a GPU against bare torch there; skipped with its
@@ -85,11 +85,13 @@ def _reference_fps(xyz: Any, m: int) -> Any:
 def _reference_indices() -> Iterator[None]:
     from learning import ops
 
-    saved, ops.farthest_point_sample = ops.farthest_point_sample, _reference_fps  # type: ignore[assignment]
+    saved = ops.farthest_point_sample, ops.ball_query
+    # the old sampling, and the ball query in torch ops (the stage's own now runs compiled, learning/kernels.py)
+    ops.farthest_point_sample, ops.ball_query = _reference_fps, ops._ball_query_tensor  # type: ignore[assignment]
     try:
         yield
     finally:
-        ops.farthest_point_sample = saved
+        ops.farthest_point_sample, ops.ball_query = saved
 
 
 def _conv_layout(model: Any) -> None:

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from learning import kernels
+
 if TYPE_CHECKING:
     from learning.pointnet2 import NetConfig
 
@@ -64,6 +66,14 @@ def farthest_point_sample(xyz: torch.Tensor, m: int) -> torch.Tensor:
     b, n, _ = xyz.shape
     if m > n:
         raise ValueError(f"farthest_point_sample: cannot pick {m} of {n} points")
+    if xyz.device.type == "cpu":  # compiled, a cloud per core: the same picks (tests/learning/test_ops.py)
+        return torch.from_numpy(kernels.farthest_point_sample(xyz.contiguous().numpy(), m))
+    return _farthest_point_sample_tensor(xyz, m)
+
+
+def _farthest_point_sample_tensor(xyz: torch.Tensor, m: int) -> torch.Tensor:
+    """farthest_point_sample in torch ops, for tensors off the CPU."""
+    b, n, _ = xyz.shape
     planes = xyz.permute(2, 0, 1).contiguous()  # (3, B, N)
     x, y, z = planes
     batch = torch.arange(b, device=xyz.device)
@@ -87,8 +97,20 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor, new_xyz: torch.Te
     Each group holds the first-by-index points with d^2 <= radius^2, padded with the first hit; an
     empty ball (a centre that is not itself a point) falls back to the centre's nearest point.
     """
+    if xyz.device.type == "cpu":  # compiled: no (B, M, N) distance matrix to sort, the same groups
+        pts = xyz.contiguous().numpy()  # the bound in the points' dtype, as torch compares with a scalar
+        return torch.from_numpy(kernels.ball_query(pts.dtype.type(radius * radius), nsample, pts,
+                                                   new_xyz.contiguous().numpy().astype(pts.dtype)))
+    return _ball_query_tensor(radius, nsample, xyz, new_xyz)
+
+
+def _ball_query_tensor(radius: float, nsample: int, xyz: torch.Tensor, new_xyz: torch.Tensor) -> torch.Tensor:
+    """ball_query in torch ops, for tensors off the CPU: the kernel's arithmetic (direct differences, so
+    a point on the boundary falls on the same side in both)."""
     n = xyz.shape[1]
-    d2 = square_distance(new_xyz, xyz)  # (B, M, N)
+    c, q = new_xyz.unsqueeze(2), xyz.unsqueeze(1)  # (B, M, 1, 3), (B, 1, N, 3)
+    dx, dy, dz = (q[..., i] - c[..., i] for i in range(3))
+    d2 = dx * dx + dy * dy + dz * dz  # (B, M, N)
     inside = d2 <= radius * radius
     ar = torch.arange(n, device=xyz.device, dtype=torch.int32)  # int32 keys: a cheaper top-k than int64
     # outside points get the sentinel n, so the k smallest keys are the first k inside points

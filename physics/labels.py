@@ -12,15 +12,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import open3d as o3d
 import trimesh
 
 from physics.environment import Environment
 from physics.rotations import quat_to_matrix
 from schemas.params.labels import LabelForceParams, LabelProbParams
+
+if TYPE_CHECKING:  # imported where an SDF is built: train and evaluate read labels, they build none (0.5 s)
+    import open3d as o3d
 
 #: the labels' defaults are the params section's (schemas/params/labels.py), stated once there
 _PROB, _FORCE = LabelProbParams(), LabelForceParams()
@@ -93,6 +95,8 @@ class EnvironmentSDF:
         self._scene = self._build()
 
     def _build(self) -> o3d.t.geometry.RaycastingScene:
+        import open3d as o3d
+
         scene = o3d.t.geometry.RaycastingScene()
         for v, f in zip(self._vertices, self._triangles, strict=True):
             scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
@@ -112,6 +116,8 @@ class EnvironmentSDF:
         lead = pts.shape[:-1]
         if pts.size == 0:
             return np.zeros(lead, dtype=np.float64)
+        import open3d as o3d
+
         # Open3D wants a float32 tensor with >= 2 dims; flatten so a single point also works.
         q = o3d.core.Tensor(np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float32))
         s = self._scene.compute_signed_distance(q, nthreads=self.nthreads, nsamples=self.nsamples)

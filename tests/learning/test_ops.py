@@ -77,6 +77,24 @@ def test_ball_query_matches_brute_force_on_random_clouds() -> None:
             assert list(g[b, m]) == want
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_compiled_index_ops_equal_the_tensor_ops(dtype: torch.dtype) -> None:
+    """The CPU kernels (learning/kernels.py) and the torch ops used off the CPU give the same indices,
+    on demo-like clouds with duplicated points (ties) and points on a ball's boundary."""
+    from learning.ops import _ball_query_tensor, _farthest_point_sample_tensor
+
+    rng = np.random.default_rng(4)
+    x = np.c_[rng.uniform(-0.05, 0.05, (6, 300, 2)), rng.uniform(0.0, 0.02, (6, 300, 1))]
+    x[:, 100:120] = x[:, 0:20]  # exact duplicates
+    x[:, 200] = x[:, 5] + [0.02, 0.0, 0.0]  # on the 0.02 ball of point 5 (up to rounding either way)
+    xyz = torch.from_numpy(x).to(dtype)
+    picks = farthest_point_sample(xyz, 64)
+    assert torch.equal(picks, _farthest_point_sample_tensor(xyz, 64))
+    centres = torch.cat([index_points(xyz, picks), xyz[:, :1] + 1.0], dim=1)  # and an empty ball
+    for radius, k in ((0.02, 32), (0.04, 64), (0.01, 500)):
+        assert torch.equal(ball_query(radius, k, xyz, centres), _ball_query_tensor(radius, k, xyz, centres))
+
+
 def test_three_nn_interpolation_linear_at_sources_and_weights_sum_to_one() -> None:
     rng = np.random.default_rng(3)
     src = torch.from_numpy(rng.random((2, 50, 3))).float()
