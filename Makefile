@@ -37,15 +37,15 @@ endif
 
 # The exact versions of requirements.lock (pip, with pip's own index configuration: torch is the CPU build
 # 2.13.0+cpu), then the project itself without resolving anything again (setuptools comes from the lock).
-# pip byte-compiles what it installs on one core; compileall does the same on every core, twice as fast.
-# The bytecode must exist: with PYTHONDONTWRITEBYTECODE set (as on these machines) every stage process
-# would otherwise compile torch's modules again (~5 s a stage). Its exit code is 1 for the few files that
-# are not 3.11 syntax (torch's py312 test helpers); pip skips those the same way, and nothing imports them.
+# --no-compile: pip would byte-compile all 2 GB of it on one core (over a minute of setup); Python compiles
+# and caches each module the first time it is imported instead. That needs bytecode writing on: with
+# PYTHONDONTWRITEBYTECODE set (as on these machines) every stage process would compile torch's modules
+# again (~5 s a stage), so the recipes run without it (docs/decisions.md #34).
+unexport PYTHONDONTWRITEBYTECODE
 $(STAMP): pyproject.toml $(LOCK)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q "pip==$(PIP_VERSION)"
 	$(BIN)/python -m pip install -q --no-compile -r $(LOCK)
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib >/dev/null || true
 	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
 

@@ -6,7 +6,7 @@ Rows (each a ratio measured in this run, on the same 32 default-sized samples of
   bare torch forward + backward + AdamW of the same model on an already collated batch with a plain
   MSE (target >= 0.9: the loader and the loss cost little beside the network).
 - `train vs reference`: the same step against the path the stage took before (`train[reference]`: amax pooling,
-  indices recomputed for every augmented sample by the old farthest point sampling and the torch-op ball query, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
+  indices recomputed for every augmented sample by the old farthest point sampling and ball query, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
   NaN-filled buffers of deterministic mode, glibc's default allocator: measured in a fresh process of its own,
   since the stage's processes now keep freed memory, pipeline/memory.py), target >= 3.
 - `train cuda (batch 32)`: the stage's step on a GPU against bare torch there; skipped with its
@@ -81,13 +81,28 @@ def _reference_fps(xyz: Any, m: int) -> Any:
     return torch.stack(picks, dim=1)
 
 
+def _reference_ball_query(radius: float, nsample: int, xyz: Any, new_xyz: Any) -> Any:
+    """learning.ops.ball_query as the old path ran it: the matmul-expansion distances, then a top-k of
+    int32 keys over every centre's (N,) row."""
+    import torch
+
+    from learning.ops import square_distance
+
+    n = xyz.shape[1]
+    d2 = square_distance(new_xyz, xyz)
+    key = torch.where(d2 <= radius * radius, torch.arange(n, dtype=torch.int32), n)
+    group = key.topk(min(nsample, n), dim=-1, largest=False, sorted=True).values.long()
+    first = torch.where(group[..., :1] == n, d2.argmin(-1, keepdim=True), group[..., :1])
+    return torch.where(group == n, first, group)
+
+
 @contextlib.contextmanager
 def _reference_indices() -> Iterator[None]:
     from learning import ops
 
     saved = ops.farthest_point_sample, ops.ball_query
-    # the old sampling, and the ball query in torch ops (the stage's own now runs compiled, learning/kernels.py)
-    ops.farthest_point_sample, ops.ball_query = _reference_fps, ops._ball_query_tensor  # type: ignore[assignment]
+    # the old sampling and ball query (the stage's own now run compiled, learning/kernels.py)
+    ops.farthest_point_sample, ops.ball_query = _reference_fps, _reference_ball_query  # type: ignore[assignment]
     try:
         yield
     finally:
