@@ -1,0 +1,196 @@
+"""`scf predict`: a trained model run on an imported recording, written to FILE.zarr (docs/predict.md).
+
+A command, not a stage: its inputs are the user's (any model directory, any recording), not the DAG's. Every
+input is checked before the first frame is computed, and the output is built beside --out and renamed into
+place, so a bad input or a crash leaves nothing (or the previous file, under --force) at --out.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import numpy as np
+import typer
+
+from pipeline.cli import out as console
+from pipeline.cli import user_errors
+from pipeline.errors import UserError
+
+if TYPE_CHECKING:
+    from learning.predict import Model
+    from physics.world import Recording
+
+#: frames per chunk of the stream (rounded up to a multiple of the batch, so batches are evaluate's)
+CHUNK_FRAMES = 256
+
+
+def cloud_rng(seed: int) -> np.random.Generator:
+    """The generator evaluate draws every split's environment points from (its `clouds` stream)."""
+    from pipeline.runtime import item_rng
+    from stages.evaluate import RNG_STREAMS
+
+    return item_rng(seed, "evaluate", RNG_STREAMS["clouds"])
+
+
+def parse_frames(spec: str | None, n: int) -> np.ndarray:
+    """--frames: comma-separated indices and half-open ranges `a:b` (`a:` to the end), sorted and unique."""
+    if spec is None or spec.strip() in ("", "all"):
+        return np.arange(n, dtype=np.int64)
+    picked: list[np.ndarray] = []
+    for part in spec.split(","):
+        lo, sep, hi = part.strip().partition(":")
+        try:
+            a = int(lo) if lo else 0
+            b = (int(hi) if hi else n) if sep else a + 1
+        except ValueError:
+            raise UserError(f"--frames: expected indices and ranges like 0:32,40, found {part.strip()!r}") from None
+        if not (0 <= a < b <= n):
+            raise UserError(f"--frames: expected frames within [0, {n - 1}] (the recording has {n}), found {part.strip()!r}")
+        picked.append(np.arange(a, b, dtype=np.int64))
+    return np.unique(np.concatenate(picked))
+
+
+def _scale(path: Path) -> float:
+    """calibration.json's `scale` (the calibrate stage's), within the range that stage accepts."""
+    from stages.calibrate import SCALE_RANGE
+
+    if not path.is_file():
+        raise UserError(f"--calibration: expected a calibration.json file (scf run stage calibrate), found {path} (missing)")
+    try:
+        scale = json.loads(path.read_text()).get("scale")
+    except (ValueError, AttributeError, UnicodeDecodeError):
+        raise UserError(f"--calibration: {path}: expected a JSON object with a number 'scale', found invalid JSON") from None
+    lo, hi = SCALE_RANGE
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and lo <= scale <= hi):
+        raise UserError(f"--calibration: {path}: scale: expected a number in [{lo}, {hi}], found {scale!r}")
+    return float(scale)
+
+
+def _recording(path: Path) -> tuple[Recording, list[int]]:
+    """The recording validated as `measure` validates an import, its empty episodes dropped as measure drops them."""
+    from stages.recording import check_recording, drop_empty_episodes, read_recording
+
+    if not path.is_dir():
+        raise UserError(f"--recording: expected a recording directory (docs/measurement-format.md), found {path} (missing)")
+    rec = read_recording(path)
+    check_recording(rec)
+    empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
+    return (drop_empty_episodes(rec) if empty else rec), empty
+
+
+def _model(path: Path) -> Model:
+    from learning.predict import PredictError, load_model
+
+    try:
+        return load_model(path)
+    except PredictError as exc:
+        raise UserError(f"--model {path}: {exc}") from None
+
+
+def _write(tmp: Path, model: Model, measured: dict[str, np.ndarray], frames: np.ndarray, scale: float,
+           settings: dict[str, Any], provenance: dict[str, Any]) -> None:
+    """FILE.zarr at tmp: per-frame arrays first, the field appended chunk by chunk as it is computed."""
+    from learning.predict import predict, recording_inputs
+    from pipeline.runtime import progress_bar
+    from pipeline.store import ArtifactWriter
+    from schemas.predictions import PREDICTIONS
+
+    w = ArtifactWriter(tmp, PREDICTIONS)
+    w.write("frame", frames)
+    for name in ("episode", "tool", "t"):
+        w.write(name, measured[name][frames])
+    rows = {k: w.appender(k, len(frames)) for k in ("points", "prob", "decision", "decision_05", "force")}
+    rng, batch = cloud_rng(settings["seed"]), settings["batch"]
+    step = math.ceil(CHUNK_FRAMES / batch) * batch
+    with progress_bar() as progress:
+        task = progress.add_task(f"predict {model.variant.name}", total=len(frames))
+        for lo in range(0, len(frames), step):
+            inputs = list(recording_inputs(measured, scale, frames[lo : lo + step]))
+            pred = predict(model, inputs, rng, env_points=settings["env_points"], env_radius=settings["env_radius"],
+                           batch=batch, device=settings["device"])
+            rows["points"].append(np.stack([f.tool_points for f in inputs]).astype(np.float32))
+            for k in ("prob", "decision", "decision_05", "force"):
+                rows[k].append(getattr(pred, k))
+            progress.advance(task, len(inputs))
+    w.set_attrs(variant=model.variant.name, threshold=model.threshold, calibrated=model.calibrated,
+                use_prob=model.variant.use_prob)
+    w.finalize(provenance)
+
+
+def _commit(tmp: Path, out: Path) -> None:
+    """Move the finished group into place; an existing --out (under --force) is replaced only now."""
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+        os.replace(out, old / out.name)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)
+
+
+@user_errors
+def predict_cmd(
+    model_dir: Annotated[Path, typer.Option("--model", help="a trained model directory (artifacts/models/<variant>)")],
+    recording: Annotated[Path, typer.Option("--recording", help="a recording directory in the import format")],
+    out: Annotated[Path, typer.Option("--out", help="the zarr group to write (FILE.zarr)")],
+    calibration: Annotated[Path, typer.Option(
+        "--calibration", help="calibration.json of this recording's rig (the calibrate stage's: artifacts/real/calibration.json)")],
+    device: Annotated[str, typer.Option("--device", help="cpu or cuda")] = "cpu",
+    frames: Annotated[str | None, typer.Option("--frames", help="frames to run, e.g. 0:64,100 (default: all)")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="seed of the environment points (default: the params' seed)")] = None,
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file: seed, train.env_points/env_radius, evaluate.batch")] = Path("params.yaml"),
+    force: Annotated[bool, typer.Option("--force", help="replace an existing --out (only once the new one is complete)")] = False,
+) -> None:
+    """Run a trained model on a recording: contact probability, decisions and 3-D force per frame and tool point."""
+    from learning.predict import PredictError, check_recording_shapes
+    from pipeline.params import load_params
+    from pipeline.store import content_hash
+    from schemas.params import Params
+    from schemas.predictions import CalibrationSource, ModelSource, PredictProvenance, RecordingSource
+
+    if out.exists() and not force:
+        raise UserError(f"--out: expected a new path, found {out} (it exists; pass --force to replace it)")
+    if device not in ("cpu", "cuda"):
+        raise UserError(f"--device: expected cpu or cuda, found {device!r}")
+    if device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise UserError("--device: expected cuda to be available, found no CUDA device (torch sees none)")
+    p = load_params(params) if params.is_file() else Params()
+    settings = {"seed": p.seed if seed is None else seed, "env_points": p.train.env_points,
+                "env_radius": p.train.env_radius, "batch": p.evaluate.batch, "device": device}
+    loaded = _model(model_dir)
+    rec, empty = _recording(recording)
+    scale = _scale(calibration)
+    try:
+        check_recording_shapes(loaded, rec.measured)
+    except PredictError as exc:
+        raise UserError(f"--recording {recording}: {exc}") from None
+    chosen = parse_frames(frames, len(rec.measured["t"]))
+    manifest = recording / "manifest.json"
+    import pipeline
+
+    provenance = PredictProvenance(
+        package_version=pipeline.__version__,
+        model=ModelSource(path=str(model_dir), hash=content_hash(model_dir), config=dict(loaded.config)),
+        recording=RecordingSource(path=str(recording), manifest_sha256=content_hash(manifest) if manifest.is_file() else None,
+                                  hash=None if manifest.is_file() else content_hash(recording), dropped_empty_episodes=empty),
+        calibration=CalibrationSource(path=str(calibration), hash=content_hash(calibration), scale=scale),
+        frames=frames or "all", **settings,
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        _write(tmp_dir / out.name, loaded, rec.measured, chosen, scale, settings, provenance.model_dump(mode="json"))
+        _commit(tmp_dir / out.name, out)
+    finally:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+    console.print(f"[green]wrote[/] {out} ({len(chosen)} frames, {loaded.variant.name})")
+

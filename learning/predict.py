@@ -1,0 +1,198 @@
+"""Inference for users: a trained model directory run on frames of a recording, in memory (no I/O of the engine's).
+
+`load_model(dir)` reads `weights.pt` (weights only: no pickled code runs) and the `config.json` beside it, and
+refuses a directory of another layout with one `PredictError` naming the key, the expected and the found value.
+`recording_inputs` turns frames of a recording in the measurement format (docs/measurement-format.md) into the
+`FrameInputs` the evaluate stage builds from the same arrays (stages/datasets.py `Source.inputs` with
+`real_source`'s calibration and environment); `predict` composes their clouds exactly as evaluate's `_predict`
+does, so the same frames, generator and batch size give the same bytes (tests/commands/test_predict.py).
+docs/predict.md is the user's guide.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from learning.data import Augment, index_samples, iterate_batches, marker_history
+from learning.evaluation import decision_threshold
+from learning.metrics import THRESHOLD
+from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
+from learning.samples import FrameInputs, compose_sample
+from learning.train import load_checkpoint
+from learning.train import predict as predict_batches
+from learning.variants import VARIANTS, Variant
+from physics.environment import Environment
+from physics.labels import place_points_per_frame
+from physics.pads import PadModel
+
+#: the keys of config.json a model needs (the train stage writes them all; `threshold` is null without a head)
+CONFIG_KEYS = ("variant", "net", "threshold", "force_gain")
+#: the measured arrays a prediction reads (docs/measurement-format.md)
+MEASURED_KEYS = ("episode", "frame_offsets", "tool", "tool_pose", "hand_pose", "markers", "table_z",
+                 "grasp_half_gap", "tool_points")
+
+
+class PredictError(ValueError):
+    """A model directory or input arrays the model cannot be run on; the message names field, expected, found."""
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A trained model ready for inference (eval mode, on the CPU until `predict` moves it)."""
+
+    path: Path
+    variant: Variant
+    net: NetConfig
+    network: ContactFieldNet
+    threshold: float | None  # the calibrated decision threshold; None without a probability head
+    calibrated: bool  # False: config.json had no threshold, the paper's 0.5 stands in
+    config: Mapping[str, Any]  # config.json as written by the train stage
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Per frame and tool point: prob (F, P) in [0, 1], force (F, P, 3) in N (world frame), decisions (F, P)
+    bool at the model's calibrated threshold and at the paper's 0.5."""
+
+    prob: np.ndarray
+    force: np.ndarray
+    decision: np.ndarray
+    decision_05: np.ndarray
+
+
+def _net_config(net: Any) -> NetConfig:
+    """NetConfig from config.json's `net`: every field present, none unknown (else a model of another version)."""
+    if not isinstance(net, dict):
+        raise PredictError(f"config.json: net: expected a mapping of NetConfig fields, found {type(net).__name__}")
+    names = [f.name for f in dataclasses.fields(NetConfig)]
+    missing, unknown = sorted(set(names) - set(net)), sorted(set(net) - set(names))
+    if missing or unknown:
+        raise PredictError(f"config.json: net: expected the fields {names}, found missing {missing}, unknown {unknown} "
+                           "(a model of another version)")
+    try:
+        values = {k: SAConfig(**{**v, "mlp": tuple(v["mlp"])}) if k in ("sa1", "sa2") else
+                  tuple(v) if isinstance(v, list) else v for k, v in net.items()}
+        return NetConfig(**values)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise PredictError(f"config.json: net: expected valid NetConfig values, found {exc}") from None
+
+
+def _variant(doc: Any) -> Variant:
+    """The variant config.json names, which must be this version's variant of that name field for field."""
+    name = doc.get("name") if isinstance(doc, dict) else None
+    if name not in VARIANTS:
+        raise PredictError(f"config.json: variant.name: expected one of {sorted(VARIANTS)}, found {name!r}")
+    want = dataclasses.asdict(VARIANTS[name])
+    if doc != want:
+        diff = sorted(k for k in set(want) | set(doc) if want.get(k, "<missing>") != doc.get(k, "<missing>"))
+        k = diff[0]
+        raise PredictError(f"config.json: variant.{k}: expected {want.get(k, '<missing>')!r} for {name!r}, found "
+                           f"{doc.get(k, '<missing>')!r} (a model of another version)")
+    return VARIANTS[name]
+
+
+def load_model(path: str | Path) -> Model:
+    """The model in a directory written by `train@<variant>` (weights.pt + config.json)."""
+    path = Path(path)
+    config_path, weights_path = path / "config.json", path / "weights.pt"
+    for p in (config_path, weights_path):
+        if not p.is_file():
+            raise PredictError(f"--model: {p.name}: expected a file in the model directory {path}, found none")
+    try:
+        config = json.loads(config_path.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise PredictError(f"config.json: expected JSON, found invalid ({str(exc)[:120]})") from None
+    if not isinstance(config, dict):
+        raise PredictError(f"config.json: expected a JSON object, found {type(config).__name__}")
+    missing = [k for k in CONFIG_KEYS if k not in config]
+    if missing:
+        raise PredictError(f"config.json: {missing[0]}: expected the keys {list(CONFIG_KEYS)}, found {sorted(config)} "
+                           "(a model of another version)")
+    variant, net = _variant(config["variant"]), _net_config(config["net"])
+    if net != variant.net_config(net):
+        raise PredictError(f"config.json: net.tactile_2d: expected {variant.tactile_2d} for {variant.name!r}, found "
+                           f"{net.tactile_2d}")
+    try:
+        threshold, calibrated = decision_threshold(config, variant.use_prob, where="config.json")
+    except ValueError as exc:
+        raise PredictError(str(exc)) from None
+    network = ContactFieldNet(net)
+    try:
+        state = load_checkpoint(weights_path)
+    except Exception as exc:  # noqa: BLE001 - a pickle with code (refused by weights_only), a truncated file
+        raise PredictError(f"weights.pt: expected a weights-only state_dict, found {type(exc).__name__}: "
+                           f"{' '.join(str(exc).split())[:200]}") from None
+    try:
+        network.load_state_dict(state)
+    except (RuntimeError, AttributeError, TypeError) as exc:
+        raise PredictError(f"weights.pt: expected the parameters of the {variant.name!r} network config.json "
+                           f"describes, found {' '.join(str(exc).split())[:300]}") from None
+    network.eval()
+    return Model(path, variant, net, network, threshold, calibrated, config)
+
+
+def check_recording_shapes(model: Model, measured: Mapping[str, np.ndarray]) -> None:
+    """The recording's tool clouds must have the model's number of tool points: the first n_tool rows of the
+    network's output are read as the tool's (fewer would read environment points, more would drop some)."""
+    points = measured["tool_points"].shape[1]
+    if points != model.net.n_tool:
+        raise PredictError(f"measured.tool_points: expected {model.net.n_tool} points per tool (the model's n_tool), "
+                           f"found {points}")
+
+
+def recording_inputs(measured: Mapping[str, np.ndarray], scale: float, frames: Sequence[int]) -> Iterator[FrameInputs]:
+    """FrameInputs of the given frames of a recording's measured arrays (the format's names), in order.
+
+    What evaluate feeds the model of a real frame (stages/datasets.py): tool points placed by `tool_pose`, the
+    table of the episode's first frame as the environment, the markers times the calibrated `scale`
+    (calibration.json), the 5-step marker history of the frame's episode, nominal pad marker positions.
+    Lazy: one frame at a time, so a caller streams over a long recording.
+    """
+    frames = np.asarray(frames, dtype=np.int64)
+    offsets, episode = measured["frame_offsets"], measured["episode"]
+    points_tool = measured["tool_points"].astype(np.float64)
+    meshes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for f in frames:
+        e = int(episode[f])
+        lo, hi = int(offsets[e]), int(offsets[e + 1])
+        if e not in meshes:
+            m = Environment(table_z=float(measured["table_z"][lo])).mesh()  # the rig knows the table only
+            meshes[e] = (np.asarray(m.vertices), np.asarray(m.faces))
+        points = place_points_per_frame(points_tool, measured["tool"][f : f + 1], measured["tool_pose"][f : f + 1])[0]
+        pad = PadModel.nominal(1.0, 1.0, float(measured["grasp_half_gap"][e]))
+        # the calibrated scale on the float64 markers, as real_source scales them, before the history is cut
+        history = marker_history(measured["markers"][lo:hi].astype(np.float64) * scale, int(f - lo))
+        yield FrameInputs(points, *meshes[e], pad.marker_positions_world(measured["hand_pose"][f]), history)
+
+
+def predict(model: Model, frames: Sequence[FrameInputs], rng: np.random.Generator, *, env_points: int = 512,
+            env_radius: float = 0.1, batch: int = 16, device: str = "cpu") -> Prediction:
+    """The model's prediction on the frames' tool points.
+
+    rng draws each frame's environment points, frame after frame (evaluate's generator is
+    `item_rng(seed, "evaluate", 7)`; commands/predict.py `cloud_rng(seed)` builds it). Batches of `batch`
+    frames in order: eval-mode outputs do not depend on the batch in exact arithmetic, but float sums do, so the
+    evaluate stage's batch size reproduces its bytes. Call it on consecutive chunks of a multiple of `batch`
+    frames with the same rng to stream.
+    """
+    if not len(frames):
+        empty = np.zeros((0, model.net.n_tool))
+        return Prediction(empty, np.zeros((0, model.net.n_tool, 3)), empty.astype(bool), empty.astype(bool))
+    for f in frames:
+        if f.tool_points.shape != (model.net.n_tool, 3):
+            raise PredictError(f"tool_points: expected shape {(model.net.n_tool, 3)} (the model's n_tool), "
+                               f"found {f.tool_points.shape}")
+    samples = [compose_sample(f, model.variant, rng, Augment.none(), env_points, env_radius) for f in frames]
+    samples = index_samples(samples, model.net)
+    network = model.network.to(device)
+    prob, force = predict_batches(network, iterate_batches(samples, batch), device)
+    prob, force = prob[:, : model.net.n_tool], force[:, : model.net.n_tool]
+    threshold = model.threshold if model.threshold is not None else THRESHOLD
+    return Prediction(prob, force, prob >= threshold, prob >= THRESHOLD)
