@@ -78,8 +78,11 @@ def _recording(path: Path) -> tuple[Recording, list[int]]:
 
     if not path.is_dir():
         raise UserError(f"--recording: expected a recording directory (docs/measurement-format.md), found {path} (missing)")
-    rec = read_recording(path)
-    check_recording(rec)
+    try:
+        rec = read_recording(path)
+        check_recording(rec)
+    except UserError as exc:  # the import's messages name measure.path, the option of the stage
+        raise UserError(str(exc).replace("measure.path", "--recording")) from None
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
     return (drop_empty_episodes(rec) if empty else rec), empty
 

@@ -5,17 +5,19 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import zarr
-from typer.testing import CliRunner
+from typer.testing import CliRunner, Result
 
 from commands.cli import app
 from pipeline.context import StageContext, run_stage
 from pipeline.params import load_params
+from physics.world import Recording
 from pipeline.registry import get_stage
 
 REPO = Path(__file__).resolve().parents[2]
@@ -42,7 +44,7 @@ def recording(trained: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _predict(root: Path, rec: Path, out: Path, *extra: str, model: Path | None = None,
-             calibration: Path | None = None):
+             calibration: Path | None = None) -> Result:
     return runner.invoke(app, ["predict", "--model", str(model or root / "artifacts/models/aligned"),
                                "--recording", str(rec), "--out", str(out), "--params", str(root / "params.yaml"),
                                "--calibration", str(calibration or root / "artifacts/real/calibration.json"), *extra])
@@ -103,14 +105,14 @@ def test_the_documented_example_runs(trained: Path, recording: Path, tmp_path: P
 
 
 # ------------------------------------------------------------------------------------------ bad inputs
-def _model_copy(root: Path, tmp: Path, edit) -> Path:
+def _model_copy(root: Path, tmp: Path, edit: Callable[[Path], None]) -> Path:
     model = tmp / "model"
     shutil.copytree(root / "artifacts/models/aligned", model)
     edit(model)
     return model
 
 
-def _edit_config(fn):
+def _edit_config(fn: Callable[[dict], object]) -> Callable[[Path], None]:
     def edit(model: Path) -> None:
         config = json.loads((model / "config.json").read_text())
         fn(config)
@@ -145,7 +147,7 @@ def test_a_bad_model_directory_exits_2(case: str, trained: Path, recording: Path
     assert not out.exists() and not list(tmp_path.glob(".p.zarr*"))
 
 
-def _rewritten(recording: Path, tmp: Path, fn) -> Path:
+def _rewritten(recording: Path, tmp: Path, fn: Callable[[Recording], None]) -> Path:
     """The recording read, changed by fn, exported again (with a valid manifest)."""
     from stages.recording import export_recording, read_recording
 
@@ -166,7 +168,7 @@ def _flip_a_chunk(recording: Path, tmp: Path) -> Path:
     return out
 
 
-def _fewer_points(rec) -> None:
+def _fewer_points(rec: Recording) -> None:
     rec.measured["tool_points"] = rec.measured["tool_points"][:, :128]
     rec.measured["tool_normals"] = rec.measured["tool_normals"][:, :128]
 
@@ -206,7 +208,7 @@ def test_a_bad_recording_exits_2(case: str, trained: Path, recording: Path, tmp_
 def test_bad_arguments_exit_2(trained: Path, recording: Path, tmp_path: Path) -> None:
     out = tmp_path / "p.zarr"
     n = zarr.open_group(str(recording / "measured.zarr"), mode="r")["t"].shape[0]
-    for args, message in (((f"--frames", f"0:{n + 1}"), f"--frames: expected frames within [0, {n - 1}]"),
+    for args, message in ((("--frames", f"0:{n + 1}"), f"--frames: expected frames within [0, {n - 1}]"),
                           (("--frames", "3:x"), "--frames: expected indices and ranges"),
                           (("--device", "tpu"), "--device: expected cpu or cuda")):
         res = _predict(trained, recording, out, *args)
@@ -230,7 +232,7 @@ def test_an_existing_out_needs_force_and_a_failure_leaves_nothing(trained: Path,
 
     import learning.predict
 
-    def fail(*args, **kwargs):
+    def fail(*args: object, **kwargs: object) -> None:
         raise RuntimeError("interrupted")
 
     monkeypatch.setattr(learning.predict, "predict", fail)
