@@ -25,6 +25,7 @@ from pipeline.errors import UserError
 if TYPE_CHECKING:
     from learning.predict import Model
     from physics.world import Recording
+    from schemas.params import Params
 
 #: frames per chunk of the stream (rounded up to a multiple of the batch, so batches are evaluate's)
 CHUNK_FRAMES = 256
@@ -70,6 +71,18 @@ def _scale(path: Path) -> float:
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and lo <= scale <= hi):
         raise UserError(f"--calibration: {path}: scale: expected a number in [{lo}, {hi}], found {scale!r}")
     return float(scale)
+
+
+def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) -> tuple[float, Path]:
+    """(scale, its source): calibration.json's, or fitted from the recording's own loading protocol with the
+    calibrate stage's code and params, so a recording and a model are all a user needs."""
+    if path is not None:
+        return _scale(path), path
+    from stages.calibrate import fit_calibration
+
+    fit = fit_calibration(rec.calibration, rec.calibration_attrs, p.calibrate.settle_fraction, p.calibrate.force_only,
+                          where=f"--recording {recording}: calibration.zarr")
+    return float(fit["scale"]), recording / "calibration.zarr"
 
 
 def _recording(path: Path) -> tuple[Recording, list[int]]:
@@ -142,8 +155,9 @@ def predict_cmd(
     model_dir: Annotated[Path, typer.Option("--model", help="a trained model directory (artifacts/models/<variant>)")],
     recording: Annotated[Path, typer.Option("--recording", help="a recording directory in the import format")],
     out: Annotated[Path, typer.Option("--out", help="the zarr group to write (FILE.zarr)")],
-    calibration: Annotated[Path, typer.Option(
-        "--calibration", help="calibration.json of this recording's rig (the calibrate stage's: artifacts/real/calibration.json)")],
+    calibration: Annotated[Path | None, typer.Option(
+        "--calibration", help="calibration.json of this recording's rig (the calibrate stage's: artifacts/real/calibration.json); "
+                              "default: fitted from the recording's own calibration.zarr as the calibrate stage fits it")] = None,
     device: Annotated[str, typer.Option("--device", help="cpu or cuda")] = "cpu",
     frames: Annotated[str | None, typer.Option("--frames", help="frames to run, e.g. 0:64,100 (default: all)")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="seed of the environment points (default: the params' seed)")] = None,
@@ -171,7 +185,7 @@ def predict_cmd(
                 "env_radius": p.train.env_radius, "batch": p.evaluate.batch, "device": device}
     loaded = _model(model_dir)
     rec, empty = _recording(recording)
-    scale = _scale(calibration)
+    scale, calibration_source = _calibration(calibration, rec, recording, p)
     try:
         check_recording_shapes(loaded, rec.measured)
     except PredictError as exc:
@@ -185,7 +199,7 @@ def predict_cmd(
         model=ModelSource(path=str(model_dir), hash=content_hash(model_dir), config=dict(loaded.config)),
         recording=RecordingSource(path=str(recording), manifest_sha256=content_hash(manifest) if manifest.is_file() else None,
                                   hash=None if manifest.is_file() else content_hash(recording), dropped_empty_episodes=empty),
-        calibration=CalibrationSource(path=str(calibration), hash=content_hash(calibration), scale=scale),
+        calibration=CalibrationSource(path=str(calibration_source), hash=content_hash(calibration_source), scale=scale),
         frames=frames or "all", **settings,
     )
     out.parent.mkdir(parents=True, exist_ok=True)

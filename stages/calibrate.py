@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
 
 from physics.calibration import fit_scale, loading_unloading_gap, settled_frames
 from physics.pads import PadModel
@@ -31,24 +35,32 @@ def check_fit(scale: float, r2: float) -> None:
         raise UserError(f"calibrate: fit.r2: expected ≥ {MIN_R2} (the tactile change explains the weights), found {r2:.4g}")
 
 
-def run(ctx: StageContext) -> None:
-    rec = ctx.read("calibration_recording")
-    model = rec.attrs["sensor_model"]
-    pad = PadModel.nominal(model["k_t"], model["k_n"], float(rec.attrs["block"]["grasp_half_gap"]))
-    w_tac = tactile_wrench(rec.numpy("markers"), pad)
-    load, loading = rec.numpy("load_mass"), rec.numpy("loading")
+def fit_calibration(arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any], settle_fraction: float,
+                    force_only: bool, where: str = "calibrate") -> dict[str, Any]:
+    """calibration.json's content from a calibration recording's arrays and attrs (the format's names);
+    `scf predict` fits a recording's own scale with it when no calibration.json is given."""
+    model = attrs["sensor_model"]
+    pad = PadModel.nominal(model["k_t"], model["k_n"], float(attrs["block"]["grasp_half_gap"]))
+    w_tac = tactile_wrench(arrays["markers"], pad)
+    load, loading = arrays["load_mass"], arrays["loading"]
     ref = w_tac[load == 0].mean(axis=0)
-    use = settled_frames(loading, ctx.section.settle_fraction)
+    use = settled_frames(loading, settle_fraction)
     try:
-        fit = fit_scale(w_tac[use], rec.numpy("applied_wrench")[use], unloaded=load[use] == 0,
-                        force_only=ctx.section.force_only)
+        fit = fit_scale(w_tac[use], arrays["applied_wrench"][use], unloaded=load[use] == 0, force_only=force_only)
     except ValueError as exc:
-        raise UserError(f"{ctx.stage.name}: the calibration recording cannot be fitted: {exc}") from None
+        raise UserError(f"{where}: the calibration recording cannot be fitted: {exc}") from None
     check_fit(fit.scale, fit.r2)
-    ctx.write_json("calibration", {
+    return {
         "scale": fit.scale,
         "gain": 1.0 / fit.scale,
         "fit": fit.to_dict(),
         "unloaded_reference": ref.tolist(),
         "loading_unloading_gap": loading_unloading_gap(w_tac[:, 2], load, loading, fit.scale),
-    })
+    }
+
+
+def run(ctx: StageContext) -> None:
+    rec = ctx.read("calibration_recording")
+    arrays = {k: rec.numpy(k) for k in ("markers", "load_mass", "loading", "applied_wrench")}
+    ctx.write_json("calibration", fit_calibration(arrays, rec.attrs, ctx.section.settle_fraction, ctx.section.force_only,
+                                                  where=ctx.stage.name))

@@ -92,6 +92,24 @@ def test_predict_reproduces_evaluate_bit_for_bit(trained: Path, recording: Path,
         assert g.attrs["threshold"] == threshold and g.attrs["calibrated"] is True
 
 
+def test_without_calibration_json_the_recordings_own_protocol_gives_the_same_scale(trained: Path, recording: Path,
+                                                                                    tmp_path: Path) -> None:
+    """No --calibration: the scale is fitted from the recording's calibration.zarr by the calibrate stage's code,
+    which on an exported world is the calibrate stage's own result, so the predictions are the same bytes."""
+    frames = "0:8"
+    with_json = _predict(trained, recording, tmp_path / "a.zarr", "--frames", frames)
+    args = ["predict", "--model", str(trained / "artifacts/models/aligned"), "--recording", str(recording),
+            "--out", str(tmp_path / "b.zarr"), "--params", str(trained / "params.yaml"), "--frames", frames]
+    fitted = runner.invoke(app, args)
+    assert with_json.exit_code == 0 and fitted.exit_code == 0, fitted.output
+    a, b = zarr.open_group(str(tmp_path / "a.zarr"), mode="r"), zarr.open_group(str(tmp_path / "b.zarr"), mode="r")
+    want = json.loads((trained / "artifacts/real/calibration.json").read_text())["scale"]
+    assert b.attrs["scf"]["calibration"]["scale"] == want
+    assert b.attrs["scf"]["calibration"]["path"].endswith("calibration.zarr")
+    for k in ("prob", "force"):
+        assert np.array_equal(a[k][:], b[k][:]), k
+
+
 def test_the_documented_example_runs(trained: Path, recording: Path, tmp_path: Path,
                                      monkeypatch: pytest.MonkeyPatch) -> None:
     block = re.findall(r"```python\n(.*?)```", (REPO / "docs/predict.md").read_text(), flags=re.S)[-1]
