@@ -161,7 +161,7 @@ def predict_cmd(
     device: Annotated[str, typer.Option("--device", help="cpu or cuda")] = "cpu",
     frames: Annotated[str | None, typer.Option("--frames", help="frames to run, e.g. 0:64,100 (default: all)")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="seed of the environment points (default: the params' seed)")] = None,
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file: seed, train.env_points/env_radius, evaluate.batch")] = Path("params.yaml"),
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file: seed, evaluate.batch, calibrate (and train.env_points/env_radius for a model whose config.json has no `cloud`)")] = Path("params.yaml"),
     force: Annotated[bool, typer.Option("--force", help="replace an existing --out (only once the new one is complete)")] = False,
 ) -> None:
     """Run a trained model on a recording: contact probability, decisions and 3-D force per frame and tool point."""
@@ -181,9 +181,10 @@ def predict_cmd(
         if not torch.cuda.is_available():
             raise UserError("--device: expected cuda to be available, found no CUDA device (torch sees none)")
     p = load_params(params) if params.is_file() else Params()
-    settings = {"seed": p.seed if seed is None else seed, "env_points": p.train.env_points,
-                "env_radius": p.train.env_radius, "batch": p.evaluate.batch, "device": device}
     loaded = _model(model_dir)
+    cloud = loaded.config.get("cloud") or {"env_points": p.train.env_points, "env_radius": p.train.env_radius}
+    settings = {"seed": p.seed if seed is None else seed, "env_points": int(cloud["env_points"]),
+                "env_radius": float(cloud["env_radius"]), "batch": p.evaluate.batch, "device": device}
     rec, empty = _recording(recording)
     scale, calibration_source = _calibration(calibration, rec, recording, p)
     try:

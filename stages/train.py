@@ -236,6 +236,8 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         "device": device,
         "threshold": threshold,
         "force_gain": gains,
+        # how the model's input clouds are built around the tool, so a model directory alone can be run (scf predict)
+        "cloud": {"env_points": p.env_points, "env_radius": p.env_radius},
         "summary": {k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
     }
     (out / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")
