@@ -59,14 +59,14 @@ def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def farthest_point_sample(xyz: torch.Tensor, m: int) -> torch.Tensor:
     """Farthest point sampling (B, N, 3) -> (B, m) indices, starting from index 0 (deterministic).
 
-    The loop runs over the m picks; each pick is vectorized over batch and points, on the coordinates
-    stored as three contiguous (B, N) planes: a sum over a trailing axis of size 3 cost ten times the
-    rest of the loop. Ties go to the lowest index (argmax returns the first maximum).
+    On the CPU a compiled loop (learning/kernels.py); off it, torch ops: a loop over the m picks, each
+    vectorized over batch and points on the coordinates as three contiguous (B, N) planes (a sum over a
+    trailing axis of size 3 cost ten times the rest of the loop). Ties go to the lowest index.
     """
     b, n, _ = xyz.shape
     if m > n:
         raise ValueError(f"farthest_point_sample: cannot pick {m} of {n} points")
-    if xyz.device.type == "cpu":  # compiled, a cloud per core: the same picks (tests/learning/test_ops.py)
+    if xyz.device.type == "cpu":  # compiled (learning/kernels.py): the same picks (tests/learning/test_ops.py)
         return torch.from_numpy(kernels.farthest_point_sample(xyz.contiguous().numpy(), m))
     return _farthest_point_sample_tensor(xyz, m)
 
