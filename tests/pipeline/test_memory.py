@@ -39,7 +39,17 @@ def _info(mode: str) -> dict[str, int]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt: Linux only")
+def _has_mallinfo2() -> bool:
+    import ctypes
+
+    try:
+        return hasattr(ctypes.CDLL("libc.so.6"), "mallinfo2")
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not _has_mallinfo2(),
+                    reason="glibc >= 2.33 (mallopt, mallinfo2)")
 def test_a_large_block_comes_from_the_heap_and_stays_there() -> None:
     default, retained = _info("default"), _info("retain")
     # glibc's default: the block is an mmap of its own, unmapped on free (the next one is faulted in again)
