@@ -20,17 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from learning.data import Augment, index_samples, iterate_batches, marker_history
+from learning.data import Augment, index_samples, iterate_batches
 from learning.evaluation import decision_threshold
 from learning.metrics import THRESHOLD
 from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
-from learning.samples import FrameInputs, compose_sample
+from learning.samples import FrameInputs, compose_sample, frame_inputs
 from learning.train import load_checkpoint
 from learning.train import predict as predict_batches
 from learning.variants import VARIANTS, Variant
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
-from physics.pads import PadModel
 
 #: the keys of config.json a model needs (the train stage writes them all; `threshold` is null without a head)
 CONFIG_KEYS = ("variant", "net", "threshold", "force_gain")
@@ -166,10 +165,10 @@ def recording_inputs(measured: Mapping[str, np.ndarray], scale: float, frames: S
             m = Environment(table_z=float(measured["table_z"][lo])).mesh()  # the rig knows the table only
             meshes[e] = (np.asarray(m.vertices), np.asarray(m.faces))
         points = place_points_per_frame(points_tool, measured["tool"][f : f + 1], measured["tool_pose"][f : f + 1])[0]
-        pad = PadModel.nominal(1.0, 1.0, float(measured["grasp_half_gap"][e]))
         # the calibrated scale on the float64 markers, as real_source scales them, before the history is cut
-        history = marker_history(measured["markers"][lo:hi].astype(np.float64) * scale, int(f - lo))
-        yield FrameInputs(points, *meshes[e], pad.marker_positions_world(measured["hand_pose"][f]), history)
+        markers = measured["markers"][lo:hi].astype(np.float64) * scale
+        yield frame_inputs(points, meshes[e], float(measured["grasp_half_gap"][e]), measured["hand_pose"][f], markers,
+                           int(f - lo))
 
 
 def predict(model: Model, frames: Sequence[FrameInputs], rng: np.random.Generator, *, env_points: int = 512,

@@ -13,11 +13,13 @@ from learning.data import (
     augment,
     index_samples,
     make_sample,
+    marker_history,
     sample_environment_points,
     with_indices,
 )
 from learning.pointnet2 import NetConfig
 from learning.variants import Variant
+from physics.pads import PadModel
 
 FEATURE_SCALE = 1e3  # marker features in mm: metres would put the signal (~1e-4) under every noise floor
 
@@ -33,6 +35,16 @@ class FrameInputs:
     history: np.ndarray  # (5, 2, 63, 3) marker field in metres, oldest first
     prob: np.ndarray | None = None  # (P,)
     force: np.ndarray | None = None  # (P, 3) world frame
+
+
+def frame_inputs(points_world: np.ndarray, mesh: tuple[np.ndarray, np.ndarray], half_gap: float, hand_pose: np.ndarray,
+                 episode_markers: np.ndarray, index: int, prob: np.ndarray | None = None,
+                 force: np.ndarray | None = None) -> FrameInputs:
+    """Frame `index` of an episode as the model sees it: the pads' nominal marker positions at the hand pose
+    and the marker history of the episode's markers (F_e, 2, 63, 3) up to it. The one assembly of the
+    pipeline's sources (stages/datasets.py) and of `scf predict` (learning/predict.py)."""
+    markers_world = PadModel.nominal(1.0, 1.0, half_gap).marker_positions_world(hand_pose)
+    return FrameInputs(points_world, mesh[0], mesh[1], markers_world, marker_history(episode_markers, index), prob, force)
 
 
 def compose_sample(

@@ -12,12 +12,10 @@ from functools import cached_property
 
 import numpy as np
 
-from learning.data import marker_history
-from learning.samples import FrameInputs
+from learning.samples import FrameInputs, frame_inputs
 from learning.splits import real_splits, sim_splits
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
-from physics.pads import PadModel
 from pipeline.context import StageContext
 from pipeline.runtime import item_rng
 from pipeline.store import Artifact
@@ -67,10 +65,8 @@ class Source:
         for k, f in enumerate(frames):
             e = int(self.episode[f])
             lo, hi = int(self.offsets[e]), int(self.offsets[e + 1])
-            verts, faces = self.mesh(e)
-            markers_world = PadModel.nominal(1.0, 1.0, float(self.half_gap[e])).marker_positions_world(self.hand_pose[f])
-            out.append(FrameInputs(points[k], verts, faces, markers_world,
-                                   marker_history(self.markers[lo:hi], int(f - lo)), prob[k], force[k]))
+            out.append(frame_inputs(points[k], self.mesh(e), float(self.half_gap[e]), self.hand_pose[f],
+                                    self.markers[lo:hi], int(f - lo), prob[k], force[k]))
         return out
 
 
