@@ -17,6 +17,7 @@ from learning.train import (
     OptimConfig,
     _Warmup,
     batch_loss,
+    deterministic_mode,
     load_checkpoint,
     predict,
     recalibrate_batchnorm,
@@ -90,6 +91,26 @@ def test_training_is_bitwise_deterministic(two_runs: tuple) -> None:
     s1, s2 = m1.state_dict(), m2.state_dict()
     assert all(torch.equal(s1[k], s2[k]) for k in s1)
     assert not torch.are_deterministic_algorithms_enabled()  # the caller's setting is restored
+
+
+def test_deterministic_mode_sets_aten_flag_and_restores_it() -> None:
+    """The flag torch.use_deterministic_algorithms would set, on inside and restored after, in a process that
+    never loads torch._inductor (the 1.4 s import the mode avoids)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, torch\n"
+        "from learning.train import deterministic_mode\n"
+        "with deterministic_mode():\n"
+        "    assert torch.are_deterministic_algorithms_enabled()\n"
+        "    assert torch.is_deterministic_algorithms_warn_only_enabled()\n"
+        "assert not torch.are_deterministic_algorithms_enabled()\n"
+        "assert not torch.is_deterministic_algorithms_warn_only_enabled()\n"
+        "assert 'torch._inductor' not in sys.modules, 'inductor imported'\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=root)
 
 
 def test_checkpoint_round_trip_and_stage2_fine_tuning(two_runs: tuple, tmp_path: Path) -> None:
