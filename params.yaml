@@ -114,7 +114,7 @@ label_real:
 train:
   device: cpu
   sim:
-    frames: 512
+    frames: 1024
     epochs: 1
     batch: 8
     lr: 0.0005
@@ -134,6 +134,7 @@ train:
   scratch_lr: 0.0005
   scratch_epochs: 4
   rehearsal_frames: 128
+  fine_tune_weight: 0.5
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -143,7 +144,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
-  threads: 0
+  threads: 1
 evaluate:
   frames: 32
   bootstrap: 1000

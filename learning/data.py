@@ -95,6 +95,37 @@ def _sample_triangles(tri: np.ndarray, n: int, rng: np.random.Generator) -> np.n
     return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
 
 
+def _closest_distance(tri: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(closest point of each triangle (K, 3, 3) to c, its distance)."""
+    import trimesh.triangles
+
+    near = trimesh.triangles.closest_point(tri, np.broadcast_to(c, (len(tri), 3)))
+    return near, np.linalg.norm(near - c, axis=1)
+
+
+def _split4(tri: np.ndarray) -> np.ndarray:
+    """Each triangle (K, 3, 3) as its four midpoint triangles of a quarter of its area, (4K, 3, 3)."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    ab, bc, ca = 0.5 * (a + b), 0.5 * (b + c), 0.5 * (c + a)
+    return np.concatenate([np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+
+
+def _triangles_reaching(tri: np.ndarray, c: np.ndarray, r: float, max_levels: int = 12) -> np.ndarray:
+    """The parts of the triangles within r of c: triangles larger than the ball are split into quarters
+    and the quarters out of reach dropped, so rejection sampling keeps most draws (a table top is
+    a hundred times the ball's cross-section). The union of what is kept covers the ball's part of the
+    surface exactly, so area-weighted draws on it stay uniform there. A quarter is dropped when its
+    bounding box is out of reach (conservative: the box holds the triangle)."""
+    for _ in range(max_levels):
+        big = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(1) > r
+        if not big.any():
+            break
+        tri = np.concatenate([tri[~big], _split4(tri[big])])
+        box_gap = np.clip(c, tri.min(1), tri.max(1)) - c
+        tri = tri[np.einsum("ij,ij->i", box_gap, box_gap) <= r * r]
+    return tri
+
+
 def sample_environment_points(
     env_mesh_vertices: np.ndarray,
     env_mesh_faces: np.ndarray,
@@ -106,26 +137,23 @@ def sample_environment_points(
 ) -> np.ndarray:
     """n points uniform on the environment surface within `radius` of `centre` (the tool), (n, 3).
 
-    Area-weighted sampling of the triangles that reach the ball, keeping the draws inside it (rounds
-    of rejection sampling, deterministic given rng). When no surface is within `radius`, the ball
-    grows to d_min + radius / 2 (d_min: distance to the nearest surface), so the cloud always shows
-    the nearest environment patch.
+    Area-weighted sampling of the triangles that reach the ball (split down to the ball's size),
+    keeping the draws inside it (rounds of rejection sampling, deterministic given rng). When no
+    surface is within `radius`, the ball grows to d_min + radius / 2 (d_min: distance to the nearest
+    surface), so the cloud always shows the nearest environment patch.
     """
-    import trimesh.triangles
-
     v = np.asarray(env_mesh_vertices, dtype=np.float64)
     tri = v[np.asarray(env_mesh_faces, dtype=np.int64)]
     c = np.asarray(centre, dtype=np.float64).reshape(3)
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     tri = tri[area > 0]
-    near = trimesh.triangles.closest_point(tri, np.broadcast_to(c, (len(tri), 3)))
-    d = np.linalg.norm(near - c, axis=1)
+    near, d = _closest_distance(tri, c)
     r = max(radius, float(d.min()) + 0.5 * radius)
-    cand = tri[d <= r]
+    cand = _triangles_reaching(tri[d <= r], c, r)
     kept: list[np.ndarray] = []
     count = 0
     for _ in range(max_rounds):
-        p = _sample_triangles(cand, 4 * n, rng)
+        p = _sample_triangles(cand, 2 * n, rng)
         p = p[np.linalg.norm(p - c, axis=1) <= r]
         kept.append(p)
         count += len(p)

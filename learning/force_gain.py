@@ -27,6 +27,21 @@ def least_squares_gain(pred: np.ndarray, gt: np.ndarray) -> float:
     return 1.0 if energy == 0.0 else max(0.0, float(np.sum(p * g)) / energy)
 
 
+def median_gain(pred: np.ndarray, gt: np.ndarray, groups: np.ndarray) -> float:
+    """The median over groups (tools, episodes) of each group's least-squares gain, in log scale (an even
+    count takes the geometric mean of the middle two); one group: its least-squares gain.
+
+    Why not one pooled fit: the pooled gain is set by the group whose predictions are largest. The demo's
+    sim calibration split holds one tool per category, and on one of its scrapers every model predicts
+    forces 100-400x the truth (per-tool gains 0.008 to 90 on the same model), so the pooled gain swung
+    from 0.16 to 1.75 over seeds and pushed test nMSE above 1 both ways (docs/decisions.md #35)."""
+    groups = np.asarray(groups)
+    if len(groups) != len(pred):
+        raise ValueError(f"groups must give one group per frame: {len(groups)} for {len(pred)} frames")
+    gains = np.array([least_squares_gain(pred[groups == g], gt[groups == g]) for g in np.unique(groups)])
+    return float(np.exp(np.median(np.log(np.maximum(gains, 1e-12)))))
+
+
 @torch.no_grad()
 def scale_force_head(model: ContactFieldNet, gain: float) -> None:
     """Multiply every force the model predicts by `gain` (the head's last layer is linear)."""

@@ -53,6 +53,13 @@ class OptimConfig:
     # optimizer step from which the weights are averaged (stochastic weight averaging at the constant
     # lr; None: the last weights). The average, with recalibrated BatchNorm, is the trained model.
     average_from: int | None = None
+    # weight of the trained weights against the starting ones in the model returned (WiSE-FT,
+    # Wortsman et al. 2022): (1 - w) start + w trained, statistics too; 1: the trained weights
+    fine_tune_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.fine_tune_weight <= 1.0:
+            raise ValueError(f"fine_tune_weight must be in (0, 1], got {self.fine_tune_weight}")
 
 
 @dataclass
@@ -101,6 +108,15 @@ class _Warmup:
         if self.after_step is not None:
             self.after_step(self.count)
         self.count += 1
+
+
+@torch.no_grad()
+def interpolate_weights(model: nn.Module, start: Mapping[str, torch.Tensor], weight: float) -> None:
+    """model's floating-point parameters and buffers := (1 - weight) start + weight model (in place);
+    integer buffers (BatchNorm's batch counts) stay the model's."""
+    for name, value in model.state_dict().items():
+        if value.is_floating_point():
+            value.mul_(weight).add_(start[name].to(value.device), alpha=1.0 - weight)
 
 
 class _WeightAverage:
@@ -176,6 +192,8 @@ def train(
     training loader (augmented like every epoch: the weights were trained on augmented batch
     statistics, and un-augmented clouds, with their smaller spread of absolute positions, would
     rescale what SA3 sees).
+    optim_cfg.fine_tune_weight < 1: the weights returned, BatchNorm statistics included, are interpolated
+    towards the ones the run started from, after the recalibration (docs/decisions.md #35).
     The best epoch is the one with the lowest validation loss; without validation it is the last one
     (a training loss averaged over changing weights and fresh augmentations picks early, undertrained
     epochs of a short run).
@@ -186,6 +204,8 @@ def train(
         if init_state is not None:
             model.load_state_dict(init_state)
         model.to(dev)
+        start = ({k: v.detach().clone() for k, v in model.state_dict().items()}
+                 if optim_cfg.fine_tune_weight < 1.0 else None)
         opt = torch.optim.AdamW(model.parameters(), lr=optim_cfg.lr, weight_decay=optim_cfg.weight_decay)
         average = _WeightAverage(model, optim_cfg.average_from)
         warm = _Warmup(opt, optim_cfg.warmup_steps, average.update)
@@ -217,6 +237,8 @@ def train(
             model.load_state_dict(hist.best_state)
         recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev,
                               max_samples=RECALIBRATION_SAMPLES)
+        if start is not None:  # both ends hold statistics that match their weights: interpolated with them
+            interpolate_weights(model, start, optim_cfg.fine_tune_weight)
         hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
         return hist
 

@@ -134,6 +134,7 @@ train:
   scratch_lr:
   scratch_epochs:
   rehearsal_frames: 0
+  fine_tune_weight: 1.0
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001

@@ -24,7 +24,7 @@ from pipeline.errors import UserError
 from pipeline.registry import STAGES, artifact, artifact_for_path, stage_names
 
 app = typer.Typer(help="SCF: Semantic-Contact Fields pipeline", no_args_is_help=True, add_completion=False)
-run_app = typer.Typer(help="Run the pipeline: the whole DAG through `dvc repro`, or one stage now.")
+run_app = typer.Typer(help="Run the pipeline: the stale stages of the DAG (as `dvc repro`, side by side), or one stage now.")
 dvc_app = typer.Typer(help="DVC wiring derived from the stage registry.")
 app.add_typer(run_app, name="run")
 app.add_typer(dvc_app, name="dvc")
@@ -94,14 +94,37 @@ def _print_artifacts() -> None:
 def run_all(
     ctx: typer.Context,
     force: Annotated[bool, typer.Option("--force", "-f", help="rerun every stage even if cached")] = False,
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", help=(
+        "stages run side by side, each recorded in dvc.lock when it ends (default: the usable cores; "
+        "1: plain `dvc repro`)"))] = None,
+    stages: Annotated[list[str] | None, typer.Option("--stage", "-s", help=(
+        "only this stage and what it needs (repeatable)"))] = None,
 ) -> None:
-    """Without a subcommand: reproduce the whole DAG with `dvc repro` (only stale stages rerun)."""
+    """Without a subcommand: reproduce the DAG (only stale stages rerun), as `dvc repro` does."""
+    from pipeline import scheduler
+
     if ctx.invoked_subcommand is not None:
         return
     if not Path("dvc.yaml").is_file():
         raise UserError("dvc.yaml not found: run from the repository root (or `scf dvc sync` to create it)")
-    cmd = [_tool("dvc"), "repro"] + (["--force"] if force else [])
-    code = subprocess.call(cmd, env=_env())
+    jobs = scheduler.usable_cores() if jobs is None else jobs
+    if jobs < 1:
+        raise UserError(f"--jobs: expected a number of stages >= 1, found {jobs}")
+    targets = list(stages or [])
+    scheduler.check_targets(targets)
+    if jobs == 1:
+        code = subprocess.call([_tool("dvc"), "repro", *(["--force"] if force else []), *targets], env=_env())
+    else:
+        names = stage_names()
+        graph = scheduler.upstream(names)
+        within = scheduler.needed(targets, graph) if targets else set(names)
+        order = [n for n in names if n in within]
+        changed = set(order) if force else scheduler.dvc_changed(_tool("dvc"), _env(), order)
+        todo = scheduler.downstream_closure(changed, graph, within)
+        if not todo:
+            out.print("Data and pipelines are up to date.")
+        code = scheduler.run_parallel(todo, graph, order, jobs, scheduler.scf_stage_runner(_env()), _tool("dvc"),
+                                      _env(), lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True))
     if code != 0:
         raise typer.Exit(code)
     _print_artifacts()

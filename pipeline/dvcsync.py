@@ -103,8 +103,7 @@ def stage_entry(stage: Stage, root: Path) -> dict:
         entry["plots"] = [{stage.path(k): {"cache": False, **_axes(k)}} for k in stage.plots]
     if not stage.variants:
         return entry
-    reads = {v: next((stage.path(k, r) for r in stage.variant_inputs.get(v, ()) for k in stage.outputs
-                      if artifact(k).kind == "dir"), inputs[-1]) for v in stage.variants}
+    reads = {v: next(iter(stage.built_on(v)), inputs[-1]) for v in stage.variants}
     return {"foreach": {v: {"reads": reads[v]} for v in stage.variants}, "do": entry}
 
 

@@ -64,6 +64,11 @@ class Stage:
         """An artifact's path, with {variant} filled in for this run (or for `variant`)."""
         return artifact(key).path.format(variant=variant or self.variant or "${key}")
 
+    def built_on(self, variant: str) -> list[str]:
+        """The model directories of the variants `variant` starts from (aligned: sim-only's)."""
+        return [self.path(k, r) for r in self.variant_inputs.get(variant, ()) for k in self.outputs
+                if artifact(k).kind == "dir"]
+
     @property
     def section(self) -> str | None:
         """The stage's main section (the first)."""

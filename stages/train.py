@@ -23,7 +23,7 @@ from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
 from learning.samples import FrameInputs, build_samples
 from learning.splits import calibration_split
-from learning.force_gain import least_squares_gain, scale_force_head
+from learning.force_gain import median_gain, scale_force_head
 from learning.threshold import best_f1_threshold
 from learning.train import OptimConfig, load_checkpoint, predict, save_checkpoint, train
 from learning.variants import VARIANTS, Variant
@@ -56,6 +56,12 @@ class _Side:
     source: Source
     fit: np.ndarray
     calibration: np.ndarray
+
+    @property
+    def calibration_groups(self) -> np.ndarray:
+        """The held-out group of every calibration frame: its tool (sim) or its episode (real), as split."""
+        episodes = self.source.episode[self.calibration]
+        return self.source.episode_tool[episodes] if self.source.kind == "sim" else episodes
 
 
 def _side(ctx: StageContext, kind: str, n: int) -> _Side:
@@ -101,6 +107,7 @@ class _Schedule:
     sched: StageSchedule
     lr: float
     epochs: int
+    fine_tune_weight: float = 1.0  # < 1: the saved weights lean back towards the pre-trained ones (WiSE-FT)
 
 
 def _stage(
@@ -113,7 +120,7 @@ def _stage(
     loader = _loader(base, sched, aug, functools.partial(ctx.rng, f"{name}-epoch"))
     optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
                         plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps,
-                        average_from=_average_from(sched, plan.epochs, len(base)))
+                        average_from=_average_from(sched, plan.epochs, len(base)), fine_tune_weight=plan.fine_tune_weight)
     t0 = time.perf_counter()
     with progress_bar() as bar:
         task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
@@ -148,11 +155,12 @@ def _start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig,
 
 
 def _calibrate(ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig,
-               frames: list[FrameInputs], batch: int, device: str) -> tuple[float | None, float]:
+               frames: list[FrameInputs], groups: np.ndarray, batch: int, device: str) -> tuple[float | None, float]:
     """(decision threshold, force gain) on the calibration frames, the gain folded into the model.
 
-    The threshold is the max-F1 one (None without a probability head); the gain the least-squares
-    scale of the predicted forces (learning/force_gain.py; 1 without frames)."""
+    The threshold is the max-F1 one (None without a probability head); the gain the median over `groups`
+    (the held-out tools or episodes, one per frame) of their least-squares scales of the predicted forces
+    (learning/force_gain.py; 1 without frames)."""
     if not frames:
         return None, 1.0
     p = ctx.section
@@ -160,7 +168,7 @@ def _calibrate(ctx: StageContext, name: str, model: ContactFieldNet, variant: Va
                             p.env_points, p.env_radius)
     prob, force = predict(model, iterate_batches(samples, batch), device)
     t = net.n_tool
-    gain = least_squares_gain(force[:, :t], np.stack([s.force for s in samples]))  # type: ignore[misc]
+    gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)  # type: ignore[misc]
     scale_force_head(model, gain)
     if not variant.use_prob:
         return None, gain
@@ -209,12 +217,12 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
                                    _Schedule(p.sim, p.sim.lr, p.sim.epochs), device)
         curves += c
         threshold, gains["sim"] = _calibrate(ctx, "sim", model, variant, net, sim.source.inputs(sim.calibration),
-                                             p.sim.batch, device)
+                                             sim.calibration_groups, p.sim.batch, device)
     if variant.real_stage:
         pretrained = variant.sim_stage or variant.init_from is not None
         # from scratch: the sim stage's warm-up and weight averaging
         scratch = p.real.model_copy(update={"warmup_steps": p.sim.warmup_steps, "average": p.sim.average})
-        plan = (_Schedule(p.real, p.real.lr, p.real.epochs) if pretrained else
+        plan = (_Schedule(p.real, p.real.lr, p.real.epochs, p.fine_tune_weight) if pretrained else
                 _Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs))
         real = sides("real")
         rehearsal = _rehearsal(ctx, sides("sim"), p.rehearsal_frames) if pretrained and p.rehearsal_frames else []
@@ -224,8 +232,8 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         c, summary["real"] = _stage(ctx, "real", model, variant, net, loss, frames, plan, device)
         summary["real"]["rehearsal_frames"] = len(rehearsal)
         curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
-        threshold, gains["real"] = _calibrate(ctx, "real", model, variant, net, real.source.inputs(real.calibration), p.real.batch,
-                               device)
+        threshold, gains["real"] = _calibrate(ctx, "real", model, variant, net, real.source.inputs(real.calibration),
+                                              real.calibration_groups, p.real.batch, device)
     out = ctx.output_dir("model")
     save_checkpoint(model.cpu(), out / WEIGHTS)
     config = {

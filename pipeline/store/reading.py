@@ -7,9 +7,8 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import dask.array as da
 import numpy as np
 import zarr
 
@@ -17,6 +16,9 @@ from pipeline.errors import SchemaError
 from pipeline.store.layout import PROVENANCE_KEY
 from pipeline.store.validation import _check_array, check_relations
 from schemas.artifacts import ArtifactSpec
+
+if TYPE_CHECKING:  # dask.array costs 0.5 s to import; most stages never ask for it
+    import dask.array as da
 
 
 @dataclass
@@ -45,6 +47,8 @@ class Artifact:
         return self._cache[name]
 
     def dask(self, name: str) -> da.Array:
+        import dask.array as da
+
         return da.from_zarr(self.array(name))
 
     def reader(self, name: str) -> RowReader:

@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import sys
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import dask.array as da
 import numpy as np
 import zarr
 
@@ -19,6 +19,9 @@ from pipeline.errors import SchemaError
 from pipeline.store.layout import PROVENANCE_KEY, check_block_alignment, chunk_rows
 from pipeline.store.validation import _check_array, _checked, _describe, check_relations
 from schemas.artifacts import ArraySpec, ArtifactSpec
+
+if TYPE_CHECKING:  # dask.array costs 0.5 s to import; most stages never write one
+    import dask.array as da
 
 
 class ArtifactWriter:
@@ -63,11 +66,12 @@ class ArtifactWriter:
             raise SchemaError(f"{where}: written twice (an appender is open for it)")
         _check_array(where, spec, tuple(values.shape), spec.dtype, None)
         shape = tuple(int(s) for s in values.shape)
-        if isinstance(values, da.Array):
+        dask_array = sys.modules.get("dask.array")  # a dask array exists only where dask.array was imported
+        if dask_array is not None and isinstance(values, dask_array.Array):
             values = values.rechunk({i: -1 for i in range(1, values.ndim)})
             check_block_alignment(name, values.chunks[0], chunk_rows(shape, np.dtype(spec.dtype).itemsize)[1])
             arr, _ = self.create_array(name, shape)
-            da.store(values.map_blocks(_checked, where=where, spec=spec, dtype=spec.dtype), arr, lock=False)
+            dask_array.store(values.map_blocks(_checked, where=where, spec=spec, dtype=spec.dtype), arr, lock=False)
         else:
             values = _checked(np.asarray(values), where, spec)
             arr, _ = self.create_array(name, shape)

@@ -29,7 +29,7 @@ class TrainParams(StrictModel):
     device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
     # demo lrs are the paper's scaled to the demo's batches and step counts (docs/decisions.md); the
     # paper's 1e-4 / 5e-6 at batch 320 / 128 are in params/paper.yaml
-    sim: StageSchedule = StageSchedule(frames=512, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0,
+    sim: StageSchedule = StageSchedule(frames=1024, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0,
                                        warmup_steps=8, average=0.5)
     real: StageSchedule = StageSchedule(frames=128, epochs=1, batch=8, lr=1e-4, translation=0.05, rotation_deg=15.0,
                                         warmup_steps=4)
@@ -38,6 +38,10 @@ class TrainParams(StrictModel):
     rehearsal_frames: int = Field(128, ge=0, le=10_000_000, description=(
         "sim training frames mixed into a pre-trained model's real stage, so the categories the real set lacks "
         "stay learned (docs/decisions.md); 0: the paper's pure fine-tune"))
+    fine_tune_weight: float = Field(0.5, gt=0.0, le=1.0, description=(
+        "a pre-trained model's real stage saves (1 - w) x its pre-trained weights + w x its fine-tuned ones "
+        "(WiSE-FT), keeping what the real set cannot teach, e.g. crayons (docs/decisions.md #35); 1: the "
+        "fine-tuned weights, the paper's"))
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description=(
         "the test split: this fraction of the sim tools (of every category) and of the real scraper episodes at "
         "the training heights (the name is the historical one, docs/decisions.md #28)"))
@@ -49,4 +53,7 @@ class TrainParams(StrictModel):
     plateau_patience: int = Field(10, ge=0, le=1000)
     plateau_factor: float = Field(0.5, gt=0.0, lt=1.0)
     force_unit: float = Field(0.01, gt=0.0, le=10.0, description="N: the force-magnitude loss compares |f| / force_unit (the paper's is 1 N)")
-    threads: int = Field(0, ge=0, le=256, description="torch CPU threads (0: torch's default, every core); weights repeat bit for bit at a given count")
+    threads: int = Field(1, ge=0, le=256, description=(
+        "torch CPU threads of a train stage (0: torch's default, every core). The weights repeat bit for bit "
+        "at a given count, so it is a param, never the scheduler's choice: `scf run` fills the cores with "
+        "stages side by side instead (docs/decisions.md #36)"))

@@ -82,3 +82,27 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     assert _ran(out) == {"tools", "simulate"}
     status = _sh([DVC, "status", "tactile", "label-prob", "label-force"], scratch_repo)
     assert all(f"{s}:" in status for s in ("tactile", "label-prob", "label-force"))  # stale, not yet rerun
+
+
+def test_parallel_run_records_what_dvc_repro_would(scratch_repo: Path) -> None:
+    """`scf run --jobs 2`: the stale stages side by side (here tools and measure, then simulate and replay),
+    each committed to dvc.lock, so DVC then finds nothing to do, and a change reruns exactly what `dvc repro`
+    reruns; the lock is the one `dvc repro` writes."""
+    targets = ["tactile", "replay"]
+    needs = {"tools", "simulate", "tactile", "measure", "replay"}
+    only = [arg for t in targets for arg in ("--stage", t)]
+    out = _sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)
+    assert _ran(out) == needs
+    assert re.search(r"done 'replay' in [0-9.]+ s", out)
+    assert _ran(_sh([DVC, "repro", *targets], scratch_repo)) == set()
+    assert json.loads(_sh([DVC, "status", "--json", *targets], scratch_repo)) == {}
+    assert _ran(_sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)) == set()
+    parallel = (scratch_repo / "dvc.lock").read_text()
+
+    params = scratch_repo / "params.yaml"
+    write_params(params, *BASE, {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}})
+    assert _ran(_sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)) == {"tactile", "replay"}
+    # back to the first params, through dvc repro itself: the lock it writes is the parallel run's
+    write_params(params, *BASE)
+    assert _ran(_sh([DVC, "repro", "--no-run-cache", *targets], scratch_repo)) == {"tactile", "replay"}
+    assert (scratch_repo / "dvc.lock").read_text() == parallel

@@ -15,6 +15,7 @@ from learning.data import (
     iterate_batches,
     make_sample,
     marker_history,
+    _triangles_reaching,
     sample_environment_points,
     tactile_grid,
     with_indices,
@@ -78,6 +79,32 @@ def test_environment_points_near_the_tool_and_deterministic() -> None:
     # far above the surface: the ball grows to reach it
     far = sample_environment_points(v, f, np.array([0.0, 0.0, 0.3]), np.random.default_rng(0), n=64)
     assert far.shape == (64, 3) and np.all(np.linalg.norm(far - [0, 0, 0.3], axis=1) <= 0.35 + 1e-6)
+
+
+def test_split_triangles_cover_the_ball_and_keep_draws_uniform() -> None:
+    """The quarters kept for sampling cover the surface inside the ball (so no part of it loses its
+    draws), and the draws stay uniform there: on a plane the distance from the disc's centre follows
+    P(rho <= x) = x^2 / R^2 (Kolmogorov-Smirnov)."""
+    # the unit square as a fan around an off-centre vertex under the ball: triangles (and so their
+    # quarters) of different areas, which only area weighting draws evenly
+    v = np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.5, 0.5, 0.0], [-0.5, 0.5, 0.0], [0.43, 0.05, 0.0]])
+    f = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    c = np.array([0.4, 0.0, 0.04])
+    kept = _triangles_reaching(v[f], c, 0.1)
+    assert np.linalg.norm(kept - np.roll(kept, 1, axis=1), axis=2).max() <= 0.1
+    rd = np.sqrt(0.1**2 - 0.04**2)
+    rng = np.random.default_rng(1)
+    ang, rho = rng.uniform(0, 2 * np.pi, 4000), rd * np.sqrt(rng.random(4000))
+    q = c[:2] + np.stack([rho * np.cos(ang), rho * np.sin(ang)], 1)
+    a, b, e = kept[:, 0, :2], kept[:, 1, :2], kept[:, 2, :2]
+    m = np.stack([b - a, e - a], axis=2)  # (K, 2, 2): barycentric coordinates of q in every quarter
+    uv = np.linalg.solve(m[None], (q[:, None] - a[None])[..., None])[..., 0]
+    inside = (uv >= -1e-9).all(2) & (uv.sum(2) <= 1 + 1e-9)
+    assert inside.any(1).all()
+    pts = sample_environment_points(v, f, c, np.random.default_rng(2), n=4000)
+    r = np.sort(np.linalg.norm(pts[:, :2] - c[:2], axis=1))
+    ks = np.abs(r**2 / rd**2 - np.arange(1, len(r) + 1) / len(r)).max()
+    assert ks < 1.63 / np.sqrt(len(r))  # the 1 % critical value
 
 
 def _sample(rng: np.random.Generator) -> Sample:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from learning.force_gain import least_squares_gain, scale_force_head
+from learning.force_gain import least_squares_gain, median_gain, scale_force_head
 from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
 
 
@@ -24,6 +24,23 @@ def test_gain_recovers_a_known_scale_and_never_raises_the_error() -> None:
         assert scaled <= raw and scaled <= np.sum(gt**2)  # never worse than unscaled nor than zero
     with pytest.raises(ValueError, match="same shape"):
         least_squares_gain(gt[:, :10], gt)
+
+
+def test_median_gain_is_not_set_by_one_tool_with_huge_predictions() -> None:
+    """Three tools: on two the head is 2x too strong, on the third it predicts 300x the truth (what one
+    demo scraper draws from every model). The pooled fit follows the third; the median, the other two."""
+    rng = np.random.default_rng(1)
+    gt = rng.normal(size=(30, 64, 3))
+    pred = 2.0 * gt
+    pred[20:] = 300.0 * gt[20:]
+    groups = np.repeat([4, 9, 2], 10)
+    assert least_squares_gain(pred, gt) < 0.01
+    assert median_gain(pred, gt, groups) == pytest.approx(0.5)
+    assert median_gain(pred[:10], gt[:10], groups[:10]) == pytest.approx(least_squares_gain(pred[:10], gt[:10]))
+    # two groups: the geometric mean of their gains
+    assert median_gain(pred[10:], gt[10:], groups[10:]) == pytest.approx(np.sqrt(0.5 / 300.0))
+    with pytest.raises(ValueError, match="one group per frame"):
+        median_gain(pred, gt, groups[:5])
 
 
 def test_scaling_the_head_scales_every_prediction() -> None:

@@ -93,6 +93,29 @@ def test_training_is_bitwise_deterministic(two_runs: tuple) -> None:
     assert not torch.are_deterministic_algorithms_enabled()  # the caller's setting is restored
 
 
+def test_fine_tune_weight_interpolates_back_towards_the_start(two_runs: tuple) -> None:
+    """WiSE-FT: with fine_tune_weight w, the model returned is (1 - w) x where it started + w x what the same
+    run returns at w = 1, every float parameter and BatchNorm statistic alike; counts stay the run's."""
+    (start, _), _ = two_runs
+    init = {k: v.clone() for k, v in start.state_dict().items()}
+
+    def fine_tune(w: float) -> dict[str, torch.Tensor]:
+        torch.manual_seed(0)
+        model = ContactFieldNet(CFG)
+        train(model, _loader, LossConfig(), OptimConfig(lr=1e-3, weight_decay=0.0, fine_tune_weight=w), 3, seed=1,
+              init_state=init)
+        return model.state_dict()
+
+    full, half = fine_tune(1.0), fine_tune(0.5)
+    moved = [k for k in full if full[k].is_floating_point() and not torch.equal(full[k], init[k])]
+    assert any("running_var" in k for k in moved) and any(k.endswith("weight") for k in moved)
+    for k, v in half.items():
+        want = 0.5 * init[k] + 0.5 * full[k] if v.is_floating_point() else full[k]
+        torch.testing.assert_close(v, want, rtol=1e-5, atol=1e-7)
+    with pytest.raises(ValueError, match="fine_tune_weight"):
+        OptimConfig(fine_tune_weight=0.0)
+
+
 def test_deterministic_mode_sets_aten_flag_and_restores_it() -> None:
     """The flag torch.use_deterministic_algorithms would set, on inside and restored after, in a process that
     never loads torch._inductor (the 1.4 s import the mode avoids)."""
