@@ -3,10 +3,11 @@ threshold, docs/decisions.md #33).
 
 A short run's force head can ring above the truth on tools it did not fit: its errors then exceed the
 all-zero prediction's (nMSE > 1). The least-squares gain s = Σ f_pred·f_gt / Σ |f_pred|² on frames held
-out of fitting shrinks a head whose predictions are in the right place but too large (s < 1) or too
-small (s > 1), and can only lower the calibration frames' squared error: at s, Σ|s f_pred - f_gt|² =
-Σ|f_gt|² - (Σ f_pred·f_gt)² / Σ|f_pred|² ≤ Σ|f_gt|². The gain is folded into the head's last Linear
-layer, so the saved weights are the evaluated model.
+out of fitting shrinks a head whose predictions are in the right place but too large, and can only lower
+those frames' squared error: at s, Σ|s f_pred - f_gt|² = Σ|f_gt|² - (Σ f_pred·f_gt)² / Σ|f_pred|² ≤
+Σ|f_gt|². The train stage takes the median of the gains of its held-out tools (or episodes), never above 1
+(`median_gain`, docs/decisions.md #35). The gain is folded into the head's last Linear layer, so the
+saved weights are the evaluated model.
 """
 
 from __future__ import annotations
@@ -29,7 +30,11 @@ def least_squares_gain(pred: np.ndarray, gt: np.ndarray) -> float:
 
 def median_gain(pred: np.ndarray, gt: np.ndarray, groups: np.ndarray) -> float:
     """The median over groups (tools, episodes) of each group's least-squares gain, in log scale (an even
-    count takes the geometric mean of the middle two); one group: its least-squares gain.
+    count takes the geometric mean of the middle two; one group: its least-squares gain), capped at 1.
+
+    Capped: a gain only shrinks the head. A split's nMSE is convex in the gain and 1 at gain 0, so any gain
+    in [0, 1] scores at most the worse of the raw head and no force, on every split; an amplification
+    fitted on a few tools has no such bound (seed 2 of the demo: gain 1.57, test nMSE 0.55 -> 0.97).
 
     Why not one pooled fit: the pooled gain is set by the group whose predictions are largest. The demo's
     sim calibration split holds one tool per category, and on one of its scrapers every model predicts
@@ -39,7 +44,7 @@ def median_gain(pred: np.ndarray, gt: np.ndarray, groups: np.ndarray) -> float:
     if len(groups) != len(pred):
         raise ValueError(f"groups must give one group per frame: {len(groups)} for {len(pred)} frames")
     gains = np.array([least_squares_gain(pred[groups == g], gt[groups == g]) for g in np.unique(groups)])
-    return float(np.exp(np.median(np.log(np.maximum(gains, 1e-12)))))
+    return min(1.0, float(np.exp(np.median(np.log(np.maximum(gains, 1e-12))))))
 
 
 @torch.no_grad()

@@ -28,7 +28,8 @@ def test_gain_recovers_a_known_scale_and_never_raises_the_error() -> None:
 
 def test_median_gain_is_not_set_by_one_tool_with_huge_predictions() -> None:
     """Three tools: on two the head is 2x too strong, on the third it predicts 300x the truth (what one
-    demo scraper draws from every model). The pooled fit follows the third; the median, the other two."""
+    demo scraper draws from every model). The pooled fit follows the third; the median, the other two.
+    Never above 1: the gain only shrinks."""
     rng = np.random.default_rng(1)
     gt = rng.normal(size=(30, 64, 3))
     pred = 2.0 * gt
@@ -37,8 +38,9 @@ def test_median_gain_is_not_set_by_one_tool_with_huge_predictions() -> None:
     assert least_squares_gain(pred, gt) < 0.01
     assert median_gain(pred, gt, groups) == pytest.approx(0.5)
     assert median_gain(pred[:10], gt[:10], groups[:10]) == pytest.approx(least_squares_gain(pred[:10], gt[:10]))
-    # two groups: the geometric mean of their gains
+    # two groups: the geometric mean of their gains; a head too weak everywhere is left as it is
     assert median_gain(pred[10:], gt[10:], groups[10:]) == pytest.approx(np.sqrt(0.5 / 300.0))
+    assert median_gain(0.5 * gt, gt, groups) == 1.0
     with pytest.raises(ValueError, match="one group per frame"):
         median_gain(pred, gt, groups[:5])
 
