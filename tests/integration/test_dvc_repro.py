@@ -1,4 +1,5 @@
-"""dvc repro in a scratch git repo: runs, then caches, then reruns exactly what a param change invalidates."""
+"""dvc repro and `scf run --jobs 2` in a scratch git repo: run, then cache, then rerun exactly what a param change
+invalidates, and write the same dvc.lock."""
 
 from __future__ import annotations
 
@@ -55,12 +56,18 @@ TARGETS = [s.name for s in STAGES if not s.variants and not s.every_variant]
 
 
 def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
-    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
+    """Through `scf run --jobs 2` (stages side by side, each committed to dvc.lock as it ends) and through
+    `dvc repro`: the same stages run, DVC then finds nothing to do, and the lock is the same bytes."""
+    only = [arg for t in TARGETS for arg in ("--stage", t)]
+    out = _sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)
     assert _ran(out) == set(TARGETS)
+    assert re.search(r"done 'label-force' in [0-9.]+ s", out)
     assert (scratch_repo / "artifacts" / "tools.zarr" / "zarr.json").is_file()
+    base_lock = (scratch_repo / "dvc.lock").read_text()
 
-    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
-    assert _ran(out) == set()
+    assert _ran(_sh([DVC, "repro", *TARGETS], scratch_repo)) == set()
+    assert json.loads(_sh([DVC, "status", "--json", *TARGETS], scratch_repo)) == {}
+    assert _ran(_sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)) == set()
 
     # closing the diagnose loop: an effect switched on from the diagnosis reruns the sensor response (sim and
     # replay) and the diagnosis, never pybullet, the tools or the labels
@@ -68,7 +75,7 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     _sh(["git", "add", "dvc.lock", "dvc.yaml", "params.yaml"], scratch_repo)
     _sh(["git", "commit", "-qm", "base model"], scratch_repo)
     _sh([*SCF, "effects", "add", "viscoelastic", "--from", "artifacts/diagnose/diagnose.json"], scratch_repo)
-    out = _sh([DVC, "repro", *TARGETS], scratch_repo)
+    out = _sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)
     assert _ran(out) == {"tactile", "replay", "diagnose"}
     # the history finds the committed diagnosis in the DVC cache beside the workspace's
     history = json.loads(_sh([*SCF, "diagnose", "history", "--json"], scratch_repo))
@@ -76,33 +83,14 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     assert history[0]["model"] == ["viscoelastic"] and history[1]["model"] == []
     assert history[0]["heldout_rmse"] < history[1]["heldout_rmse"]
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}
+    # back to the base model through dvc repro itself (run-cache off, so it runs): its lock is the parallel run's
+    _sh(["git", "checkout", "params.yaml"], scratch_repo)
+    out = _sh([DVC, "repro", "--no-run-cache", *TARGETS], scratch_repo)
+    assert _ran(out) == {"tactile", "replay", "diagnose"}
+    assert (scratch_repo / "dvc.lock").read_text() == base_lock
     # a tool parameter invalidates what is downstream of tools: reproducing simulate reruns both
     write_params(params, *BASE, effect, {"tools": {"dense_samples": 3000}})
     out = _sh([DVC, "repro", "simulate"], scratch_repo)
     assert _ran(out) == {"tools", "simulate"}
     status = _sh([DVC, "status", "tactile", "label-prob", "label-force"], scratch_repo)
     assert all(f"{s}:" in status for s in ("tactile", "label-prob", "label-force"))  # stale, not yet rerun
-
-
-def test_parallel_run_records_what_dvc_repro_would(scratch_repo: Path) -> None:
-    """`scf run --jobs 2`: the stale stages side by side (here tools and measure, then simulate and replay),
-    each committed to dvc.lock, so DVC then finds nothing to do, and a change reruns exactly what `dvc repro`
-    reruns; the lock is the one `dvc repro` writes."""
-    targets = ["tactile", "replay"]
-    needs = {"tools", "simulate", "tactile", "measure", "replay"}
-    only = [arg for t in targets for arg in ("--stage", t)]
-    out = _sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)
-    assert _ran(out) == needs
-    assert re.search(r"done 'replay' in [0-9.]+ s", out)
-    assert _ran(_sh([DVC, "repro", *targets], scratch_repo)) == set()
-    assert json.loads(_sh([DVC, "status", "--json", *targets], scratch_repo)) == {}
-    assert _ran(_sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)) == set()
-    parallel = (scratch_repo / "dvc.lock").read_text()
-
-    params = scratch_repo / "params.yaml"
-    write_params(params, *BASE, {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}})
-    assert _ran(_sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)) == {"tactile", "replay"}
-    # back to the first params, through dvc repro itself: the lock it writes is the parallel run's
-    write_params(params, *BASE)
-    assert _ran(_sh([DVC, "repro", "--no-run-cache", *targets], scratch_repo)) == {"tactile", "replay"}
-    assert (scratch_repo / "dvc.lock").read_text() == parallel
