@@ -123,8 +123,11 @@ def run_all(
         todo = scheduler.downstream_closure(changed, graph, within)
         if not todo:
             out.print("Data and pipelines are up to date.")
-        code = scheduler.run_parallel(todo, graph, order, jobs, scheduler.scf_stage_runner(_env()), _tool("dvc"),
-                                      _env(), lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True))
+        with out.status("starting", spinner="dots") as status:
+            code = scheduler.run_parallel(
+                todo, graph, order, jobs, scheduler.scf_stage_runner(_env()), _tool("dvc"), _env(),
+                lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True),
+                show=(lambda line: status.update(f"running: {line}")) if out.is_terminal else None)
     if code != 0:
         raise typer.Exit(code)
     _print_artifacts()

@@ -146,13 +146,17 @@ def _start(name: str, run: Runner) -> _Running:
 
 
 def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[str], jobs: int, run: Runner,
-                 dvc: str, env: Mapping[str, str], log: Callable[[str], None]) -> int:
+                 dvc: str, env: Mapping[str, str], log: Callable[[str], None],
+                 show: Callable[[str], None] | None = None) -> int:
     """Run `todo` in dependency order, up to `jobs` at once (ties in `order`), committing each as it ends.
-    Returns 0, or the exit code of the first stage that failed (nothing downstream of it starts)."""
+    A stage's output is logged when it ends (side by side, live lines would interleave); `show` gets a
+    one-line summary of what is running, about once a second. Returns 0, or the exit code of the first
+    stage that failed (nothing downstream of it starts)."""
     committer = _Committer(dvc, env)
     done: set[str] = set()
     running: dict[str, _Running] = {}
     failed: tuple[str, int] | None = None
+    shown = 0.0
     try:
         while True:
             ready = [n for n in order if n in todo and n not in done and n not in running
@@ -164,6 +168,11 @@ def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[
             if not running:
                 break
             time.sleep(0.05)
+            now = time.perf_counter()
+            if show is not None and now - shown >= 1.0:
+                shown = now
+                show(", ".join(f"{n} {now - j.started:.0f} s" for n, j in running.items())
+                     + f"  ({len(done)}/{len(todo)} done)")
             for name, job in list(running.items()):
                 code = job.proc.poll()
                 if code is None:
