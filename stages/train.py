@@ -2,9 +2,11 @@
 
 Samples are composed and indexed once per stage; every epoch then draws fresh augmentations of them
 (rigid motions keep the indices, learning/data.py). What is saved is what `evaluate` scores: the best
-epoch's weights (or their average over the last steps) with recalibrated BatchNorm statistics and the
-force gain folded into the force head, and the decision threshold, both chosen on the calibration
-episodes of each stage, held out of its fitting (`threshold` and `force_gain` in config.json).
+epoch's weights (or their average over the last steps) with recalibrated BatchNorm statistics (for a
+pre-trained model's real stage, interpolated back towards the pre-trained weights by
+`train.fine_tune_weight`), the force gain folded into the force head, and the decision threshold, both
+chosen on the calibration episodes of each stage, held out of its fitting (`threshold` and `force_gain`
+in config.json).
 """
 
 from __future__ import annotations
