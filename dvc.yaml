@@ -677,6 +677,54 @@ stages:
     metrics:
       - artifacts/eval/metrics.json:
           cache: false
+  semantic:
+    cmd: scf run stage semantic
+    deps:
+      - learning/__init__.py
+      - learning/data.py
+      - learning/kernels.py
+      - learning/losses.py
+      - learning/ops.py
+      - learning/pointnet2.py
+      - learning/semantic.py
+      - learning/semantic_data.py
+      - learning/splits.py
+      - learning/train.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/memory.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/measurement.py
+      - schemas/oracle.py
+      - schemas/params/semantic.py
+      - schemas/semantic.py
+      - schemas/tools.py
+      - stages/__init__.py
+      - stages/semantic.py
+      - artifacts/tools.zarr
+      - artifacts/real/measured.zarr
+      - artifacts/real/oracle.zarr
+    params:
+      - seed
+      - semantic
+    outs:
+      - artifacts/semantic/parts.zarr
+    metrics:
+      - artifacts/semantic/metrics.json:
+          cache: false
   report:
     cmd: scf run stage report
     deps:

@@ -167,3 +167,17 @@ diagnose:
   bootstrap: 1000
   mu: 1.0
   worst: 3
+semantic:                # paper scale: 300 tools (tools.per_category 100), a quarter held out
+  steps: 4000
+  batch: 16
+  lr: 0.001
+  weight_decay: 0.01
+  noise: 0.0003
+  scale: 0.05
+  rotation_deg: 15.0
+  partial: 0.5
+  held_out: 0.25
+  features:
+    source: xyz
+    path: null
+  threads: 0

@@ -245,6 +245,8 @@ def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_fo
         "prob": np.concatenate([o[0] for o in oracle]),
         "force": np.concatenate([o[1] for o in oracle]),
         "wrench": np.concatenate([r.wrench for r in records]),
+        # the observed points are the generator's points plus noise, in the same order: its labels are theirs
+        "tool_part": np.stack([t.part for t in tools]).astype(np.int8),
     }
     measured_attrs, calibration_attrs = _attrs(world)
     return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays)

@@ -109,6 +109,8 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("diagnose_metrics", "artifacts/diagnose/metrics.json", kind="json"),
         ArtifactRef("diagnose_steps", "artifacts/diagnose/steps.json", kind="json", axes=("step", "heldout_rmse")),
         ArtifactRef("diagnose_plots", "artifacts/diagnose/plots", kind="dir"),
+        ArtifactRef("semantic_parts", "artifacts/semantic/parts.zarr", "schemas.semantic:PARTS"),
+        ArtifactRef("semantic_metrics", "artifacts/semantic/metrics.json", kind="json"),
     )
 }
 
@@ -217,6 +219,15 @@ STAGES: tuple[Stage, ...] = (
         metrics=("eval_metrics",),
         description="every variant on sim, real scrapers, real crayons, real peelers; intervals, paired tests",
         every_variant=("model",),
+    ),
+    Stage(
+        name="semantic",
+        module="stages.semantic",
+        sections=("semantic",),
+        inputs=("tools", "measured", "oracle"),
+        outputs=("semantic_parts", "semantic_metrics"),
+        metrics=("semantic_metrics",),
+        description="part segmentation (PointNet++): part probabilities of every sim and measured tool, mIoU",
     ),
     Stage(
         name="report",

@@ -20,7 +20,7 @@ from schemas.world import WorldConfig
 from stages.common import scene_config, simulate
 from stages.recording import check_recording, drop_empty_episodes, read_recording, write_group
 
-ORACLE_KEYS = ("prob", "force", "wrench")
+ORACLE_KEYS = ("prob", "force", "wrench", "tool_part")
 
 
 # ---------------------------------------------------------------------------------------- worlds
@@ -66,7 +66,8 @@ def run(ctx: StageContext) -> None:
     # an imported recording has no truth: its oracle is empty and says so, never a stale world's
     w = ctx.writer("oracle")
     n_points = rec.measured["tool_points"].shape[1]
-    empty = {"prob": np.zeros((0, n_points)), "force": np.zeros((0, n_points, 3)), "wrench": np.zeros((0, 6))}
+    empty = {"prob": np.zeros((0, n_points)), "force": np.zeros((0, n_points, 3)), "wrench": np.zeros((0, 6)),
+             "tool_part": np.zeros((0, n_points), dtype=np.int8)}
     for name in ORACLE_KEYS:
         w.write(name, rec.oracle.get(name, empty[name]))
     w.set_attrs(available=bool(rec.oracle), source=p.source)

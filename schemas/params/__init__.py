@@ -17,6 +17,7 @@ from schemas.params.measure import MeasureParams
 from schemas.params.real import CalibrateParams, LabelRealParams
 from schemas.params.replay import ReplayParams
 from schemas.params.scene import EpisodesParams, SceneParams
+from schemas.params.semantic import SemanticParams
 from schemas.params.sensor import SensorParams
 from schemas.params.tools import ToolsParams
 from schemas.params.train import TrainParams
@@ -37,3 +38,4 @@ class Params(StrictModel):
     evaluate: EvaluateParams = EvaluateParams()
     replay: ReplayParams = ReplayParams()
     diagnose: DiagnoseParams = DiagnoseParams()
+    semantic: SemanticParams = SemanticParams()
