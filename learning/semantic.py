@@ -106,7 +106,7 @@ def _gather(a: np.ndarray | None, idx: np.ndarray) -> np.ndarray | None:
 def train_segmentation(clouds: ToolClouds, train: np.ndarray, allowed: np.ndarray, source: FeatureSource,
                        cfg: SegConfig, aug: ScanAugment, rng: np.random.Generator,
                        seed: int) -> tuple[PartSegNet, list[float]]:
-    """A network trained on the clouds `train` (indices) for cfg.steps AdamW steps of cross-entropy; every step
+    """A network trained on the clouds `train` (indices) for cfg.steps AdamW steps of cross-entropy (cosine lr decay); every step
     draws cfg.batch clouds with replacement and augments them afresh. allowed (n_categories, K) bool: the parts
     of each category. Returns the model (eval mode) and the loss of every step. Deterministic for a seed, a
     generator state and a torch thread count."""
@@ -115,6 +115,8 @@ def train_segmentation(clouds: ToolClouds, train: np.ndarray, allowed: np.ndarra
     torch.manual_seed(seed)
     model = PartSegNet(source.channels, allowed.shape[1], clouds.points.shape[1])
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # cosine decay to 0: the last steps refine at a small rate instead of jittering at the peak one
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)
     mask = torch.as_tensor(allowed)
     losses: list[float] = []
     model.train()
@@ -129,6 +131,7 @@ def train_segmentation(clouds: ToolClouds, train: np.ndarray, allowed: np.ndarra
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            sched.step()
             losses.append(float(loss.detach()))
     return model.eval(), losses
 
