@@ -56,9 +56,12 @@ def load_given_features(path: Path, shapes: dict[str, tuple[int, int]]) -> dict[
         if a.ndim != 3 or a.shape[:2] != (n_tools, n_points) or (channels is not None and a.shape[2] != channels):
             raise UserError(f"{WHERE}: array {key}: expected shape ({n_tools}, {n_points}, {channels or c}) "
                             f"(tool, point, channel), found {a.shape}")
-        if a.shape[2] == 0 or not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
-            raise UserError(f"{WHERE}: array {key}: expected finite numbers in at least one channel, "
-                            f"found dtype {a.dtype}, {a.shape[2]} channels, {int((~np.isfinite(a)).sum()) if np.issubdtype(a.dtype, np.number) else 'non-numeric'} non-finite")
+        if a.shape[2] == 0 or not np.issubdtype(a.dtype, np.number):
+            raise UserError(f"{WHERE}: array {key}: expected numbers in at least one channel, "
+                            f"found dtype {a.dtype} with {a.shape[2]} channels")
+        if not np.isfinite(a).all():
+            raise UserError(f"{WHERE}: array {key}: expected finite values, found {int((~np.isfinite(a)).sum())} "
+                            "NaN or inf")
         channels = a.shape[2]
         out[key] = a.astype(np.float32)
     return out

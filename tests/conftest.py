@@ -28,6 +28,7 @@ TINY = {
         "real": {"frames": 8, "epochs": 1, "batch": 4},
     },
     "evaluate": {"frames": 8, "bootstrap": 200, "batch": 8},
+    "semantic": {"steps": 20, "batch": 4},
 }
 
 

@@ -80,13 +80,13 @@ def test_without_an_oracle_the_measured_miou_is_unavailable(root: Path) -> None:
     assert m["sim_held_out"]["miou"] is not None
 
 
-def _feature_file(root: Path, sim_channels: int, measured_shape: tuple[int, ...] | None = None) -> Path:
+def _feature_file(root: Path, sim_channels: int) -> Path:
     tools = zarr.open_group(str(root / "artifacts/tools.zarr"), mode="r")
     measured = zarr.open_group(str(root / "artifacts/real/measured.zarr"), mode="r")
     sim = np.concatenate([tools["points"][...], tools["normals"][...]], axis=-1)[..., :sim_channels]
     real = np.concatenate([measured["tool_points"][...], measured["tool_normals"][...]], axis=-1)[..., :sim_channels]
     path = root / "features.npz"
-    np.savez(path, sim=sim, measured=real if measured_shape is None else np.zeros(measured_shape))
+    np.savez(path, sim=sim, measured=real)
     return path
 
 
@@ -98,14 +98,33 @@ def test_a_user_feature_file_is_used(root: Path) -> None:
     assert parts.attrs["features"] == {"source": "file", "channels": 6, "path": "features.npz"}
 
 
-def test_a_feature_file_of_the_wrong_shape_exits_2_naming_the_array(root: Path) -> None:
-    n_measured = zarr.open_group(str(root / "artifacts/real/measured.zarr"), mode="r")["tool_points"].shape
-    _feature_file(root, 6, measured_shape=(n_measured[0], n_measured[1] - 1, 6))
-    write_params(root / "params.yaml", FAST, {"semantic": {"features": {"source": "file", "path": "features.npz"}}})
+def _bad_files(root: Path) -> dict[str, tuple[Path, str]]:
+    """name -> (a bad feature file, the message it must give)."""
+    t = _feature_file(root, 6)
+    with np.load(t) as f:
+        sim, real = f["sim"], f["measured"]
+    n, p = real.shape[:2]
+    cases = {"short": ({"sim": sim, "measured": real[:, :-1]}, f"array measured: expected shape ({n}, {p}, 6) "
+                       f"(tool, point, channel), found ({n}, {p - 1}, 6)"),
+             "channels": ({"sim": sim, "measured": real[..., :4]}, f"expected shape ({n}, {p}, 6)"),
+             "missing": ({"sim": sim}, "array measured: expected it in"),
+             "nan": ({"sim": np.where(sim > 0.01, np.nan, sim), "measured": real}, "array sim: expected finite values")}
+    out = {}
+    for name, (arrays, message) in cases.items():
+        path = root / f"{name}.npz"
+        np.savez(path, **arrays)
+        out[name] = (path, message)
+    return out
+
+
+@pytest.mark.parametrize("case", ["short", "channels", "missing", "nan", "absent"])
+def test_a_bad_feature_file_exits_2_naming_the_field(root: Path, case: str) -> None:
+    bad = _bad_files(root)
+    path, message = bad[case] if case != "absent" else (root / "nowhere.npz", "found no file at")
+    write_params(root / "params.yaml", FAST, {"semantic": {"features": {"source": "file", "path": str(path)}}})
     res = runner.invoke(app, ["run", "stage", "semantic"])
     assert res.exit_code == 2, res.output
-    want = f"semantic.features.path: array measured: expected shape ({n_measured[0]}, {n_measured[1]}, 6)"
-    assert want in res.output and f"found ({n_measured[0]}, {n_measured[1] - 1}, 6)" in res.output, res.output
+    assert "semantic.features.path: " in res.output and message in res.output, res.output
     assert "Traceback" not in res.output
     assert not (root / "artifacts/semantic").exists()
 
