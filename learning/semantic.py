@@ -25,7 +25,7 @@ from schemas.params.semantic import SemanticParams
 _D = SemanticParams()
 
 #: sized for a 256-point cloud of a 5-20 cm tool: 128 then 32 centres, 2 and 5 cm balls (fewer centres for a
-#: smaller cloud: `seg_net`)
+#: smaller cloud: `seg_net`); at least MIN_POINTS points, the tools' own minimum
 SEG_NET = NetConfig(
     in_channels=3,
     sa1=SAConfig(128, 0.02, 16, (32, 32, 64)),
@@ -44,6 +44,8 @@ def seg_net(in_channels: int, n_points: int, net: NetConfig = SEG_NET) -> NetCon
     return dataclasses.replace(net, in_channels=in_channels, sa1=sa1, sa2=sa2)
 
 
+#: the fewest points a cloud may have (tools.points' lower bound): SA2 then has the 3 centres 3-NN needs
+MIN_POINTS = 16
 #: clouds per forward when predicting
 PREDICT_CHUNK = 32
 
@@ -73,9 +75,9 @@ class ToolClouds:
 class PartSegNet(nn.Module):
     """PointNet++ SSG segmentation: `forward(xyz, feats, allowed)` -> masked part logits (B, N, K)."""
 
-    def __init__(self, in_channels: int, n_parts: int, n_points: int, net: NetConfig = SEG_NET) -> None:
+    def __init__(self, in_channels: int, n_parts: int, net: NetConfig = SEG_NET) -> None:
         super().__init__()
-        cfg = self.config = seg_net(in_channels, n_points, net)
+        cfg = self.config = dataclasses.replace(net, in_channels=in_channels)
         c1, c2, c3 = cfg.sa1.mlp[-1], cfg.sa2.mlp[-1], cfg.sa3_mlp[-1]
         self.sa1 = SetAbstraction(cfg.sa1, in_channels, cfg.normalize_xyz)
         self.sa2 = SetAbstraction(cfg.sa2, c1, cfg.normalize_xyz)
@@ -87,7 +89,8 @@ class PartSegNet(nn.Module):
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor, allowed: torch.Tensor) -> torch.Tensor:
         """xyz (B, N, 3) m, feats (B, N, C), allowed (B, K) bool: the parts of each cloud's category."""
-        ix = compute_indices(xyz, self.config)
+        # the weights do not depend on the number of centres: a smaller cloud (a sparser scan) takes fewer
+        ix = compute_indices(xyz, seg_net(self.config.in_channels, xyz.shape[1], self.config))
         xyz1, f1 = self.sa1(xyz, feats, ix["sa1_idx"], ix["sa1_group"])
         xyz2, f2 = self.sa2(xyz1, f1, ix["sa2_idx"], ix["sa2_group"])
         g = self.sa3(xyz2, f2)
@@ -113,7 +116,7 @@ def train_segmentation(clouds: ToolClouds, train: np.ndarray, allowed: np.ndarra
     if clouds.part is None:
         raise ValueError("training needs part labels")
     torch.manual_seed(seed)
-    model = PartSegNet(source.channels, allowed.shape[1], clouds.points.shape[1])
+    model = PartSegNet(source.channels, allowed.shape[1])
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     # cosine decay to 0: the last steps refine at a small rate instead of jittering at the peak one
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.steps)

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from learning.semantic import SegConfig, ToolClouds, iou_summary, part_iou, predict_parts, train_segmentation
+from learning.semantic import MIN_POINTS, SegConfig, ToolClouds, iou_summary, part_iou, predict_parts, train_segmentation
 from learning.semantic_data import BUILT_IN, FeatureSource, GivenFeatures, ScanAugment
 from learning.splits import held_out_groups
 from pipeline.context import StageContext
@@ -77,6 +77,9 @@ def _clouds(ctx: StageContext) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
                      tools.numpy("part").astype(np.int64))
     real = ToolClouds(measured.numpy("tool_points"), measured.numpy("tool_normals"),
                       measured.numpy("tool_category").astype(np.int64))
+    if real.points.shape[1] < MIN_POINTS:
+        raise UserError(f"semantic: measured.tool_points: expected at least {MIN_POINTS} points per tool, "
+                        f"found {real.points.shape[1]}")
     f = ctx.section.features
     if f.source != "file":
         return sim, real, BUILT_IN[f.source]

@@ -35,7 +35,7 @@ def test_the_net_learns_a_two_part_plane_rule() -> None:
 
 def test_masked_parts_get_zero_probability_and_rows_sum_to_one() -> None:
     rng = np.random.default_rng(1)
-    clouds = _sphere_clouds(4, 64, rng)
+    clouds = _sphere_clouds(4, 160, rng)
     clouds = ToolClouds(clouds.points, clouds.normals, np.array([0, 1, 0, 1]), clouds.part)
     allowed = np.array([[True, True, False], [True, False, True]])
     labels = np.where(clouds.category[:, None] == 1, clouds.part * 2, clouds.part)  # category 1: parts 0 and 2
@@ -44,6 +44,9 @@ def test_masked_parts_get_zero_probability_and_rows_sum_to_one() -> None:
     prob = predict_parts(model, clouds, allowed, XYZ())
     assert np.all(prob[clouds.category == 0][..., 2] == 0) and np.all(prob[clouds.category == 1][..., 1] == 0)
     np.testing.assert_allclose(prob.sum(-1), 1.0, rtol=1e-5)
+    # the same weights on a sparser scan (fewer points than SA1's centres): fewer centres, same masking
+    sparse = ToolClouds(clouds.points[:, :40], clouds.normals[:, :40], clouds.category)
+    assert predict_parts(model, sparse, allowed, XYZ()).shape == (4, 40, 3)
 
 
 def test_part_iou_against_a_hand_computed_example() -> None:
