@@ -115,12 +115,7 @@ def run_all(
     if jobs == 1:
         code = subprocess.call([_tool("dvc"), "repro", *(["--force"] if force else []), *targets], env=_env())
     else:
-        names = stage_names()
-        graph = scheduler.upstream(names)
-        within = scheduler.needed(targets, graph) if targets else set(names)
-        order = [n for n in names if n in within]
-        changed = set(order) if force else scheduler.dvc_changed(_tool("dvc"), _env(), order)
-        todo = scheduler.downstream_closure(changed, graph, within)
+        todo, graph, order = scheduler.plan(targets, force, _tool("dvc"), _env())
         if not todo:
             out.print("Data and pipelines are up to date.")
         with out.status("starting", spinner="dots") as status:

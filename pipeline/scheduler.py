@@ -78,6 +78,18 @@ def downstream_closure(changed: Iterable[str], graph: Mapping[str, set[str]], wi
     return out
 
 
+def plan(targets: Sequence[str], force: bool, dvc: str,
+         env: Mapping[str, str]) -> tuple[set[str], dict[str, set[str]], list[str]]:
+    """(stages to run, the DAG, the registry's order of the stages in scope): the targets and what they need
+    (every stage without targets), of which the stale ones (all with force) and everything reading them."""
+    names = stage_names()
+    graph = upstream(names)
+    within = needed(targets, graph) if targets else set(names)
+    order = [n for n in names if n in within]
+    changed = set(order) if force else dvc_changed(dvc, env, order)
+    return downstream_closure(changed, graph, within), graph, order
+
+
 def dvc_changed(dvc: str, env: Mapping[str, str], names: Sequence[str]) -> set[str]:
     """The stages `dvc status` reports changed (deps, params, outputs, or never run)."""
     res = subprocess.run([dvc, "status", "--json", *names], capture_output=True, text=True, env=dict(env))
