@@ -725,6 +725,84 @@ stages:
     metrics:
       - artifacts/semantic/metrics.json:
           cache: false
+  fields:
+    cmd: scf run stage fields
+    deps:
+      - learning/__init__.py
+      - learning/data.py
+      - learning/evaluation.py
+      - learning/fields.py
+      - learning/kernels.py
+      - learning/losses.py
+      - learning/metrics.py
+      - learning/ops.py
+      - learning/pointnet2.py
+      - learning/predict.py
+      - learning/samples.py
+      - learning/splits.py
+      - learning/train.py
+      - learning/variants.py
+      - physics/__init__.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/rotations.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/memory.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/dynamics.py
+      - schemas/fields.py
+      - schemas/labels.py
+      - schemas/measurement.py
+      - schemas/params/fields.py
+      - schemas/params/labels.py
+      - schemas/params/scene.py
+      - schemas/params/train.py
+      - schemas/semantic.py
+      - schemas/tactile.py
+      - schemas/tools.py
+      - schemas/variants.py
+      - stages/__init__.py
+      - stages/datasets.py
+      - stages/fields.py
+      - artifacts/tools.zarr
+      - artifacts/sim/dynamics.zarr
+      - artifacts/sim/tactile.zarr
+      - artifacts/sim/label_prob.zarr
+      - artifacts/sim/label_force.zarr
+      - artifacts/real/measured.zarr
+      - artifacts/real/calibration.json
+      - artifacts/semantic/parts.zarr
+      - artifacts/models/aligned
+      - artifacts/models/sim-only
+      - artifacts/models/real-only
+      - artifacts/models/no-tactile
+      - artifacts/models/no-prob
+      - artifacts/models/bce
+      - artifacts/models/tactile-2d
+      - artifacts/models/ncf
+    params:
+      - seed
+      - fields
+      - train
+      - episodes
+    outs:
+      - artifacts/fields/sim.zarr
+      - artifacts/fields/measured.zarr
   report:
     cmd: scf run stage report
     deps:

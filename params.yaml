@@ -181,3 +181,9 @@ semantic:
     source: xyz
     path:
   threads: 1
+fields:
+  variant: aligned
+  sim_episodes: 4
+  frame_stride: 4
+  batch: 16
+  threads: 1

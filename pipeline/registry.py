@@ -111,6 +111,8 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("diagnose_plots", "artifacts/diagnose/plots", kind="dir"),
         ArtifactRef("semantic_parts", "artifacts/semantic/parts.zarr", "schemas.semantic:PARTS"),
         ArtifactRef("semantic_metrics", "artifacts/semantic/metrics.json", kind="json"),
+        ArtifactRef("fields_sim", "artifacts/fields/sim.zarr", "schemas.fields:SIM_FIELDS"),
+        ArtifactRef("fields_measured", "artifacts/fields/measured.zarr", "schemas.fields:MEASURED_FIELDS"),
     )
 }
 
@@ -228,6 +230,16 @@ STAGES: tuple[Stage, ...] = (
         outputs=("semantic_parts", "semantic_metrics"),
         metrics=("semantic_metrics",),
         description="part segmentation (PointNet++): part probabilities of every sim and measured tool, mIoU",
+    ),
+    Stage(
+        name="fields",
+        module="stages.fields",
+        sections=("fields", "train", "episodes"),  # train/episodes: the shared splits, the clouds' environment points
+        inputs=("tools", "dynamics", "tactile", "label_prob", "label_force", "measured", "calibration",
+                "semantic_parts"),
+        outputs=("fields_sim", "fields_measured"),
+        description="the SCField export: a model's contact field and the part probabilities per frame and point",
+        every_variant=("model",),  # the registry names no single variant's model: fields.variant picks one of them
     ),
     Stage(
         name="report",

@@ -12,6 +12,7 @@ from pydantic import Field
 from schemas.base import StrictModel
 from schemas.params.diagnose import DiagnoseParams
 from schemas.params.evaluate import EvaluateParams
+from schemas.params.fields import FieldsParams
 from schemas.params.labels import LabelForceParams, LabelProbParams
 from schemas.params.measure import MeasureParams
 from schemas.params.real import CalibrateParams, LabelRealParams
@@ -39,3 +40,4 @@ class Params(StrictModel):
     replay: ReplayParams = ReplayParams()
     diagnose: DiagnoseParams = DiagnoseParams()
     semantic: SemanticParams = SemanticParams()
+    fields: FieldsParams = FieldsParams()
