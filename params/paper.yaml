@@ -181,3 +181,9 @@ semantic:                # paper scale: 300 tools (tools.per_category 100), a qu
     source: xyz
     path: null
   threads: 0
+fields:                  # paper scale: the whole sim test split's episodes and every frame
+  variant: aligned
+  sim_episodes: 100000
+  frame_stride: 1
+  batch: 64
+  threads: 0
