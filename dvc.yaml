@@ -825,11 +825,13 @@ stages:
       - pipeline/store/validation.py
       - pipeline/store/writing.py
       - report/__init__.py
+      - report/fields_view.py
       - report/figures.py
       - report/html.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/fields.py
       - stages/__init__.py
       - stages/report.py
       - artifacts/eval/metrics.json
@@ -838,6 +840,7 @@ stages:
       - artifacts/real/calibration.json
       - artifacts/diagnose/diagnose.json
       - artifacts/diagnose/plots
+      - artifacts/fields/measured.zarr
       - artifacts/plots/train-aligned.json
       - artifacts/plots/train-sim-only.json
       - artifacts/plots/train-real-only.json

@@ -245,9 +245,10 @@ STAGES: tuple[Stage, ...] = (
         name="report",
         module="stages.report",
         sections=(),
-        inputs=("eval_metrics", "eval_tables", "eval_views", "calibration", "diagnose", "diagnose_plots"),
+        inputs=("eval_metrics", "eval_tables", "eval_views", "calibration", "diagnose", "diagnose_plots",
+                "fields_measured"),
         outputs=("report",),
-        description="one offline HTML page: tables, training curves, views, calibration, diagnose",
+        description="one offline HTML page: tables, training curves, views, the SCField episode, calibration, diagnose",
         every_variant=("curves",),
     ),
 )

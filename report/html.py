@@ -48,6 +48,7 @@ def figure_div(fig: go.Figure, div_id: str | None = None) -> str:
         config=PLOTLY_CONFIG,
         div_id=div_id or _div_id(fig),
         default_height=f"{int(height)}px" if height else "500px",
+        auto_play=False,  # a figure with frames (a slider) waits for the reader; no effect on the others
     )
     return f'<div class="plotly-figure">{body}</div>'
 

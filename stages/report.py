@@ -6,10 +6,13 @@ import html
 import json
 from pathlib import Path
 
+import numpy as np
 import plotly.io as pio
 
 from pipeline.context import StageContext
 from pipeline.registry import VARIANTS
+from pipeline.store import Artifact
+from report.fields_view import episode_view
 from report.figures import curves_figure
 from report.html import figure_div, render_report
 
@@ -52,6 +55,24 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
     return out
 
 
+#: frames of the SCField view at most (evenly spread over the episode): the page stays small
+FIELD_VIEW_FRAMES = 24
+
+
+def fields_section(fields: Artifact) -> tuple[str, str] | None:
+    """The SCField export's measured episode with the most contact points, in 3-D with a slider; None if empty."""
+    start, stop, contact = fields.numpy("episode_start"), fields.numpy("episode_stop"), fields.numpy("contact")
+    if not len(start):
+        return None
+    e = int(np.argmax([contact[lo:hi].sum() for lo, hi in zip(start, stop, strict=True)]))
+    rows = np.unique(np.linspace(start[e], stop[e] - 1, FIELD_VIEW_FRAMES).round().astype(np.int64))
+    fig = episode_view(fields.numpy("xyz_world")[rows], fields.numpy("part_prob")[rows].argmax(-1),
+                       fields.attrs["part_names"], fields.numpy("contact_prob")[rows], fields.numpy("force")[rows],
+                       fields.numpy("time")[rows], title=f"measured episode {int(fields.numpy('episode_id')[e])}: "
+                       f"{fields.attrs['variant']} contact field (docs/fields-format.md)")
+    return "The SCField export: a measured episode", figure_div(fig, div_id="fields-episode")
+
+
 def run(ctx: StageContext) -> None:
     tables = ctx.read_text("eval_tables")
     views = ctx.read_dir("eval_views")
@@ -67,6 +88,8 @@ def run(ctx: StageContext) -> None:
         corr = json.loads(correlation_file.read_text())
         rows = "".join(f"<tr><td>{v}</td><td>{'—' if r is None else f'{r:.3f}'}</td></tr>" for v, r in corr.items())
         sections.append(("Torque correlation", f"<table><tr><th>variant</th><th>Pearson r</th></tr>{rows}</table>"))
+    if (field := fields_section(ctx.read("fields_measured"))) is not None:
+        sections.append(field)
     sections += diagnose_sections(ctx.read_json("diagnose"), ctx.read_dir("diagnose_plots"))
     sections.append(("Calibration", f"<p>gain {cal['gain']:.4f} (scale {cal['scale']:.4f}), R² {cal['fit']['r2']:.4f}; "
                                     f"loading/unloading gap {cal['loading_unloading_gap']['mean_abs_relative']:.1%}</p>"))

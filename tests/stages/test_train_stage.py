@@ -122,11 +122,12 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
 
     if not (trained / "artifacts/eval/metrics.json").exists():
         run_stage("evaluate", "params.yaml", root=trained)
-    for stage in ("replay", "diagnose"):
+    for stage in ("replay", "diagnose", "semantic", "fields"):
         run_stage(stage, "params.yaml", root=trained)
     run_stage("report", "params.yaml", root=trained)
     page = (trained / "artifacts/report/index.html").read_text()
     assert "<table>" in page and "real_crayon" in page and "Training curves" in page
+    assert "The SCField export: a measured episode" in page and 'id="fields-episode"' in page
     assert "<td>no-prob</td><td class=\"num\">n/a</td>" in page  # the untrained head's F1
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     from report.html import plotly_js
