@@ -62,7 +62,10 @@ def episode_view(xyz: np.ndarray, part: np.ndarray, part_names: Sequence[str], p
     fig.update_layout(
         title=title, template=TEMPLATE, height=620, showlegend=False, margin={"l": 0, "r": 0, "t": 60, "b": 0},
         scene=_shared_axes(xyz.reshape(-1, 3), [tips]),
-        updatemenus=[{"type": "buttons", "direction": "right", "x": 0.0, "y": 1.08, "xanchor": "left", "buttons": [
+        annotations=[{"text": "parts: " + "  ".join(f"<span style='color:{PART_COLORS[k % len(PART_COLORS)]}'>&#9632;</span> {n}"
+                                                   for k, n in enumerate(part_names)),
+                      "x": 0.0, "y": 1.0, "xref": "paper", "yref": "paper", "xanchor": "left", "showarrow": False}],
+        updatemenus=[{"type": "buttons", "direction": "right", "x": 1.0, "y": 1.06, "xanchor": "right", "buttons": [
             {"label": "colour by part", "method": "restyle", "args": [{"visible": [True, False, True]}]},
             {"label": "colour by contact", "method": "restyle", "args": [{"visible": [False, True, True]}]},
         ]}],
