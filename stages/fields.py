@@ -5,7 +5,7 @@ docs/fields-format.md is the format; learning/fields.py the arrays; learning/pre
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 import torch
@@ -16,7 +16,7 @@ from learning.samples import FrameInputs
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
-from stages.datasets import sim_source, splits
+from stages.datasets import Source, sim_source, splits
 
 #: the stage's random streams (ctx.rng(name)): the environment points of the sim frames, of the measured frames
 RNG_STREAMS = {"sim": 0, "measured": 1}
@@ -73,6 +73,12 @@ def strided(frames: np.ndarray, episode: np.ndarray, offsets: np.ndarray, stride
     return frames[(frames - offsets[episode[frames]]) % stride == 0]
 
 
+def _lazy_inputs(src: Source, frames: np.ndarray, size: int = 256) -> Iterator[FrameInputs]:
+    """src.inputs of sorted frames, a chunk at a time: a long export never holds every frame's inputs."""
+    for lo in range(0, len(frames), size):
+        yield from src.inputs(frames[lo : lo + size])
+
+
 def _run(ctx: StageContext) -> None:
     model = _model(ctx)
     sim = sim_source(ctx)
@@ -81,7 +87,7 @@ def _run(ctx: StageContext) -> None:
     prob, names = _parts(ctx, "sim_prob", sim.points_tool)
     t = ctx.read("dynamics").numpy("t")
     arrays = field_arrays(frames, sim.episode, sim.offsets, t, sim.tool, sim.tool_pose, sim.points_tool, prob)
-    _export(ctx, "fields_sim", "sim", model, sim.inputs(frames), len(frames), arrays, names)
+    _export(ctx, "fields_sim", "sim", model, _lazy_inputs(sim, frames), len(frames), arrays, names)
 
     m = ctx.read("measured")
     measured = {k: m.numpy(k) for k in (*MEASURED_KEYS, "t")}
