@@ -26,6 +26,7 @@ from tests.conftest import REPO, write_params
 
 runner = CliRunner()
 # batch 2: chunks of 16 frames, so the tiny sources span several predict calls (the chunking keeps the bytes)
+CHUNK_FRAMES = 16  # learning.fields.CHUNK_BATCHES * FAST's batch
 FAST = {"semantic": {"steps": 3, "batch": 2}, "fields": {"batch": 2, "frame_stride": 2, "sim_episodes": 2}}
 
 
@@ -55,7 +56,8 @@ def _assert_prediction(out: dict, pred: object, threshold: float) -> None:
     assert np.array_equal(out["contact_prob"], pred.prob.astype(np.float32))  # type: ignore[attr-defined]
     assert np.array_equal(out["force"], pred.force.astype(np.float32))  # type: ignore[attr-defined]
     assert np.array_equal(out["contact"], pred.decision)  # type: ignore[attr-defined]
-    assert np.array_equal(out["contact"], out["contact_prob"] >= np.float32(threshold)) or threshold is None
+    if threshold is not None:  # the calibrated decision is the probability at the model's threshold
+        assert np.array_equal(out["contact"], pred.prob >= threshold)  # type: ignore[attr-defined]
 
 
 def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
@@ -83,9 +85,6 @@ def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
         _assert_prediction(out, pred, model.threshold)
     finally:
         ctx.unpin()
-
-
-CHUNK_FRAMES = 16  # learning.fields.CHUNK_BATCHES * FAST's batch
 
 
 @pytest.mark.parametrize("side", ["sim", "measured"])
