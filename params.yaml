@@ -183,7 +183,7 @@ semantic:
   threads: 1
 fields:
   variant: aligned
-  sim_episodes: 4
-  frame_stride: 4
+  sim_episodes: 2
+  frame_stride: 8
   batch: 16
   threads: 1
