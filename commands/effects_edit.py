@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +50,7 @@ def _write_validated(doc: Any, path: Path) -> None:
     """Validate the edited document as params, then replace the file atomically."""
     from pydantic import ValidationError
 
+    from pipeline.files import write_atomic
     from pipeline.params import format_validation_error
     from schemas.params import Params
 
@@ -62,14 +61,7 @@ def _write_validated(doc: Any, path: Path) -> None:
         Params.model_validate(YAML(typ="safe").load(text) or {})
     except ValidationError as exc:
         raise ParamsError(format_validation_error(exc, Params, str(path))) from None
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, text)
 
 
 def _rounded(params: dict[str, Any]) -> CommentedMap:

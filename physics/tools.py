@@ -151,6 +151,12 @@ def _hull_signed_distance(points: np.ndarray, vertices: np.ndarray) -> np.ndarra
     return (points @ eq[:, :3].T + eq[:, 3]).max(axis=1)
 
 
+def part_of_points(points: np.ndarray, hulls: tuple[ConvexPart, ...] | list[ConvexPart]) -> np.ndarray:
+    """(P,) int64 part index of surface points: the part whose hull surface each lies on (signed distance ~ 0)."""
+    dist = np.stack([_hull_signed_distance(points, h.vertices) for h in hulls], axis=1)
+    return np.array([PART_NAMES.index(h.part) for h in hulls])[np.argmin(np.abs(dist), axis=1)]
+
+
 def farthest_point_sampling(points: np.ndarray, count: int) -> np.ndarray:
     """Indices of `count` farthest-point samples, starting from index 0 (deterministic)."""
     if not 0 < count <= len(points):
@@ -187,9 +193,7 @@ def build_tool(
     pick = farthest_point_sampling(np.asarray(dense), n_points)
     points = np.asarray(dense)[pick]
     normals = np.asarray(mesh.face_normals)[face_idx[pick]]
-    # a surface point belongs to the part whose hull surface it lies on (signed distance ~ 0)
-    dist = np.stack([_hull_signed_distance(points, h.vertices) for h in hulls], axis=1)
-    part = np.array([PART_NAMES.index(h.part) for h in hulls])[np.argmin(np.abs(dist), axis=1)]
+    part = part_of_points(points, hulls)
 
     grasp_z = handle_lo + grasp_fraction * (handle_hi - handle_lo)
     grasp_pose = np.array([0.0, 0.0, grasp_z, 0.0, 0.0, 0.0, 1.0])

@@ -20,6 +20,7 @@ from physics.environment import draw_environment
 from physics.force_labels import EpisodeContacts, episode_forces
 from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
+from physics.rig import PoseError, RigSensor, Scan, ScanModel, apply_rig_sensor, recorded_tool_pose, scan_tool
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
 from physics.sensor import FilterConfig, SensorState, deformation_loads, respond
 from physics.session import concat_offsets, session_times
@@ -29,9 +30,17 @@ from schemas.world import WorldConfig
 
 
 def world_effects(hidden: Sequence[Mapping[str, Any]], gain_error: float, sigma: float, dropout: float) -> EffectChain:
-    """The world's sensor chain: its hidden effects, then the camera's gain error and tracking noise."""
+    """The world's sensor chain: its hidden effects, then the camera's gain error and tracking noise. A hidden
+    `gain` (anisotropic, rotated) takes the gain error as a factor on its scales instead of a second link."""
     specs = [dict(e) for e in hidden]
-    specs.append({"name": "gain", "params": {"s_x": gain_error, "s_y": gain_error, "s_z": gain_error}})
+    gains = [e for e in specs if e.get("name") == "gain"]
+    if gains:
+        p = dict(gains[0].get("params") or {})
+        gains[0]["params"] = {**p, **{k: float(p.get(k, 1.0)) * gain_error for k in ("s_x", "s_y", "s_z")}}
+        specs.remove(gains[0])
+    else:
+        gains = [{"name": "gain", "params": {"s_x": gain_error, "s_y": gain_error, "s_z": gain_error}}]
+    specs.append(gains[0])
     specs.append({"name": "noise", "params": {"sigma": sigma, "dropout": dropout}})
     return resolve(specs, BUILTIN, where="world.hidden_effects")
 
@@ -48,9 +57,12 @@ def calibration_pad(ranges: Any, half_gap: float) -> PadModel:
     return PadModel.from_overall(mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap)
 
 
-def measured_markers(state: SensorState, effects: EffectChain) -> np.ndarray:
-    """What the world's camera reports for one episode: no paper's filters (see the module docstring)."""
-    return respond(state, effects, FilterConfig.off())
+def measured_markers(state: SensorState, effects: EffectChain, rig: RigSensor = RigSensor(),
+                     rng: np.random.Generator | None = None) -> np.ndarray:
+    """What the world's camera reports for one episode: no paper's filters (see the module docstring), then
+    the rig's own sensor errors (physics.rig; `rng` draws its tracking outliers)."""
+    markers = respond(state, effects, FilterConfig.off())
+    return apply_rig_sensor(markers, rig, rng) if rig.active else markers
 
 
 def observe_points(points: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
@@ -86,7 +98,7 @@ class Protocol:
 
 
 def calibration_recording(
-    protocol: Protocol, pad: PadModel, effects: EffectChain, rng: np.random.Generator
+    protocol: Protocol, pad: PadModel, effects: EffectChain, rng: np.random.Generator, rig: RigSensor = RigSensor()
 ) -> dict[str, np.ndarray]:
     """Markers of a grasped block loaded with known weights (quasi-static: K delta = block + load weight).
 
@@ -103,7 +115,7 @@ def calibration_recording(
     delta = np.linalg.solve(pad.stiffness(), total.T).T
     loads = deformation_loads(pad, delta, np.gradient(delta, t, axis=0), np.ones(len(t), dtype=np.int8))
     state = SensorState.of_episode(t, t, loads, pad, rng)
-    return {"t": t, "markers": measured_markers(state, effects), "applied_wrench": applied, "load_mass": load, "loading": loading}
+    return {"t": t, "markers": measured_markers(state, effects, rig, rng), "applied_wrench": applied, "load_mass": load, "loading": loading}
 
 
 # ---------------------------------------------------------------------------------------- a whole world
@@ -157,10 +169,11 @@ def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
     return plan
 
 
-def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator], effects: EffectChain) -> np.ndarray:
-    record, session_t, rng = item
+def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator, np.random.Generator], effects: EffectChain,
+           rig: RigSensor) -> np.ndarray:
+    record, session_t, rng, rig_rng = item
     state = SensorState.of_episode(record.t, session_t, record.frame_arrays(), record.pad, rng)
-    return measured_markers(state, effects)
+    return measured_markers(state, effects, rig, rig_rng)
 
 
 def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -168,12 +181,15 @@ def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: di
     return episode_probabilities(geo, **prob)[0], episode_forces(geo, contacts, **force)[0]
 
 
-def _measured(world: WorldConfig, tools: list[ToolGeometry], plan: list[tuple[int, EpisodeSpec]],
+def _measured(world: WorldConfig, tools: list[ToolGeometry], scans: list[Scan], plan: list[tuple[int, EpisodeSpec]],
               records: list[EpisodeRecord], session: list[np.ndarray], markers: list[np.ndarray],
               run: Runner) -> dict[str, np.ndarray]:
     """The measured group: the rig's clock, poses and markers, and its imperfect view of tools and table."""
     obs_rng = run.rng("world-observation", 0)
-    points = [observe_points(t.points, world.observation.tool_point_noise, obs_rng) for t in tools]
+    points = [observe_points(s.points, world.observation.tool_point_noise, obs_rng) for s in scans]
+    pose_error = PoseError(**world.rig.pose.model_dump())
+    tool_pose = [recorded_tool_pose(r.t, r.hand_pose, r.tool_pose, pose_error, run.rng("world-rig-pose", e))
+                 for e, r in enumerate(records)]
     table = [observe_table(s.environment.table_z, world.observation.table_height_error, obs_rng) for _, s in plan]
     frames = np.array([r.n_frames for r in records])
     ep_tool = np.array([i for i, _ in plan])
@@ -182,7 +198,7 @@ def _measured(world: WorldConfig, tools: list[ToolGeometry], plan: list[tuple[in
         "episode": np.repeat(np.arange(len(plan)), frames),
         "tool": np.repeat(ep_tool, frames),
         "hand_pose": np.concatenate([r.hand_pose for r in records]),
-        "tool_pose": np.concatenate([r.tool_pose for r in records]),
+        "tool_pose": np.concatenate(tool_pose),
         "command_pose": np.concatenate([r.target_pose for r in records]),
         "markers": np.concatenate(markers),
         "table_z": np.repeat(table, frames),
@@ -191,7 +207,7 @@ def _measured(world: WorldConfig, tools: list[ToolGeometry], plan: list[tuple[in
         "grasp_half_gap": np.array([r.pad.half_gap for r in records]),
         "tool_category": np.array([CATEGORIES.index(t.category) for t in tools]),
         "tool_points": np.stack(points),
-        "tool_normals": np.stack([t.normals for t in tools]),
+        "tool_normals": np.stack([s.normals for s in scans]),
         "vertices": np.concatenate([t.vertices for t in tools]),
         "vertex_offsets": concat_offsets([np.array([0, len(t.vertices)]) for t in tools]),
         "faces": np.concatenate([t.faces for t in tools]),
@@ -217,6 +233,9 @@ def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_fo
     `cfg` is the world's own scene; label_prob and label_force the labelers' keyword arguments (the oracle is
     what the sim labels would say of the world's episodes)."""
     tools = _world_tools(world, run)
+    scan = ScanModel(**world.rig.scan.model_dump())
+    scans = [scan_tool(t, scan, run.rng("world-rig-scan", i)) for i, t in enumerate(tools)]
+    rig_sensor = RigSensor(**world.rig.sensor.model_dump())
     plan = _world_plan(world, tools, cfg, run)
     if not plan:
         raise WorldError(f"world {world.name}: no episodes (check its tools and episodes sections)")
@@ -227,26 +246,27 @@ def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_fo
                                 world.noise.sigma, world.noise.dropout)
     except EffectError as exc:
         raise WorldError(f"world {world.name}: {exc}") from None
-    markers = run.map(_sense, [(r, st, run.rng("world-sensor", e))
+    markers = run.map(_sense, [(r, st, run.rng("world-sensor", e), run.rng("world-rig-sensor", e))
                                for e, (r, st) in enumerate(zip(records, session, strict=True))],
-                      label="world sensor", effects=effects)
+                      label="world sensor", effects=effects, rig=rig_sensor)
+    # the truth of the points the rig scanned, at the tool's true pose
     geos = [
-        (EpisodeGeometry(tools[i].points, r.tool_pose, s.environment.to_vector()),
+        (EpisodeGeometry(scans[i].points, r.tool_pose, s.environment.to_vector()),
          EpisodeContacts(r.contact_offsets, r.contact_pos_world, r.contact_normal, r.contact_normal_force))
         for (i, s), r in zip(plan, records, strict=True)
     ]
     oracle = run.map(_oracle, geos, label="world oracle", prob=label_prob, force=label_force)
-    measured = _measured(world, tools, plan, records, session, markers, run)
+    measured = _measured(world, tools, scans, plan, records, session, markers, run)
     pr = world.calibration
     protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
     calibration = calibration_recording(protocol, calibration_pad(cfg.ranges, pr.block_half_gap), effects,
-                                        run.rng("world-calibration", 0))
+                                        run.rng("world-calibration", 0), rig_sensor)
     oracle_arrays = {
         "prob": np.concatenate([o[0] for o in oracle]),
         "force": np.concatenate([o[1] for o in oracle]),
         "wrench": np.concatenate([r.wrench for r in records]),
-        # the observed points are the generator's points plus noise, in the same order: its labels are theirs
-        "tool_part": np.stack([t.part for t in tools]).astype(np.int8),
+        # the observed points are the scanned points plus noise, in the same order: its labels are theirs
+        "tool_part": np.stack([s.part for s in scans]).astype(np.int8),
     }
     measured_attrs, calibration_attrs = _attrs(world)
     return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays)

@@ -89,6 +89,22 @@ def _print_artifacts() -> None:
     out.print(table)
 
 
+def _use_params(path: Path) -> None:
+    """DVC tracks params.yaml, so another config becomes the workspace's params.yaml (validated first: a bad
+    file exits 2 and leaves params.yaml as it was), the way `dvc exp run` sees a changed workspace."""
+    from pipeline.files import write_atomic
+    from pipeline.params import load_params
+
+    if not path.is_file():
+        raise UserError(f"--params: expected a params file, found no file at {path}")
+    load_params(path)
+    target = Path("params.yaml")
+    data = path.read_bytes()
+    if path.resolve() != target.resolve() and (not target.is_file() or target.read_bytes() != data):
+        write_atomic(target, data)
+        out.print(f"params.yaml set from {path} (`git checkout params.yaml` restores the default)")
+
+
 @run_app.callback(invoke_without_command=True)
 @user_errors
 def run_all(
@@ -99,6 +115,9 @@ def run_all(
         "1: plain `dvc repro`)"))] = None,
     stages: Annotated[list[str] | None, typer.Option("--stage", "-s", help=(
         "only this stage and what it needs (repeatable)"))] = None,
+    params: Annotated[Path | None, typer.Option("--params", "-p", help=(
+        "make this file the workspace's params.yaml first (e.g. params/bench.yaml); "
+        "`git checkout params.yaml` restores the default"))] = None,
 ) -> None:
     """Without a subcommand: reproduce the DAG (only stale stages rerun), as `dvc repro` does."""
     from pipeline import scheduler
@@ -112,6 +131,8 @@ def run_all(
         raise UserError(f"--jobs: expected a number of stages >= 1, found {jobs}")
     targets = list(stages or [])
     scheduler.check_targets(targets)
+    if params is not None:
+        _use_params(params)
     if jobs == 1:
         code = subprocess.call([_tool("dvc"), "repro", *(["--force"] if force else []), *targets], env=_env())
     else:

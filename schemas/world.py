@@ -7,7 +7,7 @@ rig observes (schemas.measurement) plus the truth (oracle) that only evaluation 
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -17,6 +17,7 @@ from schemas.params.sensor import EffectSpec
 from schemas.params.tools import ToolsParams
 
 Category = Literal["scraper", "crayon", "peeler"]
+PadGain = Annotated[float, Field(ge=0.3, le=3.0)]
 
 
 class WorldEpisodes(StrictModel):
@@ -32,6 +33,42 @@ class NoiseModel(StrictModel):
 class ObservationModel(StrictModel):
     tool_point_noise: float = Field(3e-4, ge=0.0, le=0.01, description="noise of the observed tool points (m)")
     table_height_error: float = Field(1e-3, ge=0.0, le=0.02, description="std of the per-episode table-height error (m)")
+
+
+class PoseErrorModel(StrictModel):
+    """The recorded tool pose's error, in the gripper frame about the grasp centre (physics.rig)."""
+
+    translation: float = Field(0.0, ge=0.0, le=0.01, description="std per axis of the per-episode offset (m)")
+    rotation: float = Field(0.0, ge=0.0, le=0.2, description="std per axis of the per-episode offset (rad)")
+    slip_translation: float = Field(0.0, ge=0.0, le=0.01, description="std per axis of the unrecorded slip rate (m/s)")
+    slip_rotation: float = Field(0.0, ge=0.0, le=0.2, description="std per axis of the unrecorded slip rate (rad/s)")
+
+
+class ScanModelParams(StrictModel):
+    """How the rig scans each tool once (physics.rig.scan_tool)."""
+
+    one_sided: bool = Field(False, description="keep the points whose normals face one camera")
+    elevation: float = Field(0.5, ge=-1.5, le=1.5, description="the camera's elevation over the tool's cross-section plane (rad)")
+    finger_radius: float = Field(0.0, ge=0.0, le=0.05, description="points this close to the pads' centre line are occluded (m)")
+    dense: int = Field(20000, ge=1000, le=200000, description="surface samples the view is cut from")
+
+
+class RigSensorModel(StrictModel):
+    """Sensor errors no library effect models: one scalar calibration cannot remove them (physics.rig)."""
+
+    pad_gain: tuple[PadGain, PadGain] = Field((1.0, 1.0), description="gain of each pad's camera")
+    shading: float = Field(0.0, ge=0.0, le=0.9, description="relative gain loss at the pad's corners (vignetting)")
+    depth_offset: float = Field(0.0, ge=-1e-3, le=1e-3, description="added to every marker's depth channel (m)")
+    outlier_rate: float = Field(0.0, ge=0.0, le=0.2, description="probability a marker of a frame is mistracked")
+    outlier_size: float = Field(0.0, ge=0.0, le=5e-3, description="std of a mistracked marker's jump (m)")
+
+
+class RigModel(StrictModel):
+    """Rig errors beyond the library effects; all off by default (docs/paper-gap.md)."""
+
+    pose: PoseErrorModel = PoseErrorModel()
+    scan: ScanModelParams = ScanModelParams()
+    sensor: RigSensorModel = RigSensorModel()
 
 
 class CalibrationProtocol(StrictModel):
@@ -64,3 +101,4 @@ class WorldConfig(StrictModel):
     calibration: CalibrationProtocol = CalibrationProtocol()
     sensor_model: SensorModel = SensorModel()
     scene: SceneParams = SceneParams()
+    rig: RigModel = RigModel()

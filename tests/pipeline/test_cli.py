@@ -76,3 +76,22 @@ def test_dvc_sync_check_fails_on_drift_and_sync_repairs(tmp_path: Path) -> None:
     assert res.exit_code == 1 and "physics/gone.py" in res.output
     assert runner.invoke(app, ["dvc", "sync", "--file", str(stale)]).exit_code == 0
     assert stale.read_text() == (REPO / "dvc.yaml").read_text()
+
+
+def test_run_with_params_validates_then_becomes_params_yaml(workdir: Path) -> None:
+    """`scf run --params FILE`: a bad FILE exits 2 naming the field and leaves params.yaml byte for byte; a good
+    one becomes params.yaml (what DVC tracks)."""
+    from pipeline.cli import _use_params
+
+    (workdir / "dvc.yaml").write_text("stages: {}\n")
+    before = (workdir / "params.yaml").read_bytes()
+    (workdir / "bad.yaml").write_text("tools:\n  per_category: 5000\n")
+    res = runner.invoke(app, ["run", "--params", "bad.yaml", "--jobs", "1"])
+    assert res.exit_code == 2 and "tools.per_category: expected 1 ≤ value ≤ 1000" in res.output, res.output
+    assert (workdir / "params.yaml").read_bytes() == before
+    good = before.replace(b"threads: 1", b"threads: 2")
+    assert good != before
+    (workdir / "good.yaml").write_bytes(good)
+    _use_params(Path("good.yaml"))
+    assert (workdir / "params.yaml").read_bytes() == good
+    assert not list(workdir.glob(".params.yaml.*"))  # no temporary file left beside it

@@ -223,3 +223,37 @@ def test_attrs_the_pipeline_reads_are_required(workdir: Path, exported: Path) ->
         g.attrs["sensor_model"] = {"k_n": 46.0}
 
     _import_fails(workdir, exported, drop_k_t, "calibration.attrs.sensor_model.k_t: expected a positive number", "a")
+
+
+def test_rig_errors_change_what_is_observed_never_the_physics() -> None:
+    """The tiny world with and without paper-gap's rig errors, same seed, so the same tools and episodes: the
+    truth of the motion (the oracle's grasp wrench, the hand's poses) is unchanged, while the tool poses, the
+    markers, the points and the calibration are what an imperfect rig records, and the oracle's parts follow
+    the scanned points."""
+    from physics.rotations import matrix_to_rotvec, quat_to_matrix
+    from physics.tools import ToolRequest, generate_tool, part_of_points
+    from pipeline.runtime import item_rng
+    from schemas.params import Params
+
+    os.environ["SCF_DASK_ADDRESS"] = "sync"
+    tiny = load_world("tiny", REPO)
+    tiny = tiny.model_copy(update={"observation": tiny.observation.model_copy(update={"tool_point_noise": 0.0})})
+    world = tiny.model_copy(update={"rig": load_world("paper-gap", REPO).rig})
+    p = Params()
+    clean = measure_world(tiny, p.label_prob.model_dump(), p.label_force.model_dump())
+    rec = measure_world(world, p.label_prob.model_dump(), p.label_force.model_dump())
+    np.testing.assert_array_equal(rec.oracle["wrench"], clean.oracle["wrench"])
+    np.testing.assert_array_equal(rec.measured["hand_pose"], clean.measured["hand_pose"])
+    # the recorded pose is off by a rigid error of the configured size (rotation std 0.009 rad per axis)
+    rel = np.einsum("fji,fjk->fik", quat_to_matrix(clean.measured["tool_pose"][:, 3:]),
+                    quat_to_matrix(rec.measured["tool_pose"][:, 3:]))
+    assert 1e-3 < np.median(np.linalg.norm(matrix_to_rotvec(rel), axis=1)) < 0.1
+    assert not np.allclose(rec.measured["markers"], clean.measured["markers"])
+    assert not np.allclose(rec.calibration["markers"], clean.calibration["markers"])
+    # one-sided, occluded scans: other points than the generator's, labelled by the part they lie on
+    assert not np.allclose(rec.measured["tool_points"], clean.measured["tool_points"], atol=1e-3)
+    tp = world.tool_params
+    scraper = generate_tool(ToolRequest("scraper", tp.scraper.model_dump(), tp.density.scraper, tp.grasp_fraction,
+                                        tp.points, tp.dense_samples, item_rng(world.seed, "world-tools", 0)))
+    np.testing.assert_array_equal(clean.measured["tool_points"][0], scraper.points)  # the generator's own tool
+    np.testing.assert_array_equal(rec.oracle["tool_part"][0], part_of_points(rec.measured["tool_points"][0], scraper.hulls))
