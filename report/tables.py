@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 NA = "n/a"
 
@@ -91,4 +92,22 @@ def eval_table(title: str, results: Mapping[str, Mapping[str, Mapping[str, float
             rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")
     for note in notes:
         rows += ["", note]
+    return rows + [""]
+
+
+def orderings_table(results: Sequence[Mapping[str, Any]], draws: int) -> list[str]:
+    """Markdown lines of `learning.orderings.test_ordering` results: one row per ordering, with its verdict."""
+    rows = ["### The seed's orderings (paired over episodes)", "",
+            f"Effect: better − worse in the claimed direction (for force nMSE: worse − better) [{draws}-draw bootstrap "
+            "interval], one-sided p; ≫ also needs the better value at least twice the worse; ≥ is non-inferiority "
+            "(the interval's lower end above −0.05).", "",
+            "| claim | split | metric | better | worse | effect [interval] | p | verdict |", "|---" * 8 + "|"]
+    for r in results:
+        if r["verdict"] == "n/a":
+            rows.append(f"| {r['claim']} | {r['split']} | {r['metric']} | n/a | n/a | n/a | n/a | n/a |")
+            continue
+        rows.append(f"| {r['claim']} | {r['split']} | {r['metric']} | {r['better']} {r['better_value']:.3f} | "
+                    f"{r['worse']} {r['worse_value']:.3f} | "
+                    f"{fmt_interval(r['effect'], r['effect_lo'], r['effect_hi'], sign=True)} | {fmt_p(r['p'], draws)} | "
+                    f"{r['verdict']} |")
     return rows + [""]

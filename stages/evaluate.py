@@ -6,7 +6,8 @@ model's prediction at the `threshold` its training stage wrote into models/<vari
 flagged in the tables, when a model has none). metrics.json keys: `{split}.{variant}.{metric}` (and
 `{metric}_oracle` against the world's oracle), and for every variant but the reference
 `{split}.{variant}.{metric}[_oracle].diff`, `.diff_lo`, `.diff_hi`, `.p`: the difference to `aligned`, its
-bootstrap interval and the paired p-value; null where not finite.
+bootstrap interval and the paired p-value; null where not finite. `orderings.{key}.{effect,effect_lo,effect_hi,
+p,ratio,holds}`: the seed's orderings (learning/orderings.py), on the oracle where the world has one.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import torch
 from learning.data import Augment, Sample, index_samples, iterate_batches
 from learning.evaluation import METRICS, FrameScores, compare, decision_threshold, frame_scores, per_frame_f1
 from learning.metrics import torque_correlation, torque_from_forces
+from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.samples import FrameInputs, compose_sample
 from learning.train import load_checkpoint, predict
@@ -30,7 +32,7 @@ from pipeline.registry import VARIANTS as VARIANT_ORDER
 from pipeline.store import Artifact
 from report.figures import contact_view, torque_figure
 from report.html import standalone_html
-from report.tables import NA, eval_table, threshold_notes
+from report.tables import NA, eval_table, orderings_table, threshold_notes
 from schemas.evaluation import SPLITS
 from schemas.params.evaluate import EvaluateParams
 from stages.datasets import Source, pick, real_source, sim_source, splits
@@ -40,7 +42,7 @@ REFERENCE = "aligned"
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
 #: the stage's random streams (ctx.rng(name, i): item index + i of the stage's generators, the indices these draws
 #: always had): the environment points of every cloud, each split's frames (i: its place in SPLITS), its bootstrap
-RNG_STREAMS = {"clouds": 7, "split-frames": 100, "bootstrap": 200}
+RNG_STREAMS = {"clouds": 7, "split-frames": 100, "bootstrap": 200, "orderings": 300}
 
 
 def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
@@ -148,6 +150,7 @@ def run(ctx: StageContext) -> None:
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("split", "variant", "frame", "episode", "f1", "force_sq_err",
                                                           "f1_oracle", "force_sq_err_oracle")}
     views = Views()
+    judged: dict[str, tuple[dict[str, FrameScores], np.ndarray]] = {}  # what the orderings are tested on
     for si, (split, (src, frames)) in enumerate(_split_frames(ctx, sim, real).items()):
         if not len(frames):
             continue
@@ -156,6 +159,7 @@ def run(ctx: StageContext) -> None:
                                              rows, views)
         if split == "real_peeler":
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
+        judged[split] = (scores_oracle or scores, src.episode[frames])
         for suffix, sc in (("", scores), ("_oracle", scores_oracle)):
             if not sc:
                 continue
@@ -167,6 +171,13 @@ def run(ctx: StageContext) -> None:
                     metrics[f"{split}.{v}.{k}{suffix}"] = m[k]["value"]
                     if v != REFERENCE:
                         metrics.update({f"{split}.{v}.{k}{suffix}.{c}": m[k][c] for c in COMPARISON})
+    results = [judge_ordering(o, *judged[o.split], p.bootstrap, ctx.rng("orderings", i), p.level)
+               for i, o in enumerate(ORDERINGS) if o.split in judged]
+    tables += orderings_table(results, p.bootstrap)
+    for r in results:
+        for k in ("effect", "effect_lo", "effect_hi", "p", "ratio"):
+            metrics[f"orderings.{r['key']}.{k}"] = r.get(k, float("nan"))
+        metrics[f"orderings.{r['key']}.holds"] = float(r["verdict"] == "holds") if r["verdict"] != "n/a" else float("nan")
     ctx.write_json("eval_metrics", {k: (None if not np.isfinite(v) else round(v, 6)) for k, v in sorted(metrics.items())})
     ctx.output_file("eval_tables").write_text("\n".join(tables) + "\n")
     w = ctx.writer("eval_frames")

@@ -68,7 +68,7 @@ def test_bad_params_files_get_one_bounded_error(case: str, tmp_path: Path, monke
 def test_the_committed_params_files_pass(monkeypatch: pytest.MonkeyPatch) -> None:
     repo = Path(__file__).resolve().parents[2]
     monkeypatch.chdir(repo)
-    for name in ("params.yaml", "params/paper.yaml"):
+    for name in ("params.yaml", "params/paper.yaml", "params/bench.yaml"):
         code, out = _check(repo / name)
         assert code == 0 and "valid" in out, out
 

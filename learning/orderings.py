@@ -1,0 +1,81 @@
+"""The seed's orderings (Tables I-II), each tested as a paired episode-bootstrap comparison.
+
+A claim names a split, a metric and two variants; both are scored on the same frames and resampled with the
+same episode draws, so the test is paired. Effect size: the difference `better − worse` in the direction the
+seed claims (for an error metric, `worse − better`), its interval, and the ratio of the two values. Verdicts:
+- `>`   holds when the one-sided bootstrap p (share of draws where the claimed direction fails) is below alpha;
+- `>>`  (the seed's "fails almost completely") also needs the better value at least twice the worse;
+- `>=`  (non-inferiority) holds when the interval's lower end is above −margin;
+- otherwise `fails`, or `n/a` where a side has no value (a variant without a probability head).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from learning.evaluation import FrameScores, _interval, _metrics, episode_weights, point_estimates
+
+LOWER_IS_BETTER = frozenset({"force_mse", "force_nmse"})
+
+
+@dataclass(frozen=True)
+class Ordering:
+    key: str  # stable id: the metrics.json keys are orderings.KEY.*
+    claim: str  # the seed's words
+    split: str  # a learning split name: sim, real_scraper, real_crayon
+    metric: str
+    better: str
+    worse: str
+    strength: Literal[">>", ">", ">="]
+
+
+ORDERINGS: tuple[Ordering, ...] = (
+    Ordering("aligned_vs_sim_only_scraper", "aligned ≫ sim-only on real scrapers", "real_scraper", "f1", "aligned", "sim-only", ">>"),
+    Ordering("aligned_vs_sim_only_crayon", "aligned ≫ sim-only on real crayons", "real_crayon", "f1", "aligned", "sim-only", ">>"),
+    Ordering("aligned_vs_real_only_crayon", "aligned > real-only on real crayons", "real_crayon", "f1", "aligned", "real-only", ">"),
+    Ordering("focal_vs_bce_sim", "focal > BCE on sim F1", "sim", "f1", "aligned", "bce", ">"),
+    Ordering("no_tactile_force_scraper", "no-tactile: worse real force error than aligned (scrapers)", "real_scraper",
+             "force_nmse", "aligned", "no-tactile", ">"),
+    Ordering("no_tactile_force_crayon", "no-tactile: worse real force error than aligned (crayons)", "real_crayon",
+             "force_nmse", "aligned", "no-tactile", ">"),
+    Ordering("no_prob_force_scraper", "no-prob: worse force error than the focal model (real scrapers)", "real_scraper",
+             "force_nmse", "aligned", "no-prob", ">"),
+    Ordering("no_prob_force_sim", "no-prob: worse force error than the focal model (sim)", "sim", "force_nmse",
+             "aligned", "no-prob", ">"),
+    Ordering("cloud_vs_2d_sim", "point-cloud tactile ≥ the 2-D encoder on sim F1", "sim", "f1", "aligned", "tactile-2d", ">="),
+    *(Ordering(f"ncf_worst_sim_vs_{v.replace('-', '_')}", f"NCF worst on sim F1 (against {v})", "sim", "f1", v, "ncf", ">")
+      for v in ("aligned", "sim-only", "no-tactile", "bce", "tactile-2d")),
+)
+
+
+def judge_ordering(o: Ordering, scores: Mapping[str, FrameScores], episode: np.ndarray, draws: int,
+                  rng: np.random.Generator, level: float = 0.95, alpha: float = 0.05,
+                  margin: float = 0.05) -> dict[str, Any]:
+    """One ordering on one split's scores: values, the signed effect, its interval, p, ratio and the verdict."""
+    row: dict[str, Any] = {"key": o.key, "claim": o.claim, "split": o.split, "metric": o.metric, "better": o.better,
+                           "worse": o.worse, "strength": o.strength}
+    if o.better not in scores or o.worse not in scores:
+        return {**row, "verdict": "n/a"}
+    sign = -1.0 if o.metric in LOWER_IS_BETTER else 1.0
+    b, w = (point_estimates(scores[v])[o.metric] for v in (o.better, o.worse))
+    if not (math.isfinite(b) and math.isfinite(w)):
+        return {**row, "better_value": b, "worse_value": w, "verdict": "n/a"}
+    weights = episode_weights(episode, draws, rng)
+    d = sign * (_metrics(scores[o.better], weights)[o.metric] - _metrics(scores[o.worse], weights)[o.metric])
+    d = d[np.isfinite(d)]
+    lo, hi = _interval(d, level)
+    p = float(np.mean(d <= 0)) if d.size else float("nan")
+    effect = sign * (b - w)
+    good, bad = (b, w) if sign > 0 else (w, b)  # for "twice": the larger-is-better pair
+    ratio = good / bad if bad > 0 else float("inf")
+    if o.strength == ">=":
+        holds = math.isfinite(lo) and lo > -margin
+    else:
+        holds = math.isfinite(p) and p < alpha and (o.strength == ">" or ratio >= 2.0)
+    return {**row, "better_value": b, "worse_value": w, "effect": effect, "effect_lo": lo, "effect_hi": hi, "p": p,
+            "ratio": ratio, "verdict": "holds" if holds else "fails"}
