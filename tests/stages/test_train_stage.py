@@ -110,6 +110,19 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     else:
         assert f"aligned {threshold:.3f}," in tables and "| aligned |" in tables
     assert "no-prob n/a (no probability head)" in tables
+    # every seed ordering is judged on the splits the tiny run has, its verdict matching its flat metrics
+    from learning.orderings import ORDERINGS
+
+    assert "### The seed's orderings (paired over episodes)" in tables
+    judged = 0
+    for o in ORDERINGS:
+        rows = [line for line in tables.splitlines() if line.startswith(f"| {o.claim} |")]
+        if f"orderings.{o.key}.holds" not in metrics:  # a split the run does not have
+            assert not rows
+            continue
+        holds, judged = metrics[f"orderings.{o.key}.holds"], judged + 1
+        assert rows[0].endswith("| n/a |" if holds is None else "| holds |" if holds == 1.0 else "| fails |"), rows
+    assert judged >= 6  # the sim orderings at least
     # each stage's force gain is recorded (and folded into the saved head): aligned's own stage is real
     gains = {v: json.loads((trained / f"artifacts/models/{v}/config.json").read_text())["force_gain"]
              for v in ("aligned", "sim-only")}
