@@ -722,8 +722,58 @@ stages:
       - semantic
     outs:
       - artifacts/semantic/parts.zarr
+      - artifacts/semantic/model.pt
     metrics:
       - artifacts/semantic/metrics.json:
+          cache: false
+  crayon-side:
+    cmd: scf run stage crayon-side
+    deps:
+      - learning/__init__.py
+      - learning/crayon_side.py
+      - learning/data.py
+      - learning/kernels.py
+      - learning/losses.py
+      - learning/ops.py
+      - learning/pointnet2.py
+      - learning/semantic.py
+      - learning/semantic_data.py
+      - learning/train.py
+      - physics/__init__.py
+      - physics/tools.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/memory.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/params/crayon_side.py
+      - schemas/params/semantic.py
+      - schemas/params/tools.py
+      - schemas/semantic.py
+      - stages/__init__.py
+      - stages/crayon_side.py
+      - artifacts/semantic/model.pt
+      - artifacts/semantic/parts.zarr
+    params:
+      - seed
+      - crayon_side
+      - tools
+    outs:
+      - artifacts/crayon_side/trials.json
+    metrics:
+      - artifacts/crayon_side/metrics.json:
           cache: false
   fields:
     cmd: scf run stage fields

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -19,7 +20,7 @@ from torch.nn import functional as F
 from learning.ops import compute_indices, three_interpolate
 from learning.pointnet2 import FeaturePropagation, GlobalAbstraction, Head, NetConfig, SAConfig, SetAbstraction
 from learning.semantic_data import FeatureSource, ScanAugment, augment_scan
-from learning.train import deterministic_mode
+from learning.train import deterministic_mode, load_checkpoint
 from schemas.params.semantic import SemanticParams
 
 _D = SemanticParams()
@@ -137,6 +138,13 @@ def train_segmentation(clouds: ToolClouds, train: np.ndarray, allowed: np.ndarra
             sched.step()
             losses.append(float(loss.detach()))
     return model.eval(), losses
+
+
+def load_segmentation(path: str | Path, in_channels: int, n_parts: int) -> PartSegNet:
+    """The network the semantic stage saved (artifacts/semantic/model.pt, a state_dict), in eval mode."""
+    model = PartSegNet(in_channels, n_parts)
+    load_checkpoint(path, model)
+    return model.eval()
 
 
 @torch.no_grad()

@@ -83,23 +83,41 @@ class ScanAugment:
     scale: float = _D.scale  # isotropic scale in 1 ± scale
     rotation_deg: float = _D.rotation_deg  # about z, uniform in ± this
     partial: float = _D.partial  # fraction of clouds seen from one side
+    flip: float = _D.flip  # fraction of clouds turned end over end (the working end up)
 
     @classmethod
     def none(cls) -> ScanAugment:
-        return cls(0.0, 0.0, 0.0, 0.0)
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def one_sided_view(normals: np.ndarray, partial: float, rng: np.random.Generator) -> np.ndarray:
+def flip_end_over_end(points: np.ndarray, normals: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The clouds `which` (B,) bool of a batch (B, N, 3) turned half a turn about x, then shifted along z so
+    they span the z range they spanned: the working end at the top, the handle at z = 0. A tool whose frame
+    is not yet known (not yet picked up) is seen either way up."""
+    turn = np.where(which, -1.0, 1.0)[:, None]
+    p, nr = points.copy(), normals.copy()
+    z = points[..., 2]
+    p[..., 1] *= turn
+    p[..., 2] = np.where(which[:, None], z.max(axis=1, keepdims=True) + z.min(axis=1, keepdims=True) - z, z)
+    nr[..., 1] *= turn
+    nr[..., 2] *= turn
+    return p, nr
+
+
+def one_sided_view(normals: np.ndarray, partial: float, rng: np.random.Generator,
+                   view: np.ndarray | None = None) -> np.ndarray:
     """Point index (B, N) of a one-sided view of each cloud, resampled to N points.
 
-    A `partial` fraction of the clouds keep only the points whose outward normal faces a random view direction
-    (n . v > 0): what one depth camera sees of a convex part, where a cut by a plane would keep back faces the
-    camera cannot see. The kept points come first, in their order, and the rest of the N slots repeat kept
-    points drawn uniformly, so shapes stay fixed and no point is invented. The other clouds keep every point
-    (the identity index), as does a view keeping under MIN_VIEW_FRACTION of the points."""
+    A `partial` fraction of the clouds keep only the points whose outward normal faces a view direction
+    (n . v > 0; `view` (B, 3) unit, else drawn uniformly on the sphere): what one depth camera sees of a convex
+    part, where a cut by a plane would keep back faces the camera cannot see. The kept points come first, in
+    their order, and the rest of the N slots repeat kept points drawn uniformly, so shapes stay fixed and no
+    point is invented. The other clouds keep every point (the identity index), as does a view keeping under
+    MIN_VIEW_FRACTION of the points."""
     b, n = normals.shape[:2]
-    view = rng.normal(size=(b, 3))
-    view /= np.linalg.norm(view, axis=1, keepdims=True)
+    if view is None:
+        view = rng.normal(size=(b, 3))
+        view /= np.linalg.norm(view, axis=1, keepdims=True)
     keep = np.einsum("bnk,bk->bn", normals, view) > 0.0
     one_sided = (rng.random(b) < partial) & (keep.sum(axis=1) >= MIN_VIEW_FRACTION * n)
     keep[~one_sided] = True
@@ -113,11 +131,15 @@ def one_sided_view(normals: np.ndarray, partial: float, rng: np.random.Generator
 def augment_scan(points: np.ndarray, normals: np.ndarray, aug: ScanAugment,
                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(points, normals, index) of a batch (B, N, 3) as a scan might see it: a one-sided view (index into the
-    original points, to gather labels and given features with), a rotation about z, an isotropic scale, noise."""
+    original points, to gather labels and given features with), a turn end over end for a `flip` fraction, a
+    rotation about z, an isotropic scale, noise. flip 0 draws nothing for it (the draws of a config without it
+    stay as they were)."""
     b = points.shape[0]
     idx = one_sided_view(normals, aug.partial, rng)
     p = np.take_along_axis(points, idx[..., None], axis=1)
     nr = np.take_along_axis(normals, idx[..., None], axis=1)
+    if aug.flip > 0.0:
+        p, nr = flip_end_over_end(p, nr, rng.random(b) < aug.flip)
     theta = np.deg2rad(aug.rotation_deg) * rng.uniform(-1.0, 1.0, b)
     c, s = np.cos(theta), np.sin(theta)
     rot = np.zeros((b, 3, 3))

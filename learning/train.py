@@ -244,6 +244,18 @@ def train(
 
 
 @contextlib.contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """torch's CPU thread count set to `threads` for the block (0: left as it is), the caller's restored after."""
+    before = torch.get_num_threads()
+    try:
+        if threads:
+            torch.set_num_threads(threads)
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@contextlib.contextmanager
 def deterministic_mode(fill_uninitialized: bool = False) -> Iterator[None]:
     """Deterministic torch algorithms for the block, the caller's settings restored afterwards.
 

@@ -176,6 +176,7 @@ semantic:                # paper scale: 300 tools (tools.per_category 100), a qu
   scale: 0.05
   rotation_deg: 15.0
   partial: 0.5
+  flip: 0.5
   held_out: 0.25
   features:
     source: xyz
@@ -186,4 +187,23 @@ fields:                  # paper scale: the whole sim test split's episodes and 
   sim_episodes: 100000
   frame_stride: 1
   batch: 64
+  threads: 0
+crayon_side:             # the seed's scale: 30 trials per split, 60 epochs on 3 training crayons
+  train_crayons: 3
+  train_poses: 40
+  trials: 30
+  epochs: 60
+  batch: 16
+  lr: 0.003
+  hidden: 32
+  noise: 0.0003
+  view_tilt_deg: 30.0
+  sharp:
+    tip_length: [0.018, 0.028]
+    tip_radius_ratio: [0.05, 0.15]
+    tip_offset_ratio: [0.0, 0.1]
+  blunt:
+    tip_length: [0.003, 0.006]
+    tip_radius_ratio: [0.6, 0.85]
+    tip_offset_ratio: [0.0, 0.1]
   threads: 0

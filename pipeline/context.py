@@ -127,6 +127,10 @@ class StageContext:
         """A plain-file input (e.g. a markdown table)."""
         return self._declared_input(key).read_text()
 
+    def read_file(self, key: str) -> Path:
+        """A plain-file input's path (e.g. model weights; its content hash goes into the provenance)."""
+        return self._declared_input(key)
+
     def read_dir(self, key: str) -> Path:
         """A directory input (its content hash goes into the provenance)."""
         return self._declared_input(key)

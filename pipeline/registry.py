@@ -111,6 +111,9 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("diagnose_plots", "artifacts/diagnose/plots", kind="dir"),
         ArtifactRef("semantic_parts", "artifacts/semantic/parts.zarr", "schemas.semantic:PARTS"),
         ArtifactRef("semantic_metrics", "artifacts/semantic/metrics.json", kind="json"),
+        ArtifactRef("semantic_model", "artifacts/semantic/model.pt", kind="file"),
+        ArtifactRef("crayon_side_metrics", "artifacts/crayon_side/metrics.json", kind="json"),
+        ArtifactRef("crayon_side_trials", "artifacts/crayon_side/trials.json", kind="json"),
         ArtifactRef("fields_sim", "artifacts/fields/sim.zarr", "schemas.fields:SIM_FIELDS"),
         ArtifactRef("fields_measured", "artifacts/fields/measured.zarr", "schemas.fields:MEASURED_FIELDS"),
     )
@@ -227,9 +230,18 @@ STAGES: tuple[Stage, ...] = (
         module="stages.semantic",
         sections=("semantic",),
         inputs=("tools", "measured", "oracle"),
-        outputs=("semantic_parts", "semantic_metrics"),
+        outputs=("semantic_parts", "semantic_metrics", "semantic_model"),
         metrics=("semantic_metrics",),
         description="part segmentation (PointNet++): part probabilities of every sim and measured tool, mIoU",
+    ),
+    Stage(
+        name="crayon-side",
+        module="stages.crayon_side",
+        sections=("crayon_side", "tools"),  # tools: the crayons' generator (ranges, points, density)
+        inputs=("semantic_model", "semantic_parts"),  # parts: the part names and the model's feature source
+        outputs=("crayon_side_metrics", "crayon_side_trials"),
+        metrics=("crayon_side_metrics",),
+        description="which end of a crayon to approach, with and without the semantic field; Wilson, Fisher",
     ),
     Stage(
         name="fields",

@@ -8,11 +8,11 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 
 import numpy as np
-import torch
 
 from learning.fields import field_arrays, predict_field
 from learning.predict import MEASURED_KEYS, Model, PredictError, check_recording_shapes, load_model, recording_inputs
 from learning.samples import FrameInputs
+from learning.train import torch_threads
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
@@ -23,13 +23,8 @@ RNG_STREAMS = {"sim": 0, "measured": 1}
 
 
 def run(ctx: StageContext) -> None:
-    threads = torch.get_num_threads()
-    try:
-        if ctx.section.threads:
-            torch.set_num_threads(ctx.section.threads)
+    with torch_threads(ctx.section.threads):
         _run(ctx)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _model(ctx: StageContext) -> Model:

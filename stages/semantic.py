@@ -1,5 +1,5 @@
 """Stage `semantic`: the part-segmentation network trained on the sim tools' part labels, its part probabilities
-for every sim and every measured tool, and its mIoU on held-out sim tools and on the measured tools (against
+for every sim and every measured tool, its weights (for stage crayon-side), and its mIoU on held-out sim tools and on the measured tools (against
 the world's oracle; unavailable for an imported recording). docs/semantic.md."""
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from learning.semantic import MIN_POINTS, SegConfig, ToolClouds, iou_summary, part_iou, predict_parts, train_segmentation
 from learning.semantic_data import BUILT_IN, FeatureSource, GivenFeatures, ScanAugment
 from learning.splits import held_out_groups
+from learning.train import save_checkpoint, torch_threads
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from schemas.base import config_from
@@ -103,14 +103,8 @@ def _measured_truth(ctx: StageContext, real: ToolClouds) -> np.ndarray | None:
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
-    threads = torch.get_num_threads()
-    try:
-        if p.threads:
-            torch.set_num_threads(p.threads)
+    with torch_threads(ctx.section.threads):
         _run(ctx)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _run(ctx: StageContext) -> None:
@@ -129,6 +123,7 @@ def _run(ctx: StageContext) -> None:
                         f"holding out all {n_tools}")
     model, losses = train_segmentation(sim, train, allowed, source, config_from(SegConfig, p), config_from(ScanAugment, p),
                                        ctx.rng("train"), ctx.seed)
+    save_checkpoint(model, ctx.output_file("semantic_model"))
     sim_prob = predict_parts(model, sim, allowed, source)
     real_prob = predict_parts(model, real, allowed, source)
 

@@ -27,7 +27,7 @@ from learning.samples import FrameInputs, build_samples
 from learning.splits import calibration_split
 from learning.force_gain import median_gain, scale_force_head
 from learning.threshold import best_f1_threshold
-from learning.train import OptimConfig, load_checkpoint, predict, save_checkpoint, train
+from learning.train import OptimConfig, load_checkpoint, predict, save_checkpoint, torch_threads, train
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
 from pipeline.runtime import progress_bar
@@ -185,13 +185,8 @@ def run(ctx: StageContext) -> None:
         from pipeline.errors import UserError
 
         raise UserError("train: --device cuda requested, but torch sees no CUDA device")
-    threads = torch.get_num_threads()
-    try:
-        if p.threads:
-            torch.set_num_threads(p.threads)
+    with torch_threads(p.threads):
         _train_variant(ctx, variant, device)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:

@@ -151,6 +151,12 @@ def tiny_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def semantic_inputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A root with tools and measure run on the tiny config (the semantic stage's inputs), built once; copy it."""
+    return _built_once(tmp_path_factory, "semantic-inputs", ("tools", "measure"))
+
+
+@pytest.fixture(scope="session")
 def tiny_tools(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """artifacts/tools.zarr of the tiny params, built once; copy it before modifying."""
     return _built_once(tmp_path_factory, "tiny", ("tools",)) / "artifacts" / "tools.zarr"

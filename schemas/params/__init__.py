@@ -10,6 +10,7 @@ from __future__ import annotations
 from pydantic import Field
 
 from schemas.base import StrictModel
+from schemas.params.crayon_side import CrayonSideParams
 from schemas.params.diagnose import DiagnoseParams
 from schemas.params.evaluate import EvaluateParams
 from schemas.params.fields import FieldsParams
@@ -41,3 +42,4 @@ class Params(StrictModel):
     diagnose: DiagnoseParams = DiagnoseParams()
     semantic: SemanticParams = SemanticParams()
     fields: FieldsParams = FieldsParams()
+    crayon_side: CrayonSideParams = CrayonSideParams()

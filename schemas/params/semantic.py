@@ -39,6 +39,9 @@ class SemanticParams(StrictModel):
     rotation_deg: float = Field(15.0, ge=0.0, le=180.0, description="augmentation: rotation about z (deg)")
     partial: float = Field(0.5, ge=0.0, le=1.0, description=(
         "augmentation: fraction of training clouds seen from one side (the points facing a random view)"))
+    flip: float = Field(0.5, ge=0.0, le=1.0, description=(
+        "augmentation: fraction of training clouds turned end over end (working end up): a tool not yet picked "
+        "up is scanned either way up (stage crayon-side)"))
     held_out: float = Field(0.25, ge=0.0, le=0.9, description=(
         "fraction of the sim tools of every category held out of training and scored"))
     features: FeaturesParams = FeaturesParams()

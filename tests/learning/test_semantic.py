@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from learning.semantic import SegConfig, ToolClouds, part_iou, predict_parts, train_segmentation, iou_summary
-from learning.semantic_data import XYZ, GivenFeatures, ScanAugment, augment_scan, one_sided_view
+from learning.semantic_data import XYZ, GivenFeatures, ScanAugment, augment_scan, flip_end_over_end, one_sided_view
 
 
 def _sphere_clouds(n_clouds: int, n: int, rng: np.random.Generator) -> ToolClouds:
@@ -25,7 +25,7 @@ def test_the_net_learns_a_two_part_plane_rule() -> None:
     clouds = _sphere_clouds(16, 128, rng)
     allowed = np.array([[True, True]])
     model, losses = train_segmentation(clouds, np.arange(12), allowed, XYZ(), SegConfig(steps=60, batch=4, lr=3e-3),
-                                       ScanAugment(noise=0.0005, scale=0.05, rotation_deg=0.0, partial=0.5), rng, seed=0)
+                                       ScanAugment(noise=0.0005, scale=0.05, rotation_deg=0.0, partial=0.5, flip=0.0), rng, seed=0)
     assert losses[-1] < losses[0]
     test = ToolClouds(clouds.points[12:], clouds.normals[12:], clouds.category[12:], clouds.part[12:])
     prob = predict_parts(model, test, allowed, XYZ())
@@ -105,3 +105,17 @@ def test_given_features_must_match_the_cloud() -> None:
     assert src.features(pts, pts, np.ones((2, 5, 4))).dtype == np.float32
     with pytest.raises(ValueError, match=r"expected shape \(2, 5, 4\), found \(2, 5, 3\)"):
         src.features(pts, pts, np.ones((2, 5, 3)))
+
+
+def test_a_flip_turns_the_chosen_clouds_end_over_end_within_their_z_range() -> None:
+    rng = np.random.default_rng(3)
+    pts = rng.uniform([-0.01, -0.005, 0.0], [0.01, 0.005, 0.1], size=(2, 64, 3))
+    nrm = rng.normal(size=(2, 64, 3))
+    which = np.array([True, False])
+    p, n = flip_end_over_end(pts, nrm, which)
+    np.testing.assert_array_equal(p[1], pts[1])
+    np.testing.assert_allclose(p[0, :, 2], pts[0, :, 2].max() + pts[0, :, 2].min() - pts[0, :, 2])  # top <-> bottom
+    np.testing.assert_allclose(p[0, :, :2], pts[0, :, :2] * [1, -1])  # a half turn about x, not a mirror
+    np.testing.assert_allclose(n[0], nrm[0] * [1, -1, -1])
+    again, _ = flip_end_over_end(p, n, which)
+    np.testing.assert_allclose(again, pts)

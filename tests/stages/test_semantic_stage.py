@@ -22,16 +22,16 @@ from schemas.semantic import PARTS
 from schemas.tools import TOOLS
 from stages.common import simulate
 from stages.measure import load_world
-from tests.conftest import REPO, _built_once, write_params
+from tests.conftest import REPO, write_params
 
 runner = CliRunner()
 FAST = {"semantic": {"steps": 3, "batch": 2}}
 
 
 @pytest.fixture(scope="session")
-def upstream(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def upstream(semantic_inputs: Path) -> Path:
     """A root with tools and measure run on the tiny config (the semantic stage's inputs)."""
-    return _built_once(tmp_path_factory, "semantic-inputs", ("tools", "measure"))
+    return semantic_inputs
 
 
 @pytest.fixture
