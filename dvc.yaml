@@ -878,6 +878,7 @@ stages:
       - report/fields_view.py
       - report/figures.py
       - report/html.py
+      - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
@@ -891,6 +892,8 @@ stages:
       - artifacts/diagnose/diagnose.json
       - artifacts/diagnose/plots
       - artifacts/fields/measured.zarr
+      - artifacts/semantic/metrics.json
+      - artifacts/crayon_side/metrics.json
       - artifacts/plots/train-aligned.json
       - artifacts/plots/train-sim-only.json
       - artifacts/plots/train-real-only.json

@@ -258,9 +258,10 @@ STAGES: tuple[Stage, ...] = (
         module="stages.report",
         sections=(),
         inputs=("eval_metrics", "eval_tables", "eval_views", "calibration", "diagnose", "diagnose_plots",
-                "fields_measured"),
+                "fields_measured", "semantic_metrics", "crayon_side_metrics"),
         outputs=("report",),
-        description="one offline HTML page: tables, training curves, views, the SCField episode, calibration, diagnose",
+        description="one offline HTML page: tables, curves, views, the SCField episode, semantic mIoU, crayon side, "
+                    "calibration, diagnose",
         every_variant=("curves",),
     ),
 )

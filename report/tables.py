@@ -1,4 +1,5 @@
-"""The evaluate stage's markdown: one table per split and the notes naming each variant's f1_cal threshold.
+"""The evaluate stage's markdown: one table per split and the notes naming each variant's f1_cal threshold; the
+semantic field's mIoU table and the crayon-side table.
 
 `eval_table` gives value [interval] per metric, then the paired differences to the reference with their
 interval and p; whatever is not finite (a metric with nothing to score, a model without a probability
@@ -8,7 +9,8 @@ head) reads "n/a".
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from typing import Any
+from collections.abc import Callable, Mapping, Sequence
 
 NA = "n/a"
 
@@ -91,4 +93,62 @@ def eval_table(title: str, results: Mapping[str, Mapping[str, Mapping[str, float
             rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")
     for note in notes:
         rows += ["", note]
+    return rows + [""]
+
+
+#: the semantic stage's scored sets: metrics key -> row label
+SEMANTIC_SETS = {"sim_held_out": "held-out sim tools", "measured": "measured tools"}
+_NOT_CATEGORIES = {"miou", "tools", "available"}
+
+
+def semantic_table(metrics: Mapping[str, Mapping[str, object]]) -> list[str]:
+    """Markdown lines: the semantic field's IoU per category and part, each category's mIoU and the mean mIoU,
+    one column per scored set of the semantic stage's metrics.json (n/a where it has none)."""
+    sets = {k: v for k, v in SEMANTIC_SETS.items() if k in metrics}
+    header = ["category", "part"] + [f"{label} ({metrics[k].get('tools', '?')})" for k, label in sets.items()]
+    rows = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+
+    def line(category: str, part: str, get: Callable[[Mapping[str, object]], object]) -> str:
+        cells = [fmt_number(_float(get(metrics[k]))) for k in sets]
+        return f"| {category} | {part} | " + " | ".join(cells) + " |"
+
+    rows.append(line("all", "**mIoU**", lambda m: m.get("miou")))
+    first = metrics[next(iter(sets))] if sets else {}
+    for category in (c for c in first if c not in _NOT_CATEGORIES):
+        rows.append(line(category, "**mIoU**", lambda m, c=category: _entry(m, c).get("miou")))
+        parts = [p for p in _entry(first, category) if p != "miou"]
+        rows += [line(category, part, lambda m, c=category, p=part: _entry(m, c).get(p)) for part in parts]
+    return rows + [""]
+
+
+def _entry(m: Mapping[str, object], key: str) -> Mapping[str, object]:
+    v = m.get(key)
+    return v if isinstance(v, Mapping) else {}
+
+
+def _float(x: object) -> float | None:
+    return float(x) if isinstance(x, int | float) else None
+
+
+#: the crayon-side stage's splits: metrics key -> row label
+CRAYON_SPLITS = {"seen": "held-out crayons (seen tip shapes)", "sharp": "unseen tips: sharp (a pencil's)",
+                 "blunt": "unseen tips: blunt (a worn crayon's)", "unseen": "unseen tips, both"}
+
+
+def fmt_rate(r: Mapping[str, float]) -> str:
+    """correct/trials as a percentage with its interval: 95.0 % [76.4, 99.1]."""
+    return f"{100 * r['accuracy']:.1f} % [{100 * r['ci_lo']:.1f}, {100 * r['ci_hi']:.1f}]"
+
+
+def crayon_side_table(metrics: Mapping[str, Any]) -> list[str]:
+    """Markdown lines: directional accuracy of both policies per split with 95 % Wilson intervals, Fisher's
+    two-sided p between them, and the semantic field's own rule (the stage's metrics.json)."""
+    rows = ["| split | trials | with semantic field | baseline (contact field + XYZ) | Fisher p | the field's rule |",
+            "|---|---|---|---|---|---|"]
+    for key, label in CRAYON_SPLITS.items():
+        if key not in metrics:
+            continue
+        s = metrics[key]
+        rows.append(f"| {label} | {s['trials']} | {fmt_rate(s['semantic'])} | {fmt_rate(s['baseline'])} | "
+                    f"{s['fisher_p']:.3f} | {fmt_rate(s['field_rule'])} |")
     return rows + [""]

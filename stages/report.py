@@ -14,7 +14,8 @@ from pipeline.registry import VARIANTS
 from pipeline.store import Artifact
 from report.fields_view import episode_view
 from report.figures import curves_figure
-from report.html import figure_div, render_report
+from report.html import figure_div, markdown_to_html, render_report
+from report.tables import crayon_side_table, semantic_table
 
 VIEWS = (("torque", "Torque implied by the predicted forces vs the tactile wrench"),
          ("scraper-contact", "A real scraper frame"), ("crayon-contact", "A real crayon frame (class unseen in real training)"),
@@ -55,6 +56,11 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
     return out
 
 
+CRAYON_NOTE = ("Directional accuracy (the share of trials whose chosen end is the handle's) with 95 % Wilson "
+               "intervals; Fisher's exact test, two-sided, with against without the semantic field. The seed's "
+               "real-robot figures: baseline 63.3 % seen, 40.0 % unseen; with the semantic field 93.3 %, 93.3 %.")
+
+
 #: frames of the SCField view at most (evenly spread over the episode): the page stays small
 FIELD_VIEW_FRAMES = 24
 
@@ -90,6 +96,10 @@ def run(ctx: StageContext) -> None:
         sections.append(("Torque correlation", f"<table><tr><th>variant</th><th>Pearson r</th></tr>{rows}</table>"))
     if (field := fields_section(ctx.read("fields_measured"))) is not None:
         sections.append(field)
+    sections.append(("The semantic field: part IoU and mIoU (stage semantic, docs/semantic.md)",
+                     markdown_to_html("\n".join(semantic_table(ctx.read_json("semantic_metrics"))))))
+    sections.append(("Crayon side: which end to approach (stage crayon-side, docs/crayon-side.md)",
+                     markdown_to_html("\n".join([*crayon_side_table(ctx.read_json("crayon_side_metrics")), CRAYON_NOTE]))))
     sections += diagnose_sections(ctx.read_json("diagnose"), ctx.read_dir("diagnose_plots"))
     sections.append(("Calibration", f"<p>gain {cal['gain']:.4f} (scale {cal['scale']:.4f}), R² {cal['fit']['r2']:.4f}; "
                                     f"loading/unloading gap {cal['loading_unloading_gap']['mean_abs_relative']:.1%}</p>"))

@@ -350,3 +350,22 @@ def test_threshold_notes_name_each_threshold_and_explain_the_marks() -> None:
     assert notes[1] == "n/a for no-prob: no probability head is trained, so no F1 is scored."
     header, labels, notes = T.threshold_notes({"aligned": (0.3, True)})
     assert "†" not in header and labels == {} and notes == []
+
+
+def test_semantic_table_rows_per_part_and_n_a_where_unmeasured() -> None:
+    m = {"sim_held_out": {"tools": 6, "miou": 0.9, "crayon": {"body": 0.98, "tip": 0.75, "miou": 0.865}},
+         "measured": {"tools": 5, "available": False, "miou": None}}
+    rows = T.semantic_table(m)
+    assert rows[0] == "| category | part | held-out sim tools (6) | measured tools (5) |"
+    assert "| all | **mIoU** | 0.900 | n/a |" in rows and "| crayon | tip | 0.750 | n/a |" in rows
+    assert "| crayon | **mIoU** | 0.865 | n/a |" in rows and not any("tools |" in r for r in rows[2:])
+
+
+def test_crayon_side_table_percentages_intervals_and_p() -> None:
+    rate = {"correct": 19, "accuracy": 0.95, "ci_lo": 0.763869, "ci_hi": 0.991119}
+    base = {"correct": 12, "accuracy": 0.6, "ci_lo": 0.386582, "ci_hi": 0.781193}
+    rows = T.crayon_side_table({"seen": {"trials": 20, "semantic": rate, "baseline": base, "fisher_p": 0.019656,
+                                         "field_rule": rate}})
+    assert rows[2] == ("| held-out crayons (seen tip shapes) | 20 | 95.0 % [76.4, 99.1] | 60.0 % [38.7, 78.1] | 0.020 "
+                       "| 95.0 % [76.4, 99.1] |")
+    assert len(rows) == 4  # header, separator, the one split present, a blank line

@@ -122,7 +122,7 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
 
     if not (trained / "artifacts/eval/metrics.json").exists():
         run_stage("evaluate", "params.yaml", root=trained)
-    for stage in ("replay", "diagnose", "semantic", "fields"):
+    for stage in ("replay", "diagnose", "semantic", "fields", "crayon-side"):
         run_stage(stage, "params.yaml", root=trained)
     run_stage("report", "params.yaml", root=trained)
     page = (trained / "artifacts/report/index.html").read_text()
@@ -130,6 +130,8 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     assert "The SCField export: a measured episode" in page and 'id="fields-episode"' in page
     assert "<td>no-prob</td><td class=\"num\">n/a</td>" in page  # the untrained head's F1
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
+    assert "The semantic field: part IoU and mIoU" in page and "<td>crayon</td><td>tip</td>" in page
+    assert "Crayon side: which end to approach" in page and "unseen tips: blunt" in page and "Fisher" in page
     from report.html import plotly_js
 
     outside_bundle = page.replace(plotly_js(), "")
