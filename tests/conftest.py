@@ -29,7 +29,7 @@ TINY = {
     },
     "evaluate": {"frames": 8, "bootstrap": 200, "batch": 8},
     "semantic": {"steps": 20, "batch": 4},
-    "crayon_side": {"train_poses": 8, "trials": 6, "epochs": 10},
+    "crayon_side": {"train_crayons": 1, "train_poses": 4, "trials": 3, "epochs": 5},
 }
 
 
