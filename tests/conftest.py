@@ -29,6 +29,7 @@ TINY = {
     },
     "evaluate": {"frames": 8, "bootstrap": 200, "batch": 8},
     "semantic": {"steps": 20, "batch": 4},
+    "crayon_side": {"train_crayons": 1, "train_poses": 4, "trials": 3, "epochs": 5},
 }
 
 
@@ -148,6 +149,12 @@ def tiny_pipeline(tmp_path_factory: pytest.TempPathFactory) -> Path:
     Private to this process: tests may run further stages into it."""
     stages = ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real")
     return _built_once(tmp_path_factory, "pipeline", stages)
+
+
+@pytest.fixture(scope="session")
+def semantic_inputs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A root with tools and measure run on the tiny config (the semantic stage's inputs), built once; copy it."""
+    return _built_once(tmp_path_factory, "semantic-inputs", ("tools", "measure"))
 
 
 @pytest.fixture(scope="session")
