@@ -237,6 +237,7 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py
+      - physics/rig.py
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
@@ -601,6 +602,7 @@ stages:
       - learning/losses.py
       - learning/metrics.py
       - learning/ops.py
+      - learning/orderings.py
       - learning/pointnet2.py
       - learning/samples.py
       - learning/splits.py
