@@ -177,6 +177,7 @@ semantic:
   scale: 0.05
   rotation_deg: 15.0
   partial: 0.5
+  flip: 0.5
   held_out: 0.25
   features:
     source: xyz
@@ -187,4 +188,23 @@ fields:
   sim_episodes: 2
   frame_stride: 8
   batch: 16
+  threads: 1
+crayon_side:
+  train_crayons: 3
+  train_poses: 24
+  trials: 20
+  epochs: 60
+  batch: 16
+  lr: 0.003
+  hidden: 32
+  noise: 0.0003
+  view_tilt_deg: 30.0
+  sharp:
+    tip_length: [0.018, 0.028]
+    tip_radius_ratio: [0.05, 0.15]
+    tip_offset_ratio: [0.0, 0.1]
+  blunt:
+    tip_length: [0.003, 0.006]
+    tip_radius_ratio: [0.6, 0.85]
+    tip_offset_ratio: [0.0, 0.1]
   threads: 1

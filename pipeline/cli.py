@@ -93,13 +93,17 @@ def _use_params(path: Path) -> None:
     """DVC tracks params.yaml, so another config becomes the workspace's params.yaml (validated first: a bad
     file exits 2 and leaves params.yaml as it was), the way `dvc exp run` sees a changed workspace."""
     from pipeline.files import write_atomic
-    from pipeline.params import load_params
+    from pipeline.params import load_params, params_yaml, read_yaml
 
     if not path.is_file():
         raise UserError(f"--params: expected a params file, found no file at {path}")
-    load_params(path)
+    full = load_params(path).model_dump(mode="json")
+    missing = {k: v for k, v in full.items() if k not in read_yaml(path)}
+    text = path.read_text()
+    if missing:  # every stage's section must be in params.yaml for DVC: the file's own, then the defaults
+        text = text.rstrip("\n") + f"\n# sections {path} leaves out, at their defaults\n" + params_yaml(missing)
     target = Path("params.yaml")
-    data = path.read_bytes()
+    data = text.encode()
     if path.resolve() != target.resolve() and (not target.is_file() or target.read_bytes() != data):
         write_atomic(target, data)
         out.print(f"params.yaml set from {path} (`git checkout params.yaml` restores the default)")

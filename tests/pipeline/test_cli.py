@@ -95,3 +95,13 @@ def test_run_with_params_validates_then_becomes_params_yaml(workdir: Path) -> No
     _use_params(Path("good.yaml"))
     assert (workdir / "params.yaml").read_bytes() == good
     assert not list(workdir.glob(".params.yaml.*"))  # no temporary file left beside it
+    # a file that leaves sections out gets them at their defaults: DVC needs every stage's section
+    (workdir / "part.yaml").write_text("seed: 3\n")
+    _use_params(Path("part.yaml"))
+    from pipeline.params import load_params, read_yaml
+    from schemas.params import Params
+
+    written = read_yaml(workdir / "params.yaml")
+    assert set(written) == set(Params.model_fields) and written["seed"] == 3
+    assert load_params(workdir / "params.yaml") == Params(seed=3)
+
