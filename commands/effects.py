@@ -88,13 +88,17 @@ def effects_add_cmd(
     params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
 ) -> None:
     """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
-    from commands.effects_edit import add_effect, candidate_from
+    from commands.effects_edit import add_effect, calibrated_params, candidate_from
 
     cand = candidate_from(source, name)
     if cand.get("verdict") != "accepted":
         err.print(f"note: diagnose did not accept {name} (verdict: {cand.get('verdict')}); adding it as asked")
-    what = add_effect(params, name, cand["params"], _effect_registry(params))
-    shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in cand["params"].items())
+    fitted = calibrated_params(name, cand["params"])
+    if fitted != cand["params"]:
+        err.print("note: the gain is normalized to a unit response on the calibrated axis (s_y cos θ = 1): the "
+                  "calibration stage already sets the overall scale")
+    what = add_effect(params, name, fitted, _effect_registry(params))
+    shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fitted.items())
     out.print(f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
               "training and what follows")
 

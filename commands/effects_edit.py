@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +83,16 @@ def candidate_from(diagnosis: Path, name: str) -> dict[str, Any]:
     if name not in found:
         raise UserError(f"{diagnosis}: no candidate {name!r}; candidates: {', '.join(found) or '(none)'}")
     return found[name]  # type: ignore[no-any-return]
+
+
+def calibrated_params(name: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The params to switch on. Diagnose refits one global gain with every model, so a fitted camera `gain`
+    carries an arbitrary overall scale; the rig's calibration (a hanging block: shear along the pads' e2, u_y)
+    already sets that scale, so the added gain is normalized to a unit response on that axis (s_y cos θ = 1)."""
+    if name != "gain":
+        return params
+    unit = float(params.get("s_y", 1.0)) * math.cos(float(params.get("theta", 0.0)))
+    return {k: (float(v) / unit if k in ("s_x", "s_y", "s_z") else v) for k, v in params.items()}
 
 
 def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str, Any]) -> str:

@@ -1,0 +1,35 @@
+"""`scf effects add`: a fitted camera gain is switched on at the calibration's scale."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from commands.cli import app
+from commands.effects_edit import calibrated_params
+
+
+def test_gain_is_normalized_to_a_unit_response_on_the_calibrated_axis() -> None:
+    fitted = {"s_x": 0.674, "s_y": 0.583, "s_z": 0.989, "theta": 0.107}
+    p = calibrated_params("gain", fitted)
+    assert abs(p["s_y"] * math.cos(p["theta"]) - 1.0) < 1e-12 and p["theta"] == fitted["theta"]
+    np.testing.assert_allclose([p["s_x"] / p["s_z"], p["s_y"] / p["s_z"]],
+                               [fitted["s_x"] / fitted["s_z"], fitted["s_y"] / fitted["s_z"]])  # the anisotropy is kept
+    visco = {"g": 0.3, "tau_r": 0.4}
+    assert calibrated_params("viscoelastic", visco) is visco  # only the camera gain carries the free scale
+
+
+def test_effects_add_writes_the_normalized_gain(workdir: Path) -> None:
+    diag = workdir / "diagnose.json"
+    diag.write_text(json.dumps({"candidates": [
+        {"name": "gain", "verdict": "accepted", "params": {"s_x": 0.674, "s_y": 0.583, "s_z": 0.989, "theta": 0.107}}]}))
+    res = CliRunner().invoke(app, ["effects", "add", "gain", "--from", str(diag)])
+    assert res.exit_code == 0, res.output
+    from pipeline.params import load_params
+
+    (gain,) = [e for e in load_params(workdir / "params.yaml").sensor.effects if e.name == "gain"]
+    assert abs(gain.params["s_y"] * math.cos(gain.params["theta"]) - 1.0) < 1e-4  # params.yaml keeps 6 digits
