@@ -144,6 +144,12 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
+  tactile_reference: absolute
+  geometry:
+    rotation_deg: 0.0
+    translation: 0.0
+    table: 0.0
+    one_sided: 0.0
   threads: 1
 evaluate:
   frames: 32

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import astuple, dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -243,6 +243,77 @@ def augment(sample: Sample, aug: Augment, rng: np.random.Generator) -> Sample:
             grid = (grid + rng.normal(0.0, aug.tactile_noise, size=grid.shape)).astype(np.float32)
     force = None if sample.force is None else (sample.force.astype(np.float64) @ rot.T).astype(np.float32)
     return replace(sample, xyz=xyz.astype(np.float32), feats=feats, force=force, grid=grid)
+
+
+@dataclass(frozen=True)
+class GeometryAugment:
+    """Geometric domain randomisation of the tool against its environment (0: off), drawn once per sample:
+    the rig's errors the simulator's exact geometry lacks (docs/robustness.md). A rigid perturbation of the
+    tool cloud about the grasp centre (Gaussian rotation vector, std `rotation_deg` per axis; Gaussian shift,
+    std `translation` m per axis), the environment shifted in z by a Gaussian table-height error (std `table`
+    m), and with probability `one_sided` a one-camera view: the tool points whose normals face away from a
+    random camera are dropped and the visible ones redrawn (with replacement) back to the point count. The
+    labels stay those of the true geometry: every kept point keeps its own prob and force."""
+
+    rotation_deg: float = 0.0
+    translation: float = 0.0
+    table: float = 0.0
+    one_sided: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return any(v > 0 for v in astuple(self))
+
+
+#: the camera of a one-sided view: uniform azimuth, elevation uniform in this range (rad) above the horizon
+CAMERA_ELEVATION = (0.2, 1.0)
+#: a one-sided view keeps at least this fraction of the tool's points, else the frame keeps its full cloud
+MIN_VISIBLE = 0.25
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """What `perturb_geometry` did to F frames: the moved tool points (F, P, 3), the source row of every
+    point (F, P) (the labels' and normals' gather index), and each frame's environment z shift (F,)."""
+
+    points: np.ndarray
+    rows: np.ndarray
+    env_shift: np.ndarray
+
+
+def perturb_geometry(points: np.ndarray, centres: np.ndarray, normals: np.ndarray | None, geo: GeometryAugment,
+                     rng: np.random.Generator) -> Perturbation:
+    """The `GeometryAugment` of F frames at once: tool points (F, P, 3) world frame, grasp centres (F, 3),
+    outward normals (F, P, 3) world frame (None: no one-sided views). Deterministic given rng; every draw
+    has a fixed shape, so a frame's perturbation depends only on the generator and F."""
+    from physics.rotations import rotvec_to_matrix
+
+    pts = np.asarray(points, dtype=np.float64)
+    f, p = pts.shape[:2]
+    c = np.asarray(centres, dtype=np.float64).reshape(f, 1, 3)
+    rot = rotvec_to_matrix(np.radians(geo.rotation_deg) * rng.standard_normal((f, 3)))
+    shift = geo.translation * rng.standard_normal((f, 1, 3))
+    dz = geo.table * rng.standard_normal(f)
+    moved = np.matmul(pts - c, rot.transpose(0, 2, 1)) + c + shift
+    rows = np.broadcast_to(np.arange(p), (f, p))
+    if geo.one_sided > 0 and normals is not None:
+        az = rng.uniform(0.0, 2 * np.pi, f)
+        el = rng.uniform(*CAMERA_ELEVATION, f)
+        cam = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
+        pick = rng.random(f) < geo.one_sided
+        fill = rng.random((f, p))
+        n = np.matmul(np.asarray(normals, dtype=np.float64), rot.transpose(0, 2, 1))  # the normals turn with the tool
+        visible = np.einsum("fpk,fk->fp", n, cam) > 0.0
+        count = visible.sum(1)
+        use = pick & (count >= MIN_VISIBLE * p)
+        visible[~use] = True
+        count = visible.sum(1)
+        order = np.argsort(~visible, axis=1, kind="stable")  # the visible rows first, in their order
+        j = np.arange(p)
+        redraw = np.take_along_axis(order, np.minimum((fill * count[:, None]).astype(np.int64), count[:, None] - 1), 1)
+        rows = np.where(j < count[:, None], order, redraw)
+        moved = np.take_along_axis(moved, rows[..., None], 1)
+    return Perturbation(moved, np.ascontiguousarray(rows), dz)
 
 
 def _f32(a: np.ndarray | None) -> np.ndarray | None:

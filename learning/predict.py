@@ -24,7 +24,7 @@ from learning.data import Augment, index_samples, iterate_batches
 from learning.evaluation import decision_threshold
 from learning.metrics import THRESHOLD
 from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
-from learning.samples import FrameInputs, compose_sample, frame_inputs
+from learning.samples import FrameInputs, compose_sample, frame_inputs, reference_of
 from learning.train import load_checkpoint
 from learning.train import predict as predict_batches
 from learning.variants import VARIANTS, Variant
@@ -122,6 +122,10 @@ def load_model(path: str | Path) -> Model:
         threshold, calibrated = decision_threshold(config, variant.use_prob, where="config.json")
     except ValueError as exc:
         raise PredictError(str(exc)) from None
+    try:
+        reference_of(config)
+    except ValueError as exc:
+        raise PredictError(str(exc)) from None
     network = ContactFieldNet(net)
     try:
         state = load_checkpoint(weights_path)
@@ -188,7 +192,8 @@ def predict(model: Model, frames: Sequence[FrameInputs], rng: np.random.Generato
         if f.tool_points.shape != (model.net.n_tool, 3):
             raise PredictError(f"tool_points: expected shape {(model.net.n_tool, 3)} (the model's n_tool), "
                                f"found {f.tool_points.shape}")
-    samples = [compose_sample(f, model.variant, rng, Augment.none(), env_points, env_radius) for f in frames]
+    reference = reference_of(model.config)  # the marker reference the model was trained with
+    samples = [compose_sample(f, model.variant, rng, Augment.none(), env_points, env_radius, reference) for f in frames]
     samples = index_samples(samples, model.net)
     network = model.network.to(device)
     prob, force = predict_batches(network, iterate_batches(samples, batch), device)

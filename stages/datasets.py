@@ -40,6 +40,7 @@ class Source:
     usable: np.ndarray  # (F,) frames with labels worth scoring
     episode_tool: np.ndarray  # (E,)
     episode_category: np.ndarray  # (E,)
+    normals_tool: np.ndarray | None = None  # (tools, P, 3) outward normals (sim: the one-sided views of train.geometry)
     _meshes: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     def mesh(self, e: int) -> tuple[np.ndarray, np.ndarray]:
@@ -61,12 +62,17 @@ class Source:
         points = place_points_per_frame(self.points_tool, self.tool[frames], self.tool_pose[frames])
         prob = self.labels.array("prob").get_orthogonal_selection((frames,))
         force = self.labels.array("force").get_orthogonal_selection((frames,))
+        normals = None
+        if self.normals_tool is not None:  # turned by the pose, not moved
+            turn = np.concatenate([np.zeros((len(frames), 3)), self.tool_pose[frames, 3:]], axis=1)
+            normals = place_points_per_frame(self.normals_tool, self.tool[frames], turn)
         out = []
         for k, f in enumerate(frames):
             e = int(self.episode[f])
             lo, hi = int(self.offsets[e]), int(self.offsets[e + 1])
             out.append(frame_inputs(points[k], self.mesh(e), float(self.half_gap[e]), self.hand_pose[f],
-                                    self.markers[lo:hi], int(f - lo), prob[k], force[k]))
+                                    self.markers[lo:hi], int(f - lo), prob[k], force[k],
+                                    None if normals is None else normals[k]))
         return out
 
 
@@ -88,6 +94,7 @@ def sim_source(ctx: StageContext) -> Source:
         usable=np.ones(len(dyn.numpy("t")), dtype=bool),
         episode_tool=ep_tool,
         episode_category=tools.numpy("category")[ep_tool],
+        normals_tool=tools.numpy("normals").astype(np.float64),
     )
 
 

@@ -24,7 +24,7 @@ from learning.evaluation import METRICS, FrameScores, compare, decision_threshol
 from learning.metrics import torque_correlation, torque_from_forces
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
-from learning.samples import FrameInputs, compose_sample
+from learning.samples import FrameInputs, compose_sample, reference_of
 from learning.train import load_checkpoint, predict
 from learning.variants import VARIANTS, Variant
 from pipeline.context import StageContext
@@ -56,8 +56,9 @@ def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
     model = ContactFieldNet(net)
     model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.name) / "weights.pt"))
     rng = ctx.rng("clouds")
-    samples = [compose_sample(f, variant, rng, Augment.none(), ctx.params.train.env_points, ctx.params.train.env_radius)
-               for f in frames]
+    reference = reference_of(_config(ctx, variant))  # the tactile reference the model was trained with
+    samples = [compose_sample(f, variant, rng, Augment.none(), ctx.params.train.env_points, ctx.params.train.env_radius,
+                              reference) for f in frames]
     size = samples[0].xyz.shape[0] if samples else 0
     if size not in indexed:
         indexed[size] = index_samples(samples, net)
@@ -85,9 +86,13 @@ TITLES = {
 
 def _threshold(ctx: StageContext, variant: Variant) -> tuple[float | None, bool]:
     """(f1_cal threshold, calibrated) of a trained variant, from the config.json beside its weights."""
+    return decision_threshold(_config(ctx, variant), variant.use_prob, where=f"models/{variant.name}/config.json")
+
+
+def _config(ctx: StageContext, variant: Variant) -> dict:
+    """The config.json beside a trained variant's weights ({} without one)."""
     path = ctx.read_variant_dir("model", variant.name) / "config.json"
-    config = json.loads(path.read_text()) if path.is_file() else {}
-    return decision_threshold(config, variant.use_prob, where=f"models/{variant.name}/config.json")
+    return json.loads(path.read_text()) if path.is_file() else {}
 
 
 def _header(p: EvaluateParams, threshold_header: str) -> list[str]:

@@ -20,10 +20,10 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import torch
 
-from learning.data import Augment, Batch, Sample, augment, iterate_batches
+from learning.data import Augment, Batch, GeometryAugment, Sample, augment, iterate_batches
 from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
-from learning.samples import FrameInputs, build_samples
+from learning.samples import FrameInputs, build_samples, perturb_frames
 from learning.splits import calibration_split
 from learning.force_gain import median_gain, scale_force_head
 from learning.threshold import best_f1_threshold
@@ -43,7 +43,7 @@ CALIBRATION_FRAMES = 128
 #: ones these draws always had, so the weights stay byte-identical): sim epochs 1_000_000+, real 2_000_000+
 RNG_STREAMS = {"sim-fit": 3, "real-fit": 4, "sim-calibration": 5, "real-calibration": 6, "sim-samples": 11,
                "real-samples": 12, "sim-threshold": 13, "real-threshold": 14, "rehearsal": 15,
-               "sim-calibration-split": 16, "real-calibration-split": 17, "sim-epoch": 1_000_000, "real-epoch": 2_000_000}
+               "sim-calibration-split": 16, "real-calibration-split": 17, "sim-geometry": 18, "sim-epoch": 1_000_000, "real-epoch": 2_000_000}
 #: each training stage's torch seed is the global seed plus this (chosen with the streams above)
 TORCH_SEED_OFFSET = {"sim": 11, "real": 12}
 
@@ -117,7 +117,8 @@ def _stage(
     frames: list[FrameInputs], plan: _Schedule, device: str,
 ) -> tuple[list[dict], dict]:
     p, sched = ctx.section, plan.sched
-    base = build_samples(frames, variant, ctx.rng(f"{name}-samples"), Augment.none(), net, p.env_points, p.env_radius)
+    base = build_samples(frames, variant, ctx.rng(f"{name}-samples"), Augment.none(), net, p.env_points, p.env_radius,
+                         p.tactile_reference)
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
     loader = _loader(base, sched, aug, functools.partial(ctx.rng, f"{name}-epoch"))
     optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
@@ -167,7 +168,7 @@ def _calibrate(ctx: StageContext, name: str, model: ContactFieldNet, variant: Va
         return None, 1.0
     p = ctx.section
     samples = build_samples(frames, variant, ctx.rng(f"{name}-threshold"), Augment.none(), net,
-                            p.env_points, p.env_radius)
+                            p.env_points, p.env_radius, p.tactile_reference)
     prob, force = predict(model, iterate_batches(samples, batch), device)
     t = net.n_tool
     gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)  # type: ignore[misc]
@@ -208,7 +209,9 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         summary["sim"] = {"from": variant.init_from}
     elif variant.sim_stage:
         sim = sides("sim")
-        frames = sim.source.inputs(sim.fit)
+        # geometric domain randomisation (off by default): once per sample, before the indices are computed
+        frames = perturb_frames(sim.source.inputs(sim.fit), GeometryAugment(**p.geometry.model_dump()),
+                                ctx.rng("sim-geometry"))
         net = _start_at_prior(model, net, loss, frames)
         c, summary["sim"] = _stage(ctx, "sim", model, variant, net, loss, frames,
                                    _Schedule(p.sim, p.sim.lr, p.sim.epochs), device)
@@ -242,7 +245,7 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
         "threshold": threshold,
         "force_gain": gains,
         # how the model's input clouds are built around the tool, so a model directory alone can be run (scf predict)
-        "cloud": {"env_points": p.env_points, "env_radius": p.env_radius},
+        "cloud": {"env_points": p.env_points, "env_radius": p.env_radius, "tactile_reference": p.tactile_reference},
         "summary": {k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
     }
     (out / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True, default=str) + "\n")

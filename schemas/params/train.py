@@ -25,6 +25,19 @@ class StageSchedule(StrictModel):
         "(stochastic weight averaging; 0: the last weights, the paper's)"))
 
 
+class GeometryParams(StrictModel):
+    """Geometric domain randomisation of the sim stage's samples (learning/data.py `GeometryAugment`; 0: off,
+    the paper's exact simulated geometry). Drawn once per sample, labels those of the true geometry."""
+
+    rotation_deg: float = Field(0.0, ge=0.0, le=10.0, description=(
+        "std (deg) per axis of a random rotation of the tool cloud about the grasp centre (a tool-pose error)"))
+    translation: float = Field(0.0, ge=0.0, le=0.02, description="std (m) per axis of a random shift of the tool cloud")
+    table: float = Field(0.0, ge=0.0, le=0.02, description="std (m) of a random z shift of the environment (table-height error)")
+    one_sided: float = Field(0.0, ge=0.0, le=1.0, description=(
+        "probability of a one-camera view: tool points facing away from a random camera dropped, the rest redrawn "
+        "to the point count"))
+
+
 class TrainParams(StrictModel):
     device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
     # demo lrs are the paper's scaled to the demo's batches and step counts (docs/decisions.md); the
@@ -53,6 +66,11 @@ class TrainParams(StrictModel):
     plateau_patience: int = Field(10, ge=0, le=1000)
     plateau_factor: float = Field(0.5, gt=0.0, lt=1.0)
     force_unit: float = Field(0.01, gt=0.0, le=10.0, description="N: the force-magnitude loss compares |f| / force_unit (the paper's is 1 N)")
+    tactile_reference: Literal["absolute", "rest"] = Field("absolute", description=(
+        "the marker history the model sees: absolute, as the sensor reports it (the paper's), or rest, minus the "
+        "mean of the episode's first frames before contact, which removes preload and depth baselines; recorded "
+        "in the model's config.json, so evaluate and scf predict use the same (docs/robustness.md)"))
+    geometry: GeometryParams = GeometryParams()
     threads: int = Field(1, ge=0, le=256, description=(
         "torch CPU threads of a train stage (0: torch's default, every core). The weights repeat bit for bit "
         "at a given count, so it is a param, never the scheduler's choice: `scf run` fills the cores with "
