@@ -692,6 +692,8 @@ stages:
       - learning/semantic_data.py
       - learning/splits.py
       - learning/train.py
+      - physics/__init__.py
+      - physics/rotations.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -742,6 +744,7 @@ stages:
       - learning/semantic_data.py
       - learning/train.py
       - physics/__init__.py
+      - physics/rotations.py
       - physics/tools.py
       - pipeline/__init__.py
       - pipeline/context.py

@@ -28,6 +28,7 @@ import torch
 
 from learning.ops import precompute_indices
 from learning.pointnet2 import GRID_COLS, GRID_ROWS, PADS, NetConfig
+from physics.rotations import rotvec_to_matrix
 
 TYPE_TOOL, TYPE_ENV, TYPE_TACTILE = 0.0, 1.0, 2.0
 HISTORY_STEPS = 5
@@ -286,8 +287,6 @@ def perturb_geometry(points: np.ndarray, centres: np.ndarray, normals: np.ndarra
     """The `GeometryAugment` of F frames at once: tool points (F, P, 3) world frame, grasp centres (F, 3),
     outward normals (F, P, 3) world frame (None: no one-sided views). Deterministic given rng; every draw
     has a fixed shape, so a frame's perturbation depends only on the generator and F."""
-    from physics.rotations import rotvec_to_matrix
-
     pts = np.asarray(points, dtype=np.float64)
     f, p = pts.shape[:2]
     c = np.asarray(centres, dtype=np.float64).reshape(f, 1, 3)
