@@ -23,7 +23,7 @@ import torch
 from learning.data import Augment, Batch, GeometryAugment, Sample, augment, iterate_batches
 from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
-from learning.samples import FrameInputs, build_samples, perturb_frames
+from learning.samples import FrameInputs, build_samples, perturb_frames, reference_of
 from learning.splits import calibration_split
 from learning.force_gain import median_gain, scale_force_head
 from learning.threshold import best_f1_threshold
@@ -205,7 +205,13 @@ def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
     if variant.init_from:  # the model carries these weights into its real stage
         source = ctx.read_variant_dir("model", variant.init_from)
         model.load_state_dict(load_checkpoint(source / WEIGHTS))
-        threshold = json.loads((source / "config.json").read_text()).get("threshold")
+        prior = json.loads((source / "config.json").read_text())
+        threshold = prior.get("threshold")
+        if reference_of(prior) != p.tactile_reference:  # the weights read the marker fields one way only
+            from pipeline.errors import UserError
+
+            raise UserError(f"train@{variant.name}: train.tactile_reference is {p.tactile_reference!r}, but "
+                            f"models/{variant.init_from} was trained with {reference_of(prior)!r}; retrain it")
         summary["sim"] = {"from": variant.init_from}
     elif variant.sim_stage:
         sim = sides("sim")
