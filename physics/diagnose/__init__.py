@@ -23,7 +23,8 @@ import numpy as np
 
 from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observed
 from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
-from physics.diagnose.fit import CandidateFit, EffectList, Evaluator, Stats, baseline, fit_candidate, group_folds
+from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, baseline, fit_candidate, group_folds,
+                                  refit_chain)
 from physics.diagnose.space import name_seed
 from physics.diagnose.structure import finite, unexplained, where
 from physics.effects.base import Applied, Effect
@@ -164,6 +165,7 @@ class _Search:
 
     chain: list[Applied]
     pool: list[str]
+    fixed: int = 0  # the model's own effects (chain[:fixed]): never refitted
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)
     ambiguous: list[list[str]] = field(default_factory=list)
@@ -193,7 +195,7 @@ def run(
     folds = group_folds(len(eps), cfg.folds, cfg.seed)
     sigma = noise_sigma(eps)
     floor = noise_floor(eps, sigma, filters, cfg.seed)
-    search = _Search(chain, pool)
+    search = _Search(chain, pool, fixed=len(chain))
     for step in range(cfg.max_steps + 1):
         if not _step(search, step, eps, meas, registry, filters, folds, cfg, mapper):
             break
@@ -239,6 +241,10 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     s.accepted.append(best)
     s.chain.append(Applied(registry[best](), fits[best].params))
     s.pool.remove(best)
+    if len(s.chain) - s.fixed > 1:  # backfitting: the accepted effects refitted beside the new one
+        s.chain = refit_chain(ev, s.chain, range(s.fixed, len(s.chain)), cfg.max_evals)
+        for effect, params in s.chain[s.fixed:]:
+            s.records[effect.name]["params"] = params.model_dump(mode="json")
     return True
 
 

@@ -160,3 +160,44 @@ def group_folds(n: int, k: int, seed: int) -> np.ndarray:
     folds = np.empty(n, dtype=int)
     folds[order] = np.arange(n) % k
     return folds
+
+
+def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], max_evals: int) -> list[Applied]:
+    """Backfitting: the params of `chain[i]`, i in `refit`, refitted one at a time (the others held) on all episodes.
+
+    Greedy forward selection fits each effect once, beside the effects accepted before it; an effect that
+    took over part of a later one's signature (stiffening some of coupling's spreading) keeps that share
+    once the later effect is on, and the leftover looks like structure a third effect can explain. A bounded
+    local search of each accepted effect from its current params (the gain refitted jointly, list order
+    kept), in acceptance order, once, re-estimates them the way stepwise regression refits every coefficient.
+    `evaluator` holds the episodes and the filters; its chain is not used.
+    """
+    out = list(chain)
+    every = np.ones(len(evaluator.episodes), dtype=bool)
+
+    def sse(links: list[Applied]) -> float:
+        fields = Evaluator(evaluator.episodes, evaluator.observed, links, evaluator.filters).fields()
+        a = np.array([float(np.mean(m * f)) for m, f in zip(evaluator.observed, fields, strict=True)])
+        b = np.array([float(np.mean(f * f)) for f in fields])
+        s = Stats(a, b, evaluator._c)
+        return float(s.mse(s.gain(every)).sum())
+
+    for i in refit:
+        effect, params = out[i]
+        space = ParamSpace.of(type(effect))
+        if space.dim == 0 or max_evals <= 0:
+            continue
+        u0 = space.unit(params)
+
+        def loss(u: np.ndarray, i: int = i, effect: Effect = effect, space: ParamSpace = space) -> float:
+            return sse([*out[:i], Applied(effect, space.params(u)), *out[i + 1:]])
+
+        f0 = loss(u0)
+        step = space.grid_step()
+        sign = np.where(u0 + step <= 1.0, 1.0, -1.0)
+        simplex = np.vstack([u0, u0 + np.diag(sign * step)])
+        res = minimize(loss, u0, method="Nelder-Mead", bounds=Bounds(0.0, 1.0),
+                       options={"maxfev": max_evals, "xatol": 1e-3, "fatol": 1e-6, "initial_simplex": simplex})
+        if res.fun < f0:
+            out[i] = Applied(effect, space.params(res.x))
+    return out

@@ -16,6 +16,12 @@ LOG_RATIO = 20.0
 #: (a lag of 0.03 s in [0, 1] s sits at u = 0.5, not in the first grid cell)
 ZERO_RATIO = 1000.0
 
+#: points per axis of the 2-D starting grid. Two params of one effect often trade off along a narrow valley
+#: (dilation's nu_eff against ell_d: the same outward shear from a small coefficient that saturates within
+#: a few mm or a larger one that builds up over the whole pad); a grid cell wider than the valley starts the
+#: local search on the wrong side of the ridge, where it ends on a bound (docs/decisions.md 39)
+GRID_2D = 9
+
 
 def name_seed(name: str, salt: int = 0) -> int:
     """A seed from an effect's name, so nothing depends on the order effects are listed in."""
@@ -70,7 +76,7 @@ class ParamSpace:
 
     def grid_step(self) -> float:
         """Spacing of the starting grid, in the cube: the local search's first step."""
-        return {0: 0.0, 1: 1.0 / 12, 2: 1.0 / 5}.get(self.dim, 32 ** (-1.0 / max(self.dim, 1)))
+        return {0: 0.0, 1: 1.0 / 12, 2: 1.0 / (GRID_2D - 1)}.get(self.dim, 32 ** (-1.0 / max(self.dim, 1)))
 
     def grid(self) -> np.ndarray:
         """Starting points: a regular grid in 1-2 dims, a scrambled Sobol set above; the default params too."""
@@ -80,7 +86,7 @@ class ParamSpace:
         if d == 1:
             pts = np.linspace(0.0, 1.0, 13)[:, None]
         elif d == 2:
-            g = np.linspace(0.0, 1.0, 6)
+            g = np.linspace(0.0, 1.0, GRID_2D)
             pts = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
         else:
             pts = qmc.Sobol(d, scramble=True, seed=name_seed(self.effect.name)).random(32)
