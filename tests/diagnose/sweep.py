@@ -124,22 +124,24 @@ SMOOTH_PAIR = ("viscoelastic-smooth", "hysteresis-smooth")
 
 
 def full_cases(seeds: Sequence[int] = SEEDS) -> list[Case]:
-    """The slow sweep: every single world at every strength and seed; every pair of library effects on the
-    first seed, and the look-alike pairs (LOOKALIKE_PAIRS and the smooth one) on every seed."""
+    """The slow sweep: every single world at every strength and seed; the look-alike pairs (LOOKALIKE_PAIRS
+    and the smooth one) on every seed; the other pairs of library effects on the first seed. In that order,
+    so that a sweep cut short (`--partial`) has run the look-alikes first."""
     cases = [single(w, s, seed) for w in SINGLES for s in STRENGTHS for seed in seeds]
-    cases += [pair(a, b, seeds[0]) for a, b in itertools.combinations(LIBRARY, 2)]
-    cases += [pair(a, b, seed) for a, b in (*LOOKALIKE_PAIRS, SMOOTH_PAIR) for seed in seeds
-              if seed != seeds[0] or (a, b) == SMOOTH_PAIR]
+    cases += [pair(a, b, seed) for a, b in (*LOOKALIKE_PAIRS, SMOOTH_PAIR) for seed in seeds]
+    cases += [pair(a, b, seeds[0]) for a, b in itertools.combinations(LIBRARY, 2) if (a, b) not in LOOKALIKE_PAIRS]
     return cases
 
 
 def quick_cases() -> list[Case]:
-    """The default run's subset: the look-alikes where a confident wrong name is most likely, one of each kind.
+    """The default run's subset: where a confident wrong name was found, or is most likely.
 
-    The smooth-load lag look-alike at the strongest strength (where the data is clean enough to tempt
-    a confident choice), the strongest planted look-alike pair and the weakest single.
+    The smooth-load lag look-alike at the strongest strength (data clean enough to tempt a confident
+    choice between two shapes that are collinear to first order); dilation at 10 x sigma (its fit ended on
+    a bound with the 6 x 6 starting grid, and edge-clamp took the misfit); stiffening with edge-clamp (drift
+    took the share of edge-clamp that stiffening kept before the accepted effects were refitted).
     """
-    return [single("viscoelastic-smooth", 10.0, 0), pair("coupling", "edge-clamp", 0), single("coupling", 1.5, 0)]
+    return [single("viscoelastic-smooth", 10.0, 0), single("dilation", 10.0, 0), pair("stiffening", "edge-clamp", 0)]
 
 
 # --- building the world ----------------------------------------------------------------------------
@@ -346,6 +348,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--only", default="", help="comma-separated world names (singles or a+b pairs)")
     ap.add_argument("--resume", action="store_true",
                     help="reuse the outcomes already in OUT's .jsonl store (the same cases give the same outcomes)")
+    ap.add_argument("--partial", action="store_true",
+                    help="run nothing: report the cases already in the store (a sweep cut short)")
     args = ap.parse_args(argv)
     cases = quick_cases() if args.quick else full_cases()
     if args.only:
@@ -358,9 +362,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             o = outcome_of(json.loads(line))
             done[o.case.id] = o
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    if args.partial:
+        cases = [c for c in cases if c.id in done]
     todo = [c for c in cases if c.id not in done]
     t0 = time.perf_counter()
-    with store.open("a" if args.resume else "w") as fh:
+    with store.open("a" if args.resume or args.partial else "w") as fh:
         for o in run_cases(todo, args.jobs):
             done[o.case.id] = o
             fh.write(json.dumps(o.row(), sort_keys=True) + "\n")
