@@ -241,7 +241,7 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     s.accepted.append(best)
     s.chain.append(Applied(registry[best](), fits[best].params))
     s.pool.remove(best)
-    if len(s.chain) - s.fixed > 1:  # backfitting: the accepted effects refitted beside the new one
+    if len(s.chain) > s.fixed:  # backfitting: the accepted effects refitted beside the new one
         s.chain = refit_chain(ev, s.chain, range(s.fixed, len(s.chain)), cfg.max_evals)
         for effect, params in s.chain[s.fixed:]:
             s.records[effect.name]["params"] = params.model_dump(mode="json")

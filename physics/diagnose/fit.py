@@ -169,8 +169,10 @@ def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], m
     took over part of a later one's signature (stiffening some of coupling's spreading) keeps that share
     once the later effect is on, and the leftover looks like structure a third effect can explain. A bounded
     local search of each accepted effect from its current params (the gain refitted jointly, list order
-    kept), in acceptance order, once, re-estimates them the way stepwise regression refits every coefficient.
-    `evaluator` holds the episodes and the filters; its chain is not used.
+    kept), in acceptance order, once, re-estimates them the way stepwise regression refits every coefficient;
+    for the effect just accepted it restarts its local search with a fresh simplex (a Nelder-Mead in four
+    dimensions, the gain's, stalls within `max_evals`). `evaluator` holds the episodes and the filters; its
+    chain is not used.
     """
     out = list(chain)
     every = np.ones(len(evaluator.episodes), dtype=bool)
