@@ -88,7 +88,7 @@ def effects_add_cmd(
     params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
 ) -> None:
     """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
-    from commands.effects_edit import add_effect, calibrated_params, candidate_from
+    from commands.effects_edit import add_effect, calibrated_params, candidate_from, order_from
 
     cand = candidate_from(source, name)
     if cand.get("verdict") != "accepted":
@@ -97,7 +97,7 @@ def effects_add_cmd(
     if fitted != cand["params"]:
         err.print("note: the gain is normalized to a unit response on the calibrated axis (s_y cos θ = 1): the "
                   "calibration stage already sets the overall scale")
-    what = add_effect(params, name, fitted, _effect_registry(params))
+    what = add_effect(params, name, fitted, _effect_registry(params), order_from(source))
     shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fitted.items())
     out.print(f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
               "training and what follows")

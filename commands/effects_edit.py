@@ -85,6 +85,12 @@ def candidate_from(diagnosis: Path, name: str) -> dict[str, Any]:
     return found[name]  # type: ignore[no-any-return]
 
 
+def order_from(diagnosis: Path) -> list[str]:
+    """The diagnosed chain's order (diagnose.json `order`), or [] for a diagnosis written before it was kept."""
+    order = json.loads(diagnosis.read_text()).get("order", [])
+    return [str(n) for n in order] if isinstance(order, list) else []
+
+
 def calibrated_params(name: str, params: dict[str, Any]) -> dict[str, Any]:
     """The params to switch on. Diagnose refits one global gain with every model, so a fitted camera `gain`
     carries an arbitrary overall scale; the rig's calibration (a hanging block: shear along the pads' e2, u_y)
@@ -95,8 +101,12 @@ def calibrated_params(name: str, params: dict[str, Any]) -> dict[str, Any]:
     return {k: (float(v) / unit if k in ("s_x", "s_y", "s_z") else v) for k, v in params.items()}
 
 
-def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str, Any]) -> str:
-    """Append `name` with `params` to sensor.effects (or update it in place); 'added' or 'updated'."""
+def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str, Any],
+               order: list[str] | None = None) -> str:
+    """Put `name` with `params` in sensor.effects (or update it in place); 'added' or 'updated'.
+
+    A new effect goes before the first effect already on that follows it in `order` (the diagnosed chain:
+    gel effects do not commute), else at the end."""
     from physics.effects import EffectError, resolve
 
     try:
@@ -108,7 +118,11 @@ def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str
     entry = CommentedMap([("name", name), ("params", _rounded(params))])
     entry.fa.set_flow_style()
     at = next((i for i, e in enumerate(effects) if isinstance(e, dict) and e.get("name") == name), None)
-    if at is None:
+    after = set(order[order.index(name) + 1:]) if order and name in order else set()
+    before = next((i for i, e in enumerate(effects) if isinstance(e, dict) and e.get("name") in after), None)
+    if at is None and before is not None:
+        effects.insert(before, entry)
+    elif at is None:
         effects.append(entry)
     else:
         effects[at] = entry

@@ -23,8 +23,8 @@ import numpy as np
 
 from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observed
 from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
-from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, baseline, fit_candidate, group_folds,
-                                  refit_chain)
+from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, backfit, baseline, fit_candidate,
+                                  group_folds)
 from physics.diagnose.space import name_seed
 from physics.diagnose.structure import finite, unexplained, where
 from physics.effects.base import Applied, Effect
@@ -241,8 +241,8 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     s.accepted.append(best)
     s.chain.append(Applied(registry[best](), fits[best].params))
     s.pool.remove(best)
-    if len(s.chain) > s.fixed:  # backfitting: the accepted effects refitted beside the new one
-        s.chain = refit_chain(ev, s.chain, range(s.fixed, len(s.chain)), cfg.max_evals)
+    if len(s.chain) > s.fixed:
+        s.chain = backfit(ev, s.chain, s.fixed, cfg.max_evals)
         for effect, params in s.chain[s.fixed:]:
             s.records[effect.name]["params"] = params.model_dump(mode="json")
     return True
@@ -270,6 +270,7 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
         "heldout_rmse": {"model": s.steps[0]["heldout_rmse"], "noise_floor": floor, "final": s.steps[-1]["heldout_rmse"]},
         "candidates": candidates,
         "accepted": accepted,
+        "order": [e.name for e, _ in s.chain],
         "ambiguous": s.ambiguous,
         "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
                         "global": structure["global"], "tests": structure["tests"]},

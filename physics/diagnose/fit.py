@@ -8,6 +8,11 @@ numbers are sufficient for any global gain g:
 and the best gain on a set of episodes S (each weighing equally) is g_S = sum_S a / sum_S b. So one
 evaluation of the model on every episode serves every fold: a fold's fit reads its training
 episodes' numbers only, and its held-out score the others' — no refit leaks across folds.
+
+An effect with `channel_scales` (the camera gain: diag(s_x, s_y, s_z) after a rotation) is linear in
+them when it acts last, so the same numbers per channel give its scales in closed form (`ChannelStats`):
+only its other params (the rotation) are searched, a profile likelihood. A four-dimensional search of
+the gain stalls short of the optimum, and at 10 x the noise the shortfall is taken for another effect.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from scipy.optimize import Bounds, minimize
 
 from physics.diagnose.episodes import Episode, relative
 from physics.diagnose.space import ParamSpace
-from physics.effects.base import Applied, Effect, EffectChain
+from physics.effects.base import Applied, Effect, EffectChain, param_info
 from physics.sensor import FilterConfig, apply_level, gel_response, observed_response
 
 EffectList = EffectChain  # the model's chain, or a candidate's one link
@@ -41,6 +46,26 @@ class Stats:
 
     def mse(self, g: float) -> np.ndarray:
         return np.maximum(self.c - 2.0 * g * self.a + g * g * self.b, 0.0)
+
+
+@dataclass(frozen=True)
+class ChannelStats:
+    """Per-episode, per-channel statistics, (E, 3) each (`c` (E,)): one least-squares scale per channel.
+
+    The per-channel numbers sum to the pooled ones (each is a mean over the whole field), so
+    MSE_e(s) = c_e - 2 sum_k s_k a_ek + sum_k s_k^2 b_ek, and `gain`/`mse` mirror Stats's with s a vector.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+    def gain(self, idx: np.ndarray) -> np.ndarray:
+        b = self.b[idx].sum(axis=0)
+        return np.divide(self.a[idx].sum(axis=0), b, out=np.zeros(3), where=b > 0)
+
+    def mse(self, g: np.ndarray) -> np.ndarray:
+        return np.maximum(self.c - 2.0 * self.a @ g + self.b @ (g * g), 0.0)
 
 
 class Evaluator:
@@ -70,6 +95,12 @@ class Evaluator:
         b = np.array([float(np.mean(f * f)) for f in fields])
         return Stats(a, b, self._c)
 
+    def channel_stats(self, extra: EffectList = ()) -> ChannelStats:
+        fields = self.fields(extra)
+        per = [(m * f).reshape(-1, 3).sum(axis=0) / m.size for m, f in zip(self.observed, fields, strict=True)]
+        sq = [(f * f).reshape(-1, 3).sum(axis=0) / f.size for f in fields]
+        return ChannelStats(np.array(per), np.array(sq), self._c)
+
 
 @dataclass(frozen=True)
 class CandidateFit:
@@ -97,14 +128,17 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
     less than `screen` of the baseline's in-sample MSE (`base`: the current model's statistics), its
     held-out gain cannot reach it either, and the folds keep their grid starts (a fraction of the cost).
     """
-    space = ParamSpace.of(effect)
+    scales = effect.channel_scales
+    space = ParamSpace.of(effect, exclude=scales)
     instance = effect()
-    cache: dict[bytes, Stats] = {}
+    unit_scales = {n: 1.0 for n in scales}
+    cache: dict[bytes, Stats | ChannelStats] = {}
 
-    def stats_at(u: np.ndarray) -> Stats:
+    def stats_at(u: np.ndarray) -> Stats | ChannelStats:
         key = np.round(np.clip(u, 0.0, 1.0), 9).tobytes()
         if key not in cache:
-            cache[key] = evaluator.stats([Applied(instance, space.params(u))])
+            link = [Applied(instance, space.params(u, **unit_scales))]
+            cache[key] = evaluator.channel_stats(link) if scales else evaluator.stats(link)
         return cache[key]
 
     def loss(u: np.ndarray, idx: np.ndarray) -> float:
@@ -141,7 +175,19 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
         train, test = folds != k, folds == k
         s = stats_at(best(train, max_evals // 2 if refine else 0, 1e-2))
         heldout[test] = s.mse(s.gain(train))[test]
-    return CandidateFit(effect.name, space.params(u_all), s_all.gain(every), heldout, insample, refine, len(cache))
+    if not scales:
+        return CandidateFit(effect.name, space.params(u_all), s_all.gain(every), heldout, insample, refine, len(cache))
+    params, g = _split_scales(effect, space.params(u_all, **unit_scales), s_all.gain(every))
+    return CandidateFit(effect.name, params, g, heldout, insample, refine, len(cache))
+
+
+def _split_scales(effect: type[Effect], params: BaseModel, s: np.ndarray) -> tuple[BaseModel, float]:
+    """Least-squares channel scales as (params, overall gain): the gain is the in-plane geometric mean (the
+    overall scale is the base gain's to carry), the params' scales what is left, within their bounds."""
+    g = float(np.sqrt(abs(s[0] * s[1]))) or 1.0
+    info = {r["name"]: r for r in param_info(effect.Params)}
+    fitted = {n: float(np.clip(v / g, info[n]["lower"], info[n]["upper"])) for n, v in zip(effect.channel_scales, s)}
+    return effect.Params(**{**params.model_dump(), **fitted}), g
 
 
 def baseline(evaluator: Evaluator, folds: np.ndarray) -> tuple[Stats, np.ndarray]:
@@ -162,7 +208,33 @@ def group_folds(n: int, k: int, seed: int) -> np.ndarray:
     return folds
 
 
-def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], max_evals: int) -> list[Applied]:
+def chain_sse(evaluator: Evaluator, links: list[Applied]) -> float:
+    """In-sample squared error (sum of per-episode MSEs, one gain on all episodes) of the chain `links`."""
+    s = Evaluator(evaluator.episodes, evaluator.observed, links, evaluator.filters).stats()
+    return float(s.mse(s.gain(np.ones(len(evaluator.episodes), dtype=bool))).sum())
+
+
+def gel_orders(chain: EffectList, first: int) -> list[list[Applied]]:
+    """`chain` with its last link moved to each position among `chain[first:]` that changes the gel order.
+
+    Gel effects do not commute (a saturation before a dilation caps the dilation's shear, after it not),
+    and the forward selection appends each new one after the accepted ones, whatever order the sensor
+    has. At the wrong position the chain is a structural misfit even at the true params, and the misfit
+    looks like a third effect. The appended order comes first (it wins ties).
+    """
+    links = list(chain)
+    new = links.pop()
+    if new[0].level != "gel":
+        return [list(chain)]
+    orders: dict[tuple[str, ...], list[Applied]] = {}
+    for p in range(len(links), first - 1, -1):
+        cand = [*links[:p], new, *links[p:]]
+        orders.setdefault(tuple(e.name for e, _ in cand if e.level == "gel"), cand)
+    return list(orders.values())
+
+
+def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], max_evals: int,
+                regrid: Sequence[int] = ()) -> list[Applied]:
     """Backfitting: the params of `chain[i]`, i in `refit`, refitted one at a time (the others held) on all episodes.
 
     Greedy forward selection fits each effect once, beside the effects accepted before it; an effect that
@@ -172,18 +244,10 @@ def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], m
     kept), in acceptance order, once, re-estimates them the way stepwise regression refits every coefficient;
     for the effect just accepted it restarts its local search with a fresh simplex (a Nelder-Mead in four
     dimensions, the gain's, stalls within `max_evals`). `evaluator` holds the episodes and the filters; its
-    chain is not used.
+    chain is not used. The links in `regrid` start from the best of their starting grid and their current
+    params (an effect moved to another position in the chain: its params fitted elsewhere are no start).
     """
     out = list(chain)
-    every = np.ones(len(evaluator.episodes), dtype=bool)
-
-    def sse(links: list[Applied]) -> float:
-        fields = Evaluator(evaluator.episodes, evaluator.observed, links, evaluator.filters).fields()
-        a = np.array([float(np.mean(m * f)) for m, f in zip(evaluator.observed, fields, strict=True)])
-        b = np.array([float(np.mean(f * f)) for f in fields])
-        s = Stats(a, b, evaluator._c)
-        return float(s.mse(s.gain(every)).sum())
-
     for i in refit:
         effect, params = out[i]
         space = ParamSpace.of(type(effect))
@@ -192,8 +256,10 @@ def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], m
         u0 = space.unit(params)
 
         def loss(u: np.ndarray, i: int = i, effect: Effect = effect, space: ParamSpace = space) -> float:
-            return sse([*out[:i], Applied(effect, space.params(u)), *out[i + 1:]])
+            return chain_sse(evaluator, [*out[:i], Applied(effect, space.params(u)), *out[i + 1:]])
 
+        if i in regrid:
+            u0 = min([u0, *space.grid()], key=loss)
         f0 = loss(u0)
         step = space.grid_step()
         sign = np.where(u0 + step <= 1.0, 1.0, -1.0)
@@ -203,3 +269,36 @@ def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], m
         if res.fun < f0:
             out[i] = Applied(effect, space.params(res.x))
     return out
+
+
+#: backfitting stops when a pass removes less than this share of the in-sample error, or after MAX_PASSES
+CONVERGED = 1e-3
+MAX_PASSES = 4
+
+
+def backfit(evaluator: Evaluator, chain: EffectList, first: int, max_evals: int) -> list[Applied]:
+    """The run's effects (`chain[first:]`, the last just accepted) refitted together, the new one at its best position.
+
+    Each order `gel_orders` gives is refitted (another order from the grid for the moved effect) until a
+    pass stops paying, and the best in-sample fit is kept (the appended order wins ties): the effects'
+    params trade off (coordinate descent), and a fit stopped early leaves a misfit that looks like a
+    third effect, or makes the true order look worse than the appended one.
+    """
+    moved = chain[-1][0].name
+    best: tuple[float, list[Applied]] | None = None
+    for k, order in enumerate(gel_orders(chain, first)):
+        regrid = [] if k == 0 else [next(i for i, (e, _) in enumerate(order) if e.name == moved)]
+        out = refit_chain(evaluator, order, range(first, len(order)), max_evals, regrid=regrid)
+        err = chain_sse(evaluator, out)
+        for _ in range(MAX_PASSES - 1):
+            again = refit_chain(evaluator, out, range(first, len(out)), max_evals)
+            new = chain_sse(evaluator, again)
+            if new >= err:
+                break
+            out, gain, err = again, 1.0 - new / err, new
+            if gain < CONVERGED:
+                break
+        if best is None or err < best[0]:
+            best = (err, out)
+    assert best is not None
+    return best[1]

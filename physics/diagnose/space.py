@@ -40,9 +40,10 @@ class ParamSpace:
     expo: np.ndarray  # zero lower bound, physical unit: the log-like map above
 
     @classmethod
-    def of(cls, effect: type[Effect]) -> ParamSpace:
-        rows = [r for r in param_info(effect.Params)
-                if r["type"] == "float" and r["lower"] is not None and r["upper"] is not None]
+    def of(cls, effect: type[Effect], exclude: tuple[str, ...] = ()) -> ParamSpace:
+        """`exclude`: params held at their defaults (those the fitter solves in closed form)."""
+        rows = [r for r in param_info(effect.Params) if r["name"] not in exclude
+                and r["type"] == "float" and r["lower"] is not None and r["upper"] is not None]
         lo = np.array([float(r["lower"]) for r in rows])
         hi = np.array([float(r["upper"]) for r in rows])
         log = (lo > 0) & (hi / np.where(lo > 0, lo, 1.0) >= LOG_RATIO)
@@ -62,8 +63,8 @@ class ParamSpace:
         out = np.where(self.log, geo, np.where(self.expo, expo, lin))
         return np.clip(out, self.lower, self.upper)  # exp/log round-off at the bounds
 
-    def params(self, u: np.ndarray) -> BaseModel:
-        return self.effect.Params(**dict(zip(self.names, map(float, self.values(u)), strict=True)))
+    def params(self, u: np.ndarray, **fixed: float) -> BaseModel:
+        return self.effect.Params(**dict(zip(self.names, map(float, self.values(u)), strict=True)), **fixed)
 
     def unit(self, params: BaseModel) -> np.ndarray:
         """The inverse of `params`: a Params instance's position in the cube."""

@@ -98,6 +98,9 @@ class Effect(ABC):
     signature: ClassVar[str]
     covariates: ClassVar[tuple[str, ...]]
     Params: ClassVar[type[BaseModel]]
+    #: params that multiply the output's (x, y, z) channels when the effect acts last (a camera gain):
+    #: diagnose solves them by least squares for each value of the others instead of searching them
+    channel_scales: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
     def apply(self, field: np.ndarray, state: SensorState, params: Any) -> np.ndarray:
@@ -126,6 +129,10 @@ def validate_effect_class(cls: type) -> type[Effect]:
     params = getattr(cls, "Params", None)
     if not (inspect.isclass(params) and issubclass(params, BaseModel)):
         raise EffectError(f"{where} ({name}): Params must be a pydantic BaseModel subclass, found {params!r}")
+    scales = getattr(cls, "channel_scales", ())
+    if scales and (cls.level != "camera" or len(scales) != 3 or any(n not in params.model_fields for n in scales)):
+        raise EffectError(f"{where} ({name}): channel_scales must name 3 Params fields (x, y, z) of a camera-level "
+                          f"effect, found {scales!r} on level {cls.level!r}")
     cfg = params.model_config
     if not cfg.get("frozen") or cfg.get("extra") != "forbid":
         raise EffectError(f"{where} ({name}): Params must be frozen with extra='forbid' (subclass EffectParams)")

@@ -15,6 +15,7 @@ class Gain(Effect):
     level = "camera"
     signature = "residual proportional to the displacement, with a fixed scale and direction"
     covariates = ("load",)
+    channel_scales = ("s_x", "s_y", "s_z")
 
     class Params(EffectParams):
         s_x: float = param(1.0, 0.2, 5.0, "1", "gain on u_x")

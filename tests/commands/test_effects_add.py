@@ -33,3 +33,22 @@ def test_effects_add_writes_the_normalized_gain(workdir: Path) -> None:
 
     (gain,) = [e for e in load_params(workdir / "params.yaml").sensor.effects if e.name == "gain"]
     assert abs(gain.params["s_y"] * math.cos(gain.params["theta"]) - 1.0) < 1e-4  # params.yaml keeps 6 digits
+
+
+def test_effects_add_puts_a_gel_effect_at_its_place_in_the_diagnosed_order(workdir: Path) -> None:
+    """Gel effects do not commute: diagnose found stiffening acting before dilation, and `effects add`
+    inserts it there, not after the dilation already on (and appends what the order puts last)."""
+    from pipeline.params import load_params
+
+    diag = workdir / "diagnose.json"
+    diag.write_text(json.dumps({"order": ["stiffening", "dilation", "coupling"], "candidates": [
+        {"name": "dilation", "verdict": "accepted", "params": {"nu_eff": 0.07, "ell_d": 0.002}},
+        {"name": "stiffening", "verdict": "accepted", "params": {"u_max": 3e-4, "e_max": 3e-4}},
+        {"name": "coupling", "verdict": "accepted", "params": {"w": 0.3, "ell": 0.003}}]}))
+    names = lambda: [e.name for e in load_params(workdir / "params.yaml").sensor.effects]  # noqa: E731
+    before = names()
+    for name in ("dilation", "stiffening", "coupling"):
+        res = CliRunner().invoke(app, ["effects", "add", name, "--from", str(diag)])
+        assert res.exit_code == 0, res.output
+    added = [n for n in names() if n not in before]
+    assert added == ["stiffening", "dilation", "coupling"]

@@ -15,14 +15,7 @@ from tests.diagnose import sweep as S
 #: outcomes the requirement allows: the planted effect named first, ambiguous with it, or (weak) nothing
 ALLOWED = ("correct", "ambiguous", "missed")
 #: known failures of the full sweep (docs/diagnose.md, "The planted-effect sweep"): strict xfail, so a fix shows
-ORDER = ("diagnose appends a new gel effect after the accepted ones; stiffening then saturates dilation's radial "
-         "shear too (1.3 sigma RMS from the planted world at the planted params) and a third effect takes it")
-KNOWN: dict[str, str] = {
-    "stiffening+dilation-x3-seed0": ORDER,
-    "partial-slip+gain-x3-seed0": "not diagnosed yet: with gain and partial slip on, stiffening is accepted third",
-    **{f"gain-x10-seed{s}": "the 4-parameter gain fit stops short at 10 x sigma; stiffening takes the leftover"
-       for s in S.SEEDS},
-}
+KNOWN: dict[str, str] = {}
 
 
 def _check(case: S.Case) -> S.Outcome:

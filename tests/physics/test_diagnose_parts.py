@@ -144,3 +144,85 @@ def test_flexible_model_finds_a_load_dependent_gain_and_nothing_in_noise() -> No
     assert not null["flag"] and null["covariates"] == []
     found = unexplained(structured, models, times, covs, folds, 8, 0.05, 0.02)
     assert found["flag"] and found["covariates"][0] == "load"
+
+
+def _loaded_state(seed: int, frames: int = 40, approach: int = 10) -> SensorState:
+    """A press-and-drag on both pads: smooth random loads after `approach` rest frames."""
+    rng = np.random.default_rng(seed)
+    ramp = np.clip((np.arange(frames) - approach) / 10.0, 0.0, 1.0)[:, None, None]
+    pressure = PAD.preload / 63 + ramp * rng.uniform(0.0, 0.2, (1, 2, 63))
+    traction = ramp[..., None] * rng.normal(0.0, 0.05, (1, 2, 63, 2))
+    st = _state(frames, approach)
+    return SensorState(t=st.t, session_time=st.t + 60.0 * seed, pressure=pressure, traction=traction,
+                       slip_velocity=st.slip_velocity, phase=st.phase, pad=PAD, rng=np.random.default_rng(seed))
+
+
+def _episodes(chain: list, n: int = 6) -> list[Episode]:
+    from physics.sensor import respond
+
+    states = [_loaded_state(i) for i in range(n)]
+    return [Episode(s, respond(s, chain, FilterConfig.off())) for s in states]
+
+
+def test_channel_statistics_give_the_direct_mse_and_one_least_squares_scale_per_channel() -> None:
+    from physics.diagnose.fit import ChannelStats
+
+    rng = np.random.default_rng(6)
+    ms = [rng.normal(size=(8, 2, 63, 3)) for _ in range(3)]
+    fs = [m * [0.5, 1.5, 1.0] + rng.normal(scale=0.1, size=m.shape) for m in ms]
+    s = ChannelStats(np.array([(m * f).reshape(-1, 3).sum(0) / m.size for m, f in zip(ms, fs)]),
+                     np.array([(f * f).reshape(-1, 3).sum(0) / f.size for f in fs]),
+                     np.array([np.mean(m * m) for m in ms]))
+    g = np.array([1.1, 0.7, 0.9])
+    np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs)], rtol=1e-12)
+    every = np.ones(3, dtype=bool)
+    best = s.gain(every)
+    np.testing.assert_allclose(best, [sum(np.sum(m[..., k] * f[..., k]) for m, f in zip(ms, fs))
+                                      / sum(np.sum(f[..., k] ** 2) for f in fs) for k in range(3)], rtol=1e-12)
+
+
+def test_gain_fit_recovers_an_anisotropic_rotated_gain_exactly() -> None:
+    """The gain's scales are solved in closed form at each rotation: on noiseless data the fit is the truth
+    (up to the overall scale the base gain carries), where a search of all four params stopped short."""
+    from physics.diagnose.episodes import observed
+    from physics.diagnose.fit import Evaluator, baseline, fit_candidate
+
+    Gain = BUILTIN["gain"]
+    planted = Gain.Params(s_x=1.5, s_y=0.7, s_z=1.0, theta=0.3)
+    eps = _episodes([(Gain(), planted)])
+    ev = Evaluator(eps, [observed(e, FilterConfig.off()) for e in eps], [], FilterConfig.off())
+    folds = group_folds(len(eps), 3, seed=0)
+    base, _ = baseline(ev, folds)
+    fit = fit_candidate(ev, Gain, folds, max_evals=40, base=base, screen=0.02)
+    p = fit.params
+    assert p.theta == pytest.approx(0.3, abs=2e-3)
+    np.testing.assert_allclose(fit.gain * np.array([p.s_x, p.s_y, p.s_z]), [1.5, 0.7, 1.0], rtol=5e-3)
+    assert fit.insample_gain > 0.999 and np.all(fit.heldout_mse < 1e-6 * base.c)
+
+
+def test_gel_orders_move_the_new_effect_among_the_run_s_gel_effects_only() -> None:
+    from physics.diagnose.fit import gel_orders
+
+    st, di, co, ga = (BUILTIN[n]() for n in ("stiffening", "dilation", "coupling", "gain"))
+    link = lambda e: (e, e.Params())  # noqa: E731
+    names = lambda chain: [e.name for e, _ in chain]  # noqa: E731
+    orders = gel_orders([link(co), link(di), link(ga), link(st)], first=1)  # coupling is the model's own
+    assert [names(o) for o in orders] == [["coupling", "dilation", "gain", "stiffening"],
+                                          ["coupling", "stiffening", "dilation", "gain"]]
+    assert [names(o) for o in gel_orders([link(di), link(ga)], first=0)] == [["dilation", "gain"]]
+
+
+def test_backfit_finds_the_sensor_s_order_of_two_gel_effects() -> None:
+    """Stiffening before dilation (the world's order) cannot be fitted by dilation then stiffening: the
+    backfit tries both and keeps the one that fits, at the planted params."""
+    from physics.diagnose.episodes import observed
+    from physics.diagnose.fit import Evaluator, backfit, chain_sse
+
+    St, Di = BUILTIN["stiffening"], BUILTIN["dilation"]
+    st, di = St.Params(u_max=3e-4, e_max=3e-4), Di.Params(nu_eff=0.07, ell_d=2e-3)
+    eps = _episodes([(St(), st), (Di(), di)])
+    ev = Evaluator(eps, [observed(e, FilterConfig.off()) for e in eps], [], FilterConfig.off())
+    appended = [(Di(), Di.Params(nu_eff=0.09, ell_d=1.5e-3)), (St(), St.Params(u_max=5e-4, e_max=3e-4))]
+    out = backfit(ev, appended, first=0, max_evals=40)
+    assert [e.name for e, _ in out] == ["stiffening", "dilation"]
+    assert chain_sse(ev, out) < 0.01 * chain_sse(ev, [])

@@ -147,6 +147,7 @@ def test_plugin_is_loaded_validated_and_applied(tmp_path: Path, monkeypatch: pyt
     (tmp_path / "scf_plugin_ok.py").write_text(PLUGIN)
     (tmp_path / "scf_plugin_clash.py").write_text(PLUGIN.replace('"depth-offset"', '"gain"'))
     (tmp_path / "scf_plugin_empty.py").write_text("X = 1\n")
+    (tmp_path / "scf_plugin_scales.py").write_text(PLUGIN.replace("covariates = ()", "covariates = ()\n    channel_scales = ('dz',)"))
     monkeypatch.syspath_prepend(str(tmp_path))
     registry = load_plugins(["scf_plugin_ok"])
     assert list(registry) == [*BUILTIN, "depth-offset"]
@@ -160,6 +161,8 @@ def test_plugin_is_loaded_validated_and_applied(tmp_path: Path, monkeypatch: pyt
         load_plugins(["scf_plugin_clash"])
     with pytest.raises(EffectError, match="defines no concrete Effect"):
         load_plugins(["scf_plugin_empty"])
+    with pytest.raises(EffectError, match=r"channel_scales must name 3 Params fields .* found \('dz',\)"):
+        load_plugins(["scf_plugin_scales"])
     with pytest.raises(EffectError, match=r"sensor.plugins\[0\] \(scf_no_such_module\): cannot import"):
         load_plugins(["scf_no_such_module"])
 
