@@ -447,6 +447,7 @@ stages:
       - physics/diagnose/episodes.py
       - physics/diagnose/evidence.py
       - physics/diagnose/fit.py
+      - physics/diagnose/rest.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
       - physics/effects/__init__.py
@@ -477,21 +478,28 @@ stages:
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/dynamics.py
       - schemas/measurement.py
       - schemas/params/diagnose.py
       - schemas/params/replay.py
       - schemas/params/sensor.py
+      - schemas/params/train.py
       - schemas/replay.py
+      - schemas/tactile.py
       - stages/__init__.py
       - stages/diagnose.py
       - stages/sensor_setup.py
       - artifacts/real/measured.zarr
       - artifacts/real/replay.zarr
+      - artifacts/sim/tactile.zarr
+      - artifacts/sim/dynamics.zarr
+      - artifacts/real/calibration.json
     params:
       - seed
       - diagnose
       - sensor
       - replay
+      - train
     outs:
       - artifacts/diagnose/diagnose.json
       - artifacts/diagnose/plots

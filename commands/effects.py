@@ -103,6 +103,28 @@ def effects_add_cmd(
               "training and what follows")
 
 
+@effects_app.command("remedies")
+@user_errors
+def effects_remedies_cmd(
+    source: Annotated[Path, typer.Option("--from", help="a diagnose.json")] = Path("artifacts/diagnose/diagnose.json"),
+    apply: Annotated[bool, typer.Option("--apply", help="write the remedies to the params file")] = False,
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
+) -> None:
+    """What diagnose found that no sensor effect models (the rest field, the recorded pose's drift) and the
+    training params that make the model robust to it; --apply writes them."""
+    from commands.effects_edit import remedies_from, set_params
+
+    found = remedies_from(source)
+    if not found:
+        out.print("no remedies: the rest fields are inside the simulator's range and no in-hand drift was fitted")
+        return
+    for check, values in found.items():
+        out.print(f"{check}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
+    if apply:
+        set_params(params, {k: v for values in found.values() for k, v in values.items()})
+        out.print(f"[green]applied[/] in {params}; `dvc repro` retrains the models and reruns what follows")
+
+
 @effects_app.command("remove")
 @user_errors
 def effects_remove_cmd(

@@ -131,6 +131,29 @@ def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str
     return "added" if at is None else "updated"
 
 
+def remedies_from(diagnosis: Path) -> dict[str, dict[str, Any]]:
+    """diagnose.json's remedies for what no sensor effect models: {check: {dotted param: value}} ('rest',
+    'in_hand_drift'), the checks with nothing to remedy left out."""
+    if not diagnosis.is_file():
+        raise UserError(f"{diagnosis}: no diagnosis here; run `scf run stage diagnose` first")
+    doc = json.loads(diagnosis.read_text())
+    return {k: dict(doc[k]["remedy"]) for k in ("rest", "in_hand_drift") if isinstance(doc.get(k), dict) and doc[k].get("remedy")}
+
+
+def set_params(path: Path, values: dict[str, Any]) -> None:
+    """Set dotted keys (`train.geometry.rotation_deg`) in the params file, comments kept, validated, atomic."""
+    doc = _load(path)
+    for dotted, value in values.items():
+        node = doc
+        *parents, leaf = dotted.split(".")
+        for key in parents:
+            if not isinstance(node.get(key), dict):
+                node[key] = CommentedMap()
+            node = node[key]
+        node[leaf] = value
+    _write_validated(doc, path)
+
+
 def remove_effect(path: Path, name: str) -> None:
     doc = _load(path)
     effects = _effects(doc, path)

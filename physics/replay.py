@@ -62,13 +62,45 @@ def rest_deformation(rest_markers: np.ndarray, pad: PadModel) -> np.ndarray:
     Shear is the tangential motion of the tool material over each marker; depth is a common preload
     offset minus the normal motion. Least squares over all 378 channels (7 unknowns).
     """
-    local = np.einsum("sba,smai->smbi", PAD_AXES, pad.jacobians())  # d(local motion)/d(delta), (2, 63, 3, 6)
-    a = np.zeros((*local.shape[:3], 7))
-    a[..., :2, :6] = local[..., :2, :]
-    a[..., 2, :6] = -local[..., 2, :]
+    a = np.zeros((2, 63, 3, 7))
+    a[..., :6] = marker_jacobian(pad)
     a[..., 2, 6] = 1.0
     sol, *_ = np.linalg.lstsq(a.reshape(-1, 7), np.asarray(rest_markers, dtype=float).reshape(-1), rcond=None)
     return sol[:6]
+
+
+def marker_jacobian(pad: PadModel) -> np.ndarray:
+    """d(marker field)/d(grasp deformation) under the linear model, (2, 63, 3, 6): shear follows the tool
+    material's tangential motion over each marker, depth its normal motion with the opposite sign."""
+    local = np.einsum("sba,smai->smbi", PAD_AXES, pad.jacobians())  # d(local motion)/d(delta)
+    return np.concatenate([local[..., :2, :], -local[..., 2:, :]], axis=2)
+
+
+def in_hand_drift(t: np.ndarray, measured: np.ndarray, replayed: np.ndarray, pad: PadModel,
+                  rest_frames: int) -> np.ndarray:
+    """The in-hand drift rate (6,) (m/s, rad/s) of the recorded tool pose that best explains measured − replayed.
+
+    A rig's recorded pose carries an error that grows over the episode (the tool slips slowly in the hand,
+    or the tracker drifts): the replay then drives the pads with a motion B + rate (t − t_rest) that the gel
+    never felt, and its residual is −J rate (t − t_rest) (J: `marker_jacobian`), a rigid-motion pattern
+    growing in time that no sensor effect has. Least squares, per episode, of the rest-relative fields:
+    measured ≈ g replayed − (t − t_rest) J rate, with g a free gain (the calibration's scale is not the
+    replay's), 7 unknowns over all frames and markers.
+    """
+    n = max(1, min(rest_frames, len(t)))
+    tau = t - t[:n].mean()
+    rel = lambda f: f - f[:n].mean(axis=0)  # noqa: E731
+    m, r = rel(measured).reshape(len(t), -1), rel(replayed).reshape(len(t), -1)
+    j = marker_jacobian(pad).reshape(-1, 6)
+    basis = np.concatenate([r[..., None], -tau[:, None, None] * j[None]], axis=2).reshape(-1, 7)
+    sol, *_ = np.linalg.lstsq(basis, m.reshape(-1), rcond=None)
+    return sol[1:] / sol[0] if sol[0] > 0 else np.zeros(6)
+
+
+def remove_drift(delta: np.ndarray, t: np.ndarray, rate: np.ndarray, rest_frames: int) -> np.ndarray:
+    """delta (F, 6) less a drift `rate` (6,) accumulated since the rest frames (first order in the rate)."""
+    n = max(1, min(rest_frames, len(t)))
+    return delta - (t - t[:n].mean())[:, None] * rate[None, :]
 
 
 def compose(motion: np.ndarray, rest: np.ndarray) -> np.ndarray:

@@ -196,8 +196,9 @@ STAGES: tuple[Stage, ...] = (
     Stage(
         name="diagnose",
         module="stages.diagnose",
-        sections=("diagnose", "sensor", "replay"),  # sensor: the model's effects; replay: the filters setting
-        inputs=("measured", "replay"),
+        # sensor: the model's effects; replay: the filters setting; train: the remedies already applied
+        sections=("diagnose", "sensor", "replay", "train"),
+        inputs=("measured", "replay", "tactile", "dynamics", "calibration"),  # the last three: the rest check
         outputs=("diagnose", "diagnose_metrics", "diagnose_steps", "diagnose_plots"),
         metrics=("diagnose_metrics",),
         plots=("diagnose_steps",),

@@ -9,12 +9,17 @@ REPLAY = ArtifactSpec(
     version=1,
     description="Measured episodes replayed through the model's pads and sensor, aligned to measured frames",
     sizes={"sensor": 2, "marker": 63, "channel": 3, "shear": 2, "dof": 6},
+    optional=("drift_rate",),
     arrays={
         "markers": ArraySpec(dims=("frame", "sensor", "marker", "channel"), dtype="float32", units="m",
                              description="the model's marker field"),
         "wrench_tac": ArraySpec(dims=("frame", "dof"), dtype="float64", units="N | N m"),
         "delta": ArraySpec(dims=("frame", "dof"), dtype="float64", units="m | rad",
-                           description="in-hand displacement from the measured hand and tool poses"),
+                           description="in-hand displacement from the measured hand and tool poses (less the "
+                                       "fitted drift when replay.in_hand_drift is on)"),
+        "drift_rate": ArraySpec(dims=("replayed_episode", "dof"), dtype="float64", units="m/s | rad/s",
+                                description="replay.in_hand_drift: the recorded pose's fitted drift rate in the hand, "
+                                            "per replayed (non-empty) episode"),
         "pressure": ArraySpec(dims=("frame", "sensor", "marker"), dtype="float32", units="N"),
         "traction": ArraySpec(dims=("frame", "sensor", "marker", "shear"), dtype="float32", units="N"),
         "slip_velocity": ArraySpec(dims=("frame", "sensor", "marker", "shear"), dtype="float32", units="m/s"),

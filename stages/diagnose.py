@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
+from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
 from physics.sensor import LOAD_FIELDS, SensorState
 from pipeline.context import StageContext
@@ -40,6 +41,50 @@ def episodes(ctx: StageContext) -> list[Episode]:
     return out
 
 
+def rest_check(ctx: StageContext) -> dict[str, Any]:
+    """The measured rest fields (at the calibration's scale, as the contact model reads them) against the
+    simulator's (physics.diagnose.rest); the remedy is marked applied when the model already reads fields
+    relative to the rest."""
+    n = ctx.params.replay.rest_frames
+    m, dyn = ctx.read("measured"), ctx.read("dynamics")
+    scale = float(ctx.read_json("calibration")["scale"])
+    sim = rest_statistics(ctx.read("tactile").reader("markers").read, dyn.numpy("frame_offsets"), n)
+    measured = rest_statistics(m.reader("markers").read, m.numpy("frame_offsets"), n) * scale
+    out = compare_rest(sim, measured)
+    out["applied"] = bool(out["remedy"]) and all(
+        _param(ctx, k) == v for k, v in out["remedy"].items())
+    return out
+
+
+def drift_check(ctx: StageContext) -> dict[str, Any]:
+    """The recorded pose's in-hand drift replay fitted (replay.in_hand_drift), as the pose error it leaves
+    in an episode, and the geometric randomisation of the same size for sim training (docs/robustness.md)."""
+    r, m = ctx.read("replay"), ctx.read("measured")
+    if not ctx.params.replay.in_hand_drift or "drift_rate" not in r.group:
+        return {"fitted": False, "remedy": {}}
+    off = m.numpy("frame_offsets")
+    t = m.numpy("t")
+    n = ctx.params.replay.rest_frames
+    taus = [t[lo:hi] - t[lo:min(hi, lo + n)].mean() for lo, hi in zip(off[:-1], off[1:], strict=True) if hi > lo]
+    rate = r.numpy("drift_rate")
+    # per axis: the RMS over episodes and frames of the accumulated error rate * tau
+    err = np.sqrt(np.mean(np.concatenate([(tau[:, None] * k[None]) ** 2 for tau, k in zip(taus, rate, strict=True)]),
+                          axis=0))
+    rot_deg, trans = float(np.degrees(err[3:]).mean()), float(err[:3].mean())
+    return {"fitted": True, "episodes": int(len(rate)),
+            "rate_median": {"translation_mm_s": float(np.median(np.linalg.norm(rate[:, :3], axis=1)) * 1e3),
+                            "rotation_deg_s": float(np.degrees(np.median(np.linalg.norm(rate[:, 3:], axis=1))))},
+            "pose_error_rms": {"translation_mm": trans * 1e3, "rotation_deg": rot_deg},
+            "remedy": {"train.geometry.rotation_deg": round(rot_deg, 3), "train.geometry.translation": round(trans, 6)}}
+
+
+def _param(ctx: StageContext, dotted: str) -> Any:
+    node: Any = ctx.params
+    for part in dotted.split("."):
+        node = getattr(node, part)
+    return node
+
+
 def metrics(summary: dict[str, Any]) -> dict[str, float]:
     """Flat numbers for `dvc metrics diff`: RMSEs, the floor, what was accepted, each candidate's gain."""
     h = summary["heldout_rmse"]
@@ -50,6 +95,7 @@ def metrics(summary: dict[str, Any]) -> dict[str, float]:
         "rmse_over_floor": h["model"] / h["noise_floor"] if h["noise_floor"] > 0 else float("inf"),
         "accepted": float(len(summary["accepted"])),
         "unexplained": float(summary["unexplained"]["flag"]),
+        "rest_outside": summary["rest"]["statistics"][summary["rest"]["worst"]]["outside"],
     }
     out.update({f"gain.{c['name']}": c["heldout_gain"] for c in summary["candidates"]})
     return out
@@ -82,8 +128,11 @@ def run(ctx: StageContext) -> None:
         raise UserError(f"diagnose: {exc}") from None
     summary = d.summary
     summary["model"] = [e.model_dump(mode="json") for e in ctx.params.sensor.effects]
-    summary["suggested_effects"] = summary["model"] + [
-        {"name": c["name"], "params": c["params"]} for c in summary["candidates"] if c["verdict"] == "accepted"]
+    accepted = sorted((c for c in summary["candidates"] if c["verdict"] == "accepted"),
+                      key=lambda c: summary["order"].index(c["name"]))  # the diagnosed chain's order
+    summary["suggested_effects"] = summary["model"] + [{"name": c["name"], "params": c["params"]} for c in accepted]
+    summary["rest"] = rest_check(ctx)
+    summary["in_hand_drift"] = drift_check(ctx)
     ctx.write_json("diagnose", summary)
     ctx.write_json("diagnose_metrics", metrics(summary))
     floor = summary["heldout_rmse"]["noise_floor"]

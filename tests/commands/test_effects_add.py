@@ -52,3 +52,26 @@ def test_effects_add_puts_a_gel_effect_at_its_place_in_the_diagnosed_order(workd
         assert res.exit_code == 0, res.output
     added = [n for n in names() if n not in before]
     assert added == ["stiffening", "dilation", "coupling"]
+
+
+def test_effects_remedies_lists_and_applies_what_no_effect_models(workdir: Path) -> None:
+    from pipeline.params import load_params
+
+    diag = workdir / "diagnose.json"
+    diag.write_text(json.dumps({"candidates": [], "rest": {"flag": True, "remedy": {"train.tactile_reference": "rest"}},
+                                "in_hand_drift": {"fitted": True, "remedy": {"train.geometry.rotation_deg": 0.4,
+                                                                             "train.geometry.translation": 2e-4}}}))
+    res = CliRunner().invoke(app, ["effects", "remedies", "--from", str(diag)])
+    assert res.exit_code == 0 and "train.tactile_reference=rest" in res.output, res.output
+    assert load_params(workdir / "params.yaml").train.tactile_reference == "absolute"  # listing writes nothing
+    res = CliRunner().invoke(app, ["effects", "remedies", "--from", str(diag), "--apply"])
+    assert res.exit_code == 0, res.output
+    train = load_params(workdir / "params.yaml").train
+    assert train.tactile_reference == "rest" and train.geometry.rotation_deg == 0.4
+    assert train.geometry.translation == 2e-4
+    diag.write_text(json.dumps({"candidates": [], "in_hand_drift": {"fitted": True,
+                                                                     "remedy": {"train.geometry.rotation_deg": -1.0}}}))
+    before = (workdir / "params.yaml").read_text()
+    res = CliRunner().invoke(app, ["effects", "remedies", "--from", str(diag), "--apply"])
+    assert res.exit_code == 2 and "rotation_deg" in res.output, res.output  # validated, nothing written
+    assert (workdir / "params.yaml").read_text() == before
