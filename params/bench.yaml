@@ -156,6 +156,7 @@ replay:
   noise_frames: 10
   noise_k: 3.0
   filters: false
+  in_hand_drift: false
 diagnose:
   folds: 5
   alpha: 0.05
