@@ -447,6 +447,7 @@ stages:
       - physics/diagnose/episodes.py
       - physics/diagnose/evidence.py
       - physics/diagnose/fit.py
+      - physics/diagnose/geometry.py
       - physics/diagnose/rest.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
@@ -486,6 +487,7 @@ stages:
       - schemas/params/train.py
       - schemas/replay.py
       - schemas/tactile.py
+      - schemas/tools.py
       - stages/__init__.py
       - stages/diagnose.py
       - stages/sensor_setup.py
@@ -494,6 +496,7 @@ stages:
       - artifacts/sim/tactile.zarr
       - artifacts/sim/dynamics.zarr
       - artifacts/real/calibration.json
+      - artifacts/tools.zarr
     params:
       - seed
       - diagnose

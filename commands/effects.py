@@ -116,7 +116,8 @@ def effects_remedies_cmd(
 
     found = remedies_from(source)
     if not found:
-        out.print("no remedies: the rest fields are inside the simulator's range and no in-hand drift was fitted")
+        out.print("no remedies: the rest fields and the recorded geometry are inside the simulator's range, and no "
+                  "in-hand drift was fitted")
         return
     for check, values in found.items():
         out.print(f"{check}: " + ", ".join(f"{k}={v}" for k, v in values.items()))

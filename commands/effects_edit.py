@@ -133,11 +133,11 @@ def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str
 
 def remedies_from(diagnosis: Path) -> dict[str, dict[str, Any]]:
     """diagnose.json's remedies for what no sensor effect models: {check: {dotted param: value}} ('rest',
-    'in_hand_drift'), the checks with nothing to remedy left out."""
+    'in_hand_drift', 'geometry'), the checks with nothing to remedy left out."""
     if not diagnosis.is_file():
         raise UserError(f"{diagnosis}: no diagnosis here; run `scf run stage diagnose` first")
     doc = json.loads(diagnosis.read_text())
-    return {k: dict(doc[k]["remedy"]) for k in ("rest", "in_hand_drift") if isinstance(doc.get(k), dict) and doc[k].get("remedy")}
+    return {k: dict(doc[k]["remedy"]) for k in ("rest", "in_hand_drift", "geometry") if isinstance(doc.get(k), dict) and doc[k].get("remedy")}
 
 
 def set_params(path: Path, values: dict[str, Any]) -> None:

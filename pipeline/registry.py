@@ -198,7 +198,8 @@ STAGES: tuple[Stage, ...] = (
         module="stages.diagnose",
         # sensor: the model's effects; replay: the filters setting; train: the remedies already applied
         sections=("diagnose", "sensor", "replay", "train"),
-        inputs=("measured", "replay", "tactile", "dynamics", "calibration"),  # the last three: the rest check
+        # tactile, dynamics, calibration: the rest check; tools, dynamics: the geometry check
+        inputs=("measured", "replay", "tactile", "dynamics", "calibration", "tools"),
         outputs=("diagnose", "diagnose_metrics", "diagnose_steps", "diagnose_plots"),
         metrics=("diagnose_metrics",),
         plots=("diagnose_steps",),

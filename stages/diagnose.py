@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
+from physics.diagnose.geometry import compare_geometry, contact_gaps
 from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
 from physics.sensor import LOAD_FIELDS, SensorState
@@ -78,6 +79,17 @@ def drift_check(ctx: StageContext) -> dict[str, Any]:
             "remedy": {"train.geometry.rotation_deg": round(rot_deg, 3), "train.geometry.translation": round(trans, 6)}}
 
 
+def geometry_check(ctx: StageContext) -> dict[str, Any]:
+    """The recorded tool geometry against the simulator's: contact gaps and one-sided scans (physics.diagnose.geometry)."""
+    m, dyn, tools = ctx.read("measured"), ctx.read("dynamics"), ctx.read("tools")
+    sim_table = dyn.numpy("table_z")[dyn.numpy("episode")]
+    sim = contact_gaps(tools.numpy("points").astype(float), dyn.numpy("tool"), dyn.numpy("tool_pose"), sim_table,
+                       dyn.numpy("phase"), dyn.numpy("frame_offsets"))
+    measured = contact_gaps(m.numpy("tool_points").astype(float), m.numpy("tool"), m.numpy("tool_pose"),
+                            m.numpy("table_z"), ctx.read("replay").numpy("phase"), m.numpy("frame_offsets"))
+    return compare_geometry(sim, measured, tools.numpy("normals").astype(float), m.numpy("tool_normals").astype(float))
+
+
 def _param(ctx: StageContext, dotted: str) -> Any:
     node: Any = ctx.params
     for part in dotted.split("."):
@@ -133,6 +145,7 @@ def run(ctx: StageContext) -> None:
     summary["suggested_effects"] = summary["model"] + [{"name": c["name"], "params": c["params"]} for c in accepted]
     summary["rest"] = rest_check(ctx)
     summary["in_hand_drift"] = drift_check(ctx)
+    summary["geometry"] = geometry_check(ctx)
     ctx.write_json("diagnose", summary)
     ctx.write_json("diagnose_metrics", metrics(summary))
     floor = summary["heldout_rmse"]["noise_floor"]
