@@ -873,6 +873,7 @@ stages:
     cmd: scf run stage report
     deps:
       - learning/__init__.py
+      - learning/loop.py
       - learning/metrics.py
       - physics/__init__.py
       - physics/rotations.py
@@ -894,6 +895,7 @@ stages:
       - report/fields_view.py
       - report/figures.py
       - report/html.py
+      - report/loop.py
       - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
@@ -901,6 +903,7 @@ stages:
       - schemas/fields.py
       - stages/__init__.py
       - stages/report.py
+      - loop.json
       - artifacts/eval/metrics.json
       - artifacts/eval/tables.md
       - artifacts/eval/views

@@ -10,6 +10,7 @@ from __future__ import annotations
 from commands import params as _params  # noqa: F401 - registers `scf params check` on the engine's params group
 from commands.diagnose import diagnose_app
 from commands.effects import effects_app
+from commands.loop import loop_app
 from commands.predict import predict_cmd
 from commands.report import report_cmd
 from commands.world import world_app
@@ -18,6 +19,7 @@ from pipeline.cli import app
 app.add_typer(effects_app, name="effects")
 app.add_typer(world_app, name="world")
 app.add_typer(diagnose_app, name="diagnose")
+app.add_typer(loop_app, name="loop")
 app.command("report")(report_cmd)
 app.command("predict")(predict_cmd)
 

@@ -263,7 +263,8 @@ STAGES: tuple[Stage, ...] = (
                 "fields_measured", "semantic_metrics", "crayon_side_metrics"),
         outputs=("report",),
         description="one offline HTML page: tables, curves, views, the SCField episode, semantic mIoU, crayon side, "
-                    "calibration, diagnose",
+                    "calibration, diagnose, the diagnose loop's steps",
+        extra_deps=("loop.json",),  # `scf loop record` writes it; the report draws its steps
         every_variant=("curves",),
     ),
 )

@@ -262,3 +262,28 @@ def history_figure(entries: Sequence[Any]) -> go.Figure:
                                 line={"dash": "dash", "color": "grey"})])
     fig.update_layout(title="Diagnose history", yaxis_title="RMSE (µm)", yaxis_rangemode="tozero", template="plotly_white")
     return fig
+
+
+def loop_figure(rows: Sequence[dict[str, Any]]) -> go.Figure:
+    """The diagnose loop per step (commands.loop.step_table rows): held-out marker RMSE (left axis, µm) and
+    the real-split contact F1 of sim-only and aligned with their intervals (right axis)."""
+    x = [r["step"] for r in rows]
+    fig = go.Figure([go.Bar(x=x, y=[r["rmse"]["model"] * 1e6 for r in rows], name="held-out marker RMSE (µm)",
+                            marker_color="lightgrey", yaxis="y"),
+                     go.Scatter(x=x, y=[r["rmse"]["noise_floor"] * 1e6 for r in rows], mode="lines", name="noise floor (µm)",
+                                line={"dash": "dash", "color": "grey"}, yaxis="y")])
+    for split, dash in (("real_scraper", "solid"), ("real_crayon", "dot")):
+        for variant in ("sim-only", "aligned"):
+            got = [r[split][variant] for r in rows if split in r]
+            if len(got) != len(rows):
+                continue
+            fig.add_trace(go.Scatter(
+                x=x, y=[g["f1"] for g in got], mode="lines+markers", name=f"{variant} F1, {split}", yaxis="y2",
+                line={"dash": dash},
+                error_y={"type": "data", "symmetric": False, "array": [g["f1_ci"][1] - g["f1"] for g in got],
+                         "arrayminus": [g["f1"] - g["f1_ci"][0] for g in got]}))
+    fig.update_layout(title="The diagnose loop: marker RMSE and contact F1 per step", template="plotly_white",
+                      yaxis={"title": "RMSE (µm)", "rangemode": "tozero"},
+                      yaxis2={"title": "contact F1 (95 % interval)", "overlaying": "y", "side": "right", "range": [0, 1]},
+                      legend={"orientation": "h", "y": -0.2})
+    return fig

@@ -19,6 +19,11 @@ EVAL_FRAMES = ArtifactSpec(
         "force_sq_err": ArraySpec(dims=("row",), dtype="float64", units="N^2", description="sum over points"),
         "f1_oracle": ArraySpec(dims=("row",), dtype="float64", units="1", description="against the oracle (NaN: no oracle, no contact either side, or no probability head)"),
         "force_sq_err_oracle": ArraySpec(dims=("row",), dtype="float64", units="N^2"),
+        "counts": ArraySpec(dims=("row", "count"), dtype="float64", units="1",
+                            description="true positives, false positives, false negatives at c >= 0.5 against the "
+                                        "truth the tables use (the oracle on a real split when it exists): the pooled "
+                                        "F1 of any set of rows, for paired comparisons across runs (`scf loop`)"),
     },
+    sizes={"count": 3},
     attrs=("split_names", "variant_names"),
 )

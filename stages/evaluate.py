@@ -139,6 +139,8 @@ def _score_split(ctx: StageContext, split: str, si: int, src: Source, frames: np
         rows["force_sq_err"].append(s.sq_err)
         rows["f1_oracle"].append(per_frame_f1(so) if so else np.full(len(frames), np.nan))
         rows["force_sq_err_oracle"].append(so.sq_err if so else np.full(len(frames), np.nan))
+        judged = so or s  # the truth the tables use
+        rows["counts"].append(np.stack([judged.tp, judged.fp, judged.fn], axis=1))
     return scores, scores_oracle
 
 
@@ -153,7 +155,7 @@ def run(ctx: StageContext) -> None:
     header, labels, notes = threshold_notes(thresholds)
     tables = _header(p, header)
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("split", "variant", "frame", "episode", "f1", "force_sq_err",
-                                                          "f1_oracle", "force_sq_err_oracle")}
+                                                          "f1_oracle", "force_sq_err_oracle", "counts")}
     views = Views()
     judged: dict[str, tuple[dict[str, FrameScores], np.ndarray]] = {}  # what the orderings are tested on
     for si, (split, (src, frames)) in enumerate(_split_frames(ctx, sim, real).items()):

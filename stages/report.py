@@ -10,11 +10,13 @@ import numpy as np
 import plotly.io as pio
 
 from pipeline.context import StageContext
+from pipeline.errors import UserError
 from pipeline.registry import VARIANTS
 from pipeline.store import Artifact
 from report.fields_view import episode_view
-from report.figures import curves_figure
+from report.figures import curves_figure, loop_figure
 from report.html import figure_div, markdown_to_html, render_report
+from report.loop import LOOP, load_loop, markdown, step_table
 from report.tables import crayon_side_table, semantic_table
 
 VIEWS = (("torque", "Torque implied by the predicted forces vs the tactile wrench"),
@@ -43,7 +45,7 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
         for c in d["candidates"])
     table = ("<table><tr><th>effect</th><th>verdict</th><th>held-out gain</th><th>95 % interval</th><th>p</th>"
              f"<th>fitted params</th></tr>{rows}</table>")
-    out = [("Diagnose: model vs measurements", summary + table)]
+    out = [("Diagnose: model vs measurements", summary + findings_html(d) + table)]
     for name, heading in (("steps", "Held-out RMSE by step"), ("where", "Where the residual lives"),
                           ("grid", "Residual on the marker grid")):
         path = plots / f"{name}.json"
@@ -54,6 +56,48 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
         out.append(("Worst episode: measured, replayed and residual shear",
                     figure_div(pio.from_json(worst.read_text()), div_id="diagnose-quiver")))
     return out
+
+
+def findings_html(d: dict) -> str:
+    """What no sensor effect models (the rest field, the recorded pose's drift, the recorded geometry) and
+    the training params that make the model robust to it."""
+    items = []
+    rest = d.get("rest")
+    if rest:
+        w = rest["statistics"][rest["worst"]]
+        items.append(f"rest field ({rest['worst']}): {w['outside']:.0%} of the measured episodes outside the simulator's "
+                     f"central {rest['coverage']:.0%}" + (" (remedy applied)" if rest.get("applied") else ""))
+    drift = d.get("in_hand_drift", {})
+    if drift.get("fitted"):
+        e = drift["pose_error_rms"]
+        items.append(f"in-hand drift of the recorded pose: {e['rotation_deg']:.2f}° and {e['translation_mm']:.2f} mm RMS "
+                     "per axis over an episode (fitted and taken out of the replay)")
+    geo = d.get("geometry")
+    if geo:
+        g = geo["contact_gap"]
+        items.append(f"contact gap above the table: spread {g['measured_spread'] * 1e3:.2f} mm against the simulator's "
+                     f"{g['sim_spread'] * 1e3:.2f} mm; one-sided scans: {geo['scan']['one_sided_share']:.0%}")
+    remedies = {k: v for key in ("rest", "in_hand_drift", "geometry") for k, v in d.get(key, {}).get("remedy", {}).items()}
+    shown = ", ".join(f"<code>{html.escape(k)}: {html.escape(str(v))}</code>" for k, v in remedies.items())
+    return ("<p>What no sensor effect models:</p><ul>" + "".join(f"<li>{html.escape(i)}</li>" for i in items) + "</ul>"
+            + (f"<p>Remedies ({shown}): <code>scf effects remedies --apply</code>, then <code>dvc repro</code>.</p>"
+               if remedies else "")) if items else ""
+
+
+def loop_section(path: Path) -> tuple[str, str] | None:
+    """The before/after panel of the diagnose loop (loop.json, `scf loop record`), when it has steps."""
+    try:
+        steps = load_loop(path)["steps"]
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if not steps:
+        return None
+    rows = step_table(steps)
+    note = ("F1 against the truth the tables use (the oracle on real splits), 95 % episode-bootstrap intervals; "
+            "recovery: (sim-only F1 − sim-only at the first step) / (aligned − sim-only at the first step), the "
+            "same draws for every step (the steps score the same frames).")
+    return ("The diagnose loop, step by step (loop.json; docs/closing-the-gap.md)",
+            markdown_to_html("\n".join([*markdown(rows), "", note])) + figure_div(loop_figure(rows), div_id="loop"))
 
 
 CRAYON_NOTE = ("Directional accuracy (the share of trials whose chosen end is the handle's) with 95 % Wilson "
@@ -101,6 +145,8 @@ def run(ctx: StageContext) -> None:
     sections.append(("Crayon side: which end to approach (stage crayon-side, docs/crayon-side.md)",
                      markdown_to_html("\n".join([*crayon_side_table(ctx.read_json("crayon_side_metrics")), CRAYON_NOTE]))))
     sections += diagnose_sections(ctx.read_json("diagnose"), ctx.read_dir("diagnose_plots"))
+    if (loop := loop_section(ctx.root / LOOP)) is not None:
+        sections.append(loop)
     sections.append(("Calibration", f"<p>gain {cal['gain']:.4f} (scale {cal['scale']:.4f}), R² {cal['fit']['r2']:.4f}; "
                                     f"loading/unloading gap {cal['loading_unloading_gap']['mean_abs_relative']:.1%}</p>"))
     ctx.output_file("report").write_text(render_report("SCF contact-field report", sections, tables))

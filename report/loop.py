@@ -1,0 +1,74 @@
+"""The diagnose loop's file (loop.json, written by `scf loop record`) as a table: marker RMSE and contact F1
+per step with intervals, and sim-only's recovery of its gap to aligned (the report's panel, `scf loop show`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+#: the variants and splits a step keeps (the loop's claim is about sim-only, measured against aligned)
+VARIANTS = ("sim-only", "aligned")
+SPLITS = ("sim", "real_scraper", "real_crayon")
+#: where `scf loop record` keeps the steps: the project root, beside params.yaml (a dependency of the report)
+LOOP = "loop.json"
+
+
+def load_loop(path: Path) -> dict[str, Any]:
+    """The loop file's document ({"steps": []} when there is none); ValueError naming the file if malformed."""
+    if not path.is_file():
+        return {"steps": []}
+    try:
+        doc = json.loads(path.read_text())
+        if not isinstance(doc.get("steps"), list):
+            raise ValueError("no `steps` list")
+    except (json.JSONDecodeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"{path}: expected a loop file with a `steps` list, found {exc}") from None
+    return doc
+
+
+def step_table(steps: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per step: marker RMSE and, per real split, sim-only and aligned F1 [interval] and sim-only's recovery
+    of its gap to aligned at the first step [paired interval]; a split whose frames differ between steps is
+    left out (another seed or frame count: not comparable)."""
+    import numpy as np
+
+    from learning.loop import aligned_rows, compare_steps
+
+    rows = [{"step": s["name"], "rmse": s["diagnose"]["heldout_rmse"]} for s in steps]
+    for split in SPLITS:
+        got = {v: aligned_rows(steps, split, v) for v in VARIANTS}
+        if any(g is None for g in got.values()):
+            continue
+        episodes = got["sim-only"][0]
+        if not np.array_equal(episodes, got["aligned"][0]):
+            continue
+        counts = {f"{k}/{v}": got[v][1][k] for k in range(len(steps)) for v in VARIANTS}
+        res = compare_steps(counts, episodes, baseline="0/sim-only", target="0/aligned")
+        for k, row in enumerate(rows):
+            row[split] = {v: res[f"{k}/{v}"] for v in VARIANTS}
+    return rows
+
+
+def _ci(r: dict[str, Any], key: str) -> str:
+    lo, hi = r[f"{key}_ci"]
+    return f"{r[key]:.3f} [{lo:.3f}, {hi:.3f}]"
+
+
+def markdown(rows: list[dict[str, Any]]) -> list[str]:
+    """The loop table as markdown (the report's and the docs' form)."""
+    splits = [s for s in SPLITS if s != "sim" and any(s in r for r in rows)]
+    head = ["step", "marker RMSE (× floor)"]
+    for s in splits:
+        head += [f"{s} sim-only F1", f"{s} aligned F1", f"{s} sim-only recovery"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        h = r["rmse"]
+        cells = [r["step"], f"{h['model'] * 1e6:.1f} µm ({h['model'] / h['noise_floor']:.1f}×)"]
+        for s in splits:
+            if s not in r:
+                cells += ["n/a"] * 3
+                continue
+            cells += [_ci(r[s]["sim-only"], "f1"), _ci(r[s]["aligned"], "f1"), _ci(r[s]["sim-only"], "recovery")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
