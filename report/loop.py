@@ -12,6 +12,7 @@ VARIANTS = ("sim-only", "aligned")
 SPLITS = ("sim", "real_scraper", "real_crayon")
 #: where `scf loop record` keeps the steps: the project root, beside params.yaml (a dependency of the report)
 LOOP = "loop.json"
+LABELS = {"real_scraper": "real scrapers", "real_crayon": "real crayons"}
 
 
 def load_loop(path: Path) -> dict[str, Any]:
@@ -60,7 +61,8 @@ def markdown(rows: list[dict[str, Any]]) -> list[str]:
     splits = [s for s in SPLITS if s != "sim" and any(s in r for r in rows)]
     head = ["step", "marker RMSE (× floor)"]
     for s in splits:
-        head += [f"{s} sim-only F1", f"{s} aligned F1", f"{s} sim-only recovery"]
+        name = LABELS.get(s, s)
+        head += [f"{name}: sim-only F1", f"{name}: aligned F1", f"{name}: sim-only recovery"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         h = r["rmse"]

@@ -51,6 +51,7 @@ def test_loop_records_steps_and_shows_the_recovery_of_sim_only_s_gap(workdir: Pa
     assert scr["f1"] == 0.5 and abs(scr["recovery"] - 0.5) < 1e-12
     assert rows[0]["real_scraper"]["aligned"]["f1"] == 0.8
     table = markdown(rows)
+    assert table[0].startswith("| step | marker RMSE (× floor) | real scrapers: sim-only F1 |")
     assert table[3].startswith("| 1-effects | 100.0 µm (5.0×) | 0.500 [0.500, 0.500] |")
     res = runner.invoke(app, ["loop", "show", "--markdown"])
     assert res.exit_code == 0 and "1-effects" in res.output

@@ -40,6 +40,7 @@ def scratch_repo(tmp_path: Path) -> Path:
         if (REPO / pkg).exists():
             shutil.copytree(REPO / pkg, repo / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(REPO / "dvc.yaml", repo / "dvc.yaml")
+    shutil.copy(REPO / "loop.json", repo / "loop.json")
     write_params(repo / "params.yaml", *BASE)
     _sh(["git", "init", "-q"], repo)
     _sh([DVC, "init", "-q"], repo)
@@ -74,12 +75,22 @@ def test_repro_caches_and_reruns_only_what_changed(scratch_repo: Path) -> None:
     params = scratch_repo / "params.yaml"
     _sh(["git", "add", "dvc.lock", "dvc.yaml", "params.yaml"], scratch_repo)
     _sh(["git", "commit", "-qm", "base model"], scratch_repo)
+    # a step of the loop as a DVC experiment: the replay's drift fit reruns replay and diagnose only, and
+    # `dvc metrics diff` compares the experiment's diagnosis with the commit's
+    out = _sh([DVC, "exp", "run", "-n", "drift", "-S", "replay.in_hand_drift=true", "diagnose"], scratch_repo)
+    assert _ran(out) == {"replay", "diagnose"}
+    diff, _ = json.JSONDecoder().raw_decode(_sh([DVC, "metrics", "diff", "HEAD", "drift", "--json"], scratch_repo))
+    rmse = diff["artifacts/diagnose/metrics.json"]["heldout_rmse"]
+    assert rmse["old"] != rmse["new"]
+    assert "drift" in _sh([DVC, "exp", "show", "--csv"], scratch_repo)
+    _sh(["git", "checkout", "params.yaml"], scratch_repo)
     _sh([*SCF, "effects", "add", "viscoelastic", "--from", "artifacts/diagnose/diagnose.json"], scratch_repo)
     out = _sh([*SCF, "run", "--jobs", "2", *only], scratch_repo)
     assert _ran(out) == {"tactile", "replay", "diagnose"}
     # the history finds the committed diagnosis in the DVC cache beside the workspace's
     history = json.loads(_sh([*SCF, "diagnose", "history", "--json"], scratch_repo))
-    assert [h["label"] for h in history] == ["workspace", "base model"]
+    assert [h["label"] for h in history if h["label"] != "experiment drift"] == ["workspace", "base model"]
+    assert "experiment drift" in [h["label"] for h in history]  # the experiment's diagnosis, from its own dvc.lock
     assert history[0]["model"] == ["viscoelastic"] and history[1]["model"] == []
     assert history[0]["heldout_rmse"] < history[1]["heldout_rmse"]
     effect = {"sensor": {"effects": [{"name": "viscoelastic", "params": {"g": 0.4}}]}}

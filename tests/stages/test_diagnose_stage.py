@@ -33,8 +33,11 @@ def _world(root: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def diagnosed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def diagnosed(tmp_path_factory: pytest.TempPathFactory, tiny_pipeline: Path) -> Path:
     root = tmp_path_factory.mktemp("diagnose")
+    # the simulator's side (the rest and geometry checks' reference) is the tiny config's, whatever the world
+    for rel in ("tools.zarr", "sim/dynamics.zarr", "sim/tactile.zarr"):
+        shutil.copytree(tiny_pipeline / "artifacts" / rel, root / "artifacts" / rel)
     params = root / "params.yaml"
     # a lighter search than the defaults (fewer steps, evaluations, resamples): the stage's contract, not the
     # engine's power, is what this file tests (tests/diagnose holds the engine's acceptance)
@@ -42,7 +45,7 @@ def diagnosed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     write_params(params, {"measure": {"world": str(_world(root))}}, light)
     params.write_text("# my notes on this config\n" + params.read_text())
     with _synchronous():
-        for stage in ("measure", "replay", "diagnose"):
+        for stage in ("measure", "calibrate", "replay", "diagnose"):
             run_stage(stage, "params.yaml", root=root)
     return root
 
@@ -66,6 +69,11 @@ def test_contract_and_plots(diagnosed: Path) -> None:
     for rows in d["where"].values():
         assert all(lo <= hi and rmse >= 0 for lo, hi, rmse in rows)
     assert isinstance(d["unexplained"]["flag"], bool)
+    assert sorted(d["order"]) == sorted(d["accepted"])  # nothing on in the model: the chain is what was accepted
+    # what no sensor effect models: the tiny world is the simulator's up to its hidden sensor effects, whole scans
+    assert set(d["rest"]["statistics"]) == {"depth", "shear_x", "shear_y"} and isinstance(d["rest"]["flag"], bool)
+    assert d["in_hand_drift"] == {"fitted": False, "remedy": {}}
+    assert d["geometry"]["scan"]["one_sided_share"] == 0.0 and "train.geometry.one_sided" not in d["geometry"]["remedy"]
     metrics = json.loads((diagnosed / "artifacts/diagnose/metrics.json").read_text())
     assert all(isinstance(v, float) for v in metrics.values()) and "scf" not in metrics
     plots = diagnosed / "artifacts/diagnose/plots"
