@@ -25,6 +25,12 @@ loop_app = typer.Typer(help="The diagnose loop's steps: marker RMSE and contact 
 LOOP = Path(LOOP_FILE)
 
 
+def dump_loop(doc: dict[str, Any]) -> str:
+    """One line per step: a loop file stays small and its diffs say which step changed."""
+    steps = ",\n".join(json.dumps(s, sort_keys=True, separators=(",", ":")) for s in doc["steps"])
+    return '{"steps": [\n' + steps + "\n]}\n" if doc["steps"] else '{"steps": []}\n'
+
+
 def load_loop(path: Path) -> dict[str, Any]:
     try:
         return _load_loop(path)
@@ -52,12 +58,12 @@ def current_step(name: str, note: str, root: Path) -> dict[str, Any]:
     frames: dict[str, dict[str, Any]] = {}
     for s in SPLITS:
         for v in VARIANTS:
-            if s in split_names and v in variant_names:
+            if s in split_names and v in variant_names and s != "sim":  # the loop's claim is on the real splits
                 rows = (split == split_names.index(s)) & (variant == variant_names.index(v))
                 if rows.any():
                     frames.setdefault(s, {})[v] = {"frame": g["frame"][:][rows].tolist(),
                                                    "episode": g["episode"][:][rows].tolist(),
-                                                   "counts": np.asarray(g["counts"][:][rows]).tolist()}
+                                                   "counts": np.asarray(g["counts"][:][rows]).astype(int).tolist()}
     params = load_params(root / "params.yaml")
     return {
         "name": name, "note": note,
@@ -83,7 +89,7 @@ def loop_record_cmd(
     doc = load_loop(loop)
     new = current_step(step, note, Path.cwd())
     doc["steps"] = [s for s in doc["steps"] if s["name"] != step] + [new]
-    write_atomic(loop, json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    write_atomic(loop, dump_loop(doc))
     out.print(f"[green]recorded[/] step {step} in {loop} ({len(doc['steps'])} steps); `scf loop show` compares them")
 
 
