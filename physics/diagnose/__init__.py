@@ -16,7 +16,7 @@ per-marker likelihoods would accept spurious effects.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -77,8 +77,15 @@ def _serial(fn: Callable, items: Sequence, label: str = "", **kwargs: Any) -> li
 
 
 def _fit(effect: type[Effect], evaluator: Evaluator, folds: np.ndarray, max_evals: int, base: Stats,
-         screen: float) -> CandidateFit:
-    return fit_candidate(evaluator, effect, folds, max_evals, base, screen)
+         screen: float, first: Evaluator | None = None) -> CandidateFit:
+    """A candidate's fit appended to the chain; a gel candidate also placed before the gel effects accepted
+    in this run (`first`), the better held-out fit kept: gel effects do not commute, and an effect that acts
+    before an accepted one (partial slip before coupling's spreading) cannot be fitted after it."""
+    fit = fit_candidate(evaluator, effect, folds, max_evals, base, screen)
+    if first is None or effect.level != "gel":
+        return fit
+    other = fit_candidate(first, effect, folds, max_evals, base, screen)
+    return replace(other, placed_first=True) if other.heldout_mse.sum() < fit.heldout_mse.sum() else fit
 
 
 def _record(fit: CandidateFit, base: np.ndarray, step: int, cfg: DiagnoseConfig) -> dict[str, Any]:
@@ -106,25 +113,26 @@ def _cosine(a: list[np.ndarray], b: list[np.ndarray]) -> float:
 
 
 def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFit, g0: float,
-           base_fields: list[np.ndarray]) -> list[np.ndarray]:
-    """What a fitted candidate changes in the prediction, per episode (its residual shape)."""
+           base_fields: list[np.ndarray], first: int = 0) -> list[np.ndarray]:
+    """What a fitted candidate changes in the prediction, per episode (its residual shape), at its place."""
+    ev = (ev.placed_first(first) or ev) if fit.placed_first else ev
     fields = ev.fields([Applied(registry[fit.name](), fit.params)])
     return [fit.gain * f - g0 * b for f, b in zip(fields, base_fields, strict=True)]
 
 
 def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
                 records: dict[str, dict[str, Any]], ranked: list[str], best: str, g0: float,
-                base_fields: list[np.ndarray], cfg: DiagnoseConfig) -> list[str]:
+                base_fields: list[np.ndarray], cfg: DiagnoseConfig, first: int = 0) -> list[str]:
     """Candidates the data cannot tell apart from `best`: nearly collinear fitted residual shapes, and the
     best is not significantly better (paired) or barely better (the other reaches `close` of its gain)."""
-    shape = _shape(ev, registry, fits[best], g0, base_fields)
+    shape = _shape(ev, registry, fits[best], g0, base_fields, first)
     partners = []
     for n in ranked:
         if n == best or records[n]["heldout_gain"] <= 0:
             continue
         close = records[n]["heldout_gain"] >= cfg.close * records[best]["heldout_gain"]
         if close or paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:
-            cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields))
+            cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields, first))
             records[n]["collinearity"] = cos
             if abs(cos) >= cfg.collinear:
                 partners.append(n)
@@ -219,7 +227,7 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
         return False
     fits = {f.name: f for f in mapper(_fit, [registry[n] for n in s.pool], label=f"diagnose step {step}",
                                       evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
-                                      screen=cfg.min_gain)}
+                                      screen=cfg.min_gain, first=ev.placed_first(s.fixed))}
     step_records = {n: _record(fits[n], base, step, cfg) for n in s.pool}
     s.records.update(step_records)
     passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
@@ -228,7 +236,7 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     if not eligible:
         return False
     best = eligible[0]
-    partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg)
+    partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, s.fixed)
     if partners:
         for n in [best, *partners]:
             s.records[n]["verdict"] = "ambiguous"

@@ -72,22 +72,34 @@ class Evaluator:
     """The model's response on every episode for `current` + extra effects; the current gel part cached."""
 
     def __init__(self, episodes: Sequence[Episode], observed: Sequence[np.ndarray], current: EffectList,
-                 filters: FilterConfig) -> None:
+                 filters: FilterConfig, after: EffectList = ()) -> None:
         self.episodes = list(episodes)
         self.observed = list(observed)
         self.current = list(current)
+        self.after = list(after)  # gel effects that act after the extra ones (a candidate placed before them)
         self.filters = filters
         self._gel = [gel_response(e.state, self.current) for e in self.episodes]
         self._c = np.array([float(np.mean(m * m)) for m in self.observed])
 
     def fields(self, extra: EffectList = ()) -> list[np.ndarray]:
-        """Model response relative to rest, per episode; `extra` effects act after the current ones of their level."""
-        chain = self.current + list(extra)
+        """Model response relative to rest, per episode; `extra` effects act after the current ones of their
+        level (and before `after`)."""
+        chain = self.current + list(extra) + self.after
         out = []
         for ep, gel in zip(self.episodes, self._gel, strict=True):
             field = apply_level(gel, ep.state, extra, "gel") if extra else gel
+            field = apply_level(field, ep.state, self.after, "gel") if self.after else field
             out.append(relative(observed_response(field, ep.state, chain, self.filters), ep.rest))
         return out
+
+    def placed_first(self, first: int) -> Evaluator | None:
+        """The same model with a gel candidate placed before the gel effects of `current[first:]` (those
+        accepted in this run) instead of after them; None when there are none."""
+        run_gel = [link for link in self.current[first:] if link[0].level == "gel"]
+        if not run_gel:
+            return None
+        rest = self.current[:first] + [link for link in self.current[first:] if link[0].level != "gel"]
+        return Evaluator(self.episodes, self.observed, rest, self.filters, after=run_gel)
 
     def stats(self, extra: EffectList = ()) -> Stats:
         fields = self.fields(extra)
@@ -117,6 +129,7 @@ class CandidateFit:
     insample_gain: float
     refined: bool
     evaluations: int
+    placed_first: bool = False  # a gel candidate fitted before the gel effects accepted in this run
 
 
 def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int,
