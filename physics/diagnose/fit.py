@@ -303,7 +303,8 @@ def backfit(evaluator: Evaluator, chain: EffectList, first: int, max_evals: int)
         regrid = [] if k == 0 else [next(i for i, (e, _) in enumerate(order) if e.name == moved)]
         out = refit_chain(evaluator, order, range(first, len(order)), max_evals, regrid=regrid)
         err = chain_sse(evaluator, out)
-        for _ in range(MAX_PASSES - 1):
+        # one effect has nothing to trade off against: a pass is its whole refit
+        for _ in range(MAX_PASSES - 1 if len(order) - first > 1 else 0):
             again = refit_chain(evaluator, out, range(first, len(out)), max_evals)
             new = chain_sse(evaluator, again)
             if new >= err:

@@ -138,13 +138,11 @@ def quick_cases() -> list[Case]:
 
     The smooth-load lag look-alike at the strongest strength (data clean enough to tempt a confident
     choice between two shapes that are collinear to first order); dilation at 10 x sigma (its fit ended on
-    a bound with the 6 x 6 starting grid, and edge-clamp took the misfit); stiffening with edge-clamp (drift
-    took the share of edge-clamp that stiffening kept before the accepted effects were refitted); the gain
-    at 10 x sigma (a search of its four params stopped short, and stiffening took the leftover, before its
-    scales were solved in closed form).
+    a bound with the 6 x 6 starting grid, and edge-clamp took the misfit); the gain at 10 x sigma (a search
+    of its four params stopped short, and stiffening took the leftover, before its scales were solved in
+    closed form). Pairs are in the slow sweep; the backfit's order search has a unit test.
     """
-    return [single("viscoelastic-smooth", 10.0, 0), single("dilation", 10.0, 0), pair("stiffening", "edge-clamp", 0),
-            single("gain", 10.0, 0)]
+    return [single("viscoelastic-smooth", 10.0, 0), single("dilation", 10.0, 0), single("gain", 10.0, 0)]
 
 
 # --- building the world ----------------------------------------------------------------------------
