@@ -54,16 +54,15 @@ def current_step(name: str, note: str, root: Path) -> dict[str, Any]:
     if "counts" not in g:
         raise UserError(f"{frames_path}: written before per-frame counts were kept; rerun `scf run stage evaluate`")
     split_names, variant_names = list(g.attrs["split_names"]), list(g.attrs["variant_names"])
-    split, variant = g["split"][:], g["variant"][:]
+    split, variant, frame, episode, counts = (g[k][:] for k in ("split", "variant", "frame", "episode", "counts"))
     frames: dict[str, dict[str, Any]] = {}
     for s in SPLITS:
         for v in VARIANTS:
             if s in split_names and v in variant_names and s != "sim":  # the loop's claim is on the real splits
                 rows = (split == split_names.index(s)) & (variant == variant_names.index(v))
                 if rows.any():
-                    frames.setdefault(s, {})[v] = {"frame": g["frame"][:][rows].tolist(),
-                                                   "episode": g["episode"][:][rows].tolist(),
-                                                   "counts": np.asarray(g["counts"][:][rows]).astype(int).tolist()}
+                    frames.setdefault(s, {})[v] = {"frame": frame[rows].tolist(), "episode": episode[rows].tolist(),
+                                                   "counts": np.asarray(counts[rows]).astype(int).tolist()}
     params = load_params(root / "params.yaml")
     return {
         "name": name, "note": note,

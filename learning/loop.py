@@ -12,15 +12,15 @@ from typing import Any
 
 import numpy as np
 
+from learning.metrics import f1_from_counts
+
 DRAWS = 1000
 LEVEL = 0.95
 
 
 def pooled_f1(counts: np.ndarray) -> float:
     """F1 of summed (tp, fp, fn) rows; NaN without any positive on either side."""
-    tp, fp, fn = np.asarray(counts, dtype=float).reshape(-1, 3).sum(axis=0)
-    denom = 2 * tp + fp + fn
-    return float(2 * tp / denom) if denom > 0 else float("nan")
+    return float(_f1_rows(np.asarray(counts, dtype=float).reshape(-1, 3).sum(axis=0, keepdims=True))[0])
 
 
 def _resampled_sums(counts: np.ndarray, episodes: np.ndarray, draws: np.ndarray) -> np.ndarray:
@@ -32,8 +32,7 @@ def _resampled_sums(counts: np.ndarray, episodes: np.ndarray, draws: np.ndarray)
 
 
 def _f1_rows(sums: np.ndarray) -> np.ndarray:
-    denom = 2 * sums[:, 0] + sums[:, 1] + sums[:, 2]
-    return np.divide(2 * sums[:, 0], denom, out=np.full(len(sums), np.nan), where=denom > 0)
+    return f1_from_counts(sums[:, 0], sums[:, 1], sums[:, 2])
 
 
 def compare_steps(counts: Mapping[str, np.ndarray], episodes: np.ndarray, baseline: str, target: str,

@@ -12,7 +12,7 @@ The world's truth (oracle) is always computed from the true poses and the scanne
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import numpy as np
 import trimesh
@@ -34,7 +34,7 @@ class PoseError:
 
     @property
     def active(self) -> bool:
-        return any(v > 0 for v in (self.translation, self.rotation, self.slip_translation, self.slip_rotation))
+        return any(v > 0 for v in astuple(self))
 
 
 def _pose_matrix(pose: np.ndarray) -> np.ndarray:

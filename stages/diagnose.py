@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
-from physics.diagnose.geometry import compare_geometry, contact_gaps
+from physics.diagnose.geometry import compare_geometry, contact_gaps, drift_findings
 from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
 from physics.sensor import LOAD_FIELDS, SensorState
@@ -59,24 +59,11 @@ def rest_check(ctx: StageContext) -> dict[str, Any]:
 
 def drift_check(ctx: StageContext) -> dict[str, Any]:
     """The recorded pose's in-hand drift replay fitted (replay.in_hand_drift), as the pose error it leaves
-    in an episode, and the geometric randomisation of the same size for sim training (docs/robustness.md)."""
+    and the geometric randomisation of the same size for sim training (physics.diagnose.geometry)."""
     r, m = ctx.read("replay"), ctx.read("measured")
     if not ctx.params.replay.in_hand_drift or "drift_rate" not in r.group:
         return {"fitted": False, "remedy": {}}
-    off = m.numpy("frame_offsets")
-    t = m.numpy("t")
-    n = ctx.params.replay.rest_frames
-    taus = [t[lo:hi] - t[lo:min(hi, lo + n)].mean() for lo, hi in zip(off[:-1], off[1:], strict=True) if hi > lo]
-    rate = r.numpy("drift_rate")
-    # per axis: the RMS over episodes and frames of the accumulated error rate * tau
-    err = np.sqrt(np.mean(np.concatenate([(tau[:, None] * k[None]) ** 2 for tau, k in zip(taus, rate, strict=True)]),
-                          axis=0))
-    rot_deg, trans = float(np.degrees(err[3:]).mean()), float(err[:3].mean())
-    return {"fitted": True, "episodes": int(len(rate)),
-            "rate_median": {"translation_mm_s": float(np.median(np.linalg.norm(rate[:, :3], axis=1)) * 1e3),
-                            "rotation_deg_s": float(np.degrees(np.median(np.linalg.norm(rate[:, 3:], axis=1))))},
-            "pose_error_rms": {"translation_mm": trans * 1e3, "rotation_deg": rot_deg},
-            "remedy": {"train.geometry.rotation_deg": round(rot_deg, 3), "train.geometry.translation": round(trans, 6)}}
+    return drift_findings(m.numpy("t"), m.numpy("frame_offsets"), r.numpy("drift_rate"), ctx.params.replay.rest_frames)
 
 
 def geometry_check(ctx: StageContext) -> dict[str, Any]:

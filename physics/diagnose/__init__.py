@@ -113,16 +113,17 @@ def _cosine(a: list[np.ndarray], b: list[np.ndarray]) -> float:
 
 
 def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFit, g0: float,
-           base_fields: list[np.ndarray], first: int = 0) -> list[np.ndarray]:
-    """What a fitted candidate changes in the prediction, per episode (its residual shape), at its place."""
-    ev = (ev.placed_first(first) or ev) if fit.placed_first else ev
+           base_fields: list[np.ndarray], first: Evaluator | None = None) -> list[np.ndarray]:
+    """What a fitted candidate changes in the prediction, per episode (its residual shape), at its place
+    (`first`: the model with candidates placed before the run's gel effects, for a fit placed there)."""
+    ev = first if fit.placed_first and first is not None else ev
     fields = ev.fields([Applied(registry[fit.name](), fit.params)])
     return [fit.gain * f - g0 * b for f, b in zip(fields, base_fields, strict=True)]
 
 
 def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
                 records: dict[str, dict[str, Any]], ranked: list[str], best: str, g0: float,
-                base_fields: list[np.ndarray], cfg: DiagnoseConfig, first: int = 0) -> list[str]:
+                base_fields: list[np.ndarray], cfg: DiagnoseConfig, first: Evaluator | None = None) -> list[str]:
     """Candidates the data cannot tell apart from `best`: nearly collinear fitted residual shapes, and the
     best is not significantly better (paired) or barely better (the other reaches `close` of its gain)."""
     shape = _shape(ev, registry, fits[best], g0, base_fields, first)
@@ -225,9 +226,10 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
                     "heldout_rmse": float(np.sqrt(np.mean(base))), "base_gain": g0})
     if step == cfg.max_steps or not s.pool:
         return False
+    first = ev.placed_first(s.fixed)
     fits = {f.name: f for f in mapper(_fit, [registry[n] for n in s.pool], label=f"diagnose step {step}",
                                       evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
-                                      screen=cfg.min_gain, first=ev.placed_first(s.fixed))}
+                                      screen=cfg.min_gain, first=first)}
     step_records = {n: _record(fits[n], base, step, cfg) for n in s.pool}
     s.records.update(step_records)
     passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
@@ -236,7 +238,7 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     if not eligible:
         return False
     best = eligible[0]
-    partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, s.fixed)
+    partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, first)
     if partners:
         for n in [best, *partners]:
             s.records[n]["verdict"] = "ambiguous"

@@ -7,7 +7,8 @@ beside the recorded table. Two rig errors are invisible to the markers and visib
   the simulator's is the vertical error the contact model must tolerate;
 - a scan from one camera: a closed surface's outward normals cancel (mean resultant length ~0), a one-sided
   view's do not.
-The remedies are the sizes of `train.geometry` (docs/robustness.md) that make sim training see the same.
+The remedies are the sizes of `train.geometry` (docs/robustness.md) that make sim training see the same;
+`drift_findings` sizes them from the replay's fitted in-hand drift of the recorded pose.
 """
 
 from __future__ import annotations
@@ -71,3 +72,19 @@ def compare_geometry(sim_gaps: np.ndarray, measured_gaps: np.ndarray, sim_normal
             "scan": {"sim_resultant_max": float(r_sim.max()) if len(r_sim) else 0.0,
                      "measured_resultant": [float(v) for v in r_meas], "one_sided_share": share},
             "remedy": remedy}
+
+
+def drift_findings(t: np.ndarray, offsets: np.ndarray, rate: np.ndarray, rest_frames: int) -> dict[str, Any]:
+    """The `in_hand_drift` block of diagnose.json from the replay's fitted drift rates (one row per non-empty
+    episode): the median rates, the RMS per axis over episodes and frames of the error rate x (t - t_rest)
+    they accumulate, and `train.geometry` rotation / translation remedies of that size."""
+    taus = [t[lo:hi] - t[lo:min(hi, lo + rest_frames)].mean() for lo, hi in zip(offsets[:-1], offsets[1:], strict=True)
+            if hi > lo]
+    err = np.sqrt(np.mean(np.concatenate([(tau[:, None] * k[None]) ** 2 for tau, k in zip(taus, rate, strict=True)]),
+                          axis=0))
+    rot_deg, trans = float(np.degrees(err[3:]).mean()), float(err[:3].mean())
+    return {"fitted": True, "episodes": int(len(rate)),
+            "rate_median": {"translation_mm_s": float(np.median(np.linalg.norm(rate[:, :3], axis=1)) * 1e3),
+                            "rotation_deg_s": float(np.degrees(np.median(np.linalg.norm(rate[:, 3:], axis=1))))},
+            "pose_error_rms": {"translation_mm": trans * 1e3, "rotation_deg": rot_deg},
+            "remedy": {"train.geometry.rotation_deg": round(rot_deg, 3), "train.geometry.translation": round(trans, 6)}}
