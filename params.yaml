@@ -150,6 +150,7 @@ train:
     translation: 0.0
     table: 0.0
     one_sided: 0.0
+  seed: 0
   threads: 1
 evaluate:
   frames: 32

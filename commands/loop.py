@@ -1,8 +1,9 @@
 """`scf loop record / show`: the diagnose loop's steps side by side (docs/closing-the-gap.md).
 
 `record STEP` keeps, in loop.json at the project root, what the current artifacts say at this step: the
-diagnosis (held-out marker RMSE, floor, accepted effects, remedies), the model's sensor effects and the
-remedies on, and the per-frame contact counts of sim-only and aligned on the evaluation splits. `show`
+diagnosis (held-out marker RMSE, floor, accepted effects, remedies), the model's sensor effects, the
+remedies on and the training seed, and the per-frame contact counts of sim-only and aligned on the
+evaluation splits. Recorded again at another `train.seed`, a step gains a run (a seed repeat). `show`
 prints the steps with episode-bootstrap intervals and the share of sim-only's gap to aligned (at the first
 step) each step recovers; the report stage draws the same as its before/after panel.
 """
@@ -18,7 +19,8 @@ from rich.table import Table
 
 from pipeline.cli import out, user_errors
 from pipeline.errors import UserError
-from report.loop import LOOP as LOOP_FILE, SPLITS, VARIANTS, load_loop as _load_loop, markdown, step_table
+from report.loop import (LOOP as LOOP_FILE, SPLITS, VARIANTS, grouped, load_loop as _load_loop, markdown, step_table,
+                         train_seed)
 
 loop_app = typer.Typer(help="The diagnose loop's steps: marker RMSE and contact F1, before and after.")
 
@@ -38,8 +40,8 @@ def load_loop(path: Path) -> dict[str, Any]:
         raise UserError(str(exc)) from None
 
 
-def current_step(name: str, note: str, root: Path) -> dict[str, Any]:
-    """The step `name` from the artifacts and params.yaml under `root`."""
+def current_step(name: str, note: str, root: Path, params_path: Path | None = None) -> dict[str, Any]:
+    """The step `name` from the artifacts and params.yaml (or `params_path`) under `root`."""
     import numpy as np
     import zarr
 
@@ -63,13 +65,13 @@ def current_step(name: str, note: str, root: Path) -> dict[str, Any]:
                 if rows.any():
                     frames.setdefault(s, {})[v] = {"frame": frame[rows].tolist(), "episode": episode[rows].tolist(),
                                                    "counts": np.asarray(counts[rows]).astype(int).tolist()}
-    params = load_params(root / "params.yaml")
+    params = load_params(params_path or root / "params.yaml")
     return {
         "name": name, "note": note,
         "diagnose": {"heldout_rmse": d["heldout_rmse"], "accepted": d["accepted"],
                      "remedies": {k: d[k].get("remedy", {}) for k in ("rest", "in_hand_drift", "geometry") if k in d}},
         "model": {"effects": [e.name for e in params.sensor.effects], "in_hand_drift": params.replay.in_hand_drift,
-                  "tactile_reference": params.train.tactile_reference,
+                  "tactile_reference": params.train.tactile_reference, "train_seed": params.train.seed,
                   "geometry": params.train.geometry.model_dump(mode="json")},
         "frames": frames,
     }
@@ -82,14 +84,82 @@ def loop_record_cmd(
     note: Annotated[str, typer.Option(help="what changed at this step")] = "",
     loop: Annotated[Path, typer.Option("--loop", help="the loop file")] = LOOP,
 ) -> None:
-    """Record the current artifacts as a step of the loop (a step of the same name is replaced)."""
+    """Record the current artifacts as a step of the loop. A step of the same name and training seed
+    (train.seed) is replaced; at another seed the run is added to the step, a seed repeat."""
+    new = current_step(step, note, Path.cwd())
+    runs = record_step(loop, new)
+    steps = len(grouped(load_loop(loop)["steps"]))
+    out.print(f"[green]recorded[/] step {step} at train.seed {train_seed(new)} in {loop} ({runs} run(s) of this "
+              f"step, {steps} steps); `scf loop show` compares them")
+
+
+#: what a seed repeat reruns: the loop's two models (aligned starts from sim-only) and the evaluation
+REPEAT_STAGES = ("train@sim-only", "train@aligned", "evaluate")
+
+
+def record_step(loop: Path, new: dict[str, Any]) -> int:
+    """`new` into the loop file, replacing a record of its name and seed; returns the step's run count."""
     from pipeline.files import write_atomic
 
     doc = load_loop(loop)
-    new = current_step(step, note, Path.cwd())
-    doc["steps"] = [s for s in doc["steps"] if s["name"] != step] + [new]
+    key = (new["name"], train_seed(new))
+    doc["steps"] = [s for s in doc["steps"] if (s["name"], train_seed(s)) != key] + [new]
     write_atomic(loop, dump_loop(doc))
-    out.print(f"[green]recorded[/] step {step} in {loop} ({len(doc['steps'])} steps); `scf loop show` compares them")
+    return sum(s["name"] == new["name"] for s in doc["steps"])
+
+
+@loop_app.command("repeat")
+@user_errors
+def loop_repeat_cmd(
+    step: Annotated[str, typer.Argument(help="a recorded step, whose current artifacts these runs repeat")],
+    seed: Annotated[list[int], typer.Option("--seed", help="a training seed (train.seed) to add; repeatable")],
+    loop: Annotated[Path, typer.Option("--loop", help="the loop file")] = LOOP,
+    restore: Annotated[bool, typer.Option(help="`dvc checkout` the rerun stages' outputs afterwards")] = True,
+) -> None:
+    """Repeat a step at other training seeds: retrain sim-only and aligned and evaluate at each seed (the same
+    data, other initial weights, augmentations and batch order), record each run, then restore the workspace's
+    outputs from the DVC cache. One run after another, one core each (a bench-scale pair: about 7 min)."""
+    import tempfile
+
+    from pipeline.context import run_stage
+    from pipeline.params import load_params, params_yaml
+
+    names = {s["name"] for s in load_loop(loop)["steps"]}
+    if step not in names:
+        raise UserError(f"step: expected a step recorded in {loop} ({', '.join(sorted(names)) or 'none yet'}), "
+                        f"found {step!r}; `scf loop record {step}` first")
+    params = load_params(Path("params.yaml"))
+    for s in seed:
+        if not 0 <= s <= 99 or s == params.train.seed:
+            raise UserError(f"--seed: expected a training seed in 0..99 other than params.yaml's "
+                            f"train.seed {params.train.seed}, found {s}")
+    doc = params.model_dump(mode="json")
+    try:
+        with tempfile.TemporaryDirectory(prefix="scf-repeat-") as tmp:
+            for s in seed:
+                path = Path(tmp) / f"params-seed-{s}.yaml"
+                path.write_text(params_yaml({**doc, "train": {**doc["train"], "seed": s}}))
+                for name in REPEAT_STAGES:
+                    out.print(f"[bold]{step}[/] train.seed {s}: {name}")
+                    run_stage(name, path)
+                runs = record_step(loop, current_step(step, "", Path.cwd(), path))
+                out.print(f"[green]recorded[/] step {step} at train.seed {s} ({runs} runs of this step)")
+    finally:
+        if restore and Path("dvc.lock").is_file():
+            _checkout(REPEAT_STAGES)
+
+
+def _checkout(stages: tuple[str, ...]) -> None:
+    """The workspace's outputs of `stages` back from the DVC cache, as dvc.lock records them."""
+    import subprocess
+
+    from pipeline.cli import _env, _tool
+
+    res = subprocess.run([_tool("dvc"), "checkout", "--force", *stages], capture_output=True, text=True, env=_env())
+    if res.returncode != 0:
+        raise UserError(f"dvc checkout {' '.join(stages)}: expected the workspace's outputs restored, found exit "
+                        f"{res.returncode}: {res.stderr.strip()[-400:]}; `scf run` reruns those stages")
+    out.print(f"restored {', '.join(stages)} from the DVC cache (dvc.lock's outputs)")
 
 
 @loop_app.command("show")

@@ -35,34 +35,66 @@ def _f1_rows(sums: np.ndarray) -> np.ndarray:
     return f1_from_counts(sums[:, 0], sums[:, 1], sums[:, 2])
 
 
-def compare_steps(counts: Mapping[str, np.ndarray], episodes: np.ndarray, baseline: str, target: str,
-                  seed: int = 0, draws: int = DRAWS) -> dict[str, Any]:
+def _repeats(c: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
+    """A count set's training runs: one (N, 3) array, or a list of them (seed repeats, the same frames)."""
+    return [np.asarray(c, dtype=float)] if isinstance(c, np.ndarray) else [np.asarray(r, dtype=float) for r in c]
+
+
+def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episodes: np.ndarray, baseline: str,
+                  target: str, seed: int = 0, draws: int = DRAWS,
+                  changes_from: Mapping[str, str] | None = None) -> dict[str, Any]:
     """F1 of each named count set (the same frames, rows aligned) with its interval, and for each the
     recovery (F1 − F1[baseline]) / (F1[target] − F1[baseline]) with a paired interval (one episode draw
-    for all sets)."""
+    for all sets); with `changes_from` (key → key), also F1[key] − F1[that key] with a paired interval.
+
+    A set given as several training runs (seed repeats, listed in seed order) scores the mean of their F1s,
+    and each draw also resamples its runs with replacement, so the intervals carry the training's spread as
+    well as the episodes'; a single run's figures are those of the episodes alone.
+    """
     rng = np.random.default_rng(seed)
+    runs_rng = np.random.default_rng([seed, 1])  # a stream of its own: single runs keep their episode draws
     n_ep = len(np.unique(episodes))
     idx = rng.integers(0, n_ep, size=(draws, n_ep))
     q = [(1 - LEVEL) / 2, (1 + LEVEL) / 2]
-    boot = {k: _f1_rows(_resampled_sums(np.asarray(c, dtype=float), episodes, idx)) for k, c in counts.items()}
+    runs = {k: _repeats(c) for k, c in counts.items()}
+    # one run resample per run count: sets with the same seeds in the same order (steps repeated at the same
+    # training seeds) resample the same seeds together, paired as their episodes are
+    picks = {n: runs_rng.integers(0, n, size=(n, draws)) for n in sorted({len(r) for r in runs.values()}) if n > 1}
+    boot: dict[str, np.ndarray] = {}
+    point: dict[str, float] = {}
+    for k, reps in runs.items():
+        per_run = np.stack([_f1_rows(_resampled_sums(r, episodes, idx)) for r in reps])  # (R, D)
+        if len(reps) > 1:
+            per_run = np.take_along_axis(per_run, picks[len(reps)], axis=0)
+        boot[k] = per_run.mean(axis=0)
+        point[k] = float(np.mean([pooled_f1(r) for r in reps]))
+
+    def interval(v: np.ndarray) -> list[float]:
+        return [float(x) for x in np.nanquantile(v, q)] if np.isfinite(v).any() else [float("nan")] * 2
+
     gap = boot[target] - boot[baseline]
-    gap0 = pooled_f1(counts[target]) - pooled_f1(counts[baseline])
+    gap0 = point[target] - point[baseline]
     out: dict[str, Any] = {}
-    for k, c in counts.items():
-        f1 = pooled_f1(c)
+    for k in runs:
         rec = (boot[k] - boot[baseline]) / np.where(np.abs(gap) > 1e-12, gap, np.nan)
-        out[k] = {"f1": f1, "f1_ci": [float(v) for v in np.nanquantile(boot[k], q)],
-                  "recovery": float((f1 - pooled_f1(counts[baseline])) / gap0) if abs(gap0) > 1e-12 else float("nan"),
-                  "recovery_ci": [float(v) for v in np.nanquantile(rec, q)] if np.isfinite(rec).any() else [float("nan")] * 2}
+        out[k] = {"f1": point[k], "f1_ci": interval(boot[k]), "runs": len(runs[k]),
+                  "recovery": (point[k] - point[baseline]) / gap0 if abs(gap0) > 1e-12 else float("nan"),
+                  "recovery_ci": interval(rec)}
+        if changes_from and k in changes_from:
+            ref = changes_from[k]
+            out[k] |= {"change": point[k] - point[ref], "change_ci": interval(boot[k] - boot[ref])}
     return out
 
 
-def aligned_rows(steps: Sequence[Mapping[str, Any]], split: str, variant: str) -> tuple[np.ndarray, list[np.ndarray]] | None:
-    """(episodes, counts per step) of one split and variant when every step scored the same frames, else None."""
-    rows = [s["frames"].get(split, {}).get(variant) for s in steps]
-    if any(r is None for r in rows):
+def aligned_rows(steps: Sequence[Sequence[Mapping[str, Any]]], split: str,
+                 variant: str) -> tuple[np.ndarray, list[list[np.ndarray]]] | None:
+    """(episodes, per step the counts of each of its runs) of one split and variant, when every run of every
+    step scored the same frames, else None. A step is the list of its records (one per training seed)."""
+    rows = [[r["frames"].get(split, {}).get(variant) for r in runs] for runs in steps]
+    flat = [r for runs in rows for r in runs]
+    if not flat or any(r is None for r in flat):
         return None
-    frames = [np.asarray(r["frame"]) for r in rows]
+    frames = [np.asarray(r["frame"]) for r in flat]
     if any(len(f) != len(frames[0]) or np.any(f != frames[0]) for f in frames):
         return None
-    return np.asarray(rows[0]["episode"]), [np.asarray(r["counts"], dtype=float) for r in rows]
+    return np.asarray(flat[0]["episode"]), [[np.asarray(r["counts"], dtype=float) for r in runs] for runs in rows]

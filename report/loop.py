@@ -28,24 +28,41 @@ def load_loop(path: Path) -> dict[str, Any]:
     return doc
 
 
+def train_seed(record: dict[str, Any]) -> int:
+    """The training seed a step's record was made at (records before seed repeats: 0)."""
+    return int(record.get("model", {}).get("train_seed", 0))
+
+
+def grouped(steps: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """The loop file's records as steps: the records of one name (one per training seed), in recorded order."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for s in steps:
+        groups.setdefault(s["name"], []).append(s)
+    return [sorted(g, key=train_seed) for g in groups.values()]
+
+
 def step_table(steps: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per step: marker RMSE and, per real split, sim-only and aligned F1 [interval] and sim-only's recovery
-    of its gap to aligned at the first step [paired interval]; a split whose frames differ between steps is
-    left out (another seed or frame count: not comparable)."""
+    """Per step: marker RMSE, its training runs and, per real split, sim-only and aligned F1 [interval] (the
+    mean over the step's training seeds), sim-only's recovery of its gap to aligned at the first step and
+    aligned's change from the first step [paired intervals]; a split whose frames differ between records
+    is left out (another seed or frame count: not comparable)."""
     import numpy as np
 
     from learning.loop import aligned_rows, compare_steps
 
-    rows = [{"step": s["name"], "rmse": s["diagnose"]["heldout_rmse"]} for s in steps]
+    groups = grouped(steps)
+    rows = [{"step": g[0]["name"], "rmse": g[0]["diagnose"]["heldout_rmse"], "seeds": [train_seed(r) for r in g]}
+            for g in groups]
     for split in SPLITS:
-        got = {v: aligned_rows(steps, split, v) for v in VARIANTS}
+        got = {v: aligned_rows(groups, split, v) for v in VARIANTS}
         if any(g is None for g in got.values()):
             continue
         episodes = got["sim-only"][0]
         if not np.array_equal(episodes, got["aligned"][0]):
             continue
-        counts = {f"{k}/{v}": got[v][1][k] for k in range(len(steps)) for v in VARIANTS}
-        res = compare_steps(counts, episodes, baseline="0/sim-only", target="0/aligned")
+        counts = {f"{k}/{v}": got[v][1][k] for k in range(len(groups)) for v in VARIANTS}
+        res = compare_steps(counts, episodes, baseline="0/sim-only", target="0/aligned",
+                            changes_from={f"{k}/{v}": f"0/{v}" for k in range(len(groups)) for v in VARIANTS})
         for k, row in enumerate(rows):
             row[split] = {v: res[f"{k}/{v}"] for v in VARIANTS}
     return rows
@@ -56,21 +73,30 @@ def _ci(r: dict[str, Any], key: str) -> str:
     return f"{r[key]:.3f} [{lo:.3f}, {hi:.3f}]"
 
 
+def _signed_ci(r: dict[str, Any], key: str) -> str:
+    lo, hi = r[f"{key}_ci"]
+    return f"{r[key]:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
 def markdown(rows: list[dict[str, Any]]) -> list[str]:
-    """The loop table as markdown (the report's and the docs' form)."""
+    """The loop table as markdown (the report's and the docs' form): F1s are means over a step's training seeds."""
     splits = [s for s in SPLITS if s != "sim" and any(s in r for r in rows)]
     head = ["step", "marker RMSE (× floor)"]
     for s in splits:
         name = LABELS.get(s, s)
-        head += [f"{name}: sim-only F1", f"{name}: aligned F1", f"{name}: sim-only recovery"]
+        head += [f"{name}: sim-only F1", f"{name}: aligned F1", f"{name}: sim-only recovery",
+                 f"{name}: aligned change"]
+    head.insert(1, "training seeds")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         h = r["rmse"]
-        cells = [r["step"], f"{h['model'] * 1e6:.1f} µm ({h['model'] / h['noise_floor']:.1f}×)"]
+        cells = [r["step"], ", ".join(map(str, r["seeds"])),
+                 f"{h['model'] * 1e6:.1f} µm ({h['model'] / h['noise_floor']:.1f}×)"]
         for s in splits:
             if s not in r:
-                cells += ["n/a"] * 3
+                cells += ["n/a"] * 4
                 continue
-            cells += [_ci(r[s]["sim-only"], "f1"), _ci(r[s]["aligned"], "f1"), _ci(r[s]["sim-only"], "recovery")]
+            cells += [_ci(r[s]["sim-only"], "f1"), _ci(r[s]["aligned"], "f1"), _ci(r[s]["sim-only"], "recovery"),
+                      _signed_ci(r[s]["aligned"], "change")]
         lines.append("| " + " | ".join(cells) + " |")
     return lines

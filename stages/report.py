@@ -95,7 +95,9 @@ def loop_section(path: Path) -> tuple[str, str] | None:
     rows = step_table(steps)
     note = ("F1 against the truth the tables use (the oracle on real splits), 95 % episode-bootstrap intervals; "
             "recovery: (sim-only F1 − sim-only at the first step) / (aligned − sim-only at the first step), the "
-            "same draws for every step (the steps score the same frames).")
+            "same draws for every step (the steps score the same frames); aligned change: aligned F1 − aligned at the "
+            "first step. A step recorded at several training seeds (train.seed) shows the mean of its runs, and its "
+            "intervals resample the runs as well as the episodes.")
     return ("The diagnose loop, step by step (loop.json; docs/closing-the-gap.md)",
             markdown_to_html("\n".join([*markdown(rows), "", note])) + figure_div(loop_figure(rows), div_id="loop"))
 

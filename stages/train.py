@@ -46,6 +46,16 @@ RNG_STREAMS = {"sim-fit": 3, "real-fit": 4, "sim-calibration": 5, "real-calibrat
                "sim-calibration-split": 16, "real-calibration-split": 17, "sim-geometry": 18, "sim-epoch": 1_000_000, "real-epoch": 2_000_000}
 #: each training stage's torch seed is the global seed plus this (chosen with the streams above)
 TORCH_SEED_OFFSET = {"sim": 11, "real": 12}
+#: train.seed s moves a stage's epoch streams by s x this (more than any stage's epochs, fewer than the gap
+#: between the sim and real epoch streams for every allowed s)
+EPOCH_SPAN = 10_000
+
+
+def _torch_seed(ctx: StageContext, base: int) -> int:
+    """The torch seed of a draw at `base` (the pipeline seed plus an offset); at train.seed 0 that seed itself,
+    so the default run keeps its bytes, else one derived from both seeds."""
+    s = ctx.section.seed
+    return base if s == 0 else int(np.random.SeedSequence([base, s]).generate_state(1)[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,14 +130,14 @@ def _stage(
     base = build_samples(frames, variant, ctx.rng(f"{name}-samples"), Augment.none(), net, p.env_points, p.env_radius,
                          p.tactile_reference)
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
-    loader = _loader(base, sched, aug, functools.partial(ctx.rng, f"{name}-epoch"))
+    loader = _loader(base, sched, aug, lambda epoch: ctx.rng(f"{name}-epoch", epoch + p.seed * EPOCH_SPAN))
     optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
                         plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps,
                         average_from=_average_from(sched, plan.epochs, len(base)), fine_tune_weight=plan.fine_tune_weight)
     t0 = time.perf_counter()
     with progress_bar() as bar:
         task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
-        hist = train(model, loader, loss, optim, plan.epochs, device=device, seed=ctx.seed + TORCH_SEED_OFFSET[name],
+        hist = train(model, loader, loss, optim, plan.epochs, device=device, seed=_torch_seed(ctx, ctx.seed + TORCH_SEED_OFFSET[name]),
                      log_fn=lambda _: bar.advance(task))
     seconds = time.perf_counter() - t0
     curves = [
@@ -192,7 +202,7 @@ def run(ctx: StageContext) -> None:
 
 def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
     p = ctx.section
-    torch.manual_seed(ctx.seed)
+    torch.manual_seed(_torch_seed(ctx, ctx.seed))  # the initial weights
     net = variant.net_config(NetConfig())
     loss = variant.loss_config(LossConfig(force_unit=p.force_unit))
     model = ContactFieldNet(net)

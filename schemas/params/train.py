@@ -71,6 +71,10 @@ class TrainParams(StrictModel):
         "mean of the episode's first frames before contact, which removes preload and depth baselines; recorded "
         "in the model's config.json, so evaluate and scf predict use the same (docs/robustness.md)"))
     geometry: GeometryParams = GeometryParams()
+    seed: int = Field(0, ge=0, le=99, description=(
+        "the training run's own seed: 0 is the pipeline seed's run; another value trains the same frames and "
+        "samples from other initial weights, augmentations and batch order (seed repeats: `dvc exp run -S "
+        "train.seed=1`, docs/closing-the-gap.md)"))
     threads: int = Field(1, ge=0, le=256, description=(
         "torch CPU threads of a train stage (0: torch's default, every core). The weights repeat bit for bit "
         "at a given count, so it is a param, never the scheduler's choice: `scf run` fills the cores with "

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from commands.cli import app
 from report.loop import load_loop, markdown, step_table
+from tests.conftest import write_params
 
 SPLITS = ["sim", "real_scraper", "real_crayon", "real_peeler"]
 VARIANTS = ["aligned", "sim-only", "real-only"]
@@ -51,15 +52,73 @@ def test_loop_records_steps_and_shows_the_recovery_of_sim_only_s_gap(workdir: Pa
     assert scr["f1"] == 0.5 and abs(scr["recovery"] - 0.5) < 1e-12
     assert rows[0]["real_scraper"]["aligned"]["f1"] == 0.8
     table = markdown(rows)
-    assert table[0].startswith("| step | marker RMSE (× floor) | real scrapers: sim-only F1 |")
-    assert table[3].startswith("| 1-effects | 100.0 µm (5.0×) | 0.500 [0.500, 0.500] |")
+    assert table[0].startswith("| step | training seeds | marker RMSE (× floor) | real scrapers: sim-only F1 |")
+    assert table[3].startswith("| 1-effects | 0 | 100.0 µm (5.0×) | 0.500 [0.500, 0.500] |")
+    assert "| 0.800 [0.800, 0.800] | 0.500 [0.500, 0.500] | +0.000 [+0.000, +0.000] |" in table[3]
     res = runner.invoke(app, ["loop", "show", "--markdown"])
     assert res.exit_code == 0 and "1-effects" in res.output
-    assert runner.invoke(app, ["loop", "record", "1-effects"]).exit_code == 0  # the same name replaces
+    assert runner.invoke(app, ["loop", "record", "1-effects"]).exit_code == 0  # the same name and seed replace
     assert len(load_loop(workdir / "loop.json")["steps"]) == 2
+
+
+def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_runs(workdir: Path) -> None:
+    runner = CliRunner()
+    _artifacts(workdir, sim_only_tp=2.0, rmse=3e-4)  # step 0: sim-only 0.2, aligned 0.8
+    assert runner.invoke(app, ["loop", "record", "0-baseline"]).exit_code == 0
+    _artifacts(workdir, sim_only_tp=5.0, rmse=1e-4)  # step 1 at seed 0: sim-only 0.5
+    assert runner.invoke(app, ["loop", "record", "1-effects"]).exit_code == 0
+    write_params(workdir / "params.yaml", {"train": {"seed": 1}})
+    _artifacts(workdir, sim_only_tp=7.0, rmse=1e-4)  # step 1 at seed 1: sim-only 0.7
+    res = runner.invoke(app, ["loop", "record", "1-effects"])
+    assert res.exit_code == 0 and "2 run(s) of this step" in res.output, res.output
+    steps = load_loop(workdir / "loop.json")["steps"]
+    assert [(s["name"], s["model"]["train_seed"]) for s in steps] == [("0-baseline", 0), ("1-effects", 0), ("1-effects", 1)]
+    rows = step_table(steps)
+    assert [r["seeds"] for r in rows] == [[0], [0, 1]]
+    scr = rows[1]["real_scraper"]["sim-only"]
+    assert scr["runs"] == 2 and abs(scr["f1"] - 0.6) < 1e-12 and abs(scr["recovery"] - 2 / 3) < 1e-12
+    lo, hi = scr["f1_ci"]  # the runs resampled: the interval spans the two runs' F1s, not one value
+    assert 0.5 <= lo < 0.6 < hi <= 0.7
+    assert markdown(rows)[3].startswith("| 1-effects | 0, 1 |")
 
 
 def test_a_broken_loop_file_is_one_clear_error(workdir: Path) -> None:
     (workdir / "loop.json").write_text('{"step": 1}')
     res = CliRunner().invoke(app, ["loop", "show"])
     assert res.exit_code == 2 and "loop.json: expected a loop file with a `steps` list" in res.output
+
+
+def test_loop_repeat_retrains_at_each_seed_records_the_runs_and_restores(workdir: Path, monkeypatch) -> None:
+    import pipeline.context
+    from commands import loop as loop_cmd
+    from pipeline.params import load_params
+
+    calls: list[tuple[str, int]] = []
+
+    def fake_run_stage(name: str, params_path: Path) -> list[Path]:
+        seed = load_params(params_path).train.seed
+        calls.append((name, seed))
+        if name == "evaluate":  # what the retrained sim-only scores at this seed
+            _artifacts(workdir, sim_only_tp={1: 4.0, 2: 6.0}[seed], rmse=1e-4)
+        return []
+
+    restored: list[tuple[str, ...]] = []
+    monkeypatch.setattr(pipeline.context, "run_stage", fake_run_stage)
+    monkeypatch.setattr(loop_cmd, "_checkout", restored.append)
+    runner = CliRunner()
+    res = runner.invoke(app, ["loop", "repeat", "1-effects", "--seed", "1"])
+    assert res.exit_code == 2 and "expected a step recorded in loop.json" in res.output and not calls
+    _artifacts(workdir, sim_only_tp=5.0, rmse=1e-4)
+    assert runner.invoke(app, ["loop", "record", "1-effects"]).exit_code == 0
+    res = runner.invoke(app, ["loop", "repeat", "1-effects", "--seed", "0"])
+    assert res.exit_code == 2 and "other than params.yaml's train.seed 0, found 0" in res.output
+    (workdir / "dvc.lock").write_text("schema: '2.0'\n")
+    res = runner.invoke(app, ["loop", "repeat", "1-effects", "--seed", "1", "--seed", "2"])
+    assert res.exit_code == 0, res.output
+    assert calls == [(n, s) for s in (1, 2) for n in loop_cmd.REPEAT_STAGES]
+    assert restored == [loop_cmd.REPEAT_STAGES]
+    assert load_params(workdir / "params.yaml").train.seed == 0  # the workspace's params untouched
+    steps = load_loop(workdir / "loop.json")["steps"]
+    assert [s["model"]["train_seed"] for s in steps] == [0, 1, 2]
+    f1 = step_table(steps)[0]["real_scraper"]["sim-only"]
+    assert f1["runs"] == 3 and abs(f1["f1"] - 0.5) < 1e-12  # the mean of 0.5, 0.4 and 0.6

@@ -37,3 +37,22 @@ def test_recovery_is_zero_at_the_baseline_one_at_the_target_and_half_between() -
     assert lo <= 0.5 <= hi and hi - lo < 0.2  # paired draws: the interval is narrow where the sets move together
     lo, hi = res["t"]["f1_ci"]
     assert lo <= f_target <= hi
+
+
+def test_seed_repeats_score_their_mean_and_widen_the_interval_by_the_runs_spread() -> None:
+    rng = np.random.default_rng(1)
+    episodes = np.repeat(np.arange(12), 8)
+    base = _counts(rng, episodes, 0.2)
+    good, bad = base * [1.0, 0.25, 0.25], base * [1.0, 0.6, 0.6]
+    one = compare_steps({"b": base, "r": good}, episodes, baseline="b", target="r", draws=400)
+    res = compare_steps({"b": base, "r": [good, bad], "s": [good]}, episodes, baseline="b", target="r", draws=400,
+                        changes_from={"s": "r"})
+    assert res["r"]["runs"] == 2 and res["r"]["f1"] == pytest.approx((pooled_f1(good) + pooled_f1(bad)) / 2)
+    assert res["s"]["f1"] == pytest.approx(pooled_f1(good)) and res["s"]["runs"] == 1
+    assert res["s"]["change"] == pytest.approx(pooled_f1(good) - res["r"]["f1"])
+    lo, hi = res["r"]["f1_ci"]
+    assert lo < pooled_f1(bad) + 0.01 and hi > pooled_f1(good) - 0.01  # both runs' F1s lie inside
+    width = np.diff(res["r"]["f1_ci"])[0]
+    assert width > 1.5 * np.diff(one["r"]["f1_ci"])[0]  # the runs' spread is in the interval
+    assert one["r"]["f1_ci"] == compare_steps({"b": base, "r": [good]}, episodes, baseline="b", target="r",
+                                              draws=400)["r"]["f1_ci"]  # one run: the episodes' interval alone

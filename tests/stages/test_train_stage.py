@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 from typer.testing import CliRunner
 
 from learning.pointnet2 import ContactFieldNet, NetConfig
@@ -36,7 +37,7 @@ def trained(tiny_pipeline: Path, _one_thread: None) -> Path:
     return tiny_pipeline
 
 
-def test_sim_only_then_aligned(trained: Path) -> None:
+def test_sim_only_then_aligned(trained: Path, tmp_path: Path) -> None:
     root = trained
     model_dir = root / "artifacts/models/sim-only"
     first = _sha(model_dir / "weights.pt")
@@ -48,6 +49,16 @@ def test_sim_only_then_aligned(trained: Path) -> None:
     curves = json.loads((root / "artifacts/plots/train-sim-only.json").read_text())
     assert [c["stage"] for c in curves["curves"]] == ["sim"]
 
+    # another training seed: the same frames, other weights; then the pipeline's own seed again, bit for bit
+    doc = yaml.safe_load((root / "params.yaml").read_text())
+    doc["train"]["seed"] = 1
+    seeded = tmp_path / "params-seed-1.yaml"
+    seeded.write_text(yaml.safe_dump(doc))
+    run_stage("train@sim-only", seeded, root=root)
+    other = json.loads((model_dir / "config.json").read_text())
+    ours, theirs = config["summary"]["sim"], other["summary"]["sim"]
+    assert _sha(model_dir / "weights.pt") != first and theirs["best_loss"] != ours["best_loss"]
+    assert theirs["train_frames"] == ours["train_frames"] and other["threshold"] is not None
     run_stage("train@sim-only", "params.yaml", root=root)
     assert _sha(model_dir / "weights.pt") == first, "same params and seed must give the same weights"
 
