@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 import torch
-import yaml
 from typer.testing import CliRunner
 
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.train import load_checkpoint
 from commands.cli import app
 from pipeline.context import run_stage
+from pipeline.params import params_yaml, read_yaml
 from pipeline.registry import VARIANTS
 
 @pytest.fixture(scope="module")
@@ -50,10 +50,9 @@ def test_sim_only_then_aligned(trained: Path, tmp_path: Path) -> None:
     assert [c["stage"] for c in curves["curves"]] == ["sim"]
 
     # another training seed: the same frames, other weights; then the pipeline's own seed again, bit for bit
-    doc = yaml.safe_load((root / "params.yaml").read_text())
-    doc["train"]["seed"] = 1
+    doc = read_yaml(root / "params.yaml")
     seeded = tmp_path / "params-seed-1.yaml"
-    seeded.write_text(yaml.safe_dump(doc))
+    seeded.write_text(params_yaml({**doc, "train": {**doc["train"], "seed": 1}}))
     run_stage("train@sim-only", seeded, root=root)
     other = json.loads((model_dir / "config.json").read_text())
     ours, theirs = config["summary"]["sim"], other["summary"]["sim"]
