@@ -1,6 +1,7 @@
 """Where the work runs: dask, with the scheduler chosen by SCF_DASK_ADDRESS at run time.
 
-  unset        local process pool (one worker per core; pybullet and FPS loops hold the GIL)
+  unset        local process pool (one worker per core, at most SCF_STAGE_WORKERS; one worker runs in this
+               process; pybullet and FPS loops hold the GIL)
   sync         synchronous, in this process (debugging, profiling)
   threads      local thread pool
   tcp://...    that dask.distributed cluster (workers share the repository's filesystem)
@@ -35,6 +36,20 @@ from pipeline.errors import UserError
 
 T = TypeVar("T")
 ENV = "SCF_DASK_ADDRESS"
+#: the cores a stage's local pool may use, set by `scf run` for a stage it starts beside others: one core
+#: left is one worker, and one worker runs in this process (a pool's start-up and pickling are pure cost)
+WORKERS_ENV = "SCF_STAGE_WORKERS"
+
+
+def local_workers(items: int | None = None) -> int:
+    """Workers of a local pool: one per core, at most SCF_STAGE_WORKERS and at most one per item."""
+    n = os.cpu_count() or 1
+    cap = os.environ.get(WORKERS_ENV, "").strip()
+    if cap:
+        if not cap.isdigit() or int(cap) < 1:
+            raise UserError(f"{WORKERS_ENV}: expected a whole number of workers >= 1, found {cap!r}")
+        n = min(n, int(cap))
+    return max(1, min(n, items)) if items is not None else n
 
 
 def scheduler_name() -> str:
@@ -103,8 +118,9 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
         with _TaskProgress(progress, task):
             kw: dict[str, Any] = {"scheduler": name}
             if name == "processes":
-                kw["num_workers"] = min(len(items), os.cpu_count() or 1)
-                kw["initializer"] = _worker_initializer()
+                workers = local_workers(len(items))
+                kw = {"scheduler": "processes", "num_workers": workers, "initializer": _worker_initializer()} \
+                    if workers > 1 else {"scheduler": "sync"}
             return list(dask.compute(*delayed, **kw))
 
 
@@ -170,6 +186,8 @@ def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total:
     same bytes as map_items: results never depend on where or in what order the items ran.
     """
     name = scheduler_name()
+    if name == "processes" and local_workers(total) == 1:
+        name = "sync"
     with progress_bar() as progress:
         task = progress.add_task(label, total=total)
         if name == "sync":
@@ -186,9 +204,7 @@ def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total:
             def submit(i: int, item: Any) -> Any:
                 return client.submit(_apply, fn, item, kwargs, key=f"{token}-{i}", pure=False)
         else:
-            workers = os.cpu_count() or 1
-            if total is not None:
-                workers = max(1, min(workers, total))
+            workers = local_workers(total)
             pool = _local_pool(name, workers)
             if name == "threads":
                 def submit(i: int, item: Any) -> Future:

@@ -30,8 +30,10 @@ from pathlib import Path
 
 from pipeline.errors import UserError
 from pipeline.registry import VARIANTS, get_stage, stage_names
+from pipeline.runtime import WORKERS_ENV
 
-Runner = Callable[[str], "subprocess.Popen[str]"]
+#: starts a stage: (its name, the cores its own local pool may use) -> its process
+Runner = Callable[[str, int], "subprocess.Popen[str]"]
 
 
 def usable_cores() -> int:
@@ -149,8 +151,8 @@ class _Running:
     reader: threading.Thread
 
 
-def _start(name: str, run: Runner) -> _Running:
-    proc = run(name)
+def _start(name: str, run: Runner, workers: int) -> _Running:
+    proc = run(name, workers)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout or ()), daemon=True)  # type: ignore[arg-type]
     reader.start()
@@ -165,6 +167,7 @@ def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[
     one-line summary of what is running, about once a second. Returns 0, or the exit code of the first
     stage that failed (nothing downstream of it starts)."""
     committer = _Committer(dvc, env)
+    cores = usable_cores()
     done: set[str] = set()
     running: dict[str, _Running] = {}
     failed: tuple[str, int] | None = None
@@ -173,10 +176,14 @@ def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[
         while True:
             ready = [n for n in order if n in todo and n not in done and n not in running
                      and not (graph[n] & todo) - done]
+            # the cores not taken by the stages already running, shared by those starting now: a stage
+            # started beside others maps in its own process instead of starting a pool for one core
+            starting = min(jobs - len(running), len(ready)) if failed is None else 0
+            workers = max(1, (cores - len(running)) // max(1, starting))
             while failed is None and ready and len(running) < jobs:
                 name = ready.pop(0)
                 log(f"Running stage '{name}':\n> scf run stage {name}")
-                running[name] = _start(name, run)
+                running[name] = _start(name, run, workers)
             if not running:
                 break
             time.sleep(0.05)
@@ -215,9 +222,9 @@ def scf_stage_runner(env: Mapping[str, str]) -> Runner:
     """`scf run stage NAME` (the command dvc.yaml runs) as a child process, stdout and stderr merged."""
     scf = [sys.executable, "-m", "commands.cli"]
 
-    def run(name: str) -> subprocess.Popen[str]:
+    def run(name: str, workers: int) -> subprocess.Popen[str]:
         return subprocess.Popen([*scf, "run", "stage", name], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, env=dict(env), cwd=Path.cwd())
+                                text=True, env={**env, WORKERS_ENV: str(workers)}, cwd=Path.cwd())
 
     return run
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 
 import pytest
 
+from pipeline import runtime
+from pipeline.errors import UserError
 from pipeline.runtime import iter_items, map_items
 
 
@@ -49,3 +52,21 @@ def test_a_local_cluster_streams_in_order(monkeypatch: pytest.MonkeyPatch) -> No
         monkeypatch.setenv("SCF_DASK_ADDRESS", cluster.scheduler_address)
         assert list(iter_items(_scaled, range(9), label="t", window=2, factor=3)) == [3 * x for x in range(9)]
         assert list(iter_items(_square, range(9), label="t")) == [x * x for x in range(9)]  # fresh keys per call
+
+
+
+def _pid(_: int) -> int:
+    return os.getpid()
+
+
+def test_a_stage_given_one_core_maps_in_its_own_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(runtime.ENV, "")  # the local process pool
+    monkeypatch.setenv(runtime.WORKERS_ENV, "1")
+    assert runtime.local_workers(8) == 1
+    assert map_items(_pid, [0, 1, 2], label="pids") == [os.getpid()] * 3
+    assert list(iter_items(_pid, [0, 1], label="pids", total=2)) == [os.getpid()] * 2
+    monkeypatch.setenv(runtime.WORKERS_ENV, "2")
+    assert runtime.local_workers(8) == min(2, os.cpu_count() or 1) and runtime.local_workers(1) == 1
+    monkeypatch.setenv(runtime.WORKERS_ENV, "0")
+    with pytest.raises(UserError, match="SCF_STAGE_WORKERS: expected a whole number of workers >= 1, found '0'"):
+        runtime.local_workers()

@@ -37,12 +37,13 @@ def test_registry_graph_aligned_waits_for_sim_only() -> None:
     assert {f"train@{v}" for v in ("aligned", "ncf")} <= graph["evaluate"]
 
 
-def _runner(log: Path, fail: str | None = None, seconds: float = 0.3) -> scheduler.Runner:
-    """Each stage appends its start and end time to `log`; `fail` exits 3."""
+def _runner(log: Path, fail: str | None = None, seconds: float | dict[str, float] = 0.3) -> scheduler.Runner:
+    """Each stage appends its start and end time and the cores it was given to `log`; `fail` exits 3."""
 
-    def run(name: str) -> subprocess.Popen[str]:
-        code = (f"import json, time, sys; t = time.time(); time.sleep({seconds}); "
-                f"open({str(log)!r}, 'a').write(json.dumps([{name!r}, t, time.time()]) + '\\n'); "
+    def run(name: str, workers: int) -> subprocess.Popen[str]:
+        wait = seconds[name] if isinstance(seconds, dict) else seconds
+        code = (f"import json, time, sys; t = time.time(); time.sleep({wait}); "
+                f"open({str(log)!r}, 'a').write(json.dumps([{name!r}, t, time.time(), {workers}]) + '\\n'); "
                 f"print('out of {name}'); sys.exit({3 if name == fail else 0})")
         return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
@@ -51,7 +52,18 @@ def _runner(log: Path, fail: str | None = None, seconds: float = 0.3) -> schedul
 
 
 def _spans(log: Path) -> dict[str, tuple[float, float]]:
-    return {n: (t0, t1) for n, t0, t1 in map(json.loads, log.read_text().splitlines())}
+    return {n: (t0, t1) for n, t0, t1, _ in map(json.loads, log.read_text().splitlines())}
+
+
+def test_stages_started_together_share_the_cores_and_a_lone_stage_gets_them_all(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(scheduler, "usable_cores", lambda: 4)
+    graph = {"long": set(), "short": set(), "after": {"short"}, "last": {"long", "after"}}
+    log = tmp_path / "log"
+    runner = _runner(log, seconds={"long": 1.5, "short": 0.2, "after": 0.2, "last": 0.0})
+    assert scheduler.run_parallel(set(graph), graph, list(graph), 2, runner, TRUE, {}, lambda _: None) == 0
+    workers = {n: w for n, _, _, w in map(json.loads, log.read_text().splitlines())}
+    # two at once: half each; `after` beside the one still running: what is left; `last` alone: every core
+    assert workers == {"long": 2, "short": 2, "after": 3, "last": 4}
 
 
 def test_two_at_a_time_in_dependency_order(tmp_path: Path) -> None:
