@@ -80,6 +80,10 @@ def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_
     lo, hi = scr["f1_ci"]  # the runs resampled: the interval spans the two runs' F1s, not one value
     assert 0.5 <= lo < 0.6 < hi <= 0.7
     assert markdown(rows)[3].startswith("| 1-effects | 0, 1 |")
+    from stages.report import loop_section  # the report's panel: the same table, and the runs' note
+
+    title, html = loop_section(workdir / "loop.json")
+    assert "diagnose loop" in title and "<td>0, 1</td>" in html and "resample the runs" in html
 
 
 def test_a_broken_loop_file_is_one_clear_error(workdir: Path) -> None:
