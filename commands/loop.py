@@ -17,7 +17,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from pipeline.cli import out, user_errors
+from pipeline.cli import err, out, user_errors
 from pipeline.errors import UserError
 from report.loop import (LOOP as LOOP_FILE, SPLITS, VARIANTS, grouped, load_loop as _load_loop, markdown, step_table,
                          train_seed)
@@ -103,7 +103,12 @@ def record_step(loop: Path, new: dict[str, Any]) -> int:
 
     doc = load_loop(loop)
     key = (new["name"], train_seed(new))
-    doc["steps"] = [s for s in doc["steps"] if (s["name"], train_seed(s)) != key] + [new]
+    at = [i for i, s in enumerate(doc["steps"]) if (s["name"], train_seed(s)) == key]
+    if at:  # in place: re-recording the first step keeps it the baseline
+        doc["steps"] = [s for i, s in enumerate(doc["steps"]) if i not in at[1:]]
+        doc["steps"][at[0]] = new
+    else:
+        doc["steps"].append(new)
     write_atomic(loop, dump_loop(doc))
     return sum(s["name"] == new["name"] for s in doc["steps"])
 
@@ -124,10 +129,16 @@ def loop_repeat_cmd(
     from pipeline.context import run_stage
     from pipeline.params import load_params, params_yaml
 
-    names = {s["name"] for s in load_loop(loop)["steps"]}
-    if step not in names:
-        raise UserError(f"step: expected a step recorded in {loop} ({', '.join(sorted(names)) or 'none yet'}), "
+    recorded = [s for s in load_loop(loop)["steps"] if s["name"] == step]
+    if not recorded:
+        names = sorted({s["name"] for s in load_loop(loop)["steps"]})
+        raise UserError(f"step: expected a step recorded in {loop} ({', '.join(names) or 'none yet'}), "
                         f"found {step!r}; `scf loop record {step}` first")
+    here = _state(current_step(step, "", Path.cwd()))
+    if here != _state(recorded[0]):
+        raise UserError(f"step {step}: expected the workspace in the step's state (its effects, remedies, training "
+                        f"params and diagnosis as recorded), found {here} against {_state(recorded[0])}; bring the "
+                        f"workspace back to that step first")
     params = load_params(Path("params.yaml"))
     for s in seed:
         if not 0 <= s <= 99 or s == params.train.seed:
@@ -144,9 +155,26 @@ def loop_repeat_cmd(
                     run_stage(name, path)
                 runs = record_step(loop, current_step(step, "", Path.cwd(), path))
                 out.print(f"[green]recorded[/] step {step} at train.seed {s} ({runs} runs of this step)")
-    finally:
-        if restore and Path("dvc.lock").is_file():
-            _checkout(REPEAT_STAGES)
+    except BaseException:
+        if restore and Path("dvc.lock").is_file():  # best effort: the failure itself is what the user sees
+            try:
+                _checkout(REPEAT_STAGES)
+            except UserError as exc:
+                err.print(f"[yellow]note:[/] {exc}")
+        raise
+    if not restore:
+        return
+    if Path("dvc.lock").is_file():
+        _checkout(REPEAT_STAGES)
+    else:
+        out.print(f"[yellow]note:[/] no dvc.lock: {', '.join(REPEAT_STAGES)} keep train.seed {seed[-1]}'s outputs; "
+                  f"`scf run` reruns them at params.yaml's")
+
+
+def _state(record: dict[str, Any]) -> dict[str, Any]:
+    """What makes a workspace a given step: the model's params (all but its training seed) and the diagnosis."""
+    model = {k: v for k, v in record["model"].items() if k != "train_seed"}
+    return {"model": model, "heldout_rmse": record["diagnose"]["heldout_rmse"]}
 
 
 def _checkout(stages: tuple[str, ...]) -> None:
@@ -155,7 +183,12 @@ def _checkout(stages: tuple[str, ...]) -> None:
 
     from pipeline.cli import _env, _tool
 
-    res = subprocess.run([_tool("dvc"), "checkout", "--force", *stages], capture_output=True, text=True, env=_env())
+    try:
+        res = subprocess.run([_tool("dvc"), "checkout", "--force", *stages], capture_output=True, text=True,
+                             env=_env())
+    except OSError as exc:
+        raise UserError(f"dvc checkout {' '.join(stages)}: expected dvc to run, found {exc}; `scf run` reruns "
+                        f"those stages") from None
     if res.returncode != 0:
         raise UserError(f"dvc checkout {' '.join(stages)}: expected the workspace's outputs restored, found exit "
                         f"{res.returncode}: {res.stderr.strip()[-400:]}; `scf run` reruns those stages")

@@ -52,14 +52,15 @@ def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episo
     well as the episodes'; a single run's figures are those of the episodes alone.
     """
     rng = np.random.default_rng(seed)
-    runs_rng = np.random.default_rng([seed, 1])  # a stream of its own: single runs keep their episode draws
     n_ep = len(np.unique(episodes))
     idx = rng.integers(0, n_ep, size=(draws, n_ep))
     q = [(1 - LEVEL) / 2, (1 + LEVEL) / 2]
     runs = {k: _repeats(c) for k, c in counts.items()}
-    # one run resample per run count: sets with the same seeds in the same order (steps repeated at the same
-    # training seeds) resample the same seeds together, paired as their episodes are
-    picks = {n: runs_rng.integers(0, n, size=(n, draws)) for n in sorted({len(r) for r in runs.values()}) if n > 1}
+    # one run resample per run count, each from a stream of its own (single runs keep their episode draws, and
+    # a step with another count moves no other draw): sets with the same seeds in the same order (steps
+    # repeated at the same training seeds) resample the same seeds together, paired as their episodes are
+    picks = {n: np.random.default_rng([seed, 1, n]).integers(0, n, size=(n, draws))
+             for n in {len(r) for r in runs.values()} if n > 1}
     boot: dict[str, np.ndarray] = {}
     point: dict[str, float] = {}
     for k, reps in runs.items():

@@ -149,6 +149,7 @@ class _Running:
     started: float
     output: list[str]
     reader: threading.Thread
+    workers: int  # the cores it was given
 
 
 def _start(name: str, run: Runner, workers: int) -> _Running:
@@ -156,7 +157,7 @@ def _start(name: str, run: Runner, workers: int) -> _Running:
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stdout or ()), daemon=True)  # type: ignore[arg-type]
     reader.start()
-    return _Running(proc, time.perf_counter(), lines, reader)
+    return _Running(proc, time.perf_counter(), lines, reader, workers)
 
 
 def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[str], jobs: int, run: Runner,
@@ -179,7 +180,7 @@ def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[
             # the cores not taken by the stages already running, shared by those starting now: a stage
             # started beside others maps in its own process instead of starting a pool for one core
             starting = min(jobs - len(running), len(ready)) if failed is None else 0
-            workers = max(1, (cores - len(running)) // max(1, starting))
+            workers = max(1, (cores - sum(j.workers for j in running.values())) // max(1, starting))
             while failed is None and ready and len(running) < jobs:
                 name = ready.pop(0)
                 log(f"Running stage '{name}':\n> scf run stage {name}")

@@ -57,8 +57,8 @@ def test_loop_records_steps_and_shows_the_recovery_of_sim_only_s_gap(workdir: Pa
     assert "| 0.800 [0.800, 0.800] | 0.500 [0.500, 0.500] | +0.000 [+0.000, +0.000] |" in table[3]
     res = runner.invoke(app, ["loop", "show", "--markdown"])
     assert res.exit_code == 0 and "1-effects" in res.output
-    assert runner.invoke(app, ["loop", "record", "1-effects"]).exit_code == 0  # the same name and seed replace
-    assert len(load_loop(workdir / "loop.json")["steps"]) == 2
+    assert runner.invoke(app, ["loop", "record", "0-baseline"]).exit_code == 0  # the same name and seed replace,
+    assert [s["name"] for s in load_loop(workdir / "loop.json")["steps"]] == ["0-baseline", "1-effects"]  # in place
 
 
 def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_runs(workdir: Path) -> None:
@@ -116,6 +116,10 @@ def test_loop_repeat_retrains_at_each_seed_records_the_runs_and_restores(workdir
     assert runner.invoke(app, ["loop", "record", "1-effects"]).exit_code == 0
     res = runner.invoke(app, ["loop", "repeat", "1-effects", "--seed", "0"])
     assert res.exit_code == 2 and "other than params.yaml's train.seed 0, found 0" in res.output
+    write_params(workdir / "params.yaml", {"train": {"tactile_reference": "rest"}})  # another step's state
+    res = runner.invoke(app, ["loop", "repeat", "1-effects", "--seed", "1"])
+    assert res.exit_code == 2 and "expected the workspace in the step's state" in res.output and not calls
+    write_params(workdir / "params.yaml")
     (workdir / "dvc.lock").write_text("schema: '2.0'\n")
     res = runner.invoke(app, ["loop", "repeat", "1-effects", "--seed", "1", "--seed", "2"])
     assert res.exit_code == 0, res.output

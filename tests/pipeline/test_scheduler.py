@@ -62,8 +62,8 @@ def test_stages_started_together_share_the_cores_and_a_lone_stage_gets_them_all(
     runner = _runner(log, seconds={"long": 1.5, "short": 0.2, "after": 0.2, "last": 0.0})
     assert scheduler.run_parallel(set(graph), graph, list(graph), 2, runner, TRUE, {}, lambda _: None) == 0
     workers = {n: w for n, _, _, w in map(json.loads, log.read_text().splitlines())}
-    # two at once: half each; `after` beside the one still running: what is left; `last` alone: every core
-    assert workers == {"long": 2, "short": 2, "after": 3, "last": 4}
+    # two at once: half each; `after` beside the one still running: the cores it leaves; `last` alone: all
+    assert workers == {"long": 2, "short": 2, "after": 2, "last": 4}
 
 
 def test_two_at_a_time_in_dependency_order(tmp_path: Path) -> None:
