@@ -87,9 +87,33 @@ def plan(targets: Sequence[str], force: bool, dvc: str,
     names = stage_names()
     graph = upstream(names)
     within = needed(targets, graph) if targets else set(names)
-    order = [n for n in names if n in within]
+    order = critical_order([n for n in names if n in within], graph)
     changed = set(order) if force else dvc_changed(dvc, env, order)
     return downstream_closure(changed, graph, within), graph, order
+
+
+def critical_order(names: Sequence[str], graph: Mapping[str, set[str]]) -> list[str]:
+    """`names` by the longest chain of stages that waits on each, longest first (ties in the given order).
+
+    Ready stages start in this order: the head of a long chain first, a stage little waits on when a core
+    is free anyway. In the registry's order the demo's diagnose (read by the report alone) took a core
+    beside the first trainings, and the last training ran alone at the end; started after the trainings,
+    it runs beside the last one (29 s less in a schedule of the demo's measured stage times,
+    docs/decisions.md #47)."""
+    within = set(names)
+    readers: dict[str, list[str]] = {n: [] for n in names}
+    for n in names:
+        for u in graph[n] & within:
+            readers[u].append(n)
+    chain: dict[str, int] = {}
+
+    def length(n: str) -> int:
+        if n not in chain:
+            chain[n] = 1 + max((length(r) for r in readers[n]), default=0)
+        return chain[n]
+
+    rank = {n: i for i, n in enumerate(names)}
+    return sorted(names, key=lambda n: (-length(n), rank[n]))
 
 
 def dvc_changed(dvc: str, env: Mapping[str, str], names: Sequence[str]) -> set[str]:

@@ -30,6 +30,16 @@ def test_closure_and_needs_follow_the_dag() -> None:
     assert scheduler.downstream_closure({"a"}, GRAPH, {"a", "c"}) == {"a", "c"}  # never beyond the targets
 
 
+def test_the_head_of_the_longest_chain_goes_first() -> None:
+    # e and a are both ready at once: a heads the chain a -> b -> d, e nothing; b and c tie (registry order)
+    assert scheduler.critical_order(ORDER, GRAPH) == ["a", "b", "c", "d", "e"]
+    graph = {"lone": set(), "x": set(), "y": {"x"}, "z": {"y"}}
+    assert scheduler.critical_order(["lone", "x", "y", "z"], graph) == ["x", "y", "lone", "z"]
+    order = scheduler.critical_order(stage_names(), scheduler.upstream(stage_names()))
+    assert order.index("diagnose") > order.index("train@ncf")  # only the report waits on it: it fills the tail
+    assert order.index("train@sim-only") < order.index("train@real-only")  # aligned waits on it
+
+
 def test_registry_graph_aligned_waits_for_sim_only() -> None:
     graph = scheduler.upstream(stage_names())
     assert "train@sim-only" in graph["train@aligned"]
