@@ -87,18 +87,18 @@ def loop_record_cmd(
     """Record the current artifacts as a step of the loop. A step of the same name and training seed
     (train.seed) is replaced; at another seed the run is added to the step, a seed repeat."""
     new = current_step(step, note, Path.cwd())
-    runs = record_step(loop, new)
-    steps = len(grouped(load_loop(loop)["steps"]))
+    steps = record_step(loop, new)
+    runs = sum(s["name"] == step for s in steps)
     out.print(f"[green]recorded[/] step {step} at train.seed {train_seed(new)} in {loop} ({runs} run(s) of this "
-              f"step, {steps} steps); `scf loop show` compares them")
+              f"step, {len(grouped(steps))} steps); `scf loop show` compares them")
 
 
 #: what a seed repeat reruns: the loop's two models (aligned starts from sim-only) and the evaluation
 REPEAT_STAGES = ("train@sim-only", "train@aligned", "evaluate")
 
 
-def record_step(loop: Path, new: dict[str, Any]) -> int:
-    """`new` into the loop file, replacing a record of its name and seed; returns the step's run count."""
+def record_step(loop: Path, new: dict[str, Any]) -> list[dict[str, Any]]:
+    """`new` into the loop file, replacing a record of its name and seed; returns the file's records."""
     from pipeline.files import write_atomic
 
     doc = load_loop(loop)
@@ -110,7 +110,7 @@ def record_step(loop: Path, new: dict[str, Any]) -> int:
     else:
         doc["steps"].append(new)
     write_atomic(loop, dump_loop(doc))
-    return sum(s["name"] == new["name"] for s in doc["steps"])
+    return doc["steps"]
 
 
 @loop_app.command("repeat")
@@ -129,9 +129,10 @@ def loop_repeat_cmd(
     from pipeline.context import run_stage
     from pipeline.params import load_params, params_yaml
 
-    recorded = [s for s in load_loop(loop)["steps"] if s["name"] == step]
+    records = load_loop(loop)["steps"]
+    recorded = [s for s in records if s["name"] == step]
     if not recorded:
-        names = sorted({s["name"] for s in load_loop(loop)["steps"]})
+        names = sorted({s["name"] for s in records})
         raise UserError(f"step: expected a step recorded in {loop} ({', '.join(names) or 'none yet'}), "
                         f"found {step!r}; `scf loop record {step}` first")
     here = _state(current_step(step, "", Path.cwd()))
@@ -153,7 +154,7 @@ def loop_repeat_cmd(
                 for name in REPEAT_STAGES:
                     out.print(f"[bold]{step}[/] train.seed {s}: {name}")
                     run_stage(name, path)
-                runs = record_step(loop, current_step(step, "", Path.cwd(), path))
+                runs = sum(r["name"] == step for r in record_step(loop, current_step(step, "", Path.cwd(), path)))
                 out.print(f"[green]recorded[/] step {step} at train.seed {s} ({runs} runs of this step)")
     except BaseException:
         if restore and Path("dvc.lock").is_file():  # best effort: the failure itself is what the user sees

@@ -52,6 +52,12 @@ def local_workers(items: int | None = None) -> int:
     return max(1, min(n, items)) if items is not None else n
 
 
+def _scheduler_for(items: int | None) -> str:
+    """The scheduler of a map of `items`: a local process pool of one worker is this process instead."""
+    name = scheduler_name()
+    return "sync" if name == "processes" and local_workers(items) == 1 else name
+
+
 def scheduler_name() -> str:
     addr = os.environ.get(ENV, "").strip()
     if not addr:
@@ -100,7 +106,7 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
     """fn(item, **kwargs) for every item, in parallel under the configured scheduler; results in item order."""
     if not items:
         return []
-    name = scheduler_name()
+    name = _scheduler_for(len(items))
     # keys unique to this call: a distributed scheduler treats equal keys as the same result, and would hand
     # back a previous call's item still held in its memory
     token = f"scf-item-{uuid.uuid4().hex}"
@@ -118,9 +124,7 @@ def map_items(fn: Callable[..., T], items: Sequence[Any], *, label: str, **kwarg
         with _TaskProgress(progress, task):
             kw: dict[str, Any] = {"scheduler": name}
             if name == "processes":
-                workers = local_workers(len(items))
-                kw = {"scheduler": "processes", "num_workers": workers, "initializer": _worker_initializer()} \
-                    if workers > 1 else {"scheduler": "sync"}
+                kw |= {"num_workers": local_workers(len(items)), "initializer": _worker_initializer()}
             return list(dask.compute(*delayed, **kw))
 
 
@@ -185,9 +189,7 @@ def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total:
     bounded by the window (default 4 per worker), not by the number of items. Same scheduler choice and the
     same bytes as map_items: results never depend on where or in what order the items ran.
     """
-    name = scheduler_name()
-    if name == "processes" and local_workers(total) == 1:
-        name = "sync"
+    name = _scheduler_for(total)
     with progress_bar() as progress:
         task = progress.add_task(label, total=total)
         if name == "sync":
