@@ -19,7 +19,7 @@ import numpy as np
 
 from physics.world import Recording
 from pipeline.errors import SchemaError, UserError, warn
-from pipeline.store import ArtifactWriter, check_declared_sizes, check_values, open_artifact
+from pipeline.store import ArtifactWriter, check_chunks_present, check_declared_sizes, check_values, open_artifact
 from schemas.measurement import (
     CALIBRATION,
     CALIBRATION_ATTRS,
@@ -138,6 +138,7 @@ def read_recording(directory: Path) -> Recording:
         except MeasurementError as exc:
             raise SchemaError(str(exc)) from None
         check_declared_sizes(art)
+        check_chunks_present(art)
         arrays = {}
         for k in sorted(present):
             try:
@@ -189,7 +190,7 @@ def export_recording(rec: Recording, out: Path) -> list[Path]:
     try:
         for name, spec, arrays, attrs in (("measured", MEASURED, rec.measured, rec.measured_attrs),
                                           ("calibration", CALIBRATION, rec.calibration, rec.calibration_attrs)):
-            w = ArtifactWriter(tmp / f"{name}.zarr", spec)
+            w = ArtifactWriter(tmp / f"{name}.zarr", spec, every_chunk=True)
             write_group(w, arrays, attrs)
             w.finalize({"exported_by": "scf world export"})
         write_manifest(tmp)

@@ -10,6 +10,10 @@ from pathlib import Path
 
 import pytest
 
+from pipeline.cpu import pin
+
+pin()  # before numpy or torch load (pyproject's addopts keeps zarr's pytest plugin, which imports numpy, off)
+
 REPO = Path(__file__).resolve().parent.parent
 
 # pytest-xdist's workers start with COLUMNS=80 and LINES=24 in their environment; rich reads COLUMNS once, when a

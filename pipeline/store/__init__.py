@@ -15,13 +15,20 @@ from __future__ import annotations
 from pipeline.store.hashing import content_hash
 from pipeline.store.layout import PROVENANCE_KEY, check_block_alignment, chunk_rows
 from pipeline.store.locks import LOCK_DIR, FileLock, artifact_lock
-from pipeline.store.reading import Artifact, RowReader, check_declared_sizes, iter_arrays, open_artifact
+from pipeline.store.reading import (
+    Artifact,
+    RowReader,
+    check_chunks_present,
+    check_declared_sizes,
+    iter_arrays,
+    open_artifact,
+)
 from pipeline.store.staging import TMP_PREFIX, Staging, recover
 from pipeline.store.validation import check_relations, check_values
 from pipeline.store.writing import ArtifactWriter, RowAppender
 
 __all__ = [
     "LOCK_DIR", "PROVENANCE_KEY", "TMP_PREFIX", "Artifact", "ArtifactWriter", "FileLock",
-    "RowAppender", "RowReader", "Staging", "artifact_lock", "check_block_alignment", "check_declared_sizes",
+    "RowAppender", "RowReader", "Staging", "artifact_lock", "check_block_alignment", "check_chunks_present", "check_declared_sizes",
     "check_relations", "check_values", "chunk_rows", "content_hash", "iter_arrays", "open_artifact", "recover",
 ]

@@ -3,6 +3,7 @@ forward row ranges (`RowReader`) that decode each chunk about once."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -134,6 +135,27 @@ def check_declared_sizes(art: Artifact) -> None:
     if total > MAX_DECLARED_BYTES:
         raise SchemaError(f"{art.path}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared in all, "
                           f"found {total / 2**30:.3g} GiB")
+
+
+def check_chunks_present(art: Artifact) -> None:
+    """Refuse an array whose storage lacks a chunk (a shard, where sharded) of its declared shape.
+
+    zarr reads an absent chunk as the fill value, so a deleted file would import as zeros; only an artifact
+    written with every chunk (`ArtifactWriter(every_chunk=True)`, as `scf world export` writes recordings) can
+    be held to this. The keys come from the array's own metadata (its chunk grid and key encoding).
+    """
+    for name in sorted(art.spec.arrays):
+        if name not in art:
+            continue
+        arr = art.array(name)
+        grid = [math.ceil(s / c) for s, c in zip(arr.shape, arr.shards or arr.chunks, strict=True)]
+        keys = [arr.metadata.encode_chunk_key(c) for c in itertools.product(*(range(n) for n in grid))]
+        missing = [k for k in keys if not (art.path / name / k).is_file()]
+        if missing:
+            raise SchemaError(f"{art.path}: {art.spec.name}.{name}: expected all {len(keys)} chunk files of shape "
+                              f"{tuple(arr.shape)}, found {len(missing)} missing ({name}/{missing[0]} first; zarr "
+                              "would read it as zeros: deleted, or left out by an exporter writing without zarr's "
+                              "config write_empty_chunks=True)")
 
 
 def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = True) -> Artifact:

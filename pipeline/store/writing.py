@@ -27,9 +27,12 @@ if TYPE_CHECKING:  # dask.array costs 0.5 s to import; most stages never write o
 class ArtifactWriter:
     """Writes one artifact's arrays into a fresh zarr v3 group, checking each against the schema."""
 
-    def __init__(self, path: Path, spec: ArtifactSpec) -> None:
+    def __init__(self, path: Path, spec: ArtifactSpec, every_chunk: bool = False) -> None:
         self.path = Path(path)
         self.spec = spec
+        # zarr leaves out a chunk that holds only the fill value; a file meant to be checked for deleted
+        # chunks (an exported recording, reading.check_chunks_present) writes every one
+        self._config = {"write_empty_chunks": True} if every_chunk else None
         self.group = zarr.open_group(store=str(self.path), mode="w", zarr_format=3)
         self._shapes: dict[str, tuple[int, ...]] = {}
         self._offsets: dict[str, np.ndarray] = {}
@@ -55,6 +58,7 @@ class ArtifactWriter:
             dimension_names=spec.dims,
             attributes={"units": spec.units, "description": spec.description},
             fill_value=0,
+            config=self._config,
         )
         return arr, shard
 

@@ -18,6 +18,7 @@ from pipeline.store import (
     ArtifactWriter,
     Staging,
     check_block_alignment,
+    check_chunks_present,
     chunk_rows,
     content_hash,
     open_artifact,
@@ -105,6 +106,28 @@ def test_read_validation_catches_a_tampered_artifact(tmp_path: Path) -> None:
     other = SPEC.model_copy(update={"version": 3})
     with pytest.raises(SchemaError, match="not a zarr v3 group"):
         open_artifact(tmp_path / "missing.zarr", other)
+
+
+def test_every_chunk_is_written_and_a_deleted_one_is_refused_not_read_as_zeros(tmp_path: Path) -> None:
+    def written(path: Path, every_chunk: bool) -> Path:
+        w = ArtifactWriter(path, SPEC, every_chunk=every_chunk)
+        w.write("pos", np.zeros((5, 3)))  # all fill value: zarr leaves such a chunk out unless asked
+        w.write("prob", np.full(5, 0.5))
+        w.write("label", np.arange(5))
+        w.write_ragged("item_offsets", {"item": [np.ones((1, 3))] * 5})
+        w.set_attrs(note="x")
+        w.finalize({})
+        return path
+
+    sparse = open_artifact(written(tmp_path / "sparse.zarr", every_chunk=False), SPEC)
+    with pytest.raises(SchemaError, match=r"demo\.pos: expected all 1 chunk files of shape \(5, 3\), found 1 missing"):
+        check_chunks_present(sparse)
+    full = open_artifact(written(tmp_path / "full.zarr", every_chunk=True), SPEC)
+    check_chunks_present(full)
+    np.testing.assert_array_equal(full.numpy("pos"), np.zeros((5, 3), np.float32))
+    next((tmp_path / "full.zarr" / "prob" / "c").iterdir()).unlink()
+    with pytest.raises(SchemaError, match=r"demo\.prob: expected all 1 chunk files .* \(prob/c/0 first"):
+        check_chunks_present(open_artifact(tmp_path / "full.zarr", SPEC))
 
 
 def test_chunks_and_shards_along_the_leading_axis() -> None:

@@ -99,7 +99,9 @@ def make_recording(episode_frames: Sequence[int] = (20, 20), tools: int = 2, mes
 
 
 def _put(group: zarr.Group, name: str, values: np.ndarray, dims: tuple[str, ...] | None) -> None:
-    a = group.create_array(name, shape=values.shape, dtype=values.dtype, dimension_names=dims)
+    # every chunk, as the format asks (a chunk of fill values only would be left out and refused)
+    a = group.create_array(name, shape=values.shape, dtype=values.dtype, dimension_names=dims,
+                           config={"write_empty_chunks": True})
     if values.size:
         a[...] = values
 
