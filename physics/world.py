@@ -218,7 +218,8 @@ def _measured(world: WorldConfig, tools: list[ToolGeometry], scans: list[Scan], 
 def _attrs(world: WorldConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     """The attrs of the measured and the calibration group: format, sensor, rig, reference block."""
     sensor_model = nominal_sensor_model(world.sensor_model.stiffness, world.sensor_model.normal_ratio)
-    rig = {"kind": "synthetic world", "world": world.name, "description": world.description}
+    # what a real rig's exporter would know of itself: never the world's description or its hidden effects
+    rig = {"kind": "synthetic world", "world": world.name}
     measured = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
                 "rig": rig, "category_names": list(CATEGORIES)}
     pr = world.calibration

@@ -257,3 +257,31 @@ def test_rig_errors_change_what_is_observed_never_the_physics() -> None:
                                         tp.points, tp.dense_samples, item_rng(world.seed, "world-tools", 0)))
     np.testing.assert_array_equal(clean.measured["tool_points"][0], scraper.points)  # the generator's own tool
     np.testing.assert_array_equal(rec.oracle["tool_part"][0], part_of_points(rec.measured["tool_points"][0], scraper.hulls))
+
+
+def _strings(doc: object) -> list[str]:
+    """Every key and string value in a JSON-like document, recursively."""
+    if isinstance(doc, dict):
+        return [s for k, v in doc.items() for s in (str(k), *_strings(v))]
+    if isinstance(doc, (list, tuple)):
+        return [s for v in doc for s in _strings(v)]
+    return [doc] if isinstance(doc, str) else []
+
+
+def test_a_world_recording_carries_no_answer(tiny_pipeline: Path) -> None:
+    """A synthetic world's recording holds what a real rig's would: its name and kind, never its description,
+    its hidden effects, their parameters or its gain error (read from every attribute of both groups)."""
+    world = load_world(str(REPO / "worlds" / "tiny.yaml"), REPO)
+    texts: list[str] = []
+    for name in ("measured.zarr", "calibration.zarr"):
+        group = zarr.open_group(str(tiny_pipeline / "artifacts" / "real" / name), mode="r")
+        texts += _strings({k: v for k, v in group.attrs.items() if k != "scf"})  # provenance names the world file
+        for _, arr in group.arrays():
+            texts += _strings(dict(arr.attrs))
+    joined = "\n".join(texts).lower()
+    assert world.description.lower() not in joined
+    for effect in world.hidden_effects:
+        assert effect.name.lower() not in joined, f"hidden effect {effect.name} in the recording's attributes"
+    assert "hidden" not in joined and "gain_error" not in joined
+    rig = zarr.open_group(str(tiny_pipeline / "artifacts" / "real" / "measured.zarr"), mode="r").attrs["rig"]
+    assert rig == {"kind": "synthetic world", "world": world.name}
