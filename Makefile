@@ -7,7 +7,7 @@ LOCK   := requirements.lock
 PIP_VERSION := 26.3.1
 PIP_TOOLS_VERSION := 7.6.2
 
-.PHONY: setup sysdeps browser demo test test-all bench lock clean-artifacts
+.PHONY: setup sysdeps browser demo test test-claims test-all bench lock clean-artifacts
 
 setup: sysdeps $(STAMP)
 
@@ -64,6 +64,11 @@ demo: setup
 
 test: setup browser
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -q
+
+# the slow tests that guard the docs' claims (null worlds, a slice of the sweep, the malformed-recording corpus,
+# the overfit check); .ci/run runs it after `make test`
+test-claims: setup browser
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -q -m claims
 
 test-all: setup browser
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -q -m ''

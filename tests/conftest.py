@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -77,11 +78,25 @@ SLOW_ONLY = {
 }
 
 
+# The claims suite (`make test-claims`, run by .ci/run after `make test`): the slow tests that guard what the docs
+# claim. Every slow test but the planted-effect sweep, of which a fixed slice (by a hash of the test's id, so it
+# does not depend on collection order) stands for the whole; `make test-all` runs the whole.
+CLAIMS_SWEEP_SLICE = 4  # one sweep case in CLAIMS_SWEEP_SLICE
+
+
+def _claims(item: pytest.Item) -> bool:
+    if item.path.name == "test_sweep.py":
+        return zlib.crc32(item.nodeid.encode()) % CLAIMS_SWEEP_SLICE == 0
+    return True
+
+
 @pytest.hookimpl(tryfirst=True)  # before the mark plugin deselects by -m
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         if item.nodeid in SLOW_ONLY:
             item.add_marker(pytest.mark.slow)
+        if item.get_closest_marker("slow") is not None and _claims(item):
+            item.add_marker(pytest.mark.claims)
 
 
 @pytest.fixture(autouse=True)
