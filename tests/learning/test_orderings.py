@@ -48,7 +48,8 @@ def test_an_error_metric_is_better_when_lower() -> None:
 
 def test_equal_models_are_non_inferior_but_not_better() -> None:
     assert _test("good", "good2", ">=")["verdict"] == "holds"
-    assert _test("good", "good2", ">")["verdict"] == "fails" or _test("good2", "good", ">")["verdict"] == "fails"
+    # neither direction: one of the two would fail whatever the scores (their one-sided p's sum to at least 1)
+    assert _test("good", "good2", ">")["verdict"] == "fails" and _test("good2", "good", ">")["verdict"] == "fails"
 
 
 def test_twice_is_required_for_much_better() -> None:
