@@ -873,9 +873,23 @@ stages:
     cmd: scf run stage report
     deps:
       - learning/__init__.py
+      - learning/data.py
+      - learning/evaluation.py
+      - learning/kernels.py
       - learning/loop.py
+      - learning/losses.py
       - learning/metrics.py
+      - learning/ops.py
+      - learning/orderings.py
+      - learning/pointnet2.py
+      - learning/predict.py
+      - learning/samples.py
+      - learning/train.py
+      - learning/variants.py
       - physics/__init__.py
+      - physics/environment.py
+      - physics/labels.py
+      - physics/pads.py
       - physics/rotations.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -894,18 +908,28 @@ stages:
       - report/__init__.py
       - report/fields_view.py
       - report/figures.py
+      - report/frame_svg.py
+      - report/headline.py
       - report/html.py
       - report/loop.py
       - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/evaluation.py
       - schemas/fields.py
+      - schemas/measurement.py
+      - schemas/oracle.py
+      - schemas/params/labels.py
+      - schemas/params/train.py
+      - schemas/real.py
+      - schemas/variants.py
       - stages/__init__.py
       - stages/report.py
       - loop.json
       - artifacts/eval/metrics.json
       - artifacts/eval/tables.md
+      - artifacts/eval/frames.zarr
       - artifacts/eval/views
       - artifacts/real/calibration.json
       - artifacts/diagnose/diagnose.json
@@ -913,6 +937,9 @@ stages:
       - artifacts/fields/measured.zarr
       - artifacts/semantic/metrics.json
       - artifacts/crayon_side/metrics.json
+      - artifacts/real/measured.zarr
+      - artifacts/real/oracle.zarr
+      - artifacts/real/labels.zarr
       - artifacts/plots/train-aligned.json
       - artifacts/plots/train-sim-only.json
       - artifacts/plots/train-real-only.json
@@ -921,7 +948,16 @@ stages:
       - artifacts/plots/train-bce.json
       - artifacts/plots/train-tactile-2d.json
       - artifacts/plots/train-ncf.json
+      - artifacts/models/aligned
+      - artifacts/models/sim-only
+      - artifacts/models/real-only
+      - artifacts/models/no-tactile
+      - artifacts/models/no-prob
+      - artifacts/models/bce
+      - artifacts/models/tactile-2d
+      - artifacts/models/ncf
     params:
       - seed
+      - train
     outs:
       - artifacts/report/index.html

@@ -79,3 +79,27 @@ def judge_ordering(o: Ordering, scores: Mapping[str, FrameScores], episode: np.n
         holds = math.isfinite(p) and p < alpha and (o.strength == ">" or ratio >= 2.0)
     return {**row, "better_value": b, "worse_value": w, "effect": effect, "effect_lo": lo, "effect_hi": hi, "p": p,
             "ratio": ratio, "verdict": "holds" if holds else "fails"}
+
+
+@dataclass(frozen=True)
+class SeedCell:
+    """One variant's row of a seed table: aggregate F1 and force MSE (N², on the seed's rig); None where the seed
+    prints N/A (no probability head: no F1; NCF: no force)."""
+
+    f1: float | None
+    force_mse: float | None
+
+
+#: The seed's Table I (sim, "Ours" is its sim-only model) and Table II (real scrapers, real crayons), by this
+#: pipeline's variant names; a variant a table does not list is absent (the seed did not report it there).
+SEED_TABLES: dict[str, dict[str, SeedCell]] = {
+    "sim": {"sim-only": SeedCell(0.587, 0.0147), "no-tactile": SeedCell(0.539, 0.0146),
+            "tactile-2d": SeedCell(0.531, 0.0147), "bce": SeedCell(0.123, 0.0146), "no-prob": SeedCell(None, 0.0158),
+            "ncf": SeedCell(0.043, None)},
+    "real_scraper": {"aligned": SeedCell(0.534, 0.0254), "sim-only": SeedCell(0.002, 0.0435),
+                     "real-only": SeedCell(0.458, 0.0221), "no-tactile": SeedCell(0.411, 0.0432),
+                     "no-prob": SeedCell(None, 0.0377)},
+    "real_crayon": {"aligned": SeedCell(0.657, 0.0085), "sim-only": SeedCell(0.008, 0.0284),
+                    "real-only": SeedCell(0.614, 0.0106), "no-tactile": SeedCell(0.552, 0.0115),
+                    "no-prob": SeedCell(None, 0.0089)},
+}

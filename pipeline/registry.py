@@ -258,14 +258,15 @@ STAGES: tuple[Stage, ...] = (
     Stage(
         name="report",
         module="stages.report",
-        sections=(),
-        inputs=("eval_metrics", "eval_tables", "eval_views", "calibration", "diagnose", "diagnose_plots",
-                "fields_measured", "semantic_metrics", "crayon_side_metrics"),
+        sections=("train",),  # the environment points of the first screen's frame, predicted as evaluate does
+        inputs=("eval_metrics", "eval_tables", "eval_frames", "eval_views", "calibration", "diagnose", "diagnose_plots",
+                "fields_measured", "semantic_metrics", "crayon_side_metrics", "measured", "oracle", "real_labels"),
         outputs=("report",),
-        description="one offline HTML page: tables, curves, views, the SCField episode, semantic mIoU, crayon side, "
-                    "calibration, diagnose, the diagnose loop's steps",
+        description="one offline HTML page that opens with the answer (headline vs the paper, a real frame by aligned "
+                    "and sim-only, the diagnosis, the next command), then results, failures, diagnose and the loop, "
+                    "the SCField and semantic field, calibration, the full tables",
         extra_deps=("loop.json",),  # `scf loop record` writes it; the report draws its steps
-        every_variant=("curves",),
+        every_variant=("curves", "model"),  # model: aligned and sim-only predict the first screen's frame
     ),
 )
 

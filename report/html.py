@@ -1,16 +1,25 @@
 """Offline HTML: figure fragments, standalone pages and the report page, plus a tiny markdown converter.
 
 Every page embeds plotly.js inline once and references no external URL, so it works offline; div ids
-derive from the figure's content, so the same figures give the same bytes.
+derive from the figure's content, so the same figures give the same bytes. A standalone page (the evaluate
+and diagnose stages' views) carries plotly.js as it is; the report page carries it gzip'd and base64'd (the
+page stays under 3 MB) and draws its figures from JSON specs once a small loader has unpacked it.
 """
 
 from __future__ import annotations
 
+import base64
+import functools
+import gzip
 import hashlib
 import html
+import json
+import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass
 
+import numpy as np
 import plotly.graph_objects as go
 
 #: plotly config for every figure: no "Produced with Plotly" link (an external href) in the modebar
@@ -76,22 +85,151 @@ def standalone_html(fig: go.Figure, title: str) -> str:
     return _page(title, figure_div(fig))
 
 
-def render_report(
-    title: str, sections: Iterable[tuple[str, str]], tables_markdown: str | None = None
-) -> str:
-    """One self-contained page: plotly.js inline once in <head>, the markdown tables (GitHub pipe tables,
-    with headings and paragraphs around them) as a first "Tables" section of real <table>s, then each
-    (heading, html_fragment) as a <section> with an <h2>. Fragments are inserted as they are (HTML)."""
-    parts = []
-    if tables_markdown:
-        parts.append(_section("Tables", markdown_to_html(tables_markdown), "tables"))
-    for k, (heading, fragment) in enumerate(sections):
-        parts.append(_section(heading, fragment, f"section-{k}"))
-    return _page(title, "\n".join(parts))
+#: the report page's own style: a compact first screen (the answer) in a grid, a one-line table of contents
+_REPORT_CSS = """
+h1 { font-size: 1.45em; margin: .2em 0 .1em; }
+nav#toc { position: sticky; top: 0; background: #fff; z-index: 10; padding: .25em 0; border-bottom: 1px solid #eee;
+          font-size: .92em; }
+nav#toc a { margin-right: 1.1em; text-decoration: none; color: #1a5fb4; white-space: nowrap; }
+#answer { display: grid; grid-template-columns: auto 1fr; gap: .2em 1.6em; align-items: start; }
+#answer h2 { font-size: 1.05em; border: none; margin: .5em 0 .2em; padding: 0; }
+#answer .frame { grid-column: 1 / span 2; }
+#answer p, #answer ul { margin: .25em 0; font-size: .9em; }
+table.headline { font-size: .82em; margin: .2em 0; }
+table.headline th, table.headline td { padding: .12em .4em; }
+table.headline td.paper, table.headline th.paper { color: #777; font-style: italic; }
+table.headline td.best { font-weight: bold; }
+ul.orderings { list-style: none; padding: 0; }
+ul.orderings li { margin: .05em 0; }
+.holds { color: #1b7f3b; font-weight: bold; } .fails { color: #b42318; font-weight: bold; }
+.next code { font-size: 1.05em; background: #eef3fb; }
+p.question { color: #555; font-style: italic; margin-top: -.4em; }
+details { margin: .4em 0; } details > summary { cursor: pointer; color: #1a5fb4; }
+details > summary h3 { display: inline; font-size: 1em; }
+.plotly-figure .no-plotly { color: #777; font-style: italic; }
+svg { max-width: 100%; height: auto; }
+"""
+
+#: the page's loader: unpacks the gzip'd plotly.js (DecompressionStream: Chrome 80, Firefox 113, Safari 16.4),
+#: runs it, then draws every figure spec in document order; a spec inside a closed <details> waits until it opens
+#: (3-D scenes cost a WebGL context and a second each). data-plotly on <html> says how it went (tests read it).
+_LOADER = """(function(){
+var root=document.documentElement;
+function say(m){root.setAttribute('data-plotly',m);}
+function draw(s){if(s.getAttribute('data-drawn'))return;s.setAttribute('data-drawn','1');
+var f=JSON.parse(s.textContent),gd=document.getElementById(s.getAttribute('data-target'));
+Plotly.newPlot(gd,f.data,f.layout,f.config).then(function(){if(f.frames)return Plotly.addFrames(gd,f.frames);});}
+function drawAll(){var specs=document.querySelectorAll('script.plotly-spec');
+for(var i=0;i<specs.length;i++){(function(s){var d=s.closest('details');
+if(d&&!d.open){d.addEventListener('toggle',function(){if(d.open)draw(s);});}else{draw(s);}})(specs[i]);}
+say('ready');root.setAttribute('data-plotly-ms',String(Math.round(performance.now())));}
+try{var b=atob(document.getElementById('plotly-gz').textContent),u=new Uint8Array(b.length);
+for(var i=0;i<b.length;i++)u[i]=b.charCodeAt(i);
+new Response(new Blob([u]).stream().pipeThrough(new DecompressionStream('gzip'))).text().then(function(js){
+var el=document.createElement('script');el.textContent=js;document.head.appendChild(el);drawAll();},
+function(e){say('failed');throw e;});}
+catch(e){say('unsupported');var n=document.querySelectorAll('.plotly-figure');
+for(var k=0;k<n.length;k++)n[k].insertAdjacentHTML('afterbegin','<p class="no-plotly">This browser cannot unpack the '
++'interactive figure (it needs DecompressionStream); the tables and static views stand on their own.</p>');}
+})();"""
 
 
-def _section(heading: str, fragment: str, sid: str) -> str:
-    return f'<section id="{sid}">\n<h2>{html.escape(heading)}</h2>\n{fragment}\n</section>'
+@functools.cache
+def plotly_js_gzip_b64() -> str:
+    """plotly.js gzip'd (mtime 0: the same bytes every time) in base64: 1.96 MB in the page instead of 4.8 MB."""
+    return base64.b64encode(gzip.compress(plotly_js().encode(), compresslevel=9, mtime=0)).decode("ascii")
+
+
+#: significant digits a figure's plain float lists keep in the report (a 1400-px screen resolves about 3)
+DIGITS = 6
+
+
+def _lighten(node: object) -> object:
+    """A figure spec as the report ships it: float64 typed arrays as float32 (7 digits), plain float lists at DIGITS
+    significant digits; the same picture at about half the bytes."""
+    if isinstance(node, dict):
+        if node.get("dtype") == "f8" and isinstance(node.get("bdata"), str):
+            a = np.frombuffer(base64.b64decode(node["bdata"]), dtype="<f8").astype("<f4")
+            return {**node, "dtype": "f4", "bdata": base64.b64encode(a.tobytes()).decode("ascii")}
+        return {k: _lighten(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_lighten(v) for v in node]
+    if isinstance(node, float) and math.isfinite(node):
+        return float(f"{node:.{DIGITS}g}")
+    return node
+
+
+def _used_template(spec: dict) -> None:
+    """Keep the template's defaults only for the trace types the figure draws (a template holds every type's)."""
+    used = {t.get("type", "scatter") for t in spec.get("data", [])}
+    for fr in spec.get("frames", []):
+        used |= {t.get("type", "scatter") for t in fr.get("data", [])}
+    data = spec.get("layout", {}).get("template", {}).get("data")
+    if isinstance(data, dict):
+        spec["layout"]["template"]["data"] = {k: v for k, v in data.items() if k in used}
+
+
+def report_figure(fig: go.Figure, div_id: str | None = None) -> str:
+    """A figure the report page's loader draws: an empty graph div and the figure (data, layout, frames, config)
+    as JSON in a non-executed <script>; nothing runs before plotly.js is unpacked. Put it inside a closed
+    <details> to draw it only when the reader opens it."""
+    div_id = div_id or _div_id(fig)
+    spec = json.loads(fig.to_json())
+    _used_template(spec)
+    spec = _lighten(spec)
+    spec["config"] = PLOTLY_CONFIG
+    height = int(fig.layout.height) if fig.layout.height else 500
+    text = json.dumps(spec, separators=(",", ":"), sort_keys=True).replace("</", "<\\/")  # no </script> inside
+    return (f'<div class="plotly-figure"><div id="{div_id}" class="plotly-graph-div" style="height:{height}px;'
+            f' width:100%;"></div><script type="application/json" class="plotly-spec" data-target="{div_id}">{text}'
+            "</script></div>")
+
+
+@dataclass(frozen=True)
+class Chapter:
+    """One part of the report, answering one question: an id (its anchor in the table of contents), a title, the
+    question in a line, and its sections (heading, HTML fragment); folded: each section in a closed <details>."""
+
+    cid: str
+    title: str
+    question: str
+    sections: tuple[tuple[str, str], ...]
+    folded: bool = False
+
+
+def render_report(title: str, first_screen: str, chapters: Sequence[Chapter]) -> str:
+    """One self-contained page: the title, a one-line table of contents of the chapters, the first screen (the
+    answer, static HTML: it shows before any script runs), then each chapter as a <section> with its sections;
+    plotly.js once, gzip'd, unpacked by the loader at the end of <body>, which then draws the report_figure specs."""
+    t = html.escape(title)
+    toc = "".join(f'<a href="#{c.cid}">{k}. {html.escape(c.title)}</a>' for k, c in enumerate(chapters, start=1))
+    body = [f'<nav id="toc"><a href="#answer">The answer</a>{toc}</nav>', f'<section id="answer">{first_screen}</section>']
+    for c in chapters:
+        parts = []
+        for k, (heading, fragment) in enumerate(c.sections):
+            sid = f"{c.cid}-{k}"
+            parts.append(f'<details id="{sid}"><summary><h3>{html.escape(heading)}</h3></summary>\n{fragment}\n</details>'
+                         if c.folded else f'<div class="part" id="{sid}"><h3>{html.escape(heading)}</h3>\n{fragment}</div>')
+        body.append(f'<section id="{c.cid}" class="chapter">\n<h2>{html.escape(c.title)}</h2>\n'
+                    f'<p class="question">{html.escape(c.question)}</p>\n' + "\n".join(parts) + "\n</section>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>{t}</title>\n"
+            f"<style>{_CSS}{_REPORT_CSS}</style>\n</head>\n<body>\n<h1>{t}</h1>\n" + "\n".join(body)
+            + f'\n<script type="application/octet-stream" id="plotly-gz">{plotly_js_gzip_b64()}</script>\n'
+            f"<script>{_LOADER}</script>\n</body>\n</html>\n")
+
+
+def folded_markdown(md: str) -> list[tuple[str, str]]:
+    """Sections (heading, HTML) of a markdown document cut at its `###` headings (the evaluate stage's tables.md:
+    one per table), the text before the first as a section of its own ("About these tables")."""
+    blocks: list[tuple[str, list[str]]] = [("About these tables", [])]
+    for line in md.splitlines():
+        m = re.match(r"^###\s+(.*?)\s*#*\s*$", line.strip())
+        if m:
+            blocks.append((m.group(1), []))
+        else:
+            blocks[-1][1].append(line)
+    return [(h, markdown_to_html("\n".join(lines))) for h, lines in blocks if any(s.strip() for s in lines)]
 
 
 _SEP_CELL = re.compile(r"^\s*:?-{1,}:?\s*$")

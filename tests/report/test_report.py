@@ -3,6 +3,9 @@ correlation, markdown tables, figures and the one offline page."""
 
 from __future__ import annotations
 
+import base64
+import gzip
+import json
 import math
 import re
 
@@ -242,40 +245,80 @@ def _no_external_refs(page: str) -> None:
     assert re.search(r"<script[^>]*\bsrc=", low) is None
 
 
+FIRST = '<p id="the-answer">42</p>'
+
+
 @pytest.fixture(scope="module")
 def page() -> str:
     pts, c, f = _frame()
     ref = np.random.default_rng(0).normal(size=(10, 3))
-    sections = [
-        ("Torque vs tactile wrench", H.figure_div(F.torque_figure({"aligned": (ref * 1.1, ref)}))),
-        ("Scraper frame 0", H.figure_div(F.contact_view(pts, c, f, c, f, "scraper"))),
-        ("Curves", H.figure_div(F.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0,
-                                                              "val_loss": 1.2}]}))),
-        ("Diagnose", "<p>not yet</p>"),
+    chapters = [
+        H.Chapter("results", "Results", "Does it work?", (
+            ("Torque vs tactile wrench", H.report_figure(F.torque_figure({"aligned": (ref * 1.1, ref)}))),
+            ("Scraper frame 0", H.report_figure(F.contact_view(pts, c, f, c, f, "scraper"))))),
+        H.Chapter("diagnosis", "Diagnosis <&>", "What is missing?", (
+            ("Curves", H.report_figure(F.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0,
+                                                                     "val_loss": 1.2}]}))),
+            ("Diagnose", "<p>not yet</p>"))),
+        H.Chapter("tables", "Tables", "All of it.", tuple(H.folded_markdown(
+            "Intro.\n\n" + TABLES_MD.replace("# Sim test", "### Sim test").replace("## Real", "### Real"))), folded=True),
     ]  # fmt: skip
-    return H.render_report("SCF <report>", sections, TABLES_MD)
+    return H.render_report("SCF <report>", FIRST, chapters)
 
 
 def test_render_report_structure(page: str) -> None:
     assert page.startswith("<!DOCTYPE html>")
     assert "<title>SCF &lt;report&gt;</title>" in page
-    assert page.count("<section") == 5  # tables + 4
-    for h in ("Tables", "Torque vs tactile wrench", "Scraper frame 0", "Curves", "Diagnose"):
-        assert f"<h2>{h}</h2>" in page
+    # the table of contents names every chapter, in order, and each target exists
+    toc = page[page.index('<nav id="toc">') : page.index("</nav>")]
+    assert re.findall(r'href="#([^"]+)"', toc) == ["answer", "results", "diagnosis", "tables"]
+    for target in ("answer", "results", "diagnosis", "tables"):
+        assert page.count(f'id="{target}"') == 1
+    assert "2. Diagnosis &lt;&amp;&gt;</a>" in toc and "<h2>Diagnosis &lt;&amp;&gt;</h2>" in page
+    # the answer comes first, before every chapter
+    assert page.index(FIRST) < page.index('<section id="results"')
+    for h in ("Torque vs tactile wrench", "Scraper frame 0", "Curves", "Diagnose"):
+        assert f"<h3>{h}</h3>" in page
+    # a folded chapter: one closed <details> per table section, the text before the first table its own
+    assert page.count("<details") == 3 and "<summary><h3>About these tables</h3></summary>\n<p>Intro.</p>" in page
+    assert "<summary><h3>Sim test</h3></summary>" in page and "<summary><h3>Real</h3></summary>" in page
     assert page.count("<table>") == 2
     assert page.count('class="plotly-graph-div"') == 3
 
 
-def test_render_report_embeds_plotly_once_in_head(page: str) -> None:
+def test_render_report_embeds_plotly_once_gzipped(page: str) -> None:
     bundle = H.plotly_js()
-    assert page.count(bundle) == 1
-    assert page.count(bundle[:200]) == 1
-    assert page.index(bundle) < page.index("</head>")
-    assert page.count("<script") == 1 + 3  # the bundle + one newPlot per figure
+    assert bundle[:200] not in page  # not as it is: 4.8 MB
+    payload = re.findall(r'<script type="application/octet-stream" id="plotly-gz">([^<]*)</script>', page)
+    assert len(payload) == 1 and gzip.decompress(base64.b64decode(payload[0])).decode() == bundle
+    assert len(page) < 0.45 * len(bundle)
+    # the bundle, the loader, one non-executed spec per figure; the content before the bundle
+    assert page.count("<script") == 2 + 3
+    assert page.count('<script type="application/json" class="plotly-spec"') == 3
+    assert page.index("</section>") < page.index('id="plotly-gz"') < page.index("</body>")
 
 
-def test_render_report_has_no_external_references(page: str) -> None:
-    _no_external_refs(page)
+def test_report_figure_spec_is_light_json_and_deterministic() -> None:
+    pts, c, f = _frame()
+    fig = F.contact_view(pts, c, f, c, f, "x </script> y")
+    a, b = H.report_figure(fig), H.report_figure(fig)
+    assert a == b and 'id="fig-' in a and H.report_figure(fig, div_id="mine").count('id="mine"') == 1
+    text = re.search(r'class="plotly-spec" data-target="[^"]+">(.*)</script></div>$', a, re.S)[1]
+    assert "</script" not in text  # escaped inside the JSON
+    spec = json.loads(text)
+    assert spec["config"] == H.PLOTLY_CONFIG and spec["layout"]["height"] == 560
+    marker = spec["data"][0]
+    assert marker["type"] == "scatter3d" and marker["marker"]["color"]["dtype"] == "f4"  # float64 shipped as float32
+    np.testing.assert_allclose(np.frombuffer(base64.b64decode(marker["marker"]["color"]["bdata"]), "<f4"), c, rtol=1e-6)
+    assert set(spec["layout"]["template"]["data"]) <= {"scatter3d", "cone"}  # the template's other types dropped
+    assert len(a) < 0.6 * len(fig.to_json())
+
+
+def test_folded_markdown_cuts_at_table_headings() -> None:
+    got = H.folded_markdown("intro text\n\n### A\n\n| x |\n|---|\n| 1 |\n\n### B\n\nnothing\n")
+    assert [h for h, _ in got] == ["About these tables", "A", "B"]
+    assert got[1][1].count("<table>") == 1 and got[2][1] == "<p>nothing</p>"
+    assert [h for h, _ in H.folded_markdown("### only\n| x |\n|---|\n")] == ["only"]
 
 
 def test_standalone_html_is_offline(page: str) -> None:
