@@ -8,6 +8,7 @@ scraper's blade is seen flat and its edge on the table; z is up, one scale for e
 
 from __future__ import annotations
 
+import base64
 import html
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -139,6 +140,14 @@ def frame_svg(points: np.ndarray, panels: Sequence[Panel], *, table_z: float | N
     return "".join(parts)
 
 
+def _values(v: object) -> np.ndarray:
+    """A trace's array as read back from plotly JSON: a list (None: NaN) or a typed array {dtype, bdata[, shape]}."""
+    if isinstance(v, dict) and "bdata" in v:
+        a = np.frombuffer(base64.b64decode(v["bdata"]), dtype=np.dtype(v["dtype"])).astype(np.float64)
+        return a.reshape([int(n) for n in str(v["shape"]).split(",")]) if v.get("shape") else a
+    return np.array([np.nan if x is None else x for x in (v or ())], dtype=np.float64)
+
+
 def panels_of_contact_view(fig: object) -> tuple[np.ndarray, list[Panel]]:
     """(points, [prediction, ground truth]) of a figures.contact_view figure (a go.Figure, e.g. the evaluate
     stage's view read back from JSON): each scene's marker trace gives c, its line trace the arrows."""
@@ -151,16 +160,14 @@ def panels_of_contact_view(fig: object) -> tuple[np.ndarray, list[Panel]]:
     for k, scene in enumerate(("scene", "scene2")):
         traces = [t for t in fig.data if isinstance(t, go.Scatter3d) and (t.scene or "scene") == scene]
         markers = next(t for t in traces if t.mode == "markers")
-        xyz = np.c_[np.asarray(markers.x, float), np.asarray(markers.y, float), np.asarray(markers.z, float)]
+        xyz = np.c_[_values(markers.x), _values(markers.y), _values(markers.z)]
         points = xyz if points is None else points
         arrows = np.zeros((0, 2, 3))
         for t in traces:
             if t.mode == "lines":
-                seg = np.c_[[np.nan if s is None else s for s in t.x], [np.nan if s is None else s for s in t.y],
-                            [np.nan if s is None else s for s in t.z]].astype(float)
+                seg = np.c_[_values(t.x), _values(t.y), _values(t.z)]
                 arrows = seg.reshape(-1, 3, 3)[:, :2]  # point, tip, the None break
-        panels.append(Panel(titles[k] if k < len(titles) else scene, np.asarray(markers.customdata, float).reshape(-1),
-                            arrows))
+        panels.append(Panel(titles[k] if k < len(titles) else scene, _values(markers.customdata).reshape(-1), arrows))
     if points is None:
         raise ValueError("not a contact view: no 3-D marker trace")
     return points, panels

@@ -93,9 +93,10 @@ nav#toc { position: sticky; top: 0; background: #fff; z-index: 10; padding: .25e
 nav#toc a { margin-right: 1.1em; text-decoration: none; color: #1a5fb4; white-space: nowrap; }
 #answer { display: grid; grid-template-columns: auto 1fr; gap: .2em 1.6em; align-items: start; }
 #answer h2 { font-size: 1.05em; border: none; margin: .5em 0 .2em; padding: 0; }
+#answer .results { width: min-content; }  /* the notes wrap to the table's width, the verdicts take the rest */
 #answer .frame { grid-column: 1 / span 2; }
 #answer p, #answer ul { margin: .25em 0; font-size: .9em; }
-table.headline { font-size: .82em; margin: .2em 0; }
+table.headline { font-size: .82em; margin: .2em 0; white-space: nowrap; }
 table.headline th, table.headline td { padding: .12em .4em; }
 table.headline td.paper, table.headline th.paper { color: #777; font-style: italic; }
 table.headline td.best { font-weight: bold; }
@@ -111,7 +112,7 @@ svg { max-width: 100%; height: auto; }
 """
 
 #: the page's loader: unpacks the gzip'd plotly.js (DecompressionStream: Chrome 80, Firefox 113, Safari 16.4),
-#: runs it, then draws every figure spec in document order; a spec inside a closed <details> waits until it opens
+#: runs it (and drops the element: the DOM keeps no 4.8 MB text), then draws every figure spec in document order; a spec inside a closed <details> waits until it opens
 #: (3-D scenes cost a WebGL context and a second each). data-plotly on <html> says how it went (tests read it).
 _LOADER = """(function(){
 var root=document.documentElement;
@@ -126,7 +127,7 @@ say('ready');root.setAttribute('data-plotly-ms',String(Math.round(performance.no
 try{var b=atob(document.getElementById('plotly-gz').textContent),u=new Uint8Array(b.length);
 for(var i=0;i<b.length;i++)u[i]=b.charCodeAt(i);
 new Response(new Blob([u]).stream().pipeThrough(new DecompressionStream('gzip'))).text().then(function(js){
-var el=document.createElement('script');el.textContent=js;document.head.appendChild(el);drawAll();},
+var el=document.createElement('script');el.textContent=js;document.head.appendChild(el);el.remove();drawAll();},
 function(e){say('failed');throw e;});}
 catch(e){say('unsupported');var n=document.querySelectorAll('.plotly-figure');
 for(var k=0;k<n.length;k++)n[k].insertAdjacentHTML('afterbegin','<p class="no-plotly">This browser cannot unpack the '

@@ -1,6 +1,9 @@
-"""The report page in a real browser: Debian's headless Chromium loads a page built by render_report
-(a table, a 3-D contact view, training curves) from file://, offline, with no console errors; the tables
-and the rendered plotly graphs are in the DOM; a screenshot is saved.
+"""The report page in a real browser, as a reader sees it: Debian's headless Chromium loads a page built by
+render_report from file://, offline, in a 1400 x 900 window. The first screen must hold the whole headline table
+(with the paper's values) and the whole side-by-side frame: a probe script measures their boxes once the page is
+parsed and writes them into the DOM Chromium dumps (tests/stages/test_train_stage.py runs the same check on the
+report of the pipeline's stage). Every table-of-contents entry must lead to a section, plotly.js must unpack and
+draw every figure (the probe opens the folded ones) with no console error; a screenshot is saved.
 
 Console errors: Chromium (--enable-logging=stderr) logs every console message as an `INFO:CONSOLE`
 line whatever its level, so levels cannot be told apart from stderr alone. The test therefore injects a
@@ -27,6 +30,8 @@ import numpy as np
 import pytest
 
 from report import figures as F
+from report import frame_svg as S
+from report import headline
 from report import html as H
 
 SKIP_MESSAGE = "Chromium is not installed: run `apt-get install -y chromium` (make setup does this as root)"
@@ -98,11 +103,85 @@ def _with_probe(page: str) -> str:
     return page[:head] + PROBE + page[head:]
 
 
+#: the first screen a researcher sees (the acceptance's size)
+SCREEN = (1400, 900)
+#: records, once the page is parsed (the first screen is static HTML: no script draws it), the viewport, the boxes
+#: of the headline table, its paper cells and the side-by-side frame, and each table-of-contents target. The boxes
+#: are the 1400 x 900 screen's: the page's flow depends on the width alone (no vh units), and --dump-dom gives the
+#: page a 1400-wide viewport whose height is the window's less Chromium's frame (757 px here)
+LAYOUT_PROBE = (
+    "<script>document.addEventListener('DOMContentLoaded',function(){"
+    "function box(e){if(!e)return null;var b=e.getBoundingClientRect();"
+    "return {top:b.top,left:b.left,bottom:b.bottom,right:b.right,width:b.width,height:b.height};}"
+    "var paper=document.querySelectorAll('#headline-table td.paper');"
+    "var out={w:window.innerWidth,h:window.innerHeight,"
+    "headline:box(document.getElementById('headline-table')),frame:box(document.getElementById('first-frame-svg')),"
+    "paper:[].map.call(paper,function(td){return {text:td.textContent,bottom:box(td).bottom,right:box(td).right};}),"
+    "toc:[].map.call(document.querySelectorAll('nav#toc a'),function(a){var id=a.getAttribute('href').slice(1),"
+    "t=document.getElementById(id);return {id:id,height:t?box(t).height:-1};})};"
+    "document.documentElement.setAttribute('data-layout',JSON.stringify(out));});</script>"
+)
+#: opens every <details> once the page is parsed, so the loader draws every figure (the folded 3-D ones too)
+UNFOLD_PROBE = ("<script>document.addEventListener('DOMContentLoaded',function(){"
+                "[].forEach.call(document.querySelectorAll('details'),function(d){d.open=true;});});</script>")
+
+
+def render_first_screen(exe: str, tmp: Path, page: str, name: str = "page", shot: bool = True,
+                        unfold: bool = True) -> tuple[dict, str]:
+    """(layout, dumped DOM) of the page in a 1400-wide window with the probes (every <details> opened: unfold), no
+    console error; and a screenshot of the first screen as a reader opens it (nothing unfolded), where asked."""
+    head = page.index("<head>") + len("<head>")
+    size = f"--window-size={SCREEN[0]},{SCREEN[1]}"
+    probed = tmp / f"{name}.html"
+    probed.write_text(page[:head] + PROBE + LAYOUT_PROBE + (UNFOLD_PROBE if unfold else "") + page[head:],
+                      encoding="utf-8")
+    proc = _run(exe, tmp, f"{name}-dom", size, "--dump-dom", probed.resolve().as_uri())
+    dom = proc.stdout
+    (tmp / f"{name}-dom.html").write_text(dom)
+    assert console_errors(proc.stderr, dom) == []
+    m = re.search(r'data-layout="([^"]*)"', dom)
+    assert m, "the layout probe did not run"
+    if shot:
+        plain = tmp / f"{name}-plain.html"
+        plain.write_text(_with_probe(page), encoding="utf-8")
+        png = tmp / f"{name}-first-screen.png"
+        proc = _run(exe, tmp, f"{name}-shot", size, f"--screenshot={png}", plain.resolve().as_uri())
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000  # blank: ~5 kB
+        assert console_errors(proc.stderr) == []
+    return json.loads(html.unescape(m[1])), dom
+
+
+def assert_first_screen(layout: dict, dom: str, paper_values: tuple[str, ...] = ("0.534", "0.587", "0.657"),
+                        drawn: bool = True) -> None:
+    """The acceptance, as the reader sees it: in the first 1400 x 900 screen, the whole headline table with the
+    paper's values and the whole side-by-side frame; every table-of-contents entry leads to a section that is
+    there; plotly unpacked and (drawn) drew every figure, the folded ones opened by the probe."""
+    w, h = SCREEN
+    assert layout["w"] == w, layout
+    for key in ("headline", "frame"):
+        b = layout[key]
+        assert b is not None, f"{key}: not on the page"
+        assert b["width"] > 300 and b["height"] > 150, (key, b)
+        assert 0 <= b["top"] and b["bottom"] <= h and 0 <= b["left"] and b["right"] <= w, (key, b, "outside the screen")
+    texts = [c["text"] for c in layout["paper"]]
+    for v in paper_values:
+        assert v in texts, (v, texts)
+    assert all(c["bottom"] <= h and c["right"] <= w for c in layout["paper"])
+    assert len(layout["toc"]) >= 6, layout["toc"]
+    assert all(t["height"] > 0 for t in layout["toc"]), [t for t in layout["toc"] if t["height"] <= 0]
+    assert 'data-plotly="ready"' in dom, re.findall(r'data-plotly="[^"]*"', dom)
+    specs = dom.count('class="plotly-spec"')
+    assert specs and (not drawn or dom.count('class="plot-container plotly"') == specs), "a figure was not drawn"
+    assert "WebGL is not supported" not in dom
+
+
 def _report_page() -> str:
+    """A page of the report's own parts (headline, static frame, chapters with a 3-D view and curves) on made-up
+    numbers: every variant on every split, against the oracle on the real ones, two orderings, a diagnosis."""
     rng = np.random.default_rng(0)
     n = 200
-    pts = np.c_[rng.uniform(-0.04, 0.04, n), rng.uniform(0.0, 0.1, n), rng.uniform(-0.002, 0.002, n)]
-    edge = pts[:, 1] < 0.01
+    pts = np.c_[rng.uniform(-0.04, 0.04, n), rng.uniform(-0.002, 0.002, n), rng.uniform(0.0, 0.1, n)]
+    edge = pts[:, 2] < 0.01
     c = np.clip(np.where(edge, 0.9, 0.05) + 0.05 * rng.uniform(size=n), 0.0, 1.0)
     f = np.zeros((n, 3))
     f[edge] = [0.0, 0.3, 0.5]
@@ -111,39 +190,51 @@ def _report_page() -> str:
         + [{"epoch": e, "stage": "real", "train_loss": 0.2 * s, "val_loss": 0.25 * s} for e in range(2)]
         for v, s in (("aligned", 1.0), ("sim-only", 1.3))
     }
-    tables = (
-        "| Model | F1 Score | Force MSE |\n|:--|--:|--:|\n"
-        "| aligned | 0.534 | 0.0254 |\n| sim-only | 0.002 | 0.0435 |\n"
-    )
-    sections = [
-        ("Scraper, frame 3", H.figure_div(F.contact_view(pts, c, f, np.clip(c - 0.1, 0, 1), 1.2 * f, "scraper"))),
-        ("Training curves", H.figure_div(F.curves_figure(curves))),
-    ]
-    return H.render_report("SCF report (browser test)", sections, tables)
+    variants = ("aligned", "sim-only", "real-only", "no-tactile", "no-prob", "bce", "tactile-2d", "ncf")
+    metrics: dict[str, float | None] = {}
+    for split in ("sim", "real_scraper", "real_crayon"):
+        suffix = "" if split == "sim" else "_oracle"
+        for k, v in enumerate(variants):
+            metrics[f"{split}.{v}.f1{suffix}"] = None if v == "no-prob" else 0.7 - 0.05 * k
+            metrics[f"{split}.{v}.force_nmse{suffix}"] = 0.4 + 0.05 * k
+    metrics.update({"orderings.aligned_vs_sim_only_scraper.holds": 1.0, "orderings.aligned_vs_sim_only_scraper.effect": 0.05,
+                    "orderings.aligned_vs_sim_only_scraper.effect_lo": 0.01,
+                    "orderings.aligned_vs_sim_only_scraper.effect_hi": 0.09, "orderings.focal_vs_bce_sim.holds": 0.0})
+    diagnosis = {"heldout_rmse": {"model": 20e-6, "noise_floor": 8e-6, "final": 9e-6}, "accepted": ["viscoelastic"],
+                 "ambiguous": [], "unexplained": {"flag": False, "covariates": []}, "model": [],
+                 "steps": [{"added": None, "heldout_rmse": 20e-6}, {"added": "viscoelastic", "heldout_rmse": 9e-6}]}
+    arrows = S.force_arrows(pts, [f, 0.2 * f, 1.2 * f])
+    svg = S.frame_svg(pts, [S.Panel(name, p, a) for name, p, a in zip(("aligned", "sim-only", "truth"),
+                                                                      (c, 0.2 * c, c), arrows, strict=True)],
+                      table_z=0.0, svg_id="first-frame-svg")
+    answer = headline.first_screen(metrics, variants, diagnosis, f"<h2>a real scraper frame</h2>{svg}")
+    view = H.report_figure(F.contact_view(pts, c, f, np.clip(c - 0.1, 0, 1), 1.2 * f, "scraper"), div_id="scraper")
+    chapters = [H.Chapter(cid, cid.title(), "why?", sections) for cid, sections in (
+        ("results", (("Scraper, frame 3", f"<details><summary>3-D</summary>{view}</details>"),)),
+        ("fails", (("claims", "<p>some fail</p>"),)), ("diagnosis", (("d", "<p>d</p>"),)),
+        ("fields", (("f", "<p>f</p>"),)), ("quality", (("Training curves", H.report_figure(F.curves_figure(curves))),)))]
+    chapters.append(H.Chapter("tables", "Tables", "all", tuple(H.folded_markdown(
+        "### T\n\n| Model | F1 Score | Force MSE |\n|:--|--:|--:|\n| aligned | 0.534 | 0.0254 |\n")), folded=True))
+    return H.render_report("SCF report (browser test)", answer, chapters)
 
 
 @pytest.mark.timeout(120)
-def test_report_page_in_headless_chromium(tmp_path: Path) -> None:
+def test_report_first_screen_in_headless_chromium(tmp_path: Path) -> None:
     exe = _chromium()
-    page = tmp_path / "index.html"
-    page.write_text(_with_probe(_report_page()), encoding="utf-8")
-    url = page.resolve().as_uri()
+    layout, dom = render_first_screen(exe, tmp_path, _report_page())
+    assert_first_screen(layout, dom)
+    assert dom.count('class="plot-container plotly"') == 2  # the folded 3-D view too: the probe opened it
+    assert "<td>aligned</td>" in dom and 'id="orderings-summary"' in dom and "scf effects add viscoelastic" in dom
 
-    proc = _run(exe, tmp_path, "dom", "--dump-dom", url)
-    dom = proc.stdout
-    (tmp_path / "dom.html").write_text(dom)
-    assert "<table>" in dom and "<td style=\"text-align:left\">aligned</td>" in dom
-    # plotly ran: newPlot adds js-plotly-plot to the graph div and builds the plot container
-    assert re.search(r'class="plotly-graph-div js-plotly-plot"', dom), "plotly did not render a graph div"
-    assert dom.count('class="plot-container plotly"') == 2
-    assert "WebGL is not supported" not in dom.replace(H.plotly_js(), "")
-    assert console_errors(proc.stderr, dom) == []
 
-    shot = tmp_path / "shot.png"
-    proc = _run(exe, tmp_path, "shot", f"--screenshot={shot}", "--window-size=1200,900", url)
-    assert shot.exists() and shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert shot.stat().st_size > 20_000, shot.stat().st_size  # a blank 1200x900 page is ~5 kB
-    assert console_errors(proc.stderr) == []
+@pytest.mark.timeout(120)
+def test_first_screen_check_fails_when_the_frame_is_below_the_fold(tmp_path: Path) -> None:
+    """Control: the same page with 1200 px of text above the answer fails the check, so a pass means something."""
+    exe = _chromium()
+    page = _report_page().replace('<section id="answer">', '<div style="height:1200px">intro</div><section id="answer">')
+    layout, dom = render_first_screen(exe, tmp_path, page, shot=False, unfold=False)
+    with pytest.raises(AssertionError, match="outside the screen"):
+        assert_first_screen(layout, dom, drawn=False)
 
 
 @pytest.mark.timeout(60)
