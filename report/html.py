@@ -18,6 +18,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import plotly.graph_objects as go
@@ -104,6 +105,7 @@ ul.orderings { list-style: none; padding: 0; }
 ul.orderings li { margin: .05em 0; }
 .holds { color: #1b7f3b; font-weight: bold; } .fails { color: #b42318; font-weight: bold; }
 .next code { font-size: 1.05em; background: #eef3fb; }
+section.chapter, section#answer, .part, details { scroll-margin-top: 2.6em; }  /* below the sticky contents */
 p.question { color: #555; font-style: italic; margin-top: -.4em; }
 details { margin: .4em 0; } details > summary { cursor: pointer; color: #1a5fb4; }
 details > summary h3 { display: inline; font-size: 1em; }
@@ -145,7 +147,7 @@ def plotly_js_gzip_b64() -> str:
 DIGITS = 6
 
 
-def _lighten(node: object) -> object:
+def _lighten(node: Any) -> Any:
     """A figure spec as the report ships it: float64 typed arrays as float32 (7 digits), plain float lists at DIGITS
     significant digits; the same picture at about half the bytes."""
     if isinstance(node, dict):

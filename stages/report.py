@@ -107,7 +107,7 @@ CRAYON_NOTE = ("Directional accuracy (the share of trials whose chosen end is th
 
 
 #: frames of the SCField view at most (evenly spread over the episode): the page stays small
-FIELD_VIEW_FRAMES = 12
+FIELD_VIEW_FRAMES = 8
 
 
 def fields_section(fields: Artifact) -> tuple[str, str] | None:

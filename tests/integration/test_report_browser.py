@@ -254,3 +254,43 @@ def test_console_error_detection_detects(tmp_path: Path) -> None:
     for needle in ("deliberate console.error", "Uncaught", "deliberate throw", "deliberate rejection"):
         assert needle in joined, (needle, errors)
     assert any(e.startswith("(DOM)") for e in errors)
+
+
+#: records milestones in ms since navigation (performance.now) on <html>: first contentful paint, DOMContentLoaded,
+#: and when every figure outside a <details> has been drawn (plotly's .main-svg in each graph div)
+TIMING_PROBE = (
+    "<script>(function(){var r=document.documentElement;function at(k){r.setAttribute('data-'+k,performance.now().toFixed(0));}"
+    "new PerformanceObserver(function(l){l.getEntries().forEach(function(e){if(e.name==='first-contentful-paint')"
+    "r.setAttribute('data-fcp',e.startTime.toFixed(0));});}).observe({type:'paint',buffered:true});"
+    "document.addEventListener('DOMContentLoaded',function(){at('dcl');"
+    "var t=setInterval(function(){var g=[].filter.call(document.querySelectorAll('.plotly-graph-div'),"
+    "function(d){return !d.closest('details');});if(g.every(function(d){return d.querySelector('.main-svg');})){"
+    "at('drawn');clearInterval(t);}},10);});})();</script>"
+)
+
+
+def load_times(page: Path, runs: int = 3) -> list[dict[str, int]]:
+    """Milestones (ms) of `runs` fresh loads of the page in headless Chromium at 1400 x 900 (TIMING_PROBE)."""
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe, SKIP_MESSAGE
+    import tempfile
+
+    text = page.read_text(encoding="utf-8")
+    head = text.index("<head>") + len("<head>")
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        probed = Path(tmp) / "timed.html"
+        probed.write_text(text[:head] + TIMING_PROBE + text[head:], encoding="utf-8")
+        for k in range(runs):
+            proc = subprocess.run([exe, *FLAGS, f"--user-data-dir={tmp}/profile-{k}", "--virtual-time-budget=10000",
+                                   f"--window-size={SCREEN[0]},{SCREEN[1]}", "--dump-dom", probed.as_uri()],
+                                  capture_output=True, text=True, timeout=120)
+            out.append({m: int(v) for m, v in re.findall(r'data-(fcp|dcl|drawn)="(\d+)"', proc.stdout[:2000])})
+    return out
+
+
+if __name__ == "__main__":  # python -m tests.integration.test_report_browser PAGE.html ...: the load times of pages
+    import sys
+
+    for arg in sys.argv[1:]:
+        print(arg, os.path.getsize(arg), "bytes", load_times(Path(arg)))

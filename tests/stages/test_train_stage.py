@@ -141,7 +141,7 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
 
 
 def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: Path, tmp_path: Path) -> None:
-    from tests.integration.test_report_browser import _chromium, _run, _with_probe, console_errors
+    from tests.integration.test_report_browser import _chromium, assert_first_screen, render_first_screen
 
     if not (trained / "artifacts/eval/metrics.json").exists():
         run_stage("evaluate", "params.yaml", root=trained)
@@ -155,17 +155,15 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     assert "The semantic field: part IoU and mIoU" in page and "<td>crayon</td><td>tip</td>" in page
     assert "Crayon side: which end to approach" in page and "unseen tips: blunt" in page and "Fisher" in page
+    # the first screen's frame: aligned and sim-only predicted on the evaluation's real scraper frame, beside the truth
+    svg = page[page.index('<svg xmlns="http://www.w3.org/2000/svg"'):]
+    svg = svg[: svg.index("</svg>")]
+    assert 'id="first-frame-svg"' in svg and all(f">{s}</text>" in svg for s in ("aligned", "sim-only", "truth (oracle)"))
+    assert 'id="diagnose-verdict"' in page and 'id="next-step"' in page
     from report.html import plotly_js
 
-    outside_bundle = page.replace(plotly_js(), "")
-    assert page.count(plotly_js()) == 1  # plotly.js inline, once
-    assert 'src="http' not in outside_bundle and 'href="http' not in outside_bundle
-    exe = _chromium()
-    probed = tmp_path / "index.html"
-    probed.write_text(_with_probe(page))
-    proc = _run(exe, tmp_path, "dom", "--dump-dom", probed.resolve().as_uri())
-    assert "<table>" in proc.stdout and "js-plotly-plot" in proc.stdout
-    assert console_errors(proc.stderr, proc.stdout) == []
-    shot = tmp_path / "report.png"
-    _run(exe, tmp_path, "shot", f"--screenshot={shot}", "--window-size=1200,1600", probed.resolve().as_uri())
-    assert shot.stat().st_size > 20_000
+    assert plotly_js()[:200] not in page and page.count('id="plotly-gz"') == 1  # plotly.js once, gzip'd
+    assert 'src="http' not in page and 'href="http' not in page
+    assert len(page.encode()) < 3_000_000
+    layout, dom = render_first_screen(_chromium(), tmp_path, page, name="report", shot=False)  # every <details> open
+    assert_first_screen(layout, dom)
