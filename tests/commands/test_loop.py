@@ -82,8 +82,13 @@ def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_
     assert markdown(rows)[3].startswith("| 1-effects | 0, 1 |")
     from stages.report import loop_section  # the report's panel: the same table, and the runs' note
 
-    title, html = loop_section(workdir / "loop.json")
+    title, html = loop_section(rows)
     assert "diagnose loop" in title and "<td>0, 1</td>" in html and "resample the runs" in html
+    from report.headline import diagnose_sentence  # the first screen's sentence: the error and F1 per step
+
+    d = {"heldout_rmse": {"model": 2e-4, "noise_floor": 5e-5, "final": 1e-4}, "accepted": [], "steps": []}
+    assert "The loop</b> (loop.json): 0-baseline 300.0 µm → 1-effects 100.0 µm; sim-only's real-scraper F1 " \
+           f"{rows[0]['real_scraper']['sim-only']['f1']:.2f} → 0.60." in diagnose_sentence(d, rows)
 
 
 def test_a_broken_loop_file_is_one_clear_error(workdir: Path) -> None:
