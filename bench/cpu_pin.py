@@ -1,8 +1,9 @@
 """The speed cost of pinning the CPU code path (pipeline/cpu.py): every default benchmark's "ours" figure with
 the pins (as every stage runs) against the same benchmark with each library's widest kernels.
 
-Each leg is `python -m bench <the default benchmarks>` in a fresh process (the libraries read their code path
-when they load, so one process cannot hold both), run one after the other:
+Each leg runs each benchmark as `python -m bench NAME` in a fresh process (the libraries read their code path
+when they load, so one process cannot hold both); the legs alternate benchmark by benchmark, so load from other
+processes drifts into all of them alike:
 - `pinned`: the stages' environment (numpy at X86_V3, MKL, ATen and oneDNN at AVX2; OPENBLAS_CORETYPE
   as the machine set it, else Haswell);
 - `native`: SCF_CPU_DISPATCH=native, OPENBLAS_* as the machine set them;
@@ -39,24 +40,27 @@ def _env(leg: str) -> dict[str, str]:
     return env
 
 
-def _leg(leg: str) -> dict[str, dict[str, Any]]:
-    """name -> row of every benchmark line of one fresh `python -m bench` run, plus its code path."""
+def _family(leg: str) -> dict[str, str]:
     probe = "from pipeline import cpu; cpu.pin(); import json; print(json.dumps(cpu.family()))"
-    fam = subprocess.run([sys.executable, "-c", probe], env=_env(leg), capture_output=True, text=True, check=True)
-    subprocess.run([sys.executable, "-m", "bench", *BENCHMARKS], env=_env(leg), check=True,
-                   stdout=subprocess.DEVNULL)
-    rows: dict[str, dict[str, Any]] = {"_family": json.loads(fam.stdout)}
+    res = subprocess.run([sys.executable, "-c", probe], env=_env(leg), capture_output=True, text=True, check=True)
+    return json.loads(res.stdout)
+
+
+def _bench(leg: str, name: str) -> dict[str, dict[str, Any]]:
+    """line name -> row of one benchmark in a fresh process of the leg's environment."""
+    subprocess.run([sys.executable, "-m", "bench", name], env=_env(leg), check=True, stdout=subprocess.DEVNULL)
+    doc = json.loads((OUT / f"{name}.json").read_text())
     LEG_OUT.mkdir(parents=True, exist_ok=True)
-    for name in BENCHMARKS:
-        doc = json.loads((OUT / f"{name}.json").read_text())
-        (LEG_OUT / f"{leg}-{name}.json").write_text(json.dumps(doc, indent=1))
-        rows.update({r["name"]: r for r in doc["rows"]})
-    return rows
+    (LEG_OUT / f"{leg}-{name}.json").write_text(json.dumps(doc, indent=1))
+    return {r["name"]: r for r in doc["rows"]}
 
 
 def run() -> dict[str, Any]:
     legs = ["pinned", "native"] + (["native-openblas"] if "OPENBLAS_CORETYPE" in os.environ else [])
-    got = {leg: _leg(leg) for leg in legs}
+    got: dict[str, dict[str, Any]] = {leg: {"_family": _family(leg)} for leg in legs}
+    for name in BENCHMARKS:
+        for leg in legs:
+            got[leg].update(_bench(leg, name))
     out = []
     for other in legs[1:]:
         for name, r in got["pinned"].items():
