@@ -1,0 +1,278 @@
+"""The closed-loop scraping task (the paper's Task 1, Table III): push debris past a target line, keeping contact.
+
+A scraper is held as in `simulate` (the world's pads, gains and grasp draws), leaning `tilt` with the handle
+trailing the stroke, which runs along world +y. Debris (small boxes, docs/policy.md for their size, mass and
+friction) sit in a lane of columns across the stroke ahead of the blade; the target line lies `line` beyond the
+blade's starting edge. The table's height differs between trials and the rig measures it once with its error.
+
+Metrics from the world's true state (Table III; docs/policy.md):
+- success (SR): the blade's edge reached the line, the table pressed on the tool in at least `contact_share` of
+  the frames while the edge was in the stroke, and the tool never slipped in the grasp (a contact force beyond
+  the pads' friction capacity, 2 mu preload, or an in-hand displacement out of the pad model's range);
+- eff (Eff): the share of debris whose centre ended past the line;
+- eff_norm (Eff Norm): min(1, eff / (blade width / the longest blade of the evaluated tools)) (the paper's
+  appendix), computed over a set of trials by `eff_norm`.
+
+The scripted expert sees privileged state (the true table height, the tool's true pose, the true contact
+force) and regulates the normal force to `target_force` by integral action on the commanded height.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from physics.environment import Environment
+from physics.policy_env.scene import ClosedLoopScene, Debris, delta_pose
+from physics.policy_env.sensing import RigView, markers_so_far, recorded_pose
+from physics.rotations import quat_to_matrix
+from physics.scene import EpisodeSpec, SceneConfig, SimulationUnstable, draw_episode
+from physics.tools import ToolGeometry
+from physics.world import observe_points, observe_table
+
+ACTION_DIM = 6  # delta of the commanded gripper pose: world translation (m), world rotation vector (rad)
+
+
+@dataclass(frozen=True)
+class ScrapeConfig:
+    """The task's physical constants and the expert's gains (defaults: schemas/params/policy.py, docs/policy.md)."""
+
+    control_hz: float = 10.0
+    steps: int = 50  # control steps per trial
+    tilt: float = 0.75  # rad, lean of the tool's long axis (inside scene.ranges.tilt_scrape)
+    centre_jitter: float = 0.02  # m, uniform start offset in x and y
+    start_clearance: float = 0.015  # m, the edge above the true table at the start
+    debris_rows: int = 2
+    debris_columns: int = 3
+    debris_size: float = 0.008  # m, cube edge
+    debris_mass: float = 0.0003  # kg
+    debris_friction: float = 0.4
+    lane_width: float = 0.06  # m, from the first to the last column's centre
+    debris_ahead: float = 0.012  # m, first row's centre ahead of the starting edge
+    row_spacing: float = 0.012  # m
+    line: float = 0.06  # m, target line beyond the starting edge
+    contact_force: float = 0.05  # N, the table's normal force that counts as contact
+    contact_share: float = 0.9
+    grip_friction: float = 1.0  # gel on the handle: slip capacity 2 mu preload
+    target_force: float = 1.0  # N, the expert's normal force
+    speed: float = 0.04  # m/s, the expert's stroke speed
+    descent: float = 0.04  # m/s, the expert's approach speed
+    force_gain: float = 0.5  # the expert's integral gain (share of the error corrected per step)
+    edge_stiffness: float = 80.0  # N/m, vertical stiffness at a leaning blade's edge held in the pads (measured)
+    max_press_step: float = 0.003  # m, the expert's largest height correction per step
+    overshoot: float = 0.012  # m, the expert drags the edge this far past the line
+    lift: float = 0.02  # m, the expert's final lift
+
+
+@dataclass(frozen=True)
+class ScrapeTrial:
+    """One trial's initial state: the tool, the scene spec ('hold' at the start), debris, what the rig sees."""
+
+    tool_index: int
+    spec: EpisodeSpec
+    debris: Debris
+    table_observed: float  # m, the rig's one measurement of the table height
+    scan_points: np.ndarray  # (P, 3) the tool as the rig scanned it, tool frame, with the scan's noise
+    seed: int  # of the trial's sensor streams (physics.policy_env.sensing)
+
+    @property
+    def table_z(self) -> float:
+        return self.spec.environment.table_z
+
+
+def _edge_start(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
+    """(3,) the lowest hull vertex at the start pose (where the 'hold' trajectory puts the tool)."""
+    from physics.scene import plan_trajectories
+
+    tool_traj, _ = plan_trajectories(tool, spec)
+    verts = np.concatenate([h.vertices for h in tool.hulls]) @ tool_traj.rotations[0].T + tool_traj.positions[0]
+    return verts[int(np.argmin(verts[:, 2]))]
+
+
+def draw_trial(tool: ToolGeometry, tool_index: int, table_heights: tuple[float, ...], rng: np.random.Generator,
+               cfg: SceneConfig, task: ScrapeConfig, view: RigView, scan_points: np.ndarray) -> ScrapeTrial:
+    """A trial's initial state from rng alone, in a fixed draw order (same rng state -> same trial)."""
+    table_z = float(table_heights[int(rng.integers(len(table_heights)))])
+    env = Environment(table_z=table_z)
+    spec = draw_episode("scraper", tool, env, rng, cfg, task="hold")  # pads, gains, grasp offsets: the world's
+    centre = tuple(float(x) for x in rng.uniform(-task.centre_jitter, task.centre_jitter, size=2))
+    spec = dataclasses.replace(spec, centre_xy=centre, heading=0.0, tilt=task.tilt, stroke_angle=0.0,
+                               approach_height=task.start_clearance)
+    spec = dataclasses.replace(spec, duration=0.0)
+    edge = _edge_start(tool, spec)
+    cols = np.linspace(-0.5 * task.lane_width, 0.5 * task.lane_width, task.debris_columns)
+    rows = task.debris_ahead + task.row_spacing * np.arange(task.debris_rows)
+    grid = np.stack(np.meshgrid(cols, rows, indexing="xy"), axis=-1).reshape(-1, 2)
+    jitter = rng.uniform(-0.001, 0.001, size=grid.shape)  # a hand-placed row is never exact
+    centres = np.column_stack([edge[0] + grid[:, 0] + jitter[:, 0], edge[1] + grid[:, 1] + jitter[:, 1],
+                               np.full(len(grid), table_z + 0.5 * task.debris_size + 1e-4)])
+    debris = Debris(centres, task.debris_size, task.debris_mass, task.debris_friction)
+    observed = observe_table(table_z, view.table_height_error, rng)
+    points = observe_points(scan_points, view.tool_point_noise, rng)
+    return ScrapeTrial(tool_index, spec, debris, observed, points, int(rng.integers(2**31)))
+
+
+# ---------------------------------------------------------------------------------------------- observations
+@dataclass(frozen=True)
+class Observation:
+    """What the policy may see at a control step: the rig's view only (the privileged state is apart)."""
+
+    t: float
+    hand_pose: np.ndarray  # (7,) G in W from the joints
+    command_pose: np.ndarray  # (7,) the last commanded G
+    tool_pose: np.ndarray  # (7,) the tool pose the rig records (with its error)
+    markers: np.ndarray  # (2, 63, 3) the world camera's marker field
+    table_observed: float  # m
+
+
+@dataclass(frozen=True)
+class Privileged:
+    """The world's truth at a control step: for the expert and the oracle, never for a policy."""
+
+    table_z: float
+    tool_pose: np.ndarray  # (4, 4) true X_WT
+    force: np.ndarray  # (3,) true table force on the tool, W
+    edge: np.ndarray  # (3,) the tool's lowest point, W
+
+
+def observe(scene: ClosedLoopScene, trial: ScrapeTrial, view: RigView) -> tuple[Observation, Privileged]:
+    log = scene.log
+    t, hand, tool = log.stack("t"), log.stack("hand_pose"), log.stack("tool_pose")
+    markers = markers_so_far(t, log.stack("rel"), scene.pad, view, trial.seed)[-1]
+    recorded = recorded_pose(t, hand, tool, view, trial.seed)[-1]
+    obs = Observation(float(t[-1]), hand[-1], log.command_pose[-1], recorded, markers, trial.table_observed)
+    return obs, Privileged(trial.table_z, scene.true_tool_pose(), log.force[-1], scene.lowest_point())
+
+
+# ---------------------------------------------------------------------------------------------- the expert
+class ScrapeExpert:
+    """Descend, drag at `speed` regulating the true normal force, lift: a delta command per control step."""
+
+    def __init__(self, task: ScrapeConfig, spec: EpisodeSpec, edge_start: np.ndarray) -> None:
+        self.task, self.spec = task, spec
+        self.line_y = float(edge_start[1] + task.line)
+        self.phase = "descend"
+        self.dt = 1.0 / task.control_hz
+
+    def __call__(self, priv: Privileged) -> np.ndarray:
+        k = self.task
+        a = np.zeros(ACTION_DIM)
+        fz = float(priv.force[2])
+        height = float(priv.edge[2] - priv.table_z)
+        if self.phase == "descend":
+            if fz > k.contact_force:
+                self.phase = "drag"
+            else:  # fast while clear, the last millimetre slowly: touch softly, then the force loop takes over
+                a[2] = -min(k.descent * self.dt, max(height - 0.001, 0.0) + 0.001)
+                return a
+        if self.phase == "drag":
+            if priv.edge[1] >= self.line_y + k.overshoot:
+                self.phase = "lift"
+            else:
+                a[1] = k.speed * self.dt
+                # integral force control on the commanded height, at the held edge's vertical stiffness
+                a[2] = float(np.clip(-k.force_gain * (k.target_force - fz) / k.edge_stiffness,
+                                     -k.max_press_step, k.max_press_step))
+                return a
+        if self.phase == "lift" and height < k.lift:
+            a[2] = min(k.descent * self.dt, k.lift - height)
+        return a
+
+
+# ---------------------------------------------------------------------------------------------- a trial
+@dataclass(frozen=True)
+class ScrapeOutcome:
+    """A trial's result (Table III per trial) and its per-step record for demonstrations and plots."""
+
+    success: bool
+    reached: bool
+    slipped: bool
+    contact_share: float
+    eff: float
+    blade_width: float
+    steps: int
+    observations: tuple[Observation, ...]
+    actions: np.ndarray  # (S, 6) the actions taken
+    true_force: np.ndarray  # (S, 3) the table's force on the tool at each step's observation
+    edge_path: np.ndarray  # (F, 3) the lowest point of the tool at every frame
+    force_path: np.ndarray  # (F, 3)
+
+
+Policy = Callable[[Observation, Privileged], np.ndarray]
+
+
+def run_trial(tool: ToolGeometry, trial: ScrapeTrial, cfg: SceneConfig, task: ScrapeConfig, view: RigView,
+              policy: Policy | None = None) -> ScrapeOutcome:
+    """Run a trial in closed loop: observe, act, step; the expert when no policy is given.
+
+    A policy is called with the observation and the privileged state and must only read the first (the
+    expert reads the second); it returns the next delta command (6,)."""
+    scene = ClosedLoopScene(tool, trial.spec, cfg, task.control_hz, trial.debris)
+    edge0 = scene.lowest_point()
+    act = policy or ScrapeExpert(task, trial.spec, edge0)
+    slip_force = 2.0 * task.grip_friction * trial.spec.preload
+    observations, actions, forces = [], [], []
+    slipped = False
+    for _ in range(task.steps):
+        obs, priv = observe(scene, trial, view)
+        a = np.asarray(act(obs, priv) if policy else act(priv), dtype=np.float64)
+        observations.append(obs)
+        actions.append(a)
+        forces.append(priv.force)
+        try:
+            scene.step(a)
+        except SimulationUnstable:
+            slipped = True
+            break
+        if np.linalg.norm(scene.log.force[-1]) > slip_force:
+            slipped = True
+            break
+    return _outcome(scene, tool, trial, task, edge0, slipped, observations, actions, forces)
+
+
+def _outcome(scene: ClosedLoopScene, tool: ToolGeometry, trial: ScrapeTrial, task: ScrapeConfig, edge0: np.ndarray,
+             slipped: bool, observations: list[Observation], actions: list[np.ndarray],
+             forces: list[np.ndarray]) -> ScrapeOutcome:
+    log = scene.log
+    poses = log.stack("tool_pose")
+    verts = np.concatenate([h.vertices for h in tool.hulls])
+    world = np.einsum("fij,vj->fvi", quat_to_matrix(poses[:, 3:]), verts) + poses[:, None, :3]
+    edge = world[np.arange(len(world)), np.argmin(world[:, :, 2], axis=1)]
+    force = log.stack("force")
+    line_y = float(edge0[1] + task.line)
+    # the stroke: from the edge's first tenth of the way to the line until it first reaches it (not the lift)
+    past = np.maximum.accumulate(edge[:, 1])
+    stroke = (past >= edge0[1] + 0.1 * task.line) & (np.concatenate([[-np.inf], past[:-1]]) < line_y)
+    touching = force[:, 2] > task.contact_force
+    share = float(touching[stroke].mean()) if stroke.any() else 0.0
+    reached = bool(edge[:, 1].max() >= line_y)
+    debris = scene.debris_centres()
+    eff = float(np.mean(debris[:, 1] > line_y)) if len(debris) else 0.0
+    success = reached and not slipped and share >= task.contact_share
+    return ScrapeOutcome(success, reached, slipped, share, eff, float(tool.dims["blade_width"]), len(actions),
+                         tuple(observations), np.asarray(actions).reshape(-1, ACTION_DIM),
+                         np.asarray(forces).reshape(-1, 3), edge, force)
+
+
+def eff_norm(eff: np.ndarray, blade_width: np.ndarray) -> np.ndarray:
+    """The paper's blade-length-normalised efficiency: min(1, Eff / (L_blade / L_max)) over a set of trials."""
+    eff, width = np.asarray(eff, dtype=np.float64), np.asarray(blade_width, dtype=np.float64)
+    return np.minimum(1.0, eff / (width / width.max())) if len(width) else np.zeros(0)
+
+
+def scripted_policy(deltas: np.ndarray) -> Policy:
+    """A policy that replays fixed deltas whatever it sees (zeros once they run out): the tests' known answers
+    and the blind baseline."""
+    queue = list(np.asarray(deltas, dtype=np.float64))
+
+    def act(obs: Observation, priv: Privileged) -> np.ndarray:
+        return queue.pop(0) if queue else np.zeros(ACTION_DIM)
+
+    return act
+
+
+__all__ = ["ACTION_DIM", "Observation", "Privileged", "ScrapeConfig", "ScrapeExpert", "ScrapeOutcome", "ScrapeTrial",
+           "delta_pose", "draw_trial", "eff_norm", "run_trial", "scripted_policy"]
