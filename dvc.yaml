@@ -869,6 +869,90 @@ stages:
     outs:
       - artifacts/fields/sim.zarr
       - artifacts/fields/measured.zarr
+  demos:
+    cmd: scf run stage demos
+    deps:
+      - learning/__init__.py
+      - learning/crayon_side.py
+      - learning/data.py
+      - learning/kernels.py
+      - learning/losses.py
+      - learning/ops.py
+      - learning/pointnet2.py
+      - learning/semantic_data.py
+      - learning/train.py
+      - physics/__init__.py
+      - physics/calibration.py
+      - physics/coupling.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/environment.py
+      - physics/force_labels.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/policy_env/__init__.py
+      - physics/policy_env/scene.py
+      - physics/policy_env/scrape.py
+      - physics/policy_env/sensing.py
+      - physics/quiet.py
+      - physics/rig.py
+      - physics/rotations.py
+      - physics/scene.py
+      - physics/sensor.py
+      - physics/session.py
+      - physics/simulation.py
+      - physics/tasks.py
+      - physics/tools.py
+      - physics/world.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/memory.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/measurement.py
+      - schemas/params/crayon_side.py
+      - schemas/params/labels.py
+      - schemas/params/measure.py
+      - schemas/params/policy.py
+      - schemas/params/scene.py
+      - schemas/params/semantic.py
+      - schemas/params/sensor.py
+      - schemas/params/tools.py
+      - schemas/policy.py
+      - schemas/tools.py
+      - schemas/world.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/demos.py
+      - stages/measure.py
+      - stages/recording.py
+      - stages/tools_codec.py
+      - worlds
+      - artifacts/tools.zarr
+    params:
+      - seed
+      - policy
+      - measure
+    outs:
+      - artifacts/policy/demos.zarr
+    metrics:
+      - artifacts/policy/demos.json:
+          cache: false
   report:
     cmd: scf run stage report
     deps:

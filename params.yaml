@@ -215,3 +215,35 @@ crayon_side:
     tip_radius_ratio: [0.6, 0.85]
     tip_offset_ratio: [0.0, 0.1]
   threads: 1
+policy:
+  scrape:
+    control_hz: 10.0
+    steps: 50
+    tilt: 0.75
+    centre_jitter: 0.02
+    start_clearance: 0.015
+    debris_rows: 2
+    debris_columns: 3
+    debris_size: 0.008
+    debris_mass: 0.0003
+    debris_friction: 0.4
+    lane_width: 0.06
+    debris_ahead: 0.012
+    row_spacing: 0.012
+    line: 0.06
+    contact_force: 0.05
+    contact_share: 0.9
+    grip_friction: 1.0
+    target_force: 1.0
+    speed: 0.04
+    descent: 0.04
+    force_gain: 0.5
+    edge_stiffness: 80.0
+    max_press_step: 0.003
+    overshoot: 0.012
+    lift: 0.02
+  demos:
+    seen_tools: 4
+    episodes: 12
+    table_heights: [0.0, 0.02, 0.04]
+    solver_iterations: 20

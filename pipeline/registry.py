@@ -116,6 +116,8 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("crayon_side_trials", "artifacts/crayon_side/trials.json", kind="json"),
         ArtifactRef("fields_sim", "artifacts/fields/sim.zarr", "schemas.fields:SIM_FIELDS"),
         ArtifactRef("fields_measured", "artifacts/fields/measured.zarr", "schemas.fields:MEASURED_FIELDS"),
+        ArtifactRef("policy_demos", "artifacts/policy/demos.zarr", "schemas.policy:DEMOS"),
+        ArtifactRef("policy_demo_metrics", "artifacts/policy/demos.json", kind="json"),
     )
 }
 
@@ -254,6 +256,16 @@ STAGES: tuple[Stage, ...] = (
         outputs=("fields_sim", "fields_measured"),
         description="the SCField export: a model's contact field and the part probabilities per frame and point",
         every_variant=("model",),  # the registry names no single variant's model: fields.variant picks one of them
+    ),
+    Stage(
+        name="demos",
+        module="stages.demos",
+        sections=("policy", "measure"),  # measure: the world the trials run in
+        inputs=("tools",),
+        outputs=("policy_demos", "policy_demo_metrics"),
+        metrics=("policy_demo_metrics",),
+        description="closed-loop scraping demonstrations by a force-regulating expert in the measurement world",
+        extra_deps=("worlds",),
     ),
     Stage(
         name="report",

@@ -25,7 +25,7 @@ with quiet_output():
     import pybullet as p
 
 from physics.pads import PadModel
-from physics.rotations import matrix_to_quat, matrix_to_rotvec, quat_to_matrix, rotvec_to_matrix
+from physics.rotations import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
 from physics.scene import EpisodeSpec, SceneConfig, SimulationUnstable, pose_matrix, rest_grasp
 from physics.simulation import _client, _setup  # the scripted scene's own world and coupling, reused unchanged
 from physics.tools import ToolGeometry
@@ -181,9 +181,3 @@ class ClosedLoopScene:
         verts = np.concatenate([h.vertices for h in self.tool.hulls])
         w = self.tool_point_world(verts)
         return w[int(np.argmin(w[:, 2]))]
-
-
-def delta_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(..., 6) the delta (world translation, world rotation vector) that takes pose a (..., 7) to pose b."""
-    ra, rb = quat_to_matrix(a[..., 3:]), quat_to_matrix(b[..., 3:])
-    return np.concatenate([b[..., :3] - a[..., :3], matrix_to_rotvec(rb @ np.swapaxes(ra, -1, -2))], axis=-1)

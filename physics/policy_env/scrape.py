@@ -26,45 +26,48 @@ from dataclasses import dataclass
 import numpy as np
 
 from physics.environment import Environment
-from physics.policy_env.scene import ClosedLoopScene, Debris, delta_pose
+from physics.policy_env.scene import ClosedLoopScene, Debris
 from physics.policy_env.sensing import RigView, markers_so_far, recorded_pose
 from physics.rotations import quat_to_matrix
 from physics.scene import EpisodeSpec, SceneConfig, SimulationUnstable, draw_episode
 from physics.tools import ToolGeometry
 from physics.world import observe_points, observe_table
+from schemas.params.policy import ScrapeParams
 
+_D = ScrapeParams()
 ACTION_DIM = 6  # delta of the commanded gripper pose: world translation (m), world rotation vector (rad)
 
 
 @dataclass(frozen=True)
 class ScrapeConfig:
-    """The task's physical constants and the expert's gains (defaults: schemas/params/policy.py, docs/policy.md)."""
+    """The task's physical constants and the expert's gains (defaults and bounds: schemas/params/policy.py,
+    reasoning: docs/policy.md)."""
 
-    control_hz: float = 10.0
-    steps: int = 50  # control steps per trial
-    tilt: float = 0.75  # rad, lean of the tool's long axis (inside scene.ranges.tilt_scrape)
-    centre_jitter: float = 0.02  # m, uniform start offset in x and y
-    start_clearance: float = 0.015  # m, the edge above the true table at the start
-    debris_rows: int = 2
-    debris_columns: int = 3
-    debris_size: float = 0.008  # m, cube edge
-    debris_mass: float = 0.0003  # kg
-    debris_friction: float = 0.4
-    lane_width: float = 0.06  # m, from the first to the last column's centre
-    debris_ahead: float = 0.012  # m, first row's centre ahead of the starting edge
-    row_spacing: float = 0.012  # m
-    line: float = 0.06  # m, target line beyond the starting edge
-    contact_force: float = 0.05  # N, the table's normal force that counts as contact
-    contact_share: float = 0.9
-    grip_friction: float = 1.0  # gel on the handle: slip capacity 2 mu preload
-    target_force: float = 1.0  # N, the expert's normal force
-    speed: float = 0.04  # m/s, the expert's stroke speed
-    descent: float = 0.04  # m/s, the expert's approach speed
-    force_gain: float = 0.5  # the expert's integral gain (share of the error corrected per step)
-    edge_stiffness: float = 80.0  # N/m, vertical stiffness at a leaning blade's edge held in the pads (measured)
-    max_press_step: float = 0.003  # m, the expert's largest height correction per step
-    overshoot: float = 0.012  # m, the expert drags the edge this far past the line
-    lift: float = 0.02  # m, the expert's final lift
+    control_hz: float = _D.control_hz
+    steps: int = _D.steps
+    tilt: float = _D.tilt
+    centre_jitter: float = _D.centre_jitter
+    start_clearance: float = _D.start_clearance
+    debris_rows: int = _D.debris_rows
+    debris_columns: int = _D.debris_columns
+    debris_size: float = _D.debris_size
+    debris_mass: float = _D.debris_mass
+    debris_friction: float = _D.debris_friction
+    lane_width: float = _D.lane_width
+    debris_ahead: float = _D.debris_ahead
+    row_spacing: float = _D.row_spacing
+    line: float = _D.line
+    contact_force: float = _D.contact_force
+    contact_share: float = _D.contact_share
+    grip_friction: float = _D.grip_friction
+    target_force: float = _D.target_force
+    speed: float = _D.speed
+    descent: float = _D.descent
+    force_gain: float = _D.force_gain
+    edge_stiffness: float = _D.edge_stiffness
+    max_press_step: float = _D.max_press_step
+    overshoot: float = _D.overshoot
+    lift: float = _D.lift
 
 
 @dataclass(frozen=True)
@@ -121,10 +124,11 @@ class Observation:
     """What the policy may see at a control step: the rig's view only (the privileged state is apart)."""
 
     t: float
+    frame: int  # the newest frame's index in the trial's frame stream
     hand_pose: np.ndarray  # (7,) G in W from the joints
     command_pose: np.ndarray  # (7,) the last commanded G
     tool_pose: np.ndarray  # (7,) the tool pose the rig records (with its error)
-    markers: np.ndarray  # (2, 63, 3) the world camera's marker field
+    markers: np.ndarray  # (F, 2, 63, 3) the world camera's marker field of every frame so far, as reported then
     table_observed: float  # m
 
 
@@ -138,13 +142,22 @@ class Privileged:
     edge: np.ndarray  # (3,) the tool's lowest point, W
 
 
-def observe(scene: ClosedLoopScene, trial: ScrapeTrial, view: RigView) -> tuple[Observation, Privileged]:
-    log = scene.log
-    t, hand, tool = log.stack("t"), log.stack("hand_pose"), log.stack("tool_pose")
-    markers = markers_so_far(t, log.stack("rel"), scene.pad, view, trial.seed)[-1]
-    recorded = recorded_pose(t, hand, tool, view, trial.seed)[-1]
-    obs = Observation(float(t[-1]), hand[-1], log.command_pose[-1], recorded, markers, trial.table_observed)
-    return obs, Privileged(trial.table_z, scene.true_tool_pose(), log.force[-1], scene.lowest_point())
+class Rig:
+    """The rig's stream over a trial: each frame's markers and recorded tool pose as reported when it arrived."""
+
+    def __init__(self, trial: ScrapeTrial, view: RigView) -> None:
+        self.trial, self.view = trial, view
+        self.markers: list[np.ndarray] = []
+        self.tool_pose: list[np.ndarray] = []
+
+    def observe(self, scene: ClosedLoopScene) -> tuple[Observation, Privileged]:
+        log, seen = scene.log, len(self.markers)
+        t, hand, tool = log.stack("t"), log.stack("hand_pose"), log.stack("tool_pose")
+        self.markers.extend(markers_so_far(t, log.stack("rel"), scene.pad, self.view, self.trial.seed)[seen:])
+        self.tool_pose.extend(recorded_pose(t, hand, tool, self.view, self.trial.seed)[seen:])
+        obs = Observation(float(t[-1]), len(t) - 1, hand[-1], log.command_pose[-1], self.tool_pose[-1],
+                          np.stack(self.markers), self.trial.table_observed)
+        return obs, Privileged(self.trial.table_z, scene.true_tool_pose(), log.force[-1], scene.lowest_point())
 
 
 # ---------------------------------------------------------------------------------------------- the expert
@@ -194,11 +207,16 @@ class ScrapeOutcome:
     eff: float
     blade_width: float
     steps: int
-    observations: tuple[Observation, ...]
+    step_frame: np.ndarray  # (S,) the frame each step's observation ended on
+    command_pose: np.ndarray  # (S, 7) the commanded G each step observed
     actions: np.ndarray  # (S, 6) the actions taken
-    true_force: np.ndarray  # (S, 3) the table's force on the tool at each step's observation
-    edge_path: np.ndarray  # (F, 3) the lowest point of the tool at every frame
-    force_path: np.ndarray  # (F, 3)
+    t: np.ndarray  # (F,) per frame of the trial:
+    hand_pose: np.ndarray  # (F, 7) the joints' G
+    tool_pose: np.ndarray  # (F, 7) as the rig recorded it
+    markers: np.ndarray  # (F, 2, 63, 3) as the world camera reported them
+    true_tool_pose: np.ndarray  # (F, 7)
+    edge_path: np.ndarray  # (F, 3) the lowest point of the tool
+    force_path: np.ndarray  # (F, 3) the table's true force on the tool, W
 
 
 Policy = Callable[[Observation, Privileged], np.ndarray]
@@ -211,17 +229,18 @@ def run_trial(tool: ToolGeometry, trial: ScrapeTrial, cfg: SceneConfig, task: Sc
     A policy is called with the observation and the privileged state and must only read the first (the
     expert reads the second); it returns the next delta command (6,)."""
     scene = ClosedLoopScene(tool, trial.spec, cfg, task.control_hz, trial.debris)
+    rig = Rig(trial, view)
     edge0 = scene.lowest_point()
     act = policy or ScrapeExpert(task, trial.spec, edge0)
     slip_force = 2.0 * task.grip_friction * trial.spec.preload
-    observations, actions, forces = [], [], []
+    frames, commands, actions = [], [], []
     slipped = False
     for _ in range(task.steps):
-        obs, priv = observe(scene, trial, view)
+        obs, priv = rig.observe(scene)
         a = np.asarray(act(obs, priv) if policy else act(priv), dtype=np.float64)
-        observations.append(obs)
+        frames.append(obs.frame)
+        commands.append(obs.command_pose)
         actions.append(a)
-        forces.append(priv.force)
         try:
             scene.step(a)
         except SimulationUnstable:
@@ -230,12 +249,13 @@ def run_trial(tool: ToolGeometry, trial: ScrapeTrial, cfg: SceneConfig, task: Sc
         if np.linalg.norm(scene.log.force[-1]) > slip_force:
             slipped = True
             break
-    return _outcome(scene, tool, trial, task, edge0, slipped, observations, actions, forces)
+    rig.observe(scene)  # the frames of the last step, for the record
+    return _outcome(scene, rig, tool, trial, task, edge0, slipped, frames, commands, actions)
 
 
-def _outcome(scene: ClosedLoopScene, tool: ToolGeometry, trial: ScrapeTrial, task: ScrapeConfig, edge0: np.ndarray,
-             slipped: bool, observations: list[Observation], actions: list[np.ndarray],
-             forces: list[np.ndarray]) -> ScrapeOutcome:
+def _outcome(scene: ClosedLoopScene, rig: Rig, tool: ToolGeometry, trial: ScrapeTrial, task: ScrapeConfig,
+             edge0: np.ndarray, slipped: bool, frames: list[int], commands: list[np.ndarray],
+             actions: list[np.ndarray]) -> ScrapeOutcome:
     log = scene.log
     poses = log.stack("tool_pose")
     verts = np.concatenate([h.vertices for h in tool.hulls])
@@ -253,8 +273,9 @@ def _outcome(scene: ClosedLoopScene, tool: ToolGeometry, trial: ScrapeTrial, tas
     eff = float(np.mean(debris[:, 1] > line_y)) if len(debris) else 0.0
     success = reached and not slipped and share >= task.contact_share
     return ScrapeOutcome(success, reached, slipped, share, eff, float(tool.dims["blade_width"]), len(actions),
-                         tuple(observations), np.asarray(actions).reshape(-1, ACTION_DIM),
-                         np.asarray(forces).reshape(-1, 3), edge, force)
+                         np.asarray(frames, dtype=np.int64), np.asarray(commands).reshape(-1, 7),
+                         np.asarray(actions).reshape(-1, ACTION_DIM), log.stack("t"), log.stack("hand_pose"),
+                         np.stack(rig.tool_pose), np.stack(rig.markers), poses, edge, force)
 
 
 def eff_norm(eff: np.ndarray, blade_width: np.ndarray) -> np.ndarray:
@@ -272,7 +293,3 @@ def scripted_policy(deltas: np.ndarray) -> Policy:
         return queue.pop(0) if queue else np.zeros(ACTION_DIM)
 
     return act
-
-
-__all__ = ["ACTION_DIM", "Observation", "Privileged", "ScrapeConfig", "ScrapeExpert", "ScrapeOutcome", "ScrapeTrial",
-           "delta_pose", "draw_trial", "eff_norm", "run_trial", "scripted_policy"]

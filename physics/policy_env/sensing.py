@@ -21,7 +21,8 @@ from physics.pads import PadModel
 from physics.rig import PoseError, RigSensor
 from physics.rig import recorded_tool_pose as _recorded_tool_pose
 from physics.sensor import SensorState, deformation_loads
-from physics.world import measured_markers
+from physics.world import measured_markers, world_effects
+from schemas.world import WorldConfig
 
 
 @dataclass(frozen=True)
@@ -51,3 +52,11 @@ def markers_so_far(t: np.ndarray, rel: np.ndarray, pad: PadModel, view: RigView,
 def recorded_pose(t: np.ndarray, hand_pose: np.ndarray, tool_pose: np.ndarray, view: RigView, seed: int) -> np.ndarray:
     """(F, 7) the tool pose the rig records for the frames so far (one error draw per trial)."""
     return _recorded_tool_pose(t, hand_pose, tool_pose, view.pose_error, _streams(seed)[2])
+
+
+def rig_view(world: WorldConfig) -> RigView:
+    """A measurement world's sensor and rig, as physics.world.build_world applies them to its episodes."""
+    effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error, world.noise.sigma,
+                            world.noise.dropout)
+    return RigView(effects, RigSensor(**world.rig.sensor.model_dump()), PoseError(**world.rig.pose.model_dump()),
+                   world.observation.table_height_error, world.observation.tool_point_noise)

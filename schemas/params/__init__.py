@@ -16,6 +16,7 @@ from schemas.params.evaluate import EvaluateParams
 from schemas.params.fields import FieldsParams
 from schemas.params.labels import LabelForceParams, LabelProbParams
 from schemas.params.measure import MeasureParams
+from schemas.params.policy import PolicyParams
 from schemas.params.real import CalibrateParams, LabelRealParams
 from schemas.params.replay import ReplayParams
 from schemas.params.scene import EpisodesParams, SceneParams
@@ -43,3 +44,4 @@ class Params(StrictModel):
     semantic: SemanticParams = SemanticParams()
     fields: FieldsParams = FieldsParams()
     crayon_side: CrayonSideParams = CrayonSideParams()
+    policy: PolicyParams = PolicyParams()

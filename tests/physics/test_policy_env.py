@@ -59,8 +59,8 @@ def test_a_trial_is_deterministic_for_its_seed():
     b = run_trial(*_trial("lo", 5), CFG, SHORT, VIEW)
     np.testing.assert_array_equal(a.actions, b.actions)
     np.testing.assert_array_equal(a.force_path, b.force_path)
-    np.testing.assert_array_equal(np.stack([o.markers for o in a.observations]),
-                                  np.stack([o.markers for o in b.observations]))
+    np.testing.assert_array_equal(a.markers, b.markers)
+    assert len(a.markers) == len(a.t) == a.steps * 3 + 1  # every frame reported once, 3 per control step
     assert a.eff == b.eff
 
 
