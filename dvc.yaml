@@ -953,6 +953,235 @@ stages:
     metrics:
       - artifacts/policy/demos.json:
           cache: false
+  train-policy:
+    foreach:
+      scfields:
+        reads: artifacts/models/ncf
+      vision-only:
+        reads: artifacts/models/ncf
+      raw-tactile:
+        reads: artifacts/models/ncf
+      sim-only-cf:
+        reads: artifacts/models/ncf
+      real-only-cf:
+        reads: artifacts/models/ncf
+      no-force:
+        reads: artifacts/models/ncf
+      oracle-cf:
+        reads: artifacts/models/ncf
+    do:
+      cmd: scf run stage train-policy@${key}
+      deps:
+        - learning/__init__.py
+        - learning/data.py
+        - learning/evaluation.py
+        - learning/kernels.py
+        - learning/losses.py
+        - learning/metrics.py
+        - learning/ops.py
+        - learning/pointnet2.py
+        - learning/policy/__init__.py
+        - learning/policy/agent.py
+        - learning/policy/diffusion.py
+        - learning/policy/features.py
+        - learning/policy/network.py
+        - learning/policy/normalizer.py
+        - learning/predict.py
+        - learning/samples.py
+        - learning/train.py
+        - learning/variants.py
+        - physics/__init__.py
+        - physics/calibration.py
+        - physics/coupling.py
+        - physics/effects/__init__.py
+        - physics/effects/base.py
+        - physics/effects/camera.py
+        - physics/effects/material.py
+        - physics/effects/spatial.py
+        - physics/environment.py
+        - physics/force_labels.py
+        - physics/labels.py
+        - physics/pads.py
+        - physics/policy_env/__init__.py
+        - physics/policy_env/scene.py
+        - physics/policy_env/scrape.py
+        - physics/policy_env/sensing.py
+        - physics/quiet.py
+        - physics/rig.py
+        - physics/rotations.py
+        - physics/scene.py
+        - physics/sensor.py
+        - physics/session.py
+        - physics/simulation.py
+        - physics/tasks.py
+        - physics/tools.py
+        - physics/world.py
+        - pipeline/__init__.py
+        - pipeline/context.py
+        - pipeline/errors.py
+        - pipeline/memory.py
+        - pipeline/params.py
+        - pipeline/runtime.py
+        - pipeline/store/__init__.py
+        - pipeline/store/hashing.py
+        - pipeline/store/layout.py
+        - pipeline/store/locks.py
+        - pipeline/store/reading.py
+        - pipeline/store/staging.py
+        - pipeline/store/validation.py
+        - pipeline/store/writing.py
+        - schemas/__init__.py
+        - schemas/artifacts.py
+        - schemas/base.py
+        - schemas/measurement.py
+        - schemas/params/labels.py
+        - schemas/params/policy.py
+        - schemas/params/scene.py
+        - schemas/params/sensor.py
+        - schemas/params/tools.py
+        - schemas/params/train.py
+        - schemas/policy.py
+        - schemas/variants.py
+        - schemas/world.py
+        - stages/__init__.py
+        - stages/train_policy.py
+        - artifacts/policy/demos.zarr
+        - artifacts/real/calibration.json
+        - artifacts/models/aligned
+        - artifacts/models/sim-only
+        - artifacts/models/real-only
+        - artifacts/models/no-tactile
+        - artifacts/models/no-prob
+        - artifacts/models/bce
+        - artifacts/models/tactile-2d
+        - artifacts/models/ncf
+        - ${item.reads}
+      params:
+        - seed
+        - policy
+        - train
+        - label_prob
+      outs:
+        - artifacts/policies/${key}
+  rollout:
+    cmd: scf run stage rollout
+    deps:
+      - learning/__init__.py
+      - learning/crayon_side.py
+      - learning/data.py
+      - learning/evaluation.py
+      - learning/kernels.py
+      - learning/losses.py
+      - learning/metrics.py
+      - learning/ops.py
+      - learning/pointnet2.py
+      - learning/policy/__init__.py
+      - learning/policy/agent.py
+      - learning/policy/diffusion.py
+      - learning/policy/features.py
+      - learning/policy/network.py
+      - learning/policy/normalizer.py
+      - learning/policy/rollout.py
+      - learning/predict.py
+      - learning/samples.py
+      - learning/semantic_data.py
+      - learning/train.py
+      - learning/variants.py
+      - physics/__init__.py
+      - physics/calibration.py
+      - physics/coupling.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
+      - physics/environment.py
+      - physics/force_labels.py
+      - physics/labels.py
+      - physics/pads.py
+      - physics/policy_env/__init__.py
+      - physics/policy_env/scene.py
+      - physics/policy_env/scrape.py
+      - physics/policy_env/sensing.py
+      - physics/quiet.py
+      - physics/rig.py
+      - physics/rotations.py
+      - physics/scene.py
+      - physics/sensor.py
+      - physics/session.py
+      - physics/simulation.py
+      - physics/tasks.py
+      - physics/tools.py
+      - physics/world.py
+      - pipeline/__init__.py
+      - pipeline/context.py
+      - pipeline/errors.py
+      - pipeline/memory.py
+      - pipeline/params.py
+      - pipeline/runtime.py
+      - pipeline/store/__init__.py
+      - pipeline/store/hashing.py
+      - pipeline/store/layout.py
+      - pipeline/store/locks.py
+      - pipeline/store/reading.py
+      - pipeline/store/staging.py
+      - pipeline/store/validation.py
+      - pipeline/store/writing.py
+      - schemas/__init__.py
+      - schemas/artifacts.py
+      - schemas/base.py
+      - schemas/measurement.py
+      - schemas/params/crayon_side.py
+      - schemas/params/labels.py
+      - schemas/params/measure.py
+      - schemas/params/policy.py
+      - schemas/params/scene.py
+      - schemas/params/semantic.py
+      - schemas/params/sensor.py
+      - schemas/params/tools.py
+      - schemas/params/train.py
+      - schemas/policy.py
+      - schemas/tools.py
+      - schemas/variants.py
+      - schemas/world.py
+      - stages/__init__.py
+      - stages/common.py
+      - stages/demos.py
+      - stages/measure.py
+      - stages/recording.py
+      - stages/rollout.py
+      - stages/tools_codec.py
+      - stages/train_policy.py
+      - worlds
+      - artifacts/tools.zarr
+      - artifacts/real/calibration.json
+      - artifacts/policy/demos.zarr
+      - artifacts/models/aligned
+      - artifacts/models/sim-only
+      - artifacts/models/real-only
+      - artifacts/models/no-tactile
+      - artifacts/models/no-prob
+      - artifacts/models/bce
+      - artifacts/models/tactile-2d
+      - artifacts/models/ncf
+      - artifacts/policies/scfields
+      - artifacts/policies/vision-only
+      - artifacts/policies/raw-tactile
+      - artifacts/policies/sim-only-cf
+      - artifacts/policies/real-only-cf
+      - artifacts/policies/no-force
+      - artifacts/policies/oracle-cf
+    params:
+      - seed
+      - policy
+      - measure
+      - train
+      - label_prob
+    outs:
+      - artifacts/policy/trials.json
+    metrics:
+      - artifacts/policy/metrics.json:
+          cache: false
   report:
     cmd: scf run stage report
     deps:

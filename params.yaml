@@ -216,6 +216,12 @@ crayon_side:
     tip_offset_ratio: [0.0, 0.1]
   threads: 1
 policy:
+  variants: [scfields, vision-only, sim-only-cf]
+  rollout:
+    unseen_tools: 4
+    table_heights: [0.01, 0.03]
+    seen_trials: 3
+    unseen_trials: 3
   scrape:
     control_hz: 10.0
     steps: 50
@@ -247,3 +253,28 @@ policy:
     episodes: 12
     table_heights: [0.0, 0.02, 0.04]
     solver_iterations: 20
+  diffusion:
+    train_timesteps: 100
+    inference_steps: 10
+    beta_schedule: squaredcos_cap_v2
+    prediction_type: sample
+    steps: 300
+    batch: 32
+    lr: 0.0001
+    weight_decay: 1e-06
+    warmup_steps: 30
+    ema_power: 0.75
+    ema_max_decay: 0.9999
+  network:
+    n_obs: 3
+    horizon: 16
+    n_action: 8
+    encoder_dims: [64, 128, 256]
+    feature_dim: 128
+    down_dims: [64, 128, 256]
+    kernel: 5
+    groups: 8
+    step_embed: 64
+  device: cpu
+  seed: 0
+  threads: 1

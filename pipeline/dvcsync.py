@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ruamel.yaml import YAML
 
-from pipeline.registry import STAGES, VARIANTS, Stage, artifact
+from pipeline.registry import STAGES, Stage, artifact
 
 # the project's packages: the import-linter contracts' root_packages (tests/test_architecture.py)
 PACKAGES = ("pipeline", "schemas", "stages", "physics", "learning", "report", "commands")
@@ -84,7 +84,7 @@ def stage_code_modules(stage: Stage) -> list[str]:
 
 def stage_entry(stage: Stage, root: Path) -> dict:
     """The dvc.yaml entry of a stage; a stage with variants becomes a `foreach` over them."""
-    inputs = [stage.path(k) for k in stage.inputs] + [stage.path(k, v) for k in stage.every_variant for v in VARIANTS]
+    inputs = [stage.path(k) for k in stage.inputs] + stage.every_variant_paths()
     deps = module_deps(stage_code_modules(stage), root) + list(stage.extra_deps) + inputs
     entry: dict = {"cmd": f"scf run stage {stage.name}" + ("@${key}" if stage.variants else "")}
     if stage.variants:

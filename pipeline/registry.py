@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pipeline.errors import UserError
 from schemas.artifacts import ArtifactSpec
+from schemas.policy import POLICY_VARIANTS
 from schemas.variants import INIT_FROM, VARIANTS
 
 if TYPE_CHECKING:
@@ -74,6 +75,11 @@ class Stage:
         """The stage's main section (the first)."""
         return self.sections[0] if self.sections else None
 
+    def every_variant_paths(self) -> list[str]:
+        """The paths of the `every_variant` artifacts, each over the variants of the stage that writes it (a
+        contact-field model over the train variants, a policy over the train-policy variants)."""
+        return [self.path(k, v) for k in self.every_variant for v in producer_variants(k)]
+
     def run_function(self) -> Callable[[StageContext], None]:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
 
@@ -118,6 +124,9 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("fields_measured", "artifacts/fields/measured.zarr", "schemas.fields:MEASURED_FIELDS"),
         ArtifactRef("policy_demos", "artifacts/policy/demos.zarr", "schemas.policy:DEMOS"),
         ArtifactRef("policy_demo_metrics", "artifacts/policy/demos.json", kind="json"),
+        ArtifactRef("policy_model", "artifacts/policies/{variant}", kind="dir"),
+        ArtifactRef("policy_metrics", "artifacts/policy/metrics.json", kind="json"),
+        ArtifactRef("policy_trials", "artifacts/policy/trials.json", kind="json"),
     )
 }
 
@@ -268,6 +277,27 @@ STAGES: tuple[Stage, ...] = (
         extra_deps=("worlds",),
     ),
     Stage(
+        name="train-policy",
+        module="stages.train_policy",
+        sections=("policy", "train", "label_prob"),  # train: the contact field's clouds; label_prob: the oracle's
+        inputs=("policy_demos", "calibration"),
+        outputs=("policy_model",),
+        description="diffusion policy on the demonstrations, one observation variant per run (per-point channels)",
+        variants=POLICY_VARIANTS,
+        every_variant=("model",),  # a contact-field variant runs its train@<model> on every demonstration step
+    ),
+    Stage(
+        name="rollout",
+        module="stages.rollout",
+        sections=("policy", "measure", "train", "label_prob"),  # as train-policy, and the world the trials run in
+        inputs=("tools", "calibration", "policy_demos"),  # demos: the blind policy's mean actions
+        outputs=("policy_metrics", "policy_trials"),
+        metrics=("policy_metrics",),
+        description="every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar",
+        extra_deps=("worlds",),
+        every_variant=("model", "policy_model"),
+    ),
+    Stage(
         name="report",
         module="stages.report",
         sections=(),
@@ -280,6 +310,11 @@ STAGES: tuple[Stage, ...] = (
         every_variant=("curves",),
     ),
 )
+
+
+def producer_variants(key: str) -> tuple[str, ...]:
+    """The variants of the foreach stage that writes `key`."""
+    return next(s.variants for s in STAGES if key in s.outputs)
 
 
 def stage_names() -> list[str]:

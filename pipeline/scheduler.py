@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline.errors import UserError
-from pipeline.registry import VARIANTS, get_stage, stage_names
+from pipeline.registry import get_stage, stage_names
 from pipeline.runtime import WORKERS_ENV
 
 #: starts a stage: (its name, the cores its own local pool may use) -> its process
@@ -52,7 +52,7 @@ def upstream(names: Sequence[str]) -> dict[str, set[str]]:
     graph = {}
     for name in names:
         stage = get_stage(name)
-        reads = [stage.path(k) for k in stage.inputs] + [stage.path(k, v) for k in stage.every_variant for v in VARIANTS]
+        reads = [stage.path(k) for k in stage.inputs] + stage.every_variant_paths()
         reads += stage.built_on(stage.variant) if stage.variant else []
         graph[name] = {producer[p] for p in reads if p in producer}
     return graph

@@ -13,6 +13,10 @@ from schemas.artifacts import ArraySpec, ArtifactSpec
 
 _F, _S, _D = "frame", "step", "demo"
 
+#: the policy's observation variants (learning.policy.features defines their channels); train-policy@<variant>
+POLICY_VARIANTS: tuple[str, ...] = ("scfields", "vision-only", "raw-tactile", "sim-only-cf", "real-only-cf", "no-force",
+                                    "oracle-cf")
+
 DEMOS = ArtifactSpec(
     name="policy_demos",
     version=1,

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physics.environment import Environment
+from physics.labels import contact_probability
 from physics.policy_env.scene import ClosedLoopScene, Debris
 from physics.policy_env.sensing import RigView, markers_so_far, recorded_pose
 from physics.rotations import quat_to_matrix
@@ -293,3 +294,14 @@ def scripted_policy(deltas: np.ndarray) -> Policy:
         return queue.pop(0) if queue else np.zeros(ACTION_DIM)
 
     return act
+
+
+def oracle_contact(points_tool: np.ndarray, true_pose: np.ndarray, table_z: float, force: np.ndarray,
+                   k: float, half_gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """The world's contact field at a step, for the oracle-cf ceiling: each scanned point's contact probability
+    from its true signed distance to the table plane (the sim labels' shape, physics.labels), and the table's
+    true total force on the tool shared among the points by that probability."""
+    world = points_tool @ quat_to_matrix(true_pose[3:]).T + true_pose[:3]
+    prob = contact_probability(world[:, 2] - table_z, k=k, half_gap=half_gap)
+    share = prob / prob.sum() if prob.sum() > 1e-9 else np.zeros_like(prob)
+    return prob, share[:, None] * np.asarray(force)[None, :]

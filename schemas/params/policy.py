@@ -8,9 +8,14 @@ except the sizes, which the default config keeps small (params/policy.yaml holds
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from schemas.base import StrictModel
+from schemas.policy import POLICY_VARIANTS
+
+POLICY_VARIANT = Literal[POLICY_VARIANTS]  # type: ignore[valid-type]
 
 
 class ScrapeParams(StrictModel):
@@ -54,6 +59,57 @@ class DemosParams(StrictModel):
         "pybullet solver iterations of a closed-loop trial (the world's scene otherwise; docs/policy.md)"))
 
 
+class DiffusionParams(StrictModel):
+    """The diffusion policy's schedule and optimisation (learning.policy.diffusion.DiffusionConfig)."""
+
+    train_timesteps: int = Field(100, ge=2, le=10_000, description="DDPM diffusion steps in training (diffusion_policy: 100)")
+    inference_steps: int = Field(10, ge=1, le=10_000, description="DDIM denoising steps when acting")
+    beta_schedule: str = Field("squaredcos_cap_v2", description="diffusers' beta schedule name")
+    prediction_type: Literal["epsilon", "sample"] = Field("sample", description=(
+        "what the denoiser predicts: the clean chunk, or the noise (diffusion_policy's default; docs/policy.md)"))
+    steps: int = Field(300, ge=1, le=10_000_000, description="optimiser steps (the paper: 1000 epochs of batch 128)")
+    batch: int = Field(32, ge=1, le=4096, description="samples per step (the paper: 128)")
+    lr: float = Field(1e-4, gt=0.0, le=1.0, description="AdamW learning rate (the paper's)")
+    weight_decay: float = Field(1e-6, ge=0.0, le=1.0, description="AdamW weight decay (the paper's)")
+    warmup_steps: int = Field(30, ge=0, le=1_000_000, description="linear warm-up before the cosine (the paper: 500)")
+    ema_power: float = Field(0.75, gt=0.0, le=1.0, description="EMA warm-up power (the paper's 0.75)")
+    ema_max_decay: float = Field(0.9999, ge=0.0, le=1.0, description="the EMA decay's cap (diffusion_policy's)")
+
+
+class NetworkParams(StrictModel):
+    """The policy network (learning.policy.network.PolicyNetConfig); the horizons are the paper's."""
+
+    n_obs: int = Field(3, ge=1, le=64, description="T_obs, observations the policy conditions on (the paper's 3)")
+    horizon: int = Field(16, ge=4, le=256, description="T, actions predicted per chunk (the paper's 16; a multiple of 4)")
+    n_action: int = Field(8, ge=1, le=256, description="T_action, actions executed before replanning (the paper's 8)")
+    encoder_dims: tuple[int, ...] = Field((64, 128, 256), min_length=1, description="the point encoder's MLP widths")
+    feature_dim: int = Field(128, ge=4, le=4096, description="the point encoder's output per observation")
+    down_dims: tuple[int, ...] = Field((64, 128, 256), min_length=2, description=(
+        "the U-Net's channel widths per level (diffusion_policy: 256, 512, 1024)"))
+    kernel: int = Field(5, ge=1, le=15, description="temporal convolution kernel (diffusion_policy's 5)")
+    groups: int = Field(8, ge=1, le=64, description="GroupNorm groups (diffusion_policy's 8)")
+    step_embed: int = Field(64, ge=4, le=4096, description="the diffusion step's embedding width")
+
+
+class RolloutParams(StrictModel):
+    """The closed-loop evaluation: the same initial states for every variant (paired), at heights the demos lack."""
+
+    unseen_tools: int = Field(4, ge=0, le=1000, description=(
+        "scrapers of tools.zarr after the seen ones, never demonstrated (the seed: 4)"))
+    table_heights: tuple[float, ...] = Field((0.01, 0.03), min_length=1, description=(
+        "table heights of the evaluation trials (m), unseen in the demos (the seed: 2)"))
+    seen_trials: int = Field(3, ge=0, le=100_000, description="trials on seen tools (the seed: 16)")
+    unseen_trials: int = Field(3, ge=0, le=100_000, description="trials on unseen tools (the seed: 16)")
+
+
 class PolicyParams(StrictModel):
+    variants: tuple[POLICY_VARIANT, ...] = Field(("scfields", "vision-only", "sim-only-cf"), min_length=1, description=(
+        "the variants trained and rolled out; train-policy@<other> writes only a config.json saying it was not"))
+    rollout: RolloutParams = RolloutParams()
     scrape: ScrapeParams = ScrapeParams()
     demos: DemosParams = DemosParams()
+    diffusion: DiffusionParams = DiffusionParams()
+    network: NetworkParams = NetworkParams()
+    device: str = Field("cpu", description="torch device of training and acting (`--device cuda` sets it)")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="the policy's training seed (the weights and batches)")
+    threads: int = Field(1, ge=0, le=256, description="torch CPU threads (0: torch's default)")

@@ -1,0 +1,1 @@
+"""The diffusion policy on SCFields: observations, network, DDPM/DDIM with diffusers, closed-loop agent."""

@@ -1,0 +1,120 @@
+"""The policy in closed loop, and the observations it is trained on: a control step's rig view turned into the
+variant's cloud (the contact-field model run on the step's marker stream: the SCField at every step), the last
+T_obs of them stacked, a chunk of T actions sampled and the first T_action executed before replanning
+(diffusion_policy's receding horizon).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from learning.policy.diffusion import DiffusionPolicy, PolicyData
+from learning.policy.features import PolicyVariant, StepView, cloud, low_dim
+from learning.predict import Model, predict
+from learning.samples import frame_inputs
+from physics.environment import Environment
+from physics.rotations import quat_to_matrix
+
+#: (tool points W (P, 3), calibrated marker stream (F, 2, 63, 3), newest frame, hand pose (7,), table z, half gap)
+#: -> (prob (P,), force (P, 3)): one contact field per control step
+ContactField = Callable[[np.ndarray, np.ndarray, int, np.ndarray, float, float], tuple[np.ndarray, np.ndarray]]
+
+
+class ModelField:
+    """A trained contact-field model (learning.predict) as a ContactField; the rig knows the table only."""
+
+    def __init__(self, model: Model, rng: np.random.Generator, env_points: int, env_radius: float) -> None:
+        self.model, self.rng, self.env_points, self.env_radius = model, rng, env_points, env_radius
+        self._meshes: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def __call__(self, points: np.ndarray, markers: np.ndarray, frame: int, hand_pose: np.ndarray, table_z: float,
+                 half_gap: float) -> tuple[np.ndarray, np.ndarray]:
+        if table_z not in self._meshes:
+            m = Environment(table_z=table_z).mesh()
+            self._meshes[table_z] = (np.asarray(m.vertices), np.asarray(m.faces))
+        f = frame_inputs(points, self._meshes[table_z], half_gap, hand_pose, markers[: frame + 1], frame)
+        out = predict(self.model, [f], self.rng, env_points=self.env_points, env_radius=self.env_radius, batch=1)
+        return out.prob[0], out.force[0]
+
+
+def place(points_tool: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Tool-frame points (P, 3) at a pose (7,)."""
+    return points_tool @ quat_to_matrix(pose[3:]).T + pose[:3]
+
+
+@dataclass(frozen=True)
+class StepInputs:
+    """One control step as the rig reported it (a demo's row or a live observation)."""
+
+    scan_points: np.ndarray  # (P, 3) tool frame
+    parts: np.ndarray  # (P, 3)
+    tool_pose: np.ndarray  # (7,) recorded
+    hand_pose: np.ndarray
+    command_pose: np.ndarray
+    markers: np.ndarray  # (F, 2, 63, 3) calibrated, the stream so far
+    frame: int  # the newest frame of the stream
+    table_z: float  # measured
+    half_gap: float
+    truth: tuple[np.ndarray, np.ndarray] | None = None  # (prob, force): the world's, for oracle-cf only
+
+
+def step_view(variant: PolicyVariant, s: StepInputs, field: ContactField | None) -> StepView:
+    points = place(s.scan_points, s.tool_pose)
+    prob = force = None
+    if variant.field == "oracle":
+        if s.truth is None:
+            raise ValueError("oracle-cf needs the world's contact truth of the step")
+        prob, force = s.truth
+    elif variant.field is not None:
+        if field is None:
+            raise ValueError(f"variant {variant.name} needs the contact-field model {variant.field}")
+        prob, force = field(points, s.markers, s.frame, s.hand_pose, s.table_z, s.half_gap)
+    return StepView(points, s.parts, s.table_z, s.hand_pose, s.command_pose, s.markers[s.frame], s.half_gap, prob, force)
+
+
+def windows(clouds: np.ndarray, lows: np.ndarray, actions: np.ndarray, starts: np.ndarray, stops: np.ndarray,
+            n_obs: int, horizon: int) -> PolicyData:
+    """Training samples of every step of every demo: the last n_obs observations (the first repeated before the
+    start) and the next `horizon` actions (zero deltas after the end: the tool held still)."""
+    idx_obs, idx_act, valid = [], [], []
+    for lo, hi in zip(starts, stops, strict=True):
+        for s in range(lo, hi):
+            idx_obs.append(np.clip(np.arange(s - n_obs + 1, s + 1), lo, None))
+            a = np.arange(s, s + horizon)
+            idx_act.append(np.minimum(a, hi - 1))
+            valid.append(a < hi)
+    io, ia, va = np.array(idx_obs), np.array(idx_act), np.array(valid)
+    return PolicyData(clouds, lows, actions[ia] * va[..., None], io)
+
+
+class PolicyAgent:
+    """A trained policy acting in closed loop: the Policy callable of physics.policy_env.scrape.run_trial."""
+
+    def __init__(self, policy: DiffusionPolicy, variant: PolicyVariant, inputs: Callable[..., StepInputs],
+                 field: ContactField | None, n_action: int, seed: int) -> None:
+        self.policy, self.variant, self.inputs, self.field = policy, variant, inputs, field
+        self.n_action = n_action
+        self.g = torch.Generator().manual_seed(seed)
+        n_obs = policy.net.cfg.n_obs
+        self.clouds: deque[np.ndarray] = deque(maxlen=n_obs)
+        self.lows: deque[np.ndarray] = deque(maxlen=n_obs)
+        self.queue: list[np.ndarray] = []
+
+    def __call__(self, obs: object, priv: object) -> np.ndarray:
+        view = step_view(self.variant, self.inputs(obs, priv), self.field)
+        c, d = cloud(self.variant, view), low_dim(view)
+        if not self.clouds:  # the first observation stands in for the ones before the start, as in training
+            self.clouds.extend([c] * self.clouds.maxlen)  # type: ignore[operator]
+            self.lows.extend([d] * self.lows.maxlen)  # type: ignore[operator]
+        else:
+            self.clouds.append(c)
+            self.lows.append(d)
+        if not self.queue:
+            chunk = self.policy.sample(np.stack(self.clouds)[None], np.stack(self.lows)[None], self.g)[0]
+            self.queue = list(chunk[: self.n_action])
+        return self.queue.pop(0)

@@ -1,0 +1,103 @@
+"""Stage `rollout`: every trained policy variant in closed loop on scraping → artifacts/policy/metrics.json, trials.json.
+
+The trials are drawn once and met by every policy (paired): `policy.rollout.seen_trials` on the demonstrated
+scrapers and `unseen_trials` on the next `unseen_tools` scrapers of tools.zarr, at table heights the demos lack,
+in the measurement world. Beside the variants: the expert (privileged, the upper bound) and `blind`, the demos'
+mean action sequence replayed whatever the policy sees (a policy that ignores its observation). At every control
+step a contact-field variant runs its model on the rig's marker stream (the SCField the policy sees next).
+Metrics per policy and split: SR with its Wilson interval, Eff, Eff Norm (Table III), McNemar's exact p of
+scfields against each. docs/policy.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from learning.policy.agent import PolicyAgent
+from learning.policy.diffusion import load_policy
+from learning.policy.features import POLICY_VARIANTS
+from learning.policy.rollout import live_inputs, records, table
+from learning.train import torch_threads
+from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy
+from physics.rig import scan_tool
+from physics.tools import ToolGeometry
+from pipeline.context import StageContext
+from pipeline.errors import UserError
+from pipeline.store import Artifact
+from schemas.base import config_from
+from stages.demos import policy_world, scrapers
+from stages.train_policy import device_of, field_for, scan_parts
+
+#: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds
+RNG_STREAMS = {"scan": 0, "trial": 10_000, "field": 20_000}
+SPLITS = ("seen", "unseen")
+
+
+def mean_actions(demos: Artifact) -> np.ndarray:
+    """(S, 6) the demos' action at each control step, averaged over the demos that reached it."""
+    act, lo, hi = demos.numpy("action"), demos.numpy("step_start"), demos.numpy("step_stop")
+    n = int((hi - lo).max())
+    acc, count = np.zeros((n, act.shape[1])), np.zeros(n)
+    for a, b in zip(lo, hi, strict=True):
+        acc[: b - a] += act[a:b]
+        count[: b - a] += 1
+    return acc / count[:, None]
+
+
+def run(ctx: StageContext) -> None:
+    with torch_threads(ctx.section.threads):
+        _run(ctx)
+
+
+def _plan(ctx: StageContext, cfg: Any, task: ScrapeConfig, view: Any,
+          scan_model: Any) -> list[tuple[str, ToolGeometry, ScrapeTrial, np.ndarray]]:
+    p = ctx.section
+    tools = scrapers(ctx)
+    n_seen, n_unseen = p.demos.seen_tools, p.rollout.unseen_tools
+    if len(tools) < n_seen + (n_unseen if p.rollout.unseen_trials else 0):
+        raise UserError(f"rollout: policy.rollout.unseen_tools: expected at most {len(tools) - n_seen} (the scrapers "
+                        f"of tools.zarr after the {n_seen} seen ones), found {n_unseen}")
+    groups = {"seen": tools[:n_seen], "unseen": tools[n_seen : n_seen + n_unseen]}
+    scans = {i: scan_tool(t, scan_model, ctx.rng("scan", k)) for k, (i, t) in enumerate(tools[: n_seen + n_unseen])}
+    plan = []
+    for split, count in (("seen", p.rollout.seen_trials), ("unseen", p.rollout.unseen_trials)):
+        for j in range(count):
+            index, tool = groups[split][j % len(groups[split])]
+            trial = draw_trial(tool, int(index), tuple(p.rollout.table_heights), ctx.rng("trial", len(plan)), cfg,
+                               task, view, scans[index].points)
+            plan.append((split, tool, trial, scan_parts(scans[index].part)))
+    return plan
+
+
+def _run(ctx: StageContext) -> None:
+    p = ctx.section
+    _, cfg, view, scan_model = policy_world(ctx)
+    task = config_from(ScrapeConfig, p.scrape)
+    plan = _plan(ctx, cfg, task, view, scan_model)
+    trials, splits = [tr for _, _, tr, _ in plan], [s for s, _, _, _ in plan]
+    max_blade = max(float(t.dims["blade_width"]) for _, t, _, _ in plan)
+    scale = float(ctx.read_json("calibration")["scale"])
+    blind = mean_actions(ctx.read("policy_demos"))
+    device = device_of(ctx)
+    per_policy: dict[str, list[dict[str, Any]]] = {}
+    per_policy["expert"] = records([run_trial(t, tr, cfg, task, view) for _, t, tr, _ in plan], trials, splits,
+                                   max_blade)
+    per_policy["blind"] = records([run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr, _ in plan],
+                                  trials, splits, max_blade)
+    lp = ctx.params.label_prob
+    for name in p.variants:
+        variant = POLICY_VARIANTS[name]
+        policy, doc = load_policy(ctx.read_variant_dir("policy_model", name), device)
+        outcomes = []
+        for k, (_, tool, trial, parts) in enumerate(plan):
+            field = field_for(ctx, variant, "field", k)
+            oracle = (lp.k, lp.half_gap) if variant.field == "oracle" else None
+            agent = PolicyAgent(policy, variant, live_inputs(trial, parts, tool.grasp_half_gap, scale, oracle), field,
+                                int(doc["n_action"]), trial.seed)
+            outcomes.append(run_trial(tool, trial, cfg, task, view, agent))
+        per_policy[name] = records(outcomes, trials, splits, max_blade)
+    reference = "scfields" if "scfields" in p.variants else p.variants[0]
+    ctx.write_json("policy_metrics", {"scrape": table(per_policy, reference, SPLITS)})
+    ctx.write_json("policy_trials", {"scrape": per_policy})

@@ -1,0 +1,112 @@
+"""Stage `train-policy@<variant>`: the diffusion policy on the expert's demonstrations → artifacts/policies/<variant>/.
+
+Every variant reads the same demonstrations and trains the same network with the same schedule and seed; only
+the per-point channels differ (learning.policy.features). A contact-field variant runs its model (train@<model>)
+on every demonstration step's marker stream, as it will at every control step in closed loop. docs/policy.md.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import torch
+
+from learning.policy.agent import ModelField, StepInputs, step_view, windows
+from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
+from learning.policy.features import LOW_DIM, POLICY_VARIANTS, PolicyVariant, cloud, low_dim
+from learning.policy.network import PolicyNetConfig
+from learning.predict import load_model
+from learning.train import torch_threads
+from physics.policy_env.scrape import ACTION_DIM, oracle_contact
+from physics.tools import CATEGORY_PARTS, PART_NAMES
+from pipeline.context import StageContext
+from pipeline.errors import UserError
+from pipeline.store import Artifact
+from schemas.base import config_from
+
+#: the stage's random streams: the contact-field model's environment points on the demonstrations
+RNG_STREAMS = {"field": 0}
+SCRAPER_PARTS = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
+
+
+def device_of(ctx: StageContext) -> str:
+    device = ctx.options.get("device") or ctx.section.device
+    if device == "cuda" and not torch.cuda.is_available():
+        raise UserError("train-policy: --device cuda requested, but torch sees no CUDA device")
+    return str(device)
+
+
+def scan_parts(part: np.ndarray) -> np.ndarray:
+    """(P, 3) one-hot of each scanned point's part over the scraper's parts (docs/policy.md: every variant sees
+    the same semantic field, so it cannot decide a comparison)."""
+    return (np.asarray(part)[:, None] == np.array(SCRAPER_PARTS)[None, :]).astype(np.float64)
+
+
+def field_for(ctx: StageContext, variant: PolicyVariant, stream: str, index: int = 0) -> ModelField | None:
+    """The variant's contact-field model (train@<field>) with item `index` of the named stream for its clouds."""
+    if variant.field in (None, "oracle"):
+        return None
+    t = ctx.params.train
+    return ModelField(load_model(ctx.read_variant_dir("model", variant.field)), ctx.rng(stream, index), t.env_points,
+                      t.env_radius)
+
+
+def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[StepInputs]:
+    """Every demonstration step as the rig reported it, in row order (markers calibrated to the simulator's
+    scale); with `label_prob` (oracle-cf) each carries the world's contact field from the truth recorded apart."""
+    a = {k: demos.numpy(k) for k in ("tool_pose", "hand_pose", "markers", "true_tool_pose", "true_force",
+                                     "step_frame", "command_pose", "frame_start", "frame_stop", "step_start",
+                                     "step_stop", "scan_points", "scan_part", "table_observed", "table_z",
+                                     "grasp_half_gap")}
+    out = []
+    for e in range(len(a["step_start"])):
+        f0 = int(a["frame_start"][e])
+        stream = a["markers"][f0 : int(a["frame_stop"][e])].astype(np.float64) * scale
+        parts, scan = scan_parts(a["scan_part"][e]), a["scan_points"][e].astype(np.float64)
+        for s in range(int(a["step_start"][e]), int(a["step_stop"][e])):
+            f = int(a["step_frame"][s])
+            truth = None if label_prob is None else oracle_contact(
+                scan, a["true_tool_pose"][f], float(a["table_z"][e]), a["true_force"][f], label_prob.k,
+                label_prob.half_gap)
+            out.append(StepInputs(scan, parts, a["tool_pose"][f], a["hand_pose"][f], a["command_pose"][s], stream,
+                                  f - f0, float(a["table_observed"][e]), float(a["grasp_half_gap"][e]), truth))
+    return out
+
+
+def net_config(ctx: StageContext, variant: PolicyVariant) -> PolicyNetConfig:
+    return config_from(PolicyNetConfig, ctx.section.network, point_channels=variant.width, low_dim=LOW_DIM,
+                       action_dim=ACTION_DIM)
+
+
+def run(ctx: StageContext) -> None:
+    with torch_threads(ctx.section.threads):
+        _run(ctx)
+
+
+def _run(ctx: StageContext) -> None:
+    p = ctx.section
+    variant = POLICY_VARIANTS[ctx.stage.variant]
+    if variant.name not in p.variants:  # DVC runs every variant of the foreach: the ones not asked for only say so
+        out = ctx.output_dir("policy_model")
+        (out / "config.json").write_text(json.dumps({"variant": variant.name, "trained": False,
+                                                     "reason": "not in policy.variants"}, indent=1, sort_keys=True))
+        return
+    demos = ctx.read("policy_demos")
+    scale = float(ctx.read_json("calibration")["scale"])
+    field = field_for(ctx, variant, "field")
+    clouds, lows = [], []
+    for s in demo_steps(demos, scale, ctx.params.label_prob if variant.field == "oracle" else None):
+        view = step_view(variant, s, field)
+        clouds.append(cloud(variant, view))
+        lows.append(low_dim(view))
+    n = p.network
+    data = windows(np.stack(clouds), np.stack(lows), demos.numpy("action"), demos.numpy("step_start"),
+                   demos.numpy("step_stop"), n.n_obs, n.horizon)
+    net_cfg = net_config(ctx, variant)
+    policy, losses = train_policy(net_cfg, config_from(DiffusionConfig, p.diffusion), data, p.seed, device_of(ctx))
+    extra: dict[str, Any] = {"trained": True, "variant": variant.name, "field": variant.field, "channels": list(variant.channels),
+                             "n_action": n.n_action, "samples": len(data),
+                             "final_loss": round(float(np.mean(losses[-10:])), 6)}
+    save_policy(policy, ctx.output_dir("policy_model"), extra)

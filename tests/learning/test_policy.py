@@ -1,0 +1,124 @@
+"""The diffusion policy: the normaliser round-trips, the variants differ only in their channels, the demos'
+windows, a denoiser that overfits a handful of demos and whose DDIM samples reproduce them, a deterministic agent."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from learning.policy.agent import PolicyAgent, StepInputs, windows
+from learning.policy.diffusion import DiffusionConfig, PolicyData, load_policy, save_policy, train_policy
+from learning.policy.features import CHANNELS, LOW_DIM, POLICY_VARIANTS, StepView, cloud, low_dim
+from learning.policy.network import PolicyNetConfig
+from learning.policy.normalizer import MinMaxNormalizer
+from schemas.policy import POLICY_VARIANTS as NAMES
+
+TINY_NET = dict(encoder_dims=(32, 64), feature_dim=32, down_dims=(32, 64), step_embed=32)
+
+
+def test_the_normaliser_round_trips_and_maps_to_the_unit_box() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(50, 4)) * [1.0, 1e-3, 10.0, 0.0] + [0.0, 5.0, -2.0, 0.7]  # the last dimension constant
+    n = MinMaxNormalizer.fit(x)
+    y = n.normalize(x)
+    assert y.min() == pytest.approx(-1.0) and y[:, :3].max() == pytest.approx(1.0) and np.all(y[:, 3] == 0.0)
+    np.testing.assert_allclose(n.unnormalize(y), x, atol=1e-12)
+    again = MinMaxNormalizer.from_dict(n.to_dict())
+    t = torch.as_tensor(x, dtype=torch.float64)
+    np.testing.assert_allclose(again.unnormalize(again.normalize(t)).numpy(), x, atol=1e-12)
+
+
+def _view(rng: np.random.Generator) -> StepView:
+    pose = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0])
+    return StepView(rng.normal(size=(20, 3)) * 0.01, np.eye(3)[rng.integers(3, size=20)], 0.02, pose, pose,
+                    rng.normal(size=(2, 63, 3)) * 1e-4, 0.006, rng.random(20), rng.normal(size=(20, 3)))
+
+
+def test_the_variants_differ_only_in_their_channels() -> None:
+    assert tuple(POLICY_VARIANTS) == NAMES
+    v = _view(np.random.default_rng(1))
+    clouds = {name: cloud(var, v) for name, var in POLICY_VARIANTS.items()}
+    base = clouds["vision-only"]
+    for name, c in clouds.items():
+        var = POLICY_VARIANTS[name]
+        assert c.shape == (base.shape[0], 3 + var.width)
+        np.testing.assert_array_equal(c[:, :6], base[:, :6])  # the same points, the same kinds, in the same order
+        assert "parts" in var.channels  # every variant sees the semantic field
+    # the contact-field variants share one layout (force, prob, parts); no-force drops exactly the force
+    np.testing.assert_array_equal(clouds["scfields"][:, 9:], clouds["no-force"][:, 6:])
+    assert clouds["scfields"].shape[1] - clouds["no-force"].shape[1] == CHANNELS["force"]
+    assert {POLICY_VARIANTS[n].channels for n in ("scfields", "sim-only-cf", "real-only-cf", "oracle-cf")} == {
+        ("force", "prob", "parts")}
+    assert {POLICY_VARIANTS[n].field for n in ("scfields", "sim-only-cf", "real-only-cf", "oracle-cf")} == {
+        "aligned", "sim-only", "real-only", "oracle"}
+    # raw-tactile: the marker field at the markers, nothing on the tool or the table
+    raw = clouds["raw-tactile"][:, -3:]
+    assert np.all(raw[:56] == 0) and np.allclose(raw[56:], v.markers.reshape(-1, 3))
+    assert low_dim(v).shape == (LOW_DIM,)
+
+
+def test_windows_repeat_the_first_observation_and_hold_after_the_end() -> None:
+    clouds, lows = np.arange(5.0)[:, None, None], np.arange(5.0)[:, None]
+    actions = np.arange(1.0, 6.0)[:, None]
+    d = windows(clouds, lows, actions, np.array([0, 3]), np.array([3, 5]), n_obs=3, horizon=4)
+    assert len(d) == 5
+    _, low, act = d.batch(np.arange(5))
+    np.testing.assert_array_equal(low[0, :, 0], [0, 0, 0])  # padded with the first
+    np.testing.assert_array_equal(low[4, :, 0], [3, 3, 4])  # never across a demo's start
+    np.testing.assert_array_equal(act[1, :, 0], [2, 3, 0, 0])  # zero deltas past the end
+
+
+def _demos(n: int = 4) -> PolicyData:
+    rng = np.random.default_rng(0)
+    t = np.linspace(0.0, 1.0, 16)
+    acts = np.stack([np.stack([np.sin(2 * np.pi * (t + k / n)), np.cos(np.pi * t * (k + 1)), t * k / 3,
+                               0 * t, 0 * t, 0 * t], -1) for k in range(n)])
+    return PolicyData(rng.normal(size=(n, 3, 24, 5)), rng.normal(size=(n, 3, 4)), acts)
+
+
+def test_the_denoiser_overfits_a_handful_of_demos_and_ddim_reproduces_them(tmp_path) -> None:
+    data = _demos()
+    net = PolicyNetConfig(point_channels=2, low_dim=4, action_dim=6, **TINY_NET)
+    cfg = DiffusionConfig(steps=300, batch=4, lr=2e-3, warmup_steps=20)
+    with torch.random.fork_rng():
+        torch.set_num_threads(1)
+        policy, losses = train_policy(net, cfg, data, seed=0)
+    assert np.mean(losses[-50:]) < 0.2 * np.mean(losses[:50])
+    out = policy.sample(data.points, data.low_dim, torch.Generator().manual_seed(3))
+    err = np.abs(out - data.actions)
+    assert err.mean() < 0.1, err.mean()  # actions span [-1, 1]
+    # each sample is its own demo's chunk, not another's (the observation decides)
+    dist = np.abs(out[:, None] - data.actions[None]).mean(axis=(2, 3))
+    np.testing.assert_array_equal(dist.argmin(axis=1), np.arange(len(data)))
+    save_policy(policy, tmp_path / "p", {"variant": "test"})
+    again, doc = load_policy(tmp_path / "p")
+    np.testing.assert_array_equal(again.sample(data.points, data.low_dim, torch.Generator().manual_seed(3)), out)
+    assert doc["diffusion"]["ema_power"] == 0.75 and doc["variant"] == "test"
+
+
+def test_the_agent_replans_every_n_action_steps_and_is_deterministic() -> None:
+    data = _demos(2)
+    var = POLICY_VARIANTS["vision-only"]
+    v = _view(np.random.default_rng(2))
+    c, d = cloud(var, v), low_dim(v)
+    train = PolicyData(np.repeat(c[None, None], 2, 0).repeat(3, 1), np.repeat(d[None, None], 2, 0).repeat(3, 1),
+                       data.actions)
+    net = PolicyNetConfig(point_channels=var.width, low_dim=LOW_DIM, action_dim=6, **TINY_NET)
+    policy, _ = train_policy(net, DiffusionConfig(steps=3, batch=2, warmup_steps=1), train, seed=0)
+    s = StepInputs(v.tool_points, v.parts, np.array([0, 0, 0, 0, 0, 0, 1.0]), v.hand_pose, v.command_pose,
+                   v.markers[None], 0, v.table_z, v.half_gap)
+    calls = []
+    sample = policy.sample
+    policy.sample = lambda *a: calls.append(1) or sample(*a)  # type: ignore[method-assign]
+
+    def run() -> np.ndarray:
+        agent = PolicyAgent(policy, var, lambda obs, priv: s, None, n_action=4, seed=5)
+        return np.stack([agent(None, None) for _ in range(10)])
+
+    a, b = run(), run()
+    np.testing.assert_array_equal(a, b)
+    assert len(calls) == 6  # steps 0, 4 and 8 of each run
+    assert dataclasses.asdict(policy.cfg)["inference_steps"] == 10

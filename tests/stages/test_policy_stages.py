@@ -1,0 +1,75 @@
+"""The policy stages on the tiny config: demos (the expert through the tiny world's rig), train-policy (a variant
+asked for is trained, one not asked for says so), rollout (paired trials, Table III per policy, the same bytes
+twice)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.context import run_stage
+from pipeline.store import open_artifact
+from schemas.policy import DEMOS
+from tests.conftest import write_params
+
+FAST = {"policy": {"variants": ["vision-only"], "demos": {"seen_tools": 1, "episodes": 2}, "scrape": {"steps": 34},
+                   "diffusion": {"steps": 4, "batch": 8, "warmup_steps": 1},
+                   "network": {"encoder_dims": [16], "feature_dim": 16, "down_dims": [16, 32], "step_embed": 16},
+                   "rollout": {"unseen_tools": 0, "seen_trials": 1, "unseen_trials": 0}}}
+
+
+@pytest.fixture(scope="module")
+def policy_root(semantic_inputs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("policy") / "root"
+    shutil.copytree(semantic_inputs / "artifacts", root / "artifacts", ignore=shutil.ignore_patterns(".locks"))
+    write_params(root / "params.yaml", FAST)
+    for stage in ("calibrate", "demos", "train-policy@vision-only", "train-policy@scfields", "rollout"):
+        run_stage(stage, "params.yaml", root=root)
+    return root
+
+
+def test_demos_record_the_rig_stream_and_the_experts_actions(policy_root: Path) -> None:
+    art = open_artifact(policy_root / "artifacts/policy/demos.zarr", DEMOS)
+    n = art.numpy
+    assert len(n("tool")) == 2 and art.attrs["world"] == "tiny" and art.attrs["task"] == "scrape"
+    assert n("frame_stop")[-1] == len(n("t")) and n("step_stop")[-1] == len(n("action"))
+    for e in range(2):
+        frames = n("step_frame")[n("step_start")[e] : n("step_stop")[e]]
+        assert np.all((frames >= n("frame_start")[e]) & (frames < n("frame_stop")[e]))
+        assert np.all(np.diff(frames) == 3)  # 30 Hz frames, 10 Hz commands
+    assert set(np.round(n("table_z"), 6)) <= {0.0, 0.02, 0.04}
+    assert np.all(n("success")) and art.attrs["expert_success"] == 1.0
+    assert np.abs(n("markers")).max() > 0  # the rig saw the gel deform
+    m = json.loads((policy_root / "artifacts/policy/demos.json").read_text())
+    assert m["scrape"]["sr"] == 1.0 and m["scrape"]["trials"] == 2 and 0 < m["scrape"]["sr_lo"] < 1.0
+
+
+def test_train_policy_trains_the_variants_asked_for_and_marks_the_others(policy_root: Path) -> None:
+    asked = json.loads((policy_root / "artifacts/policies/vision-only/config.json").read_text())
+    assert asked["trained"] and asked["channels"] == ["parts"] and asked["n_action"] == 8
+    assert asked["net"]["n_obs"] == 3 and asked["net"]["horizon"] == 16 and asked["diffusion"]["lr"] == 1e-4
+    assert set(asked["normalizers"]) == {"points", "low_dim", "actions"}
+    assert (policy_root / "artifacts/policies/vision-only/weights.pt").is_file()
+    other = json.loads((policy_root / "artifacts/policies/scfields/config.json").read_text())
+    assert other["trained"] is False and not (policy_root / "artifacts/policies/scfields/weights.pt").exists()
+
+
+def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(policy_root: Path) -> None:
+    m = json.loads((policy_root / "artifacts/policy/metrics.json").read_text())["scrape"]
+    assert set(m) == {"expert", "blind", "vision-only"}
+    for name, splits in m.items():
+        s = splits["all"]
+        assert s["trials"] == 1 and 0.0 <= s["sr_lo"] <= s["sr"] <= s["sr_hi"] <= 1.0
+        assert 0.0 <= s["eff"] <= 1.0 and 0.0 <= s["eff_norm"] <= 1.0
+    assert m["expert"]["all"]["sr"] == 1.0
+    assert "p_vs_vision-only" in m["blind"]["all"]  # the reference is the first variant without scfields
+    trials = json.loads((policy_root / "artifacts/policy/trials.json").read_text())["scrape"]
+    assert [r["table_z"] for r in trials["expert"]] == [r["table_z"] for r in trials["vision-only"]]  # paired
+    assert all(r["table_z"] in (0.01, 0.03) for r in trials["expert"])  # heights the demos lack
+    before = (policy_root / "artifacts/policy/trials.json").read_bytes()
+    run_stage("rollout", "params.yaml", root=policy_root)
+    assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
