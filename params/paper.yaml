@@ -208,3 +208,66 @@ crayon_side:             # the seed's scale: 30 trials per split, 60 epochs on 3
     tip_radius_ratio: [0.6, 0.85]
     tip_offset_ratio: [0.0, 0.1]
   threads: 0
+policy:                  # the seed's scale: 150 scraping demos on 4 tools, 16 + 16 trials, every variant, the appendix's optimisation
+  variants: [scfields, vision-only, raw-tactile, sim-only-cf, real-only-cf, no-force, oracle-cf]
+  rollout:
+    unseen_tools: 4
+    table_heights: [0.01, 0.03]
+    seen_trials: 16
+    unseen_trials: 16
+  scrape:
+    control_hz: 10.0
+    steps: 50
+    tilt: 0.75
+    centre_jitter: 0.02
+    start_clearance: 0.015
+    debris_rows: 2
+    debris_columns: 3
+    debris_size: 0.008
+    debris_mass: 0.0003
+    debris_friction: 0.4
+    lane_width: 0.06
+    debris_ahead: 0.012
+    row_spacing: 0.012
+    line: 0.06
+    contact_force: 0.05
+    contact_share: 0.9
+    grip_friction: 1.0
+    target_force: 1.0
+    speed: 0.04
+    descent: 0.04
+    force_gain: 0.5
+    edge_stiffness: 80.0
+    max_press_step: 0.003
+    overshoot: 0.012
+    lift: 0.02
+  demos:
+    seen_tools: 4
+    episodes: 150
+    table_heights: [0.0, 0.02, 0.04]
+    solver_iterations: 20
+  diffusion:
+    train_timesteps: 100
+    inference_steps: 10
+    beta_schedule: squaredcos_cap_v2
+    prediction_type: epsilon
+    steps: 58000
+    batch: 128
+    lr: 0.0001
+    weight_decay: 1e-06
+    warmup_steps: 500
+    ema_power: 0.75
+    ema_max_decay: 0.9999
+  network:
+    n_obs: 3
+    horizon: 16
+    n_action: 8
+    encoder_dims: [64, 128, 256]
+    feature_dim: 128
+    down_dims: [256, 512, 1024]
+    kernel: 5
+    groups: 8
+    step_embed: 64
+  device: cpu
+  seed: 0
+  threads: 1
