@@ -30,7 +30,7 @@ from physics.labels import contact_probability
 from physics.policy_env.scene import ClosedLoopScene, Debris
 from physics.policy_env.sensing import RigView, markers_so_far, recorded_pose
 from physics.rotations import quat_to_matrix
-from physics.scene import EpisodeSpec, SceneConfig, SimulationUnstable, draw_episode
+from physics.scene import EpisodeSpec, SceneConfig, SimulationUnstable, draw_episode, plan_trajectories
 from physics.tools import ToolGeometry
 from physics.world import observe_points, observe_table
 from schemas.params.policy import ScrapeParams
@@ -89,8 +89,6 @@ class ScrapeTrial:
 
 def _edge_start(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
     """(3,) the lowest hull vertex at the start pose (where the 'hold' trajectory puts the tool)."""
-    from physics.scene import plan_trajectories
-
     tool_traj, _ = plan_trajectories(tool, spec)
     verts = np.concatenate([h.vertices for h in tool.hulls]) @ tool_traj.rotations[0].T + tool_traj.positions[0]
     return verts[int(np.argmin(verts[:, 2]))]

@@ -122,3 +122,19 @@ def test_the_agent_replans_every_n_action_steps_and_is_deterministic() -> None:
     np.testing.assert_array_equal(a, b)
     assert len(calls) == 6  # steps 0, 4 and 8 of each run
     assert dataclasses.asdict(policy.cfg)["inference_steps"] == 10
+
+
+def test_paired_statistics_are_exact_mcnemar_and_wilson() -> None:
+    from learning.policy.rollout import mcnemar_exact, table
+
+    a = np.array([1, 1, 1, 1, 1, 1, 0, 0], dtype=bool)
+    b = np.array([0, 0, 0, 0, 0, 1, 0, 0], dtype=bool)
+    assert mcnemar_exact(a, b) == pytest.approx(2 * 0.5**5)  # five discordant pairs, all one way
+    assert mcnemar_exact(a, a) == 1.0
+    rows = {"scfields": [{"split": "seen", "success": bool(x), "eff": 0.5, "eff_norm": 0.6} for x in a],
+            "vision-only": [{"split": "seen", "success": bool(x), "eff": 0.1, "eff_norm": 0.2} for x in b]}
+    t = table(rows, "scfields", ("seen", "unseen"))
+    assert t["scfields"]["seen"]["sr"] == 0.75 and t["vision-only"]["all"]["p_vs_scfields"] == pytest.approx(0.0625)
+    assert t["scfields"]["unseen"]["trials"] == 0
+    lo, hi = t["scfields"]["seen"]["sr_lo"], t["scfields"]["seen"]["sr_hi"]
+    assert lo == pytest.approx(0.409, abs=1e-3) and hi == pytest.approx(0.929, abs=1e-3)  # Wilson, 6 of 8
