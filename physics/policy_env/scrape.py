@@ -88,10 +88,11 @@ class ScrapeTrial:
 
 
 def _edge_start(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
-    """(3,) the lowest hull vertex at the start pose (where the 'hold' trajectory puts the tool)."""
+    """(3,) the middle of the blade's edge at the start pose (where the 'hold' trajectory puts the tool): the mean
+    of the hull vertices within a tenth of a millimetre of the lowest (a level edge has one at each corner)."""
     tool_traj, _ = plan_trajectories(tool, spec)
     verts = np.concatenate([h.vertices for h in tool.hulls]) @ tool_traj.rotations[0].T + tool_traj.positions[0]
-    return verts[int(np.argmin(verts[:, 2]))]
+    return verts[verts[:, 2] <= verts[:, 2].min() + 1e-4].mean(axis=0)
 
 
 def draw_trial(tool: ToolGeometry, tool_index: int, table_heights: tuple[float, ...], rng: np.random.Generator,

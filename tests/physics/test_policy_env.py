@@ -75,3 +75,12 @@ def test_eff_norm_is_the_papers():
     np.testing.assert_allclose(eff_norm(np.array([0.5, 0.5, 0.9]), np.array([0.09, 0.045, 0.03])),
                                [0.5, 1.0, 1.0])
     assert dataclasses.asdict(TASK)["line"] > TASK.debris_ahead + TASK.row_spacing  # the debris start short of it
+
+
+def test_the_debris_lane_is_centred_on_the_blade():
+    tool, trial = _trial("lo", 6)  # the narrowest blade (4 cm): only the middle column lies in its path
+    x = trial.debris.centres[:, 0]
+    middle = np.median(x)
+    assert np.sum(np.abs(x - middle) < 0.002) == TASK.debris_rows
+    # the middle column sits within a millimetre of the blade's centre line (the tool's x at the start)
+    assert abs(middle - trial.spec.centre_xy[0]) < 0.0015
