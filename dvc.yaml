@@ -956,19 +956,19 @@ stages:
   train-policy:
     foreach:
       scfields:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
       vision-only:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
       raw-tactile:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
       sim-only-cf:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
       real-only-cf:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
       no-force:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
       oracle-cf:
-        reads: artifacts/models/ncf
+        reads: artifacts/models/real-only
     do:
       cmd: scf run stage train-policy@${key}
       deps:
@@ -1050,11 +1050,6 @@ stages:
         - artifacts/models/aligned
         - artifacts/models/sim-only
         - artifacts/models/real-only
-        - artifacts/models/no-tactile
-        - artifacts/models/no-prob
-        - artifacts/models/bce
-        - artifacts/models/tactile-2d
-        - artifacts/models/ncf
         - ${item.reads}
       params:
         - seed
@@ -1159,11 +1154,6 @@ stages:
       - artifacts/models/aligned
       - artifacts/models/sim-only
       - artifacts/models/real-only
-      - artifacts/models/no-tactile
-      - artifacts/models/no-prob
-      - artifacts/models/bce
-      - artifacts/models/tactile-2d
-      - artifacts/models/ncf
       - artifacts/policies/scfields
       - artifacts/policies/vision-only
       - artifacts/policies/raw-tactile

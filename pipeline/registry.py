@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pipeline.errors import UserError
 from schemas.artifacts import ArtifactSpec
-from schemas.policy import POLICY_VARIANTS
+from schemas.policy import POLICY_FIELD_MODELS, POLICY_VARIANTS
 from schemas.variants import INIT_FROM, VARIANTS
 
 if TYPE_CHECKING:
@@ -55,6 +55,8 @@ class Stage:
     variant_inputs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # variant -> variants it reads
     plots: tuple[str, ...] = ()  # output keys DVC should treat as plots
     every_variant: tuple[str, ...] = ()  # variant artifacts (e.g. model) the stage reads for every variant
+    # of an every_variant artifact, only these variants (default: all the producing stage's)
+    some_variants: dict[str, tuple[str, ...]] = field(default_factory=dict)
     variant: str | None = None  # set on the instance `get_stage("NAME@VARIANT")` returns
 
     @property
@@ -78,7 +80,7 @@ class Stage:
     def every_variant_paths(self) -> list[str]:
         """The paths of the `every_variant` artifacts, each over the variants of the stage that writes it (a
         contact-field model over the train variants, a policy over the train-policy variants)."""
-        return [self.path(k, v) for k in self.every_variant for v in producer_variants(k)]
+        return [self.path(k, v) for k in self.every_variant for v in self.some_variants.get(k, producer_variants(k))]
 
     def run_function(self) -> Callable[[StageContext], None]:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
@@ -285,6 +287,7 @@ STAGES: tuple[Stage, ...] = (
         description="diffusion policy on the demonstrations, one observation variant per run (per-point channels)",
         variants=POLICY_VARIANTS,
         every_variant=("model",),  # a contact-field variant runs its train@<model> on every demonstration step
+        some_variants={"model": POLICY_FIELD_MODELS},
     ),
     Stage(
         name="rollout",
@@ -296,6 +299,7 @@ STAGES: tuple[Stage, ...] = (
         description="every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar",
         extra_deps=("worlds",),
         every_variant=("model", "policy_model"),
+        some_variants={"model": POLICY_FIELD_MODELS},
     ),
     Stage(
         name="report",

@@ -16,6 +16,8 @@ _F, _S, _D = "frame", "step", "demo"
 #: the policy's observation variants (learning.policy.features defines their channels); train-policy@<variant>
 POLICY_VARIANTS: tuple[str, ...] = ("scfields", "vision-only", "raw-tactile", "sim-only-cf", "real-only-cf", "no-force",
                                     "oracle-cf")
+#: the contact-field models (train@<model>) the policy variants read (learning.policy.features says which)
+POLICY_FIELD_MODELS: tuple[str, ...] = ("aligned", "sim-only", "real-only")
 
 DEMOS = ArtifactSpec(
     name="policy_demos",

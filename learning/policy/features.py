@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physics.pads import MARKERS, PADS, PadModel
+from schemas.policy import POLICY_FIELD_MODELS as FIELD_MODELS
 from schemas.policy import POLICY_VARIANTS as VARIANT_NAMES
 
 #: channel groups and their widths; `kind` (tool, table, marker) leads every variant's cloud
@@ -45,8 +46,11 @@ POLICY_VARIANTS: dict[str, PolicyVariant] = {v.name: v for v in (
     PolicyVariant("no-force", "aligned", ("prob", "parts")),
     PolicyVariant("oracle-cf", "oracle", ("force", "prob", "parts")),
 )}
-if tuple(POLICY_VARIANTS) != VARIANT_NAMES:  # the registry's names (schemas) and their channels (here) agree
+# the registry's names and the models it declares the policy stages read (schemas) agree with the channels here
+if tuple(POLICY_VARIANTS) != VARIANT_NAMES:
     raise RuntimeError(f"policy variants {tuple(POLICY_VARIANTS)} differ from schemas.policy's {VARIANT_NAMES}")
+if {v.field for v in POLICY_VARIANTS.values()} - {None, "oracle"} != set(FIELD_MODELS):
+    raise RuntimeError(f"the policy variants' contact-field models differ from schemas.policy's {FIELD_MODELS}")
 LOW_DIM = 7 + 7 + 1  # hand pose, command pose, measured table height
 
 
