@@ -47,11 +47,11 @@ def mcnemar_exact(a: np.ndarray, b: np.ndarray) -> float:
 def records(outcomes: Sequence[ScrapeOutcome], trials: Sequence[ScrapeTrial], splits: Sequence[str],
             max_blade: float) -> list[dict[str, Any]]:
     """Per-trial records (Table III's columns per trial); Eff Norm against the longest blade evaluated."""
-    norm = eff_norm(np.array([o.eff for o in outcomes]), np.array([o.blade_width for o in outcomes] + [max_blade]))
+    norm = eff_norm(np.array([o.eff for o in outcomes]), np.array([o.blade_width for o in outcomes]), max_blade)
     return [{"split": s, "tool": tr.tool_index, "table_z": round(tr.table_z, 6), "success": o.success,
              "reached": o.reached, "slipped": o.slipped, "contact_share": round(o.contact_share, 6),
              "eff": round(o.eff, 6), "eff_norm": round(float(n), 6), "steps": o.steps}
-            for o, tr, s, n in zip(outcomes, trials, splits, norm[:-1], strict=True)]
+            for o, tr, s, n in zip(outcomes, trials, splits, norm, strict=True)]
 
 
 def split_metrics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -278,10 +278,13 @@ def _outcome(scene: ClosedLoopScene, rig: Rig, tool: ToolGeometry, trial: Scrape
                          np.stack(rig.tool_pose), np.stack(rig.markers), poses, edge, force)
 
 
-def eff_norm(eff: np.ndarray, blade_width: np.ndarray) -> np.ndarray:
-    """The paper's blade-length-normalised efficiency: min(1, Eff / (L_blade / L_max)) over a set of trials."""
+def eff_norm(eff: np.ndarray, blade_width: np.ndarray, longest: float | None = None) -> np.ndarray:
+    """The paper's blade-length-normalised efficiency: min(1, Eff / (L_blade / L_max)) over a set of trials, L_max
+    the longest blade of the set (or `longest`, the longest of all the tools evaluated)."""
     eff, width = np.asarray(eff, dtype=np.float64), np.asarray(blade_width, dtype=np.float64)
-    return np.minimum(1.0, eff / (width / width.max())) if len(width) else np.zeros(0)
+    if not len(width):
+        return np.zeros(0)
+    return np.minimum(1.0, eff / (width / (width.max() if longest is None else longest)))
 
 
 def scripted_policy(deltas: np.ndarray) -> Policy:

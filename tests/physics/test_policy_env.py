@@ -74,6 +74,8 @@ def test_the_rig_sees_the_table_with_its_error_and_the_trial_draws_the_height():
 def test_eff_norm_is_the_papers():
     np.testing.assert_allclose(eff_norm(np.array([0.5, 0.5, 0.9]), np.array([0.09, 0.045, 0.03])),
                                [0.5, 1.0, 1.0])
+    # against the longest blade of every tool evaluated, not only of these trials
+    np.testing.assert_allclose(eff_norm(np.array([0.2, 0.2]), np.array([0.045, 0.03]), 0.09), [0.4, 0.6])
     assert dataclasses.asdict(TASK)["line"] > TASK.debris_ahead + TASK.row_spacing  # the debris start short of it
 
 
