@@ -30,6 +30,9 @@ TINY = {
     "evaluate": {"frames": 8, "bootstrap": 200, "batch": 8},
     "semantic": {"steps": 20, "batch": 4},
     "crayon_side": {"train_crayons": 1, "train_poses": 4, "trials": 3, "epochs": 5},
+    # one scraper in the tiny tools: one demonstration on it, no unseen tools
+    "policy": {"demos": {"seen_tools": 1, "episodes": 1}, "scrape": {"steps": 30},
+               "rollout": {"unseen_tools": 0, "seen_trials": 1, "unseen_trials": 0}},
 }
 
 
