@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pipeline.errors import UserError
 from schemas.artifacts import ArtifactSpec
+from schemas.policy import POLICY_FIELD_MODELS, POLICY_VARIANTS
 from schemas.variants import INIT_FROM, VARIANTS
 
 if TYPE_CHECKING:
@@ -54,6 +55,8 @@ class Stage:
     variant_inputs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # variant -> variants it reads
     plots: tuple[str, ...] = ()  # output keys DVC should treat as plots
     every_variant: tuple[str, ...] = ()  # variant artifacts (e.g. model) the stage reads for every variant
+    # of an every_variant artifact, only these variants (default: all the producing stage's)
+    some_variants: dict[str, tuple[str, ...]] = field(default_factory=dict)
     variant: str | None = None  # set on the instance `get_stage("NAME@VARIANT")` returns
 
     @property
@@ -73,6 +76,11 @@ class Stage:
     def section(self) -> str | None:
         """The stage's main section (the first)."""
         return self.sections[0] if self.sections else None
+
+    def every_variant_paths(self) -> list[str]:
+        """The paths of the `every_variant` artifacts, each over the variants of the stage that writes it (a
+        contact-field model over the train variants, a policy over the train-policy variants)."""
+        return [self.path(k, v) for k in self.every_variant for v in self.some_variants.get(k, producer_variants(k))]
 
     def run_function(self) -> Callable[[StageContext], None]:
         return importlib.import_module(self.module).run  # type: ignore[no-any-return]
@@ -116,6 +124,11 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("crayon_side_trials", "artifacts/crayon_side/trials.json", kind="json"),
         ArtifactRef("fields_sim", "artifacts/fields/sim.zarr", "schemas.fields:SIM_FIELDS"),
         ArtifactRef("fields_measured", "artifacts/fields/measured.zarr", "schemas.fields:MEASURED_FIELDS"),
+        ArtifactRef("policy_demos", "artifacts/policy/demos.zarr", "schemas.policy:DEMOS"),
+        ArtifactRef("policy_demo_metrics", "artifacts/policy/demos.json", kind="json"),
+        ArtifactRef("policy_model", "artifacts/policies/{variant}", kind="dir"),
+        ArtifactRef("policy_metrics", "artifacts/policy/metrics.json", kind="json"),
+        ArtifactRef("policy_trials", "artifacts/policy/trials.json", kind="json"),
     )
 }
 
@@ -256,6 +269,39 @@ STAGES: tuple[Stage, ...] = (
         every_variant=("model",),  # the registry names no single variant's model: fields.variant picks one of them
     ),
     Stage(
+        name="demos",
+        module="stages.demos",
+        sections=("policy", "measure"),  # measure: the world the trials run in
+        inputs=("tools",),
+        outputs=("policy_demos", "policy_demo_metrics"),
+        metrics=("policy_demo_metrics",),
+        description="closed-loop scraping demonstrations by a force-regulating expert in the measurement world",
+        extra_deps=("worlds",),
+    ),
+    Stage(
+        name="train-policy",
+        module="stages.train_policy",
+        sections=("policy", "train", "label_prob"),  # train: the contact field's clouds; label_prob: the oracle's
+        inputs=("policy_demos", "calibration"),
+        outputs=("policy_model",),
+        description="diffusion policy on the demonstrations, one observation variant per run (per-point channels)",
+        variants=POLICY_VARIANTS,
+        every_variant=("model",),  # a contact-field variant runs its train@<model> on every demonstration step
+        some_variants={"model": POLICY_FIELD_MODELS},
+    ),
+    Stage(
+        name="rollout",
+        module="stages.rollout",
+        sections=("policy", "measure", "train", "label_prob"),  # as train-policy, and the world the trials run in
+        inputs=("tools", "calibration", "policy_demos"),  # demos: the blind policy's mean actions
+        outputs=("policy_metrics", "policy_trials"),
+        metrics=("policy_metrics",),
+        description="every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar",
+        extra_deps=("worlds",),
+        every_variant=("model", "policy_model"),
+        some_variants={"model": POLICY_FIELD_MODELS},
+    ),
+    Stage(
         name="report",
         module="stages.report",
         sections=("train",),  # the environment points of the first screen's frame, predicted as evaluate does
@@ -269,6 +315,11 @@ STAGES: tuple[Stage, ...] = (
         every_variant=("curves", "model"),  # model: aligned and sim-only predict the first screen's frame
     ),
 )
+
+
+def producer_variants(key: str) -> tuple[str, ...]:
+    """The variants of the foreach stage that writes `key`."""
+    return next(s.variants for s in STAGES if key in s.outputs)
 
 
 def stage_names() -> list[str]:

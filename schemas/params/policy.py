@@ -1,0 +1,115 @@
+"""Params section `policy`: the closed-loop tasks, the expert's demonstrations and the diffusion policy (stages
+`demos`, `train-policy@<variant>`; docs/policy.md).
+
+The task constants (`scrape`) are physical and fixed before any policy is evaluated; docs/policy.md gives the
+reasoning for each. The diffusion settings are the paper's appendix table ("Diffusion Policy Hyperparameters")
+except the sizes, which the default config keeps small (params/policy.yaml holds the bench scale).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from schemas.base import StrictModel
+from schemas.policy import POLICY_VARIANTS
+
+POLICY_VARIANT = Literal[POLICY_VARIANTS]  # type: ignore[valid-type]
+
+
+class ScrapeParams(StrictModel):
+    """Closed-loop scraping (physics.policy_env.scrape.ScrapeConfig takes its defaults from here)."""
+
+    control_hz: float = Field(10.0, gt=0.0, le=240.0, description="commands per second (Hz); record_hz / control_hz whole")
+    steps: int = Field(50, ge=1, le=10_000, description="control steps per trial")
+    tilt: float = Field(0.75, ge=0.0, le=1.5, description="lean of the tool's long axis (rad), handle trailing")
+    centre_jitter: float = Field(0.02, ge=0.0, le=0.2, description="uniform start offset in x and y (m)")
+    start_clearance: float = Field(0.015, ge=0.0, le=0.1, description="the edge above the true table at the start (m)")
+    debris_rows: int = Field(2, ge=0, le=20, description="rows of debris across the stroke")
+    debris_columns: int = Field(3, ge=1, le=20, description="columns of debris along the lane")
+    debris_size: float = Field(0.008, gt=0.0, le=0.05, description="debris cube edge (m)")
+    debris_mass: float = Field(0.0003, gt=0.0, le=0.1, description="mass of one debris cube (kg)")
+    debris_friction: float = Field(0.4, ge=0.0, le=2.0, description="debris-table Coulomb coefficient")
+    lane_width: float = Field(0.06, ge=0.0, le=0.3, description="from the first to the last debris column (m)")
+    debris_ahead: float = Field(0.012, ge=0.0, le=0.2, description="first row's centre ahead of the starting edge (m)")
+    row_spacing: float = Field(0.012, ge=0.0, le=0.1, description="between debris rows (m)")
+    line: float = Field(0.06, gt=0.0, le=0.5, description="target line beyond the starting edge (m)")
+    contact_force: float = Field(0.05, ge=0.0, le=10.0, description="table normal force that counts as contact (N)")
+    contact_share: float = Field(0.9, ge=0.0, le=1.0, description="share of stroke frames in contact for success")
+    grip_friction: float = Field(1.0, gt=0.0, le=3.0, description="gel-handle friction: slip beyond 2 mu preload")
+    target_force: float = Field(1.0, gt=0.0, le=50.0, description="the expert's normal force (N)")
+    speed: float = Field(0.04, gt=0.0, le=1.0, description="the expert's stroke speed (m/s)")
+    descent: float = Field(0.04, gt=0.0, le=1.0, description="the expert's approach speed (m/s)")
+    force_gain: float = Field(0.5, gt=0.0, le=2.0, description="the expert's integral gain (share of the error per step)")
+    edge_stiffness: float = Field(80.0, gt=0.0, le=1e5, description=(
+        "vertical stiffness at a leaning blade's edge held in the pads (N/m), the expert's model"))
+    max_press_step: float = Field(0.003, gt=0.0, le=0.05, description="the expert's largest height correction a step (m)")
+    overshoot: float = Field(0.012, ge=0.0, le=0.1, description="the expert drags the edge this far past the line (m)")
+    lift: float = Field(0.02, ge=0.0, le=0.2, description="the expert's final lift (m)")
+
+
+class DemosParams(StrictModel):
+    seen_tools: int = Field(4, ge=1, le=1000, description=(
+        "scrapers of tools.zarr the demonstrations use, the first in order (the seed: 4); the next are unseen"))
+    episodes: int = Field(12, ge=1, le=100_000, description="demonstrations, round robin over the seen tools (the seed: 150)")
+    table_heights: tuple[float, ...] = Field((0.0, 0.02, 0.04), min_length=1, description=(
+        "table heights of the demonstrations (m), one drawn per trial (the seed: 3)"))
+    solver_iterations: int = Field(20, ge=1, le=1000, description=(
+        "pybullet solver iterations of a closed-loop trial (the world's scene otherwise; docs/policy.md)"))
+
+
+class DiffusionParams(StrictModel):
+    """The diffusion policy's schedule and optimisation (learning.policy.diffusion.DiffusionConfig)."""
+
+    train_timesteps: int = Field(100, ge=2, le=10_000, description="DDPM diffusion steps in training (diffusion_policy: 100)")
+    inference_steps: int = Field(10, ge=1, le=10_000, description="DDIM denoising steps when acting")
+    beta_schedule: str = Field("squaredcos_cap_v2", description="diffusers' beta schedule name")
+    prediction_type: Literal["epsilon", "sample"] = Field("sample", description=(
+        "what the denoiser predicts: the clean chunk, or the noise (diffusion_policy's default; docs/policy.md)"))
+    steps: int = Field(300, ge=1, le=10_000_000, description="optimiser steps (the paper: 1000 epochs of batch 128)")
+    batch: int = Field(32, ge=1, le=4096, description="samples per step (the paper: 128)")
+    lr: float = Field(1e-4, gt=0.0, le=1.0, description="AdamW learning rate (the paper's)")
+    weight_decay: float = Field(1e-6, ge=0.0, le=1.0, description="AdamW weight decay (the paper's)")
+    warmup_steps: int = Field(30, ge=0, le=1_000_000, description="linear warm-up before the cosine (the paper: 500)")
+    ema_power: float = Field(0.75, gt=0.0, le=1.0, description="EMA warm-up power (the paper's 0.75)")
+    ema_max_decay: float = Field(0.9999, ge=0.0, le=1.0, description="the EMA decay's cap (diffusion_policy's)")
+
+
+class NetworkParams(StrictModel):
+    """The policy network (learning.policy.network.PolicyNetConfig); the horizons are the paper's."""
+
+    n_obs: int = Field(3, ge=1, le=64, description="T_obs, observations the policy conditions on (the paper's 3)")
+    horizon: int = Field(16, ge=4, le=256, description="T, actions predicted per chunk (the paper's 16; a multiple of 4)")
+    n_action: int = Field(8, ge=1, le=256, description="T_action, actions executed before replanning (the paper's 8)")
+    encoder_dims: tuple[int, ...] = Field((64, 128, 256), min_length=1, description="the point encoder's MLP widths")
+    feature_dim: int = Field(128, ge=4, le=4096, description="the point encoder's output per observation")
+    down_dims: tuple[int, ...] = Field((64, 128, 256), min_length=2, description=(
+        "the U-Net's channel widths per level (diffusion_policy: 256, 512, 1024)"))
+    kernel: int = Field(5, ge=1, le=15, description="temporal convolution kernel (diffusion_policy's 5)")
+    groups: int = Field(8, ge=1, le=64, description="GroupNorm groups (diffusion_policy's 8)")
+    step_embed: int = Field(64, ge=4, le=4096, description="the diffusion step's embedding width")
+
+
+class RolloutParams(StrictModel):
+    """The closed-loop evaluation: the same initial states for every variant (paired), at heights the demos lack."""
+
+    unseen_tools: int = Field(4, ge=0, le=1000, description=(
+        "scrapers of tools.zarr after the seen ones, never demonstrated (the seed: 4)"))
+    table_heights: tuple[float, ...] = Field((0.01, 0.03), min_length=1, description=(
+        "table heights of the evaluation trials (m), unseen in the demos (the seed: 2)"))
+    seen_trials: int = Field(3, ge=0, le=100_000, description="trials on seen tools (the seed: 16)")
+    unseen_trials: int = Field(3, ge=0, le=100_000, description="trials on unseen tools (the seed: 16)")
+
+
+class PolicyParams(StrictModel):
+    variants: tuple[POLICY_VARIANT, ...] = Field(("scfields", "vision-only", "sim-only-cf"), min_length=1, description=(
+        "the variants trained and rolled out; train-policy@<other> writes only a config.json saying it was not"))
+    rollout: RolloutParams = RolloutParams()
+    scrape: ScrapeParams = ScrapeParams()
+    demos: DemosParams = DemosParams()
+    diffusion: DiffusionParams = DiffusionParams()
+    network: NetworkParams = NetworkParams()
+    device: str = Field("cpu", description="torch device of training and acting (`--device cuda` sets it)")
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="the policy's training seed (the weights and batches)")
+    threads: int = Field(1, ge=0, le=256, description="torch CPU threads (0: torch's default)")
