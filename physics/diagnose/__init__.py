@@ -25,6 +25,7 @@ from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observe
 from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
 from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, backfit, baseline, fit_candidate,
                                   group_folds)
+from physics.diagnose.lookalikes import lookalike
 from physics.diagnose.space import name_seed
 from physics.diagnose.structure import finite, unexplained, where
 from physics.effects.base import Applied, Effect
@@ -123,21 +124,30 @@ def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFi
 
 def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
                 records: dict[str, dict[str, Any]], ranked: list[str], best: str, g0: float,
-                base_fields: list[np.ndarray], cfg: DiagnoseConfig, first: Evaluator | None = None) -> list[str]:
-    """Candidates the data cannot tell apart from `best`: nearly collinear fitted residual shapes, and the
-    best is not significantly better (paired) or barely better (the other reaches `close` of its gain)."""
+                base_fields: list[np.ndarray], cfg: DiagnoseConfig,
+                first: Evaluator | None = None) -> list[dict[str, Any]]:
+    """Candidates the data cannot tell apart from `best` (physics.diagnose.lookalikes), as `lookalikes` entries:
+
+    - collinear: nearly collinear fitted residual shapes, and the best is not significantly better (paired)
+      or barely better (the other reaches `close` of its gain);
+    - rival: the other removes more held-out error than the best (which passed the test on consistency
+      alone) and the best is not significantly better per episode.
+    """
     shape = _shape(ev, registry, fits[best], g0, base_fields, first)
-    partners = []
+    out = []
     for n in ranked:
         if n == best or records[n]["heldout_gain"] <= 0:
             continue
         close = records[n]["heldout_gain"] >= cfg.close * records[best]["heldout_gain"]
-        if close or paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:
+        p_best = paired_p(fits[n].heldout_mse, fits[best].heldout_mse)  # the best better than n, per episode
+        if close or p_best > cfg.alpha:
             cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields, first))
             records[n]["collinearity"] = cos
-            if abs(cos) >= cfg.collinear:
-                partners.append(n)
-    return partners
+            rival = records[n]["heldout_gain"] > records[best]["heldout_gain"] and p_best > cfg.alpha
+            if abs(cos) >= cfg.collinear or rival:
+                why = "collinear" if abs(cos) >= cfg.collinear else "rival"
+                out.append(lookalike(best, n, why, records, registry, cosine=cos, p_best_better=p_best))
+    return out
 
 
 def _episode_covariates(ep: Episode, index: int, mu: float) -> dict[str, np.ndarray]:
@@ -178,6 +188,7 @@ class _Search:
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)
     ambiguous: list[list[str]] = field(default_factory=list)
+    lookalikes: list[dict[str, Any]] = field(default_factory=list)  # why each ambiguous pair is, and the experiment
     steps: list[dict[str, Any]] = field(default_factory=list)
     first: tuple[float, list[np.ndarray]] | None = None  # the model's gain and fields before any step
 
@@ -240,9 +251,12 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     best = eligible[0]
     partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, first)
     if partners:
-        for n in [best, *partners]:
-            s.records[n]["verdict"] = "ambiguous"
-        s.ambiguous += [sorted([best, n]) for n in partners]
+        for entry in partners:
+            for n in entry["pair"]:
+                s.records[n]["verdict"] = "ambiguous"
+            entry["step"] = step
+        s.ambiguous += [entry["pair"] for entry in partners]
+        s.lookalikes += partners
         return False
     rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
     s.records[best]["stability"] = selection_stability(
@@ -282,6 +296,7 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
         "accepted": accepted,
         "order": [e.name for e, _ in s.chain],
         "ambiguous": s.ambiguous,
+        "lookalikes": s.lookalikes,
         "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
                         "global": structure["global"], "tests": structure["tests"]},
         "where": located.pop("where"),
