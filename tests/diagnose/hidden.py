@@ -15,7 +15,8 @@ a few lift frames at rest. The base response is the linear model u = tau / k_t, 
 
 Styles: "sharp" (piecewise-linear load keyframes, small patches), "broad" (large patches, stronger drags:
 a Cattaneo-Mindlin slip needs F_t a good fraction of mu F_n), "smooth" (slow smooth loads on large
-patches: a short-time-constant standard linear solid there is indistinguishable from a Kelvin-Voigt lag).
+patches: a short-time-constant standard linear solid there is indistinguishable from a Kelvin-Voigt lag),
+"drag" (the sharp keyframes with drags strong enough that a physical friction coefficient, 0.3-1.5, slips).
 """
 
 from __future__ import annotations
@@ -86,6 +87,9 @@ STYLES: dict[str, dict[str, Any]] = {
     "strong": {"sigma": (0.004, 0.006), "depth": (0.5e-3, 1.2e-3), "shear": (0.4e-3, 0.8e-3)},
     "broad": {"sigma": (0.005, 0.006), "depth": (0.25e-3, 0.5e-3), "shear": (0.5e-3, 0.8e-3)},
     "smooth": {"sigma": (0.004, 0.006), "depth": (0.5e-3, 1.0e-3), "shear": (0.5e-3, 0.8e-3)},
+    # scraping drags: F_t / F_n up to ~0.3-0.6 at the drag's peak (the preload dominates F_n), the range where
+    # a friction coefficient of 0.3-1.5 lets the rim of the patch slip (issue 32); "broad" stays below 0.05
+    "drag": {"sigma": (0.004, 0.006), "depth": (0.3e-3, 0.6e-3), "shear": (1.5e-3, 3.0e-3)},
 }
 
 

@@ -29,7 +29,8 @@ Outcome of a case (`classify`), from diagnose's accepted list and ambiguous pair
 - missed: nothing accepted, nothing ambiguous. Not a wrong name; expected at 1.5x for effects whose
   signature is spread thin, and reported as the per-strength detection rate.
 
-    python -m tests.diagnose.sweep --out docs/diagnose-sweep.md [--jobs N] [--quick]
+    python -m tests.diagnose.sweep --out docs/diagnose-sweep.md [--jobs N] [--quick] [--kinds world,physical]
+        [--seeds 3,4,5,6,7] [--world-seeds 303,404,505,606,707]
 
 runs the full sweep (deterministic; `--jobs` processes give the same output in the same order) and writes
 the confusion matrix and the detection rates as markdown, and one JSON line per case beside it
@@ -49,13 +50,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tests.diagnose import hidden as H
 
 #: the nine library effects the engine can name (noise is the floor, not a candidate)
 LIBRARY = ("stiffening", "viscoelastic", "hysteresis", "partial-slip", "coupling", "dilation", "edge-clamp",
            "drift", "gain")
 STRENGTHS = (1.5, 3.0, 10.0)  # planted RMS contribution / sigma
-SEEDS = (0, 1, 2)
+#: the reported sweep's seeds. Development (the engine's rules were worked out on them, nothing reported):
+#: hidden worlds 0-2, pipeline worlds 101 and 202 (issue 32's case)
+SEEDS = (3, 4, 5, 6, 7)
+WORLD_SEEDS = (303, 404, 505, 606, 707)
 PAIR_STRENGTH = 3.0  # the weaker effect of a pair, alone, in sigma
 DETECT_FROM = 3.0  # singles from this strength on must be detected (named first or ambiguous with a look-alike)
 LONG_GAP = (1800.0, 2400.0)
@@ -69,14 +75,31 @@ SINGLES: dict[str, dict[str, Any]] = {
 }
 
 
+#: physical strengths: the effect's own parameter over its physical range, at the hidden worlds' real tracking
+#: noise (H.SIGMA), in the episode style where it acts (partial slip needs drags that load F_t near mu F_n)
+PHYSICAL: dict[str, tuple[str, list[dict[str, float]]]] = {
+    "partial-slip": ("drag", [{"mu": m} for m in (0.3, 0.5, 0.8, 1.0, 1.5)]),
+    # the look-alike in the same episodes: must never be named partial slip with confidence either
+    "stiffening": ("drag", [{"u_max": u, "e_max": u} for u in (3e-4, 1e-3)]),
+}
+#: pipeline worlds (tests/diagnose/worlds.py: worlds/clean.yaml run by measure and replay, default params):
+#: (tool set, hidden effects), every one on WORLD_SEEDS
+WORLD_CASES: list[tuple[str, list[tuple[str, dict[str, float]]]]] = [
+    *[("mixed", [("partial-slip", {"mu": m})]) for m in (0.3, 0.4, 0.6, 1.0, 1.5)],
+    ("scrapers", [("partial-slip", {"mu": 0.4})]),
+    ("crayons-peelers", [("partial-slip", {"mu": 0.4})]),
+    ("mixed", []),
+]
+
+
 @dataclass(frozen=True)
 class Case:
-    kind: str  # "single" | "pair"
+    kind: str  # "single" | "pair" | "physical" | "world"
     world: str  # SINGLES key, or "a+b"
     seed: int
-    strength: float  # single: the planted RMS / sigma; pair: the weaker one's
+    strength: float  # single: the planted RMS / sigma; pair: the weaker one's; physical, world: the case's index
     planted: tuple[tuple[str, tuple[tuple[str, float], ...]], ...]
-    style: str
+    style: str  # the hidden episodes' style; world: the tool set (worlds.TOOL_SETS)
     gap: tuple[float, float] = (20.0, 60.0)
 
     @property
@@ -85,6 +108,9 @@ class Case:
 
     @property
     def id(self) -> str:
+        if self.kind in ("physical", "world"):
+            params = "-".join(f"{k}{v:g}" for _, p in self.planted for k, v in p) or "none"
+            return f"{self.kind}-{self.world}-{self.style}-{params}-seed{self.seed}"
         return f"{self.world}-x{self.strength:g}-seed{self.seed}"
 
     def spec(self) -> dict[str, Any]:
@@ -100,6 +126,18 @@ def single(world: str, strength: float, seed: int) -> Case:
     spec = SINGLES[world]
     return Case("single", world, seed, strength, _frozen(spec["planted"]), spec["style"],
                 tuple(spec.get("gap", (20.0, 60.0))))
+
+
+def physical(name: str, params: Mapping[str, float], seed: int) -> Case:
+    """One effect at a physical strength (its own param), at the real tracking noise."""
+    style = PHYSICAL[name][0]
+    return Case("physical", name, seed, 0.0, _frozen([(name, params)]), style)
+
+
+def world(tools: str, planted: Sequence[tuple[str, Mapping[str, float]]], seed: int) -> Case:
+    """A pipeline world: the clean world with `planted` hidden, one tool set, one world seed."""
+    name = "+".join(n for n, _ in planted) or "null"
+    return Case("world", name, seed, 0.0, _frozen(planted), tools)
 
 
 def pair(a: str, b: str, seed: int, strength: float = PAIR_STRENGTH) -> Case:
@@ -123,11 +161,21 @@ LOOKALIKE_PAIRS = (("coupling", "edge-clamp"), ("stiffening", "coupling"), ("vis
 SMOOTH_PAIR = ("viscoelastic-smooth", "hysteresis-smooth")
 
 
-def full_cases(seeds: Sequence[int] = SEEDS) -> list[Case]:
-    """The slow sweep: every single world at every strength and seed; the look-alike pairs (LOOKALIKE_PAIRS
-    and the smooth one) on every seed; the other pairs of library effects on the first seed. In that order,
-    so that a sweep cut short (`--partial`) has run the look-alikes first."""
-    cases = [single(w, s, seed) for w in SINGLES for s in STRENGTHS for seed in seeds]
+def world_cases(seeds: Sequence[int] = WORLD_SEEDS) -> list[Case]:
+    return [world(tools, planted, seed) for tools, planted in WORLD_CASES for seed in seeds]
+
+
+def physical_cases(seeds: Sequence[int] = SEEDS) -> list[Case]:
+    return [physical(n, p, seed) for n, (_, values) in PHYSICAL.items() for p in values for seed in seeds]
+
+
+def full_cases(seeds: Sequence[int] = SEEDS, world_seeds: Sequence[int] = WORLD_SEEDS) -> list[Case]:
+    """The slow sweep, in this order (a sweep cut short, `--partial`, has run the first ones): the pipeline
+    worlds (WORLD_CASES on WORLD_SEEDS), the physical strengths (PHYSICAL), every single world at 3 and 10 x
+    sigma and every seed, then 1.5 x sigma, the look-alike pairs (LOOKALIKE_PAIRS and the smooth one) on
+    every seed; the other pairs of library effects on the first seed."""
+    cases = [*world_cases(world_seeds), *physical_cases(seeds)]
+    cases += [single(w, s, seed) for s in (3.0, 10.0, 1.5) for w in SINGLES for seed in seeds]
     cases += [pair(a, b, seed) for a, b in (*LOOKALIKE_PAIRS, SMOOTH_PAIR) for seed in seeds]
     cases += [pair(a, b, seeds[0]) for a, b in itertools.combinations(LIBRARY, 2) if (a, b) not in LOOKALIKE_PAIRS]
     return cases
@@ -136,18 +184,22 @@ def full_cases(seeds: Sequence[int] = SEEDS) -> list[Case]:
 def quick_cases() -> list[Case]:
     """The default run's subset: where a confident wrong name was found, or is most likely.
 
-    The smooth-load lag look-alike at the strongest strength (data clean enough to tempt a confident
+    Issue 32's case: the clean pipeline world with partial slip at mu 0.4, world seed 101 (stiffening was
+    accepted alone; seed 202 is in the slow sweep's development cases). The smooth-load lag look-alike at the strongest strength (data clean enough to tempt a confident
     choice between two shapes that are collinear to first order); dilation at 10 x sigma (its fit ended on
     a bound with the 6 x 6 starting grid, and edge-clamp took the misfit); the gain at 10 x sigma (a search
     of its four params stopped short, and stiffening took the leftover, before its scales were solved in
     closed form). Pairs are in the slow sweep; the backfit's order search has a unit test.
     """
-    return [single("viscoelastic-smooth", 10.0, 0), single("dilation", 10.0, 0), single("gain", 10.0, 0)]
+    return [single("viscoelastic-smooth", 10.0, 0), single("dilation", 10.0, 0), single("gain", 10.0, 0),
+            world("mixed", [("partial-slip", {"mu": 0.4})], 101)]
 
 
 # --- building the world ----------------------------------------------------------------------------
 def contributions(case: Case) -> dict[str, float]:
     """Each planted effect's RMS contribution alone, in units of hidden.SIGMA, in this case's episodes."""
+    if case.kind == "world":
+        return {}  # measured from the diagnosis (`world_contribution`): the world's own noise is the unit
     base = case.spec()
     out = {}
     for name, params in case.planted:
@@ -157,13 +209,28 @@ def contributions(case: Case) -> dict[str, float]:
 
 
 def sigma_of(case: Case, contrib: Mapping[str, float]) -> float:
-    """The tracking noise that puts the (weaker) planted effect at `case.strength` x sigma."""
+    """The tracking noise that puts the (weaker) planted effect at `case.strength` x sigma; physical strengths
+    and pipeline worlds keep the real noise."""
+    if case.kind in ("physical", "world"):
+        return H.SIGMA
     return H.SIGMA * min(contrib.values()) / case.strength
+
+
+def world_contribution(case: Case, rmse: Mapping[str, float]) -> dict[str, float]:
+    """A pipeline world's planted contribution in floors: sqrt((model RMSE / floor)^2 - 1), the excess of the
+    model's held-out error over the noise (the hidden worlds' measure uses the generator's own noise-free field)."""
+    ratio = rmse["model"] / rmse["noise_floor"] if rmse["noise_floor"] > 0 else 0.0
+    excess = float(np.sqrt(max(ratio * ratio - 1.0, 0.0)))
+    return {n: excess for n in case.names}
 
 
 def episodes(case: Case, sigma: float) -> list[Any]:
     import physics.diagnose as engine
 
+    if case.kind == "world":
+        from tests.diagnose import worlds
+
+        return worlds.world_episodes(worlds.world_doc([(n, dict(p)) for n, p in case.planted], case.seed, case.style))
     hidden = H.make_world("null", case.seed, sigma=sigma, **case.spec())
     return [engine.Episode(state=h.state(case.seed * 1000 + i), measured=h.measured, category=h.category, name=h.name)
             for i, h in enumerate(hidden)]
@@ -197,6 +264,16 @@ class Outcome:
     def detected(self) -> bool:
         return self.verdict in ("correct", "ambiguous")
 
+    @property
+    def must_detect(self) -> bool:
+        """Singles from DETECT_FROM x sigma on; physical strengths and worlds whose planted contribution is
+        that large (a null world has nothing to detect)."""
+        if self.case.kind == "single":
+            return self.case.strength >= DETECT_FROM
+        if self.case.kind in ("physical", "world"):
+            return bool(self.contrib) and min(self.contrib.values()) >= DETECT_FROM
+        return False
+
     def row(self) -> dict[str, Any]:
         d = asdict(self)
         d["case"] = {**asdict(self.case), "id": self.case.id}
@@ -221,6 +298,8 @@ def classify(planted: Sequence[str], accepted: Sequence[str], ambiguous: Sequenc
     if accepted:
         return "correct", accepted[0], []
     named = {n for group in ambiguous for n in group}
+    if not planted and not named:
+        return "correct", "none", []  # nothing planted, nothing named
     if named:
         return ("ambiguous" if named & set(planted) else "ambiguous-other"), "ambiguous", []
     return "missed", "none", []
@@ -231,6 +310,8 @@ def run_case(case: Case) -> Outcome:
     contrib = contributions(case)
     sigma = sigma_of(case, contrib)
     res = diagnose(episodes(case, sigma))
+    if case.kind == "world":
+        contrib = world_contribution(case, res["heldout_rmse"])
     verdict, first, wrong = classify(case.names, res["accepted"], res["ambiguous"])
     return Outcome(case, verdict, first, list(res["accepted"]), [list(p) for p in res["ambiguous"]], wrong,
                    contrib, sigma, dict(res["heldout_rmse"]), time.perf_counter() - t0)
@@ -314,16 +395,56 @@ def report(outcomes: Sequence[Outcome], wall: float | None = None, command: str 
                          ", ".join(ambs) or "·", f"{PAIR_STRENGTH * ratio:.1f}"])
         lines += _table(["planted", "style", "both", "one", "ambiguous", "ambiguous-other", "missed", "WRONG",
                          "ambiguous pairs reported", "stronger (x sigma)"], rows)
+    lines += _grouped(outcomes)
+    required = [o for o in outcomes if o.must_detect]
+    if required:
+        hit = sum(o.detected for o in required)
+        lines += ["", f"**Detection where the planted effect is >= {DETECT_FROM:g} x sigma** (singles at >= "
+                  f"{DETECT_FROM:g} x sigma; physical strengths and pipeline worlds by their measured contribution): "
+                  f"{hit}/{len(required)} ({100.0 * hit / len(required):.1f} %)."]
     wrong = [o for o in outcomes if o.verdict in ("WRONG", "ambiguous-other")]
     lines += ["", "## Failures", ""]
     lines += [f"- {o.case.id}: {o.verdict}, accepted {o.accepted}, ambiguous {o.ambiguous}" for o in wrong] or ["None."]
     return "\n".join(lines) + "\n"
 
 
+def _grouped(outcomes: Sequence[Outcome]) -> list[str]:
+    """The physical-strength and pipeline-world cases: one row per case over its seeds."""
+    lines: list[str] = []
+    heads = {"physical": ("## Physical strengths (hidden worlds, real tracking noise)",
+                          "The effect's own parameter over its physical range at sigma = 20 um; `x sigma`: the "
+                          "planted contribution (min-max over seeds)."),
+             "world": ("## Pipeline worlds (worlds/clean.yaml through measure and replay, default params)",
+                       "`tests/diagnose/worlds.py`: the simulator's episodes, the world's hidden effects, the "
+                       "replay's loads; `x floor`: the planted contribution sqrt((model / floor)^2 - 1).")}
+    for kind, (title, text) in heads.items():
+        sel = [o for o in outcomes if o.case.kind == kind]
+        if not sel:
+            continue
+        groups: dict[tuple[str, str, Any], list[Outcome]] = {}
+        for o in sel:
+            groups.setdefault((o.case.world, o.case.style, o.case.planted), []).append(o)
+        rows = []
+        for (w, style, planted), os_ in groups.items():
+            c = Counter(o.verdict for o in os_)
+            first = Counter(o.first for o in os_)
+            amb = sorted({"/".join(g) for o in os_ for g in o.ambiguous})
+            contrib = [min(o.contrib.values()) for o in os_ if o.contrib]
+            size = f"{min(contrib):.1f}-{max(contrib):.1f}" if contrib else "·"
+            params = ", ".join(f"{k} {v:g}" for _, p in planted for k, v in p) or "nothing planted"
+            rows.append([w, style, params, ", ".join(str(o.case.seed) for o in os_), size,
+                         ", ".join(f"{k} {v}" for k, v in sorted(first.items())),
+                         *[c[k] or "·" for k in ("correct", "ambiguous", "ambiguous-other", "missed", "WRONG")],
+                         ", ".join(amb) or "·"])
+        lines += ["", title, "", text, ""]
+        lines += _table(["planted", "style / tools", "params", "seeds", "x sigma" if kind == "physical" else "x floor",
+                         "named first", "correct", "ambiguous", "ambiguous-other", "missed", "WRONG",
+                         "ambiguous pairs"], rows)
+    return lines
+
+
 def lookalike_cosines(seed: int = 0) -> dict[tuple[str, str], float]:
     """|cos| of two planted residual shapes (gain projected out, rest removed) in their pair's episodes."""
-    import numpy as np
-
     out = {}
     for a, b in itertools.combinations(LIBRARY, 2):
         case = pair(a, b, seed)
@@ -347,12 +468,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="only the default run's subset")
     ap.add_argument("--only", default="", help="comma-separated world names (singles or a+b pairs)")
+    ap.add_argument("--kinds", default="", help="comma-separated case kinds: world, physical, single, pair")
+    ap.add_argument("--seeds", default="", help="comma-separated seeds of the hidden worlds (default: SEEDS)")
+    ap.add_argument("--world-seeds", default="", help="comma-separated pipeline world seeds (default: WORLD_SEEDS)")
     ap.add_argument("--resume", action="store_true",
                     help="reuse the outcomes already in OUT's .jsonl store (the same cases give the same outcomes)")
     ap.add_argument("--partial", action="store_true",
                     help="run nothing: report the cases already in the store (a sweep cut short)")
     args = ap.parse_args(argv)
-    cases = quick_cases() if args.quick else full_cases()
+    ints = lambda text, default: tuple(int(v) for v in text.split(",")) if text else default  # noqa: E731
+    cases = quick_cases() if args.quick else full_cases(ints(args.seeds, SEEDS), ints(args.world_seeds, WORLD_SEEDS))
+    if args.kinds:
+        kinds = set(args.kinds.split(","))
+        cases = [c for c in cases if c.kind in kinds]
     if args.only:
         keep = set(args.only.split(","))
         cases = [c for c in cases if c.world in keep]
