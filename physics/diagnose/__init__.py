@@ -26,8 +26,8 @@ from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_g
 from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, backfit, baseline, fit_candidate,
                                   group_folds)
 from physics.diagnose.lookalikes import lookalike
-from physics.diagnose.space import name_seed
-from physics.diagnose.structure import finite, unexplained, where
+from physics.diagnose.space import ParamSpace, name_seed
+from physics.diagnose.structure import binned_heldout, finite, unexplained, where
 from physics.effects.base import Applied, Effect
 from physics.pads import COLS, PADS, ROWS
 from physics.sensor import FilterConfig, covariates
@@ -150,6 +150,43 @@ def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[
     return out
 
 
+def _misfit(s: _Search, ev: Evaluator, base: Stats, fit: CandidateFit, records: dict[str, dict[str, Any]],
+            registry: Mapping[str, type[Effect]], cfg: DiagnoseConfig) -> list[dict[str, Any]]:
+    """The best candidate as the misfit of an effect accepted before it in this run (issue 32).
+
+    One set of params per effect serves every episode; a real gel's need not (friction differs by tool, the
+    model's pads by episode from the rig's), and what an accepted effect cannot fit in some episodes is
+    structure a second effect takes, consistently enough to pass (partial slip accepted, then stiffening).
+    Each accepted run effect is refitted per episode (its starting grid, the best point of each episode, the
+    gain held): if that removes at least `close` of what the best removes in-sample, the best is not named:
+    the step is ambiguous between it and the accepted effect with params that vary by episode (which stays
+    accepted). Conservative by construction (an episode's own params fit its noise too): a second name
+    survives only when it explains structure no per-episode variant of the first can.
+    """
+    every = np.ones(len(ev.episodes), dtype=bool)
+    g0 = base.gain(every)
+    base_sse = float(base.mse(g0).sum())
+    own = base_sse * fit.insample_gain  # what the best removes in-sample
+    if own <= 0:
+        return []
+    out = []
+    for i in range(s.fixed, len(s.chain)):
+        effect, params = s.chain[i]
+        space = ParamSpace.of(type(effect))
+        if space.dim == 0:
+            continue
+        best_e = base.mse(g0)  # the accepted params, every episode
+        for u in space.grid():
+            moved = [*s.chain[:i], Applied(effect, space.params(u)), *s.chain[i + 1:]]
+            best_e = np.minimum(best_e, Evaluator(ev.episodes, ev.observed, moved, ev.filters).stats().mse(g0))
+        share = (base_sse - float(best_e.sum())) / own
+        records[fit.name].setdefault("misfit_of", {})[effect.name] = share
+        if share >= cfg.close:
+            out.append(lookalike(fit.name, effect.name, "misfit", {**s.records, **records}, registry,
+                                 per_episode_share=share))
+    return out
+
+
 def _episode_covariates(ep: Episode, index: int, mu: float) -> dict[str, np.ndarray]:
     covs = covariates(ep.state, mu)
     covs["episode"] = np.full(next(iter(covs.values())).shape, float(index))
@@ -250,10 +287,13 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
         return False
     best = eligible[0]
     partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, first)
+    if not partners:
+        partners = _misfit(s, ev, base_stats, fits[best], step_records, registry, cfg)
     if partners:
         for entry in partners:
             for n in entry["pair"]:
-                s.records[n]["verdict"] = "ambiguous"
+                if n not in s.accepted:  # an accepted effect whose misfit the best may be stays accepted
+                    s.records[n]["verdict"] = "ambiguous"
             entry["step"] = step
         s.ambiguous += [entry["pair"] for entry in partners]
         s.lookalikes += partners
@@ -281,9 +321,10 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
     assert s.first is not None
     g0, fields0 = s.first
     replayed = [g0 * f for f in fields0]
-    structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final,
-                            [e.state.t for e in eps], [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)],
+    covs = [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)]
+    structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final, [e.state.t for e in eps], covs,
                             folds, cfg.bins, cfg.alpha, cfg.min_gain)
+    absorbed = _absorbed(s, eps, meas, filters, folds, cfg, structure, covs) if structure["flag"] else []
     order = {"accepted": 0, "ambiguous": 1, "rejected": 2}
     accepted = s.accepted
     candidates = sorted(s.records.values(), key=lambda r: (order[r["verdict"]],
@@ -298,7 +339,7 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
         "ambiguous": s.ambiguous,
         "lookalikes": s.lookalikes,
         "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
-                        "global": structure["global"], "tests": structure["tests"]},
+                        "global": structure["global"], "tests": structure["tests"], "lookalikes": absorbed},
         "where": located.pop("where"),
         "steps": s.steps,
         "noise_sigma": sigma,
@@ -307,6 +348,52 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
         **located,
     }
     return Diagnosis(summary, meas, replayed, final)
+
+
+#: an accepted effect is reported a look-alike of the unexplained structure when the flexible model of that
+#: structure, fitted with the effect off, also removes at least this share of what the effect removes
+ABSORBED = 0.5
+
+
+def _absorbed(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: FilterConfig, folds: np.ndarray,
+              cfg: DiagnoseConfig, structure: dict[str, Any], covs: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:
+    """Accepted effects that mostly absorb the structure the unexplained test flags (issue 32 item 4).
+
+    An effect fitted beside physics no library effect has takes the share of it that its shape can carry
+    (a gain the mean of a load-dependent anisotropy). Per effect accepted in this run: with it off (the others
+    kept, the gain refitted), the flexible model of the flagged covariate (the first, else the test's best)
+    is fitted on the residual; the share of the effect's own reduction of the error that this model also
+    removes (beyond what it removes with the effect on) says how much of the effect the flagged structure
+    explains as well. From ABSORBED on, the effect is reported as a possible look-alike.
+    """
+    tests = structure["tests"]
+    cov = (structure["covariates"] or sorted(tests, key=lambda n: (-tests[n]["gain"], n)))[0]
+    times = [e.state.t for e in eps]
+
+    def flexible(chain: list[Applied]) -> tuple[float, float]:
+        ev = Evaluator(eps, meas, chain, filters)
+        g = ev.stats().gain(np.ones(len(eps), dtype=bool))
+        model = [g * f for f in ev.fields()]
+        mse, held = binned_heldout([m - f for m, f in zip(meas, model, strict=True)], model, times, covs, folds,
+                                   cfg.bins, cov)
+        return float(mse.sum()), float(np.maximum(mse - held, 0.0).sum())
+
+    total, removed = flexible(s.chain)
+    out = []
+    for i in range(s.fixed, len(s.chain)):
+        name = s.chain[i][0].name
+        without, removed_without = flexible([*s.chain[:i], *s.chain[i + 1:]])
+        own = without - total  # what the effect removes in-sample
+        if own <= 0:
+            continue
+        share = float(np.clip((removed_without - removed) / own, 0.0, 1.0))
+        if share >= ABSORBED:
+            out.append({"effect": name, "covariate": cov, "share": share,
+                        "text": f"{name} is accepted, but the structure flagged along {cov} explains {share:.0%} of "
+                                f"what {name} removes: {name} may stand in for physics no library effect models "
+                                f"(a look-alike). Record episodes that vary {cov} at a fixed {name} to tell them "
+                                f"apart, or write the effect the covariates point at (docs/diagnose.md)."})
+    return out
 
 
 def diagnose(*args: Any, **kwargs: Any) -> dict[str, Any]:

@@ -100,6 +100,24 @@ def _heldout_mse(xs: Sequence[np.ndarray], ys: Sequence[np.ndarray], idxs: Seque
     return out
 
 
+def _design(models: Sequence[np.ndarray], times: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """The flexible model's regressors per episode, (N, 10), each column scaled to unit RMS over all episodes."""
+    xs = [regressors(m, t).reshape(-1, 10) for m, t in zip(models, times, strict=True)]
+    scale = np.sqrt(np.mean(np.concatenate(xs) ** 2, axis=0))
+    return [x / np.where(scale > 0, scale, 1.0) for x in xs]
+
+
+def binned_heldout(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray], times: Sequence[np.ndarray],
+                   covs: Sequence[dict[str, np.ndarray]], folds: np.ndarray, bins: int,
+                   name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(per-episode MSE of the residual, its held-out MSE after the binned model of covariate `name`)."""
+    xs = _design(models, times)
+    ys = [r.reshape(-1, 3) for r in residuals]
+    idx, edges = bin_index(finite(np.concatenate([c[name].ravel() for c in covs])), name, bins)
+    split = np.split(idx, np.cumsum([len(x) for x in xs])[:-1])
+    return np.array([float(np.mean(y**2)) for y in ys]), _heldout_mse(xs, ys, split, len(edges) - 1, folds)
+
+
 def unexplained(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray], times: Sequence[np.ndarray],
                 covs: Sequence[dict[str, np.ndarray]], folds: np.ndarray, bins: int, alpha: float,
                 min_gain: float) -> dict:
@@ -109,9 +127,7 @@ def unexplained(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray], t
     share >= min_gain of the held-out residual. covariates: those whose binned model also beats the global
     (unbinned) regression by a significant share >= min_gain, by that share.
     """
-    xs = [regressors(m, t).reshape(-1, 10) for m, t in zip(models, times, strict=True)]
-    scale = np.sqrt(np.mean(np.concatenate(xs) ** 2, axis=0))
-    xs = [x / np.where(scale > 0, scale, 1.0) for x in xs]
+    xs = _design(models, times)
     ys = [r.reshape(-1, 3) for r in residuals]
     zero = np.array([float(np.mean(y**2)) for y in ys])
     one = [np.zeros(len(x), dtype=int) for x in xs]
