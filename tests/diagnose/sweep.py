@@ -6,8 +6,14 @@ library's formulas); only the tracking noise sigma changes, so that the planted 
 of each effect is its hidden world's; its size relative to the noise is what the sweep varies. (The noise
 floor the engine estimates is sigma through the rest subtraction, about 1.06 sigma for 8-9 rest frames.)
 
-Cases:
+Cases (issue 32 added the first two: what users meet, not only what the hidden worlds' noise scaling reaches):
 
+- world: pipeline worlds (`tests/diagnose/worlds.py`: worlds/clean.yaml through the `measure` and `replay`
+  stages on the default params, the simulator's episodes and the replay's loads), WORLD_CASES on WORLD_SEEDS:
+  partial slip over its physical range (mu 0.3-1.5) with the clean world's tools, mu 0.4 on two other tool
+  sets, and nothing planted. Their strength is measured, sqrt((model / floor)^2 - 1).
+- physical: PHYSICAL, an effect's own parameter over its physical range at the real tracking noise, in the
+  episode style where it acts ("drag": partial slip at mu 0.3-1.5, and stiffening in the same episodes).
 - single: one effect alone, at STRENGTHS x sigma, seeds SEEDS. Besides the nine library worlds, two
   look-alikes on slow smooth loads: a short-tau viscoelastic (hidden's "confusable", to first order a
   Kelvin-Voigt lag) and the Kelvin-Voigt lag itself ("hysteresis-smooth").
@@ -27,7 +33,13 @@ Outcome of a case (`classify`), from diagnose's accepted list and ambiguous pair
   effect (with its look-alike). `ambiguous-other`: an ambiguous step without any planted effect (no
   confident name, but not the planted one either: reported, and the tests treat it as a failure).
 - missed: nothing accepted, nothing ambiguous. Not a wrong name; expected at 1.5x for effects whose
-  signature is spread thin, and reported as the per-strength detection rate.
+  signature is spread thin, and reported as the per-strength detection rate. Singles from DETECT_FROM x
+  sigma on, and physical / world cases whose planted contribution is that large, must be detected.
+- a null world (nothing planted) is correct when nothing is named.
+
+Seeds: SEEDS and WORLD_SEEDS are the reported ones; the engine's rules were worked out on hidden seeds 0-2
+and world seeds 101 and 202 (issue 32's case, in the default run's slice). `--seeds` / `--world-seeds` run
+any others.
 
     python -m tests.diagnose.sweep --out docs/diagnose-sweep.md [--jobs N] [--quick] [--kinds world,physical]
         [--seeds 3,4,5,6,7] [--world-seeds 303,404,505,606,707]

@@ -163,6 +163,10 @@ def test_effect_outside_library_is_flagged_unexplained_by_load() -> None:
     res = first_run("load-anisotropy", 0)
     assert res["unexplained"]["flag"] is True, summary(res)
     assert res["unexplained"]["covariates"][:1] == ["load"], summary(res)
+    # the gain accepted beside it is the mean of the load-dependent anisotropy: said so (issue 32 item 4)
+    absorbed = {a["effect"]: a for a in res["unexplained"]["lookalikes"]}
+    for name in res["accepted"]:
+        assert name in absorbed and absorbed[name]["covariate"] == "load", summary(res)
 
 
 def test_plugin_effect_is_found_and_closes_the_gap() -> None:

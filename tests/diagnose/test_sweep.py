@@ -1,7 +1,9 @@
 """The planted-effect sweep (issue 14 item 5): never a confident wrong name.
 
-Every library effect alone at 1.5x, 3x and 10x the noise, seeds 0-2, two smooth-load look-alikes, and all
-pairs of library effects at once (tests/diagnose/sweep.py builds the worlds and classifies the outcomes).
+Every library effect alone at 1.5x, 3x and 10x the noise, physical strengths (partial slip mu 0.3-1.5 in
+scraping drags), pipeline worlds (the clean world through measure and replay, three tool sets, issue 32),
+two smooth-load look-alikes, and pairs of library effects (tests/diagnose/sweep.py builds the worlds and
+classifies the outcomes).
 The default run holds a small subset (`sweep.quick_cases`); the full sweep is marked `slow`, and
 `python -m tests.diagnose.sweep` writes its confusion matrix (docs/diagnose-sweep.md).
 """
@@ -23,7 +25,7 @@ def _check(case: S.Case) -> S.Outcome:
     text = f"{case.id}: {o.verdict} accepted={o.accepted} ambiguous={o.ambiguous} contrib={o.contrib} rmse={o.rmse}"
     assert o.verdict != "WRONG", f"confident wrong name {o.wrong}\n{text}"
     assert o.verdict in ALLOWED, text
-    if case.kind == "single" and case.strength >= S.DETECT_FROM:
+    if o.must_detect:
         assert o.detected, f"planted effect missed at {case.strength:g} x sigma\n{text}"
     return o
 
@@ -37,6 +39,26 @@ def test_classify() -> None:
     assert S.classify(["a"], [], []) == ("missed", "none", [])
     assert S.classify(["a", "b"], ["b", "a"], []) == ("correct", "b", [])
     assert S.classify(["a", "b"], ["b"], [["a", "c"]]) == ("correct", "b", [])
+    assert S.classify([], [], []) == ("correct", "none", [])  # a null world: nothing named is right
+    assert S.classify([], ["a"], []) == ("WRONG", "a", ["a"])
+    assert S.classify([], [], [["a", "b"]]) == ("ambiguous-other", "ambiguous", [])
+
+
+def test_world_and_physical_cases() -> None:
+    w = S.world("mixed", [("partial-slip", {"mu": 0.4})], 101)
+    assert w.id == "world-partial-slip-mixed-mu0.4-seed101" and w.names == ("partial-slip",)
+    assert S.sigma_of(w, {}) == S.H.SIGMA
+    # the world's contribution in floors: the model's held-out excess over the noise
+    assert S.world_contribution(w, {"model": 5.0, "noise_floor": 1.0})["partial-slip"] == pytest.approx(24 ** 0.5)
+    assert S.world("mixed", [], 303).id == "world-null-mixed-none-seed303"
+    p = S.physical("partial-slip", {"mu": 0.8}, 3)
+    assert p.style == "drag" and S.sigma_of(p, {"partial-slip": 3.0}) == S.H.SIGMA
+    o = S.Outcome(p, "missed", "none", [], [], [], {"partial-slip": 3.5}, S.H.SIGMA)
+    assert o.must_detect and not o.detected
+    assert not S.Outcome(p, "missed", "none", [], [], [], {"partial-slip": 2.0}, S.H.SIGMA).must_detect
+    # report seeds are not the development seeds the engine's rules were worked out on
+    assert not set(S.SEEDS) & {0, 1, 2} and not set(S.WORLD_SEEDS) & {101, 202} and len(S.SEEDS) >= 5
+    assert {c.kind for c in S.full_cases()} == {"world", "physical", "single", "pair"}
 
 
 def test_strength_is_the_planted_contribution_over_the_noise() -> None:
@@ -51,6 +73,13 @@ def test_strength_is_the_planted_contribution_over_the_noise() -> None:
 @pytest.mark.parametrize("case", S.quick_cases(), ids=lambda c: c.id)
 def test_sweep_subset_never_names_a_wrong_effect(case: S.Case) -> None:
     _check(case)
+
+
+@pytest.mark.slow
+def test_issue_32_world_seed_202_is_never_stiffening_alone() -> None:
+    """The other seed of issue 32 (the default run holds seed 101, `quick_cases`)."""
+    o = _check(S.world("mixed", [("partial-slip", {"mu": 0.4})], 202))
+    assert o.verdict in ("correct", "ambiguous"), o
 
 
 def _slow(case: S.Case) -> object:
