@@ -131,22 +131,32 @@ def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[
     - collinear: nearly collinear fitted residual shapes, and the best is not significantly better (paired)
       or barely better (the other reaches `close` of its gain);
     - rival: the other removes more held-out error than the best (which passed the test on consistency
-      alone) and the best is not significantly better per episode.
+      alone) and the best is not significantly better per episode;
+    - inconsistent: the other removes more of the error in-sample (all episodes, one set of params) than the
+      best does, though it does not hold out.
     """
     shape = _shape(ev, registry, fits[best], g0, base_fields, first)
     out = []
     for n in ranked:
-        if n == best or records[n]["heldout_gain"] <= 0:
+        if n == best:
             continue
         close = records[n]["heldout_gain"] >= cfg.close * records[best]["heldout_gain"]
         p_best = paired_p(fits[n].heldout_mse, fits[best].heldout_mse)  # the best better than n, per episode
-        if close or p_best > cfg.alpha:
+        if records[n]["heldout_gain"] > 0 and (close or p_best > cfg.alpha):
             cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields, first))
             records[n]["collinearity"] = cos
             rival = records[n]["heldout_gain"] > records[best]["heldout_gain"] and p_best > cfg.alpha
             if abs(cos) >= cfg.collinear or rival:
                 why = "collinear" if abs(cos) >= cfg.collinear else "rival"
                 out.append(lookalike(best, n, why, records, registry, cosine=cos, p_best_better=p_best))
+                continue
+        if fits[n].insample_gain > max(fits[best].insample_gain, cfg.min_gain):
+            # inconsistent: n fits more of the error than the best when its params may serve all the episodes
+            # at once, but not from some episodes to the others: the physics may be n's with params that
+            # vary by episode (a friction by tool; the replay's pads against the rig's), and the best only the
+            # share of it its shape carries everywhere (a gain beside partial slip, issue 32)
+            out.append(lookalike(best, n, "inconsistent", records, registry, insample_gain=fits[n].insample_gain,
+                                 best_insample_gain=fits[best].insample_gain))
     return out
 
 

@@ -11,6 +11,10 @@ Two ways a step ends ambiguous instead of naming one effect (docs/diagnose.md, "
   that shaves a few per cent off every large shear). Naming the consistent one would hide the physics the
   rival points at behind a look-alike (issue 32).
 
+- **inconsistent**: another candidate removes more of the error in-sample (one set of params on all the
+  episodes) than the one that passed, but does not hold out from some episodes to the others: its params
+  would have to vary by episode. The one that passed carries only the share of it its shape fits everywhere
+  (an anisotropic gain 3 % of a partial slip whose in-sample gain is 39 %).
 - **misfit**: the best, after an effect accepted in this run, is what that effect would fit with params that
   vary by episode (a friction that differs by tool): its residual shape lies, episode by episode, in the
   span of the accepted effect's param derivatives. The accepted effect stays; the best is not named.
@@ -60,7 +64,7 @@ EXPERIMENTS: dict[frozenset[str], str] = {
 
 def experiment(a: str, b: str, registry: Mapping[str, type[Effect]], why: str = "") -> str:
     """The recording that separates effects `a` and `b`: the table's, or one built from their signatures."""
-    if why == "misfit":
+    if why in ("misfit", "inconsistent"):
         return (f"episodes that repeat one load history with each tool (or pad) in turn: {b} with params that "
                 f"differ by tool or episode explains the same residual as {a}; "
                 + EXPERIMENTS.get(frozenset({a, b}), "the experiment that varies their covariates apart."))
@@ -82,6 +86,6 @@ def lookalike(best: str, other: str, why: str, records: Mapping[str, Mapping[str
     return {"pair": sorted([best, other]), "passed": best, "why": why,
             "heldout_gain": {n: float(records[n]["heldout_gain"]) for n in (best, other)},
             **{k: float(v) for k, v in evidence.items()},
-            "text": (f"ambiguous: {best}, or {other} misfit (params varying by episode)" if why == "misfit"
-                     else f"ambiguous: {best} or {other}"),
+            "text": (f"ambiguous: {best}, or {other} with params varying by episode"
+                     if why in ("misfit", "inconsistent") else f"ambiguous: {best} or {other}"),
             "experiment": experiment(best, other, registry, why)}

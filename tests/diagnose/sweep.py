@@ -101,6 +101,7 @@ WORLD_CASES: list[tuple[str, list[tuple[str, dict[str, float]]]]] = [
     ("scrapers", [("partial-slip", {"mu": 0.4})]),
     ("crayons-peelers", [("partial-slip", {"mu": 0.4})]),
     ("mixed", []),
+    *[("mixed-model-pads", [("partial-slip", {"mu": m})]) for m in (0.3, 0.6, 1.0)],
 ]
 
 

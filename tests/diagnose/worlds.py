@@ -36,6 +36,11 @@ TOOL_SETS: dict[str, dict[str, Any]] = {
     "crayons-peelers": {"tools": {"crayon": 3, "peeler": 2},
                         "episodes": {"crayon": {"heights": [0.0, 0.01, 0.02]}, "peeler": {"heights": [0.0, 0.02]}}},
 }
+#: the clean world's tools with every episode's pads at the model's (the middle of the default scene ranges,
+#: what replay assumes) instead of drawn per episode: what partial slip's fit gains when the replay's forces
+#: are the world's (docs/diagnose.md, issue 32)
+TOOL_SETS["mixed-model-pads"] = {**TOOL_SETS["mixed"],
+                                 "scene": {"ranges": {"normal_ratio": [4.0, 4.0], "preload": [3.5, 3.5]}}}
 
 
 def world_doc(hidden: Sequence[Mapping[str, Any]], seed: int, tools: str = "mixed",
