@@ -42,7 +42,7 @@ def test_episodes_are_well_formed(style: str) -> None:
         loaded = ld.pressure.max(axis=0) > H.P_REST
         assert loaded.any(axis=-1).all()  # a patch on both pads
         u = np.abs(H.base_field(ld) - H.base_field(ld)[0]).max()
-        assert 1e-4 < u < 2e-3
+        assert 1e-4 < u < (4e-3 if style == "drag" else 2e-3)  # drags: shear up to 3 mm, F_t near mu F_n
         ld.state()  # builds a valid SensorState
 
 
