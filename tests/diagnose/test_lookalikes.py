@@ -24,4 +24,4 @@ def test_entry() -> None:
     assert e["pair"] == ["partial-slip", "stiffening"] and e["passed"] == "stiffening"
     assert e["text"] == "ambiguous: stiffening or partial-slip" and e["p_best_better"] == 0.54
     m = lookalike("stiffening", "partial-slip", "misfit", records, BUILTIN, per_episode_share=7.6)
-    assert "misfit" in m["text"] and "each tool" in m["experiment"]
+    assert "varying by episode" in m["text"] and "each tool" in m["experiment"]
