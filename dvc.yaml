@@ -448,6 +448,7 @@ stages:
       - physics/diagnose/evidence.py
       - physics/diagnose/fit.py
       - physics/diagnose/geometry.py
+      - physics/diagnose/lookalikes.py
       - physics/diagnose/rest.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
