@@ -25,8 +25,9 @@ from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observe
 from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
 from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, backfit, baseline, fit_candidate,
                                   group_folds)
-from physics.diagnose.space import name_seed
-from physics.diagnose.structure import finite, unexplained, where
+from physics.diagnose.lookalikes import lookalike
+from physics.diagnose.space import ParamSpace, name_seed
+from physics.diagnose.structure import binned_heldout, finite, unexplained, where
 from physics.effects.base import Applied, Effect
 from physics.pads import COLS, PADS, ROWS
 from physics.sensor import FilterConfig, covariates
@@ -123,21 +124,77 @@ def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFi
 
 def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
                 records: dict[str, dict[str, Any]], ranked: list[str], best: str, g0: float,
-                base_fields: list[np.ndarray], cfg: DiagnoseConfig, first: Evaluator | None = None) -> list[str]:
-    """Candidates the data cannot tell apart from `best`: nearly collinear fitted residual shapes, and the
-    best is not significantly better (paired) or barely better (the other reaches `close` of its gain)."""
+                base_fields: list[np.ndarray], cfg: DiagnoseConfig,
+                first: Evaluator | None = None) -> list[dict[str, Any]]:
+    """Candidates the data cannot tell apart from `best` (physics.diagnose.lookalikes), as `lookalikes` entries:
+
+    - collinear: nearly collinear fitted residual shapes, and the best is not significantly better (paired)
+      or barely better (the other reaches `close` of its gain);
+    - rival: the other removes more held-out error than the best (which passed the test on consistency
+      alone) and the best is not significantly better per episode;
+    - inconsistent: the other removes more of the error in-sample (all episodes, one set of params) than the
+      best does, though it does not hold out.
+    """
     shape = _shape(ev, registry, fits[best], g0, base_fields, first)
-    partners = []
+    out = []
     for n in ranked:
-        if n == best or records[n]["heldout_gain"] <= 0:
+        if n == best:
             continue
         close = records[n]["heldout_gain"] >= cfg.close * records[best]["heldout_gain"]
-        if close or paired_p(fits[n].heldout_mse, fits[best].heldout_mse) > cfg.alpha:
+        p_best = paired_p(fits[n].heldout_mse, fits[best].heldout_mse)  # the best better than n, per episode
+        if records[n]["heldout_gain"] > 0 and (close or p_best > cfg.alpha):
             cos = _cosine(shape, _shape(ev, registry, fits[n], g0, base_fields, first))
             records[n]["collinearity"] = cos
-            if abs(cos) >= cfg.collinear:
-                partners.append(n)
-    return partners
+            rival = records[n]["heldout_gain"] > records[best]["heldout_gain"] and p_best > cfg.alpha
+            if abs(cos) >= cfg.collinear or rival:
+                why = "collinear" if abs(cos) >= cfg.collinear else "rival"
+                out.append(lookalike(best, n, why, records, registry, cosine=cos, p_best_better=p_best))
+                continue
+        if fits[n].insample_gain > max(fits[best].insample_gain, cfg.min_gain):
+            # inconsistent: n fits more of the error than the best when its params may serve all the episodes
+            # at once, but not from some episodes to the others: the physics may be n's with params that
+            # vary by episode (a friction by tool; the replay's pads against the rig's), and the best only the
+            # share of it its shape carries everywhere (a gain beside partial slip, issue 32)
+            out.append(lookalike(best, n, "inconsistent", records, registry, insample_gain=fits[n].insample_gain,
+                                 best_insample_gain=fits[best].insample_gain))
+    return out
+
+
+def _misfit(s: _Search, ev: Evaluator, base: Stats, fit: CandidateFit, records: dict[str, dict[str, Any]],
+            registry: Mapping[str, type[Effect]], cfg: DiagnoseConfig) -> list[dict[str, Any]]:
+    """The best candidate as the misfit of an effect accepted before it in this run (issue 32).
+
+    One set of params per effect serves every episode; a real gel's need not (friction differs by tool, the
+    model's pads by episode from the rig's), and what an accepted effect cannot fit in some episodes is
+    structure a second effect takes, consistently enough to pass (partial slip accepted, then stiffening).
+    Each accepted run effect is refitted per episode (its starting grid, the best point of each episode, the
+    gain held): if that removes at least `close` of what the best removes in-sample, the best is not named:
+    the step is ambiguous between it and the accepted effect with params that vary by episode (which stays
+    accepted). Conservative by construction (an episode's own params fit its noise too): a second name
+    survives only when it explains structure no per-episode variant of the first can.
+    """
+    every = np.ones(len(ev.episodes), dtype=bool)
+    g0 = base.gain(every)
+    base_sse = float(base.mse(g0).sum())
+    own = base_sse * fit.insample_gain  # what the best removes in-sample
+    if own <= 0:
+        return []
+    out = []
+    for i in range(s.fixed, len(s.chain)):
+        effect, params = s.chain[i]
+        space = ParamSpace.of(type(effect))
+        if space.dim == 0:
+            continue
+        best_e = base.mse(g0)  # the accepted params, every episode
+        for u in space.grid():
+            moved = [*s.chain[:i], Applied(effect, space.params(u)), *s.chain[i + 1:]]
+            best_e = np.minimum(best_e, Evaluator(ev.episodes, ev.observed, moved, ev.filters).stats().mse(g0))
+        share = (base_sse - float(best_e.sum())) / own
+        records[fit.name].setdefault("misfit_of", {})[effect.name] = share
+        if share >= cfg.close:
+            out.append(lookalike(fit.name, effect.name, "misfit", {**s.records, **records}, registry,
+                                 per_episode_share=share))
+    return out
 
 
 def _episode_covariates(ep: Episode, index: int, mu: float) -> dict[str, np.ndarray]:
@@ -178,6 +235,7 @@ class _Search:
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)
     ambiguous: list[list[str]] = field(default_factory=list)
+    lookalikes: list[dict[str, Any]] = field(default_factory=list)  # why each ambiguous pair is, and the experiment
     steps: list[dict[str, Any]] = field(default_factory=list)
     first: tuple[float, list[np.ndarray]] | None = None  # the model's gain and fields before any step
 
@@ -239,10 +297,16 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
         return False
     best = eligible[0]
     partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, first)
+    if not partners:
+        partners = _misfit(s, ev, base_stats, fits[best], step_records, registry, cfg)
     if partners:
-        for n in [best, *partners]:
-            s.records[n]["verdict"] = "ambiguous"
-        s.ambiguous += [sorted([best, n]) for n in partners]
+        for entry in partners:
+            for n in entry["pair"]:
+                if n not in s.accepted:  # an accepted effect whose misfit the best may be stays accepted
+                    s.records[n]["verdict"] = "ambiguous"
+            entry["step"] = step
+        s.ambiguous += [entry["pair"] for entry in partners]
+        s.lookalikes += partners
         return False
     rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
     s.records[best]["stability"] = selection_stability(
@@ -267,9 +331,10 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
     assert s.first is not None
     g0, fields0 = s.first
     replayed = [g0 * f for f in fields0]
-    structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final,
-                            [e.state.t for e in eps], [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)],
+    covs = [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)]
+    structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final, [e.state.t for e in eps], covs,
                             folds, cfg.bins, cfg.alpha, cfg.min_gain)
+    absorbed = _absorbed(s, eps, meas, filters, folds, cfg, structure, covs) if structure["flag"] else []
     order = {"accepted": 0, "ambiguous": 1, "rejected": 2}
     accepted = s.accepted
     candidates = sorted(s.records.values(), key=lambda r: (order[r["verdict"]],
@@ -282,8 +347,9 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
         "accepted": accepted,
         "order": [e.name for e, _ in s.chain],
         "ambiguous": s.ambiguous,
+        "lookalikes": s.lookalikes,
         "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
-                        "global": structure["global"], "tests": structure["tests"]},
+                        "global": structure["global"], "tests": structure["tests"], "lookalikes": absorbed},
         "where": located.pop("where"),
         "steps": s.steps,
         "noise_sigma": sigma,
@@ -292,6 +358,52 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
         **located,
     }
     return Diagnosis(summary, meas, replayed, final)
+
+
+#: an accepted effect is reported a look-alike of the unexplained structure when the flexible model of that
+#: structure, fitted with the effect off, also removes at least this share of what the effect removes
+ABSORBED = 0.5
+
+
+def _absorbed(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: FilterConfig, folds: np.ndarray,
+              cfg: DiagnoseConfig, structure: dict[str, Any], covs: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:
+    """Accepted effects that mostly absorb the structure the unexplained test flags (issue 32 item 4).
+
+    An effect fitted beside physics no library effect has takes the share of it that its shape can carry
+    (a gain the mean of a load-dependent anisotropy). Per effect accepted in this run: with it off (the others
+    kept, the gain refitted), the flexible model of the flagged covariate (the first, else the test's best)
+    is fitted on the residual; the share of the effect's own reduction of the error that this model also
+    removes (beyond what it removes with the effect on) says how much of the effect the flagged structure
+    explains as well. From ABSORBED on, the effect is reported as a possible look-alike.
+    """
+    tests = structure["tests"]
+    cov = (structure["covariates"] or sorted(tests, key=lambda n: (-tests[n]["gain"], n)))[0]
+    times = [e.state.t for e in eps]
+
+    def flexible(chain: list[Applied]) -> tuple[float, float]:
+        ev = Evaluator(eps, meas, chain, filters)
+        g = ev.stats().gain(np.ones(len(eps), dtype=bool))
+        model = [g * f for f in ev.fields()]
+        mse, held = binned_heldout([m - f for m, f in zip(meas, model, strict=True)], model, times, covs, folds,
+                                   cfg.bins, cov)
+        return float(mse.sum()), float(np.maximum(mse - held, 0.0).sum())
+
+    total, removed = flexible(s.chain)
+    out = []
+    for i in range(s.fixed, len(s.chain)):
+        name = s.chain[i][0].name
+        without, removed_without = flexible([*s.chain[:i], *s.chain[i + 1:]])
+        own = without - total  # what the effect removes in-sample
+        if own <= 0:
+            continue
+        share = float(np.clip((removed_without - removed) / own, 0.0, 1.0))
+        if share >= ABSORBED:
+            out.append({"effect": name, "covariate": cov, "share": share,
+                        "text": f"{name} is accepted, but the structure flagged along {cov} explains {share:.0%} of "
+                                f"what {name} removes: {name} may stand in for physics no library effect models "
+                                f"(a look-alike). Record episodes that vary {cov} at a fixed {name} to tell them "
+                                f"apart, or write the effect the covariates point at (docs/diagnose.md)."})
+    return out
 
 
 def diagnose(*args: Any, **kwargs: Any) -> dict[str, Any]:
