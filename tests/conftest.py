@@ -78,19 +78,26 @@ SLOW_ONLY = {
         "tests/stages/test_diagnose_stage.py",
     "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network":
         "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py",
+    # a pipeline world (measure + replay, about a minute of one core): in the claims suite with its seed-202 twin
+    "tests/diagnose/test_sweep.py::test_sweep_subset_never_names_a_wrong_effect[world-partial-slip-mixed-mu0.4-seed101]":
+        "the diagnose rules it exercises: tests/diagnose/test_lookalikes.py, the synthetic sweep subset",
 }
 
 
 # The claims suite (`make test-claims`, run by .ci/run after `make test`): the slow tests that guard what the docs
-# claim. Every slow test but the planted-effect sweep, of which a fixed slice (by a hash of the test's id, so it
-# does not depend on collection order) stands for the whole; `make test-all` runs the whole.
-CLAIMS_SWEEP_SLICE = 4  # one sweep case in CLAIMS_SWEEP_SLICE
+# claim. Every slow test but the planted-effect sweep; of the sweep, the two worlds of diagnose's partial-slip case
+# (docs/diagnose.md) and a fixed slice of the synthetic cases (by a hash of the test's id, so it does not depend on
+# collection order) stand for the whole, which `make test-all` and `python -m tests.diagnose.sweep` run.
+CLAIMS_SWEEP_SLICE = 12  # one synthetic sweep case in CLAIMS_SWEEP_SLICE (about 20 s of a core each)
+CLAIMS_SWEEP_WORLDS = ("mu0.4-seed101", "issue_32_world")  # pipeline worlds (a minute each) in the claims suite
 
 
 def _claims(item: pytest.Item) -> bool:
-    if item.path.name == "test_sweep.py":
-        return zlib.crc32(item.nodeid.encode()) % CLAIMS_SWEEP_SLICE == 0
-    return True
+    if item.path.name != "test_sweep.py":
+        return True
+    if "world" in item.nodeid:
+        return any(key in item.nodeid for key in CLAIMS_SWEEP_WORLDS)
+    return zlib.crc32(item.nodeid.encode()) % CLAIMS_SWEEP_SLICE == 0
 
 
 @pytest.hookimpl(tryfirst=True)  # before the mark plugin deselects by -m
