@@ -84,7 +84,8 @@ def _replace(group_path: Path, name: str, values: np.ndarray, dims: tuple[str, .
     del g[name]
     if len(dims) != values.ndim:
         dims = tuple(f"d{i}" for i in range(values.ndim))
-    a = g.create_array(name, shape=values.shape, dtype=values.dtype, dimension_names=dims, attributes=attrs)
+    a = g.create_array(name, shape=values.shape, dtype=values.dtype, dimension_names=dims, attributes=attrs,
+                       config={"write_empty_chunks": True})  # every chunk, as the format asks
     if values.size:
         a[...] = values
 
