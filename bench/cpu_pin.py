@@ -31,7 +31,7 @@ LEG_OUT = OUT / "cpu_pin"
 
 
 def _env(leg: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in cpu.PINS or k.startswith("OPENBLAS_")}
+    env = cpu.unpinned(dict(os.environ))
     if leg != "pinned":
         env[cpu.OPT_OUT] = "native"
     if leg == "native-openblas":

@@ -65,6 +65,13 @@ def pin(environ: dict[str, str] | None = None) -> dict[str, str]:
     return set_now
 
 
+def unpinned(environ: dict[str, str]) -> dict[str, str]:
+    """`environ` without the pins and the opt-out: the widest code path a caller can ask for. OPENBLAS_* stay
+    as the machine set them (never changed; module docstring)."""
+    return {k: v for k, v in environ.items()
+            if (k not in PINS or k.startswith("OPENBLAS_")) and k != OPT_OUT}
+
+
 def family() -> dict[str, str]:
     """The code path of the data stages in this process (numpy's dispatch, OpenBLAS's kernels): what their bytes
     depend on. (torch's is `torch.backends.cpu.get_cpu_capability()` and MKL's; only training reads them.)"""

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import plotly.io as pio
 
+from learning.metrics import f1_aggregate
 from learning.orderings import ORDERINGS
 from learning.predict import MEASURED_KEYS, PredictError, load_model, predict, recording_inputs
 from learning.train import torch_threads
@@ -139,15 +140,8 @@ RNG_STREAMS = {"frame": 0}
 FRAME_VARIANTS = ("aligned", "sim-only")
 
 
-def _frame_f1(prob: np.ndarray, truth: np.ndarray) -> float:
-    """F1 of contact at c >= 0.5 on one frame's points (nan when neither side has a contact)."""
-    p, t = prob >= 0.5, truth >= 0.5
-    tp, n = float(np.sum(p & t)), float(np.sum(p) + np.sum(t))
-    return 2 * tp / n if n else float("nan")
-
-
 def _caption(prob: np.ndarray, force: np.ndarray, truth: np.ndarray | None) -> str:
-    f1 = "" if truth is None else f"F1 {_frame_f1(prob, truth):.2f} · "
+    f1 = "" if truth is None else f"F1 {f1_aggregate(prob, truth):.2f} · "
     return f"{f1}{int(np.sum(prob >= 0.5))} points at c ≥ 0.5 · |Σf| {np.linalg.norm(force.sum(0)):.2f} N"
 
 

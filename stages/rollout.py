@@ -18,14 +18,13 @@ import numpy as np
 from learning.policy.agent import PolicyAgent
 from learning.policy.diffusion import load_policy
 from learning.policy.features import POLICY_VARIANTS
-from learning.policy.rollout import live_inputs, records, table
+from learning.policy.rollout import live_inputs, mean_actions, records, table
 from learning.train import torch_threads
 from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy
 from physics.rig import scan_tool
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
-from pipeline.store import Artifact
 from schemas.base import config_from
 from stages.demos import policy_world, scrapers
 from stages.train_policy import device_of, field_for, scan_parts
@@ -33,17 +32,6 @@ from stages.train_policy import device_of, field_for, scan_parts
 #: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds
 RNG_STREAMS = {"scan": 0, "trial": 10_000, "field": 20_000}
 SPLITS = ("seen", "unseen")
-
-
-def mean_actions(demos: Artifact) -> np.ndarray:
-    """(S, 6) the demos' action at each control step, averaged over the demos that reached it."""
-    act, lo, hi = demos.numpy("action"), demos.numpy("step_start"), demos.numpy("step_stop")
-    n = int((hi - lo).max())
-    acc, count = np.zeros((n, act.shape[1])), np.zeros(n)
-    for a, b in zip(lo, hi, strict=True):
-        acc[: b - a] += act[a:b]
-        count[: b - a] += 1
-    return acc / count[:, None]
 
 
 def run(ctx: StageContext) -> None:
@@ -79,7 +67,8 @@ def _run(ctx: StageContext) -> None:
     trials, splits = [tr for _, _, tr, _ in plan], [s for s, _, _, _ in plan]
     max_blade = max(float(t.dims["blade_width"]) for _, t, _, _ in plan)
     scale = float(ctx.read_json("calibration")["scale"])
-    blind = mean_actions(ctx.read("policy_demos"))
+    demos = ctx.read("policy_demos")
+    blind = mean_actions(demos.numpy("action"), demos.numpy("step_start"), demos.numpy("step_stop"))
     device = device_of(ctx)
     per_policy: dict[str, list[dict[str, Any]]] = {}
     per_policy["expert"] = records([run_trial(t, tr, cfg, task, view) for _, t, tr, _ in plan], trials, splits,

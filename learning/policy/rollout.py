@@ -35,6 +35,17 @@ def live_inputs(trial: ScrapeTrial, parts: np.ndarray, half_gap: float, scale: f
     return inputs
 
 
+def mean_actions(action: np.ndarray, step_start: np.ndarray, step_stop: np.ndarray) -> np.ndarray:
+    """(S, 6) the demos' action at each control step, averaged over the demos that reached it (the blind
+    baseline: the same actions whatever it sees)."""
+    n = int((step_stop - step_start).max())
+    acc, count = np.zeros((n, action.shape[1])), np.zeros(n)
+    for a, b in zip(step_start, step_stop, strict=True):  # one pass per demo, not per step
+        acc[: b - a] += action[a:b]
+        count[: b - a] += 1
+    return acc / count[:, None]
+
+
 def mcnemar_exact(a: np.ndarray, b: np.ndarray) -> float:
     """Two-sided exact McNemar p of paired successes a, b (bool): the binomial test of the discordant pairs."""
     a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)

@@ -120,9 +120,7 @@ def test_the_tiny_pipeline_writes_the_recorded_bytes(tiny_pipeline: Path) -> Non
 def _subprocess_env(**extra: str) -> dict[str, str]:
     """This environment without the pins (the widest code path a caller can ask for), OPENBLAS_* as the machine
     set them, plus `extra`."""
-    env = {k: v for k, v in os.environ.items() if k not in cpu.PINS or k.startswith("OPENBLAS_")}
-    env.pop(cpu.OPT_OUT, None)
-    return {**env, "SCF_DASK_ADDRESS": "sync", **extra}
+    return {**cpu.unpinned(dict(os.environ)), "SCF_DASK_ADDRESS": "sync", **extra}
 
 
 _RUN = """
