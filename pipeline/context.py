@@ -11,7 +11,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -34,6 +34,7 @@ from pipeline.store import (
 from schemas.params import Params
 
 ARTIFACTS_DIR = "artifacts"
+SectionT = TypeVar("SectionT")
 _KIND_WORDS = {"zarr": "zarr", "json": "JSON", "file": "file", "dir": "directory"}
 
 
@@ -62,9 +63,14 @@ class StageContext:
         """Record something a reader of the outputs must know (e.g. empty episodes skipped) in their provenance."""
         self.notes[key] = value
 
-    @property
-    def section(self) -> Any:
-        return getattr(self.params, self.stage.section) if self.stage.section else None
+    def section_as(self, model: type[SectionT]) -> SectionT:
+        """The stage's own params section, typed: `ctx.section_as(TrainParams)`. The registry names the section
+        and `model` says what it is, checked here, so a misspelt field is a type checker's error, not a run's."""
+        value = getattr(self.params, self.stage.section) if self.stage.section else None
+        if not isinstance(value, model):
+            raise TypeError(f"stage {self.stage.name}: its params section {self.stage.section!r} is "
+                            f"{type(value).__name__}, not {model.__name__}")
+        return value
 
     @property
     def seed(self) -> int:

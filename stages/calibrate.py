@@ -13,6 +13,7 @@ from physics.pads import PadModel
 from physics.sensor import tactile_wrench
 from pipeline.context import StageContext
 from pipeline.errors import UserError
+from schemas.params import CalibrateParams
 
 #: the scale corrects the rig's nominal sensor model (a camera gain, a stiffer gel batch); one outside a
 #: factor 10 either way means the model or the recording's units are wrong, not a gain to calibrate
@@ -62,5 +63,5 @@ def fit_calibration(arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any], 
 def run(ctx: StageContext) -> None:
     rec = ctx.read("calibration_recording")
     arrays = {k: rec.numpy(k) for k in ("markers", "load_mass", "loading", "applied_wrench")}
-    ctx.write_json("calibration", fit_calibration(arrays, rec.attrs, ctx.section.settle_fraction, ctx.section.force_only,
+    ctx.write_json("calibration", fit_calibration(arrays, rec.attrs, ctx.section_as(CalibrateParams).settle_fraction, ctx.section_as(CalibrateParams).force_only,
                                                   where=ctx.stage.name))

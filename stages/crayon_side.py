@@ -19,6 +19,7 @@ from physics.tools import CATEGORY_PARTS, PART_NAMES
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from schemas.base import config_from
+from schemas.params import CrayonSideParams
 
 #: the stage's random streams (ctx.rng(name)): each split's crayons and scans, the policies' batches
 RNG_STREAMS = {"train_crayons": 0, "seen_crayons": 1, "sharp_crayons": 2, "train_scans": 3, "seen_scans": 4,
@@ -32,7 +33,7 @@ TIP = PART_NAMES.index("tip")
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section.threads):
+    with torch_threads(ctx.section_as(CrayonSideParams).threads):
         _run(ctx)
 
 
@@ -41,7 +42,7 @@ def _ranges(ctx: StageContext) -> dict[str, dict[str, tuple[float, float]]]:
     seen = {k: tuple(v) for k, v in ctx.params.tools.crayon.model_dump().items()}
     out = {"train": seen, "seen": seen}
     for split in UNSEEN:
-        tips = {k: tuple(v) for k, v in getattr(ctx.section, split).model_dump().items()}
+        tips = {k: tuple(v) for k, v in getattr(ctx.section_as(CrayonSideParams), split).model_dump().items()}
         out[split] = {**seen, **tips}
         if not disjoint_tip_dims(out[split], seen):
             raise UserError(f"crayon_side.{split}: expected a tip dimension range disjoint from tools.crayon's, "
@@ -75,7 +76,7 @@ def _scans(ctx: StageContext, split: str, ranges: dict[str, tuple[float, float]]
            per_crayon: int) -> tuple[Scans, list[dict[str, float]]]:
     tools = crayons(ranges, n_crayons, ctx.params.tools, ctx.rng(f"{split}_crayons"))
     which = np.repeat(np.arange(n_crayons), per_crayon)
-    return scan(tools, which, config_from(ScanConfig, ctx.section), ctx.rng(f"{split}_scans")), [t.dims for t in tools]
+    return scan(tools, which, config_from(ScanConfig, ctx.section_as(CrayonSideParams)), ctx.rng(f"{split}_scans")), [t.dims for t in tools]
 
 
 def _tip_iou(prob: np.ndarray, part: np.ndarray) -> float:
@@ -99,7 +100,7 @@ def _split_metrics(correct: dict[str, np.ndarray], rule: np.ndarray) -> dict[str
 
 
 def _run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(CrayonSideParams)
     ranges = _ranges(ctx)
     field = SemanticField(ctx)
     train, train_dims = _scans(ctx, "train", ranges["train"], p.train_crayons, p.train_poses)

@@ -63,7 +63,7 @@ def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
     if size not in indexed:
         indexed[size] = index_samples(samples, net)
     samples = [replace(s, indices=c.indices) for s, c in zip(samples, indexed[size], strict=True)]
-    prob, force = predict(model, iterate_batches(samples, ctx.section.batch))
+    prob, force = predict(model, iterate_batches(samples, ctx.section_as(EvaluateParams).batch))
     return prob[:, : net.n_tool], force[:, : net.n_tool]
 
 
@@ -73,7 +73,7 @@ def _split_frames(ctx: StageContext, sim: Source, real: Source) -> dict[str, tup
     out = {}
     for i, (name, (src, episodes)) in enumerate(chosen.items()):
         candidates = src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
-        out[name] = (src, pick(ctx.rng("split-frames", i), candidates, ctx.section.frames))
+        out[name] = (src, pick(ctx.rng("split-frames", i), candidates, ctx.section_as(EvaluateParams).frames))
     return out
 
 
@@ -145,7 +145,7 @@ def _score_split(ctx: StageContext, split: str, si: int, src: Source, frames: np
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(EvaluateParams)
     torch.manual_seed(ctx.seed)
     sim, real = sim_source(ctx), real_source(ctx)
     oracle = ctx.read("oracle")

@@ -17,18 +17,19 @@ from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
 from stages.datasets import Source, sim_source, splits
+from schemas.params import FieldsParams
 
 #: the stage's random streams (ctx.rng(name)): the environment points of the sim frames, of the measured frames
 RNG_STREAMS = {"sim": 0, "measured": 1}
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section.threads):
+    with torch_threads(ctx.section_as(FieldsParams).threads):
         _run(ctx)
 
 
 def _model(ctx: StageContext) -> Model:
-    variant = ctx.section.variant
+    variant = ctx.section_as(FieldsParams).variant
     try:
         return load_model(ctx.read_variant_dir("model", variant))
     except PredictError as exc:
@@ -52,7 +53,7 @@ def _export(ctx: StageContext, key: str, side: str, model: Model, inputs: Iterab
         task = bar.add_task(f"fields {side}", total=n)
         try:
             prob, force, contact = predict_field(model, inputs, ctx.rng(side), env_points=t.env_points,
-                                                 env_radius=t.env_radius, batch=ctx.section.batch,
+                                                 env_radius=t.env_radius, batch=ctx.section_as(FieldsParams).batch,
                                                  advance=lambda k: bar.advance(task, k))
         except PredictError as exc:
             raise UserError(f"fields: {side}: {exc}") from None
@@ -77,8 +78,8 @@ def _lazy_inputs(src: Source, frames: np.ndarray, size: int = 256) -> Iterator[F
 def _run(ctx: StageContext) -> None:
     model = _model(ctx)
     sim = sim_source(ctx)
-    episodes = np.sort(splits(ctx, sim)["test"])[: ctx.section.sim_episodes]
-    frames = strided(sim.frames_of(episodes), sim.episode, sim.offsets, ctx.section.frame_stride)
+    episodes = np.sort(splits(ctx, sim)["test"])[: ctx.section_as(FieldsParams).sim_episodes]
+    frames = strided(sim.frames_of(episodes), sim.episode, sim.offsets, ctx.section_as(FieldsParams).frame_stride)
     prob, names = _parts(ctx, "sim_prob", sim.points_tool)
     t = ctx.read("dynamics").numpy("t")
     arrays = field_arrays(frames, sim.episode, sim.offsets, t, sim.tool, sim.tool_pose, sim.points_tool, prob)
@@ -92,7 +93,7 @@ def _run(ctx: StageContext) -> None:
         raise UserError(f"fields: {exc}") from None
     prob, names = _parts(ctx, "measured_prob", measured["tool_points"])
     frames = strided(np.arange(len(measured["episode"]), dtype=np.int64), measured["episode"],
-                     measured["frame_offsets"], ctx.section.frame_stride)
+                     measured["frame_offsets"], ctx.section_as(FieldsParams).frame_stride)
     arrays = field_arrays(frames, measured["episode"], measured["frame_offsets"], measured["t"], measured["tool"],
                           measured["tool_pose"], measured["tool_points"], prob)
     scale = float(ctx.read_json("calibration")["scale"])

@@ -13,10 +13,11 @@ from physics.labels import EpisodeGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from stages.common import ContactReader, episode_slices
+from schemas.params import LabelForceParams
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(LabelForceParams)
     tools, dyn, prob = ctx.read("tools"), ctx.read("dynamics"), ctx.read("label_prob")
     points, env, ep_tool = tools.numpy("points"), dyn.numpy("environment"), dyn.numpy("episode_tool")
     poses, n = dyn.reader("tool_pose"), int(dyn.numpy("frame_offsets")[-1])

@@ -8,10 +8,11 @@ from physics.labels import EpisodeGeometry, episode_probabilities
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from stages.common import episode_slices
+from schemas.params import LabelProbParams
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(LabelProbParams)
     tools, dyn = ctx.read("tools"), ctx.read("dynamics")
     points, env, ep_tool = tools.numpy("points"), dyn.numpy("environment"), dyn.numpy("episode_tool")
     poses, n = dyn.reader("tool_pose"), int(dyn.numpy("frame_offsets")[-1])

@@ -23,6 +23,7 @@ from pipeline.errors import UserError, warn
 from pipeline.runtime import iter_items
 from schemas.base import config_from
 from schemas.real import STATUS_NAMES
+from schemas.params import LabelRealParams
 
 #: calibrate refuses a scale outside this range; a hand-edited calibration.json is checked again here
 SCALE_RANGE = (0.1, 10.0)
@@ -49,7 +50,7 @@ class _Pending:
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(LabelRealParams)
     m = ctx.read("measured")
     cal = ctx.read_json("calibration")
     scale = cal.get("scale")

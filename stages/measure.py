@@ -19,6 +19,7 @@ from pipeline.runtime import item_rng, map_items
 from schemas.world import WorldConfig
 from stages.common import scene_config, simulate
 from stages.recording import check_recording, drop_empty_episodes, read_recording, write_group
+from schemas.params import MeasureParams
 
 ORACLE_KEYS = ("prob", "force", "wrench", "tool_part")
 
@@ -48,7 +49,7 @@ def measure_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Re
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(MeasureParams)
     if p.source == "import":
         rec = read_recording(Path(p.path) if Path(p.path).is_absolute() else ctx.root / p.path)
     else:

@@ -16,6 +16,7 @@ from learning.train import save_checkpoint, torch_threads
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from schemas.base import config_from
+from schemas.params import SemanticParams
 
 #: the stage's random streams (ctx.rng(name, i)): the held-out tools, the training draws
 RNG_STREAMS = {"split": 0, "train": 1}
@@ -80,7 +81,7 @@ def _clouds(ctx: StageContext) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
     if real.points.shape[1] < MIN_POINTS:
         raise UserError(f"semantic: measured.tool_points: expected at least {MIN_POINTS} points per tool, "
                         f"found {real.points.shape[1]}")
-    f = ctx.section.features
+    f = ctx.section_as(SemanticParams).features
     if f.source != "file":
         return sim, real, BUILT_IN[f.source]
     path = Path(f.path) if Path(f.path).is_absolute() else ctx.root / f.path
@@ -103,12 +104,12 @@ def _measured_truth(ctx: StageContext, real: ToolClouds) -> np.ndarray | None:
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section.threads):
+    with torch_threads(ctx.section_as(SemanticParams).threads):
         _run(ctx)
 
 
 def _run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(SemanticParams)
     tools = ctx.read("tools")
     part_names, category_names = list(tools.attrs["part_names"]), list(tools.attrs["category_names"])
     allowed = category_mask(category_names, part_names, tools.attrs["category_parts"])

@@ -13,10 +13,11 @@ from schemas.dynamics import PAD_FIELDS
 from schemas.tactile import CHANNELS
 from stages.common import episode_slices
 from stages.sensor_setup import resolve_effects
+from schemas.params import SensorParams
 
 
 def run(ctx: StageContext) -> None:
-    s = ctx.section
+    s = ctx.section_as(SensorParams)
     effects = resolve_effects(ctx)
     filters = config_from(FilterConfig, s.filters)
     dyn = ctx.read("dynamics")

@@ -6,10 +6,11 @@ from physics.tools import CATEGORIES, ToolRequest, generate_tool
 from pipeline.context import StageContext
 from pipeline.runtime import map_items
 from stages.tools_codec import write_tools
+from schemas.params import ToolsParams
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(ToolsParams)
     order = [c for c in CATEGORIES for _ in range(p.per_category)]
     requests = [
         ToolRequest(

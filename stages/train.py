@@ -33,6 +33,7 @@ from pipeline.context import StageContext
 from pipeline.runtime import progress_bar
 from schemas.params.train import StageSchedule
 from stages.datasets import Source, pick, real_source, sim_source, splits
+from schemas.params import TrainParams
 
 WEIGHTS = "weights.pt"
 
@@ -54,7 +55,7 @@ EPOCH_SPAN = 10_000
 def _torch_seed(ctx: StageContext, base: int) -> int:
     """The torch seed of a draw at `base` (the pipeline seed plus an offset); at train.seed 0 that seed itself,
     so the default run keeps its bytes, else one derived from both seeds."""
-    s = ctx.section.seed
+    s = ctx.section_as(TrainParams).seed
     return base if s == 0 else int(np.random.SeedSequence([base, s]).generate_state(1)[0])
 
 
@@ -126,7 +127,7 @@ def _stage(
     ctx: StageContext, name: str, model: ContactFieldNet, variant: Variant, net: NetConfig, loss: LossConfig,
     frames: list[FrameInputs], plan: _Schedule, device: str,
 ) -> tuple[list[dict], dict]:
-    p, sched = ctx.section, plan.sched
+    p, sched = ctx.section_as(TrainParams), plan.sched
     base = build_samples(frames, variant, ctx.rng(f"{name}-samples"), Augment.none(), net, p.env_points, p.env_radius,
                          p.tactile_reference)
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
@@ -176,7 +177,7 @@ def _calibrate(ctx: StageContext, name: str, model: ContactFieldNet, variant: Va
     (learning/force_gain.py; 1 without frames)."""
     if not frames:
         return None, 1.0
-    p = ctx.section
+    p = ctx.section_as(TrainParams)
     samples = build_samples(frames, variant, ctx.rng(f"{name}-threshold"), Augment.none(), net,
                             p.env_points, p.env_radius, p.tactile_reference)
     prob, force = predict(model, iterate_batches(samples, batch), device)
@@ -189,7 +190,7 @@ def _calibrate(ctx: StageContext, name: str, model: ContactFieldNet, variant: Va
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(TrainParams)
     variant = VARIANTS[ctx.stage.variant or ""]
     device = ctx.options.get("device") or p.device
     if device == "cuda" and not torch.cuda.is_available():
@@ -201,7 +202,7 @@ def run(ctx: StageContext) -> None:
 
 
 def _train_variant(ctx: StageContext, variant: Variant, device: str) -> None:
-    p = ctx.section
+    p = ctx.section_as(TrainParams)
     torch.manual_seed(_torch_seed(ctx, ctx.seed))  # the initial weights
     net = variant.net_config(NetConfig())
     loss = variant.loss_config(LossConfig(force_unit=p.force_unit))
