@@ -625,6 +625,7 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
+      - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -726,6 +727,7 @@ stages:
       - schemas/measurement.py
       - schemas/oracle.py
       - schemas/params/semantic.py
+      - schemas/params/train.py
       - schemas/semantic.py
       - schemas/tools.py
       - stages/__init__.py
@@ -757,6 +759,7 @@ stages:
       - learning/train.py
       - physics/__init__.py
       - physics/rotations.py
+      - physics/stats.py
       - physics/tools.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -778,6 +781,7 @@ stages:
       - schemas/params/crayon_side.py
       - schemas/params/semantic.py
       - schemas/params/tools.py
+      - schemas/params/train.py
       - schemas/semantic.py
       - stages/__init__.py
       - stages/crayon_side.py
@@ -814,6 +818,7 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
+      - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -905,6 +910,7 @@ stages:
       - physics/sensor.py
       - physics/session.py
       - physics/simulation.py
+      - physics/stats.py
       - physics/tasks.py
       - physics/tools.py
       - physics/world.py
@@ -934,6 +940,7 @@ stages:
       - schemas/params/semantic.py
       - schemas/params/sensor.py
       - schemas/params/tools.py
+      - schemas/params/train.py
       - schemas/policy.py
       - schemas/tools.py
       - schemas/world.py
@@ -1014,6 +1021,7 @@ stages:
         - physics/sensor.py
         - physics/session.py
         - physics/simulation.py
+        - physics/stats.py
         - physics/tasks.py
         - physics/tools.py
         - physics/world.py
@@ -1106,6 +1114,7 @@ stages:
       - physics/sensor.py
       - physics/session.py
       - physics/simulation.py
+      - physics/stats.py
       - physics/tasks.py
       - physics/tools.py
       - physics/world.py
@@ -1195,6 +1204,7 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
+      - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py

@@ -221,7 +221,7 @@ def _cuda_row() -> tuple[dict[str, Any] | None, str]:
         return None, "skipped: torch sees no CUDA device on this machine"
     net, model, base, opt, fixed = _setup("cuda")
     with _training_mode(torch.get_num_threads(), False):
-        ours = _stage_step(model, opt, base, Augment.stage1(), np.random.default_rng(1), net, False, "cuda")
+        ours = _stage_step(model, opt, base, Augment(), np.random.default_rng(1), net, False, "cuda")
 
         def synced(fn: Callable[[], None]) -> Callable[[], None]:
             def call() -> None:
@@ -242,7 +242,7 @@ def reference_timing() -> dict[str, Any]:
     ref_net, ref_model, ref_base, ref_opt, _ = _setup("cpu")
     _conv_layout(ref_model)
     with _training_mode(1, True), _reference_indices():
-        reference = _stage_step(ref_model, ref_opt, ref_base, Augment.stage1(), np.random.default_rng(1), ref_net, True)
+        reference = _stage_step(ref_model, ref_opt, ref_base, Augment(), np.random.default_rng(1), ref_net, True)
         t_ref, _ = compare(reference, lambda: None, repeats=3, min_time=0.5)
     return t_ref.as_dict()
 
@@ -264,7 +264,7 @@ def run() -> dict[str, Any]:
 
     retain_freed_memory()  # as every stage process does
     threads = torch.get_num_threads()  # the stage's default (train.threads: 0)
-    aug = Augment.stage1()
+    aug = Augment()
     net, model, base, opt, fixed = _setup("cpu")
     parts: dict[str, list[float]] = {}
     with _training_mode(threads, False):

@@ -15,18 +15,17 @@ nothing, and the contact-field model is a function of them.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy import stats
 from torch import nn
 from torch.nn import functional as F
 
 from learning.semantic_data import TOOL_SCALE, one_sided_view
 from learning.train import deterministic_mode
+from physics.stats import fisher_p, wilson_interval  # TODO(merge): importers take them from physics.stats
 from physics.tools import ToolGeometry, build_tool, draw_dims
 from schemas.params.crayon_side import CrayonSideParams
 from schemas.params.tools import ToolsParams
@@ -191,21 +190,3 @@ def oracle_side(points: np.ndarray, tip_prob: np.ndarray) -> np.ndarray:
     z = points[..., 2]
     mid = 0.5 * (z.max(axis=1, keepdims=True) + z.min(axis=1, keepdims=True))
     return (tip_prob * (z - mid)).sum(axis=1) < 0
-
-
-def wilson_interval(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (NaN, NaN for no trials)."""
-    if trials == 0:
-        return math.nan, math.nan
-    z = float(stats.norm.ppf(0.5 + level / 2))
-    p = successes / trials
-    denom = 1.0 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denom
-    half = z / denom * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def fisher_p(a_successes: int, a_trials: int, b_successes: int, b_trials: int) -> float:
-    """Two-sided p of Fisher's exact test that two binomial proportions are equal."""
-    table = [[a_successes, a_trials - a_successes], [b_successes, b_trials - b_successes]]
-    return float(stats.fisher_exact(table, alternative="two-sided")[1])

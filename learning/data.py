@@ -29,6 +29,7 @@ import torch
 from learning.ops import precompute_indices
 from learning.pointnet2 import GRID_COLS, GRID_ROWS, PADS, NetConfig
 from physics.rotations import rotvec_to_matrix
+from schemas.params.train import StageSchedule, TrainParams
 
 TYPE_TOOL, TYPE_ENV, TYPE_TACTILE = 0.0, 1.0, 2.0
 HISTORY_STEPS = 5
@@ -182,23 +183,24 @@ class Sample:
     indices: dict[str, torch.Tensor] | None = None
 
 
+_TRAIN = TrainParams()  # the defaults of Augment
+
+
 @dataclass(frozen=True)
 class Augment:
     """Augmentation ranges (paper appendix): uniform translation per axis in +-translation (m), uniform
-    rotation about z in +-rotation_deg, Gaussian jitter on coordinates (m), Gaussian tactile noise."""
+    rotation about z in +-rotation_deg, Gaussian jitter on coordinates (m), Gaussian tactile noise. The
+    defaults are the train params' (its sim stage's ranges), so the two cannot disagree."""
 
-    translation: float = 0.1
-    rotation_deg: float = 30.0
-    jitter: float = 0.01
-    tactile_noise: float = 0.001
-
-    @classmethod
-    def stage1(cls) -> Augment:
-        return cls(0.1, 30.0, 0.01, 0.001)
+    translation: float = _TRAIN.sim.translation
+    rotation_deg: float = _TRAIN.sim.rotation_deg
+    jitter: float = _TRAIN.jitter
+    tactile_noise: float = _TRAIN.tactile_noise
 
     @classmethod
-    def stage2(cls) -> Augment:
-        return cls(0.05, 15.0, 0.01, 0.001)
+    def for_stage(cls, p: TrainParams, schedule: StageSchedule) -> Augment:
+        """A training stage's augmentation: its schedule's ranges, the run's jitter and tactile noise."""
+        return cls(schedule.translation, schedule.rotation_deg, p.jitter, p.tactile_noise)
 
     @classmethod
     def none(cls) -> Augment:

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from learning.metrics import THRESHOLD, confusion, f1_from_counts
+from physics.stats import percentile_interval, unit_weights
 
 METRICS = ("f1", "f1_cal", "f1_frame", "force_mse", "force_nmse")
 #: the metrics of the contact probability: n/a for a model without a probability head
@@ -83,7 +84,7 @@ def per_frame_f1(s: FrameScores) -> np.ndarray:
     return f1_from_counts(s.tp, s.fp, s.fn)
 
 
-def _metrics(s: FrameScores, w: np.ndarray) -> dict[str, np.ndarray]:
+def weighted_metrics(s: FrameScores, w: np.ndarray) -> dict[str, np.ndarray]:
     """Metrics under frame weights w (..., F): 1 for the data itself, episode counts for a bootstrap draw."""
     f1 = f1_from_counts(w @ s.tp, w @ s.fp, w @ s.fn)
     f1_cal = f1_from_counts(w @ s.tp_cal, w @ s.fp_cal, w @ s.fn_cal)
@@ -99,25 +100,7 @@ def _metrics(s: FrameScores, w: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def point_estimates(s: FrameScores) -> dict[str, float]:
-    return {k: float(v) for k, v in _metrics(s, np.ones(len(s.tp))).items()}
-
-
-def episode_weights(episode: np.ndarray, draws: int, rng: np.random.Generator) -> np.ndarray:
-    """(draws, F) frame weights: how often each frame's episode was drawn in each bootstrap sample."""
-    ids, inv = np.unique(episode, return_inverse=True)
-    picks = rng.integers(0, len(ids), size=(draws, len(ids)))
-    counts = np.stack([np.bincount(p, minlength=len(ids)) for p in picks]).astype(float)
-    return counts[:, inv]
-
-
-def _interval(values: np.ndarray, level: float) -> tuple[float, float]:
-    """Percentile interval of the finite bootstrap values (NaN, NaN when none is finite)."""
-    v = values[np.isfinite(values)]
-    if not v.size:
-        return float("nan"), float("nan")
-    a = (1 - level) / 2
-    lo, hi = np.quantile(v, [a, 1 - a])
-    return float(lo), float(hi)
+    return {k: float(v) for k, v in weighted_metrics(s, np.ones(len(s.tp))).items()}
 
 
 def compare(scores: dict[str, FrameScores], episode: np.ndarray, reference: str, draws: int, rng: np.random.Generator,
@@ -126,23 +109,23 @@ def compare(scores: dict[str, FrameScores], episode: np.ndarray, reference: str,
     interval; against `reference`, the difference variant − reference, its interval and the paired
     two-sided bootstrap p-value, all from the same draws (NaN for the reference itself, and where
     either side is n/a). With a single episode there is nothing to resample: intervals and p are NaN."""
-    w = episode_weights(episode, draws, rng)
+    w = unit_weights(episode, draws, rng)
     if len(np.unique(episode)) < 2:  # every draw is the data itself: no spread to measure, no interval, no p
         w = np.full_like(w, np.nan)
-    boot = {v: _metrics(s, w) for v, s in scores.items()}
+    boot = {v: weighted_metrics(s, w) for v, s in scores.items()}
     est = {v: point_estimates(s) for v, s in scores.items()}
     nan = float("nan")
     out: dict[str, dict[str, dict[str, float]]] = {}
     for v in scores:
         out[v] = {}
         for m in METRICS:
-            lo, hi = _interval(boot[v][m], level)
+            lo, hi = percentile_interval(boot[v][m], level)
             row = {"value": est[v][m], "lo": lo, "hi": hi, "diff": nan, "diff_lo": nan, "diff_hi": nan, "p": nan}
             if reference in scores and v != reference and math.isfinite(diff := est[v][m] - est[reference][m]):
                 d = boot[v][m] - boot[reference][m]
                 d = d[np.isfinite(d)]
                 row["diff"] = diff
-                row["diff_lo"], row["diff_hi"] = _interval(d, level)
+                row["diff_lo"], row["diff_hi"] = percentile_interval(d, level)
                 if d.size:
                     row["p"] = float(min(1.0, 2 * min(np.mean(d <= 0), np.mean(d >= 0))))
             out[v][m] = row

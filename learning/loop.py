@@ -12,15 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from learning.metrics import f1_from_counts
+from learning.metrics import f1_from_counts, f1_pooled_counts
+from physics.stats import LEVEL, percentile_interval, resample
 
 DRAWS = 1000
-LEVEL = 0.95
-
-
-def pooled_f1(counts: np.ndarray) -> float:
-    """F1 of summed (tp, fp, fn) rows; NaN without any positive on either side."""
-    return float(_f1_rows(np.asarray(counts, dtype=float).reshape(-1, 3).sum(axis=0, keepdims=True))[0])
 
 
 def _resampled_sums(counts: np.ndarray, episodes: np.ndarray, draws: np.ndarray) -> np.ndarray:
@@ -53,8 +48,7 @@ def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episo
     """
     rng = np.random.default_rng(seed)
     n_ep = len(np.unique(episodes))
-    idx = rng.integers(0, n_ep, size=(draws, n_ep))
-    q = [(1 - LEVEL) / 2, (1 + LEVEL) / 2]
+    idx = resample(n_ep, draws, rng)
     runs = {k: _repeats(c) for k, c in counts.items()}
     # one run resample per run count, each from a stream of its own (single runs keep their episode draws, and
     # a step with another count moves no other draw): sets with the same seeds in the same order (steps
@@ -68,10 +62,10 @@ def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episo
         if len(reps) > 1:
             per_run = np.take_along_axis(per_run, picks[len(reps)], axis=0)
         boot[k] = per_run.mean(axis=0)
-        point[k] = float(np.mean([pooled_f1(r) for r in reps]))
+        point[k] = float(np.mean([f1_pooled_counts(r) for r in reps]))
 
     def interval(v: np.ndarray) -> list[float]:
-        return [float(x) for x in np.nanquantile(v, q)] if np.isfinite(v).any() else [float("nan")] * 2
+        return list(percentile_interval(v, LEVEL))
 
     gap = boot[target] - boot[baseline]
     gap0 = point[target] - point[baseline]

@@ -1,14 +1,14 @@
-"""Evaluation metrics in numpy (docs/design.md 7): contact F1 and force MSE, plus a bootstrap interval.
+"""Evaluation metrics in numpy (docs/design.md 7): contact F1 and force MSE (their intervals: physics/stats.py).
 
 Conventions:
 - Contact is binary at c >= 0.5 on both sides (the soft labels are thresholded like the predictions).
   `gt_threshold` sets the truth's threshold apart from the prediction's (a calibrated decision
   threshold thresholds the prediction only; the truth stays at 0.5).
-- Aggregate F1 pools all points of all frames: 2 TP / (2 TP + FP + FN).
+- Pooled F1 pools all points of all frames: 2 TP / (2 TP + FP + FN).
 - The empty case: F1 is NaN where neither the prediction nor the label has any contact (nothing to
-  score), the same in aggregate and per frame (learning/evaluation.py follows the same rule). The
-  mean per frame ignores those frames; NaN when every frame is empty. A frame or a pool with only
-  false positives (or only false negatives) scores 0.
+  score), the same pooled and per frame (learning/evaluation.py follows the same rule, and its mean per
+  frame ignores those frames). A frame or a pool with only false positives (or only false negatives)
+  scores 0.
 - Force MSE is the mean over points of the squared error vector norm |f_pred - f_gt|^2 (N^2), i.e.
   summed over x, y, z, not averaged; the normalized MSE divides it by the mean |f_gt|^2 over the same
   points (1.0 = as bad as predicting zero force everywhere; NaN when all labels are zero).
@@ -49,7 +49,13 @@ def f1_from_counts(tp: np.ndarray, fp: np.ndarray, fn: np.ndarray) -> np.ndarray
     return np.divide(2 * tp, den, out=np.full(den.shape, np.nan), where=den > 0)
 
 
-def f1_aggregate(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
+def f1_pooled_counts(counts: np.ndarray) -> float:
+    """F1 of (N, 3) rows of (tp, fp, fn) summed; NaN without any positive on either side."""
+    tp, fp, fn = np.asarray(counts, dtype=np.float64).reshape(-1, 3).sum(axis=0)
+    return float(f1_from_counts(tp, fp, fn))
+
+
+def f1_pooled(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
                  gt_threshold: float | None = None) -> float:
     """F1 over all points pooled; NaN when neither side has any contact (nothing to score)."""
     return float(f1_from_counts(*confusion(pred, gt, threshold, None, gt_threshold)))
@@ -60,13 +66,6 @@ def f1_per_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD,
     """F1 of each frame for (F, T) arrays -> (F,), NaN where a frame has no contact on either side."""
     p, g = np.asarray(pred).reshape(len(pred), -1), np.asarray(gt).reshape(len(gt), -1)
     return f1_from_counts(*confusion(p, g, threshold, 1, gt_threshold))
-
-
-def f1_mean_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
-                  gt_threshold: float | None = None) -> float:
-    """Mean per-frame F1 over the frames that have contact on some side (NaN if none has)."""
-    f = f1_per_frame(pred, gt, threshold, gt_threshold=gt_threshold)
-    return float(np.nanmean(f)) if np.any(~np.isnan(f)) else float("nan")
 
 
 def force_mse(f_pred: np.ndarray, f_gt: np.ndarray) -> float:
@@ -80,23 +79,6 @@ def force_nmse(f_pred: np.ndarray, f_gt: np.ndarray) -> float:
     g = np.asarray(f_gt, dtype=np.float64)
     ref = float(np.mean(np.sum(g * g, axis=-1)))
     return force_mse(f_pred, f_gt) / ref if ref > 0 else float("nan")
-
-
-def bootstrap_ci(
-    values: np.ndarray, rng: np.random.Generator, n_boot: int = 1000, level: float = 0.95
-) -> tuple[float, float, float]:
-    """Mean of per-unit values (frames or episodes; NaNs dropped) and its percentile bootstrap interval.
-
-    Resample the units that are independent (episodes, not markers or points) for honest intervals.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    v = v[~np.isnan(v)]
-    if len(v) == 0:
-        return float("nan"), float("nan"), float("nan")
-    means = v[rng.integers(0, len(v), size=(n_boot, len(v)))].mean(axis=1)
-    a = (1.0 - level) / 2.0
-    lo, hi = np.quantile(means, [a, 1.0 - a])
-    return float(v.mean()), float(lo), float(hi)
 
 
 def torque_from_forces(points_world: np.ndarray, forces: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:

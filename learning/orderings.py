@@ -18,7 +18,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from learning.evaluation import FrameScores, _interval, _metrics, episode_weights, point_estimates
+from learning.evaluation import FrameScores, point_estimates, weighted_metrics
+from physics.stats import percentile_interval, unit_weights
 
 LOWER_IS_BETTER = frozenset({"force_mse", "force_nmse"})
 
@@ -65,10 +66,10 @@ def judge_ordering(o: Ordering, scores: Mapping[str, FrameScores], episode: np.n
     b, w = (point_estimates(scores[v])[o.metric] for v in (o.better, o.worse))
     if not (math.isfinite(b) and math.isfinite(w)):
         return {**row, "better_value": b, "worse_value": w, "verdict": "n/a"}
-    weights = episode_weights(episode, draws, rng)
-    d = sign * (_metrics(scores[o.better], weights)[o.metric] - _metrics(scores[o.worse], weights)[o.metric])
+    weights = unit_weights(episode, draws, rng)
+    d = sign * (weighted_metrics(scores[o.better], weights)[o.metric] - weighted_metrics(scores[o.worse], weights)[o.metric])
     d = d[np.isfinite(d)]
-    lo, hi = _interval(d, level)
+    lo, hi = percentile_interval(d, level)
     p = float(np.mean(d <= 0)) if d.size else float("nan")
     effect = sign * (b - w)
     good, bad = (b, w) if sign > 0 else (w, b)  # for "twice": the larger-is-better pair

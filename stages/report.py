@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import plotly.io as pio
 
-from learning.metrics import f1_aggregate
+from learning.metrics import f1_pooled
 from learning.orderings import ORDERINGS
 from learning.predict import MEASURED_KEYS, PredictError, load_model, predict, recording_inputs
 from learning.train import torch_threads
@@ -141,7 +141,7 @@ FRAME_VARIANTS = ("aligned", "sim-only")
 
 
 def _caption(prob: np.ndarray, force: np.ndarray, truth: np.ndarray | None) -> str:
-    f1 = "" if truth is None else f"F1 {f1_aggregate(prob, truth):.2f} · "
+    f1 = "" if truth is None else f"F1 {f1_pooled(prob, truth):.2f} · "
     return f"{f1}{int(np.sum(prob >= 0.5))} points at c ≥ 0.5 · |Σf| {np.linalg.norm(force.sum(0)):.2f} N"
 
 

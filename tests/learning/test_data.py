@@ -21,6 +21,7 @@ from learning.data import (
     with_indices,
 )
 from learning.pointnet2 import NetConfig
+from schemas.params.train import TrainParams
 
 
 def _parts(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
@@ -146,15 +147,16 @@ def test_jitter_sigma_and_tactile_noise_only_on_tactile_history() -> None:
     assert abs(fd[768:, 1:].std() - 0.001) < 0.0001
     # masked tactile features stay masked; same rng -> same augmentation
     masked = Sample(s.xyz, compose_cloud(*_parts(np.random.default_rng(5))[:3], None)[1])
-    assert not augment(masked, Augment.stage1(), np.random.default_rng(0)).feats[:, 1:].any()
-    a = augment(s, Augment.stage1(), np.random.default_rng(9))
-    b = augment(s, Augment.stage1(), np.random.default_rng(9))
+    assert not augment(masked, Augment(), np.random.default_rng(0)).feats[:, 1:].any()
+    a = augment(s, Augment(), np.random.default_rng(9))
+    b = augment(s, Augment(), np.random.default_rng(9))
     assert np.array_equal(a.xyz, b.xyz) and np.array_equal(a.force, b.force) and np.array_equal(a.feats, b.feats)
 
 
-def test_stage_ranges() -> None:
-    assert Augment.stage1() == Augment(0.1, 30.0, 0.01, 0.001)
-    assert Augment.stage2() == Augment(0.05, 15.0, 0.01, 0.001)
+def test_the_augmentation_defaults_are_the_train_params() -> None:
+    p = TrainParams()
+    assert Augment() == Augment.for_stage(p, p.sim) == Augment(0.1, 30.0, 0.001, 0.001)
+    assert Augment.for_stage(p, p.real) == Augment(0.05, 15.0, 0.001, 0.001)
 
 
 def test_collate_stacks_samples_and_indices() -> None:

@@ -8,7 +8,7 @@ import pytest
 
 from learning.evaluation import (F1_METRICS, METRICS, compare, decision_threshold, frame_scores, per_frame_f1,
                                  point_estimates)
-from learning.metrics import f1_aggregate, f1_mean_frame, force_mse
+from learning.metrics import f1_per_frame, f1_pooled, force_mse
 
 
 def test_known_f1_and_mse() -> None:
@@ -74,7 +74,7 @@ def test_empty_case_is_nan_in_aggregate_and_per_frame_like_learning_metrics() ->
     est = point_estimates(s)
     assert np.isnan(est["f1"]) and np.isnan(est["f1_cal"]) and np.isnan(est["f1_frame"])
     assert np.isnan(per_frame_f1(s)).all()
-    assert np.isnan(f1_aggregate(empty, empty)) and np.isnan(f1_mean_frame(empty, empty))
+    assert np.isnan(f1_pooled(empty, empty))
     # every bootstrap draw of an empty data set is empty too: no interval, no p
     res = compare({"aligned": s, "other": s}, np.arange(3), "aligned", 50, np.random.default_rng(0))
     for key in ("value", "lo", "hi", "diff", "diff_lo", "diff_hi", "p"):
@@ -84,9 +84,9 @@ def test_empty_case_is_nan_in_aggregate_and_per_frame_like_learning_metrics() ->
 def test_point_estimates_agree_with_learning_metrics() -> None:
     pred, gt, force, gt_force = _random_case(np.random.default_rng(4))
     est = point_estimates(frame_scores(pred, gt, force, gt_force, cal_threshold=0.35))
-    assert est["f1"] == pytest.approx(f1_aggregate(pred, gt))
-    assert est["f1_frame"] == pytest.approx(f1_mean_frame(pred, gt))
-    assert est["f1_cal"] == pytest.approx(f1_aggregate(pred, gt, 0.35, gt_threshold=0.5))
+    assert est["f1"] == pytest.approx(f1_pooled(pred, gt))
+    assert est["f1_frame"] == pytest.approx(np.nanmean(f1_per_frame(pred, gt)))
+    assert est["f1_cal"] == pytest.approx(f1_pooled(pred, gt, 0.35, gt_threshold=0.5))
     assert est["f1_cal"] != pytest.approx(est["f1"])  # the threshold was applied
     assert est["force_mse"] == pytest.approx(force_mse(force, gt_force))
 

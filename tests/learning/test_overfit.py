@@ -7,7 +7,7 @@ import torch
 
 from learning.data import Sample, collate, make_sample, with_indices
 from learning.losses import LossConfig, total_loss
-from learning.metrics import f1_aggregate, force_mse
+from learning.metrics import f1_pooled, force_mse
 from learning.pointnet2 import ContactFieldNet, NetConfig, tool_points
 from learning.threshold import best_f1_threshold
 
@@ -46,6 +46,6 @@ def test_four_frames_overfit_with_the_appendix_network() -> None:
     assert p.shape == (4, 256) and f.shape == (4, 256, 3)
     # the contact head separates the four frames' points (F1 at the best cut), and the paper's 0.5 is
     # close behind (the prior-initialised head climbs towards the positives from p = 0.02)
-    assert f1_aggregate(p, batch.prob.numpy(), best_f1_threshold(p, batch.prob.numpy())) > 0.93  # 0.948 measured
-    assert f1_aggregate(p, batch.prob.numpy()) > 0.85  # 0.889 measured
+    assert f1_pooled(p, batch.prob.numpy(), best_f1_threshold(p, batch.prob.numpy())) > 0.93  # 0.948 measured
+    assert f1_pooled(p, batch.prob.numpy()) > 0.85  # 0.889 measured
     assert force_mse(f, batch.force.numpy()) < 0.02  # N^2, against a mean |f_gt|^2 of ~0.2

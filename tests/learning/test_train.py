@@ -10,7 +10,7 @@ import torch
 
 from learning.data import Batch, Sample, iterate_batches, with_indices
 from learning.losses import LossConfig
-from learning.metrics import f1_aggregate
+from learning.metrics import f1_pooled
 from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
 from learning.train import (
     History,
@@ -81,7 +81,7 @@ def test_training_learns_the_rule(two_runs: tuple) -> None:
     prob, force = predict(model, iterate_batches(SAMPLES, 4))
     gt = np.stack([s.prob for s in SAMPLES])
     assert prob.shape == (8, 64) and force.shape == (8, 64, 3)
-    assert f1_aggregate(prob[:, :N_TOOL], gt) > 0.7
+    assert f1_pooled(prob[:, :N_TOOL], gt) > 0.7
     assert hist.best_state is not None and 0 <= hist.best_epoch < EPOCHS
 
 
@@ -157,7 +157,7 @@ def test_tiny_run_beats_the_base_rate_by_a_clear_margin(two_runs: tuple) -> None
     prob, _ = predict(model, iterate_batches(SAMPLES, 4))
     gt = np.stack([s.prob for s in SAMPLES])
     base_rate = float((gt >= 0.5).mean())  # F1 of calling every point a contact = 2 r / (1 + r)
-    assert f1_aggregate(prob[:, :N_TOOL], gt) > 2 * base_rate / (1 + base_rate) + 0.3
+    assert f1_pooled(prob[:, :N_TOOL], gt) > 2 * base_rate / (1 + base_rate) + 0.3
 
 
 def test_recalibrated_batchnorm_matches_train_mode_statistics() -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learning.metrics import f1_aggregate
+from learning.metrics import f1_pooled
 from physics.labels import quat_to_matrix
 from pipeline.store import open_artifact
 from schemas.measurement import MEASURED
@@ -58,7 +58,7 @@ def test_real_labels_obey_the_cone_and_the_gate(tiny_real: Path) -> None:
 def test_pseudo_labels_agree_with_the_oracle(tiny_real: Path) -> None:
     labels = open_artifact(tiny_real / "labels.zarr", REAL_LABELS)
     oracle = open_artifact(tiny_real / "oracle.zarr", ORACLE)
-    assert f1_aggregate(labels.numpy("prob"), oracle.numpy("prob")) > 0.6
+    assert f1_pooled(labels.numpy("prob"), oracle.numpy("prob")) > 0.6
 
 
 def test_label_real_needs_calibration(workdir: Path, tiny_real: Path) -> None:
