@@ -93,6 +93,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - physics/simulation.py
       - physics/tasks.py
       - physics/tools.py
@@ -241,6 +242,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - physics/session.py
       - physics/simulation.py
       - physics/tasks.py
@@ -298,6 +300,7 @@ stages:
       - physics/pads.py
       - physics/rotations.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -341,6 +344,7 @@ stages:
       - physics/pseudo_labels.py
       - physics/rotations.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - physics/socp.py
       - physics/socp_frame.py
       - physics/socp_problem.py
@@ -395,6 +399,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - physics/simulation.py
       - physics/socp.py
       - physics/socp_frame.py
@@ -460,6 +465,7 @@ stages:
       - physics/pads.py
       - physics/rotations.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -542,6 +548,7 @@ stages:
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
+        - learning/net_config.py
         - learning/ops.py
         - learning/pointnet2.py
         - learning/samples.py
@@ -613,6 +620,7 @@ stages:
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/orderings.py
       - learning/pointnet2.py
@@ -699,6 +707,7 @@ stages:
       - learning/data.py
       - learning/kernels.py
       - learning/losses.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/semantic.py
@@ -752,6 +761,7 @@ stages:
       - learning/data.py
       - learning/kernels.py
       - learning/losses.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/semantic.py
@@ -806,6 +816,7 @@ stages:
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/predict.py
@@ -883,6 +894,7 @@ stages:
       - learning/data.py
       - learning/kernels.py
       - learning/losses.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/semantic_data.py
@@ -908,6 +920,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - physics/session.py
       - physics/simulation.py
       - physics/stats.py
@@ -986,6 +999,7 @@ stages:
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
+        - learning/net_config.py
         - learning/ops.py
         - learning/pointnet2.py
         - learning/policy/__init__.py
@@ -1019,6 +1033,7 @@ stages:
         - physics/rotations.py
         - physics/scene.py
         - physics/sensor.py
+        - physics/sensor_state.py
         - physics/session.py
         - physics/simulation.py
         - physics/stats.py
@@ -1077,6 +1092,7 @@ stages:
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/policy/__init__.py
@@ -1112,6 +1128,7 @@ stages:
       - physics/rotations.py
       - physics/scene.py
       - physics/sensor.py
+      - physics/sensor_state.py
       - physics/session.py
       - physics/simulation.py
       - physics/stats.py
@@ -1192,6 +1209,7 @@ stages:
       - learning/loop.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/net_config.py
       - learning/ops.py
       - learning/orderings.py
       - learning/pointnet2.py

@@ -126,12 +126,12 @@ def breakdown(block, config) -> dict[str, float]:
     from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver
     from cvxpy.reductions.solvers.conic_solvers.ecos_conif import dims_to_solver_dict
 
-    from physics.socp import CompiledSocp, SocpSolver
+    from physics.socp import CompiledSocp, SocpInputs, SocpSolver
 
     idx = np.flatnonzero(block.solve)
     sub = (block.points[idx], block.normals[idx], block.prob[idx], block.hand_pose[idx], block.wrench[idx])
     solver = SocpSolver(config)
-    solver.solve_frames(*sub)  # compile every bucket first
+    solver.solve_frames(SocpInputs(*sub))  # compile every bucket first
     rec: dict[str, list[float]] = {"set": [], "problem_solve": [], "get_problem_data": [], "ecos": [], "diag": []}
     orig_set, orig_solve = CompiledSocp.set, CompiledSocp.solve
 
@@ -158,7 +158,7 @@ def breakdown(block, config) -> dict[str, float]:
         return out
 
     with mock.patch.object(CompiledSocp, "set", timed_set), mock.patch.object(CompiledSocp, "solve", timed_solve):
-        sol = solver.solve_frames(*sub)
+        sol = solver.solve_frames(SocpInputs(*sub))
     if not np.all(sol.solver == "ECOS") or len(rec["ecos"]) != len(idx):
         raise AssertionError(f"bench label_real breakdown: not every frame was an ECOS solve: {set(sol.reason)}")
     a = {k: np.asarray(v) for k, v in rec.items()}
@@ -178,7 +178,8 @@ def breakdown(block, config) -> dict[str, float]:
 def run() -> dict[str, Any]:
     import ecos
 
-    from physics.socp import SocpConfig, SocpSolver
+    from physics.socp import SocpInputs, SocpSolver
+    from physics.socp_problem import SocpConfig
     from schemas.params.real import LabelRealParams
     from schemas.real import STATUS_NAMES
     from physics.pseudo_labels import solve_block
@@ -205,9 +206,9 @@ def run() -> dict[str, Any]:
     idx = np.flatnonzero(block.solve)
     sub = (block.points[idx], block.normals[idx], block.prob[idx], block.hand_pose[idx], block.wrench[idx])
     warm = SocpSolver(config)
-    t_warm = measure(lambda: warm.solve_frames(*sub), repeats=3, min_time=0.0)
+    t_warm = measure(lambda: warm.solve_frames(SocpInputs(*sub)), repeats=3, min_time=0.0)
     first = tuple(a[:1] for a in sub)
-    t_fresh_first = measure(lambda: SocpSolver(config).solve_frames(*first), repeats=3, min_time=0.0)
+    t_fresh_first = measure(lambda: SocpSolver(config).solve_frames(SocpInputs(*first)), repeats=3, min_time=0.0)
 
     ours_ms = 1e3 * t_ours.wall / solved
     raw_ms = 1e3 * t_raw.wall / max(len(problems), 1)

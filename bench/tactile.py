@@ -28,7 +28,8 @@ def run() -> dict[str, Any]:
     from physics.effects import resolve
     from physics.effects.spatial import coupling_kernel
     from physics.pads import COLS, ROWS
-    from physics.sensor import FilterConfig, SensorState, respond
+    from physics.sensor import FilterConfig, respond
+    from physics.sensor_state import SensorState
 
     rec = record(CATEGORY)
     state = SensorState.of_episode(rec.t, rec.t, rec.frame_arrays(), rec.pad, np.random.default_rng(0))

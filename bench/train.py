@@ -202,7 +202,8 @@ def _setup(device: str) -> tuple[Any, Any, list, Any, Any]:
     import torch
 
     from learning.data import collate, index_samples
-    from learning.pointnet2 import ContactFieldNet, NetConfig
+    from learning.pointnet2 import ContactFieldNet
+    from learning.net_config import NetConfig
 
     torch.manual_seed(0)
     net = NetConfig()

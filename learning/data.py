@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from learning.ops import precompute_indices
-from learning.pointnet2 import GRID_COLS, GRID_ROWS, PADS, NetConfig
+from learning.net_config import GRID_COLS, GRID_ROWS, PADS, NetConfig
 from physics.rotations import rotvec_to_matrix
 from schemas.params.train import StageSchedule, TrainParams
 

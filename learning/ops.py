@@ -10,15 +10,12 @@ without autograd (coordinates are inputs, never learned).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import torch
 
 from learning import kernels
+from learning.net_config import NetConfig
 
-if TYPE_CHECKING:
-    from learning.pointnet2 import NetConfig
 
 #: added to squared distances before inverting them in the 3-NN weights (m^2): tiny against any
 #: real spacing (1 mm -> 1e-6 m^2), so a destination that coincides with a source takes its value

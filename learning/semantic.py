@@ -18,7 +18,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from learning.ops import compute_indices, three_interpolate
-from learning.pointnet2 import FeaturePropagation, GlobalAbstraction, Head, NetConfig, SAConfig, SetAbstraction
+from learning.pointnet2 import FeaturePropagation, GlobalAbstraction, Head, SetAbstraction
+from learning.net_config import NetConfig, SAConfig
 from learning.semantic_data import FeatureSource, ScanAugment, augment_scan
 from learning.train import deterministic_mode, load_checkpoint
 from schemas.params.semantic import SemanticParams

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from learning.losses import LossConfig
-from learning.pointnet2 import NetConfig
+from learning.net_config import NetConfig
 from schemas.variants import INIT_FROM
 
 

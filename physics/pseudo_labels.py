@@ -28,7 +28,8 @@ from physics.labels import contact_probability
 from physics.pads import PadModel
 from physics.rotations import quat_to_matrix
 from physics.sensor import tactile_wrench
-from physics.socp import SocpConfig, SocpSolver
+from physics.socp import SocpInputs, SocpSolver
+from physics.socp_problem import SocpConfig
 from schemas.params.labels import LabelProbParams
 from schemas.params.real import LabelRealParams
 from schemas.real import STATUS_NAMES
@@ -167,8 +168,8 @@ def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarra
     reasons = [""] * n
     idx = np.flatnonzero(block.solve)
     if idx.size:
-        sol = SocpSolver(config).solve_frames(block.points[idx], block.normals[idx], block.prob[idx],
-                                              block.hand_pose[idx], block.wrench[idx])
+        sol = SocpSolver(config).solve_frames(SocpInputs(block.points[idx], block.normals[idx], block.prob[idx],
+                                                         block.hand_pose[idx], block.wrench[idx]))
         forces[idx] = sol.forces
         residual[idx] = sol.residual_norm
         w_norm = np.linalg.norm(block.wrench[idx], axis=1)

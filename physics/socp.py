@@ -44,7 +44,7 @@ from physics.socp_frame import (
     gravity_wrench,
     select_candidates,
 )
-from physics.socp_problem import SOLVED, CompiledSocp, FreshCache, shared_cache, slots_for
+from physics.socp_problem import SOLVED, CompiledSocp, FreshCache, SocpConfig, shared_cache, slots_for
 from physics.socp_problem import clear_shared_caches as clear_shared_caches  # re-exported: part of the API
 
 # Accepted cone violation (‖f‖ − κ f·n) on the normalized problem (‖W‖ = 1): the solvers stop at ~1e-8
@@ -53,27 +53,6 @@ _CONE_TOL = 1e-6
 # A wrench no gripper of this kind carries (N, N m): a GelSight grasp holds a few N. Beyond this the
 # input is broken (a sensor model 1e300 stiff), and solving it would only return scaled garbage.
 MAX_WRENCH = 1e4
-
-
-@dataclass(frozen=True)
-class SocpConfig:
-    """lam, eps: regularizer λ Σ ‖f_i‖²/(c_i + ε); cone_ratio κ: ‖f‖ ≤ κ f·n (half-angle acos(1/κ));
-    max_points: candidates kept per frame (highest c); solver / fallback: cvxpy solver names, tried in
-    order (fallback None: no second try); solver_opts: per-solver keyword options for cvxpy's solve (for
-    ECOS: ecos.solve's); direct_ecos: solve "ECOS" on cone data built here (EcosCones) instead of through
-    cvxpy (False: cvxpy, padded to the slot buckets, like every other solver)."""
-
-    lam: float = 1e-3
-    eps: float = 1e-3
-    cone_ratio: float = 2.0
-    max_points: int = 64
-    solver: str = "ECOS"
-    fallback: str | None = "CLARABEL"
-    solver_opts: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
-    direct_ecos: bool = True
-
-    def opts_for(self, solver: str) -> dict[str, float]:
-        return dict(dict(self.solver_opts).get(solver, ()))
 
 
 @dataclass(frozen=True)
@@ -104,6 +83,27 @@ class FramesSolution:
     residual_norm: np.ndarray
     reason: np.ndarray
     solve_time: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SocpInputs:
+    """What the forces are solved from, for one frame (points (n, 3), normals (n, 3), c (n,), hand pose (7,),
+    W_tac (6,), com (3,)) or for F frames (each with a leading F axis): candidate points and inward normals in
+    W, their contact probabilities, the gripper pose, the tactile wrench, and the tool's mass and centre of
+    mass (gravity's share of the wrench; 0 and None leave it out). Checked where it is solved."""
+
+    points_world: np.ndarray
+    normals_world: np.ndarray
+    prob: np.ndarray
+    hand_pose: np.ndarray
+    w_tac: np.ndarray
+    mass: float = 0.0
+    com_world: np.ndarray | None = None
+
+    def frame(self, i: int, idx: np.ndarray) -> SocpInputs:
+        """Frame i of a batch, its candidates idx."""
+        return SocpInputs(self.points_world[i, idx], self.normals_world[i, idx], self.prob[i, idx], self.hand_pose[i],
+                          self.w_tac[i], self.mass, None if self.com_world is None else self.com_world[i])
 
 
 @dataclass(frozen=True)
@@ -160,22 +160,13 @@ class SocpSolver:
             return self._direct(n)
         return self._get(slots_for(n, self.config.max_points))
 
-    def solve_frame(
-        self,
-        points_world: np.ndarray,
-        normals_world: np.ndarray,
-        prob: np.ndarray,
-        hand_pose: np.ndarray,
-        w_tac: np.ndarray,
-        mass: float = 0.0,
-        com_world: np.ndarray | None = None,
-    ) -> FrameSolution:
-        """One frame: candidates (n, 3) points / inward normals in W, c (n,), hand pose (7,), W_tac (6,).
+    def solve_frame(self, x: SocpInputs) -> FrameSolution:
+        """One frame's forces on its candidates.
 
         Never raises: bad input, solver exceptions and rejected solutions become valid=False with a reason.
         More than max_points candidates: the highest-c max_points are solved, the rest get zero force.
         """
-        frame = self._prepare(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world)
+        frame = self._prepare(x)
         if isinstance(frame, FrameSolution):
             return frame
         best, last_status = self._try_solvers(frame)
@@ -194,16 +185,13 @@ class SocpSolver:
             forces[frame.keep] = f
         return FrameSolution(forces, status, name, residual, True, "; ".join(frame.notes))
 
-    def _prepare(
-        self, points_world: np.ndarray, normals_world: np.ndarray, prob: np.ndarray, hand_pose: np.ndarray,
-        w_tac: np.ndarray, mass: float, com_world: np.ndarray | None,
-    ) -> _Frame | FrameSolution:
+    def _prepare(self, x: SocpInputs) -> _Frame | FrameSolution:
         """The checked, normalized frame, or the FrameSolution that ends it early (bad input, nothing to solve)."""
         cfg = self.config
         try:
-            arrays_in = frame_arrays(points_world, normals_world, prob, hand_pose, w_tac, com_world)
+            arrays_in = frame_arrays(x.points_world, x.normals_world, x.prob, x.hand_pose, x.w_tac, x.com_world)
         except (TypeError, ValueError) as exc:
-            n_guess = int(np.size(prob)) if np.ndim(prob) == 1 else 0
+            n_guess = int(np.size(x.prob)) if np.ndim(x.prob) == 1 else 0
             return FrameSolution(np.zeros((n_guess, 3)), "invalid_input", "", float("nan"), False, str(exc))
         pts, nrm, c, pose, w_tac, com = arrays_in
         n = len(pts)
@@ -213,7 +201,7 @@ class SocpSolver:
 
         if n == 0:
             return invalid("no_candidates", "no candidate points")
-        bad = first_non_finite(pts, nrm, c, pose, w_tac, mass, com)
+        bad = first_non_finite(pts, nrm, c, pose, w_tac, x.mass, com)
         if bad:
             return invalid("invalid_input", bad)
         norms2 = np.einsum("ij,ij->i", nrm, nrm)
@@ -228,7 +216,7 @@ class SocpSolver:
             notes.append(f"kept {cfg.max_points} of {n} candidates")
             pts, nrm, c, norms2 = pts[keep], nrm[keep], c[keep], norms2[keep]
         g = grasp_matrix(pts, pose)
-        mass = float(mass)
+        mass = float(x.mass)
         if mass == 0.0 or com is None:
             target, grav_norm = w_tac, 0.0
         else:
@@ -291,25 +279,15 @@ class SocpSolver:
             notes.append(f"{name}: status {status}")
         return best, last_status
 
-    def solve_frames(
-        self,
-        points_world: np.ndarray,
-        normals_world: np.ndarray,
-        prob: np.ndarray,
-        hand_pose: np.ndarray,
-        w_tac: np.ndarray,
-        mass: float = 0.0,
-        com_world: np.ndarray | None = None,
-        min_prob: float = 0.0,
-    ) -> FramesSolution:
-        """Frames (F, P, 3) points / normals in W, c (F, P), hand poses (F, 7), W_tac (F, 6), com (F, 3).
+    def solve_frames(self, x: SocpInputs, min_prob: float = 0.0) -> FramesSolution:
+        """Every frame of a batch x (F, P, 3) points / normals, c (F, P), poses (F, 7), W_tac (F, 6), com (F, 3).
 
         Candidates per frame: c > min_prob, at most max_points (highest c). A frame without candidates is
         invalid ('no_candidates'): the caller decides whether that means zero force (not in contact).
         """
-        pts = np.asarray(points_world, dtype=np.float64)
-        nrm = np.asarray(normals_world, dtype=np.float64)
-        c = np.asarray(prob, dtype=np.float64)
+        x = SocpInputs(np.asarray(x.points_world, dtype=np.float64), np.asarray(x.normals_world, dtype=np.float64),
+                       np.asarray(x.prob, dtype=np.float64), x.hand_pose, x.w_tac, x.mass, x.com_world)
+        c = x.prob
         n_frames, n_points = c.shape
         cand = select_candidates(np.nan_to_num(c, nan=-np.inf), self.config.max_points, min_prob)
         forces = np.zeros((n_frames, n_points, 3))
@@ -322,10 +300,7 @@ class SocpSolver:
         for i in range(n_frames):  # one solver call per frame is inherent
             idx = np.flatnonzero(cand[i])
             t0 = time.perf_counter()
-            sol = self.solve_frame(
-                pts[i, idx], nrm[i, idx], c[i, idx], hand_pose[i], w_tac[i], mass,
-                None if com_world is None else com_world[i],
-            )  # fmt: skip
+            sol = self.solve_frame(x.frame(i, idx))
             solve_time[i] = time.perf_counter() - t0
             forces[i, idx] = sol.forces
             valid[i], residual[i] = sol.valid, sol.residual_norm
@@ -333,34 +308,3 @@ class SocpSolver:
         return FramesSolution(
             forces, cand, valid, status.astype(str), solver.astype(str), residual, reason.astype(str), solve_time
         )
-
-
-def solve_frame(
-    points_world: np.ndarray,
-    normals_world: np.ndarray,
-    prob: np.ndarray,
-    hand_pose: np.ndarray,
-    w_tac: np.ndarray,
-    mass: float = 0.0,
-    com_world: np.ndarray | None = None,
-    config: SocpConfig | None = None,
-) -> FrameSolution:
-    """One-off convenience (compiled problems are shared per config and thread, see SocpSolver)."""
-    solver = SocpSolver(config or SocpConfig())
-    return solver.solve_frame(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world)
-
-
-def solve_frames(
-    points_world: np.ndarray,
-    normals_world: np.ndarray,
-    prob: np.ndarray,
-    hand_pose: np.ndarray,
-    w_tac: np.ndarray,
-    mass: float = 0.0,
-    com_world: np.ndarray | None = None,
-    config: SocpConfig | None = None,
-    min_prob: float = 0.0,
-) -> FramesSolution:
-    """All frames with one SocpSolver (compiled problems shared per config and thread)."""
-    solver = SocpSolver(config or SocpConfig())
-    return solver.solve_frames(points_world, normals_world, prob, hand_pose, w_tac, mass, com_world, min_prob)

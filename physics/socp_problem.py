@@ -26,15 +26,34 @@ from __future__ import annotations
 
 import threading
 import warnings
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import cvxpy as cp
 import ecos
 import numpy as np
 from scipy import sparse
 
-if TYPE_CHECKING:
-    from physics.socp import SocpConfig
+
+@dataclass(frozen=True)
+class SocpConfig:
+    """lam, eps: regularizer λ Σ ‖f_i‖²/(c_i + ε); cone_ratio κ: ‖f‖ ≤ κ f·n (half-angle acos(1/κ));
+    max_points: candidates kept per frame (highest c); solver / fallback: cvxpy solver names, tried in
+    order (fallback None: no second try); solver_opts: per-solver keyword options for cvxpy's solve (for
+    ECOS: ecos.solve's); direct_ecos: solve "ECOS" on cone data built here (EcosCones) instead of through
+    cvxpy (False: cvxpy, padded to the slot buckets, like every other solver)."""
+
+    lam: float = 1e-3
+    eps: float = 1e-3
+    cone_ratio: float = 2.0
+    max_points: int = 64
+    solver: str = "ECOS"
+    fallback: str | None = "CLARABEL"
+    solver_opts: tuple[tuple[str, tuple[tuple[str, float], ...]], ...] = ()
+    direct_ecos: bool = True
+
+    def opts_for(self, solver: str) -> dict[str, float]:
+        return dict(dict(self.solver_opts).get(solver, ()))
+
 
 _MIN_SLOTS = 4
 

@@ -22,7 +22,8 @@ from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
 from physics.rig import PoseError, RigSensor, Scan, ScanModel, apply_rig_sensor, recorded_tool_pose, scan_tool
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
-from physics.sensor import FilterConfig, SensorState, deformation_loads, respond
+from physics.sensor import FilterConfig, respond
+from physics.sensor_state import SensorState, deformation_loads
 from physics.session import concat_offsets, session_times
 from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
 from schemas.measurement import FORMAT_VERSION, SENSOR_LAYOUT

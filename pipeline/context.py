@@ -6,9 +6,10 @@ a private staging dir, provenance is stamped, and only a stage that returns clea
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -219,7 +220,8 @@ def run_stage(
 def _run_locked(stage: Stage, params: Params, params_path: Path, root: Path, artifacts_dir: Path,
                 options: dict[str, Any] | None) -> list[Path]:
     recover(artifacts_dir)
-    run = stage.run_function()
+    module = importlib.import_module(stage.module)  # by name: listing the DAG imports no stage
+    run: Callable[[StageContext], None] = module.run
     staging = Staging(artifacts_dir, stage.run_name.replace("@", "-"))
     ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
                        options=dict(options or {}), streams=stage.rng_streams())

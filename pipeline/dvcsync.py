@@ -20,7 +20,7 @@ from ruamel.yaml import YAML
 from pipeline.registry import STAGES, Stage, artifact
 
 # the project's packages: the import-linter contracts' root_packages (tests/test_architecture.py)
-PACKAGES = ("pipeline", "schemas", "stages", "physics", "learning", "report", "commands")
+PACKAGES = ("pipeline", "schemas", "stages", "physics", "learning", "report", "commands", "bench")
 WIRING = frozenset({"pipeline.registry", "pipeline.cli", "pipeline.dvcsync", "schemas.params"})
 HEADER = "# Generated from pipeline/registry.py by `scf dvc sync`; do not edit by hand.\n"
 

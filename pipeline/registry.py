@@ -8,17 +8,15 @@ torch or open3d.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 from pipeline.errors import UserError
 from schemas.artifacts import ArtifactSpec
 from schemas.policy import POLICY_FIELD_MODELS, POLICY_VARIANTS
 from schemas.variants import INIT_FROM, VARIANTS
 
-if TYPE_CHECKING:
-    from pipeline.context import StageContext
 
 
 @dataclass(frozen=True)
@@ -81,9 +79,6 @@ class Stage:
         """The paths of the `every_variant` artifacts, each over the variants of the stage that writes it (a
         contact-field model over the train variants, a policy over the train-policy variants)."""
         return [self.path(k, v) for k in self.every_variant for v in self.some_variants.get(k, producer_variants(k))]
-
-    def run_function(self) -> Callable[[StageContext], None]:
-        return importlib.import_module(self.module).run  # type: ignore[no-any-return]
 
     def rng_streams(self) -> Mapping[str, int]:
         """The module's named random streams, RNG_STREAMS: name -> the first item index of the stage's

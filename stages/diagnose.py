@@ -10,7 +10,7 @@ from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose
 from physics.diagnose.geometry import compare_geometry, contact_gaps, drift_findings
 from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
-from physics.sensor import LOAD_FIELDS, SensorState
+from physics.sensor_state import LOAD_FIELDS, SensorState
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items

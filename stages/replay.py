@@ -8,7 +8,8 @@ from physics.pads import PadModel
 from physics.pseudo_labels import contact_signal, noise_thresholds
 from physics.replay import (compose, in_hand_delta, in_hand_drift, phases_from_signal, remove_drift,
                             rest_deformation)
-from physics.sensor import SensorState, deformation_loads, respond_with_wrench
+from physics.sensor import respond_with_wrench
+from physics.sensor_state import SensorState, deformation_loads
 from pipeline.context import StageContext
 from pipeline.errors import warn
 from pipeline.runtime import map_items

@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 from physics.pads import PadModel
-from physics.sensor import LOAD_FIELDS, FilterConfig, SensorState, respond_with_wrench
+from physics.sensor import FilterConfig, respond_with_wrench
+from physics.sensor_state import LOAD_FIELDS, SensorState
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.base import config_from

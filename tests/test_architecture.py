@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGES = ("commands", "stages", "report", "pipeline", "learning", "physics", "schemas")
+PACKAGES = ("bench", "commands", "stages", "report", "pipeline", "learning", "physics", "schemas")
 LINT = Path(sys.executable).parent / "lint-imports"
 
 

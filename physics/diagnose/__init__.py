@@ -30,7 +30,8 @@ from physics.diagnose.space import ParamSpace, name_seed
 from physics.diagnose.structure import binned_heldout, finite, unexplained, where
 from physics.effects.base import Applied, Effect
 from physics.pads import COLS, PADS, ROWS
-from physics.sensor import FilterConfig, covariates
+from physics.sensor import FilterConfig
+from physics.sensor_state import covariates
 from schemas.params.diagnose import DiagnoseParams
 
 _PARAMS = DiagnoseParams()

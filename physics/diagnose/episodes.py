@@ -14,7 +14,8 @@ from functools import cached_property
 import numpy as np
 
 from physics.pads import MARKERS, PADS
-from physics.sensor import PHASE_APPROACH, FilterConfig, SensorState, apply_filters
+from physics.sensor import FilterConfig, apply_filters
+from physics.sensor_state import PHASE_APPROACH, SensorState
 
 #: 1 / Phi^-1(3/4): turns a median absolute deviation into a Gaussian standard deviation
 MAD_TO_SIGMA = 1.482602218505602

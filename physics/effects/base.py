@@ -2,7 +2,7 @@
 
 An effect is one physical term of the tactile response (docs/design.md 5.3): a class with a kebab-case `name`,
 a `level` ("gel" or "camera"), a one-line `signature` (which covariate its residual follows), the
-`covariates` it is binned by (names from `physics.sensor.COVARIATE_NAMES`), a pydantic `Params` model
+`covariates` it is binned by (names from `physics.sensor_state.COVARIATE_NAMES`), a pydantic `Params` model
 whose fields carry physical bounds, and a pure `apply(field, state, params)`.
 
 Writing a plugin (a module importable by name, i.e. on sys.path, e.g. `my_effects.py`)::
@@ -35,7 +35,7 @@ then name the module and switch the effect on in params.yaml::
 
 `physics.effects.load_plugins` imports the module and registers every concrete Effect subclass defined
 in it (a name that collides with another effect is an error); `resolve` validates the params.
-`field` is the marker field (T, 2, 63, 3) = (u_x, u_y, e) in m; `state` is a `physics.sensor.SensorState`.
+`field` is the marker field (T, 2, 63, 3) = (u_x, u_y, e) in m; `state` is a `physics.sensor_state.SensorState`.
 """
 
 from __future__ import annotations
@@ -44,16 +44,13 @@ import inspect
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple, TypeAlias
+from typing import Any, ClassVar, Literal, NamedTuple, TypeAlias
 
 import annotated_types as at
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from physics.sensor import COVARIATE_NAMES
-
-if TYPE_CHECKING:
-    from physics.sensor import SensorState
+from physics.sensor_state import COVARIATE_NAMES, SensorState
 
 LEVELS = ("gel", "camera")
 _KEBAB = re.compile(r"^[a-z][a-z0-9]*(-[a-z0-9]+)*$")

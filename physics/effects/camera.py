@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from physics.effects.base import Effect, EffectParams, param
-from physics.sensor import SensorState
+from physics.sensor_state import SensorState
 
 
 class Gain(Effect):

@@ -6,7 +6,7 @@ import numpy as np
 from scipy.signal import lfilter, lfilter_zi
 
 from physics.effects.base import Effect, EffectParams, param
-from physics.sensor import SensorState
+from physics.sensor_state import SensorState
 
 
 def rest_depth(field: np.ndarray) -> np.ndarray:

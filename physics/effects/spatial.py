@@ -9,7 +9,7 @@ import numpy as np
 from physics.effects.base import Effect, EffectParams, param
 from physics.effects.material import rest_depth
 from physics.pads import COLS, PITCH, ROWS, marker_grid, marker_row_col
-from physics.sensor import SensorState
+from physics.sensor_state import SensorState
 
 
 class PartialSlip(Effect):

@@ -20,7 +20,7 @@ from physics.effects import EffectChain
 from physics.pads import PadModel
 from physics.rig import PoseError, RigSensor
 from physics.rig import recorded_tool_pose as _recorded_tool_pose
-from physics.sensor import SensorState, deformation_loads
+from physics.sensor_state import SensorState, deformation_loads
 from physics.world import measured_markers, world_effects
 from schemas.world import WorldConfig
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from physics.pads import COLS, MARKERS, PADS, PITCH, ROWS, PadModel
-from physics.sensor import SensorState
+from physics.sensor_state import SensorState
 
 FPS = 30.0
 SIGMA = 2e-5  # m, tracking noise on every channel

@@ -118,7 +118,7 @@ def _save(path: Path, eps: Sequence[Any]) -> None:
 def _load(path: Path) -> list[Any]:
     from physics.diagnose import Episode
     from physics.pads import PadModel
-    from physics.sensor import SensorState
+    from physics.sensor_state import SensorState
 
     z = np.load(path)
     meta = json.loads(str(z["meta"]))

@@ -20,7 +20,7 @@ from learning.data import (
     tactile_grid,
     with_indices,
 )
-from learning.pointnet2 import NetConfig
+from learning.net_config import NetConfig
 from schemas.params.train import TrainParams
 
 

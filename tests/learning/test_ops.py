@@ -15,7 +15,7 @@ from learning.ops import (
     three_nn,
     three_nn_interpolate,
 )
-from learning.pointnet2 import NetConfig, SAConfig
+from learning.net_config import NetConfig, SAConfig
 
 
 def _fps_reference(x: np.ndarray, m: int) -> np.ndarray:

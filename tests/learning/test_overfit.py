@@ -8,7 +8,8 @@ import torch
 from learning.data import Sample, collate, make_sample, with_indices
 from learning.losses import LossConfig, total_loss
 from learning.metrics import f1_pooled, force_mse
-from learning.pointnet2 import ContactFieldNet, NetConfig, tool_points
+from learning.pointnet2 import ContactFieldNet, tool_points
+from learning.net_config import NetConfig
 from learning.threshold import best_f1_threshold
 
 STEPS = 150

@@ -8,7 +8,8 @@ import torch
 
 from learning.data import compose_cloud, tactile_grid
 from learning.ops import precompute_indices
-from learning.pointnet2 import N_POINTS, ContactFieldNet, NetConfig, SAConfig, count_parameters, tool_points
+from learning.pointnet2 import ContactFieldNet, count_parameters, tool_points
+from learning.net_config import N_POINTS, NetConfig, SAConfig
 
 #: trainable parameters of the appendix network (1x1 convs without bias, each followed by BatchNorm)
 APPENDIX_PARAMS = 441_252

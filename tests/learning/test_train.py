@@ -11,7 +11,8 @@ import torch
 from learning.data import Batch, Sample, iterate_batches, with_indices
 from learning.losses import LossConfig
 from learning.metrics import f1_pooled
-from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
+from learning.pointnet2 import ContactFieldNet
+from learning.net_config import NetConfig, SAConfig
 from learning.train import (
     History,
     OptimConfig,

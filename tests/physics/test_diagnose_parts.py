@@ -13,7 +13,8 @@ from physics.diagnose.space import ParamSpace
 from physics.diagnose.structure import unexplained, where
 from physics.effects import BUILTIN
 from physics.pads import PadModel
-from physics.sensor import FilterConfig, SensorState
+from physics.sensor import FilterConfig
+from physics.sensor_state import SensorState
 
 PAD = PadModel.from_overall(1450.0, 2.0, 4.0, 3.5, 0.005)
 

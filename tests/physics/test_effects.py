@@ -12,7 +12,8 @@ from physics.effects import BUILTIN, EffectError, describe, load_plugins, resolv
 from physics.effects.material import first_order_lowpass
 from physics.effects.spatial import edge_distance
 from physics.pads import COLS, MARKERS, PITCH, PadModel, marker_grid
-from physics.sensor import FilterConfig, SensorState, respond
+from physics.sensor import FilterConfig, respond
+from physics.sensor_state import SensorState
 
 PAD = PadModel.from_overall(stiffness=1450.0, damping=2.0, normal_ratio=2.0, preload=10.0, half_gap=0.005)
 REST_P = PAD.preload / MARKERS

@@ -18,7 +18,8 @@ from physics.labels import (
     prob_length_scale,
     quat_to_matrix,
 )
-from physics.socp import grasp_matrix, solve_frames
+from physics.socp import SocpInputs, SocpSolver, grasp_matrix
+from physics.socp_problem import SocpConfig
 
 K = 1.7
 LAM = 0.005 / np.log(2.0) ** (1.0 / K)
@@ -429,7 +430,7 @@ def test_sim_labels_and_socp_pseudo_labels_share_the_total() -> None:
     pose = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0])
     w_tac = (grasp_matrix(xs, pose) @ fs.ravel())[None]
     up = np.broadcast_to([0.0, 0.0, 1.0], pts.shape)
-    real = solve_frames(pts, up, contact_probability(sdf), pose[None], w_tac)
+    real = SocpSolver(SocpConfig()).solve_frames(SocpInputs(pts, up, contact_probability(sdf), pose[None], w_tac))
     assert real.valid[0]
     for labels, rtol in ((sim, 1e-12), (real.forces, 1e-4)):
         manifold, label = frame_totals(labels, fs, offsets)

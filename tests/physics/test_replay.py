@@ -43,7 +43,8 @@ def test_in_hand_drift_of_the_recorded_pose_is_recovered_from_the_markers() -> N
     the replay without it matches the measured markers."""
     from physics.pads import PadModel
     from physics.replay import in_hand_drift, remove_drift
-    from physics.sensor import FilterConfig, SensorState, deformation_loads, respond
+    from physics.sensor import FilterConfig, respond
+    from physics.sensor_state import SensorState, deformation_loads
 
     pad = PadModel.from_overall(1450.0, 2.0, 4.0, 3.5, 0.005)
     frames, rest = 90, 5

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import ecos
 import numpy as np
 import pytest
@@ -10,16 +12,17 @@ from scipy.spatial.transform import Rotation
 
 import physics.socp as socp
 from physics.pads import PadModel
-from physics.socp import (
-    SocpConfig,
-    SocpSolver,
-    grasp_matrix,
-    gravity_wrench,
-    select_candidates,
-    slots_for,
-    solve_frame,
-    solve_frames,
-)
+from physics.socp import FrameSolution, FramesSolution, SocpInputs, SocpSolver, grasp_matrix, gravity_wrench, select_candidates, slots_for
+from physics.socp_problem import SocpConfig
+
+def solve_frame(*args: Any, config: SocpConfig | None = None, **kw: Any) -> FrameSolution:
+    """One frame through a solver of `config` (the module's calls in the form they were written)."""
+    return SocpSolver(config or SocpConfig()).solve_frame(SocpInputs(*args, **kw))
+
+
+def solve_frames(*args: Any, config: SocpConfig | None = None, **kw: Any) -> FramesSolution:
+    return SocpSolver(config or SocpConfig()).solve_frames(SocpInputs(*args, **kw))
+
 
 UP = np.array([0.0, 0.0, 1.0])
 TRUE_IDX = [2, 7, 13]
@@ -126,7 +129,7 @@ def test_every_solution_stays_in_the_cone() -> None:
     tilted = normals + rng.normal(scale=0.3, size=normals.shape)  # cones that point every which way
     solver = SocpSolver()
     for _ in range(8):
-        sol = solver.solve_frame(pts, tilted, rng.uniform(0, 1, len(pts)), hand_pose(), rng.normal(size=6) * 3)
+        sol = solver.solve_frame(SocpInputs(pts, tilted, rng.uniform(0, 1, len(pts)), hand_pose(), rng.normal(size=6) * 3))
         assert sol.valid
         assert cone_violation(sol.forces, tilted) <= 1e-6 * max(1.0, np.abs(sol.forces).max())
 
@@ -263,14 +266,14 @@ def test_cvxpy_path_compiles_once_per_size_and_reuses_cvxpy_cache() -> None:
     pose = hand_pose()
     solver = SocpSolver(SocpConfig(direct_ecos=False), shared=False)
     w = grasp_matrix(pts[:20], pose) @ f_true[:20].ravel()
-    solver.solve_frame(pts[:20], normals[:20], c[:20], pose, w)
+    solver.solve_frame(SocpInputs(pts[:20], normals[:20], c[:20], pose, w))
     prob = solver.compiled[32].problem("ECOS")
     assert prob.is_dcp(dpp=True)
     cached = prob._cache.param_prog  # cvxpy's parameter → cone-data map (private, checked to pin reuse)
     assert cached is not None
     for k in range(4):
-        solver.solve_frame(pts[: 17 + k], normals[: 17 + k], c[: 17 + k], pose, w * (1 + k))
-        solver.solve_frame(pts, normals, c, pose, w)
+        solver.solve_frame(SocpInputs(pts[: 17 + k], normals[: 17 + k], c[: 17 + k], pose, w * (1 + k)))
+        solver.solve_frame(SocpInputs(pts, normals, c, pose, w))
     assert solver.compilations == {32: 1, 64: 1} and solver.direct == {}
     assert solver.compiled[32].problem("ECOS")._cache.param_prog is cached
 
@@ -282,13 +285,13 @@ def test_direct_ecos_builds_once_per_size_and_never_compiles_cvxpy() -> None:
     w = grasp_matrix(pts[:20], pose) @ f_true[:20].ravel()
     sizes = (17, 18, 19, 20, 40)
     for n in sizes:
-        sol = solver.solve_frame(pts[:n], normals[:n], c[:n], pose, w)
+        sol = solver.solve_frame(SocpInputs(pts[:n], normals[:n], c[:n], pose, w))
         assert sol.valid and sol.solver == "ECOS" and sol.status == "optimal"
     assert set(solver.direct) == set(sizes)  # exact sizes, no padding
     built = {n: solver.direct[n].cones for n in sizes}
     for k in range(3):
         for n in sizes:
-            solver.solve_frame(pts[:n], normals[:n], c[:n], pose, w * (1 + k))
+            solver.solve_frame(SocpInputs(pts[:n], normals[:n], c[:n], pose, w * (1 + k)))
     assert all(solver.direct[n].cones is built[n] for n in sizes)
     assert all(solver.direct[n]._form is None for n in sizes)  # no cvxpy expressions were even built
     assert solver.compiled == {} and solver.compilations == {}
@@ -304,12 +307,12 @@ def test_solvers_of_an_equal_config_share_compiled_problems_per_thread() -> None
     cfg = SocpConfig(lam=1.234e-3)  # a config no other test uses
     socp.clear_shared_caches()
     first = SocpSolver(cfg)
-    a = first.solve_frame(pts, normals, c, pose, w)
+    a = first.solve_frame(SocpInputs(pts, normals, c, pose, w))
     compiled = first.direct[len(pts)]
     # A new solver per block (as stages.label_real builds them) finds the problems already built.
     second = SocpSolver(SocpConfig(lam=1.234e-3))
     assert second.direct is first.direct and second.compiled is first.compiled
-    b = second.solve_frame(pts, normals, c, pose, w)
+    b = second.solve_frame(SocpInputs(pts, normals, c, pose, w))
     assert second.direct[len(pts)] is compiled
     np.testing.assert_array_equal(a.forces, b.forces)
     frames = solve_frames(pts[None], normals[None], c[None], pose[None], w[None], config=cfg)
@@ -346,12 +349,12 @@ def test_padding_does_not_change_the_solution(monkeypatch: pytest.MonkeyPatch) -
     exact = SocpSolver(SocpConfig(max_points=20, direct_ecos=False), shared=False)  # 20 slots: no dummies
     padded = SocpSolver(SocpConfig(max_points=64, direct_ecos=False), shared=False)  # 32 slots: 12 dummies
     direct = SocpSolver(SocpConfig(max_points=64), shared=False)  # direct ECOS: 20, exact
-    a = exact.solve_frame(pts, normals, c, pose, w)
-    b = padded.solve_frame(pts, normals, c, pose, w)
-    e = direct.solve_frame(pts, normals, c, pose, w)
+    a = exact.solve_frame(SocpInputs(pts, normals, c, pose, w))
+    b = padded.solve_frame(SocpInputs(pts, normals, c, pose, w))
+    e = direct.solve_frame(SocpInputs(pts, normals, c, pose, w))
     monkeypatch.setattr(socp, "slots_for", lambda n, max_points: max_points)  # 64 slots: 44 dummies
     wide = SocpSolver(SocpConfig(max_points=64, direct_ecos=False), shared=False)
-    d = wide.solve_frame(pts, normals, c, pose, w)
+    d = wide.solve_frame(SocpInputs(pts, normals, c, pose, w))
     assert a.status == b.status == d.status == e.status == "optimal"
     assert a.solver == b.solver == d.solver == e.solver == "ECOS"
     assert set(exact.compiled) == {20} and set(padded.compiled) == {32} and set(wide.compiled) == {64}
@@ -467,9 +470,9 @@ def test_direct_ecos_matches_the_cvxpy_path(n: int) -> None:
     padded = SocpSolver(SocpConfig(fallback=None, direct_ecos=False), shared=False)
     for seed in range(4):
         pts, normals, c, pose, w = random_frame(n, 1000 * n + seed)
-        a = direct.solve_frame(pts, normals, c, pose, w)
-        b = same_size.solve_frame(pts, normals, c, pose, w)
-        p = padded.solve_frame(pts, normals, c, pose, w)
+        a = direct.solve_frame(SocpInputs(pts, normals, c, pose, w))
+        b = same_size.solve_frame(SocpInputs(pts, normals, c, pose, w))
+        p = padded.solve_frame(SocpInputs(pts, normals, c, pose, w))
         assert a.valid and b.valid and p.valid and a.solver == b.solver == p.solver == "ECOS"
         assert a.status == b.status == p.status == "optimal" and a.reason == b.reason == ""
         scale = np.abs(b.forces).max()

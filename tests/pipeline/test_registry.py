@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 
 from ruamel.yaml import YAML
@@ -19,7 +20,7 @@ def test_names_sections_modules_and_artifacts_are_consistent() -> None:
         assert re.fullmatch(r"[a-z]+(-[a-z]+)*(@[a-z0-9-]+)?", s.name)
         for section in s.sections:
             assert re.fullmatch(r"[a-z_]+", section) and section in Params.model_fields
-        assert callable(s.run_function())
+        assert callable(importlib.import_module(s.module).run)
         for key in (*s.inputs, *s.outputs):
             assert key in ARTIFACTS
         for key in s.inputs:

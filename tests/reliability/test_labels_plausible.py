@@ -11,7 +11,8 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from physics.socp import MAX_WRENCH, SocpConfig, grasp_matrix, solve_frame
+from physics.socp import MAX_WRENCH, SocpInputs, SocpSolver, grasp_matrix
+from physics.socp_problem import SocpConfig
 from commands.cli import app
 from stages.calibrate import check_fit
 from physics.pseudo_labels import MAX_RELATIVE_RESIDUAL, Block, solve_block
@@ -28,16 +29,16 @@ def test_an_overflowing_wrench_is_never_optimal() -> None:
     pts, normals, c, _ = table_frame()
     for w in (np.full(6, 1e200), np.array([1e300, 0, 0, 0, 0, 0]), np.full(6, 5e153)):
         # |w|^2 overflows to inf here: the old `inf <= inf` shortcut called this "optimal" with zero force
-        sol = solve_frame(pts, normals, c, hand_pose(), w)
+        sol = SocpSolver(SocpConfig()).solve_frame(SocpInputs(pts, normals, c, hand_pose(), w))
         assert not sol.valid and sol.status in {"invalid_input", "implausible_wrench"}, sol
         assert np.all(sol.forces == 0)
 
 
 def test_a_wrench_beyond_any_grasp_is_refused_per_frame() -> None:
     pts, normals, c, _ = table_frame()
-    sol = solve_frame(pts, normals, c, hand_pose(), np.array([0, 0, -2 * MAX_WRENCH, 0, 0, 0]))
+    sol = SocpSolver(SocpConfig()).solve_frame(SocpInputs(pts, normals, c, hand_pose(), np.array([0, 0, -2 * MAX_WRENCH, 0, 0, 0])))
     assert not sol.valid and sol.status == "implausible_wrench" and "exceeds" in sol.reason
-    ok = solve_frame(pts, normals, c, hand_pose(), grasp_matrix(pts, hand_pose()) @ table_frame()[3].ravel())
+    ok = SocpSolver(SocpConfig()).solve_frame(SocpInputs(pts, normals, c, hand_pose(), grasp_matrix(pts, hand_pose()) @ table_frame()[3].ravel()))
     assert ok.valid and ok.status == "optimal"
 
 

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from commands.cli import app
 from pipeline.context import run_stage
-from physics.sensor import COVARIATE_NAMES
+from physics.sensor_state import COVARIATE_NAMES
 from tests.conftest import REPO, _synchronous, write_params
 
 CONTRACT = {"heldout_rmse", "candidates", "accepted", "ambiguous", "unexplained", "where"}
