@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import astuple, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -29,6 +29,7 @@ import torch
 from learning.ops import precompute_indices
 from learning.net_config import GRID_COLS, GRID_ROWS, PADS, NetConfig
 from physics.rotations import rotvec_to_matrix
+from schemas.base import any_positive
 from schemas.params.train import StageSchedule, TrainParams
 
 TYPE_TOOL, TYPE_ENV, TYPE_TACTILE = 0.0, 1.0, 2.0
@@ -265,7 +266,7 @@ class GeometryAugment:
 
     @property
     def active(self) -> bool:
-        return any(v > 0 for v in astuple(self))
+        return any_positive(self)
 
 
 #: the camera of a one-sided view: uniform azimuth, elevation uniform in this range (rad) above the horizon

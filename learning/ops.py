@@ -141,12 +141,6 @@ def three_interpolate(feats_src: torch.Tensor, idx: torch.Tensor, weight: torch.
     return (index_points(feats_src, idx) * weight.unsqueeze(-1)).sum(2)
 
 
-def three_nn_interpolate(xyz_dst: torch.Tensor, xyz_src: torch.Tensor, feats_src: torch.Tensor) -> torch.Tensor:
-    """Features at xyz_dst (B, N, 3) from feats_src (B, S, C) at xyz_src (B, S, 3), 3-NN 1/d^2 weighted."""
-    idx, w = three_nn(xyz_dst, xyz_src)
-    return three_interpolate(feats_src, idx, w)
-
-
 @torch.no_grad()
 def compute_indices(xyz: torch.Tensor, config: NetConfig) -> dict[str, torch.Tensor]:
     """All sampling/grouping indices of the network for a batch of clouds xyz (B, N, 3)."""

@@ -12,11 +12,12 @@ The world's truth (oracle) is always computed from the true poses and the scanne
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 
+from schemas.base import any_positive
 from physics.pads import PADS, marker_grid
 from physics.rotations import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
 from physics.tools import ToolGeometry, farthest_point_sampling, part_of_points
@@ -34,7 +35,7 @@ class PoseError:
 
     @property
     def active(self) -> bool:
-        return any(v > 0 for v in astuple(self))
+        return any_positive(self)
 
 
 def _pose_matrix(pose: np.ndarray) -> np.ndarray:

@@ -53,3 +53,8 @@ def config_from(cls: type[T], *sections: BaseModel, **given: Any) -> T:
             if name in names and name not in values:
                 values[name] = getattr(section, name)
     return cls(**values)
+
+
+def any_positive(sizes: Any) -> bool:
+    """Whether any field of a dataclass of error sizes or augmentation ranges (0 is off) is switched on."""
+    return any(v > 0 for v in dataclasses.astuple(sizes))

@@ -7,13 +7,13 @@ import pytest
 import torch
 
 from learning.ops import (
+    three_interpolate,
     ball_query,
     farthest_point_sample,
     index_points,
     precompute_indices,
     square_distance,
     three_nn,
-    three_nn_interpolate,
 )
 from learning.net_config import NetConfig, SAConfig
 
@@ -100,9 +100,9 @@ def test_three_nn_interpolation_linear_at_sources_and_weights_sum_to_one() -> No
     src = torch.from_numpy(rng.random((2, 50, 3))).float()
     lin = lambda p: p @ torch.tensor([[1.0], [-2.0], [0.5]]) + 0.25  # noqa: E731
     dst = torch.cat([src[:, :20], torch.from_numpy(rng.random((2, 10, 3))).float()], dim=1)
-    out = three_nn_interpolate(dst, src, lin(src))
-    torch.testing.assert_close(out[:, :20], lin(src[:, :20]), rtol=0, atol=1e-6)
     idx, w = three_nn(dst, src)
+    out = three_interpolate(lin(src), idx, w)
+    torch.testing.assert_close(out[:, :20], lin(src[:, :20]), rtol=0, atol=1e-6)
     assert idx.shape == (2, 30, 3)
     torch.testing.assert_close(w.sum(-1), torch.ones(2, 30))
     # the neighbours are the 3 nearest, nearest first, weighted by 1/d^2
@@ -114,7 +114,7 @@ def test_three_nn_interpolation_linear_at_sources_and_weights_sum_to_one() -> No
     far = 1.0 / (d64[:, 20:] + 1e-12)
     torch.testing.assert_close(w[:, 20:].double(), far / far.sum(-1, keepdim=True), rtol=1e-5, atol=1e-6)
     # a constant field is reproduced everywhere
-    torch.testing.assert_close(three_nn_interpolate(dst, src, torch.full((2, 50, 2), 3.0)), torch.full((2, 30, 2), 3.0))
+    torch.testing.assert_close(three_interpolate(torch.full((2, 50, 2), 3.0), idx, w), torch.full((2, 30, 2), 3.0))
 
 
 def test_index_points_gathers_per_batch() -> None:
