@@ -5,8 +5,9 @@ stage's defaults (lambda_dist 50, d_thresh -5 mm, percentile 98) and the signed 
 them from label_prob.zarr (float32 there, widened): placing, kernel extrapolation, per-frame clipping, force
 conservation, the two totals. Raw: the bare extrapolation core in numpy on the same already-placed points,
 the same SDF and the same contacts, one shot with no chunking or checks: w_ij = 1/(1 + (lambda |x_j - p_i|)^2),
-per-frame segment sums by np.add.reduceat, depth modulation. Both in CPU seconds; target ours/raw >= 0.4
-(issue 18). A second line, label_force[recompute sdf], is the path before issue 18 (episode_forces computing
+per-frame segment sums by np.add.reduceat, depth modulation. Both in CPU seconds; target ours/raw >= 0.4.
+A second line, label_force[recompute sdf], is the path before label-force read the stored SDF (docs/decisions.md
+#13: episode_forces computing
 the SDF itself, as the measure stage's world oracle still does; its CPU seconds include Open3D's threads); the
 JSON splits ours into SDF / extrapolation / clipping.
 """

@@ -37,7 +37,7 @@ SETUP = {"simulate": ("tools",), "label-real": ("measure", "calibrate")}  # run 
 STAGE_MODULE = {s: "stages." + s.replace("-", "_") for s in DATA_STAGES}
 OUTPUT = {"simulate": "sim/dynamics.zarr", "tactile": "sim/tactile.zarr", "label-prob": "sim/label_prob.zarr",
           "label-force": "sim/label_force.zarr", "label-real": "real/labels.zarr"}
-MEM_TARGET = 1.25  # peak RSS at 4x / at 1x (the acceptance)
+MEM_TARGET = 1.25  # peak RSS at 4x / at 1x (the target set for it)
 SPEEDUP_TARGET = 1.7  # 2 vs 1 LocalCluster workers on simulate
 PAPER_TOOLS, PAPER_PER_TOOL = 300, 9  # params/paper.yaml
 CORES_BIG = 16

@@ -5,7 +5,7 @@ hand integration in Python, contact reads per frame, record assembly) for the fi
 each category, timed per call. Raw: physics.simulation.bare_step_rate on the same scene (same tool hulls, environment,
 solver settings; no pad forces, no recording) over the same number of internal steps, converted to the
 equivalent recorded frames/s = steps/s / (physics_hz * substeps / record_hz). The repeats of the two
-alternate, both timed in CPU seconds (wall in the JSON); target ours/raw >= 0.5 per category (issue 18).
+alternate, both timed in CPU seconds (wall in the JSON); target ours/raw >= 0.5 per category.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
-"""The seed's orderings (Tables I-II), each tested as a paired episode-bootstrap comparison.
+"""The paper's orderings (Tables I-II), each tested as a paired episode-bootstrap comparison.
 
 A claim names a split, a metric and two variants; both are scored on the same frames and resampled with the
 same episode draws, so the test is paired. Effect size: the difference `better − worse` in the direction the
-seed claims (for an error metric, `worse − better`), its interval, and the ratio of the two values. Verdicts:
+paper claims (for an error metric, `worse − better`), its interval, and the ratio of the two values. Verdicts:
 - `>`   holds when the one-sided bootstrap p (share of draws where the claimed direction fails) is below alpha;
-- `>>`  (the seed's "fails almost completely") also needs the better value at least twice the worse;
+- `>>`  (the paper's "fails almost completely") also needs the better value at least twice the worse;
 - `>=`  (non-inferiority) holds when the interval's lower end is above −margin;
 - otherwise `fails`, or `n/a` where a side has no value (a variant without a probability head).
 """
@@ -27,7 +27,7 @@ LOWER_IS_BETTER = frozenset({"force_mse", "force_nmse"})
 @dataclass(frozen=True)
 class Ordering:
     key: str  # stable id: the metrics.json keys are orderings.KEY.*
-    claim: str  # the seed's words
+    claim: str  # the paper's words
     split: str  # a learning split name: sim, real_scraper, real_crayon
     metric: str
     better: str
@@ -83,24 +83,24 @@ def judge_ordering(o: Ordering, scores: Mapping[str, FrameScores], episode: np.n
 
 
 @dataclass(frozen=True)
-class SeedCell:
-    """One variant's row of a seed table: aggregate F1 and force MSE (N², on the seed's rig); None where the seed
+class PaperCell:
+    """One variant's row of a paper table: aggregate F1 and force MSE (N², on the paper's rig); None where the paper
     prints N/A (no probability head: no F1; NCF: no force)."""
 
     f1: float | None
     force_mse: float | None
 
 
-#: The seed's Table I (sim, "Ours" is its sim-only model) and Table II (real scrapers, real crayons), by this
-#: pipeline's variant names; a variant a table does not list is absent (the seed did not report it there).
-SEED_TABLES: dict[str, dict[str, SeedCell]] = {
-    "sim": {"sim-only": SeedCell(0.587, 0.0147), "no-tactile": SeedCell(0.539, 0.0146),
-            "tactile-2d": SeedCell(0.531, 0.0147), "bce": SeedCell(0.123, 0.0146), "no-prob": SeedCell(None, 0.0158),
-            "ncf": SeedCell(0.043, None)},
-    "real_scraper": {"aligned": SeedCell(0.534, 0.0254), "sim-only": SeedCell(0.002, 0.0435),
-                     "real-only": SeedCell(0.458, 0.0221), "no-tactile": SeedCell(0.411, 0.0432),
-                     "no-prob": SeedCell(None, 0.0377)},
-    "real_crayon": {"aligned": SeedCell(0.657, 0.0085), "sim-only": SeedCell(0.008, 0.0284),
-                    "real-only": SeedCell(0.614, 0.0106), "no-tactile": SeedCell(0.552, 0.0115),
-                    "no-prob": SeedCell(None, 0.0089)},
+#: The paper's Table I (sim, "Ours" is its sim-only model) and Table II (real scrapers, real crayons), by this
+#: pipeline's variant names; a variant a table does not list is absent (the paper did not report it there).
+PAPER_TABLES: dict[str, dict[str, PaperCell]] = {
+    "sim": {"sim-only": PaperCell(0.587, 0.0147), "no-tactile": PaperCell(0.539, 0.0146),
+            "tactile-2d": PaperCell(0.531, 0.0147), "bce": PaperCell(0.123, 0.0146), "no-prob": PaperCell(None, 0.0158),
+            "ncf": PaperCell(0.043, None)},
+    "real_scraper": {"aligned": PaperCell(0.534, 0.0254), "sim-only": PaperCell(0.002, 0.0435),
+                     "real-only": PaperCell(0.458, 0.0221), "no-tactile": PaperCell(0.411, 0.0432),
+                     "no-prob": PaperCell(None, 0.0377)},
+    "real_crayon": {"aligned": PaperCell(0.657, 0.0085), "sim-only": PaperCell(0.008, 0.0284),
+                    "real-only": PaperCell(0.614, 0.0106), "no-tactile": PaperCell(0.552, 0.0115),
+                    "no-prob": PaperCell(None, 0.0089)},
 }

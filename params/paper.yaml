@@ -189,7 +189,7 @@ fields:                  # paper scale: the whole sim test split's episodes and 
   frame_stride: 1
   batch: 64
   threads: 0
-crayon_side:             # the seed's scale: 30 trials per split, 60 epochs on 3 training crayons
+crayon_side:             # the paper's scale: 30 trials per split, 60 epochs on 3 training crayons
   train_crayons: 3
   train_poses: 40
   trials: 30
@@ -208,7 +208,7 @@ crayon_side:             # the seed's scale: 30 trials per split, 60 epochs on 3
     tip_radius_ratio: [0.6, 0.85]
     tip_offset_ratio: [0.0, 0.1]
   threads: 0
-policy:                  # the seed's scale: 150 scraping demos on 4 tools, 16 + 16 trials, every variant, the appendix's optimisation
+policy:                  # the paper's scale: 150 scraping demos on 4 tools, 16 + 16 trials, every variant, the appendix's optimisation
   variants: [scfields, vision-only, raw-tactile, sim-only-cf, real-only-cf, no-force, oracle-cf]
   rollout:
     unseen_tools: 4

@@ -3,7 +3,7 @@
 physics.scene steps pybullet at 960 Hz and re-applies the pad wrench at every step; between two
 stepSimulation calls it has to turn the tool's COM state into delta / delta_dot, solve the backward-Euler
 coupling and integrate the virtual hand. Written with numpy that was ~60 small-array calls per step, four
-times the cost of the step itself (bench/README.md, issue 18); here it is one compiled call per step, so a
+times the cost of the step itself (bench/README.md); here it is one compiled call per step, so a
 step costs the four pybullet calls, this call and stepSimulation.
 
 Packed layouts (one array each, so the compiled call takes few arguments; numba's dispatch costs per argument):

@@ -133,7 +133,7 @@ class PadModel:
     def _point_motion(self, delta: np.ndarray) -> np.ndarray:
         """Displacement of the tool material at each marker, in pad axes (..., 2, 63, 3)."""
         # the pad axes folded into the Jacobian once, then one BLAS matmul over all frames: the two einsums
-        # over (frames, 2, 63, 3, 6) it replaced were 10 % of a simulated episode (issue 18)
+        # over (frames, 2, 63, 3, 6) it replaced were 10 % of a simulated episode (bench/README.md)
         local = np.einsum("sba,smai->smbi", PAD_AXES, self.jacobians()).reshape(PADS * MARKERS * 3, 6)
         delta = np.asarray(delta, dtype=float)
         return (delta @ local.T).reshape(delta.shape[:-1] + (PADS, MARKERS, 3))

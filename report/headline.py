@@ -1,5 +1,5 @@
 """The report's first screen, the answer in a minute: each variant's F1 and force nMSE on the three scored splits
-beside the seed's Tables I–II, which of the seed's orderings hold, the diagnosis in one sentence, and the command to
+beside the paper's Tables I–II, which of the paper's orderings hold, the diagnosis in one sentence, and the command to
 run next. Plain HTML from the evaluate and diagnose stages' JSON (metrics.json keys `{split}.{variant}.{metric}`,
 `orderings.{key}.*`; diagnose.json), so it shows before any script runs.
 """
@@ -11,10 +11,10 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from learning.orderings import ORDERINGS, SEED_TABLES, Ordering
+from learning.orderings import ORDERINGS, PAPER_TABLES, Ordering
 from report.tables import NA
 
-#: the splits of the headline, as the seed's tables name them
+#: the splits of the headline, as the paper's tables name them
 HEADLINE_SPLITS = {"sim": "sim (Table I)", "real_scraper": "real scrapers (Table II)",
                    "real_crayon": "real crayons (Table II)"}
 
@@ -35,9 +35,9 @@ def _cell(x: float | None, digits: int = 2, cls: str = "") -> str:
 
 
 def headline_table(metrics: Mapping[str, Any], variants: Sequence[str]) -> str:
-    """Per variant and split: our F1 and force nMSE (against the truth), the seed's F1 and force MSE (N², its rig:
+    """Per variant and split: our F1 and force nMSE (against the truth), the paper's F1 and force MSE (N², its rig:
     compare the order, not the scale) in grey beside them; the best of ours per column in bold; n/a where nothing
-    is scored, — where the seed reports no such row."""
+    is scored, — where the paper reports no such row."""
     splits = [s for s in HEADLINE_SPLITS if any(f"{s}.{v}.f1{truth_suffix(metrics, s, v)}" in metrics for v in variants)]
     head1 = "".join(f'<th colspan="4">{html.escape(HEADLINE_SPLITS[s])}'
                     f"{' vs oracle' if truth_suffix(metrics, s) else ''}</th>" for s in splits)
@@ -53,12 +53,12 @@ def headline_table(metrics: Mapping[str, Any], variants: Sequence[str]) -> str:
     for v in variants:
         cells = [f"<td>{html.escape(v)}</td>"]
         for s in splits:
-            seed = SEED_TABLES.get(s, {}).get(v)
+            cell = PAPER_TABLES.get(s, {}).get(v)
             for m, digits in (("f1", 2), ("force_nmse", 2)):
                 x = ours[s, v, m]
                 cells.append(_cell(x, digits, "best" if x is not None and x == best[s, m] else ""))
-                paper = None if seed is None else seed.f1 if m == "f1" else seed.force_mse
-                text = "—" if seed is None else NA if paper is None else (f"{paper:.3f}" if m == "f1" else f"{paper:.4f}")
+                paper = None if cell is None else cell.f1 if m == "f1" else cell.force_mse
+                text = "—" if cell is None else NA if paper is None else (f"{paper:.3f}" if m == "f1" else f"{paper:.4f}")
                 cells.append(f'<td class="num paper">{text}</td>')
         rows.append("<tr>" + "".join(cells) + "</tr>")
     return (f'<table class="headline" id="headline-table"><thead><tr><th rowspan="2">variant</th>{head1}</tr>'
@@ -71,7 +71,7 @@ def _group(o: Ordering) -> str:
 
 
 def orderings_summary(metrics: Mapping[str, Any], orderings: Sequence[Ordering] = ORDERINGS) -> tuple[str, int, int]:
-    """(HTML list, holds, judged): each of the seed's orderings with its verdict and effect [interval]; a claim
+    """(HTML list, holds, judged): each of the paper's orderings with its verdict and effect [interval]; a claim
     judged against several variants is one line with the count that holds."""
     groups: dict[str, list[tuple[Ordering, float | None]]] = {}
     for o in orderings:

@@ -69,7 +69,7 @@ def write_params(path: Path, *overrides: dict) -> Path:
     return path
 
 
-# Heavy tests kept out of the default run so `make test` stays within 6 minutes on 2 cores (issue 18); `make
+# Heavy tests kept out of the default run so `make test` stays within 6 minutes on 2 cores; `make
 # test-all` runs them. Each is listed with the default-run tests that still cover its path. (Marked here, beside
 # the suite's other run policy, rather than in the owners' files; a @pytest.mark.slow there is equivalent.)
 SLOW_ONLY = {

@@ -2,7 +2,7 @@
 
 Which end of a crayon lying on a holder to approach, decided from its scan by two policies trained alike, with
 and without the semantic field. Sized so the default config runs in about 15 s on one core; params/paper.yaml
-holds the seed's scale (30 trials per split, 60 epochs on 3 training crayons).
+holds the paper's scale (30 trials per split, 60 epochs on 3 training crayons).
 """
 
 from __future__ import annotations
@@ -27,11 +27,11 @@ BLUNT = UnseenTip(tip_length=(0.003, 0.006), tip_radius_ratio=(0.6, 0.85), tip_o
 
 
 class CrayonSideParams(StrictModel):
-    train_crayons: int = Field(3, ge=1, le=1000, description="crayons the policies are trained on (the seed: 3)")
+    train_crayons: int = Field(3, ge=1, le=1000, description="crayons the policies are trained on (the paper: 3)")
     train_poses: int = Field(24, ge=1, le=10_000, description="scans of every training crayon, each in its own pose")
     trials: int = Field(20, ge=1, le=10_000, description=(
-        "trials per evaluated split (seen, sharp, blunt), each a new crayon in a new pose (the seed: 30)"))
-    epochs: int = Field(60, ge=1, le=100_000, description="passes over the training scans (the seed: 60)")
+        "trials per evaluated split (seen, sharp, blunt), each a new crayon in a new pose (the paper: 30)"))
+    epochs: int = Field(60, ge=1, le=100_000, description="passes over the training scans (the paper: 60)")
     batch: int = Field(16, ge=1, le=4096, description="scans per policy step")
     lr: float = Field(3e-3, gt=0.0, le=1.0, description="Adam learning rate of both policies")
     hidden: int = Field(32, ge=4, le=4096, description="width of the policies' per-point and pooled layers")

@@ -58,7 +58,7 @@ class TrainParams(StrictModel):
     val_fraction: float = Field(0.2, ge=0.0, le=0.5, description=(
         "the test split: this fraction of the sim tools (of every category) and of the real scraper episodes at "
         "the training heights (the name is the historical one, docs/decisions.md #28)"))
-    jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the seed's 0.01 exceeds the 5 mm contact scale")
+    jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the paper's 0.01 exceeds the 5 mm contact scale")
     tactile_noise: float = Field(0.001, ge=0.0, le=1.0, description="noise on marker features (mm)")
     env_points: int = Field(512, ge=16, le=4096)
     env_radius: float = Field(0.1, ge=0.01, le=1.0, description="environment points within this of the tool (m)")

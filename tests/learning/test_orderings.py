@@ -1,4 +1,4 @@
-"""The seed's orderings as paired bootstrap tests (learning/orderings.py): verdicts on constructed scores."""
+"""The paper's orderings as paired bootstrap tests (learning/orderings.py): verdicts on constructed scores."""
 
 from __future__ import annotations
 

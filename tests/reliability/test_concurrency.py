@@ -1,4 +1,4 @@
-"""One run of a stage at a time, and a run's inputs never change under it (issue 17)."""
+"""One run of a stage at a time, and a run's inputs never change under it."""
 
 from __future__ import annotations
 

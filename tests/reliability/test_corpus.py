@@ -1,4 +1,4 @@
-"""The malformed-recording corpus (issue 17): cases generated from docs/measurement-format.md's rules.
+"""The malformed-recording corpus: cases generated from docs/measurement-format.md's rules.
 
 Every case starts from one valid recording (tests/reliability/recording.py) and breaks one rule: an array
 (missing, dtype, dims, dimension_names, NaN/inf, bounds, fixed sizes), an attribute, a semantic rule, or
@@ -374,7 +374,7 @@ DISK = [
 ]
 
 #: the default run: every on-disk case (they were the tracebacks), the array rules on two arrays, and the
-#: malformations issue 17 found imported silently; the rest of the corpus is in the slow set (each case
+#: malformations once imported silently; the rest of the corpus is in the slow set (each case
 #: costs ~0.3-1 s of zarr I/O, and they differ only in the array or field they name)
 DEFAULT_ARRAYS = ("measured.markers", "calibration.applied_wrench")
 DEFAULT_CASES = {

@@ -1,4 +1,4 @@
-"""Wrong labels never leave with exit 0 (issue 17): calibration sign and range, absurd stiffness, SOCP
+"""Wrong labels never leave with exit 0: calibration sign and range, absurd stiffness, SOCP
 overflow, implausible wrench residuals; legal edge recordings (empty and one-frame episodes) label cleanly."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Worker pools die with their parent: SIGKILL of the main process leaves no worker behind (issue 17)."""
+"""Worker pools die with their parent: SIGKILL of the main process leaves no worker behind."""
 
 from __future__ import annotations
 

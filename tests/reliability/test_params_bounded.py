@@ -1,5 +1,5 @@
 """Params loading is bounded (size, encoding, depth, aliases) and strict; `scf params check` refuses what a
-stage would refuse (issue 17)."""
+stage would refuse."""
 
 from __future__ import annotations
 

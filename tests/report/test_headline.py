@@ -8,7 +8,7 @@ import numpy as np
 import plotly.io as pio
 import pytest
 
-from learning.orderings import SEED_TABLES
+from learning.orderings import PAPER_TABLES
 from report import figures as F
 from report import frame_svg as S
 from report import headline as Hd
@@ -41,15 +41,15 @@ def _cells(table: str) -> list[list[str]]:
 def test_headline_table_ours_against_the_truth_beside_the_seeds() -> None:
     table = Hd.headline_table(_metrics(), VARIANTS)
     rows = {r[0]: r[1:] for r in _cells(table)}
-    # per split: F1, the seed's F1, nMSE, the seed's MSE (N²)
+    # per split: F1, the paper's F1, nMSE, the paper's MSE (N²)
     assert rows["aligned"] == ["0.80", "—", "0.30", "—", "0.80", "0.534", "0.30", "0.0254", "0.80", "0.657", "0.30", "0.0085"]
     assert rows["sim-only"][:4] == ["0.70", "0.587", "0.40", "0.0147"] and rows["sim-only"][5] == "0.002"
-    assert rows["no-prob"][:4] == ["n/a", "n/a", "0.50", "0.0158"]  # no head: no F1, here or in the seed
-    assert rows["bce"][4:8] == ["0.50", "—", "0.60", "—"]  # the seed's Table II has no BCE row
+    assert rows["no-prob"][:4] == ["n/a", "n/a", "0.50", "0.0158"]  # no head: no F1, here or in the paper
+    assert rows["bce"][4:8] == ["0.50", "—", "0.60", "—"]  # the paper's Table II has no BCE row
     assert "vs oracle" in table and table.count('<th colspan="4">') == 3
     # the best of ours per column is bold: the highest F1, the lowest nMSE
     assert table.count('class="num best"') == 6
-    assert SEED_TABLES["real_scraper"]["aligned"].f1 == 0.534  # the cell above is the seed's, not a copy
+    assert PAPER_TABLES["real_scraper"]["aligned"].f1 == 0.534  # the cell above is the paper's, not a copy
 
 
 def test_headline_uses_the_pseudo_gt_without_an_oracle() -> None:
