@@ -102,7 +102,7 @@ def _reference_indices() -> Iterator[None]:
 
     saved = ops.farthest_point_sample, ops.ball_query
     # the old sampling and ball query (the stage's own now run compiled, learning/kernels.py)
-    ops.farthest_point_sample, ops.ball_query = _reference_fps, _reference_ball_query  # type: ignore[assignment]
+    ops.farthest_point_sample, ops.ball_query = _reference_fps, _reference_ball_query
     try:
         yield
     finally:
@@ -133,7 +133,7 @@ def _conv_layout(model: Any) -> None:
         return y.movedim(1, -1)
 
     def abstraction(self: SetAbstraction | GlobalAbstraction, *args: torch.Tensor) -> Any:
-        saved, pointnet2.max_pool = pointnet2.max_pool, torch.amax  # type: ignore[assignment]
+        saved, pointnet2.max_pool = pointnet2.max_pool, torch.amax
         try:
             return type(self).forward(self, *args)
         finally:

@@ -82,7 +82,7 @@ def candidate_from(diagnosis: Path, name: str) -> dict[str, Any]:
         raise UserError(f"{diagnosis}: expected a diagnose.json with a `candidates` list, found {exc!r}") from None
     if name not in found:
         raise UserError(f"{diagnosis}: no candidate {name!r}; candidates: {', '.join(found) or '(none)'}")
-    return found[name]  # type: ignore[no-any-return]
+    return found[name]
 
 
 def order_from(diagnosis: Path) -> list[str]:

@@ -368,7 +368,7 @@ def index_samples(samples: Sequence[Sample], config: NetConfig, chunk: int = IND
             ix = precompute_indices(np.stack([samples[i].xyz for i in part]), config)
             for j, i in enumerate(part):
                 out[i] = replace(samples[i], indices={k: v[j] for k, v in ix.items()})
-    return out  # type: ignore[return-value]
+    return out
 
 
 @dataclass(eq=False)
@@ -392,7 +392,7 @@ class Batch:
             return None if t is None else t.to(device)
 
         ix = None if self.indices is None else {k: v.to(device) for k, v in self.indices.items()}
-        return Batch(mv(self.xyz), mv(self.feats), mv(self.prob), mv(self.force), mv(self.tactile), ix)  # type: ignore[arg-type]
+        return Batch(mv(self.xyz), mv(self.feats), mv(self.prob), mv(self.force), mv(self.tactile), ix)
 
 
 def _stack(arrays: list[np.ndarray | None], name: str) -> torch.Tensor | None:
@@ -407,10 +407,10 @@ def collate(samples: Sequence[Sample]) -> Batch:
     """Stack samples into a Batch; indices are kept only if every sample has them."""
     ix = None
     if all(s.indices is not None for s in samples):
-        ix = {k: torch.stack([s.indices[k] for s in samples]) for k in samples[0].indices}  # type: ignore[index]
+        ix = {k: torch.stack([s.indices[k] for s in samples]) for k in samples[0].indices}
     return Batch(
-        xyz=_stack([s.xyz for s in samples], "xyz"),  # type: ignore[arg-type]
-        feats=_stack([s.feats for s in samples], "feats"),  # type: ignore[arg-type]
+        xyz=_stack([s.xyz for s in samples], "xyz"),
+        feats=_stack([s.feats for s in samples], "feats"),
         prob=_stack([s.prob for s in samples], "prob"),
         force=_stack([s.force for s in samples], "force"),
         tactile=_stack([s.grid for s in samples], "grid"),

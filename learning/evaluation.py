@@ -76,7 +76,7 @@ def frame_scores(prob_pred: np.ndarray | None, prob_gt: np.ndarray, force_pred: 
         gt_sq=(force_gt**2).sum((1, 2)),
         points=np.full(frames, float(force_pred.shape[1])),
         tp_cal=tp_cal, fp_cal=fp_cal, fn_cal=fn_cal,
-    )  # fmt: skip
+    )
 
 
 def per_frame_f1(s: FrameScores) -> np.ndarray:

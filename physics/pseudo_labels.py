@@ -81,7 +81,7 @@ def contact_signal(markers: np.ndarray, episode: np.ndarray) -> np.ndarray:
 
 
 def noise_thresholds(signal: np.ndarray, episode: np.ndarray, noise_frames: int = 10,
-                     noise_k: float = 3.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                     noise_k: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
     """(unique episode ids (E,), threshold (E,)): mean + k·std (ddof 1) of the signal over frames 1..N."""
     s = np.asarray(signal, dtype=np.float64)
     ids, inv, rank = _episode_rank(episode)

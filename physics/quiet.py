@@ -25,7 +25,7 @@ def _libc_fflush() -> None:
 
 def _fileno(stream: object) -> int | None:
     try:
-        return int(stream.fileno())  # type: ignore[attr-defined]
+        return int(stream.fileno())
     except (AttributeError, OSError, ValueError):  # captured streams (pytest, notebooks): no descriptor
         return None
 

@@ -26,7 +26,7 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
             2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
         ],
         axis=-1,
-    )  # fmt: skip
+    )
     return r.reshape(q.shape[:-1] + (3, 3))
 
 

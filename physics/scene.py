@@ -199,11 +199,11 @@ class EpisodeRecord:
     FRAME_FIELDS = (
         "t", "tool_pose", "hand_pose", "target_pose", "delta", "delta_dot", "wrench",
         "pressure", "traction", "slip_velocity", "phase",
-    )  # fmt: skip
+    )
     CONTACT_FIELDS = (
         "contact_pos_tool", "contact_pos_world", "contact_normal", "contact_normal_force",
         "contact_friction", "contact_friction_dir", "contact_distance", "contact_hull", "contact_env",
-    )  # fmt: skip
+    )
 
     @property
     def n_frames(self) -> int:
@@ -283,7 +283,7 @@ def draw_episode(
         normal_ratio=ratio,
         preload=preload,
         grasp_offset=offset,
-        grasp_rotation=rot,  # type: ignore[arg-type]
+        grasp_rotation=rot,
         centre_xy=centre,
         heading=heading,
         tilt=tilt_v,

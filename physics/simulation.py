@@ -54,7 +54,7 @@ class _World:
 
 
 def _build_world(c: bullet_client.BulletClient, tool: ToolGeometry, env: Environment, cfg: SceneConfig,
-                 tool_pose: np.ndarray) -> _World:  # fmt: skip
+                 tool_pose: np.ndarray) -> _World:
     c.resetSimulation()
     c.setGravity(0.0, 0.0, -cfg.gravity)
     c.setPhysicsEngineParameter(
@@ -68,7 +68,7 @@ def _build_world(c: bullet_client.BulletClient, tool: ToolGeometry, env: Environ
 
 
 def _add_tool(c: bullet_client.BulletClient, tool: ToolGeometry, cfg: SceneConfig,
-              tool_pose: np.ndarray) -> tuple[int, np.ndarray]:  # fmt: skip
+              tool_pose: np.ndarray) -> tuple[int, np.ndarray]:
     """The tool as a free multibody at tool_pose: its body id and X_TC, its inertial frame in the tool frame."""
     # createCollisionShapeArray takes no 'vertices', so a compound of convex hulls from memory is a multibody
     # with one fixed link per extra hull; the base carries the tool's full mass and principal inertia.
@@ -120,12 +120,12 @@ def _add_environment(c: bullet_client.BulletClient, env: Environment) -> tuple[i
     """The table (and the cylinder, if the environment has one) as static bodies; the table first."""
     env_bodies = [c.createMultiBody(0.0, c.createCollisionShape(
         p.GEOM_BOX, halfExtents=[env.table_half_x, env.table_half_y, env.table_half_z]),
-        basePosition=env.table_center.tolist())]  # fmt: skip
+        basePosition=env.table_center.tolist())]
     if env.has_cylinder:
         cyl = c.createCollisionShape(p.GEOM_CYLINDER, radius=env.cylinder_radius, height=2 * env.cylinder_half_length)
         s = math.sqrt(0.5)  # pybullet cylinders run along z: turn onto world x
         env_bodies.append(c.createMultiBody(0.0, cyl, basePosition=env.cylinder_center.tolist(),
-                                            baseOrientation=[0.0, s, 0.0, s]))  # fmt: skip
+                                            baseOrientation=[0.0, s, 0.0, s]))
     for e in env_bodies:  # pybullet multiplies friction and restitution of the pair: the tool's values decide
         c.changeDynamics(e, -1, lateralFriction=1.0, spinningFriction=0.0, rollingFriction=0.0, restitution=1.0)
     return tuple(env_bodies)

@@ -25,7 +25,7 @@ def _rotation_t(q: np.ndarray) -> np.ndarray:
         [1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)],
         [2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)],
         [2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)],
-    ])  # fmt: skip
+    ])
 
 
 def grasp_matrix(points_world: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:
@@ -84,7 +84,7 @@ def frame_arrays(
     com = None if com is None else np.asarray(com, dtype=np.float64)
     n = len(c) if c.ndim == 1 else -1
     for name, arr, shape in (("prob", c, (n,)), ("points", pts, (n, 3)), ("normals", nrm, (n, 3)),
-                             ("hand_pose", pose, (7,)), ("w_tac", w, (6,)), ("com", com, (3,))):  # fmt: skip
+                             ("hand_pose", pose, (7,)), ("w_tac", w, (6,)), ("com", com, (3,))):
         if arr is not None and arr.shape != shape:
             raise ValueError(f"{name} has shape {arr.shape}, expected {shape}")
     return pts, nrm, c, pose, w, com
@@ -96,7 +96,7 @@ def first_non_finite(
 ) -> str:
     """'' when every input is finite, else 'non-finite values in <name>' for the first one that is not."""
     try:  # one sum: NaN and inf propagate (inf − inf is NaN); only if it is not finite, look closer
-        total = float(pts.sum() + nrm.sum() + c.sum() + pose.sum() + w.sum()) + float(mass)  # type: ignore[arg-type]
+        total = float(pts.sum() + nrm.sum() + c.sum() + pose.sum() + w.sum()) + float(mass)
         if com is not None:
             total += float(com.sum())
         if math.isfinite(total):
@@ -108,7 +108,7 @@ def first_non_finite(
         if arr is None:
             continue
         try:
-            finite = bool(np.all(np.isfinite(arr)))  # type: ignore[arg-type]
+            finite = bool(np.all(np.isfinite(arr)))
         except TypeError:
             return f"{name} is not a number"
         if not finite:

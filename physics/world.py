@@ -162,7 +162,7 @@ def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
                 run: Runner) -> list[tuple[int, EpisodeSpec]]:
     plan: list[tuple[int, EpisodeSpec]] = []
     for i, tool in enumerate(tools):
-        eps = world.episodes.get(tool.category)  # type: ignore[call-overload]
+        eps = world.episodes.get(tool.category)
         for h in eps.heights if eps else ():
             for _ in range(eps.per_height):
                 rng = run.rng("world-episodes", len(plan))

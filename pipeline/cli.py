@@ -45,7 +45,7 @@ def user_errors(fn: F) -> F:
             err.print(f"[bold red]error:[/] {exc}", markup=True, highlight=False, soft_wrap=True)
             raise typer.Exit(exc.exit_code) from None
 
-    return wrapper  # type: ignore[return-value]
+    return wrapper
 
 
 def _tool(name: str) -> str:

@@ -78,7 +78,7 @@ def stage_code_modules(stage: Stage) -> list[str]:
 
     mods = [stage.module]
     mods += [m for k in (*stage.inputs, *stage.outputs) if (m := artifact(k).schema_module)]
-    mods += [Params.model_fields[s].annotation.__module__ for s in stage.sections]  # type: ignore[union-attr]
+    mods += [Params.model_fields[s].annotation.__module__ for s in stage.sections]
     return mods
 
 

@@ -32,7 +32,7 @@ class ArtifactRef:
         if self.schema is None:
             return None
         module, name = self.schema.split(":")
-        return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
+        return getattr(importlib.import_module(module), name)
 
     @property
     def schema_module(self) -> str | None:
@@ -83,7 +83,7 @@ class Stage:
     def rng_streams(self) -> Mapping[str, int]:
         """The module's named random streams, RNG_STREAMS: name -> the first item index of the stage's
         generators it takes (StageContext.rng); none by default."""
-        return getattr(importlib.import_module(self.module), "RNG_STREAMS", {})  # type: ignore[no-any-return]
+        return getattr(importlib.import_module(self.module), "RNG_STREAMS", {})
 
 
 

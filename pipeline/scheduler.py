@@ -179,7 +179,7 @@ class _Running:
 def _start(name: str, run: Runner, workers: int) -> _Running:
     proc = run(name, workers)
     lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stdout or ()), daemon=True)  # type: ignore[arg-type]
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout or ()), daemon=True)
     reader.start()
     return _Running(proc, time.perf_counter(), lines, reader, workers)
 

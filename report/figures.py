@@ -117,7 +117,7 @@ def _force_traces(points: np.ndarray, force: np.ndarray, scale: float, threshold
             colorscale=[[0.0, FORCE_COLOR], [1.0, FORCE_COLOR]], showscale=False,
             customdata=cd, hovertemplate=hover, name="force", showlegend=False,
         ),
-    ]  # fmt: skip
+    ]
 
 
 def _shared_axes(pts: np.ndarray, tips: list[np.ndarray]) -> dict[str, Any]:
@@ -164,7 +164,7 @@ def contact_view(
     fig = make_subplots(
         rows=1, cols=2, specs=[[{"type": "scene"}, {"type": "scene"}]],
         subplot_titles=("prediction", "ground truth"), horizontal_spacing=0.02,
-    )  # fmt: skip
+    )
     tips = []
     for col, (name, c, f) in enumerate(sides, start=1):
         fig.add_trace(
@@ -179,7 +179,7 @@ def contact_view(
                 showlegend=False,
             ),
             row=1, col=col,
-        )  # fmt: skip
+        )
         for trace in _force_traces(pts, f, scale, force_threshold):
             fig.add_trace(trace, row=1, col=col)
         tips.append(pts + np.nan_to_num(f) * scale * (np.linalg.norm(f, axis=1) > force_threshold)[:, None])
@@ -187,13 +187,13 @@ def contact_view(
     fig.update_layout(
         title=title, template=TEMPLATE, height=560, showlegend=False, scene=axes, scene2=axes,
         margin={"l": 0, "r": 0, "t": 60, "b": 0},
-    )  # fmt: skip
+    )
     return fig
 
 
 def _loss(v: object) -> float:
     try:
-        x = float(v)  # type: ignore[arg-type]
+        x = float(v)
     except (TypeError, ValueError):
         return float("nan")
     return x if math.isfinite(x) else float("nan")
@@ -235,7 +235,7 @@ def curves_figure(curves: Mapping[str, Sequence[Mapping[str, object]]], title: s
                 hovertemplate="stage %{customdata}<br>step %{x}<br>train %{y:.4g}" + extra,
                 **common,
             )
-        )  # fmt: skip
+        )
         if any(math.isfinite(v) for v in va):
             fig.add_trace(
                 go.Scatter(
@@ -243,13 +243,13 @@ def curves_figure(curves: Mapping[str, Sequence[Mapping[str, object]]], title: s
                     hovertemplate="stage %{customdata}<br>step %{x}<br>val %{y:.4g}" + extra,
                     **common,
                 )
-            )  # fmt: skip
+            )
     for b in sorted(boundaries):
         fig.add_vline(x=b, line={"dash": "dot", "color": "grey", "width": 1})
     fig.update_layout(
         title=title or "Training curves", xaxis_title="epoch (stages concatenated)", yaxis_title="loss",
         template=TEMPLATE, height=480,
-    )  # fmt: skip
+    )
     return fig
 
 

@@ -24,7 +24,7 @@ def fmt_number(x: float | None, sign: bool = False) -> str:
     when asked; n/a when missing or not finite."""
     if not _finite(x):
         return NA
-    small = x != 0 and abs(x) < 0.01  # type: ignore[arg-type, operator]
+    small = x != 0 and abs(x) < 0.01
     return f"{x:{'+' if sign else ''}.{'3g' if small else '3f'}}"
 
 

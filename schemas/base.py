@@ -43,7 +43,7 @@ def config_from(cls: type[T], *sections: BaseModel, **given: Any) -> T:
     takes from the section's default, so it is stated once). The one way a value crosses from params into
     the domain: no renames at the boundary, and a name in `given` that cls lacks is refused. Section fields
     cls has no use for (a stage's own knobs, e.g. frames_per_block) stay behind."""
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(given) - names)
     if unknown:
         raise TypeError(f"{cls.__name__} has no field {', '.join(unknown)}")

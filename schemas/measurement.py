@@ -32,7 +32,7 @@ class MeasurementError(ValueError):
 
 
 def _f(dims: tuple[str, ...], dtype: str, units: str, description: str = "", **kw: object) -> ArraySpec:
-    return ArraySpec(dims=dims, dtype=dtype, units=units, description=description, finite=True, **kw)  # type: ignore[arg-type]
+    return ArraySpec(dims=dims, dtype=dtype, units=units, description=description, finite=True, **kw)
 
 
 MEASURED = ArtifactSpec(

@@ -40,7 +40,7 @@ class Artifact:
         return dict(self.group.attrs.get(PROVENANCE_KEY, {}))
 
     def array(self, name: str) -> zarr.Array:
-        return self.group[name]  # type: ignore[return-value]
+        return self.group[name]
 
     def numpy(self, name: str) -> np.ndarray:
         if name not in self._cache:
@@ -84,7 +84,7 @@ class RowReader:
         if i != self._index:
             self._data, self._index = None, -1  # drop the old chunk before decoding the next
             self._data, self._index = self.array[i * self.chunk : min(self.n, (i + 1) * self.chunk)], i
-        return self._data  # type: ignore[return-value]
+        return self._data
 
     def read(self, lo: int, hi: int) -> np.ndarray:
         lo, hi = int(lo), min(int(hi), self.n)
@@ -208,4 +208,4 @@ def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = Tru
 
 def iter_arrays(group: zarr.Group) -> Iterator[tuple[str, zarr.Array]]:
     for name in sorted(group.array_keys()):
-        yield name, group[name]  # type: ignore[misc]
+        yield name, group[name]

@@ -192,7 +192,7 @@ class RowAppender:
 
     def _push(self, values: np.ndarray) -> None:
         if self._arr is None:
-            self._open(int(self.rows))  # type: ignore[arg-type]
+            self._open(int(self.rows))
         self._pending.append(values)
         self._pending_rows += len(values)
         if self._pending_rows >= self._chunk:
@@ -204,7 +204,7 @@ class RowAppender:
         block = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
         n = len(block) if final else (len(block) // self._chunk) * self._chunk  # whole chunks until the end
         if n:
-            self._arr[self._written : self._written + n] = block[:n]  # type: ignore[index]
+            self._arr[self._written : self._written + n] = block[:n]
             self._written += n
         rest = block[n:]
         self._pending = [rest] if len(rest) else []
@@ -232,7 +232,7 @@ class RowAppender:
                     for lo in range(0, self.count, self._chunk):  # one chunk in memory at a time
                         n = min(self._chunk, self.count - lo)
                         block = np.fromfile(fh, dtype=self.dtype, count=n * row_bytes // self.dtype.itemsize)
-                        self._arr[lo : lo + n] = block.reshape((n, *(self.tail or ())))  # type: ignore[index]
+                        self._arr[lo : lo + n] = block.reshape((n, *(self.tail or ())))
                 shutil.rmtree(spool, ignore_errors=True)
                 self._spool = None
         elif self._arr is None:

@@ -9,7 +9,7 @@ from pydantic import Field
 from schemas.base import StrictModel
 from schemas.variants import VARIANTS
 
-Variant = Literal[VARIANTS]  # type: ignore[valid-type]
+Variant = Literal[VARIANTS]
 
 
 class FieldsParams(StrictModel):

@@ -15,7 +15,7 @@ from pydantic import Field
 from schemas.base import StrictModel
 from schemas.policy import POLICY_VARIANTS
 
-POLICY_VARIANT = Literal[POLICY_VARIANTS]  # type: ignore[valid-type]
+POLICY_VARIANT = Literal[POLICY_VARIANTS]
 
 
 class ScrapeParams(StrictModel):

@@ -59,7 +59,7 @@ def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray,
 
     stage = get_stage("evaluate")
     ctx = StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=Path("params.yaml"),
-                       root=root, staging=None, streams=stage.rng_streams())  # type: ignore[arg-type]
+                       root=root, staging=None, streams=stage.rng_streams())
     try:
         splits = _split_frames(ctx, sim_source(ctx), real_source(ctx))
         out = {}

@@ -61,12 +61,12 @@ def test_the_principal_frame_is_right_handed_with_the_long_axis_last() -> None:
 
 
 @pytest.fixture(scope="module")
-def scans():  # type: ignore[no-untyped-def]
+def scans():
     tools = crayons(SEEN, 2, TOOLS, np.random.default_rng(1))
     return scan(tools, np.repeat([0, 1], 24), ScanConfig(), np.random.default_rng(2))
 
 
-def test_scans_are_one_sided_and_their_truth_is_where_the_true_tip_is_not(scans) -> None:  # type: ignore[no-untyped-def]
+def test_scans_are_one_sided_and_their_truth_is_where_the_true_tip_is_not(scans) -> None:
     assert 0 < scans.handle_high.sum() < len(scans.handle_high)  # both ways up occur
     assert (oracle_side(scans.points, (scans.part == TIP).astype(float)) == scans.handle_high).all()
     z = scans.points[..., 2]
@@ -74,7 +74,7 @@ def test_scans_are_one_sided_and_their_truth_is_where_the_true_tip_is_not(scans)
     assert (np.einsum("bnk,bnk->bn", scans.normals, scans.normals) == pytest.approx(1.0, abs=1e-5))
 
 
-def test_a_policy_learns_the_side_from_an_oracle_semantic_field(scans) -> None:  # type: ignore[no-untyped-def]
+def test_a_policy_learns_the_side_from_an_oracle_semantic_field(scans) -> None:
     oracle = np.stack([scans.part != TIP, scans.part == TIP], axis=-1).astype(np.float32)
     x = policy_inputs(scans, oracle)
     assert x.shape[-1] == 3 + 1 + 2 and (x[..., 3] == 0).all()  # xyz, the zero contact field, body/tip

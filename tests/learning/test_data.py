@@ -182,4 +182,4 @@ def test_make_sample_tactile_modes() -> None:
     assert not grid.feats[:, 1:].any() and np.array_equal(grid.grid, tactile_grid(hist))
     assert np.array_equal(cloud.xyz, none.xyz) and np.array_equal(cloud.feats[:, 0], grid.feats[:, 0])
     with pytest.raises(ValueError):
-        make_sample(tool, env, mk, hist, tactile="2d")  # type: ignore[arg-type]
+        make_sample(tool, env, mk, hist, tactile="2d")

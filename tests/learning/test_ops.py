@@ -133,6 +133,6 @@ def test_precompute_indices_shapes_and_numpy_input() -> None:
     assert shapes == {
         "sa1_idx": (32,), "sa1_group": (32, 8), "sa2_idx": (8,), "sa2_group": (8, 4),
         "fp2_idx": (32, 3), "fp2_w": (32, 3), "fp3_idx": (64, 3), "fp3_w": (64, 3),
-    }  # fmt: skip
+    }
     batched = precompute_indices(torch.from_numpy(x).float()[None], cfg)
     assert all(torch.equal(batched[k][0], ix[k]) for k in ix)

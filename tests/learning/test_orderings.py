@@ -29,7 +29,7 @@ SCORES = {"good": _model(0.05, 0.3, 1), "bad": _model(0.45, 1.5, 2), "good2": _m
 
 
 def _test(better: str, worse: str, strength: str = ">", metric: str = "f1") -> dict:
-    o = Ordering("k", "claim", "sim", metric, better, worse, strength)  # type: ignore[arg-type]
+    o = Ordering("k", "claim", "sim", metric, better, worse, strength)
     return judge_ordering(o, SCORES, EPISODE, 400, np.random.default_rng(5))
 
 

@@ -76,7 +76,7 @@ def _small(**kw: object) -> NetConfig:
         n_tool=16,
     )
     base.update(kw)
-    return NetConfig(**base)  # type: ignore[arg-type]
+    return NetConfig(**base)
 
 
 def test_permuting_points_permutes_outputs() -> None:

@@ -112,7 +112,7 @@ def test_the_agent_replans_every_n_action_steps_and_is_deterministic() -> None:
                    v.markers[None], 0, v.table_z, v.half_gap)
     calls = []
     sample = policy.sample
-    policy.sample = lambda *a: calls.append(1) or sample(*a)  # type: ignore[method-assign]
+    policy.sample = lambda *a: calls.append(1) or sample(*a)
 
     def run() -> np.ndarray:
         agent = PolicyAgent(policy, var, lambda obs, priv: s, None, n_action=4, seed=5)

@@ -205,7 +205,7 @@ def test_warmup_ramps_the_lr_linearly_then_hands_over() -> None:
         seen.append(opt.param_groups[0]["lr"])
         original()
 
-    opt.step = spy  # type: ignore[method-assign]
+    opt.step = spy
     for _ in range(6):
         warm.step()
     assert seen == pytest.approx([0.025, 0.05, 0.075, 0.1, 0.1, 0.1])
@@ -223,11 +223,11 @@ def test_weight_average_is_the_mean_of_the_averaged_steps() -> None:
         seen.append({k: v.detach().clone() for k, v in model.named_parameters()})
         return out
 
-    torch.optim.AdamW.step = spy  # type: ignore[method-assign]
+    torch.optim.AdamW.step = spy
     try:
         train(model, _loader, LossConfig(), OptimConfig(lr=1e-3, average_from=1), epochs=2, seed=0)
     finally:
-        torch.optim.AdamW.step = original  # type: ignore[method-assign]
+        torch.optim.AdamW.step = original
     assert len(seen) == 4  # 8 samples, batch 4, 2 epochs
     for name, value in model.named_parameters():
         expected = torch.stack([s[name] for s in seen[1:]]).mean(0)

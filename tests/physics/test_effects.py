@@ -75,7 +75,7 @@ def test_builtin_names_and_describe() -> None:
     assert list(BUILTIN) == [
         "stiffening", "viscoelastic", "hysteresis", "partial-slip", "coupling",
         "dilation", "edge-clamp", "gain", "drift", "noise",
-    ]  # fmt: skip
+    ]
     assert {n for n, c in BUILTIN.items() if c.level == "camera"} == {"gain", "drift", "noise"}
     desc = describe()
     json.dumps(desc)

@@ -190,7 +190,7 @@ def test_degenerate_frames_are_invalid_with_a_reason() -> None:
     frames = solve_frames(
         np.stack([pts] * 3), np.stack([normals] * 3), np.stack([c, np.zeros_like(c), c]),
         np.stack([pose] * 3), np.stack([w, w, bad]),
-    )  # fmt: skip
+    )
     assert frames.valid.tolist() == [True, False, False]
     assert frames.status.tolist()[1:] == ["no_candidates", "invalid_input"]
     assert frames.forces[0, TRUE_IDX].any() and not frames.forces[1:].any()
@@ -230,7 +230,7 @@ def test_ecos_failure_falls_back_and_matches_ecos(monkeypatch: pytest.MonkeyPatc
     ("flag", "status"),
     [(10, "optimal_inaccurate"), (-1, "user_limit"), (1, "infeasible"), (12, "unbounded_inaccurate"),
      (-2, "solver_error"), (-3, "solver_error"), (-4, "solver_error"), (99, "solver_error")],
-)  # fmt: skip
+)
 def test_ecos_exit_flags_map_to_cvxpy_statuses(monkeypatch: pytest.MonkeyPatch, flag: int, status: str) -> None:
     pts, normals, c, f_true = table_frame()
     pose = hand_pose()

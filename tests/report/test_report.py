@@ -73,7 +73,7 @@ def test_torque_tolerates_unnormalized_float32_quaternions() -> None:
     np.testing.assert_allclose(
         M.torque_from_forces(pts, f, drifted[None].astype(np.float32)), M.torque_from_forces(pts, f, pose[None]),
         rtol=1e-6, atol=1e-8,
-    )  # fmt: skip
+    )
 
 
 def test_torque_rejects_mismatched_shapes() -> None:
@@ -262,7 +262,7 @@ def page() -> str:
             ("Diagnose", "<p>not yet</p>"))),
         H.Chapter("tables", "Tables", "All of it.", tuple(H.folded_markdown(
             "Intro.\n\n" + TABLES_MD.replace("# Sim test", "### Sim test").replace("## Real", "### Real"))), folded=True),
-    ]  # fmt: skip
+    ]
     return H.render_report("SCF <report>", FIRST, chapters)
 
 
@@ -355,7 +355,7 @@ def _results() -> dict:
         "worse": {"f1": _entry(0.4, 0.35, 0.45, -0.2, -0.25, -0.15, 0.0),
                   "force_mse": _entry(0.05, 0.04, 0.06, 0.03, 0.02, 0.04, 0.004)},
         "no-prob": {"f1": _entry(NAN, NAN, NAN), "force_mse": _entry(0.03, 0.02, 0.04, 0.01, -0.001, 0.02, 0.08)},
-    }  # fmt: skip
+    }
 
 
 def test_eval_table_values_differences_and_n_a() -> None:

@@ -44,20 +44,20 @@ def root(tiny_pipeline: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _ctx(root: Path) -> StageContext:
     stage = get_stage("fields")
     return StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=Path("params.yaml"),
-                        root=root, staging=None, streams=stage.rng_streams())  # type: ignore[arg-type]
+                        root=root, staging=None, streams=stage.rng_streams())
 
 
 def _open(root: Path, side: str) -> dict[str, np.ndarray]:
     art = open_artifact(root / f"artifacts/fields/{side}.zarr", SIM_FIELDS if side == "sim" else MEASURED_FIELDS)
-    return {k: art.numpy(k) for k in SIM_FIELDS.arrays} | {"attrs": art.attrs}  # type: ignore[dict-item]
+    return {k: art.numpy(k) for k in SIM_FIELDS.arrays} | {"attrs": art.attrs}
 
 
 def _assert_prediction(out: dict, pred: object, threshold: float) -> None:
-    assert np.array_equal(out["contact_prob"], pred.prob.astype(np.float32))  # type: ignore[attr-defined]
-    assert np.array_equal(out["force"], pred.force.astype(np.float32))  # type: ignore[attr-defined]
-    assert np.array_equal(out["contact"], pred.decision)  # type: ignore[attr-defined]
+    assert np.array_equal(out["contact_prob"], pred.prob.astype(np.float32))
+    assert np.array_equal(out["force"], pred.force.astype(np.float32))
+    assert np.array_equal(out["contact"], pred.decision)
     if threshold is not None:  # the calibrated decision is the probability at the model's threshold
-        assert np.array_equal(out["contact"], pred.prob >= threshold)  # type: ignore[attr-defined]
+        assert np.array_equal(out["contact"], pred.prob >= threshold)
 
 
 def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
