@@ -275,6 +275,7 @@ stages:
       - stages/common.py
       - stages/measure.py
       - stages/recording.py
+      - stages/worlds.py
       - worlds
     params:
       - seed
@@ -943,6 +944,7 @@ stages:
       - stages/measure.py
       - stages/recording.py
       - stages/tools_codec.py
+      - stages/worlds.py
       - worlds
       - artifacts/tools.zarr
     params:
@@ -1148,6 +1150,7 @@ stages:
       - stages/rollout.py
       - stages/tools_codec.py
       - stages/train_policy.py
+      - stages/worlds.py
       - worlds
       - artifacts/tools.zarr
       - artifacts/real/calibration.json

@@ -34,7 +34,7 @@ def check_semantics(p: Params, params: Path) -> None:
     except EffectError as exc:
         raise UserError(f"{params}: {exc}") from None
     if p.measure.source == "world":
-        from stages.measure import load_world
+        from stages.worlds import load_world
 
         load_world(p.measure.world, Path.cwd())
     elif not Path(p.measure.path).is_dir():

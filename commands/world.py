@@ -24,7 +24,7 @@ def world_export_cmd(
     """Write a world's recording in the import format (measured.zarr + calibration.zarr, no oracle)."""
     from pipeline.params import load_params
     from schemas.params import Params
-    from stages.measure import load_world, measure_world
+    from stages.worlds import load_world, measure_world
     from stages.recording import export_recording
 
     if (world is None) == (config is None):

@@ -51,8 +51,8 @@ class ContactReader:
         return {"offsets": off - lo, **{k: r.read(lo, hi) for k, r in self.rows.items()}}
 
 
-def simulate(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
-    """One episode on a worker; an unstable one is a clear error naming it, not a traceback."""
+def simulate_item(item: tuple[ToolGeometry, EpisodeSpec], cfg: SceneConfig) -> EpisodeRecord:
+    """One (tool, spec) item simulated on a worker; an unstable episode is a clear error naming it, not a traceback."""
     tool, spec = item
     try:
         return simulate_episode(tool, spec, cfg)

@@ -1,51 +1,23 @@
 """Stage `measure`: real measurements from a recording directory (`import`) or a synthetic world.
 
 Both sources end in the same writer calls, so `scf world export` + `source: import` reproduces
-`source: world` array for array. The world itself is physics/world.py; the import format stages/recording.py.
+`source: world` array for array. The world itself is physics/world.py, loaded and run by stages/worlds.py;
+the import format stages/recording.py.
 """
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 
 import numpy as np
 
-from physics.world import Recording, Runner, WorldError, build_world
 from pipeline.context import StageContext
-from pipeline.errors import ParamsError, warn
-from pipeline.params import read_yaml, validate_document
-from pipeline.runtime import item_rng, map_items
-from schemas.world import WorldConfig
-from stages.common import scene_config, simulate
+from pipeline.errors import warn
 from stages.recording import check_recording, drop_empty_episodes, read_recording, write_group
+from stages.worlds import load_world, measure_world
 from schemas.params import MeasureParams
 
 ORACLE_KEYS = ("prob", "force", "wrench", "tool_part")
-
-
-# ---------------------------------------------------------------------------------------- worlds
-def load_world(name_or_path: str, root: Path) -> WorldConfig:
-    """A world by name (worlds/NAME.yaml) or by path, validated; errors name the file and the key."""
-    path = Path(name_or_path)
-    if path.suffix not in {".yaml", ".yml"}:
-        path = root / "worlds" / f"{name_or_path}.yaml"
-    elif not path.is_absolute():
-        path = root / path
-    if not path.is_file():
-        known = sorted(p.stem for p in (root / "worlds").glob("*.yaml"))
-        raise ParamsError(f"measure.world: expected a world name ({', '.join(known)}) or a YAML path, found {name_or_path!r}")
-    return validate_document(read_yaml(path), WorldConfig, str(path))
-
-
-def measure_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Recording:
-    """`physics.world.build_world` run by the engine: items mapped on dask, every random stream drawn from the
-    world's own seed, the stage's simulator (it names an unstable episode)."""
-    run = Runner(map=map_items, rng=functools.partial(item_rng, world.seed), simulate=simulate)
-    try:
-        return build_world(world, scene_config(world.scene), label_prob, label_force, run)
-    except WorldError as exc:
-        raise ParamsError(str(exc)) from None
 
 
 def run(ctx: StageContext) -> None:

@@ -13,7 +13,7 @@ from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
-from stages.common import scene_config, simulate
+from stages.common import scene_config, simulate_item
 from stages.tools_codec import tool_geometry
 
 
@@ -69,5 +69,5 @@ def run(ctx: StageContext) -> None:
     tools = [tool_geometry(art, i) for i in range(len(art.numpy("category")))]
     plan = plan_episodes(ctx, tools, cfg)
     items = ((tools[i], spec) for i, spec in plan)
-    records = iter_items(simulate, items, label="simulate", total=len(plan), cfg=cfg)
+    records = iter_items(simulate_item, items, label="simulate", total=len(plan), cfg=cfg)
     write_dynamics(ctx, "dynamics", plan, records, cfg.record_hz)

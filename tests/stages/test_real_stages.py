@@ -15,7 +15,7 @@ from pipeline.store import open_artifact
 from schemas.measurement import MEASURED
 from schemas.oracle import ORACLE
 from schemas.real import REAL_LABELS, STATUS_NAMES
-from stages.measure import load_world
+from stages.worlds import load_world
 from tests.conftest import REPO
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import shutil
 from pathlib import Path
@@ -13,15 +12,13 @@ import zarr
 from typer.testing import CliRunner
 
 from commands.cli import app
-from physics.world import Runner, _world_tools
+from physics.world import _world_tools
 from pipeline.context import run_stage
-from pipeline.runtime import item_rng, map_items
 from pipeline.store import open_artifact
 from schemas.oracle import ORACLE
 from schemas.semantic import PARTS
 from schemas.tools import TOOLS
-from stages.common import simulate
-from stages.measure import load_world
+from stages.worlds import load_world, world_runner
 from tests.conftest import REPO, write_params
 
 runner = CliRunner()
@@ -137,8 +134,7 @@ def test_a_file_source_without_a_path_is_a_params_error(root: Path) -> None:
 
 def test_the_oracle_parts_of_the_measured_tools_are_the_generators(upstream: Path) -> None:
     world = load_world("tiny", REPO)
-    run = Runner(map=map_items, rng=functools.partial(item_rng, world.seed), simulate=simulate)
-    tools = _world_tools(world, run)
+    tools = _world_tools(world, world_runner(world))
     oracle = open_artifact(upstream / "artifacts/real/oracle.zarr", ORACLE)
     got = oracle.numpy("tool_part")
     np.testing.assert_array_equal(got, np.stack([t.part for t in tools]))
