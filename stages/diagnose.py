@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,15 +15,17 @@ from physics.sensor import LOAD_FIELDS, SensorState
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
+from pipeline.store import Artifact
 from report.diagnose_figures import grid_figure, quiver_figure, steps_figure, where_figure
 from report.html import standalone_html
 from schemas.base import config_from
+from schemas.params import DiagnoseParams, Params, ReplayParams
 from stages.sensor_setup import replay_filters, sensor_effects
 
 
-def episodes(ctx: StageContext) -> list[Episode]:
-    """Every measured episode beside the model's sensor state for it (replay.zarr)."""
-    m, r = ctx.read("measured"), ctx.read("replay")
+def episodes(m: Artifact, r: Artifact, rngs: list[np.random.Generator]) -> list[Episode]:
+    """Every measured episode (measured.zarr `m`) beside the model's sensor state for it (replay.zarr `r`),
+    episode e's sensor drawing from rngs[e]."""
     if r.numpy("phase").shape[0] != m.numpy("t").shape[0]:
         raise UserError("artifacts/real/replay.zarr does not match artifacts/real/measured.zarr (frame counts differ); "
                         "rerun `scf run stage replay`")
@@ -37,48 +40,44 @@ def episodes(ctx: StageContext) -> list[Episode]:
     for e in range(len(offsets) - 1):
         frames = slice(int(offsets[e]), int(offsets[e + 1]))
         state = SensorState.of_episode(t[frames] - t[frames][0], t[frames], {k: a[frames] for k, a in arrays.items()},
-                                       PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), ctx.rng(e))
+                                       PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), rngs[e])
         out.append(Episode(state, markers[frames], category=str(cats[int(tool_cat[ep_tool[e]])]), name=f"episode {e}"))
     return out
 
 
-def rest_check(ctx: StageContext) -> dict[str, Any]:
-    """The measured rest fields (at the calibration's scale, as the contact model reads them) against the
+def rest_check(m: Artifact, dyn: Artifact, tactile: Artifact, scale: float, params: Params) -> dict[str, Any]:
+    """The measured rest fields (at the calibration's `scale`, as the contact model reads them) against the
     simulator's (physics.diagnose.rest); the remedy is marked applied when the model already reads fields
-    relative to the rest."""
-    n = ctx.params.replay.rest_frames
-    m, dyn = ctx.read("measured"), ctx.read("dynamics")
-    scale = float(ctx.read_json("calibration")["scale"])
-    sim = rest_statistics(ctx.read("tactile").reader("markers").read, dyn.numpy("frame_offsets"), n)
+    relative to the rest (its dotted keys looked up in `params`)."""
+    n = params.replay.rest_frames
+    sim = rest_statistics(tactile.reader("markers").read, dyn.numpy("frame_offsets"), n)
     measured = rest_statistics(m.reader("markers").read, m.numpy("frame_offsets"), n) * scale
     out = compare_rest(sim, measured)
     out["applied"] = bool(out["remedy"]) and all(
-        _param(ctx, k) == v for k, v in out["remedy"].items())
+        _param(params, k) == v for k, v in out["remedy"].items())
     return out
 
 
-def drift_check(ctx: StageContext) -> dict[str, Any]:
+def drift_check(r: Artifact, m: Artifact, p: ReplayParams) -> dict[str, Any]:
     """The recorded pose's in-hand drift replay fitted (replay.in_hand_drift), as the pose error it leaves
     and the geometric randomisation of the same size for sim training (physics.diagnose.geometry)."""
-    r, m = ctx.read("replay"), ctx.read("measured")
-    if not ctx.params.replay.in_hand_drift or "drift_rate" not in r.group:
+    if not p.in_hand_drift or "drift_rate" not in r.group:
         return {"fitted": False, "remedy": {}}
-    return drift_findings(m.numpy("t"), m.numpy("frame_offsets"), r.numpy("drift_rate"), ctx.params.replay.rest_frames)
+    return drift_findings(m.numpy("t"), m.numpy("frame_offsets"), r.numpy("drift_rate"), p.rest_frames)
 
 
-def geometry_check(ctx: StageContext) -> dict[str, Any]:
+def geometry_check(m: Artifact, dyn: Artifact, tools: Artifact, r: Artifact) -> dict[str, Any]:
     """The recorded tool geometry against the simulator's: contact gaps and one-sided scans (physics.diagnose.geometry)."""
-    m, dyn, tools = ctx.read("measured"), ctx.read("dynamics"), ctx.read("tools")
     sim_table = dyn.numpy("table_z")[dyn.numpy("episode")]
     sim = contact_gaps(tools.numpy("points").astype(float), dyn.numpy("tool"), dyn.numpy("tool_pose"), sim_table,
                        dyn.numpy("phase"), dyn.numpy("frame_offsets"))
     measured = contact_gaps(m.numpy("tool_points").astype(float), m.numpy("tool"), m.numpy("tool_pose"),
-                            m.numpy("table_z"), ctx.read("replay").numpy("phase"), m.numpy("frame_offsets"))
+                            m.numpy("table_z"), r.numpy("phase"), m.numpy("frame_offsets"))
     return compare_geometry(sim, measured, tools.numpy("normals").astype(float), m.numpy("tool_normals").astype(float))
 
 
-def _param(ctx: StageContext, dotted: str) -> Any:
-    node: Any = ctx.params
+def _param(params: Params, dotted: str) -> Any:
+    node: Any = params
     for part in dotted.split("."):
         node = getattr(node, part)
     return node
@@ -100,7 +99,8 @@ def metrics(summary: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def write_plots(ctx: StageContext, d: Diagnosis, worst: int) -> None:
+def write_plots(out: Path, d: Diagnosis, worst: int) -> None:
+    """The diagnosis's figures (where, grid, steps, the `worst` episodes' quivers) as HTML and JSON into `out`."""
     s = d.summary
     floor = s["heldout_rmse"]["noise_floor"]
     figures = {"where": where_figure(s["where"], floor), "grid": grid_figure(s["grid"]),
@@ -111,18 +111,20 @@ def write_plots(ctx: StageContext, d: Diagnosis, worst: int) -> None:
         name = s["episodes"][i]["name"]
         figures[f"quiver-{i}"] = quiver_figure(d.measured[i][k], d.replayed[i][k],
                                                f"{name} ({s['episodes'][i]['category']}), frame {k}: worst residual")
-    out = ctx.output_dir("diagnose_plots")
     for name, fig in figures.items():
         (out / f"{name}.html").write_text(standalone_html(fig, name))
         (out / f"{name}.json").write_text(fig.to_json())
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.params.diagnose
-    registry, current = sensor_effects(ctx)
+    p = ctx.section_as(DiagnoseParams)
+    registry, current = sensor_effects(ctx.params.sensor, ctx.params_path)
     cfg = config_from(DiagnoseConfig, p, seed=ctx.seed)
+    m, r, dyn = ctx.read("measured"), ctx.read("replay"), ctx.read("dynamics")
+    rngs = [ctx.rng(e) for e in range(len(m.numpy("frame_offsets")) - 1)]  # episode e's sensor stream
     try:
-        d = diagnose_run(episodes(ctx), current, registry, replay_filters(ctx), cfg, mapper=map_items)
+        d = diagnose_run(episodes(m, r, rngs), current, registry, replay_filters(ctx.params.sensor, ctx.params.replay),
+                         cfg, mapper=map_items)
     except ValueError as exc:
         raise UserError(f"diagnose: {exc}") from None
     summary = d.summary
@@ -130,13 +132,13 @@ def run(ctx: StageContext) -> None:
     accepted = sorted((c for c in summary["candidates"] if c["verdict"] == "accepted"),
                       key=lambda c: summary["order"].index(c["name"]))  # the diagnosed chain's order
     summary["suggested_effects"] = summary["model"] + [{"name": c["name"], "params": c["params"]} for c in accepted]
-    summary["rest"] = rest_check(ctx)
-    summary["in_hand_drift"] = drift_check(ctx)
-    summary["geometry"] = geometry_check(ctx)
+    summary["rest"] = rest_check(m, dyn, ctx.read("tactile"), float(ctx.read_json("calibration")["scale"]), ctx.params)
+    summary["in_hand_drift"] = drift_check(r, m, ctx.params.replay)
+    summary["geometry"] = geometry_check(m, dyn, ctx.read("tools"), r)
     ctx.write_json("diagnose", summary)
     ctx.write_json("diagnose_metrics", metrics(summary))
     floor = summary["heldout_rmse"]["noise_floor"]
     ctx.write_json("diagnose_steps", {"steps": [{"step": s["step"], "heldout_rmse": s["heldout_rmse"],
                                                  "noise_floor": floor, "added": s["added"] or "model"}
                                                 for s in summary["steps"]]})
-    write_plots(ctx, d, p.worst)
+    write_plots(ctx.output_dir("diagnose_plots"), d, p.worst)

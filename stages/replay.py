@@ -13,29 +13,30 @@ from pipeline.context import StageContext
 from pipeline.errors import warn
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
+from schemas.params import ReplayParams, SceneParams
 from stages.common import episode_slices
 from stages.sensor_setup import replay_filters, resolve_effects
 
 
-def model_pad(ctx: StageContext, half_gap: float) -> PadModel:
+def model_pad(scene: SceneParams, half_gap: float) -> PadModel:
     """The model's own pads: the middle of its scene's ranges (the simulator draws around it)."""
-    r = ctx.params.scene.ranges
+    r = scene.ranges
     mid = lambda lo_hi: float(np.mean(lo_hi))  # noqa: E731
     return PadModel.from_overall(mid(r.pad_stiffness), mid(r.pad_damping), mid(r.normal_ratio), mid(r.preload), half_gap)
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.params.replay
+    p = ctx.section_as(ReplayParams)
     m = ctx.read("measured")
-    effects = resolve_effects(ctx)
-    filters = replay_filters(ctx)
+    effects = resolve_effects(ctx.params.sensor, ctx.params_path)
+    filters = replay_filters(ctx.params.sensor, p)
     markers = m.numpy("markers")
     signal = contact_signal(markers, m.numpy("episode"))
     ids, thresholds = noise_thresholds(signal, m.numpy("episode"), p.noise_frames, p.noise_k)
     threshold = dict(zip(ids.tolist(), thresholds.tolist(), strict=True))  # by episode id: empty ones have none
     states, deltas, pads, empty, slices, phases = [], [], [], [], [], []
     for e, frames in episode_slices(m):
-        pad = model_pad(ctx, float(m.numpy("grasp_half_gap")[e]))
+        pad = model_pad(ctx.params.scene, float(m.numpy("grasp_half_gap")[e]))
         pads.append(pad)
         if frames.stop == frames.start:  # legal in a recording, nothing to replay: its pads still line up by episode
             empty.append(e)

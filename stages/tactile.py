@@ -18,7 +18,7 @@ from schemas.params import SensorParams
 
 def run(ctx: StageContext) -> None:
     s = ctx.section_as(SensorParams)
-    effects = resolve_effects(ctx)
+    effects = resolve_effects(s, ctx.params_path)
     filters = config_from(FilterConfig, s.filters)
     dyn = ctx.read("dynamics")
     pads, off = dyn.numpy("pad"), dyn.numpy("frame_offsets")
