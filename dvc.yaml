@@ -38,6 +38,7 @@ stages:
       - physics/__init__.py
       - physics/coupling.py
       - physics/environment.py
+      - physics/episode_plan.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py

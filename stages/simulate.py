@@ -6,34 +6,23 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from physics.environment import VECTOR_FIELDS, draw_environment
-from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
+from physics.environment import VECTOR_FIELDS
+from physics.episode_plan import plan_episodes
+from physics.scene import EpisodeRecord, EpisodeSpec
 from physics.session import session_clock
-from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
+from pipeline.store import ArtifactWriter
 from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
+from schemas.params import SceneParams
 from stages.common import scene_config, simulate_item
 from stages.tools_codec import tool_geometry
 
 
-def plan_episodes(ctx: StageContext, tools: list[ToolGeometry], cfg: SceneConfig) -> list[tuple[int, EpisodeSpec]]:
-    """(tool index, spec) of every episode; episode e draws everything from its own generator."""
-    per_tool = ctx.params.episodes.per_tool
-    plan = []
-    for i, tool in enumerate(tools):
-        for k in range(per_tool):
-            rng = ctx.rng(i * per_tool + k)
-            env = draw_environment(tool.category, ctx.params.episodes.table_heights, rng)
-            plan.append((i, draw_episode(tool.category, tool, env, rng, cfg)))
-    return plan
-
-
-def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpec]], records: Iterable[EpisodeRecord],
+def write_dynamics(w: ArtifactWriter, plan: list[tuple[int, EpisodeSpec]], records: Iterable[EpisodeRecord],
                    record_hz: float) -> None:
     """Episode records, in plan order, into the dynamics schema as they arrive: each episode's rows are appended
     and dropped, so memory holds a chunk per array, not the run (same bytes as concatenating them all)."""
-    w = ctx.writer(key)
     # lengths are only known once simulated (contacts), so rows are spooled and laid out at the end
     frame = {n: w.appender(n) for n in (*EpisodeRecord.FRAME_FIELDS, "session_time", "episode", "tool")}
     contact = {n: w.appender(n) for n in EpisodeRecord.CONTACT_FIELDS}
@@ -64,10 +53,12 @@ def write_dynamics(ctx: StageContext, key: str, plan: list[tuple[int, EpisodeSpe
 
 
 def run(ctx: StageContext) -> None:
-    cfg = scene_config(ctx.params.scene)
+    cfg = scene_config(ctx.section_as(SceneParams))
+    episodes = ctx.params.episodes
     art = ctx.read("tools")
     tools = [tool_geometry(art, i) for i in range(len(art.numpy("category")))]
-    plan = plan_episodes(ctx, tools, cfg)
+    rngs = [ctx.rng(e) for e in range(len(tools) * episodes.per_tool)]  # episode e's own stream
+    plan = plan_episodes(tools, cfg, episodes.table_heights, episodes.per_tool, rngs)
     items = ((tools[i], spec) for i, spec in plan)
     records = iter_items(simulate_item, items, label="simulate", total=len(plan), cfg=cfg)
-    write_dynamics(ctx, "dynamics", plan, records, cfg.record_hz)
+    write_dynamics(ctx.writer("dynamics"), plan, records, cfg.record_hz)
