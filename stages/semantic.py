@@ -15,8 +15,10 @@ from learning.splits import held_out_groups
 from learning.train import save_checkpoint, torch_threads
 from pipeline.context import StageContext
 from pipeline.errors import UserError
+from pipeline.store import Artifact
 from schemas.base import config_from
 from schemas.params import SemanticParams
+from schemas.params.semantic import FeaturesParams
 
 #: the stage's random streams (ctx.rng(name, i)): the held-out tools, the training draws
 RNG_STREAMS = {"split": 0, "train": 1}
@@ -68,9 +70,10 @@ def load_given_features(path: Path, shapes: dict[str, tuple[int, int]]) -> dict[
     return out
 
 
-def _clouds(ctx: StageContext) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
-    """The sim and the measured tool clouds, each with the user's features when the source is a file."""
-    tools, measured = ctx.read("tools"), ctx.read("measured")
+def _clouds(tools: Artifact, measured: Artifact, f: FeaturesParams,
+            root: Path) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
+    """The sim and the measured tool clouds, each with the user's features when the source is a file (a relative
+    path is under `root`)."""
     if list(measured.attrs["category_names"]) != list(tools.attrs["category_names"]):
         raise UserError(f"semantic: measured.attrs.category_names: expected the tools' {tools.attrs['category_names']}, "
                         f"found {measured.attrs['category_names']}")
@@ -81,19 +84,17 @@ def _clouds(ctx: StageContext) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
     if real.points.shape[1] < MIN_POINTS:
         raise UserError(f"semantic: measured.tool_points: expected at least {MIN_POINTS} points per tool, "
                         f"found {real.points.shape[1]}")
-    f = ctx.section_as(SemanticParams).features
     if f.source != "file":
         return sim, real, BUILT_IN[f.source]
-    path = Path(f.path) if Path(f.path).is_absolute() else ctx.root / f.path
+    path = Path(f.path) if Path(f.path).is_absolute() else root / f.path
     given = load_given_features(path, {"sim": sim.points.shape[:2], "measured": real.points.shape[:2]})
     sim = ToolClouds(sim.points, sim.normals, sim.category, sim.part, given["sim"])
     real = ToolClouds(real.points, real.normals, real.category, None, given["measured"])
     return sim, real, GivenFeatures(channels=given["sim"].shape[2])
 
 
-def _measured_truth(ctx: StageContext, real: ToolClouds) -> np.ndarray | None:
+def _measured_truth(oracle: Artifact, real: ToolClouds) -> np.ndarray | None:
     """The measured tools' true parts from the world's oracle; None when the oracle has none (an import)."""
-    oracle = ctx.read("oracle")
     if not oracle.attrs.get("available"):
         return None
     part = oracle.numpy("tool_part").astype(np.int64)
@@ -104,29 +105,19 @@ def _measured_truth(ctx: StageContext, real: ToolClouds) -> np.ndarray | None:
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section_as(SemanticParams).threads):
-        _run(ctx)
-
-
-def _run(ctx: StageContext) -> None:
     p = ctx.section_as(SemanticParams)
     tools = ctx.read("tools")
     part_names, category_names = list(tools.attrs["part_names"]), list(tools.attrs["category_names"])
     allowed = category_mask(category_names, part_names, tools.attrs["category_parts"])
-    sim, real, source = _clouds(ctx)
-    truth = _measured_truth(ctx, real)
-    n_tools = len(sim.category)
-    held = np.zeros(n_tools, bool)
-    held[held_out_groups(np.arange(n_tools), p.held_out, ctx.rng("split"), strata=sim.category, at_least_one=True)] = True
-    train = np.flatnonzero(~held)
-    if len(train) == 0:
-        raise UserError(f"semantic.held_out: expected a fraction that leaves training tools, found {p.held_out} "
-                        f"holding out all {n_tools}")
-    model, losses = train_segmentation(sim, train, allowed, source, config_from(SegConfig, p), config_from(ScanAugment, p),
-                                       ctx.rng("train"), ctx.seed)
-    save_checkpoint(model, ctx.output_file("semantic_model"))
-    sim_prob = predict_parts(model, sim, allowed, source)
-    real_prob = predict_parts(model, real, allowed, source)
+    sim, real, source = _clouds(tools, ctx.read("measured"), p.features, ctx.root)
+    truth = _measured_truth(ctx.read("oracle"), real)
+    held = _held_out(sim, p.held_out, ctx.rng("split"))
+    with torch_threads(p.threads):
+        model, losses = train_segmentation(sim, np.flatnonzero(~held), allowed, source, config_from(SegConfig, p),
+                                           config_from(ScanAugment, p), ctx.rng("train"), ctx.seed)
+        save_checkpoint(model, ctx.output_file("semantic_model"))
+        sim_prob = predict_parts(model, sim, allowed, source)
+        real_prob = predict_parts(model, real, allowed, source)
 
     w = ctx.writer("semantic_parts")
     w.write("sim_prob", sim_prob)
@@ -136,6 +127,17 @@ def _run(ctx: StageContext) -> None:
                 features={"source": source.name, "channels": source.channels, "path": p.features.path})
     ctx.write_json("semantic_metrics", _metrics(sim, sim_prob, held, real, real_prob, truth, allowed,
                                                 category_names, part_names, losses))
+
+
+def _held_out(sim: ToolClouds, share: float, rng: np.random.Generator) -> np.ndarray:
+    """Which sim tools are held out (`share` of each category, at least one); some must be left to train on."""
+    n_tools = len(sim.category)
+    held = np.zeros(n_tools, bool)
+    held[held_out_groups(np.arange(n_tools), share, rng, strata=sim.category, at_least_one=True)] = True
+    if not (~held).any():
+        raise UserError(f"semantic.held_out: expected a fraction that leaves training tools, found {share} "
+                        f"holding out all {n_tools}")
+    return held
 
 
 def _metrics(sim: ToolClouds, sim_prob: np.ndarray, held: np.ndarray, real: ToolClouds, real_prob: np.ndarray,
