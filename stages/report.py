@@ -27,6 +27,7 @@ from report.headline import first_screen
 from report.html import Chapter, folded_markdown, markdown_to_html, render_report, report_figure
 from report.loop import LOOP, load_loop, markdown, step_table
 from report.tables import crayon_side_table, semantic_table
+from schemas.params import TrainParams
 
 
 def _um(x: float) -> str:
@@ -145,38 +146,37 @@ def _caption(prob: np.ndarray, force: np.ndarray, truth: np.ndarray | None) -> s
     return f"{f1}{int(np.sum(prob >= 0.5))} points at c ≥ 0.5 · |Σf| {np.linalg.norm(force.sum(0)):.2f} N"
 
 
-def scraper_frame(ctx: StageContext) -> tuple[str, int, int] | None:
-    """(SVG, episode, frame) of the evaluate stage's real scraper view frame (its held-out frame with the most true
-    contact) predicted by aligned and by sim-only beside the truth; None without scored real scraper frames."""
-    ev = ctx.read("eval_frames")
+def scraper_rows(ev: Artifact) -> np.ndarray:
+    """The measured frames the evaluate stage scored on its real scraper split (eval_frames.zarr `ev`)."""
     split, variant, frames = ev.numpy("split"), ev.numpy("variant"), ev.numpy("frame")
-    rows = frames[(split == list(ev.attrs["split_names"]).index("real_scraper"))
-                  & (variant == list(ev.attrs["variant_names"]).index("aligned"))]
-    if not len(rows):
-        return None
-    oracle = ctx.read("oracle")
-    truth = oracle if oracle.attrs.get("available") else ctx.read("real_labels")
+    return frames[(split == list(ev.attrs["split_names"]).index("real_scraper"))
+                    & (variant == list(ev.attrs["variant_names"]).index("aligned"))]
+
+
+def scraper_frame(rows: np.ndarray, truth: Artifact, truth_name: str, m: Artifact, scale: float,
+                  models: dict[str, Path], t: TrainParams,
+                  rngs: dict[str, np.random.Generator]) -> tuple[str, int, int]:
+    """(SVG, episode, frame) of the evaluate stage's real scraper view frame (of its scored `rows`, the one with the
+    most true contact) predicted by FRAME_VARIANTS (`models`, each drawing its environment points from its
+    `rngs` entry) beside the `truth` (labels of the measured frames, `truth_name` on its panel)."""
     t_prob = truth.array("prob").get_orthogonal_selection((rows,))
     k = int(np.argmax(t_prob.sum(1)))  # evaluate's choice for its view (report/figures.contact_view)
     frame, t_prob = int(rows[k]), np.asarray(t_prob[k], dtype=np.float64)
     t_force = np.asarray(truth.array("force").get_orthogonal_selection(([frame],))[0], dtype=np.float64)
-    m = ctx.read("measured")
     measured = {key: m.numpy(key) for key in MEASURED_KEYS}
-    scale = float(ctx.read_json("calibration")["scale"])
     inputs = list(recording_inputs(measured, scale, [frame]))
-    t = ctx.params.train
     preds = {}
     with torch_threads(1):
         for v in FRAME_VARIANTS:
             try:
-                model = load_model(ctx.read_variant_dir("model", v))
+                model = load_model(models[v])
             except PredictError as exc:
                 raise UserError(f"report: models/{v}: {exc}") from None
-            got = predict(model, inputs, ctx.rng("frame"), env_points=t.env_points, env_radius=t.env_radius, batch=1)
+            got = predict(model, inputs, rngs[v], env_points=t.env_points, env_radius=t.env_radius, batch=1)
             preds[v] = (got.prob[0].astype(np.float64), got.force[0].astype(np.float64))
     points = inputs[0].tool_points
     sides = [*((v, *preds[v]) for v in FRAME_VARIANTS),
-             ("truth (oracle)" if truth is oracle else "pseudo-GT", t_prob, t_force)]
+             (truth_name, t_prob, t_force)]
     arrows = force_arrows(points, [f for _, _, f in sides])
     panels = [Panel(name, c, a, _caption(c, f, None if name == sides[-1][0] else t_prob))
               for (name, c, f), a in zip(sides, arrows, strict=True)]
@@ -245,7 +245,15 @@ def run(ctx: StageContext) -> None:
     except ValueError as exc:
         raise UserError(str(exc)) from None
     loop_rows = step_table(loop_steps) if loop_steps else []
-    frame = scraper_frame(ctx)
+    frame = None
+    if len(rows := scraper_rows(ctx.read("eval_frames"))):
+        oracle = ctx.read("oracle")
+        truth, truth_name = (oracle, "truth (oracle)") if oracle.attrs.get("available") else \
+            (ctx.read("real_labels"), "pseudo-GT")
+        models = {v: ctx.read_variant_dir("model", v) for v in FRAME_VARIANTS}
+        rngs = {v: ctx.rng("frame") for v in FRAME_VARIANTS}  # the same environment points for each model
+        frame = scraper_frame(rows, truth, truth_name, ctx.read("measured"), float(cal["scale"]), models,
+                              ctx.section_as(TrainParams), rngs)
     frame_html = _frame_block(*frame) if frame else "<p>No real scraper frame was scored.</p>"
     answer = first_screen(metrics, VARIANTS, diagnosis, frame_html, loop_rows)
 
