@@ -26,13 +26,9 @@ def params_check_cmd(params: Annotated[Path, typer.Argument(help="params file")]
 
 def check_semantics(p: Params, params: Path) -> None:
     """The checks stages make at start-up beyond the params models (the same functions they call)."""
-    from physics.effects import EffectError, load_plugins, resolve
+    from stages.sensor_setup import sensor_effects
 
-    try:
-        registry = load_plugins(p.sensor.plugins)
-        resolve([e.model_dump() for e in p.sensor.effects], registry)
-    except EffectError as exc:
-        raise UserError(f"{params}: {exc}") from None
+    sensor_effects(p.sensor, params)
     if p.measure.source == "world":
         from stages.worlds import load_world
 
