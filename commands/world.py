@@ -31,5 +31,5 @@ def world_export_cmd(
         raise UserError("world export: expected exactly one of --world NAME or --config FILE")
     p = load_params(params) if params.is_file() else Params()
     cfg = load_world(world if world is not None else str(config), Path.cwd())
-    for path in export_recording(measure_world(cfg, p.label_prob.model_dump(), p.label_force.model_dump()), out_dir):
+    for path in export_recording(measure_world(cfg, p.label_prob, p.label_force), out_dir):
         out.print(f"[green]wrote[/] {path}")

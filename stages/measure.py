@@ -26,7 +26,7 @@ def run(ctx: StageContext) -> None:
         rec = read_recording(Path(p.path) if Path(p.path).is_absolute() else ctx.root / p.path)
     else:
         world = load_world(p.world, ctx.root)
-        rec = measure_world(world, ctx.params.label_prob.model_dump(), ctx.params.label_force.model_dump())
+        rec = measure_world(world, ctx.params.label_prob, ctx.params.label_force)
     check_recording(rec)
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
     if empty:  # legal (a trial the rig aborted): dropped here, once, so no later stage meets one; said so

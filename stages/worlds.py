@@ -10,6 +10,7 @@ from physics.world import Recording, Runner, WorldError, build_world
 from pipeline.errors import ParamsError
 from pipeline.params import read_yaml, validate_document
 from pipeline.runtime import item_rng, map_items
+from schemas.params import LabelForceParams, LabelProbParams
 from schemas.world import WorldConfig
 from stages.common import scene_config, simulate_item
 
@@ -33,9 +34,10 @@ def world_runner(world: WorldConfig) -> Runner:
     return Runner(map=map_items, rng=functools.partial(item_rng, world.seed), simulate=simulate_item)
 
 
-def measure_world(world: WorldConfig, label_prob: dict, label_force: dict) -> Recording:
-    """`physics.world.build_world` run by the engine (`world_runner`)."""
+def measure_world(world: WorldConfig, label_prob: LabelProbParams, label_force: LabelForceParams) -> Recording:
+    """`physics.world.build_world` run by the engine (`world_runner`), its oracle labelled as the sim labels are."""
     try:
-        return build_world(world, scene_config(world.scene), label_prob, label_force, world_runner(world))
+        return build_world(world, scene_config(world.scene), label_prob.model_dump(), label_force.model_dump(),
+                           world_runner(world))
     except WorldError as exc:
         raise ParamsError(str(exc)) from None

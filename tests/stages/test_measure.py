@@ -34,7 +34,7 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from schemas.params import Params
 
     p = Params()
-    rec = measure_world(world, p.label_prob.model_dump(), p.label_force.model_dump())
+    rec = measure_world(world, p.label_prob, p.label_force)
     out = tmp_path_factory.mktemp("export") / "rec"
     export_recording(rec, out)
     return out
@@ -241,8 +241,8 @@ def test_rig_errors_change_what_is_observed_never_the_physics() -> None:
     tiny = tiny.model_copy(update={"observation": tiny.observation.model_copy(update={"tool_point_noise": 0.0})})
     world = tiny.model_copy(update={"rig": load_world("paper-gap", REPO).rig})
     p = Params()
-    clean = measure_world(tiny, p.label_prob.model_dump(), p.label_force.model_dump())
-    rec = measure_world(world, p.label_prob.model_dump(), p.label_force.model_dump())
+    clean = measure_world(tiny, p.label_prob, p.label_force)
+    rec = measure_world(world, p.label_prob, p.label_force)
     np.testing.assert_array_equal(rec.oracle["wrench"], clean.oracle["wrench"])
     np.testing.assert_array_equal(rec.measured["hand_pose"], clean.measured["hand_pose"])
     # the recorded pose is off by a rigid error of the configured size (rotation std 0.009 rad per axis)
