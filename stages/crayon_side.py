@@ -85,11 +85,11 @@ class SemanticField:
         return predict_parts(self.model, clouds, self.allowed, self.source)[..., CRAYON_PARTS]
 
 
-def _scans(ranges: dict[str, tuple[float, float]], n_crayons: int, per_crayon: int, generator: ToolsParams,
+def _scans(ranges: dict[str, tuple[float, float]], n_crayons: int, per_crayon: int, tool_params: ToolsParams,
            cfg: ScanConfig, rngs: tuple[np.random.Generator, np.random.Generator]
            ) -> tuple[Scans, list[dict[str, float]]]:
     """`per_crayon` scans of each of `n_crayons` new crayons (drawn from rngs[0], scanned with rngs[1]); their dims."""
-    tools = crayons(ranges, n_crayons, generator, rngs[0])
+    tools = crayons(ranges, n_crayons, tool_params, rngs[0])
     which = np.repeat(np.arange(n_crayons), per_crayon)
     return scan(tools, which, cfg, rngs[1]), [t.dims for t in tools]
 
@@ -114,12 +114,12 @@ def _split_metrics(correct: dict[str, np.ndarray], rule: np.ndarray) -> dict[str
             "field_rule": _score(rule)}  # the semantic field read directly: tip mass low -> handle high
 
 
-def _experiment(p: CrayonSideParams, generator: ToolsParams, ranges: dict[str, dict[str, tuple[float, float]]],
+def _experiment(p: CrayonSideParams, tool_params: ToolsParams, ranges: dict[str, dict[str, tuple[float, float]]],
                 field: SemanticField, rngs: dict[str, tuple[np.random.Generator, np.random.Generator]],
                 policy_rngs: dict[str, np.random.Generator], seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
     """Both policies trained on the training crayons' scans and scored on every split: (metrics, trials)."""
     scan_cfg = config_from(ScanConfig, p)
-    train, train_dims = _scans(ranges["train"], p.train_crayons, p.train_poses, generator, scan_cfg, rngs["train"])
+    train, train_dims = _scans(ranges["train"], p.train_crayons, p.train_poses, tool_params, scan_cfg, rngs["train"])
     train_sem = field(train)
     cfg = config_from(PolicyConfig, p)
     policies, final_loss = {}, {}
@@ -132,7 +132,7 @@ def _experiment(p: CrayonSideParams, generator: ToolsParams, ranges: dict[str, d
     trials: dict[str, Any] = {"train_crayons": train_dims}
     outcomes: dict[str, tuple[dict[str, np.ndarray], np.ndarray]] = {}
     for split in SPLITS:
-        s, dims = _scans(ranges[split], p.trials, 1, generator, scan_cfg, rngs[split])
+        s, dims = _scans(ranges[split], p.trials, 1, tool_params, scan_cfg, rngs[split])
         sem = field(s)
         logits = {"semantic": decide(policies["semantic"], policy_inputs(s, sem)),
                   "baseline": decide(policies["baseline"], policy_inputs(s, None))}
