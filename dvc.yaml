@@ -38,6 +38,7 @@ stages:
       - physics/__init__.py
       - physics/coupling.py
       - physics/environment.py
+      - physics/episode_plan.py
       - physics/pads.py
       - physics/quiet.py
       - physics/rotations.py
@@ -277,6 +278,7 @@ stages:
       - stages/common.py
       - stages/measure.py
       - stages/recording.py
+      - stages/worlds.py
       - worlds
     params:
       - seed
@@ -963,6 +965,7 @@ stages:
       - stages/measure.py
       - stages/recording.py
       - stages/tools_codec.py
+      - stages/worlds.py
       - worlds
       - artifacts/tools.zarr
     params:
@@ -1174,6 +1177,7 @@ stages:
       - stages/rollout.py
       - stages/tools_codec.py
       - stages/train_policy.py
+      - stages/worlds.py
       - worlds
       - artifacts/tools.zarr
       - artifacts/real/calibration.json
