@@ -24,7 +24,7 @@ from pipeline.errors import UserError
 from pipeline.runtime import map_items
 from schemas.base import config_from
 from stages.common import scene_config
-from stages.measure import load_world
+from stages.worlds import load_world
 from stages.tools_codec import tool_geometry
 
 #: the stage's random streams: each tool's scan, each demonstration's initial state

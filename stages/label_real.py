@@ -17,7 +17,7 @@ from physics.pseudo_labels import (
     solve_block,
     zeroed_tactile_wrench,
 )
-from physics.socp import SocpConfig
+from physics.socp_problem import SocpConfig
 from pipeline.context import StageContext
 from pipeline.errors import UserError, warn
 from pipeline.runtime import iter_items
