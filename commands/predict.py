@@ -33,10 +33,10 @@ CHUNK_FRAMES = 256
 
 def cloud_rng(seed: int) -> np.random.Generator:
     """The generator evaluate draws every split's environment points from (its `clouds` stream)."""
+    from learning.predict import EVALUATE_STREAMS
     from pipeline.runtime import item_rng
-    from stages.evaluate import RNG_STREAMS
 
-    return item_rng(seed, "evaluate", RNG_STREAMS["clouds"])
+    return item_rng(seed, "evaluate", EVALUATE_STREAMS["clouds"])
 
 
 def parse_frames(spec: str | None, n: int) -> np.ndarray:
@@ -59,7 +59,7 @@ def parse_frames(spec: str | None, n: int) -> np.ndarray:
 
 def _scale(path: Path) -> float:
     """calibration.json's `scale` (the calibrate stage's), within the range that stage accepts."""
-    from stages.calibrate import SCALE_RANGE
+    from physics.calibration import SCALE_RANGE
 
     if not path.is_file():
         raise UserError(f"--calibration: expected a calibration.json file (scf run stage calibrate), found {path} (missing)")
@@ -78,10 +78,13 @@ def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) 
     calibrate stage's code and params, so a recording and a model are all a user needs."""
     if path is not None:
         return _scale(path), path
-    from stages.calibrate import fit_calibration
+    from physics.calibration import CalibrationError, fit_calibration
 
-    fit = fit_calibration(rec.calibration, rec.calibration_attrs, p.calibrate.settle_fraction, p.calibrate.force_only,
-                          where=f"--recording {recording}: calibration.zarr")
+    try:
+        fit = fit_calibration(rec.calibration, rec.calibration_attrs, p.calibrate.settle_fraction, p.calibrate.force_only,
+                              where=f"--recording {recording}: calibration.zarr")
+    except CalibrationError as exc:
+        raise UserError(str(exc)) from None
     return float(fit["scale"]), recording / "calibration.zarr"
 
 

@@ -33,6 +33,10 @@ from physics.labels import place_points_per_frame
 
 #: the keys of config.json a model needs (the train stage writes them all; `threshold` is null without a head)
 CONFIG_KEYS = ("variant", "net", "threshold", "force_gain")
+#: the evaluate stage's random streams (its RNG_STREAMS; ctx.rng(name, i): item index + i of the stage's generators,
+#: the indices these draws always had): the environment points of every cloud, each split's frames (i: its place
+#: in SPLITS), its bootstrap. Here because `scf predict` draws its clouds from the same `clouds` stream.
+EVALUATE_STREAMS = {"clouds": 7, "split-frames": 100, "bootstrap": 200, "orderings": 300}
 #: the measured arrays a prediction reads (docs/measurement-format.md)
 MEASURED_KEYS = ("episode", "frame_offsets", "tool", "tool_pose", "hand_pose", "markers", "table_z",
                  "grasp_half_gap", "tool_points")

@@ -24,6 +24,7 @@ from learning.evaluation import METRICS, FrameScores, compare, decision_threshol
 from learning.metrics import torque_correlation, torque_from_forces
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
+from learning.predict import EVALUATE_STREAMS as RNG_STREAMS  # noqa: F401 - the stage's random streams (ctx.rng)
 from learning.samples import FrameInputs, compose_sample, reference_of
 from learning.train import load_checkpoint, predict
 from learning.variants import VARIANTS, Variant
@@ -40,9 +41,6 @@ from stages.datasets import Source, pick, real_source, sim_source, splits
 REFERENCE = "aligned"
 #: the comparison entries stored in metrics.json beside each value, for every variant but the reference
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
-#: the stage's random streams (ctx.rng(name, i): item index + i of the stage's generators, the indices these draws
-#: always had): the environment points of every cloud, each split's frames (i: its place in SPLITS), its bootstrap
-RNG_STREAMS = {"clouds": 7, "split-frames": 100, "bootstrap": 200, "orderings": 300}
 
 
 def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],

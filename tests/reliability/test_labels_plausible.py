@@ -13,9 +13,8 @@ from typer.testing import CliRunner
 
 from physics.socp import MAX_WRENCH, SocpConfig, grasp_matrix, solve_frame
 from commands.cli import app
-from stages.calibrate import check_fit
+from physics.calibration import CalibrationError, check_fit
 from physics.pseudo_labels import MAX_RELATIVE_RESIDUAL, Block, solve_block
-from pipeline.errors import UserError
 from schemas.real import STATUS_NAMES
 from tests.reliability.recording import make_recording, write_recording
 from tests.physics.test_socp import hand_pose, table_frame
@@ -61,7 +60,7 @@ def test_an_unexplainable_wrench_is_flagged_invalid_per_frame() -> None:
     (0.01, 0.99, "expected 0.1 ≤ scale ≤ 10.0"), (1.0, 0.1, "fit.r2: expected ≥ 0.5"),
 ])
 def test_implausible_calibrations_are_refused(scale: float, r2: float, expected: str) -> None:
-    with pytest.raises(UserError, match=expected):
+    with pytest.raises(CalibrationError, match=expected):
         check_fit(scale, r2)
     check_fit(0.9, 0.9997)  # the default world's
 
