@@ -81,8 +81,8 @@ def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) 
     from physics.calibration import CalibrationError, fit_calibration
 
     try:
-        fit = fit_calibration(rec.calibration, rec.calibration_attrs, p.calibrate.settle_fraction, p.calibrate.force_only,
-                              where=f"--recording {recording}: calibration.zarr")
+        fit = fit_calibration(rec.calibration, rec.calibration_attrs, p.calibrate.settle_fraction,
+                              p.calibrate.force_only, where=f"--recording {recording}: calibration.zarr")
     except CalibrationError as exc:
         raise UserError(str(exc)) from None
     return float(fit["scale"]), recording / "calibration.zarr"
@@ -185,9 +185,9 @@ def predict_cmd(
             raise UserError("--device: expected cuda to be available, found no CUDA device (torch sees none)")
     p = load_params(params) if params.is_file() else Params()
     loaded = _model(model_dir)
-    cloud = loaded.config.get("cloud") or {"env_points": p.train.env_points, "env_radius": p.train.env_radius}
-    settings = {"seed": p.seed if seed is None else seed, "env_points": int(cloud["env_points"]),
-                "env_radius": float(cloud["env_radius"]), "batch": p.evaluate.batch, "device": device}
+    cloud = loaded.config.cloud or p.train  # a model written before `cloud`: the params' clouds
+    settings = {"seed": p.seed if seed is None else seed, "env_points": int(cloud.env_points),
+                "env_radius": float(cloud.env_radius), "batch": p.evaluate.batch, "device": device}
     rec, empty = _recording(recording)
     scale, calibration_source = _calibration(calibration, rec, recording, p)
     try:
@@ -200,7 +200,7 @@ def predict_cmd(
 
     provenance = PredictProvenance(
         package_version=pipeline.__version__,
-        model=ModelSource(path=str(model_dir), hash=content_hash(model_dir), config=dict(loaded.config)),
+        model=ModelSource(path=str(model_dir), hash=content_hash(model_dir), config=loaded.config.document()),
         recording=RecordingSource(path=str(recording), manifest_sha256=content_hash(manifest) if manifest.is_file() else None,
                                   hash=None if manifest.is_file() else content_hash(recording), dropped_empty_episodes=empty),
         calibration=CalibrationSource(path=str(calibration_source), hash=content_hash(calibration_source), scale=scale),

@@ -12,7 +12,7 @@ Metrics (`METRICS`):
 - `f1`: aggregate F1 of contact at c >= 0.5 on both sides (the paper's metric), 2 TP / (2 TP + FP + FN)
   over all points of all frames.
 - `f1_cal`: the same with the prediction thresholded at the model's calibrated decision threshold
-  (`decision_threshold`, chosen on training frames); the truth stays at c >= 0.5.
+  (learning/model_dir.py `ModelConfig.decision_threshold`, chosen on training frames); the truth stays at c >= 0.5.
 - `f1_frame`: mean of the per-frame F1 (at 0.5) over the frames that have contact on some side.
 - `force_mse`, `force_nmse`: as in learning/metrics.py.
 
@@ -28,9 +28,7 @@ A model without a probability head (`Variant.use_prob` False) has no contact pre
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -147,17 +145,3 @@ def compare(scores: dict[str, FrameScores], episode: np.ndarray, reference: str,
                     row["p"] = float(min(1.0, 2 * min(np.mean(d <= 0), np.mean(d >= 0))))
             out[v][m] = row
     return out
-
-
-def decision_threshold(config: Mapping[str, Any], use_prob: bool, where: str = "config.json") -> tuple[float | None, bool]:
-    """(threshold, calibrated) for `f1_cal` from a model's config.json: its top-level `threshold`, a number in
-    (0, 1) chosen on training frames. None for a model without a probability head (whatever the file
-    says); 0.5 with calibrated False when the key is missing or null (a model trained before calibration)."""
-    if not use_prob:
-        return None, False
-    t = config.get("threshold")
-    if t is None:
-        return THRESHOLD, False
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0.0 < float(t) < 1.0:
-        raise ValueError(f"{where}: threshold must be a number in (0, 1) or null, found {t!r}")
-    return float(t), True

@@ -1,7 +1,8 @@
 """Inference for users: a trained model directory run on frames of a recording, in memory (no I/O of the engine's).
 
-`load_model(dir)` reads `weights.pt` (weights only: no pickled code runs) and the `config.json` beside it, and
-refuses a directory of another layout with one `PredictError` naming the key, the expected and the found value.
+`load_model(dir)` reads `weights.pt` (weights only: no pickled code runs) and the `config.json` beside it
+(learning/model_dir.py), and refuses a directory of another layout with one `PredictError` naming the key, the
+expected and the found value.
 `recording_inputs` turns frames of a recording in the measurement format (docs/measurement-format.md) into the
 `FrameInputs` the evaluate stage builds from the same arrays (stages/datasets.py `Source.inputs` with
 `real_source`'s calibration and environment); `predict` composes their clouds exactly as evaluate's `_predict`
@@ -11,28 +12,22 @@ docs/predict.md is the user's guide.
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from learning.data import Augment, index_samples, iterate_batches
-from learning.evaluation import decision_threshold
 from learning.metrics import THRESHOLD
-from learning.pointnet2 import ContactFieldNet, NetConfig, SAConfig
-from learning.samples import FrameInputs, compose_sample, frame_inputs, reference_of
-from learning.train import load_checkpoint
+from learning.model_dir import CONFIG, WEIGHTS, ModelConfig, ModelDirError, load_weights
+from learning.pointnet2 import ContactFieldNet, NetConfig
+from learning.samples import FrameInputs, compose_sample, frame_inputs
 from learning.train import predict as predict_batches
-from learning.variants import VARIANTS, Variant
+from learning.variants import Variant
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
 
-#: the keys of config.json a model needs (the train stage writes them all; `threshold` is null without a head)
-CONFIG_KEYS = ("variant", "net", "threshold", "force_gain")
 #: the evaluate stage's random streams (its RNG_STREAMS; ctx.rng(name, i): item index + i of the stage's generators,
 #: the indices these draws always had): the environment points of every cloud, each split's frames (i: its place
 #: in SPLITS), its bootstrap. Here because `scf predict` draws its clouds from the same `clouds` stream.
@@ -56,7 +51,7 @@ class Model:
     network: ContactFieldNet
     threshold: float | None  # the calibrated decision threshold; None without a probability head
     calibrated: bool  # False: config.json had no threshold, the paper's 0.5 stands in
-    config: Mapping[str, Any]  # config.json as written by the train stage
+    config: ModelConfig  # config.json as written by the train stage
 
 
 @dataclass(frozen=True)
@@ -70,79 +65,30 @@ class Prediction:
     decision_05: np.ndarray
 
 
-def _net_config(net: Any) -> NetConfig:
-    """NetConfig from config.json's `net`: every field present, none unknown (else a model of another version)."""
-    if not isinstance(net, dict):
-        raise PredictError(f"config.json: net: expected a mapping of NetConfig fields, found {type(net).__name__}")
-    names = [f.name for f in dataclasses.fields(NetConfig)]
-    missing, unknown = sorted(set(names) - set(net)), sorted(set(net) - set(names))
-    if missing or unknown:
-        raise PredictError(f"config.json: net: expected the fields {names}, found missing {missing}, unknown {unknown} "
-                           "(a model of another version)")
-    try:
-        values = {k: SAConfig(**{**v, "mlp": tuple(v["mlp"])}) if k in ("sa1", "sa2") else
-                  tuple(v) if isinstance(v, list) else v for k, v in net.items()}
-        return NetConfig(**values)
-    except (TypeError, ValueError, KeyError) as exc:
-        raise PredictError(f"config.json: net: expected valid NetConfig values, found {exc}") from None
-
-
-def _variant(doc: Any) -> Variant:
-    """The variant config.json names, which must be this version's variant of that name field for field."""
-    name = doc.get("name") if isinstance(doc, dict) else None
-    if name not in VARIANTS:
-        raise PredictError(f"config.json: variant.name: expected one of {sorted(VARIANTS)}, found {name!r}")
-    want = dataclasses.asdict(VARIANTS[name])
-    if doc != want:
-        diff = sorted(k for k in set(want) | set(doc) if want.get(k, "<missing>") != doc.get(k, "<missing>"))
-        k = diff[0]
-        raise PredictError(f"config.json: variant.{k}: expected {want.get(k, '<missing>')!r} for {name!r}, found "
-                           f"{doc.get(k, '<missing>')!r} (a model of another version)")
-    return VARIANTS[name]
-
-
 def load_model(path: str | Path) -> Model:
-    """The model in a directory written by `train@<variant>` (weights.pt + config.json)."""
+    """The model in a directory written by `train@<variant>` (weights.pt + config.json, learning/model_dir.py)."""
     path = Path(path)
-    config_path, weights_path = path / "config.json", path / "weights.pt"
-    for p in (config_path, weights_path):
+    for p in (path / CONFIG, path / WEIGHTS):
         if not p.is_file():
             raise PredictError(f"--model: {p.name}: expected a file in the model directory {path}, found none")
     try:
-        config = json.loads(config_path.read_text())
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise PredictError(f"config.json: expected JSON, found invalid ({str(exc)[:120]})") from None
-    if not isinstance(config, dict):
-        raise PredictError(f"config.json: expected a JSON object, found {type(config).__name__}")
-    missing = [k for k in CONFIG_KEYS if k not in config]
-    if missing:
-        raise PredictError(f"config.json: {missing[0]}: expected the keys {list(CONFIG_KEYS)}, found {sorted(config)} "
-                           "(a model of another version)")
-    variant, net = _variant(config["variant"]), _net_config(config["net"])
-    if net != variant.net_config(net):
-        raise PredictError(f"config.json: net.tactile_2d: expected {variant.tactile_2d} for {variant.name!r}, found "
-                           f"{net.tactile_2d}")
-    try:
-        threshold, calibrated = decision_threshold(config, variant.use_prob, where="config.json")
-    except ValueError as exc:
+        config = ModelConfig.read(path)
+    except ModelDirError as exc:
         raise PredictError(str(exc)) from None
+    network = ContactFieldNet(config.net)
     try:
-        reference_of(config)
-    except ValueError as exc:
-        raise PredictError(str(exc)) from None
-    network = ContactFieldNet(net)
-    try:
-        state = load_checkpoint(weights_path)
+        state = load_weights(path)
     except Exception as exc:  # noqa: BLE001 - a pickle with code (refused by weights_only), a truncated file
         raise PredictError(f"weights.pt: expected a weights-only state_dict, found {type(exc).__name__}: "
                            f"{' '.join(str(exc).split())[:200]}") from None
     try:
         network.load_state_dict(state)
     except (RuntimeError, AttributeError, TypeError) as exc:
-        raise PredictError(f"weights.pt: expected the parameters of the {variant.name!r} network config.json "
+        raise PredictError(f"weights.pt: expected the parameters of the {config.variant.name!r} network config.json "
                            f"describes, found {' '.join(str(exc).split())[:300]}") from None
     network.eval()
-    return Model(path, variant, net, network, threshold, calibrated, config)
+    threshold, calibrated = config.decision_threshold
+    return Model(path, config.variant, config.net, network, threshold, calibrated, config)
 
 
 def check_recording_shapes(model: Model, measured: Mapping[str, np.ndarray]) -> None:
@@ -196,7 +142,7 @@ def predict(model: Model, frames: Sequence[FrameInputs], rng: np.random.Generato
         if f.tool_points.shape != (model.net.n_tool, 3):
             raise PredictError(f"tool_points: expected shape {(model.net.n_tool, 3)} (the model's n_tool), "
                                f"found {f.tool_points.shape}")
-    reference = reference_of(model.config)  # the marker reference the model was trained with
+    reference = model.config.tactile_reference  # the marker reference the model was trained with
     samples = [compose_sample(f, model.variant, rng, Augment.none(), env_points, env_radius, reference) for f in frames]
     samples = index_samples(samples, model.net)
     network = model.network.to(device)

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -29,7 +28,7 @@ FEATURE_SCALE = 1e3  # marker features in mm: metres would put the signal (~1e-4
 #: the episode's rest: the mean marker field of its first frames, before contact (replay.rest_frames' default)
 REST_FRAMES = 5
 #: how the model sees the marker history: as the sensor reports it, or relative to the episode's rest
-#: (`train.tactile_reference`, recorded in the model's config.json `cloud`; docs/robustness.md)
+#: (`train.tactile_reference`, recorded in the model's config.json `cloud`, learning/model_dir.py; docs/robustness.md)
 TactileReference = Literal["absolute", "rest"]
 
 
@@ -71,15 +70,6 @@ def tactile_features(frame: FrameInputs, reference: TactileReference = "absolute
     if frame.rest is None:
         raise ValueError("tactile reference 'rest': the frame carries no rest field (built outside frame_inputs)")
     return (np.asarray(frame.history, dtype=np.float64) - frame.rest) * FEATURE_SCALE
-
-
-def reference_of(config: Mapping[str, Any]) -> TactileReference:
-    """The tactile reference a model was trained with, from its config.json (`cloud.tactile_reference`;
-    a model written before the key existed saw absolute fields)."""
-    ref = (config.get("cloud") or {}).get("tactile_reference", "absolute")
-    if ref not in ("absolute", "rest"):
-        raise ValueError(f"config.json: cloud.tactile_reference: expected 'absolute' or 'rest', found {ref!r}")
-    return ref
 
 
 def perturb_frames(frames: list[FrameInputs], geo: GeometryAugment, rng: np.random.Generator) -> list[FrameInputs]:

@@ -7,8 +7,10 @@ global seed, so every train@<variant> and evaluate see the same split.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -16,10 +18,10 @@ from learning.samples import FrameInputs, frame_inputs
 from learning.splits import real_splits, sim_splits
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
-from pipeline.context import StageContext
 from pipeline.runtime import item_rng
 from pipeline.store import Artifact
 from schemas.dynamics import PAD_FIELDS
+from schemas.params import Params
 
 
 @dataclass
@@ -76,8 +78,11 @@ class Source:
         return out
 
 
-def sim_source(ctx: StageContext) -> Source:
-    tools, dyn, tac = ctx.read("tools"), ctx.read("dynamics"), ctx.read("tactile")
+#: the artifacts sim_source reads, in the order of its arguments: `sim_source(*map(ctx.read, SIM_INPUTS))`
+SIM_INPUTS = ("tools", "dynamics", "tactile", "label_prob", "label_force")
+
+
+def sim_source(tools: Artifact, dyn: Artifact, tac: Artifact, label_prob: Artifact, label_force: Artifact) -> Source:
     ep_tool = dyn.numpy("episode_tool")
     return Source(
         kind="sim",
@@ -90,7 +95,7 @@ def sim_source(ctx: StageContext) -> Source:
         half_gap=dyn.numpy("pad")[:, PAD_FIELDS.index("half_gap")],
         markers=tac.numpy("markers"),
         environments=[Environment.from_vector(v) for v in dyn.numpy("environment")],
-        labels=_SimLabels(ctx.read("label_prob"), ctx.read("label_force")),  # type: ignore[arg-type]
+        labels=_SimLabels(label_prob, label_force),  # type: ignore[arg-type]
         usable=np.ones(len(dyn.numpy("t")), dtype=bool),
         episode_tool=ep_tool,
         episode_category=tools.numpy("category")[ep_tool],
@@ -98,9 +103,9 @@ def sim_source(ctx: StageContext) -> Source:
     )
 
 
-def real_source(ctx: StageContext) -> Source:
-    m, labels = ctx.read("measured"), ctx.read("real_labels")
-    scale = ctx.read_json("calibration")["scale"]
+def real_source(m: Artifact, labels: Artifact, calibration: Mapping[str, Any]) -> Source:
+    """The rig's frames: `measured`, `real_labels` and calibration.json (its scale)."""
+    scale = calibration["scale"]
     off = m.numpy("frame_offsets")
     table = m.numpy("table_z")
     ep_tool = m.numpy("episode_tool")
@@ -132,10 +137,9 @@ class _SimLabels:
         return self._arrays[name]
 
 
-def splits(ctx: StageContext, source: Source) -> dict[str, np.ndarray]:
+def splits(source: Source, p: Params) -> dict[str, np.ndarray]:
     """Episode splits of a source: the same for every variant and for evaluation."""
-    p = ctx.params
-    rng = item_rng(ctx.seed, "splits", 0 if source.kind == "sim" else 1)
+    rng = item_rng(p.seed, "splits", 0 if source.kind == "sim" else 1)
     # train.val_fraction sizes the *test* split (its name predates it; docs/decisions.md #28)
     if source.kind == "sim":
         return sim_splits(source.episode_tool, p.train.val_fraction, rng, source.episode_category)

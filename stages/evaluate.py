@@ -13,6 +13,7 @@ p,ratio,holds}`: the seed's orderings (learning/orderings.py), on the oracle whe
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,58 +21,66 @@ import numpy as np
 import torch
 
 from learning.data import Augment, Sample, index_samples, iterate_batches
-from learning.evaluation import METRICS, FrameScores, compare, decision_threshold, frame_scores, per_frame_f1
+from learning.evaluation import METRICS, FrameScores, compare, frame_scores, per_frame_f1
 from learning.metrics import torque_correlation, torque_from_forces
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.predict import EVALUATE_STREAMS as RNG_STREAMS  # noqa: F401 - the stage's random streams (ctx.rng)
-from learning.samples import FrameInputs, compose_sample, reference_of
-from learning.train import load_checkpoint, predict
-from learning.variants import VARIANTS, Variant
+from learning.model_dir import ModelConfig, ModelDirError, load_weights
+from learning.samples import FrameInputs, compose_sample
+from learning.train import predict
+from learning.variants import VARIANTS
 from pipeline.context import StageContext
+from pipeline.errors import UserError
 from pipeline.registry import VARIANTS as VARIANT_ORDER
 from pipeline.store import Artifact
 from report.figures import contact_view, torque_figure
 from report.html import standalone_html
 from report.tables import NA, eval_table, orderings_table, threshold_notes
 from schemas.evaluation import SPLITS
+from schemas.params import Params, TrainParams
 from schemas.params.evaluate import EvaluateParams
-from stages.datasets import Source, pick, real_source, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, pick, real_source, sim_source, splits
+
+#: one variant's predictions on frames: (variant name, frames, clouds indexed by size) -> (prob, force)
+Predictor = Callable[[str, list[FrameInputs], dict[int, list[Sample]]], tuple[np.ndarray, np.ndarray]]
 
 REFERENCE = "aligned"
 #: the comparison entries stored in metrics.json beside each value, for every variant but the reference
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
 
 
-def _predict(ctx: StageContext, variant: Variant, frames: list[FrameInputs],
-             indexed: dict[int, list[Sample]]) -> tuple[np.ndarray, np.ndarray]:
-    """Predictions of one variant's checkpoint on the frames.
+def _predict(model_dir: Path, config: ModelConfig, frames: list[FrameInputs], indexed: dict[int, list[Sample]],
+             rng: np.random.Generator, train: TrainParams, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """Predictions of one variant's checkpoint on the frames, their environment points drawn from rng.
 
     The environment points of a frame are the same for every variant (the rng restarts), so clouds of
     the same size share their indices: `indexed` caches them per cloud size across the variants.
     """
+    variant = config.variant
     net = variant.net_config(NetConfig())
     model = ContactFieldNet(net)
-    model.load_state_dict(load_checkpoint(ctx.read_variant_dir("model", variant.name) / "weights.pt"))
-    rng = ctx.rng("clouds")
-    reference = reference_of(_config(ctx, variant))  # the tactile reference the model was trained with
-    samples = [compose_sample(f, variant, rng, Augment.none(), ctx.params.train.env_points, ctx.params.train.env_radius,
-                              reference) for f in frames]
+    model.load_state_dict(load_weights(model_dir))
+    reference = config.tactile_reference  # the tactile reference the model was trained with
+    samples = [compose_sample(f, variant, rng, Augment.none(), train.env_points, train.env_radius, reference)
+               for f in frames]
     size = samples[0].xyz.shape[0] if samples else 0
     if size not in indexed:
         indexed[size] = index_samples(samples, net)
     samples = [replace(s, indices=c.indices) for s, c in zip(samples, indexed[size], strict=True)]
-    prob, force = predict(model, iterate_batches(samples, ctx.section_as(EvaluateParams).batch))
+    prob, force = predict(model, iterate_batches(samples, batch))
     return prob[:, : net.n_tool], force[:, : net.n_tool]
 
 
-def _split_frames(ctx: StageContext, sim: Source, real: Source) -> dict[str, tuple[Source, np.ndarray]]:
-    s_sim, s_real = splits(ctx, sim), splits(ctx, real)
+def _split_frames(sim: Source, real: Source, params: Params,
+                  rng: Callable[[int], np.random.Generator]) -> dict[str, tuple[Source, np.ndarray]]:
+    """Each split's source and frames: up to evaluate.frames of its episodes' frames, drawn by rng(its place)."""
+    s_sim, s_real = splits(sim, params), splits(real, params)
     chosen = {"sim": (sim, s_sim["test"]), **{k: (real, s_real[k]) for k in SPLITS[1:]}}
     out = {}
     for i, (name, (src, episodes)) in enumerate(chosen.items()):
         candidates = src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
-        out[name] = (src, pick(ctx.rng("split-frames", i), candidates, ctx.section_as(EvaluateParams).frames))
+        out[name] = (src, pick(rng(i), candidates, params.evaluate.frames))
     return out
 
 
@@ -82,15 +91,16 @@ TITLES = {
 }
 
 
-def _threshold(ctx: StageContext, variant: Variant) -> tuple[float | None, bool]:
-    """(f1_cal threshold, calibrated) of a trained variant, from the config.json beside its weights."""
-    return decision_threshold(_config(ctx, variant), variant.use_prob, where=f"models/{variant.name}/config.json")
-
-
-def _config(ctx: StageContext, variant: Variant) -> dict:
-    """The config.json beside a trained variant's weights ({} without one)."""
-    path = ctx.read_variant_dir("model", variant.name) / "config.json"
-    return json.loads(path.read_text()) if path.is_file() else {}
+def _model_config(name: str, model_dir: Path) -> ModelConfig:
+    """The config.json beside a trained variant's weights."""
+    try:
+        config = ModelConfig.read(model_dir)
+    except ModelDirError as exc:
+        raise UserError(f"evaluate: models/{name}: {exc}") from None
+    if config.variant.name != name:
+        raise UserError(f"evaluate: models/{name}: config.json: variant.name: expected {name!r}, found "
+                        f"{config.variant.name!r}")
+    return config
 
 
 def _header(p: EvaluateParams, threshold_header: str) -> list[str]:
@@ -107,7 +117,7 @@ def _header(p: EvaluateParams, threshold_header: str) -> list[str]:
             "", threshold_header, ""]
 
 
-def _score_split(ctx: StageContext, split: str, si: int, src: Source, frames: np.ndarray, oracle: Artifact | None,
+def _score_split(predictor: Predictor, split: str, si: int, src: Source, frames: np.ndarray, oracle: Artifact | None,
                  thresholds: dict[str, tuple[float | None, bool]], rows: dict[str, list[np.ndarray]],
                  views: Views) -> tuple[dict[str, FrameScores], dict[str, FrameScores]]:
     """Every variant's scores on one split's frames (and against the oracle, when given); rows and views grow."""
@@ -121,7 +131,7 @@ def _score_split(ctx: StageContext, split: str, si: int, src: Source, frames: np
     indexed: dict[int, list[Sample]] = {}  # clouds of this split by size, indexed once for every variant
     scores_oracle: dict[str, FrameScores] = {}
     for vi, name in enumerate(VARIANT_ORDER):
-        prob, force = _predict(ctx, VARIANTS[name], inputs, indexed)
+        prob, force = predictor(name, inputs, indexed)
         views.collect(split, name, src, frames, inputs, prob, force, (o_prob, o_force) if oracle is not None else None)
         scored = prob if VARIANTS[name].use_prob else None  # no head trained: nothing to score
         cal = thresholds[name][0]
@@ -145,23 +155,31 @@ def _score_split(ctx: StageContext, split: str, si: int, src: Source, frames: np
 def run(ctx: StageContext) -> None:
     p = ctx.section_as(EvaluateParams)
     torch.manual_seed(ctx.seed)
-    sim, real = sim_source(ctx), real_source(ctx)
+    sim = sim_source(*map(ctx.read, SIM_INPUTS))
+    real = real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
     oracle = ctx.read("oracle")
     has_oracle = bool(oracle.attrs.get("available"))
     metrics: dict[str, float] = {}
-    thresholds = {name: _threshold(ctx, VARIANTS[name]) for name in VARIANT_ORDER}
+    dirs = {name: ctx.read_variant_dir("model", name) for name in VARIANT_ORDER}
+    configs = {name: _model_config(name, d) for name, d in dirs.items()}
+    thresholds = {name: configs[name].decision_threshold for name in VARIANT_ORDER}
+
+    def predictor(name: str, inputs: list[FrameInputs], indexed: dict[int, list[Sample]]) -> tuple[np.ndarray, ...]:
+        return _predict(dirs[name], configs[name], inputs, indexed, ctx.rng("clouds"), ctx.params.train, p.batch)
+
     header, labels, notes = threshold_notes(thresholds)
     tables = _header(p, header)
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("split", "variant", "frame", "episode", "f1", "force_sq_err",
                                                           "f1_oracle", "force_sq_err_oracle", "counts")}
     views = Views()
     judged: dict[str, tuple[dict[str, FrameScores], np.ndarray]] = {}  # what the orderings are tested on
-    for si, (split, (src, frames)) in enumerate(_split_frames(ctx, sim, real).items()):
+    for si, (split, (src, frames)) in enumerate(_split_frames(sim, real, ctx.params,
+                                                              lambda i: ctx.rng("split-frames", i)).items()):
         if not len(frames):
             continue
         use_oracle = has_oracle and src.kind == "real"
-        scores, scores_oracle = _score_split(ctx, split, si, src, frames, oracle if use_oracle else None, thresholds,
-                                             rows, views)
+        scores, scores_oracle = _score_split(predictor, split, si, src, frames, oracle if use_oracle else None,
+                                             thresholds, rows, views)
         if split == "real_peeler":
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
         judged[split] = (scores_oracle or scores, src.episode[frames])

@@ -52,8 +52,8 @@ def _predict(root: Path, rec: Path, out: Path, *extra: str, model: Path | None =
 
 def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(frames, prob, force) of `aligned` on each real split, through the evaluate stage's own functions."""
-    from learning.variants import VARIANTS
-    from stages.datasets import real_source, sim_source
+    from learning.model_dir import ModelConfig
+    from stages.datasets import SIM_INPUTS, real_source, sim_source
     from stages.evaluate import _predict as evaluate_predict
     from stages.evaluate import _split_frames
 
@@ -61,11 +61,15 @@ def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray,
     ctx = StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=Path("params.yaml"),
                        root=root, staging=None, streams=stage.rng_streams())  # type: ignore[arg-type]
     try:
-        splits = _split_frames(ctx, sim_source(ctx), real_source(ctx))
+        real = real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
+        splits = _split_frames(sim_source(*map(ctx.read, SIM_INPUTS)), real, ctx.params,
+                               lambda i: ctx.rng("split-frames", i))
+        model = ctx.read_variant_dir("model", "aligned")
         out = {}
         for name in ("real_scraper", "real_crayon"):
             src, frames = splits[name]
-            prob, force = evaluate_predict(ctx, VARIANTS["aligned"], src.inputs(frames), {})
+            prob, force = evaluate_predict(model, ModelConfig.read(model), src.inputs(frames), {}, ctx.rng("clouds"),
+                                           ctx.params.train, ctx.params.evaluate.batch)
             out[name] = (frames, prob, force)
         return out
     finally:

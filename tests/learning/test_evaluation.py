@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning.evaluation import (F1_METRICS, METRICS, compare, decision_threshold, frame_scores, per_frame_f1,
+from learning.evaluation import (F1_METRICS, METRICS, compare, frame_scores, per_frame_f1,
                                  point_estimates)
 from learning.metrics import f1_aggregate, f1_mean_frame, force_mse
 
@@ -165,17 +165,6 @@ def test_f1_cal_scores_the_prediction_at_the_model_threshold_and_is_bootstrapped
     # the truth stays at 0.5: soft labels at 0.35 are no contact even for a threshold of 0.3
     soft = frame_scores(np.full((1, 2), 0.4), np.array([[0.35, 0.9]]), f[:1, :2], f[:1, :2], cal_threshold=0.3)
     assert (soft.tp_cal[0], soft.fp_cal[0], soft.fn_cal[0]) == (1.0, 1.0, 0.0)
-
-
-def test_decision_threshold_from_the_model_config() -> None:
-    assert decision_threshold({"threshold": 0.37}, use_prob=True) == (0.37, True)
-    assert decision_threshold({"threshold": 0.37}, use_prob=False) == (None, False)  # decided by the variant
-    assert decision_threshold({"threshold": None}, use_prob=False) == (None, False)
-    assert decision_threshold({}, use_prob=True) == (0.5, False)  # an old model: fall back to 0.5
-    assert decision_threshold({"threshold": None}, use_prob=True) == (0.5, False)
-    for bad in (0.0, 1.0, 1.5, -0.1, float("nan"), "0.4", True):
-        with pytest.raises(ValueError, match="m/config.json: threshold must be a number in"):
-            decision_threshold({"threshold": bad}, use_prob=True, where="m/config.json")
 
 
 def test_a_single_episode_gives_no_interval_and_no_p() -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from learning.data import GeometryAugment, perturb_geometry
 from learning.samples import (
@@ -12,7 +11,6 @@ from learning.samples import (
     compose_sample,
     frame_inputs,
     perturb_frames,
-    reference_of,
     tactile_features,
 )
 from learning.data import Augment
@@ -77,14 +75,6 @@ def test_compose_sample_uses_the_reference_on_the_tactile_rows_only() -> None:
     np.testing.assert_array_equal(absolute.xyz, sa.xyz)
     tactile = absolute.feats[:, 0] == 2.0
     np.testing.assert_array_equal(absolute.feats[~tactile], sa.feats[~tactile])
-
-
-def test_reference_of_a_config() -> None:
-    assert reference_of({}) == "absolute"  # a model written before the key: absolute fields
-    assert reference_of({"cloud": {"env_points": 512}}) == "absolute"
-    assert reference_of({"cloud": {"tactile_reference": "rest"}}) == "rest"
-    with pytest.raises(ValueError, match="tactile_reference"):
-        reference_of({"cloud": {"tactile_reference": "first"}})
 
 
 def test_geometric_augmentation_keeps_labels_and_point_count_and_repeats_under_a_seed() -> None:

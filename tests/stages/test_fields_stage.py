@@ -21,7 +21,7 @@ from pipeline.registry import get_stage
 from pipeline.store import open_artifact
 from schemas.fields import MEASURED_FIELDS, SIM_FIELDS
 from schemas.semantic import PARTS
-from stages.datasets import sim_source, splits
+from stages.datasets import SIM_INPUTS, sim_source, splits
 from tests.conftest import REPO, write_params
 
 runner = CliRunner()
@@ -65,11 +65,11 @@ def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
     p = ctx.params
     try:
         model = load_model(root / "artifacts/models/aligned")
-        sim = sim_source(ctx)
+        sim = sim_source(*map(ctx.read, SIM_INPUTS))
         out = _open(root, "sim")
         assert out["attrs"]["variant"] == "aligned" and out["attrs"]["threshold"] == model.threshold
         assert len(out["frame"]) > CHUNK_FRAMES
-        assert np.array_equal(out["episode_id"], np.sort(splits(ctx, sim)["test"])[:2])  # the first test episodes
+        assert np.array_equal(out["episode_id"], np.sort(splits(sim, ctx.params)["test"])[:2])  # the first test episodes
         pred = predict(model, sim.inputs(out["frame"]), ctx.rng("sim"), env_points=p.train.env_points,
                        env_radius=p.train.env_radius, batch=p.fields.batch)
         _assert_prediction(out, pred, model.threshold)

@@ -1,0 +1,134 @@
+"""One stage of the contact-field model's training (sim pre-training or real alignment) and the calibration after it.
+
+What stages/train.py runs between reading the frames and writing the model directory: a stage's samples are
+composed and indexed once, every epoch then draws fresh augmentations of them (rigid motions keep the indices,
+learning/data.py) under the stage's schedule and torch seed (`fit_stage`); the calibration frames, held out of the
+fitting, then give the decision threshold and the force gain folded into the force head (`calibrate`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+from learning.data import Augment, Batch, Sample, augment, iterate_batches
+from learning.force_gain import median_gain, scale_force_head
+from learning.losses import LossConfig, optimal_constant
+from learning.pointnet2 import ContactFieldNet, NetConfig
+from learning.samples import FrameInputs, build_samples
+from learning.threshold import best_f1_threshold
+from learning.train import LogFn, OptimConfig, predict, train
+from learning.variants import Variant
+from schemas.params.train import StageSchedule, TrainParams
+
+#: each training stage's torch seed is the global seed plus this (chosen with the train stage's random streams)
+TORCH_SEED_OFFSET = {"sim": 11, "real": 12}
+#: train.seed s moves a stage's epoch streams by s x this (more than any stage's epochs, fewer than the gap
+#: between the sim and real epoch streams for every allowed s)
+EPOCH_SPAN = 10_000
+
+
+def torch_seed(base: int, train_seed: int) -> int:
+    """The torch seed of a draw at `base` (the pipeline seed plus an offset); at train.seed 0 that seed itself,
+    so the default run keeps its bytes, else one derived from both seeds."""
+    return base if train_seed == 0 else int(np.random.SeedSequence([base, train_seed]).generate_state(1)[0])
+
+
+@dataclasses.dataclass(frozen=True)
+class Schedule:
+    """One stage's optimisation: the params' schedule, with the from-scratch lr/epochs where it applies."""
+
+    sched: StageSchedule
+    lr: float
+    epochs: int
+    fine_tune_weight: float = 1.0  # < 1: the saved weights lean back towards the pre-trained ones (WiSE-FT)
+
+
+def real_schedule(p: TrainParams, pretrained: bool) -> Schedule:
+    """The real stage's schedule: fine-tuning a pre-trained model, or from scratch with the sim stage's warm-up,
+    weight averaging, lr and epochs (unless train.scratch_lr / scratch_epochs say otherwise)."""
+    if pretrained:
+        return Schedule(p.real, p.real.lr, p.real.epochs, p.fine_tune_weight)
+    scratch = p.real.model_copy(update={"warmup_steps": p.sim.warmup_steps, "average": p.sim.average})
+    return Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs)
+
+
+def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
+            seed_rng: Callable[[int], np.random.Generator]) -> Callable[[str, int], Iterator[Batch]]:
+    """Fresh augmentations of the indexed samples every epoch; no validation split (test episodes stay
+    unseen, and the best epoch is the lowest training loss)."""
+
+    def load(split: str, epoch: int) -> Iterator[Batch]:
+        if split == "val":
+            return iter(())
+        rng = seed_rng(epoch)
+        return iterate_batches([augment(s, aug, rng) for s in base], sched.batch, rng)
+
+    return load
+
+
+def fit_stage(
+    name: str, model: ContactFieldNet, variant: Variant, net: NetConfig, loss: LossConfig, frames: list[FrameInputs],
+    plan: Schedule, device: str, p: TrainParams, seed: int, samples_rng: np.random.Generator,
+    epoch_rng: Callable[[int], np.random.Generator], log_fn: LogFn | None = None,
+) -> tuple[list[dict], dict]:
+    """(curves, summary) of training `model` in place on the frames: stage `name` ("sim" or "real") of the run of
+    pipeline seed `seed`. samples_rng composes the samples; epoch_rng(i) is item i of the stage's epoch stream."""
+    sched = plan.sched
+    base = build_samples(frames, variant, samples_rng, Augment.none(), net, p.env_points, p.env_radius,
+                         p.tactile_reference)
+    aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
+    loader = _loader(base, sched, aug, lambda epoch: epoch_rng(epoch + p.seed * EPOCH_SPAN))
+    optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
+                        plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps,
+                        average_from=_average_from(sched, plan.epochs, len(base)), fine_tune_weight=plan.fine_tune_weight)
+    t0 = time.perf_counter()
+    hist = train(model, loader, loss, optim, plan.epochs, device=device,
+                 seed=torch_seed(seed + TORCH_SEED_OFFSET[name], p.seed), log_fn=log_fn)
+    seconds = time.perf_counter() - t0
+    curves = [
+        {"stage": name, "epoch": i, "train_loss": tr, "val_loss": None if np.isnan(va) else va, "lr": lr}
+        for i, (tr, va, lr) in enumerate(zip(hist.train_loss, hist.val_loss, hist.lr, strict=True))
+    ]
+    summary = {"train_frames": len(base), "val_frames": 0, "epochs": plan.epochs, "lr": plan.lr,
+               "best_epoch": hist.best_epoch, "best_loss": hist.best_loss, "seconds": seconds}
+    return curves, summary
+
+
+def _average_from(sched: StageSchedule, epochs: int, frames: int) -> int | None:
+    """The first averaged optimizer step of a stage (None: no averaging)."""
+    steps = epochs * -(-frames // sched.batch)
+    return None if sched.average <= 0.0 or steps == 0 else steps - max(1, round(sched.average * steps))
+
+
+def start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig, frames: list[FrameInputs]) -> NetConfig:
+    """A from-scratch model's probability head set to the loss's optimal constant on these frames'
+    labels (docs/decisions.md #31); the returned config records it."""
+    labels = [f.prob for f in frames if f.prob is not None]
+    if not labels or not loss.use_prob:
+        return net
+    prior = optimal_constant(np.stack(labels), loss)
+    model.set_prior(prior)
+    return dataclasses.replace(net, prob_prior=prior)
+
+
+def calibrate(model: ContactFieldNet, variant: Variant, net: NetConfig, frames: list[FrameInputs], groups: np.ndarray,
+              batch: int, device: str, p: TrainParams, rng: np.random.Generator) -> tuple[float | None, float]:
+    """(decision threshold, force gain) on the calibration frames, the gain folded into the model.
+
+    The threshold is the max-F1 one (None without a probability head); the gain the median over `groups`
+    (the held-out tools or episodes, one per frame) of their least-squares scales of the predicted forces
+    (learning/force_gain.py; 1 without frames). rng draws the frames' environment points."""
+    if not frames:
+        return None, 1.0
+    samples = build_samples(frames, variant, rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference)
+    prob, force = predict(model, iterate_batches(samples, batch), device)
+    t = net.n_tool
+    gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)  # type: ignore[misc]
+    scale_force_head(model, gain)
+    if not variant.use_prob:
+        return None, gain
+    return best_f1_threshold(prob[:, :t], np.stack([s.prob for s in samples])), gain  # type: ignore[misc]
