@@ -538,10 +538,12 @@ stages:
       deps:
         - learning/__init__.py
         - learning/data.py
+        - learning/fit.py
         - learning/force_gain.py
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
+        - learning/model_dir.py
         - learning/ops.py
         - learning/pointnet2.py
         - learning/samples.py
@@ -613,9 +615,11 @@ stages:
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/ops.py
       - learning/orderings.py
       - learning/pointnet2.py
+      - learning/predict.py
       - learning/samples.py
       - learning/splits.py
       - learning/train.py
@@ -797,11 +801,11 @@ stages:
     deps:
       - learning/__init__.py
       - learning/data.py
-      - learning/evaluation.py
       - learning/fields.py
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/predict.py
@@ -975,10 +979,10 @@ stages:
       deps:
         - learning/__init__.py
         - learning/data.py
-        - learning/evaluation.py
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
+        - learning/model_dir.py
         - learning/ops.py
         - learning/pointnet2.py
         - learning/policy/__init__.py
@@ -1065,10 +1069,10 @@ stages:
       - learning/__init__.py
       - learning/crayon_side.py
       - learning/data.py
-      - learning/evaluation.py
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/ops.py
       - learning/pointnet2.py
       - learning/policy/__init__.py
@@ -1183,6 +1187,7 @@ stages:
       - learning/loop.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/ops.py
       - learning/orderings.py
       - learning/pointnet2.py
