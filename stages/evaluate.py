@@ -23,10 +23,10 @@ import torch
 from learning.data import Augment, Sample, index_samples, iterate_batches
 from learning.evaluation import METRICS, FrameScores, compare, frame_scores, per_frame_f1
 from learning.metrics import torque_correlation, torque_from_forces
+from learning.model_dir import ModelConfig, ModelDirError, load_weights
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.predict import EVALUATE_STREAMS as RNG_STREAMS  # noqa: F401 - the stage's random streams (ctx.rng)
-from learning.model_dir import ModelConfig, ModelDirError, load_weights
 from learning.samples import FrameInputs, compose_sample
 from learning.train import predict
 from learning.variants import VARIANTS
