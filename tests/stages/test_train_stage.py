@@ -140,6 +140,20 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     assert all(g >= 0.0 for v in gains.values() for g in v.values())
 
 
+def test_every_model_directory_reads_back_to_its_bytes(trained: Path) -> None:
+    """What the train stage wrote is what learning/model_dir.py reads: every key a field, the same bytes again."""
+    import dataclasses
+
+    from learning.model_dir import ModelConfig
+
+    for variant in VARIANTS:
+        path = trained / f"artifacts/models/{variant}"
+        config = ModelConfig.read(path)
+        assert config.variant.name == variant
+        assert config.text() == (path / "config.json").read_text()
+        assert sorted(json.loads(config.text())) == sorted(f.name for f in dataclasses.fields(ModelConfig))
+
+
 def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: Path, tmp_path: Path) -> None:
     from tests.integration.test_report_browser import _chromium, assert_first_screen, render_first_screen
 
