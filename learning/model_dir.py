@@ -144,8 +144,8 @@ class ModelConfig:
             raise ModelDirError(f"{CONFIG}: cloud.tactile_reference: expected 'absolute' or 'rest', found "
                                 f"{cloud.tactile_reference!r}")
         loss = _fields(LossConfig, doc["loss"], "loss") if doc.get("loss") is not None else None
-        return cls(variant=variant, net=net, threshold=t, force_gain=doc["force_gain"], loss=loss,
-                   parameters=doc.get("parameters"), device=doc.get("device"), cloud=cloud, summary=doc.get("summary"))
+        # a field JSON holds as it is needs no line here: a new one is one edit, in the class
+        return cls(**{**doc, "variant": variant, "net": net, "loss": loss, "cloud": cloud})
 
 
 def load_weights(directory: str | Path) -> dict[str, torch.Tensor]:

@@ -47,6 +47,19 @@ def test_the_fields_are_exactly_the_keys_written(tmp_path: Path) -> None:
     assert doc == config.document()
 
 
+def test_a_new_field_is_one_edit(tmp_path: Path) -> None:
+    """A field added to the class (here by a subclass) is written, read and refused when unknown with no other edit."""
+    extended = dataclasses.make_dataclass("Extended", [("epochs", int | None, dataclasses.field(default=None))],
+                                          bases=(ModelConfig,), frozen=True)
+    base = _config()
+    config = extended(**{f.name: getattr(base, f.name) for f in dataclasses.fields(ModelConfig)}, epochs=3)
+    config.write(tmp_path, ContactFieldNet(config.net))
+    assert json.loads((tmp_path / CONFIG).read_text())["epochs"] == 3
+    assert extended.read(tmp_path) == config
+    with pytest.raises(ModelDirError, match="config.json: epochs: expected only the keys"):
+        ModelConfig.read(tmp_path)  # this version's reader refuses what it does not know
+
+
 def test_the_layout_is_the_train_stages(tmp_path: Path) -> None:
     """The bytes the train stage wrote before this module: json.dumps(indent=2, sort_keys=True) and a newline."""
     config = _config()
