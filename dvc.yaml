@@ -546,10 +546,12 @@ stages:
       deps:
         - learning/__init__.py
         - learning/data.py
+        - learning/fit.py
         - learning/force_gain.py
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
+        - learning/model_dir.py
         - learning/net_config.py
         - learning/ops.py
         - learning/pointnet2.py
@@ -622,10 +624,12 @@ stages:
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/net_config.py
       - learning/ops.py
       - learning/orderings.py
       - learning/pointnet2.py
+      - learning/predict.py
       - learning/samples.py
       - learning/splits.py
       - learning/train.py
@@ -813,11 +817,11 @@ stages:
     deps:
       - learning/__init__.py
       - learning/data.py
-      - learning/evaluation.py
       - learning/fields.py
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
@@ -831,7 +835,6 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
-      - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -962,8 +965,6 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/demos.py
-      - stages/measure.py
-      - stages/recording.py
       - stages/tools_codec.py
       - stages/worlds.py
       - worlds
@@ -998,10 +999,10 @@ stages:
       deps:
         - learning/__init__.py
         - learning/data.py
-        - learning/evaluation.py
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
+        - learning/model_dir.py
         - learning/net_config.py
         - learning/ops.py
         - learning/pointnet2.py
@@ -1039,7 +1040,6 @@ stages:
         - physics/sensor_state.py
         - physics/session.py
         - physics/simulation.py
-        - physics/stats.py
         - physics/tasks.py
         - physics/tools.py
         - physics/world.py
@@ -1091,10 +1091,10 @@ stages:
       - learning/__init__.py
       - learning/crayon_side.py
       - learning/data.py
-      - learning/evaluation.py
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/net_config.py
       - learning/ops.py
       - learning/pointnet2.py
@@ -1172,8 +1172,6 @@ stages:
       - stages/__init__.py
       - stages/common.py
       - stages/demos.py
-      - stages/measure.py
-      - stages/recording.py
       - stages/rollout.py
       - stages/tools_codec.py
       - stages/train_policy.py
@@ -1213,6 +1211,7 @@ stages:
       - learning/loop.py
       - learning/losses.py
       - learning/metrics.py
+      - learning/model_dir.py
       - learning/net_config.py
       - learning/ops.py
       - learning/orderings.py
