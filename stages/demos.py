@@ -22,6 +22,7 @@ from physics.tools import CATEGORIES, ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
+from schemas.params.policy import PolicyParams
 from schemas.base import config_from
 from stages.common import scene_config
 from stages.worlds import load_world
@@ -44,7 +45,7 @@ def policy_world(ctx: StageContext) -> tuple[str, SceneConfig, RigView, ScanMode
         raise UserError("demos: measure.source: expected 'world' (closed-loop trials run in a synthetic world), "
                         f"found {ctx.params.measure.source!r}")
     world = load_world(ctx.params.measure.world, ctx.root)
-    cfg = dataclasses.replace(scene_config(world.scene), solver_iterations=ctx.section.demos.solver_iterations)
+    cfg = dataclasses.replace(scene_config(world.scene), solver_iterations=ctx.section_as(PolicyParams).demos.solver_iterations)
     return world.name, cfg, rig_view(world), ScanModel(**world.rig.scan.model_dump())
 
 
@@ -54,7 +55,7 @@ def _demo(item: tuple[ToolGeometry, ScrapeTrial], cfg: SceneConfig, task: Scrape
 
 
 def run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(PolicyParams)
     world_name, cfg, view, scan_model = policy_world(ctx)
     task = config_from(ScrapeConfig, p.scrape)
     tools = scrapers(ctx)

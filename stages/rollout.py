@@ -25,6 +25,7 @@ from physics.rig import scan_tool
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
+from schemas.params.policy import PolicyParams
 from schemas.base import config_from
 from stages.demos import policy_world, scrapers
 from stages.train_policy import device_of, field_for, scan_parts
@@ -35,13 +36,13 @@ SPLITS = ("seen", "unseen")
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section.threads):
+    with torch_threads(ctx.section_as(PolicyParams).threads):
         _run(ctx)
 
 
 def _plan(ctx: StageContext, cfg: Any, task: ScrapeConfig, view: Any,
           scan_model: Any) -> list[tuple[str, ToolGeometry, ScrapeTrial, np.ndarray]]:
-    p = ctx.section
+    p = ctx.section_as(PolicyParams)
     tools = scrapers(ctx)
     n_seen, n_unseen = p.demos.seen_tools, p.rollout.unseen_tools
     if len(tools) < n_seen + (n_unseen if p.rollout.unseen_trials else 0):
@@ -60,7 +61,7 @@ def _plan(ctx: StageContext, cfg: Any, task: ScrapeConfig, view: Any,
 
 
 def _run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(PolicyParams)
     _, cfg, view, scan_model = policy_world(ctx)
     task = config_from(ScrapeConfig, p.scrape)
     plan = _plan(ctx, cfg, task, view, scan_model)

@@ -24,6 +24,7 @@ from physics.tools import CATEGORY_PARTS, PART_NAMES
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.store import Artifact
+from schemas.params.policy import PolicyParams
 from schemas.base import config_from
 
 #: the stage's random streams: the contact-field model's environment points on the demonstrations
@@ -32,7 +33,7 @@ SCRAPER_PARTS = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
 
 
 def device_of(ctx: StageContext) -> str:
-    device = ctx.options.get("device") or ctx.section.device
+    device = ctx.options.get("device") or ctx.section_as(PolicyParams).device
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("train-policy: --device cuda requested, but torch sees no CUDA device")
     return str(device)
@@ -76,17 +77,17 @@ def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[St
 
 
 def net_config(ctx: StageContext, variant: PolicyVariant) -> PolicyNetConfig:
-    return config_from(PolicyNetConfig, ctx.section.network, point_channels=variant.width, low_dim=LOW_DIM,
+    return config_from(PolicyNetConfig, ctx.section_as(PolicyParams).network, point_channels=variant.width, low_dim=LOW_DIM,
                        action_dim=ACTION_DIM)
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section.threads):
+    with torch_threads(ctx.section_as(PolicyParams).threads):
         _run(ctx)
 
 
 def _run(ctx: StageContext) -> None:
-    p = ctx.section
+    p = ctx.section_as(PolicyParams)
     variant = POLICY_VARIANTS[ctx.stage.variant]
     if variant.name not in p.variants:  # DVC runs every variant of the foreach: the ones not asked for only say so
         out = ctx.output_dir("policy_model")
