@@ -894,16 +894,6 @@ stages:
   demos:
     cmd: scf run stage demos
     deps:
-      - learning/__init__.py
-      - learning/crayon_side.py
-      - learning/data.py
-      - learning/kernels.py
-      - learning/losses.py
-      - learning/net_config.py
-      - learning/ops.py
-      - learning/pointnet2.py
-      - learning/semantic_data.py
-      - learning/train.py
       - physics/__init__.py
       - physics/calibration.py
       - physics/coupling.py
@@ -950,15 +940,12 @@ stages:
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/measurement.py
-      - schemas/params/crayon_side.py
       - schemas/params/labels.py
       - schemas/params/measure.py
       - schemas/params/policy.py
       - schemas/params/scene.py
-      - schemas/params/semantic.py
       - schemas/params/sensor.py
       - schemas/params/tools.py
-      - schemas/params/train.py
       - schemas/policy.py
       - schemas/tools.py
       - schemas/world.py
@@ -1089,7 +1076,6 @@ stages:
     cmd: scf run stage rollout
     deps:
       - learning/__init__.py
-      - learning/crayon_side.py
       - learning/data.py
       - learning/kernels.py
       - learning/losses.py
@@ -1107,7 +1093,6 @@ stages:
       - learning/policy/rollout.py
       - learning/predict.py
       - learning/samples.py
-      - learning/semantic_data.py
       - learning/train.py
       - learning/variants.py
       - physics/__init__.py
@@ -1156,12 +1141,10 @@ stages:
       - schemas/artifacts.py
       - schemas/base.py
       - schemas/measurement.py
-      - schemas/params/crayon_side.py
       - schemas/params/labels.py
       - schemas/params/measure.py
       - schemas/params/policy.py
       - schemas/params/scene.py
-      - schemas/params/semantic.py
       - schemas/params/sensor.py
       - schemas/params/tools.py
       - schemas/params/train.py

@@ -77,16 +77,11 @@ def frame_scores(prob_pred: np.ndarray | None, prob_gt: np.ndarray, force_pred: 
     )
 
 
-def per_frame_f1(s: FrameScores) -> np.ndarray:
-    """F1 of each frame at c >= 0.5 (F,); NaN where the frame has no contact on either side (or no head)."""
-    return f1_from_counts(s.tp, s.fp, s.fn)
-
-
 def weighted_metrics(s: FrameScores, w: np.ndarray) -> dict[str, np.ndarray]:
     """Metrics under frame weights w (..., F): 1 for the data itself, episode counts for a bootstrap draw."""
     f1 = f1_from_counts(w @ s.tp, w @ s.fp, w @ s.fn)
     f1_cal = f1_from_counts(w @ s.tp_cal, w @ s.fp_cal, w @ s.fn_cal)
-    per_frame = per_frame_f1(s)
+    per_frame = f1_from_counts(s.tp, s.fp, s.fn)  # NaN where a frame has no contact on either side
     has = np.isfinite(per_frame)  # frames with contact in the prediction or the truth
     wn = w @ has.astype(float)
     f1_frame = np.divide(w @ np.where(has, per_frame, 0.0), wn, out=np.full_like(wn, np.nan), where=wn > 0)

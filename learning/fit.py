@@ -20,7 +20,7 @@ from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.samples import FrameInputs, build_samples
 from learning.threshold import best_f1_threshold
-from learning.train import LogFn, OptimConfig, predict, train
+from learning.train import LogFn, OptimConfig, predict_batches, train
 from learning.variants import Variant
 from schemas.params.train import StageSchedule, TrainParams
 
@@ -125,7 +125,7 @@ def calibrate(model: ContactFieldNet, variant: Variant, net: NetConfig, frames: 
     if not frames:
         return None, 1.0
     samples = build_samples(frames, variant, rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference)
-    prob, force = predict(model, iterate_batches(samples, batch), device)
+    prob, force = predict_batches(model, iterate_batches(samples, batch), device)
     t = net.n_tool
     gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)  # type: ignore[misc]
     scale_force_head(model, gain)

@@ -23,7 +23,7 @@ from learning.metrics import THRESHOLD
 from learning.model_dir import CONFIG, WEIGHTS, ModelConfig, ModelDirError, load_weights
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.samples import FrameInputs, compose_sample, frame_inputs
-from learning.train import predict as predict_batches
+from learning.train import predict_batches
 from learning.variants import Variant
 from physics.environment import Environment
 from physics.labels import place_points_per_frame

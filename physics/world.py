@@ -136,7 +136,7 @@ class Recording:
 
 
 @dataclass(frozen=True)
-class Runner:
+class WorldServices:
     """What `build_world` asks of whoever runs it (the measure stage, through the engine): `map(fn, items,
     label=..., **kw)` gives fn(item, **kw) for every item in item order, maybe in parallel (fn and kw
     picklable); `rng(stream, index)` the generator of item `index` of a named random stream; `simulate`
@@ -147,7 +147,7 @@ class Runner:
     simulate: Callable[..., EpisodeRecord]
 
 
-def _world_tools(world: WorldConfig, run: Runner) -> list[ToolGeometry]:
+def _world_tools(world: WorldConfig, run: WorldServices) -> list[ToolGeometry]:
     tp = world.tool_params
     order = [c for c in CATEGORIES for _ in range(world.tools.get(c, 0))]
     requests = [
@@ -159,7 +159,7 @@ def _world_tools(world: WorldConfig, run: Runner) -> list[ToolGeometry]:
 
 
 def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
-                run: Runner) -> list[tuple[int, EpisodeSpec]]:
+                run: WorldServices) -> list[tuple[int, EpisodeSpec]]:
     plan: list[tuple[int, EpisodeSpec]] = []
     for i, tool in enumerate(tools):
         eps = world.episodes.get(tool.category)
@@ -184,7 +184,7 @@ def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: di
 
 def _measured(world: WorldConfig, tools: list[ToolGeometry], scans: list[Scan], plan: list[tuple[int, EpisodeSpec]],
               records: list[EpisodeRecord], session: list[np.ndarray], markers: list[np.ndarray],
-              run: Runner) -> dict[str, np.ndarray]:
+              run: WorldServices) -> dict[str, np.ndarray]:
     """The measured group: the rig's clock, poses and markers, and its imperfect view of tools and table."""
     obs_rng = run.rng("world-observation", 0)
     points = [observe_points(s.points, world.observation.tool_point_noise, obs_rng) for s in scans]
@@ -229,7 +229,7 @@ def _attrs(world: WorldConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     return measured, calibration
 
 
-def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_force: dict, run: Runner) -> Recording:
+def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_force: dict, run: WorldServices) -> Recording:
     """Run a world end to end: tools, episodes, its sensor, observations, oracle labels, calibration.
 
     `cfg` is the world's own scene; label_prob and label_force the labelers' keyword arguments (the oracle is

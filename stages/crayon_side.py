@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from learning.crayon_side import (PolicyConfig, ScanConfig, Scans, crayons, decide, disjoint_tip_dims, fisher_p,
-                                  oracle_side, policy_inputs, scan, train_policy, wilson_interval)
+from learning.crayon_side import PolicyConfig, ScanConfig, Scans, crayons, decide, disjoint_tip_dims, oracle_side, policy_inputs, scan, train_policy
+from physics.stats import fisher_p, wilson_interval
 from learning.semantic import ToolClouds, load_segmentation, predict_parts
 from learning.semantic_data import BUILT_IN
 from learning.train import torch_threads

@@ -147,6 +147,6 @@ def splits(source: Source, p: Params) -> dict[str, np.ndarray]:
                        p.episodes.held_out_heights, p.train.val_fraction, rng)
 
 
-def pick(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarray:
+def draw_frames(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarray:
     """Up to n of the candidate frames, drawn without replacement, in frame order."""
     return np.sort(rng.permutation(candidates)[: min(n, len(candidates))])

@@ -13,7 +13,7 @@ import dataclasses
 
 import numpy as np
 
-from learning.crayon_side import wilson_interval
+from physics.stats import wilson_interval
 from physics.policy_env.scrape import ScrapeConfig, ScrapeOutcome, ScrapeTrial, draw_trial, eff_norm, run_trial
 from physics.policy_env.sensing import RigView, rig_view
 from physics.rig import ScanModel, scan_tool

@@ -21,14 +21,14 @@ import numpy as np
 import torch
 
 from learning.data import Augment, Sample, index_samples, iterate_batches
-from learning.evaluation import METRICS, FrameScores, compare, frame_scores, per_frame_f1
-from learning.metrics import torque_correlation, torque_from_forces
+from learning.evaluation import METRICS, FrameScores, compare, frame_scores
+from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
 from learning.model_dir import ModelConfig, ModelDirError, load_weights
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.predict import EVALUATE_STREAMS as RNG_STREAMS  # noqa: F401 - the stage's random streams (ctx.rng)
 from learning.samples import FrameInputs, compose_sample
-from learning.train import predict
+from learning.train import predict_batches
 from learning.variants import VARIANTS
 from pipeline.context import StageContext
 from pipeline.errors import UserError
@@ -40,7 +40,7 @@ from report.tables import NA, eval_table, orderings_table, threshold_notes
 from schemas.evaluation import SPLITS
 from schemas.params import Params, TrainParams
 from schemas.params.evaluate import EvaluateParams
-from stages.datasets import SIM_INPUTS, Source, pick, real_source, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, draw_frames, real_source, sim_source, splits
 
 #: one variant's predictions on frames: (variant name, frames, clouds indexed by size) -> (prob, force)
 Predictor = Callable[[str, list[FrameInputs], dict[int, list[Sample]]], tuple[np.ndarray, np.ndarray]]
@@ -68,7 +68,7 @@ def _predict(model_dir: Path, config: ModelConfig, frames: list[FrameInputs], in
     if size not in indexed:
         indexed[size] = index_samples(samples, net)
     samples = [replace(s, indices=c.indices) for s, c in zip(samples, indexed[size], strict=True)]
-    prob, force = predict(model, iterate_batches(samples, batch))
+    prob, force = predict_batches(model, iterate_batches(samples, batch))
     return prob[:, : net.n_tool], force[:, : net.n_tool]
 
 
@@ -80,7 +80,7 @@ def _split_frames(sim: Source, real: Source, params: Params,
     out = {}
     for i, (name, (src, episodes)) in enumerate(chosen.items()):
         candidates = src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
-        out[name] = (src, pick(rng(i), candidates, params.evaluate.frames))
+        out[name] = (src, draw_frames(rng(i), candidates, params.evaluate.frames))
     return out
 
 
@@ -143,9 +143,9 @@ def _score_split(predictor: Predictor, split: str, si: int, src: Source, frames:
         rows["variant"].append(np.full(len(frames), vi))
         rows["frame"].append(frames)
         rows["episode"].append(src.episode[frames])
-        rows["f1"].append(per_frame_f1(s))
+        rows["f1"].append(f1_from_counts(s.tp, s.fp, s.fn))
         rows["force_sq_err"].append(s.sq_err)
-        rows["f1_oracle"].append(per_frame_f1(so) if so else np.full(len(frames), np.nan))
+        rows["f1_oracle"].append(f1_from_counts(so.tp, so.fp, so.fn) if so else np.full(len(frames), np.nan))
         rows["force_sq_err_oracle"].append(so.sq_err if so else np.full(len(frames), np.nan))
         judged = so or s  # the truth the tables use
         rows["counts"].append(np.stack([judged.tp, judged.fp, judged.fn], axis=1))

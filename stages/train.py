@@ -31,7 +31,7 @@ from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
 from schemas.params import Params, TrainParams
-from stages.datasets import SIM_INPUTS, Source, pick, real_source, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, draw_frames, real_source, sim_source, splits
 
 #: frames of the calibration episodes the threshold is chosen on (inference only: cheap beside training)
 CALIBRATION_FRAMES = 128
@@ -67,9 +67,9 @@ def _side(source: Source, params: Params, n: int, split_rng: np.random.Generator
     sim = source.kind == "sim"
     groups, strata = (source.episode_tool[train], source.episode_category[train]) if sim else (train, None)
     fit_eps, cal_eps = calibration_split(train, groups, split_rng, strata=strata)
-    fit = pick(fit_rng, source.frames_of(fit_eps), n)
+    fit = draw_frames(fit_rng, source.frames_of(fit_eps), n)
     candidates = source.frames_of(cal_eps)
-    calibration = pick(calibration_rng, candidates, CALIBRATION_FRAMES) if len(candidates) else fit
+    calibration = draw_frames(calibration_rng, candidates, CALIBRATION_FRAMES) if len(candidates) else fit
     return _Side(source, fit, calibration)
 
 
@@ -80,7 +80,7 @@ def _rehearsal(sim: _Side, n: int, rng: np.random.Generator) -> list[FrameInputs
     stage taught it of the others (crayons) within a few dozen steps. Drawn from the frames the sim stage
     fitted, so the real stage sees no sim frame the sim stage did not.
     """
-    return sim.source.inputs(pick(rng, sim.fit, n))
+    return sim.source.inputs(draw_frames(rng, sim.fit, n))
 
 
 def _prior(model_dir: Path, variant: str, init_from: str, p: TrainParams) -> ModelConfig:

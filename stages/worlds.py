@@ -6,7 +6,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-from physics.world import Recording, Runner, WorldError, build_world
+from physics.world import Recording, WorldServices, WorldError, build_world
 from pipeline.errors import ParamsError
 from pipeline.params import read_yaml, validate_document
 from pipeline.runtime import item_rng, map_items
@@ -28,16 +28,16 @@ def load_world(name_or_path: str, root: Path) -> WorldConfig:
     return validate_document(read_yaml(path), WorldConfig, str(path))
 
 
-def world_runner(world: WorldConfig) -> Runner:
+def world_services(world: WorldConfig) -> WorldServices:
     """The engine's runner of a world: items mapped on dask, every random stream drawn from the world's own seed,
     the stages' simulator (it names an unstable episode)."""
-    return Runner(map=map_items, rng=functools.partial(item_rng, world.seed), simulate=simulate_item)
+    return WorldServices(map=map_items, rng=functools.partial(item_rng, world.seed), simulate=simulate_item)
 
 
 def measure_world(world: WorldConfig, label_prob: LabelProbParams, label_force: LabelForceParams) -> Recording:
-    """`physics.world.build_world` run by the engine (`world_runner`), its oracle labelled as the sim labels are."""
+    """`physics.world.build_world` run by the engine (`world_services`), its oracle labelled as the sim labels are."""
     try:
         return build_world(world, scene_config(world.scene), label_prob.model_dump(), label_force.model_dump(),
-                           world_runner(world))
+                           world_services(world))
     except WorldError as exc:
         raise ParamsError(str(exc)) from None

@@ -10,13 +10,6 @@ from pathlib import Path
 from pipeline.registry import STAGES
 
 REPO = Path(__file__).resolve().parent.parent
-# (command file, stage module) imports being moved out now; each goes when its command stops importing the stage
-KNOWN: frozenset[tuple[str, str]] = frozenset({
-    ("commands/predict.py", "stages.calibrate"),
-    ("commands/predict.py", "stages.evaluate"),
-})
-
-
 def imported_modules(source: str) -> set[str]:
     """Every module an import statement of `source` names, at any depth (a function's lazy imports too):
     `from stages import measure` names stages and stages.measure."""
@@ -39,4 +32,4 @@ def test_commands_import_no_stage_module() -> None:
     stage_modules = {s.module for s in STAGES}
     found = {(str(path.relative_to(REPO)), m) for path in sorted((REPO / "commands").rglob("*.py"))
              for m in imported_modules(path.read_text()) & stage_modules}
-    assert found - KNOWN == set(), f"commands importing a stage's module: {sorted(found - KNOWN)}"
+    assert found == set(), f"commands importing a stage's module: {sorted(found)}"

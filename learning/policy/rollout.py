@@ -11,9 +11,8 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
-from learning.crayon_side import wilson_interval
+from physics.stats import mcnemar_exact, wilson_interval
 from learning.policy.agent import StepInputs
 from physics.policy_env.scrape import Observation, Privileged, ScrapeOutcome, ScrapeTrial, eff_norm, oracle_contact
 from physics.rotations import matrix_to_quat
@@ -44,15 +43,6 @@ def mean_actions(action: np.ndarray, step_start: np.ndarray, step_stop: np.ndarr
         acc[: b - a] += action[a:b]
         count[: b - a] += 1
     return acc / count[:, None]
-
-
-def mcnemar_exact(a: np.ndarray, b: np.ndarray) -> float:
-    """Two-sided exact McNemar p of paired successes a, b (bool): the binomial test of the discordant pairs."""
-    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
-    only_a, only_b = int(np.sum(a & ~b)), int(np.sum(~a & b))
-    if only_a + only_b == 0:
-        return 1.0
-    return float(stats.binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
 def records(outcomes: Sequence[ScrapeOutcome], trials: Sequence[ScrapeTrial], splits: Sequence[str],

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from learning.crayon_side import (PolicyConfig, ScanConfig, crayons, decide, disjoint_tip_dims, fisher_p,
-                                  oracle_side, policy_inputs, principal_frame, scan, train_policy, wilson_interval)
+from learning.crayon_side import PolicyConfig, ScanConfig, crayons, decide, disjoint_tip_dims, oracle_side, policy_inputs, principal_frame, scan, train_policy
+from physics.stats import fisher_p, wilson_interval
 from physics.tools import PART_NAMES
 from schemas.params.tools import ToolsParams
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning.evaluation import (F1_METRICS, METRICS, compare, frame_scores, per_frame_f1,
+from learning.evaluation import (F1_METRICS, METRICS, compare, frame_scores,
                                  point_estimates)
-from learning.metrics import f1_per_frame, f1_pooled, force_mse
+from learning.metrics import f1_from_counts, f1_per_frame, f1_pooled, force_mse
 
 
 def test_known_f1_and_mse() -> None:
@@ -73,7 +73,7 @@ def test_empty_case_is_nan_in_aggregate_and_per_frame_like_learning_metrics() ->
     s = frame_scores(empty, empty, f, f, cal_threshold=0.2)
     est = point_estimates(s)
     assert np.isnan(est["f1"]) and np.isnan(est["f1_cal"]) and np.isnan(est["f1_frame"])
-    assert np.isnan(per_frame_f1(s)).all()
+    assert np.isnan(f1_from_counts(s.tp, s.fp, s.fn)).all()
     assert np.isnan(f1_pooled(empty, empty))
     # every bootstrap draw of an empty data set is empty too: no interval, no p
     res = compare({"aligned": s, "other": s}, np.arange(3), "aligned", 50, np.random.default_rng(0))
@@ -99,7 +99,7 @@ def test_without_a_probability_head_every_f1_is_nan_and_forces_still_score() -> 
     pred, gt, force, gt_force = _random_case(rng)
     scores = {"aligned": frame_scores(pred, gt, force, gt_force),
               "no-prob": frame_scores(None, gt, 1.5 * force, gt_force, cal_threshold=0.3)}
-    assert np.isnan(per_frame_f1(scores["no-prob"])).all()
+    assert np.isnan(f1_from_counts(scores["no-prob"].tp, scores["no-prob"].fp, scores["no-prob"].fn)).all()
     res = compare(scores, np.arange(len(pred)) // 4, "aligned", 200, rng)
     for m in F1_METRICS:
         assert all(np.isnan(v) for v in res["no-prob"][m].values()), m

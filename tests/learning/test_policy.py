@@ -125,7 +125,8 @@ def test_the_agent_replans_every_n_action_steps_and_is_deterministic() -> None:
 
 
 def test_paired_statistics_are_exact_mcnemar_and_wilson() -> None:
-    from learning.policy.rollout import mcnemar_exact, table
+    from learning.policy.rollout import table
+    from physics.stats import mcnemar_exact
 
     a = np.array([1, 1, 1, 1, 1, 1, 0, 0], dtype=bool)
     b = np.array([0, 0, 0, 0, 0, 1, 0, 0], dtype=bool)

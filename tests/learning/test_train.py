@@ -20,7 +20,7 @@ from learning.train import (
     batch_loss,
     deterministic_mode,
     load_checkpoint,
-    predict,
+    predict_batches,
     recalibrate_batchnorm,
     save_checkpoint,
     train,
@@ -79,7 +79,7 @@ def test_training_learns_the_rule(two_runs: tuple) -> None:
     assert len(hist.train_loss) == len(hist.val_loss) == len(hist.lr) == EPOCHS
     assert hist.train_loss[-1] < hist.train_loss[0] / 5
     assert hist.val_loss[-1] < hist.val_loss[0] / 5
-    prob, force = predict(model, iterate_batches(SAMPLES, 4))
+    prob, force = predict_batches(model, iterate_batches(SAMPLES, 4))
     gt = np.stack([s.prob for s in SAMPLES])
     assert prob.shape == (8, 64) and force.shape == (8, 64, 3)
     assert f1_pooled(prob[:, :N_TOOL], gt) > 0.7
@@ -145,7 +145,7 @@ def test_checkpoint_round_trip_and_stage2_fine_tuning(two_runs: tuple, tmp_path:
     fresh = ContactFieldNet(CFG)
     load_checkpoint(path, fresh)
     batch = next(iterate_batches(SAMPLES, 8))
-    a, b = predict(model, [batch]), predict(fresh, [batch])
+    a, b = predict_batches(model, [batch]), predict_batches(fresh, [batch])
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     # stage 2 starts where stage 1 ended: its first epoch is already near the stage-1 loss
     _, h2 = _run(epochs=2, init=state, lr=5e-6)
@@ -155,7 +155,7 @@ def test_checkpoint_round_trip_and_stage2_fine_tuning(two_runs: tuple, tmp_path:
 
 def test_tiny_run_beats_the_base_rate_by_a_clear_margin(two_runs: tuple) -> None:
     (model, _), _ = two_runs
-    prob, _ = predict(model, iterate_batches(SAMPLES, 4))
+    prob, _ = predict_batches(model, iterate_batches(SAMPLES, 4))
     gt = np.stack([s.prob for s in SAMPLES])
     base_rate = float((gt >= 0.5).mean())  # F1 of calling every point a contact = 2 r / (1 + r)
     assert f1_pooled(prob[:, :N_TOOL], gt) > 2 * base_rate / (1 + base_rate) + 0.3

@@ -18,7 +18,7 @@ from pipeline.store import open_artifact
 from schemas.oracle import ORACLE
 from schemas.semantic import PARTS
 from schemas.tools import TOOLS
-from stages.worlds import load_world, world_runner
+from stages.worlds import load_world, world_services
 from tests.conftest import REPO, write_params
 
 runner = CliRunner()
@@ -134,7 +134,7 @@ def test_a_file_source_without_a_path_is_a_params_error(root: Path) -> None:
 
 def test_the_oracle_parts_of_the_measured_tools_are_the_generators(upstream: Path) -> None:
     world = load_world("tiny", REPO)
-    tools = _world_tools(world, world_runner(world))
+    tools = _world_tools(world, world_services(world))
     oracle = open_artifact(upstream / "artifacts/real/oracle.zarr", ORACLE)
     got = oracle.numpy("tool_part")
     np.testing.assert_array_equal(got, np.stack([t.part for t in tools]))
