@@ -94,6 +94,13 @@ class EpisodeRanges:
     lift_height: tuple[float, float] = (0.02, 0.04)
 
 
+def middle_pad(ranges: EpisodeRanges, half_gap: float) -> PadModel:
+    """The pads at the middle of a scene's ranges: the model's own (the simulator draws around them), and a world's
+    while it holds the calibration block."""
+    mid = {name: float(np.mean(getattr(ranges, name))) for name in ("pad_stiffness", "pad_damping", "normal_ratio", "preload")}
+    return PadModel.from_overall(mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap)
+
+
 @dataclass(frozen=True)
 class SceneConfig:
     """Scene physics. The simulation steps at physics_hz * substeps and applies the pad forces every step."""

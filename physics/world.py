@@ -21,7 +21,7 @@ from physics.force_labels import EpisodeContacts, episode_forces
 from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
 from physics.rig import PoseError, RigSensor, Scan, ScanModel, apply_rig_sensor, recorded_tool_pose, scan_tool
-from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode
+from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, middle_pad
 from physics.sensor import FilterConfig, respond
 from physics.sensor_state import SensorState, deformation_loads
 from physics.session import concat_offsets, session_times
@@ -50,12 +50,6 @@ def nominal_sensor_model(stiffness: float, normal_ratio: float) -> dict[str, flo
     """The rig's nominal linear model, per marker, as a recording's attrs carry it."""
     pad = PadModel.from_overall(stiffness, 0.0, normal_ratio, 0.0, 0.0)
     return {"stiffness": stiffness, "normal_ratio": normal_ratio, "k_t": pad.k_t, "k_n": pad.k_n}
-
-
-def calibration_pad(ranges: Any, half_gap: float) -> PadModel:
-    """The world's true pads while holding the reference block: the middle of its scene's ranges."""
-    mid = {name: float(np.mean(getattr(ranges, name))) for name in ("pad_stiffness", "pad_damping", "normal_ratio", "preload")}
-    return PadModel.from_overall(mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap)
 
 
 def measured_markers(state: SensorState, effects: EffectChain, rig: RigSensor = RigSensor(),
@@ -261,7 +255,7 @@ def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_fo
     measured = _measured(world, tools, scans, plan, records, session, markers, run)
     pr = world.calibration
     protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
-    calibration = calibration_recording(protocol, calibration_pad(cfg.ranges, pr.block_half_gap), effects,
+    calibration = calibration_recording(protocol, middle_pad(cfg.ranges, pr.block_half_gap), effects,
                                         run.rng("world-calibration", 0), rig_sensor)
     oracle_arrays = {
         "prob": np.concatenate([o[0] for o in oracle]),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from physics.pads import PadModel
+from physics.scene import middle_pad
 from physics.pseudo_labels import contact_signal, noise_thresholds
 from physics.replay import (compose, in_hand_delta, in_hand_drift, phases_from_signal, remove_drift,
                             rest_deformation)
@@ -14,16 +14,9 @@ from pipeline.context import StageContext
 from pipeline.errors import warn
 from pipeline.runtime import map_items
 from schemas.dynamics import PAD_FIELDS
-from schemas.params import ReplayParams, SceneParams
-from stages.common import episode_slices
+from schemas.params import ReplayParams
+from stages.common import episode_slices, scene_config
 from stages.sensor_setup import replay_filters, resolve_effects
-
-
-def model_pad(scene: SceneParams, half_gap: float) -> PadModel:
-    """The model's own pads: the middle of its scene's ranges (the simulator draws around it)."""
-    r = scene.ranges
-    mid = lambda lo_hi: float(np.mean(lo_hi))  # noqa: E731
-    return PadModel.from_overall(mid(r.pad_stiffness), mid(r.pad_damping), mid(r.normal_ratio), mid(r.preload), half_gap)
 
 
 def run(ctx: StageContext) -> None:
@@ -35,9 +28,10 @@ def run(ctx: StageContext) -> None:
     signal = contact_signal(markers, m.numpy("episode"))
     ids, thresholds = noise_thresholds(signal, m.numpy("episode"), p.noise_frames, p.noise_k)
     threshold = dict(zip(ids.tolist(), thresholds.tolist(), strict=True))  # by episode id: empty ones have none
+    ranges = scene_config(ctx.params.scene).ranges  # the model's own pads: the middle of its scene's ranges
     states, deltas, pads, empty, slices, phases = [], [], [], [], [], []
     for e, frames in episode_slices(m):
-        pad = model_pad(ctx.params.scene, float(m.numpy("grasp_half_gap")[e]))
+        pad = middle_pad(ranges, float(m.numpy("grasp_half_gap")[e]))
         pads.append(pad)
         if frames.stop == frames.start:  # legal in a recording, nothing to replay: its pads still line up by episode
             empty.append(e)
