@@ -545,7 +545,7 @@ stages:
       cmd: scf run stage train@${key}
       deps:
         - learning/__init__.py
-        - learning/data.py
+        - learning/clouds.py
         - learning/fit.py
         - learning/force_gain.py
         - learning/kernels.py
@@ -619,7 +619,7 @@ stages:
     cmd: scf run stage evaluate
     deps:
       - learning/__init__.py
-      - learning/data.py
+      - learning/clouds.py
       - learning/evaluation.py
       - learning/kernels.py
       - learning/losses.py
@@ -710,7 +710,7 @@ stages:
     cmd: scf run stage semantic
     deps:
       - learning/__init__.py
-      - learning/data.py
+      - learning/clouds.py
       - learning/kernels.py
       - learning/losses.py
       - learning/net_config.py
@@ -763,8 +763,8 @@ stages:
     cmd: scf run stage crayon-side
     deps:
       - learning/__init__.py
+      - learning/clouds.py
       - learning/crayon_side.py
-      - learning/data.py
       - learning/kernels.py
       - learning/losses.py
       - learning/net_config.py
@@ -816,7 +816,7 @@ stages:
     cmd: scf run stage fields
     deps:
       - learning/__init__.py
-      - learning/data.py
+      - learning/clouds.py
       - learning/fields.py
       - learning/kernels.py
       - learning/losses.py
@@ -985,7 +985,7 @@ stages:
       cmd: scf run stage train-policy@${key}
       deps:
         - learning/__init__.py
-        - learning/data.py
+        - learning/clouds.py
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
@@ -1076,7 +1076,7 @@ stages:
     cmd: scf run stage rollout
     deps:
       - learning/__init__.py
-      - learning/data.py
+      - learning/clouds.py
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
@@ -1188,7 +1188,7 @@ stages:
     cmd: scf run stage report
     deps:
       - learning/__init__.py
-      - learning/data.py
+      - learning/clouds.py
       - learning/evaluation.py
       - learning/kernels.py
       - learning/loop.py

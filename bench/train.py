@@ -34,7 +34,7 @@ BATCH = 32
 
 
 def _samples(n: int) -> list:
-    from learning.data import make_sample
+    from learning.clouds import make_sample
 
     rng = np.random.default_rng(0)
     out = []
@@ -151,7 +151,7 @@ def _stage_step(model: Any, opt: Any, base: list, aug: Any, rng: np.random.Gener
     """One optimizer step of the stage on fresh augmentations of `base` (indices recomputed if reindex)."""
     import torch
 
-    from learning.data import augment, collate, with_indices
+    from learning.clouds import augment, collate, with_indices
     from learning.losses import LossConfig
     from learning.train import batch_loss
 
@@ -201,7 +201,7 @@ def _bare_step(model: Any, opt: Any, fixed: Any) -> Callable[[], None]:
 def _setup(device: str) -> tuple[Any, Any, list, Any, Any]:
     import torch
 
-    from learning.data import collate, index_samples
+    from learning.clouds import collate, index_samples
     from learning.pointnet2 import ContactFieldNet
     from learning.net_config import NetConfig
 
@@ -216,7 +216,7 @@ def _setup(device: str) -> tuple[Any, Any, list, Any, Any]:
 def _cuda_row() -> tuple[dict[str, Any] | None, str]:
     import torch
 
-    from learning.data import Augment
+    from learning.clouds import Augment
 
     if not torch.cuda.is_available():
         return None, "skipped: torch sees no CUDA device on this machine"
@@ -238,7 +238,7 @@ def _cuda_row() -> tuple[dict[str, Any] | None, str]:
 
 def reference_timing() -> dict[str, Any]:
     """The reference step's timing (`train[reference]`), in this process as it is (call it in a fresh one)."""
-    from learning.data import Augment
+    from learning.clouds import Augment
 
     ref_net, ref_model, ref_base, ref_opt, _ = _setup("cpu")
     _conv_layout(ref_model)
@@ -259,7 +259,7 @@ def _reference_in_fresh_process() -> Timing:
 def run() -> dict[str, Any]:
     import torch
 
-    from learning.data import Augment
+    from learning.clouds import Augment
     from pipeline.memory import retain_freed_memory
     from schemas.params import Params
 

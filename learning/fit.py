@@ -2,7 +2,7 @@
 
 What stages/train.py runs between reading the frames and writing the model directory: a stage's samples are
 composed and indexed once, every epoch then draws fresh augmentations of them (rigid motions keep the indices,
-learning/data.py) under the stage's schedule and torch seed (`fit_stage`); the calibration frames, held out of the
+learning/clouds.py) under the stage's schedule and torch seed (`fit_stage`); the calibration frames, held out of the
 fitting, then give the decision threshold and the force gain folded into the force head (`calibrate`).
 """
 
@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from learning.data import Augment, Batch, Sample, augment, iterate_batches
+from learning.clouds import Augment, Batch, Sample, augment, iterate_batches
 from learning.force_gain import median_gain, scale_force_head
 from learning.losses import LossConfig, optimal_constant
 from learning.pointnet2 import ContactFieldNet, NetConfig

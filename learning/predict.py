@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.data import Augment, index_samples, iterate_batches
+from learning.clouds import Augment, index_samples, iterate_batches
 from learning.metrics import THRESHOLD
 from learning.model_dir import CONFIG, WEIGHTS, ModelConfig, ModelDirError, load_weights
 from learning.pointnet2 import ContactFieldNet, NetConfig

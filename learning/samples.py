@@ -7,7 +7,7 @@ from typing import Literal
 
 import numpy as np
 
-from learning.data import (
+from learning.clouds import (
     TYPE_TACTILE,
     Augment,
     GeometryAugment,
@@ -73,7 +73,7 @@ def tactile_features(frame: FrameInputs, reference: TactileReference = "absolute
 
 
 def perturb_frames(frames: list[FrameInputs], geo: GeometryAugment, rng: np.random.Generator) -> list[FrameInputs]:
-    """`perturb_geometry` of the frames (learning/data.py): tool points moved about the grasp centre (the pads'
+    """`perturb_geometry` of the frames (learning/clouds.py): tool points moved about the grasp centre (the pads'
     marker centroid), environment shifted by a table-height error, one-sided views where the frames carry
     normals; labels gathered with the kept points. Off (`geo` all 0): the frames themselves, no draws."""
     if not geo.active or not frames:

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from learning.data import Batch
+from learning.clouds import Batch
 from learning.losses import LossConfig, total_loss
 from learning.pointnet2 import ContactFieldNet
 

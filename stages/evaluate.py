@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learning.data import Augment, Sample, index_samples, iterate_batches
+from learning.clouds import Augment, Sample, index_samples, iterate_batches
 from learning.evaluation import METRICS, FrameScores, compare, frame_scores
 from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
 from learning.model_dir import ModelConfig, ModelDirError, load_weights

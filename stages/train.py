@@ -1,7 +1,7 @@
 """Stage `train@<variant>`: the contact-field model, sim pre-training then real alignment (docs/architecture.md).
 
 Samples are composed and indexed once per stage; every epoch then draws fresh augmentations of them
-(rigid motions keep the indices, learning/data.py; a stage's fitting is learning/fit.py). What is saved is what
+(rigid motions keep the indices, learning/clouds.py; a stage's fitting is learning/fit.py). What is saved is what
 `evaluate` scores: the best epoch's weights (or their average over the last steps) with recalibrated BatchNorm
 statistics (for a pre-trained model's real stage, interpolated back towards the pre-trained weights by
 `train.fine_tune_weight`), the force gain folded into the force head, and the decision threshold, both
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learning.data import GeometryAugment
+from learning.clouds import GeometryAugment
 from learning.fit import Schedule, calibrate, fit_stage, real_schedule, start_at_prior, torch_seed
 from learning.losses import LossConfig
 from learning.model_dir import Cloud, ModelConfig, ModelDirError, load_weights

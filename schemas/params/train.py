@@ -26,7 +26,7 @@ class StageSchedule(StrictModel):
 
 
 class GeometryParams(StrictModel):
-    """Geometric domain randomisation of the sim stage's samples (learning/data.py `GeometryAugment`; 0: off,
+    """Geometric domain randomisation of the sim stage's samples (learning/clouds.py `GeometryAugment`; 0: off,
     the paper's exact simulated geometry). Drawn once per sample, labels those of the true geometry."""
 
     rotation_deg: float = Field(0.0, ge=0.0, le=10.0, description=(

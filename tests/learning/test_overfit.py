@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from learning.data import Sample, collate, make_sample, with_indices
+from learning.clouds import Sample, collate, make_sample, with_indices
 from learning.losses import LossConfig, total_loss
 from learning.metrics import f1_pooled, force_mse
 from learning.pointnet2 import ContactFieldNet, tool_points

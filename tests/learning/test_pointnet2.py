@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from learning.data import compose_cloud, tactile_grid
+from learning.clouds import compose_cloud, tactile_grid
 from learning.ops import precompute_indices
 from learning.pointnet2 import ContactFieldNet, count_parameters, tool_points
 from learning.net_config import N_POINTS, NetConfig, SAConfig

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from learning.data import Batch, Sample, iterate_batches, with_indices
+from learning.clouds import Batch, Sample, iterate_batches, with_indices
 from learning.losses import LossConfig
 from learning.metrics import f1_pooled
 from learning.pointnet2 import ContactFieldNet

@@ -1,4 +1,4 @@
-"""Pure-array assembly of the network's input cloud, augmentations, and batching (no zarr here).
+"""The network's input clouds in pure arrays: their assembly, augmentations and batching (no zarr here).
 
 Cloud layout (docs/design.md 7), N = 256 + 512 + 126 = 894 points, in this order:
     rows [0, 256)      tool points (world frame), the points labels and predictions live on

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from learning.data import (
+from learning.clouds import (
     Augment,
     Sample,
     augment,
