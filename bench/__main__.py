@@ -25,8 +25,10 @@ HEADER = f"{'benchmark':<32} {'unit':<14} {'ours':>12} {'raw':>12} {'ratio':>7} 
 
 def _line(r: dict[str, Any]) -> str:
     ok = "" if r["target_met"] is None else ("yes" if r["target_met"] else "MISS")
-    return (f"{r['name']:<32} {r['unit']:<14} {fmt(r['ours']):>12} {fmt(r['raw']):>12} "
-            f"{r['ratio']:>7.3f}  {r['target_text']:<8} {ok:<4}")
+    return (
+        f"{r['name']:<32} {r['unit']:<14} {fmt(r['ours']):>12} {fmt(r['raw']):>12} "
+        f"{r['ratio']:>7.3f}  {r['target_text']:<8} {ok:<4}"
+    )
 
 
 def _clean(x: Any) -> Any:
@@ -43,8 +45,12 @@ def _clean(x: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n", 1)[0])
-    ap.add_argument("names", nargs="*", metavar="NAME",
-                    help=f"benchmarks to run (default all): {', '.join(BENCHMARKS)}; only when named: {', '.join(OPT_IN)}")
+    ap.add_argument(
+        "names",
+        nargs="*",
+        metavar="NAME",
+        help=f"benchmarks to run (default all): {', '.join(BENCHMARKS)}; only when named: {', '.join(OPT_IN)}",
+    )
     ap.add_argument("--profile", action="store_true", help="also write bench/out/<name>.prof.txt (cProfile)")
     args = ap.parse_args(argv)
     unknown = [n for n in args.names if n not in BENCHMARKS + OPT_IN]
@@ -53,8 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     names = args.names or list(BENCHMARKS)
     OUT.mkdir(parents=True, exist_ok=True)
     m = machine()
-    print(f"machine: {m['cpu']} | {m['platform']} | os.cpu_count()={m['cpu_count']} usable={m['usable_cpus']} "
-          f"| load {m['loadavg_1_5_15']} | python {m['python']} numpy {m['numpy']}", flush=True)
+    print(
+        f"machine: {m['cpu']} | {m['platform']} | os.cpu_count()={m['cpu_count']} usable={m['usable_cpus']} "
+        f"| load {m['loadavg_1_5_15']} | python {m['python']} numpy {m['numpy']}",
+        flush=True,
+    )
     print(HEADER)
     print("-" * len(HEADER), flush=True)
     misses = []
@@ -79,8 +88,10 @@ def main(argv: list[str] | None = None) -> int:
         doc = {"benchmark": name, "elapsed_s": elapsed, "profiled": bool(prof), "machine": machine(), **result}
         (OUT / f"{name}.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
     print("-" * len(HEADER))
-    print(f"total {time.perf_counter() - start:.1f} s; figures in {OUT.relative_to(Path.cwd()) if OUT.is_relative_to(Path.cwd()) else OUT}/"
-          + (f"; below target: {', '.join(misses)}" if misses else ""))
+    print(
+        f"total {time.perf_counter() - start:.1f} s; figures in {OUT.relative_to(Path.cwd()) if OUT.is_relative_to(Path.cwd()) else OUT}/"
+        + (f"; below target: {', '.join(misses)}" if misses else "")
+    )
     return 0  # a missed target is a finding to read, not a failure of the run
 
 

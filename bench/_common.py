@@ -41,8 +41,13 @@ class Timing:
     samples: tuple[float, ...] = field(default=())  # wall seconds per call, one per repeat
 
     def as_dict(self) -> dict[str, Any]:
-        return {"wall_s": self.wall, "cpu_s": self.cpu, "repeats": self.repeats, "calls_per_repeat": self.inner,
-                "wall_samples_s": list(self.samples)}
+        return {
+            "wall_s": self.wall,
+            "cpu_s": self.cpu,
+            "repeats": self.repeats,
+            "calls_per_repeat": self.inner,
+            "wall_samples_s": list(self.samples),
+        }
 
 
 def measure(fn: Callable[[], Any], *, repeats: int = 5, min_time: float = 0.2, max_inner: int = 10_000) -> Timing:
@@ -63,10 +68,12 @@ def measure(fn: Callable[[], Any], *, repeats: int = 5, min_time: float = 0.2, m
     return Timing(statistics.median(walls), statistics.median(cpus), repeats, inner, tuple(walls))
 
 
-def compare(ours: Callable[[], Any], raw: Callable[[], Any], *, repeats: int = 5,
-            min_time: float = 0.2) -> tuple[Timing, Timing]:
+def compare(
+    ours: Callable[[], Any], raw: Callable[[], Any], *, repeats: int = 5, min_time: float = 0.2
+) -> tuple[Timing, Timing]:
     """Like measure() for both, but the repeats alternate ours / raw, so load from other processes on the
     shared cores drifts into both medians alike instead of into whichever ran during a busy spell."""
+
     def inner_for(fn: Callable[[], Any]) -> int:
         t0 = time.perf_counter()
         fn()  # warm-up
@@ -120,6 +127,7 @@ def machine() -> dict[str, Any]:
     except AttributeError:
         affinity = None
     import numpy
+
     return {
         "cpu": cpu_model(),
         "platform": platform.platform(),
@@ -136,8 +144,9 @@ def machine() -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 
 
-def row(name: str, unit: str, ours: float, raw: float, *, higher_is_better: bool = True,
-        target: float | None = None) -> dict[str, Any]:
+def row(
+    name: str, unit: str, ours: float, raw: float, *, higher_is_better: bool = True, target: float | None = None
+) -> dict[str, Any]:
     """One table line. ratio = ours / raw (throughputs: >= target is good; times: <= target is good)."""
     ratio = ours / raw if raw else float("nan")
     if target is None:
@@ -146,8 +155,17 @@ def row(name: str, unit: str, ours: float, raw: float, *, higher_is_better: bool
         met, target_text = bool(ratio >= target), f">= {target:g}"
     else:
         met, target_text = bool(ratio <= target), f"<= {target:g}"
-    return {"name": name, "unit": unit, "ours": ours, "raw": raw, "ratio": ratio,
-            "higher_is_better": higher_is_better, "target": target, "target_text": target_text, "target_met": met}
+    return {
+        "name": name,
+        "unit": unit,
+        "ours": ours,
+        "raw": raw,
+        "ratio": ratio,
+        "higher_is_better": higher_is_better,
+        "target": target,
+        "target_text": target_text,
+        "target_met": met,
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -164,11 +182,17 @@ def tool(category: str):  # -> physics.tools.ToolGeometry
 
     p = ToolsParams()
     index = CATEGORIES.index(category) * p.per_category  # the stage orders tools category by category
-    return generate_tool(ToolRequest(
-        category=category, ranges=getattr(p, category).model_dump(), density=getattr(p.density, category),
-        grasp_fraction=p.grasp_fraction, n_points=p.points, n_dense=p.dense_samples,
-        rng=item_rng(SEED, "tools", index),
-    ))
+    return generate_tool(
+        ToolRequest(
+            category=category,
+            ranges=getattr(p, category).model_dump(),
+            density=getattr(p.density, category),
+            grasp_fraction=p.grasp_fraction,
+            n_points=p.points,
+            n_dense=p.dense_samples,
+            rng=item_rng(SEED, "tools", index),
+        )
+    )
 
 
 @lru_cache(maxsize=None)

@@ -69,6 +69,5 @@ def run() -> dict[str, Any]:
             o = got[other][name]
             # a time (lower is better) turns into a throughput so every ratio reads "pinned speed / native speed"
             ours, raw = (r["ours"], o["ours"]) if r["higher_is_better"] else (1 / r["ours"], 1 / o["ours"])
-            out.append(row(f"{name} [{other}]", r["unit"] if r["higher_is_better"] else f"1/({r['unit']})",
-                           ours, raw))
+            out.append(row(f"{name} [{other}]", r["unit"] if r["higher_is_better"] else f"1/({r['unit']})", ours, raw))
     return {"rows": out, "families": {leg: got[leg]["_family"] for leg in legs}}

@@ -30,12 +30,17 @@ def _summary(force: np.ndarray, frames: np.ndarray) -> dict[str, Any]:
     totals = np.linalg.norm(f.sum(axis=1), axis=1)
     if not frames.any():
         return {"frames": 0, "mean_f2": None, "median_total": None}
-    return {"frames": int(frames.sum()), "mean_f2": float(np.mean(np.sum(f * f, axis=-1))),
-            "median_total": float(np.median(totals))}
+    return {
+        "frames": int(frames.sum()),
+        "mean_f2": float(np.mean(np.sum(f * f, axis=-1))),
+        "median_total": float(np.median(totals)),
+    }
 
 
 def _quantiles(x: np.ndarray) -> dict[str, float]:
-    return dict(zip(("p5", "p25", "median", "p75", "p95"), map(float, np.percentile(x, [5, 25, 50, 75, 95])), strict=True))
+    return dict(
+        zip(("p5", "p25", "median", "p75", "p95"), map(float, np.percentile(x, [5, 25, 50, 75, 95])), strict=True)
+    )
 
 
 def force_scales(root: Path) -> dict[str, Any]:
@@ -53,8 +58,13 @@ def force_scales(root: Path) -> dict[str, Any]:
     manifold, label = frame_totals(force, contact_force, dyn.numpy("contact_offsets"))
     sim = manifold > 0
     stored = lf.numpy("label_normal_total")[sim] / lf.numpy("manifold_normal_total")[sim]
-    out: dict[str, Any] = {"sim": {**_summary(force, sim), "total_ratio": _quantiles(label[sim] / manifold[sim]),
-                                   "stored_ratio": _quantiles(stored)}}
+    out: dict[str, Any] = {
+        "sim": {
+            **_summary(force, sim),
+            "total_ratio": _quantiles(label[sim] / manifold[sim]),
+            "stored_ratio": _quantiles(stored),
+        }
+    }
     real_art, oracle_art = read("real_labels"), read("oracle")
     real_force, oracle_force = real_art.numpy("force"), oracle_art.numpy("force")
     solved = real_art.numpy("in_contact").astype(bool) & real_art.numpy("valid").astype(bool)
@@ -62,8 +72,9 @@ def force_scales(root: Path) -> dict[str, Any]:
     out["real"] = _summary(real_force, solved)
     out["oracle"] = {**_summary(oracle_force, labelled), "on_real_frames": _summary(oracle_force, solved)}
     both = solved & labelled
-    ratio = (np.linalg.norm(real_force[both].astype(np.float64).sum(1), axis=1)
-             / np.linalg.norm(oracle_force[both].astype(np.float64).sum(1), axis=1))
+    ratio = np.linalg.norm(real_force[both].astype(np.float64).sum(1), axis=1) / np.linalg.norm(
+        oracle_force[both].astype(np.float64).sum(1), axis=1
+    )
     out["real_over_oracle_total"] = {"frames": int(both.sum()), **_quantiles(ratio)}
     out["sim_over_real_mean_f2"] = out["sim"]["mean_f2"] / out["real"]["mean_f2"]
     return out

@@ -29,8 +29,12 @@ def run() -> dict[str, Any]:
 
     rec, t, s = record(CATEGORY), tool(CATEGORY), spec(CATEGORY)
     geo = EpisodeGeometry(t.points.astype(np.float64), rec.tool_pose, s.environment.to_vector())
-    contacts = EpisodeContacts(offsets=rec.contact_offsets, pos_world=rec.contact_pos_world,
-                               normal=rec.contact_normal, normal_force=rec.contact_normal_force)
+    contacts = EpisodeContacts(
+        offsets=rec.contact_offsets,
+        pos_world=rec.contact_pos_world,
+        normal=rec.contact_normal,
+        normal_force=rec.contact_normal_force,
+    )
     frames = rec.n_frames
     lam, d_thresh = 50.0, -0.005
 
@@ -62,19 +66,27 @@ def run() -> dict[str, Any]:
 
     t_ours, t_raw = compare(lambda: episode_forces(geo, contacts, sdf=stored_sdf), raw)
     t_full, t_raw_full = compare(lambda: episode_forces(geo, contacts), raw)
-    t_extra = measure(lambda: extrapolate_forces(points, sdf, contacts.pos_world, cforce, contacts.offsets,
-                                                 lam, d_thresh))
+    t_extra = measure(
+        lambda: extrapolate_forces(points, sdf, contacts.pos_world, cforce, contacts.offsets, lam, d_thresh)
+    )
     t_sdf = measure(lambda: episode_sdf(geo))
     t_clip = measure(lambda: clip_magnitudes(ref, 98.0))
     return {
         # CPU seconds of this process (both sides are single-threaded numpy; a busy neighbour on the shared
         # cores inflates wall time at random), wall ratios in the JSON
-        "rows": [row("label_force", "frames/cpu-s", frames / t_ours.cpu, frames / t_raw.cpu, target=0.4),
-                 row("label_force[recompute sdf]", "frames/cpu-s", frames / t_full.cpu, frames / t_raw_full.cpu)],
+        "rows": [
+            row("label_force", "frames/cpu-s", frames / t_ours.cpu, frames / t_raw.cpu, target=0.4),
+            row("label_force[recompute sdf]", "frames/cpu-s", frames / t_full.cpu, frames / t_raw_full.cpu),
+        ],
         "wall_ratio": t_raw.wall / t_ours.wall,
         "wall_ratio_recompute_sdf": t_raw_full.wall / t_full.wall,
-        "episode": {"category": CATEGORY, "frames": frames, "frames_with_contacts": int(nonempty.sum()),
-                    "contacts": int(len(contacts.normal_force)), "points_per_frame": int(len(geo.points_tool))},
+        "episode": {
+            "category": CATEGORY,
+            "frames": frames,
+            "frames_with_contacts": int(nonempty.sum()),
+            "contacts": int(len(contacts.normal_force)),
+            "points_per_frame": int(len(geo.points_tool)),
+        },
         "breakdown_frames_per_s": {
             "episode_forces(sdf=stored)": frames / t_ours.wall,
             "episode_forces(sdf recomputed)": frames / t_full.wall,
@@ -84,8 +96,14 @@ def run() -> dict[str, Any]:
             "raw_core": frames / t_raw.wall,
         },
         "ratio_extrapolate_forces_vs_raw_core": t_raw.wall / t_extra.wall,
-        "timing": {"episode_forces": t_ours.as_dict(), "episode_forces_recompute_sdf": t_full.as_dict(), "raw_core": t_raw.as_dict(), "extrapolate_forces": t_extra.as_dict(),
-                   "episode_sdf": t_sdf.as_dict(), "clip_magnitudes": t_clip.as_dict()},
+        "timing": {
+            "episode_forces": t_ours.as_dict(),
+            "episode_forces_recompute_sdf": t_full.as_dict(),
+            "raw_core": t_raw.as_dict(),
+            "extrapolate_forces": t_extra.as_dict(),
+            "episode_sdf": t_sdf.as_dict(),
+            "clip_magnitudes": t_clip.as_dict(),
+        },
         "note": "ratio = ours / raw frames per second; ours includes placing, clipping and conservation, which the "
-                "raw core does not do; the [recompute sdf] line also includes the Open3D SDF",
+        "raw core does not do; the [recompute sdf] line also includes the Open3D SDF",
     }

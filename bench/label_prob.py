@@ -49,10 +49,13 @@ def run() -> dict[str, Any]:
         sdf = EnvironmentSDF.from_environment(spec_env(cat))  # default nsamples / nthreads, like episode_sdf
         scene = o3d.t.geometry.RaycastingScene()
         mesh = spec_env(cat).mesh()
-        scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-                            o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)))
-        q = o3d.core.Tensor(np.ascontiguousarray(place_points(geo.points_tool, geo.poses).reshape(-1, 3),
-                                                 dtype=np.float32))
+        scene.add_triangles(
+            o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)),
+        )
+        q = o3d.core.Tensor(
+            np.ascontiguousarray(place_points(geo.points_tool, geo.poses).reshape(-1, 3), dtype=np.float32)
+        )
 
         def raw(scene=scene, q=q) -> np.ndarray:
             return scene.compute_signed_distance(q, nthreads=sdf.nthreads, nsamples=sdf.nsamples).numpy()
@@ -65,10 +68,15 @@ def run() -> dict[str, Any]:
         parts = {
             "environment_mesh_and_scene": measure(
                 lambda geo=geo: EnvironmentSDF.from_environment(Environment.from_vector(geo.environment)),
-                repeats=3, min_time=0.05).wall,
-            "place_points": measure(lambda geo=geo: place_points(geo.points_tool, geo.poses), repeats=3, min_time=0.1).wall,
-            "signed_distance_incl_float32_in_float64_out": measure(lambda p=placed: sdf.signed_distance(p),
-                                                                  repeats=1, min_time=0.0).wall,
+                repeats=3,
+                min_time=0.05,
+            ).wall,
+            "place_points": measure(
+                lambda geo=geo: place_points(geo.points_tool, geo.poses), repeats=3, min_time=0.1
+            ).wall,
+            "signed_distance_incl_float32_in_float64_out": measure(
+                lambda p=placed: sdf.signed_distance(p), repeats=1, min_time=0.0
+            ).wall,
             "contact_probability": measure(lambda v=s_vals: contact_probability(v), repeats=3, min_time=0.1).wall,
         }
         rows.append(row(name, "points/s", ours_pps, raw_pps, target=TARGET))
@@ -85,5 +93,9 @@ def run() -> dict[str, Any]:
             "ours_breakdown_ms": {k: 1e3 * v for k, v in parts.items()},
             "timing": {"ours": t_ours.as_dict(), "raw": t_raw.as_dict()},
         }
-    return {"rows": rows, "cases": cases, "target": f"ours / raw >= {TARGET}",
-            "note": "ratio = ours / raw points per second (wall clock; Open3D uses all cores, nthreads=0)"}
+    return {
+        "rows": rows,
+        "cases": cases,
+        "target": f"ours / raw >= {TARGET}",
+        "note": "ratio = ours / raw points per second (wall clock; Open3D uses all cores, nthreads=0)",
+    }

@@ -54,10 +54,15 @@ def scrape_block(seed: int = 7):
     lowest = local[..., 2].min(axis=1)
     direction = rot_z(HEADING) @ np.array([0.0, 1.0, 0.0])
     depth = DEPTH + 0.0002 * np.sin(2 * np.pi * f / 37.0)
-    height = np.concatenate([np.linspace(0.015, 0.0, FRAMES_APPROACH), np.zeros(FRAMES_CONTACT),
-                             np.linspace(0.0, 0.02, FRAMES_LIFT)]) - depth
-    along = np.concatenate([np.zeros(FRAMES_APPROACH), np.linspace(0.0, STROKE, FRAMES_CONTACT),
-                            np.full(FRAMES_LIFT, STROKE)])
+    height = (
+        np.concatenate(
+            [np.linspace(0.015, 0.0, FRAMES_APPROACH), np.zeros(FRAMES_CONTACT), np.linspace(0.0, 0.02, FRAMES_LIFT)]
+        )
+        - depth
+    )
+    along = np.concatenate(
+        [np.zeros(FRAMES_APPROACH), np.linspace(0.0, STROKE, FRAMES_CONTACT), np.full(FRAMES_LIFT, STROKE)]
+    )
     origin = along[:, None] * direction + np.array([0.01, -0.02, 0.0])
     origin[:, 2] = TABLE_Z + height - lowest
     points = local + origin[:, None, :]  # (F, P, 3)
@@ -105,9 +110,18 @@ def capture_ecos_data(block, config) -> list[dict[str, Any]]:
     def capturing(self, solver, opts):
         if solver == "ECOS":
             data, _, _ = self.problem(solver).get_problem_data(cp.ECOS)
-            captured.append({"c": data["c"], "G": _csc(data["G"]), "h": data["h"],
-                             "dims": dims_to_solver_dict(data[ConicSolver.DIMS]), "A": _csc(data["A"]), "b": data["b"],
-                             "opts": dict(opts), "slots": self.slots})
+            captured.append(
+                {
+                    "c": data["c"],
+                    "G": _csc(data["G"]),
+                    "h": data["h"],
+                    "dims": dims_to_solver_dict(data[ConicSolver.DIMS]),
+                    "A": _csc(data["A"]),
+                    "b": data["b"],
+                    "opts": dict(opts),
+                    "slots": self.slots,
+                }
+            )
         return original(self, solver, opts)
 
     with mock.patch.object(CompiledSocp, "solve", capturing):
@@ -194,8 +208,9 @@ def run() -> dict[str, Any]:
     problems = capture_ecos_data(block, config)
 
     def raw() -> list:
-        return [ecos.solve(d["c"], d["G"], d["h"], d["dims"], d["A"], d["b"], verbose=False, **d["opts"])
-                for d in problems]
+        return [
+            ecos.solve(d["c"], d["G"], d["h"], d["dims"], d["A"], d["b"], verbose=False, **d["opts"]) for d in problems
+        ]
 
     sols = raw()
     exit_flags = [s["info"]["exitFlag"] for s in sols]
@@ -216,15 +231,21 @@ def run() -> dict[str, Any]:
     buckets, bcount = np.unique([d["slots"] for d in problems], return_counts=True)
     return {
         "rows": [row("label_real", "ms/frame", ours_ms, raw_ms, higher_is_better=False, target=TARGET)],
-        "block": {"frames": int(len(block.prob)), "solved_frames": solved, "ecos_solves": len(problems),
-                  "candidates_per_frame": {"min": int(cand.min()), "median": float(np.median(cand)),
-                                           "max": int(cand.max())},
-                  "slot_buckets": {int(b): int(c) for b, c in zip(buckets, bcount, strict=True)},
-                  "status": {str(k): int(v) for k, v in zip(names, counts, strict=True)},
-                  "fallbacks": int(sum("ECOS" in r for r in reasons)),
-                  "median_wrench_residual": float(np.median(residual[block.solve]))},
-        "ecos": {"exit_flags": {str(k): int(v) for k, v in zip(*np.unique(exit_flags, return_counts=True), strict=True)},
-                 "median_iterations": float(np.median(iters)), "median_internal_runtime_ms": ecos_internal_ms},
+        "block": {
+            "frames": int(len(block.prob)),
+            "solved_frames": solved,
+            "ecos_solves": len(problems),
+            "candidates_per_frame": {"min": int(cand.min()), "median": float(np.median(cand)), "max": int(cand.max())},
+            "slot_buckets": {int(b): int(c) for b, c in zip(buckets, bcount, strict=True)},
+            "status": {str(k): int(v) for k, v in zip(names, counts, strict=True)},
+            "fallbacks": int(sum("ECOS" in r for r in reasons)),
+            "median_wrench_residual": float(np.median(residual[block.solve])),
+        },
+        "ecos": {
+            "exit_flags": {str(k): int(v) for k, v in zip(*np.unique(exit_flags, return_counts=True), strict=True)},
+            "median_iterations": float(np.median(iters)),
+            "median_internal_runtime_ms": ecos_internal_ms,
+        },
         "ms_per_frame": {
             "solve_block": ours_ms,
             "raw_ecos": raw_ms,
@@ -233,10 +254,19 @@ def run() -> dict[str, Any]:
         },
         "warm_breakdown_ms_per_frame": breakdown(block, config),
         "ratio_warm_solver_vs_raw": (t_warm.wall / solved) / (t_raw.wall / max(len(problems), 1)),
-        "config": {"lam": config.lam, "eps": config.eps, "cone_ratio": config.cone_ratio,
-                   "max_points": config.max_points, "solver": config.solver, "fallback": config.fallback},
-        "timing": {"solve_block": t_ours.as_dict(), "raw_ecos_all_frames": t_raw.as_dict(),
-                   "warm_solver_all_frames": t_warm.as_dict()},
+        "config": {
+            "lam": config.lam,
+            "eps": config.eps,
+            "cone_ratio": config.cone_ratio,
+            "max_points": config.max_points,
+            "solver": config.solver,
+            "fallback": config.fallback,
+        },
+        "timing": {
+            "solve_block": t_ours.as_dict(),
+            "raw_ecos_all_frames": t_raw.as_dict(),
+            "warm_solver_all_frames": t_warm.as_dict(),
+        },
         "note": "ratio = ours / raw milliseconds per solved frame (lower is better); ours includes cvxpy's "
-                "per-block compilation (one per slot bucket) and per-frame parameter canonicalization",
+        "per-block compilation (one per slot bucket) and per-frame parameter canonicalization",
     }

@@ -35,8 +35,13 @@ SCF = [sys.executable, "-m", "commands.cli"]
 DATA_STAGES = ("simulate", "tactile", "label-prob", "label-force", "label-real")
 SETUP = {"simulate": ("tools",), "label-real": ("measure", "calibrate")}  # run (untimed) before the first scale run
 STAGE_MODULE = {s: "stages." + s.replace("-", "_") for s in DATA_STAGES}
-OUTPUT = {"simulate": "sim/dynamics.zarr", "tactile": "sim/tactile.zarr", "label-prob": "sim/label_prob.zarr",
-          "label-force": "sim/label_force.zarr", "label-real": "real/labels.zarr"}
+OUTPUT = {
+    "simulate": "sim/dynamics.zarr",
+    "tactile": "sim/tactile.zarr",
+    "label-prob": "sim/label_prob.zarr",
+    "label-force": "sim/label_force.zarr",
+    "label-real": "real/labels.zarr",
+}
 MEM_TARGET = 1.25  # peak RSS at 4x / at 1x (the target set for it)
 SPEEDUP_TARGET = 1.7  # 2 vs 1 LocalCluster workers on simulate
 PAPER_TOOLS, PAPER_PER_TOOL = 300, 9  # params/paper.yaml
@@ -65,8 +70,9 @@ def _env(address: str) -> dict[str, str]:
 
 
 def _stage(root: Path, name: str, address: str = "sync") -> tuple[float, float, float]:
-    wall, cpu, rss, rc = _wait_rusage([*SCF, "run", "stage", name, "--params", "params.yaml"], root, _env(address),
-                                 root / "bench.log")
+    wall, cpu, rss, rc = _wait_rusage(
+        [*SCF, "run", "stage", name, "--params", "params.yaml"], root, _env(address), root / "bench.log"
+    )
     if rc != 0:
         tail = (root / "bench.log").read_text()[-3000:]
         raise RuntimeError(f"scf run stage {name} in {root} failed (exit {rc}):\n{tail}")
@@ -130,6 +136,7 @@ def _hash(root: Path, rel: str) -> str:
 # ---------------------------------------------------------------------------------------------- cluster
 def _idle_cores(seconds: float = 1.0) -> float:
     """Cores left idle by every process on the machine over `seconds` (from /proc/stat)."""
+
     def sample() -> tuple[int, int]:
         with open("/proc/stat") as fh:
             v = [int(x) for x in fh.readline().split()[1:]]
@@ -205,8 +212,10 @@ def run() -> dict[str, Any]:
                 wall[st][s].append(w)
                 cpu[st][s].append(c)
                 rss[st][s].append(r)
-                print(f"  [scaling] rep {rep + 1}/{repeats} x{s} {st:<12} {w:7.2f} s wall {c:7.2f} s CPU {r:8.1f} MiB",
-                      flush=True)
+                print(
+                    f"  [scaling] rep {rep + 1}/{repeats} x{s} {st:<12} {w:7.2f} s wall {c:7.2f} s CPU {r:8.1f} MiB",
+                    flush=True,
+                )
     frames = {st: {s: _frames(roots[s], st) for s in scales} for st in DATA_STAGES}
     episodes = {s: _episodes(roots[s]) for s in scales}
     base = {st: [_import_baseline(st) for _ in range(repeats)] for st in DATA_STAGES}
@@ -224,29 +233,69 @@ def run() -> dict[str, Any]:
         c_lo, c_hi = min(cpu[st][lo]), min(cpu[st][hi])
         f_lo, f_hi = frames[st][lo], frames[st][hi]
         marginal = (c_hi - c_lo) / max(f_hi - f_lo, 1)  # CPU s per extra frame: startup and imports cancel
-        per_stage[st] = {"frames": frames[st], "wall_s": wall[st], "cpu_s": cpu[st], "peak_rss_mib": rss[st],
-                         "import_rss_mib": base[st], "marginal_cpu_s_per_frame": marginal,
-                         "marginal_wall_s_per_frame": (t_hi - t_lo) / max(f_hi - f_lo, 1),
-                         "fixed_s": t_lo - marginal * f_lo, "frames_per_s_per_core": 1.0 / marginal if marginal > 0 else None}
-        rows.append(row(f"scaling.mem[{st}] x{hi}/x{lo}", "MiB", med(rss[st][hi]), med(rss[st][lo]),
-                        higher_is_better=False, target=MEM_TARGET))
-        rows.append(row(f"scaling.time[{st}] x{hi}/(x{lo}*{hi // lo})", "s", t_hi, t_lo * hi / lo,
-                        higher_is_better=False, target=1.0))
+        per_stage[st] = {
+            "frames": frames[st],
+            "wall_s": wall[st],
+            "cpu_s": cpu[st],
+            "peak_rss_mib": rss[st],
+            "import_rss_mib": base[st],
+            "marginal_cpu_s_per_frame": marginal,
+            "marginal_wall_s_per_frame": (t_hi - t_lo) / max(f_hi - f_lo, 1),
+            "fixed_s": t_lo - marginal * f_lo,
+            "frames_per_s_per_core": 1.0 / marginal if marginal > 0 else None,
+        }
+        rows.append(
+            row(
+                f"scaling.mem[{st}] x{hi}/x{lo}",
+                "MiB",
+                med(rss[st][hi]),
+                med(rss[st][lo]),
+                higher_is_better=False,
+                target=MEM_TARGET,
+            )
+        )
+        rows.append(
+            row(
+                f"scaling.time[{st}] x{hi}/(x{lo}*{hi // lo})",
+                "s",
+                t_hi,
+                t_lo * hi / lo,
+                higher_is_better=False,
+                target=1.0,
+            )
+        )
     rows += _cluster_rows(cluster)
     w1, w2 = min(cluster["wall_s"][1]), min(cluster["wall_s"][2])
     projection = _project(per_stage, episodes, frames, scales, w1 / w2)
     _print_tables(per_stage, scales, cluster, projection)
-    return {"rows": rows, "scales": scales, "repeats": repeats, "episodes": episodes, "stages": per_stage,
-            "cluster": cluster, "projection": projection,
-            "config": {"scheduler": "sync (one process, one core)", "scaled": "episodes.per_tool and world per_height",
-                       "memory": "os.wait4 ru_maxrss of the stage process"}}
+    return {
+        "rows": rows,
+        "scales": scales,
+        "repeats": repeats,
+        "episodes": episodes,
+        "stages": per_stage,
+        "cluster": cluster,
+        "projection": projection,
+        "config": {
+            "scheduler": "sync (one process, one core)",
+            "scaled": "episodes.per_tool and world per_height",
+            "memory": "os.wait4 ru_maxrss of the stage process",
+        },
+    }
 
 
 def _cluster_rows(cluster: dict[str, Any]) -> list[dict[str, Any]]:
     w1, w2 = min(cluster["wall_s"][1]), min(cluster["wall_s"][2])
-    return [row(f"scaling.simulate LocalCluster 2w vs 1w (x{cluster['scale']})", "speedup", w1 / w2, 1.0,
-                target=SPEEDUP_TARGET),
-            row("scaling.simulate 2w == 1w == sync bytes", "bool", float(cluster["identical"]), 1.0, target=1.0)]
+    return [
+        row(
+            f"scaling.simulate LocalCluster 2w vs 1w (x{cluster['scale']})",
+            "speedup",
+            w1 / w2,
+            1.0,
+            target=SPEEDUP_TARGET,
+        ),
+        row("scaling.simulate 2w == 1w == sync bytes", "bool", float(cluster["identical"]), 1.0, target=1.0),
+    ]
 
 
 def _cluster_only(scale: int, repeats: int) -> dict[str, Any]:
@@ -257,9 +306,12 @@ def _cluster_only(scale: int, repeats: int) -> dict[str, Any]:
     cluster = _cluster_runs(root, repeats)
     cluster.update(scale=scale, sync_wall_s=sync, sync_hash=_hash(root, OUTPUT["simulate"]))
     cluster["identical"] = len({cluster["hash"][1], cluster["hash"][2], cluster["sync_hash"]}) == 1
-    print(f"\nsimulate at x{scale}: sync {'/'.join(f'{x:.1f}' for x in sync)} s, LocalCluster 1 worker "
-          f"{'/'.join(f'{x:.1f}' for x in cluster['wall_s'][1])} s, 2 workers "
-          f"{'/'.join(f'{x:.1f}' for x in cluster['wall_s'][2])} s; bytes identical: {cluster['identical']}\n", flush=True)
+    print(
+        f"\nsimulate at x{scale}: sync {'/'.join(f'{x:.1f}' for x in sync)} s, LocalCluster 1 worker "
+        f"{'/'.join(f'{x:.1f}' for x in cluster['wall_s'][1])} s, 2 workers "
+        f"{'/'.join(f'{x:.1f}' for x in cluster['wall_s'][2])} s; bytes identical: {cluster['identical']}\n",
+        flush=True,
+    )
     return {"rows": _cluster_rows(cluster), "repeats": repeats, "cluster": cluster}
 
 
@@ -273,47 +325,74 @@ def _episodes(root: Path) -> dict[str, int]:
     return out
 
 
-def _project(per_stage: dict[str, Any], episodes: dict[int, dict[str, int]], frames: dict[str, dict[int, int]],
-             scales: tuple[int, ...], speedup2: float) -> dict[str, Any]:
+def _project(
+    per_stage: dict[str, Any],
+    episodes: dict[int, dict[str, int]],
+    frames: dict[str, dict[int, int]],
+    scales: tuple[int, ...],
+    speedup2: float,
+) -> dict[str, Any]:
     """Paper-scale seconds from the measured CPU s/frame (one core's throughput) plus the fixed start-up:
     on 1 core; on 16 cores ideally; on 16 cores at the parallel efficiency the 2-worker cluster showed."""
     hi = max(scales)
     sim_frames_per_episode = frames["simulate"][hi] / episodes[hi]["sim"]
     paper_sim_frames = PAPER_TOOLS * PAPER_PER_TOOL * sim_frames_per_episode
     efficiency = min(1.0, speedup2 / 2.0)
-    out: dict[str, Any] = {"paper_sim_frames": paper_sim_frames, "paper_real_frames": frames["label-real"][min(scales)] // min(scales),
-                           "parallel_efficiency_2w": efficiency, "cores": CORES_BIG, "stages": {}}
+    out: dict[str, Any] = {
+        "paper_sim_frames": paper_sim_frames,
+        "paper_real_frames": frames["label-real"][min(scales)] // min(scales),
+        "parallel_efficiency_2w": efficiency,
+        "cores": CORES_BIG,
+        "stages": {},
+    }
     for st, d in per_stage.items():
         n = out["paper_real_frames"] if st == "label-real" else paper_sim_frames  # paper.yaml keeps the default world
         work, fixed = d["marginal_cpu_s_per_frame"] * n, max(d["fixed_s"], 0.0)
-        out["stages"][st] = {"frames": n, "one_core_s": work + fixed, "many_cores_ideal_s": work / CORES_BIG + fixed,
-                             "many_cores_at_2w_efficiency_s": work / (CORES_BIG * efficiency) + fixed}
+        out["stages"][st] = {
+            "frames": n,
+            "one_core_s": work + fixed,
+            "many_cores_ideal_s": work / CORES_BIG + fixed,
+            "many_cores_at_2w_efficiency_s": work / (CORES_BIG * efficiency) + fixed,
+        }
     return out
 
 
-def _print_tables(per_stage: dict[str, Any], scales: tuple[int, ...], cluster: dict[str, Any],
-                  projection: dict[str, Any]) -> None:
+def _print_tables(
+    per_stage: dict[str, Any], scales: tuple[int, ...], cluster: dict[str, Any], projection: dict[str, Any]
+) -> None:
     def samples(v: list[float], f: str) -> str:
         return "/".join(format(x, f) for x in v)
 
     print("\nscaling: wall s, CPU s and peak RSS MiB per run (SCF_DASK_ADDRESS=sync, every repeat shown)")
     head = f"{'stage':<12} {'imports MiB':>12} " + " ".join(
-        f"{'x' + str(s) + ' frames':>10} {'wall s':>11} {'CPU s':>11} {'peak MiB':>11}" for s in scales)
+        f"{'x' + str(s) + ' frames':>10} {'wall s':>11} {'CPU s':>11} {'peak MiB':>11}" for s in scales
+    )
     print(head)
     for st, d in per_stage.items():
-        cells = " ".join(f"{d['frames'][s]:>10} {samples(d['wall_s'][s], '.1f'):>11} {samples(d['cpu_s'][s], '.1f'):>11} "
-                         f"{samples(d['peak_rss_mib'][s], '.0f'):>11}" for s in scales)
+        cells = " ".join(
+            f"{d['frames'][s]:>10} {samples(d['wall_s'][s], '.1f'):>11} {samples(d['cpu_s'][s], '.1f'):>11} "
+            f"{samples(d['peak_rss_mib'][s], '.0f'):>11}"
+            for s in scales
+        )
         print(f"{st:<12} {samples(d['import_rss_mib'], '.0f'):>12} {cells}")
-    print(f"\nsimulate on a LocalCluster (x{cluster['scale']}): sync {samples(cluster['sync_wall_s'], '.1f')} s, "
-          f"1 worker {samples(cluster['wall_s'][1], '.1f')} s, 2 workers {samples(cluster['wall_s'][2], '.1f')} s "
-          f"(idle cores at start {samples(cluster['idle_cores_at_start'][2], '.1f')}); "
-          f"bytes identical to sync: {cluster['identical']}")
-    print(f"\nprojection to params/paper.yaml ({projection['paper_sim_frames']:,.0f} sim frames, "
-          f"{projection['paper_real_frames']:,} real frames: the default world; minutes; "
-          f"2-worker efficiency {projection['parallel_efficiency_2w']:.2f})")
-    print(f"{'stage':<12} {'frames/s/core':>14} {'1 core':>8} {f'{CORES_BIG} cores ideal':>16} {f'{CORES_BIG} cores at 2w eff.':>20}")
+    print(
+        f"\nsimulate on a LocalCluster (x{cluster['scale']}): sync {samples(cluster['sync_wall_s'], '.1f')} s, "
+        f"1 worker {samples(cluster['wall_s'][1], '.1f')} s, 2 workers {samples(cluster['wall_s'][2], '.1f')} s "
+        f"(idle cores at start {samples(cluster['idle_cores_at_start'][2], '.1f')}); "
+        f"bytes identical to sync: {cluster['identical']}"
+    )
+    print(
+        f"\nprojection to params/paper.yaml ({projection['paper_sim_frames']:,.0f} sim frames, "
+        f"{projection['paper_real_frames']:,} real frames: the default world; minutes; "
+        f"2-worker efficiency {projection['parallel_efficiency_2w']:.2f})"
+    )
+    print(
+        f"{'stage':<12} {'frames/s/core':>14} {'1 core':>8} {f'{CORES_BIG} cores ideal':>16} {f'{CORES_BIG} cores at 2w eff.':>20}"
+    )
     for st, p in projection["stages"].items():
         fps = per_stage[st]["frames_per_s_per_core"]
-        print(f"{st:<12} {fps or float('nan'):>14,.0f} {p['one_core_s'] / 60:>8.1f} {p['many_cores_ideal_s'] / 60:>16.1f} "
-              f"{p['many_cores_at_2w_efficiency_s'] / 60:>20.1f}")
+        print(
+            f"{st:<12} {fps or float('nan'):>14,.0f} {p['one_core_s'] / 60:>8.1f} {p['many_cores_ideal_s'] / 60:>16.1f} "
+            f"{p['many_cores_at_2w_efficiency_s'] / 60:>20.1f}"
+        )
     print(flush=True)

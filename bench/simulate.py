@@ -44,7 +44,7 @@ def run() -> dict[str, Any]:
         # cores lands on both medians alike; both sides are timed in CPU seconds of this (single-threaded)
         # process, which a busy neighbour inflates far less than wall time
         for k in range(REPEATS):
-            for side in ((0, 1) if k % 2 == 0 else (1, 0)):
+            for side in (0, 1) if k % 2 == 0 else (1, 0):
                 if side == 0:
                     w0, c0 = time.perf_counter(), time.process_time()
                     simulate_episode(t, s, cfg)

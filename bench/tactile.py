@@ -43,8 +43,9 @@ def run() -> dict[str, Any]:
     def raw() -> np.ndarray:
         m = pad.markers_from_loads(pressure, traction)
         g = gaussian_filter(m.reshape(frames, 2, ROWS, COLS, 3), sigma=(0, 0, sigma, sigma, 0), mode="nearest")
-        return savgol_filter(g.reshape(m.shape), window_length=window, polyorder=filters.savgol_order, axis=0,
-                             mode="interp")
+        return savgol_filter(
+            g.reshape(m.shape), window_length=window, polyorder=filters.savgol_order, axis=0, mode="interp"
+        )
 
     visc, coup = effects[0][1], effects[1][1]
     kernel = coupling_kernel(float(coup.ell))
@@ -60,8 +61,9 @@ def run() -> dict[str, Any]:
         m = (1.0 - visc.g) * m + visc.g * slow
         m = (1.0 - coup.w) * m + coup.w * np.einsum("ij,tsjc->tsic", kernel, m)
         g = gaussian_filter(m.reshape(frames, 2, ROWS, COLS, 3), sigma=(0, 0, sigma, sigma, 0), mode="nearest")
-        return savgol_filter(g.reshape(m.shape), window_length=window, polyorder=filters.savgol_order, axis=0,
-                             mode="interp")
+        return savgol_filter(
+            g.reshape(m.shape), window_length=window, polyorder=filters.savgol_order, axis=0, mode="interp"
+        )
 
     t_plain, t_raw = compare(lambda: respond(state, (), filters), raw)
     t_fx, t_raw_fx = compare(lambda: respond(state, effects, filters), raw_with_effects)
@@ -76,16 +78,28 @@ def run() -> dict[str, Any]:
     return {
         "rows": rows,
         "episode": {"category": CATEGORY, "frames": frames},
-        "filters": {"spatial_sigma": sigma, "savgol_window": filters.savgol_window,
-                    "savgol_order": filters.savgol_order, "phase_smoothing": filters.phase_smoothing},
+        "filters": {
+            "spatial_sigma": sigma,
+            "savgol_window": filters.savgol_window,
+            "savgol_order": filters.savgol_order,
+            "phase_smoothing": filters.phase_smoothing,
+        },
         "effects": [{"name": e.name, "params": p.model_dump()} for e, p in effects],
-        "frames_per_s_wall": {"respond": frames / t_plain.wall, "respond_effects": frames / t_fx.wall,
-                              "raw": frames / t_raw.wall, "raw_with_effects": frames / t_raw_fx.wall},
+        "frames_per_s_wall": {
+            "respond": frames / t_plain.wall,
+            "respond_effects": frames / t_fx.wall,
+            "raw": frames / t_raw.wall,
+            "raw_with_effects": frames / t_raw_fx.wall,
+        },
         "raw_with_effects_frames_per_s_per_core": fps(t_raw_fx),
         "ratio_effects_vs_raw_with_effects": fps(t_fx) / fps(t_raw_fx),
-        "timing": {"respond": t_plain.as_dict(), "respond_effects": t_fx.as_dict(), "raw": t_raw.as_dict(),
-                   "raw_with_effects": t_raw_fx.as_dict()},
+        "timing": {
+            "respond": t_plain.as_dict(),
+            "respond_effects": t_fx.as_dict(),
+            "raw": t_raw.as_dict(),
+            "raw_with_effects": t_raw_fx.as_dict(),
+        },
         "note": "ratio = ours / raw frames per CPU-second; raw = markers_from_loads + gaussian_filter + savgol_filter "
-                "(both rows against the same raw; the effects row therefore also pays for the effects' own work, "
-                "see ratio_effects_vs_raw_with_effects for the like-for-like figure)",
+        "(both rows against the same raw; the effects row therefore also pays for the effects' own work, "
+        "see ratio_effects_vs_raw_with_effects for the like-for-like figure)",
     }

@@ -127,8 +127,9 @@ def _conv_layout(model: Any) -> None:
         for lin, bn in zip(mods[0::3], mods[1::3], strict=True):
             w = lin.weight.view(*lin.weight.shape, *([1] * (y.dim() - 2)))
             conv = F.conv2d if y.dim() == 4 else F.conv1d
-            y = F.batch_norm(conv(y, w), bn.running_mean, bn.running_var, bn.weight, bn.bias, bn.training,
-                             bn.momentum, bn.eps)
+            y = F.batch_norm(
+                conv(y, w), bn.running_mean, bn.running_var, bn.weight, bn.bias, bn.training, bn.momentum, bn.eps
+            )
             y = F.relu(y, inplace=True)
         return y.movedim(1, -1)
 
@@ -146,8 +147,17 @@ def _conv_layout(model: Any) -> None:
             m.forward = abstraction.__get__(m)
 
 
-def _stage_step(model: Any, opt: Any, base: list, aug: Any, rng: np.random.Generator, net: Any,
-                reindex: bool, device: str = "cpu", parts: dict[str, list[float]] | None = None) -> Callable[[], None]:
+def _stage_step(
+    model: Any,
+    opt: Any,
+    base: list,
+    aug: Any,
+    rng: np.random.Generator,
+    net: Any,
+    reindex: bool,
+    device: str = "cpu",
+    parts: dict[str, list[float]] | None = None,
+) -> Callable[[], None]:
     """One optimizer step of the stage on fresh augmentations of `base` (indices recomputed if reindex)."""
     import torch
 
@@ -232,8 +242,9 @@ def _cuda_row() -> tuple[dict[str, Any] | None, str]:
             return call
 
         t_ours, t_raw = compare(synced(ours), synced(_bare_step(model, opt, fixed)), repeats=5, min_time=0.5)
-    return row("train cuda (batch 32)", "samples/s", BATCH / t_ours.wall, BATCH / t_raw.wall, target=0.9), \
-        torch.cuda.get_device_name(0)
+    return row(
+        "train cuda (batch 32)", "samples/s", BATCH / t_ours.wall, BATCH / t_raw.wall, target=0.9
+    ), torch.cuda.get_device_name(0)
 
 
 def reference_timing() -> dict[str, Any]:
@@ -250,8 +261,13 @@ def reference_timing() -> dict[str, Any]:
 
 def _reference_in_fresh_process() -> Timing:
     code = "import json; from bench.train import reference_timing; print(json.dumps(reference_timing()))"
-    res = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).resolve().parent.parent,
-                         capture_output=True, text=True, check=True)
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=Path(__file__).resolve().parent.parent,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     d = json.loads(res.stdout.strip().splitlines()[-1])
     return Timing(d["wall_s"], d["cpu_s"], d["repeats"], d["calls_per_repeat"], tuple(d["wall_samples_s"]))
 
@@ -277,8 +293,10 @@ def run() -> dict[str, Any]:
     t_ref = _reference_in_fresh_process()
 
     sps, sps_raw, sps_ref = BATCH / t_ours.wall, BATCH / t_raw.wall, BATCH / t_ref.wall
-    rows = [row("train (batch 32)", "samples/s", sps, sps_raw, target=0.9),
-            row("train vs reference", "samples/s", sps, sps_ref, target=3.0)]
+    rows = [
+        row("train (batch 32)", "samples/s", sps, sps_raw, target=0.9),
+        row("train vs reference", "samples/s", sps, sps_ref, target=3.0),
+    ]
     cuda, cuda_note = _cuda_row()
     if cuda is not None:
         rows.append(cuda)
@@ -291,7 +309,10 @@ def run() -> dict[str, Any]:
         "breakdown_s": breakdown,
         "cuda": cuda_note,
         "default_sim_stage_s": frames * epochs / sps,
-        "note": (f"{threads} threads; step {t_ours.wall:.2f} s (" + ", ".join(f"{k} {v:.3f}" for k, v in breakdown.items())
-                 + f"); reference {t_ref.wall:.2f} s; the default sim stage ({frames} frames x {epochs} epochs) "
-                 f"takes {frames * epochs / sps:.0f} s of steps; cuda: {cuda_note}"),
+        "note": (
+            f"{threads} threads; step {t_ours.wall:.2f} s ("
+            + ", ".join(f"{k} {v:.3f}" for k, v in breakdown.items())
+            + f"); reference {t_ref.wall:.2f} s; the default sim stage ({frames} frames x {epochs} epochs) "
+            f"takes {frames * epochs / sps:.0f} s of steps; cuda: {cuda_note}"
+        ),
     }

@@ -20,7 +20,8 @@ diagnose_app = typer.Typer(help="Diagnose results across commits and experiments
 def diagnose_history_cmd(
     limit: Annotated[int, typer.Option(help="commits to look back")] = 50,
     plot: Annotated[Path, typer.Option(help="where to write the plot (offline HTML)")] = Path(
-        "artifacts/diagnose-history.html"),
+        "artifacts/diagnose-history.html"
+    ),
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
 ) -> None:
     """Held-out RMSE, noise floor and accepted effects of the workspace, past commits and DVC experiments."""
@@ -32,18 +33,36 @@ def diagnose_history_cmd(
 
     entries = history(Path.cwd(), limit)
     if not entries:
-        raise UserError("no diagnosis found in the workspace, the git history or DVC experiments; "
-                        "run `scf run stage diagnose` (or `dvc repro diagnose`) first")
+        raise UserError(
+            "no diagnosis found in the workspace, the git history or DVC experiments; "
+            "run `scf run stage diagnose` (or `dvc repro diagnose`) first"
+        )
     if as_json:
         out.print_json(json.dumps([asdict(e) for e in entries]))
         return
     table = Table(show_header=True)
-    for col in ("where", "rev", "held-out RMSE (µm)", "floor (µm)", "ratio", "model effects", "accepted", "unexplained"):
+    for col in (
+        "where",
+        "rev",
+        "held-out RMSE (µm)",
+        "floor (µm)",
+        "ratio",
+        "model effects",
+        "accepted",
+        "unexplained",
+    ):
         table.add_column(col, overflow="fold")
     for e in entries:
-        table.add_row(e.label, e.rev, f"{e.heldout_rmse * 1e6:.2f}", f"{e.noise_floor * 1e6:.2f}",
-                      f"{e.heldout_rmse / e.noise_floor:.2f}", ", ".join(e.model) or "-", ", ".join(e.accepted) or "-",
-                      "yes" if e.unexplained else "no")
+        table.add_row(
+            e.label,
+            e.rev,
+            f"{e.heldout_rmse * 1e6:.2f}",
+            f"{e.noise_floor * 1e6:.2f}",
+            f"{e.heldout_rmse / e.noise_floor:.2f}",
+            ", ".join(e.model) or "-",
+            ", ".join(e.accepted) or "-",
+            "yes" if e.unexplained else "no",
+        )
     out.print(table)
     plot.parent.mkdir(parents=True, exist_ok=True)
     plot.write_text(standalone_html(history_figure(entries), "diagnose history"))

@@ -84,7 +84,8 @@ def effects_show_cmd(
 def effects_add_cmd(
     name: Annotated[str, typer.Argument(help="effect to switch on, e.g. viscoelastic")],
     source: Annotated[Path, typer.Option("--from", help="a diagnose.json holding the fitted params")] = Path(
-        "artifacts/diagnose/diagnose.json"),
+        "artifacts/diagnose/diagnose.json"
+    ),
     params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
 ) -> None:
     """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
@@ -95,12 +96,16 @@ def effects_add_cmd(
         err.print(f"note: diagnose did not accept {name} (verdict: {cand.get('verdict')}); adding it as asked")
     fitted = calibrated_params(name, cand["params"])
     if fitted != cand["params"]:
-        err.print("note: the gain is normalized to a unit response on the calibrated axis (s_y cos θ = 1): the "
-                  "calibration stage already sets the overall scale")
+        err.print(
+            "note: the gain is normalized to a unit response on the calibrated axis (s_y cos θ = 1): the "
+            "calibration stage already sets the overall scale"
+        )
     what = add_effect(params, name, fitted, _effect_registry(params), order_from(source))
     shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fitted.items())
-    out.print(f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
-              "training and what follows")
+    out.print(
+        f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
+        "training and what follows"
+    )
 
 
 @effects_app.command("remedies")
@@ -116,8 +121,10 @@ def effects_remedies_cmd(
 
     found = remedies_from(source)
     if not found:
-        out.print("no remedies: the rest fields and the recorded geometry are inside the simulator's range, and no "
-                  "in-hand drift was fitted")
+        out.print(
+            "no remedies: the rest fields and the recorded geometry are inside the simulator's range, and no "
+            "in-hand drift was fitted"
+        )
         return
     for check, values in found.items():
         out.print(f"{check}: " + ", ".join(f"{k}={v}" for k, v in values.items()))

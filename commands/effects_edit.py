@@ -101,8 +101,9 @@ def calibrated_params(name: str, params: dict[str, Any]) -> dict[str, Any]:
     return {k: (float(v) / unit if k in ("s_x", "s_y", "s_z") else v) for k, v in params.items()}
 
 
-def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str, Any],
-               order: list[str] | None = None) -> str:
+def add_effect(
+    path: Path, name: str, params: dict[str, Any], registry: dict[str, Any], order: list[str] | None = None
+) -> str:
     """Put `name` with `params` in sensor.effects (or update it in place); 'added' or 'updated'.
 
     A new effect goes before the first effect already on that follows it in `order` (the diagnosed chain:
@@ -118,7 +119,7 @@ def add_effect(path: Path, name: str, params: dict[str, Any], registry: dict[str
     entry = CommentedMap([("name", name), ("params", _rounded(params))])
     entry.fa.set_flow_style()
     at = next((i for i, e in enumerate(effects) if isinstance(e, dict) and e.get("name") == name), None)
-    after = set(order[order.index(name) + 1:]) if order and name in order else set()
+    after = set(order[order.index(name) + 1 :]) if order and name in order else set()
     before = next((i for i, e in enumerate(effects) if isinstance(e, dict) and e.get("name") in after), None)
     if at is None and before is not None:
         effects.insert(before, entry)
@@ -137,7 +138,11 @@ def remedies_from(diagnosis: Path) -> dict[str, dict[str, Any]]:
     if not diagnosis.is_file():
         raise UserError(f"{diagnosis}: no diagnosis here; run `scf run stage diagnose` first")
     doc = json.loads(diagnosis.read_text())
-    return {k: dict(doc[k]["remedy"]) for k in ("rest", "in_hand_drift", "geometry") if isinstance(doc.get(k), dict) and doc[k].get("remedy")}
+    return {
+        k: dict(doc[k]["remedy"])
+        for k in ("rest", "in_hand_drift", "geometry")
+        if isinstance(doc.get(k), dict) and doc[k].get("remedy")
+    }
 
 
 def set_params(path: Path, values: dict[str, Any]) -> None:

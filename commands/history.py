@@ -56,9 +56,16 @@ def _cached(root: Path, md5: str) -> dict[str, Any] | None:
 
 def _entry(label: str, rev: str, md5: str, doc: dict[str, Any]) -> Entry:
     h = doc["heldout_rmse"]
-    return Entry(label, rev, md5, float(h["model"]), float(h["noise_floor"]),
-                 tuple(e["name"] for e in doc.get("model", [])), tuple(doc.get("accepted", [])),
-                 bool(doc.get("unexplained", {}).get("flag", False)))
+    return Entry(
+        label,
+        rev,
+        md5,
+        float(h["model"]),
+        float(h["noise_floor"]),
+        tuple(e["name"] for e in doc.get("model", [])),
+        tuple(doc.get("accepted", [])),
+        bool(doc.get("unexplained", {}).get("flag", False)),
+    )
 
 
 def _revisions(root: Path, limit: int) -> list[tuple[str, str]]:
@@ -67,7 +74,9 @@ def _revisions(root: Path, limit: int) -> list[tuple[str, str]]:
     log = _git(root, "log", f"-n{limit}", "--format=%h%x09%s") or ""
     revs += [tuple(line.split("\t", 1)) for line in log.splitlines() if "\t" in line]
     refs = _git(root, "for-each-ref", "--format=%(objectname:short)%09%(refname)", "refs/exps") or ""
-    revs += [(h, f"experiment {ref.rsplit('/', 1)[-1]}") for h, ref in (line.split("\t", 1) for line in refs.splitlines())]
+    revs += [
+        (h, f"experiment {ref.rsplit('/', 1)[-1]}") for h, ref in (line.split("\t", 1) for line in refs.splitlines())
+    ]
     return [(label, rev) for rev, label in revs]
 
 

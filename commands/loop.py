@@ -19,8 +19,16 @@ from rich.table import Table
 
 from pipeline.cli import err, out, user_errors
 from pipeline.errors import UserError
-from report.loop import (LOOP as LOOP_FILE, SPLITS, VARIANTS, grouped, load_loop as _load_loop, markdown, step_table,
-                         train_seed)
+from report.loop import (
+    LOOP as LOOP_FILE,
+    SPLITS,
+    VARIANTS,
+    grouped,
+    load_loop as _load_loop,
+    markdown,
+    step_table,
+    train_seed,
+)
 
 loop_app = typer.Typer(help="The diagnose loop's steps: marker RMSE and contact F1, before and after.")
 
@@ -63,16 +71,27 @@ def current_step(name: str, note: str, root: Path, params_path: Path | None = No
             if s in split_names and v in variant_names and s != "sim":  # the loop's claim is on the real splits
                 rows = (split == split_names.index(s)) & (variant == variant_names.index(v))
                 if rows.any():
-                    frames.setdefault(s, {})[v] = {"frame": frame[rows].tolist(), "episode": episode[rows].tolist(),
-                                                   "counts": np.asarray(counts[rows]).astype(int).tolist()}
+                    frames.setdefault(s, {})[v] = {
+                        "frame": frame[rows].tolist(),
+                        "episode": episode[rows].tolist(),
+                        "counts": np.asarray(counts[rows]).astype(int).tolist(),
+                    }
     params = load_params(params_path or root / "params.yaml")
     return {
-        "name": name, "note": note,
-        "diagnose": {"heldout_rmse": d["heldout_rmse"], "accepted": d["accepted"],
-                     "remedies": {k: d[k].get("remedy", {}) for k in ("rest", "in_hand_drift", "geometry") if k in d}},
-        "model": {"effects": [e.name for e in params.sensor.effects], "in_hand_drift": params.replay.in_hand_drift,
-                  "tactile_reference": params.train.tactile_reference, "train_seed": params.train.seed,
-                  "geometry": params.train.geometry.model_dump(mode="json")},
+        "name": name,
+        "note": note,
+        "diagnose": {
+            "heldout_rmse": d["heldout_rmse"],
+            "accepted": d["accepted"],
+            "remedies": {k: d[k].get("remedy", {}) for k in ("rest", "in_hand_drift", "geometry") if k in d},
+        },
+        "model": {
+            "effects": [e.name for e in params.sensor.effects],
+            "in_hand_drift": params.replay.in_hand_drift,
+            "tactile_reference": params.train.tactile_reference,
+            "train_seed": params.train.seed,
+            "geometry": params.train.geometry.model_dump(mode="json"),
+        },
         "frames": frames,
     }
 
@@ -89,8 +108,10 @@ def loop_record_cmd(
     new = current_step(step, note, Path.cwd())
     steps = record_step(loop, new)
     runs = sum(s["name"] == step for s in steps)
-    out.print(f"[green]recorded[/] step {step} at train.seed {train_seed(new)} in {loop} ({runs} run(s) of this "
-              f"step, {len(grouped(steps))} steps); `scf loop show` compares them")
+    out.print(
+        f"[green]recorded[/] step {step} at train.seed {train_seed(new)} in {loop} ({runs} run(s) of this "
+        f"step, {len(grouped(steps))} steps); `scf loop show` compares them"
+    )
 
 
 #: what a seed repeat reruns: the loop's two models (aligned starts from sim-only) and the evaluation
@@ -133,18 +154,24 @@ def loop_repeat_cmd(
     recorded = [s for s in records if s["name"] == step]
     if not recorded:
         names = sorted({s["name"] for s in records})
-        raise UserError(f"step: expected a step recorded in {loop} ({', '.join(names) or 'none yet'}), "
-                        f"found {step!r}; `scf loop record {step}` first")
+        raise UserError(
+            f"step: expected a step recorded in {loop} ({', '.join(names) or 'none yet'}), "
+            f"found {step!r}; `scf loop record {step}` first"
+        )
     here = _state(current_step(step, "", Path.cwd()))
     if here != _state(recorded[0]):
-        raise UserError(f"step {step}: expected the workspace in the step's state (its effects, remedies, training "
-                        f"params and diagnosis as recorded), found {here} against {_state(recorded[0])}; bring the "
-                        f"workspace back to that step first")
+        raise UserError(
+            f"step {step}: expected the workspace in the step's state (its effects, remedies, training "
+            f"params and diagnosis as recorded), found {here} against {_state(recorded[0])}; bring the "
+            f"workspace back to that step first"
+        )
     params = load_params(Path("params.yaml"))
     for s in seed:
         if not 0 <= s <= 99 or s == params.train.seed:
-            raise UserError(f"--seed: expected a training seed in 0..99 other than params.yaml's "
-                            f"train.seed {params.train.seed}, found {s}")
+            raise UserError(
+                f"--seed: expected a training seed in 0..99 other than params.yaml's "
+                f"train.seed {params.train.seed}, found {s}"
+            )
     doc = params.model_dump(mode="json")
     try:
         with tempfile.TemporaryDirectory(prefix="scf-repeat-") as tmp:
@@ -168,8 +195,10 @@ def loop_repeat_cmd(
     if Path("dvc.lock").is_file():
         _checkout(REPEAT_STAGES)
     else:
-        out.print(f"[yellow]note:[/] no dvc.lock: {', '.join(REPEAT_STAGES)} keep train.seed {seed[-1]}'s outputs; "
-                  f"`scf run` reruns them at params.yaml's")
+        out.print(
+            f"[yellow]note:[/] no dvc.lock: {', '.join(REPEAT_STAGES)} keep train.seed {seed[-1]}'s outputs; "
+            f"`scf run` reruns them at params.yaml's"
+        )
 
 
 def _state(record: dict[str, Any]) -> dict[str, Any]:
@@ -185,21 +214,25 @@ def _checkout(stages: tuple[str, ...]) -> None:
     from pipeline.cli import _env, _tool
 
     try:
-        res = subprocess.run([_tool("dvc"), "checkout", "--force", *stages], capture_output=True, text=True,
-                             env=_env())
+        res = subprocess.run([_tool("dvc"), "checkout", "--force", *stages], capture_output=True, text=True, env=_env())
     except OSError as exc:
-        raise UserError(f"dvc checkout {' '.join(stages)}: expected dvc to run, found {exc}; `scf run` reruns "
-                        f"those stages") from None
+        raise UserError(
+            f"dvc checkout {' '.join(stages)}: expected dvc to run, found {exc}; `scf run` reruns those stages"
+        ) from None
     if res.returncode != 0:
-        raise UserError(f"dvc checkout {' '.join(stages)}: expected the workspace's outputs restored, found exit "
-                        f"{res.returncode}: {res.stderr.strip()[-400:]}; `scf run` reruns those stages")
+        raise UserError(
+            f"dvc checkout {' '.join(stages)}: expected the workspace's outputs restored, found exit "
+            f"{res.returncode}: {res.stderr.strip()[-400:]}; `scf run` reruns those stages"
+        )
     out.print(f"restored {', '.join(stages)} from the DVC cache (dvc.lock's outputs)")
 
 
 @loop_app.command("show")
 @user_errors
-def loop_show_cmd(loop: Annotated[Path, typer.Option("--loop", help="the loop file")] = LOOP,
-                  as_markdown: Annotated[bool, typer.Option("--markdown", help="print a markdown table")] = False) -> None:
+def loop_show_cmd(
+    loop: Annotated[Path, typer.Option("--loop", help="the loop file")] = LOOP,
+    as_markdown: Annotated[bool, typer.Option("--markdown", help="print a markdown table")] = False,
+) -> None:
     """The steps: marker RMSE, sim-only and aligned contact F1 with intervals, sim-only's recovery of its gap."""
     steps = load_loop(loop)["steps"]
     if not steps:

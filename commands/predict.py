@@ -52,7 +52,9 @@ def parse_frames(spec: str | None, n: int) -> np.ndarray:
         except ValueError:
             raise UserError(f"--frames: expected indices and ranges like 0:32,40, found {part.strip()!r}") from None
         if not (0 <= a < b <= n):
-            raise UserError(f"--frames: expected frames within [0, {n - 1}] (the recording has {n}), found {part.strip()!r}")
+            raise UserError(
+                f"--frames: expected frames within [0, {n - 1}] (the recording has {n}), found {part.strip()!r}"
+            )
         picked.append(np.arange(a, b, dtype=np.int64))
     return np.unique(np.concatenate(picked))
 
@@ -62,13 +64,21 @@ def _scale(path: Path) -> float:
     from physics.calibration import SCALE_RANGE
 
     if not path.is_file():
-        raise UserError(f"--calibration: expected a calibration.json file (scf run stage calibrate), found {path} (missing)")
+        raise UserError(
+            f"--calibration: expected a calibration.json file (scf run stage calibrate), found {path} (missing)"
+        )
     try:
         scale = json.loads(path.read_text()).get("scale")
     except (ValueError, AttributeError, UnicodeDecodeError):
-        raise UserError(f"--calibration: {path}: expected a JSON object with a number 'scale', found invalid JSON") from None
+        raise UserError(
+            f"--calibration: {path}: expected a JSON object with a number 'scale', found invalid JSON"
+        ) from None
     lo, hi = SCALE_RANGE
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (math.isfinite(scale) and lo <= scale <= hi):
+    if (
+        isinstance(scale, bool)
+        or not isinstance(scale, (int, float))
+        or not (math.isfinite(scale) and lo <= scale <= hi)
+    ):
         raise UserError(f"--calibration: {path}: scale: expected a number in [{lo}, {hi}], found {scale!r}")
     return float(scale)
 
@@ -81,8 +91,13 @@ def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) 
     from physics.calibration import CalibrationError, fit_calibration
 
     try:
-        fit = fit_calibration(rec.calibration, rec.calibration_attrs, p.calibrate.settle_fraction,
-                              p.calibrate.force_only, where=f"--recording {recording}: calibration.zarr")
+        fit = fit_calibration(
+            rec.calibration,
+            rec.calibration_attrs,
+            p.calibrate.settle_fraction,
+            p.calibrate.force_only,
+            where=f"--recording {recording}: calibration.zarr",
+        )
     except CalibrationError as exc:
         raise UserError(str(exc)) from None
     return float(fit["scale"]), recording / "calibration.zarr"
@@ -93,7 +108,9 @@ def _recording(path: Path) -> tuple[Recording, list[int]]:
     from stages.recording import check_recording, drop_empty_episodes, read_recording
 
     if not path.is_dir():
-        raise UserError(f"--recording: expected a recording directory (docs/measurement-format.md), found {path} (missing)")
+        raise UserError(
+            f"--recording: expected a recording directory (docs/measurement-format.md), found {path} (missing)"
+        )
     try:
         rec = read_recording(path)
         check_recording(rec)
@@ -112,8 +129,15 @@ def _model(path: Path) -> Model:
         raise UserError(f"--model {path}: {exc}") from None
 
 
-def _write(tmp: Path, model: Model, measured: dict[str, np.ndarray], frames: np.ndarray, scale: float,
-           settings: dict[str, Any], provenance: dict[str, Any]) -> None:
+def _write(
+    tmp: Path,
+    model: Model,
+    measured: dict[str, np.ndarray],
+    frames: np.ndarray,
+    scale: float,
+    settings: dict[str, Any],
+    provenance: dict[str, Any],
+) -> None:
     """FILE.zarr at tmp: per-frame arrays first, the field appended chunk by chunk as it is computed."""
     from learning.predict import predict, recording_inputs
     from pipeline.runtime import progress_bar
@@ -131,14 +155,25 @@ def _write(tmp: Path, model: Model, measured: dict[str, np.ndarray], frames: np.
         task = progress.add_task(f"predict {model.variant.name}", total=len(frames))
         for lo in range(0, len(frames), step):
             inputs = list(recording_inputs(measured, scale, frames[lo : lo + step]))
-            pred = predict(model, inputs, rng, env_points=settings["env_points"], env_radius=settings["env_radius"],
-                           batch=batch, device=settings["device"])
+            pred = predict(
+                model,
+                inputs,
+                rng,
+                env_points=settings["env_points"],
+                env_radius=settings["env_radius"],
+                batch=batch,
+                device=settings["device"],
+            )
             rows["points"].append(np.stack([f.tool_points for f in inputs]).astype(np.float32))
             for k in ("prob", "decision", "decision_05", "force"):
                 rows[k].append(getattr(pred, k))
             progress.advance(task, len(inputs))
-    w.set_attrs(variant=model.variant.name, threshold=model.threshold, calibrated=model.calibrated,
-                use_prob=model.variant.use_prob)
+    w.set_attrs(
+        variant=model.variant.name,
+        threshold=model.threshold,
+        calibrated=model.calibrated,
+        use_prob=model.variant.use_prob,
+    )
     w.finalize(provenance)
 
 
@@ -158,14 +193,30 @@ def predict_cmd(
     model_dir: Annotated[Path, typer.Option("--model", help="a trained model directory (artifacts/models/<variant>)")],
     recording: Annotated[Path, typer.Option("--recording", help="a recording directory in the import format")],
     out: Annotated[Path, typer.Option("--out", help="the zarr group to write (FILE.zarr)")],
-    calibration: Annotated[Path | None, typer.Option(
-        "--calibration", help="calibration.json of this recording's rig (the calibrate stage's: artifacts/real/calibration.json); "
-                              "default: fitted from the recording's own calibration.zarr as the calibrate stage fits it")] = None,
+    calibration: Annotated[
+        Path | None,
+        typer.Option(
+            "--calibration",
+            help="calibration.json of this recording's rig (the calibrate stage's: artifacts/real/calibration.json); "
+            "default: fitted from the recording's own calibration.zarr as the calibrate stage fits it",
+        ),
+    ] = None,
     device: Annotated[str, typer.Option("--device", help="cpu or cuda")] = "cpu",
     frames: Annotated[str | None, typer.Option("--frames", help="frames to run, e.g. 0:64,100 (default: all)")] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="seed of the environment points (default: the params' seed)")] = None,
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file: seed, evaluate.batch, calibrate (and train.env_points/env_radius for a model whose config.json has no `cloud`)")] = Path("params.yaml"),
-    force: Annotated[bool, typer.Option("--force", help="replace an existing --out (only once the new one is complete)")] = False,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="seed of the environment points (default: the params' seed)")
+    ] = None,
+    params: Annotated[
+        Path,
+        typer.Option(
+            "--params",
+            "-p",
+            help="params file: seed, evaluate.batch, calibrate (and train.env_points/env_radius for a model whose config.json has no `cloud`)",
+        ),
+    ] = Path("params.yaml"),
+    force: Annotated[
+        bool, typer.Option("--force", help="replace an existing --out (only once the new one is complete)")
+    ] = False,
 ) -> None:
     """Run a trained model on a recording: contact probability, decisions and 3-D force per frame and tool point."""
     from learning.predict import PredictError, check_recording_shapes
@@ -186,8 +237,13 @@ def predict_cmd(
     p = load_params(params) if params.is_file() else Params()
     loaded = _model(model_dir)
     cloud = loaded.config.cloud or p.train  # a model written before `cloud`: the params' clouds
-    settings = {"seed": p.seed if seed is None else seed, "env_points": int(cloud.env_points),
-                "env_radius": float(cloud.env_radius), "batch": p.evaluate.batch, "device": device}
+    settings = {
+        "seed": p.seed if seed is None else seed,
+        "env_points": int(cloud.env_points),
+        "env_radius": float(cloud.env_radius),
+        "batch": p.evaluate.batch,
+        "device": device,
+    }
     rec, empty = _recording(recording)
     scale, calibration_source = _calibration(calibration, rec, recording, p)
     try:
@@ -201,10 +257,15 @@ def predict_cmd(
     provenance = PredictProvenance(
         package_version=pipeline.__version__,
         model=ModelSource(path=str(model_dir), hash=content_hash(model_dir), config=loaded.config.document()),
-        recording=RecordingSource(path=str(recording), manifest_sha256=content_hash(manifest) if manifest.is_file() else None,
-                                  hash=None if manifest.is_file() else content_hash(recording), dropped_empty_episodes=empty),
+        recording=RecordingSource(
+            path=str(recording),
+            manifest_sha256=content_hash(manifest) if manifest.is_file() else None,
+            hash=None if manifest.is_file() else content_hash(recording),
+            dropped_empty_episodes=empty,
+        ),
         calibration=CalibrationSource(path=str(calibration_source), hash=content_hash(calibration_source), scale=scale),
-        frames=frames or "all", **settings,
+        frames=frames or "all",
+        **settings,
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
@@ -214,4 +275,3 @@ def predict_cmd(
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
     console.print(f"[green]wrote[/] {out} ({len(chosen)} frames, {loaded.variant.name})")
-

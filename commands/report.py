@@ -23,7 +23,9 @@ def _table(readme: Path | None) -> None:
         raise UserError(f"{path}: no metrics yet; run `scf run` (or `scf run --stage evaluate`)")
     rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     table = metrics_table(json.loads(path.read_text()), VARIANTS)
-    block = f"{table}\n\n(written by `scf report --table` from {path} of a run of commit {rev or 'unknown'} on params.yaml)"
+    block = (
+        f"{table}\n\n(written by `scf report --table` from {path} of a run of commit {rev or 'unknown'} on params.yaml)"
+    )
     if readme is None:
         out.print(block, markup=False, highlight=False)
         return
@@ -37,9 +39,13 @@ def _table(readme: Path | None) -> None:
 @user_errors
 def report_cmd(
     open_: Annotated[bool, typer.Option("--open", help="open it in the default browser")] = False,
-    table: Annotated[bool, typer.Option("--table", help="print the README's results table from eval/metrics.json")] = False,
-    readme: Annotated[Path | None, typer.Option("--readme", help="with --table: write it into this file, between "
-                                                "its scf report --table markers")] = None,
+    table: Annotated[
+        bool, typer.Option("--table", help="print the README's results table from eval/metrics.json")
+    ] = False,
+    readme: Annotated[
+        Path | None,
+        typer.Option("--readme", help="with --table: write it into this file, between its scf report --table markers"),
+    ] = None,
 ) -> None:
     """Where the offline HTML report is (after `scf run`); --open shows it; --table prints the results table."""
     if table:

@@ -19,7 +19,9 @@ def world_export_cmd(
     out_dir: Annotated[Path, typer.Option("--out", help="recording directory to write")],
     world: Annotated[str | None, typer.Option("--world", help="world name (worlds/NAME.yaml)")] = None,
     config: Annotated[Path | None, typer.Option("--config", help="world YAML file")] = None,
-    params: Annotated[Path, typer.Option("--params", "-p", help="params file (labeler settings)")] = Path("params.yaml"),
+    params: Annotated[Path, typer.Option("--params", "-p", help="params file (labeler settings)")] = Path(
+        "params.yaml"
+    ),
 ) -> None:
     """Write a world's recording in the import format (measured.zarr + calibration.zarr, no oracle)."""
     from pipeline.params import load_params

@@ -285,8 +285,9 @@ class Perturbation:
     env_shift: np.ndarray
 
 
-def perturb_geometry(points: np.ndarray, centres: np.ndarray, normals: np.ndarray | None, geo: GeometryAugment,
-                     rng: np.random.Generator) -> Perturbation:
+def perturb_geometry(
+    points: np.ndarray, centres: np.ndarray, normals: np.ndarray | None, geo: GeometryAugment, rng: np.random.Generator
+) -> Perturbation:
     """The `GeometryAugment` of F frames at once: tool points (F, P, 3) world frame, grasp centres (F, 3),
     outward normals (F, P, 3) world frame (None: no one-sided views). Deterministic given rng; every draw
     has a fixed shape, so a frame's perturbation depends only on the generator and F."""
@@ -339,7 +340,9 @@ def make_sample(
     """One sample in the layout of the chosen tactile mode (history (5, 2, 63, 3) from `marker_history`)."""
     if tactile not in ("cloud", "none", "grid"):
         raise ValueError(f"tactile must be 'cloud', 'none' or 'grid', not {tactile!r}")
-    xyz, feats = compose_cloud(tool_points_world, env_points, marker_positions_world, history if tactile == "cloud" else None)
+    xyz, feats = compose_cloud(
+        tool_points_world, env_points, marker_positions_world, history if tactile == "cloud" else None
+    )
     return Sample(xyz, feats, _f32(prob), _f32(force), tactile_grid(history) if tactile == "grid" else None)
 
 

@@ -36,12 +36,22 @@ TIP_DIMS = ("tip_length", "tip_radius_ratio", "tip_offset_ratio")
 CONTACT_CHANNELS = 1
 
 
-def crayons(ranges: Mapping[str, tuple[float, float]], count: int, tools: ToolsParams,
-            rng: np.random.Generator) -> list[ToolGeometry]:
+def crayons(
+    ranges: Mapping[str, tuple[float, float]], count: int, tools: ToolsParams, rng: np.random.Generator
+) -> list[ToolGeometry]:
     """`count` procedural crayons, their dimensions drawn uniformly from `ranges` (physics.tools' generator)."""
-    return [build_tool("crayon", draw_dims("crayon", ranges, rng), density=tools.density.crayon,
-                       grasp_fraction=tools.grasp_fraction, n_points=tools.points, n_dense=tools.dense_samples, rng=rng)
-            for _ in range(count)]
+    return [
+        build_tool(
+            "crayon",
+            draw_dims("crayon", ranges, rng),
+            density=tools.density.crayon,
+            grasp_fraction=tools.grasp_fraction,
+            n_points=tools.points,
+            n_dense=tools.dense_samples,
+            rng=rng,
+        )
+        for _ in range(count)
+    ]
 
 
 def disjoint_tip_dims(unseen: Mapping[str, tuple[float, float]], seen: Mapping[str, tuple[float, float]]) -> list[str]:
@@ -152,8 +162,9 @@ class EndPolicy(nn.Module):
         return self.head(torch.cat([f.amax(dim=1), f.mean(dim=1)], dim=-1)).squeeze(-1)
 
 
-def train_policy(x: np.ndarray, handle_high: np.ndarray, cfg: PolicyConfig, rng: np.random.Generator,
-                 seed: int) -> tuple[EndPolicy, list[float]]:
+def train_policy(
+    x: np.ndarray, handle_high: np.ndarray, cfg: PolicyConfig, rng: np.random.Generator, seed: int
+) -> tuple[EndPolicy, list[float]]:
     """A policy fitted to the scans x (B, N, C) for cfg.epochs passes in shuffled batches (binary cross-entropy,
     Adam); the mean loss of every epoch. Deterministic for a seed, a generator state and a torch thread count."""
     torch.manual_seed(seed)

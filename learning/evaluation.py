@@ -56,8 +56,14 @@ class FrameScores:
     fn_cal: np.ndarray
 
 
-def frame_scores(prob_pred: np.ndarray | None, prob_gt: np.ndarray, force_pred: np.ndarray, force_gt: np.ndarray,
-                 threshold: float = THRESHOLD, cal_threshold: float | None = None) -> FrameScores:
+def frame_scores(
+    prob_pred: np.ndarray | None,
+    prob_gt: np.ndarray,
+    force_pred: np.ndarray,
+    force_gt: np.ndarray,
+    threshold: float = THRESHOLD,
+    cal_threshold: float | None = None,
+) -> FrameScores:
     """Scores of (F, T) contact probabilities and (F, T, 3) forces. `threshold` binarizes both sides for
     `f1`; `cal_threshold` (default: `threshold`) binarizes the prediction only for `f1_cal`, the truth
     staying at `threshold`. `prob_pred` None: no probability head, every count NaN."""
@@ -69,11 +75,15 @@ def frame_scores(prob_pred: np.ndarray | None, prob_gt: np.ndarray, force_pred: 
         cal = threshold if cal_threshold is None else cal_threshold
         tp_cal, fp_cal, fn_cal = (x.astype(float) for x in confusion(prob_pred, prob_gt, cal, 1, threshold))
     return FrameScores(
-        tp=tp, fp=fp, fn=fn,
+        tp=tp,
+        fp=fp,
+        fn=fn,
         sq_err=((force_pred - force_gt) ** 2).sum((1, 2)),
         gt_sq=(force_gt**2).sum((1, 2)),
         points=np.full(frames, float(force_pred.shape[1])),
-        tp_cal=tp_cal, fp_cal=fp_cal, fn_cal=fn_cal,
+        tp_cal=tp_cal,
+        fp_cal=fp_cal,
+        fn_cal=fn_cal,
     )
 
 
@@ -96,8 +106,14 @@ def point_estimates(s: FrameScores) -> dict[str, float]:
     return {k: float(v) for k, v in weighted_metrics(s, np.ones(len(s.tp))).items()}
 
 
-def compare(scores: dict[str, FrameScores], episode: np.ndarray, reference: str, draws: int, rng: np.random.Generator,
-            level: float = 0.95) -> dict[str, dict[str, dict[str, float]]]:
+def compare(
+    scores: dict[str, FrameScores],
+    episode: np.ndarray,
+    reference: str,
+    draws: int,
+    rng: np.random.Generator,
+    level: float = 0.95,
+) -> dict[str, dict[str, dict[str, float]]]:
     """{variant: {metric: {value, lo, hi, diff, diff_lo, diff_hi, p}}}: the value and its percentile
     interval; against `reference`, the difference variant − reference, its interval and the paired
     two-sided bootstrap p-value, all from the same draws (NaN for the reference itself, and where

@@ -23,9 +23,16 @@ def _chunks(frames: Iterable[FrameInputs], size: int) -> Iterator[list[FrameInpu
         yield chunk
 
 
-def predict_field(model: Model, frames: Iterable[FrameInputs], rng: np.random.Generator, *, env_points: int,
-                  env_radius: float, batch: int, advance: Callable[[int], None] = lambda n: None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def predict_field(
+    model: Model,
+    frames: Iterable[FrameInputs],
+    rng: np.random.Generator,
+    *,
+    env_points: int,
+    env_radius: float,
+    batch: int,
+    advance: Callable[[int], None] = lambda n: None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(contact_prob (F, P), force (F, P, 3), contact (F, P) at the model's threshold) of the frames, in order.
 
     `learning.predict.predict` on chunks of CHUNK_BATCHES batches with one rng: the bytes of a single call over
@@ -50,12 +57,23 @@ def episode_rows(episode: np.ndarray) -> dict[str, np.ndarray]:
         raise ValueError("episode: expected the exported frames in episode order, found a decrease")
     ids, start = np.unique(episode, return_index=True)
     stop = np.append(start[1:], len(episode))
-    return {"episode_id": ids.astype(np.int64), "episode_start": start.astype(np.int64),
-            "episode_stop": stop.astype(np.int64)}
+    return {
+        "episode_id": ids.astype(np.int64),
+        "episode_start": start.astype(np.int64),
+        "episode_stop": stop.astype(np.int64),
+    }
 
 
-def field_arrays(frames: np.ndarray, episode: np.ndarray, offsets: np.ndarray, t: np.ndarray, tool: np.ndarray,
-                 tool_pose: np.ndarray, points_tool: np.ndarray, part_prob: np.ndarray) -> dict[str, np.ndarray]:
+def field_arrays(
+    frames: np.ndarray,
+    episode: np.ndarray,
+    offsets: np.ndarray,
+    t: np.ndarray,
+    tool: np.ndarray,
+    tool_pose: np.ndarray,
+    points_tool: np.ndarray,
+    part_prob: np.ndarray,
+) -> dict[str, np.ndarray]:
     """Every array of the export but the prediction's, for the source's `frames` (sorted).
 
     episode, t, tool, tool_pose are the source's per-frame arrays, offsets its episodes' frame offsets,

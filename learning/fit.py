@@ -56,8 +56,9 @@ def real_schedule(p: TrainParams, pretrained: bool) -> Schedule:
     return Schedule(scratch, p.scratch_lr or p.sim.lr, p.sim.epochs if p.scratch_epochs is None else p.scratch_epochs)
 
 
-def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
-            seed_rng: Callable[[int], np.random.Generator]) -> Callable[[str, int], Iterator[Batch]]:
+def _loader(
+    base: list[Sample], sched: StageSchedule, aug: Augment, seed_rng: Callable[[int], np.random.Generator]
+) -> Callable[[str, int], Iterator[Batch]]:
     """Fresh augmentations of the indexed samples every epoch; no validation split (test episodes stay
     unseen, and the best epoch is the lowest training loss)."""
 
@@ -71,30 +72,62 @@ def _loader(base: list[Sample], sched: StageSchedule, aug: Augment,
 
 
 def fit_stage(
-    name: str, model: ContactFieldNet, variant: Variant, net: NetConfig, loss: LossConfig, frames: list[FrameInputs],
-    plan: Schedule, device: str, p: TrainParams, seed: int, samples_rng: np.random.Generator,
-    epoch_rng: Callable[[int], np.random.Generator], log_fn: LogFn | None = None,
+    name: str,
+    model: ContactFieldNet,
+    variant: Variant,
+    net: NetConfig,
+    loss: LossConfig,
+    frames: list[FrameInputs],
+    plan: Schedule,
+    device: str,
+    p: TrainParams,
+    seed: int,
+    samples_rng: np.random.Generator,
+    epoch_rng: Callable[[int], np.random.Generator],
+    log_fn: LogFn | None = None,
 ) -> tuple[list[dict], dict]:
     """(curves, summary) of training `model` in place on the frames: stage `name` ("sim" or "real") of the run of
     pipeline seed `seed`. samples_rng composes the samples; epoch_rng(i) is item i of the stage's epoch stream."""
     sched = plan.sched
-    base = build_samples(frames, variant, samples_rng, Augment.none(), net, p.env_points, p.env_radius,
-                         p.tactile_reference)
+    base = build_samples(
+        frames, variant, samples_rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference
+    )
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
     loader = _loader(base, sched, aug, lambda epoch: epoch_rng(epoch + p.seed * EPOCH_SPAN))
-    optim = OptimConfig(lr=plan.lr, weight_decay=p.weight_decay, plateau_patience=p.plateau_patience,
-                        plateau_factor=p.plateau_factor, warmup_steps=sched.warmup_steps,
-                        average_from=_average_from(sched, plan.epochs, len(base)), fine_tune_weight=plan.fine_tune_weight)
+    optim = OptimConfig(
+        lr=plan.lr,
+        weight_decay=p.weight_decay,
+        plateau_patience=p.plateau_patience,
+        plateau_factor=p.plateau_factor,
+        warmup_steps=sched.warmup_steps,
+        average_from=_average_from(sched, plan.epochs, len(base)),
+        fine_tune_weight=plan.fine_tune_weight,
+    )
     t0 = time.perf_counter()
-    hist = train(model, loader, loss, optim, plan.epochs, device=device,
-                 seed=torch_seed(seed + TORCH_SEED_OFFSET[name], p.seed), log_fn=log_fn)
+    hist = train(
+        model,
+        loader,
+        loss,
+        optim,
+        plan.epochs,
+        device=device,
+        seed=torch_seed(seed + TORCH_SEED_OFFSET[name], p.seed),
+        log_fn=log_fn,
+    )
     seconds = time.perf_counter() - t0
     curves = [
         {"stage": name, "epoch": i, "train_loss": tr, "val_loss": None if np.isnan(va) else va, "lr": lr}
         for i, (tr, va, lr) in enumerate(zip(hist.train_loss, hist.val_loss, hist.lr, strict=True))
     ]
-    summary = {"train_frames": len(base), "val_frames": 0, "epochs": plan.epochs, "lr": plan.lr,
-               "best_epoch": hist.best_epoch, "best_loss": hist.best_loss, "seconds": seconds}
+    summary = {
+        "train_frames": len(base),
+        "val_frames": 0,
+        "epochs": plan.epochs,
+        "lr": plan.lr,
+        "best_epoch": hist.best_epoch,
+        "best_loss": hist.best_loss,
+        "seconds": seconds,
+    }
     return curves, summary
 
 
@@ -115,8 +148,17 @@ def start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig, fra
     return dataclasses.replace(net, prob_prior=prior)
 
 
-def calibrate(model: ContactFieldNet, variant: Variant, net: NetConfig, frames: list[FrameInputs], groups: np.ndarray,
-              batch: int, device: str, p: TrainParams, rng: np.random.Generator) -> tuple[float | None, float]:
+def calibrate(
+    model: ContactFieldNet,
+    variant: Variant,
+    net: NetConfig,
+    frames: list[FrameInputs],
+    groups: np.ndarray,
+    batch: int,
+    device: str,
+    p: TrainParams,
+    rng: np.random.Generator,
+) -> tuple[float | None, float]:
     """(decision threshold, force gain) on the calibration frames, the gain folded into the model.
 
     The threshold is the max-F1 one (None without a probability head); the gain the median over `groups`

@@ -35,9 +35,15 @@ def _repeats(c: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
     return [np.asarray(c, dtype=float)] if isinstance(c, np.ndarray) else [np.asarray(r, dtype=float) for r in c]
 
 
-def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episodes: np.ndarray, baseline: str,
-                  target: str, seed: int = 0, draws: int = DRAWS,
-                  changes_from: Mapping[str, str] | None = None) -> dict[str, Any]:
+def compare_steps(
+    counts: Mapping[str, np.ndarray | Sequence[np.ndarray]],
+    episodes: np.ndarray,
+    baseline: str,
+    target: str,
+    seed: int = 0,
+    draws: int = DRAWS,
+    changes_from: Mapping[str, str] | None = None,
+) -> dict[str, Any]:
     """F1 of each named count set (the same frames, rows aligned) with its interval, and for each the
     recovery (F1 − F1[baseline]) / (F1[target] − F1[baseline]) with a paired interval (one episode draw
     for all sets); with `changes_from` (key → key), also F1[key] − F1[that key] with a paired interval.
@@ -53,8 +59,11 @@ def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episo
     # one run resample per run count, each from a stream of its own (single runs keep their episode draws, and
     # a step with another count moves no other draw): sets with the same seeds in the same order (steps
     # repeated at the same training seeds) resample the same seeds together, paired as their episodes are
-    picks = {n: np.random.default_rng([seed, 1, n]).integers(0, n, size=(n, draws))
-             for n in {len(r) for r in runs.values()} if n > 1}
+    picks = {
+        n: np.random.default_rng([seed, 1, n]).integers(0, n, size=(n, draws))
+        for n in {len(r) for r in runs.values()}
+        if n > 1
+    }
     boot: dict[str, np.ndarray] = {}
     point: dict[str, float] = {}
     for k, reps in runs.items():
@@ -72,17 +81,22 @@ def compare_steps(counts: Mapping[str, np.ndarray | Sequence[np.ndarray]], episo
     out: dict[str, Any] = {}
     for k in runs:
         rec = (boot[k] - boot[baseline]) / np.where(np.abs(gap) > 1e-12, gap, np.nan)
-        out[k] = {"f1": point[k], "f1_ci": interval(boot[k]), "runs": len(runs[k]),
-                  "recovery": (point[k] - point[baseline]) / gap0 if abs(gap0) > 1e-12 else float("nan"),
-                  "recovery_ci": interval(rec)}
+        out[k] = {
+            "f1": point[k],
+            "f1_ci": interval(boot[k]),
+            "runs": len(runs[k]),
+            "recovery": (point[k] - point[baseline]) / gap0 if abs(gap0) > 1e-12 else float("nan"),
+            "recovery_ci": interval(rec),
+        }
         if changes_from and k in changes_from:
             ref = changes_from[k]
             out[k] |= {"change": point[k] - point[ref], "change_ci": interval(boot[k] - boot[ref])}
     return out
 
 
-def aligned_rows(steps: Sequence[Sequence[Mapping[str, Any]]], split: str,
-                 variant: str) -> tuple[np.ndarray, list[list[np.ndarray]]] | None:
+def aligned_rows(
+    steps: Sequence[Sequence[Mapping[str, Any]]], split: str, variant: str
+) -> tuple[np.ndarray, list[list[np.ndarray]]] | None:
     """(episodes, per step the counts of each of its runs) of one split and variant, when every run of every
     step scored the same frames, else None. A step is the list of its records (one per training seed)."""
     rows = [[r["frames"].get(split, {}).get(variant) for r in runs] for runs in steps]

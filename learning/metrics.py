@@ -29,8 +29,13 @@ from physics.rotations import quat_to_matrix
 THRESHOLD = 0.5
 
 
-def confusion(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, axis: int | None = None,
-              gt_threshold: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def confusion(
+    pred: np.ndarray,
+    gt: np.ndarray,
+    threshold: float = THRESHOLD,
+    axis: int | None = None,
+    gt_threshold: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(TP, FP, FN) counts summed over `axis`: prediction at c >= threshold, truth at c >= gt_threshold
     (the same threshold unless given)."""
     p = np.asarray(pred) >= threshold
@@ -55,14 +60,16 @@ def f1_pooled_counts(counts: np.ndarray) -> float:
     return float(f1_from_counts(tp, fp, fn))
 
 
-def f1_pooled(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
-                 gt_threshold: float | None = None) -> float:
+def f1_pooled(
+    pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *, gt_threshold: float | None = None
+) -> float:
     """F1 over all points pooled; NaN when neither side has any contact (nothing to score)."""
     return float(f1_from_counts(*confusion(pred, gt, threshold, None, gt_threshold)))
 
 
-def f1_per_frame(pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *,
-                 gt_threshold: float | None = None) -> np.ndarray:
+def f1_per_frame(
+    pred: np.ndarray, gt: np.ndarray, threshold: float = THRESHOLD, *, gt_threshold: float | None = None
+) -> np.ndarray:
     """F1 of each frame for (F, T) arrays -> (F,), NaN where a frame has no contact on either side."""
     p, g = np.asarray(pred).reshape(len(pred), -1), np.asarray(gt).reshape(len(gt), -1)
     return f1_from_counts(*confusion(p, g, threshold, 1, gt_threshold))

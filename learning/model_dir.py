@@ -117,32 +117,43 @@ class ModelConfig:
         doc = dict(doc)
         fmt = doc.pop("format", 1)
         if fmt not in FORMATS or isinstance(fmt, bool):
-            raise ModelDirError(f"{CONFIG}: format: expected one of {list(FORMATS)} (none: 1), found {fmt!r} "
-                                "(a model of another version)")
+            raise ModelDirError(
+                f"{CONFIG}: format: expected one of {list(FORMATS)} (none: 1), found {fmt!r} "
+                "(a model of another version)"
+            )
         fields = [f.name for f in dataclasses.fields(cls)]
         required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
         missing, unknown = [k for k in required if k not in doc], sorted(set(doc) - set(fields))
         if missing:
-            raise ModelDirError(f"{CONFIG}: {missing[0]}: expected the keys {required}, found {sorted(doc)} "
-                                "(a model of another version)")
+            raise ModelDirError(
+                f"{CONFIG}: {missing[0]}: expected the keys {required}, found {sorted(doc)} "
+                "(a model of another version)"
+            )
         if unknown:
-            raise ModelDirError(f"{CONFIG}: {unknown[0]}: expected only the keys {fields}, found {sorted(doc)} "
-                                "(a model of another version)")
+            raise ModelDirError(
+                f"{CONFIG}: {unknown[0]}: expected only the keys {fields}, found {sorted(doc)} "
+                "(a model of another version)"
+            )
         variant, net = _variant(doc["variant"]), _net_config(doc["net"])
         if net != variant.net_config(net):
-            raise ModelDirError(f"{CONFIG}: net.tactile_2d: expected {variant.tactile_2d} for {variant.name!r}, found "
-                                f"{net.tactile_2d}")
+            raise ModelDirError(
+                f"{CONFIG}: net.tactile_2d: expected {variant.tactile_2d} for {variant.name!r}, found {net.tactile_2d}"
+            )
         t = doc["threshold"]
-        if variant.use_prob and t is not None and (isinstance(t, bool) or not isinstance(t, (int, float))
-                                                   or not 0.0 < float(t) < 1.0):
+        if (
+            variant.use_prob
+            and t is not None
+            and (isinstance(t, bool) or not isinstance(t, (int, float)) or not 0.0 < float(t) < 1.0)
+        ):
             raise ModelDirError(f"{CONFIG}: threshold must be a number in (0, 1) or null, found {t!r}")
         for key in ("force_gain", "summary"):
             if doc.get(key) is not None and not isinstance(doc[key], dict):
                 raise ModelDirError(f"{CONFIG}: {key}: expected a mapping, found {type(doc[key]).__name__}")
         cloud = _fields(Cloud, doc["cloud"], "cloud") if doc.get("cloud") is not None else None
         if cloud is not None and cloud.tactile_reference not in (None, "absolute", "rest"):
-            raise ModelDirError(f"{CONFIG}: cloud.tactile_reference: expected 'absolute' or 'rest', found "
-                                f"{cloud.tactile_reference!r}")
+            raise ModelDirError(
+                f"{CONFIG}: cloud.tactile_reference: expected 'absolute' or 'rest', found {cloud.tactile_reference!r}"
+            )
         loss = _fields(LossConfig, doc["loss"], "loss") if doc.get("loss") is not None else None
         # a field JSON holds as it is needs no line here: a new one is one edit, in the class
         return cls(**{**doc, "variant": variant, "net": net, "loss": loss, "cloud": cloud})
@@ -172,8 +183,10 @@ def _check_fields(cls: type, doc: Any, key: str) -> None:
     optional = {f.name for f in dataclasses.fields(cls) if f.default is None}
     missing, unknown = sorted(set(names) - set(doc) - optional), sorted(set(doc) - set(names))
     if missing or unknown:
-        raise ModelDirError(f"{CONFIG}: {key}: expected the fields {names}, found missing {missing}, unknown {unknown} "
-                            "(a model of another version)")
+        raise ModelDirError(
+            f"{CONFIG}: {key}: expected the fields {names}, found missing {missing}, unknown {unknown} "
+            "(a model of another version)"
+        )
 
 
 def _fields(cls: type, doc: Any, key: str) -> Any:
@@ -188,8 +201,14 @@ def _net_config(net: Any) -> NetConfig:
     """NetConfig from config.json's `net`: every field present, none unknown (else a model of another version)."""
     _check_fields(NetConfig, net, "net")
     try:
-        values = {k: SAConfig(**{**v, "mlp": tuple(v["mlp"])}) if k in ("sa1", "sa2") else
-                  tuple(v) if isinstance(v, list) else v for k, v in net.items()}
+        values = {
+            k: SAConfig(**{**v, "mlp": tuple(v["mlp"])})
+            if k in ("sa1", "sa2")
+            else tuple(v)
+            if isinstance(v, list)
+            else v
+            for k, v in net.items()
+        }
         return NetConfig(**values)
     except (TypeError, ValueError, KeyError) as exc:
         raise ModelDirError(f"{CONFIG}: net: expected valid NetConfig values, found {exc}") from None
@@ -204,6 +223,8 @@ def _variant(doc: Any) -> Variant:
     if doc != want:
         diff = sorted(k for k in set(want) | set(doc) if want.get(k, "<missing>") != doc.get(k, "<missing>"))
         k = diff[0]
-        raise ModelDirError(f"{CONFIG}: variant.{k}: expected {want.get(k, '<missing>')!r} for {name!r}, found "
-                            f"{doc.get(k, '<missing>')!r} (a model of another version)")
+        raise ModelDirError(
+            f"{CONFIG}: variant.{k}: expected {want.get(k, '<missing>')!r} for {name!r}, found "
+            f"{doc.get(k, '<missing>')!r} (a model of another version)"
+        )
     return VARIANTS[name]

@@ -96,8 +96,11 @@ def ball_query(radius: float, nsample: int, xyz: torch.Tensor, new_xyz: torch.Te
     """
     if xyz.device.type == "cpu":  # compiled: no (B, M, N) distance matrix to sort, the same groups
         pts = xyz.contiguous().numpy()  # the bound in the points' dtype, as torch compares with a scalar
-        return torch.from_numpy(kernels.ball_query(pts.dtype.type(radius * radius), nsample, pts,
-                                                   new_xyz.contiguous().numpy().astype(pts.dtype)))
+        return torch.from_numpy(
+            kernels.ball_query(
+                pts.dtype.type(radius * radius), nsample, pts, new_xyz.contiguous().numpy().astype(pts.dtype)
+            )
+        )
     return _ball_query_tensor(radius, nsample, xyz, new_xyz)
 
 

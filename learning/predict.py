@@ -33,8 +33,17 @@ from physics.labels import place_points_per_frame
 #: in SPLITS), its bootstrap. Here because `scf predict` draws its clouds from the same `clouds` stream.
 EVALUATE_STREAMS = {"clouds": 7, "split-frames": 100, "bootstrap": 200, "orderings": 300}
 #: the measured arrays a prediction reads (docs/measurement-format.md)
-MEASURED_KEYS = ("episode", "frame_offsets", "tool", "tool_pose", "hand_pose", "markers", "table_z",
-                 "grasp_half_gap", "tool_points")
+MEASURED_KEYS = (
+    "episode",
+    "frame_offsets",
+    "tool",
+    "tool_pose",
+    "hand_pose",
+    "markers",
+    "table_z",
+    "grasp_half_gap",
+    "tool_points",
+)
 
 
 class PredictError(ValueError):
@@ -79,13 +88,17 @@ def load_model(path: str | Path) -> Model:
     try:
         state = load_weights(path)
     except Exception as exc:  # noqa: BLE001 - a pickle with code (refused by weights_only), a truncated file
-        raise PredictError(f"weights.pt: expected a weights-only state_dict, found {type(exc).__name__}: "
-                           f"{' '.join(str(exc).split())[:200]}") from None
+        raise PredictError(
+            f"weights.pt: expected a weights-only state_dict, found {type(exc).__name__}: "
+            f"{' '.join(str(exc).split())[:200]}"
+        ) from None
     try:
         network.load_state_dict(state)
     except (RuntimeError, AttributeError, TypeError) as exc:
-        raise PredictError(f"weights.pt: expected the parameters of the {config.variant.name!r} network config.json "
-                           f"describes, found {' '.join(str(exc).split())[:300]}") from None
+        raise PredictError(
+            f"weights.pt: expected the parameters of the {config.variant.name!r} network config.json "
+            f"describes, found {' '.join(str(exc).split())[:300]}"
+        ) from None
     network.eval()
     threshold, calibrated = config.decision_threshold
     return Model(path, config.variant, config.net, network, threshold, calibrated, config)
@@ -96,8 +109,9 @@ def check_recording_shapes(model: Model, measured: Mapping[str, np.ndarray]) -> 
     network's output are read as the tool's (fewer would read environment points, more would drop some)."""
     points = measured["tool_points"].shape[1]
     if points != model.net.n_tool:
-        raise PredictError(f"measured.tool_points: expected {model.net.n_tool} points per tool (the model's n_tool), "
-                           f"found {points}")
+        raise PredictError(
+            f"measured.tool_points: expected {model.net.n_tool} points per tool (the model's n_tool), found {points}"
+        )
 
 
 def recording_inputs(measured: Mapping[str, np.ndarray], scale: float, frames: Sequence[int]) -> Iterator[FrameInputs]:
@@ -121,12 +135,21 @@ def recording_inputs(measured: Mapping[str, np.ndarray], scale: float, frames: S
         points = place_points_per_frame(points_tool, measured["tool"][f : f + 1], measured["tool_pose"][f : f + 1])[0]
         # the calibrated scale on the float64 markers, as real_source scales them, before the history is cut
         markers = measured["markers"][lo:hi].astype(np.float64) * scale
-        yield frame_inputs(points, meshes[e], float(measured["grasp_half_gap"][e]), measured["hand_pose"][f], markers,
-                           int(f - lo))
+        yield frame_inputs(
+            points, meshes[e], float(measured["grasp_half_gap"][e]), measured["hand_pose"][f], markers, int(f - lo)
+        )
 
 
-def predict(model: Model, frames: Sequence[FrameInputs], rng: np.random.Generator, *, env_points: int = 512,
-            env_radius: float = 0.1, batch: int = 16, device: str = "cpu") -> Prediction:
+def predict(
+    model: Model,
+    frames: Sequence[FrameInputs],
+    rng: np.random.Generator,
+    *,
+    env_points: int = 512,
+    env_radius: float = 0.1,
+    batch: int = 16,
+    device: str = "cpu",
+) -> Prediction:
     """The model's prediction on the frames' tool points.
 
     rng draws each frame's environment points, frame after frame (evaluate's generator is
@@ -140,8 +163,9 @@ def predict(model: Model, frames: Sequence[FrameInputs], rng: np.random.Generato
         return Prediction(empty, np.zeros((0, model.net.n_tool, 3)), empty.astype(bool), empty.astype(bool))
     for f in frames:
         if f.tool_points.shape != (model.net.n_tool, 3):
-            raise PredictError(f"tool_points: expected shape {(model.net.n_tool, 3)} (the model's n_tool), "
-                               f"found {f.tool_points.shape}")
+            raise PredictError(
+                f"tool_points: expected shape {(model.net.n_tool, 3)} (the model's n_tool), found {f.tool_points.shape}"
+            )
     reference = model.config.tactile_reference  # the marker reference the model was trained with
     samples = [compose_sample(f, model.variant, rng, Augment.none(), env_points, env_radius, reference) for f in frames]
     samples = index_samples(samples, model.net)

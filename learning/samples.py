@@ -47,17 +47,34 @@ class FrameInputs:
     tool_normals: np.ndarray | None = None  # (P, 3) outward normals, world frame (sim only: one-sided views)
 
 
-def frame_inputs(points_world: np.ndarray, mesh: tuple[np.ndarray, np.ndarray], half_gap: float, hand_pose: np.ndarray,
-                 episode_markers: np.ndarray, index: int, prob: np.ndarray | None = None,
-                 force: np.ndarray | None = None, tool_normals: np.ndarray | None = None) -> FrameInputs:
+def frame_inputs(
+    points_world: np.ndarray,
+    mesh: tuple[np.ndarray, np.ndarray],
+    half_gap: float,
+    hand_pose: np.ndarray,
+    episode_markers: np.ndarray,
+    index: int,
+    prob: np.ndarray | None = None,
+    force: np.ndarray | None = None,
+    tool_normals: np.ndarray | None = None,
+) -> FrameInputs:
     """Frame `index` of an episode as the model sees it: the pads' nominal marker positions at the hand pose,
     the marker history of the episode's markers (F_e, 2, 63, 3) up to it, and the episode's rest field: the
     mean of its first REST_FRAMES frames, of those up to `index` (causal: a stream has them by then). The one
     assembly of the pipeline's sources (stages/datasets.py) and of `scf predict` (learning/predict.py)."""
     markers_world = PadModel.nominal(1.0, 1.0, half_gap).marker_positions_world(hand_pose)
     rest = np.asarray(episode_markers[: min(REST_FRAMES, index + 1)], dtype=np.float64).mean(0)
-    return FrameInputs(points_world, mesh[0], mesh[1], markers_world, marker_history(episode_markers, index), prob,
-                       force, rest, tool_normals)
+    return FrameInputs(
+        points_world,
+        mesh[0],
+        mesh[1],
+        markers_world,
+        marker_history(episode_markers, index),
+        prob,
+        force,
+        rest,
+        tool_normals,
+    )
 
 
 def tactile_features(frame: FrameInputs, reference: TactileReference = "absolute") -> np.ndarray:
@@ -86,22 +103,41 @@ def perturb_frames(frames: list[FrameInputs], geo: GeometryAugment, rng: np.rand
     for k, f in enumerate(frames):
         rows = pert.rows[k]
         env = np.asarray(f.env_vertices, dtype=np.float64) + np.array([0.0, 0.0, pert.env_shift[k]])
-        out.append(replace(f, tool_points=pert.points[k], env_vertices=env,
-                           prob=None if f.prob is None else f.prob[rows],
-                           force=None if f.force is None else f.force[rows],
-                           tool_normals=None if f.tool_normals is None else f.tool_normals[rows]))
+        out.append(
+            replace(
+                f,
+                tool_points=pert.points[k],
+                env_vertices=env,
+                prob=None if f.prob is None else f.prob[rows],
+                force=None if f.force is None else f.force[rows],
+                tool_normals=None if f.tool_normals is None else f.tool_normals[rows],
+            )
+        )
     return out
 
 
 def compose_sample(
-    frame: FrameInputs, variant: Variant, rng: np.random.Generator, aug: Augment, n_env: int = 512,
-    env_radius: float = 0.1, reference: TactileReference = "absolute",
+    frame: FrameInputs,
+    variant: Variant,
+    rng: np.random.Generator,
+    aug: Augment,
+    n_env: int = 512,
+    env_radius: float = 0.1,
+    reference: TactileReference = "absolute",
 ) -> Sample:
     """Compose and augment one sample, without indices (deterministic given rng)."""
-    env = sample_environment_points(frame.env_vertices, frame.env_faces, frame.tool_points.mean(0), rng, n=n_env,
-                                    radius=env_radius)
-    sample = make_sample(frame.tool_points, env, frame.marker_positions.reshape(-1, 3),
-                         tactile_features(frame, reference), frame.prob, frame.force, tactile=variant.tactile)
+    env = sample_environment_points(
+        frame.env_vertices, frame.env_faces, frame.tool_points.mean(0), rng, n=n_env, radius=env_radius
+    )
+    sample = make_sample(
+        frame.tool_points,
+        env,
+        frame.marker_positions.reshape(-1, 3),
+        tactile_features(frame, reference),
+        frame.prob,
+        frame.force,
+        tactile=variant.tactile,
+    )
     if variant.drop_tactile_points:
         keep = sample.feats[:, 0] != TYPE_TACTILE
         sample = replace(sample, xyz=sample.xyz[keep], feats=sample.feats[keep])
@@ -109,16 +145,28 @@ def compose_sample(
 
 
 def build_sample(
-    frame: FrameInputs, variant: Variant, rng: np.random.Generator, aug: Augment, net: NetConfig, n_env: int = 512,
-    env_radius: float = 0.1, reference: TactileReference = "absolute",
+    frame: FrameInputs,
+    variant: Variant,
+    rng: np.random.Generator,
+    aug: Augment,
+    net: NetConfig,
+    n_env: int = 512,
+    env_radius: float = 0.1,
+    reference: TactileReference = "absolute",
 ) -> Sample:
     """Compose, augment and index one sample (deterministic given rng)."""
     return with_indices(compose_sample(frame, variant, rng, aug, n_env, env_radius, reference), net)
 
 
 def build_samples(
-    frames: list[FrameInputs], variant: Variant, rng: np.random.Generator, aug: Augment, net: NetConfig,
-    n_env: int = 512, env_radius: float = 0.1, reference: TactileReference = "absolute",
+    frames: list[FrameInputs],
+    variant: Variant,
+    rng: np.random.Generator,
+    aug: Augment,
+    net: NetConfig,
+    n_env: int = 512,
+    env_radius: float = 0.1,
+    reference: TactileReference = "absolute",
 ) -> list[Sample]:
     """`build_sample` of every frame (the same rng stream, frame after frame), indexed in batches."""
     return index_samples([compose_sample(f, variant, rng, aug, n_env, env_radius, reference) for f in frames], net)

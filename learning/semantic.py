@@ -108,9 +108,16 @@ def _gather(a: np.ndarray | None, idx: np.ndarray) -> np.ndarray | None:
     return np.take_along_axis(a, idx.reshape(*idx.shape, *([1] * (a.ndim - 2))), axis=1)
 
 
-def train_segmentation(clouds: ToolClouds, train: np.ndarray, allowed: np.ndarray, source: FeatureSource,
-                       cfg: SegConfig, aug: ScanAugment, rng: np.random.Generator,
-                       seed: int) -> tuple[PartSegNet, list[float]]:
+def train_segmentation(
+    clouds: ToolClouds,
+    train: np.ndarray,
+    allowed: np.ndarray,
+    source: FeatureSource,
+    cfg: SegConfig,
+    aug: ScanAugment,
+    rng: np.random.Generator,
+    seed: int,
+) -> tuple[PartSegNet, list[float]]:
     """A network trained on the clouds `train` (indices) for cfg.steps AdamW steps of cross-entropy (cosine lr decay); every step
     draws cfg.batch clouds with replacement and augments them afresh. allowed (n_categories, K) bool: the parts
     of each category. Returns the model (eval mode) and the loss of every step. Deterministic for a seed, a
@@ -184,8 +191,9 @@ def part_iou(pred: np.ndarray, true: np.ndarray, category: np.ndarray, allowed: 
     return iou
 
 
-def iou_summary(iou: np.ndarray, category_names: list[str], part_names: list[str],
-                allowed: np.ndarray) -> dict[str, object]:
+def iou_summary(
+    iou: np.ndarray, category_names: list[str], part_names: list[str], allowed: np.ndarray
+) -> dict[str, object]:
     """{category: {part: IoU, ..., "miou": mean of its parts' IoUs}, "miou": mean over the categories} with
     None for NaN (JSON null): a category's mIoU over its parts with an IoU, the mean over categories with one
     (the category-averaged mIoU of part segmentation benchmarks)."""

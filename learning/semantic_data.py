@@ -104,8 +104,9 @@ def flip_end_over_end(points: np.ndarray, normals: np.ndarray, which: np.ndarray
     return p, nr
 
 
-def one_sided_view(normals: np.ndarray, partial: float, rng: np.random.Generator,
-                   view: np.ndarray | None = None) -> np.ndarray:
+def one_sided_view(
+    normals: np.ndarray, partial: float, rng: np.random.Generator, view: np.ndarray | None = None
+) -> np.ndarray:
     """Point index (B, N) of a one-sided view of each cloud, resampled to N points.
 
     A `partial` fraction of the clouds keep only the points whose outward normal faces a view direction
@@ -128,8 +129,9 @@ def one_sided_view(normals: np.ndarray, partial: float, rng: np.random.Generator
     return np.take_along_axis(order, np.where(j < k, j, fill), axis=1)
 
 
-def augment_scan(points: np.ndarray, normals: np.ndarray, aug: ScanAugment,
-                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def augment_scan(
+    points: np.ndarray, normals: np.ndarray, aug: ScanAugment, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(points, normals, index) of a batch (B, N, 3) as a scan might see it: a one-sided view (index into the
     original points, to gather labels and given features with), a turn end over end for a `flip` fraction, a
     rotation about z, an isotropic scale, noise. flip 0 draws nothing for it (the draws of a config without it

@@ -18,8 +18,9 @@ import numpy as np
 CATEGORIES = ("scraper", "crayon", "peeler")
 
 
-def sim_splits(episode_tool: np.ndarray, val_fraction: float, rng: np.random.Generator,
-               episode_category: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def sim_splits(
+    episode_tool: np.ndarray, val_fraction: float, rng: np.random.Generator, episode_category: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """{'train', 'test'} episode indices; test = every episode of a val_fraction of the tools, drawn per
     category when episode_category is given (every category with two or more tools then has a test
     tool: a random draw of 2 tools from 12 leaves one category out of the sim score half the time)."""
@@ -28,8 +29,13 @@ def sim_splits(episode_tool: np.ndarray, val_fraction: float, rng: np.random.Gen
     return {"train": np.flatnonzero(~test), "test": np.flatnonzero(test)}
 
 
-def held_out_groups(groups: np.ndarray, fraction: float, rng: np.random.Generator,
-                    strata: np.ndarray | None = None, at_least_one: bool = False) -> np.ndarray:
+def held_out_groups(
+    groups: np.ndarray,
+    fraction: float,
+    rng: np.random.Generator,
+    strata: np.ndarray | None = None,
+    at_least_one: bool = False,
+) -> np.ndarray:
     """round(fraction * n) of the distinct groups (at least one of two or more when at_least_one); with
     strata (one per entry of groups), that many per stratum and at least one of every stratum of two or
     more groups, unless no stratum has two (the tiny configs: one tool per category), where the draw is
@@ -83,9 +89,13 @@ def real_splits(
 CALIBRATION_FRACTION = 0.2
 
 
-def calibration_split(train: np.ndarray, groups: np.ndarray, rng: np.random.Generator,
-                      fraction: float = CALIBRATION_FRACTION,
-                      strata: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def calibration_split(
+    train: np.ndarray,
+    groups: np.ndarray,
+    rng: np.random.Generator,
+    fraction: float = CALIBRATION_FRACTION,
+    strata: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """(fit, calibration) episode indices of the training episodes `train`, `groups[i]` the group of
     episode train[i]: calibration = every episode of round(fraction * groups) groups (per stratum when
     strata is given), at least one when there are two or more (a single group is all there is to fit:

@@ -88,8 +88,7 @@ def batch_loss(model: ContactFieldNet, batch: Batch, loss_cfg: LossConfig) -> di
 class _Warmup:
     """Linear lr warm-up: step k of the first n runs at (k + 1) / n of the lr the scheduler set."""
 
-    def __init__(self, opt: torch.optim.Optimizer, steps: int,
-                 after_step: Callable[[int], None] | None = None) -> None:
+    def __init__(self, opt: torch.optim.Optimizer, steps: int, after_step: Callable[[int], None] | None = None) -> None:
         self.opt, self.steps, self.count, self.after_step = opt, steps, 0, after_step
 
     def step(self) -> None:
@@ -204,13 +203,18 @@ def train(
         if init_state is not None:
             model.load_state_dict(init_state)
         model.to(dev)
-        start = ({k: v.detach().clone() for k, v in model.state_dict().items()}
-                 if optim_cfg.fine_tune_weight < 1.0 else None)
+        start = (
+            {k: v.detach().clone() for k, v in model.state_dict().items()} if optim_cfg.fine_tune_weight < 1.0 else None
+        )
         opt = torch.optim.AdamW(model.parameters(), lr=optim_cfg.lr, weight_decay=optim_cfg.weight_decay)
         average = _WeightAverage(model, optim_cfg.average_from)
         warm = _Warmup(opt, optim_cfg.warmup_steps, average.update)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
-            opt, mode="min", factor=optim_cfg.plateau_factor, patience=optim_cfg.plateau_patience, min_lr=optim_cfg.min_lr
+            opt,
+            mode="min",
+            factor=optim_cfg.plateau_factor,
+            patience=optim_cfg.plateau_patience,
+            min_lr=optim_cfg.min_lr,
         )
         hist = History()
         nan_terms = dict.fromkeys(TERMS, float("nan"))
@@ -235,8 +239,12 @@ def train(
             hist.best_epoch = epochs - 1  # the average of the last steps, whatever validation said
         elif hist.best_state is not None:
             model.load_state_dict(hist.best_state)
-        recalibrate_batchnorm(model, calibration() if calibration is not None else loader_fn("train", epochs), dev,
-                              max_samples=RECALIBRATION_SAMPLES)
+        recalibrate_batchnorm(
+            model,
+            calibration() if calibration is not None else loader_fn("train", epochs),
+            dev,
+            max_samples=RECALIBRATION_SAMPLES,
+        )
         if start is not None:  # both ends hold statistics that match their weights: interpolated with them
             interpolate_weights(model, start, optim_cfg.fine_tune_weight)
         hist.best_state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
@@ -262,7 +270,10 @@ def deterministic_mode(fill_uninitialized: bool = False) -> Iterator[None]:
     fill_uninitialized: NaN-fill every new buffer (torch's default in deterministic mode). Off for
     training: every output buffer is written before it is read, and the filling cost a quarter of a step.
     """
-    prev_det, prev_warn = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    prev_det, prev_warn = (
+        torch.are_deterministic_algorithms_enabled(),
+        torch.is_deterministic_algorithms_warn_only_enabled(),
+    )
     prev_fill = torch.utils.deterministic.fill_uninitialized_memory
     _set_deterministic(True, warn_only=True)
     torch.utils.deterministic.fill_uninitialized_memory = fill_uninitialized
@@ -289,8 +300,9 @@ RECALIBRATION_SAMPLES = 128
 
 
 @torch.no_grad()
-def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Batch], device: str | torch.device = "cpu",
-                          max_samples: int | None = None) -> int:
+def recalibrate_batchnorm(
+    model: nn.Module, batches: Iterable[Batch], device: str | torch.device = "cpu", max_samples: int | None = None
+) -> int:
     """Replace every BatchNorm's running statistics by their exact average over `batches` (the first
     batches holding max_samples samples, when given).
 
@@ -299,8 +311,9 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Batch], device: st
     number of steps. Weights are untouched; returns the number of batches seen (0: nothing changed).
     """
     norms = [m for m in model.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
-    saved = {m: (m.running_mean.clone(), m.running_var.clone(), m.num_batches_tracked.clone(), m.momentum)
-             for m in norms}  # type: ignore[union-attr]
+    saved = {
+        m: (m.running_mean.clone(), m.running_var.clone(), m.num_batches_tracked.clone(), m.momentum) for m in norms
+    }  # type: ignore[union-attr]
     for m in norms:
         m.reset_running_stats()
         m.momentum = None

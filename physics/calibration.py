@@ -141,17 +141,28 @@ def check_fit(scale: float, r2: float) -> None:
     rescale every label with exit 0."""
     lo, hi = SCALE_RANGE
     if not math.isfinite(scale) or scale <= 0:
-        raise CalibrationError(f"calibrate: scale: expected a positive scale (tactile and applied wrench of the same sign), found "
-                               f"{scale:.4g} (r² {r2:.4g}); check the sign convention of calibration.applied_wrench")
+        raise CalibrationError(
+            f"calibrate: scale: expected a positive scale (tactile and applied wrench of the same sign), found "
+            f"{scale:.4g} (r² {r2:.4g}); check the sign convention of calibration.applied_wrench"
+        )
     if not lo <= scale <= hi:
-        raise CalibrationError(f"calibrate: scale: expected {lo} ≤ scale ≤ {hi} (a gain on the nominal sensor model), found "
-                               f"{scale:.4g}; check calibration.attrs.sensor_model and the units of the markers")
+        raise CalibrationError(
+            f"calibrate: scale: expected {lo} ≤ scale ≤ {hi} (a gain on the nominal sensor model), found "
+            f"{scale:.4g}; check calibration.attrs.sensor_model and the units of the markers"
+        )
     if not (math.isfinite(r2) and r2 >= MIN_R2):
-        raise CalibrationError(f"calibrate: fit.r2: expected ≥ {MIN_R2} (the tactile change explains the weights), found {r2:.4g}")
+        raise CalibrationError(
+            f"calibrate: fit.r2: expected ≥ {MIN_R2} (the tactile change explains the weights), found {r2:.4g}"
+        )
 
 
-def fit_calibration(arrays: Mapping[str, np.ndarray], attrs: Mapping[str, Any], settle_fraction: float,
-                    force_only: bool, where: str = "calibrate") -> dict[str, Any]:
+def fit_calibration(
+    arrays: Mapping[str, np.ndarray],
+    attrs: Mapping[str, Any],
+    settle_fraction: float,
+    force_only: bool,
+    where: str = "calibrate",
+) -> dict[str, Any]:
     """calibration.json's content from a calibration recording's arrays and attrs (the format's names): the
     calibrate stage's, and `scf predict`'s fit of a recording's own scale when no calibration.json is given."""
     model = attrs["sensor_model"]

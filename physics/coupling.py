@@ -30,28 +30,45 @@ def pack_targets(p: np.ndarray, v: np.ndarray, r: np.ndarray, w: np.ndarray) -> 
     return np.ascontiguousarray(np.concatenate([p, v, r.reshape(len(r), 9), w], axis=1))
 
 
-def pack_state(p_h: np.ndarray, r_h: np.ndarray, v_h: np.ndarray, w_h: np.ndarray, f_prev: np.ndarray,
-               nu_prev: np.ndarray) -> np.ndarray:
+def pack_state(
+    p_h: np.ndarray, r_h: np.ndarray, v_h: np.ndarray, w_h: np.ndarray, f_prev: np.ndarray, nu_prev: np.ndarray
+) -> np.ndarray:
     return np.concatenate([p_h, r_h.reshape(9), v_h, w_h, f_prev, nu_prev]).astype(np.float64)
 
 
-def pack_constants(p_cg: np.ndarray, r_cg: np.ndarray, c_g: np.ndarray, ff_force: np.ndarray, kp: float, kd: float,
-                   kr: float, kdr: float, inv_m: float, inv_i: float, dt: float, implicit: bool) -> np.ndarray:
-    return np.concatenate([p_cg, r_cg.reshape(9), c_g, ff_force,
-                           [kp, kd, kr, kdr, inv_m, inv_i, dt, 1.0 if implicit else 0.0]]).astype(np.float64)
+def pack_constants(
+    p_cg: np.ndarray,
+    r_cg: np.ndarray,
+    c_g: np.ndarray,
+    ff_force: np.ndarray,
+    kp: float,
+    kd: float,
+    kr: float,
+    kdr: float,
+    inv_m: float,
+    inv_i: float,
+    dt: float,
+    implicit: bool,
+) -> np.ndarray:
+    return np.concatenate(
+        [p_cg, r_cg.reshape(9), c_g, ff_force, [kp, kd, kr, kdr, inv_m, inv_i, dt, 1.0 if implicit else 0.0]]
+    ).astype(np.float64)
 
 
 @njit(cache=True, inline="always")
 def _matvec3(m: np.ndarray, o: int, x: float, y: float, z: float) -> tuple[float, float, float]:
     """(3x3 row-major at m[o:o+9]) @ (x, y, z)."""
-    return (m[o] * x + m[o + 1] * y + m[o + 2] * z,
-            m[o + 3] * x + m[o + 4] * y + m[o + 5] * z,
-            m[o + 6] * x + m[o + 7] * y + m[o + 8] * z)
+    return (
+        m[o] * x + m[o + 1] * y + m[o + 2] * z,
+        m[o + 3] * x + m[o + 4] * y + m[o + 5] * z,
+        m[o + 6] * x + m[o + 7] * y + m[o + 8] * z,
+    )
 
 
 @njit(cache=True, inline="always")
-def _rotvec(r00: float, r01: float, r02: float, r10: float, r11: float, r12: float, r20: float, r21: float,
-            r22: float) -> tuple[float, float, float]:
+def _rotvec(
+    r00: float, r01: float, r02: float, r10: float, r11: float, r12: float, r20: float, r21: float, r22: float
+) -> tuple[float, float, float]:
     """Rotation vector of a rotation matrix (angle < pi)."""
     vx, vy, vz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
     s = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -98,13 +115,16 @@ def relative(pose: tuple, vel: tuple, st: np.ndarray, cst: np.ndarray, rel: np.n
     for i in range(3):
         rel[6 + i] = st[3 + i] * dvx + st[6 + i] * dvy + st[9 + i] * dvz
         rel[9 + i] = st[3 + i] * dwx + st[6 + i] * dwy + st[9 + i] * dwz
-    return (math.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]),
-            math.sqrt(rel[3] * rel[3] + rel[4] * rel[4] + rel[5] * rel[5]))
+    return (
+        math.sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2]),
+        math.sqrt(rel[3] * rel[3] + rel[4] * rel[4] + rel[5] * rel[5]),
+    )
 
 
 @njit(cache=True)
-def substep(pose: tuple, vel: tuple, i: int, st: np.ndarray, tg: np.ndarray, mats: np.ndarray, cst: np.ndarray,
-            rel: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+def substep(
+    pose: tuple, vel: tuple, i: int, st: np.ndarray, tg: np.ndarray, mats: np.ndarray, cst: np.ndarray, rel: np.ndarray
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """One internal step before stepSimulation: the pad wrench on the tool (world force at the COM, world torque
     about the COM), and the hand integrated over dt under its impedance and the reaction. Updates st and rel."""
     relative(pose, vel, st, cst, rel)
@@ -154,18 +174,23 @@ def substep(pose: tuple, vel: tuple, i: int, st: np.ndarray, tg: np.ndarray, mat
     e = np.empty(9)
     for a in range(3):
         for b in range(3):
-            e[3 * a + b] = tg[i, 6 + 3 * a] * st[3 + 3 * b] + tg[i, 7 + 3 * a] * st[4 + 3 * b] \
-                + tg[i, 8 + 3 * a] * st[5 + 3 * b]
+            e[3 * a + b] = (
+                tg[i, 6 + 3 * a] * st[3 + 3 * b] + tg[i, 7 + 3 * a] * st[4 + 3 * b] + tg[i, 8 + 3 * a] * st[5 + 3 * b]
+            )
     ex, ey, ez = _rotvec(e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8])
     cx, cy, cz = _matvec3(st, 3, cst[12], cst[13], cst[14])  # R_h c_g
     ffx, ffy, ffz = cst[15], cst[16], cst[17]
     mx, my, mz = cy * ffz - cz * ffy, cz * ffx - cx * ffz, cx * ffy - cy * ffx
-    acc = ((kp * (tg[i, 0] - st[0]) + kd * (tg[i, 3] - st[12]) - fx + ffx) * inv_m,
-           (kp * (tg[i, 1] - st[1]) + kd * (tg[i, 4] - st[13]) - fy + ffy) * inv_m,
-           (kp * (tg[i, 2] - st[2]) + kd * (tg[i, 5] - st[14]) - fz + ffz) * inv_m)
-    alpha = ((kr * ex + kdr * (tg[i, 15] - st[15]) - tx + mx) * inv_i,
-             (kr * ey + kdr * (tg[i, 16] - st[16]) - ty + my) * inv_i,
-             (kr * ez + kdr * (tg[i, 17] - st[17]) - tz + mz) * inv_i)
+    acc = (
+        (kp * (tg[i, 0] - st[0]) + kd * (tg[i, 3] - st[12]) - fx + ffx) * inv_m,
+        (kp * (tg[i, 1] - st[1]) + kd * (tg[i, 4] - st[13]) - fy + ffy) * inv_m,
+        (kp * (tg[i, 2] - st[2]) + kd * (tg[i, 5] - st[14]) - fz + ffz) * inv_m,
+    )
+    alpha = (
+        (kr * ex + kdr * (tg[i, 15] - st[15]) - tx + mx) * inv_i,
+        (kr * ey + kdr * (tg[i, 16] - st[16]) - ty + my) * inv_i,
+        (kr * ez + kdr * (tg[i, 17] - st[17]) - tz + mz) * inv_i,
+    )
     for a in range(3):
         st[12 + a] += dt * acc[a]
         st[a] += dt * st[12 + a]

@@ -11,8 +11,13 @@ from physics.scene import EpisodeSpec, SceneConfig, draw_episode
 from physics.tools import ToolGeometry
 
 
-def plan_episodes(tools: Sequence[ToolGeometry], cfg: SceneConfig, table_heights: tuple[float, ...], per_tool: int,
-                  rngs: Sequence[np.random.Generator]) -> list[tuple[int, EpisodeSpec]]:
+def plan_episodes(
+    tools: Sequence[ToolGeometry],
+    cfg: SceneConfig,
+    table_heights: tuple[float, ...],
+    per_tool: int,
+    rngs: Sequence[np.random.Generator],
+) -> list[tuple[int, EpisodeSpec]]:
     """(tool index, spec) of every episode; tool i's k-th episode draws its environment and then its spec from
     rngs[i * per_tool + k] alone, so an episode's draws do not depend on the others'."""
     plan = []

@@ -242,8 +242,14 @@ def episode_forces(
     points = place_points(geo.points_tool, poses)
     contact_force = contacts.normal * contacts.normal_force[:, None]
     f = label_forces(
-        points, sdf_hit, contacts.pos_world, contact_force, sub_offsets,
-        lambda_dist=lambda_dist, d_thresh=d_thresh, percentile=percentile,
+        points,
+        sdf_hit,
+        contacts.pos_world,
+        contact_force,
+        sub_offsets,
+        lambda_dist=lambda_dist,
+        d_thresh=d_thresh,
+        percentile=percentile,
     )
     forces[hit] = f
     manifold_total[hit], label_total[hit] = frame_totals(f, contact_force, sub_offsets)

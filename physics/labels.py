@@ -28,7 +28,6 @@ if TYPE_CHECKING:  # imported where an SDF is built: train and evaluate read lab
 _PROB, _FORCE = LabelProbParams(), LabelForceParams()
 
 
-
 # ---------------------------------------------------------------------------------------------
 # Soft contact probability (docs/design.md 5.4)
 # ---------------------------------------------------------------------------------------------
@@ -173,12 +172,16 @@ def episode_sdf(geo: EpisodeGeometry, frames_per_call: int = _PROB.frames_per_ca
     sdf_fn = EnvironmentSDF.from_environment(Environment.from_vector(geo.environment))
     sdf = np.zeros((len(geo.poses), len(geo.points_tool)))
     for i in range(0, len(geo.poses), frames_per_call):
-        sdf[i : i + frames_per_call] = sdf_fn.signed_distance(place_points(geo.points_tool, geo.poses[i : i + frames_per_call]))
+        sdf[i : i + frames_per_call] = sdf_fn.signed_distance(
+            place_points(geo.points_tool, geo.poses[i : i + frames_per_call])
+        )
     return sdf
 
 
 def episode_probabilities(
-    geo: EpisodeGeometry, k: float = _PROB.k, half_gap: float = _PROB.half_gap,
+    geo: EpisodeGeometry,
+    k: float = _PROB.k,
+    half_gap: float = _PROB.half_gap,
     frames_per_call: int = _PROB.frames_per_call,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(prob (F, P), sdf (F, P)) of one episode."""

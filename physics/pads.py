@@ -42,9 +42,7 @@ PAD_AXES = np.array(
 def marker_grid() -> np.ndarray:
     """In-plane marker coordinates (63, 2) along (e1, e2), centred on the pad."""
     rows, cols = np.meshgrid(np.arange(ROWS), np.arange(COLS), indexing="ij")
-    return np.stack([(cols - (COLS - 1) / 2) * PITCH, (rows - (ROWS - 1) / 2) * PITCH], axis=-1).reshape(
-        MARKERS, 2
-    )
+    return np.stack([(cols - (COLS - 1) / 2) * PITCH, (rows - (ROWS - 1) / 2) * PITCH], axis=-1).reshape(MARKERS, 2)
 
 
 def marker_row_col() -> tuple[np.ndarray, np.ndarray]:

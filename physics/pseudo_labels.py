@@ -80,8 +80,9 @@ def contact_signal(markers: np.ndarray, episode: np.ndarray) -> np.ndarray:
     return np.linalg.norm(d, axis=-1).reshape(len(m), -1).mean(axis=1)
 
 
-def noise_thresholds(signal: np.ndarray, episode: np.ndarray, noise_frames: int = 10,
-                     noise_k: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+def noise_thresholds(
+    signal: np.ndarray, episode: np.ndarray, noise_frames: int = 10, noise_k: float = 3.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(unique episode ids (E,), threshold (E,)): mean + k·std (ddof 1) of the signal over frames 1..N."""
     s = np.asarray(signal, dtype=np.float64)
     ids, inv, rank = _episode_rank(episode)
@@ -168,21 +169,27 @@ def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarra
     reasons = [""] * n
     idx = np.flatnonzero(block.solve)
     if idx.size:
-        sol = SocpSolver(config).solve_frames(SocpInputs(block.points[idx], block.normals[idx], block.prob[idx],
-                                                         block.hand_pose[idx], block.wrench[idx]))
+        sol = SocpSolver(config).solve_frames(
+            SocpInputs(block.points[idx], block.normals[idx], block.prob[idx], block.hand_pose[idx], block.wrench[idx])
+        )
         forces[idx] = sol.forces
         residual[idx] = sol.residual_norm
         w_norm = np.linalg.norm(block.wrench[idx], axis=1)
         for j, i in enumerate(idx):
             s = str(sol.status[j])
-            status[i] = STATUS_NAMES.index(s) if sol.valid[j] and s in STATUS_NAMES else (
-                STATUS_NAMES.index("no_candidates") if s == "no_candidates" else STATUS_NAMES.index("invalid"))
+            status[i] = (
+                STATUS_NAMES.index(s)
+                if sol.valid[j] and s in STATUS_NAMES
+                else (STATUS_NAMES.index("no_candidates") if s == "no_candidates" else STATUS_NAMES.index("invalid"))
+            )
             reasons[i] = str(sol.reason[j])
             if sol.valid[j] and sol.residual_norm[j] > MAX_RELATIVE_RESIDUAL * w_norm[j]:
                 # solved, but the forces leave most of the measured wrench unexplained: not a label to train on
                 status[i] = STATUS_NAMES.index("invalid")
-                reasons[i] = (f"implausible wrench residual: |G f - W| > {MAX_RELATIVE_RESIDUAL:g} |W| "
-                              "(the candidates cannot explain the measured wrench)")
+                reasons[i] = (
+                    f"implausible wrench residual: |G f - W| > {MAX_RELATIVE_RESIDUAL:g} |W| "
+                    "(the candidates cannot explain the measured wrench)"
+                )
     return forces, status, residual, reasons
 
 

@@ -76,8 +76,9 @@ def marker_jacobian(pad: PadModel) -> np.ndarray:
     return np.concatenate([local[..., :2, :], -local[..., 2:, :]], axis=2)
 
 
-def in_hand_drift(t: np.ndarray, measured: np.ndarray, replayed: np.ndarray, pad: PadModel,
-                  rest_frames: int) -> np.ndarray:
+def in_hand_drift(
+    t: np.ndarray, measured: np.ndarray, replayed: np.ndarray, pad: PadModel, rest_frames: int
+) -> np.ndarray:
     """The in-hand drift rate (6,) (m/s, rad/s) of the recorded tool pose that best explains measured − replayed.
 
     A rig's recorded pose carries an error that grows over the episode (the tool slips slowly in the hand,

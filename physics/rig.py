@@ -51,8 +51,9 @@ def _matrix_pose(m: np.ndarray) -> np.ndarray:
     return np.concatenate([m[..., :3, 3], matrix_to_quat(m[..., :3, :3])], axis=-1)
 
 
-def recorded_tool_pose(t: np.ndarray, hand_pose: np.ndarray, tool_pose: np.ndarray, err: PoseError,
-                       rng: np.random.Generator) -> np.ndarray:
+def recorded_tool_pose(
+    t: np.ndarray, hand_pose: np.ndarray, tool_pose: np.ndarray, err: PoseError, rng: np.random.Generator
+) -> np.ndarray:
     """(T, 7) the tool pose a rig records for one episode: the true in-hand pose composed with an error
     dT(t) = (offset + rate * (t - t_0)) applied in the gripper frame, so it turns about the grasp centre."""
     if not err.active:
@@ -105,7 +106,9 @@ def scan_tool(tool: ToolGeometry, scan: ScanModel, rng: np.random.Generator) -> 
     keep, view = np.ones(len(dense), dtype=bool), None
     if scan.one_sided:
         a = rng.uniform(0.0, 2 * np.pi)
-        view = np.array([np.cos(a) * np.cos(scan.elevation), np.sin(a) * np.cos(scan.elevation), np.sin(scan.elevation)])
+        view = np.array(
+            [np.cos(a) * np.cos(scan.elevation), np.sin(a) * np.cos(scan.elevation), np.sin(scan.elevation)]
+        )
         keep &= normals @ view > 0.0
     if scan.finger_radius > 0:
         # the pads press on the tool's faces normal to the gripper's y axis, around the grasp centre
@@ -113,8 +116,10 @@ def scan_tool(tool: ToolGeometry, scan: ScanModel, rng: np.random.Generator) -> 
         keep &= np.hypot(rel[:, 0], rel[:, 2]) > scan.finger_radius
     n = len(tool.points)
     if keep.sum() < n:
-        raise ValueError(f"scan of a {tool.category}: {int(keep.sum())} visible samples, fewer than the {n} points "
-                         "the model takes (raise world.rig.scan.dense)")
+        raise ValueError(
+            f"scan of a {tool.category}: {int(keep.sum())} visible samples, fewer than the {n} points "
+            "the model takes (raise world.rig.scan.dense)"
+        )
     pts, nrm = dense[keep], normals[keep]
     pick = farthest_point_sampling(pts, n)
     return Scan(pts[pick], nrm[pick], part_of_points(pts[pick], tool.hulls), view)
@@ -135,7 +140,7 @@ class RigSensor:
 
     @property
     def active(self) -> bool:
-        return (self.pad_gain != (1.0, 1.0) or self.shading > 0 or self.depth_offset != 0 or self.outlier_rate > 0)
+        return self.pad_gain != (1.0, 1.0) or self.shading > 0 or self.depth_offset != 0 or self.outlier_rate > 0
 
 
 def _shading() -> np.ndarray:

@@ -97,8 +97,13 @@ class EpisodeRanges:
 def middle_pad(ranges: EpisodeRanges, half_gap: float) -> PadModel:
     """The pads at the middle of a scene's ranges: the model's own (the simulator draws around them), and a world's
     while it holds the calibration block."""
-    mid = {name: float(np.mean(getattr(ranges, name))) for name in ("pad_stiffness", "pad_damping", "normal_ratio", "preload")}
-    return PadModel.from_overall(mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap)
+    mid = {
+        name: float(np.mean(getattr(ranges, name)))
+        for name in ("pad_stiffness", "pad_damping", "normal_ratio", "preload")
+    }
+    return PadModel.from_overall(
+        mid["pad_stiffness"], mid["pad_damping"], mid["normal_ratio"], mid["preload"], half_gap
+    )
 
 
 @dataclass(frozen=True)
@@ -204,12 +209,28 @@ class EpisodeRecord:
     pad: PadModel
 
     FRAME_FIELDS = (
-        "t", "tool_pose", "hand_pose", "target_pose", "delta", "delta_dot", "wrench",
-        "pressure", "traction", "slip_velocity", "phase",
+        "t",
+        "tool_pose",
+        "hand_pose",
+        "target_pose",
+        "delta",
+        "delta_dot",
+        "wrench",
+        "pressure",
+        "traction",
+        "slip_velocity",
+        "phase",
     )
     CONTACT_FIELDS = (
-        "contact_pos_tool", "contact_pos_world", "contact_normal", "contact_normal_force",
-        "contact_friction", "contact_friction_dir", "contact_distance", "contact_hull", "contact_env",
+        "contact_pos_tool",
+        "contact_pos_world",
+        "contact_normal",
+        "contact_normal_force",
+        "contact_friction",
+        "contact_friction_dir",
+        "contact_distance",
+        "contact_hull",
+        "contact_env",
     )
 
     @property

@@ -115,9 +115,7 @@ def apply_filters(markers: np.ndarray, state: SensorState, config: FilterConfig)
 
 
 # --- response ------------------------------------------------------------------------------------
-def apply_level(
-    field: np.ndarray, state: SensorState, effects: EffectChain, level: str
-) -> np.ndarray:
+def apply_level(field: np.ndarray, state: SensorState, effects: EffectChain, level: str) -> np.ndarray:
     """`field` through the effects of one level ("gel" or "camera"), in list order; others are skipped."""
     for effect, params in effects:
         if effect.level != level:
@@ -162,8 +160,9 @@ def tactile_wrench(markers: np.ndarray, pad: PadModel) -> np.ndarray:
     return pad.wrench_from_loads(*pad.loads_from_markers(markers))
 
 
-def respond_with_wrench(state: SensorState, effects: EffectChain = (),
-                        filters: FilterConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+def respond_with_wrench(
+    state: SensorState, effects: EffectChain = (), filters: FilterConfig | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The marker field of `respond` and the grasp wrench a rig infers from it: the tactile and replay
     stages' per-episode work (module level, so a dask worker can run it)."""
     markers = respond(state, effects, filters)

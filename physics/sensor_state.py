@@ -44,8 +44,9 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 LOAD_FIELDS = ("pressure", "traction", "slip_velocity", "phase")
 
 
-def deformation_loads(pad: PadModel, delta: np.ndarray, delta_dot: np.ndarray,
-                      phase: np.ndarray) -> dict[str, np.ndarray]:
+def deformation_loads(
+    pad: PadModel, delta: np.ndarray, delta_dot: np.ndarray, phase: np.ndarray
+) -> dict[str, np.ndarray]:
     """The loads of pads deformed by delta (T, 6) at the rate delta_dot: elastic pressure and traction, slip."""
     pressure, traction = pad.marker_loads(delta)
     return {"pressure": pressure, "traction": traction, "slip_velocity": pad.slip_velocity(delta_dot), "phase": phase}
@@ -91,8 +92,14 @@ class SensorState:
             raise ValueError("SensorState.t: expected strictly increasing times")
 
     @classmethod
-    def of_episode(cls, t: np.ndarray, session_time: np.ndarray, loads: Mapping[str, np.ndarray], pad: PadModel,
-                   rng: np.random.Generator) -> SensorState:
+    def of_episode(
+        cls,
+        t: np.ndarray,
+        session_time: np.ndarray,
+        loads: Mapping[str, np.ndarray],
+        pad: PadModel,
+        rng: np.random.Generator,
+    ) -> SensorState:
         """The one way to build a state: an episode's two clocks, its loads (any mapping holding LOAD_FIELDS:
         an artifact's rows, `EpisodeRecord.frame_arrays()`, `deformation_loads`), its pad and generator."""
         return cls(t=t, session_time=session_time, **{k: loads[k] for k in LOAD_FIELDS}, pad=pad, rng=rng)

@@ -53,8 +53,9 @@ class _World:
     com_in_tool: np.ndarray  # 4x4 X_TC: the inertial (COM, principal axes) frame in the tool frame
 
 
-def _build_world(c: bullet_client.BulletClient, tool: ToolGeometry, env: Environment, cfg: SceneConfig,
-                 tool_pose: np.ndarray) -> _World:
+def _build_world(
+    c: bullet_client.BulletClient, tool: ToolGeometry, env: Environment, cfg: SceneConfig, tool_pose: np.ndarray
+) -> _World:
     c.resetSimulation()
     c.setGravity(0.0, 0.0, -cfg.gravity)
     c.setPhysicsEngineParameter(
@@ -67,8 +68,9 @@ def _build_world(c: bullet_client.BulletClient, tool: ToolGeometry, env: Environ
     return _World(body, _add_environment(c, env), com_in_tool)
 
 
-def _add_tool(c: bullet_client.BulletClient, tool: ToolGeometry, cfg: SceneConfig,
-              tool_pose: np.ndarray) -> tuple[int, np.ndarray]:
+def _add_tool(
+    c: bullet_client.BulletClient, tool: ToolGeometry, cfg: SceneConfig, tool_pose: np.ndarray
+) -> tuple[int, np.ndarray]:
     """The tool as a free multibody at tool_pose: its body id and X_TC, its inertial frame in the tool frame."""
     # createCollisionShapeArray takes no 'vertices', so a compound of convex hulls from memory is a multibody
     # with one fixed link per extra hull; the base carries the tool's full mass and principal inertia.
@@ -118,14 +120,19 @@ def _add_tool(c: bullet_client.BulletClient, tool: ToolGeometry, cfg: SceneConfi
 
 def _add_environment(c: bullet_client.BulletClient, env: Environment) -> tuple[int, ...]:
     """The table (and the cylinder, if the environment has one) as static bodies; the table first."""
-    env_bodies = [c.createMultiBody(0.0, c.createCollisionShape(
-        p.GEOM_BOX, halfExtents=[env.table_half_x, env.table_half_y, env.table_half_z]),
-        basePosition=env.table_center.tolist())]
+    env_bodies = [
+        c.createMultiBody(
+            0.0,
+            c.createCollisionShape(p.GEOM_BOX, halfExtents=[env.table_half_x, env.table_half_y, env.table_half_z]),
+            basePosition=env.table_center.tolist(),
+        )
+    ]
     if env.has_cylinder:
         cyl = c.createCollisionShape(p.GEOM_CYLINDER, radius=env.cylinder_radius, height=2 * env.cylinder_half_length)
         s = math.sqrt(0.5)  # pybullet cylinders run along z: turn onto world x
-        env_bodies.append(c.createMultiBody(0.0, cyl, basePosition=env.cylinder_center.tolist(),
-                                            baseOrientation=[0.0, s, 0.0, s]))
+        env_bodies.append(
+            c.createMultiBody(0.0, cyl, basePosition=env.cylinder_center.tolist(), baseOrientation=[0.0, s, 0.0, s])
+        )
     for e in env_bodies:  # pybullet multiplies friction and restitution of the pair: the tool's values decide
         c.changeDynamics(e, -1, lateralFriction=1.0, spinningFriction=0.0, rollingFriction=0.0, restitution=1.0)
     return tuple(env_bodies)
@@ -172,7 +179,9 @@ class _Setup:
 
 def _setup(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig) -> _Setup:
     """Targets, the start at static equilibrium, the pybullet world, and the coupling's constants."""
-    from physics import coupling  # numba: imported by the stages that step pybullet, not by every reader of scene's types
+    from physics import (
+        coupling,
+    )  # numba: imported by the stages that step pybullet, not by every reader of scene's types
 
     pad = spec.pad_model(tool)
     k_mat, d_mat = pad.stiffness(), pad.damping_matrix()
@@ -221,8 +230,9 @@ def _setup(c: bullet_client.BulletClient, tool: ToolGeometry, spec: EpisodeSpec,
     # times the pybullet step itself
     tg = coupling.pack_targets(tgt_p, tgt_v, tgt_r, tgt_w)
     mats = np.ascontiguousarray(np.stack([k_mat, d_mat, b_mat, p_nu, q_mat, m_over_dt]), dtype=np.float64)
-    cst = coupling.pack_constants(p_cg, r_cg, c_g, ff_force, kp, kd, kr, kdr, 1.0 / cfg.hand_mass,
-                                  1.0 / cfg.hand_inertia, dt, implicit)
+    cst = coupling.pack_constants(
+        p_cg, r_cg, c_g, ff_force, kp, kd, kr, kdr, 1.0 / cfg.hand_mass, 1.0 / cfg.hand_inertia, dt, implicit
+    )
     # f_prev: grasp wrench on the tool in the previous step (G, about G's origin)
     st = coupling.pack_state(p_h, r_h, v_h, w_h, -(k_mat @ delta0), np.zeros(6))
     return _Setup(pad, k_mat, d_mat, tgt_p, tgt_r, world, n_frames, tg, mats, cst, st)
@@ -373,8 +383,13 @@ def _phases(in_contact: np.ndarray) -> np.ndarray:
     return phase
 
 
-def bare_step_rate(tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig | None = None, steps: int = 2000,
-                   clock: Callable[[], float] = time.perf_counter) -> float:
+def bare_step_rate(
+    tool: ToolGeometry,
+    spec: EpisodeSpec,
+    cfg: SceneConfig | None = None,
+    steps: int = 2000,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
     """Internal steps per second of bare pybullet stepping of the same scene (no pad forces, no recording).
 
     For the benchmark's ratio against simulate_episode; this is the only place that reads a clock (`clock`:

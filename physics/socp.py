@@ -102,8 +102,15 @@ class SocpInputs:
 
     def frame(self, i: int, idx: np.ndarray) -> SocpInputs:
         """Frame i of a batch, its candidates idx."""
-        return SocpInputs(self.points_world[i, idx], self.normals_world[i, idx], self.prob[i, idx], self.hand_pose[i],
-                          self.w_tac[i], self.mass, None if self.com_world is None else self.com_world[i])
+        return SocpInputs(
+            self.points_world[i, idx],
+            self.normals_world[i, idx],
+            self.prob[i, idx],
+            self.hand_pose[i],
+            self.w_tac[i],
+            self.mass,
+            None if self.com_world is None else self.com_world[i],
+        )
 
 
 @dataclass(frozen=True)
@@ -172,8 +179,9 @@ class SocpSolver:
         best, last_status = self._try_solvers(frame)
         n = frame.n
         if best is None:
-            return FrameSolution(np.zeros((n, 3)), last_status, "", float("nan"), False,
-                                 "; ".join(frame.notes) or "no solver accepted")
+            return FrameSolution(
+                np.zeros((n, 3)), last_status, "", float("nan"), False, "; ".join(frame.notes) or "no solver accepted"
+            )
         status, name, f = best
         f = f * frame.scale
         r = frame.g @ f.reshape(-1) - frame.target
@@ -232,8 +240,11 @@ class SocpSolver:
         if not (math.isfinite(scale) and math.isfinite(w_norm)):
             return invalid("invalid_input", "wrench overflows (|W|² is not finite)")
         if max(w_norm, scale) > MAX_WRENCH:
-            return invalid("implausible_wrench", f"|W| = {max(w_norm, scale):.3g} exceeds {MAX_WRENCH:g} (N, N m): "
-                                                 "not a tactile wrench (check the sensor model and calibration)")
+            return invalid(
+                "implausible_wrench",
+                f"|W| = {max(w_norm, scale):.3g} exceeds {MAX_WRENCH:g} (N, N m): "
+                "not a tactile wrench (check the sensor model and calibration)",
+            )
         if scale <= 1e-12 * (w_norm + grav_norm):
             # Nothing to explain (e.g. a tool hanging in the air): the strictly convex objective's exact
             # optimum is f = 0, which an interior-point solver would only approach to its tolerance.
@@ -285,8 +296,15 @@ class SocpSolver:
         Candidates per frame: c > min_prob, at most max_points (highest c). A frame without candidates is
         invalid ('no_candidates'): the caller decides whether that means zero force (not in contact).
         """
-        x = SocpInputs(np.asarray(x.points_world, dtype=np.float64), np.asarray(x.normals_world, dtype=np.float64),
-                       np.asarray(x.prob, dtype=np.float64), x.hand_pose, x.w_tac, x.mass, x.com_world)
+        x = SocpInputs(
+            np.asarray(x.points_world, dtype=np.float64),
+            np.asarray(x.normals_world, dtype=np.float64),
+            np.asarray(x.prob, dtype=np.float64),
+            x.hand_pose,
+            x.w_tac,
+            x.mass,
+            x.com_world,
+        )
         c = x.prob
         n_frames, n_points = c.shape
         cand = select_candidates(np.nan_to_num(c, nan=-np.inf), self.config.max_points, min_prob)

@@ -21,11 +21,13 @@ def _rotation_t(q: np.ndarray) -> np.ndarray:
         return quat_to_matrix(q).T
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
-    return np.array([
-        [1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)],
-        [2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)],
-        [2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)],
+            [2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)],
+            [2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)],
+        ]
+    )
 
 
 def grasp_matrix(points_world: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:
@@ -83,15 +85,26 @@ def frame_arrays(
     w = np.asarray(w_tac, dtype=np.float64)
     com = None if com is None else np.asarray(com, dtype=np.float64)
     n = len(c) if c.ndim == 1 else -1
-    for name, arr, shape in (("prob", c, (n,)), ("points", pts, (n, 3)), ("normals", nrm, (n, 3)),
-                             ("hand_pose", pose, (7,)), ("w_tac", w, (6,)), ("com", com, (3,))):
+    for name, arr, shape in (
+        ("prob", c, (n,)),
+        ("points", pts, (n, 3)),
+        ("normals", nrm, (n, 3)),
+        ("hand_pose", pose, (7,)),
+        ("w_tac", w, (6,)),
+        ("com", com, (3,)),
+    ):
         if arr is not None and arr.shape != shape:
             raise ValueError(f"{name} has shape {arr.shape}, expected {shape}")
     return pts, nrm, c, pose, w, com
 
 
 def first_non_finite(
-    pts: np.ndarray, nrm: np.ndarray, c: np.ndarray, pose: np.ndarray, w: np.ndarray, mass: object,
+    pts: np.ndarray,
+    nrm: np.ndarray,
+    c: np.ndarray,
+    pose: np.ndarray,
+    w: np.ndarray,
+    mass: object,
     com: np.ndarray | None,
 ) -> str:
     """'' when every input is finite, else 'non-finite values in <name>' for the first one that is not."""

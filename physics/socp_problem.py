@@ -61,8 +61,15 @@ _MIN_SLOTS = 4
 SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 # ECOS exit flags → cvxpy's statuses (cvxpy 1.9 ecos_conif.ECOS.STATUS_MAP); any other flag (-2 numerics,
 # -3 out of cone, -4 interrupted, -7 fatal) is a solver error, which cvxpy raises as SolverError.
-ECOS_STATUS = {0: cp.OPTIMAL, 1: cp.INFEASIBLE, 2: cp.UNBOUNDED, 10: cp.OPTIMAL_INACCURATE,
-               11: cp.INFEASIBLE_INACCURATE, 12: cp.UNBOUNDED_INACCURATE, -1: cp.USER_LIMIT}
+ECOS_STATUS = {
+    0: cp.OPTIMAL,
+    1: cp.INFEASIBLE,
+    2: cp.UNBOUNDED,
+    10: cp.OPTIMAL_INACCURATE,
+    11: cp.INFEASIBLE_INACCURATE,
+    12: cp.UNBOUNDED_INACCURATE,
+    -1: cp.USER_LIMIT,
+}
 _ECOS_FAILED = "Solver 'ECOS' failed. Try another solver, or solve with verbose=True for more information."
 
 

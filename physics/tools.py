@@ -132,9 +132,7 @@ def _peeler(d: Mapping[str, float]) -> Built:
         cross = np.array([[dx, dy, 0.0] for dx in (-_ARM / 2, _ARM / 2) for dy in (-bt / 2, bt / 2)])
         parts.append(ConvexPart("handle", np.concatenate([root + cross, tip + cross])))
     parts.append(ConvexPart("blade", _box([-half_span - _ARM, -bt / 2, 0.0], [half_span + _ARM, bt / 2, bh])))
-    parts.append(
-        ConvexPart("handle", np.concatenate([_circle(hr, z_root - 0.002), _circle(hr, z_root + hl)]))
-    )
+    parts.append(ConvexPart("handle", np.concatenate([_circle(hr, z_root - 0.002), _circle(hr, z_root + hl)])))
     return parts, (z_root, z_root + hl), hr
 
 

@@ -52,8 +52,9 @@ def nominal_sensor_model(stiffness: float, normal_ratio: float) -> dict[str, flo
     return {"stiffness": stiffness, "normal_ratio": normal_ratio, "k_t": pad.k_t, "k_n": pad.k_n}
 
 
-def measured_markers(state: SensorState, effects: EffectChain, rig: RigSensor = RigSensor(),
-                     rng: np.random.Generator | None = None) -> np.ndarray:
+def measured_markers(
+    state: SensorState, effects: EffectChain, rig: RigSensor = RigSensor(), rng: np.random.Generator | None = None
+) -> np.ndarray:
     """What the world's camera reports for one episode: no paper's filters (see the module docstring), then
     the rig's own sensor errors (physics.rig; `rng` draws its tracking outliers)."""
     markers = respond(state, effects, FilterConfig.off())
@@ -110,7 +111,13 @@ def calibration_recording(
     delta = np.linalg.solve(pad.stiffness(), total.T).T
     loads = deformation_loads(pad, delta, np.gradient(delta, t, axis=0), np.ones(len(t), dtype=np.int8))
     state = SensorState.of_episode(t, t, loads, pad, rng)
-    return {"t": t, "markers": measured_markers(state, effects, rig, rng), "applied_wrench": applied, "load_mass": load, "loading": loading}
+    return {
+        "t": t,
+        "markers": measured_markers(state, effects, rig, rng),
+        "applied_wrench": applied,
+        "load_mass": load,
+        "loading": loading,
+    }
 
 
 # ---------------------------------------------------------------------------------------- a whole world
@@ -145,27 +152,40 @@ def _world_tools(world: WorldConfig, run: WorldServices) -> list[ToolGeometry]:
     tp = world.tool_params
     order = [c for c in CATEGORIES for _ in range(world.tools.get(c, 0))]
     requests = [
-        ToolRequest(c, getattr(tp, c).model_dump(), getattr(tp.density, c), tp.grasp_fraction, tp.points,
-                    tp.dense_samples, run.rng("world-tools", i))
+        ToolRequest(
+            c,
+            getattr(tp, c).model_dump(),
+            getattr(tp.density, c),
+            tp.grasp_fraction,
+            tp.points,
+            tp.dense_samples,
+            run.rng("world-tools", i),
+        )
         for i, c in enumerate(order)
     ]
     return run.map(generate_tool, requests, label="world tools")
 
 
-def _world_plan(world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig,
-                run: WorldServices) -> list[tuple[int, EpisodeSpec]]:
+def _world_plan(
+    world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig, run: WorldServices
+) -> list[tuple[int, EpisodeSpec]]:
     plan: list[tuple[int, EpisodeSpec]] = []
     for i, tool in enumerate(tools):
         eps = world.episodes.get(tool.category)
         for h in eps.heights if eps else ():
             for _ in range(eps.per_height):
                 rng = run.rng("world-episodes", len(plan))
-                plan.append((i, draw_episode(tool.category, tool, draw_environment(tool.category, (h,), rng), rng, cfg)))
+                plan.append(
+                    (i, draw_episode(tool.category, tool, draw_environment(tool.category, (h,), rng), rng, cfg))
+                )
     return plan
 
 
-def _sense(item: tuple[EpisodeRecord, np.ndarray, np.random.Generator, np.random.Generator], effects: EffectChain,
-           rig: RigSensor) -> np.ndarray:
+def _sense(
+    item: tuple[EpisodeRecord, np.ndarray, np.random.Generator, np.random.Generator],
+    effects: EffectChain,
+    rig: RigSensor,
+) -> np.ndarray:
     record, session_t, rng, rig_rng = item
     state = SensorState.of_episode(record.t, session_t, record.frame_arrays(), record.pad, rng)
     return measured_markers(state, effects, rig, rig_rng)
@@ -176,15 +196,24 @@ def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: di
     return episode_probabilities(geo, **prob)[0], episode_forces(geo, contacts, **force)[0]
 
 
-def _measured(world: WorldConfig, tools: list[ToolGeometry], scans: list[Scan], plan: list[tuple[int, EpisodeSpec]],
-              records: list[EpisodeRecord], session: list[np.ndarray], markers: list[np.ndarray],
-              run: WorldServices) -> dict[str, np.ndarray]:
+def _measured(
+    world: WorldConfig,
+    tools: list[ToolGeometry],
+    scans: list[Scan],
+    plan: list[tuple[int, EpisodeSpec]],
+    records: list[EpisodeRecord],
+    session: list[np.ndarray],
+    markers: list[np.ndarray],
+    run: WorldServices,
+) -> dict[str, np.ndarray]:
     """The measured group: the rig's clock, poses and markers, and its imperfect view of tools and table."""
     obs_rng = run.rng("world-observation", 0)
     points = [observe_points(s.points, world.observation.tool_point_noise, obs_rng) for s in scans]
     pose_error = PoseError(**world.rig.pose.model_dump())
-    tool_pose = [recorded_tool_pose(r.t, r.hand_pose, r.tool_pose, pose_error, run.rng("world-rig-pose", e))
-                 for e, r in enumerate(records)]
+    tool_pose = [
+        recorded_tool_pose(r.t, r.hand_pose, r.tool_pose, pose_error, run.rng("world-rig-pose", e))
+        for e, r in enumerate(records)
+    ]
     table = [observe_table(s.environment.table_z, world.observation.table_height_error, obs_rng) for _, s in plan]
     frames = np.array([r.n_frames for r in records])
     ep_tool = np.array([i for i, _ in plan])
@@ -215,15 +244,26 @@ def _attrs(world: WorldConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     sensor_model = nominal_sensor_model(world.sensor_model.stiffness, world.sensor_model.normal_ratio)
     # what a real rig's exporter would know of itself: never the world's description or its hidden effects
     rig = {"kind": "synthetic world", "world": world.name}
-    measured = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
-                "rig": rig, "category_names": list(CATEGORIES)}
+    measured = {
+        "format_version": FORMAT_VERSION,
+        "sensor_layout": SENSOR_LAYOUT,
+        "sensor_model": sensor_model,
+        "rig": rig,
+        "category_names": list(CATEGORIES),
+    }
     pr = world.calibration
-    calibration = {"format_version": FORMAT_VERSION, "sensor_layout": SENSOR_LAYOUT, "sensor_model": sensor_model,
-                   "block": {**pr.model_dump(mode="json"), "mass": pr.block_mass, "grasp_half_gap": pr.block_half_gap}}
+    calibration = {
+        "format_version": FORMAT_VERSION,
+        "sensor_layout": SENSOR_LAYOUT,
+        "sensor_model": sensor_model,
+        "block": {**pr.model_dump(mode="json"), "mass": pr.block_mass, "grasp_half_gap": pr.block_half_gap},
+    }
     return measured, calibration
 
 
-def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_force: dict, run: WorldServices) -> Recording:
+def build_world(
+    world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_force: dict, run: WorldServices
+) -> Recording:
     """Run a world end to end: tools, episodes, its sensor, observations, oracle labels, calibration.
 
     `cfg` is the world's own scene; label_prob and label_force the labelers' keyword arguments (the oracle is
@@ -238,25 +278,36 @@ def build_world(world: WorldConfig, cfg: SceneConfig, label_prob: dict, label_fo
     records = run.map(run.simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
     session = session_times(records, cfg.record_hz)
     try:
-        effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error,
-                                world.noise.sigma, world.noise.dropout)
+        effects = world_effects(
+            [e.model_dump() for e in world.hidden_effects], world.gain_error, world.noise.sigma, world.noise.dropout
+        )
     except EffectError as exc:
         raise WorldError(f"world {world.name}: {exc}") from None
-    markers = run.map(_sense, [(r, st, run.rng("world-sensor", e), run.rng("world-rig-sensor", e))
-                               for e, (r, st) in enumerate(zip(records, session, strict=True))],
-                      label="world sensor", effects=effects, rig=rig_sensor)
+    markers = run.map(
+        _sense,
+        [
+            (r, st, run.rng("world-sensor", e), run.rng("world-rig-sensor", e))
+            for e, (r, st) in enumerate(zip(records, session, strict=True))
+        ],
+        label="world sensor",
+        effects=effects,
+        rig=rig_sensor,
+    )
     # the truth of the points the rig scanned, at the tool's true pose
     geos = [
-        (EpisodeGeometry(scans[i].points, r.tool_pose, s.environment.to_vector()),
-         EpisodeContacts(r.contact_offsets, r.contact_pos_world, r.contact_normal, r.contact_normal_force))
+        (
+            EpisodeGeometry(scans[i].points, r.tool_pose, s.environment.to_vector()),
+            EpisodeContacts(r.contact_offsets, r.contact_pos_world, r.contact_normal, r.contact_normal_force),
+        )
         for (i, s), r in zip(plan, records, strict=True)
     ]
     oracle = run.map(_oracle, geos, label="world oracle", prob=label_prob, force=label_force)
     measured = _measured(world, tools, scans, plan, records, session, markers, run)
     pr = world.calibration
     protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
-    calibration = calibration_recording(protocol, middle_pad(cfg.ranges, pr.block_half_gap), effects,
-                                        run.rng("world-calibration", 0), rig_sensor)
+    calibration = calibration_recording(
+        protocol, middle_pad(cfg.ranges, pr.block_half_gap), effects, run.rng("world-calibration", 0), rig_sensor
+    )
     oracle_arrays = {
         "prob": np.concatenate([o[0] for o in oracle]),
         "force": np.concatenate([o[1] for o in oracle]),

@@ -24,7 +24,9 @@ from pipeline.errors import UserError
 from pipeline.registry import STAGES, artifact, artifact_for_path, stage_names
 
 app = typer.Typer(help="SCF: Semantic-Contact Fields pipeline", no_args_is_help=True, add_completion=False)
-run_app = typer.Typer(help="Run the pipeline: the stale stages of the DAG (as `dvc repro`, side by side), or one stage now.")
+run_app = typer.Typer(
+    help="Run the pipeline: the stale stages of the DAG (as `dvc repro`, side by side), or one stage now."
+)
 dvc_app = typer.Typer(help="DVC wiring derived from the stage registry.")
 app.add_typer(run_app, name="run")
 app.add_typer(dvc_app, name="dvc")
@@ -114,14 +116,31 @@ def _use_params(path: Path) -> None:
 def run_all(
     ctx: typer.Context,
     force: Annotated[bool, typer.Option("--force", "-f", help="rerun every stage even if cached")] = False,
-    jobs: Annotated[int | None, typer.Option("--jobs", "-j", help=(
-        "stages run side by side, each recorded in dvc.lock when it ends (default: the usable cores; "
-        "1: plain `dvc repro`)"))] = None,
-    stages: Annotated[list[str] | None, typer.Option("--stage", "-s", help=(
-        "only this stage and what it needs (repeatable)"))] = None,
-    params: Annotated[Path | None, typer.Option("--params", "-p", help=(
-        "make this file the workspace's params.yaml first (e.g. params/bench.yaml); "
-        "`git checkout params.yaml` restores the default"))] = None,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs",
+            "-j",
+            help=(
+                "stages run side by side, each recorded in dvc.lock when it ends (default: the usable cores; "
+                "1: plain `dvc repro`)"
+            ),
+        ),
+    ] = None,
+    stages: Annotated[
+        list[str] | None, typer.Option("--stage", "-s", help=("only this stage and what it needs (repeatable)"))
+    ] = None,
+    params: Annotated[
+        Path | None,
+        typer.Option(
+            "--params",
+            "-p",
+            help=(
+                "make this file the workspace's params.yaml first (e.g. params/bench.yaml); "
+                "`git checkout params.yaml` restores the default"
+            ),
+        ),
+    ] = None,
 ) -> None:
     """Without a subcommand: reproduce the DAG (only stale stages rerun), as `dvc repro` does."""
     from pipeline import scheduler
@@ -145,9 +164,16 @@ def run_all(
             out.print("Data and pipelines are up to date.")
         with out.status("starting", spinner="dots") as status:
             code = scheduler.run_parallel(
-                todo, graph, order, jobs, scheduler.scf_stage_runner(_env()), _tool("dvc"), _env(),
+                todo,
+                graph,
+                order,
+                jobs,
+                scheduler.scf_stage_runner(_env()),
+                _tool("dvc"),
+                _env(),
                 lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True),
-                show=(lambda line: status.update(f"running: {line}")) if out.is_terminal else None)
+                show=(lambda line: status.update(f"running: {line}")) if out.is_terminal else None,
+            )
     if code != 0:
         raise typer.Exit(code)
     _print_artifacts()
@@ -209,7 +235,9 @@ def status_cmd() -> None:
         for change in changes:
             if isinstance(change, dict):
                 for kind, detail in change.items():
-                    items = ", ".join(f"{k} ({v})" for k, v in detail.items()) if isinstance(detail, dict) else str(detail)
+                    items = (
+                        ", ".join(f"{k} ({v})" for k, v in detail.items()) if isinstance(detail, dict) else str(detail)
+                    )
                     what.append(f"{kind}: {items}")
             else:
                 what.append(str(change))
@@ -229,14 +257,20 @@ def show_cmd(path: Annotated[Path, typer.Argument(help="an artifact, e.g. artifa
         raise UserError(f"{path}: not a zarr v3 artifact (no zarr.json)")
     ref = artifact_for_path(str(path))
     try:  # malformed metadata (a bad zarr.json, an unknown codec) is an error line, not zarr's traceback
-        group = open_artifact(path, ref.spec).group if ref is not None and ref.spec is not None else zarr.open_group(str(path), mode="r")
+        group = (
+            open_artifact(path, ref.spec).group
+            if ref is not None and ref.spec is not None
+            else zarr.open_group(str(path), mode="r")
+        )
         arrays = list(iter_arrays(group))
         attrs = dict(group.attrs)
     except UserError:
         raise
     except Exception as exc:  # noqa: BLE001 - zarr raises many types for bad metadata
-        raise UserError(f"{path}: expected readable zarr v3 metadata, found {type(exc).__name__}: "
-                        f"{' '.join(str(exc).split())[:200]}") from None
+        raise UserError(
+            f"{path}: expected readable zarr v3 metadata, found {type(exc).__name__}: "
+            f"{' '.join(str(exc).split())[:200]}"
+        ) from None
     table = Table(title=str(path), show_header=True)
     for col in ("array", "shape", "dtype", "dims", "units", "chunks", "shards"):
         table.add_column(col, overflow="fold")

@@ -69,8 +69,10 @@ class StageContext:
         and `model` says what it is, checked here, so a misspelt field is a type checker's error, not a run's."""
         value = getattr(self.params, self.stage.section) if self.stage.section else None
         if not isinstance(value, model):
-            raise TypeError(f"stage {self.stage.name}: its params section {self.stage.section!r} is "
-                            f"{type(value).__name__}, not {model.__name__}")
+            raise TypeError(
+                f"stage {self.stage.name}: its params section {self.stage.section!r} is "
+                f"{type(value).__name__}, not {model.__name__}"
+            )
         return value
 
     @property
@@ -83,8 +85,10 @@ class StageContext:
         RNG_STREAMS table (name -> first index), so a draw says what it is for and each keeps its bytes."""
         if isinstance(stream, str):
             if stream not in self.streams:
-                raise RuntimeError(f"stage {self.stage.name}: no random stream {stream!r} in {self.stage.module}."
-                                   f"RNG_STREAMS (it has: {', '.join(self.streams) or 'none'})")
+                raise RuntimeError(
+                    f"stage {self.stage.name}: no random stream {stream!r} in {self.stage.module}."
+                    f"RNG_STREAMS (it has: {', '.join(self.streams) or 'none'})"
+                )
             stream = self.streams[stream] + index
         elif index:
             raise TypeError("ctx.rng(i) takes one index; a second is for a named stream")
@@ -120,13 +124,18 @@ class StageContext:
             lock.acquire(exclusive=False, blocking=True)
             self.pins[str(path)] = lock
         if not path.exists():
-            raise UserError(f"{rel}: input of stage {self.stage.run_name} is missing; run the stage that writes it first")
+            raise UserError(
+                f"{rel}: input of stage {self.stage.run_name} is missing; run the stage that writes it first"
+            )
         self.inputs_seen[key if variant is None else f"{key}@{variant}"] = {"path": rel, "hash": content_hash(path)}
         return path
 
     def read_variant_dir(self, key: str, variant: str) -> Path:
         """A variant's output this stage reads (declared in `variant_inputs` or `every_variant`)."""
-        if variant not in self.stage.variant_inputs.get(self.stage.variant or "", ()) and key not in self.stage.every_variant:
+        if (
+            variant not in self.stage.variant_inputs.get(self.stage.variant or "", ())
+            and key not in self.stage.every_variant
+        ):
             raise RuntimeError(f"{self.stage.run_name} does not declare that it reads {key}@{variant}")
         return self._input(key, variant)
 
@@ -208,8 +217,10 @@ def run_stage(
     # one run of a stage at a time: two would both commit and the last would silently win
     lock = FileLock(artifacts_dir, f"stage-{stage.run_name}")
     if not lock.acquire(exclusive=True, blocking=False):
-        raise UserError(f"stage {stage.run_name}: expected no other run of it, found one running ({lock.holder()}; "
-                        f"lock {os.path.relpath(lock.path)}); wait for it to finish or stop it")
+        raise UserError(
+            f"stage {stage.run_name}: expected no other run of it, found one running ({lock.holder()}; "
+            f"lock {os.path.relpath(lock.path)}); wait for it to finish or stop it"
+        )
     try:
         lock.write_holder(f"pid {os.getpid()}, stage {stage.run_name}")
         return _run_locked(stage, params, params_path, root, artifacts_dir, options)
@@ -217,14 +228,22 @@ def run_stage(
         lock.release()
 
 
-def _run_locked(stage: Stage, params: Params, params_path: Path, root: Path, artifacts_dir: Path,
-                options: dict[str, Any] | None) -> list[Path]:
+def _run_locked(
+    stage: Stage, params: Params, params_path: Path, root: Path, artifacts_dir: Path, options: dict[str, Any] | None
+) -> list[Path]:
     recover(artifacts_dir)
     module = importlib.import_module(stage.module)  # by name: listing the DAG imports no stage
     run: Callable[[StageContext], None] = module.run
     staging = Staging(artifacts_dir, stage.run_name.replace("@", "-"))
-    ctx = StageContext(stage=stage, params=params, params_path=params_path, root=root, staging=staging,
-                       options=dict(options or {}), streams=stage.rng_streams())
+    ctx = StageContext(
+        stage=stage,
+        params=params,
+        params_path=params_path,
+        root=root,
+        staging=staging,
+        options=dict(options or {}),
+        streams=stage.rng_streams(),
+    )
     try:
         run(ctx)
         for key in stage.outputs:

@@ -58,9 +58,12 @@ def pin(environ: dict[str, str] | None = None) -> dict[str, str]:
     set_now = {k: v for k, v in PINS.items() if k not in env}
     loaded = [m for m in ("numpy", "torch") if m in sys.modules] if environ is None and set_now else []
     if loaded:  # too late for the libraries already loaded: they read their variable once, at load
-        warnings.warn(f"{', '.join(loaded)} loaded before scf pinned the CPU code path: this process may write "
-                      "other bytes than dvc.lock records on this CPU (import pipeline.cpu and call pin() first)",
-                      RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"{', '.join(loaded)} loaded before scf pinned the CPU code path: this process may write "
+            "other bytes than dvc.lock records on this CPU (import pipeline.cpu and call pin() first)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     env.update(set_now)
     return set_now
 
@@ -68,8 +71,7 @@ def pin(environ: dict[str, str] | None = None) -> dict[str, str]:
 def unpinned(environ: dict[str, str]) -> dict[str, str]:
     """`environ` without the pins and the opt-out: the widest code path a caller can ask for. OPENBLAS_* stay
     as the machine set them (never changed; module docstring)."""
-    return {k: v for k, v in environ.items()
-            if (k not in PINS or k.startswith("OPENBLAS_")) and k != OPT_OUT}
+    return {k: v for k, v in environ.items() if (k not in PINS or k.startswith("OPENBLAS_")) and k != OPT_OUT}
 
 
 def family() -> dict[str, str]:
@@ -77,9 +79,11 @@ def family() -> dict[str, str]:
     depend on. (torch's is `torch.backends.cpu.get_cpu_capability()` and MKL's; only training reads them.)"""
     from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
-    return {"machine": platform.machine().lower(),
-            "numpy": " ".join(t for t in __cpu_dispatch__ if __cpu_features__.get(t)) or "baseline",
-            "openblas": _openblas_core()}
+    return {
+        "machine": platform.machine().lower(),
+        "numpy": " ".join(t for t in __cpu_dispatch__ if __cpu_features__.get(t)) or "baseline",
+        "openblas": _openblas_core(),
+    }
 
 
 def _openblas_core() -> str:

@@ -81,10 +81,13 @@ def _check_shape(data: Any, path: Path) -> None:
         obj, depth, where = stack.pop()
         nodes += 1
         if nodes > MAX_NODES:
-            raise ParamsError(f"{path}: expected at most {MAX_NODES} values (aliases expanded), found more "
-                              "(a YAML alias bomb?)")
+            raise ParamsError(
+                f"{path}: expected at most {MAX_NODES} values (aliases expanded), found more (a YAML alias bomb?)"
+            )
         if depth > MAX_DEPTH:
-            raise ParamsError(f"{path}: {where.lstrip('.') or '(top)'}: expected nesting at most {MAX_DEPTH} deep, found deeper")
+            raise ParamsError(
+                f"{path}: {where.lstrip('.') or '(top)'}: expected nesting at most {MAX_DEPTH} deep, found deeper"
+            )
         if isinstance(obj, dict):
             stack.extend((v, depth + 1, f"{where}.{k}") for k, v in obj.items())
         elif isinstance(obj, list):
@@ -111,15 +114,21 @@ def read_yaml(path: Path) -> dict[str, Any]:
         raise ParamsError(f"{path}: params file not found (run from the repository root or pass --params FILE)")
     size = path.stat().st_size
     if size > MAX_PARAMS_BYTES:
-        raise ParamsError(f"{path}: expected a params file of at most {MAX_PARAMS_BYTES // 2**20} MiB, found {size} bytes")
+        raise ParamsError(
+            f"{path}: expected a params file of at most {MAX_PARAMS_BYTES // 2**20} MiB, found {size} bytes"
+        )
     raw = path.read_bytes()
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ParamsError(f"{path}: expected UTF-8 YAML text, found a byte 0x{raw[exc.start]:02x} at offset {exc.start} "
-                          "(a binary file?)") from None
+        raise ParamsError(
+            f"{path}: expected UTF-8 YAML text, found a byte 0x{raw[exc.start]:02x} at offset {exc.start} "
+            "(a binary file?)"
+        ) from None
     if "\x00" in text:
-        raise ParamsError(f"{path}: expected YAML text, found a NUL byte at offset {text.index(chr(0))} (a binary file?)")
+        raise ParamsError(
+            f"{path}: expected YAML text, found a NUL byte at offset {text.index(chr(0))} (a binary file?)"
+        )
     _check_flow_depth(text, path)
     try:
         data = YAML(typ="safe").load(text)
@@ -143,7 +152,9 @@ def _strict(data: dict[str, Any], model: type[BaseModel], source: str) -> Any:
     try:
         text = json.dumps(data, allow_nan=True)
     except (TypeError, ValueError) as exc:  # a YAML date, a set, ...: no params value has such a type
-        raise ParamsError(f"{source}: expected numbers, strings, booleans, lists and mappings only, found {exc}") from None
+        raise ParamsError(
+            f"{source}: expected numbers, strings, booleans, lists and mappings only, found {exc}"
+        ) from None
     return model.model_validate_json(text, strict=True)
 
 

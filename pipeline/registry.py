@@ -18,7 +18,6 @@ from schemas.policy import POLICY_FIELD_MODELS, POLICY_VARIANTS
 from schemas.variants import INIT_FROM, VARIANTS
 
 
-
 @dataclass(frozen=True)
 class ArtifactRef:
     key: str
@@ -67,8 +66,12 @@ class Stage:
 
     def built_on(self, variant: str) -> list[str]:
         """The model directories of the variants `variant` starts from (aligned: sim-only's)."""
-        return [self.path(k, r) for r in self.variant_inputs.get(variant, ()) for k in self.outputs
-                if artifact(k).kind == "dir"]
+        return [
+            self.path(k, r)
+            for r in self.variant_inputs.get(variant, ())
+            for k in self.outputs
+            if artifact(k).kind == "dir"
+        ]
 
     @property
     def section(self) -> str | None:
@@ -84,7 +87,6 @@ class Stage:
         """The module's named random streams, RNG_STREAMS: name -> the first item index of the stage's
         generators it takes (StageContext.rng); none by default."""
         return getattr(importlib.import_module(self.module), "RNG_STREAMS", {})
-
 
 
 ARTIFACTS: dict[str, ArtifactRef] = {
@@ -228,8 +230,17 @@ STAGES: tuple[Stage, ...] = (
         name="evaluate",
         module="stages.evaluate",
         sections=("evaluate", "train", "episodes"),  # train/episodes: the shared splits
-        inputs=("tools", "dynamics", "tactile", "label_prob", "label_force", "measured", "calibration", "real_labels",
-                "oracle"),
+        inputs=(
+            "tools",
+            "dynamics",
+            "tactile",
+            "label_prob",
+            "label_force",
+            "measured",
+            "calibration",
+            "real_labels",
+            "oracle",
+        ),
         outputs=("eval_metrics", "eval_tables", "eval_frames", "eval_views"),
         metrics=("eval_metrics",),
         description="every variant on sim, real scrapers, real crayons, real peelers; intervals, paired tests",
@@ -257,8 +268,16 @@ STAGES: tuple[Stage, ...] = (
         name="fields",
         module="stages.fields",
         sections=("fields", "train", "episodes"),  # train/episodes: the shared splits, the clouds' environment points
-        inputs=("tools", "dynamics", "tactile", "label_prob", "label_force", "measured", "calibration",
-                "semantic_parts"),
+        inputs=(
+            "tools",
+            "dynamics",
+            "tactile",
+            "label_prob",
+            "label_force",
+            "measured",
+            "calibration",
+            "semantic_parts",
+        ),
         outputs=("fields_sim", "fields_measured"),
         description="the SCField export: a model's contact field and the part probabilities per frame and point",
         every_variant=("model",),  # the registry names no single variant's model: fields.variant picks one of them
@@ -300,12 +319,25 @@ STAGES: tuple[Stage, ...] = (
         name="report",
         module="stages.report",
         sections=("train",),  # the environment points of the first screen's frame, predicted as evaluate does
-        inputs=("eval_metrics", "eval_tables", "eval_frames", "eval_views", "calibration", "diagnose", "diagnose_plots",
-                "fields_measured", "semantic_metrics", "crayon_side_metrics", "measured", "oracle", "real_labels"),
+        inputs=(
+            "eval_metrics",
+            "eval_tables",
+            "eval_frames",
+            "eval_views",
+            "calibration",
+            "diagnose",
+            "diagnose_plots",
+            "fields_measured",
+            "semantic_metrics",
+            "crayon_side_metrics",
+            "measured",
+            "oracle",
+            "real_labels",
+        ),
         outputs=("report",),
         description="one offline HTML page that opens with the answer (headline vs the paper, a real frame by aligned "
-                    "and sim-only, the diagnosis, the next command), then results, failures, diagnose and the loop, "
-                    "the SCField and semantic field, calibration, the full tables",
+        "and sim-only, the diagnosis, the next command), then results, failures, diagnose and the loop, "
+        "the SCField and semantic field, calibration, the full tables",
         extra_deps=("loop.json",),  # `scf loop record` writes it; the report draws its steps
         every_variant=("curves", "model"),  # model: aligned and sim-only predict the first screen's frame
     ),

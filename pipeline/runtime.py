@@ -68,7 +68,9 @@ def scheduler_name() -> str:
         return "threads"
     if "://" in addr:
         return "distributed"
-    raise UserError(f"{ENV}: expected unset, 'sync', 'threads' or a scheduler address like tcp://host:8786, found {addr!r}")
+    raise UserError(
+        f"{ENV}: expected unset, 'sync', 'threads' or a scheduler address like tcp://host:8786, found {addr!r}"
+    )
 
 
 @lru_cache(maxsize=4)
@@ -176,12 +178,22 @@ def _local_pool(name: str, workers: int) -> Executor:
     import multiprocessing
 
     # the context dask's local process scheduler uses (spawn by default: pybullet/open3d state is not forked)
-    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(dask.config.get("multiprocessing.context", "spawn")),
-                               initializer=_worker_initializer())
+    return ProcessPoolExecutor(
+        workers,
+        mp_context=multiprocessing.get_context(dask.config.get("multiprocessing.context", "spawn")),
+        initializer=_worker_initializer(),
+    )
 
 
-def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total: int | None = None,
-               window: int | None = None, **kwargs: Any) -> Iterator[T]:
+def iter_items(
+    fn: Callable[..., T],
+    items: Iterable[Any],
+    *,
+    label: str,
+    total: int | None = None,
+    window: int | None = None,
+    **kwargs: Any,
+) -> Iterator[T]:
     """fn(item, **kwargs) for every item, yielded in item order, with at most `window` items in flight.
 
     The streaming form of map_items: items are pulled from the iterable only as slots free up and each result
@@ -209,6 +221,7 @@ def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total:
             workers = local_workers(total)
             pool = _local_pool(name, workers)
             if name == "threads":
+
                 def submit(i: int, item: Any) -> Future:
                     return pool.submit(fn, item, **kwargs)
             else:
@@ -216,6 +229,7 @@ def iter_items(fn: Callable[..., T], items: Iterable[Any], *, label: str, total:
 
                 def submit(i: int, item: Any) -> Future:
                     return pool.submit(_call_pickled, cloudpickle.dumps((fn, item, kwargs)))
+
         limit = window or 4 * workers
         pending: collections.deque = collections.deque()
         try:

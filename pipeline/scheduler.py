@@ -80,8 +80,9 @@ def downstream_closure(changed: Iterable[str], graph: Mapping[str, set[str]], wi
     return out
 
 
-def plan(targets: Sequence[str], force: bool, dvc: str,
-         env: Mapping[str, str]) -> tuple[set[str], dict[str, set[str]], list[str]]:
+def plan(
+    targets: Sequence[str], force: bool, dvc: str, env: Mapping[str, str]
+) -> tuple[set[str], dict[str, set[str]], list[str]]:
     """(stages to run, the DAG, the registry's order of the stages in scope): the targets and what they need
     (every stage without targets), of which the stale ones (all with force) and everything reading them."""
     names = stage_names()
@@ -157,8 +158,9 @@ class _Committer:
             self._commit(batch)
 
     def _commit(self, names: list[str]) -> None:
-        res = subprocess.run([self.dvc, "commit", "--force", "--quiet", *names], capture_output=True, text=True,
-                             env=dict(self.env))
+        res = subprocess.run(
+            [self.dvc, "commit", "--force", "--quiet", *names], capture_output=True, text=True, env=dict(self.env)
+        )
         if res.returncode != 0:
             self.failed.append(f"dvc commit {' '.join(names)}: {res.stderr.strip() or res.stdout.strip()}")
 
@@ -184,9 +186,17 @@ def _start(name: str, run: Runner, workers: int) -> _Running:
     return _Running(proc, time.perf_counter(), lines, reader, workers)
 
 
-def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[str], jobs: int, run: Runner,
-                 dvc: str, env: Mapping[str, str], log: Callable[[str], None],
-                 show: Callable[[str], None] | None = None) -> int:
+def run_parallel(
+    todo: set[str],
+    graph: Mapping[str, set[str]],
+    order: Sequence[str],
+    jobs: int,
+    run: Runner,
+    dvc: str,
+    env: Mapping[str, str],
+    log: Callable[[str], None],
+    show: Callable[[str], None] | None = None,
+) -> int:
     """Run `todo` in dependency order, up to `jobs` at once (ties in `order`), committing each as it ends.
     A stage's output is logged when it ends (side by side, live lines would interleave); `show` gets a
     one-line summary of what is running, about once a second. Returns 0, or the exit code of the first
@@ -199,8 +209,9 @@ def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[
     shown = 0.0
     try:
         while True:
-            ready = [n for n in order if n in todo and n not in done and n not in running
-                     and not (graph[n] & todo) - done]
+            ready = [
+                n for n in order if n in todo and n not in done and n not in running and not (graph[n] & todo) - done
+            ]
             # the cores not taken by the stages already running, shared by those starting now: a stage
             # started beside others maps in its own process instead of starting a pool for one core
             starting = min(jobs - len(running), len(ready)) if failed is None else 0
@@ -215,8 +226,10 @@ def run_parallel(todo: set[str], graph: Mapping[str, set[str]], order: Sequence[
             now = time.perf_counter()
             if show is not None and now - shown >= 1.0:
                 shown = now
-                show(", ".join(f"{n} {now - j.started:.0f} s" for n, j in running.items())
-                     + f"  ({len(done)}/{len(todo)} done)")
+                show(
+                    ", ".join(f"{n} {now - j.started:.0f} s" for n, j in running.items())
+                    + f"  ({len(done)}/{len(todo)} done)"
+                )
             for name, job in list(running.items()):
                 code = job.proc.poll()
                 if code is None:
@@ -248,8 +261,14 @@ def scf_stage_runner(env: Mapping[str, str]) -> Runner:
     scf = [sys.executable, "-m", "commands.cli"]
 
     def run(name: str, workers: int) -> subprocess.Popen[str]:
-        return subprocess.Popen([*scf, "run", "stage", name], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, env={**env, WORKERS_ENV: str(workers)}, cwd=Path.cwd())
+        return subprocess.Popen(
+            [*scf, "run", "stage", name],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env={**env, WORKERS_ENV: str(workers)},
+            cwd=Path.cwd(),
+        )
 
     return run
 

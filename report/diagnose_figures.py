@@ -23,11 +23,23 @@ def where_figure(where: dict[str, list[list[float]]], floor: float) -> go.Figure
         bins = np.array(where[name], dtype=float).reshape(-1, 3)
         centre = (bins[:, 0] + bins[:, 1]) / 2
         r, c = i // cols + 1, i % cols + 1
-        fig.add_trace(go.Scatter(x=centre, y=bins[:, 2] * UM, mode="lines+markers", name=name, showlegend=False,
-                                 hovertemplate="%{x:.4g}: %{y:.1f} µm<extra></extra>"), row=r, col=c)
+        fig.add_trace(
+            go.Scatter(
+                x=centre,
+                y=bins[:, 2] * UM,
+                mode="lines+markers",
+                name=name,
+                showlegend=False,
+                hovertemplate="%{x:.4g}: %{y:.1f} µm<extra></extra>",
+            ),
+            row=r,
+            col=c,
+        )
         fig.add_hline(y=floor * UM, line_dash="dash", line_color="grey", row=r, col=c)
     fig.update_yaxes(title_text="RMSE (µm)", rangemode="tozero")
-    fig.update_layout(title="Residual RMSE by covariate bin (dashed: noise floor)", height=300 * rows, template="plotly_white")
+    fig.update_layout(
+        title="Residual RMSE by covariate bin (dashed: noise floor)", height=300 * rows, template="plotly_white"
+    )
     return fig
 
 
@@ -36,11 +48,22 @@ def grid_figure(grid: list[Any]) -> go.Figure:
     g = np.asarray(grid, dtype=float) * UM
     fig = make_subplots(rows=1, cols=PADS, subplot_titles=[f"pad {s}" for s in range(PADS)])
     for s in range(PADS):
-        fig.add_trace(go.Heatmap(z=g[s], x=list(range(COLS)), y=list(range(ROWS)), coloraxis="coloraxis",
-                                 hovertemplate="row %{y}, col %{x}: %{z:.1f} µm<extra></extra>"), row=1, col=s + 1)
+        fig.add_trace(
+            go.Heatmap(
+                z=g[s],
+                x=list(range(COLS)),
+                y=list(range(ROWS)),
+                coloraxis="coloraxis",
+                hovertemplate="row %{y}, col %{x}: %{z:.1f} µm<extra></extra>",
+            ),
+            row=1,
+            col=s + 1,
+        )
     fig.update_xaxes(title_text="column (e1)")
     fig.update_yaxes(title_text="row (e2)")
-    fig.update_layout(title="Residual RMSE per marker (µm)", coloraxis={"colorscale": "Viridis"}, template="plotly_white")
+    fig.update_layout(
+        title="Residual RMSE per marker (µm)", coloraxis={"colorscale": "Viridis"}, template="plotly_white"
+    )
     return fig
 
 
@@ -49,11 +72,18 @@ def steps_figure(steps: list[dict[str, Any]], floor: float) -> go.Figure:
     x = [s["step"] for s in steps]
     y = [s["heldout_rmse"] * UM for s in steps]
     text = [s["added"] or "model" for s in steps]
-    fig = go.Figure(go.Scatter(x=x, y=y, mode="lines+markers+text", text=text, textposition="top right",
-                               name="held-out RMSE"))
+    fig = go.Figure(
+        go.Scatter(x=x, y=y, mode="lines+markers+text", text=text, textposition="top right", name="held-out RMSE")
+    )
     fig.add_hline(y=floor * UM, line_dash="dash", line_color="grey", annotation_text="noise floor")
-    fig.update_layout(title="Held-out RMSE by step", xaxis_title="step (effects added)", yaxis_title="RMSE (µm)",
-                      yaxis_rangemode="tozero", xaxis_dtick=1, template="plotly_white")
+    fig.update_layout(
+        title="Held-out RMSE by step",
+        xaxis_title="step (effects added)",
+        yaxis_title="RMSE (µm)",
+        yaxis_rangemode="tozero",
+        xaxis_dtick=1,
+        template="plotly_white",
+    )
     return fig
 
 
@@ -74,12 +104,33 @@ def quiver_figure(measured: np.ndarray, replayed: np.ndarray, title: str) -> go.
     colors = {"measured": "#1f77b4", "replayed": "#ff7f0e", "residual": "#d62728"}
     fig = make_subplots(rows=1, cols=PADS, subplot_titles=[f"pad {s}" for s in range(PADS)])
     for s in range(PADS):
-        fig.add_trace(go.Scatter(x=xy[:, 0], y=xy[:, 1], mode="markers", marker={"size": 3, "color": "black"},
-                                 showlegend=False, hoverinfo="skip"), row=1, col=s + 1)
+        fig.add_trace(
+            go.Scatter(
+                x=xy[:, 0],
+                y=xy[:, 1],
+                mode="markers",
+                marker={"size": 3, "color": "black"},
+                showlegend=False,
+                hoverinfo="skip",
+            ),
+            row=1,
+            col=s + 1,
+        )
         for name, f in fields.items():
             xs, ys = _arrows(xy, f[s] * scale)
-            fig.add_trace(go.Scatter(x=xs, y=ys, mode="lines", line={"color": colors[name]}, name=name,
-                                     legendgroup=name, showlegend=s == 0), row=1, col=s + 1)
+            fig.add_trace(
+                go.Scatter(
+                    x=xs,
+                    y=ys,
+                    mode="lines",
+                    line={"color": colors[name]},
+                    name=name,
+                    legendgroup=name,
+                    showlegend=s == 0,
+                ),
+                row=1,
+                col=s + 1,
+            )
     fig.update_xaxes(title_text="e1 (mm)", scaleanchor="y")
     fig.update_yaxes(title_text="e2 (mm)")
     fig.update_layout(title=f"{title} (arrows scaled: longest = {peak * UM:.0f} µm)", template="plotly_white")

@@ -71,8 +71,12 @@ def torque_figure(series: Mapping[str, tuple[np.ndarray, np.ndarray]], title: st
         pad = 0.05 * (hi - lo) if hi > lo else 1e-3
         fig.add_trace(
             go.Scatter(
-                x=[lo - pad, hi + pad], y=[lo - pad, hi + pad], mode="lines", name="y = x",
-                line={"dash": "dash", "color": "grey", "width": 1}, hoverinfo="skip",
+                x=[lo - pad, hi + pad],
+                y=[lo - pad, hi + pad],
+                mode="lines",
+                name="y = x",
+                line={"dash": "dash", "color": "grey", "width": 1},
+                hoverinfo="skip",
             )
         )
     fig.update_layout(
@@ -108,14 +112,31 @@ def _force_traces(points: np.ndarray, force: np.ndarray, scale: float, threshold
     cd = np.concatenate([f, m[:, None]], axis=1)
     return [
         go.Scatter3d(
-            x=shaft[:, 0].tolist(), y=shaft[:, 1].tolist(), z=shaft[:, 2].tolist(), mode="lines",
-            line={"color": FORCE_COLOR, "width": 4}, hoverinfo="skip", name="force", showlegend=False,
+            x=shaft[:, 0].tolist(),
+            y=shaft[:, 1].tolist(),
+            z=shaft[:, 2].tolist(),
+            mode="lines",
+            line={"color": FORCE_COLOR, "width": 4},
+            hoverinfo="skip",
+            name="force",
+            showlegend=False,
         ),
         go.Cone(
-            x=tip[:, 0], y=tip[:, 1], z=tip[:, 2], u=head[:, 0], v=head[:, 1], w=head[:, 2],
-            sizemode="raw", sizeref=1.0, anchor="tip",
-            colorscale=[[0.0, FORCE_COLOR], [1.0, FORCE_COLOR]], showscale=False,
-            customdata=cd, hovertemplate=hover, name="force", showlegend=False,
+            x=tip[:, 0],
+            y=tip[:, 1],
+            z=tip[:, 2],
+            u=head[:, 0],
+            v=head[:, 1],
+            w=head[:, 2],
+            sizemode="raw",
+            sizeref=1.0,
+            anchor="tip",
+            colorscale=[[0.0, FORCE_COLOR], [1.0, FORCE_COLOR]],
+            showscale=False,
+            customdata=cd,
+            hovertemplate=hover,
+            name="force",
+            showlegend=False,
         ),
     ]
 
@@ -162,30 +183,48 @@ def contact_view(
     scale = arrow_fraction * (extent if extent > 0 else 1.0) / fmax if fmax > 0 else 0.0
 
     fig = make_subplots(
-        rows=1, cols=2, specs=[[{"type": "scene"}, {"type": "scene"}]],
-        subplot_titles=("prediction", "ground truth"), horizontal_spacing=0.02,
+        rows=1,
+        cols=2,
+        specs=[[{"type": "scene"}, {"type": "scene"}]],
+        subplot_titles=("prediction", "ground truth"),
+        horizontal_spacing=0.02,
     )
     tips = []
     for col, (name, c, f) in enumerate(sides, start=1):
         fig.add_trace(
             go.Scatter3d(
-                x=pts[:, 0], y=pts[:, 1], z=pts[:, 2], mode="markers", name=f"c ({name})",
+                x=pts[:, 0],
+                y=pts[:, 1],
+                z=pts[:, 2],
+                mode="markers",
+                name=f"c ({name})",
                 marker={
-                    "size": 3, "color": c, "cmin": 0.0, "cmax": 1.0, "colorscale": PROB_COLORSCALE,
-                    "showscale": col == 1, "colorbar": {"title": {"text": "c"}, "x": 1.0, "len": 0.8},
+                    "size": 3,
+                    "color": c,
+                    "cmin": 0.0,
+                    "cmax": 1.0,
+                    "colorscale": PROB_COLORSCALE,
+                    "showscale": col == 1,
+                    "colorbar": {"title": {"text": "c"}, "x": 1.0, "len": 0.8},
                 },
                 customdata=c,
                 hovertemplate="c = %{customdata:.3f}<extra>" + name + "</extra>",
                 showlegend=False,
             ),
-            row=1, col=col,
+            row=1,
+            col=col,
         )
         for trace in _force_traces(pts, f, scale, force_threshold):
             fig.add_trace(trace, row=1, col=col)
         tips.append(pts + np.nan_to_num(f) * scale * (np.linalg.norm(f, axis=1) > force_threshold)[:, None])
     axes = _shared_axes(pts, tips)
     fig.update_layout(
-        title=title, template=TEMPLATE, height=560, showlegend=False, scene=axes, scene2=axes,
+        title=title,
+        template=TEMPLATE,
+        height=560,
+        showlegend=False,
+        scene=axes,
+        scene2=axes,
         margin={"l": 0, "r": 0, "t": 60, "b": 0},
     )
     return fig
@@ -231,7 +270,9 @@ def curves_figure(curves: Mapping[str, Sequence[Mapping[str, object]]], title: s
         extra = "<extra>" + html.escape(str(variant)) + "</extra>"
         fig.add_trace(
             go.Scatter(
-                y=tr, name=f"{variant} train", line={"color": color},
+                y=tr,
+                name=f"{variant} train",
+                line={"color": color},
                 hovertemplate="stage %{customdata}<br>step %{x}<br>train %{y:.4g}" + extra,
                 **common,
             )
@@ -239,7 +280,9 @@ def curves_figure(curves: Mapping[str, Sequence[Mapping[str, object]]], title: s
         if any(math.isfinite(v) for v in va):
             fig.add_trace(
                 go.Scatter(
-                    y=va, name=f"{variant} val", line={"color": color, "dash": "dash"},
+                    y=va,
+                    name=f"{variant} val",
+                    line={"color": color, "dash": "dash"},
                     hovertemplate="stage %{customdata}<br>step %{x}<br>val %{y:.4g}" + extra,
                     **common,
                 )
@@ -247,8 +290,11 @@ def curves_figure(curves: Mapping[str, Sequence[Mapping[str, object]]], title: s
     for b in sorted(boundaries):
         fig.add_vline(x=b, line={"dash": "dot", "color": "grey", "width": 1})
     fig.update_layout(
-        title=title or "Training curves", xaxis_title="epoch (stages concatenated)", yaxis_title="loss",
-        template=TEMPLATE, height=480,
+        title=title or "Training curves",
+        xaxis_title="epoch (stages concatenated)",
+        yaxis_title="loss",
+        template=TEMPLATE,
+        height=480,
     )
     return fig
 
@@ -257,10 +303,21 @@ def history_figure(entries: Sequence[Any]) -> go.Figure:
     """Held-out RMSE per entry of `commands.history` (newest first; drawn oldest left) with each entry's noise floor."""
     rows = entries[::-1]
     x = [f"{e.rev or 'ws'}: {'+'.join(e.model) or 'base'}" for e in rows]
-    fig = go.Figure([go.Scatter(x=x, y=[e.heldout_rmse * 1e6 for e in rows], mode="lines+markers", name="held-out RMSE"),
-                     go.Scatter(x=x, y=[e.noise_floor * 1e6 for e in rows], mode="lines", name="noise floor",
-                                line={"dash": "dash", "color": "grey"})])
-    fig.update_layout(title="Diagnose history", yaxis_title="RMSE (µm)", yaxis_rangemode="tozero", template="plotly_white")
+    fig = go.Figure(
+        [
+            go.Scatter(x=x, y=[e.heldout_rmse * 1e6 for e in rows], mode="lines+markers", name="held-out RMSE"),
+            go.Scatter(
+                x=x,
+                y=[e.noise_floor * 1e6 for e in rows],
+                mode="lines",
+                name="noise floor",
+                line={"dash": "dash", "color": "grey"},
+            ),
+        ]
+    )
+    fig.update_layout(
+        title="Diagnose history", yaxis_title="RMSE (µm)", yaxis_rangemode="tozero", template="plotly_white"
+    )
     return fig
 
 
@@ -268,22 +325,51 @@ def loop_figure(rows: Sequence[dict[str, Any]]) -> go.Figure:
     """The diagnose loop per step (commands.loop.step_table rows): held-out marker RMSE (left axis, µm) and
     the real-split contact F1 of sim-only and aligned with their intervals (right axis)."""
     x = [r["step"] for r in rows]
-    fig = go.Figure([go.Bar(x=x, y=[r["rmse"]["model"] * 1e6 for r in rows], name="held-out marker RMSE (µm)",
-                            marker_color="lightgrey", yaxis="y"),
-                     go.Scatter(x=x, y=[r["rmse"]["noise_floor"] * 1e6 for r in rows], mode="lines", name="noise floor (µm)",
-                                line={"dash": "dash", "color": "grey"}, yaxis="y")])
+    fig = go.Figure(
+        [
+            go.Bar(
+                x=x,
+                y=[r["rmse"]["model"] * 1e6 for r in rows],
+                name="held-out marker RMSE (µm)",
+                marker_color="lightgrey",
+                yaxis="y",
+            ),
+            go.Scatter(
+                x=x,
+                y=[r["rmse"]["noise_floor"] * 1e6 for r in rows],
+                mode="lines",
+                name="noise floor (µm)",
+                line={"dash": "dash", "color": "grey"},
+                yaxis="y",
+            ),
+        ]
+    )
     for split, dash in (("real_scraper", "solid"), ("real_crayon", "dot")):
         for variant in ("sim-only", "aligned"):
             got = [r[split][variant] for r in rows if split in r]
             if len(got) != len(rows):
                 continue
-            fig.add_trace(go.Scatter(
-                x=x, y=[g["f1"] for g in got], mode="lines+markers", name=f"{variant} F1, {split}", yaxis="y2",
-                line={"dash": dash},
-                error_y={"type": "data", "symmetric": False, "array": [g["f1_ci"][1] - g["f1"] for g in got],
-                         "arrayminus": [g["f1"] - g["f1_ci"][0] for g in got]}))
-    fig.update_layout(title="The diagnose loop: marker RMSE and contact F1 per step", template="plotly_white",
-                      yaxis={"title": "RMSE (µm)", "rangemode": "tozero"},
-                      yaxis2={"title": "contact F1 (95 % interval)", "overlaying": "y", "side": "right", "range": [0, 1]},
-                      legend={"orientation": "h", "y": -0.2})
+            fig.add_trace(
+                go.Scatter(
+                    x=x,
+                    y=[g["f1"] for g in got],
+                    mode="lines+markers",
+                    name=f"{variant} F1, {split}",
+                    yaxis="y2",
+                    line={"dash": dash},
+                    error_y={
+                        "type": "data",
+                        "symmetric": False,
+                        "array": [g["f1_ci"][1] - g["f1"] for g in got],
+                        "arrayminus": [g["f1"] - g["f1_ci"][0] for g in got],
+                    },
+                )
+            )
+    fig.update_layout(
+        title="The diagnose loop: marker RMSE and contact F1 per step",
+        template="plotly_white",
+        yaxis={"title": "RMSE (µm)", "rangemode": "tozero"},
+        yaxis2={"title": "contact F1 (95 % interval)", "overlaying": "y", "side": "right", "range": [0, 1]},
+        legend={"orientation": "h", "y": -0.2},
+    )
     return fig

@@ -19,7 +19,7 @@ from plotly.colors import sequential
 from report.figures import FORCE_COLOR, FORCE_THRESHOLD
 
 #: viridis, the colour scale of c in the 3-D views (figures.PROB_COLORSCALE)
-_VIRIDIS = np.array([[int(h[k:k + 2], 16) for k in (1, 3, 5)] for h in sequential.Viridis], dtype=np.float64)
+_VIRIDIS = np.array([[int(h[k : k + 2], 16) for k in (1, 3, 5)] for h in sequential.Viridis], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -41,8 +41,9 @@ def viridis(c: np.ndarray) -> list[str]:
     return ["#%02x%02x%02x" % tuple(v) for v in np.round(rgb).astype(int)]
 
 
-def force_arrows(points: np.ndarray, forces: Sequence[np.ndarray], threshold: float = FORCE_THRESHOLD,
-                 fraction: float = 0.2) -> list[np.ndarray]:
+def force_arrows(
+    points: np.ndarray, forces: Sequence[np.ndarray], threshold: float = FORCE_THRESHOLD, fraction: float = 0.2
+) -> list[np.ndarray]:
     """Arrows (A, 2, 3) of each side's forces (P, 3) N above threshold, with one metres-per-newton for every side:
     the largest force of any side spans `fraction` of the cloud's extent (as figures.contact_view draws them)."""
     pts = np.asarray(points, dtype=np.float64)
@@ -54,8 +55,11 @@ def force_arrows(points: np.ndarray, forces: Sequence[np.ndarray], threshold: fl
     for f, m in zip(forces, mags, strict=True):
         keep = m > threshold
         p = pts[keep]
-        out.append(np.stack([p, p + np.nan_to_num(np.asarray(f, dtype=np.float64))[keep] * scale], axis=1)
-                   if keep.any() and scale > 0 else np.zeros((0, 2, 3)))
+        out.append(
+            np.stack([p, p + np.nan_to_num(np.asarray(f, dtype=np.float64))[keep] * scale], axis=1)
+            if keep.any() and scale > 0
+            else np.zeros((0, 2, 3))
+        )
     return out
 
 
@@ -75,8 +79,16 @@ def _fmt(x: float) -> str:
     return f"{x:.1f}"
 
 
-def frame_svg(points: np.ndarray, panels: Sequence[Panel], *, table_z: float | None = None, panel_width: int = 380,
-              panel_height: int = 250, svg_id: str | None = None, label: str = "") -> str:
+def frame_svg(
+    points: np.ndarray,
+    panels: Sequence[Panel],
+    *,
+    table_z: float | None = None,
+    panel_width: int = 380,
+    panel_height: int = 250,
+    svg_id: str | None = None,
+    label: str = "",
+) -> str:
     """One <svg> of the panels side by side and a colour bar of c; every panel draws the same points (P, 3) in
     the same side view and scale, coloured by its own c (high c drawn last, on top), its arrows in FORCE_COLOR."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -89,8 +101,10 @@ def frame_svg(points: np.ndarray, panels: Sequence[Panel], *, table_z: float | N
     pad_top, pad_bottom, margin = 22, 30, 10
     lo_h, hi_h, lo_v, hi_v = float(h.min()), float(h.max()), float(v.min()), float(v.max())
     span = max(hi_h - lo_h, hi_v - lo_v, 1e-6)
-    scale = min((panel_width - 2 * margin) / max(hi_h - lo_h, span * 0.05),
-                (panel_height - pad_top - pad_bottom - 2 * margin) / max(hi_v - lo_v, span * 0.05))
+    scale = min(
+        (panel_width - 2 * margin) / max(hi_h - lo_h, span * 0.05),
+        (panel_height - pad_top - pad_bottom - 2 * margin) / max(hi_v - lo_v, span * 0.05),
+    )
     cx, cy = (lo_h + hi_h) / 2, (lo_v + hi_v) / 2
     mid_y = pad_top + (panel_height - pad_top - pad_bottom) / 2
 
@@ -99,44 +113,63 @@ def frame_svg(points: np.ndarray, panels: Sequence[Panel], *, table_z: float | N
 
     bar = 60
     width = panel_width * len(panels) + bar
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width} {panel_height}" width="{width}" '
-             f'height="{panel_height}"' + (f' id="{html.escape(svg_id)}"' if svg_id else "")
-             + f' role="img" aria-label="{html.escape(label)}" font-family="sans-serif" font-size="13">',
-             '<defs><marker id="arrowhead" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="5" markerHeight="5" '
-             f'orient="auto-start-reverse"><path d="M0,0L10,5L0,10z" fill="{FORCE_COLOR}"/></marker>'
-             '<linearGradient id="cbar" x1="0" y1="1" x2="0" y2="0">'
-             + "".join(f'<stop offset="{k / 10:.1f}" stop-color="{c}"/>' for k, c in enumerate(viridis(np.linspace(0, 1, 11))))
-             + "</linearGradient></defs>"]
+    parts = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width} {panel_height}" width="{width}" '
+        f'height="{panel_height}"'
+        + (f' id="{html.escape(svg_id)}"' if svg_id else "")
+        + f' role="img" aria-label="{html.escape(label)}" font-family="sans-serif" font-size="13">',
+        '<defs><marker id="arrowhead" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="5" markerHeight="5" '
+        f'orient="auto-start-reverse"><path d="M0,0L10,5L0,10z" fill="{FORCE_COLOR}"/></marker>'
+        '<linearGradient id="cbar" x1="0" y1="1" x2="0" y2="0">'
+        + "".join(
+            f'<stop offset="{k / 10:.1f}" stop-color="{c}"/>' for k, c in enumerate(viridis(np.linspace(0, 1, 11)))
+        )
+        + "</linearGradient></defs>",
+    ]
     px, py = to_px(pts)
     for k, panel in enumerate(panels):
         c = np.asarray(panel.prob, dtype=np.float64).reshape(-1)
         if len(c) != len(pts):
             raise ValueError(f"{panel.title}: c {c.shape} must have one value per point ({len(pts)})")
-        parts.append(f'<g transform="translate({k * panel_width},0)"><rect x="0.5" y="0.5" width="{panel_width - 1}" '
-                     f'height="{panel_height - 1}" fill="white" stroke="#ddd"/>'
-                     f'<text x="{panel_width / 2}" y="16" text-anchor="middle" font-weight="bold">'
-                     f"{html.escape(panel.title)}</text>")
+        parts.append(
+            f'<g transform="translate({k * panel_width},0)"><rect x="0.5" y="0.5" width="{panel_width - 1}" '
+            f'height="{panel_height - 1}" fill="white" stroke="#ddd"/>'
+            f'<text x="{panel_width / 2}" y="16" text-anchor="middle" font-weight="bold">'
+            f"{html.escape(panel.title)}</text>"
+        )
         if table_z is not None:
             ty = _fmt(mid_y - (table_z - cy) * scale)
-            parts.append(f'<line x1="{margin}" x2="{panel_width - margin}" y1="{ty}" y2="{ty}" stroke="#888" '
-                         'stroke-dasharray="4 3"/>')
+            parts.append(
+                f'<line x1="{margin}" x2="{panel_width - margin}" y1="{ty}" y2="{ty}" stroke="#888" '
+                'stroke-dasharray="4 3"/>'
+            )
         order = np.argsort(np.nan_to_num(c), kind="stable")
         colors = viridis(c)
-        parts.append("".join(f'<circle cx="{_fmt(px[i])}" cy="{_fmt(py[i])}" r="2.4" fill="{colors[i]}"/>'
-                             for i in order))
+        parts.append(
+            "".join(f'<circle cx="{_fmt(px[i])}" cy="{_fmt(py[i])}" r="2.4" fill="{colors[i]}"/>' for i in order)
+        )
         if len(panel.arrows):
             (x0, y0), (x1, y1) = to_px(panel.arrows[:, 0]), to_px(panel.arrows[:, 1])
-            parts.append(f'<g stroke="{FORCE_COLOR}" stroke-width="1.6" stroke-opacity="0.8" marker-end="url(#arrowhead)">'
-                         + "".join(f'<line x1="{_fmt(a)}" y1="{_fmt(b)}" x2="{_fmt(c_)}" y2="{_fmt(d)}"/>'
-                                   for a, b, c_, d in zip(x0, y0, x1, y1, strict=True)) + "</g>")
-        parts.append(f'<text x="{panel_width / 2}" y="{panel_height - 10}" text-anchor="middle" fill="#444">'
-                     f"{html.escape(panel.caption)}</text></g>")
+            parts.append(
+                f'<g stroke="{FORCE_COLOR}" stroke-width="1.6" stroke-opacity="0.8" marker-end="url(#arrowhead)">'
+                + "".join(
+                    f'<line x1="{_fmt(a)}" y1="{_fmt(b)}" x2="{_fmt(c_)}" y2="{_fmt(d)}"/>'
+                    for a, b, c_, d in zip(x0, y0, x1, y1, strict=True)
+                )
+                + "</g>"
+            )
+        parts.append(
+            f'<text x="{panel_width / 2}" y="{panel_height - 10}" text-anchor="middle" fill="#444">'
+            f"{html.escape(panel.caption)}</text></g>"
+        )
     x = panel_width * len(panels) + 14
-    parts.append(f'<rect x="{x}" y="{pad_top + 8}" width="12" height="{panel_height - pad_top - pad_bottom - 16}" '
-                 'fill="url(#cbar)"/>'
-                 f'<text x="{x + 16}" y="{pad_top + 16}">1</text>'
-                 f'<text x="{x + 16}" y="{panel_height - pad_bottom - 8}">0</text>'
-                 f'<text x="{x - 2}" y="{pad_top + 2}">c</text></svg>')
+    parts.append(
+        f'<rect x="{x}" y="{pad_top + 8}" width="12" height="{panel_height - pad_top - pad_bottom - 16}" '
+        'fill="url(#cbar)"/>'
+        f'<text x="{x + 16}" y="{pad_top + 16}">1</text>'
+        f'<text x="{x + 16}" y="{panel_height - pad_bottom - 8}">0</text>'
+        f'<text x="{x - 2}" y="{pad_top + 2}">c</text></svg>'
+    )
     return "".join(parts)
 
 

@@ -73,10 +73,10 @@ def plotly_js() -> str:
 def _page(title: str, body: str) -> str:
     t = html.escape(title)
     return (
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-        f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>{t}</title>\n"
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f'<meta name="viewport" content="width=device-width, initial-scale=1">\n<title>{t}</title>\n'
         f"<style>{_CSS}</style>\n"
-        f"<script type=\"text/javascript\">{plotly_js()}</script>\n"
+        f'<script type="text/javascript">{plotly_js()}</script>\n'
         f"</head>\n<body>\n<h1>{t}</h1>\n{body}\n</body>\n</html>\n"
     )
 
@@ -183,9 +183,11 @@ def report_figure(fig: go.Figure, div_id: str | None = None) -> str:
     spec["config"] = PLOTLY_CONFIG
     height = int(fig.layout.height) if fig.layout.height else 500
     text = json.dumps(spec, separators=(",", ":"), sort_keys=True).replace("</", "<\\/")  # no </script> inside
-    return (f'<div class="plotly-figure"><div id="{div_id}" class="plotly-graph-div" style="height:{height}px;'
-            f' width:100%;"></div><script type="application/json" class="plotly-spec" data-target="{div_id}">{text}'
-            "</script></div>")
+    return (
+        f'<div class="plotly-figure"><div id="{div_id}" class="plotly-graph-div" style="height:{height}px;'
+        f' width:100%;"></div><script type="application/json" class="plotly-spec" data-target="{div_id}">{text}'
+        "</script></div>"
+    )
 
 
 @dataclass(frozen=True)
@@ -206,20 +208,31 @@ def render_report(title: str, first_screen: str, chapters: Sequence[Chapter]) ->
     plotly.js once, gzip'd, unpacked by the loader at the end of <body>, which then draws the report_figure specs."""
     t = html.escape(title)
     toc = "".join(f'<a href="#{c.cid}">{k}. {html.escape(c.title)}</a>' for k, c in enumerate(chapters, start=1))
-    body = [f'<nav id="toc"><a href="#answer">The answer</a>{toc}</nav>', f'<section id="answer">{first_screen}</section>']
+    body = [
+        f'<nav id="toc"><a href="#answer">The answer</a>{toc}</nav>',
+        f'<section id="answer">{first_screen}</section>',
+    ]
     for c in chapters:
         parts = []
         for k, (heading, fragment) in enumerate(c.sections):
             sid = f"{c.cid}-{k}"
-            parts.append(f'<details id="{sid}"><summary><h3>{html.escape(heading)}</h3></summary>\n{fragment}\n</details>'
-                         if c.folded else f'<div class="part" id="{sid}"><h3>{html.escape(heading)}</h3>\n{fragment}</div>')
-        body.append(f'<section id="{c.cid}" class="chapter">\n<h2>{html.escape(c.title)}</h2>\n'
-                    f'<p class="question">{html.escape(c.question)}</p>\n' + "\n".join(parts) + "\n</section>")
-    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n<title>{t}</title>\n"
-            f"<style>{_CSS}{_REPORT_CSS}</style>\n</head>\n<body>\n<h1>{t}</h1>\n" + "\n".join(body)
-            + f'\n<script type="application/octet-stream" id="plotly-gz">{plotly_js_gzip_b64()}</script>\n'
-            f"<script>{_LOADER}</script>\n</body>\n</html>\n")
+            parts.append(
+                f'<details id="{sid}"><summary><h3>{html.escape(heading)}</h3></summary>\n{fragment}\n</details>'
+                if c.folded
+                else f'<div class="part" id="{sid}"><h3>{html.escape(heading)}</h3>\n{fragment}</div>'
+            )
+        body.append(
+            f'<section id="{c.cid}" class="chapter">\n<h2>{html.escape(c.title)}</h2>\n'
+            f'<p class="question">{html.escape(c.question)}</p>\n' + "\n".join(parts) + "\n</section>"
+        )
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f'<meta name="viewport" content="width=device-width, initial-scale=1">\n<title>{t}</title>\n'
+        f"<style>{_CSS}{_REPORT_CSS}</style>\n</head>\n<body>\n<h1>{t}</h1>\n"
+        + "\n".join(body)
+        + f'\n<script type="application/octet-stream" id="plotly-gz">{plotly_js_gzip_b64()}</script>\n'
+        f"<script>{_LOADER}</script>\n</body>\n</html>\n"
+    )
 
 
 def folded_markdown(md: str) -> list[tuple[str, str]]:

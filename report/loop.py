@@ -51,8 +51,10 @@ def step_table(steps: list[dict[str, Any]]) -> list[dict[str, Any]]:
     from learning.loop import aligned_rows, compare_steps
 
     groups = grouped(steps)
-    rows = [{"step": g[0]["name"], "rmse": g[0]["diagnose"]["heldout_rmse"], "seeds": [train_seed(r) for r in g]}
-            for g in groups]
+    rows = [
+        {"step": g[0]["name"], "rmse": g[0]["diagnose"]["heldout_rmse"], "seeds": [train_seed(r) for r in g]}
+        for g in groups
+    ]
     for split in SPLITS:
         got = {v: aligned_rows(groups, split, v) for v in VARIANTS}
         if any(g is None for g in got.values()):
@@ -61,8 +63,13 @@ def step_table(steps: list[dict[str, Any]]) -> list[dict[str, Any]]:
         if not np.array_equal(episodes, got["aligned"][0]):
             continue
         counts = {f"{k}/{v}": got[v][1][k] for k in range(len(groups)) for v in VARIANTS}
-        res = compare_steps(counts, episodes, baseline="0/sim-only", target="0/aligned",
-                            changes_from={f"{k}/{v}": f"0/{v}" for k in range(len(groups)) for v in VARIANTS})
+        res = compare_steps(
+            counts,
+            episodes,
+            baseline="0/sim-only",
+            target="0/aligned",
+            changes_from={f"{k}/{v}": f"0/{v}" for k in range(len(groups)) for v in VARIANTS},
+        )
         for k, row in enumerate(rows):
             row[split] = {v: res[f"{k}/{v}"] for v in VARIANTS}
     return rows
@@ -84,19 +91,25 @@ def markdown(rows: list[dict[str, Any]]) -> list[str]:
     head = ["step", "marker RMSE (× floor)"]
     for s in splits:
         name = LABELS.get(s, s)
-        head += [f"{name}: sim-only F1", f"{name}: aligned F1", f"{name}: sim-only recovery",
-                 f"{name}: aligned change"]
+        head += [f"{name}: sim-only F1", f"{name}: aligned F1", f"{name}: sim-only recovery", f"{name}: aligned change"]
     head.insert(1, "training seeds")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         h = r["rmse"]
-        cells = [r["step"], ", ".join(map(str, r["seeds"])),
-                 f"{h['model'] * 1e6:.1f} µm ({h['model'] / h['noise_floor']:.1f}×)"]
+        cells = [
+            r["step"],
+            ", ".join(map(str, r["seeds"])),
+            f"{h['model'] * 1e6:.1f} µm ({h['model'] / h['noise_floor']:.1f}×)",
+        ]
         for s in splits:
             if s not in r:
                 cells += ["n/a"] * 4
                 continue
-            cells += [_ci(r[s]["sim-only"], "f1"), _ci(r[s]["aligned"], "f1"), _ci(r[s]["sim-only"], "recovery"),
-                      _signed_ci(r[s]["aligned"], "change")]
+            cells += [
+                _ci(r[s]["sim-only"], "f1"),
+                _ci(r[s]["aligned"], "f1"),
+                _ci(r[s]["sim-only"], "recovery"),
+                _signed_ci(r[s]["aligned"], "change"),
+            ]
         lines.append("| " + " | ".join(cells) + " |")
     return lines

@@ -55,21 +55,31 @@ def threshold_notes(thresholds: Mapping[str, tuple[float | None, bool]]) -> tupl
             return f"{v} {NA} (no probability head)"
         return f"{v} {fmt_number(t)}" + ("" if calibrated else f" {FALLBACK_MARK}")
 
-    header = "Decision threshold of f1_cal per variant: " + ", ".join(entry(v, *tc) for v, tc in thresholds.items()) + "."
+    header = (
+        "Decision threshold of f1_cal per variant: " + ", ".join(entry(v, *tc) for v, tc in thresholds.items()) + "."
+    )
     fallback = [v for v, (t, calibrated) in thresholds.items() if t is not None and not calibrated]
     no_head = [v for v, (t, _) in thresholds.items() if t is None]
     notes = []
     if fallback:
-        notes.append(f"{FALLBACK_MARK} no `threshold` in the model's config.json (a model trained before"
-                     " calibration): f1_cal at the fallback 0.5, the same as f1.")
+        notes.append(
+            f"{FALLBACK_MARK} no `threshold` in the model's config.json (a model trained before"
+            " calibration): f1_cal at the fallback 0.5, the same as f1."
+        )
     if no_head:
         notes.append(f"{NA} for {', '.join(no_head)}: no probability head is trained, so no F1 is scored.")
     return header, {v: f"{v} {FALLBACK_MARK}" for v in fallback}, notes
 
 
-def eval_table(title: str, results: Mapping[str, Mapping[str, Mapping[str, float]]], metrics: Sequence[str],
-               reference: str, draws: int, labels: Mapping[str, str] | None = None,
-               notes: Sequence[str] = ()) -> list[str]:
+def eval_table(
+    title: str,
+    results: Mapping[str, Mapping[str, Mapping[str, float]]],
+    metrics: Sequence[str],
+    reference: str,
+    draws: int,
+    labels: Mapping[str, str] | None = None,
+    notes: Sequence[str] = (),
+) -> list[str]:
     """Markdown lines of one split: a heading, a table of value [interval] per variant and metric, a table of
     the paired comparison of every other variant to `reference` (column "Δ METRIC vs REF [interval], p":
     variant − reference, its interval over the same draws, the two-sided p), then the notes as footnotes.
@@ -82,14 +92,22 @@ def eval_table(title: str, results: Mapping[str, Mapping[str, Mapping[str, float
         rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")
     others = [v for v in results if v != reference]
     if reference in results and others:
-        rows += ["", f"Paired against `{reference}` (the same bootstrap draws): Δ = variant − {reference} [interval],"
-                     " two-sided p.", "",
-                 "| variant | " + " | ".join(f"Δ {k} vs {reference} [interval], p" for k in metrics) + " |", sep]
+        rows += [
+            "",
+            f"Paired against `{reference}` (the same bootstrap draws): Δ = variant − {reference} [interval],"
+            " two-sided p.",
+            "",
+            "| variant | " + " | ".join(f"Δ {k} vs {reference} [interval], p" for k in metrics) + " |",
+            sep,
+        ]
         for v in others:
             m = results[v]
-            cells = [NA if not _finite(m[k]["diff"]) else
-                     f"{fmt_interval(m[k]['diff'], m[k]['diff_lo'], m[k]['diff_hi'], sign=True)} ({fmt_p(m[k]['p'], draws)})"
-                     for k in metrics]
+            cells = [
+                NA
+                if not _finite(m[k]["diff"])
+                else f"{fmt_interval(m[k]['diff'], m[k]['diff_lo'], m[k]['diff_hi'], sign=True)} ({fmt_p(m[k]['p'], draws)})"
+                for k in metrics
+            ]
             rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")
     for note in notes:
         rows += ["", note]
@@ -98,19 +116,26 @@ def eval_table(title: str, results: Mapping[str, Mapping[str, Mapping[str, float
 
 def orderings_table(results: Sequence[Mapping[str, Any]], draws: int) -> list[str]:
     """Markdown lines of `learning.orderings.judge_ordering` results: one row per ordering, with its verdict."""
-    rows = ["### The seed's orderings (paired over episodes)", "",
-            f"Effect: better − worse in the claimed direction (for force nMSE: worse − better) [{draws}-draw bootstrap "
-            "interval], one-sided p; ≫ also needs the better value at least twice the worse; ≥ is non-inferiority "
-            "(the interval's lower end above −0.05).", "",
-            "| claim | split | metric | better | worse | effect [interval] | p | verdict |", "|---" * 8 + "|"]
+    rows = [
+        "### The seed's orderings (paired over episodes)",
+        "",
+        f"Effect: better − worse in the claimed direction (for force nMSE: worse − better) [{draws}-draw bootstrap "
+        "interval], one-sided p; ≫ also needs the better value at least twice the worse; ≥ is non-inferiority "
+        "(the interval's lower end above −0.05).",
+        "",
+        "| claim | split | metric | better | worse | effect [interval] | p | verdict |",
+        "|---" * 8 + "|",
+    ]
     for r in results:
         if r["verdict"] == "n/a":
             rows.append(f"| {r['claim']} | {r['split']} | {r['metric']} | n/a | n/a | n/a | n/a | n/a |")
             continue
-        rows.append(f"| {r['claim']} | {r['split']} | {r['metric']} | {r['better']} {r['better_value']:.3f} | "
-                    f"{r['worse']} {r['worse_value']:.3f} | "
-                    f"{fmt_interval(r['effect'], r['effect_lo'], r['effect_hi'], sign=True)} | {fmt_p(r['p'], draws)} | "
-                    f"{r['verdict']} |")
+        rows.append(
+            f"| {r['claim']} | {r['split']} | {r['metric']} | {r['better']} {r['better_value']:.3f} | "
+            f"{r['worse']} {r['worse_value']:.3f} | "
+            f"{fmt_interval(r['effect'], r['effect_lo'], r['effect_hi'], sign=True)} | {fmt_p(r['p'], draws)} | "
+            f"{r['verdict']} |"
+        )
     return rows + [""]
 
 
@@ -149,8 +174,12 @@ def _float(x: object) -> float | None:
 
 
 #: the crayon-side stage's splits: metrics key -> row label
-CRAYON_SPLITS = {"seen": "held-out crayons (seen tip shapes)", "sharp": "unseen tips: sharp (a pencil's)",
-                 "blunt": "unseen tips: blunt (a worn crayon's)", "unseen": "unseen tips, both"}
+CRAYON_SPLITS = {
+    "seen": "held-out crayons (seen tip shapes)",
+    "sharp": "unseen tips: sharp (a pencil's)",
+    "blunt": "unseen tips: blunt (a worn crayon's)",
+    "unseen": "unseen tips, both",
+}
 
 
 def fmt_rate(r: Mapping[str, float]) -> str:
@@ -161,12 +190,16 @@ def fmt_rate(r: Mapping[str, float]) -> str:
 def crayon_side_table(metrics: Mapping[str, Any]) -> list[str]:
     """Markdown lines: directional accuracy of both policies per split with 95 % Wilson intervals, Fisher's
     two-sided p between them, and the semantic field's own rule (the stage's metrics.json)."""
-    rows = ["| split | trials | with semantic field | baseline (contact field + XYZ) | Fisher p | the field's rule |",
-            "|---|---|---|---|---|---|"]
+    rows = [
+        "| split | trials | with semantic field | baseline (contact field + XYZ) | Fisher p | the field's rule |",
+        "|---|---|---|---|---|---|",
+    ]
     for key, label in CRAYON_SPLITS.items():
         if key not in metrics:
             continue
         s = metrics[key]
-        rows.append(f"| {label} | {s['trials']} | {fmt_rate(s['semantic'])} | {fmt_rate(s['baseline'])} | "
-                    f"{s['fisher_p']:.3f} | {fmt_rate(s['field_rule'])} |")
+        rows.append(
+            f"| {label} | {s['trials']} | {fmt_rate(s['semantic'])} | {fmt_rate(s['baseline'])} | "
+            f"{s['fisher_p']:.3f} | {fmt_rate(s['field_rule'])} |"
+        )
     return rows + [""]

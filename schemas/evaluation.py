@@ -15,14 +15,28 @@ EVAL_FRAMES = ArtifactSpec(
         "variant": ArraySpec(dims=("row",), dtype="int8", units="index", description="index into attrs variant_names"),
         "frame": ArraySpec(dims=("row",), dtype="int64", units="index", description="frame of the split's source"),
         "episode": ArraySpec(dims=("row",), dtype="int32", units="index"),
-        "f1": ArraySpec(dims=("row",), dtype="float64", units="1", description="per-frame F1 at c >= 0.5 (NaN: no contact either side, or no probability head)"),
+        "f1": ArraySpec(
+            dims=("row",),
+            dtype="float64",
+            units="1",
+            description="per-frame F1 at c >= 0.5 (NaN: no contact either side, or no probability head)",
+        ),
         "force_sq_err": ArraySpec(dims=("row",), dtype="float64", units="N^2", description="sum over points"),
-        "f1_oracle": ArraySpec(dims=("row",), dtype="float64", units="1", description="against the oracle (NaN: no oracle, no contact either side, or no probability head)"),
+        "f1_oracle": ArraySpec(
+            dims=("row",),
+            dtype="float64",
+            units="1",
+            description="against the oracle (NaN: no oracle, no contact either side, or no probability head)",
+        ),
         "force_sq_err_oracle": ArraySpec(dims=("row",), dtype="float64", units="N^2"),
-        "counts": ArraySpec(dims=("row", "count"), dtype="float64", units="1",
-                            description="true positives, false positives, false negatives at c >= 0.5 against the "
-                                        "truth the tables use (the oracle on a real split when it exists): the pooled "
-                                        "F1 of any set of rows, for paired comparisons across runs (`scf loop`)"),
+        "counts": ArraySpec(
+            dims=("row", "count"),
+            dtype="float64",
+            units="1",
+            description="true positives, false positives, false negatives at c >= 0.5 against the "
+            "truth the tables use (the oracle on a real split when it exists): the pooled "
+            "F1 of any set of rows, for paired comparisons across runs (`scf loop`)",
+        ),
     },
     sizes={"count": 3},
     attrs=("split_names", "variant_names"),

@@ -44,17 +44,38 @@ MEASURED = ArtifactSpec(
         "t": _f(("frame",), "float64", "s", "since the start of the session; strictly increasing", bounds=(0.0, 1e5)),
         "episode": _f(("frame",), "int32", "index"),
         "tool": _f(("frame",), "int32", "index", "index into the per-tool arrays"),
-        "hand_pose": _f(("frame", "pose"), "float64", "m | quaternion xyzw", bounds=(-10.0, 10.0), description="gripper frame G in the world"),
-        "tool_pose": _f(("frame", "pose"), "float64", "m | quaternion xyzw", bounds=(-10.0, 10.0), description="tool frame in the world"),
-        "command_pose": _f(("frame", "pose"), "float64", "m | quaternion xyzw", bounds=(-10.0, 10.0), description="commanded hand pose (trajectory)"),
-        "markers": _f(("frame", "sensor", "marker", "channel"), "float32", "m", "u_x, u_y, e per marker",
-                      bounds=(-0.05, 0.05)),
+        "hand_pose": _f(
+            ("frame", "pose"),
+            "float64",
+            "m | quaternion xyzw",
+            bounds=(-10.0, 10.0),
+            description="gripper frame G in the world",
+        ),
+        "tool_pose": _f(
+            ("frame", "pose"),
+            "float64",
+            "m | quaternion xyzw",
+            bounds=(-10.0, 10.0),
+            description="tool frame in the world",
+        ),
+        "command_pose": _f(
+            ("frame", "pose"),
+            "float64",
+            "m | quaternion xyzw",
+            bounds=(-10.0, 10.0),
+            description="commanded hand pose (trajectory)",
+        ),
+        "markers": _f(
+            ("frame", "sensor", "marker", "channel"), "float32", "m", "u_x, u_y, e per marker", bounds=(-0.05, 0.05)
+        ),
         "table_z": _f(("frame",), "float64", "m", "measured table-top height", bounds=(-1.0, 2.0)),
         "frame_offsets": _f((offsets_dim("episode"),), "int64", "index", "frames of each episode"),
         "episode_tool": _f(("episode",), "int32", "index"),
         "grasp_half_gap": _f(("episode",), "float64", "m", "half the gripper opening", bounds=(0.0, 0.05)),
         "tool_category": _f(("tool",), "int8", "index", "index into attrs category_names"),
-        "tool_points": _f(("tool", "point", "xyz"), "float32", "m", "observed surface points, tool frame", bounds=(-1.0, 1.0)),
+        "tool_points": _f(
+            ("tool", "point", "xyz"), "float32", "m", "observed surface points, tool frame", bounds=(-1.0, 1.0)
+        ),
         "tool_normals": _f(("tool", "point", "xyz"), "float32", "1", "outward unit normals", bounds=(-1.0, 1.0)),
         "vertices": _f(("vertex", "xyz"), "float64", "m", "optional tool mesh, tool frame", bounds=(-1.0, 1.0)),
         "vertex_offsets": _f((offsets_dim("tool"),), "int64", "index"),
@@ -78,9 +99,13 @@ CALIBRATION = ArtifactSpec(
     arrays={
         "t": _f(("frame",), "float64", "s", bounds=(0.0, 1e5)),
         "markers": _f(("frame", "sensor", "marker", "channel"), "float32", "m", bounds=(-0.05, 0.05)),
-        "applied_wrench": _f(("frame", "dof"), "float64", "N | N m",
-                             "known wrench of the weights on the gripper, in G (the grasp-wrench convention)",
-                             bounds=(-1e4, 1e4)),
+        "applied_wrench": _f(
+            ("frame", "dof"),
+            "float64",
+            "N | N m",
+            "known wrench of the weights on the gripper, in G (the grasp-wrench convention)",
+            bounds=(-1e4, 1e4),
+        ),
         "load_mass": _f(("frame",), "float64", "kg", "mass on the block", bounds=(0.0, 100.0)),
         "loading": _f(("frame",), "int8", "index", "1 while loading, -1 while unloading, 0 at rest", bounds=(-1, 1)),
     },
@@ -120,11 +145,15 @@ def check_present(group: str, present: set[str]) -> None:
     have = [n for n in MESH_ARRAYS if n in present]
     if have and len(have) != len(MESH_ARRAYS):
         missing = [n for n in MESH_ARRAYS if n not in present]
-        raise MeasurementError(f"measured.{missing[0]}: expected all of the mesh arrays {', '.join(MESH_ARRAYS)} "
-                               f"or none, found only {', '.join(have)}")
+        raise MeasurementError(
+            f"measured.{missing[0]}: expected all of the mesh arrays {', '.join(MESH_ARRAYS)} "
+            f"or none, found only {', '.join(have)}"
+        )
 
 
-def check_measured(get: Callable[[str], np.ndarray], attrs: dict | None = None, present: set[str] | None = None) -> None:
+def check_measured(
+    get: Callable[[str], np.ndarray], attrs: dict | None = None, present: set[str] | None = None
+) -> None:
     """Semantic rules of measured.zarr over arrays already checked for dims, dtype, sizes and finiteness."""
     t = get("t")
     n_tools = len(get("tool_category"))
@@ -137,29 +166,39 @@ def check_measured(get: Callable[[str], np.ndarray], attrs: dict | None = None, 
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.flatnonzero(dt <= 0)[0])
-        raise MeasurementError(f"measured.t: expected strictly increasing times, found t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}")
+        raise MeasurementError(
+            f"measured.t: expected strictly increasing times, found t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}"
+        )
     for name in ("hand_pose", "tool_pose", "command_pose"):
         _quat_norm_check(name, get(name))
     off, episode = get("frame_offsets"), get("episode")
     expected = np.repeat(np.arange(len(off) - 1), np.diff(off))
     if not np.array_equal(episode, expected):
         i = int(np.flatnonzero(episode != expected)[0])
-        raise MeasurementError(f"measured.episode: expected episode {expected[i]} at frame {i} (from frame_offsets), found {episode[i]}")
+        raise MeasurementError(
+            f"measured.episode: expected episode {expected[i]} at frame {i} (from frame_offsets), found {episode[i]}"
+        )
     for name, idx in (("tool", get("tool")), ("episode_tool", get("episode_tool"))):
         if idx.size and (idx.min() < 0 or idx.max() >= n_tools):
-            raise MeasurementError(f"measured.{name}: expected tool indices in [0, {n_tools - 1}], found [{idx.min()}, {idx.max()}]")
+            raise MeasurementError(
+                f"measured.{name}: expected tool indices in [0, {n_tools - 1}], found [{idx.min()}, {idx.max()}]"
+            )
     if not np.array_equal(get("tool"), np.repeat(get("episode_tool"), np.diff(off))):
         raise MeasurementError("measured.tool: expected each frame's tool to be its episode's episode_tool")
     norms = np.linalg.norm(get("tool_normals"), axis=-1)
     if np.any(np.abs(norms - 1.0) > 1e-3):
-        raise MeasurementError(f"measured.tool_normals: expected unit vectors, found norms in [{norms.min():.4g}, {norms.max():.4g}]")
+        raise MeasurementError(
+            f"measured.tool_normals: expected unit vectors, found norms in [{norms.min():.4g}, {norms.max():.4g}]"
+        )
     names = (attrs or {}).get("category_names")
     if attrs is not None:
         cat = get("tool_category")
         n_cat = len(names) if isinstance(names, list) else 0
         if cat.size and (cat.min() < 0 or cat.max() >= n_cat):
-            raise MeasurementError(f"measured.tool_category: expected indices into attrs category_names [0, {n_cat - 1}], "
-                                   f"found [{cat.min()}, {cat.max()}]")
+            raise MeasurementError(
+                f"measured.tool_category: expected indices into attrs category_names [0, {n_cat - 1}], "
+                f"found [{cat.min()}, {cat.max()}]"
+            )
     if present is not None and "faces" in present:
         faces, f_off, v_off = get("faces"), get("face_offsets"), get("vertex_offsets")
         if faces.size:
@@ -167,8 +206,10 @@ def check_measured(get: Callable[[str], np.ndarray], attrs: dict | None = None, 
             bad = np.flatnonzero((faces.min(axis=1) < 0) | (faces.max(axis=1) >= per_face))
             if bad.size:
                 i = int(bad[0])
-                raise MeasurementError(f"measured.faces: expected vertex indices in [0, {per_face[i] - 1}] (local to the "
-                                       f"tool's vertex block), found {faces[i].tolist()} at face {i} ({bad.size} faces)")
+                raise MeasurementError(
+                    f"measured.faces: expected vertex indices in [0, {per_face[i] - 1}] (local to the "
+                    f"tool's vertex block), found {faces[i].tolist()} at face {i} ({bad.size} faces)"
+                )
 
 
 def _number(value: object) -> bool:
@@ -182,13 +223,21 @@ def check_attrs(group: str, attrs: dict, required: dict[str, tuple[str, ...]]) -
         raise MeasurementError(f"{group}.attrs.format_version: expected {FORMAT_VERSION}, found {version!r}")
     layout = attrs.get("sensor_layout")
     if not isinstance(layout, dict):
-        raise MeasurementError(f"{group}.attrs.sensor_layout: expected a mapping ({', '.join(LAYOUT_FIELDS)}), found {layout!r}")
+        raise MeasurementError(
+            f"{group}.attrs.sensor_layout: expected a mapping ({', '.join(LAYOUT_FIELDS)}), found {layout!r}"
+        )
     for key in LAYOUT_FIELDS:
         want, got = SENSOR_LAYOUT[key], layout.get(key)
-        same = (_number(got) and abs(float(got) - float(want)) <= 1e-9 * abs(float(want))) if _number(want) else got == want
+        same = (
+            (_number(got) and abs(float(got) - float(want)) <= 1e-9 * abs(float(want)))
+            if _number(want)
+            else got == want
+        )
         if not same:
-            raise MeasurementError(f"{group}.attrs.sensor_layout.{key}: expected {want!r} (2 pads x 7 x 9 markers, "
-                                   f"2 mm pitch), found {got!r}")
+            raise MeasurementError(
+                f"{group}.attrs.sensor_layout.{key}: expected {want!r} (2 pads x 7 x 9 markers, "
+                f"2 mm pitch), found {got!r}"
+            )
     for key, fields in required.items():
         value = attrs.get(key)
         if not isinstance(value, dict):
@@ -203,8 +252,12 @@ def check_attrs(group: str, attrs: dict, required: dict[str, tuple[str, ...]]) -
                 raise MeasurementError(f"{group}.attrs.{key}.{f}: expected {lo:g} ≤ value ≤ {hi:g} {unit}, found {v!r}")
     if group == "measured":
         names = attrs.get("category_names")
-        if (not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names)
-                or len(set(names)) != len(names)):
+        if (
+            not isinstance(names, list)
+            or not names
+            or not all(isinstance(n, str) and n for n in names)
+            or len(set(names)) != len(names)
+        ):
             raise MeasurementError(f"measured.attrs.category_names: expected a list of distinct names, found {names!r}")
 
 
@@ -213,8 +266,9 @@ def check_same_sensor(measured: dict, calibration: dict) -> None:
     for f in MEASURED_ATTRS["sensor_model"]:
         a, b = measured["sensor_model"][f], calibration["sensor_model"][f]
         if abs(a - b) > 1e-9 * max(abs(a), abs(b)):
-            raise MeasurementError(f"calibration.attrs.sensor_model.{f}: expected the measured recording's {a!r} "
-                                   f"(one sensor), found {b!r}")
+            raise MeasurementError(
+                f"calibration.attrs.sensor_model.{f}: expected the measured recording's {a!r} (one sensor), found {b!r}"
+            )
 
 
 MEASURED_ATTRS = {"sensor_model": ("k_t", "k_n")}
@@ -227,17 +281,22 @@ def check_calibration(get: Callable[[str], np.ndarray]) -> None:
         raise MeasurementError(f"calibration.t: expected at least 2 frames (unloaded and loaded), found {len(t)}")
     if np.any(np.diff(t) <= 0):
         i = int(np.flatnonzero(np.diff(t) <= 0)[0])
-        raise MeasurementError(f"calibration.t: expected strictly increasing times, found t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}")
+        raise MeasurementError(
+            f"calibration.t: expected strictly increasing times, found t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}"
+        )
     load = get("load_mass")
     if np.ptp(load) <= 0:
         raise MeasurementError(f"calibration.load_mass: expected at least two distinct loads, found one ({load[0]} kg)")
     if not np.any(load == 0):
-        raise MeasurementError(f"calibration.load_mass: expected unloaded frames (0 kg, the reference), found loads "
-                               f"from {load.min()} kg")
+        raise MeasurementError(
+            f"calibration.load_mass: expected unloaded frames (0 kg, the reference), found loads from {load.min()} kg"
+        )
     # the weights hang below a level gripper: their force on it is −g·m along z (a flipped sign or a wrong
     # axis would calibrate to a negative or meaningless scale and flip every label downstream)
     fz, dm = get("applied_wrench")[:, 2], load - load.mean()
     slope = float(dm @ (fz - fz.mean()) / (dm @ dm))
     if abs(slope + GRAVITY) > LOAD_SLOPE_TOLERANCE * GRAVITY:
-        raise MeasurementError(f"calibration.applied_wrench: expected F_z ≈ −g·load_mass (slope −{GRAVITY} N/kg within "
-                               f"{LOAD_SLOPE_TOLERANCE:.0%}: the weights pull the level gripper down), found slope {slope:.4g} N/kg")
+        raise MeasurementError(
+            f"calibration.applied_wrench: expected F_z ≈ −g·load_mass (slope −{GRAVITY} N/kg within "
+            f"{LOAD_SLOPE_TOLERANCE:.0%}: the weights pull the level gripper down), found slope {slope:.4g} N/kg"
+        )

@@ -20,14 +20,33 @@ PREDICTIONS = ArtifactSpec(
     sizes={"xyz": 3},
     arrays={
         "frame": ArraySpec(dims=("frame",), dtype="int64", units="index", description="frame of the recording"),
-        "episode": ArraySpec(dims=("frame",), dtype="int32", units="index", description="episode of the recording (empty ones dropped, as measure does)"),
+        "episode": ArraySpec(
+            dims=("frame",),
+            dtype="int32",
+            units="index",
+            description="episode of the recording (empty ones dropped, as measure does)",
+        ),
         "tool": ArraySpec(dims=("frame",), dtype="int32", units="index"),
         "t": ArraySpec(dims=("frame",), dtype="float64", units="s"),
-        "points": ArraySpec(dims=("frame", "point", "xyz"), dtype="float32", units="m", description="tool points in the world frame (the model's input)"),
+        "points": ArraySpec(
+            dims=("frame", "point", "xyz"),
+            dtype="float32",
+            units="m",
+            description="tool points in the world frame (the model's input)",
+        ),
         "prob": ArraySpec(dims=("frame", "point"), dtype="float32", units="1", bounds=(0.0, 1.0), finite=True),
-        "decision": ArraySpec(dims=("frame", "point"), dtype="bool", units="1", description="prob >= attrs threshold (the model's calibrated decision)"),
-        "decision_05": ArraySpec(dims=("frame", "point"), dtype="bool", units="1", description="prob >= 0.5 (the paper's decision)"),
-        "force": ArraySpec(dims=("frame", "point", "xyz"), dtype="float32", units="N", finite=True, description="world frame"),
+        "decision": ArraySpec(
+            dims=("frame", "point"),
+            dtype="bool",
+            units="1",
+            description="prob >= attrs threshold (the model's calibrated decision)",
+        ),
+        "decision_05": ArraySpec(
+            dims=("frame", "point"), dtype="bool", units="1", description="prob >= 0.5 (the paper's decision)"
+        ),
+        "force": ArraySpec(
+            dims=("frame", "point", "xyz"), dtype="float32", units="N", finite=True, description="world frame"
+        ),
     },
     attrs=("variant", "threshold", "calibrated", "use_prob"),
 )
@@ -41,7 +60,9 @@ class ModelSource(StrictModel):
 
 class RecordingSource(StrictModel):
     path: str
-    manifest_sha256: str | None = Field(description="sha256 of its manifest.json (which lists every file's); None without one")
+    manifest_sha256: str | None = Field(
+        description="sha256 of its manifest.json (which lists every file's); None without one"
+    )
     hash: str | None = Field(description="content hash of the directory, only when it has no manifest")
     dropped_empty_episodes: list[int]
 

@@ -32,7 +32,9 @@ class NoiseModel(StrictModel):
 
 class ObservationModel(StrictModel):
     tool_point_noise: float = Field(3e-4, ge=0.0, le=0.01, description="noise of the observed tool points (m)")
-    table_height_error: float = Field(1e-3, ge=0.0, le=0.02, description="std of the per-episode table-height error (m)")
+    table_height_error: float = Field(
+        1e-3, ge=0.0, le=0.02, description="std of the per-episode table-height error (m)"
+    )
 
 
 class PoseErrorModel(StrictModel):
@@ -48,8 +50,12 @@ class ScanModelParams(StrictModel):
     """How the rig scans each tool once (physics.rig.scan_tool)."""
 
     one_sided: bool = Field(False, description="keep the points whose normals face one camera")
-    elevation: float = Field(0.5, ge=-1.5, le=1.5, description="the camera's elevation over the tool's cross-section plane (rad)")
-    finger_radius: float = Field(0.0, ge=0.0, le=0.05, description="points this close to the pads' centre line are occluded (m)")
+    elevation: float = Field(
+        0.5, ge=-1.5, le=1.5, description="the camera's elevation over the tool's cross-section plane (rad)"
+    )
+    finger_radius: float = Field(
+        0.0, ge=0.0, le=0.05, description="points this close to the pads' centre line are occluded (m)"
+    )
     dense: int = Field(20000, ge=1000, le=200000, description="surface samples the view is cut from")
 
 

@@ -16,7 +16,6 @@ from schemas.base import config_from
 from schemas.params.scene import SceneParams
 
 
-
 def episode_slices(dyn: Artifact) -> Iterator[tuple[int, slice]]:
     """(episode index, frame slice) for every episode, in order."""
     off = dyn.numpy("frame_offsets")
@@ -39,7 +38,11 @@ def episode_contacts(dyn: Artifact, frames: slice) -> dict[str, np.ndarray]:
 class ContactReader:
     """episode_contacts for episodes read in order, streaming: only the chunks around the episode are decoded."""
 
-    NAMES: ClassVar[dict[str, str]] = {"pos_world": "contact_pos_world", "normal": "contact_normal", "normal_force": "contact_normal_force"}
+    NAMES: ClassVar[dict[str, str]] = {
+        "pos_world": "contact_pos_world",
+        "normal": "contact_normal",
+        "normal_force": "contact_normal_force",
+    }
 
     def __init__(self, dyn: Artifact) -> None:
         self.offsets = dyn.reader("contact_offsets")

@@ -12,7 +12,18 @@ from typing import Any
 
 import numpy as np
 
-from learning.crayon_side import PolicyConfig, ScanConfig, Scans, crayons, decide, disjoint_tip_dims, oracle_side, policy_inputs, scan, train_policy
+from learning.crayon_side import (
+    PolicyConfig,
+    ScanConfig,
+    Scans,
+    crayons,
+    decide,
+    disjoint_tip_dims,
+    oracle_side,
+    policy_inputs,
+    scan,
+    train_policy,
+)
 from physics.stats import fisher_p, wilson_interval
 from learning.semantic import ToolClouds, load_segmentation, predict_parts
 from learning.semantic_data import BUILT_IN
@@ -25,8 +36,17 @@ from schemas.params import CrayonSideParams, ToolsParams
 from schemas.params.tools import CrayonDims
 
 #: the stage's random streams (ctx.rng(name)): each split's crayons and scans, the policies' batches
-RNG_STREAMS = {"train_crayons": 0, "seen_crayons": 1, "sharp_crayons": 2, "train_scans": 3, "seen_scans": 4,
-               "sharp_scans": 5, "policy": 6, "blunt_crayons": 7, "blunt_scans": 8}
+RNG_STREAMS = {
+    "train_crayons": 0,
+    "seen_crayons": 1,
+    "sharp_crayons": 2,
+    "train_scans": 3,
+    "seen_scans": 4,
+    "sharp_scans": 5,
+    "policy": 6,
+    "blunt_crayons": 7,
+    "blunt_scans": 8,
+}
 #: the scored splits: new crayons from tools.crayon's ranges, and two unseen tip shapes (pooled as `unseen`)
 SPLITS = ("seen", "sharp", "blunt")
 UNSEEN = ("sharp", "blunt")
@@ -43,8 +63,9 @@ def run(ctx: StageContext) -> None:
     rngs = {s: (ctx.rng(f"{s}_crayons"), ctx.rng(f"{s}_scans")) for s in ("train", *SPLITS)}
     policy_rngs = {name: ctx.rng("policy") for name in POLICIES}
     with torch_threads(p.threads):
-        metrics, trials = _experiment(p, ctx.params.tools, ranges, SemanticField(parts.attrs, weights), rngs,
-                                      policy_rngs, ctx.seed)
+        metrics, trials = _experiment(
+            p, ctx.params.tools, ranges, SemanticField(parts.attrs, weights), rngs, policy_rngs, ctx.seed
+        )
     ctx.write_json("crayon_side_metrics", metrics)
     ctx.write_json("crayon_side_trials", trials)
 
@@ -58,8 +79,10 @@ def _ranges(crayon: CrayonDims, p: CrayonSideParams) -> dict[str, dict[str, tupl
         tips = {k: tuple(v) for k, v in getattr(p, split).model_dump().items()}
         out[split] = {**seen, **tips}
         if not disjoint_tip_dims(out[split], seen):
-            raise UserError(f"crayon_side.{split}: expected a tip dimension range disjoint from tools.crayon's, "
-                            "found " + ", ".join(f"{d} {tips[d]} meeting {seen[d]}" for d in tips))
+            raise UserError(
+                f"crayon_side.{split}: expected a tip dimension range disjoint from tools.crayon's, "
+                "found " + ", ".join(f"{d} {tips[d]} meeting {seen[d]}" for d in tips)
+            )
     return out
 
 
@@ -69,12 +92,16 @@ class SemanticField:
     def __init__(self, attrs: Mapping[str, Any], weights: Path) -> None:
         """`attrs`: semantic_parts.zarr's (the part names, the feature source); `weights`: the stage's model file."""
         if list(attrs["part_names"]) != list(PART_NAMES):
-            raise UserError(f"crayon-side: semantic_parts.attrs.part_names: expected {list(PART_NAMES)}, "
-                            f"found {attrs['part_names']}")
+            raise UserError(
+                f"crayon-side: semantic_parts.attrs.part_names: expected {list(PART_NAMES)}, "
+                f"found {attrs['part_names']}"
+            )
         features = attrs["features"]
         if features["source"] not in BUILT_IN:
-            raise UserError(f"crayon-side: semantic.features.source: expected one of {', '.join(BUILT_IN)} (the "
-                            f"stage computes the features of new scans), found {features['source']!r}")
+            raise UserError(
+                f"crayon-side: semantic.features.source: expected one of {', '.join(BUILT_IN)} (the "
+                f"stage computes the features of new scans), found {features['source']!r}"
+            )
         self.source = BUILT_IN[features["source"]]
         self.model = load_segmentation(weights, self.source.channels, len(PART_NAMES))
         self.allowed = np.array([[p in CATEGORY_PARTS[c] for p in PART_NAMES] for c in CATEGORY_PARTS])
@@ -85,9 +112,14 @@ class SemanticField:
         return predict_parts(self.model, clouds, self.allowed, self.source)[..., CRAYON_PARTS]
 
 
-def _scans(ranges: dict[str, tuple[float, float]], n_crayons: int, per_crayon: int, tool_params: ToolsParams,
-           cfg: ScanConfig, rngs: tuple[np.random.Generator, np.random.Generator]
-           ) -> tuple[Scans, list[dict[str, float]]]:
+def _scans(
+    ranges: dict[str, tuple[float, float]],
+    n_crayons: int,
+    per_crayon: int,
+    tool_params: ToolsParams,
+    cfg: ScanConfig,
+    rngs: tuple[np.random.Generator, np.random.Generator],
+) -> tuple[Scans, list[dict[str, float]]]:
     """`per_crayon` scans of each of `n_crayons` new crayons (drawn from rngs[0], scanned with rngs[1]); their dims."""
     tools = crayons(ranges, n_crayons, tool_params, rngs[0])
     which = np.repeat(np.arange(n_crayons), per_crayon)
@@ -109,14 +141,23 @@ def _split_metrics(correct: dict[str, np.ndarray], rule: np.ndarray) -> dict[str
     """Both policies' accuracy and Wilson interval, Fisher's p between them, the field's own rule."""
     scores = {k: _score(v) for k, v in correct.items()}
     n = len(rule)
-    return {"trials": n, **scores,
-            "fisher_p": round(fisher_p(scores["semantic"]["correct"], n, scores["baseline"]["correct"], n), 6),
-            "field_rule": _score(rule)}  # the semantic field read directly: tip mass low -> handle high
+    return {
+        "trials": n,
+        **scores,
+        "fisher_p": round(fisher_p(scores["semantic"]["correct"], n, scores["baseline"]["correct"], n), 6),
+        "field_rule": _score(rule),
+    }  # the semantic field read directly: tip mass low -> handle high
 
 
-def _experiment(p: CrayonSideParams, tool_params: ToolsParams, ranges: dict[str, dict[str, tuple[float, float]]],
-                field: SemanticField, rngs: dict[str, tuple[np.random.Generator, np.random.Generator]],
-                policy_rngs: dict[str, np.random.Generator], seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+def _experiment(
+    p: CrayonSideParams,
+    tool_params: ToolsParams,
+    ranges: dict[str, dict[str, tuple[float, float]]],
+    field: SemanticField,
+    rngs: dict[str, tuple[np.random.Generator, np.random.Generator]],
+    policy_rngs: dict[str, np.random.Generator],
+    seed: int,
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Both policies trained on the training crayons' scans and scored on every split: (metrics, trials)."""
     scan_cfg = config_from(ScanConfig, p)
     train, train_dims = _scans(ranges["train"], p.train_crayons, p.train_poses, tool_params, scan_cfg, rngs["train"])
@@ -125,8 +166,9 @@ def _experiment(p: CrayonSideParams, tool_params: ToolsParams, ranges: dict[str,
     policies, final_loss = {}, {}
     for name, sem in (("semantic", train_sem), ("baseline", None)):
         # the same batches for both: the inputs are the only difference
-        policies[name], losses = train_policy(policy_inputs(train, sem), train.handle_high, cfg, policy_rngs[name],
-                                              seed)
+        policies[name], losses = train_policy(
+            policy_inputs(train, sem), train.handle_high, cfg, policy_rngs[name], seed
+        )
         final_loss[name] = round(float(np.mean(losses[-5:])), 6)
     metrics: dict[str, Any] = {"train_scans": len(train.handle_high), "final_loss": final_loss}
     trials: dict[str, Any] = {"train_crayons": train_dims}
@@ -134,14 +176,21 @@ def _experiment(p: CrayonSideParams, tool_params: ToolsParams, ranges: dict[str,
     for split in SPLITS:
         s, dims = _scans(ranges[split], p.trials, 1, tool_params, scan_cfg, rngs[split])
         sem = field(s)
-        logits = {"semantic": decide(policies["semantic"], policy_inputs(s, sem)),
-                  "baseline": decide(policies["baseline"], policy_inputs(s, None))}
+        logits = {
+            "semantic": decide(policies["semantic"], policy_inputs(s, sem)),
+            "baseline": decide(policies["baseline"], policy_inputs(s, None)),
+        }
         correct = {k: (v > 0) == s.handle_high for k, v in logits.items()}
         outcomes[split] = correct, oracle_side(s.points, sem[..., 1]) == s.handle_high
         metrics[split] = {**_split_metrics(*outcomes[split]), "tip_iou": _tip_iou(sem, s.part)}
-        trials[split] = [{"dims": {k: round(v, 6) for k, v in d.items()}, "handle_high": bool(h),
-                          **{k: {"logit": round(float(logits[k][i]), 6), "correct": bool(correct[k][i])} for k in POLICIES}}
-                         for i, (d, h) in enumerate(zip(dims, s.handle_high, strict=True))]
+        trials[split] = [
+            {
+                "dims": {k: round(v, 6) for k, v in d.items()},
+                "handle_high": bool(h),
+                **{k: {"logit": round(float(logits[k][i]), 6), "correct": bool(correct[k][i])} for k in POLICIES},
+            }
+            for i, (d, h) in enumerate(zip(dims, s.handle_high, strict=True))
+        ]
     pooled = {k: np.concatenate([outcomes[u][0][k] for u in UNSEEN]) for k in POLICIES}
     metrics["unseen"] = _split_metrics(pooled, np.concatenate([outcomes[u][1] for u in UNSEEN]))
     return metrics, trials

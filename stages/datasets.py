@@ -72,9 +72,19 @@ class Source:
         for k, f in enumerate(frames):
             e = int(self.episode[f])
             lo, hi = int(self.offsets[e]), int(self.offsets[e + 1])
-            out.append(frame_inputs(points[k], self.mesh(e), float(self.half_gap[e]), self.hand_pose[f],
-                                    self.markers[lo:hi], int(f - lo), prob[k], force[k],
-                                    None if normals is None else normals[k]))
+            out.append(
+                frame_inputs(
+                    points[k],
+                    self.mesh(e),
+                    float(self.half_gap[e]),
+                    self.hand_pose[f],
+                    self.markers[lo:hi],
+                    int(f - lo),
+                    prob[k],
+                    force[k],
+                    None if normals is None else normals[k],
+                )
+            )
         return out
 
 
@@ -143,8 +153,14 @@ def splits(source: Source, p: Params) -> dict[str, np.ndarray]:
     # train.val_fraction sizes the *test* split (its name predates it; docs/decisions.md #28)
     if source.kind == "sim":
         return sim_splits(source.episode_tool, p.train.val_fraction, rng, source.episode_category)
-    return real_splits(source.episode_category, source.episode_table_z, p.episodes.table_heights,
-                       p.episodes.held_out_heights, p.train.val_fraction, rng)
+    return real_splits(
+        source.episode_category,
+        source.episode_table_z,
+        p.episodes.table_heights,
+        p.episodes.held_out_heights,
+        p.train.val_fraction,
+        rng,
+    )
 
 
 def draw_frames(rng: np.random.Generator, candidates: np.ndarray, n: int) -> np.ndarray:

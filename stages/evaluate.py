@@ -50,8 +50,15 @@ REFERENCE = "aligned"
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
 
 
-def _predict(model_dir: Path, config: ModelConfig, frames: list[FrameInputs], indexed: dict[int, list[Sample]],
-             rng: np.random.Generator, train: TrainParams, batch: int) -> tuple[np.ndarray, np.ndarray]:
+def _predict(
+    model_dir: Path,
+    config: ModelConfig,
+    frames: list[FrameInputs],
+    indexed: dict[int, list[Sample]],
+    rng: np.random.Generator,
+    train: TrainParams,
+    batch: int,
+) -> tuple[np.ndarray, np.ndarray]:
     """Predictions of one variant's checkpoint on the frames, their environment points drawn from rng.
 
     The environment points of a frame are the same for every variant (the rng restarts), so clouds of
@@ -62,8 +69,9 @@ def _predict(model_dir: Path, config: ModelConfig, frames: list[FrameInputs], in
     model = ContactFieldNet(net)
     model.load_state_dict(load_weights(model_dir))
     reference = config.tactile_reference  # the tactile reference the model was trained with
-    samples = [compose_sample(f, variant, rng, Augment.none(), train.env_points, train.env_radius, reference)
-               for f in frames]
+    samples = [
+        compose_sample(f, variant, rng, Augment.none(), train.env_points, train.env_radius, reference) for f in frames
+    ]
     size = samples[0].xyz.shape[0] if samples else 0
     if size not in indexed:
         indexed[size] = index_samples(samples, net)
@@ -72,14 +80,17 @@ def _predict(model_dir: Path, config: ModelConfig, frames: list[FrameInputs], in
     return prob[:, : net.n_tool], force[:, : net.n_tool]
 
 
-def _split_frames(sim: Source, real: Source, params: Params,
-                  rng: Callable[[int], np.random.Generator]) -> dict[str, tuple[Source, np.ndarray]]:
+def _split_frames(
+    sim: Source, real: Source, params: Params, rng: Callable[[int], np.random.Generator]
+) -> dict[str, tuple[Source, np.ndarray]]:
     """Each split's source and frames: up to evaluate.frames of its episodes' frames, drawn by rng(its place)."""
     s_sim, s_real = splits(sim, params), splits(real, params)
     chosen = {"sim": (sim, s_sim["test"]), **{k: (real, s_real[k]) for k in SPLITS[1:]}}
     out = {}
     for i, (name, (src, episodes)) in enumerate(chosen.items()):
-        candidates = src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
+        candidates = (
+            src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
+        )
         out[name] = (src, draw_frames(rng(i), candidates, params.evaluate.frames))
     return out
 
@@ -98,28 +109,42 @@ def _model_config(name: str, model_dir: Path) -> ModelConfig:
     except ModelDirError as exc:
         raise UserError(f"evaluate: models/{name}: {exc}") from None
     if config.variant.name != name:
-        raise UserError(f"evaluate: models/{name}: config.json: variant.name: expected {name!r}, found "
-                        f"{config.variant.name!r}")
+        raise UserError(
+            f"evaluate: models/{name}: config.json: variant.name: expected {name!r}, found {config.variant.name!r}"
+        )
     return config
 
 
 def _header(p: EvaluateParams, threshold_header: str) -> list[str]:
     """The top of tables.md: what a cell and a paired row mean, then the variants' decision thresholds. ("the
     seed's appendix table" is the paper's: output text, so it keeps its bytes; docs/decisions.md #29.)"""
-    return ["# Contact-field evaluation", "",
-            f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
-            f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
-            f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
-            f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
-            f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
-            f" truth at c >= 0.5; an F1 is {NA} where nothing is scored (no contact on either side, or no"
-            f" probability head). force MSE in N^2 per point; normalized by the mean squared ground-truth force.",
-            "", threshold_header, ""]
+    return [
+        "# Contact-field evaluation",
+        "",
+        f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
+        f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
+        f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
+        f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
+        f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
+        f" truth at c >= 0.5; an F1 is {NA} where nothing is scored (no contact on either side, or no"
+        f" probability head). force MSE in N^2 per point; normalized by the mean squared ground-truth force.",
+        "",
+        threshold_header,
+        "",
+    ]
 
 
-def _score_split(predictor: Predictor, split: str, si: int, src: Source, frames: np.ndarray, oracle: Artifact | None,
-                 thresholds: dict[str, tuple[float | None, bool]], rows: dict[str, list[np.ndarray]],
-                 views: Views) -> tuple[dict[str, FrameScores], dict[str, FrameScores]]:
+def _score_split(
+    predictor: Predictor,
+    split: str,
+    si: int,
+    src: Source,
+    frames: np.ndarray,
+    oracle: Artifact | None,
+    thresholds: dict[str, tuple[float | None, bool]],
+    rows: dict[str, list[np.ndarray]],
+    views: Views,
+) -> tuple[dict[str, FrameScores], dict[str, FrameScores]]:
     """Every variant's scores on one split's frames (and against the oracle, when given); rows and views grow."""
     inputs = src.inputs(frames)
     gt_prob = np.stack([f.prob for f in inputs])
@@ -169,17 +194,31 @@ def run(ctx: StageContext) -> None:
 
     header, labels, notes = threshold_notes(thresholds)
     tables = _header(p, header)
-    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("split", "variant", "frame", "episode", "f1", "force_sq_err",
-                                                          "f1_oracle", "force_sq_err_oracle", "counts")}
+    rows: dict[str, list[np.ndarray]] = {
+        k: []
+        for k in (
+            "split",
+            "variant",
+            "frame",
+            "episode",
+            "f1",
+            "force_sq_err",
+            "f1_oracle",
+            "force_sq_err_oracle",
+            "counts",
+        )
+    }
     views = Views()
     judged: dict[str, tuple[dict[str, FrameScores], np.ndarray]] = {}  # what the orderings are tested on
-    for si, (split, (src, frames)) in enumerate(_split_frames(sim, real, ctx.params,
-                                                              lambda i: ctx.rng("split-frames", i)).items()):
+    for si, (split, (src, frames)) in enumerate(
+        _split_frames(sim, real, ctx.params, lambda i: ctx.rng("split-frames", i)).items()
+    ):
         if not len(frames):
             continue
         use_oracle = has_oracle and src.kind == "real"
-        scores, scores_oracle = _score_split(predictor, split, si, src, frames, oracle if use_oracle else None,
-                                             thresholds, rows, views)
+        scores, scores_oracle = _score_split(
+            predictor, split, si, src, frames, oracle if use_oracle else None, thresholds, rows, views
+        )
         if split == "real_peeler":
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
         judged[split] = (scores_oracle or scores, src.episode[frames])
@@ -187,28 +226,36 @@ def run(ctx: StageContext) -> None:
             if not sc:
                 continue
             res = compare(sc, src.episode[frames], REFERENCE, p.bootstrap, ctx.rng("bootstrap", si), p.level)
-            against = " (against the world's oracle)" if suffix else " (against the pseudo-GT)" if split != "sim" else ""
+            against = (
+                " (against the world's oracle)" if suffix else " (against the pseudo-GT)" if split != "sim" else ""
+            )
             tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, notes)
             for v, m in res.items():
                 for k in METRICS:
                     metrics[f"{split}.{v}.{k}{suffix}"] = m[k]["value"]
                     if v != REFERENCE:
                         metrics.update({f"{split}.{v}.{k}{suffix}.{c}": m[k][c] for c in COMPARISON})
-    results = [judge_ordering(o, *judged[o.split], p.bootstrap, ctx.rng("orderings", i), p.level)
-               for i, o in enumerate(ORDERINGS) if o.split in judged]
+    results = [
+        judge_ordering(o, *judged[o.split], p.bootstrap, ctx.rng("orderings", i), p.level)
+        for i, o in enumerate(ORDERINGS)
+        if o.split in judged
+    ]
     tables += orderings_table(results, p.bootstrap)
     for r in results:
         for k in ("effect", "effect_lo", "effect_hi", "p", "ratio"):
             metrics[f"orderings.{r['key']}.{k}"] = r.get(k, float("nan"))
-        metrics[f"orderings.{r['key']}.holds"] = float(r["verdict"] == "holds") if r["verdict"] != "n/a" else float("nan")
-    ctx.write_json("eval_metrics", {k: (None if not np.isfinite(v) else round(v, 6)) for k, v in sorted(metrics.items())})
+        metrics[f"orderings.{r['key']}.holds"] = (
+            float(r["verdict"] == "holds") if r["verdict"] != "n/a" else float("nan")
+        )
+    ctx.write_json(
+        "eval_metrics", {k: (None if not np.isfinite(v) else round(v, 6)) for k, v in sorted(metrics.items())}
+    )
     ctx.output_file("eval_tables").write_text("\n".join(tables) + "\n")
     w = ctx.writer("eval_frames")
     for name, parts in rows.items():
         w.write(name, np.concatenate(parts))
     w.set_attrs(split_names=list(SPLITS), variant_names=list(VARIANT_ORDER))
     write_views(ctx.output_dir("eval_views"), views)
-
 
 
 class Views:
@@ -218,8 +265,17 @@ class Views:
         self.torque: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.frames: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def collect(self, split: str, variant: str, src: Source, frames: np.ndarray, inputs: list[FrameInputs],
-                prob: np.ndarray, force: np.ndarray, oracle: tuple[np.ndarray, np.ndarray] | None) -> None:
+    def collect(
+        self,
+        split: str,
+        variant: str,
+        src: Source,
+        frames: np.ndarray,
+        inputs: list[FrameInputs],
+        prob: np.ndarray,
+        force: np.ndarray,
+        oracle: tuple[np.ndarray, np.ndarray] | None,
+    ) -> None:
         points = np.stack([f.tool_points for f in inputs])
         if split == "real_scraper":
             ref = src.labels.array("wrench_tac").get_orthogonal_selection((frames,))[:, 3:]
@@ -227,20 +283,29 @@ class Views:
         category = {"real_scraper": "scraper", "real_crayon": "crayon", "real_peeler": "peeler"}.get(split)
         if variant == REFERENCE and category:
             # the frame with the most contact in the ground truth shows the field best
-            gt_prob, gt_force = oracle if oracle is not None else (np.stack([f.prob for f in inputs]),
-                                                                   np.stack([f.force for f in inputs]))
+            gt_prob, gt_force = (
+                oracle
+                if oracle is not None
+                else (np.stack([f.prob for f in inputs]), np.stack([f.force for f in inputs]))
+            )
             k = int(np.argmax(gt_prob.sum(1)))
             self.frames[category] = (points[k], prob[k], force[k], gt_prob[k], gt_force[k])
 
 
 def write_views(out: Path, views: Views) -> None:
     """Each view as a standalone offline HTML page and as plotly JSON (for the report to embed)."""
-    figures = {f"{cat}-contact": contact_view(*arrays, title=f"{cat}: {REFERENCE} prediction | ground truth")
-               for cat, arrays in views.frames.items()}
+    figures = {
+        f"{cat}-contact": contact_view(*arrays, title=f"{cat}: {REFERENCE} prediction | ground truth")
+        for cat, arrays in views.frames.items()
+    }
     if views.torque:
-        figures["torque"] = torque_figure(views.torque, title="torque of the predicted forces vs the tactile wrench (real scrapers)")
+        figures["torque"] = torque_figure(
+            views.torque, title="torque of the predicted forces vs the tactile wrench (real scrapers)"
+        )
     for name, fig in sorted(figures.items()):
         (out / f"{name}.html").write_text(standalone_html(fig, name))
         (out / f"{name}.json").write_text(fig.to_json())
-    correlations = {v: (r if np.isfinite(r := torque_correlation(*pair)) else None) for v, pair in sorted(views.torque.items())}
+    correlations = {
+        v: (r if np.isfinite(r := torque_correlation(*pair)) else None) for v, pair in sorted(views.torque.items())
+    }
     (out / "torque_correlation.json").write_text(json.dumps(correlations, indent=2, sort_keys=True) + "\n")

@@ -45,13 +45,32 @@ def run(ctx: StageContext) -> None:
         except PredictError as exc:
             raise UserError(f"fields: {exc}") from None
         prob, names = _parts(ctx.read("semantic_parts"), "measured_prob", measured["tool_points"])
-        frames = strided(np.arange(len(measured["episode"]), dtype=np.int64), measured["episode"],
-                         measured["frame_offsets"], p.frame_stride)
-        arrays = field_arrays(frames, measured["episode"], measured["frame_offsets"], measured["t"], measured["tool"],
-                              measured["tool_pose"], measured["tool_points"], prob)
+        frames = strided(
+            np.arange(len(measured["episode"]), dtype=np.int64),
+            measured["episode"],
+            measured["frame_offsets"],
+            p.frame_stride,
+        )
+        arrays = field_arrays(
+            frames,
+            measured["episode"],
+            measured["frame_offsets"],
+            measured["t"],
+            measured["tool"],
+            measured["tool_pose"],
+            measured["tool_points"],
+            prob,
+        )
         scale = float(ctx.read_json("calibration")["scale"])
-        field = _field("measured", model, recording_inputs(measured, scale, frames), len(frames), ctx.rng("measured"),
-                       ctx.params.train, p)
+        field = _field(
+            "measured",
+            model,
+            recording_inputs(measured, scale, frames),
+            len(frames),
+            ctx.rng("measured"),
+            ctx.params.train,
+            p,
+        )
         _write(ctx.writer("fields_measured"), "measured", model, arrays, field, names)
 
 
@@ -66,30 +85,57 @@ def _parts(parts: Artifact, key: str, points: np.ndarray) -> tuple[np.ndarray, l
     """The semantic field's part probabilities of the side's tools, which must be the side's tool points."""
     prob = parts.numpy(key)
     if prob.shape[:2] != points.shape[:2]:
-        raise UserError(f"fields: semantic_parts.{key}: expected shape {points.shape[:2]} (tools, points) as the "
-                        f"source's tool points, found {prob.shape[:2]}")
+        raise UserError(
+            f"fields: semantic_parts.{key}: expected shape {points.shape[:2]} (tools, points) as the "
+            f"source's tool points, found {prob.shape[:2]}"
+        )
     return prob, list(parts.attrs["part_names"])
 
 
-def _field(side: str, model: Model, inputs: Iterable[FrameInputs], n: int, rng: np.random.Generator,
-           train: TrainParams, p: FieldsParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _field(
+    side: str,
+    model: Model,
+    inputs: Iterable[FrameInputs],
+    n: int,
+    rng: np.random.Generator,
+    train: TrainParams,
+    p: FieldsParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(prob, force, contact) of the model on the side's n frames, their environment points drawn from rng."""
     with progress_bar() as bar:
         task = bar.add_task(f"fields {side}", total=n)
         try:
-            return predict_field(model, inputs, rng, env_points=train.env_points, env_radius=train.env_radius,
-                                 batch=p.batch, advance=lambda k: bar.advance(task, k))
+            return predict_field(
+                model,
+                inputs,
+                rng,
+                env_points=train.env_points,
+                env_radius=train.env_radius,
+                batch=p.batch,
+                advance=lambda k: bar.advance(task, k),
+            )
         except PredictError as exc:
             raise UserError(f"fields: {side}: {exc}") from None
 
 
-def _write(w: ArtifactWriter, side: str, model: Model, arrays: dict[str, np.ndarray],
-           field: tuple[np.ndarray, np.ndarray, np.ndarray], part_names: list[str]) -> None:
+def _write(
+    w: ArtifactWriter,
+    side: str,
+    model: Model,
+    arrays: dict[str, np.ndarray],
+    field: tuple[np.ndarray, np.ndarray, np.ndarray],
+    part_names: list[str],
+) -> None:
     prob, force, contact = field
     for name, values in {**arrays, "contact_prob": prob, "contact": contact, "force": force}.items():
         w.write(name, values)
-    w.set_attrs(part_names=part_names, variant=model.variant.name, threshold=model.threshold,
-                calibrated=model.calibrated, source=side)
+    w.set_attrs(
+        part_names=part_names,
+        variant=model.variant.name,
+        threshold=model.threshold,
+        calibrated=model.calibrated,
+        source=side,
+    )
 
 
 def strided(frames: np.ndarray, episode: np.ndarray, offsets: np.ndarray, stride: int) -> np.ndarray:

@@ -34,14 +34,21 @@ def run(ctx: StageContext) -> None:
     w = ctx.writer("label_force")
     force, manifold, label = (w.appender(k, n) for k in ("force", "manifold_normal_total", "label_normal_total"))
     for f, m, lt in iter_items(
-        _label, items, label="label-force", total=len(env),
-        lambda_dist=p.lambda_dist, d_thresh=p.d_thresh, percentile=p.percentile,
+        _label,
+        items,
+        label="label-force",
+        total=len(env),
+        lambda_dist=p.lambda_dist,
+        d_thresh=p.d_thresh,
+        percentile=p.percentile,
     ):
         force.append(f)
         manifold.append(m)
         label.append(lt)
 
 
-def _label(item: tuple[EpisodeGeometry, EpisodeContacts, np.ndarray], **kwargs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _label(
+    item: tuple[EpisodeGeometry, EpisodeContacts, np.ndarray], **kwargs: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     geo, contacts, sdf = item
     return episode_forces(geo, contacts, sdf=sdf, **kwargs)

@@ -22,7 +22,14 @@ def run(ctx: StageContext) -> None:
     )
     w = ctx.writer("label_prob")
     prob, sdf = w.appender("prob", n), w.appender("sdf", n)
-    for pr, sd in iter_items(episode_probabilities, geos, label="label-prob", total=len(env),
-                             k=p.k, half_gap=p.half_gap, frames_per_call=p.frames_per_call):
+    for pr, sd in iter_items(
+        episode_probabilities,
+        geos,
+        label="label-prob",
+        total=len(env),
+        k=p.k,
+        half_gap=p.half_gap,
+        frames_per_call=p.frames_per_call,
+    ):
         prob.append(pr)
         sdf.append(sd)

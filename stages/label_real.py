@@ -55,7 +55,9 @@ def run(ctx: StageContext) -> None:
     cal = ctx.read_json("calibration")
     scale = cal.get("scale")
     if not isinstance(scale, int | float) or isinstance(scale, bool) or not SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]:
-        raise UserError(f"real/calibration.json: scale: expected {SCALE_RANGE[0]} ≤ scale ≤ {SCALE_RANGE[1]}, found {scale!r}")
+        raise UserError(
+            f"real/calibration.json: scale: expected {SCALE_RANGE[0]} ≤ scale ≤ {SCALE_RANGE[1]}, found {scale!r}"
+        )
     off = m.numpy("frame_offsets")
     n = int(off[-1])
     tool_points, tool_normals = m.numpy("tool_points").astype(np.float64), m.numpy("tool_normals")
@@ -67,7 +69,9 @@ def run(ctx: StageContext) -> None:
     config = config_from(SocpConfig, p, eps=p.socp_eps)
     step = p.frames_per_block
     w = ctx.writer("real_labels")
-    out = {k: w.appender(k, n) for k in ("prob", "force", "in_contact", "valid", "status", "wrench_residual", "wrench_tac")}
+    out = {
+        k: w.appender(k, n) for k in ("prob", "force", "in_contact", "valid", "status", "wrench_residual", "wrench_tac")
+    }
 
     def blocks() -> Iterator[Block]:
         """Whole episodes at a time (the heuristic's noise floor and the wrench zero are per episode), cut into
@@ -78,14 +82,21 @@ def run(ctx: StageContext) -> None:
             tool, pose = rows["tool"].read(lo, hi), rows["tool_pose"].read(lo, hi)
             points = place_points_per_frame(tool_points, tool, pose)
             markers = rows["markers"].read(lo, hi).astype(np.float64)
-            prob, in_contact, _ = heuristic_probability(points, rows["table_z"].read(lo, hi), markers,
-                                                        rows["episode"].read(lo, hi), heuristic)
+            prob, in_contact, _ = heuristic_probability(
+                points, rows["table_z"].read(lo, hi), markers, rows["episode"].read(lo, hi), heuristic
+            )
             wrench = zeroed_tactile_wrench(markers, off[e_lo : e_hi + 1] - lo, pads[e_lo:e_hi], cal["scale"])
             out["prob"].append(prob)
             out["in_contact"].append(in_contact.astype(np.int8))
             out["wrench_tac"].append(wrench)
-            pending.add(points, inward_normals(tool_normals, tool, pose), prob, rows["hand_pose"].read(lo, hi),
-                        wrench, in_contact)
+            pending.add(
+                points,
+                inward_normals(tool_normals, tool, pose),
+                prob,
+                rows["hand_pose"].read(lo, hi),
+                wrench,
+                in_contact,
+            )
             while pending.rows >= step:
                 yield pending.take(step)
         if pending.rows:
@@ -97,8 +108,9 @@ def run(ctx: StageContext) -> None:
         ctx.note("empty_episodes", empty)
     valid = [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]
     reasons: set[str] = set()
-    for force, status, residual, why in iter_items(solve_block, blocks(), label="label-real", total=-(-n // step),
-                                                   config=config):
+    for force, status, residual, why in iter_items(
+        solve_block, blocks(), label="label-real", total=-(-n // step), config=config
+    ):
         out["force"].append(force)
         out["status"].append(status)
         out["valid"].append(np.isin(status, valid).astype(np.int8))

@@ -30,8 +30,10 @@ def run(ctx: StageContext) -> None:
     check_recording(rec)
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
     if empty:  # legal (a trial the rig aborted): dropped here, once, so no later stage meets one; said so
-        warn(f"measure: skipping {len(empty)} empty episode(s) of the recording: {empty[:10]} "
-             "(the others are renumbered; the provenance lists the skipped ones)")
+        warn(
+            f"measure: skipping {len(empty)} empty episode(s) of the recording: {empty[:10]} "
+            "(the others are renumbered; the provenance lists the skipped ones)"
+        )
         ctx.note("empty_episodes", empty)
         rec = drop_empty_episodes(rec)
     write_group(ctx.writer("measured"), rec.measured, rec.measured_attrs)
@@ -39,8 +41,12 @@ def run(ctx: StageContext) -> None:
     # an imported recording has no truth: its oracle is empty and says so, never a stale world's
     w = ctx.writer("oracle")
     n_points = rec.measured["tool_points"].shape[1]
-    empty = {"prob": np.zeros((0, n_points)), "force": np.zeros((0, n_points, 3)), "wrench": np.zeros((0, 6)),
-             "tool_part": np.zeros((0, n_points), dtype=np.int8)}
+    empty = {
+        "prob": np.zeros((0, n_points)),
+        "force": np.zeros((0, n_points, 3)),
+        "wrench": np.zeros((0, 6)),
+        "tool_part": np.zeros((0, n_points), dtype=np.int8),
+    }
     for name in ORACLE_KEYS:
         w.write(name, rec.oracle.get(name, empty[name]))
     w.set_attrs(available=bool(rec.oracle), source=p.source)

@@ -59,14 +59,22 @@ def _file_sha256(path: Path) -> str:
 
 def recording_files(directory: Path) -> list[str]:
     """Every file of the two groups, as sorted posix paths relative to the recording directory."""
-    return sorted(p.relative_to(directory).as_posix() for name in ("measured.zarr", "calibration.zarr")
-                  for p in (directory / name).rglob("*") if p.is_file())
+    return sorted(
+        p.relative_to(directory).as_posix()
+        for name in ("measured.zarr", "calibration.zarr")
+        for p in (directory / name).rglob("*")
+        if p.is_file()
+    )
 
 
 def write_manifest(directory: Path) -> Path:
     """manifest.json: the sha256 of every file of the recording (what import verifies)."""
-    doc = {"format": MANIFEST_FORMAT, "format_version": FORMAT_VERSION, "algorithm": "sha256",
-           "files": {f: _file_sha256(directory / f) for f in recording_files(directory)}}
+    doc = {
+        "format": MANIFEST_FORMAT,
+        "format_version": FORMAT_VERSION,
+        "algorithm": "sha256",
+        "files": {f: _file_sha256(directory / f) for f in recording_files(directory)},
+    }
     path = directory / MANIFEST
     path.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     return path
@@ -79,31 +87,46 @@ def verify_manifest(directory: Path) -> bool:
         return False
     where = f"{path}"
     if not path.is_file() or path.stat().st_size > MANIFEST_MAX_BYTES:
-        raise SchemaError(f"{where}: expected a JSON file below {MANIFEST_MAX_BYTES // 2**20} MiB, found "
-                          f"{'a directory' if path.is_dir() else f'{path.stat().st_size} bytes'}")
+        raise SchemaError(
+            f"{where}: expected a JSON file below {MANIFEST_MAX_BYTES // 2**20} MiB, found "
+            f"{'a directory' if path.is_dir() else f'{path.stat().st_size} bytes'}"
+        )
     try:
         doc = json.loads(path.read_bytes())
     except (ValueError, UnicodeDecodeError) as exc:
         raise SchemaError(f"{where}: expected JSON, found invalid ({str(exc)[:120]})") from None
     files = doc.get("files") if isinstance(doc, dict) else None
-    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT or doc.get("algorithm") != "sha256" \
-            or not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
-        raise SchemaError(f"{where}: expected format {MANIFEST_FORMAT!r}, algorithm 'sha256' and a files mapping, "
-                          f"found keys {sorted(doc)[:8] if isinstance(doc, dict) else type(doc).__name__}")
+    if (
+        not isinstance(doc, dict)
+        or doc.get("format") != MANIFEST_FORMAT
+        or doc.get("algorithm") != "sha256"
+        or not isinstance(files, dict)
+        or not all(isinstance(v, str) for v in files.values())
+    ):
+        raise SchemaError(
+            f"{where}: expected format {MANIFEST_FORMAT!r}, algorithm 'sha256' and a files mapping, "
+            f"found keys {sorted(doc)[:8] if isinstance(doc, dict) else type(doc).__name__}"
+        )
     present = recording_files(directory)
     missing = sorted(set(files) - set(present))
     if missing:
-        raise SchemaError(f"{directory / missing[0]}: expected by {MANIFEST}, found missing ({len(missing)} files missing; "
-                          "a deleted chunk would read as zeros)")
+        raise SchemaError(
+            f"{directory / missing[0]}: expected by {MANIFEST}, found missing ({len(missing)} files missing; "
+            "a deleted chunk would read as zeros)"
+        )
     extra = sorted(set(present) - set(files))
     if extra:
-        raise SchemaError(f"{directory / extra[0]}: expected only the files listed in {MANIFEST}, found an unlisted "
-                          f"file ({len(extra)} in all)")
+        raise SchemaError(
+            f"{directory / extra[0]}: expected only the files listed in {MANIFEST}, found an unlisted "
+            f"file ({len(extra)} in all)"
+        )
     for name in present:
         got = _file_sha256(directory / name)
         if got != files[name]:
-            raise SchemaError(f"{directory / name}: expected sha256 {files[name][:16]}… from {MANIFEST}, found "
-                              f"{got[:16]}… (the file changed after export: corrupt or edited)")
+            raise SchemaError(
+                f"{directory / name}: expected sha256 {files[name][:16]}… from {MANIFEST}, found "
+                f"{got[:16]}… (the file changed after export: corrupt or edited)"
+            )
     return True
 
 
@@ -118,10 +141,14 @@ def read_recording(directory: Path) -> Recording:
     for p in sorted(directory.rglob("*")):
         if p.is_file() and p.stat().st_size == 0:  # no zarr chunk or metadata is empty; zarr would read zeros
             raise SchemaError(f"{p}: expected a non-empty chunk file, found 0 bytes (truncated)")
-    extra_top = sorted(p.name for p in directory.iterdir() if p.name not in {"measured.zarr", "calibration.zarr", MANIFEST})
+    extra_top = sorted(
+        p.name for p in directory.iterdir() if p.name not in {"measured.zarr", "calibration.zarr", MANIFEST}
+    )
     if not verify_manifest(directory):
-        warn(f"{directory}: no {MANIFEST}; the recording's files cannot be checked for corruption "
-             "(`scf world export` writes one; a rig's exporter should too)")
+        warn(
+            f"{directory}: no {MANIFEST}; the recording's files cannot be checked for corruption "
+            "(`scf world export` writes one; a rig's exporter should too)"
+        )
     out: dict[str, tuple[dict[str, np.ndarray], dict[str, Any]]] = {}
     for name, spec in (("measured", MEASURED), ("calibration", CALIBRATION)):
         path = directory / f"{name}.zarr"
@@ -129,7 +156,9 @@ def read_recording(directory: Path) -> Recording:
         try:
             extra = sorted(set(art.group.array_keys()) - set(spec.arrays)) + sorted(set(art.group.group_keys()))
         except Exception as exc:  # noqa: BLE001 - a member whose metadata zarr cannot parse
-            raise SchemaError(f"{path}: expected readable members, found {type(exc).__name__}: {str(exc)[:200]}") from None
+            raise SchemaError(
+                f"{path}: expected readable members, found {type(exc).__name__}: {str(exc)[:200]}"
+            ) from None
         if extra:
             raise SchemaError(f"{path}: unexpected arrays or groups {extra} (the format has {', '.join(spec.arrays)})")
         present = {k for k in spec.arrays if k in art}
@@ -144,8 +173,10 @@ def read_recording(directory: Path) -> Recording:
             try:
                 arrays[k] = art.numpy(k)
             except Exception as exc:  # noqa: BLE001 - truncated shard, corrupt index, codec failure
-                raise SchemaError(f"{path}: {name}.{k}: expected readable chunks, found {type(exc).__name__}: "
-                                  f"{' '.join(str(exc).split())[:200]}") from None
+                raise SchemaError(
+                    f"{path}: {name}.{k}: expected readable chunks, found {type(exc).__name__}: "
+                    f"{' '.join(str(exc).split())[:200]}"
+                ) from None
             check_values(f"{name}.{k}", spec.arrays[k], arrays[k])  # before any rule that reads the values
         attrs = {k: v for k, v in art.attrs.items() if k != "scf"}
         out[name] = (arrays, attrs)
@@ -188,8 +219,10 @@ def export_recording(rec: Recording, out: Path) -> list[Path]:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
-        for name, spec, arrays, attrs in (("measured", MEASURED, rec.measured, rec.measured_attrs),
-                                          ("calibration", CALIBRATION, rec.calibration, rec.calibration_attrs)):
+        for name, spec, arrays, attrs in (
+            ("measured", MEASURED, rec.measured, rec.measured_attrs),
+            ("calibration", CALIBRATION, rec.calibration, rec.calibration_attrs),
+        ):
             w = ArtifactWriter(tmp / f"{name}.zarr", spec, every_chunk=True)
             write_group(w, arrays, attrs)
             w.finalize({"exported_by": "scf world export"})

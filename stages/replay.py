@@ -6,8 +6,7 @@ import numpy as np
 
 from physics.scene import middle_pad
 from physics.pseudo_labels import contact_signal, noise_thresholds
-from physics.replay import (compose, in_hand_delta, in_hand_drift, phases_from_signal, remove_drift,
-                            rest_deformation)
+from physics.replay import compose, in_hand_delta, in_hand_drift, phases_from_signal, remove_drift, rest_deformation
 from physics.sensor import respond_with_wrench
 from physics.sensor_state import SensorState, deformation_loads
 from pipeline.context import StageContext
@@ -47,8 +46,11 @@ def run(ctx: StageContext) -> None:
         for (e, frames), delta, phase in zip(slices, deltas, phases, strict=True):
             t = t_all[frames]
             delta_dot = np.gradient(delta, t, axis=0) if len(t) > 1 else np.zeros_like(delta)
-            out.append(SensorState.of_episode(t - t[0], t, deformation_loads(pads[e], delta, delta_dot, phase),
-                                              pads[e], ctx.rng(e)))
+            out.append(
+                SensorState.of_episode(
+                    t - t[0], t, deformation_loads(pads[e], delta, delta_dot, phase), pads[e], ctx.rng(e)
+                )
+            )
         return out
 
     states = states_of(deltas)
@@ -57,10 +59,13 @@ def run(ctx: StageContext) -> None:
     if p.in_hand_drift:  # the recorded pose's drift, fitted to the markers and taken out (first order)
         for k, ((e, frames), (replayed, _)) in enumerate(zip(slices, results, strict=True)):
             rates[k] = in_hand_drift(t_all[frames], markers[frames], replayed, pads[e], p.rest_frames)
-        deltas = [remove_drift(d, t_all[f], r, p.rest_frames) for d, (_, f), r in zip(deltas, slices, rates, strict=True)]
+        deltas = [
+            remove_drift(d, t_all[f], r, p.rest_frames) for d, (_, f), r in zip(deltas, slices, rates, strict=True)
+        ]
         states = states_of(deltas)
-        results = map_items(respond_with_wrench, states, label="replay (drift removed)", effects=effects,
-                            filters=filters)
+        results = map_items(
+            respond_with_wrench, states, label="replay (drift removed)", effects=effects, filters=filters
+        )
     w = ctx.writer("replay")
     w.write("markers", np.concatenate([r[0] for r in results]))
     w.write("wrench_tac", np.concatenate([r[1] for r in results]))
@@ -72,6 +77,8 @@ def run(ctx: StageContext) -> None:
     if empty:
         warn(f"replay: skipped {len(empty)} empty episode(s) of the recording: {empty[:10]}")
         ctx.note("empty_episodes", empty)
-    w.set_attrs(pad_fields=list(PAD_FIELDS), pads=[[getattr(pad, f) for f in PAD_FIELDS] for pad in pads],
-                effects=[e.model_dump(mode="json") for e in ctx.params.sensor.effects])
-
+    w.set_attrs(
+        pad_fields=list(PAD_FIELDS),
+        pads=[[getattr(pad, f) for f in PAD_FIELDS] for pad in pads],
+        effects=[e.model_dump(mode="json") for e in ctx.params.sensor.effects],
+    )

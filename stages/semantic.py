@@ -9,7 +9,15 @@ from typing import Any
 
 import numpy as np
 
-from learning.semantic import MIN_POINTS, SegConfig, ToolClouds, iou_summary, part_iou, predict_parts, train_segmentation
+from learning.semantic import (
+    MIN_POINTS,
+    SegConfig,
+    ToolClouds,
+    iou_summary,
+    part_iou,
+    predict_parts,
+    train_segmentation,
+)
 from learning.semantic_data import BUILT_IN, FeatureSource, GivenFeatures, ScanAugment
 from learning.splits import held_out_groups
 from learning.train import save_checkpoint, torch_threads
@@ -57,33 +65,48 @@ def load_given_features(path: Path, shapes: dict[str, tuple[int, int]]) -> dict[
         a = arrays[key]
         c = a.shape[2] if a.ndim == 3 else "C"
         if a.ndim != 3 or a.shape[:2] != (n_tools, n_points) or (channels is not None and a.shape[2] != channels):
-            raise UserError(f"{WHERE}: array {key}: expected shape ({n_tools}, {n_points}, {channels or c}) "
-                            f"(tool, point, channel), found {a.shape}")
+            raise UserError(
+                f"{WHERE}: array {key}: expected shape ({n_tools}, {n_points}, {channels or c}) "
+                f"(tool, point, channel), found {a.shape}"
+            )
         if a.shape[2] == 0 or not np.issubdtype(a.dtype, np.number):
-            raise UserError(f"{WHERE}: array {key}: expected numbers in at least one channel, "
-                            f"found dtype {a.dtype} with {a.shape[2]} channels")
+            raise UserError(
+                f"{WHERE}: array {key}: expected numbers in at least one channel, "
+                f"found dtype {a.dtype} with {a.shape[2]} channels"
+            )
         if not np.isfinite(a).all():
-            raise UserError(f"{WHERE}: array {key}: expected finite values, found {int((~np.isfinite(a)).sum())} "
-                            "NaN or inf")
+            raise UserError(
+                f"{WHERE}: array {key}: expected finite values, found {int((~np.isfinite(a)).sum())} NaN or inf"
+            )
         channels = a.shape[2]
         out[key] = a.astype(np.float32)
     return out
 
 
-def _clouds(tools: Artifact, measured: Artifact, f: FeaturesParams,
-            root: Path) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
+def _clouds(
+    tools: Artifact, measured: Artifact, f: FeaturesParams, root: Path
+) -> tuple[ToolClouds, ToolClouds, FeatureSource]:
     """The sim and the measured tool clouds, each with the user's features when the source is a file (a relative
     path is under `root`)."""
     if list(measured.attrs["category_names"]) != list(tools.attrs["category_names"]):
-        raise UserError(f"semantic: measured.attrs.category_names: expected the tools' {tools.attrs['category_names']}, "
-                        f"found {measured.attrs['category_names']}")
-    sim = ToolClouds(tools.numpy("points"), tools.numpy("normals"), tools.numpy("category").astype(np.int64),
-                     tools.numpy("part").astype(np.int64))
-    real = ToolClouds(measured.numpy("tool_points"), measured.numpy("tool_normals"),
-                      measured.numpy("tool_category").astype(np.int64))
+        raise UserError(
+            f"semantic: measured.attrs.category_names: expected the tools' {tools.attrs['category_names']}, "
+            f"found {measured.attrs['category_names']}"
+        )
+    sim = ToolClouds(
+        tools.numpy("points"),
+        tools.numpy("normals"),
+        tools.numpy("category").astype(np.int64),
+        tools.numpy("part").astype(np.int64),
+    )
+    real = ToolClouds(
+        measured.numpy("tool_points"), measured.numpy("tool_normals"), measured.numpy("tool_category").astype(np.int64)
+    )
     if real.points.shape[1] < MIN_POINTS:
-        raise UserError(f"semantic: measured.tool_points: expected at least {MIN_POINTS} points per tool, "
-                        f"found {real.points.shape[1]}")
+        raise UserError(
+            f"semantic: measured.tool_points: expected at least {MIN_POINTS} points per tool, "
+            f"found {real.points.shape[1]}"
+        )
     if f.source != "file":
         return sim, real, BUILT_IN[f.source]
     path = Path(f.path) if Path(f.path).is_absolute() else root / f.path
@@ -99,8 +122,10 @@ def _measured_truth(oracle: Artifact, real: ToolClouds) -> np.ndarray | None:
         return None
     part = oracle.numpy("tool_part").astype(np.int64)
     if part.shape != real.points.shape[:2]:
-        raise UserError(f"semantic: oracle.tool_part: expected shape {real.points.shape[:2]} (the measured tools), "
-                        f"found {part.shape}")
+        raise UserError(
+            f"semantic: oracle.tool_part: expected shape {real.points.shape[:2]} (the measured tools), "
+            f"found {part.shape}"
+        )
     return part
 
 
@@ -113,8 +138,16 @@ def run(ctx: StageContext) -> None:
     truth = _measured_truth(ctx.read("oracle"), real)
     held = _held_out(sim, p.held_out, ctx.rng("split"))
     with torch_threads(p.threads):
-        model, losses = train_segmentation(sim, np.flatnonzero(~held), allowed, source, config_from(SegConfig, p),
-                                           config_from(ScanAugment, p), ctx.rng("train"), ctx.seed)
+        model, losses = train_segmentation(
+            sim,
+            np.flatnonzero(~held),
+            allowed,
+            source,
+            config_from(SegConfig, p),
+            config_from(ScanAugment, p),
+            ctx.rng("train"),
+            ctx.seed,
+        )
         save_checkpoint(model, ctx.output_file("semantic_model"))
         sim_prob = predict_parts(model, sim, allowed, source)
         real_prob = predict_parts(model, real, allowed, source)
@@ -123,10 +156,15 @@ def run(ctx: StageContext) -> None:
     w.write("sim_prob", sim_prob)
     w.write("measured_prob", real_prob)
     w.write("held_out", held)
-    w.set_attrs(part_names=part_names, category_names=category_names,
-                features={"source": source.name, "channels": source.channels, "path": p.features.path})
-    ctx.write_json("semantic_metrics", _metrics(sim, sim_prob, held, real, real_prob, truth, allowed,
-                                                category_names, part_names, losses))
+    w.set_attrs(
+        part_names=part_names,
+        category_names=category_names,
+        features={"source": source.name, "channels": source.channels, "path": p.features.path},
+    )
+    ctx.write_json(
+        "semantic_metrics",
+        _metrics(sim, sim_prob, held, real, real_prob, truth, allowed, category_names, part_names, losses),
+    )
 
 
 def _held_out(sim: ToolClouds, share: float, rng: np.random.Generator) -> np.ndarray:
@@ -135,15 +173,27 @@ def _held_out(sim: ToolClouds, share: float, rng: np.random.Generator) -> np.nda
     held = np.zeros(n_tools, bool)
     held[held_out_groups(np.arange(n_tools), share, rng, strata=sim.category, at_least_one=True)] = True
     if not (~held).any():
-        raise UserError(f"semantic.held_out: expected a fraction that leaves training tools, found {share} "
-                        f"holding out all {n_tools}")
+        raise UserError(
+            f"semantic.held_out: expected a fraction that leaves training tools, found {share} "
+            f"holding out all {n_tools}"
+        )
     return held
 
 
-def _metrics(sim: ToolClouds, sim_prob: np.ndarray, held: np.ndarray, real: ToolClouds, real_prob: np.ndarray,
-             truth: np.ndarray | None, allowed: np.ndarray, category_names: list[str], part_names: list[str],
-             losses: list[float]) -> dict[str, Any]:
+def _metrics(
+    sim: ToolClouds,
+    sim_prob: np.ndarray,
+    held: np.ndarray,
+    real: ToolClouds,
+    real_prob: np.ndarray,
+    truth: np.ndarray | None,
+    allowed: np.ndarray,
+    category_names: list[str],
+    part_names: list[str],
+    losses: list[float],
+) -> dict[str, Any]:
     """mIoU per part and category on the held-out sim tools and on the measured tools (null where unavailable)."""
+
     def score(prob: np.ndarray, true: np.ndarray, category: np.ndarray) -> dict[str, Any]:
         return iou_summary(part_iou(prob.argmax(-1), true, category, allowed), category_names, part_names, allowed)
 

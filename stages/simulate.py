@@ -19,8 +19,9 @@ from stages.common import scene_config, simulate_item
 from stages.tools_codec import tool_geometry
 
 
-def write_dynamics(w: ArtifactWriter, plan: list[tuple[int, EpisodeSpec]], records: Iterable[EpisodeRecord],
-                   record_hz: float) -> None:
+def write_dynamics(
+    w: ArtifactWriter, plan: list[tuple[int, EpisodeSpec]], records: Iterable[EpisodeRecord], record_hz: float
+) -> None:
     """Episode records, in plan order, into the dynamics schema as they arrive: each episode's rows are appended
     and dropped, so memory holds a chunk per array, not the run (same bytes as concatenating them all)."""
     # lengths are only known once simulated (contacts), so rows are spooled and laid out at the end
@@ -48,8 +49,13 @@ def write_dynamics(w: ArtifactWriter, plan: list[tuple[int, EpisodeSpec]], recor
     w.write("environment", np.stack([s.environment.to_vector() for _, s in plan]))
     w.write("pad", np.array(pads))
     w.write("gains", np.array([[s.kp_trans, s.kp_rot] for _, s in plan]))
-    w.set_attrs(phase_names=list(PHASES), task_names=list(TASKS), environment_fields=list(VECTOR_FIELDS),
-                pad_fields=list(PAD_FIELDS), record_hz=record_hz)
+    w.set_attrs(
+        phase_names=list(PHASES),
+        task_names=list(TASKS),
+        environment_fields=list(VECTOR_FIELDS),
+        pad_fields=list(PAD_FIELDS),
+        record_hz=record_hz,
+    )
 
 
 def run(ctx: StageContext) -> None:

@@ -28,14 +28,19 @@ def run(ctx: StageContext) -> None:
     def states() -> Iterator[SensorState]:  # built as the window frees up: only a few episodes held at once
         for e, frames in episode_slices(dyn):
             lo, hi = frames.start, frames.stop
-            yield SensorState.of_episode(rows["t"].read(lo, hi), rows["session_time"].read(lo, hi),
-                                         {n: rows[n].read(lo, hi) for n in LOAD_FIELDS},
-                                         PadModel(**dict(zip(PAD_FIELDS, pads[e], strict=True))), ctx.rng(e))
+            yield SensorState.of_episode(
+                rows["t"].read(lo, hi),
+                rows["session_time"].read(lo, hi),
+                {n: rows[n].read(lo, hi) for n in LOAD_FIELDS},
+                PadModel(**dict(zip(PAD_FIELDS, pads[e], strict=True))),
+                ctx.rng(e),
+            )
 
     w = ctx.writer("tactile")
     markers, wrench = w.appender("markers", int(off[-1])), w.appender("wrench_tac", int(off[-1]))
-    for m, wr in iter_items(respond_with_wrench, states(), label="tactile", total=len(off) - 1, effects=effects, filters=filters):
+    for m, wr in iter_items(
+        respond_with_wrench, states(), label="tactile", total=len(off) - 1, effects=effects, filters=filters
+    ):
         markers.append(m)
         wrench.append(wr)
     w.set_attrs(channels=list(CHANNELS), effects=[e.model_dump(mode="json") for e in s.effects])
-

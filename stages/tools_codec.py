@@ -28,7 +28,9 @@ def write_tools(w: ArtifactWriter, tools: Sequence[ToolGeometry]) -> None:
     w.write("grasp_half_gap", np.array([t.grasp_half_gap for t in tools]))
     w.write_ragged("vertex_offsets", {"vertices": [t.vertices for t in tools]})
     w.write_ragged("face_offsets", {"faces": [t.faces for t in tools]})
-    w.write_ragged("hull_offsets", {"hull_part": [np.array([PART_NAMES.index(h.part) for h in t.hulls]) for t in tools]})
+    w.write_ragged(
+        "hull_offsets", {"hull_part": [np.array([PART_NAMES.index(h.part) for h in t.hulls]) for t in tools]}
+    )
     w.write_ragged("hull_vertex_offsets", {"hull_vertices": [h.vertices for t in tools for h in t.hulls]})
     w.set_attrs(
         category_names=list(CATEGORIES),
@@ -43,7 +45,9 @@ def tool_geometry(tools: Artifact, i: int) -> ToolGeometry:
     """Rebuild tool `i` of tools.zarr as the domain object the simulator takes."""
     names = tools.attrs["part_names"]
     cats = tools.attrs["category_names"]
-    dims = {n: float(v) for n, v in zip(tools.attrs["dim_names"], tools.numpy("dims")[i], strict=True) if np.isfinite(v)}
+    dims = {
+        n: float(v) for n, v in zip(tools.attrs["dim_names"], tools.numpy("dims")[i], strict=True) if np.isfinite(v)
+    }
     hull_lo, hull_hi = tools.numpy("hull_offsets")[i : i + 2]
     hv_off = tools.numpy("hull_vertex_offsets")
     hulls = tuple(

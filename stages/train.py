@@ -37,9 +37,22 @@ from stages.datasets import SIM_INPUTS, Source, draw_frames, real_source, sim_so
 CALIBRATION_FRAMES = 128
 #: the stage's random streams (ctx.rng(name, i): item index + i of the stage's generators; the indices are the
 #: ones these draws always had, so the weights stay byte-identical): sim epochs 1_000_000+, real 2_000_000+
-RNG_STREAMS = {"sim-fit": 3, "real-fit": 4, "sim-calibration": 5, "real-calibration": 6, "sim-samples": 11,
-               "real-samples": 12, "sim-threshold": 13, "real-threshold": 14, "rehearsal": 15,
-               "sim-calibration-split": 16, "real-calibration-split": 17, "sim-geometry": 18, "sim-epoch": 1_000_000, "real-epoch": 2_000_000}
+RNG_STREAMS = {
+    "sim-fit": 3,
+    "real-fit": 4,
+    "sim-calibration": 5,
+    "real-calibration": 6,
+    "sim-samples": 11,
+    "real-samples": 12,
+    "sim-threshold": 13,
+    "real-threshold": 14,
+    "rehearsal": 15,
+    "sim-calibration-split": 16,
+    "real-calibration-split": 17,
+    "sim-geometry": 18,
+    "sim-epoch": 1_000_000,
+    "real-epoch": 2_000_000,
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,8 +73,14 @@ class _Side:
         return self.source.episode_tool[episodes] if self.source.kind == "sim" else episodes
 
 
-def _side(source: Source, params: Params, n: int, split_rng: np.random.Generator, fit_rng: np.random.Generator,
-          calibration_rng: np.random.Generator) -> _Side:
+def _side(
+    source: Source,
+    params: Params,
+    n: int,
+    split_rng: np.random.Generator,
+    fit_rng: np.random.Generator,
+    calibration_rng: np.random.Generator,
+) -> _Side:
     train = splits(source, params)["train"]
     # sim holds out tools of every category, real holds out episodes (of the one real training category)
     sim = source.kind == "sim"
@@ -91,8 +110,10 @@ def _prior(model_dir: Path, variant: str, init_from: str, p: TrainParams) -> Mod
     except ModelDirError as exc:
         raise UserError(f"train@{variant}: models/{init_from}: {exc}") from None
     if prior.tactile_reference != p.tactile_reference:
-        raise UserError(f"train@{variant}: train.tactile_reference is {p.tactile_reference!r}, but "
-                        f"models/{init_from} was trained with {prior.tactile_reference!r}; retrain it")
+        raise UserError(
+            f"train@{variant}: train.tactile_reference is {p.tactile_reference!r}, but "
+            f"models/{init_from} was trained with {prior.tactile_reference!r}; retrain it"
+        )
     return prior
 
 
@@ -106,18 +127,34 @@ def run(ctx: StageContext) -> None:
     # each side's source is read once per run, whichever of the sim stage and the rehearsal needs it
     @functools.cache
     def sides(kind: str) -> _Side:
-        source = (sim_source(*map(ctx.read, SIM_INPUTS)) if kind == "sim" else
-                  real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration")))
+        source = (
+            sim_source(*map(ctx.read, SIM_INPUTS))
+            if kind == "sim"
+            else real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
+        )
         draws = (ctx.rng(f"{kind}-{d}") for d in ("calibration-split", "fit", "calibration"))
         return _side(source, ctx.params, getattr(p, kind).frames, *draws)
 
-    def fit(name: str, model: ContactFieldNet, net: NetConfig, loss: LossConfig, frames: list[FrameInputs],
-            plan: Schedule) -> tuple[list[dict], dict]:
+    def fit(
+        name: str, model: ContactFieldNet, net: NetConfig, loss: LossConfig, frames: list[FrameInputs], plan: Schedule
+    ) -> tuple[list[dict], dict]:
         with progress_bar() as bar:
             task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
-            return fit_stage(name, model, variant, net, loss, frames, plan, device, p, ctx.seed,
-                             ctx.rng(f"{name}-samples"), lambda i: ctx.rng(f"{name}-epoch", i),
-                             log_fn=lambda _: bar.advance(task))
+            return fit_stage(
+                name,
+                model,
+                variant,
+                net,
+                loss,
+                frames,
+                plan,
+                device,
+                p,
+                ctx.seed,
+                ctx.rng(f"{name}-samples"),
+                lambda i: ctx.rng(f"{name}-epoch", i),
+                log_fn=lambda _: bar.advance(task),
+            )
 
     with torch_threads(p.threads):
         torch.manual_seed(torch_seed(ctx.seed, p.seed))  # the initial weights
@@ -136,31 +173,56 @@ def run(ctx: StageContext) -> None:
         elif variant.sim_stage:
             sim = sides("sim")
             # geometric domain randomisation (off by default): once per sample, before the indices are computed
-            frames = perturb_frames(sim.source.inputs(sim.fit), GeometryAugment(**p.geometry.model_dump()),
-                                    ctx.rng("sim-geometry"))
+            frames = perturb_frames(
+                sim.source.inputs(sim.fit), GeometryAugment(**p.geometry.model_dump()), ctx.rng("sim-geometry")
+            )
             net = start_at_prior(model, net, loss, frames)
             c, summary["sim"] = fit("sim", model, net, loss, frames, Schedule(p.sim, p.sim.lr, p.sim.epochs))
             curves += c
-            threshold, gains["sim"] = calibrate(model, variant, net, sim.source.inputs(sim.calibration),
-                                                sim.calibration_groups, p.sim.batch, device, p,
-                                                ctx.rng("sim-threshold"))
+            threshold, gains["sim"] = calibrate(
+                model,
+                variant,
+                net,
+                sim.source.inputs(sim.calibration),
+                sim.calibration_groups,
+                p.sim.batch,
+                device,
+                p,
+                ctx.rng("sim-threshold"),
+            )
         if variant.real_stage:
             pretrained = variant.sim_stage or variant.init_from is not None
             real = sides("real")
-            rehearsal = (_rehearsal(sides("sim"), p.rehearsal_frames, ctx.rng("rehearsal"))
-                         if pretrained and p.rehearsal_frames else [])
+            rehearsal = (
+                _rehearsal(sides("sim"), p.rehearsal_frames, ctx.rng("rehearsal"))
+                if pretrained and p.rehearsal_frames
+                else []
+            )
             frames = real.source.inputs(real.fit) + rehearsal
             if not pretrained:
                 net = start_at_prior(model, net, loss, frames)
             c, summary["real"] = fit("real", model, net, loss, frames, real_schedule(p, pretrained))
             summary["real"]["rehearsal_frames"] = len(rehearsal)
             curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
-            threshold, gains["real"] = calibrate(model, variant, net, real.source.inputs(real.calibration),
-                                                 real.calibration_groups, p.real.batch, device, p,
-                                                 ctx.rng("real-threshold"))
+            threshold, gains["real"] = calibrate(
+                model,
+                variant,
+                net,
+                real.source.inputs(real.calibration),
+                real.calibration_groups,
+                p.real.batch,
+                device,
+                p,
+                ctx.rng("real-threshold"),
+            )
         config = ModelConfig(
-            variant=variant, net=net, threshold=threshold, force_gain=gains, loss=loss,
-            parameters=count_parameters(model), device=device,
+            variant=variant,
+            net=net,
+            threshold=threshold,
+            force_gain=gains,
+            loss=loss,
+            parameters=count_parameters(model),
+            device=device,
             # how the model's input clouds are built around the tool, so a model directory alone can be run (scf predict)
             cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference),
             summary={k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
@@ -169,4 +231,6 @@ def run(ctx: StageContext) -> None:
     ctx.write_json("curves", {"variant": variant.name, "curves": curves})
     for k, v in summary.items():  # wall time goes to the console, never into an artifact (bytes must repeat)
         if "seconds" in v:
-            print(f"{ctx.stage.run_name}: {k} stage {v['train_frames']} frames x {v['epochs']} epochs in {v['seconds']:.1f} s")
+            print(
+                f"{ctx.stage.run_name}: {k} stage {v['train_frames']} frames x {v['epochs']} epochs in {v['seconds']:.1f} s"
+            )

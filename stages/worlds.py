@@ -24,7 +24,9 @@ def load_world(name_or_path: str, root: Path) -> WorldConfig:
         path = root / path
     if not path.is_file():
         known = sorted(p.stem for p in (root / "worlds").glob("*.yaml"))
-        raise ParamsError(f"measure.world: expected a world name ({', '.join(known)}) or a YAML path, found {name_or_path!r}")
+        raise ParamsError(
+            f"measure.world: expected a world name ({', '.join(known)}) or a YAML path, found {name_or_path!r}"
+        )
     return validate_document(read_yaml(path), WorldConfig, str(path))
 
 
@@ -37,7 +39,8 @@ def world_services(world: WorldConfig) -> WorldServices:
 def measure_world(world: WorldConfig, label_prob: LabelProbParams, label_force: LabelForceParams) -> Recording:
     """`physics.world.build_world` run by the engine (`world_services`), its oracle labelled as the sim labels are."""
     try:
-        return build_world(world, scene_config(world.scene), label_prob.model_dump(), label_force.model_dump(),
-                           world_services(world))
+        return build_world(
+            world, scene_config(world.scene), label_prob.model_dump(), label_force.model_dump(), world_services(world)
+        )
     except WorldError as exc:
         raise ParamsError(str(exc)) from None

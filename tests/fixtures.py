@@ -14,8 +14,14 @@ from schemas.dynamics import DYNAMICS, PAD_FIELDS, PHASES, TASKS
 PAD = PadModel.from_overall(stiffness=1450.0, damping=2.0, normal_ratio=2.0, preload=8.0, half_gap=0.005)
 
 
-def write_dynamics(path: Path, heights: list[np.ndarray], tools: list[int], table_z: float = 0.02,
-                   contacts: list[list[np.ndarray]] | None = None, delta: list[np.ndarray] | None = None) -> None:
+def write_dynamics(
+    path: Path,
+    heights: list[np.ndarray],
+    tools: list[int],
+    table_z: float = 0.02,
+    contacts: list[list[np.ndarray]] | None = None,
+    delta: list[np.ndarray] | None = None,
+) -> None:
     """A dynamics artifact whose tools hang upright (identity rotation) with their frame origin at
     table_z + heights[e][f]; optional per-frame contact positions (world) pushing straight up with 1 N each."""
     w = ArtifactWriter(path, DYNAMICS)
@@ -42,17 +48,20 @@ def write_dynamics(path: Path, heights: list[np.ndarray], tools: list[int], tabl
     per_frame = [c for ep in (contacts or [[np.zeros((0, 3))] * k for k in n]) for c in ep]
     phase = np.array([1 if len(c) else 0 for c in per_frame], dtype=np.int8)
     w.write("phase", phase)
-    w.write_ragged("contact_offsets", {
-        "contact_pos_world": per_frame,
-        "contact_pos_tool": [c - pose[i, :3] for i, c in enumerate(per_frame)],
-        "contact_normal": [np.tile([0.0, 0.0, 1.0], (len(c), 1)) for c in per_frame],
-        "contact_normal_force": [np.ones(len(c)) for c in per_frame],
-        "contact_friction": [np.zeros((len(c), 2)) for c in per_frame],
-        "contact_friction_dir": [np.zeros((len(c), 2, 3)) for c in per_frame],
-        "contact_distance": [np.zeros(len(c)) for c in per_frame],
-        "contact_hull": [np.zeros(len(c), dtype=np.int16) for c in per_frame],
-        "contact_env": [np.zeros(len(c), dtype=np.int8) for c in per_frame],
-    })
+    w.write_ragged(
+        "contact_offsets",
+        {
+            "contact_pos_world": per_frame,
+            "contact_pos_tool": [c - pose[i, :3] for i, c in enumerate(per_frame)],
+            "contact_normal": [np.tile([0.0, 0.0, 1.0], (len(c), 1)) for c in per_frame],
+            "contact_normal_force": [np.ones(len(c)) for c in per_frame],
+            "contact_friction": [np.zeros((len(c), 2)) for c in per_frame],
+            "contact_friction_dir": [np.zeros((len(c), 2, 3)) for c in per_frame],
+            "contact_distance": [np.zeros(len(c)) for c in per_frame],
+            "contact_hull": [np.zeros(len(c), dtype=np.int16) for c in per_frame],
+            "contact_env": [np.zeros(len(c), dtype=np.int8) for c in per_frame],
+        },
+    )
     w.write("frame_offsets", np.concatenate([[0], np.cumsum(n)]))
     w.write("episode_tool", np.array(tools))
     w.write("episode_task", np.zeros(len(n), dtype=np.int8))
@@ -60,6 +69,11 @@ def write_dynamics(path: Path, heights: list[np.ndarray], tools: list[int], tabl
     w.write("environment", np.stack([Environment(table_z=table_z).to_vector() for _ in n]))
     w.write("pad", np.tile([getattr(PAD, f) for f in PAD_FIELDS], (len(n), 1)))
     w.write("gains", np.tile([500.0, 40.0], (len(n), 1)))
-    w.set_attrs(phase_names=list(PHASES), task_names=list(TASKS), environment_fields=list(VECTOR_FIELDS),
-                pad_fields=list(PAD_FIELDS), record_hz=30.0)
+    w.set_attrs(
+        phase_names=list(PHASES),
+        task_names=list(TASKS),
+        environment_fields=list(VECTOR_FIELDS),
+        pad_fields=list(PAD_FIELDS),
+        record_hz=30.0,
+    )
     w.finalize({"stage": "fixture"})

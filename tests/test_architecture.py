@@ -15,8 +15,13 @@ LINT = Path(sys.executable).parent / "lint-imports"
 def _lint(root: Path) -> subprocess.CompletedProcess[str]:
     # the root's own packages first on the path (grimp finds them by import); wide lines, no wrapped names
     env = {"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin", "COLUMNS": "300"}
-    return subprocess.run([str(LINT), "--no-cache", "--config", str(root / "pyproject.toml")], cwd=root, env=env,
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [str(LINT), "--no-cache", "--config", str(root / "pyproject.toml")],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
 
 
 def test_the_layers_hold() -> None:
@@ -30,7 +35,10 @@ def test_deliberate_violations_break_each_contract(tmp_path: Path) -> None:
     shutil.copy(REPO / "pyproject.toml", tmp_path / "pyproject.toml")
     # the engine importing the domain, and the domain importing a stage (a layer below importing one above),
     # which also reaches the engine through the stage: three contracts broken, only no-plotly kept
-    for module, line in (("pipeline/errors.py", "import physics.rotations"), ("physics/rotations.py", "import stages.common")):
+    for module, line in (
+        ("pipeline/errors.py", "import physics.rotations"),
+        ("physics/rotations.py", "import stages.common"),
+    ):
         target = tmp_path / module
         target.write_text(target.read_text() + f"\n{line}  # the violation under test\n")
     res = _lint(tmp_path)

@@ -19,7 +19,16 @@ from packaging.version import Version
 
 REPO = Path(__file__).resolve().parent.parent
 LOCAL = {"pipeline", "schemas", "stages", "physics", "learning", "commands", "report", "worlds", "tests", "bench"}
-RUNTIME_DIRS = ("pipeline", "schemas", "stages", "physics", "learning", "commands", "report", "worlds")  # what `scf` runs
+RUNTIME_DIRS = (
+    "pipeline",
+    "schemas",
+    "stages",
+    "physics",
+    "learning",
+    "commands",
+    "report",
+    "worlds",
+)  # what `scf` runs
 DEV_DIRS = ("tests", "bench")  # may also use the dev extra
 
 
@@ -70,7 +79,9 @@ def _distribution(module: str) -> set[str]:
 def test_every_imported_package_is_declared(dirs: tuple[str, ...], groups: tuple[str, ...]) -> None:
     declared = _declared(*groups)
     missing = {m: f for m, f in _imports(dirs).items() if not (_distribution(m) & declared)}
-    assert not missing, f"imported but not declared in pyproject.toml ({', '.join(groups) or 'dependencies'}): {missing}"
+    assert not missing, (
+        f"imported but not declared in pyproject.toml ({', '.join(groups) or 'dependencies'}): {missing}"
+    )
 
 
 def _lock() -> dict[str, str]:

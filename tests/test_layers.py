@@ -10,6 +10,8 @@ from pathlib import Path
 from pipeline.registry import STAGES
 
 REPO = Path(__file__).resolve().parent.parent
+
+
 def imported_modules(source: str) -> set[str]:
     """Every module an import statement of `source` names, at any depth (a function's lazy imports too):
     `from stages import measure` names stages and stages.measure."""
@@ -30,6 +32,9 @@ def test_the_parser_sees_every_form_of_import() -> None:
 
 def test_commands_import_no_stage_module() -> None:
     stage_modules = {s.module for s in STAGES}
-    found = {(str(path.relative_to(REPO)), m) for path in sorted((REPO / "commands").rglob("*.py"))
-             for m in imported_modules(path.read_text()) & stage_modules}
+    found = {
+        (str(path.relative_to(REPO)), m)
+        for path in sorted((REPO / "commands").rglob("*.py"))
+        for m in imported_modules(path.read_text()) & stage_modules
+    }
     assert found == set(), f"commands importing a stage's module: {sorted(found)}"

@@ -1,8 +1,8 @@
 """Library of sensor-response effects: the built-ins, plugin loading, spec validation, description.
 
-    registry = load_plugins(params.sensor.plugins)          # BUILTIN + the plugins' effects
-    effects = resolve(params.sensor.effects, registry)      # [(Effect(), Params(...)), ...]
-    markers = physics.sensor.respond(state, effects, filters)
+registry = load_plugins(params.sensor.plugins)          # BUILTIN + the plugins' effects
+effects = resolve(params.sensor.effects, registry)      # [(Effect(), Params(...)), ...]
+markers = physics.sensor.respond(state, effects, filters)
 """
 
 from __future__ import annotations

@@ -128,8 +128,10 @@ def validate_effect_class(cls: type) -> type[Effect]:
         raise EffectError(f"{where} ({name}): Params must be a pydantic BaseModel subclass, found {params!r}")
     scales = getattr(cls, "channel_scales", ())
     if scales and (cls.level != "camera" or len(scales) != 3 or any(n not in params.model_fields for n in scales)):
-        raise EffectError(f"{where} ({name}): channel_scales must name 3 Params fields (x, y, z) of a camera-level "
-                          f"effect, found {scales!r} on level {cls.level!r}")
+        raise EffectError(
+            f"{where} ({name}): channel_scales must name 3 Params fields (x, y, z) of a camera-level "
+            f"effect, found {scales!r} on level {cls.level!r}"
+        )
     cfg = params.model_config
     if not cfg.get("frozen") or cfg.get("extra") != "forbid":
         raise EffectError(f"{where} ({name}): Params must be frozen with extra='forbid' (subclass EffectParams)")

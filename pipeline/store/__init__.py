@@ -28,7 +28,24 @@ from pipeline.store.validation import check_relations, check_values
 from pipeline.store.writing import ArtifactWriter, RowAppender
 
 __all__ = [
-    "LOCK_DIR", "PROVENANCE_KEY", "TMP_PREFIX", "Artifact", "ArtifactWriter", "FileLock",
-    "RowAppender", "RowReader", "Staging", "artifact_lock", "check_block_alignment", "check_chunks_present", "check_declared_sizes",
-    "check_relations", "check_values", "chunk_rows", "content_hash", "iter_arrays", "open_artifact", "recover",
+    "LOCK_DIR",
+    "PROVENANCE_KEY",
+    "TMP_PREFIX",
+    "Artifact",
+    "ArtifactWriter",
+    "FileLock",
+    "RowAppender",
+    "RowReader",
+    "Staging",
+    "artifact_lock",
+    "check_block_alignment",
+    "check_chunks_present",
+    "check_declared_sizes",
+    "check_relations",
+    "check_values",
+    "chunk_rows",
+    "content_hash",
+    "iter_arrays",
+    "open_artifact",
+    "recover",
 ]

@@ -91,8 +91,12 @@ class RowReader:
         if hi <= lo:
             return np.asarray(self.array[lo:lo])
         first, last = lo // self.chunk, (hi - 1) // self.chunk
-        parts = [self._chunk(i)[max(lo, i * self.chunk) - i * self.chunk : min(hi, (i + 1) * self.chunk) - i * self.chunk].copy()
-                 for i in range(first, last + 1)]
+        parts = [
+            self._chunk(i)[
+                max(lo, i * self.chunk) - i * self.chunk : min(hi, (i + 1) * self.chunk) - i * self.chunk
+            ].copy()
+            for i in range(first, last + 1)
+        ]
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
@@ -112,7 +116,9 @@ MAX_EXPANSION = 1000
 
 
 def _stored_bytes(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file() and p.name != "zarr.json") if path.is_dir() else 0
+    return (
+        sum(p.stat().st_size for p in path.rglob("*") if p.is_file() and p.name != "zarr.json") if path.is_dir() else 0
+    )
 
 
 def check_declared_sizes(art: Artifact) -> None:
@@ -126,15 +132,21 @@ def check_declared_sizes(art: Artifact) -> None:
         total += declared
         where = f"{art.path}: {art.spec.name}.{name}"
         if declared > MAX_DECLARED_BYTES:
-            raise SchemaError(f"{where}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared, found shape "
-                              f"{tuple(arr.shape)} = {declared / 2**30:.3g} GiB")
+            raise SchemaError(
+                f"{where}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared, found shape "
+                f"{tuple(arr.shape)} = {declared / 2**30:.3g} GiB"
+            )
         stored = _stored_bytes(art.path / name)
         if declared > EXPANSION_FLOOR and declared > MAX_EXPANSION * stored:
-            raise SchemaError(f"{where}: shape {tuple(arr.shape)} declares {declared / 2**20:.0f} MiB but only {stored} bytes "
-                              f"are stored (more than {MAX_EXPANSION}x expansion: a truncated or forged array)")
+            raise SchemaError(
+                f"{where}: shape {tuple(arr.shape)} declares {declared / 2**20:.0f} MiB but only {stored} bytes "
+                f"are stored (more than {MAX_EXPANSION}x expansion: a truncated or forged array)"
+            )
     if total > MAX_DECLARED_BYTES:
-        raise SchemaError(f"{art.path}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared in all, "
-                          f"found {total / 2**30:.3g} GiB")
+        raise SchemaError(
+            f"{art.path}: expected at most {MAX_DECLARED_BYTES / 2**30:.0f} GiB declared in all, "
+            f"found {total / 2**30:.3g} GiB"
+        )
 
 
 def check_chunks_present(art: Artifact) -> None:
@@ -152,10 +164,12 @@ def check_chunks_present(art: Artifact) -> None:
         keys = [arr.metadata.encode_chunk_key(c) for c in itertools.product(*(range(n) for n in grid))]
         missing = [k for k in keys if not (art.path / name / k).is_file()]
         if missing:
-            raise SchemaError(f"{art.path}: {art.spec.name}.{name}: expected all {len(keys)} chunk files of shape "
-                              f"{tuple(arr.shape)}, found {len(missing)} missing ({name}/{missing[0]} first; zarr "
-                              "would read it as zeros: deleted, or left out by an exporter writing without zarr's "
-                              "config write_empty_chunks=True)")
+            raise SchemaError(
+                f"{art.path}: {art.spec.name}.{name}: expected all {len(keys)} chunk files of shape "
+                f"{tuple(arr.shape)}, found {len(missing)} missing ({name}/{missing[0]} first; zarr "
+                "would read it as zeros: deleted, or left out by an exporter writing without zarr's "
+                "config write_empty_chunks=True)"
+            )
 
 
 def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = True) -> Artifact:
@@ -171,12 +185,16 @@ def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = Tru
         group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
         attrs = dict(group.attrs)
     except Exception as exc:  # noqa: BLE001 - zarr raises many types for a bad zarr.json
-        raise SchemaError(f"{path}/zarr.json: expected zarr v3 group metadata, found unreadable ({_brief(exc)})") from None
+        raise SchemaError(
+            f"{path}/zarr.json: expected zarr v3 group metadata, found unreadable ({_brief(exc)})"
+        ) from None
     prov = attrs.get(PROVENANCE_KEY, {})
     meta = prov.get("schema", {}) if isinstance(prov, dict) else {}
     meta = meta if isinstance(meta, dict) else {}
     if meta and (meta.get("name"), meta.get("version")) != (spec.name, spec.version):
-        raise SchemaError(f"{path}: expected schema {spec.name} v{spec.version}, found {meta.get('name')} v{meta.get('version')}")
+        raise SchemaError(
+            f"{path}: expected schema {spec.name} v{spec.version}, found {meta.get('name')} v{meta.get('version')}"
+        )
     shapes: dict[str, tuple[int, ...]] = {}
     offsets: dict[str, np.ndarray] = {}
     ragged_offsets = {r.offsets for r in spec.ragged}
@@ -197,7 +215,9 @@ def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = Tru
         shapes[name] = tuple(arr.shape)
         if name in ragged_offsets:
             if math.prod(arr.shape) * 8 > EXPANSION_FLOOR:
-                raise SchemaError(f"{where}: expected an offsets array below {EXPANSION_FLOOR // 2**20} MiB, found shape {tuple(arr.shape)}")
+                raise SchemaError(
+                    f"{where}: expected an offsets array below {EXPANSION_FLOOR // 2**20} MiB, found shape {tuple(arr.shape)}"
+                )
             try:
                 offsets[name] = arr[...]
             except Exception as exc:  # noqa: BLE001 - truncated or corrupt chunk, codec failure

@@ -59,8 +59,12 @@ class Staging:
                 if not lock.acquire(exclusive=True, blocking=False):
                     import sys
 
-                    print(f"waiting: a running stage reads {lock.path.name[len('artifact-'):-len('.lock')].replace('%', '/')}; "
-                          "committing when it finishes", file=sys.stderr, flush=True)
+                    print(
+                        f"waiting: a running stage reads {lock.path.name[len('artifact-') : -len('.lock')].replace('%', '/')}; "
+                        "committing when it finishes",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                     lock.acquire(exclusive=True, blocking=True)
             for key, target in self.targets.items():
                 if target.exists() or target.is_symlink():

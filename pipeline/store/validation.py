@@ -16,8 +16,14 @@ def _describe(arr_shape: tuple[int, ...], dtype: Any) -> str:
     return f"shape {arr_shape} dtype {np.dtype(dtype).name}"
 
 
-def _check_array(where: str, spec: ArraySpec, shape: tuple[int, ...], dtype: Any, dims: Sequence[str] | None,
-                 require_dims: bool = False) -> None:
+def _check_array(
+    where: str,
+    spec: ArraySpec,
+    shape: tuple[int, ...],
+    dtype: Any,
+    dims: Sequence[str] | None,
+    require_dims: bool = False,
+) -> None:
     if len(shape) != len(spec.dims):
         raise SchemaError(f"{where}: expected {len(spec.dims)} dims {spec.dims}, found {_describe(shape, dtype)}")
     if dims is None and require_dims:
@@ -28,7 +34,9 @@ def _check_array(where: str, spec: ArraySpec, shape: tuple[int, ...], dtype: Any
         raise SchemaError(f"{where}: expected dtype {spec.dtype}, found {np.dtype(dtype).name}")
 
 
-def check_relations(spec: ArtifactSpec, shapes: Mapping[str, tuple[int, ...]], offsets: Mapping[str, np.ndarray]) -> None:
+def check_relations(
+    spec: ArtifactSpec, shapes: Mapping[str, tuple[int, ...]], offsets: Mapping[str, np.ndarray]
+) -> None:
     """Shared dims have one size, fixed sizes hold, offsets are monotone from 0 to the data length."""
     sizes: dict[str, tuple[int, str]] = {d: (n, "schema") for d, n in spec.sizes.items()}
     for name, shape in sorted(shapes.items()):
@@ -44,7 +52,9 @@ def check_relations(spec: ArtifactSpec, shapes: Mapping[str, tuple[int, ...]], o
         off = offsets[rag.offsets]
         n_over = sizes.get(rag.over, (len(off) - 1, ""))[0]
         if len(off) != n_over + 1:
-            raise SchemaError(f"{spec.name}.{rag.offsets}: expected length {rag.over}+1 = {n_over + 1}, found {len(off)}")
+            raise SchemaError(
+                f"{spec.name}.{rag.offsets}: expected length {rag.over}+1 = {n_over + 1}, found {len(off)}"
+            )
         if len(off) == 0 or off[0] != 0 or np.any(np.diff(off) < 0):
             raise SchemaError(f"{spec.name}.{rag.offsets}: expected non-decreasing offsets starting at 0")
         for data in rag.data:
@@ -81,7 +91,9 @@ def _check_bounds(where: str, spec: ArraySpec, values: np.ndarray) -> None:
         return
     if spec.finite and values.dtype.kind == "f" and not np.all(np.isfinite(values)):
         bad = np.argwhere(~np.isfinite(values))[0]
-        raise SchemaError(f"{where}: expected finite values, found {values[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+        raise SchemaError(
+            f"{where}: expected finite values, found {values[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
+        )
     if spec.bounds is None:
         return
     lo, hi = spec.bounds

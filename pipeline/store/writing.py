@@ -41,7 +41,9 @@ class ArtifactWriter:
 
     def array_spec(self, name: str) -> ArraySpec:
         if name not in self.spec.arrays:
-            raise SchemaError(f"{self.spec.name}: array {name!r} is not in the schema (known: {', '.join(self.spec.arrays)})")
+            raise SchemaError(
+                f"{self.spec.name}: array {name!r} is not in the schema (known: {', '.join(self.spec.arrays)})"
+            )
         return self.spec.arrays[name]
 
     def create_array(self, name: str, shape: tuple[int, ...]) -> tuple[zarr.Array, int]:
@@ -163,8 +165,10 @@ class RowAppender:
             raise SchemaError(f"{self.where}: appended after close")
         values = np.asarray(values)
         if values.ndim != len(self.spec.dims):
-            raise SchemaError(f"{self.where}: expected {len(self.spec.dims)} dims {self.spec.dims}, "
-                              f"found {_describe(values.shape, values.dtype)}")
+            raise SchemaError(
+                f"{self.where}: expected {len(self.spec.dims)} dims {self.spec.dims}, "
+                f"found {_describe(values.shape, values.dtype)}"
+            )
         tail = tuple(int(s) for s in values.shape[1:])
         if self.tail is None:
             self.tail = tail
@@ -185,7 +189,9 @@ class RowAppender:
 
     # ---- direct path: the final length is known, the layout fixed from the start
     def _open(self, rows: int) -> None:
-        tail = self.tail if self.tail is not None else tuple(self.writer.spec.sizes.get(d, 0) for d in self.spec.dims[1:])
+        tail = (
+            self.tail if self.tail is not None else tuple(self.writer.spec.sizes.get(d, 0) for d in self.spec.dims[1:])
+        )
         self.tail = tail
         self._arr, _ = self.writer.create_array(self.name, (rows, *tail))
         self._chunk = int(self._arr.chunks[0])

@@ -29,16 +29,31 @@ BLUNT = UnseenTip(tip_length=(0.003, 0.006), tip_radius_ratio=(0.6, 0.85), tip_o
 class CrayonSideParams(StrictModel):
     train_crayons: int = Field(3, ge=1, le=1000, description="crayons the policies are trained on (the paper: 3)")
     train_poses: int = Field(24, ge=1, le=10_000, description="scans of every training crayon, each in its own pose")
-    trials: int = Field(20, ge=1, le=10_000, description=(
-        "trials per evaluated split (seen, sharp, blunt), each a new crayon in a new pose (the paper: 30)"))
+    trials: int = Field(
+        20,
+        ge=1,
+        le=10_000,
+        description=(
+            "trials per evaluated split (seen, sharp, blunt), each a new crayon in a new pose (the paper: 30)"
+        ),
+    )
     epochs: int = Field(60, ge=1, le=100_000, description="passes over the training scans (the paper: 60)")
     batch: int = Field(16, ge=1, le=4096, description="scans per policy step")
     lr: float = Field(3e-3, gt=0.0, le=1.0, description="Adam learning rate of both policies")
     hidden: int = Field(32, ge=4, le=4096, description="width of the policies' per-point and pooled layers")
     noise: float = Field(3e-4, ge=0.0, le=0.01, description="Gaussian noise on every scanned point (m)")
-    view_tilt_deg: float = Field(30.0, ge=0.0, le=80.0, description=(
-        "the camera looks down at the holder from within this angle of the vertical, at a random azimuth"))
-    sharp: UnseenTip = Field(UnseenTip(), description=(
-        "the `sharp` split's tips: long, sharpened to near a point, centred (a pencil's)"))
-    blunt: UnseenTip = Field(BLUNT, description="the `blunt` split's tips: short, flat and wide, centred (a worn crayon's)")
-    threads: int = Field(1, ge=0, le=256, description="torch CPU threads (0: torch's default); the bytes repeat at a given count")
+    view_tilt_deg: float = Field(
+        30.0,
+        ge=0.0,
+        le=80.0,
+        description=("the camera looks down at the holder from within this angle of the vertical, at a random azimuth"),
+    )
+    sharp: UnseenTip = Field(
+        UnseenTip(), description=("the `sharp` split's tips: long, sharpened to near a point, centred (a pencil's)")
+    )
+    blunt: UnseenTip = Field(
+        BLUNT, description="the `blunt` split's tips: short, flat and wide, centred (a worn crayon's)"
+    )
+    threads: int = Field(
+        1, ge=0, le=256, description="torch CPU threads (0: torch's default); the bytes repeat at a given count"
+    )

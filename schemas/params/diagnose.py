@@ -11,10 +11,15 @@ class DiagnoseParams(StrictModel):
     folds: int = Field(5, ge=2, le=50, description="grouped cross-validation folds over episodes")
     alpha: float = Field(0.05, gt=0.0, le=0.5, description="family-wise level of the paired tests (Holm)")
     min_gain: float = Field(0.02, ge=0.0, le=1.0, description="smallest share of held-out MSE an effect must remove")
-    collinear: float = Field(0.9, ge=0.0, le=1.0,
-                             description="|cos| of two fitted residual shapes above which candidates are confusable")
-    close: float = Field(0.9, ge=0.0, le=1.0,
-                         description="a collinear candidate reaching this share of the best's held-out gain is confusable")
+    collinear: float = Field(
+        0.9, ge=0.0, le=1.0, description="|cos| of two fitted residual shapes above which candidates are confusable"
+    )
+    close: float = Field(
+        0.9,
+        ge=0.0,
+        le=1.0,
+        description="a collinear candidate reaching this share of the best's held-out gain is confusable",
+    )
     max_steps: int = Field(4, ge=0, le=20, description="effects added at most by greedy forward selection")
     bins: int = Field(8, ge=2, le=64, description="quantile bins per covariate")
     max_evals: int = Field(40, ge=0, le=10_000, description="local optimizer evaluations per fit (after the grid)")

@@ -8,7 +8,9 @@ from schemas.base import StrictModel
 
 
 class CalibrateParams(StrictModel):
-    force_only: bool = Field(True, description="fit the scale on the force rows only (torques of a hanging block are ~0)")
+    force_only: bool = Field(
+        True, description="fit the scale on the force rows only (torques of a hanging block are ~0)"
+    )
     settle_fraction: float = Field(0.5, ge=0.0, le=0.95, description="skip this fraction of each hold before reading")
 
 

@@ -15,7 +15,9 @@ from schemas.base import Range, StrictModel
 
 
 class EpisodeRanges(StrictModel):
-    kp_trans: Range(50.0, 5000.0, "N/m", (300.0, 800.0), "translational impedance stiffness (the paper's kp_min/kp_max)")
+    kp_trans: Range(
+        50.0, 5000.0, "N/m", (300.0, 800.0), "translational impedance stiffness (the paper's kp_min/kp_max)"
+    )
     kp_rot: Range(1.0, 500.0, "N m/rad", (20.0, 60.0), "rotational impedance stiffness")
     pad_stiffness: Range(100.0, 20000.0, "N/m", (1400.0, 1500.0), "overall tangential pad stiffness (TacSL)")
     pad_damping: Range(0.0, 50.0, "N s/m", (1.5, 2.5), "overall pad damping (TacSL)")
@@ -65,12 +67,16 @@ class SceneParams(StrictModel):
     def _rates(self) -> SceneParams:
         steps = self.physics_hz * self.substeps / self.record_hz
         if abs(steps - round(steps)) > 1e-9:
-            raise ValueError(f"expected record_hz to divide physics_hz * substeps, found {self.physics_hz} * "
-                             f"{self.substeps} / {self.record_hz} = {steps:g} steps per frame")
+            raise ValueError(
+                f"expected record_hz to divide physics_hz * substeps, found {self.physics_hz} * "
+                f"{self.substeps} / {self.record_hz} = {steps:g} steps per frame"
+            )
         return self
 
 
 class EpisodesParams(StrictModel):
     per_tool: int = Field(2, ge=1, le=1000, description="episodes per tool")
-    table_heights: tuple[float, ...] = Field((0.0, 0.02, 0.04), min_length=1, description="training table-top heights (m)")
+    table_heights: tuple[float, ...] = Field(
+        (0.0, 0.02, 0.04), min_length=1, description="training table-top heights (m)"
+    )
     held_out_heights: tuple[float, ...] = Field((0.01, 0.03), description="heights kept for evaluation worlds (m)")

@@ -14,7 +14,9 @@ from schemas.base import StrictModel
 
 
 class FilterParams(StrictModel):
-    spatial_sigma: float = Field(0.25, ge=0.0, le=5.0, description="Gaussian sigma over the marker grid, in markers; 0 = off")
+    spatial_sigma: float = Field(
+        0.25, ge=0.0, le=5.0, description="Gaussian sigma over the marker grid, in markers; 0 = off"
+    )
     savgol_window: int = Field(7, ge=0, le=101, description="Savitzky-Golay window in frames (odd); 0 = off")
     savgol_order: int = Field(1, ge=0, le=5, description="Savitzky-Golay polynomial order")
     phase_smoothing: bool = Field(True, description="linear ramps from the phase median over approach and lift")
@@ -22,8 +24,10 @@ class FilterParams(StrictModel):
     @model_validator(mode="after")
     def _savgol(self) -> FilterParams:
         if self.savgol_window and (self.savgol_window % 2 == 0 or self.savgol_order >= self.savgol_window):
-            raise ValueError(f"expected an odd savgol_window > savgol_order, found window {self.savgol_window}, "
-                             f"order {self.savgol_order}")
+            raise ValueError(
+                f"expected an odd savgol_window > savgol_order, found window {self.savgol_window}, "
+                f"order {self.savgol_order}"
+            )
         return self
 
 

@@ -53,5 +53,7 @@ class ToolsParams(StrictModel):
     @model_validator(mode="after")
     def _enough_dense_samples(self) -> ToolsParams:
         if self.points > self.dense_samples:
-            raise ValueError(f"expected points ≤ dense_samples, found points {self.points} > dense_samples {self.dense_samples}")
+            raise ValueError(
+                f"expected points ≤ dense_samples, found points {self.points} > dense_samples {self.dense_samples}"
+            )
         return self

@@ -20,62 +20,126 @@ class StageSchedule(StrictModel):
     translation: float = Field(ge=0.0, le=1.0, description="augmentation: uniform shift per axis (m)")
     rotation_deg: float = Field(ge=0.0, le=180.0, description="augmentation: rotation about z (deg)")
     warmup_steps: int = Field(0, ge=0, le=1_000_000, description="optimizer steps of linear lr warm-up (0: none)")
-    average: float = Field(0.0, ge=0.0, le=1.0, description=(
-        "fraction of the stage's last optimizer steps whose weights are averaged into the saved model "
-        "(stochastic weight averaging; 0: the last weights, the paper's)"))
+    average: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description=(
+            "fraction of the stage's last optimizer steps whose weights are averaged into the saved model "
+            "(stochastic weight averaging; 0: the last weights, the paper's)"
+        ),
+    )
 
 
 class GeometryParams(StrictModel):
     """Geometric domain randomisation of the sim stage's samples (learning/clouds.py `GeometryAugment`; 0: off,
     the paper's exact simulated geometry). Drawn once per sample, labels those of the true geometry."""
 
-    rotation_deg: float = Field(0.0, ge=0.0, le=10.0, description=(
-        "std (deg) per axis of a random rotation of the tool cloud about the grasp centre (a tool-pose error)"))
+    rotation_deg: float = Field(
+        0.0,
+        ge=0.0,
+        le=10.0,
+        description=(
+            "std (deg) per axis of a random rotation of the tool cloud about the grasp centre (a tool-pose error)"
+        ),
+    )
     translation: float = Field(0.0, ge=0.0, le=0.02, description="std (m) per axis of a random shift of the tool cloud")
-    table: float = Field(0.0, ge=0.0, le=0.02, description="std (m) of a random z shift of the environment (table-height error)")
-    one_sided: float = Field(0.0, ge=0.0, le=1.0, description=(
-        "probability of a one-camera view: tool points facing away from a random camera dropped, the rest redrawn "
-        "to the point count"))
+    table: float = Field(
+        0.0, ge=0.0, le=0.02, description="std (m) of a random z shift of the environment (table-height error)"
+    )
+    one_sided: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description=(
+            "probability of a one-camera view: tool points facing away from a random camera dropped, the rest redrawn "
+            "to the point count"
+        ),
+    )
 
 
 class TrainParams(StrictModel):
     device: Literal["cpu", "cuda"] = Field("cpu", description="`scf run stage train@X --device cuda` overrides")
     # demo lrs are the paper's scaled to the demo's batches and step counts (docs/decisions.md); the
     # paper's 1e-4 / 5e-6 at batch 320 / 128 are in params/paper.yaml
-    sim: StageSchedule = StageSchedule(frames=1024, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0,
-                                       warmup_steps=8, average=0.5)
-    real: StageSchedule = StageSchedule(frames=128, epochs=1, batch=8, lr=1e-4, translation=0.05, rotation_deg=15.0,
-                                        warmup_steps=4)
-    scratch_lr: float | None = Field(5e-4, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr")
-    scratch_epochs: int | None = Field(4, ge=0, le=10_000, description="epochs of a real stage trained from scratch; null: sim.epochs")
-    rehearsal_frames: int = Field(128, ge=0, le=10_000_000, description=(
-        "sim training frames mixed into a pre-trained model's real stage, so the categories the real set lacks "
-        "stay learned (docs/decisions.md); 0: the paper's pure fine-tune"))
-    fine_tune_weight: float = Field(0.5, gt=0.0, le=1.0, description=(
-        "a pre-trained model's real stage saves (1 - w) x its pre-trained weights + w x its fine-tuned ones "
-        "(WiSE-FT), keeping what the real set cannot teach, e.g. crayons (docs/decisions.md #35); 1: the "
-        "fine-tuned weights, the paper's"))
-    val_fraction: float = Field(0.2, ge=0.0, le=0.5, description=(
-        "the test split: this fraction of the sim tools (of every category) and of the real scraper episodes at "
-        "the training heights (the name is the historical one, docs/decisions.md #28)"))
-    jitter: float = Field(0.001, ge=0.0, le=0.05, description="point jitter (m); the paper's 0.01 exceeds the 5 mm contact scale")
+    sim: StageSchedule = StageSchedule(
+        frames=1024, epochs=1, batch=8, lr=5e-4, translation=0.1, rotation_deg=30.0, warmup_steps=8, average=0.5
+    )
+    real: StageSchedule = StageSchedule(
+        frames=128, epochs=1, batch=8, lr=1e-4, translation=0.05, rotation_deg=15.0, warmup_steps=4
+    )
+    scratch_lr: float | None = Field(
+        5e-4, gt=0.0, le=1.0, description="lr of a real stage trained from scratch (real-only); null: sim.lr"
+    )
+    scratch_epochs: int | None = Field(
+        4, ge=0, le=10_000, description="epochs of a real stage trained from scratch; null: sim.epochs"
+    )
+    rehearsal_frames: int = Field(
+        128,
+        ge=0,
+        le=10_000_000,
+        description=(
+            "sim training frames mixed into a pre-trained model's real stage, so the categories the real set lacks "
+            "stay learned (docs/decisions.md); 0: the paper's pure fine-tune"
+        ),
+    )
+    fine_tune_weight: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description=(
+            "a pre-trained model's real stage saves (1 - w) x its pre-trained weights + w x its fine-tuned ones "
+            "(WiSE-FT), keeping what the real set cannot teach, e.g. crayons (docs/decisions.md #35); 1: the "
+            "fine-tuned weights, the paper's"
+        ),
+    )
+    val_fraction: float = Field(
+        0.2,
+        ge=0.0,
+        le=0.5,
+        description=(
+            "the test split: this fraction of the sim tools (of every category) and of the real scraper episodes at "
+            "the training heights (the name is the historical one, docs/decisions.md #28)"
+        ),
+    )
+    jitter: float = Field(
+        0.001, ge=0.0, le=0.05, description="point jitter (m); the paper's 0.01 exceeds the 5 mm contact scale"
+    )
     tactile_noise: float = Field(0.001, ge=0.0, le=1.0, description="noise on marker features (mm)")
     env_points: int = Field(512, ge=16, le=4096)
     env_radius: float = Field(0.1, ge=0.01, le=1.0, description="environment points within this of the tool (m)")
     weight_decay: float = Field(1e-2, ge=0.0, le=1.0)
     plateau_patience: int = Field(10, ge=0, le=1000)
     plateau_factor: float = Field(0.5, gt=0.0, lt=1.0)
-    force_unit: float = Field(0.01, gt=0.0, le=10.0, description="N: the force-magnitude loss compares |f| / force_unit (the paper's is 1 N)")
-    tactile_reference: Literal["absolute", "rest"] = Field("absolute", description=(
-        "the marker history the model sees: absolute, as the sensor reports it (the paper's), or rest, minus the "
-        "mean of the episode's first frames before contact, which removes preload and depth baselines; recorded "
-        "in the model's config.json, so evaluate and scf predict use the same (docs/robustness.md)"))
+    force_unit: float = Field(
+        0.01, gt=0.0, le=10.0, description="N: the force-magnitude loss compares |f| / force_unit (the paper's is 1 N)"
+    )
+    tactile_reference: Literal["absolute", "rest"] = Field(
+        "absolute",
+        description=(
+            "the marker history the model sees: absolute, as the sensor reports it (the paper's), or rest, minus the "
+            "mean of the episode's first frames before contact, which removes preload and depth baselines; recorded "
+            "in the model's config.json, so evaluate and scf predict use the same (docs/robustness.md)"
+        ),
+    )
     geometry: GeometryParams = GeometryParams()
-    seed: int = Field(0, ge=0, le=99, description=(
-        "the training run's own seed: 0 is the pipeline seed's run; another value trains the same frames and "
-        "samples from other initial weights, augmentations and batch order (seed repeats: `dvc exp run -S "
-        "train.seed=1`, docs/closing-the-gap.md)"))
-    threads: int = Field(1, ge=0, le=256, description=(
-        "torch CPU threads of a train stage (0: torch's default, every core). The weights repeat bit for bit "
-        "at a given count, so it is a param, never the scheduler's choice: `scf run` fills the cores with "
-        "stages side by side instead (docs/decisions.md #36)"))
+    seed: int = Field(
+        0,
+        ge=0,
+        le=99,
+        description=(
+            "the training run's own seed: 0 is the pipeline seed's run; another value trains the same frames and "
+            "samples from other initial weights, augmentations and batch order (seed repeats: `dvc exp run -S "
+            "train.seed=1`, docs/closing-the-gap.md)"
+        ),
+    )
+    threads: int = Field(
+        1,
+        ge=0,
+        le=256,
+        description=(
+            "torch CPU threads of a train stage (0: torch's default, every core). The weights repeat bit for bit "
+            "at a given count, so it is a param, never the scheduler's choice: `scf run` fills the cores with "
+            "stages side by side instead (docs/decisions.md #36)"
+        ),
+    )

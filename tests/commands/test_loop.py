@@ -20,9 +20,15 @@ VARIANTS = ["aligned", "sim-only", "real-only"]
 def _artifacts(root: Path, sim_only_tp: float, rmse: float) -> None:
     """A diagnosis and an evaluation's frames: 4 episodes x 3 frames per real split; aligned at F1 0.8."""
     (root / "artifacts/diagnose").mkdir(parents=True, exist_ok=True)
-    (root / "artifacts/diagnose/diagnose.json").write_text(json.dumps({
-        "heldout_rmse": {"model": rmse, "noise_floor": 2e-5, "final": rmse}, "accepted": ["gain"],
-        "rest": {"remedy": {"train.tactile_reference": "rest"}}}))
+    (root / "artifacts/diagnose/diagnose.json").write_text(
+        json.dumps(
+            {
+                "heldout_rmse": {"model": rmse, "noise_floor": 2e-5, "final": rmse},
+                "accepted": ["gain"],
+                "rest": {"remedy": {"train.tactile_reference": "rest"}},
+            }
+        )
+    )
     rows: dict[str, list] = {k: [] for k in ("split", "variant", "frame", "episode", "counts")}
     for si in (1, 2):
         for vi, tp in ((0, 8.0), (1, sim_only_tp)):
@@ -72,7 +78,11 @@ def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_
     res = runner.invoke(app, ["loop", "record", "1-effects"])
     assert res.exit_code == 0 and "2 run(s) of this step" in res.output, res.output
     steps = load_loop(workdir / "loop.json")["steps"]
-    assert [(s["name"], s["model"]["train_seed"]) for s in steps] == [("0-baseline", 0), ("1-effects", 0), ("1-effects", 1)]
+    assert [(s["name"], s["model"]["train_seed"]) for s in steps] == [
+        ("0-baseline", 0),
+        ("1-effects", 0),
+        ("1-effects", 1),
+    ]
     rows = step_table(steps)
     assert [r["seeds"] for r in rows] == [[0], [0, 1]]
     scr = rows[1]["real_scraper"]["sim-only"]
@@ -87,8 +97,10 @@ def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_
     from report.headline import diagnose_sentence  # the first screen's sentence: the error and F1 per step
 
     d = {"heldout_rmse": {"model": 2e-4, "noise_floor": 5e-5, "final": 1e-4}, "accepted": [], "steps": []}
-    assert "The loop</b> (loop.json): 0-baseline 300.0 µm → 1-effects 100.0 µm; sim-only's real-scraper F1 " \
-           f"{rows[0]['real_scraper']['sim-only']['f1']:.2f} → 0.60." in diagnose_sentence(d, rows)
+    assert (
+        "The loop</b> (loop.json): 0-baseline 300.0 µm → 1-effects 100.0 µm; sim-only's real-scraper F1 "
+        f"{rows[0]['real_scraper']['sim-only']['f1']:.2f} → 0.60." in diagnose_sentence(d, rows)
+    )
 
 
 def test_a_broken_loop_file_is_one_clear_error(workdir: Path) -> None:

@@ -37,17 +37,43 @@ def trained(tiny_pipeline: Path) -> Path:
 def recording(trained: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The tiny world exported as a recording: the same world the pipeline's measure stage ran."""
     out = tmp_path_factory.mktemp("rec") / "recording"
-    res = runner.invoke(app, ["world", "export", "--config", str(REPO / "worlds/tiny.yaml"),
-                              "--params", str(trained / "params.yaml"), "--out", str(out)])
+    res = runner.invoke(
+        app,
+        [
+            "world",
+            "export",
+            "--config",
+            str(REPO / "worlds/tiny.yaml"),
+            "--params",
+            str(trained / "params.yaml"),
+            "--out",
+            str(out),
+        ],
+    )
     assert res.exit_code == 0, res.output
     return out
 
 
-def _predict(root: Path, rec: Path, out: Path, *extra: str, model: Path | None = None,
-             calibration: Path | None = None) -> Result:
-    return runner.invoke(app, ["predict", "--model", str(model or root / "artifacts/models/aligned"),
-                               "--recording", str(rec), "--out", str(out), "--params", str(root / "params.yaml"),
-                               "--calibration", str(calibration or root / "artifacts/real/calibration.json"), *extra])
+def _predict(
+    root: Path, rec: Path, out: Path, *extra: str, model: Path | None = None, calibration: Path | None = None
+) -> Result:
+    return runner.invoke(
+        app,
+        [
+            "predict",
+            "--model",
+            str(model or root / "artifacts/models/aligned"),
+            "--recording",
+            str(rec),
+            "--out",
+            str(out),
+            "--params",
+            str(root / "params.yaml"),
+            "--calibration",
+            str(calibration or root / "artifacts/real/calibration.json"),
+            *extra,
+        ],
+    )
 
 
 def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -58,18 +84,32 @@ def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray,
     from stages.evaluate import _split_frames
 
     stage = get_stage("evaluate")
-    ctx = StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=Path("params.yaml"),
-                       root=root, staging=None, streams=stage.rng_streams())
+    ctx = StageContext(
+        stage=stage,
+        params=load_params(root / "params.yaml"),
+        params_path=Path("params.yaml"),
+        root=root,
+        staging=None,
+        streams=stage.rng_streams(),
+    )
     try:
         real = real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
-        splits = _split_frames(sim_source(*map(ctx.read, SIM_INPUTS)), real, ctx.params,
-                               lambda i: ctx.rng("split-frames", i))
+        splits = _split_frames(
+            sim_source(*map(ctx.read, SIM_INPUTS)), real, ctx.params, lambda i: ctx.rng("split-frames", i)
+        )
         model = ctx.read_variant_dir("model", "aligned")
         out = {}
         for name in ("real_scraper", "real_crayon"):
             src, frames = splits[name]
-            prob, force = evaluate_predict(model, ModelConfig.read(model), src.inputs(frames), {}, ctx.rng("clouds"),
-                                           ctx.params.train, ctx.params.evaluate.batch)
+            prob, force = evaluate_predict(
+                model,
+                ModelConfig.read(model),
+                src.inputs(frames),
+                {},
+                ctx.rng("clouds"),
+                ctx.params.train,
+                ctx.params.evaluate.batch,
+            )
             out[name] = (frames, prob, force)
         return out
     finally:
@@ -96,14 +136,26 @@ def test_predict_reproduces_evaluate_bit_for_bit(trained: Path, recording: Path,
         assert g.attrs["threshold"] == threshold and g.attrs["calibrated"] is True
 
 
-def test_without_calibration_json_the_recordings_own_protocol_gives_the_same_scale(trained: Path, recording: Path,
-                                                                                    tmp_path: Path) -> None:
+def test_without_calibration_json_the_recordings_own_protocol_gives_the_same_scale(
+    trained: Path, recording: Path, tmp_path: Path
+) -> None:
     """No --calibration: the scale is fitted from the recording's calibration.zarr by the calibrate stage's code,
     which on an exported world is the calibrate stage's own result, so the predictions are the same bytes."""
     frames = "0:8"
     with_json = _predict(trained, recording, tmp_path / "a.zarr", "--frames", frames)
-    args = ["predict", "--model", str(trained / "artifacts/models/aligned"), "--recording", str(recording),
-            "--out", str(tmp_path / "b.zarr"), "--params", str(trained / "params.yaml"), "--frames", frames]
+    args = [
+        "predict",
+        "--model",
+        str(trained / "artifacts/models/aligned"),
+        "--recording",
+        str(recording),
+        "--out",
+        str(tmp_path / "b.zarr"),
+        "--params",
+        str(trained / "params.yaml"),
+        "--frames",
+        frames,
+    ]
     fitted = runner.invoke(app, args)
     assert with_json.exit_code == 0 and fitted.exit_code == 0, fitted.output
     a, b = zarr.open_group(str(tmp_path / "a.zarr"), mode="r"), zarr.open_group(str(tmp_path / "b.zarr"), mode="r")
@@ -114,8 +166,9 @@ def test_without_calibration_json_the_recordings_own_protocol_gives_the_same_sca
         assert np.array_equal(a[k][:], b[k][:]), k
 
 
-def test_the_documented_example_runs(trained: Path, recording: Path, tmp_path: Path,
-                                     monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_documented_example_runs(
+    trained: Path, recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     block = re.findall(r"```python\n(.*?)```", (REPO / "docs/predict.md").read_text(), flags=re.S)[-1]
     (tmp_path / "artifacts").symlink_to(trained / "artifacts")
     shutil.copytree(recording, tmp_path / "recording")
@@ -139,6 +192,7 @@ def _edit_config(fn: Callable[[dict], object]) -> Callable[[Path], None]:
         config = json.loads((model / "config.json").read_text())
         fn(config)
         (model / "config.json").write_text(json.dumps(config))
+
     return edit
 
 
@@ -152,8 +206,10 @@ MODEL_CASES = {
     "no config": (lambda m: (m / "config.json").unlink(), "config.json: expected a file"),
     "missing key": (_edit_config(lambda c: c.pop("net")), "config.json: net: expected the keys"),
     "old net": (_edit_config(lambda c: c["net"].pop("normalize_xyz")), "config.json: net: expected the fields"),
-    "other variant layout": (_edit_config(lambda c: c["variant"].update(tactile="grid")),
-                             "config.json: variant.tactile: expected 'cloud'"),
+    "other variant layout": (
+        _edit_config(lambda c: c["variant"].update(tactile="grid")),
+        "config.json: variant.tactile: expected 'cloud'",
+    ),
     "unknown variant": (_edit_config(lambda c: c["variant"].update(name="semantic")), "config.json: variant.name"),
     "bad threshold": (_edit_config(lambda c: c.update(threshold=1.5)), "threshold must be a number in (0, 1)"),
     "wrong weights": (_wrong_weights, "weights.pt: expected the parameters"),
@@ -213,8 +269,10 @@ RECORDING_CASES = {
     "missing": (lambda r, t: t / "nowhere", "--recording: expected a recording directory"),
     "corrupt chunk": (_flip_a_chunk, "manifest.json"),
     "fails validation": (_other_format, "format_version"),
-    "points of another model": (lambda r, t: _rewritten(r, t, _fewer_points),
-                                "measured.tool_points: expected 256 points per tool (the model's n_tool), found 128"),
+    "points of another model": (
+        lambda r, t: _rewritten(r, t, _fewer_points),
+        "measured.tool_points: expected 256 points per tool (the model's n_tool), found 128",
+    ),
 }
 
 
@@ -230,9 +288,11 @@ def test_a_bad_recording_exits_2(case: str, trained: Path, recording: Path, tmp_
 def test_bad_arguments_exit_2(trained: Path, recording: Path, tmp_path: Path) -> None:
     out = tmp_path / "p.zarr"
     n = zarr.open_group(str(recording / "measured.zarr"), mode="r")["t"].shape[0]
-    for args, message in ((("--frames", f"0:{n + 1}"), f"--frames: expected frames within [0, {n - 1}]"),
-                          (("--frames", "3:x"), "--frames: expected indices and ranges"),
-                          (("--device", "tpu"), "--device: expected cpu or cuda")):
+    for args, message in (
+        (("--frames", f"0:{n + 1}"), f"--frames: expected frames within [0, {n - 1}]"),
+        (("--frames", "3:x"), "--frames: expected indices and ranges"),
+        (("--device", "tpu"), "--device: expected cpu or cuda"),
+    ):
         res = _predict(trained, recording, out, *args)
         assert res.exit_code == 2 and message in res.output, res.output
         assert not out.exists()
@@ -243,8 +303,9 @@ def test_bad_arguments_exit_2(trained: Path, recording: Path, tmp_path: Path) ->
     assert not out.exists()
 
 
-def test_an_existing_out_needs_force_and_a_failure_leaves_nothing(trained: Path, recording: Path, tmp_path: Path,
-                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_existing_out_needs_force_and_a_failure_leaves_nothing(
+    trained: Path, recording: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     out = tmp_path / "p.zarr"
     assert _predict(trained, recording, out, "--frames", "0:2").exit_code == 0
     before = sorted(p.name for p in out.rglob("*"))

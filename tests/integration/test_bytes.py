@@ -29,8 +29,17 @@ from pipeline import cpu
 from tests.conftest import REPO
 
 RECORD = REPO / "tests" / "data" / "tiny_bytes.json"
-GROUPS = ("tools.zarr", "sim/dynamics.zarr", "sim/tactile.zarr", "sim/label_prob.zarr", "sim/label_force.zarr",
-          "real/measured.zarr", "real/calibration.zarr", "real/oracle.zarr", "real/labels.zarr")
+GROUPS = (
+    "tools.zarr",
+    "sim/dynamics.zarr",
+    "sim/tactile.zarr",
+    "sim/label_prob.zarr",
+    "sim/label_force.zarr",
+    "real/measured.zarr",
+    "real/calibration.zarr",
+    "real/oracle.zarr",
+    "real/labels.zarr",
+)
 DATA_STAGES = ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real")
 # Off the recorded code path: an array's mean and SD within this share of its SD, and the contact manifold's
 # row count (one row per pybullet contact point, so it follows the episodes) within MANIFOLD_TOL. Measured
@@ -74,8 +83,11 @@ def statistics(root: Path) -> dict[str, list]:
             a = np.asarray(arr[...])
             if a.dtype.kind in "biuf":
                 a = a.astype(np.float64)
-                out[f"{group}/{name}"] = [list(a.shape), float(a.mean()) if a.size else 0.0,
-                                          float(a.std()) if a.size else 0.0]
+                out[f"{group}/{name}"] = [
+                    list(a.shape),
+                    float(a.mean()) if a.size else 0.0,
+                    float(a.std()) if a.size else 0.0,
+                ]
     return out
 
 
@@ -95,8 +107,9 @@ def _stat_mismatches(got: dict[str, list], want: dict[str, list]) -> list[str]:
             if g_mean != mean:
                 bad.append(f"{key}: constant {g_mean}, recorded {mean}")
         elif abs(g_mean - mean) > STAT_TOL * scale or abs(g_sd - sd) > STAT_TOL * scale:
-            bad.append(f"{key}: mean {g_mean:.6g} SD {g_sd:.6g}, recorded {mean:.6g} {sd:.6g} (tolerance "
-                       f"{STAT_TOL} of the SD)")
+            bad.append(
+                f"{key}: mean {g_mean:.6g} SD {g_sd:.6g}, recorded {mean:.6g} {sd:.6g} (tolerance {STAT_TOL} of the SD)"
+            )
     return bad
 
 
@@ -113,8 +126,11 @@ def test_the_tiny_pipeline_writes_the_recorded_bytes(tiny_pipeline: Path) -> Non
     bad = _stat_mismatches(statistics(tiny_pipeline), want["statistics"])
     assert not bad, f"off the recorded code path ({here} vs {want['family']}): {bad[:5]}"
     if changed:
-        warnings.warn(f"code path {here} is not the record's {want['family']}: {len(changed)} files have other "
-                      f"bytes (values within tolerance), e.g. {changed[:3]}", stacklevel=1)
+        warnings.warn(
+            f"code path {here} is not the record's {want['family']}: {len(changed)} files have other "
+            f"bytes (values within tolerance), e.g. {changed[:3]}",
+            stacklevel=1,
+        )
 
 
 def _subprocess_env(**extra: str) -> dict[str, str]:
@@ -138,8 +154,14 @@ print(json.dumps({"family": cpu.family(), "hashes": hashes(root)}))
 def test_the_entry_point_pins_the_code_path_whatever_the_caller_asks(tiny_pipeline: Path, tmp_path: Path) -> None:
     """The data stages started from an environment with no pins (on an AVX-512 machine: numpy's AVX-512
     kernels, MKL's widest path) write the bytes of this pinned process, because `scf` pins before loading."""
-    res = subprocess.run([sys.executable, "-c", _RUN, str(tmp_path)], cwd=REPO, env=_subprocess_env(),
-                         capture_output=True, text=True, timeout=600)
+    res = subprocess.run(
+        [sys.executable, "-c", _RUN, str(tmp_path)],
+        cwd=REPO,
+        env=_subprocess_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["family"] == cpu.family()
@@ -159,8 +181,14 @@ print(json.dumps({"family": cpu.family(), "sha": hashlib.sha256(x.tobytes()).hex
 
 
 def _probe(**extra: str) -> dict:
-    res = subprocess.run([sys.executable, "-c", _PROBE], cwd=REPO, env=_subprocess_env(**extra),
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-c", _PROBE],
+        cwd=REPO,
+        env=_subprocess_env(**extra),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     return json.loads(res.stdout.strip().splitlines()[-1])
 

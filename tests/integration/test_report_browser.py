@@ -122,19 +122,23 @@ LAYOUT_PROBE = (
     "document.documentElement.setAttribute('data-layout',JSON.stringify(out));});</script>"
 )
 #: opens every <details> once the page is parsed, so the loader draws every figure (the folded 3-D ones too)
-UNFOLD_PROBE = ("<script>document.addEventListener('DOMContentLoaded',function(){"
-                "[].forEach.call(document.querySelectorAll('details'),function(d){d.open=true;});});</script>")
+UNFOLD_PROBE = (
+    "<script>document.addEventListener('DOMContentLoaded',function(){"
+    "[].forEach.call(document.querySelectorAll('details'),function(d){d.open=true;});});</script>"
+)
 
 
-def render_first_screen(exe: str, tmp: Path, page: str, name: str = "page", shot: bool = True,
-                        unfold: bool = True) -> tuple[dict, str]:
+def render_first_screen(
+    exe: str, tmp: Path, page: str, name: str = "page", shot: bool = True, unfold: bool = True
+) -> tuple[dict, str]:
     """(layout, dumped DOM) of the page in a 1400-wide window with the probes (every <details> opened: unfold), no
     console error; and a screenshot of the first screen as a reader opens it (nothing unfolded), where asked."""
     head = page.index("<head>") + len("<head>")
     size = f"--window-size={SCREEN[0]},{SCREEN[1]}"
     probed = tmp / f"{name}.html"
-    probed.write_text(page[:head] + PROBE + LAYOUT_PROBE + (UNFOLD_PROBE if unfold else "") + page[head:],
-                      encoding="utf-8")
+    probed.write_text(
+        page[:head] + PROBE + LAYOUT_PROBE + (UNFOLD_PROBE if unfold else "") + page[head:], encoding="utf-8"
+    )
     proc = _run(exe, tmp, f"{name}-dom", size, "--dump-dom", probed.resolve().as_uri())
     dom = proc.stdout
     (tmp / f"{name}-dom.html").write_text(dom)
@@ -151,8 +155,9 @@ def render_first_screen(exe: str, tmp: Path, page: str, name: str = "page", shot
     return json.loads(html.unescape(m[1])), dom
 
 
-def assert_first_screen(layout: dict, dom: str, paper_values: tuple[str, ...] = ("0.534", "0.587", "0.657"),
-                        drawn: bool = True) -> None:
+def assert_first_screen(
+    layout: dict, dom: str, paper_values: tuple[str, ...] = ("0.534", "0.587", "0.657"), drawn: bool = True
+) -> None:
     """The acceptance, as the reader sees it: in the first 1400 x 900 screen, the whole headline table with the
     paper's values and the whole side-by-side frame; every table-of-contents entry leads to a section that is
     there; plotly unpacked and (drawn) drew every figure, the folded ones opened by the probe."""
@@ -197,24 +202,58 @@ def _report_page() -> str:
         for k, v in enumerate(variants):
             metrics[f"{split}.{v}.f1{suffix}"] = None if v == "no-prob" else 0.7 - 0.05 * k
             metrics[f"{split}.{v}.force_nmse{suffix}"] = 0.4 + 0.05 * k
-    metrics.update({"orderings.aligned_vs_sim_only_scraper.holds": 1.0, "orderings.aligned_vs_sim_only_scraper.effect": 0.05,
-                    "orderings.aligned_vs_sim_only_scraper.effect_lo": 0.01,
-                    "orderings.aligned_vs_sim_only_scraper.effect_hi": 0.09, "orderings.focal_vs_bce_sim.holds": 0.0})
-    diagnosis = {"heldout_rmse": {"model": 20e-6, "noise_floor": 8e-6, "final": 9e-6}, "accepted": ["viscoelastic"],
-                 "ambiguous": [], "unexplained": {"flag": False, "covariates": []}, "model": [],
-                 "steps": [{"added": None, "heldout_rmse": 20e-6}, {"added": "viscoelastic", "heldout_rmse": 9e-6}]}
+    metrics.update(
+        {
+            "orderings.aligned_vs_sim_only_scraper.holds": 1.0,
+            "orderings.aligned_vs_sim_only_scraper.effect": 0.05,
+            "orderings.aligned_vs_sim_only_scraper.effect_lo": 0.01,
+            "orderings.aligned_vs_sim_only_scraper.effect_hi": 0.09,
+            "orderings.focal_vs_bce_sim.holds": 0.0,
+        }
+    )
+    diagnosis = {
+        "heldout_rmse": {"model": 20e-6, "noise_floor": 8e-6, "final": 9e-6},
+        "accepted": ["viscoelastic"],
+        "ambiguous": [],
+        "unexplained": {"flag": False, "covariates": []},
+        "model": [],
+        "steps": [{"added": None, "heldout_rmse": 20e-6}, {"added": "viscoelastic", "heldout_rmse": 9e-6}],
+    }
     arrows = S.force_arrows(pts, [f, 0.2 * f, 1.2 * f])
-    svg = S.frame_svg(pts, [S.Panel(name, p, a) for name, p, a in zip(("aligned", "sim-only", "truth"),
-                                                                      (c, 0.2 * c, c), arrows, strict=True)],
-                      table_z=0.0, svg_id="first-frame-svg")
+    svg = S.frame_svg(
+        pts,
+        [
+            S.Panel(name, p, a)
+            for name, p, a in zip(("aligned", "sim-only", "truth"), (c, 0.2 * c, c), arrows, strict=True)
+        ],
+        table_z=0.0,
+        svg_id="first-frame-svg",
+    )
     answer = headline.first_screen(metrics, variants, diagnosis, f"<h2>a real scraper frame</h2>{svg}")
     view = H.report_figure(F.contact_view(pts, c, f, np.clip(c - 0.1, 0, 1), 1.2 * f, "scraper"), div_id="scraper")
-    chapters = [H.Chapter(cid, cid.title(), "why?", sections) for cid, sections in (
-        ("results", (("Scraper, frame 3", f"<details><summary>3-D</summary>{view}</details>"),)),
-        ("fails", (("claims", "<p>some fail</p>"),)), ("diagnosis", (("d", "<p>d</p>"),)),
-        ("fields", (("f", "<p>f</p>"),)), ("quality", (("Training curves", H.report_figure(F.curves_figure(curves))),)))]
-    chapters.append(H.Chapter("tables", "Tables", "all", tuple(H.folded_markdown(
-        "### T\n\n| Model | F1 Score | Force MSE |\n|:--|--:|--:|\n| aligned | 0.534 | 0.0254 |\n")), folded=True))
+    chapters = [
+        H.Chapter(cid, cid.title(), "why?", sections)
+        for cid, sections in (
+            ("results", (("Scraper, frame 3", f"<details><summary>3-D</summary>{view}</details>"),)),
+            ("fails", (("claims", "<p>some fail</p>"),)),
+            ("diagnosis", (("d", "<p>d</p>"),)),
+            ("fields", (("f", "<p>f</p>"),)),
+            ("quality", (("Training curves", H.report_figure(F.curves_figure(curves))),)),
+        )
+    ]
+    chapters.append(
+        H.Chapter(
+            "tables",
+            "Tables",
+            "all",
+            tuple(
+                H.folded_markdown(
+                    "### T\n\n| Model | F1 Score | Force MSE |\n|:--|--:|--:|\n| aligned | 0.534 | 0.0254 |\n"
+                )
+            ),
+            folded=True,
+        )
+    )
     return H.render_report("SCF report (browser test)", answer, chapters)
 
 
@@ -231,7 +270,9 @@ def test_report_first_screen_in_headless_chromium(tmp_path: Path) -> None:
 def test_first_screen_check_fails_when_the_frame_is_below_the_fold(tmp_path: Path) -> None:
     """Control: the same page with 1200 px of text above the answer fails the check, so a pass means something."""
     exe = _chromium()
-    page = _report_page().replace('<section id="answer">', '<div style="height:1200px">intro</div><section id="answer">')
+    page = _report_page().replace(
+        '<section id="answer">', '<div style="height:1200px">intro</div><section id="answer">'
+    )
     layout, dom = render_first_screen(exe, tmp_path, page, shot=False, unfold=False)
     with pytest.raises(AssertionError, match="outside the screen"):
         assert_first_screen(layout, dom, drawn=False)
@@ -282,9 +323,20 @@ def load_times(page: Path, runs: int = 3) -> list[dict[str, int]]:
         probed = Path(tmp) / "timed.html"
         probed.write_text(text[:head] + TIMING_PROBE + text[head:], encoding="utf-8")
         for k in range(runs):
-            proc = subprocess.run([exe, *FLAGS, f"--user-data-dir={tmp}/profile-{k}", "--virtual-time-budget=10000",
-                                   f"--window-size={SCREEN[0]},{SCREEN[1]}", "--dump-dom", probed.as_uri()],
-                                  capture_output=True, text=True, timeout=120)
+            proc = subprocess.run(
+                [
+                    exe,
+                    *FLAGS,
+                    f"--user-data-dir={tmp}/profile-{k}",
+                    "--virtual-time-budget=10000",
+                    f"--window-size={SCREEN[0]},{SCREEN[1]}",
+                    "--dump-dom",
+                    probed.as_uri(),
+                ],
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
             out.append({m: int(v) for m, v in re.findall(r'data-(fcp|dcl|drawn)="(\d+)"', proc.stdout[:2000])})
     return out
 

@@ -15,8 +15,18 @@ from pipeline.context import run_stage
 from pipeline.store import content_hash
 
 SIM_STAGES = ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real")
-OUTPUTS = ("tools.zarr", "sim/dynamics.zarr", "sim/tactile.zarr", "sim/label_prob.zarr", "sim/label_force.zarr",
-           "real/measured.zarr", "real/calibration.zarr", "real/oracle.zarr", "real/calibration.json", "real/labels.zarr")
+OUTPUTS = (
+    "tools.zarr",
+    "sim/dynamics.zarr",
+    "sim/tactile.zarr",
+    "sim/label_prob.zarr",
+    "sim/label_force.zarr",
+    "real/measured.zarr",
+    "real/calibration.zarr",
+    "real/oracle.zarr",
+    "real/calibration.json",
+    "real/labels.zarr",
+)
 
 
 def _run_all(monkeypatch: pytest.MonkeyPatch, address: str) -> dict[str, str]:

@@ -25,7 +25,12 @@ from schemas.params.train import TrainParams
 
 
 def _parts(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-    return rng.normal(size=(256, 3)), rng.normal(size=(512, 3)), rng.normal(size=(126, 3)), rng.normal(size=(5, 2, 63, 3))
+    return (
+        rng.normal(size=(256, 3)),
+        rng.normal(size=(512, 3)),
+        rng.normal(size=(126, 3)),
+        rng.normal(size=(5, 2, 63, 3)),
+    )
 
 
 def test_compose_cloud_layout() -> None:
@@ -115,7 +120,9 @@ def _sample(rng: np.random.Generator) -> Sample:
 
 def test_rotation_turns_forces_with_the_points() -> None:
     s = _sample(np.random.default_rng(2))
-    out = augment(s, Augment(translation=0.1, rotation_deg=30.0, jitter=0.0, tactile_noise=0.0), np.random.default_rng(3))
+    out = augment(
+        s, Augment(translation=0.1, rotation_deg=30.0, jitter=0.0, tactile_noise=0.0), np.random.default_rng(3)
+    )
     # a force's dot product with any point offset is invariant under the common rigid motion
     off, off2 = s.xyz[10] - s.xyz[500], out.xyz[10] - out.xyz[500]
     np.testing.assert_allclose(s.force @ off, out.force @ off2, rtol=1e-4, atol=1e-6)

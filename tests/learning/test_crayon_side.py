@@ -8,7 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from learning.crayon_side import PolicyConfig, ScanConfig, crayons, decide, disjoint_tip_dims, oracle_side, policy_inputs, principal_frame, scan, train_policy
+from learning.crayon_side import (
+    PolicyConfig,
+    ScanConfig,
+    crayons,
+    decide,
+    disjoint_tip_dims,
+    oracle_side,
+    policy_inputs,
+    principal_frame,
+    scan,
+    train_policy,
+)
 from physics.stats import fisher_p, wilson_interval
 from physics.tools import PART_NAMES
 from schemas.params.tools import ToolsParams
@@ -18,12 +29,15 @@ TOOLS = ToolsParams(points=128, dense_samples=2048)
 SEEN = {k: tuple(v) for k, v in TOOLS.crayon.model_dump().items()}
 
 
-@pytest.mark.parametrize(("k", "n", "lo", "hi"), [
-    (0, 10, 0.0, 0.2775),  # 0/10, 10/10: Newcombe (1998) Table I; 5/10, 29/30: worked by hand with z = 1.96
-    (10, 10, 0.7225, 1.0),
-    (5, 10, 0.2366, 0.7634),
-    (29, 30, 0.8333, 0.9941),
-])
+@pytest.mark.parametrize(
+    ("k", "n", "lo", "hi"),
+    [
+        (0, 10, 0.0, 0.2775),  # 0/10, 10/10: Newcombe (1998) Table I; 5/10, 29/30: worked by hand with z = 1.96
+        (10, 10, 0.7225, 1.0),
+        (5, 10, 0.2366, 0.7634),
+        (29, 30, 0.8333, 0.9941),
+    ],
+)
 def test_wilson_intervals_match_published_values(k: int, n: int, lo: float, hi: float) -> None:
     got = wilson_interval(k, n)
     assert got == pytest.approx((lo, hi), abs=1e-4)
@@ -71,7 +85,7 @@ def test_scans_are_one_sided_and_their_truth_is_where_the_true_tip_is_not(scans)
     assert (oracle_side(scans.points, (scans.part == TIP).astype(float)) == scans.handle_high).all()
     z = scans.points[..., 2]
     assert np.allclose(z.min(axis=1), 0.0) and (z.max(axis=1) > 0.06).all()  # long axis along z, from 0
-    assert (np.einsum("bnk,bnk->bn", scans.normals, scans.normals) == pytest.approx(1.0, abs=1e-5))
+    assert np.einsum("bnk,bnk->bn", scans.normals, scans.normals) == pytest.approx(1.0, abs=1e-5)
 
 
 def test_a_policy_learns_the_side_from_an_oracle_semantic_field(scans) -> None:
@@ -79,8 +93,9 @@ def test_a_policy_learns_the_side_from_an_oracle_semantic_field(scans) -> None:
     x = policy_inputs(scans, oracle)
     assert x.shape[-1] == 3 + 1 + 2 and (x[..., 3] == 0).all()  # xyz, the zero contact field, body/tip
     train, test = np.arange(0, 48, 2), np.arange(1, 48, 2)
-    model, losses = train_policy(x[train], scans.handle_high[train], PolicyConfig(epochs=40, batch=8),
-                                 np.random.default_rng(0), seed=0)
+    model, losses = train_policy(
+        x[train], scans.handle_high[train], PolicyConfig(epochs=40, batch=8), np.random.default_rng(0), seed=0
+    )
     assert losses[-1] < losses[0]
     acc = ((decide(model, x[test]) > 0) == scans.handle_high[test]).mean()
     assert acc >= 0.9

@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learning.evaluation import (F1_METRICS, METRICS, compare, frame_scores,
-                                 point_estimates)
+from learning.evaluation import F1_METRICS, METRICS, compare, frame_scores, point_estimates
 from learning.metrics import f1_from_counts, f1_per_frame, f1_pooled, force_mse
 
 
@@ -33,8 +32,10 @@ def test_bootstrap_interval_covers_the_truth_at_about_the_nominal_rate() -> None
     for _ in range(trials):
         n_ep, per = 30, 8
         ep_scale = rng.gamma(4.0, 0.25, n_ep)  # mean 1: population MSE per point = 1
-        err = np.sqrt(np.repeat(ep_scale, per))[:, None, None] * np.c_[rng.normal(size=(n_ep * per, 1)),
-                                                                      np.zeros((n_ep * per, 2))][:, None, :]
+        err = (
+            np.sqrt(np.repeat(ep_scale, per))[:, None, None]
+            * np.c_[rng.normal(size=(n_ep * per, 1)), np.zeros((n_ep * per, 2))][:, None, :]
+        )
         s = frame_scores(np.zeros((n_ep * per, 1)), np.zeros((n_ep * per, 1)), err, np.zeros_like(err))
         res = compare({"a": s}, np.repeat(np.arange(n_ep), per), "a", 400, rng, level=0.9)
         covered += res["a"]["force_mse"]["lo"] <= true_mse <= res["a"]["force_mse"]["hi"]
@@ -48,7 +49,11 @@ def test_paired_test_separates_a_real_difference_from_none() -> None:
     good = np.where(rng.uniform(size=gt.shape) < 0.95, gt, 1 - gt)
     bad = np.where(rng.uniform(size=gt.shape) < 0.75, gt, 1 - gt)
     f = np.zeros((n, 20, 3))
-    scores = {"ref": frame_scores(good, gt, f, f), "same": frame_scores(good, gt, f, f), "worse": frame_scores(bad, gt, f, f)}
+    scores = {
+        "ref": frame_scores(good, gt, f, f),
+        "same": frame_scores(good, gt, f, f),
+        "worse": frame_scores(bad, gt, f, f),
+    }
     res = compare(scores, np.arange(n) // 4, "ref", 500, rng)
     assert res["worse"]["f1"]["p"] < 0.01
     assert res["same"]["f1"]["p"] == 1.0
@@ -97,8 +102,10 @@ def test_point_estimates_agree_with_learning_metrics() -> None:
 def test_without_a_probability_head_every_f1_is_nan_and_forces_still_score() -> None:
     rng = np.random.default_rng(5)
     pred, gt, force, gt_force = _random_case(rng)
-    scores = {"aligned": frame_scores(pred, gt, force, gt_force),
-              "no-prob": frame_scores(None, gt, 1.5 * force, gt_force, cal_threshold=0.3)}
+    scores = {
+        "aligned": frame_scores(pred, gt, force, gt_force),
+        "no-prob": frame_scores(None, gt, 1.5 * force, gt_force, cal_threshold=0.3),
+    }
     assert np.isnan(f1_from_counts(scores["no-prob"].tp, scores["no-prob"].fp, scores["no-prob"].fn)).all()
     res = compare(scores, np.arange(len(pred)) // 4, "aligned", 200, rng)
     for m in F1_METRICS:
@@ -121,7 +128,10 @@ def test_identical_models_differ_by_zero_with_p_one() -> None:
     for m in METRICS:
         r = res["twin"][m]
         assert (r["diff"], r["diff_lo"], r["diff_hi"], r["p"]) == (0.0, 0.0, 0.0, 1.0), m
-        assert r["value"] == res["aligned"][m]["value"] and (r["lo"], r["hi"]) == (res["aligned"][m]["lo"], res["aligned"][m]["hi"])
+        assert r["value"] == res["aligned"][m]["value"] and (r["lo"], r["hi"]) == (
+            res["aligned"][m]["lo"],
+            res["aligned"][m]["hi"],
+        )
         ref = res["aligned"][m]
         assert all(np.isnan(ref[k]) for k in ("diff", "diff_lo", "diff_hi", "p"))  # the reference is not compared
 
@@ -133,8 +143,10 @@ def test_a_clearly_better_model_has_the_right_sign_and_a_small_p() -> None:
     good = np.where(rng.uniform(size=gt.shape) < 0.95, gt, 1 - gt)
     bad = np.where(rng.uniform(size=gt.shape) < 0.7, gt, 1 - gt)
     f_gt = rng.normal(size=(n, t, 3))
-    scores = {"aligned": frame_scores(good, gt, f_gt + rng.normal(0, 0.1, f_gt.shape), f_gt, cal_threshold=0.5),
-              "worse": frame_scores(bad, gt, f_gt + rng.normal(0, 0.5, f_gt.shape), f_gt, cal_threshold=0.5)}
+    scores = {
+        "aligned": frame_scores(good, gt, f_gt + rng.normal(0, 0.1, f_gt.shape), f_gt, cal_threshold=0.5),
+        "worse": frame_scores(bad, gt, f_gt + rng.normal(0, 0.5, f_gt.shape), f_gt, cal_threshold=0.5),
+    }
     res = compare(scores, np.arange(n) // 4, "aligned", 500, rng)
     est = {v: point_estimates(s) for v, s in scores.items()}
     for m, sign in (("f1", -1), ("f1_cal", -1), ("f1_frame", -1), ("force_mse", 1), ("force_nmse", 1)):
@@ -171,7 +183,10 @@ def test_a_single_episode_gives_no_interval_and_no_p() -> None:
     """Every draw of one episode is the data itself: a zero-width interval and p = 0 would claim certainty."""
     rng = np.random.default_rng(9)
     pred, gt, force, gt_force = _random_case(rng, frames=12)
-    scores = {"aligned": frame_scores(pred, gt, force, gt_force), "other": frame_scores(1 - pred, gt, 2 * force, gt_force)}
+    scores = {
+        "aligned": frame_scores(pred, gt, force, gt_force),
+        "other": frame_scores(1 - pred, gt, 2 * force, gt_force),
+    }
     res = compare(scores, np.zeros(12, dtype=int), "aligned", 100, rng)
     for m in METRICS:
         r = res["other"][m]

@@ -47,8 +47,17 @@ def test_median_gain_is_not_set_by_one_tool_with_huge_predictions() -> None:
 
 
 def test_scaling_the_head_scales_every_prediction() -> None:
-    cfg = NetConfig(sa1=SAConfig(32, 0.01, 16, (16, 16)), sa2=SAConfig(8, 0.03, 16, (16, 32)), sa3_mlp=(32,),
-                    fp1_mlp=(32,), fp2_mlp=(32,), fp3_mlp=(32,), prob_head=(16, 1), force_head=(16, 3), n_tool=32)
+    cfg = NetConfig(
+        sa1=SAConfig(32, 0.01, 16, (16, 16)),
+        sa2=SAConfig(8, 0.03, 16, (16, 32)),
+        sa3_mlp=(32,),
+        fp1_mlp=(32,),
+        fp2_mlp=(32,),
+        fp3_mlp=(32,),
+        prob_head=(16, 1),
+        force_head=(16, 3),
+        n_tool=32,
+    )
     torch.manual_seed(0)
     model = ContactFieldNet(cfg).eval()
     torch.nn.init.normal_(model.force_head.out.bias)  # a nonzero bias must scale too

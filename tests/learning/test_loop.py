@@ -46,14 +46,24 @@ def test_seed_repeats_score_their_mean_and_widen_the_interval_by_the_runs_spread
     base = _counts(rng, episodes, 0.2)
     good, bad = base * [1.0, 0.25, 0.25], base * [1.0, 0.6, 0.6]
     one = compare_steps({"b": base, "r": good}, episodes, baseline="b", target="r", draws=400)
-    res = compare_steps({"b": base, "r": [good, bad], "s": [good]}, episodes, baseline="b", target="r", draws=400,
-                        changes_from={"s": "r"})
-    assert res["r"]["runs"] == 2 and res["r"]["f1"] == pytest.approx((f1_pooled_counts(good) + f1_pooled_counts(bad)) / 2)
+    res = compare_steps(
+        {"b": base, "r": [good, bad], "s": [good]},
+        episodes,
+        baseline="b",
+        target="r",
+        draws=400,
+        changes_from={"s": "r"},
+    )
+    assert res["r"]["runs"] == 2 and res["r"]["f1"] == pytest.approx(
+        (f1_pooled_counts(good) + f1_pooled_counts(bad)) / 2
+    )
     assert res["s"]["f1"] == pytest.approx(f1_pooled_counts(good)) and res["s"]["runs"] == 1
     assert res["s"]["change"] == pytest.approx(f1_pooled_counts(good) - res["r"]["f1"])
     lo, hi = res["r"]["f1_ci"]
     assert lo < f1_pooled_counts(bad) + 0.01 and hi > f1_pooled_counts(good) - 0.01  # both runs' F1s lie inside
     width = np.diff(res["r"]["f1_ci"])[0]
     assert width > 1.5 * np.diff(one["r"]["f1_ci"])[0]  # the runs' spread is in the interval
-    assert one["r"]["f1_ci"] == compare_steps({"b": base, "r": [good]}, episodes, baseline="b", target="r",
-                                              draws=400)["r"]["f1_ci"]  # one run: the episodes' interval alone
+    assert (
+        one["r"]["f1_ci"]
+        == compare_steps({"b": base, "r": [good]}, episodes, baseline="b", target="r", draws=400)["r"]["f1_ci"]
+    )  # one run: the episodes' interval alone

@@ -19,10 +19,17 @@ def _config(**over: object) -> ModelConfig:
     """A config with every field set (what the train stage writes)."""
     variant = VARIANTS["aligned"]
     net = dataclasses.replace(variant.net_config(NetConfig()), prob_prior=0.031)
-    full = ModelConfig(variant=variant, net=net, threshold=0.37, force_gain={"sim": 1.25, "real": 0.8},
-                       loss=variant.loss_config(LossConfig(force_unit=2.0)), parameters=441252, device="cpu",
-                       cloud=Cloud(512, 0.1, "rest"),
-                       summary={"sim": {"from": "sim-only"}, "real": {"train_frames": 8, "best_loss": 0.123456789}})
+    full = ModelConfig(
+        variant=variant,
+        net=net,
+        threshold=0.37,
+        force_gain={"sim": 1.25, "real": 0.8},
+        loss=variant.loss_config(LossConfig(force_unit=2.0)),
+        parameters=441252,
+        device="cpu",
+        cloud=Cloud(512, 0.1, "rest"),
+        summary={"sim": {"from": "sim-only"}, "real": {"train_frames": 8, "best_loss": 0.123456789}},
+    )
     return dataclasses.replace(full, **over)
 
 
@@ -49,8 +56,9 @@ def test_the_fields_are_exactly_the_keys_written(tmp_path: Path) -> None:
 
 def test_a_new_field_is_one_edit(tmp_path: Path) -> None:
     """A field added to the class (here by a subclass) is written, read and refused when unknown with no other edit."""
-    extended = dataclasses.make_dataclass("Extended", [("epochs", int | None, dataclasses.field(default=None))],
-                                          bases=(ModelConfig,), frozen=True)
+    extended = dataclasses.make_dataclass(
+        "Extended", [("epochs", int | None, dataclasses.field(default=None))], bases=(ModelConfig,), frozen=True
+    )
     base = _config()
     config = extended(**{f.name: getattr(base, f.name) for f in dataclasses.fields(ModelConfig)}, epochs=3)
     config.write(tmp_path, ContactFieldNet(config.net))
@@ -63,11 +71,17 @@ def test_a_new_field_is_one_edit(tmp_path: Path) -> None:
 def test_the_layout_is_the_train_stages(tmp_path: Path) -> None:
     """The bytes the train stage wrote before this module: json.dumps(indent=2, sort_keys=True) and a newline."""
     config = _config()
-    want = {"variant": dataclasses.asdict(config.variant), "net": dataclasses.asdict(config.net),
-            "loss": dataclasses.asdict(config.loss), "parameters": 441252, "device": "cpu", "threshold": 0.37,
-            "force_gain": {"sim": 1.25, "real": 0.8},
-            "cloud": {"env_points": 512, "env_radius": 0.1, "tactile_reference": "rest"},
-            "summary": {"sim": {"from": "sim-only"}, "real": {"train_frames": 8, "best_loss": 0.123456789}}}
+    want = {
+        "variant": dataclasses.asdict(config.variant),
+        "net": dataclasses.asdict(config.net),
+        "loss": dataclasses.asdict(config.loss),
+        "parameters": 441252,
+        "device": "cpu",
+        "threshold": 0.37,
+        "force_gain": {"sim": 1.25, "real": 0.8},
+        "cloud": {"env_points": 512, "env_radius": 0.1, "tactile_reference": "rest"},
+        "summary": {"sim": {"from": "sim-only"}, "real": {"train_frames": 8, "best_loss": 0.123456789}},
+    }
     assert config.text() == json.dumps(want, indent=2, sort_keys=True, default=str) + "\n"
 
 
@@ -83,6 +97,7 @@ def test_an_older_model_without_the_optional_keys_reads_and_keeps_its_keys(tmp_p
         for k in ("loss", "parameters", "device", "summary"):
             doc.pop(k)
         doc["cloud"].pop("tactile_reference")
+
     config = ModelConfig.read(_write_doc(tmp_path, old))
     assert config.loss is None and config.cloud == Cloud(512, 0.1) and config.tactile_reference == "absolute"
     assert config.document() == json.loads((tmp_path / CONFIG).read_text())  # nothing added on the way
@@ -97,18 +112,23 @@ def test_a_missing_format_is_1_and_an_unknown_one_is_refused(tmp_path: Path) -> 
             ModelConfig.read(_write_doc(tmp_path, lambda d, bad=bad: d.update(format=bad)))
 
 
-@pytest.mark.parametrize(("edit", "message"), [
-    (lambda d: d.pop("net"), "config.json: net: expected the keys ['variant', 'net', 'threshold', 'force_gain']"),
-    (lambda d: d.update(extra=1), "config.json: extra: expected only the keys"),
-    (lambda d: d["net"].pop("normalize_xyz"), "config.json: net: expected the fields"),
-    (lambda d: d["loss"].update(gama=1), "config.json: loss: expected the fields"),
-    (lambda d: d["cloud"].update(tactile_reference="first"),
-     "config.json: cloud.tactile_reference: expected 'absolute' or 'rest', found 'first'"),
-    (lambda d: d["variant"].update(tactile="grid"), "config.json: variant.tactile: expected 'cloud'"),
-    (lambda d: d["variant"].update(name="semantic"), "config.json: variant.name"),
-    (lambda d: d["net"].update(tactile_2d=True), "config.json: net.tactile_2d: expected False"),
-    (lambda d: d.update(force_gain=[1.0]), "config.json: force_gain: expected a mapping"),
-])
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d.pop("net"), "config.json: net: expected the keys ['variant', 'net', 'threshold', 'force_gain']"),
+        (lambda d: d.update(extra=1), "config.json: extra: expected only the keys"),
+        (lambda d: d["net"].pop("normalize_xyz"), "config.json: net: expected the fields"),
+        (lambda d: d["loss"].update(gama=1), "config.json: loss: expected the fields"),
+        (
+            lambda d: d["cloud"].update(tactile_reference="first"),
+            "config.json: cloud.tactile_reference: expected 'absolute' or 'rest', found 'first'",
+        ),
+        (lambda d: d["variant"].update(tactile="grid"), "config.json: variant.tactile: expected 'cloud'"),
+        (lambda d: d["variant"].update(name="semantic"), "config.json: variant.name"),
+        (lambda d: d["net"].update(tactile_2d=True), "config.json: net.tactile_2d: expected False"),
+        (lambda d: d.update(force_gain=[1.0]), "config.json: force_gain: expected a mapping"),
+    ],
+)
 def test_another_layout_is_refused_naming_key_expected_and_found(tmp_path: Path, edit, message: str) -> None:  # noqa: ANN001
     with pytest.raises(ModelDirError) as err:
         ModelConfig.read(_write_doc(tmp_path, edit))

@@ -131,8 +131,14 @@ def test_precompute_indices_shapes_and_numpy_input() -> None:
     ix = precompute_indices(x, cfg)
     shapes = {k: tuple(v.shape) for k, v in ix.items()}
     assert shapes == {
-        "sa1_idx": (32,), "sa1_group": (32, 8), "sa2_idx": (8,), "sa2_group": (8, 4),
-        "fp2_idx": (32, 3), "fp2_w": (32, 3), "fp3_idx": (64, 3), "fp3_w": (64, 3),
+        "sa1_idx": (32,),
+        "sa1_group": (32, 8),
+        "sa2_idx": (8,),
+        "sa2_group": (8, 4),
+        "fp2_idx": (32, 3),
+        "fp2_w": (32, 3),
+        "fp3_idx": (64, 3),
+        "fp3_w": (64, 3),
     }
     batched = precompute_indices(torch.from_numpy(x).float()[None], cfg)
     assert all(torch.equal(batched[k][0], ix[k]) for k in ix)

@@ -24,8 +24,12 @@ def _model(flip: float, force_noise: float, seed: int, use_prob: bool = True):
     return frame_scores(prob if use_prob else None, TRUTH, force, FORCE)
 
 
-SCORES = {"good": _model(0.05, 0.3, 1), "bad": _model(0.45, 1.5, 2), "good2": _model(0.05, 0.3, 3),
-          "headless": _model(0.0, 0.3, 4, use_prob=False)}
+SCORES = {
+    "good": _model(0.05, 0.3, 1),
+    "bad": _model(0.45, 1.5, 2),
+    "good2": _model(0.05, 0.3, 3),
+    "headless": _model(0.0, 0.3, 4, use_prob=False),
+}
 
 
 def _test(better: str, worse: str, strength: str = ">", metric: str = "f1") -> dict:
@@ -43,7 +47,11 @@ def test_a_clear_difference_holds_and_its_reverse_fails() -> None:
 
 def test_an_error_metric_is_better_when_lower() -> None:
     r = _test("good", "bad", ">", "force_nmse")
-    assert r["verdict"] == "holds" and r["effect"] == pytest.approx(r["worse_value"] - r["better_value"]) and r["effect"] > 0
+    assert (
+        r["verdict"] == "holds"
+        and r["effect"] == pytest.approx(r["worse_value"] - r["better_value"])
+        and r["effect"] > 0
+    )
 
 
 def test_equal_models_are_non_inferior_but_not_better() -> None:

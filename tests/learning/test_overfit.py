@@ -35,7 +35,9 @@ def test_four_frames_overfit_with_the_appendix_network() -> None:
     cfg = LossConfig()
     for _ in range(STEPS):
         logits, force = model.forward_raw(batch.xyz, batch.feats, batch.indices)
-        loss = total_loss(tool_points(logits), tool_points(force), batch.prob, batch.force, cfg, from_logits=True)["total"]
+        loss = total_loss(tool_points(logits), tool_points(force), batch.prob, batch.force, cfg, from_logits=True)[
+            "total"
+        ]
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -97,7 +97,9 @@ def test_tactile_2d_uses_the_grids() -> None:
     torch.manual_seed(2)
     net = ContactFieldNet(_small(tactile_2d=True)).eval()
     xyz, feats = torch.rand(2, 64, 3), torch.zeros(2, 64, 16)
-    grid = torch.from_numpy(np.stack([tactile_grid(np.random.default_rng(i).normal(size=(5, 2, 63, 3))) for i in range(2)]))
+    grid = torch.from_numpy(
+        np.stack([tactile_grid(np.random.default_rng(i).normal(size=(5, 2, 63, 3))) for i in range(2)])
+    )
     assert grid.shape == (2, 2, 15, 7, 9)
     with torch.no_grad():
         p1, _ = net(xyz, feats, tactile=grid)

@@ -37,8 +37,19 @@ def _frames(seed: int = 0, count: int = 4, offset: np.ndarray | float = 0.0) -> 
     out = []
     for i in range(count):
         pts, n = _sphere(rng)
-        out.append(frame_inputs(pts, _plane(), 0.01, hand, markers, 3 * i + 2, prob=rng.random(256),
-                                force=rng.normal(size=(256, 3)), tool_normals=n))
+        out.append(
+            frame_inputs(
+                pts,
+                _plane(),
+                0.01,
+                hand,
+                markers,
+                3 * i + 2,
+                prob=rng.random(256),
+                force=rng.normal(size=(256, 3)),
+                tool_normals=n,
+            )
+        )
     return out
 
 
@@ -109,8 +120,9 @@ def test_rigid_part_preserves_shape_labels_and_is_about_the_grasp_centre() -> No
         d1 = np.linalg.norm(x.tool_points[:, None] - x.tool_points[None], axis=-1)
         np.testing.assert_allclose(d0, d1, atol=1e-12)
         centre = f.marker_positions.reshape(-1, 3).mean(0)
-        np.testing.assert_allclose(np.linalg.norm(x.tool_points - centre, axis=1),
-                                   np.linalg.norm(f.tool_points - centre, axis=1), atol=1e-12)
+        np.testing.assert_allclose(
+            np.linalg.norm(x.tool_points - centre, axis=1), np.linalg.norm(f.tool_points - centre, axis=1), atol=1e-12
+        )
         shift = x.env_vertices - f.env_vertices
         np.testing.assert_allclose(shift[:, :2], 0.0)
         np.testing.assert_allclose(shift[:, 2], shift[0, 2])
@@ -130,7 +142,9 @@ def test_one_sided_views_keep_only_points_facing_the_camera() -> None:
     for k in range(f):
         kept = np.unique(pert.rows[k])
         assert 0.25 * 256 <= len(kept) < 200  # about half the sphere faces the camera
-        np.testing.assert_allclose(pert.points[k], pts[pert.rows[k]], atol=1e-12)  # no rigid part: the points themselves
+        np.testing.assert_allclose(
+            pert.points[k], pts[pert.rows[k]], atol=1e-12
+        )  # no rigid part: the points themselves
         assert 0 in kept and 1 not in kept
 
 

@@ -16,16 +16,28 @@ def _sphere_clouds(n_clouds: int, n: int, rng: np.random.Generator) -> ToolCloud
     v = rng.normal(size=(n_clouds, n, 3))
     normals = v / np.linalg.norm(v, axis=-1, keepdims=True)
     points = 0.05 * normals
-    return ToolClouds(points.astype(np.float32), normals.astype(np.float32), np.zeros(n_clouds, np.int64),
-                      (points[..., 2] > 0).astype(np.int64))
+    return ToolClouds(
+        points.astype(np.float32),
+        normals.astype(np.float32),
+        np.zeros(n_clouds, np.int64),
+        (points[..., 2] > 0).astype(np.int64),
+    )
 
 
 def test_the_net_learns_a_two_part_plane_rule() -> None:
     rng = np.random.default_rng(0)
     clouds = _sphere_clouds(16, 128, rng)
     allowed = np.array([[True, True]])
-    model, losses = train_segmentation(clouds, np.arange(12), allowed, XYZ(), SegConfig(steps=60, batch=4, lr=3e-3),
-                                       ScanAugment(noise=0.0005, scale=0.05, rotation_deg=0.0, partial=0.5, flip=0.0), rng, seed=0)
+    model, losses = train_segmentation(
+        clouds,
+        np.arange(12),
+        allowed,
+        XYZ(),
+        SegConfig(steps=60, batch=4, lr=3e-3),
+        ScanAugment(noise=0.0005, scale=0.05, rotation_deg=0.0, partial=0.5, flip=0.0),
+        rng,
+        seed=0,
+    )
     assert losses[-1] < losses[0]
     test = ToolClouds(clouds.points[12:], clouds.normals[12:], clouds.category[12:], clouds.part[12:])
     prob = predict_parts(model, test, allowed, XYZ())
@@ -40,7 +52,9 @@ def test_masked_parts_get_zero_probability_and_rows_sum_to_one() -> None:
     allowed = np.array([[True, True, False], [True, False, True]])
     labels = np.where(clouds.category[:, None] == 1, clouds.part * 2, clouds.part)  # category 1: parts 0 and 2
     clouds = ToolClouds(clouds.points, clouds.normals, clouds.category, labels)
-    model, _ = train_segmentation(clouds, np.arange(4), allowed, XYZ(), SegConfig(steps=2, batch=2), ScanAugment(), rng, 0)
+    model, _ = train_segmentation(
+        clouds, np.arange(4), allowed, XYZ(), SegConfig(steps=2, batch=2), ScanAugment(), rng, 0
+    )
     prob = predict_parts(model, clouds, allowed, XYZ())
     assert np.all(prob[clouds.category == 0][..., 2] == 0) and np.all(prob[clouds.category == 1][..., 1] == 0)
     np.testing.assert_allclose(prob.sum(-1), 1.0, rtol=1e-5)

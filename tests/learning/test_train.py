@@ -62,7 +62,9 @@ def _loader(split: str, epoch: int) -> list[Batch]:
     return list(iterate_batches(SAMPLES, 4, np.random.default_rng(epoch)))
 
 
-def _run(epochs: int = EPOCHS, init: dict[str, torch.Tensor] | None = None, lr: float = 3e-3) -> tuple[ContactFieldNet, History]:
+def _run(
+    epochs: int = EPOCHS, init: dict[str, torch.Tensor] | None = None, lr: float = 3e-3
+) -> tuple[ContactFieldNet, History]:
     torch.manual_seed(0)
     model = ContactFieldNet(CFG)
     hist = train(model, _loader, LossConfig(), OptimConfig(lr=lr, weight_decay=0.0), epochs, seed=0, init_state=init)
@@ -103,8 +105,15 @@ def test_fine_tune_weight_interpolates_back_towards_the_start(two_runs: tuple) -
     def fine_tune(w: float) -> dict[str, torch.Tensor]:
         torch.manual_seed(0)
         model = ContactFieldNet(CFG)
-        train(model, _loader, LossConfig(), OptimConfig(lr=1e-3, weight_decay=0.0, fine_tune_weight=w), 3, seed=1,
-              init_state=init)
+        train(
+            model,
+            _loader,
+            LossConfig(),
+            OptimConfig(lr=1e-3, weight_decay=0.0, fine_tune_weight=w),
+            3,
+            seed=1,
+            init_state=init,
+        )
         return model.state_dict()
 
     full, half = fine_tune(1.0), fine_tune(0.5)

@@ -60,9 +60,20 @@ def _reference_step(pc, rc, vc, wc, hand, prev, tgt, m, c):
 def test_substep_matches_the_numpy_formulas(implicit: bool) -> None:
     rng = np.random.default_rng(3)
     m = {k: rng.normal(size=(6, 6)) for k in ("K", "D", "B", "P", "Q", "M_dt")}
-    c = dict(p_cg=rng.normal(size=3) * 0.02, r_cg=_rot(rng), c_g=rng.normal(size=3) * 0.03,
-             ff=np.array([0.0, 0.0, 0.4]), kp=500.0, kd=44.7, kr=40.0, kdr=1.26, m=1.0, i=0.01,
-             dt=1 / 960, implicit=implicit)
+    c = dict(
+        p_cg=rng.normal(size=3) * 0.02,
+        r_cg=_rot(rng),
+        c_g=rng.normal(size=3) * 0.03,
+        ff=np.array([0.0, 0.0, 0.4]),
+        kp=500.0,
+        kd=44.7,
+        kr=40.0,
+        kdr=1.26,
+        m=1.0,
+        i=0.01,
+        dt=1 / 960,
+        implicit=implicit,
+    )
     hand = (rng.normal(size=3) * 0.1, _rot(rng), rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.2)
     prev = (rng.normal(size=6), rng.normal(size=6) * 0.01)
     pc, rc = rng.normal(size=3) * 0.1, hand[1] @ _rot(rng, 0.05)
@@ -76,8 +87,20 @@ def test_substep_matches_the_numpy_formulas(implicit: bool) -> None:
     st = coupling.pack_state(*hand, *prev)
     tg = coupling.pack_targets(tg_p, tg_v, tg_r, tg_w)
     mats = np.ascontiguousarray(np.stack([m[k] for k in ("K", "D", "B", "P", "Q", "M_dt")]))
-    cst = coupling.pack_constants(c["p_cg"], c["r_cg"], c["c_g"], c["ff"], c["kp"], c["kd"], c["kr"], c["kdr"],
-                                  1 / c["m"], 1 / c["i"], c["dt"], implicit)
+    cst = coupling.pack_constants(
+        c["p_cg"],
+        c["r_cg"],
+        c["c_g"],
+        c["ff"],
+        c["kp"],
+        c["kd"],
+        c["kr"],
+        c["kdr"],
+        1 / c["m"],
+        1 / c["i"],
+        c["dt"],
+        implicit,
+    )
     rel = np.zeros(12)
     pose = (tuple(pc), tuple(matrix_to_quat(rc)))
     force, torque = coupling.substep(pose, (tuple(vc), tuple(wc)), i, st, tg, mats, cst, rel)
@@ -100,10 +123,12 @@ def test_episode_bytes_do_not_depend_on_the_previous_episode_in_the_client() -> 
     cfg = SceneConfig()
     crayon, scraper = make_tool("crayon", tip_offset_ratio=0.3), make_tool("scraper")
     env = Environment(table_z=0.01)
-    spec = dataclasses.replace(draw_episode("crayon", crayon, env, np.random.default_rng(1), cfg),
-                               stroke_length=0.01, duration=0.0)
-    other = dataclasses.replace(draw_episode("scraper", scraper, env, np.random.default_rng(2), cfg),
-                                stroke_length=0.01, duration=0.0)
+    spec = dataclasses.replace(
+        draw_episode("crayon", crayon, env, np.random.default_rng(1), cfg), stroke_length=0.01, duration=0.0
+    )
+    other = dataclasses.replace(
+        draw_episode("scraper", scraper, env, np.random.default_rng(2), cfg), stroke_length=0.01, duration=0.0
+    )
     first = simulate_episode(crayon, spec, cfg)
     simulate_episode(scraper, other, cfg)
     again = simulate_episode(crayon, spec, cfg)

@@ -24,16 +24,27 @@ def _state(frames: int, approach: int) -> SensorState:
     phase = np.ones(frames, dtype=np.int8)
     phase[:approach] = 0
     t = np.arange(frames) / 30.0
-    return SensorState(t=t, session_time=t, pressure=z + PAD.preload / 63, traction=np.zeros((frames, 2, 63, 2)),
-                       slip_velocity=np.zeros((frames, 2, 63, 2)), phase=phase, pad=PAD, rng=np.random.default_rng(0))
+    return SensorState(
+        t=t,
+        session_time=t,
+        pressure=z + PAD.preload / 63,
+        traction=np.zeros((frames, 2, 63, 2)),
+        slip_velocity=np.zeros((frames, 2, 63, 2)),
+        phase=phase,
+        pad=PAD,
+        rng=np.random.default_rng(0),
+    )
 
 
 def test_gain_statistics_give_the_direct_mse_and_the_least_squares_gain() -> None:
     rng = np.random.default_rng(0)
     ms = [rng.normal(size=(20, 5)) for _ in range(4)]
     fs = [m * 0.8 + rng.normal(scale=0.1, size=m.shape) for m in ms]
-    s = Stats(np.array([np.mean(m * f) for m, f in zip(ms, fs)]), np.array([np.mean(f * f) for f in fs]),
-              np.array([np.mean(m * m) for m in ms]))
+    s = Stats(
+        np.array([np.mean(m * f) for m, f in zip(ms, fs)]),
+        np.array([np.mean(f * f) for f in fs]),
+        np.array([np.mean(m * m) for m in ms]),
+    )
     g = 1.3
     np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs)], rtol=1e-12)
     idx = np.array([True, True, False, True])
@@ -124,8 +135,12 @@ def test_where_bins_hold_the_rmse_of_their_values() -> None:
 def _covs(load: np.ndarray) -> dict[str, np.ndarray]:
     shape = load.shape
     rng = np.random.default_rng(4)
-    return {"load": load, "marker_row": np.broadcast_to(np.arange(63) // 9, shape).astype(float),
-            "session_time": rng.random(shape), "episode": np.zeros(shape)}
+    return {
+        "load": load,
+        "marker_row": np.broadcast_to(np.arange(63) // 9, shape).astype(float),
+        "session_time": rng.random(shape),
+        "episode": np.zeros(shape),
+    }
 
 
 def test_flexible_model_finds_a_load_dependent_gain_and_nothing_in_noise() -> None:
@@ -154,8 +169,16 @@ def _loaded_state(seed: int, frames: int = 40, approach: int = 10) -> SensorStat
     pressure = PAD.preload / 63 + ramp * rng.uniform(0.0, 0.2, (1, 2, 63))
     traction = ramp[..., None] * rng.normal(0.0, 0.05, (1, 2, 63, 2))
     st = _state(frames, approach)
-    return SensorState(t=st.t, session_time=st.t + 60.0 * seed, pressure=pressure, traction=traction,
-                       slip_velocity=st.slip_velocity, phase=st.phase, pad=PAD, rng=np.random.default_rng(seed))
+    return SensorState(
+        t=st.t,
+        session_time=st.t + 60.0 * seed,
+        pressure=pressure,
+        traction=traction,
+        slip_velocity=st.slip_velocity,
+        phase=st.phase,
+        pad=PAD,
+        rng=np.random.default_rng(seed),
+    )
 
 
 def _episodes(chain: list, n: int = 6) -> list[Episode]:
@@ -171,15 +194,23 @@ def test_channel_statistics_give_the_direct_mse_and_one_least_squares_scale_per_
     rng = np.random.default_rng(6)
     ms = [rng.normal(size=(8, 2, 63, 3)) for _ in range(3)]
     fs = [m * [0.5, 1.5, 1.0] + rng.normal(scale=0.1, size=m.shape) for m in ms]
-    s = ChannelStats(np.array([(m * f).reshape(-1, 3).sum(0) / m.size for m, f in zip(ms, fs)]),
-                     np.array([(f * f).reshape(-1, 3).sum(0) / f.size for f in fs]),
-                     np.array([np.mean(m * m) for m in ms]))
+    s = ChannelStats(
+        np.array([(m * f).reshape(-1, 3).sum(0) / m.size for m, f in zip(ms, fs)]),
+        np.array([(f * f).reshape(-1, 3).sum(0) / f.size for f in fs]),
+        np.array([np.mean(m * m) for m in ms]),
+    )
     g = np.array([1.1, 0.7, 0.9])
     np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs)], rtol=1e-12)
     every = np.ones(3, dtype=bool)
     best = s.gain(every)
-    np.testing.assert_allclose(best, [sum(np.sum(m[..., k] * f[..., k]) for m, f in zip(ms, fs))
-                                      / sum(np.sum(f[..., k] ** 2) for f in fs) for k in range(3)], rtol=1e-12)
+    np.testing.assert_allclose(
+        best,
+        [
+            sum(np.sum(m[..., k] * f[..., k]) for m, f in zip(ms, fs)) / sum(np.sum(f[..., k] ** 2) for f in fs)
+            for k in range(3)
+        ],
+        rtol=1e-12,
+    )
 
 
 def test_gain_fit_recovers_an_anisotropic_rotated_gain_exactly() -> None:
@@ -208,8 +239,10 @@ def test_gel_orders_move_the_new_effect_among_the_run_s_gel_effects_only() -> No
     link = lambda e: (e, e.Params())  # noqa: E731
     names = lambda chain: [e.name for e, _ in chain]  # noqa: E731
     orders = gel_orders([link(co), link(di), link(ga), link(st)], first=1)  # coupling is the model's own
-    assert [names(o) for o in orders] == [["coupling", "dilation", "gain", "stiffening"],
-                                          ["coupling", "stiffening", "dilation", "gain"]]
+    assert [names(o) for o in orders] == [
+        ["coupling", "dilation", "gain", "stiffening"],
+        ["coupling", "stiffening", "dilation", "gain"],
+    ]
     assert [names(o) for o in gel_orders([link(di), link(ga)], first=0)] == [["dilation", "gain"]]
 
 

@@ -73,8 +73,16 @@ def test_every_effect_is_pure_shaped_and_finite_at_defaults(name: str) -> None:
 
 def test_builtin_names_and_describe() -> None:
     assert list(BUILTIN) == [
-        "stiffening", "viscoelastic", "hysteresis", "partial-slip", "coupling",
-        "dilation", "edge-clamp", "gain", "drift", "noise",
+        "stiffening",
+        "viscoelastic",
+        "hysteresis",
+        "partial-slip",
+        "coupling",
+        "dilation",
+        "edge-clamp",
+        "gain",
+        "drift",
+        "noise",
     ]
     assert {n for n, c in BUILTIN.items() if c.level == "camera"} == {"gain", "drift", "noise"}
     desc = describe()
@@ -148,7 +156,9 @@ def test_plugin_is_loaded_validated_and_applied(tmp_path: Path, monkeypatch: pyt
     (tmp_path / "scf_plugin_ok.py").write_text(PLUGIN)
     (tmp_path / "scf_plugin_clash.py").write_text(PLUGIN.replace('"depth-offset"', '"gain"'))
     (tmp_path / "scf_plugin_empty.py").write_text("X = 1\n")
-    (tmp_path / "scf_plugin_scales.py").write_text(PLUGIN.replace("covariates = ()", "covariates = ()\n    channel_scales = ('dz',)"))
+    (tmp_path / "scf_plugin_scales.py").write_text(
+        PLUGIN.replace("covariates = ()", "covariates = ()\n    channel_scales = ('dz',)")
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     registry = load_plugins(["scf_plugin_ok"])
     assert list(registry) == [*BUILTIN, "depth-offset"]

@@ -25,8 +25,12 @@ def test_contact_gap_is_the_lowest_recorded_point_above_the_table_in_contact_fra
     table = np.zeros(frames)
     gaps = contact_gaps(points, np.zeros(frames, dtype=int), pose, table, phase, np.array([0, 4, 6]))
     np.testing.assert_allclose(gaps, [0.002, 0.003], atol=2e-4)  # centre - r - table, the sampled sphere's min
-    assert contact_gaps(points, np.zeros(frames, dtype=int), pose, table, np.zeros(frames, dtype=np.int8),
-                        np.array([0, 6])).size == 0  # no contact frames: no gap
+    assert (
+        contact_gaps(
+            points, np.zeros(frames, dtype=int), pose, table, np.zeros(frames, dtype=np.int8), np.array([0, 6])
+        ).size
+        == 0
+    )  # no contact frames: no gap
 
 
 def test_a_whole_scan_s_normals_cancel_and_a_one_sided_one_s_do_not() -> None:
@@ -45,10 +49,12 @@ def test_geometry_remedies_are_the_measured_excess_over_the_simulator() -> None:
     whole = np.stack([_sphere(500, rng) for _ in range(4)])
     half = np.stack([s[s[:, 2] > 0][:200] for s in (_sphere(1000, rng) for _ in range(2))])
     out = compare_geometry(sim_gaps, measured, whole, np.concatenate([whole[:2, :200], half]))
-    assert out["contact_gap"]["excess_spread"] == pytest.approx(np.sqrt(3e-3 ** 2 - 3e-4 ** 2), rel=0.15)
+    assert out["contact_gap"]["excess_spread"] == pytest.approx(np.sqrt(3e-3**2 - 3e-4**2), rel=0.15)
     assert out["scan"]["one_sided_share"] == 0.5
-    assert out["remedy"] == {"train.geometry.table": pytest.approx(out["contact_gap"]["excess_spread"], abs=1e-6),
-                             "train.geometry.one_sided": 0.5}
+    assert out["remedy"] == {
+        "train.geometry.table": pytest.approx(out["contact_gap"]["excess_spread"], abs=1e-6),
+        "train.geometry.one_sided": 0.5,
+    }
     same = compare_geometry(sim_gaps, rng.normal(3e-4, 3e-4, 100), whole, whole)
     assert same["remedy"] == {} and same["contact_gap"]["excess_spread"] < GAP_TOLERANCE
     assert robust_spread(np.array([])) == 0.0

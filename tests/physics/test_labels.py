@@ -455,8 +455,12 @@ def test_episode_forces_labels_only_contact_frames_with_the_same_bits() -> None:
     counts = np.array([0, 0, 2, 0, 3, 1, 0, 4, 0])
     offsets = np.concatenate([[0], np.cumsum(counts)])
     c = int(offsets[-1])
-    contacts = EpisodeContacts(offsets=offsets, pos_world=rng.uniform(-0.01, 0.01, size=(c, 3)) + poses[0, :3],
-                               normal=np.tile([0.0, 0.0, 1.0], (c, 1)), normal_force=rng.uniform(0.1, 2.0, size=c))
+    contacts = EpisodeContacts(
+        offsets=offsets,
+        pos_world=rng.uniform(-0.01, 0.01, size=(c, 3)) + poses[0, :3],
+        normal=np.tile([0.0, 0.0, 1.0], (c, 1)),
+        normal_force=rng.uniform(0.1, 2.0, size=c),
+    )
     sdf = episode_sdf(geo)
     cforce = contacts.normal * contacts.normal_force[:, None]
     want = label_forces(place_points(pts_tool, poses), sdf, contacts.pos_world, cforce, offsets)

@@ -43,8 +43,9 @@ def test_candidates_are_strictly_below_the_band() -> None:
     # A per-frame table height shifts the band with it.
     np.testing.assert_array_equal(candidate_mask(pts, np.array([TABLE_Z, TABLE_Z + 0.01]), 0.005)[1], heights < 0.015)
     rng = np.random.default_rng(0)
-    prob, in_contact, _ = heuristic_probability(pts.repeat(30, axis=0)[:60], TABLE_Z, pressed_episode(rng),
-                                                np.zeros(60, dtype=int))
+    prob, in_contact, _ = heuristic_probability(
+        pts.repeat(30, axis=0)[:60], TABLE_Z, pressed_episode(rng), np.zeros(60, dtype=int)
+    )
     assert in_contact[40:].all()
     np.testing.assert_array_equal(prob[40:] > 0, np.broadcast_to(expected, (20, len(heights))))
 

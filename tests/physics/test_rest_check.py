@@ -7,13 +7,15 @@ import numpy as np
 from physics.diagnose.rest import FLAG_SHARE, REMEDY, compare_rest, rest_statistics
 
 
-def _recording(rng: np.random.Generator, episodes: int, depth: float, frames: int = 12) -> tuple[np.ndarray, np.ndarray]:
+def _recording(
+    rng: np.random.Generator, episodes: int, depth: float, frames: int = 12
+) -> tuple[np.ndarray, np.ndarray]:
     """Marker frames whose first 5 frames rest at a per-episode depth ~ N(depth, 50 µm), then a press."""
     offsets = np.arange(episodes + 1) * frames
     markers = np.zeros((episodes * frames, 2, 63, 3))
     for e in range(episodes):
-        markers[offsets[e]:offsets[e + 1], ..., 2] = rng.normal(depth, 5e-5)
-        markers[offsets[e] + 5:offsets[e + 1], ..., 2] += 5e-4  # the press, after the rest frames
+        markers[offsets[e] : offsets[e + 1], ..., 2] = rng.normal(depth, 5e-5)
+        markers[offsets[e] + 5 : offsets[e + 1], ..., 2] += 5e-4  # the press, after the rest frames
     return markers, offsets
 
 

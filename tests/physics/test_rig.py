@@ -14,8 +14,17 @@ from schemas.params.tools import ToolsParams
 
 def _tool(category: str = "scraper", seed: int = 0):
     tp = ToolsParams()
-    return generate_tool(ToolRequest(category, getattr(tp, category).model_dump(), getattr(tp.density, category),
-                                     tp.grasp_fraction, 256, 4000, np.random.default_rng(seed)))
+    return generate_tool(
+        ToolRequest(
+            category,
+            getattr(tp, category).model_dump(),
+            getattr(tp.density, category),
+            tp.grasp_fraction,
+            256,
+            4000,
+            np.random.default_rng(seed),
+        )
+    )
 
 
 def _episode(n: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -53,7 +62,7 @@ def test_rotation_error_turns_about_the_grasp_centre() -> None:
     r_tool = quat_to_matrix(tool[:, 3:])
     centre = np.einsum("tji,tj->ti", r_tool, hand[:, :3] - tool[:, :3])  # hand origin in the tool frame
     for k in (0, len(t) - 1):
-        np.testing.assert_allclose(_world_point(rec[k:k + 1], centre[k]), hand[k:k + 1, :3], atol=1e-12)
+        np.testing.assert_allclose(_world_point(rec[k : k + 1], centre[k]), hand[k : k + 1, :3], atol=1e-12)
     # the relative rotation true -> recorded is the same constant angle at every frame
     rel = np.einsum("tji,tjk->tik", r_tool, quat_to_matrix(rec[:, 3:]))
     angles = np.linalg.norm(matrix_to_rotvec(rel), axis=1)
@@ -83,7 +92,9 @@ def _surface_distance(tool, points: np.ndarray) -> np.ndarray:
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(tool.vertices.astype(np.float32)), o3d.core.Tensor(tool.faces.astype(np.uint32)))
+    scene.add_triangles(
+        o3d.core.Tensor(tool.vertices.astype(np.float32)), o3d.core.Tensor(tool.faces.astype(np.uint32))
+    )
     return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy()
 
 

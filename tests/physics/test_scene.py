@@ -68,7 +68,12 @@ def make_tool(category: str, pick: str = "mid", density: float = 1500.0, **fixed
         dims = {k: lo + frac * (hi - lo) for k, (lo, hi) in RANGES[category].items()}
         dims.update(fixed)
         _TOOLS[key] = build_tool(
-            category, dims, density=density, grasp_fraction=0.4, n_points=64, n_dense=1024,
+            category,
+            dims,
+            density=density,
+            grasp_fraction=0.4,
+            n_points=64,
+            n_dense=1024,
             rng=np.random.default_rng(0),
         )
     return _TOOLS[key]
@@ -105,8 +110,16 @@ def presses() -> dict[str, tuple[ToolGeometry, EpisodeRecord]]:
     spec = spec_for(scraper, "press", tilt=0.0, heading=0.0, press_depth=0.004, stroke_length=0.05, stroke_speed=0.05)
     out["scraper"] = (scraper, simulate_episode(scraper, spec))
     crayon = make_tool("crayon", tip_offset_ratio=0.4)
-    spec = spec_for(crayon, "press", tilt=0.25, heading=0.3, press_depth=0.004, stroke_length=0.05,
-                    stroke_speed=0.05, grasp_rotation=(0.02, -0.03, 0.01))
+    spec = spec_for(
+        crayon,
+        "press",
+        tilt=0.25,
+        heading=0.3,
+        press_depth=0.004,
+        stroke_length=0.05,
+        stroke_speed=0.05,
+        grasp_rotation=(0.02, -0.03, 0.01),
+    )
     out["crayon"] = (crayon, simulate_episode(crayon, spec))
     return out
 
@@ -116,8 +129,16 @@ def sideways_crayon() -> tuple[ToolGeometry, EpisodeRecord, np.ndarray]:
     """A tilted crayon dragged along its own x (in the pad plane); returns the drag direction in W too."""
     tool = make_tool("crayon")
     heading = 0.4
-    spec = spec_for(tool, "scrape", tilt=0.2, heading=heading, stroke_angle=-np.pi / 2, press_depth=0.003,
-                    stroke_length=0.04, stroke_speed=0.04)
+    spec = spec_for(
+        tool,
+        "scrape",
+        tilt=0.2,
+        heading=heading,
+        stroke_angle=-np.pi / 2,
+        press_depth=0.003,
+        stroke_length=0.04,
+        stroke_speed=0.04,
+    )
     d = np.array([np.cos(heading), np.sin(heading), 0.0])  # Rz(heading - pi/2) y = Rz(heading) x
     return tool, simulate_episode(tool, spec), d
 
@@ -126,8 +147,16 @@ def sideways_crayon() -> tuple[ToolGeometry, EpisodeRecord, np.ndarray]:
 def sideways_scraper() -> tuple[ToolGeometry, EpisodeRecord]:
     """An upright scraper dragged sideways along +x (its blade's width): friction far below G twists it."""
     tool = make_tool("scraper")
-    spec = spec_for(tool, "scrape", tilt=0.0, heading=0.0, stroke_angle=-np.pi / 2, press_depth=0.002,
-                    stroke_length=0.03, stroke_speed=0.03)
+    spec = spec_for(
+        tool,
+        "scrape",
+        tilt=0.0,
+        heading=0.0,
+        stroke_angle=-np.pi / 2,
+        press_depth=0.002,
+        stroke_length=0.03,
+        stroke_speed=0.03,
+    )
     return tool, simulate_episode(tool, spec)
 
 
@@ -291,8 +320,15 @@ def _oscillation_energy(tool: ToolGeometry, spec: EpisodeSpec, rec: EpisodeRecor
     )
 
 
-LIGHT_HOLD = dict(task="hold", environment=TABLE, approach_height=0.05, duration=2.0, pad_stiffness=1500.0,
-                  pad_damping=2.5, normal_ratio=5.0)
+LIGHT_HOLD = dict(
+    task="hold",
+    environment=TABLE,
+    approach_height=0.05,
+    duration=2.0,
+    pad_stiffness=1500.0,
+    pad_damping=2.5,
+    normal_ratio=5.0,
+)
 
 
 @pytest.mark.parametrize("substeps", [1, 4])
@@ -359,9 +395,18 @@ def test_every_task_makes_contact_in_its_contact_phase(category, task):
     duration = plan_trajectories(tool, spec)[1].duration
     assert n == int(np.floor(duration * cfg.record_hz + 1e-9)) + 1
     np.testing.assert_allclose(np.diff(rec.t), 1.0 / cfg.record_hz)
-    shapes = {"tool_pose": (n, 7), "hand_pose": (n, 7), "target_pose": (n, 7), "delta": (n, 6),
-              "delta_dot": (n, 6), "wrench": (n, 6), "pressure": (n, 2, 63), "traction": (n, 2, 63, 2),
-              "slip_velocity": (n, 2, 63, 2), "phase": (n,)}
+    shapes = {
+        "tool_pose": (n, 7),
+        "hand_pose": (n, 7),
+        "target_pose": (n, 7),
+        "delta": (n, 6),
+        "delta_dot": (n, 6),
+        "wrench": (n, 6),
+        "pressure": (n, 2, 63),
+        "traction": (n, 2, 63, 2),
+        "slip_velocity": (n, 2, 63, 2),
+        "phase": (n,),
+    }
     for name, shape in shapes.items():
         assert getattr(rec, name).shape == shape, name
     assert rec.phase.dtype == np.int8 and rec.contact_offsets.dtype == np.int64
@@ -454,8 +499,16 @@ def test_flat_press_along_the_pad_normal_changes_depth_only_symmetrically(tilt):
     """
     tool = make_tool("scraper")
     offset = float(tool.com[2] - tool.grasp_pose[2])  # grasp at the COM (mirror-symmetric tool: com x = y = 0)
-    spec = spec_for(tool, "press", tilt=tilt, heading=0.0, grasp_offset=offset, press_depth=0.004,
-                    stroke_length=0.02, stroke_speed=0.04)
+    spec = spec_for(
+        tool,
+        "press",
+        tilt=tilt,
+        heading=0.0,
+        grasp_offset=offset,
+        press_depth=0.004,
+        stroke_length=0.02,
+        stroke_speed=0.04,
+    )
     rec = simulate_episode(tool, spec)
     pad = rec.pad
     depth = rec.pressure / pad.k_n  # e = p / k_n, (T, 2, 63)

@@ -9,7 +9,15 @@ from hypothesis import strategies as st
 
 from physics.effects import resolve
 from physics.pads import COLS, MARKERS, PITCH, ROWS, PadModel, marker_grid
-from physics.sensor import FilterConfig, apply_filters, phase_smoothing, respond, spatial_filter, tactile_wrench, temporal_filter
+from physics.sensor import (
+    FilterConfig,
+    apply_filters,
+    phase_smoothing,
+    respond,
+    spatial_filter,
+    tactile_wrench,
+    temporal_filter,
+)
 from physics.sensor_state import COVARIATE_NAMES, SensorState, covariates
 
 PAD = PadModel.from_overall(stiffness=1450.0, damping=2.0, normal_ratio=2.0, preload=10.0, half_gap=0.005)

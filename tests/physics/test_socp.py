@@ -12,8 +12,18 @@ from scipy.spatial.transform import Rotation
 
 import physics.socp as socp
 from physics.pads import PadModel
-from physics.socp import FrameSolution, FramesSolution, SocpInputs, SocpSolver, grasp_matrix, gravity_wrench, select_candidates, slots_for
+from physics.socp import (
+    FrameSolution,
+    FramesSolution,
+    SocpInputs,
+    SocpSolver,
+    grasp_matrix,
+    gravity_wrench,
+    select_candidates,
+    slots_for,
+)
 from physics.socp_problem import SocpConfig
+
 
 def solve_frame(*args: Any, config: SocpConfig | None = None, **kw: Any) -> FrameSolution:
     """One frame through a solver of `config` (the module's calls in the form they were written)."""
@@ -129,7 +139,9 @@ def test_every_solution_stays_in_the_cone() -> None:
     tilted = normals + rng.normal(scale=0.3, size=normals.shape)  # cones that point every which way
     solver = SocpSolver()
     for _ in range(8):
-        sol = solver.solve_frame(SocpInputs(pts, tilted, rng.uniform(0, 1, len(pts)), hand_pose(), rng.normal(size=6) * 3))
+        sol = solver.solve_frame(
+            SocpInputs(pts, tilted, rng.uniform(0, 1, len(pts)), hand_pose(), rng.normal(size=6) * 3)
+        )
         assert sol.valid
         assert cone_violation(sol.forces, tilted) <= 1e-6 * max(1.0, np.abs(sol.forces).max())
 
@@ -188,8 +200,11 @@ def test_degenerate_frames_are_invalid_with_a_reason() -> None:
     assert not empty.valid and "no candidate" in empty.reason and empty.forces.shape == (0, 3)
     # In a batch, the degenerate frames are flagged and the good one is solved.
     frames = solve_frames(
-        np.stack([pts] * 3), np.stack([normals] * 3), np.stack([c, np.zeros_like(c), c]),
-        np.stack([pose] * 3), np.stack([w, w, bad]),
+        np.stack([pts] * 3),
+        np.stack([normals] * 3),
+        np.stack([c, np.zeros_like(c), c]),
+        np.stack([pose] * 3),
+        np.stack([w, w, bad]),
     )
     assert frames.valid.tolist() == [True, False, False]
     assert frames.status.tolist()[1:] == ["no_candidates", "invalid_input"]
@@ -228,8 +243,16 @@ def test_ecos_failure_falls_back_and_matches_ecos(monkeypatch: pytest.MonkeyPatc
 
 @pytest.mark.parametrize(
     ("flag", "status"),
-    [(10, "optimal_inaccurate"), (-1, "user_limit"), (1, "infeasible"), (12, "unbounded_inaccurate"),
-     (-2, "solver_error"), (-3, "solver_error"), (-4, "solver_error"), (99, "solver_error")],
+    [
+        (10, "optimal_inaccurate"),
+        (-1, "user_limit"),
+        (1, "infeasible"),
+        (12, "unbounded_inaccurate"),
+        (-2, "solver_error"),
+        (-3, "solver_error"),
+        (-4, "solver_error"),
+        (99, "solver_error"),
+    ],
 )
 def test_ecos_exit_flags_map_to_cvxpy_statuses(monkeypatch: pytest.MonkeyPatch, flag: int, status: str) -> None:
     pts, normals, c, f_true = table_frame()
@@ -395,7 +418,6 @@ def test_candidate_selection_is_deterministic_and_capped() -> None:
     assert not sol.forces[64:].any()
 
 
-
 def test_malformed_shapes_are_invalid_not_raised() -> None:
     pts, normals, c, f_true = table_frame()
     pose = hand_pose()
@@ -435,7 +457,8 @@ def test_objective_matches_an_independent_clarabel_solve(seed: int) -> None:
     f = cp.Variable((n, 3))
     cons = [cp.norm(f[i]) <= 2 * (f[i] @ normals[i]) for i in range(n)]
     obj = cp.sum_squares(g @ cp.vec(f, order="C") - w) + cfg.lam * cp.sum(
-        cp.multiply(1.0 / (c + cfg.eps), cp.sum(cp.square(f), axis=1)))
+        cp.multiply(1.0 / (c + cfg.eps), cp.sum(cp.square(f), axis=1))
+    )
     ref = cp.Problem(cp.Minimize(obj), cons)
     ref.solve(solver="CLARABEL")
     ours = _objective(g, w, sol.forces, c, cfg.lam, cfg.eps)

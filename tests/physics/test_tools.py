@@ -162,21 +162,59 @@ def expected_layout(t: ToolGeometry) -> dict:
     """
     d = t.dims
     if t.category == "scraper":
-        bw, bh, bt, hw, ht, hl = (d[k] for k in ("blade_width", "blade_height", "blade_thickness",
-                                                  "handle_width", "handle_thickness", "handle_length"))
-        return dict(x=bw / 2, y=ht / 2, z=bh + hl, handle=(bh, bh + hl), gap=ht / 2,
-                    handle_x=hw / 2, handle_y=ht / 2, bottom_y=bt / 6, bottom_x=bw / 2)
+        bw, bh, bt, hw, ht, hl = (
+            d[k]
+            for k in (
+                "blade_width",
+                "blade_height",
+                "blade_thickness",
+                "handle_width",
+                "handle_thickness",
+                "handle_length",
+            )
+        )
+        return dict(
+            x=bw / 2,
+            y=ht / 2,
+            z=bh + hl,
+            handle=(bh, bh + hl),
+            gap=ht / 2,
+            handle_x=hw / 2,
+            handle_y=ht / 2,
+            bottom_y=bt / 6,
+            bottom_x=bw / 2,
+        )
     if t.category == "crayon":
         r, tl, bl = d["radius"], d["tip_length"], d["body_length"]
         rr, off = d["tip_radius_ratio"] * r, d["tip_offset_ratio"] * r
-        return dict(x=r, y=r, z=tl + bl, handle=(tl, tl + bl), gap=r, handle_x=r, handle_y=r,
-                    bottom_y=rr, bottom_x=(off - rr, off + rr))
+        return dict(
+            x=r,
+            y=r,
+            z=tl + bl,
+            handle=(tl, tl + bl),
+            gap=r,
+            handle_x=r,
+            handle_y=r,
+            bottom_y=rr,
+            bottom_x=(off - rr, off + rr),
+        )
     a = np.deg2rad(d["arm_spread"])
-    hr, hl, al, bh, bt = (d[k] for k in ("handle_radius", "handle_length", "arm_length",
-                                         "blade_height", "blade_thickness"))
+    hr, hl, al, bh, bt = (
+        d[k] for k in ("handle_radius", "handle_length", "arm_length", "blade_height", "blade_thickness")
+    )
     z_root = bh / 2 + al * np.cos(a)
-    return dict(x=al * np.sin(a) + ARM, y=hr, z=z_root + hl, handle=(z_root, z_root + hl), gap=hr,
-                handle_x=hr, handle_y=hr, bottom_y=bt / 2, bottom_x=al * np.sin(a) + ARM, arm_top=z_root + ARM)
+    return dict(
+        x=al * np.sin(a) + ARM,
+        y=hr,
+        z=z_root + hl,
+        handle=(z_root, z_root + hl),
+        gap=hr,
+        handle_x=hr,
+        handle_y=hr,
+        bottom_y=bt / 2,
+        bottom_x=al * np.sin(a) + ARM,
+        arm_top=z_root + ARM,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -221,7 +259,10 @@ def test_mesh_vertices_lie_on_the_union_of_hulls(tools):
     for t in tools:
         tol = ulp32(np.abs(t.vertices).max())
         sd = np.stack(
-            [(t.vertices @ eq[:, :3].T + eq[:, 3]).max(1) for eq in (ConvexHull(h.vertices).equations for h in t.hulls)],
+            [
+                (t.vertices @ eq[:, :3].T + eq[:, 3]).max(1)
+                for eq in (ConvexHull(h.vertices).equations for h in t.hulls)
+            ],
             axis=1,
         )
         assert np.all(sd.min(1) <= tol), "mesh vertex outside every hull"
@@ -460,8 +501,9 @@ def test_com_inside_bounds_and_on_symmetry_planes(tools):
 def test_centred_crayon_is_axisymmetric():
     d = draw_dims("crayon", ranges("crayon"), np.random.default_rng(5))
     d["tip_offset_ratio"] = 0.0
-    t = build_tool("crayon", d, density=1000.0, grasp_fraction=0.5, n_points=64, n_dense=2048,
-                   rng=np.random.default_rng(0))
+    t = build_tool(
+        "crayon", d, density=1000.0, grasp_fraction=0.5, n_points=64, n_dense=2048, rng=np.random.default_rng(0)
+    )
     # a regular 32-gon's second moment is isotropic: Ixx == Iyy, no products, com on the axis
     assert t.inertia[0, 0] == pytest.approx(t.inertia[1, 1], rel=1e-6)
     assert np.abs(t.com[:2]).max() < 1e-9
@@ -574,8 +616,15 @@ def test_generate_tool_is_draw_then_build_on_one_stream():
     req = request("peeler", 21)
     rng = np.random.default_rng(21)
     dims = draw_dims("peeler", ranges("peeler"), rng)
-    built = build_tool("peeler", dims, density=req.density, grasp_fraction=req.grasp_fraction,
-                       n_points=req.n_points, n_dense=req.n_dense, rng=rng)
+    built = build_tool(
+        "peeler",
+        dims,
+        density=req.density,
+        grasp_fraction=req.grasp_fraction,
+        n_points=req.n_points,
+        n_dense=req.n_dense,
+        rng=rng,
+    )
     assert_tools_identical(generate_tool(req), built)
 
 
@@ -587,8 +636,9 @@ def test_request_pickles_and_regenerates_identically():
 
 def test_unknown_category_is_rejected():
     with pytest.raises(ValueError, match="unknown tool category"):
-        build_tool("spatula", {}, density=1.0, grasp_fraction=0.5, n_points=16, n_dense=64,
-                   rng=np.random.default_rng(0))
+        build_tool(
+            "spatula", {}, density=1.0, grasp_fraction=0.5, n_points=16, n_dense=64, rng=np.random.default_rng(0)
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -607,8 +657,9 @@ def category_and_dims(draw):
 @given(category_and_dims(), st.integers(0, 2**32 - 1))
 def test_property_any_default_dims_give_a_closed_tool_with_all_parts(cd, seed):
     c, dims = cd
-    t = build_tool(c, dims, density=1000.0, grasp_fraction=0.6, n_points=128, n_dense=2048,
-                   rng=np.random.default_rng(seed))
+    t = build_tool(
+        c, dims, density=1000.0, grasp_fraction=0.6, n_points=128, n_dense=2048, rng=np.random.default_rng(seed)
+    )
     m = tool_mesh(t)
     assert m.is_watertight and m.is_winding_consistent and m.volume > 0
     assert {PART_NAMES[i] for i in np.unique(t.part)} == set(CATEGORY_PARTS[c])

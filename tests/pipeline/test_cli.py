@@ -36,7 +36,10 @@ def test_run_stage_then_show(workdir: Path) -> None:
     [
         ("tools:\n  per_category: 5000\n", "tools.per_category: expected 1 ≤ value ≤ 1000"),
         ("tools:\n  per_categroy: 2\n", "tools.per_categroy: unknown key (allowed here: per_category"),
-        ("tools:\n  scraper:\n    blade_width: [0.5, 0.6]\n", "tools.scraper.blade_width: expected 0.02 ≤ low ≤ high ≤ 0.2 (m), found [0.5, 0.6]"),
+        (
+            "tools:\n  scraper:\n    blade_width: [0.5, 0.6]\n",
+            "tools.scraper.blade_width: expected 0.02 ≤ low ≤ high ≤ 0.2 (m), found [0.5, 0.6]",
+        ),
         ("tools: [1, 2\n", "not valid YAML"),
         ("sede: 1\n", "sede: unknown key"),
     ],
@@ -104,4 +107,3 @@ def test_run_with_params_validates_then_becomes_params_yaml(workdir: Path) -> No
     written = read_yaml(workdir / "params.yaml")
     assert set(written) == set(Params.model_fields) and written["seed"] == 3
     assert load_params(workdir / "params.yaml") == Params(seed=3)
-

@@ -26,8 +26,9 @@ def test_a_name_the_domain_lacks_is_refused() -> None:
         config_from(HeuristicParams, Params().label_real, k_shape=1.7)
 
 
-@pytest.mark.parametrize(("domain", "section"), [(FilterConfig, Params().sensor.filters),
-                                                 (DiagnoseConfig, Params().diagnose)])
+@pytest.mark.parametrize(
+    ("domain", "section"), [(FilterConfig, Params().sensor.filters), (DiagnoseConfig, Params().diagnose)]
+)
 def test_the_domain_defaults_are_the_sections(domain: type, section: object) -> None:
     assert config_from(domain, section) == domain()
     assert all(f.name in type(section).model_fields for f in dataclasses.fields(domain) if f.name != "seed")

@@ -48,8 +48,9 @@ def _has_mallinfo2() -> bool:
         return False
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux") or not _has_mallinfo2(),
-                    reason="glibc >= 2.33 (mallopt, mallinfo2)")
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or not _has_mallinfo2(), reason="glibc >= 2.33 (mallopt, mallinfo2)"
+)
 def test_a_large_block_comes_from_the_heap_and_stays_there() -> None:
     default, retained = _info("default"), _info("retain")
     # glibc's default: the block is an mmap of its own, unmapped on free (the next one is faulted in again)

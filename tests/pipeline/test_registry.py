@@ -57,8 +57,9 @@ def test_dvc_accepts_the_generated_file() -> None:
     from pathlib import Path
 
     dvc = str(Path(sys.executable).parent / "dvc")
-    res = subprocess.run([dvc, "stage", "list"], cwd=REPO, capture_output=True, text=True,
-                         env=dict(os.environ, DVC_NO_ANALYTICS="1"))
+    res = subprocess.run(
+        [dvc, "stage", "list"], cwd=REPO, capture_output=True, text=True, env=dict(os.environ, DVC_NO_ANALYTICS="1")
+    )
     assert res.returncode == 0, res.stderr
     for name in ("tools", "label-real", "train@aligned", "train@ncf"):
         assert name in res.stdout

@@ -15,8 +15,14 @@ from schemas.params import Params
 
 def _ctx(name: str) -> StageContext:
     stage = get_stage(name)
-    return StageContext(stage=stage, params=Params(), params_path=Path("params.yaml"), root=Path("."),
-                        staging=None, streams=stage.rng_streams())
+    return StageContext(
+        stage=stage,
+        params=Params(),
+        params_path=Path("params.yaml"),
+        root=Path("."),
+        staging=None,
+        streams=stage.rng_streams(),
+    )
 
 
 def test_a_named_stream_is_the_index_it_names() -> None:

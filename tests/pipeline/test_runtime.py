@@ -25,7 +25,8 @@ def test_results_come_back_in_item_order(monkeypatch: pytest.MonkeyPatch, addres
     monkeypatch.setenv("SCF_DASK_ADDRESS", address)
     items = list(range(11))
     assert list(iter_items(_square, iter(items), label="t", total=len(items), window=3)) == map_items(
-        _square, items, label="m")
+        _square, items, label="m"
+    )
     assert list(iter_items(_scaled, items, label="t", factor=-2)) == [-2 * x for x in items]
     assert list(iter_items(_square, [], label="t")) == []
 
@@ -52,7 +53,6 @@ def test_a_local_cluster_streams_in_order(monkeypatch: pytest.MonkeyPatch) -> No
         monkeypatch.setenv("SCF_DASK_ADDRESS", cluster.scheduler_address)
         assert list(iter_items(_scaled, range(9), label="t", window=2, factor=3)) == [3 * x for x in range(9)]
         assert list(iter_items(_square, range(9), label="t")) == [x * x for x in range(9)]  # fresh keys per call
-
 
 
 def _pid(_: int) -> int:

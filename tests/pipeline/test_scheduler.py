@@ -52,11 +52,14 @@ def _runner(log: Path, fail: str | None = None, seconds: float | dict[str, float
 
     def run(name: str, workers: int) -> subprocess.Popen[str]:
         wait = seconds[name] if isinstance(seconds, dict) else seconds
-        code = (f"import json, time, sys; t = time.time(); time.sleep({wait}); "
-                f"open({str(log)!r}, 'a').write(json.dumps([{name!r}, t, time.time(), {workers}]) + '\\n'); "
-                f"print('out of {name}'); sys.exit({3 if name == fail else 0})")
-        return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
+        code = (
+            f"import json, time, sys; t = time.time(); time.sleep({wait}); "
+            f"open({str(log)!r}, 'a').write(json.dumps([{name!r}, t, time.time(), {workers}]) + '\\n'); "
+            f"print('out of {name}'); sys.exit({3 if name == fail else 0})"
+        )
+        return subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
 
     return run
 

@@ -251,8 +251,9 @@ def _appended(path: Path, pos: np.ndarray, items: list[np.ndarray], pieces: list
 
 
 @pytest.mark.parametrize("known", [True, False])
-def test_appended_in_pieces_is_byte_identical_to_one_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                           known: bool) -> None:
+def test_appended_in_pieces_is_byte_identical_to_one_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, known: bool
+) -> None:
     from pipeline.store import layout as store
 
     monkeypatch.setattr(store, "CHUNK_BYTES", 48)  # 4 rows of pos per chunk, 16 per shard: many of both

@@ -27,10 +27,14 @@ class Rec(Recording):
     dims: dict[str, tuple[str, ...] | None] = field(default_factory=dict)
 
     def copy(self) -> Rec:
-        return replace(self, measured={k: v.copy() for k, v in self.measured.items()},
-                       measured_attrs=json.loads(json.dumps(self.measured_attrs)),
-                       calibration={k: v.copy() for k, v in self.calibration.items()},
-                       calibration_attrs=json.loads(json.dumps(self.calibration_attrs)), dims=dict(self.dims))
+        return replace(
+            self,
+            measured={k: v.copy() for k, v in self.measured.items()},
+            measured_attrs=json.loads(json.dumps(self.measured_attrs)),
+            calibration={k: v.copy() for k, v in self.calibration.items()},
+            calibration_attrs=json.loads(json.dumps(self.calibration_attrs)),
+            dims=dict(self.dims),
+        )
 
 
 def _pose(frames: int, z: float) -> np.ndarray:
@@ -59,7 +63,9 @@ def make_recording(episode_frames: Sequence[int] = (20, 20), tools: int = 2, mes
         "t": np.arange(frames) / 30.0,
         "episode": episode,
         "tool": ep_tool[episode] if frames else np.zeros(0, np.int32),
-        "hand_pose": hand, "tool_pose": hand.copy(), "command_pose": hand.copy(),
+        "hand_pose": hand,
+        "tool_pose": hand.copy(),
+        "command_pose": hand.copy(),
         "markers": markers.astype(np.float32),
         "table_z": np.zeros(frames),
         "frame_offsets": off,
@@ -77,8 +83,13 @@ def make_recording(episode_frames: Sequence[int] = (20, 20), tools: int = 2, mes
         m["faces"] = np.concatenate([faces] * tools)
         m["face_offsets"] = np.arange(tools + 1, dtype=np.int64) * 4
     layout = {k: SENSOR_LAYOUT[k] for k in ("pads", "rows", "cols", "pitch_m", "channels")}
-    m_attrs = {"format_version": 1, "sensor_layout": layout, "sensor_model": dict(MODEL),
-               "rig": {"robot": "Franka", "sensor": "GelSight Mini"}, "category_names": ["scraper", "crayon", "peeler"]}
+    m_attrs = {
+        "format_version": 1,
+        "sensor_layout": layout,
+        "sensor_model": dict(MODEL),
+        "rig": {"robot": "Franka", "sensor": "GelSight Mini"},
+        "category_names": ["scraper", "crayon", "peeler"],
+    }
     load = np.repeat([0.0, 0.1, 0.2, 0.1, 0.0], 8)
     n_cal = len(load)
     wrench = np.zeros((n_cal, 6))
@@ -91,25 +102,37 @@ def make_recording(episode_frames: Sequence[int] = (20, 20), tools: int = 2, mes
     total[:, 2] -= 0.1 * 9.81
     pressure, traction = pad.marker_loads(np.linalg.solve(pad.stiffness(), total.T).T)
     cal_markers = pad.markers_from_loads(pressure, traction) + rng.normal(0, 1e-7, (n_cal, 2, 63, 3))
-    c = {"t": np.arange(n_cal) / 30.0, "markers": cal_markers.astype(np.float32), "applied_wrench": wrench,
-         "load_mass": load, "loading": np.zeros(n_cal, dtype=np.int8)}
-    c_attrs = {"format_version": 1, "sensor_layout": layout, "sensor_model": dict(MODEL),
-               "block": {"mass": 0.1, "grasp_half_gap": 0.01}}
+    c = {
+        "t": np.arange(n_cal) / 30.0,
+        "markers": cal_markers.astype(np.float32),
+        "applied_wrench": wrench,
+        "load_mass": load,
+        "loading": np.zeros(n_cal, dtype=np.int8),
+    }
+    c_attrs = {
+        "format_version": 1,
+        "sensor_layout": layout,
+        "sensor_model": dict(MODEL),
+        "block": {"mass": 0.1, "grasp_half_gap": 0.01},
+    }
     return Rec(m, m_attrs, c, c_attrs)
 
 
 def _put(group: zarr.Group, name: str, values: np.ndarray, dims: tuple[str, ...] | None) -> None:
     # every chunk, as the format asks (a chunk of fill values only would be left out and refused)
-    a = group.create_array(name, shape=values.shape, dtype=values.dtype, dimension_names=dims,
-                           config={"write_empty_chunks": True})
+    a = group.create_array(
+        name, shape=values.shape, dtype=values.dtype, dimension_names=dims, config={"write_empty_chunks": True}
+    )
     if values.size:
         a[...] = values
 
 
 def write_recording(rec: Rec, directory: Path, manifest: bool = False) -> Path:
     """The recording as DIR/measured.zarr + DIR/calibration.zarr (+ manifest.json as export writes it)."""
-    for name, arrays, attrs, dims in (("measured", rec.measured, rec.measured_attrs, DIMS),
-                                      ("calibration", rec.calibration, rec.calibration_attrs, CAL_DIMS)):
+    for name, arrays, attrs, dims in (
+        ("measured", rec.measured, rec.measured_attrs, DIMS),
+        ("calibration", rec.calibration, rec.calibration_attrs, CAL_DIMS),
+    ):
         g = zarr.open_group(str(directory / f"{name}.zarr"), mode="w", zarr_format=3)
         for k, v in arrays.items():
             d = rec.dims.get(f"{name}.{k}", dims.get(k, tuple(f"d{i}" for i in range(v.ndim))))

@@ -37,12 +37,21 @@ def test_a_second_run_of_a_stage_is_refused_naming_the_holder(tmp_path: Path, mo
     (tmp_path / "params.yaml").write_text("{}")
     (tmp_path / "artifacts").mkdir()
     # the holder is another process, as in two `scf run stage tools` at once
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; sys.path.insert(0, %r)\n"
-        "from pipeline.store import FileLock\n"
-        "lock = FileLock(%r, 'stage-tools'); assert lock.acquire(True, False)\n"
-        "lock.write_holder('pid 4242, stage tools'); print('held', flush=True); time.sleep(60)"
-    ) % (str(REPO), str(tmp_path / "artifacts"))], stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import sys, time; sys.path.insert(0, %r)\n"
+                "from pipeline.store import FileLock\n"
+                "lock = FileLock(%r, 'stage-tools'); assert lock.acquire(True, False)\n"
+                "lock.write_holder('pid 4242, stage tools'); print('held', flush=True); time.sleep(60)"
+            )
+            % (str(REPO), str(tmp_path / "artifacts")),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
         monkeypatch.chdir(tmp_path)
@@ -88,8 +97,13 @@ def test_a_running_stage_reads_one_version_and_its_provenance_names_it(tmp_path:
     _calibration(target, 1.0)
     (root / "params.yaml").write_text("{}")
     stage = get_stage("calibrate")
-    ctx = StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=root / "params.yaml",
-                       root=root, staging=Staging(root / "artifacts", "calibrate"))
+    ctx = StageContext(
+        stage=stage,
+        params=load_params(root / "params.yaml"),
+        params_path=root / "params.yaml",
+        root=root,
+        staging=Staging(root / "artifacts", "calibrate"),
+    )
     first = ctx.read("calibration_recording").numpy("markers")
     upstream = Staging(root / "artifacts", "measure")
     _calibration(upstream.path_for(target), 2.0)
@@ -108,7 +122,7 @@ def test_a_running_stage_reads_one_version_and_its_provenance_names_it(tmp_path:
 
 def test_show_on_malformed_metadata_is_one_error_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
-    for name, body in (("bad.zarr", b"{\"zarr_format\": 3, "), ("binary.zarr", bytes(range(256)))):
+    for name, body in (("bad.zarr", b'{"zarr_format": 3, '), ("binary.zarr", bytes(range(256)))):
         (tmp_path / name).mkdir()
         (tmp_path / name / "zarr.json").write_bytes(body)
         res = runner.invoke(app, ["show", name])

@@ -57,12 +57,14 @@ def _poke(where: str, name: str, value: float, index: int = 1) -> Callable[[Rec]
         a = _group(rec, where)[name].copy()
         a.reshape(-1)[index % a.size] = value
         _group(rec, where)[name] = a
+
     return f
 
 
 def _set(where: str, name: str, fn: Callable[[np.ndarray], np.ndarray]) -> Callable[[Rec], None]:
     def f(rec: Rec) -> None:
         _group(rec, where)[name] = fn(_group(rec, where)[name])
+
     return f
 
 
@@ -72,6 +74,7 @@ def _del(where: str, name: str) -> Callable[[Rec], None]:
 
 def _attr(where: str, path: str, value: object) -> Callable[[Rec], None]:
     """Set (or with value ... delete) attrs key `a.b` of a group."""
+
     def f(rec: Rec) -> None:
         attrs = rec.measured_attrs if where == "measured" else rec.calibration_attrs
         *parents, last = path.split(".")
@@ -81,6 +84,7 @@ def _attr(where: str, path: str, value: object) -> Callable[[Rec], None]:
             attrs.pop(last)
         else:
             attrs[last] = value
+
     return f
 
 
@@ -92,6 +96,7 @@ def _both(*fns: Callable[[Rec], None]) -> Callable[[Rec], None]:
     def f(rec: Rec) -> None:
         for fn in fns:
             fn(rec)
+
     return f
 
 
@@ -107,23 +112,52 @@ def _array_cases() -> list[Case]:
             if name not in spec.optional:
                 cases.append(Case(f"{tag} missing", f"array {name!r} missing", rec=_del(where, name)))
             other = "int64" if np.dtype(a.dtype).kind == "f" else "float64"
-            cases.append(Case(f"{tag} dtype {other}", f"{name}: expected dtype {a.dtype}, found {other}",
-                              rec=_set(where, name, lambda v, o=other: v.astype(o))))
-            cases.append(Case(f"{tag} extra dim", f"{name}: expected {len(a.dims)} dims",
-                              rec=_set(where, name, lambda v: v[..., None])))
-            cases.append(Case(f"{tag} no dimension_names", f"{name}: expected dimension_names", rec=_dims(where, name, None)))
-            cases.append(Case(f"{tag} renamed dims", f"{name}: expected dimension_names",
-                              rec=_dims(where, name, tuple(f"x{i}" for i in range(len(a.dims))))))
+            cases.append(
+                Case(
+                    f"{tag} dtype {other}",
+                    f"{name}: expected dtype {a.dtype}, found {other}",
+                    rec=_set(where, name, lambda v, o=other: v.astype(o)),
+                )
+            )
+            cases.append(
+                Case(
+                    f"{tag} extra dim",
+                    f"{name}: expected {len(a.dims)} dims",
+                    rec=_set(where, name, lambda v: v[..., None]),
+                )
+            )
+            cases.append(
+                Case(f"{tag} no dimension_names", f"{name}: expected dimension_names", rec=_dims(where, name, None))
+            )
+            cases.append(
+                Case(
+                    f"{tag} renamed dims",
+                    f"{name}: expected dimension_names",
+                    rec=_dims(where, name, tuple(f"x{i}" for i in range(len(a.dims)))),
+                )
+            )
             if np.dtype(a.dtype).kind == "f":
                 for value in (np.nan, np.inf):
-                    cases.append(Case(f"{tag} {value}", f"{name}: expected finite values", rec=_poke(where, name, value)))
+                    cases.append(
+                        Case(f"{tag} {value}", f"{name}: expected finite values", rec=_poke(where, name, value))
+                    )
             if a.bounds is not None:
-                cases.append(Case(f"{tag} above bounds", f"{name}: expected values within",
-                                  rec=_poke(where, name, a.bounds[1] * 2 + 1)))
+                cases.append(
+                    Case(
+                        f"{tag} above bounds",
+                        f"{name}: expected values within",
+                        rec=_poke(where, name, a.bounds[1] * 2 + 1),
+                    )
+                )
             for axis, dim in enumerate(a.dims):
                 if axis and dim in spec.sizes:
-                    cases.append(Case(f"{tag} {dim} size", f"dim {dim!r} expected size {spec.sizes[dim]}",
-                                      rec=_set(where, name, lambda v, ax=axis: np.delete(v, 0, axis=ax))))
+                    cases.append(
+                        Case(
+                            f"{tag} {dim} size",
+                            f"dim {dim!r} expected size {spec.sizes[dim]}",
+                            rec=_set(where, name, lambda v, ax=axis: np.delete(v, 0, axis=ax)),
+                        )
+                    )
     return cases
 
 
@@ -142,6 +176,7 @@ def _drop_frames(where: str, n: int) -> Callable[[Rec], None]:
         for k in ("t", "markers", "applied_wrench", "load_mass", "loading"):
             if k in g:
                 g[k] = g[k][:n]
+
     return f
 
 
@@ -155,7 +190,11 @@ def _no_frames(rec: Rec) -> None:
 def _no_tools(rec: Rec) -> None:
     _no_frames(rec)
     m = rec.measured
-    m["frame_offsets"], m["episode_tool"], m["grasp_half_gap"] = m["frame_offsets"][:1], m["episode_tool"][:0], m["grasp_half_gap"][:0]
+    m["frame_offsets"], m["episode_tool"], m["grasp_half_gap"] = (
+        m["frame_offsets"][:1],
+        m["episode_tool"][:0],
+        m["grasp_half_gap"][:0],
+    )
     for k in ("tool_category", "tool_points", "tool_normals"):
         m[k] = m[k][:0]
     for k in ("vertices", "vertex_offsets", "faces", "face_offsets"):
@@ -163,86 +202,267 @@ def _no_tools(rec: Rec) -> None:
 
 
 SEMANTIC = [
-    Case("t not increasing", "measured.t: expected strictly increasing", rec=_set("measured", "t", lambda t: t[::-1].copy())),
+    Case(
+        "t not increasing",
+        "measured.t: expected strictly increasing",
+        rec=_set("measured", "t", lambda t: t[::-1].copy()),
+    ),
     Case("t repeated", "measured.t: expected strictly increasing", rec=_poke("measured", "t", 0.0, 1)),
-    Case("hand quaternion not unit", "measured.hand_pose: expected unit quaternions", rec=_poke("measured", "hand_pose", 2.0, 6)),
-    Case("tool quaternion zero", "measured.tool_pose: expected unit quaternions",
-         rec=_set("measured", "tool_pose", lambda a: np.concatenate([a[:, :3], 0 * a[:, 3:]], axis=1))),
-    Case("command quaternion not unit", "measured.command_pose: expected unit quaternions", rec=_poke("measured", "command_pose", 0.5, 13)),
+    Case(
+        "hand quaternion not unit",
+        "measured.hand_pose: expected unit quaternions",
+        rec=_poke("measured", "hand_pose", 2.0, 6),
+    ),
+    Case(
+        "tool quaternion zero",
+        "measured.tool_pose: expected unit quaternions",
+        rec=_set("measured", "tool_pose", lambda a: np.concatenate([a[:, :3], 0 * a[:, 3:]], axis=1)),
+    ),
+    Case(
+        "command quaternion not unit",
+        "measured.command_pose: expected unit quaternions",
+        rec=_poke("measured", "command_pose", 0.5, 13),
+    ),
     Case("episode mislabelled", "measured.episode: expected episode", rec=_poke("measured", "episode", 1, 0)),
     Case("frame_offsets not reaching the end", "(= frame_offsets[-1])", rec=_poke("measured", "frame_offsets", 30, 2)),
-    Case("frame_offsets decreasing", "measured.frame_offsets: expected non-decreasing",
-         rec=_set("measured", "frame_offsets", lambda a: np.array([0, 30, 10, 40][: len(a)], dtype=np.int64))),
+    Case(
+        "frame_offsets decreasing",
+        "measured.frame_offsets: expected non-decreasing",
+        rec=_set("measured", "frame_offsets", lambda a: np.array([0, 30, 10, 40][: len(a)], dtype=np.int64)),
+    ),
     Case("frame_offsets not from 0", "frame_offsets", rec=_poke("measured", "frame_offsets", 5, 0)),
     Case("tool index out of range", "measured.tool: expected tool indices", rec=_poke("measured", "tool", 5, 0)),
     Case("tool negative", "measured.tool: expected tool indices", rec=_poke("measured", "tool", -1, 0)),
-    Case("episode_tool out of range", "measured.episode_tool: expected tool indices", rec=_poke("measured", "episode_tool", 2, 0)),
-    Case("tool differs from episode_tool", "measured.tool: expected each frame's tool",
-         rec=_set("measured", "tool", lambda a: 1 - a)),
-    Case("tool_category out of range", "measured.tool_category: expected indices into attrs category_names",
-         rec=_poke("measured", "tool_category", 3, 0)),
-    Case("tool_category negative", "measured.tool_category: expected indices", rec=_poke("measured", "tool_category", -1, 0)),
-    Case("normals not unit", "measured.tool_normals: expected unit vectors", rec=_set("measured", "tool_normals", lambda a: a * 0.5)),
-    Case("face index out of range", "measured.faces: expected vertex indices in [0, 3]", rec=_poke("measured", "faces", 4, 5)),
+    Case(
+        "episode_tool out of range",
+        "measured.episode_tool: expected tool indices",
+        rec=_poke("measured", "episode_tool", 2, 0),
+    ),
+    Case(
+        "tool differs from episode_tool",
+        "measured.tool: expected each frame's tool",
+        rec=_set("measured", "tool", lambda a: 1 - a),
+    ),
+    Case(
+        "tool_category out of range",
+        "measured.tool_category: expected indices into attrs category_names",
+        rec=_poke("measured", "tool_category", 3, 0),
+    ),
+    Case(
+        "tool_category negative",
+        "measured.tool_category: expected indices",
+        rec=_poke("measured", "tool_category", -1, 0),
+    ),
+    Case(
+        "normals not unit",
+        "measured.tool_normals: expected unit vectors",
+        rec=_set("measured", "tool_normals", lambda a: a * 0.5),
+    ),
+    Case(
+        "face index out of range",
+        "measured.faces: expected vertex indices in [0, 3]",
+        rec=_poke("measured", "faces", 4, 5),
+    ),
     Case("face index negative", "measured.faces: expected vertex indices", rec=_poke("measured", "faces", -1, 2)),
-    Case("faces deleted, offsets kept", "measured.faces: expected all of the mesh arrays", rec=_del("measured", "faces")),
-    Case("vertices deleted, offsets kept", "measured.vertices: expected all of the mesh arrays", rec=_del("measured", "vertices")),
-    Case("vertex_offsets beyond the vertices", "measured.vertices: expected leading size",
-         rec=_poke("measured", "vertex_offsets", 9, 2)),
+    Case(
+        "faces deleted, offsets kept", "measured.faces: expected all of the mesh arrays", rec=_del("measured", "faces")
+    ),
+    Case(
+        "vertices deleted, offsets kept",
+        "measured.vertices: expected all of the mesh arrays",
+        rec=_del("measured", "vertices"),
+    ),
+    Case(
+        "vertex_offsets beyond the vertices",
+        "measured.vertices: expected leading size",
+        rec=_poke("measured", "vertex_offsets", 9, 2),
+    ),
     Case("face_offsets one short", "(from face_offsets)", rec=_set("measured", "face_offsets", lambda a: a[:-1])),
     Case("zero frames", "measured.t: expected at least 1 frame", rec=_no_frames),
     Case("zero frames and zero tools", "measured.t: expected at least 1 frame", rec=_no_tools),
-    Case("zero tool points", "measured.tool_points: expected at least 1 point",
-         rec=_both(_set("measured", "tool_points", lambda a: a[:, :0]), _set("measured", "tool_normals", lambda a: a[:, :0]))),
-    Case("frames disagree across arrays", "dim 'frame' expected size", rec=_set("measured", "markers", lambda a: a[:-1])),
+    Case(
+        "zero tool points",
+        "measured.tool_points: expected at least 1 point",
+        rec=_both(
+            _set("measured", "tool_points", lambda a: a[:, :0]), _set("measured", "tool_normals", lambda a: a[:, :0])
+        ),
+    ),
+    Case(
+        "frames disagree across arrays", "dim 'frame' expected size", rec=_set("measured", "markers", lambda a: a[:-1])
+    ),
     Case("calibration empty", "calibration.t: expected at least 2 frames", rec=_drop_frames("calibration", 0)),
     Case("calibration one frame", "calibration.t: expected at least 2 frames", rec=_drop_frames("calibration", 1)),
-    Case("calibration t not increasing", "calibration.t: expected strictly increasing",
-         rec=_set("calibration", "t", lambda t: t[::-1].copy())),
-    Case("calibration one load", "calibration.load_mass: expected at least two distinct loads",
-         rec=_set("calibration", "load_mass", lambda a: np.zeros_like(a))),
-    Case("calibration no unloaded frame", "calibration.load_mass: expected unloaded frames",
-         rec=_set("calibration", "load_mass", lambda a: a + 0.05)),
-    Case("calibration wrench sign flipped", "calibration.applied_wrench: expected F_z ≈ −g·load_mass", rec=_flip_wrench),
-    Case("calibration wrench on the x axis", "calibration.applied_wrench: expected F_z ≈ −g·load_mass", rec=_wrench_on_x),
-    Case("calibration wrench in grams", "calibration.applied_wrench: expected F_z",
-         rec=_set("calibration", "applied_wrench", lambda a: a * 1000 / 9.81)),
-    Case("calibration loading out of range", "calibration.loading: expected values within", rec=_poke("calibration", "loading", 2, 0)),
-    Case("calibration markers 3 pads", "dim 'sensor' expected size 2",
-         rec=_set("calibration", "markers", lambda a: np.concatenate([a, a[:, :1]], axis=1))),
+    Case(
+        "calibration t not increasing",
+        "calibration.t: expected strictly increasing",
+        rec=_set("calibration", "t", lambda t: t[::-1].copy()),
+    ),
+    Case(
+        "calibration one load",
+        "calibration.load_mass: expected at least two distinct loads",
+        rec=_set("calibration", "load_mass", lambda a: np.zeros_like(a)),
+    ),
+    Case(
+        "calibration no unloaded frame",
+        "calibration.load_mass: expected unloaded frames",
+        rec=_set("calibration", "load_mass", lambda a: a + 0.05),
+    ),
+    Case(
+        "calibration wrench sign flipped", "calibration.applied_wrench: expected F_z ≈ −g·load_mass", rec=_flip_wrench
+    ),
+    Case(
+        "calibration wrench on the x axis", "calibration.applied_wrench: expected F_z ≈ −g·load_mass", rec=_wrench_on_x
+    ),
+    Case(
+        "calibration wrench in grams",
+        "calibration.applied_wrench: expected F_z",
+        rec=_set("calibration", "applied_wrench", lambda a: a * 1000 / 9.81),
+    ),
+    Case(
+        "calibration loading out of range",
+        "calibration.loading: expected values within",
+        rec=_poke("calibration", "loading", 2, 0),
+    ),
+    Case(
+        "calibration markers 3 pads",
+        "dim 'sensor' expected size 2",
+        rec=_set("calibration", "markers", lambda a: np.concatenate([a, a[:, :1]], axis=1)),
+    ),
 ]
 
 ATTRS = [
-    Case("format_version missing", "measured.attrs.format_version: expected 1, found None", rec=_attr("measured", "format_version", ...)),
-    Case("format_version 2", "measured.attrs.format_version: expected 1, found 2", rec=_attr("measured", "format_version", 2)),
-    Case("format_version string", "measured.attrs.format_version: expected 1, found '1'", rec=_attr("measured", "format_version", "1")),
-    Case("format_version true", "measured.attrs.format_version: expected 1, found True", rec=_attr("measured", "format_version", True)),
-    Case("calibration format_version 0", "calibration.attrs.format_version: expected 1", rec=_attr("calibration", "format_version", 0)),
-    Case("layout missing", "measured.attrs.sensor_layout: expected a mapping", rec=_attr("measured", "sensor_layout", ...)),
-    Case("layout 3 pads", "measured.attrs.sensor_layout.pads: expected 2", rec=_attr("measured", "sensor_layout.pads", 3)),
-    Case("layout 8 rows", "measured.attrs.sensor_layout.rows: expected 7", rec=_attr("measured", "sensor_layout.rows", 8)),
-    Case("layout 3 mm pitch", "measured.attrs.sensor_layout.pitch_m: expected 0.002", rec=_attr("measured", "sensor_layout.pitch_m", 0.003)),
-    Case("layout channels swapped", "measured.attrs.sensor_layout.channels", rec=_attr("measured", "sensor_layout.channels", ["u_y", "u_x", "e"])),
-    Case("calibration layout 9 cols", "calibration.attrs.sensor_layout.cols: expected 9", rec=_attr("calibration", "sensor_layout.cols", 10)),
-    Case("sensor_model missing", "measured.attrs.sensor_model: expected a mapping", rec=_attr("measured", "sensor_model", ...)),
-    Case("k_t missing", "measured.attrs.sensor_model.k_t: expected a positive number", rec=_attr("measured", "sensor_model.k_t", ...)),
-    Case("k_t zero", "measured.attrs.sensor_model.k_t: expected a positive number", rec=_attr("measured", "sensor_model.k_t", 0)),
-    Case("k_t negative", "measured.attrs.sensor_model.k_t: expected a positive number", rec=_attr("measured", "sensor_model.k_t", -11.5)),
-    Case("k_t 1e300", "measured.attrs.sensor_model.k_t: expected 0.001 ≤ value ≤ 100000", rec=_attr("measured", "sensor_model.k_t", 1e300)),
-    Case("k_n 1e-9", "measured.attrs.sensor_model.k_n: expected 0.001 ≤ value", rec=_attr("measured", "sensor_model.k_n", 1e-9)),
-    Case("k_t string", "measured.attrs.sensor_model.k_t: expected a positive number", rec=_attr("measured", "sensor_model.k_t", "11.5")),
-    Case("k_t boolean", "measured.attrs.sensor_model.k_t: expected a positive number", rec=_attr("measured", "sensor_model.k_t", True)),
-    Case("calibration k_t 1e300", "calibration.attrs.sensor_model.k_t: expected", rec=_attr("calibration", "sensor_model.k_t", 1e300)),
-    Case("calibration of another sensor", "calibration.attrs.sensor_model.k_t: expected the measured recording's 11.5",
-         rec=_attr("calibration", "sensor_model.k_t", 12.5)),
+    Case(
+        "format_version missing",
+        "measured.attrs.format_version: expected 1, found None",
+        rec=_attr("measured", "format_version", ...),
+    ),
+    Case(
+        "format_version 2",
+        "measured.attrs.format_version: expected 1, found 2",
+        rec=_attr("measured", "format_version", 2),
+    ),
+    Case(
+        "format_version string",
+        "measured.attrs.format_version: expected 1, found '1'",
+        rec=_attr("measured", "format_version", "1"),
+    ),
+    Case(
+        "format_version true",
+        "measured.attrs.format_version: expected 1, found True",
+        rec=_attr("measured", "format_version", True),
+    ),
+    Case(
+        "calibration format_version 0",
+        "calibration.attrs.format_version: expected 1",
+        rec=_attr("calibration", "format_version", 0),
+    ),
+    Case(
+        "layout missing",
+        "measured.attrs.sensor_layout: expected a mapping",
+        rec=_attr("measured", "sensor_layout", ...),
+    ),
+    Case(
+        "layout 3 pads", "measured.attrs.sensor_layout.pads: expected 2", rec=_attr("measured", "sensor_layout.pads", 3)
+    ),
+    Case(
+        "layout 8 rows", "measured.attrs.sensor_layout.rows: expected 7", rec=_attr("measured", "sensor_layout.rows", 8)
+    ),
+    Case(
+        "layout 3 mm pitch",
+        "measured.attrs.sensor_layout.pitch_m: expected 0.002",
+        rec=_attr("measured", "sensor_layout.pitch_m", 0.003),
+    ),
+    Case(
+        "layout channels swapped",
+        "measured.attrs.sensor_layout.channels",
+        rec=_attr("measured", "sensor_layout.channels", ["u_y", "u_x", "e"]),
+    ),
+    Case(
+        "calibration layout 9 cols",
+        "calibration.attrs.sensor_layout.cols: expected 9",
+        rec=_attr("calibration", "sensor_layout.cols", 10),
+    ),
+    Case(
+        "sensor_model missing",
+        "measured.attrs.sensor_model: expected a mapping",
+        rec=_attr("measured", "sensor_model", ...),
+    ),
+    Case(
+        "k_t missing",
+        "measured.attrs.sensor_model.k_t: expected a positive number",
+        rec=_attr("measured", "sensor_model.k_t", ...),
+    ),
+    Case(
+        "k_t zero",
+        "measured.attrs.sensor_model.k_t: expected a positive number",
+        rec=_attr("measured", "sensor_model.k_t", 0),
+    ),
+    Case(
+        "k_t negative",
+        "measured.attrs.sensor_model.k_t: expected a positive number",
+        rec=_attr("measured", "sensor_model.k_t", -11.5),
+    ),
+    Case(
+        "k_t 1e300",
+        "measured.attrs.sensor_model.k_t: expected 0.001 ≤ value ≤ 100000",
+        rec=_attr("measured", "sensor_model.k_t", 1e300),
+    ),
+    Case(
+        "k_n 1e-9",
+        "measured.attrs.sensor_model.k_n: expected 0.001 ≤ value",
+        rec=_attr("measured", "sensor_model.k_n", 1e-9),
+    ),
+    Case(
+        "k_t string",
+        "measured.attrs.sensor_model.k_t: expected a positive number",
+        rec=_attr("measured", "sensor_model.k_t", "11.5"),
+    ),
+    Case(
+        "k_t boolean",
+        "measured.attrs.sensor_model.k_t: expected a positive number",
+        rec=_attr("measured", "sensor_model.k_t", True),
+    ),
+    Case(
+        "calibration k_t 1e300",
+        "calibration.attrs.sensor_model.k_t: expected",
+        rec=_attr("calibration", "sensor_model.k_t", 1e300),
+    ),
+    Case(
+        "calibration of another sensor",
+        "calibration.attrs.sensor_model.k_t: expected the measured recording's 11.5",
+        rec=_attr("calibration", "sensor_model.k_t", 12.5),
+    ),
     Case("block missing", "calibration.attrs.block: expected a mapping", rec=_attr("calibration", "block", ...)),
-    Case("block mass missing", "calibration.attrs.block.mass: expected a positive number", rec=_attr("calibration", "block.mass", ...)),
-    Case("block mass 1 t", "calibration.attrs.block.mass: expected 0.0001 ≤ value ≤ 100 kg", rec=_attr("calibration", "block.mass", 1000.0)),
-    Case("block gap 1 m", "calibration.attrs.block.grasp_half_gap: expected", rec=_attr("calibration", "block.grasp_half_gap", 1.0)),
-    Case("category_names missing", "measured.attrs.category_names: expected a list", rec=_attr("measured", "category_names", ...)),
-    Case("category_names empty", "measured.attrs.category_names: expected a list", rec=_attr("measured", "category_names", [])),
-    Case("category_names repeated", "measured.attrs.category_names: expected a list of distinct",
-         rec=_attr("measured", "category_names", ["scraper", "scraper", "peeler"])),
+    Case(
+        "block mass missing",
+        "calibration.attrs.block.mass: expected a positive number",
+        rec=_attr("calibration", "block.mass", ...),
+    ),
+    Case(
+        "block mass 1 t",
+        "calibration.attrs.block.mass: expected 0.0001 ≤ value ≤ 100 kg",
+        rec=_attr("calibration", "block.mass", 1000.0),
+    ),
+    Case(
+        "block gap 1 m",
+        "calibration.attrs.block.grasp_half_gap: expected",
+        rec=_attr("calibration", "block.grasp_half_gap", 1.0),
+    ),
+    Case(
+        "category_names missing",
+        "measured.attrs.category_names: expected a list",
+        rec=_attr("measured", "category_names", ...),
+    ),
+    Case(
+        "category_names empty",
+        "measured.attrs.category_names: expected a list",
+        rec=_attr("measured", "category_names", []),
+    ),
+    Case(
+        "category_names repeated",
+        "measured.attrs.category_names: expected a list of distinct",
+        rec=_attr("measured", "category_names", ["scraper", "scraper", "peeler"]),
+    ),
     Case("category_names numbers", "measured.attrs.category_names", rec=_attr("measured", "category_names", [1, 2, 3])),
 ]
 
@@ -258,6 +478,7 @@ def _flip_bit(array: str) -> Callable[[Path], None]:
         data = bytearray(chunk.read_bytes())
         data[len(data) // 2] ^= 0x10
         chunk.write_bytes(bytes(data))
+
     return f
 
 
@@ -270,6 +491,7 @@ def _truncate(array: str, keep: float) -> Callable[[Path], None]:
         chunk = _first_chunk(rec, array)
         data = chunk.read_bytes()
         chunk.write_bytes(data[: int(len(data) * keep)])
+
     return f
 
 
@@ -279,6 +501,7 @@ def _corrupt_index(array: str) -> Callable[[Path], None]:
         data = bytearray(chunk.read_bytes())
         data[-20:-4] = b"\xff" * 16
         chunk.write_bytes(bytes(data))
+
     return f
 
 
@@ -288,6 +511,7 @@ def _edit_json(rel: str, fn: Callable[[dict], None]) -> Callable[[Path], None]:
         doc = json.loads(path.read_text())
         fn(doc)
         path.write_text(json.dumps(doc))
+
     return f
 
 
@@ -324,7 +548,9 @@ def _symlink(rec: Path) -> None:
 
 
 def _extra_array(rec: Path) -> None:
-    zarr.open_group(str(rec / "measured.zarr"), mode="a").create_array("surprise", shape=(3,), dtype="f8", dimension_names=("x",))
+    zarr.open_group(str(rec / "measured.zarr"), mode="a").create_array(
+        "surprise", shape=(3,), dtype="f8", dimension_names=("x",)
+    )
 
 
 def _extra_group(rec: Path) -> None:
@@ -336,41 +562,115 @@ DISK = [
     Case("bit flipped in a markers shard", "expected sha256", disk=_flip_bit("markers")),
     Case("bit flipped in t", "expected sha256", disk=_flip_bit("t")),
     Case("chunk file deleted", "expected by manifest.json, found missing", disk=_delete_chunk("markers")),
-    Case("file added", "expected only the files listed in manifest.json", disk=_write("measured.zarr/markers/c/9", b"\0" * 64)),
+    Case(
+        "file added",
+        "expected only the files listed in manifest.json",
+        disk=_write("measured.zarr/markers/c/9", b"\0" * 64),
+    ),
     Case("manifest not JSON", "manifest.json: expected JSON", disk=_write("manifest.json", b"{not json")),
-    Case("manifest of another format", "manifest.json: expected format", disk=_write("manifest.json", b'{"files": {}}')),
+    Case(
+        "manifest of another format", "manifest.json: expected format", disk=_write("manifest.json", b'{"files": {}}')
+    ),
     Case("manifest binary", "manifest.json: expected JSON", disk=_write("manifest.json", bytes(range(256)))),
-    Case("zarr.json edited under the manifest", "expected sha256", disk=_edit_json("measured.zarr/zarr.json", lambda d: d["attributes"].update(rig="x"))),
+    Case(
+        "zarr.json edited under the manifest",
+        "expected sha256",
+        disk=_edit_json("measured.zarr/zarr.json", lambda d: d["attributes"].update(rig="x")),
+    ),
     # without it: what zarr and the rules can still see
-    Case("no manifest, truncated shard", "measured.markers: expected readable chunks", disk=_truncate("markers", 0.5), manifest=False),
-    Case("no manifest, corrupt shard index", "measured.markers: expected readable chunks", disk=_corrupt_index("markers"), manifest=False),
-    Case("no manifest, group zarr.json invalid", "measured.zarr/zarr.json: expected zarr v3 group metadata",
-         disk=_write("measured.zarr/zarr.json", b"{\"zarr_format\": 3, \"node_type\""), manifest=False),
-    Case("no manifest, group zarr.json binary", "measured.zarr/zarr.json: expected zarr v3 group metadata",
-         disk=_write("measured.zarr/zarr.json", bytes(range(256)) * 4), manifest=False),
-    Case("no manifest, array zarr.json invalid", "measured.markers: expected readable zarr v3 array metadata",
-         disk=_write("measured.zarr/markers/zarr.json", b"[]"), manifest=False),
-    Case("no manifest, unknown codec", "measured.markers: expected readable zarr v3 array metadata",
-         disk=_edit_json("measured.zarr/markers/zarr.json", _codec), manifest=False),
-    Case("no manifest, t declares 10^12 frames", "measured.t: dim 'frame' expected size",
-         disk=_edit_json("measured.zarr/t/zarr.json", _shape(10**12)), manifest=False),
-    Case("no manifest, markers declare 10^12 frames", "measured.markers: dim 'frame' expected size",
-         disk=_edit_json("measured.zarr/markers/zarr.json", _shape(10**12)), manifest=False),
-    Case("no manifest, 10^12 frames declared consistently", "measured.command_pose: expected at most 64 GiB declared",
-         disk=lambda rec: _declare_frames(rec, 10**12), manifest=False),
-    Case("no manifest, 3e6 frames declared over a few KB", "measured.markers: shape (3000000, 2, 63, 3) declares 4326 MiB but only",
-         disk=lambda rec: _declare_frames(rec, 3_000_000), manifest=False),
-    Case("no manifest, empty chunk file", "expected a non-empty chunk file", disk=_truncate("markers", 0.0), manifest=False),
-    Case("no manifest, chunk file deleted", "measured.markers: expected all", disk=_delete_chunk("markers"), manifest=False),
-    Case("no manifest, a chunk of zeros left out", "measured.table_z: expected all 1 chunk files",
-         disk=_delete_chunk("table_z"), manifest=False),
+    Case(
+        "no manifest, truncated shard",
+        "measured.markers: expected readable chunks",
+        disk=_truncate("markers", 0.5),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, corrupt shard index",
+        "measured.markers: expected readable chunks",
+        disk=_corrupt_index("markers"),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, group zarr.json invalid",
+        "measured.zarr/zarr.json: expected zarr v3 group metadata",
+        disk=_write("measured.zarr/zarr.json", b'{"zarr_format": 3, "node_type"'),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, group zarr.json binary",
+        "measured.zarr/zarr.json: expected zarr v3 group metadata",
+        disk=_write("measured.zarr/zarr.json", bytes(range(256)) * 4),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, array zarr.json invalid",
+        "measured.markers: expected readable zarr v3 array metadata",
+        disk=_write("measured.zarr/markers/zarr.json", b"[]"),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, unknown codec",
+        "measured.markers: expected readable zarr v3 array metadata",
+        disk=_edit_json("measured.zarr/markers/zarr.json", _codec),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, t declares 10^12 frames",
+        "measured.t: dim 'frame' expected size",
+        disk=_edit_json("measured.zarr/t/zarr.json", _shape(10**12)),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, markers declare 10^12 frames",
+        "measured.markers: dim 'frame' expected size",
+        disk=_edit_json("measured.zarr/markers/zarr.json", _shape(10**12)),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, 10^12 frames declared consistently",
+        "measured.command_pose: expected at most 64 GiB declared",
+        disk=lambda rec: _declare_frames(rec, 10**12),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, 3e6 frames declared over a few KB",
+        "measured.markers: shape (3000000, 2, 63, 3) declares 4326 MiB but only",
+        disk=lambda rec: _declare_frames(rec, 3_000_000),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, empty chunk file",
+        "expected a non-empty chunk file",
+        disk=_truncate("markers", 0.0),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, chunk file deleted",
+        "measured.markers: expected all",
+        disk=_delete_chunk("markers"),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, a chunk of zeros left out",
+        "measured.table_z: expected all 1 chunk files",
+        disk=_delete_chunk("table_z"),
+        manifest=False,
+    ),
     Case("no manifest, symlink", "symlinks are refused", disk=_symlink, manifest=False),
     Case("no manifest, extra array", "unexpected arrays or groups ['surprise']", disk=_extra_array, manifest=False),
     Case("no manifest, extra group", "unexpected arrays or groups ['nested']", disk=_extra_group, manifest=False),
-    Case("no manifest, calibration group gone", "calibration.zarr: not a zarr v3 group",
-         disk=lambda rec: shutil.rmtree(rec / "calibration.zarr"), manifest=False),
-    Case("no manifest, an array directory without metadata", "array 'markers' missing",
-         disk=lambda rec: (rec / "measured.zarr/markers/zarr.json").unlink(), manifest=False),
+    Case(
+        "no manifest, calibration group gone",
+        "calibration.zarr: not a zarr v3 group",
+        disk=lambda rec: shutil.rmtree(rec / "calibration.zarr"),
+        manifest=False,
+    ),
+    Case(
+        "no manifest, an array directory without metadata",
+        "array 'markers' missing",
+        disk=lambda rec: (rec / "measured.zarr/markers/zarr.json").unlink(),
+        manifest=False,
+    ),
 ]
 
 #: the default run: every on-disk case (they were the tracebacks), the array rules on two arrays, and the
@@ -378,18 +678,34 @@ DISK = [
 #: costs ~0.3-1 s of zarr I/O, and they differ only in the array or field they name)
 DEFAULT_ARRAYS = ("measured.markers", "calibration.applied_wrench")
 DEFAULT_CASES = {
-    "calibration wrench sign flipped", "k_t 1e300", "tool_category out of range", "face index out of range",
-    "face index negative", "layout 3 pads", "format_version 2", "calibration of another sensor",
-    "faces deleted, offsets kept", "zero frames", "zero frames and zero tools", "calibration empty",
-    "measured.t no dimension_names", "t not increasing", "hand quaternion not unit", "block mass 1 t",
+    "calibration wrench sign flipped",
+    "k_t 1e300",
+    "tool_category out of range",
+    "face index out of range",
+    "face index negative",
+    "layout 3 pads",
+    "format_version 2",
+    "calibration of another sensor",
+    "faces deleted, offsets kept",
+    "zero frames",
+    "zero frames and zero tools",
+    "calibration empty",
+    "measured.t no dimension_names",
+    "t not increasing",
+    "hand quaternion not unit",
+    "block mass 1 t",
 }
 
 
 def _tiered(cases: list[Case]) -> list[Case]:
     from dataclasses import replace
 
-    return [c if c.disk is not None or c.name in DEFAULT_CASES or c.name.startswith(DEFAULT_ARRAYS)
-            else replace(c, slow=True) for c in cases]
+    return [
+        c
+        if c.disk is not None or c.name in DEFAULT_CASES or c.name.startswith(DEFAULT_ARRAYS)
+        else replace(c, slow=True)
+        for c in cases
+    ]
 
 
 CASES = {c.name: c for c in _tiered([*_array_cases(), *SEMANTIC, *ATTRS, *DISK])}
@@ -417,8 +733,11 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> tuple[Rec, Path]:
 
 def _snapshot(artifacts: Path) -> dict[str, bytes]:
     """Every file under artifacts/ with its bytes (lock files are not artifacts)."""
-    return {str(p.relative_to(artifacts)): p.read_bytes() for p in sorted(artifacts.rglob("*"))
-            if p.is_file() and LOCK_DIR not in p.parts}
+    return {
+        str(p.relative_to(artifacts)): p.read_bytes()
+        for p in sorted(artifacts.rglob("*"))
+        if p.is_file() and LOCK_DIR not in p.parts
+    }
 
 
 def _import_params(path: Path, recording: Path) -> None:
@@ -458,8 +777,9 @@ def refused(base: tuple[Rec, Path], case: Case, tmp_path: Path, monkeypatch: pyt
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if c.slow else n for n, c in CASES.items()])
-def test_malformed_recording_is_refused(base: tuple[Rec, Path], name: str, tmp_path: Path,
-                                        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_malformed_recording_is_refused(
+    base: tuple[Rec, Path], name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     refused(base, CASES[name], tmp_path, monkeypatch)
 
 
@@ -473,8 +793,9 @@ def test_the_corpus_spans_the_format() -> None:
             assert f"attrs.{attr}" in named or attr == "rig", f"no case names {where}.attrs.{attr}"
 
 
-def test_the_base_recording_is_valid_with_and_without_manifest(base: tuple[Rec, Path], tmp_path: Path,
-                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_base_recording_is_valid_with_and_without_manifest(
+    base: tuple[Rec, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     _, root = base
     shutil.copytree(root / "exported", tmp_path / "rec")
     for manifest in (True, False):

@@ -35,9 +35,13 @@ def test_an_overflowing_wrench_is_never_optimal() -> None:
 
 def test_a_wrench_beyond_any_grasp_is_refused_per_frame() -> None:
     pts, normals, c, _ = table_frame()
-    sol = SocpSolver(SocpConfig()).solve_frame(SocpInputs(pts, normals, c, hand_pose(), np.array([0, 0, -2 * MAX_WRENCH, 0, 0, 0])))
+    sol = SocpSolver(SocpConfig()).solve_frame(
+        SocpInputs(pts, normals, c, hand_pose(), np.array([0, 0, -2 * MAX_WRENCH, 0, 0, 0]))
+    )
     assert not sol.valid and sol.status == "implausible_wrench" and "exceeds" in sol.reason
-    ok = SocpSolver(SocpConfig()).solve_frame(SocpInputs(pts, normals, c, hand_pose(), grasp_matrix(pts, hand_pose()) @ table_frame()[3].ravel()))
+    ok = SocpSolver(SocpConfig()).solve_frame(
+        SocpInputs(pts, normals, c, hand_pose(), grasp_matrix(pts, hand_pose()) @ table_frame()[3].ravel())
+    )
     assert ok.valid and ok.status == "optimal"
 
 
@@ -47,19 +51,31 @@ def test_an_unexplainable_wrench_is_flagged_invalid_per_frame() -> None:
     # two frames: the wrench of forces the table can give, and its opposite: a pull no cone allows
     push = grasp_matrix(pts, pose) @ f_true.ravel()
     pull = -push
-    block = Block(points=np.stack([pts, pts]), normals=np.stack([normals, normals]), prob=np.stack([c, c]),
-                  hand_pose=np.stack([pose, pose]), wrench=np.stack([push, pull]), solve=np.array([True, True]))
+    block = Block(
+        points=np.stack([pts, pts]),
+        normals=np.stack([normals, normals]),
+        prob=np.stack([c, c]),
+        hand_pose=np.stack([pose, pose]),
+        wrench=np.stack([push, pull]),
+        solve=np.array([True, True]),
+    )
     _, status, residual, reasons = solve_block(block, SocpConfig())
     assert STATUS_NAMES[status[0]] == "optimal" and residual[0] < 0.01 * np.linalg.norm(push)
     assert STATUS_NAMES[status[1]] == "invalid" and "implausible wrench residual" in reasons[1]
 
 
 # ---------------------------------------------------------------------------------------- calibration
-@pytest.mark.parametrize(("scale", "r2", "expected"), [
-    (-1.0, 0.99999, "expected a positive scale"), (0.0, 0.9, "expected a positive scale"),
-    (float("nan"), 0.9, "expected a positive scale"), (50.0, 0.99, "expected 0.1 ≤ scale ≤ 10.0"),
-    (0.01, 0.99, "expected 0.1 ≤ scale ≤ 10.0"), (1.0, 0.1, "fit.r2: expected ≥ 0.5"),
-])
+@pytest.mark.parametrize(
+    ("scale", "r2", "expected"),
+    [
+        (-1.0, 0.99999, "expected a positive scale"),
+        (0.0, 0.9, "expected a positive scale"),
+        (float("nan"), 0.9, "expected a positive scale"),
+        (50.0, 0.99, "expected 0.1 ≤ scale ≤ 10.0"),
+        (0.01, 0.99, "expected 0.1 ≤ scale ≤ 10.0"),
+        (1.0, 0.1, "fit.r2: expected ≥ 0.5"),
+    ],
+)
 def test_implausible_calibrations_are_refused(scale: float, r2: float, expected: str) -> None:
     with pytest.raises(CalibrationError, match=expected):
         check_fit(scale, r2)
@@ -108,8 +124,9 @@ def test_an_absurd_sensor_stiffness_is_refused_at_import(tmp_path: Path, monkeyp
 
 # ---------------------------------------------------------------------------------------- legal edge cases
 @pytest.mark.parametrize("episodes", [(20, 0, 20), (0, 20, 0), (1, 1, 20), (1,), (2, 3)])
-def test_empty_and_one_frame_episodes_label_and_replay(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                       episodes: tuple[int, ...]) -> None:
+def test_empty_and_one_frame_episodes_label_and_replay(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, episodes: tuple[int, ...]
+) -> None:
     root = _root(tmp_path, episodes)
     monkeypatch.chdir(root)
     results = _run("measure", "calibrate", "label-real", "replay")
@@ -124,7 +141,9 @@ def test_empty_and_one_frame_episodes_label_and_replay(tmp_path: Path, monkeypat
     assert measured.attrs["scf"].get("notes", {}).get("empty_episodes", []) == empty
     assert ("skipping" in results[0].output and "empty episode" in results[0].output) is bool(empty)
     np.testing.assert_array_equal(np.diff(measured["frame_offsets"][...]), [episodes[e] for e in kept])
-    np.testing.assert_array_equal(measured["episode"][...], np.repeat(np.arange(len(kept)), [episodes[e] for e in kept]))
+    np.testing.assert_array_equal(
+        measured["episode"][...], np.repeat(np.arange(len(kept)), [episodes[e] for e in kept])
+    )
     assert labels["prob"].shape[0] == n and replay["markers"].shape[0] == n
     assert len(replay.attrs["pads"]) == len(kept)
 
@@ -135,8 +154,11 @@ def test_label_real_and_replay_skip_empty_episodes_themselves(tmp_path: Path, mo
     monkeypatch.chdir(root)
     assert _run("measure", "calibrate")[1].exit_code == 0
     m = zarr.open_group(str(root / "artifacts/real/measured.zarr"), mode="a")
-    for name, values in (("frame_offsets", np.array([0, 20, 20, 40])), ("episode_tool", np.array([0, 1, 1], np.int32)),
-                         ("grasp_half_gap", np.full(3, 0.005))):
+    for name, values in (
+        ("frame_offsets", np.array([0, 20, 20, 40])),
+        ("episode_tool", np.array([0, 1, 1], np.int32)),
+        ("grasp_half_gap", np.full(3, 0.005)),
+    ):
         dims, dtype = m[name].metadata.dimension_names, m[name].dtype
         del m[name]
         m.create_array(name, shape=values.shape, dtype=dtype, dimension_names=dims)[...] = values

@@ -48,7 +48,9 @@ def test_sigkill_of_the_main_process_leaves_no_worker(tmp_path: Path, mode: str)
     script = tmp_path / "main.py"
     script.write_text(SCRIPT.format(repo=str(REPO), pids=str(pids), mode=mode))
     env = {k: v for k, v in os.environ.items() if k != "SCF_DASK_ADDRESS"}  # the local process pool
-    main = subprocess.Popen([sys.executable, str(script)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    main = subprocess.Popen(
+        [sys.executable, str(script)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     try:
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and (not pids.exists() or len(pids.read_text().split()) < 1):

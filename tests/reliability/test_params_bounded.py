@@ -31,9 +31,14 @@ CASES = {
     "NUL bytes": (b"seed: 1\n\0\0\0", "found a NUL byte"),
     "too large": (b"# " + b"x" * (2 * 2**20) + b"\n", "expected a params file of at most 1 MiB"),
     "deeply nested flow": (b"tools: " + b"[" * 5000 + b"]" * 5000 + b"\n", "nesting"),
-    "nested past the limit": (("x: " + "{a: " * 40 + "1" + "}" * 40 + "\n").encode(), "expected nesting at most 32 deep"),
-    "block style nested past the limit": ("".join(f"{' ' * i}k{i}:\n" for i in range(40)).encode() + b" " * 40 + b"1\n",
-                                          "expected nesting at most 32 deep"),
+    "nested past the limit": (
+        ("x: " + "{a: " * 40 + "1" + "}" * 40 + "\n").encode(),
+        "expected nesting at most 32 deep",
+    ),
+    "block style nested past the limit": (
+        "".join(f"{' ' * i}k{i}:\n" for i in range(40)).encode() + b" " * 40 + b"1\n",
+        "expected nesting at most 32 deep",
+    ),
     "alias bomb": (_bomb().encode(), f"expected at most {MAX_NODES} values (aliases expanded)"),
     "not a mapping": (b"- 1\n- 2\n", "expected a mapping of params sections, found list"),
     "invalid YAML": (b"seed: [1, 2\n", "not valid YAML"),
@@ -47,7 +52,10 @@ CASES = {
     "huge effect param": (b"sensor: {effects: [{name: viscoelastic, params: {tau_r: 1e300}}]}\n", "params.tau_r"),
     "missing plugin": (b"sensor: {plugins: [no_such_plugin_module_xyz]}\n", "no_such_plugin_module_xyz"),
     "unknown world": (b"measure: {world: atlantis}\n", "measure.world: expected a world name"),
-    "import path missing": (b"measure: {source: import, path: /no/such/recording}\n", "measure.path: expected a recording directory"),
+    "import path missing": (
+        b"measure: {source: import, path: /no/such/recording}\n",
+        "measure.path: expected a recording directory",
+    ),
 }
 
 

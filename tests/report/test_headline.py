@@ -24,17 +24,26 @@ def _metrics() -> dict:
             m[f"{split}.{v}.force_nmse{suffix}"] = 0.3 + 0.1 * k
             if suffix:  # the pseudo-GT scores sit beside the oracle's: the headline must not read them
                 m[f"{split}.{v}.f1"] = 0.01
-    m.update({"orderings.aligned_vs_sim_only_scraper.holds": 1.0, "orderings.aligned_vs_sim_only_scraper.effect": 0.1,
-              "orderings.aligned_vs_sim_only_scraper.effect_lo": 0.05, "orderings.aligned_vs_sim_only_scraper.effect_hi": 0.2,
-              "orderings.focal_vs_bce_sim.holds": 0.0, "orderings.focal_vs_bce_sim.effect": -0.02,
-              "orderings.focal_vs_bce_sim.effect_lo": -0.1, "orderings.focal_vs_bce_sim.effect_hi": 0.05,
-              "orderings.no_prob_force_sim.holds": None,
-              "orderings.ncf_worst_sim_vs_aligned.holds": 1.0, "orderings.ncf_worst_sim_vs_bce.holds": 0.0})
+    m.update(
+        {
+            "orderings.aligned_vs_sim_only_scraper.holds": 1.0,
+            "orderings.aligned_vs_sim_only_scraper.effect": 0.1,
+            "orderings.aligned_vs_sim_only_scraper.effect_lo": 0.05,
+            "orderings.aligned_vs_sim_only_scraper.effect_hi": 0.2,
+            "orderings.focal_vs_bce_sim.holds": 0.0,
+            "orderings.focal_vs_bce_sim.effect": -0.02,
+            "orderings.focal_vs_bce_sim.effect_lo": -0.1,
+            "orderings.focal_vs_bce_sim.effect_hi": 0.05,
+            "orderings.no_prob_force_sim.holds": None,
+            "orderings.ncf_worst_sim_vs_aligned.holds": 1.0,
+            "orderings.ncf_worst_sim_vs_bce.holds": 0.0,
+        }
+    )
     return m
 
 
 def _cells(table: str) -> list[list[str]]:
-    body = table[table.index("<tbody>"):]
+    body = table[table.index("<tbody>") :]
     return [re.findall(r"<td[^>]*>([^<]*)</td>", row) for row in re.findall(r"<tr>(.*?)</tr>", body)]
 
 
@@ -42,7 +51,20 @@ def test_headline_table_ours_against_the_truth_beside_the_seeds() -> None:
     table = Hd.headline_table(_metrics(), VARIANTS)
     rows = {r[0]: r[1:] for r in _cells(table)}
     # per split: F1, the paper's F1, nMSE, the paper's MSE (N²)
-    assert rows["aligned"] == ["0.80", "—", "0.30", "—", "0.80", "0.534", "0.30", "0.0254", "0.80", "0.657", "0.30", "0.0085"]
+    assert rows["aligned"] == [
+        "0.80",
+        "—",
+        "0.30",
+        "—",
+        "0.80",
+        "0.534",
+        "0.30",
+        "0.0254",
+        "0.80",
+        "0.657",
+        "0.30",
+        "0.0085",
+    ]
     assert rows["sim-only"][:4] == ["0.70", "0.587", "0.40", "0.0147"] and rows["sim-only"][5] == "0.002"
     assert rows["no-prob"][:4] == ["n/a", "n/a", "0.50", "0.0158"]  # no head: no F1, here or in the paper
     assert rows["bce"][4:8] == ["0.50", "—", "0.60", "—"]  # the paper's Table II has no BCE row
@@ -63,16 +85,23 @@ def test_orderings_summary_counts_and_groups() -> None:
     assert (holds, judged) == (2, 4)  # the n/a one is not judged; NCF counts once per variant
     items = re.findall(r"<li>(.*?)</li>", html_)
     assert len(items) == 4
-    assert items[0].startswith('<span class="holds">holds</span> aligned ≫ sim-only on real scrapers (+0.10 [+0.05, +0.20])')
+    assert items[0].startswith(
+        '<span class="holds">holds</span> aligned ≫ sim-only on real scrapers (+0.10 [+0.05, +0.20])'
+    )
     assert items[1].startswith('<span class="fails">fails</span> focal &gt; BCE on sim F1 (-0.02 [-0.10, +0.05])')
     assert items[2] == '<span class="na">n/a</span> no-prob: worse force error than the focal model (sim)'
     assert items[3] == ('<span class="fails">fails</span> NCF worst on sim F1 (against 1 of 2: aligned ✓, bce ✗)')
 
 
-DIAGNOSIS = {"heldout_rmse": {"model": 20e-6, "noise_floor": 8e-6, "final": 10e-6}, "accepted": ["viscoelastic"],
-             "ambiguous": [], "unexplained": {"flag": True, "covariates": ["speed"]}, "model": [],
-             "steps": [{"added": None, "heldout_rmse": 20e-6}, {"added": "viscoelastic", "heldout_rmse": 10e-6}],
-             "rest": {"remedy": {"train.rest": True}, "applied": False}}
+DIAGNOSIS = {
+    "heldout_rmse": {"model": 20e-6, "noise_floor": 8e-6, "final": 10e-6},
+    "accepted": ["viscoelastic"],
+    "ambiguous": [],
+    "unexplained": {"flag": True, "covariates": ["speed"]},
+    "model": [],
+    "steps": [{"added": None, "heldout_rmse": 20e-6}, {"added": "viscoelastic", "heldout_rmse": 10e-6}],
+    "rest": {"remedy": {"train.rest": True}, "applied": False},
+}
 
 
 def test_diagnose_sentence_names_the_effect_and_the_error_per_step() -> None:
@@ -81,15 +110,23 @@ def test_diagnose_sentence_names_the_effect_and_the_error_per_step() -> None:
     assert "per step: model 20.0 µm → viscoelastic 10.0 µm" in s and "carried by speed" in s
     none = {**DIAGNOSIS, "accepted": [], "unexplained": {"flag": False}}
     assert "no library effect lowers the held-out marker error (20.0 µm)" in Hd.diagnose_sentence(none)
-    rows = [{"step": "base", "rmse": {"model": 20e-6}, "real_scraper": {"sim-only": {"f1": 0.1}}},
-            {"step": "visco", "rmse": {"model": 10e-6}, "real_scraper": {"sim-only": {"f1": 0.4}}}]
-    assert "The loop</b> (loop.json): base 20.0 µm → visco 10.0 µm; sim-only's real-scraper F1 0.10 → 0.40." in \
-        Hd.diagnose_sentence(DIAGNOSIS, rows)
+    rows = [
+        {"step": "base", "rmse": {"model": 20e-6}, "real_scraper": {"sim-only": {"f1": 0.1}}},
+        {"step": "visco", "rmse": {"model": 10e-6}, "real_scraper": {"sim-only": {"f1": 0.4}}},
+    ]
+    assert (
+        "The loop</b> (loop.json): base 20.0 µm → visco 10.0 µm; sim-only's real-scraper F1 0.10 → 0.40."
+        in Hd.diagnose_sentence(DIAGNOSIS, rows)
+    )
 
 
 def test_next_commands_follow_the_diagnosis() -> None:
-    assert Hd.next_commands(DIAGNOSIS) == ["scf effects add viscoelastic", "scf effects remedies --apply", "scf run",
-                                           "scf loop record NAME"]
+    assert Hd.next_commands(DIAGNOSIS) == [
+        "scf effects add viscoelastic",
+        "scf effects remedies --apply",
+        "scf run",
+        "scf loop record NAME",
+    ]
     done = {**DIAGNOSIS, "model": [{"name": "viscoelastic"}], "rest": {"remedy": {"train.rest": True}, "applied": True}}
     assert Hd.next_commands(done) == ["scf loop show"]
     assert "<code>scf loop show</code>" in Hd.next_html(done)
@@ -117,10 +154,21 @@ def test_frame_svg_panels_points_arrows_and_one_scale() -> None:
     pts, c, f = _cloud()
     arrows = S.force_arrows(pts, [f, 0.5 * f, np.zeros_like(f)])
     assert [len(a) for a in arrows] == [int(c.sum()), int(c.sum()), 0]
-    np.testing.assert_allclose(np.linalg.norm(arrows[1][:, 1] - arrows[1][:, 0], axis=1) * 2,
-                               np.linalg.norm(arrows[0][:, 1] - arrows[0][:, 0], axis=1))  # the same N per metre
-    svg = S.frame_svg(pts, [S.Panel("aligned", c, arrows[0], "F1 1.00"), S.Panel("sim-only", 0 * c, arrows[1]),
-                            S.Panel("truth <", c, arrows[2])], table_z=0.0, svg_id="f", label="a frame")
+    np.testing.assert_allclose(
+        np.linalg.norm(arrows[1][:, 1] - arrows[1][:, 0], axis=1) * 2,
+        np.linalg.norm(arrows[0][:, 1] - arrows[0][:, 0], axis=1),
+    )  # the same N per metre
+    svg = S.frame_svg(
+        pts,
+        [
+            S.Panel("aligned", c, arrows[0], "F1 1.00"),
+            S.Panel("sim-only", 0 * c, arrows[1]),
+            S.Panel("truth <", c, arrows[2]),
+        ],
+        table_z=0.0,
+        svg_id="f",
+        label="a frame",
+    )
     assert svg.startswith("<svg") and svg.endswith("</svg>") and 'id="f"' in svg and 'aria-label="a frame"' in svg
     assert svg.count("<circle") == 3 * len(pts) and svg.count("<line x1=") == 2 * int(c.sum()) + 3  # + 3 tables
     assert "truth &lt;" in svg and "F1 1.00" in svg

@@ -71,8 +71,10 @@ def test_torque_tolerates_unnormalized_float32_quaternions() -> None:
     pts = np.array([[[0.12, 0.03, 0.1], [0.05, -0.02, 0.15]]])
     f = np.array([[[0.0, 0.5, 2.0], [1.0, 0.0, -0.3]]])
     np.testing.assert_allclose(
-        M.torque_from_forces(pts, f, drifted[None].astype(np.float32)), M.torque_from_forces(pts, f, pose[None]),
-        rtol=1e-6, atol=1e-8,
+        M.torque_from_forces(pts, f, drifted[None].astype(np.float32)),
+        M.torque_from_forces(pts, f, pose[None]),
+        rtol=1e-6,
+        atol=1e-8,
     )
 
 
@@ -224,7 +226,7 @@ def test_markdown_to_html_tables_headings_paragraphs() -> None:
     assert re.findall(r"<th[^>]*>([^<]*)</th>", first) == ["Model", "F1 Score", "Force MSE"]
     assert '<td style="text-align:right">0.043</td>' in first
     assert "<strong>aligned</strong>" in first
-    assert "<td style=\"text-align:left\">a | b</td>" in first
+    assert '<td style="text-align:left">a | b</td>' in first
     second = out[out.rindex("<table>") :]
     assert "<td>Sim-Only</td>" in second and '<td class="num">0.002</td>' in second
 
@@ -253,15 +255,40 @@ def page() -> str:
     pts, c, f = _frame()
     ref = np.random.default_rng(0).normal(size=(10, 3))
     chapters = [
-        H.Chapter("results", "Results", "Does it work?", (
-            ("Torque vs tactile wrench", H.report_figure(F.torque_figure({"aligned": (ref * 1.1, ref)}))),
-            ("Scraper frame 0", H.report_figure(F.contact_view(pts, c, f, c, f, "scraper"))))),
-        H.Chapter("diagnosis", "Diagnosis <&>", "What is missing?", (
-            ("Curves", H.report_figure(F.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0,
-                                                                     "val_loss": 1.2}]}))),
-            ("Diagnose", "<p>not yet</p>"))),
-        H.Chapter("tables", "Tables", "All of it.", tuple(H.folded_markdown(
-            "Intro.\n\n" + TABLES_MD.replace("# Sim test", "### Sim test").replace("## Real", "### Real"))), folded=True),
+        H.Chapter(
+            "results",
+            "Results",
+            "Does it work?",
+            (
+                ("Torque vs tactile wrench", H.report_figure(F.torque_figure({"aligned": (ref * 1.1, ref)}))),
+                ("Scraper frame 0", H.report_figure(F.contact_view(pts, c, f, c, f, "scraper"))),
+            ),
+        ),
+        H.Chapter(
+            "diagnosis",
+            "Diagnosis <&>",
+            "What is missing?",
+            (
+                (
+                    "Curves",
+                    H.report_figure(
+                        F.curves_figure({"aligned": [{"epoch": 0, "stage": "sim", "train_loss": 1.0, "val_loss": 1.2}]})
+                    ),
+                ),
+                ("Diagnose", "<p>not yet</p>"),
+            ),
+        ),
+        H.Chapter(
+            "tables",
+            "Tables",
+            "All of it.",
+            tuple(
+                H.folded_markdown(
+                    "Intro.\n\n" + TABLES_MD.replace("# Sim test", "### Sim test").replace("## Real", "### Real")
+                )
+            ),
+            folded=True,
+        ),
     ]
     return H.render_report("SCF <report>", FIRST, chapters)
 
@@ -350,17 +377,28 @@ def _entry(value, lo, hi, diff=NAN, diff_lo=NAN, diff_hi=NAN, p=NAN) -> dict:
 def _results() -> dict:
     return {
         "aligned": {"f1": _entry(0.6, 0.55, 0.65), "force_mse": _entry(0.02, 0.01, 0.03)},
-        "twin": {"f1": _entry(0.6, 0.55, 0.65, 0.0, 0.0, 0.0, 1.0),
-                 "force_mse": _entry(0.02, 0.01, 0.03, 0.0, 0.0, 0.0, 1.0)},
-        "worse": {"f1": _entry(0.4, 0.35, 0.45, -0.2, -0.25, -0.15, 0.0),
-                  "force_mse": _entry(0.05, 0.04, 0.06, 0.03, 0.02, 0.04, 0.004)},
+        "twin": {
+            "f1": _entry(0.6, 0.55, 0.65, 0.0, 0.0, 0.0, 1.0),
+            "force_mse": _entry(0.02, 0.01, 0.03, 0.0, 0.0, 0.0, 1.0),
+        },
+        "worse": {
+            "f1": _entry(0.4, 0.35, 0.45, -0.2, -0.25, -0.15, 0.0),
+            "force_mse": _entry(0.05, 0.04, 0.06, 0.03, 0.02, 0.04, 0.004),
+        },
         "no-prob": {"f1": _entry(NAN, NAN, NAN), "force_mse": _entry(0.03, 0.02, 0.04, 0.01, -0.001, 0.02, 0.08)},
     }
 
 
 def test_eval_table_values_differences_and_n_a() -> None:
-    lines = T.eval_table("Table I · sim", _results(), ("f1", "force_mse"), "aligned", 1000,
-                         labels={"twin": "twin †"}, notes=["† a footnote"])
+    lines = T.eval_table(
+        "Table I · sim",
+        _results(),
+        ("f1", "force_mse"),
+        "aligned",
+        1000,
+        labels={"twin": "twin †"},
+        notes=["† a footnote"],
+    )
     md = "\n".join(lines)
     assert lines[0] == "### Table I · sim"
     assert "| aligned | 0.600 [0.550, 0.650] | 0.020 [0.010, 0.030] |" in lines
@@ -386,8 +424,13 @@ def test_eval_table_without_the_reference_has_no_paired_table() -> None:
 
 
 def test_threshold_notes_name_each_threshold_and_explain_the_marks() -> None:
-    header, labels, notes = T.threshold_notes({"aligned": (0.4123, True), "old": (0.5, False), "no-prob": (None, False)})
-    assert header == "Decision threshold of f1_cal per variant: aligned 0.412, old 0.500 †, no-prob n/a (no probability head)."
+    header, labels, notes = T.threshold_notes(
+        {"aligned": (0.4123, True), "old": (0.5, False), "no-prob": (None, False)}
+    )
+    assert (
+        header
+        == "Decision threshold of f1_cal per variant: aligned 0.412, old 0.500 †, no-prob n/a (no probability head)."
+    )
     assert labels == {"old": "old †"}
     assert len(notes) == 2 and notes[0].startswith("† no `threshold` in the model's config.json")
     assert notes[1] == "n/a for no-prob: no probability head is trained, so no F1 is scored."
@@ -396,8 +439,10 @@ def test_threshold_notes_name_each_threshold_and_explain_the_marks() -> None:
 
 
 def test_semantic_table_rows_per_part_and_n_a_where_unmeasured() -> None:
-    m = {"sim_held_out": {"tools": 6, "miou": 0.9, "crayon": {"body": 0.98, "tip": 0.75, "miou": 0.865}},
-         "measured": {"tools": 5, "available": False, "miou": None}}
+    m = {
+        "sim_held_out": {"tools": 6, "miou": 0.9, "crayon": {"body": 0.98, "tip": 0.75, "miou": 0.865}},
+        "measured": {"tools": 5, "available": False, "miou": None},
+    }
     rows = T.semantic_table(m)
     assert rows[0] == "| category | part | held-out sim tools (6) | measured tools (5) |"
     assert "| all | **mIoU** | 0.900 | n/a |" in rows and "| crayon | tip | 0.750 | n/a |" in rows
@@ -407,8 +452,11 @@ def test_semantic_table_rows_per_part_and_n_a_where_unmeasured() -> None:
 def test_crayon_side_table_percentages_intervals_and_p() -> None:
     rate = {"correct": 19, "accuracy": 0.95, "ci_lo": 0.763869, "ci_hi": 0.991119}
     base = {"correct": 12, "accuracy": 0.6, "ci_lo": 0.386582, "ci_hi": 0.781193}
-    rows = T.crayon_side_table({"seen": {"trials": 20, "semantic": rate, "baseline": base, "fisher_p": 0.019656,
-                                         "field_rule": rate}})
-    assert rows[2] == ("| held-out crayons (seen tip shapes) | 20 | 95.0 % [76.4, 99.1] | 60.0 % [38.7, 78.1] | 0.020 "
-                       "| 95.0 % [76.4, 99.1] |")
+    rows = T.crayon_side_table(
+        {"seen": {"trials": 20, "semantic": rate, "baseline": base, "fisher_p": 0.019656, "field_rule": rate}}
+    )
+    assert rows[2] == (
+        "| held-out crayons (seen tip shapes) | 20 | 95.0 % [76.4, 99.1] | 60.0 % [38.7, 78.1] | 0.020 "
+        "| 95.0 % [76.4, 99.1] |"
+    )
     assert len(rows) == 4  # header, separator, the one split present, a blank line

@@ -15,8 +15,10 @@ from pipeline.context import run_stage
 from tests.conftest import write_params
 
 runner = CliRunner()
-FAST = {"semantic": {"steps": 3, "batch": 2},
-        "crayon_side": {"train_crayons": 1, "train_poses": 6, "trials": 4, "epochs": 2, "batch": 4, "hidden": 8}}
+FAST = {
+    "semantic": {"steps": 3, "batch": 2},
+    "crayon_side": {"train_crayons": 1, "train_poses": 6, "trials": 4, "epochs": 2, "batch": 4, "hidden": 8},
+}
 SPLITS = ("seen", "sharp", "blunt", "unseen")
 
 
@@ -67,9 +69,14 @@ def test_the_stage_scores_both_policies_on_every_split_and_repeats_its_bytes(ups
     assert _files(again / "artifacts/crayon_side") == first
 
 
-def test_unseen_tips_within_the_seen_ranges_exit_2(upstream: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    root = _root(upstream, tmp_path / "r", {"crayon_side": {"blunt": {"tip_length": [0.01, 0.012],
-                                                                       "tip_radius_ratio": [0.25, 0.3]}}})
+def test_unseen_tips_within_the_seen_ranges_exit_2(
+    upstream: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    root = _root(
+        upstream,
+        tmp_path / "r",
+        {"crayon_side": {"blunt": {"tip_length": [0.01, 0.012], "tip_radius_ratio": [0.25, 0.3]}}},
+    )
     monkeypatch.chdir(root)
     res = runner.invoke(app, ["run", "stage", "crayon-side"])
     assert res.exit_code == 2, res.output
@@ -77,7 +84,9 @@ def test_unseen_tips_within_the_seen_ranges_exit_2(upstream: Path, tmp_path: Pat
     assert "Traceback" not in res.output and not (root / "artifacts/crayon_side").exists()
 
 
-def test_a_semantic_model_of_user_features_exits_2(upstream: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_semantic_model_of_user_features_exits_2(
+    upstream: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import zarr
 
     root = _root(upstream, tmp_path / "r")

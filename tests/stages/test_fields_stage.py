@@ -43,8 +43,14 @@ def root(tiny_pipeline: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _ctx(root: Path) -> StageContext:
     stage = get_stage("fields")
-    return StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=Path("params.yaml"),
-                        root=root, staging=None, streams=stage.rng_streams())
+    return StageContext(
+        stage=stage,
+        params=load_params(root / "params.yaml"),
+        params_path=Path("params.yaml"),
+        root=root,
+        staging=None,
+        streams=stage.rng_streams(),
+    )
 
 
 def _open(root: Path, side: str) -> dict[str, np.ndarray]:
@@ -69,9 +75,17 @@ def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
         out = _open(root, "sim")
         assert out["attrs"]["variant"] == "aligned" and out["attrs"]["threshold"] == model.threshold
         assert len(out["frame"]) > CHUNK_FRAMES
-        assert np.array_equal(out["episode_id"], np.sort(splits(sim, ctx.params)["test"])[:2])  # the first test episodes
-        pred = predict(model, sim.inputs(out["frame"]), ctx.rng("sim"), env_points=p.train.env_points,
-                       env_radius=p.train.env_radius, batch=p.fields.batch)
+        assert np.array_equal(
+            out["episode_id"], np.sort(splits(sim, ctx.params)["test"])[:2]
+        )  # the first test episodes
+        pred = predict(
+            model,
+            sim.inputs(out["frame"]),
+            ctx.rng("sim"),
+            env_points=p.train.env_points,
+            env_radius=p.train.env_radius,
+            batch=p.fields.batch,
+        )
         _assert_prediction(out, pred, model.threshold)
 
         m = ctx.read("measured")
@@ -80,8 +94,14 @@ def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
         assert np.array_equal(np.unique(out["episode"]), np.arange(len(measured["frame_offsets"]) - 1))
         assert np.all(out["frame_in_episode"] % 2 == 0) and np.all(out["frame_in_episode"][out["episode_start"]] == 0)
         scale = ctx.read_json("calibration")["scale"]
-        pred = predict(model, list(recording_inputs(measured, scale, out["frame"])), ctx.rng("measured"),
-                       env_points=p.train.env_points, env_radius=p.train.env_radius, batch=p.fields.batch)
+        pred = predict(
+            model,
+            list(recording_inputs(measured, scale, out["frame"])),
+            ctx.rng("measured"),
+            env_points=p.train.env_points,
+            env_radius=p.train.env_radius,
+            batch=p.fields.batch,
+        )
         _assert_prediction(out, pred, model.threshold)
     finally:
         ctx.unpin()

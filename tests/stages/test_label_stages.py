@@ -27,9 +27,7 @@ def labelled(workdir: Path, tiny_tools: Path) -> tuple[Path, np.ndarray]:
     contacts = []
     for e, hs in enumerate(HEIGHTS):
         lowest = points[tools[e]][np.argmin(points[tools[e]][:, 2])].astype(float)
-        contacts.append([
-            np.array([lowest + [0.0, 0.0, 0.02 + h]]) if h <= 0.004 else np.zeros((0, 3)) for h in hs
-        ])
+        contacts.append([np.array([lowest + [0.0, 0.0, 0.02 + h]]) if h <= 0.004 else np.zeros((0, 3)) for h in hs])
     write_dynamics(workdir / "artifacts" / "sim" / "dynamics.zarr", HEIGHTS, tools, table_z=0.02, contacts=contacts)
     return workdir, points
 

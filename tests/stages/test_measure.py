@@ -61,7 +61,9 @@ def test_world_writes_measured_calibration_and_oracle(workdir: Path) -> None:
 def test_export_then_import_equals_world(workdir: Path, tmp_path: Path) -> None:
     run_stage("measure")
     world_arrays = {n: _arrays_and_attrs(workdir / f"artifacts/real/{n}.zarr") for n in ("measured", "calibration")}
-    res = runner.invoke(app, ["world", "export", "--config", str(REPO / "worlds/tiny.yaml"), "--out", str(tmp_path / "rec")])
+    res = runner.invoke(
+        app, ["world", "export", "--config", str(REPO / "worlds/tiny.yaml"), "--out", str(tmp_path / "rec")]
+    )
     assert res.exit_code == 0, res.output
     write_params(workdir / "params.yaml", {"measure": {"source": "import", "path": str(tmp_path / "rec")}})
     run_stage("measure")
@@ -84,8 +86,14 @@ def _replace(group_path: Path, name: str, values: np.ndarray, dims: tuple[str, .
     del g[name]
     if len(dims) != values.ndim:
         dims = tuple(f"d{i}" for i in range(values.ndim))
-    a = g.create_array(name, shape=values.shape, dtype=values.dtype, dimension_names=dims, attributes=attrs,
-                       config={"write_empty_chunks": True})  # every chunk, as the format asks
+    a = g.create_array(
+        name,
+        shape=values.shape,
+        dtype=values.dtype,
+        dimension_names=dims,
+        attributes=attrs,
+        config={"write_empty_chunks": True},
+    )  # every chunk, as the format asks
     if values.size:
         a[...] = values
 
@@ -110,6 +118,7 @@ def _poke(value: float, index: int = 3) -> Callable[[np.ndarray], np.ndarray]:
         a = a.copy()
         a.reshape(-1)[index % a.size] = value
         return a
+
     return f
 
 
@@ -140,9 +149,15 @@ def _denorm_quat(a: np.ndarray) -> np.ndarray:
 
 
 MUTATIONS: dict[str, tuple[Mutation, str]] = {
-    "markers wrong marker count": (_set("markers", lambda a: a[:, :, :60]), "measured.markers: dim 'marker' expected size 63"),
+    "markers wrong marker count": (
+        _set("markers", lambda a: a[:, :, :60]),
+        "measured.markers: dim 'marker' expected size 63",
+    ),
     "markers wrong ndim": (_set("markers", lambda a: a[..., 0]), "markers: expected 4 dims"),
-    "markers float64": (_set("markers", lambda a: a.astype(np.float64)), "markers: expected dtype float32, found float64"),
+    "markers float64": (
+        _set("markers", lambda a: a.astype(np.float64)),
+        "markers: expected dtype float32, found float64",
+    ),
     "markers NaN": (_set("markers", _poke(np.nan)), "markers: expected finite values, found nan"),
     "markers inf": (_set("markers", _poke(np.inf)), "markers: expected finite values, found inf"),
     "markers out of range": (_set("markers", _poke(0.5)), "markers: expected values within [-0.05, 0.05]"),
@@ -157,21 +172,32 @@ MUTATIONS: dict[str, tuple[Mutation, str]] = {
     "table_z absurd": (_set("table_z", _poke(50.0)), "table_z: expected values within [-1.0, 2.0]"),
     "episode mislabelled": (_set("episode", _poke(7, 0)), "measured.episode: expected episode 0 at frame 0"),
     "tool index out of range": (_set("episode_tool", _poke(9, 0)), "episode_tool: expected tool indices in [0, 1]"),
-    "frame offsets decreasing": (_set("frame_offsets", lambda a: a[::-1].copy()), "frame_offsets: expected non-decreasing offsets"),
+    "frame offsets decreasing": (
+        _set("frame_offsets", lambda a: a[::-1].copy()),
+        "frame_offsets: expected non-decreasing offsets",
+    ),
     "normals not unit": (_set("tool_normals", lambda a: a * 2), "tool_normals"),
     "tool points wrong xyz": (_set("tool_points", lambda a: a[..., :2]), "dim 'xyz' expected size 3"),
     "grasp gap negative": (_set("grasp_half_gap", _poke(-0.01, 0)), "grasp_half_gap: expected values within"),
-    "markers dims renamed": (_m("measured", lambda g: _replace(g, "markers", _get(g, "markers"), ("f", "s", "m", "c"))),
-                             "markers: expected dimension_names"),
+    "markers dims renamed": (
+        _m("measured", lambda g: _replace(g, "markers", _get(g, "markers"), ("f", "s", "m", "c"))),
+        "markers: expected dimension_names",
+    ),
     "missing markers": (_drop("markers"), "array 'markers' missing"),
     "missing t": (_drop("t"), "array 't' missing"),
     "missing tool_points": (_drop("tool_points"), "array 'tool_points' missing"),
     "extra array": (_extra(), "unexpected arrays or groups ['surprise']"),
     "calibration missing applied_wrench": (_drop("applied_wrench", "calibration"), "array 'applied_wrench' missing"),
     "calibration NaN load": (_set("load_mass", _poke(np.nan), "calibration"), "load_mass: expected finite values"),
-    "calibration one load": (_set("load_mass", lambda a: np.zeros_like(a), "calibration"), "at least two distinct loads"),
+    "calibration one load": (
+        _set("load_mass", lambda a: np.zeros_like(a), "calibration"),
+        "at least two distinct loads",
+    ),
     "calibration extra array": (_extra("calibration"), "unexpected arrays"),
-    "calibration wrench 5 dof": (_set("applied_wrench", lambda a: a[:, :5], "calibration"), "dim 'dof' expected size 6"),
+    "calibration wrench 5 dof": (
+        _set("applied_wrench", lambda a: a[:, :5], "calibration"),
+        "dim 'dof' expected size 6",
+    ),
     "symlink out of the directory": (_symlink_out, "symlinks are refused"),
     "no calibration group": (lambda rec: shutil.rmtree(rec / "calibration.zarr"), "not a zarr v3 group"),
 }
@@ -184,12 +210,20 @@ def _import_fails(workdir: Path, exported: Path, mutate: Mutation, expected: str
     (rec / "manifest.json").unlink()  # the rule itself under test, not the manifest that would catch any edit
     mutate(rec)
     write_params(workdir / "params.yaml", {"measure": {"source": "import", "path": str(rec)}})
-    before = sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*") if ".locks" not in p.parts) if (workdir / "artifacts").exists() else []
+    before = (
+        sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*") if ".locks" not in p.parts)
+        if (workdir / "artifacts").exists()
+        else []
+    )
     res = runner.invoke(app, ["run", "stage", "measure"])
     assert res.exit_code == 2, res.output
     assert expected in res.output, res.output
     assert "Traceback" not in res.output
-    after = sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*") if ".locks" not in p.parts) if (workdir / "artifacts").exists() else []
+    after = (
+        sorted(p.relative_to(workdir) for p in (workdir / "artifacts").rglob("*") if ".locks" not in p.parts)
+        if (workdir / "artifacts").exists()
+        else []
+    )
     assert after == before, "a refused import must leave artifacts/ untouched"
     shutil.rmtree(rec)
 
@@ -202,7 +236,9 @@ def test_malformed_recordings_are_refused(workdir: Path, exported: Path, case: s
 
 @settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
-    name=st.sampled_from(["t", "markers", "hand_pose", "tool_pose", "command_pose", "table_z", "tool_points", "tool_normals"]),
+    name=st.sampled_from(
+        ["t", "markers", "hand_pose", "tool_pose", "command_pose", "table_z", "tool_points", "tool_normals"]
+    ),
     value=st.sampled_from([np.nan, np.inf, -np.inf, 1e6, -1e6]),
     index=st.integers(0, 10_000),
 )
@@ -246,18 +282,32 @@ def test_rig_errors_change_what_is_observed_never_the_physics() -> None:
     np.testing.assert_array_equal(rec.oracle["wrench"], clean.oracle["wrench"])
     np.testing.assert_array_equal(rec.measured["hand_pose"], clean.measured["hand_pose"])
     # the recorded pose is off by a rigid error of the configured size (rotation std 0.009 rad per axis)
-    rel = np.einsum("fji,fjk->fik", quat_to_matrix(clean.measured["tool_pose"][:, 3:]),
-                    quat_to_matrix(rec.measured["tool_pose"][:, 3:]))
+    rel = np.einsum(
+        "fji,fjk->fik",
+        quat_to_matrix(clean.measured["tool_pose"][:, 3:]),
+        quat_to_matrix(rec.measured["tool_pose"][:, 3:]),
+    )
     assert 1e-3 < np.median(np.linalg.norm(matrix_to_rotvec(rel), axis=1)) < 0.1
     assert not np.allclose(rec.measured["markers"], clean.measured["markers"])
     assert not np.allclose(rec.calibration["markers"], clean.calibration["markers"])
     # one-sided, occluded scans: other points than the generator's, labelled by the part they lie on
     assert not np.allclose(rec.measured["tool_points"], clean.measured["tool_points"], atol=1e-3)
     tp = world.tool_params
-    scraper = generate_tool(ToolRequest("scraper", tp.scraper.model_dump(), tp.density.scraper, tp.grasp_fraction,
-                                        tp.points, tp.dense_samples, item_rng(world.seed, "world-tools", 0)))
+    scraper = generate_tool(
+        ToolRequest(
+            "scraper",
+            tp.scraper.model_dump(),
+            tp.density.scraper,
+            tp.grasp_fraction,
+            tp.points,
+            tp.dense_samples,
+            item_rng(world.seed, "world-tools", 0),
+        )
+    )
     np.testing.assert_array_equal(clean.measured["tool_points"][0], scraper.points)  # the generator's own tool
-    np.testing.assert_array_equal(rec.oracle["tool_part"][0], part_of_points(rec.measured["tool_points"][0], scraper.hulls))
+    np.testing.assert_array_equal(
+        rec.oracle["tool_part"][0], part_of_points(rec.measured["tool_points"][0], scraper.hulls)
+    )
 
 
 def _strings(doc: object) -> list[str]:

@@ -101,11 +101,15 @@ def _bad_files(root: Path) -> dict[str, tuple[Path, str]]:
     with np.load(t) as f:
         sim, real = f["sim"], f["measured"]
     n, p = real.shape[:2]
-    cases = {"short": ({"sim": sim, "measured": real[:, :-1]}, f"array measured: expected shape ({n}, {p}, 6) "
-                       f"(tool, point, channel), found ({n}, {p - 1}, 6)"),
-             "channels": ({"sim": sim, "measured": real[..., :4]}, f"expected shape ({n}, {p}, 6)"),
-             "missing": ({"sim": sim}, "array measured: expected it in"),
-             "nan": ({"sim": np.where(sim > 0.01, np.nan, sim), "measured": real}, "array sim: expected finite values")}
+    cases = {
+        "short": (
+            {"sim": sim, "measured": real[:, :-1]},
+            f"array measured: expected shape ({n}, {p}, 6) (tool, point, channel), found ({n}, {p - 1}, 6)",
+        ),
+        "channels": ({"sim": sim, "measured": real[..., :4]}, f"expected shape ({n}, {p}, 6)"),
+        "missing": ({"sim": sim}, "array measured: expected it in"),
+        "nan": ({"sim": np.where(sim > 0.01, np.nan, sim), "measured": real}, "array sim: expected finite values"),
+    }
     out = {}
     for name, (arrays, message) in cases.items():
         path = root / f"{name}.npz"

@@ -48,7 +48,10 @@ def test_an_effect_in_params_changes_only_the_marker_field(workdir: Path, dynami
     write_params(workdir / "params.yaml", {"sensor": {"filters": FILTERS_OFF}})
     run_stage("tactile")
     base, _ = _markers(workdir)
-    write_params(workdir / "params.yaml", {"sensor": {"filters": FILTERS_OFF, "effects": [{"name": "gain", "params": {"s_x": 2.0}}]}})
+    write_params(
+        workdir / "params.yaml",
+        {"sensor": {"filters": FILTERS_OFF, "effects": [{"name": "gain", "params": {"s_x": 2.0}}]}},
+    )
     run_stage("tactile")
     gained, _ = _markers(workdir)
     np.testing.assert_allclose(gained[..., 0], 2 * base[..., 0], rtol=1e-6, atol=1e-12)

@@ -17,6 +17,7 @@ from pipeline.context import run_stage
 from pipeline.params import params_yaml, read_yaml
 from pipeline.registry import VARIANTS
 
+
 @pytest.fixture(scope="module")
 def _one_thread():
     prev = torch.get_num_threads()
@@ -134,8 +135,10 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
         assert rows[0].endswith("| n/a |" if holds is None else "| holds |" if holds == 1.0 else "| fails |"), rows
     assert judged >= 6  # the sim orderings at least
     # each stage's force gain is recorded (and folded into the saved head): aligned's own stage is real
-    gains = {v: json.loads((trained / f"artifacts/models/{v}/config.json").read_text())["force_gain"]
-             for v in ("aligned", "sim-only")}
+    gains = {
+        v: json.loads((trained / f"artifacts/models/{v}/config.json").read_text())["force_gain"]
+        for v in ("aligned", "sim-only")
+    }
     assert set(gains["aligned"]) == {"real"} and set(gains["sim-only"]) == {"sim"}
     assert all(g >= 0.0 for v in gains.values() for g in v.values())
 
@@ -165,14 +168,16 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     page = (trained / "artifacts/report/index.html").read_text()
     assert "<table>" in page and "real_crayon" in page and "Training curves" in page
     assert "The SCField export: a measured episode" in page and 'id="fields-episode"' in page
-    assert "<td>no-prob</td><td class=\"num\">n/a</td>" in page  # the untrained head's F1
+    assert '<td>no-prob</td><td class="num">n/a</td>' in page  # the untrained head's F1
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     assert "The semantic field: part IoU and mIoU" in page and "<td>crayon</td><td>tip</td>" in page
     assert "Crayon side: which end to approach" in page and "unseen tips: blunt" in page and "Fisher" in page
     # the first screen's frame: aligned and sim-only predicted on the evaluation's real scraper frame, beside the truth
-    svg = page[page.index('<svg xmlns="http://www.w3.org/2000/svg"'):]
+    svg = page[page.index('<svg xmlns="http://www.w3.org/2000/svg"') :]
     svg = svg[: svg.index("</svg>")]
-    assert 'id="first-frame-svg"' in svg and all(f">{s}</text>" in svg for s in ("aligned", "sim-only", "truth (oracle)"))
+    assert 'id="first-frame-svg"' in svg and all(
+        f">{s}</text>" in svg for s in ("aligned", "sim-only", "truth (oracle)")
+    )
     assert 'id="diagnose-verdict"' in page and 'id="next-step"' in page
     from report.html import plotly_js
 
