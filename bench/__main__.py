@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
         (OUT / f"{name}.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
     print("-" * len(HEADER))
     print(
-        f"total {time.perf_counter() - start:.1f} s; figures in {OUT.relative_to(Path.cwd()) if OUT.is_relative_to(Path.cwd()) else OUT}/"
+        f"total {time.perf_counter() - start:.1f} s; "
+        f"figures in {OUT.relative_to(Path.cwd()) if OUT.is_relative_to(Path.cwd()) else OUT}/"
         + (f"; below target: {', '.join(misses)}" if misses else "")
     )
     return 0  # a missed target is a finding to read, not a failure of the run

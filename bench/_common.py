@@ -16,7 +16,7 @@ import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -173,7 +173,7 @@ def row(
 # ---------------------------------------------------------------------------------------------
 
 
-@lru_cache(maxsize=None)
+@cache
 def tool(category: str):  # -> physics.tools.ToolGeometry
     """The first tool of the category as the `tools` stage draws it (ToolsParams() defaults, seed 0)."""
     from physics.tools import CATEGORIES, ToolRequest, generate_tool
@@ -195,7 +195,7 @@ def tool(category: str):  # -> physics.tools.ToolGeometry
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def spec(category: str):  # -> physics.scene.EpisodeSpec
     """The tool's first episode as the `simulate` stage draws it (default SceneConfig, seed 0)."""
     from physics.environment import draw_environment
@@ -211,7 +211,7 @@ def spec(category: str):  # -> physics.scene.EpisodeSpec
     return draw_episode(category, tool(category), env, rng, SceneConfig())
 
 
-@lru_cache(maxsize=None)
+@cache
 def record(category: str):  # -> physics.scene.EpisodeRecord
     from physics.scene import SceneConfig
     from physics.simulation import simulate_episode

@@ -57,7 +57,7 @@ def run() -> dict[str, Any]:
             np.ascontiguousarray(place_points(geo.points_tool, geo.poses).reshape(-1, 3), dtype=np.float32)
         )
 
-        def raw(scene=scene, q=q) -> np.ndarray:
+        def raw(scene=scene, q=q, sdf=sdf) -> np.ndarray:
             return scene.compute_signed_distance(q, nthreads=sdf.nthreads, nsamples=sdf.nsamples).numpy()
 
         t_ours, t_raw = compare(lambda geo=geo: episode_probabilities(geo), raw, repeats=5, min_time=0.0)
@@ -75,7 +75,7 @@ def run() -> dict[str, Any]:
                 lambda geo=geo: place_points(geo.points_tool, geo.poses), repeats=3, min_time=0.1
             ).wall,
             "signed_distance_incl_float32_in_float64_out": measure(
-                lambda p=placed: sdf.signed_distance(p), repeats=1, min_time=0.0
+                lambda p=placed, sdf=sdf: sdf.signed_distance(p), repeats=1, min_time=0.0
             ).wall,
             "contact_probability": measure(lambda v=s_vals: contact_probability(v), repeats=3, min_time=0.1).wall,
         }

@@ -36,10 +36,9 @@ MU = 0.4
 def scrape_block(seed: int = 7):
     """(Block, known forces per frame) of a synthetic scrape; see the module docstring."""
     from physics.labels import contact_probability, quat_to_matrix
-    from physics.pseudo_labels import HeuristicParams, candidate_mask
+    from physics.pseudo_labels import Block, HeuristicParams, candidate_mask
     from physics.socp import grasp_matrix
     from physics.tasks import matrix_to_quat, rot_x, rot_z
-    from physics.pseudo_labels import Block
 
     rng = np.random.default_rng(seed)
     t = tool("scraper")
@@ -98,11 +97,11 @@ def _csc(m):
 def capture_ecos_data(block, config) -> list[dict[str, Any]]:
     """The ECOS cone data (c, G, h, dims, A, b) cvxpy builds for each ECOS solve of solve_block, in order."""
     import cvxpy as cp
-    from cvxpy.reductions.solvers.conic_solvers.ecos_conif import dims_to_solver_dict
     from cvxpy.reductions.solvers.conic_solvers.conic_solver import ConicSolver
+    from cvxpy.reductions.solvers.conic_solvers.ecos_conif import dims_to_solver_dict
 
-    from physics.socp import CompiledSocp
     from physics.pseudo_labels import solve_block
+    from physics.socp import CompiledSocp
 
     captured: list[dict[str, Any]] = []
     original = CompiledSocp.solve
@@ -192,11 +191,11 @@ def breakdown(block, config) -> dict[str, float]:
 def run() -> dict[str, Any]:
     import ecos
 
+    from physics.pseudo_labels import solve_block
     from physics.socp import SocpInputs, SocpSolver
     from physics.socp_problem import SocpConfig
     from schemas.params.real import LabelRealParams
     from schemas.real import STATUS_NAMES
-    from physics.pseudo_labels import solve_block
 
     p = LabelRealParams()
     config = SocpConfig(lam=p.lam, eps=p.socp_eps, cone_ratio=p.cone_ratio, max_points=p.max_points)

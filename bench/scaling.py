@@ -387,12 +387,14 @@ def _print_tables(
         f"2-worker efficiency {projection['parallel_efficiency_2w']:.2f})"
     )
     print(
-        f"{'stage':<12} {'frames/s/core':>14} {'1 core':>8} {f'{CORES_BIG} cores ideal':>16} {f'{CORES_BIG} cores at 2w eff.':>20}"
+        f"{'stage':<12} {'frames/s/core':>14} {'1 core':>8} {f'{CORES_BIG} cores ideal':>16} "
+        f"{f'{CORES_BIG} cores at 2w eff.':>20}"
     )
     for st, p in projection["stages"].items():
         fps = per_stage[st]["frames_per_s_per_core"]
         print(
-            f"{st:<12} {fps or float('nan'):>14,.0f} {p['one_core_s'] / 60:>8.1f} {p['many_cores_ideal_s'] / 60:>16.1f} "
+            f"{st:<12} {fps or float('nan'):>14,.0f} {p['one_core_s'] / 60:>8.1f} "
+            f"{p['many_cores_ideal_s'] / 60:>16.1f} "
             f"{p['many_cores_at_2w_efficiency_s'] / 60:>20.1f}"
         )
     print(flush=True)

@@ -10,10 +10,9 @@ alternate, both timed in CPU seconds (wall in the JSON); target ours/raw >= 0.5 
 
 from __future__ import annotations
 
-from typing import Any
-
 import statistics
 import time
+from typing import Any
 
 from bench._common import median_of, row, spec, tool
 

@@ -6,7 +6,8 @@ Rows (each a ratio measured in this run, on the same 32 default-sized samples of
   bare torch forward + backward + AdamW of the same model on an already collated batch with a plain
   MSE (target >= 0.9: the loader and the loss cost little beside the network).
 - `train vs reference`: the same step against the path the stage took before (`train[reference]`: amax pooling,
-  indices recomputed for every augmented sample by the old farthest point sampling and ball query, 1x1 Conv2d/Conv1d layout on (B, C, K, M), one thread,
+  indices recomputed for every augmented sample by the old farthest point sampling and ball query, 1x1
+  Conv2d/Conv1d layout on (B, C, K, M), one thread,
   NaN-filled buffers of deterministic mode, glibc's default allocator: measured in a fresh process of its own,
   since the stage's processes now keep freed memory, pipeline/memory.py), target >= 3.
 - `train cuda (batch 32)`: the stage's step on a GPU against bare torch there; skipped with its
@@ -22,8 +23,8 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -212,8 +213,8 @@ def _setup(device: str) -> tuple[Any, Any, list, Any, Any]:
     import torch
 
     from learning.clouds import collate, index_samples
-    from learning.pointnet2 import ContactFieldNet
     from learning.net_config import NetConfig
+    from learning.pointnet2 import ContactFieldNet
 
     torch.manual_seed(0)
     net = NetConfig()

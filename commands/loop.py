@@ -21,13 +21,17 @@ from pipeline.cli import err, out, user_errors
 from pipeline.errors import UserError
 from report.loop import (
     LOOP as LOOP_FILE,
+)
+from report.loop import (
     SPLITS,
     VARIANTS,
     grouped,
-    load_loop as _load_loop,
     markdown,
     step_table,
     train_seed,
+)
+from report.loop import (
+    load_loop as _load_loop,
 )
 
 loop_app = typer.Typer(help="The diagnose loop's steps: marker RMSE and contact F1, before and after.")

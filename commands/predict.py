@@ -211,7 +211,8 @@ def predict_cmd(
         typer.Option(
             "--params",
             "-p",
-            help="params file: seed, evaluate.batch, calibrate (and train.env_points/env_radius for a model whose config.json has no `cloud`)",
+            help="params file: seed, evaluate.batch, calibrate (and train.env_points/env_radius for a model whose "
+            "config.json has no `cloud`)",
         ),
     ] = Path("params.yaml"),
     force: Annotated[

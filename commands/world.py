@@ -26,8 +26,8 @@ def world_export_cmd(
     """Write a world's recording in the import format (measured.zarr + calibration.zarr, no oracle)."""
     from pipeline.params import load_params
     from schemas.params import Params
-    from stages.worlds import load_world, measure_world
     from stages.recording import export_recording
+    from stages.worlds import load_world, measure_world
 
     if (world is None) == (config is None):
         raise UserError("world export: expected exactly one of --world NAME or --config FILE")

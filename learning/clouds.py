@@ -26,8 +26,8 @@ from typing import Literal
 import numpy as np
 import torch
 
-from learning.ops import precompute_indices
 from learning.net_config import GRID_COLS, GRID_ROWS, PADS, NetConfig
+from learning.ops import precompute_indices
 from physics.rotations import rotvec_to_matrix
 from schemas.base import any_positive
 from schemas.params.train import StageSchedule, TrainParams

@@ -25,7 +25,6 @@ from torch.nn import functional as F
 
 from learning.semantic_data import TOOL_SCALE, one_sided_view
 from learning.train import deterministic_mode
-
 from physics.tools import ToolGeometry, build_tool, draw_dims
 from schemas.params.crayon_side import CrayonSideParams
 from schemas.params.tools import ToolsParams

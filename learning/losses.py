@@ -139,7 +139,7 @@ def optimal_constant(target: torch.Tensor | np.ndarray, cfg: LossConfig | None =
     short run climbing towards it, ending below 0.5 on the contacts of one run and above on the next.
     For BCE it is the mean soft label. target: soft labels in [0, 1], any shape.
     """
-    from scipy.optimize import minimize_scalar  # noqa: PLC0415 - only the train stage needs it
+    from scipy.optimize import minimize_scalar  # imported here: only the train stage needs it
 
     cfg = cfg or LossConfig()
     y = torch.as_tensor(target, dtype=torch.float64).ravel()

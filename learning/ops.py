@@ -16,7 +16,6 @@ import torch
 from learning import kernels
 from learning.net_config import NetConfig
 
-
 #: added to squared distances before inverting them in the 3-NN weights (m^2): tiny against any
 #: real spacing (1 mm -> 1e-6 m^2), so a destination that coincides with a source takes its value
 INTERP_EPS = 1e-12

@@ -17,9 +17,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from learning.net_config import NetConfig, SAConfig
 from learning.ops import compute_indices, three_interpolate
 from learning.pointnet2 import FeaturePropagation, GlobalAbstraction, Head, SetAbstraction
-from learning.net_config import NetConfig, SAConfig
 from learning.semantic_data import FeatureSource, ScanAugment, augment_scan
 from learning.train import deterministic_mode, load_checkpoint
 from schemas.params.semantic import SemanticParams
@@ -118,7 +118,8 @@ def train_segmentation(
     rng: np.random.Generator,
     seed: int,
 ) -> tuple[PartSegNet, list[float]]:
-    """A network trained on the clouds `train` (indices) for cfg.steps AdamW steps of cross-entropy (cosine lr decay); every step
+    """A network trained on the clouds `train` (indices) for cfg.steps AdamW steps of cross-entropy (cosine lr
+    decay); every step
     draws cfg.batch clouds with replacement and augments them afresh. allowed (n_categories, K) bool: the parts
     of each category. Returns the model (eval mode) and the loss of every step. Deterministic for a seed, a
     generator state and a torch thread count."""

@@ -295,7 +295,8 @@ def _set_deterministic(mode: bool, warn_only: bool) -> None:
 
 
 #: samples the BatchNorm statistics are averaged over after training: a hundred clouds of ~900 points
-#: (16k grouped points each in SA1) pin every channel's mean and variance; a full pass of a large training set costs an epoch's forwards
+#: (16k grouped points each in SA1) pin every channel's mean and variance; a full pass of a large training set
+#: costs an epoch's forwards
 RECALIBRATION_SAMPLES = 128
 
 

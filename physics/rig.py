@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from schemas.base import any_positive
 from physics.pads import PADS, marker_grid
 from physics.rotations import matrix_to_quat, quat_to_matrix, rotvec_to_matrix
 from physics.tools import ToolGeometry, farthest_point_sampling, part_of_points
+from schemas.base import any_positive
 
 
 # ------------------------------------------------------------------------------------------- pose

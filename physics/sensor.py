@@ -24,7 +24,6 @@ from physics.pads import COLS, ROWS, PadModel
 from physics.sensor_state import PHASE_CONTACT, SensorState
 from schemas.params.sensor import FilterParams
 
-
 #: the filters' defaults are the params section's (schemas/params/sensor.py), stated once there
 _FILTERS = FilterParams()
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import ast
 import difflib
 import io
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from ruamel.yaml import YAML
@@ -37,7 +37,7 @@ def module_file(module: str, root: Path) -> Path | None:
     return None
 
 
-@lru_cache(maxsize=None)
+@cache
 def _imports(module: str, root: Path) -> tuple[str, ...]:
     """Project modules imported by `module` (absolute imports only; the project uses no relative ones)."""
     path = module_file(module, root)

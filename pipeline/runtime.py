@@ -92,7 +92,9 @@ class _TaskProgress(Callback):
         super().__init__()
         self._progress, self._task = progress, task
 
-    def _posttask(self, key: Any, result: Any, dsk: Any, state: Any, id: Any) -> None:  # noqa: A002
+    def _posttask(
+        self, key: Any, result: Any, dsk: Any, state: Any, id: Any
+    ) -> None:  # dask's callback names its argument `id`
         if isinstance(key, tuple) and key and str(key[0]).startswith("scf-item"):
             self._progress.advance(self._task)
 

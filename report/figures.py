@@ -149,7 +149,7 @@ def _shared_axes(pts: np.ndarray, tips: list[np.ndarray]) -> dict[str, Any]:
     span = float((hi - lo).max()) or 1.0
     lo, hi = lo - 0.05 * span, hi + 0.05 * span
     ratio = (hi - lo) / float((hi - lo).max())
-    axes: dict[str, Any] = {"aspectmode": "manual", "aspectratio": dict(zip("xyz", ratio.tolist()))}
+    axes: dict[str, Any] = {"aspectmode": "manual", "aspectratio": dict(zip("xyz", ratio.tolist(), strict=True))}
     for k, name in enumerate("xyz"):
         axes[f"{name}axis"] = {"range": [float(lo[k]), float(hi[k])], "title": {"text": f"{name} (m)"}}
     return axes

@@ -38,7 +38,7 @@ def viridis(c: np.ndarray) -> list[str]:
     x = np.clip(np.nan_to_num(np.asarray(c, dtype=np.float64)), 0.0, 1.0) * (len(_VIRIDIS) - 1)
     lo = np.minimum(np.floor(x).astype(int), len(_VIRIDIS) - 2)
     rgb = _VIRIDIS[lo] + (x - lo)[:, None] * (_VIRIDIS[lo + 1] - _VIRIDIS[lo])
-    return ["#%02x%02x%02x" % tuple(v) for v in np.round(rgb).astype(int)]
+    return ["#{:02x}{:02x}{:02x}".format(*v) for v in np.round(rgb).astype(int)]
 
 
 def force_arrows(

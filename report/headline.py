@@ -144,7 +144,8 @@ def diagnose_sentence(d: Mapping[str, Any], loop_rows: Sequence[Mapping[str, Any
         what = f"no library effect lowers the held-out marker error ({_um(h['model'])})"
     u = d.get("unexplained", {})
     rest = (
-        f"; structure no effect explains remains (carried by {html.escape(', '.join(u.get('covariates') or []) or 'no single covariate')})"
+        "; structure no effect explains remains (carried by "
+        f"{html.escape(', '.join(u.get('covariates') or []) or 'no single covariate')})"
         if u.get("flag")
         else ""
     )

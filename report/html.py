@@ -114,7 +114,8 @@ svg { max-width: 100%; height: auto; }
 """
 
 #: the page's loader: unpacks the gzip'd plotly.js (DecompressionStream: Chrome 80, Firefox 113, Safari 16.4),
-#: runs it (and drops the element: the DOM keeps no 4.8 MB text), then draws every figure spec in document order; a spec inside a closed <details> waits until it opens
+#: runs it (and drops the element: the DOM keeps no 4.8 MB text), then draws every figure spec in document order;
+#: a spec inside a closed <details> waits until it opens
 #: (3-D scenes cost a WebGL context and a second each). data-plotly on <html> says how it went (tests read it).
 _LOADER = """(function(){
 var root=document.documentElement;
@@ -322,8 +323,10 @@ def table_html(header: Sequence[str], aligns: Sequence[str | None], rows: Sequen
             attrs = ' class="num"'
         return f"<{tag}{attrs}>{_inline(text)}</{tag}>"
 
-    head = "".join(cell("th", h, a) for h, a in zip(header, aligns))
-    body = "\n".join("<tr>" + "".join(cell("td", c, a) for c, a in zip(r, aligns)) + "</tr>" for r in rows)
+    head = "".join(cell("th", h, a) for h, a in zip(header, aligns, strict=False))
+    body = "\n".join(
+        "<tr>" + "".join(cell("td", c, a) for c, a in zip(r, aligns, strict=False)) + "</tr>" for r in rows
+    )
     return f"<table>\n<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody>\n</table>"
 
 

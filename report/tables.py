@@ -105,7 +105,8 @@ def eval_table(
             cells = [
                 NA
                 if not _finite(m[k]["diff"])
-                else f"{fmt_interval(m[k]['diff'], m[k]['diff_lo'], m[k]['diff_hi'], sign=True)} ({fmt_p(m[k]['p'], draws)})"
+                else f"{fmt_interval(m[k]['diff'], m[k]['diff_lo'], m[k]['diff_hi'], sign=True)} "
+                f"({fmt_p(m[k]['p'], draws)})"
                 for k in metrics
             ]
             rows.append(f"| {labels.get(v, v)} | " + " | ".join(cells) + " |")

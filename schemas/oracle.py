@@ -7,7 +7,9 @@ from schemas.artifacts import ArraySpec, ArtifactSpec
 ORACLE = ArtifactSpec(
     name="oracle",
     version=2,
-    description="True contact probability, forces and grasp wrench of a world's frames, parts of its tools (empty for imports)",
+    description=(
+        "True contact probability, forces and grasp wrench of a world's frames, parts of its tools (empty for imports)"
+    ),
     sizes={"xyz": 3, "dof": 6},
     arrays={
         "prob": ArraySpec(dims=("frame", "point"), dtype="float32", units="1", bounds=(0.0, 1.0)),

@@ -1,4 +1,5 @@
-"""Stage `calibrate`: the scale between the rig's tactile wrench and the known applied wrench (physics/calibration.py)."""
+"""Stage `calibrate`: the scale between the rig's tactile wrench and the known applied wrench
+(physics/calibration.py)."""
 
 from __future__ import annotations
 

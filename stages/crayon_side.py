@@ -24,10 +24,10 @@ from learning.crayon_side import (
     scan,
     train_policy,
 )
-from physics.stats import fisher_p, wilson_interval
 from learning.semantic import ToolClouds, load_segmentation, predict_parts
 from learning.semantic_data import BUILT_IN
 from learning.train import torch_threads
+from physics.stats import fisher_p, wilson_interval
 from physics.tools import CATEGORY_PARTS, PART_NAMES
 from pipeline.context import StageContext
 from pipeline.errors import UserError

@@ -143,7 +143,7 @@ class _SimLabels:
     def __init__(self, prob: Artifact, force: Artifact) -> None:
         self._arrays = {"prob": prob.array("prob"), "force": force.array("force")}
 
-    def array(self, name: str):  # noqa: ANN201 - a zarr array
+    def array(self, name: str):
         return self._arrays[name]
 
 

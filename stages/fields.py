@@ -18,8 +18,8 @@ from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
 from pipeline.store import Artifact, ArtifactWriter
-from stages.datasets import SIM_INPUTS, Source, sim_source, splits
 from schemas.params import FieldsParams, TrainParams
+from stages.datasets import SIM_INPUTS, Source, sim_source, splits
 
 #: the stage's random streams (ctx.rng(name)): the environment points of the sim frames, of the measured frames
 RNG_STREAMS = {"sim": 0, "measured": 1}

@@ -12,8 +12,8 @@ from physics.force_labels import EpisodeContacts, episode_forces
 from physics.labels import EpisodeGeometry
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
-from stages.common import ContactReader, episode_slices
 from schemas.params import LabelForceParams
+from stages.common import ContactReader, episode_slices
 
 
 def run(ctx: StageContext) -> None:

@@ -7,8 +7,8 @@ import numpy as np
 from physics.labels import EpisodeGeometry, episode_probabilities
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
-from stages.common import episode_slices
 from schemas.params import LabelProbParams
+from stages.common import episode_slices
 
 
 def run(ctx: StageContext) -> None:

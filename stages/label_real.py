@@ -22,8 +22,8 @@ from pipeline.context import StageContext
 from pipeline.errors import UserError, warn
 from pipeline.runtime import iter_items
 from schemas.base import config_from
-from schemas.real import STATUS_NAMES
 from schemas.params import LabelRealParams
+from schemas.real import STATUS_NAMES
 
 #: calibrate refuses a scale outside this range; a hand-edited calibration.json is checked again here
 SCALE_RANGE = (0.1, 10.0)

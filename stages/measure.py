@@ -13,9 +13,9 @@ import numpy as np
 
 from pipeline.context import StageContext
 from pipeline.errors import warn
+from schemas.params import MeasureParams
 from stages.recording import check_recording, drop_empty_episodes, read_recording, write_group
 from stages.worlds import load_world, measure_world
-from schemas.params import MeasureParams
 
 ORACLE_KEYS = ("prob", "force", "wrench", "tool_part")
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from physics.scene import middle_pad
 from physics.pseudo_labels import contact_signal, noise_thresholds
 from physics.replay import compose, in_hand_delta, in_hand_drift, phases_from_signal, remove_drift, rest_deformation
+from physics.scene import middle_pad
 from physics.sensor import respond_with_wrench
 from physics.sensor_state import SensorState, deformation_loads
 from pipeline.context import StageContext

@@ -43,7 +43,8 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
         f"({h['model'] / h['noise_floor']:.2f}×); after the accepted effects {_um(h['final'])}. "
         f"Accepted: {', '.join(d['accepted']) or 'none'}. "
         f"Ambiguous: {'; '.join(' / '.join(p) for p in d['ambiguous']) or 'none'}. "
-        f"Unexplained structure: {'yes, carried by ' + (', '.join(u['covariates']) or 'no single covariate') if u['flag'] else 'no'}."
+        "Unexplained structure: "
+        f"{'yes, carried by ' + (', '.join(u['covariates']) or 'no single covariate') if u['flag'] else 'no'}."
         "</p><p>Switch an accepted effect on with <code>scf effects add NAME</code>, then <code>dvc repro</code>.</p>"
     )
     rows = "".join(

@@ -1,6 +1,6 @@
 """Stage `semantic`: the part-segmentation network trained on the sim tools' part labels, its part probabilities
-for every sim and every measured tool, its weights (for stage crayon-side), and its mIoU on held-out sim tools and on the measured tools (against
-the world's oracle; unavailable for an imported recording). docs/semantic.md."""
+for every sim and every measured tool, its weights (for stage crayon-side), and its mIoU on held-out sim tools and
+on the measured tools (against the world's oracle; unavailable for an imported recording). docs/semantic.md."""
 
 from __future__ import annotations
 

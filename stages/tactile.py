@@ -11,10 +11,10 @@ from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.base import config_from
 from schemas.dynamics import PAD_FIELDS
+from schemas.params import SensorParams
 from schemas.tactile import CHANNELS
 from stages.common import episode_slices
 from stages.sensor_setup import resolve_effects
-from schemas.params import SensorParams
 
 
 def run(ctx: StageContext) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 from physics.tools import CATEGORIES, ToolRequest, generate_tool
 from pipeline.context import StageContext
 from pipeline.runtime import map_items
-from stages.tools_codec import write_tools
 from schemas.params import ToolsParams
+from stages.tools_codec import write_tools
 
 
 def run(ctx: StageContext) -> None:

@@ -223,7 +223,8 @@ def run(ctx: StageContext) -> None:
             loss=loss,
             parameters=count_parameters(model),
             device=device,
-            # how the model's input clouds are built around the tool, so a model directory alone can be run (scf predict)
+            # how the model's input clouds are built around the tool, so a model directory alone can be run
+            # (scf predict)
             cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference),
             summary={k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
         )
@@ -232,5 +233,6 @@ def run(ctx: StageContext) -> None:
     for k, v in summary.items():  # wall time goes to the console, never into an artifact (bytes must repeat)
         if "seconds" in v:
             print(
-                f"{ctx.stage.run_name}: {k} stage {v['train_frames']} frames x {v['epochs']} epochs in {v['seconds']:.1f} s"
+                f"{ctx.stage.run_name}: {k} stage {v['train_frames']} frames x {v['epochs']} epochs "
+                f"in {v['seconds']:.1f} s"
             )

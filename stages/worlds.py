@@ -6,7 +6,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-from physics.world import Recording, WorldServices, WorldError, build_world
+from physics.world import Recording, WorldError, WorldServices, build_world
 from pipeline.errors import ParamsError
 from pipeline.params import read_yaml, validate_document
 from pipeline.runtime import item_rng, map_items

@@ -76,11 +76,17 @@ def write_params(path: Path, *overrides: dict) -> Path:
 # test-all` runs them. Each is listed with the default-run tests that still cover its path. (Marked here, beside
 # the suite's other run policy, rather than in the owners' files; a @pytest.mark.slow there is equivalent.)
 SLOW_ONLY = {
-    "tests/diagnose/test_hidden_effects.py::test_null_world_accepts_nothing": "the diagnose search on a world: test_planted_library_effect_is_found_and_closes_the_gap[*], "
-    "tests/stages/test_diagnose_stage.py",
-    "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network": "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py",
+    "tests/diagnose/test_hidden_effects.py::test_null_world_accepts_nothing": (
+        "the diagnose search on a world: test_planted_library_effect_is_found_and_closes_the_gap[*], "
+        "tests/stages/test_diagnose_stage.py"
+    ),
+    "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network": (
+        "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py"
+    ),
     # a pipeline world (measure + replay, about a minute of one core): in the claims suite with its seed-202 twin
-    "tests/diagnose/test_sweep.py::test_sweep_subset_never_names_a_wrong_effect[world-partial-slip-mixed-mu0.4-seed101]": "the diagnose rules it exercises: tests/diagnose/test_lookalikes.py, the synthetic sweep subset",
+    "tests/diagnose/test_sweep.py::test_sweep_subset_never_names_a_wrong_effect[world-partial-slip-mixed-mu0.4-seed101]": (  # noqa: E501 - a test id is one string
+        "the diagnose rules it exercises: tests/diagnose/test_lookalikes.py, the synthetic sweep subset"
+    ),
 }
 
 

@@ -216,7 +216,8 @@ def open_artifact(path: Path | str, spec: ArtifactSpec, require_dims: bool = Tru
         if name in ragged_offsets:
             if math.prod(arr.shape) * 8 > EXPANSION_FLOOR:
                 raise SchemaError(
-                    f"{where}: expected an offsets array below {EXPANSION_FLOOR // 2**20} MiB, found shape {tuple(arr.shape)}"
+                    f"{where}: expected an offsets array below {EXPANSION_FLOOR // 2**20} MiB, "
+                    f"found shape {tuple(arr.shape)}"
                 )
             try:
                 offsets[name] = arr[...]

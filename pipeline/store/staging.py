@@ -60,7 +60,8 @@ class Staging:
                     import sys
 
                     print(
-                        f"waiting: a running stage reads {lock.path.name[len('artifact-') : -len('.lock')].replace('%', '/')}; "
+                        "waiting: a running stage reads "
+                        f"{lock.path.name[len('artifact-') : -len('.lock')].replace('%', '/')}; "
                         "committing when it finishes",
                         file=sys.stderr,
                         flush=True,

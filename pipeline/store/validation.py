@@ -60,7 +60,8 @@ def check_relations(
         for data in rag.data:
             if data in shapes and shapes[data][0] != off[-1]:
                 raise SchemaError(
-                    f"{spec.name}.{data}: expected leading size {int(off[-1])} (= {rag.offsets}[-1]), found {shapes[data][0]}"
+                    f"{spec.name}.{data}: expected leading size {int(off[-1])} (= {rag.offsets}[-1]), "
+                    f"found {shapes[data][0]}"
                 )
 
 

@@ -15,9 +15,9 @@ import zarr
 from typer.testing import CliRunner, Result
 
 from commands.cli import app
+from physics.world import Recording
 from pipeline.context import StageContext, run_stage
 from pipeline.params import load_params
-from physics.world import Recording
 from pipeline.registry import get_stage
 
 REPO = Path(__file__).resolve().parents[2]
@@ -174,7 +174,7 @@ def test_the_documented_example_runs(
     shutil.copytree(recording, tmp_path / "recording")
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
-    exec(compile(block, "docs/predict.md", "exec"), scope)  # noqa: S102 - the doc's own example
+    exec(compile(block, "docs/predict.md", "exec"), scope)  # the doc's own example, run as written
     assert scope["result"].prob.shape == (len(scope["frames"]), 256)
     assert scope["result"].force.shape == (len(scope["frames"]), 256, 3)
 

@@ -300,7 +300,8 @@ def test_console_error_detection_detects(tmp_path: Path) -> None:
 #: records milestones in ms since navigation (performance.now) on <html>: first contentful paint, DOMContentLoaded,
 #: and when every figure outside a <details> has been drawn (plotly's .main-svg in each graph div)
 TIMING_PROBE = (
-    "<script>(function(){var r=document.documentElement;function at(k){r.setAttribute('data-'+k,performance.now().toFixed(0));}"
+    "<script>(function(){var r=document.documentElement;"
+    "function at(k){r.setAttribute('data-'+k,performance.now().toFixed(0));}"
     "new PerformanceObserver(function(l){l.getEntries().forEach(function(e){if(e.name==='first-contentful-paint')"
     "r.setAttribute('data-fcp',e.startTime.toFixed(0));});}).observe({type:'paint',buffered:true});"
     "document.addEventListener('DOMContentLoaded',function(){at('dcl');"

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import zarr
 
-from pipeline.store import layout as store
 from pipeline.context import run_stage
 from pipeline.store import content_hash
+from pipeline.store import layout as store
 
 SIM_STAGES = ("tools", "simulate", "tactile", "label-prob", "label-force", "measure", "calibrate", "label-real")
 OUTPUTS = (

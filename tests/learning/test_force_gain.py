@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from learning.force_gain import least_squares_gain, median_gain, scale_force_head
-from learning.pointnet2 import ContactFieldNet
 from learning.net_config import NetConfig, SAConfig
+from learning.pointnet2 import ContactFieldNet
 
 
 def test_gain_recovers_a_known_scale_and_never_raises_the_error() -> None:

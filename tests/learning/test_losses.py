@@ -10,13 +10,13 @@ import torch
 import torch.nn.functional as F
 
 from learning.losses import (
-    optimal_constant,
     LossConfig,
     bce_loss,
     direction_loss,
     focal_loss,
     magnitude_loss,
     magnitude_weights,
+    optimal_constant,
     total_loss,
 )
 
@@ -42,7 +42,7 @@ def test_alpha_weights_positives_nine_times_negatives() -> None:
 def test_soft_label_minimum_at_the_label() -> None:
     p = torch.linspace(0.01, 0.99, 99)
     y = torch.full_like(p, 0.3)
-    per_p = torch.stack([focal_loss(pi[None], yi[None], gamma=0.0, alpha=0.5) for pi, yi in zip(p, y)])
+    per_p = torch.stack([focal_loss(pi[None], yi[None], gamma=0.0, alpha=0.5) for pi, yi in zip(p, y, strict=True)])
     assert abs(float(p[per_p.argmin()]) - 0.3) < 1e-3
 
 

@@ -85,7 +85,7 @@ def test_the_layout_is_the_train_stages(tmp_path: Path) -> None:
     assert config.text() == json.dumps(want, indent=2, sort_keys=True, default=str) + "\n"
 
 
-def _write_doc(tmp_path: Path, edit) -> Path:  # noqa: ANN001 - a callable on the document
+def _write_doc(tmp_path: Path, edit) -> Path:
     doc = _config().document()
     edit(doc)
     (tmp_path / CONFIG).write_text(json.dumps(doc))
@@ -129,7 +129,7 @@ def test_a_missing_format_is_1_and_an_unknown_one_is_refused(tmp_path: Path) -> 
         (lambda d: d.update(force_gain=[1.0]), "config.json: force_gain: expected a mapping"),
     ],
 )
-def test_another_layout_is_refused_naming_key_expected_and_found(tmp_path: Path, edit, message: str) -> None:  # noqa: ANN001
+def test_another_layout_is_refused_naming_key_expected_and_found(tmp_path: Path, edit, message: str) -> None:
     with pytest.raises(ModelDirError) as err:
         ModelConfig.read(_write_doc(tmp_path, edit))
     assert message in str(err.value)

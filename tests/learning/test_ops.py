@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 import torch
 
+from learning.net_config import NetConfig, SAConfig
 from learning.ops import (
-    three_interpolate,
     ball_query,
     farthest_point_sample,
     index_points,
     precompute_indices,
     square_distance,
+    three_interpolate,
     three_nn,
 )
-from learning.net_config import NetConfig, SAConfig
 
 
 def _fps_reference(x: np.ndarray, m: int) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""The appendix network can fit a 4-frame batch: F1 > 0.93 (at its best cut) and near-zero force MSE in a fixed budget."""
+"""The appendix network can fit a 4-frame batch: F1 > 0.93 (at its best cut) and near-zero force MSE in a fixed
+budget."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ import torch
 from learning.clouds import Sample, collate, make_sample, with_indices
 from learning.losses import LossConfig, total_loss
 from learning.metrics import f1_pooled, force_mse
-from learning.pointnet2 import ContactFieldNet, tool_points
 from learning.net_config import NetConfig
+from learning.pointnet2 import ContactFieldNet, tool_points
 from learning.threshold import best_f1_threshold
 
 STEPS = 150

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from learning.clouds import compose_cloud, tactile_grid
+from learning.net_config import N_POINTS, NetConfig, SAConfig
 from learning.ops import precompute_indices
 from learning.pointnet2 import ContactFieldNet, count_parameters, tool_points
-from learning.net_config import N_POINTS, NetConfig, SAConfig
 
 #: trainable parameters of the appendix network (1x1 convs without bias, each followed by BatchNorm)
 APPENDIX_PARAMS = 441_252
@@ -31,7 +31,7 @@ def appendix_net() -> ContactFieldNet:
 @pytest.fixture(scope="module")
 def clouds() -> tuple[torch.Tensor, torch.Tensor]:
     rng = np.random.default_rng(0)
-    xs, fs = zip(*[_cloud(rng) for _ in range(2)])
+    xs, fs = zip(*[_cloud(rng) for _ in range(2)], strict=True)
     return torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(fs))
 
 

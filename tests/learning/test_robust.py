@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from learning.clouds import GeometryAugment, perturb_geometry
+from learning.clouds import Augment, GeometryAugment, perturb_geometry
 from learning.samples import (
     FEATURE_SCALE,
     REST_FRAMES,
@@ -13,7 +13,6 @@ from learning.samples import (
     perturb_frames,
     tactile_features,
 )
-from learning.clouds import Augment
 from learning.variants import VARIANTS
 
 GEO = GeometryAugment(rotation_deg=0.5, translation=0.001, table=0.002, one_sided=1.0)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from learning.semantic import SegConfig, ToolClouds, part_iou, predict_parts, train_segmentation, iou_summary
+from learning.semantic import SegConfig, ToolClouds, iou_summary, part_iou, predict_parts, train_segmentation
 from learning.semantic_data import XYZ, GivenFeatures, ScanAugment, augment_scan, flip_end_over_end, one_sided_view
 
 

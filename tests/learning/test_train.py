@@ -11,14 +11,13 @@ import torch
 from learning.clouds import Batch, Sample, iterate_batches, with_indices
 from learning.losses import LossConfig
 from learning.metrics import f1_pooled
-from learning.pointnet2 import ContactFieldNet
 from learning.net_config import NetConfig, SAConfig
+from learning.pointnet2 import ContactFieldNet
 from learning.train import (
     History,
     OptimConfig,
     _Warmup,
     batch_loss,
-    deterministic_mode,
     load_checkpoint,
     predict_batches,
     recalibrate_batchnorm,

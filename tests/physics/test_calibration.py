@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from physics.calibration import CalibrationResult, fit_scale
-from physics.sensor import tactile_wrench
 from physics.pads import PadModel
+from physics.sensor import tactile_wrench
 
 G = 9.81
 SCALE = 1.7  # W_known = SCALE * W_tac: the sensor under-reads
@@ -61,7 +61,7 @@ def test_each_recording_has_its_own_reference() -> None:
     rng = np.random.default_rng(2)
     a = recording(rng, offset=np.r_[0.3, -0.2, 0.5, 0.0, 0.0, 0.0])
     b = recording(rng, offset=np.r_[-1.0, 0.4, 2.0, 0.02, 0.01, 0.0])  # the sensor drifted in between
-    w_tac, w_known, unloaded = (np.concatenate([u, v]) for u, v in zip(a, b))
+    w_tac, w_known, unloaded = (np.concatenate([u, v]) for u, v in zip(a, b, strict=True))
     rec = np.repeat([0, 1], len(a[0]))
     assert fit_scale(w_tac, w_known, unloaded, recording=rec).scale == pytest.approx(SCALE, rel=0.01)
     assert abs(fit_scale(w_tac, w_known, unloaded).scale / SCALE - 1.0) > 0.01  # one shared reference is wrong

@@ -28,7 +28,8 @@ def _rotvec(r: np.ndarray) -> np.ndarray:
 
 
 def _reference_step(pc, rc, vc, wc, hand, prev, tgt, m, c):
-    """One internal step in plain numpy, transcribed from physics.scene before the step was compiled (docs/decisions.md #25)."""
+    """One internal step in plain numpy, transcribed from physics.scene before the step was compiled
+    (docs/decisions.md #25)."""
     p_h, r_h, v_h, w_h = hand
     f_prev, nu_prev = prev
     t_p, t_v, t_r, t_w = tgt

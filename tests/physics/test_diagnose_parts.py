@@ -41,12 +41,12 @@ def test_gain_statistics_give_the_direct_mse_and_the_least_squares_gain() -> Non
     ms = [rng.normal(size=(20, 5)) for _ in range(4)]
     fs = [m * 0.8 + rng.normal(scale=0.1, size=m.shape) for m in ms]
     s = Stats(
-        np.array([np.mean(m * f) for m, f in zip(ms, fs)]),
+        np.array([np.mean(m * f) for m, f in zip(ms, fs, strict=True)]),
         np.array([np.mean(f * f) for f in fs]),
         np.array([np.mean(m * m) for m in ms]),
     )
     g = 1.3
-    np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs)], rtol=1e-12)
+    np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs, strict=True)], rtol=1e-12)
     idx = np.array([True, True, False, True])
     best = s.gain(idx)
     loss = lambda gg: sum(np.mean((ms[i] - gg * fs[i]) ** 2) for i in np.flatnonzero(idx))  # noqa: E731
@@ -94,7 +94,7 @@ def test_parameter_cube_round_trips_within_bounds(name: str) -> None:
 
 def test_wide_positive_ranges_are_searched_on_a_log_scale() -> None:
     space = ParamSpace.of(BUILTIN["coupling"])  # w in [0, 1] linear, ell in [2e-4, 2e-2] log
-    assert dict(zip(space.names, space.log)) == {"w": False, "ell": True}
+    assert dict(zip(space.names, space.log, strict=True)) == {"w": False, "ell": True}
     assert space.params(np.array([0.5, 0.5])).ell == pytest.approx(2e-3)
 
 
@@ -195,18 +195,19 @@ def test_channel_statistics_give_the_direct_mse_and_one_least_squares_scale_per_
     ms = [rng.normal(size=(8, 2, 63, 3)) for _ in range(3)]
     fs = [m * [0.5, 1.5, 1.0] + rng.normal(scale=0.1, size=m.shape) for m in ms]
     s = ChannelStats(
-        np.array([(m * f).reshape(-1, 3).sum(0) / m.size for m, f in zip(ms, fs)]),
+        np.array([(m * f).reshape(-1, 3).sum(0) / m.size for m, f in zip(ms, fs, strict=True)]),
         np.array([(f * f).reshape(-1, 3).sum(0) / f.size for f in fs]),
         np.array([np.mean(m * m) for m in ms]),
     )
     g = np.array([1.1, 0.7, 0.9])
-    np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs)], rtol=1e-12)
+    np.testing.assert_allclose(s.mse(g), [np.mean((m - g * f) ** 2) for m, f in zip(ms, fs, strict=True)], rtol=1e-12)
     every = np.ones(3, dtype=bool)
     best = s.gain(every)
     np.testing.assert_allclose(
         best,
         [
-            sum(np.sum(m[..., k] * f[..., k]) for m, f in zip(ms, fs)) / sum(np.sum(f[..., k] ** 2) for f in fs)
+            sum(np.sum(m[..., k] * f[..., k]) for m, f in zip(ms, fs, strict=True))
+            / sum(np.sum(f[..., k] ** 2) for f in fs)
             for k in range(3)
         ],
         rtol=1e-12,

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from physics.effects import BUILTIN, EffectError, describe, load_plugins, resolve
 from physics.effects.material import first_order_lowpass
@@ -67,7 +68,7 @@ def test_every_effect_is_pure_shaped_and_finite_at_defaults(name: str) -> None:
     out = effect.apply(field, s, params)
     assert out.shape == field.shape and np.isfinite(out).all()
     assert np.array_equal(field, before) and np.array_equal(s.pressure, p_before)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         params.__setattr__(next(iter(type(params).model_fields)), 0.0)  # frozen
 
 

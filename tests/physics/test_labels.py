@@ -440,7 +440,8 @@ def test_sim_labels_and_socp_pseudo_labels_share_the_total() -> None:
 
 def test_episode_forces_labels_only_contact_frames_with_the_same_bits() -> None:
     """episode_forces labels only the frames with contacts and may take the stored SDF; both give, bit for bit,
-    label_forces + frame_totals over the whole episode (what label_force.zarr held before label-force read the stored SDF, docs/decisions.md #13)."""
+    label_forces + frame_totals over the whole episode (what label_force.zarr held before label-force read the
+    stored SDF, docs/decisions.md #13)."""
     from physics.force_labels import EpisodeContacts, episode_forces
     from physics.labels import EpisodeGeometry, episode_sdf
 

@@ -29,9 +29,9 @@ def test_rest_statistics_are_the_first_frames_means() -> None:
 
 def test_a_rest_field_like_the_simulator_s_passes_and_one_off_its_range_is_flagged() -> None:
     rng = np.random.default_rng(1)
-    sim = rest_statistics(lambda lo, hi, m=_recording(rng, 400, 1.1e-3)[0]: m[lo:hi], np.arange(401) * 12, 5)
-    like = rest_statistics(lambda lo, hi, m=_recording(rng, 40, 1.1e-3)[0]: m[lo:hi], np.arange(41) * 12, 5)
-    off = rest_statistics(lambda lo, hi, m=_recording(rng, 40, 2.3e-3)[0]: m[lo:hi], np.arange(41) * 12, 5)
+    sim = rest_statistics(lambda lo, hi, m=_recording(rng, 400, 1.1e-3)[0]: m[lo:hi], np.arange(401) * 12, 5)  # noqa: B008 - binds the recording
+    like = rest_statistics(lambda lo, hi, m=_recording(rng, 40, 1.1e-3)[0]: m[lo:hi], np.arange(41) * 12, 5)  # noqa: B008 - binds the recording
+    off = rest_statistics(lambda lo, hi, m=_recording(rng, 40, 2.3e-3)[0]: m[lo:hi], np.arange(41) * 12, 5)  # noqa: B008 - binds the recording
     same, other = compare_rest(sim, like), compare_rest(sim, off)
     assert not same["flag"] and same["remedy"] == {} and same["statistics"]["depth"]["outside"] < FLAG_SHARE
     assert other["flag"] and other["worst"] == "depth" and other["remedy"] == REMEDY

@@ -23,7 +23,7 @@ from physics.scene import (
     spatial_inertia,
 )
 from physics.simulation import simulate_episode
-from physics.tasks import HOLD_S, APPROACH_S, PRESS_S, TASKS, quat_to_matrix
+from physics.tasks import APPROACH_S, HOLD_S, PRESS_S, TASKS, quat_to_matrix
 from physics.tools import CATEGORIES, ToolGeometry, build_tool
 
 RANGES = {

@@ -166,7 +166,7 @@ def test_larger_lambda_shrinks_forces() -> None:
     for lam in (1e-6, 1e-3, 1e-1, 10.0):
         sol = solve_frame(pts, normals, np.ones(len(pts)), pose, w_tac, config=SocpConfig(lam=lam))
         energy.append(float(np.sum(sol.forces**2)))
-    assert all(a > b for a, b in zip(energy, energy[1:]))
+    assert all(a > b for a, b in zip(energy, energy[1:], strict=False))
     assert energy[-1] < 0.2 * energy[0]
 
 

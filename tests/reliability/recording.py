@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import zarr
 
-from schemas.measurement import CALIBRATION, MEASURED, SENSOR_LAYOUT
 from physics.world import Recording
+from schemas.measurement import CALIBRATION, MEASURED, SENSOR_LAYOUT
 
 DIMS = {**{k: v.dims for k, v in MEASURED.arrays.items()}}
 CAL_DIMS = {k: v.dims for k, v in CALIBRATION.arrays.items()}

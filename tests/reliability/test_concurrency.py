@@ -42,12 +42,11 @@ def test_a_second_run_of_a_stage_is_refused_naming_the_holder(tmp_path: Path, mo
             sys.executable,
             "-c",
             (
-                "import sys, time; sys.path.insert(0, %r)\n"
+                "import sys, time; sys.path.insert(0, {!r})\n"
                 "from pipeline.store import FileLock\n"
-                "lock = FileLock(%r, 'stage-tools'); assert lock.acquire(True, False)\n"
+                "lock = FileLock({!r}, 'stage-tools'); assert lock.acquire(True, False)\n"
                 "lock.write_holder('pid 4242, stage tools'); print('held', flush=True); time.sleep(60)"
-            )
-            % (str(REPO), str(tmp_path / "artifacts")),
+            ).format(str(REPO), str(tmp_path / "artifacts")),
         ],
         stdout=subprocess.PIPE,
         text=True,

@@ -21,9 +21,9 @@ import zarr
 from typer.testing import CliRunner
 
 from commands.cli import app
+from physics.world import Recording
 from pipeline.store import LOCK_DIR
 from schemas.measurement import CALIBRATION, MEASURED
-from physics.world import Recording
 from stages.recording import export_recording
 from tests.conftest import write_params
 from tests.reliability.recording import Rec, make_recording, write_recording
@@ -48,7 +48,7 @@ def _group(rec: Rec, where: str) -> dict[str, np.ndarray]:
     return rec.measured if where == "measured" else rec.calibration
 
 
-def _spec(where: str):  # noqa: ANN202
+def _spec(where: str):
     return MEASURED if where == "measured" else CALIBRATION
 
 

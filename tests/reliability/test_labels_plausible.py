@@ -11,14 +11,14 @@ import pytest
 import zarr
 from typer.testing import CliRunner
 
-from physics.socp import MAX_WRENCH, SocpInputs, SocpSolver, grasp_matrix
-from physics.socp_problem import SocpConfig
 from commands.cli import app
 from physics.calibration import CalibrationError, check_fit
-from physics.pseudo_labels import MAX_RELATIVE_RESIDUAL, Block, solve_block
+from physics.pseudo_labels import Block, solve_block
+from physics.socp import MAX_WRENCH, SocpInputs, SocpSolver, grasp_matrix
+from physics.socp_problem import SocpConfig
 from schemas.real import STATUS_NAMES
-from tests.reliability.recording import make_recording, write_recording
 from tests.physics.test_socp import hand_pose, table_frame
+from tests.reliability.recording import make_recording, write_recording
 
 runner = CliRunner()
 

@@ -142,7 +142,7 @@ def test_the_format_docs_example_runs(root: Path, tmp_path: Path, monkeypatch: p
     (tmp_path / "artifacts").symlink_to(root / "artifacts")
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
-    exec(compile(block, "docs/fields-format.md", "exec"), scope)  # noqa: S102 - the doc's own example
+    exec(compile(block, "docs/fields-format.md", "exec"), scope)  # the doc's own example, run as written
     assert scope["xyz"].shape == scope["force"].shape == (len(scope["part"]), 3)
     assert np.all(np.isin(scope["part"], scope["parts"]))
 

@@ -19,8 +19,8 @@ from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.measurement import CALIBRATION, MEASURED
 from schemas.oracle import ORACLE
-from stages.worlds import load_world, measure_world
 from stages.recording import export_recording
+from stages.worlds import load_world, measure_world
 from tests.conftest import REPO, write_params
 
 runner = CliRunner()

@@ -1,4 +1,5 @@
-"""Stage semantic on the tiny world: a valid, deterministic parts artifact, metrics, feature files, the oracle's parts."""
+"""Stage semantic on the tiny world: a valid, deterministic parts artifact, metrics, feature files, the oracle's
+parts."""
 
 from __future__ import annotations
 

@@ -10,9 +10,9 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
+from commands.cli import app
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.train import load_checkpoint
-from commands.cli import app
 from pipeline.context import run_stage
 from pipeline.params import params_yaml, read_yaml
 from pipeline.registry import VARIANTS
