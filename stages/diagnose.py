@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
+from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, PadSpread, run as diagnose_run
 from physics.diagnose.geometry import compare_geometry, contact_gaps, drift_findings
 from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
@@ -17,6 +17,7 @@ from pipeline.runtime import map_items
 from report.diagnose_figures import grid_figure, quiver_figure, steps_figure, where_figure
 from report.html import standalone_html
 from schemas.base import config_from
+from schemas.params import Params
 from stages.sensor_setup import replay_filters, sensor_effects
 
 
@@ -40,6 +41,12 @@ def episodes(ctx: StageContext) -> list[Episode]:
                                        PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), ctx.rng(e))
         out.append(Episode(state, markers[frames], category=str(cats[int(tool_cat[ep_tool[e]])]), name=f"episode {e}"))
     return out
+
+
+def pad_spread(params: Params) -> PadSpread:
+    """Where the rig's pads may lie per episode: the simulator's ranges, whose middle the replay drives."""
+    r = params.scene.ranges
+    return PadSpread(tuple(r.normal_ratio), tuple(r.preload))
 
 
 def rest_check(ctx: StageContext) -> dict[str, Any]:
@@ -122,7 +129,8 @@ def run(ctx: StageContext) -> None:
     registry, current = sensor_effects(ctx)
     cfg = config_from(DiagnoseConfig, p, seed=ctx.seed)
     try:
-        d = diagnose_run(episodes(ctx), current, registry, replay_filters(ctx), cfg, mapper=map_items)
+        d = diagnose_run(episodes(ctx), current, registry, replay_filters(ctx), cfg, mapper=map_items,
+                         pads=pad_spread(ctx.params))
     except ValueError as exc:
         raise UserError(f"diagnose: {exc}") from None
     summary = d.summary

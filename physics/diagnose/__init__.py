@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -24,8 +25,9 @@ import numpy as np
 from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observed
 from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
 from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, backfit, baseline, fit_candidate,
-                                  group_folds)
+                                  fit_with_pads, group_folds)
 from physics.diagnose.lookalikes import lookalike
+from physics.diagnose.pads import PadSpread, at_pads, pad_dependent, pads_of
 from physics.diagnose.space import ParamSpace, name_seed
 from physics.diagnose.structure import binned_heldout, finite, unexplained, where
 from physics.effects.base import Applied, Effect
@@ -35,7 +37,7 @@ from schemas.params.diagnose import DiagnoseParams
 
 _PARAMS = DiagnoseParams()
 
-__all__ = ["DiagnoseConfig", "Diagnosis", "Episode", "diagnose", "run"]
+__all__ = ["DiagnoseConfig", "Diagnosis", "Episode", "PadSpread", "diagnose", "run"]
 
 Mapper = Callable[..., list]
 
@@ -78,14 +80,18 @@ def _serial(fn: Callable, items: Sequence, label: str = "", **kwargs: Any) -> li
 
 
 def _fit(effect: type[Effect], evaluator: Evaluator, folds: np.ndarray, max_evals: int, base: Stats,
-         screen: float, first: Evaluator | None = None) -> CandidateFit:
+         screen: float, first: Evaluator | None = None, spread: PadSpread | None = None) -> CandidateFit:
     """A candidate's fit appended to the chain; a gel candidate also placed before the gel effects accepted
     in this run (`first`), the better held-out fit kept: gel effects do not commute, and an effect that acts
-    before an accepted one (partial slip before coupling's spreading) cannot be fitted after it."""
-    fit = fit_candidate(evaluator, effect, folds, max_evals, base, screen)
+    before an accepted one (partial slip before coupling's spreading) cannot be fitted after it. With a pad
+    `spread`, a candidate that reads the pads is fitted with each episode's pads profiled within it."""
+    fitter = fit_candidate
+    if spread is not None and pad_dependent(effect, evaluator.episodes, spread):
+        fitter = partial(fit_with_pads, spread=spread)
+    fit = fitter(evaluator, effect, folds, max_evals, base, screen)
     if first is None or effect.level != "gel":
         return fit
-    other = fit_candidate(first, effect, folds, max_evals, base, screen)
+    other = fitter(first, effect, folds, max_evals, base, screen)
     return replace(other, placed_first=True) if other.heldout_mse.sum() < fit.heldout_mse.sum() else fit
 
 
@@ -103,6 +109,7 @@ def _record(fit: CandidateFit, base: np.ndarray, step: int, cfg: DiagnoseConfig)
         "base_gain": fit.gain,
         "insample_gain": fit.insample_gain,
         "refined": fit.refined,
+        **({"pads_profiled": True} if fit.pads is not None else {}),
     }
 
 
@@ -118,8 +125,16 @@ def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFi
     """What a fitted candidate changes in the prediction, per episode (its residual shape), at its place
     (`first`: the model with candidates placed before the run's gel effects, for a fit placed there)."""
     ev = first if fit.placed_first and first is not None else ev
+    ev = _at_pads(ev, fit)
     fields = ev.fields([Applied(registry[fit.name](), fit.params)])
     return [fit.gain * f - g0 * b for f, b in zip(fields, base_fields, strict=True)]
+
+
+def _at_pads(ev: Evaluator, fit: CandidateFit) -> Evaluator:
+    """The evaluator's model on the episodes at the pads fitted with `fit` (itself when there are none)."""
+    if fit.pads is None:
+        return ev
+    return ev.with_episodes([at_pads(e, *v) for e, v in zip(ev.episodes, fit.pads, strict=True)])
 
 
 def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
@@ -231,6 +246,8 @@ class _Search:
 
     chain: list[Applied]
     pool: list[str]
+    episodes: list[Episode]  # at the pads profiled with the accepted effects (the replay's until one reads them)
+    spread: PadSpread | None = None  # where the rig's pads may lie per episode; None: the episodes' pads are
     fixed: int = 0  # the model's own effects (chain[:fixed]): never refitted
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)
@@ -247,8 +264,12 @@ def run(
     filters: FilterConfig | None = None,
     config: DiagnoseConfig = DiagnoseConfig(),
     mapper: Mapper = _serial,
+    pads: PadSpread | None = None,
 ) -> Diagnosis:
-    """Diagnose the model `current` on `episodes`; `mapper(fn, items, label=..., **kw)` runs the candidate fits."""
+    """Diagnose the model `current` on `episodes`; `mapper(fn, items, label=..., **kw)` runs the candidate fits.
+
+    `pads`: the episodes' pads are the replay's nominal ones and the rig's lie per episode within this spread
+    (physics.diagnose.pads); None when the episodes' pads are the sensor's own."""
     eps = list(episodes)
     if len(eps) < 3:
         raise ValueError(f"expected at least 3 measured episodes (grouped cross-validation), found {len(eps)}")
@@ -262,18 +283,19 @@ def run(
     folds = group_folds(len(eps), cfg.folds, cfg.seed)
     sigma = noise_sigma(eps)
     floor = noise_floor(eps, sigma, filters, cfg.seed)
-    search = _Search(chain, pool, fixed=len(chain))
+    search = _Search(chain, pool, list(eps), pads, fixed=len(chain))
     for step in range(cfg.max_steps + 1):
-        if not _step(search, step, eps, meas, registry, filters, folds, cfg, mapper):
+        if not _step(search, step, meas, registry, filters, folds, cfg, mapper):
             break
     return _diagnosis(search, eps, meas, filters, folds, cfg, floor, sigma)
 
 
-def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray], registry: Mapping[str, type[Effect]],
+def _step(search: _Search, step: int, meas: list[np.ndarray], registry: Mapping[str, type[Effect]],
           filters: FilterConfig, folds: np.ndarray, cfg: DiagnoseConfig, mapper: Mapper) -> bool:
     """One step of the forward selection: score the model, fit every candidate, accept the best that passes
     (or mark the confusable ones ambiguous); False when the search ends here."""
     s = search
+    eps = s.episodes
     ev = Evaluator(eps, meas, s.chain, filters)
     base_stats, base = baseline(ev, folds)
     g0 = base_stats.gain(np.ones(len(eps), dtype=bool))
@@ -287,7 +309,7 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     first = ev.placed_first(s.fixed)
     fits = {f.name: f for f in mapper(_fit, [registry[n] for n in s.pool], label=f"diagnose step {step}",
                                       evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
-                                      screen=cfg.min_gain, first=first)}
+                                      screen=cfg.min_gain, first=first, spread=s.spread)}
     step_records = {n: _record(fits[n], base, step, cfg) for n in s.pool}
     s.records.update(step_records)
     passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
@@ -315,6 +337,9 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
     s.accepted.append(best)
     s.chain.append(Applied(registry[best](), fits[best].params))
     s.pool.remove(best)
+    if fits[best].pads is not None:  # the pads fitted with it are the rig's from now on
+        s.episodes = [at_pads(e, *v) for e, v in zip(eps, fits[best].pads, strict=True)]
+        ev = ev.with_episodes(s.episodes)
     if len(s.chain) > s.fixed:
         s.chain = backfit(ev, s.chain, s.fixed, cfg.max_evals)
         for effect, params in s.chain[s.fixed:]:
@@ -325,16 +350,16 @@ def _step(search: _Search, step: int, eps: list[Episode], meas: list[np.ndarray]
 def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: FilterConfig, folds: np.ndarray,
                cfg: DiagnoseConfig, floor: float, sigma: float) -> Diagnosis:
     """The final model's fields, the structure they leave unexplained, and the summary diagnose.json holds."""
-    final_ev = Evaluator(eps, meas, s.chain, filters)
+    final_ev = Evaluator(s.episodes, meas, s.chain, filters)
     g_final = final_ev.stats().gain(np.ones(len(eps), dtype=bool))
     final = [g_final * f for f in final_ev.fields()]
     assert s.first is not None
     g0, fields0 = s.first
     replayed = [g0 * f for f in fields0]
-    covs = [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(eps)]
+    covs = [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(s.episodes)]
     structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final, [e.state.t for e in eps], covs,
                             folds, cfg.bins, cfg.alpha, cfg.min_gain)
-    absorbed = _absorbed(s, eps, meas, filters, folds, cfg, structure, covs) if structure["flag"] else []
+    absorbed = _absorbed(s, s.episodes, meas, filters, folds, cfg, structure, covs) if structure["flag"] else []
     order = {"accepted": 0, "ambiguous": 1, "rejected": 2}
     accepted = s.accepted
     candidates = sorted(s.records.values(), key=lambda r: (order[r["verdict"]],
@@ -352,12 +377,24 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
                         "global": structure["global"], "tests": structure["tests"], "lookalikes": absorbed},
         "where": located.pop("where"),
         "steps": s.steps,
+        "pads": _pads_summary(s, eps),
         "noise_sigma": sigma,
         "folds": int(folds.max() + 1),
         "episodes_count": len(eps),
         **located,
     }
     return Diagnosis(summary, meas, replayed, final)
+
+
+def _pads_summary(s: _Search, eps: list[Episode]) -> dict[str, Any]:
+    """The pad nuisance: its spread, and each episode's (normal ratio, preload) where an accepted effect fitted them."""
+    if s.spread is None:
+        return {"spread": None, "fitted": False}
+    values = np.array([pads_of(e) for e in s.episodes])
+    fitted = any(not np.allclose(pads_of(a), pads_of(b)) for a, b in zip(eps, s.episodes, strict=True))
+    return {"spread": {"normal_ratio": list(s.spread.normal_ratio), "preload": list(s.spread.preload)},
+            "fitted": fitted, "replay": pads_of(eps[0]).tolist() if eps else [],
+            "normal_ratio": values[:, 0].tolist(), "preload": values[:, 1].tolist()}
 
 
 #: an accepted effect is reported a look-alike of the unexplained structure when the flexible model of that

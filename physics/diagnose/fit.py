@@ -18,13 +18,14 @@ the gain stalls short of the optimum, and at 10 x the noise the shortfall is tak
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydantic import BaseModel
 from scipy.optimize import Bounds, minimize
 
 from physics.diagnose.episodes import Episode, relative
+from physics.diagnose.pads import PadSpread, at_pads, pads_of
 from physics.diagnose.space import ParamSpace
 from physics.effects.base import Applied, Effect, EffectChain, param_info
 from physics.sensor import FilterConfig, apply_level, gel_response, observed_response
@@ -92,6 +93,11 @@ class Evaluator:
             out.append(relative(observed_response(field, ep.state, chain, self.filters), ep.rest))
         return out
 
+    def with_episodes(self, episodes: Sequence[Episode], observed: Sequence[np.ndarray] | None = None) -> Evaluator:
+        """The same model on other episodes (the same ones at other pads, or a subset with its `observed`)."""
+        return Evaluator(episodes, self.observed if observed is None else observed, self.current, self.filters,
+                         self.after)
+
     def placed_first(self, first: int) -> Evaluator | None:
         """The same model with a gel candidate placed before the gel effects of `current[first:]` (those
         accepted in this run) instead of after them; None when there are none."""
@@ -130,16 +136,18 @@ class CandidateFit:
     refined: bool
     evaluations: int
     placed_first: bool = False  # a gel candidate fitted before the gel effects accepted in this run
+    pads: np.ndarray | None = None  # (E, 2) each episode's profiled (normal ratio, preload), where fitted with them
 
 
 def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int,
-                  base: Stats, screen: float) -> CandidateFit:
+                  base: Stats, screen: float, profile: PadProfile | None = None) -> CandidateFit:
     """Grid start, then a bounded local search, on all episodes and per fold on its training episodes.
 
     folds: (E,) fold index of each episode. The grid is evaluated once on every episode and shared:
     each fold picks its start from its own training episodes' numbers. When the all-episode fit removes
     less than `screen` of the baseline's in-sample MSE (`base`: the current model's statistics), its
     held-out gain cannot reach it either, and the folds keep their grid starts (a fraction of the cost).
+    `profile`: the held-out episodes' pads are profiled at each fold's params (`fit_with_pads`).
     """
     scales = effect.channel_scales
     space = ParamSpace.of(effect, exclude=scales)
@@ -186,12 +194,75 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
     heldout = np.empty(len(folds))
     for k in np.unique(folds):
         train, test = folds != k, folds == k
-        s = stats_at(best(train, max_evals // 2 if refine else 0, 1e-2))
+        u_k = best(train, max_evals // 2 if refine else 0, 1e-2)
+        s = stats_at(u_k)
         heldout[test] = s.mse(s.gain(train))[test]
+        if profile is not None:
+            heldout[test] = profile([Applied(instance, space.params(u_k, **unit_scales))], s.gain(train), test)[1]
     if not scales:
         return CandidateFit(effect.name, space.params(u_all), s_all.gain(every), heldout, insample, refine, len(cache))
     params, g = _split_scales(effect, space.params(u_all, **unit_scales), s_all.gain(every))
     return CandidateFit(effect.name, params, g, heldout, insample, refine, len(cache))
+
+
+class PadProfile:
+    """Each episode's best pads within a spread (physics.diagnose.pads) for the model plus a candidate's link
+    at a given gain: the coarse grid (its states built once: they serve every round and fold), then one
+    finer step around each episode's best."""
+
+    def __init__(self, evaluator: Evaluator, spread: PadSpread) -> None:
+        self.evaluator = evaluator
+        self.spread = spread
+        self.grid = spread.grid()
+        self._coarse = [[at_pads(e, *v) for e in evaluator.episodes] for v in self.grid]
+
+    def at(self, values: np.ndarray) -> Evaluator:
+        """The evaluator's model with each episode at its pads `values` (E, 2)."""
+        return self.evaluator.with_episodes([at_pads(e, *v) for e, v in zip(self.evaluator.episodes, values,
+                                                                              strict=True)])
+
+    def __call__(self, link: EffectList, gain: float | np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(the best pads (n, 2), their MSE (n,)) of the episodes `idx` selects."""
+        rows = np.flatnonzero(idx)
+        obs = [self.evaluator.observed[i] for i in rows]
+
+        def mse(eps: list[Episode]) -> np.ndarray:
+            return self.evaluator.with_episodes(eps, obs).stats(link).mse(gain)
+
+        errs = np.stack([mse([variant[i] for i in rows]) for variant in self._coarse])  # (V, n)
+        k = errs.argmin(axis=0)
+        best, err = self.grid[k], errs[k, np.arange(len(rows))]
+        for d in self.spread.offsets():
+            cand = np.clip(best + d, self.spread.lower, self.spread.upper)
+            e = mse([at_pads(self.evaluator.episodes[i], *v) for i, v in zip(rows, cand, strict=True)])
+            better = e < err
+            best, err = np.where(better[:, None], cand, best), np.where(better, e, err)
+        return best, err
+
+
+#: rounds of the candidate's fit against its pads' profile (a fit at the episodes' current pads, then each
+#: episode's best pads at those params), before the last fit, whose held-out episodes are profiled per fold
+PAD_ROUNDS = 2
+
+
+def fit_with_pads(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int, base: Stats,
+                  screen: float, spread: PadSpread) -> CandidateFit:
+    """`fit_candidate` with the rig's pads a nuisance per episode (physics.diagnose.pads): the candidate's params
+    and each episode's pads in turn, then the final fit at the profiled pads, its held-out episodes profiled at
+    each fold's params (their pads are no more known than the training episodes' were). `base` stays the
+    model's: its response does not depend on the pads."""
+    prof = PadProfile(evaluator, spread)
+    every = np.ones(len(folds), dtype=bool)
+    values = np.array([pads_of(e) for e in evaluator.episodes])
+    ev = evaluator
+    for _ in range(PAD_ROUNDS):
+        fit = fit_candidate(ev, effect, folds, max_evals, base, screen)
+        new, _ = prof([Applied(effect(), fit.params)], fit.gain, every)
+        if np.allclose(new, values):
+            break
+        values, ev = new, prof.at(new)
+    fit = fit_candidate(ev, effect, folds, max_evals, base, screen, profile=prof)
+    return replace(fit, pads=values)
 
 
 def _split_scales(effect: type[Effect], params: BaseModel, s: np.ndarray) -> tuple[BaseModel, float]:

@@ -249,14 +249,15 @@ def episodes(case: Case, sigma: float) -> list[Any]:
             for i, h in enumerate(hidden)]
 
 
-def diagnose(eps: Sequence[Any], seed: int = 0) -> dict[str, Any]:
-    """The engine as the stage runs it (default config), nothing on, the library's registry."""
+def diagnose(eps: Sequence[Any], seed: int = 0, pads: Any = None) -> dict[str, Any]:
+    """The engine as the stage runs it (default config), nothing on, the library's registry; `pads`: the
+    replay's pad spread (pipeline worlds; the hidden worlds' states carry their own pads)."""
     import physics.diagnose as engine
     from physics.effects import BUILTIN
     from physics.sensor import FilterConfig
 
     return engine.diagnose(list(eps), current=[], registry=BUILTIN, filters=FilterConfig.off(),
-                           config=engine.DiagnoseConfig(seed=seed))
+                           config=engine.DiagnoseConfig(seed=seed), pads=pads)
 
 
 # --- the outcome -----------------------------------------------------------------------------------
@@ -322,7 +323,12 @@ def run_case(case: Case) -> Outcome:
     t0 = time.perf_counter()
     contrib = contributions(case)
     sigma = sigma_of(case, contrib)
-    res = diagnose(episodes(case, sigma))
+    pads = None
+    if case.kind == "world":
+        from tests.diagnose import worlds
+
+        pads = worlds.pad_spread()
+    res = diagnose(episodes(case, sigma), pads=pads)
     if case.kind == "world":
         contrib = world_contribution(case, res["heldout_rmse"])
     verdict, first, wrong = classify(case.names, res["accepted"], res["ambiguous"])

@@ -131,6 +131,14 @@ def _load(path: Path) -> list[Any]:
     return out
 
 
+def pad_spread() -> Any:
+    """The replay's pad spread on the default params (what the diagnose stage passes the engine)."""
+    from schemas.params import Params
+    from stages.diagnose import pad_spread as of_params
+
+    return of_params(Params())
+
+
 def world_episodes(doc: Mapping[str, Any]) -> list[Any]:
     """The diagnose stage's episodes of a world (measure + replay on the default params), cached by content."""
     path = CACHE / f"{_key(doc)}.npz"
@@ -149,6 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--mu", type=float, default=0.4)
     ap.add_argument("--seed", type=int, action="append")
     ap.add_argument("--tools", default="mixed", choices=sorted(TOOL_SETS))
+    ap.add_argument("--nominal-pads", action="store_true", help="diagnose without the pad nuisance (the replay's pads as the rig's)")
     args = ap.parse_args(argv)
     from tests.diagnose.sweep import diagnose
 
@@ -157,9 +166,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         doc = world_doc([("partial-slip", {"mu": args.mu})], seed, args.tools)
         eps = world_episodes(doc)
         t1 = time.perf_counter()
-        res = diagnose(eps)
+        res = diagnose(eps, pads=None if args.nominal_pads else pad_spread())
         h = res["heldout_rmse"]
-        print(f"seed {seed}: accepted {res['accepted']} ambiguous {res['ambiguous']} "
+        print(f"seed {seed}: accepted {res['accepted']} ambiguous {res['ambiguous']} final {h['final'] / h['noise_floor']:.2f}x, "
               f"{h['model'] / h['noise_floor']:.2f}x floor; unexplained {res['unexplained']['flag']} "
               f"(world {t1 - t0:.0f} s, diagnose {time.perf_counter() - t1:.0f} s)")
         for c in res["candidates"][:4]:
