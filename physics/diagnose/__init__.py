@@ -247,7 +247,7 @@ class _Search:
     chain: list[Applied]
     pool: list[str]
     episodes: list[Episode]  # at the pads profiled with the accepted effects (the replay's until one reads them)
-    spread: PadSpread | None = None  # where the rig's pads may lie per episode; None: the episodes' pads are
+    spread: PadSpread | None = None  # where the rig's pads may lie per episode; None: the episodes' own are the rig's
     fixed: int = 0  # the model's own effects (chain[:fixed]): never refitted
     records: dict[str, dict[str, Any]] = field(default_factory=dict)
     accepted: list[str] = field(default_factory=list)
