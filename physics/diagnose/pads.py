@@ -24,10 +24,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from physics.diagnose.episodes import Episode, relative
+from physics.diagnose.episodes import Episode
 from physics.effects.base import Applied, Effect
 from physics.pads import MARKERS
-from physics.sensor import FilterConfig, gel_response, observed_response
+from physics.sensor import apply_level, gel_response
 
 
 @dataclass(frozen=True)
@@ -77,12 +77,13 @@ def at_pads(ep: Episode, normal_ratio: float, preload: float) -> Episode:
 
 
 def pad_dependent(effect: type[Effect], episodes: Sequence[Episode], spread: PadSpread) -> bool:
-    """Whether the effect's response (default params) changes with the pads within `spread`, on the most
-    loaded episode (the one whose pressure varies most)."""
+    """Whether the effect reads the forces: its response (default params) to one field changes with the pads
+    within `spread`, on the most loaded episode (the one whose pressure varies most). (The absolute depth's
+    preload offset moves with the pads too, which only a time-varying gain sees: drift, < 1 um over an episode
+    at its bound. That is the model's field, not the effect's reading, and is left alone.)"""
     ep = max(episodes, key=lambda e: float(np.ptp(e.state.pressure)))
     link = [Applied(effect(), effect.Params())]
-    off = FilterConfig.off()
-    fields = [relative(observed_response(gel_response(e.state, link), e.state, link, off), e.rest)
-              for e in (at_pads(ep, *spread.lower), at_pads(ep, *spread.upper))]
-    return not np.allclose(fields[0], fields[1], rtol=0.0, atol=1e-12)
-
+    field = gel_response(ep.state)
+    out = [apply_level(field, e.state, link, effect.level)
+           for e in (at_pads(ep, *spread.lower), at_pads(ep, *spread.upper))]
+    return not np.allclose(out[0], out[1], rtol=0.0, atol=1e-12)

@@ -1,0 +1,78 @@
+"""The rig's pads as a nuisance per episode (physics/diagnose/pads.py): a replay drives the model's nominal pads,
+the rig's differ by episode, and partial slip, which reads the forces, must be fitted with them profiled."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from physics.diagnose.episodes import Episode, observed
+from physics.diagnose.fit import Evaluator, baseline, fit_candidate, fit_with_pads, group_folds
+from physics.diagnose.pads import PadSpread, at_pads, pad_dependent, pads_of
+from physics.effects import BUILTIN
+from physics.effects.base import Applied
+from physics.pads import PadModel
+from physics.sensor import FilterConfig, respond
+from tests.diagnose import hidden as H
+
+SPREAD = PadSpread((3.0, 5.0), (2.0, 5.0))  # the default scene ranges, whose middle the replay drives
+OFF = FilterConfig.off()
+
+
+def test_at_pads_gives_the_replays_loads_through_other_pads() -> None:
+    nominal = H.PAD  # normal ratio 4, preload 3.5 N: the hidden states' pads
+    rig = PadModel.from_overall(1450.0, 2.0, 3.2, 4.6, 0.005)
+    delta = np.random.default_rng(0).normal(scale=[3e-4, 3e-4, 2e-4, 1e-2, 1e-2, 1e-2], size=(12, 6))
+    loads = {}
+    for name, pad in (("nominal", nominal), ("rig", rig)):
+        p, tau = pad.marker_loads(delta)
+        loads[name] = (p, tau)
+    ld = H.Loads(np.arange(12) / 30.0, np.arange(12) / 30.0, *loads["nominal"], np.ones(12, dtype=np.int8))
+    ep = at_pads(Episode(ld.state(), np.zeros((12, 2, 63, 3))), 3.2, 4.6)
+    np.testing.assert_allclose(ep.state.pressure, loads["rig"][0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(ep.state.traction, loads["rig"][1])
+    np.testing.assert_allclose(pads_of(ep), [3.2, 4.6], rtol=1e-12)
+
+
+def _drag_world(mu: float, n: int = 8) -> tuple[list[Episode], np.ndarray]:
+    """Drags whose rig pads are drawn per episode within SPREAD, handed over at the nominal pads (a replay)."""
+    rng = np.random.default_rng(5)
+    true = rng.uniform(SPREAD.lower, SPREAD.upper, size=(n, 2))
+    link = [Applied(BUILTIN["partial-slip"](), BUILTIN["partial-slip"].Params(mu=mu))]
+    eps = []
+    for i, ld in enumerate(H.session(3, "drag", n_episodes=n)):
+        state = ld.state(i)
+        nominal = Episode(state, np.zeros((state.frames, 2, 63, 3)), name=f"ep{i}")
+        rig = at_pads(nominal, *true[i]).state
+        measured = respond(rig, link, OFF) + H.SIGMA * rng.standard_normal(nominal.measured.shape)
+        eps.append(Episode(state, measured, name=f"ep{i}"))
+    return eps, true
+
+
+def test_only_effects_that_read_the_forces_depend_on_the_pads() -> None:
+    eps, _ = _drag_world(0.4, n=3)
+    dependent = {n for n in ("partial-slip", "dilation", "stiffening", "viscoelastic", "coupling", "gain", "drift")
+                 if pad_dependent(BUILTIN[n], eps, SPREAD)}
+    assert dependent == {"partial-slip", "dilation"}
+
+
+@pytest.fixture(scope="module")
+def fits() -> dict:
+    eps, true = _drag_world(0.4)
+    meas = [observed(e, OFF) for e in eps]
+    ev = Evaluator(eps, meas, [], OFF)
+    folds = group_folds(len(eps), 4, 0)
+    base_stats, base = baseline(ev, folds)
+    args = (ev, BUILTIN["partial-slip"], folds, 30, base_stats, 0.02)
+    return {"base": base, "true": true, "nominal": fit_candidate(*args), "profiled": fit_with_pads(*args, SPREAD)}
+
+
+def test_partial_slip_at_the_replays_pads_misfits_and_with_them_profiled_holds_out(fits: dict) -> None:
+    """One global mu at the nominal pads leaves most of the slip (the rig's friction limit is mu n_rig / n_model
+    and its preload's per episode); with each episode's pads profiled the held-out error falls to the floor."""
+    floor = H.SIGMA ** 2 * 1.1  # the rest subtraction's share on top of the noise
+    nominal, profiled = (float(np.mean(fits[k].heldout_mse)) for k in ("nominal", "profiled"))
+    assert profiled < 0.5 * nominal
+    assert profiled < 1.5 * floor < nominal
+    assert fits["profiled"].pads.shape == (8, 2) and fits["nominal"].pads is None
+    assert np.all((fits["profiled"].pads >= SPREAD.lower) & (fits["profiled"].pads <= SPREAD.upper))
