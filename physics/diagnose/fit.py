@@ -207,8 +207,8 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
 
 class PadProfile:
     """Each episode's best pads within a spread (physics.diagnose.pads) for the model plus a candidate's link
-    at a given gain: the coarse grid (its states built once: they serve every round and fold), then one
-    finer step around each episode's best."""
+    at a given gain: the coarse grid (its states built once: they serve every round and fold), then a
+    pattern search around each episode's best, its step halved at each level."""
 
     def __init__(self, evaluator: Evaluator, spread: PadSpread) -> None:
         self.evaluator = evaluator
@@ -232,17 +232,19 @@ class PadProfile:
         errs = np.stack([mse([variant[i] for i in rows]) for variant in self._coarse])  # (V, n)
         k = errs.argmin(axis=0)
         best, err = self.grid[k], errs[k, np.arange(len(rows))]
-        for d in self.spread.offsets():
-            cand = np.clip(best + d, self.spread.lower, self.spread.upper)
-            e = mse([at_pads(self.evaluator.episodes[i], *v) for i, v in zip(rows, cand, strict=True)])
-            better = e < err
-            best, err = np.where(better[:, None], cand, best), np.where(better, e, err)
+        for level in range(self.spread.refine):
+            centre = best
+            for d in self.spread.offsets(level):
+                cand = np.clip(centre + d, self.spread.lower, self.spread.upper)
+                e = mse([at_pads(self.evaluator.episodes[i], *v) for i, v in zip(rows, cand, strict=True)])
+                better = e < err
+                best, err = np.where(better[:, None], cand, best), np.where(better, e, err)
         return best, err
 
 
 #: rounds of the candidate's fit against its pads' profile (a fit at the episodes' current pads, then each
 #: episode's best pads at those params), before the last fit, whose held-out episodes are profiled per fold
-PAD_ROUNDS = 2
+PAD_ROUNDS = 3
 
 
 def fit_with_pads(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int, base: Stats,

@@ -33,11 +33,14 @@ from physics.sensor import apply_level, gel_response
 @dataclass(frozen=True)
 class PadSpread:
     """Where the rig's pads may lie per episode: normal ratio k_n / k_t and preload (N) ranges; `levels`
-    points per axis of the profile's coarse grid (then one finer step around each episode's best)."""
+    points per axis of the profile's coarse grid, then `refine` halvings of a pattern search around each
+    episode's best (partial slip's stick radius and friction limit move with mu p: a few per cent off the
+    rig's pads leaves twice the floor, so the coarse grid alone is not enough)."""
 
     normal_ratio: tuple[float, float]
     preload: tuple[float, float]
     levels: int = 5
+    refine: int = 4
 
     @property
     def lower(self) -> np.ndarray:
@@ -52,11 +55,12 @@ class PadSpread:
         axes = [np.linspace(lo, hi, self.levels) for lo, hi in zip(self.lower, self.upper, strict=True)]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
 
-    def offsets(self) -> np.ndarray:
-        """(8, 2) the finer step around a point: half the coarse spacing along and across both axes."""
-        half = (self.upper - self.lower) / max(self.levels - 1, 1) / 2.0
+    def offsets(self, level: int) -> np.ndarray:
+        """(8, 2) the pattern search's steps around a point at `level` (0, 1, ...): the coarse spacing halved
+        level + 1 times, along and across both axes."""
+        step = (self.upper - self.lower) / max(self.levels - 1, 1) / 2.0 ** (level + 1)
         d = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1) if (i, j) != (0, 0)], dtype=float)
-        return d * half
+        return d * step
 
 
 def pads_of(ep: Episode) -> np.ndarray:
