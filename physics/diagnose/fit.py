@@ -252,13 +252,18 @@ def fit_with_pads(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
     """`fit_candidate` with the rig's pads a nuisance per episode (physics.diagnose.pads): the candidate's params
     and each episode's pads in turn, then the final fit at the profiled pads, its held-out episodes profiled at
     each fold's params (their pads are no more known than the training episodes' were). `base` stays the
-    model's: its response does not depend on the pads."""
-    prof = PadProfile(evaluator, spread)
+    model's: its response does not depend on the pads. A candidate that removes less than `screen` of the
+    in-sample error at the episodes' pads is left there (the screen `fit_candidate` applies to its folds):
+    the profile is for an effect whose fit the pads' spread spoils, not a search for one in the noise."""
     every = np.ones(len(folds), dtype=bool)
     values = np.array([pads_of(e) for e in evaluator.episodes])
     ev = evaluator
-    for _ in range(PAD_ROUNDS):
-        fit = fit_candidate(ev, effect, folds, max_evals, base, screen)
+    fit = fit_candidate(ev, effect, folds, max_evals, base, screen)
+    if fit.insample_gain < screen:
+        return fit
+    prof = PadProfile(evaluator, spread)
+    for k in range(PAD_ROUNDS):
+        fit = fit if k == 0 else fit_candidate(ev, effect, folds, max_evals, base, screen)
         new, _ = prof([Applied(effect(), fit.params)], fit.gain, every)
         if np.allclose(new, values):
             break

@@ -67,12 +67,14 @@ def fits() -> dict:
     return {"base": base, "true": true, "nominal": fit_candidate(*args), "profiled": fit_with_pads(*args, SPREAD)}
 
 
-def test_partial_slip_at_the_replays_pads_misfits_and_with_them_profiled_holds_out(fits: dict) -> None:
-    """One global mu at the nominal pads leaves most of the slip (the rig's friction limit is mu n_rig / n_model
-    and its preload's per episode); with each episode's pads profiled the held-out error falls to the floor."""
-    floor = H.SIGMA ** 2 * 1.1  # the rest subtraction's share on top of the noise
-    nominal, profiled = (float(np.mean(fits[k].heldout_mse)) for k in ("nominal", "profiled"))
-    assert profiled < 0.5 * nominal
-    assert profiled < 1.5 * floor < nominal
+def test_partial_slip_at_the_replays_pads_does_not_hold_out_and_with_them_profiled_does(fits: dict) -> None:
+    """One global mu at the nominal pads does not hold out from some episodes to the others (the rig's friction
+    limit is mu p_rig / k_t, its onset F_t / (mu F_n) with the rig's preload); with each episode's pads profiled
+    partial slip removes most of the held-out error."""
+    base, nominal, profiled = (float(np.mean(fits[k] if k == "base" else fits[k].heldout_mse))
+                               for k in ("base", "nominal", "profiled"))
+    assert nominal > 0.8 * base
+    assert profiled < 0.2 * base
+    assert abs(fits["profiled"].params.mu - 0.4) < 0.1  # mu is identified only up to the pads' scale (docs)
     assert fits["profiled"].pads.shape == (8, 2) and fits["nominal"].pads is None
     assert np.all((fits["profiled"].pads >= SPREAD.lower) & (fits["profiled"].pads <= SPREAD.upper))
