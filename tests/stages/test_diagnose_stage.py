@@ -70,6 +70,7 @@ def test_contract_and_plots(diagnosed: Path) -> None:
         assert all(lo <= hi and rmse >= 0 for lo, hi, rmse in rows)
     assert isinstance(d["unexplained"]["flag"], bool)
     assert sorted(d["order"]) == sorted(d["accepted"])  # nothing on in the model: the chain is what was accepted
+    assert d["pads"]["spread"] is not None  # the replay's pads are the model's; the rig's a nuisance per episode
     # what no sensor effect models: the tiny world is the simulator's up to its hidden sensor effects, whole scans
     assert set(d["rest"]["statistics"]) == {"depth", "shear_x", "shear_y"} and isinstance(d["rest"]["flag"], bool)
     assert d["in_hand_drift"] == {"fitted": False, "remedy": {}}
