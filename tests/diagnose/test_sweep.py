@@ -76,10 +76,12 @@ def test_sweep_subset_never_names_a_wrong_effect(case: S.Case) -> None:
 
 
 @pytest.mark.slow
-def test_issue_32_world_seed_202_is_never_stiffening_alone() -> None:
-    """The other seed of issue 32 (the default run holds seed 101, `quick_cases`)."""
+def test_issue_32_world_seed_202_names_partial_slip() -> None:
+    """The other seed of issue 32 (the default run holds seed 101, `quick_cases`): never stiffening alone, and
+    with the rig's pads profiled per episode (physics/diagnose/pads.py) partial slip is named, alone (before
+    them: ambiguous with stiffening, the replay's pads leaving one global mu unable to hold out)."""
     o = _check(S.world("mixed", [("partial-slip", {"mu": 0.4})], 202))
-    assert o.verdict in ("correct", "ambiguous"), o
+    assert o.verdict == "correct" and o.accepted == ["partial-slip"], o
 
 
 def _slow(case: S.Case) -> object:
