@@ -449,6 +449,7 @@ stages:
       - physics/diagnose/fit.py
       - physics/diagnose/geometry.py
       - physics/diagnose/lookalikes.py
+      - physics/diagnose/pads.py
       - physics/diagnose/rest.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
