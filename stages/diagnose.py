@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, run as diagnose_run
+from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, PadSpread, run as diagnose_run
 from physics.diagnose.geometry import compare_geometry, contact_gaps, drift_findings
 from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
@@ -43,6 +43,12 @@ def episodes(m: Artifact, r: Artifact, rngs: list[np.random.Generator]) -> list[
                                        PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), rngs[e])
         out.append(Episode(state, markers[frames], category=str(cats[int(tool_cat[ep_tool[e]])]), name=f"episode {e}"))
     return out
+
+
+def pad_spread(params: Params) -> PadSpread:
+    """Where the rig's pads may lie per episode: the simulator's ranges, whose middle the replay drives."""
+    r = params.scene.ranges
+    return PadSpread(tuple(r.normal_ratio), tuple(r.preload))
 
 
 def rest_check(m: Artifact, dyn: Artifact, tactile: Artifact, scale: float, params: Params) -> dict[str, Any]:
@@ -123,8 +129,15 @@ def run(ctx: StageContext) -> None:
     m, r, dyn = ctx.read("measured"), ctx.read("replay"), ctx.read("dynamics")
     rngs = [ctx.rng(e) for e in range(len(m.numpy("frame_offsets")) - 1)]  # episode e's sensor stream
     try:
-        d = diagnose_run(episodes(m, r, rngs), current, registry, replay_filters(ctx.params.sensor, ctx.params.replay),
-                         cfg, mapper=map_items)
+        d = diagnose_run(
+            episodes(m, r, rngs),
+            current,
+            registry,
+            replay_filters(ctx.params.sensor, ctx.params.replay),
+            cfg,
+            mapper=map_items,
+            pads=pad_spread(ctx.params),
+        )
     except ValueError as exc:
         raise UserError(f"diagnose: {exc}") from None
     summary = d.summary
