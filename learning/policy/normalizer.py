@@ -1,7 +1,7 @@
 """Min-max normalisation to [-1, 1] per dimension (diffusion_policy's 'limits' mode), saved with the weights.
 
 A dimension that never varies in the data (the expert never turns the wrist: the rotation deltas are all 0)
-has no range; it maps to 0 and back to its constant, instead of dividing by zero.
+has no range; it maps to 0, and back to its constant from any value, instead of dividing by zero.
 """
 
 from __future__ import annotations
@@ -41,11 +41,16 @@ class MinMaxNormalizer:
         return np.asarray(x) * scale + offset
 
     def unnormalize(self, y: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
+        """Back to the data's units; a constant dimension returns its constant whatever y holds there (a sampled
+        chunk is never exactly 0 there: read as y + low, a wrist the expert never turned would turn y radians)."""
         scale, offset = self._scale_offset()
+        flat = self.high - self.low < RANGE_EPS
         if isinstance(y, torch.Tensor):
-            return (y - torch.as_tensor(offset, dtype=y.dtype, device=y.device)) / torch.as_tensor(
+            x = (y - torch.as_tensor(offset, dtype=y.dtype, device=y.device)) / torch.as_tensor(
                 scale, dtype=y.dtype, device=y.device)
-        return (np.asarray(y) - offset) / scale
+            return torch.where(torch.as_tensor(flat, device=y.device), torch.as_tensor(
+                self.low, dtype=y.dtype, device=y.device), x)
+        return np.where(flat, self.low, (np.asarray(y) - offset) / scale)
 
     def to_dict(self) -> dict[str, Any]:
         return {"low": self.low.tolist(), "high": self.high.tolist()}

@@ -29,6 +29,10 @@ def test_the_normaliser_round_trips_and_maps_to_the_unit_box() -> None:
     again = MinMaxNormalizer.from_dict(n.to_dict())
     t = torch.as_tensor(x, dtype=torch.float64)
     np.testing.assert_allclose(again.unnormalize(again.normalize(t)).numpy(), x, atol=1e-12)
+    # a sampled chunk is never exactly 0 on a dimension the demos never moved: it comes back as the constant
+    y_noisy = y + 0.3
+    assert np.all(n.unnormalize(y_noisy)[:, 3] == 0.7)
+    assert torch.all(n.unnormalize(torch.as_tensor(y_noisy))[:, 3] == 0.7)
 
 
 def _view(rng: np.random.Generator) -> StepView:
