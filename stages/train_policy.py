@@ -8,30 +8,29 @@ on every demonstration step's marker stream, as it will at every control step in
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
-from learning.policy.agent import ModelField, StepInputs, step_view, windows
-from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
-from learning.policy.features import LOW_DIM, POLICY_VARIANTS, PolicyVariant, cloud, low_dim
-from learning.policy.network import PolicyNetConfig
-from learning.predict import load_model
-from learning.train import torch_threads
-from physics.policy_env.scrape import ACTION_DIM, oracle_contact
-from physics.tools import CATEGORY_PARTS, PART_NAMES
 from pipeline.context import StageContext
 from pipeline.errors import UserError
-from pipeline.store import Artifact
 from schemas.base import config_from
+
+# torch, diffusers and the contact-field model take about 9 s of CPU to import: a variant DVC runs that the config
+# does not ask for writes its note without them, so the policy modules are imported where they are used
+if TYPE_CHECKING:
+    from learning.policy.agent import ModelField, StepInputs
+    from learning.policy.features import PolicyVariant
+    from learning.policy.network import PolicyNetConfig
+    from pipeline.store import Artifact
 
 #: the stage's random streams: the contact-field model's environment points on the demonstrations
 RNG_STREAMS = {"field": 0}
-SCRAPER_PARTS = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
 
 
 def device_of(ctx: StageContext) -> str:
+    import torch
+
     device = ctx.options.get("device") or ctx.section.device
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("train-policy: --device cuda requested, but torch sees no CUDA device")
@@ -41,11 +40,17 @@ def device_of(ctx: StageContext) -> str:
 def scan_parts(part: np.ndarray) -> np.ndarray:
     """(P, 3) one-hot of each scanned point's part over the scraper's parts (docs/policy.md: every variant sees
     the same semantic field, so it cannot decide a comparison)."""
-    return (np.asarray(part)[:, None] == np.array(SCRAPER_PARTS)[None, :]).astype(np.float64)
+    from physics.tools import CATEGORY_PARTS, PART_NAMES
+
+    scraper = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
+    return (np.asarray(part)[:, None] == np.array(scraper)[None, :]).astype(np.float64)
 
 
 def field_for(ctx: StageContext, variant: PolicyVariant, stream: str, index: int = 0) -> ModelField | None:
     """The variant's contact-field model (train@<field>) with item `index` of the named stream for its clouds."""
+    from learning.policy.agent import ModelField
+    from learning.predict import load_model
+
     if variant.field in (None, "oracle"):
         return None
     t = ctx.params.train
@@ -56,6 +61,9 @@ def field_for(ctx: StageContext, variant: PolicyVariant, stream: str, index: int
 def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[StepInputs]:
     """Every demonstration step as the rig reported it, in row order (markers calibrated to the simulator's
     scale); with `label_prob` (oracle-cf) each carries the world's contact field from the truth recorded apart."""
+    from learning.policy.agent import StepInputs
+    from physics.policy_env.scrape import oracle_contact
+
     a = {k: demos.numpy(k) for k in ("tool_pose", "hand_pose", "markers", "true_tool_pose", "true_force",
                                      "step_frame", "command_pose", "frame_start", "frame_stop", "step_start",
                                      "step_stop", "scan_points", "scan_part", "table_observed", "table_z",
@@ -76,23 +84,34 @@ def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[St
 
 
 def net_config(ctx: StageContext, variant: PolicyVariant) -> PolicyNetConfig:
+    from learning.policy.features import LOW_DIM
+    from learning.policy.network import PolicyNetConfig
+    from physics.policy_env.scrape import ACTION_DIM
+
     return config_from(PolicyNetConfig, ctx.section.network, point_channels=variant.width, low_dim=LOW_DIM,
                        action_dim=ACTION_DIM)
 
 
 def run(ctx: StageContext) -> None:
+    name = ctx.stage.variant
+    if name not in ctx.section.variants:  # DVC runs every variant of the foreach: the ones not asked for only say so
+        out = ctx.output_dir("policy_model")
+        (out / "config.json").write_text(json.dumps({"variant": name, "trained": False,
+                                                     "reason": "not in policy.variants"}, indent=1, sort_keys=True))
+        return
+    from learning.train import torch_threads
+
     with torch_threads(ctx.section.threads):
         _run(ctx)
 
 
 def _run(ctx: StageContext) -> None:
+    from learning.policy.agent import step_view, windows
+    from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
+    from learning.policy.features import POLICY_VARIANTS, cloud, low_dim
+
     p = ctx.section
     variant = POLICY_VARIANTS[ctx.stage.variant]
-    if variant.name not in p.variants:  # DVC runs every variant of the foreach: the ones not asked for only say so
-        out = ctx.output_dir("policy_model")
-        (out / "config.json").write_text(json.dumps({"variant": variant.name, "trained": False,
-                                                     "reason": "not in policy.variants"}, indent=1, sort_keys=True))
-        return
     demos = ctx.read("policy_demos")
     scale = float(ctx.read_json("calibration")["scale"])
     field = field_for(ctx, variant, "field")
