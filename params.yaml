@@ -219,15 +219,15 @@ policy:
   variants: [scfields, vision-only, sim-only-cf]
   rollout:
     unseen_tools: 4
-    table_heights: [0.01, 0.03]
-    seen_trials: 3
-    unseen_trials: 3
+    table_heights: [0.0125, 0.0375, 0.0625, 0.0875]
+    seen_trials: 4
+    unseen_trials: 4
   scrape:
     control_hz: 10.0
-    steps: 50
+    steps: 40
     tilt: 0.75
     centre_jitter: 0.02
-    start_clearance: 0.015
+    start_height: 0.11
     debris_rows: 2
     debris_columns: 3
     debris_size: 0.008
@@ -242,7 +242,7 @@ policy:
     grip_friction: 1.0
     target_force: 1.0
     speed: 0.04
-    descent: 0.04
+    descent: 0.06
     force_gain: 0.5
     edge_stiffness: 80.0
     max_press_step: 0.003
@@ -250,28 +250,28 @@ policy:
     lift: 0.02
   demos:
     seen_tools: 4
-    episodes: 12
-    table_heights: [0.0, 0.02, 0.04]
-    solver_iterations: 20
+    episodes: 16
+    table_heights: [0.0, 0.025, 0.05, 0.075, 0.1]
+    solver_iterations: 10
   diffusion:
     train_timesteps: 100
     inference_steps: 10
     beta_schedule: squaredcos_cap_v2
     prediction_type: sample
-    steps: 300
+    steps: 1000
     batch: 32
-    lr: 0.0001
+    lr: 0.001
     weight_decay: 1e-06
-    warmup_steps: 30
+    warmup_steps: 50
     ema_power: 0.75
     ema_max_decay: 0.9999
   network:
     n_obs: 3
     horizon: 16
     n_action: 8
-    encoder_dims: [64, 128, 256]
-    feature_dim: 128
-    down_dims: [64, 128, 256]
+    encoder_dims: [32]
+    feature_dim: 32
+    down_dims: [32, 64]
     kernel: 5
     groups: 8
     step_embed: 64

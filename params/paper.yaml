@@ -212,15 +212,15 @@ policy:                  # the seed's scale: 150 scraping demos on 4 tools, 16 +
   variants: [scfields, vision-only, raw-tactile, sim-only-cf, real-only-cf, no-force, oracle-cf]
   rollout:
     unseen_tools: 4
-    table_heights: [0.01, 0.03]
+    table_heights: [0.0125, 0.0375, 0.0625, 0.0875]
     seen_trials: 16
     unseen_trials: 16
   scrape:
     control_hz: 10.0
-    steps: 50
+    steps: 40
     tilt: 0.75
     centre_jitter: 0.02
-    start_clearance: 0.015
+    start_height: 0.11
     debris_rows: 2
     debris_columns: 3
     debris_size: 0.008
@@ -235,7 +235,7 @@ policy:                  # the seed's scale: 150 scraping demos on 4 tools, 16 +
     grip_friction: 1.0
     target_force: 1.0
     speed: 0.04
-    descent: 0.04
+    descent: 0.06
     force_gain: 0.5
     edge_stiffness: 80.0
     max_press_step: 0.003
@@ -244,8 +244,8 @@ policy:                  # the seed's scale: 150 scraping demos on 4 tools, 16 +
   demos:
     seen_tools: 4
     episodes: 150
-    table_heights: [0.0, 0.02, 0.04]
-    solver_iterations: 20
+    table_heights: [0.0, 0.025, 0.05, 0.075, 0.1]
+    solver_iterations: 10
   diffusion:
     train_timesteps: 100
     inference_steps: 10

@@ -1,10 +1,10 @@
 """Stage `demos`: the scripted expert's closed-loop demonstrations in the measurement world → policy/demos.zarr.
 
 Each demonstration is a scraping trial (physics.policy_env.scrape) on one of the first `policy.demos.seen_tools`
-scrapers of tools.zarr, at a table height drawn from `policy.demos.table_heights`, in the world `measure.world`
-names: its scene (pads, gains), its sensor (hidden effects, gain error, noise), its rig (pose error, one-sided
-scans, the table measured with its error). The expert reads the world's truth; the recording keeps what the rig
-reported and, apart, the truth. docs/policy.md.
+scrapers of tools.zarr, at a table height of `policy.demos.table_heights` (each as often, in a drawn order), in
+the world `measure.world` names: its scene (pads, gains), its sensor (hidden effects, gain error, noise), its rig
+(pose error, one-sided scans, the table measured with its error). The expert reads the world's truth; the
+recording keeps what the rig reported and, apart, the truth. docs/policy.md.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import dataclasses
 import numpy as np
 
 from learning.crayon_side import wilson_interval
-from physics.policy_env.scrape import ScrapeConfig, ScrapeOutcome, ScrapeTrial, draw_trial, eff_norm, run_trial
+from physics.policy_env.scrape import (ScrapeConfig, ScrapeOutcome, ScrapeTrial, draw_trial, eff_norm, run_trial,
+                                      table_plan)
 from physics.policy_env.sensing import RigView, rig_view
 from physics.rig import ScanModel, scan_tool
 from physics.scene import SceneConfig
@@ -27,8 +28,8 @@ from stages.common import scene_config
 from stages.measure import load_world
 from stages.tools_codec import tool_geometry
 
-#: the stage's random streams: each tool's scan, each demonstration's initial state
-RNG_STREAMS = {"scan": 0, "trial": 10_000}
+#: the stage's random streams: each tool's scan, each demonstration's initial state, the order of the tables
+RNG_STREAMS = {"scan": 0, "trial": 10_000, "tables": 20_000}
 
 
 def scrapers(ctx: StageContext) -> list[tuple[int, ToolGeometry]]:
@@ -64,11 +65,11 @@ def run(ctx: StageContext) -> None:
     seen = tools[: p.demos.seen_tools]
     scans = [scan_tool(t, scan_model, ctx.rng("scan", k)) for k, (_, t) in enumerate(seen)]
     plan = []
+    tables = table_plan(tuple(p.demos.table_heights), p.demos.episodes, ctx.rng("tables"))
     for e in range(p.demos.episodes):
         k = e % len(seen)
         index, tool = seen[k]
-        trial = draw_trial(tool, int(index), tuple(p.demos.table_heights), ctx.rng("trial", e), cfg, task, view,
-                           scans[k].points)
+        trial = draw_trial(tool, int(index), tables[e], ctx.rng("trial", e), cfg, task, view, scans[k].points)
         plan.append((tool, trial, scans[k].part))
     outcomes = map_items(_demo, [(t, tr) for t, tr, _ in plan], label="demos", cfg=cfg, task=task, view=view)
     write_demos(ctx, plan, outcomes, world_name, cfg, task, [int(i) for i, _ in seen])

@@ -20,7 +20,7 @@ from learning.policy.diffusion import load_policy
 from learning.policy.features import POLICY_VARIANTS
 from learning.policy.rollout import live_inputs, mean_actions, records, table
 from learning.train import torch_threads
-from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy
+from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy, table_plan
 from physics.rig import scan_tool
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
@@ -29,8 +29,9 @@ from schemas.base import config_from
 from stages.demos import policy_world, scrapers
 from stages.train_policy import device_of, field_for, scan_parts
 
-#: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds
-RNG_STREAMS = {"scan": 0, "trial": 10_000, "field": 20_000}
+#: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds, the
+#: order of each split's tables
+RNG_STREAMS = {"scan": 0, "trial": 10_000, "field": 20_000, "tables": 30_000}
 SPLITS = ("seen", "unseen")
 
 
@@ -50,11 +51,12 @@ def _plan(ctx: StageContext, cfg: Any, task: ScrapeConfig, view: Any,
     groups = {"seen": tools[:n_seen], "unseen": tools[n_seen : n_seen + n_unseen]}
     scans = {i: scan_tool(t, scan_model, ctx.rng("scan", k)) for k, (i, t) in enumerate(tools[: n_seen + n_unseen])}
     plan = []
-    for split, count in (("seen", p.rollout.seen_trials), ("unseen", p.rollout.unseen_trials)):
+    for n, (split, count) in enumerate((("seen", p.rollout.seen_trials), ("unseen", p.rollout.unseen_trials))):
+        tables = table_plan(tuple(p.rollout.table_heights), count, ctx.rng("tables", n))
         for j in range(count):
             index, tool = groups[split][j % len(groups[split])]
-            trial = draw_trial(tool, int(index), tuple(p.rollout.table_heights), ctx.rng("trial", len(plan)), cfg,
-                               task, view, scans[index].points)
+            trial = draw_trial(tool, int(index), tables[j], ctx.rng("trial", len(plan)), cfg, task, view,
+                               scans[index].points)
             plan.append((split, tool, trial, scan_parts(scans[index].part)))
     return plan
 

@@ -3,7 +3,9 @@
 A scraper is held as in `simulate` (the world's pads, gains and grasp draws), leaning `tilt` with the handle
 trailing the stroke, which runs along world +y. Debris (small boxes, docs/policy.md for their size, mass and
 friction) sit in a lane of columns across the stroke ahead of the blade; the target line lies `line` beyond the
-blade's starting edge. The table's height differs between trials and the rig measures it once with its error.
+blade's starting edge. The table's height differs between trials and the rig measures it once with its error;
+the edge starts at the same height in the world every trial (`start_height`, the robot's home), so how far to
+descend is only in what the rig sees (a fixed action sequence keeps contact over about 4 cm of tables only).
 
 Metrics from the world's true state (Table III; docs/policy.md):
 - success (SR): the blade's edge reached the line, the table pressed on the tool in at least `contact_share` of
@@ -33,7 +35,7 @@ from physics.rotations import quat_to_matrix
 from physics.scene import EpisodeSpec, SceneConfig, SimulationUnstable, draw_episode, plan_trajectories
 from physics.tools import ToolGeometry
 from physics.world import observe_points, observe_table
-from schemas.params.policy import ScrapeParams
+from schemas.params.policy import MIN_CLEARANCE, ScrapeParams
 
 _D = ScrapeParams()
 ACTION_DIM = 6  # delta of the commanded gripper pose: world translation (m), world rotation vector (rad)
@@ -48,7 +50,7 @@ class ScrapeConfig:
     steps: int = _D.steps
     tilt: float = _D.tilt
     centre_jitter: float = _D.centre_jitter
-    start_clearance: float = _D.start_clearance
+    start_height: float = _D.start_height
     debris_rows: int = _D.debris_rows
     debris_columns: int = _D.debris_columns
     debris_size: float = _D.debris_size
@@ -95,15 +97,27 @@ def _edge_start(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
     return verts[verts[:, 2] <= verts[:, 2].min() + 1e-4].mean(axis=0)
 
 
-def draw_trial(tool: ToolGeometry, tool_index: int, table_heights: tuple[float, ...], rng: np.random.Generator,
-               cfg: SceneConfig, task: ScrapeConfig, view: RigView, scan_points: np.ndarray) -> ScrapeTrial:
-    """A trial's initial state from rng alone, in a fixed draw order (same rng state -> same trial)."""
-    table_z = float(table_heights[int(rng.integers(len(table_heights)))])
+def table_plan(heights: tuple[float, ...], n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n,) the table heights of n trials: each of `heights` as often as n allows, in an order drawn from rng (a
+    handful of trials still spans the range, which independent draws need not)."""
+    return rng.permutation(np.resize(np.asarray(heights, dtype=np.float64), n))
+
+
+def draw_trial(tool: ToolGeometry, tool_index: int, table_z: float, rng: np.random.Generator, cfg: SceneConfig,
+               task: ScrapeConfig, view: RigView, scan_points: np.ndarray) -> ScrapeTrial:
+    """A trial's initial state on a table at `table_z` from rng alone, in a fixed draw order (same rng state ->
+    same trial)."""
+    table_z = float(table_z)
     env = Environment(table_z=table_z)
     spec = draw_episode("scraper", tool, env, rng, cfg, task="hold")  # pads, gains, grasp offsets: the world's
-    centre = tuple(float(x) for x in rng.uniform(-task.centre_jitter, task.centre_jitter, size=2))
+    # across the stroke only: the lane and its line are a fixture, and nothing the rig shows says where they lie
+    centre = (float(rng.uniform(-task.centre_jitter, task.centre_jitter)), 0.0)
+    clearance = task.start_height - table_z  # the start is fixed in the world: the table's height is to be found
+    if clearance < MIN_CLEARANCE:
+        raise ValueError(f"table at {table_z} m: expected it at least {MIN_CLEARANCE} m below the start height "
+                         f"{task.start_height} m")
     spec = dataclasses.replace(spec, centre_xy=centre, heading=0.0, tilt=task.tilt, stroke_angle=0.0,
-                               approach_height=task.start_clearance)
+                               approach_height=clearance)
     spec = dataclasses.replace(spec, duration=0.0)
     edge = _edge_start(tool, spec)
     cols = np.linspace(-0.5 * task.lane_width, 0.5 * task.lane_width, task.debris_columns)

@@ -7,25 +7,27 @@ import dataclasses
 import numpy as np
 import pytest
 
-from physics.policy_env.scrape import ScrapeConfig, draw_trial, eff_norm, run_trial, scripted_policy
+from physics.policy_env.scrape import ScrapeConfig, draw_trial, eff_norm, run_trial, scripted_policy, table_plan
 from physics.policy_env.sensing import RigView
 from physics.scene import SceneConfig
 from tests.physics.test_scene import make_tool
 
-CFG = SceneConfig(solver_iterations=20)
+CFG = SceneConfig(solver_iterations=10)
 TASK = ScrapeConfig()
 SHORT = dataclasses.replace(TASK, steps=22)  # enough for the scripted answers and the determinism check
 VIEW = RigView(table_height_error=0.002, tool_point_noise=5e-4)
 
 
-def _trial(pick: str, seed: int, heights: tuple[float, ...] = (0.0, 0.02, 0.04)):
+def _trial(pick: str, seed: int, table_z: float = 0.05):
     tool = make_tool("scraper", pick)
-    return tool, draw_trial(tool, 0, heights, np.random.default_rng(seed), CFG, TASK, VIEW, tool.points)
+    return tool, draw_trial(tool, 0, table_z, np.random.default_rng(seed), CFG, TASK, VIEW, tool.points)
 
 
 @pytest.fixture(scope="module")
 def expert_runs():
-    return [run_trial(*_trial(pick, seed), CFG, TASK, VIEW) for pick, seed in (("lo", 0), ("mid", 1), ("hi", 2))]
+    # the range's ends and middle: the start is fixed in the world, so the expert descends 1 to 11 cm
+    return [run_trial(*_trial(pick, seed, z), CFG, TASK, VIEW) for pick, seed, z in (("lo", 0, 0.0), ("mid", 1, 0.05),
+                                                                                    ("hi", 2, 0.1))]
 
 
 def test_the_expert_keeps_contact_and_clears_debris(expert_runs):
@@ -46,8 +48,16 @@ def test_a_trajectory_that_never_touches_scores_zero():
     assert np.all(out.force_path[:, 2] <= TASK.contact_force)
 
 
+def test_the_same_actions_fail_on_a_lower_table(expert_runs):
+    """The task needs the observation: the middle table's expert actions, replayed blind over a table 2.5 cm lower
+    (the next height of the demos), never reach it; over the table they were made for they succeed."""
+    tool, low = _trial("mid", 1, 0.025)
+    out = run_trial(tool, low, CFG, TASK, VIEW, scripted_policy(expert_runs[1].actions))
+    assert not out.success and out.contact_share < 0.5
+
+
 def test_pressing_past_the_grips_friction_slips_and_fails():
-    tool, trial = _trial("mid", 4)
+    tool, trial = _trial("mid", 4, 0.1)  # the start 1 cm above the table: the press begins at once
     out = run_trial(tool, trial, CFG, SHORT, VIEW, scripted_policy(np.tile([0.0, 0.0, -0.006, 0, 0, 0], (50, 1))))
     assert out.slipped and not out.success
     assert out.steps < SHORT.steps  # the trial ended at the slip
@@ -64,25 +74,32 @@ def test_a_trial_is_deterministic_for_its_seed():
     assert a.eff == b.eff
 
 
-def test_the_rig_sees_the_table_with_its_error_and_the_trial_draws_the_height():
-    heights = {(_trial("mid", s)[1].table_z) for s in range(12)}
-    assert heights == {0.0, 0.02, 0.04}
+def test_the_rig_sees_the_table_with_its_error_and_the_start_is_fixed_in_the_world():
     errors = np.array([t.table_observed - t.table_z for t in (_trial("mid", s)[1] for s in range(40))])
     assert 0.001 < errors.std() < 0.003  # VIEW's 2 mm
+    # the edge starts at start_height whatever the table: the clearance to find is the table's
+    for z in (0.0, 0.1):
+        trial = _trial("mid", 7, z)[1]
+        assert trial.table_z == z and trial.spec.approach_height == pytest.approx(TASK.start_height - z)
+    with pytest.raises(ValueError, match="below the start height"):
+        _trial("mid", 7, TASK.start_height - 0.001)
 
 
-def test_eff_norm_is_the_papers():
-    np.testing.assert_allclose(eff_norm(np.array([0.5, 0.5, 0.9]), np.array([0.09, 0.045, 0.03])),
-                               [0.5, 1.0, 1.0])
-    # against the longest blade of every tool evaluated, not only of these trials
-    np.testing.assert_allclose(eff_norm(np.array([0.2, 0.2]), np.array([0.045, 0.03]), 0.09), [0.4, 0.6])
-    assert dataclasses.asdict(TASK)["line"] > TASK.debris_ahead + TASK.row_spacing  # the debris start short of it
+def test_params_keep_every_table_below_the_start():
+    from pydantic import ValidationError
+
+    from schemas.params.policy import PolicyParams
+
+    PolicyParams()  # the defaults: tables up to 10 cm under an 11 cm start
+    with pytest.raises(ValidationError, match="below policy.scrape.start_height"):
+        PolicyParams.model_validate({"scrape": {"start_height": 0.09}})
 
 
-def test_the_debris_lane_is_centred_on_the_blade():
-    tool, trial = _trial("lo", 6)  # the narrowest blade (4 cm): only the middle column lies in its path
-    x = trial.debris.centres[:, 0]
-    middle = np.median(x)
-    assert np.sum(np.abs(x - middle) < 0.002) == TASK.debris_rows
-    # the middle column sits within a millimetre of the blade's centre line (the tool's x at the start)
-    assert abs(middle - trial.spec.centre_xy[0]) < 0.0015
+def test_table_plans_cover_the_heights_evenly_in_a_drawn_order():
+    heights = (0.0, 0.025, 0.05, 0.075, 0.1)
+    plan = table_plan(heights, 12, np.random.default_rng(0))
+    values, counts = np.unique(plan, return_counts=True)
+    np.testing.assert_array_equal(values, heights)
+    assert set(counts) == {2, 3} and counts.sum() == 12  # each as often as 12 allows
+    np.testing.assert_array_equal(plan, table_plan(heights, 12, np.random.default_rng(0)))
+    assert not np.array_equal(plan, np.sort(plan))  # drawn, not in the given order

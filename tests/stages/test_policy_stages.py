@@ -13,13 +13,16 @@ import pytest
 
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
+from schemas.params.policy import DiffusionParams
 from schemas.policy import DEMOS
 from tests.conftest import write_params
 
-FAST = {"policy": {"variants": ["vision-only"], "demos": {"seen_tools": 1, "episodes": 2}, "scrape": {"steps": 34},
+# the range's upper tables: the fixed start is 1-3.5 cm above them, so 34 steps finish the stroke
+FAST = {"policy": {"variants": ["vision-only"], "scrape": {"steps": 34},
+                   "demos": {"seen_tools": 1, "episodes": 2, "table_heights": [0.075, 0.1]},
                    "diffusion": {"steps": 4, "batch": 8, "warmup_steps": 1},
                    "network": {"encoder_dims": [16], "feature_dim": 16, "down_dims": [16, 32], "step_embed": 16},
-                   "rollout": {"unseen_tools": 0, "seen_trials": 1, "unseen_trials": 0}}}
+                   "rollout": {"unseen_tools": 0, "seen_trials": 1, "unseen_trials": 0, "table_heights": [0.0875]}}}
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +44,7 @@ def test_demos_record_the_rig_stream_and_the_experts_actions(policy_root: Path) 
         frames = n("step_frame")[n("step_start")[e] : n("step_stop")[e]]
         assert np.all((frames >= n("frame_start")[e]) & (frames < n("frame_stop")[e]))
         assert np.all(np.diff(frames) == 3)  # 30 Hz frames, 10 Hz commands
-    assert set(np.round(n("table_z"), 6)) <= {0.0, 0.02, 0.04}
+    assert sorted(np.round(n("table_z"), 6)) == [0.075, 0.1]  # each height of the plan once
     assert np.all(n("success")) and art.attrs["expert_success"] == 1.0
     assert np.abs(n("markers")).max() > 0  # the rig saw the gel deform
     m = json.loads((policy_root / "artifacts/policy/demos.json").read_text())
@@ -51,7 +54,8 @@ def test_demos_record_the_rig_stream_and_the_experts_actions(policy_root: Path) 
 def test_train_policy_trains_the_variants_asked_for_and_marks_the_others(policy_root: Path) -> None:
     asked = json.loads((policy_root / "artifacts/policies/vision-only/config.json").read_text())
     assert asked["trained"] and asked["channels"] == ["parts"] and asked["n_action"] == 8
-    assert asked["net"]["n_obs"] == 3 and asked["net"]["horizon"] == 16 and asked["diffusion"]["lr"] == 1e-4
+    assert asked["net"]["n_obs"] == 3 and asked["net"]["horizon"] == 16
+    assert asked["diffusion"]["lr"] == DiffusionParams().lr and asked["diffusion"]["prediction_type"] == "sample"
     assert set(asked["normalizers"]) == {"points", "low_dim", "actions"}
     assert (policy_root / "artifacts/policies/vision-only/weights.pt").is_file()
     other = json.loads((policy_root / "artifacts/policies/scfields/config.json").read_text())
@@ -69,7 +73,7 @@ def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(po
     assert "p_vs_vision-only" in m["blind"]["all"]  # the reference is the first variant without scfields
     trials = json.loads((policy_root / "artifacts/policy/trials.json").read_text())["scrape"]
     assert [r["table_z"] for r in trials["expert"]] == [r["table_z"] for r in trials["vision-only"]]  # paired
-    assert all(r["table_z"] in (0.01, 0.03) for r in trials["expert"])  # heights the demos lack
+    assert all(r["table_z"] == 0.0875 for r in trials["expert"])  # a height the demos lack
     before = (policy_root / "artifacts/policy/trials.json").read_bytes()
     run_stage("rollout", "params.yaml", root=policy_root)
     assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
