@@ -250,7 +250,7 @@ policy:
     lift: 0.02
   demos:
     seen_tools: 4
-    episodes: 16
+    episodes: 12
     table_heights: [0.0, 0.025, 0.05, 0.075, 0.1]
     solver_iterations: 10
   diffusion:
@@ -259,7 +259,7 @@ policy:
     beta_schedule: squaredcos_cap_v2
     prediction_type: sample
     steps: 1000
-    batch: 32
+    batch: 16
     lr: 0.001
     weight_decay: 1e-06
     warmup_steps: 50

@@ -54,7 +54,7 @@ class ScrapeParams(StrictModel):
 class DemosParams(StrictModel):
     seen_tools: int = Field(4, ge=1, le=1000, description=(
         "scrapers of tools.zarr the demonstrations use, the first in order (the seed: 4); the next are unseen"))
-    episodes: int = Field(16, ge=1, le=100_000, description="demonstrations, round robin over the seen tools (the seed: 150)")
+    episodes: int = Field(12, ge=1, le=100_000, description="demonstrations, round robin over the seen tools (the seed: 150)")
     table_heights: tuple[float, ...] = Field((0.0, 0.025, 0.05, 0.075, 0.1), min_length=1, description=(
         "table heights of the demonstrations (m), each as often, in a drawn order (the seed: 3; docs/policy.md)"))
     solver_iterations: int = Field(10, ge=1, le=1000, description=(
@@ -70,7 +70,7 @@ class DiffusionParams(StrictModel):
     prediction_type: Literal["epsilon", "sample"] = Field("sample", description=(
         "what the denoiser predicts: the clean chunk, or the noise (diffusion_policy's default; docs/policy.md)"))
     steps: int = Field(1000, ge=1, le=10_000_000, description="optimiser steps (the paper: 1000 epochs of batch 128)")
-    batch: int = Field(32, ge=1, le=4096, description="samples per step (the paper: 128)")
+    batch: int = Field(16, ge=1, le=4096, description="samples per step (the paper: 128)")
     lr: float = Field(1e-3, gt=0.0, le=1.0, description="AdamW learning rate (the paper: 1e-4 over 58 000 steps)")
     weight_decay: float = Field(1e-6, ge=0.0, le=1.0, description="AdamW weight decay (the paper's)")
     warmup_steps: int = Field(50, ge=0, le=1_000_000, description="linear warm-up before the cosine (the paper: 500)")
