@@ -1,20 +1,23 @@
 """Stage `demos`: the scripted expert's closed-loop demonstrations in the measurement world → policy/demos.zarr.
 
 Each demonstration is a scraping trial (physics.policy_env.scrape) on one of the first `policy.demos.seen_tools`
-scrapers of tools.zarr, at a table height drawn from `policy.demos.table_heights`, in the world `measure.world`
-names: its scene (pads, gains), its sensor (hidden effects, gain error, noise), its rig (pose error, one-sided
-scans, the table measured with its error). The expert reads the world's truth; the recording keeps what the rig
-reported and, apart, the truth. docs/policy.md.
+scrapers of tools.zarr, at a table height of `policy.demos.table_heights` (each as often, in a drawn order), in
+the world `measure.world` names: its scene (pads, gains), its sensor (hidden effects, gain error, noise), its rig
+(pose error, one-sided scans, the table measured with its error). The expert reads the world's truth; the
+recording keeps what the rig reported and, apart, the truth. docs/policy.md.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from physics.stats import wilson_interval
-from physics.policy_env.scrape import ScrapeConfig, ScrapeOutcome, ScrapeTrial, draw_trial, eff_norm, run_trial
+from physics.policy_env.scrape import (ScrapeConfig, ScrapeOutcome, ScrapeTrial, draw_trial, eff_norm, run_trial,
+                                      table_plan)
 from physics.policy_env.sensing import RigView, rig_view
 from physics.rig import ScanModel, scan_tool
 from physics.scene import SceneConfig
@@ -22,30 +25,31 @@ from physics.tools import CATEGORIES, ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
+from pipeline.store import Artifact, ArtifactWriter
+from schemas.params import MeasureParams
 from schemas.params.policy import PolicyParams
 from schemas.base import config_from
 from stages.common import scene_config
 from stages.worlds import load_world
 from stages.tools_codec import tool_geometry
 
-#: the stage's random streams: each tool's scan, each demonstration's initial state
-RNG_STREAMS = {"scan": 0, "trial": 10_000}
+#: the stage's random streams: each tool's scan, each demonstration's initial state, the order of the tables
+RNG_STREAMS = {"scan": 0, "trial": 10_000, "tables": 20_000}
 
 
-def scrapers(ctx: StageContext) -> list[tuple[int, ToolGeometry]]:
-    """(index in tools.zarr, geometry) of every scraper, in order."""
-    art = ctx.read("tools")
+def scrapers(art: Artifact) -> list[tuple[int, ToolGeometry]]:
+    """(index in tools.zarr, geometry) of every scraper of the tools artifact, in order."""
     cats = art.numpy("category")
     return [(i, tool_geometry(art, i)) for i in np.flatnonzero(cats == CATEGORIES.index("scraper"))]
 
 
-def policy_world(ctx: StageContext) -> tuple[str, SceneConfig, RigView, ScanModel]:
+def policy_world(measure: MeasureParams, p: PolicyParams, root: Path) -> tuple[str, SceneConfig, RigView, ScanModel]:
     """The measurement world's scene (closed-loop solver iterations), sensor and rig, and its scan model."""
-    if ctx.params.measure.source != "world":
+    if measure.source != "world":
         raise UserError("demos: measure.source: expected 'world' (closed-loop trials run in a synthetic world), "
-                        f"found {ctx.params.measure.source!r}")
-    world = load_world(ctx.params.measure.world, ctx.root)
-    cfg = dataclasses.replace(scene_config(world.scene), solver_iterations=ctx.section_as(PolicyParams).demos.solver_iterations)
+                        f"found {measure.source!r}")
+    world = load_world(measure.world, root)
+    cfg = dataclasses.replace(scene_config(world.scene), solver_iterations=p.demos.solver_iterations)
     return world.name, cfg, rig_view(world), ScanModel(**world.rig.scan.model_dump())
 
 
@@ -56,31 +60,32 @@ def _demo(item: tuple[ToolGeometry, ScrapeTrial], cfg: SceneConfig, task: Scrape
 
 def run(ctx: StageContext) -> None:
     p = ctx.section_as(PolicyParams)
-    world_name, cfg, view, scan_model = policy_world(ctx)
+    world_name, cfg, view, scan_model = policy_world(ctx.params.measure, p, ctx.root)
     task = config_from(ScrapeConfig, p.scrape)
-    tools = scrapers(ctx)
+    tools = scrapers(ctx.read("tools"))
     if len(tools) < p.demos.seen_tools:
         raise UserError(f"demos: policy.demos.seen_tools: expected at most the {len(tools)} scrapers of tools.zarr, "
                         f"found {p.demos.seen_tools}")
     seen = tools[: p.demos.seen_tools]
     scans = [scan_tool(t, scan_model, ctx.rng("scan", k)) for k, (_, t) in enumerate(seen)]
     plan = []
+    tables = table_plan(tuple(p.demos.table_heights), p.demos.episodes, ctx.rng("tables"))
     for e in range(p.demos.episodes):
         k = e % len(seen)
         index, tool = seen[k]
-        trial = draw_trial(tool, int(index), tuple(p.demos.table_heights), ctx.rng("trial", e), cfg, task, view,
-                           scans[k].points)
+        trial = draw_trial(tool, int(index), tables[e], ctx.rng("trial", e), cfg, task, view, scans[k].points)
         plan.append((tool, trial, scans[k].part))
     outcomes = map_items(_demo, [(t, tr) for t, tr, _ in plan], label="demos", cfg=cfg, task=task, view=view)
-    write_demos(ctx, plan, outcomes, world_name, cfg, task, [int(i) for i, _ in seen])
+    metrics = write_demos(ctx.writer("policy_demos"), plan, outcomes, world_name, cfg, task, [int(i) for i, _ in seen])
+    ctx.write_json("policy_demo_metrics", metrics)
 
 
-def write_demos(ctx: StageContext, plan: list[tuple[ToolGeometry, ScrapeTrial, np.ndarray]],
+def write_demos(w: ArtifactWriter, plan: list[tuple[ToolGeometry, ScrapeTrial, np.ndarray]],
                 outcomes: list[ScrapeOutcome], world: str, cfg: SceneConfig, task: ScrapeConfig,
-                seen: list[int]) -> None:
+                seen: list[int]) -> dict[str, Any]:
+    """The demonstrations into their artifact; returns the expert's scores (the first line of Table III)."""
     frames = np.cumsum([0] + [len(o.t) for o in outcomes])
     steps = np.cumsum([0] + [o.steps for o in outcomes])
-    w = ctx.writer("policy_demos")
     for name in ("t", "hand_pose", "tool_pose", "markers", "true_tool_pose"):
         w.write(name, np.concatenate([getattr(o, name) for o in outcomes]))
     w.write("true_force", np.concatenate([o.force_path for o in outcomes]))
@@ -106,8 +111,8 @@ def write_demos(ctx: StageContext, plan: list[tuple[ToolGeometry, ScrapeTrial, n
     lo, hi = wilson_interval(int(np.sum(success)), len(success))
     eff = np.array([o.eff for o in outcomes])
     # the expert bounds every policy from above: its scores are the first line of Table III
-    ctx.write_json("policy_demo_metrics", {"scrape": {
+    return {"scrape": {
         "trials": len(success), "sr": round(float(np.mean(success)), 6), "sr_lo": round(lo, 6), "sr_hi": round(hi, 6),
         "eff": round(float(eff.mean()), 6),
         "eff_norm": round(float(eff_norm(eff, np.array([o.blade_width for o in outcomes])).mean()), 6),
-        "slipped": int(np.sum([o.slipped for o in outcomes]))}})
+        "slipped": int(np.sum([o.slipped for o in outcomes]))}}

@@ -8,32 +8,34 @@ on every demonstration step's marker stream, as it will at every control step in
 from __future__ import annotations
 
 import json
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
-from learning.policy.agent import ModelField, StepInputs, step_view, windows
-from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
-from learning.policy.features import LOW_DIM, POLICY_VARIANTS, PolicyVariant, cloud, low_dim
-from learning.policy.network import PolicyNetConfig
-from learning.predict import load_model
-from learning.train import torch_threads
-from physics.policy_env.scrape import ACTION_DIM, oracle_contact
-from physics.tools import CATEGORY_PARTS, PART_NAMES
 from pipeline.context import StageContext
 from pipeline.errors import UserError
-from pipeline.store import Artifact
+from schemas.params import LabelProbParams, TrainParams
 from schemas.params.policy import PolicyParams
 from schemas.base import config_from
 
+# torch, diffusers and the contact-field model take about 9 s of CPU to import: a variant DVC runs that the config
+# does not ask for writes its note without them, so the policy modules are imported where they are used
+if TYPE_CHECKING:
+    from learning.policy.agent import ModelField, StepInputs
+    from learning.policy.features import PolicyVariant
+    from learning.policy.network import PolicyNetConfig
+    from pipeline.store import Artifact
+
 #: the stage's random streams: the contact-field model's environment points on the demonstrations
 RNG_STREAMS = {"field": 0}
-SCRAPER_PARTS = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
 
 
-def device_of(ctx: StageContext) -> str:
-    device = ctx.options.get("device") or ctx.section_as(PolicyParams).device
+def device_of(option: str | None, p: PolicyParams) -> str:
+    """The device asked for on the command line, else the params'; cuda only where torch sees one."""
+    import torch
+
+    device = option or p.device
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("train-policy: --device cuda requested, but torch sees no CUDA device")
     return str(device)
@@ -42,21 +44,31 @@ def device_of(ctx: StageContext) -> str:
 def scan_parts(part: np.ndarray) -> np.ndarray:
     """(P, 3) one-hot of each scanned point's part over the scraper's parts (docs/policy.md: every variant sees
     the same semantic field, so it cannot decide a comparison)."""
-    return (np.asarray(part)[:, None] == np.array(SCRAPER_PARTS)[None, :]).astype(np.float64)
+    from physics.tools import CATEGORY_PARTS, PART_NAMES
+
+    scraper = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
+    return (np.asarray(part)[:, None] == np.array(scraper)[None, :]).astype(np.float64)
 
 
-def field_for(ctx: StageContext, variant: PolicyVariant, stream: str, index: int = 0) -> ModelField | None:
-    """The variant's contact-field model (train@<field>) with item `index` of the named stream for its clouds."""
-    if variant.field in (None, "oracle"):
-        return None
-    t = ctx.params.train
-    return ModelField(load_model(ctx.read_variant_dir("model", variant.field)), ctx.rng(stream, index), t.env_points,
-                      t.env_radius)
+def needs_model(variant: PolicyVariant) -> bool:
+    """Whether the variant's channels come from a trained contact-field model (train@<field>)."""
+    return variant.field not in (None, "oracle")
+
+
+def field_for(model_dir: Path, rng: np.random.Generator, train: TrainParams) -> ModelField:
+    """A variant's contact-field model (the directory train@<field> wrote) with the generator of its clouds."""
+    from learning.policy.agent import ModelField
+    from learning.predict import load_model
+
+    return ModelField(load_model(model_dir), rng, train.env_points, train.env_radius)
 
 
 def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[StepInputs]:
     """Every demonstration step as the rig reported it, in row order (markers calibrated to the simulator's
     scale); with `label_prob` (oracle-cf) each carries the world's contact field from the truth recorded apart."""
+    from learning.policy.agent import StepInputs
+    from physics.policy_env.scrape import oracle_contact
+
     a = {k: demos.numpy(k) for k in ("tool_pose", "hand_pose", "markers", "true_tool_pose", "true_force",
                                      "step_frame", "command_pose", "frame_start", "frame_stop", "step_start",
                                      "step_stop", "scan_points", "scan_part", "table_observed", "table_z",
@@ -76,38 +88,54 @@ def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[St
     return out
 
 
-def net_config(ctx: StageContext, variant: PolicyVariant) -> PolicyNetConfig:
-    return config_from(PolicyNetConfig, ctx.section_as(PolicyParams).network, point_channels=variant.width, low_dim=LOW_DIM,
+def net_config(p: PolicyParams, variant: PolicyVariant) -> PolicyNetConfig:
+    from learning.policy.features import LOW_DIM
+    from learning.policy.network import PolicyNetConfig
+    from physics.policy_env.scrape import ACTION_DIM
+
+    return config_from(PolicyNetConfig, p.network, point_channels=variant.width, low_dim=LOW_DIM,
                        action_dim=ACTION_DIM)
 
 
 def run(ctx: StageContext) -> None:
-    with torch_threads(ctx.section_as(PolicyParams).threads):
-        _run(ctx)
-
-
-def _run(ctx: StageContext) -> None:
     p = ctx.section_as(PolicyParams)
-    variant = POLICY_VARIANTS[ctx.stage.variant]
-    if variant.name not in p.variants:  # DVC runs every variant of the foreach: the ones not asked for only say so
+    name = ctx.stage.variant
+    # DVC runs every variant of the foreach: the ones not asked for only say so
+    if name not in p.variants:
         out = ctx.output_dir("policy_model")
-        (out / "config.json").write_text(json.dumps({"variant": variant.name, "trained": False,
+        (out / "config.json").write_text(json.dumps({"variant": name, "trained": False,
                                                      "reason": "not in policy.variants"}, indent=1, sort_keys=True))
         return
-    demos = ctx.read("policy_demos")
-    scale = float(ctx.read_json("calibration")["scale"])
-    field = field_for(ctx, variant, "field")
+    from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
+    from learning.policy.features import POLICY_VARIANTS
+    from learning.train import torch_threads
+
+    variant = POLICY_VARIANTS[name]
+    with torch_threads(p.threads):
+        demos = ctx.read("policy_demos")
+        scale = float(ctx.read_json("calibration")["scale"])
+        field = field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field"), ctx.params.train) if \
+            needs_model(variant) else None
+        data = training_windows(demos, scale, variant, field, p, ctx.params.label_prob)
+        policy, losses = train_policy(net_config(p, variant), config_from(DiffusionConfig, p.diffusion), data, p.seed,
+                                      device_of(ctx.options.get("device"), p))
+        extra: dict[str, Any] = {"trained": True, "variant": variant.name, "field": variant.field,
+                                 "channels": list(variant.channels), "n_action": p.network.n_action, "samples": len(data),
+                                 "final_loss": round(float(np.mean(losses[-10:])), 6)}
+        save_policy(policy, ctx.output_dir("policy_model"), extra)
+
+
+def training_windows(demos: Artifact, scale: float, variant: PolicyVariant, field: ModelField | None,
+                     p: PolicyParams, label_prob: LabelProbParams) -> Any:
+    """The demonstrations as the variant sees them, cut into the policy's (T_obs, horizon) training windows."""
+    from learning.policy.agent import step_view, windows
+    from learning.policy.features import cloud, low_dim
+
     clouds, lows = [], []
-    for s in demo_steps(demos, scale, ctx.params.label_prob if variant.field == "oracle" else None):
+    for s in demo_steps(demos, scale, label_prob if variant.field == "oracle" else None):
         view = step_view(variant, s, field)
         clouds.append(cloud(variant, view))
         lows.append(low_dim(view))
     n = p.network
-    data = windows(np.stack(clouds), np.stack(lows), demos.numpy("action"), demos.numpy("step_start"),
+    return windows(np.stack(clouds), np.stack(lows), demos.numpy("action"), demos.numpy("step_start"),
                    demos.numpy("step_stop"), n.n_obs, n.horizon)
-    net_cfg = net_config(ctx, variant)
-    policy, losses = train_policy(net_cfg, config_from(DiffusionConfig, p.diffusion), data, p.seed, device_of(ctx))
-    extra: dict[str, Any] = {"trained": True, "variant": variant.name, "field": variant.field, "channels": list(variant.channels),
-                             "n_action": n.n_action, "samples": len(data),
-                             "final_loss": round(float(np.mean(losses[-10:])), 6)}
-    save_policy(policy, ctx.output_dir("policy_model"), extra)
