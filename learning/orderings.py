@@ -5,8 +5,11 @@ same episode draws, so the test is paired. Effect size: the difference `better �
 paper claims (for an error metric, `worse − better`), its interval, and the ratio of the two values. Verdicts:
 - `>`   holds when the one-sided bootstrap p (share of draws where the claimed direction fails) is below alpha;
 - `>>`  (the paper's "fails almost completely") also needs the better value at least twice the worse;
-- `>=`  (non-inferiority) holds when the interval's lower end is above −margin;
+- `>=`  (the paper's "similar", "changes little": non-inferiority) holds when the interval's lower end is above
+  −margin (in the metric's units);
 - otherwise `fails`, or `n/a` where a side has no value (a variant without a probability head).
+A claim about one variant against a whole table ("X's error the lowest", "NCF the worst") is one ordering per
+other variant (`against_each`); it holds where every one of them does.
 """
 
 from __future__ import annotations
@@ -33,9 +36,45 @@ class Ordering:
     better: str
     worse: str
     strength: Literal[">>", ">", ">="]
+    paper: str = ""  # where the paper makes the claim, with its numbers
 
 
+def _slug(variant: str) -> str:
+    return variant.replace("-", "_")
+
+
+def against_each(
+    stem: str,
+    claim: str,
+    split: str,
+    metric: str,
+    variant: str,
+    others: Mapping[str, str],
+    best: bool = True,
+    strength: Mapping[str, Literal[">>", ">", ">="]] | None = None,
+    keys: Mapping[str, str] | None = None,
+) -> tuple[Ordering, ...]:
+    """One claim about `variant` against every other variant of a table ("X's error the lowest": X better than
+    each; `best` False, "X the worst": each better than X), one ordering per other variant, its claim suffixed
+    "(against V)" so the report reads the group as one line. `others`: variant -> where the paper says so;
+    `strength` overrides ">" per variant, `keys` the key per variant (one already kept under another key)."""
+    out = []
+    for v, where in others.items():
+        better, worse = (variant, v) if best else (v, variant)
+        key = (keys or {}).get(v, f"{stem}_vs_{_slug(v)}")
+        s = (strength or {}).get(v, ">")
+        out.append(Ordering(key, f"{claim} (against {v})", split, metric, better, worse, s, where))
+    return tuple(out)
+
+
+#: Every ordering the paper's Tables I-II and its contact-field statistics table (appendix "Statistical
+#: Analysis") claim, in the paper's form: ">" where it claims superiority (a table's ordering, the appendix's
+#: p < 0.05 against Ours), ">>" where the text says a model fails almost completely, ">=" where the text says
+#: no difference. On sim, "Ours" is the paper's sim-only model against ablations trained on sim alone; here
+#: the ablations are trained like aligned (learning/variants.py), so aligned stands for it. T1 / T2: Tables I
+#: and II (aggregate F1 / force MSE); A: the appendix's per-frame F1, force MSE and p against Ours.
 ORDERINGS: tuple[Ordering, ...] = (
+    # Table II, real scrapers: contact F1 (aligned the best) and force
     Ordering(
         "aligned_vs_sim_only_scraper",
         "aligned ≫ sim-only on real scrapers",
@@ -44,26 +83,38 @@ ORDERINGS: tuple[Ordering, ...] = (
         "aligned",
         "sim-only",
         ">>",
+        "T2 0.534 vs 0.002; A 0.518 vs 0.002, p < 0.001; text: sim-only fails almost completely",
     ),
     Ordering(
-        "aligned_vs_sim_only_crayon",
-        "aligned ≫ sim-only on real crayons",
-        "real_crayon",
-        "f1",
-        "aligned",
-        "sim-only",
-        ">>",
-    ),
-    Ordering(
-        "aligned_vs_real_only_crayon",
-        "aligned > real-only on real crayons",
-        "real_crayon",
+        "aligned_vs_real_only_scraper",
+        "aligned > real-only on real-scraper F1",
+        "real_scraper",
         "f1",
         "aligned",
         "real-only",
         ">",
+        "T2 0.534 vs 0.458; A 0.518 vs 0.445, p < 0.001",
     ),
-    Ordering("focal_vs_bce_sim", "focal > BCE on sim F1", "sim", "f1", "aligned", "bce", ">"),
+    Ordering(
+        "aligned_vs_no_tactile_scraper",
+        "aligned > no-tactile on real-scraper F1",
+        "real_scraper",
+        "f1",
+        "aligned",
+        "no-tactile",
+        ">",
+        "T2 0.534 vs 0.411; A 0.518 vs 0.397, p < 0.001",
+    ),
+    Ordering(
+        "sim_only_force_scraper",
+        "sim-only: worse real force error than aligned (scrapers)",
+        "real_scraper",
+        "force_nmse",
+        "aligned",
+        "sim-only",
+        ">",
+        "T2 0.0254 vs 0.0435; A p < 0.001",
+    ),
     Ordering(
         "no_tactile_force_scraper",
         "no-tactile: worse real force error than aligned (scrapers)",
@@ -72,15 +123,7 @@ ORDERINGS: tuple[Ordering, ...] = (
         "aligned",
         "no-tactile",
         ">",
-    ),
-    Ordering(
-        "no_tactile_force_crayon",
-        "no-tactile: worse real force error than aligned (crayons)",
-        "real_crayon",
-        "force_nmse",
-        "aligned",
-        "no-tactile",
-        ">",
+        "T2 0.0254 vs 0.0432; A p < 0.001; text: substantially worse force prediction",
     ),
     Ordering(
         "no_prob_force_scraper",
@@ -90,6 +133,97 @@ ORDERINGS: tuple[Ordering, ...] = (
         "aligned",
         "no-prob",
         ">",
+        "T2 0.0254 vs 0.0377; A p < 0.001; text: degrades substantially on real scrapers",
+    ),
+    *against_each(
+        "real_only_force_lowest_scraper",
+        "real-only's real-scraper force error the lowest",
+        "real_scraper",
+        "force_nmse",
+        "real-only",
+        {
+            "aligned": "T2 0.0221 (bold) vs 0.0254; A p = 1.000 for aligned better",
+            "sim-only": "T2 0.0221 vs 0.0435",
+            "no-tactile": "T2 0.0221 vs 0.0432",
+            "no-prob": "T2 0.0221 vs 0.0377",
+        },
+    ),
+    # Table II, real crayons: contact F1 (aligned the best) and force (aligned the lowest)
+    Ordering(
+        "aligned_vs_sim_only_crayon",
+        "aligned ≫ sim-only on real crayons",
+        "real_crayon",
+        "f1",
+        "aligned",
+        "sim-only",
+        ">>",
+        "T2 0.657 vs 0.008; A 0.524 vs 0.005, p < 0.001; text: sim-only fails almost completely",
+    ),
+    Ordering(
+        "aligned_vs_real_only_crayon",
+        "aligned > real-only on real crayons",
+        "real_crayon",
+        "f1",
+        "aligned",
+        "real-only",
+        ">",
+        "T2 0.657 vs 0.614; A 0.524 vs 0.485, p < 0.001",
+    ),
+    Ordering(
+        "aligned_vs_no_tactile_crayon",
+        "aligned > no-tactile on real-crayon F1",
+        "real_crayon",
+        "f1",
+        "aligned",
+        "no-tactile",
+        ">",
+        "T2 0.657 vs 0.552; A 0.524 vs 0.423, p < 0.001",
+    ),
+    *against_each(
+        "aligned_force_lowest_crayon",
+        "aligned's real-crayon force error the lowest",
+        "real_crayon",
+        "force_nmse",
+        "aligned",
+        {
+            "sim-only": "T2 0.0085 (bold) vs 0.0284; A p < 0.001",
+            "real-only": "T2 0.0085 vs 0.0106; A p = 0.003",
+            "no-tactile": "T2 0.0085 vs 0.0115; A p = 0.004",
+            "no-prob": "T2 0.0085 vs 0.0089; A p = 0.308; text: changes little on crayons (no difference)",
+        },
+        strength={"no-prob": ">="},
+        keys={"no-tactile": "no_tactile_force_crayon"},
+    ),
+    # Table I, sim: contact F1 (the paper's model the best), force, and NCF the worst on F1
+    Ordering(
+        "focal_vs_bce_sim",
+        "focal > BCE on sim F1",
+        "sim",
+        "f1",
+        "aligned",
+        "bce",
+        ">",
+        "T1 0.587 vs 0.123; A 0.462 vs 0.022, p < 0.001",
+    ),
+    Ordering(
+        "cloud_vs_2d_sim",
+        "point-cloud tactile > the 2-D encoder on sim F1",
+        "sim",
+        "f1",
+        "aligned",
+        "tactile-2d",
+        ">",
+        "T1 0.587 vs 0.531; A 0.462 vs 0.303, p < 0.001",
+    ),
+    Ordering(
+        "ours_vs_no_tactile_sim",
+        "the paper's model > no-tactile on sim F1",
+        "sim",
+        "f1",
+        "aligned",
+        "no-tactile",
+        ">",
+        "T1 0.587 vs 0.539; A 0.462 vs 0.322, p < 0.001",
     ),
     Ordering(
         "no_prob_force_sim",
@@ -99,15 +233,49 @@ ORDERINGS: tuple[Ordering, ...] = (
         "aligned",
         "no-prob",
         ">",
+        "T1 0.0147 vs 0.0158; A p < 0.001; text: removing the contact probability head increases Force MSE",
     ),
     Ordering(
-        "cloud_vs_2d_sim", "point-cloud tactile ≥ the 2-D encoder on sim F1", "sim", "f1", "aligned", "tactile-2d", ">="
+        "cloud_vs_2d_force_sim",
+        "point-cloud tactile: lower sim force error than the 2-D encoder",
+        "sim",
+        "force_nmse",
+        "aligned",
+        "tactile-2d",
+        ">",
+        "T1 0.0147 vs 0.0147; A 0.0147 vs 0.0147, p = 0.011 (the text: similar for several models)",
     ),
-    *(
-        Ordering(
-            f"ncf_worst_sim_vs_{v.replace('-', '_')}", f"NCF worst on sim F1 (against {v})", "sim", "f1", v, "ncf", ">"
-        )
-        for v in ("aligned", "sim-only", "no-tactile", "bce", "tactile-2d")
+    Ordering(
+        "force_similar_no_tactile_sim",
+        "sim force error similar: the paper's model ≥ no-tactile",
+        "sim",
+        "force_nmse",
+        "aligned",
+        "no-tactile",
+        ">=",
+        "T1 0.0147 vs 0.0146; A p = 1.000; text: the Force MSE values are similar for several models",
+    ),
+    Ordering(
+        "force_similar_bce_sim",
+        "sim force error similar: the paper's model ≥ BCE",
+        "sim",
+        "force_nmse",
+        "aligned",
+        "bce",
+        ">=",
+        "T1 0.0147 vs 0.0146 (bold); A p = 1.000; text: the Force MSE values are similar for several models",
+    ),
+    *against_each(
+        "ncf_worst_sim",
+        "NCF worst on sim F1",
+        "sim",
+        "f1",
+        "ncf",
+        dict.fromkeys(
+            ("aligned", "sim-only", "no-tactile", "bce", "tactile-2d"),
+            "T1 NCF 0.043, the lowest; text: NCF performs poorly",
+        ),
+        best=False,
     ),
 )
 

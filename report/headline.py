@@ -107,9 +107,11 @@ def orderings_summary(metrics: Mapping[str, Any], orderings: Sequence[Ordering] 
             e, lo, hi = (_num(metrics.get(f"orderings.{o.key}.{k}")) for k in ("effect", "effect_lo", "effect_hi"))
             detail = f" ({e:+.2f} [{lo:+.2f}, {hi:+.2f}])" if None not in (e, lo, hi) else ""
         else:
+            # the side that differs across the group: the others of "X the lowest" (worse), of "X the worst" (better)
+            one = len({o.better for o, _ in members}) == 1
             detail = (
                 f" (against {n_hold} of {len(known)}: "
-                + ", ".join(f"{o.better} {'✓' if h == 1.0 else '✗'}" for o, h in known)
+                + ", ".join(f"{o.worse if one else o.better} {'✓' if h == 1.0 else '✗'}" for o, h in known)
                 + ")"
             )
         ok = n_hold == len(known)

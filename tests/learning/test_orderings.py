@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning.evaluation import frame_scores
-from learning.orderings import ORDERINGS, Ordering, judge_ordering
+from learning.orderings import LOWER_IS_BETTER, ORDERINGS, PAPER_TABLES, Ordering, against_each, judge_ordering
 from report.tables import orderings_table
 
 RNG = np.random.default_rng(0)
@@ -29,6 +29,7 @@ SCORES = {
     "bad": _model(0.45, 1.5, 2),
     "good2": _model(0.05, 0.3, 3),
     "headless": _model(0.0, 0.3, 4, use_prob=False),
+    "mid_force": _model(0.05, 0.8, 7),
 }
 
 
@@ -55,9 +56,65 @@ def test_an_error_metric_is_better_when_lower() -> None:
 
 
 def test_equal_models_are_non_inferior_but_not_better() -> None:
-    assert _test("good", "good2", ">=")["verdict"] == "holds"
-    # neither direction: one of the two would fail whatever the scores (their one-sided p's sum to at least 1)
-    assert _test("good", "good2", ">")["verdict"] == "fails" and _test("good2", "good", ">")["verdict"] == "fails"
+    assert _test("good", "good2", ">=")["verdict"] == "holds" and _test("good2", "good", ">=")["verdict"] == "holds"
+    # neither direction holds: both one-sided p's well above alpha, not merely one of them
+    there, back = _test("good", "good2"), _test("good2", "good")
+    assert there["verdict"] == "fails" and back["verdict"] == "fails"
+    assert 0.05 < there["p"] < 0.95 and 0.05 < back["p"] < 0.95
+
+
+def test_the_same_frames_separate_a_planted_difference() -> None:
+    """The neither-way pair above is not a test that cannot hold: on the same truth, frames and draws, a model
+    with fewer flips than `good2` holds over it, and not the reverse."""
+    sharper = {**SCORES, "sharper": _model(0.0, 0.3, 3)}
+    o, rev = (Ordering("k", "claim", "sim", "f1", a, b, ">") for a, b in (("sharper", "good2"), ("good2", "sharper")))
+    rng = np.random.default_rng
+    assert judge_ordering(o, sharper, EPISODE, 400, rng(5))["verdict"] == "holds"
+    assert judge_ordering(rev, sharper, EPISODE, 400, rng(5))["verdict"] == "fails"
+
+
+def test_non_inferiority_fails_for_a_clearly_worse_model() -> None:
+    assert _test("good", "bad", ">=")["verdict"] == "holds"
+    r = _test("bad", "good", ">=")
+    assert r["verdict"] == "fails" and r["effect_lo"] < -0.05
+    r = _test("bad", "good", ">=", "force_nmse")
+    assert r["verdict"] == "fails" and r["effect_hi"] < 0
+
+
+def _judge_all(orderings: tuple[Ordering, ...], variant: str) -> dict[str, str]:
+    """Each member's verdict by the variant it compares `variant` with."""
+    rng = np.random.default_rng
+    return {
+        (o.worse if o.better == variant else o.better): judge_ordering(o, SCORES, EPISODE, 400, rng(5))["verdict"]
+        for o in orderings
+    }
+
+
+def test_the_lowest_error_is_one_ordering_per_other_variant() -> None:
+    others = {"bad": "T9 1 vs 2", "mid_force": "T9 1 vs 1.5"}
+    lowest = against_each("x_lowest", "good's error the lowest", "sim", "force_nmse", "good", others)
+    assert [o.key for o in lowest] == ["x_lowest_vs_bad", "x_lowest_vs_mid_force"]
+    assert [o.claim for o in lowest] == [
+        "good's error the lowest (against bad)",
+        "good's error the lowest (against mid_force)",
+    ]
+    assert all(o.better == "good" and o.strength == ">" for o in lowest) and lowest[1].paper == "T9 1 vs 1.5"
+    assert _judge_all(lowest, "good") == {"bad": "holds", "mid_force": "holds"}
+    # a variant that is not the lowest: the member against the one below it fails, the other still holds
+    mid = against_each("m", "mid's error the lowest", "sim", "force_nmse", "mid_force", {"good": "", "bad": ""})
+    assert _judge_all(mid, "mid_force") == {"good": "fails", "bad": "holds"}
+    # the worst, read the other way round: each other variant better than it
+    worst = against_each("w", "bad the worst", "sim", "f1", "bad", {"good": "", "good2": ""}, best=False)
+    assert all(o.worse == "bad" for o in worst) and _judge_all(worst, "bad") == {"good": "holds", "good2": "holds"}
+    assert _judge_all(against_each("w", "good the worst", "sim", "f1", "good", {"bad": ""}, best=False), "good") == {
+        "bad": "fails"
+    }
+    # a member's strength and key can be its own
+    s = against_each(
+        "s", "c", "sim", "f1", "good", {"good2": "", "bad": ""}, strength={"good2": ">="}, keys={"bad": "k"}
+    )
+    assert [(o.key, o.strength) for o in s] == [("s_vs_good2", ">="), ("k", ">")]
+    assert _judge_all(s, "good") == {"good2": "holds", "bad": "holds"}
 
 
 def test_twice_is_required_for_much_better() -> None:
@@ -72,10 +129,40 @@ def test_no_probability_head_is_not_applicable() -> None:
     assert _test("good", "missing")["verdict"] == "n/a"
 
 
-def test_the_seed_orderings_are_well_formed_and_tabulate() -> None:
+def test_the_paper_orderings_are_well_formed_and_tabulate() -> None:
     from learning.variants import VARIANTS
 
-    assert len({o.key for o in ORDERINGS}) == len(ORDERINGS)
+    assert len({o.key for o in ORDERINGS}) == len(ORDERINGS) and all(o.paper for o in ORDERINGS)
     assert all(o.better in VARIANTS and o.worse in VARIANTS for o in ORDERINGS)
     lines = orderings_table([_test("good", "bad", ">>"), _test("headless", "bad")], 400)
     assert any("| holds |" in line for line in lines) and any("n/a | n/a |" in line for line in lines)
+
+
+def test_the_orderings_are_the_paper_claims_in_its_form() -> None:
+    form = {o.key: (o.better, o.worse, o.strength) for o in ORDERINGS}
+    # a collapse only where the paper says sim-only fails almost completely; superiority where it claims it
+    assert {k for k, (*_, s) in form.items() if s == ">>"} == {
+        "aligned_vs_sim_only_scraper",
+        "aligned_vs_sim_only_crayon",
+    }
+    assert form["cloud_vs_2d_sim"] == ("aligned", "tactile-2d", ">")  # 0.587 vs 0.531, p < 0.001: not a margin
+    for key, pair in {
+        "aligned_vs_real_only_scraper": ("aligned", "real-only"),
+        "aligned_vs_no_tactile_scraper": ("aligned", "no-tactile"),
+        "aligned_vs_no_tactile_crayon": ("aligned", "no-tactile"),
+        "ours_vs_no_tactile_sim": ("aligned", "no-tactile"),
+    }.items():
+        assert form[key] == (*pair, ">")
+    lowest = {o.worse: o.strength for o in ORDERINGS if o.claim.startswith("aligned's real-crayon force error")}
+    assert lowest == {"sim-only": ">", "real-only": ">", "no-tactile": ">", "no-prob": ">="}  # "changes little"
+    real_only = {o.worse for o in ORDERINGS if o.claim.startswith("real-only's real-scraper force error the lowest")}
+    assert real_only == set(PAPER_TABLES["real_scraper"]) - {"real-only"}
+    # every claimed direction is the paper's own numbers' (on sim its model is the sim-only row)
+    for o in ORDERINGS:
+        table = PAPER_TABLES[o.split]
+        b, w = (table.get("sim-only" if o.split == "sim" and v == "aligned" else v) for v in (o.better, o.worse))
+        vals = [getattr(c, "force_mse" if o.metric in LOWER_IS_BETTER else o.metric) for c in (b, w) if c]
+        if o.strength == ">=" or len(vals) < 2 or None in vals:
+            continue
+        good, bad = vals if o.metric not in LOWER_IS_BETTER else vals[::-1]
+        assert good >= bad, o.key
