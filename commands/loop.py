@@ -74,6 +74,7 @@ def current_step(name: str, note: str, root: Path, params_path: Path | None = No
         for v in VARIANTS:
             if s in split_names and v in variant_names and s != "sim":  # the loop's claim is on the real splits
                 rows = (split == split_names.index(s)) & (variant == variant_names.index(v))
+                rows &= np.isfinite(counts).all(axis=1)  # a frame without a valid pseudo-label, where no oracle
                 if rows.any():
                     frames.setdefault(s, {})[v] = {
                         "frame": frame[rows].tolist(),

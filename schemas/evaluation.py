@@ -19,9 +19,12 @@ EVAL_FRAMES = ArtifactSpec(
             dims=("row",),
             dtype="float64",
             units="1",
-            description="per-frame F1 at c >= 0.5 (NaN: no contact either side, or no probability head)",
+            description="per-frame F1 at c >= 0.5 against the pseudo-GT (NaN: no valid pseudo-label, no contact "
+            "either side, or no probability head)",
         ),
-        "force_sq_err": ArraySpec(dims=("row",), dtype="float64", units="N^2", description="sum over points"),
+        "force_sq_err": ArraySpec(
+            dims=("row",), dtype="float64", units="N^2", description="sum over points (NaN: no valid pseudo-label)"
+        ),
         "f1_oracle": ArraySpec(
             dims=("row",),
             dtype="float64",
@@ -35,7 +38,8 @@ EVAL_FRAMES = ArtifactSpec(
             units="1",
             description="true positives, false positives, false negatives at c >= 0.5 against the "
             "truth the tables use (the oracle on a real split when it exists): the pooled "
-            "F1 of any set of rows, for paired comparisons across runs (`scf loop`)",
+            "F1 of any set of rows, for paired comparisons across runs (`scf loop`); NaN where the truth "
+            "is the pseudo-GT and the frame has no valid pseudo-label",
         ),
     },
     sizes={"count": 3},

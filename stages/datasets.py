@@ -55,8 +55,10 @@ class Source:
     def episode_table_z(self) -> np.ndarray:
         return np.array([env.table_z for env in self.environments])
 
-    def frames_of(self, episodes: np.ndarray) -> np.ndarray:
-        return np.flatnonzero(np.isin(self.episode, episodes) & self.usable)
+    def frames_of(self, episodes: np.ndarray, labelled_only: bool = True) -> np.ndarray:
+        """The episodes' frames: those with usable labels (training), or every one (`labelled_only` False: a score
+        against the oracle, which must not select its frames by whether the pseudo-labeller succeeded)."""
+        return np.flatnonzero(np.isin(self.episode, episodes) & (self.usable | (not labelled_only)))
 
     def inputs(self, frames: np.ndarray) -> list[FrameInputs]:
         """FrameInputs of the given frames (labels read for those rows only, chunk by chunk)."""

@@ -7,7 +7,10 @@ flagged in the tables, when a model has none). metrics.json keys: `{split}.{vari
 `{metric}_oracle` against the world's oracle), and for every variant but the reference
 `{split}.{variant}.{metric}[_oracle].diff`, `.diff_lo`, `.diff_hi`, `.p`: the difference to `aligned`, its
 bootstrap interval and the paired p-value; null where not finite. `orderings.{key}.{effect,effect_lo,effect_hi,
-p,ratio,holds}`: the seed's orderings (learning/orderings.py), on the oracle where the world has one.
+p,ratio,holds}`: the paper's orderings (learning/orderings.py), on the oracle where the world has one.
+`{split}.frames`, `{split}.frames_without_pseudo_label`: the split's drawn frames, and how many of them the
+pseudo-labeller gave no valid label. The draw does not look at the labels: the oracle scores every drawn frame,
+the pseudo-GT table only those with a valid label, and says how many it leaves out.
 """
 
 from __future__ import annotations
@@ -48,6 +51,8 @@ Predictor = Callable[[str, list[FrameInputs], dict[int, list[Sample]]], tuple[np
 REFERENCE = "aligned"
 #: the comparison entries stored in metrics.json beside each value, for every variant but the reference
 COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
+#: the per-frame rows of eval_frames.zarr (schemas/evaluation.py), in its order
+ROWS = ("split", "variant", "frame", "episode", "f1", "force_sq_err", "f1_oracle", "force_sq_err_oracle", "counts")
 
 
 def _predict(
@@ -83,16 +88,14 @@ def _predict(
 def _split_frames(
     sim: Source, real: Source, params: Params, rng: Callable[[int], np.random.Generator]
 ) -> dict[str, tuple[Source, np.ndarray]]:
-    """Each split's source and frames: up to evaluate.frames of its episodes' frames, drawn by rng(its place)."""
+    """Each split's source and frames: up to evaluate.frames of its episodes' frames, drawn by rng(its place) from
+    all of them, whether the pseudo-labeller gave a frame a valid label or not (the oracle scores every one)."""
     s_sim, s_real = splits(sim, params), splits(real, params)
     chosen = {"sim": (sim, s_sim["test"]), **{k: (real, s_real[k]) for k in SPLITS[1:]}}
-    out = {}
-    for i, (name, (src, episodes)) in enumerate(chosen.items()):
-        candidates = (
-            src.frames_of(episodes) if name != "real_peeler" else np.flatnonzero(np.isin(src.episode, episodes))
-        )
-        out[name] = (src, draw_frames(rng(i), candidates, params.evaluate.frames))
-    return out
+    return {
+        name: (src, draw_frames(rng(i), src.frames_of(episodes, labelled_only=False), params.evaluate.frames))
+        for i, (name, (src, episodes)) in enumerate(chosen.items())
+    }
 
 
 TITLES = {
@@ -116,13 +119,12 @@ def _model_config(name: str, model_dir: Path) -> ModelConfig:
 
 
 def _header(p: EvaluateParams, threshold_header: str) -> list[str]:
-    """The top of tables.md: what a cell and a paired row mean, then the variants' decision thresholds. ("the
-    seed's appendix table" is the paper's: output text, so it keeps its bytes; docs/decisions.md #29.)"""
+    """The top of tables.md: what a cell and a paired row mean, then the variants' decision thresholds."""
     return [
         "# Contact-field evaluation",
         "",
         f"Each cell: value [{p.level:.0%} bootstrap interval over episodes, {p.bootstrap} draws]. Below each"
-        f" table, every variant paired against `{REFERENCE}` over the same draws (the seed's appendix table):"
+        f" table, every variant paired against `{REFERENCE}` over the same draws (the paper's appendix table):"
         f" the difference variant − {REFERENCE}, its interval and the two-sided bootstrap p-value. f1: F1 of"
         f" contact at c >= 0.5, aggregate; f1_frame: its mean per frame; f1_cal: aggregate F1 with the"
         f" prediction at the model's decision threshold (chosen on training frames for the best F1), the"
@@ -145,10 +147,13 @@ def _score_split(
     rows: dict[str, list[np.ndarray]],
     views: Views,
 ) -> tuple[dict[str, FrameScores], dict[str, FrameScores]]:
-    """Every variant's scores on one split's frames (and against the oracle, when given); rows and views grow."""
+    """Every variant's scores on one split's frames: against the pseudo-GT on the frames with a valid label
+    (`src.usable`), against the oracle (when given) on every frame; rows and views grow (the pseudo-GT columns
+    NaN on a frame without a valid label)."""
     inputs = src.inputs(frames)
-    gt_prob = np.stack([f.prob for f in inputs])
-    gt_force = np.stack([f.force for f in inputs])
+    valid = src.usable[frames]
+    gt_prob = np.stack([f.prob for f in inputs])[valid]
+    gt_force = np.stack([f.force for f in inputs])[valid]
     if oracle is not None:
         o_prob = oracle.array("prob").get_orthogonal_selection((frames,))
         o_force = oracle.array("force").get_orthogonal_selection((frames,))
@@ -157,10 +162,14 @@ def _score_split(
     scores_oracle: dict[str, FrameScores] = {}
     for vi, name in enumerate(VARIANT_ORDER):
         prob, force = predictor(name, inputs, indexed)
-        views.collect(split, name, src, frames, inputs, prob, force, (o_prob, o_force) if oracle is not None else None)
+        views.collect(
+            split, name, src, frames, inputs, prob, force, (o_prob, o_force) if oracle is not None else None, valid
+        )
         scored = prob if VARIANTS[name].use_prob else None  # no head trained: nothing to score
         cal = thresholds[name][0]
-        scores[name] = frame_scores(scored, gt_prob, force, gt_force, cal_threshold=cal)
+        scores[name] = frame_scores(
+            None if scored is None else scored[valid], gt_prob, force[valid], gt_force, cal_threshold=cal
+        )
         if oracle is not None:
             scores_oracle[name] = frame_scores(scored, o_prob, force, o_force, cal_threshold=cal)
         s, so = scores[name], scores_oracle.get(name)
@@ -168,13 +177,32 @@ def _score_split(
         rows["variant"].append(np.full(len(frames), vi))
         rows["frame"].append(frames)
         rows["episode"].append(src.episode[frames])
-        rows["f1"].append(f1_from_counts(s.tp, s.fp, s.fn))
-        rows["force_sq_err"].append(s.sq_err)
+        rows["f1"].append(_on_valid(f1_from_counts(s.tp, s.fp, s.fn), valid))
+        rows["force_sq_err"].append(_on_valid(s.sq_err, valid))
         rows["f1_oracle"].append(f1_from_counts(so.tp, so.fp, so.fn) if so else np.full(len(frames), np.nan))
         rows["force_sq_err_oracle"].append(so.sq_err if so else np.full(len(frames), np.nan))
-        judged = so or s  # the truth the tables use
-        rows["counts"].append(np.stack([judged.tp, judged.fp, judged.fn], axis=1))
+        counts = (  # against the truth the tables use
+            np.stack([so.tp, so.fp, so.fn], axis=1) if so else _on_valid(np.stack([s.tp, s.fp, s.fn], axis=1), valid)
+        )
+        rows["counts"].append(counts)
     return scores, scores_oracle
+
+
+def _on_valid(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Per-frame values of the valid frames spread back over every frame, NaN where a frame has no valid label."""
+    out = np.full((len(valid), *values.shape[1:]), np.nan)
+    out[valid] = values
+    return out
+
+
+def pseudo_label_note(frames: int, without: int, oracle: bool) -> str:
+    """The line under a real split's pseudo-GT table: how many of its frames it scores, and why not the rest."""
+    left = (
+        f"{without} of the {frames} frames have no valid pseudo-label and are left out of this table"
+        if without
+        else f"all {frames} frames have a valid pseudo-label"
+    )
+    return f"Frames: {left}" + (f"; the oracle's table scores all {frames}." if oracle else ".")
 
 
 def run(ctx: StageContext) -> None:
@@ -194,20 +222,7 @@ def run(ctx: StageContext) -> None:
 
     header, labels, notes = threshold_notes(thresholds)
     tables = _header(p, header)
-    rows: dict[str, list[np.ndarray]] = {
-        k: []
-        for k in (
-            "split",
-            "variant",
-            "frame",
-            "episode",
-            "f1",
-            "force_sq_err",
-            "f1_oracle",
-            "force_sq_err_oracle",
-            "counts",
-        )
-    }
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ROWS}
     views = Views()
     judged: dict[str, tuple[dict[str, FrameScores], np.ndarray]] = {}  # what the orderings are tested on
     for si, (split, (src, frames)) in enumerate(
@@ -221,15 +236,23 @@ def run(ctx: StageContext) -> None:
         )
         if split == "real_peeler":
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
-        judged[split] = (scores_oracle or scores, src.episode[frames])
-        for suffix, sc in (("", scores), ("_oracle", scores_oracle)):
-            if not sc:
+        valid = src.usable[frames]
+        episode = src.episode[frames]
+        if scores_oracle or valid.any():
+            judged[split] = (scores_oracle, episode) if scores_oracle else (scores, episode[valid])
+        metrics[f"{split}.frames"] = float(len(frames))
+        metrics[f"{split}.frames_without_pseudo_label"] = float(np.sum(~valid))
+        for suffix, sc, ep in (("", scores, episode[valid]), ("_oracle", scores_oracle, episode)):
+            if not sc or not len(ep):
                 continue
-            res = compare(sc, src.episode[frames], REFERENCE, p.bootstrap, ctx.rng("bootstrap", si), p.level)
+            res = compare(sc, ep, REFERENCE, p.bootstrap, ctx.rng("bootstrap", si), p.level)
             against = (
                 " (against the world's oracle)" if suffix else " (against the pseudo-GT)" if split != "sim" else ""
             )
-            tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, notes)
+            split_notes = list(notes)
+            if src.kind == "real" and not suffix:
+                split_notes.append(pseudo_label_note(len(frames), int(np.sum(~valid)), bool(scores_oracle)))
+            tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, split_notes)
             for v, m in res.items():
                 for k in METRICS:
                     metrics[f"{split}.{v}.{k}{suffix}"] = m[k]["value"]
@@ -275,6 +298,7 @@ class Views:
         prob: np.ndarray,
         force: np.ndarray,
         oracle: tuple[np.ndarray, np.ndarray] | None,
+        valid: np.ndarray,
     ) -> None:
         points = np.stack([f.tool_points for f in inputs])
         if split == "real_scraper":
@@ -282,13 +306,14 @@ class Views:
             self.torque[variant] = (torque_from_forces(points, force, src.hand_pose[frames]), ref)
         category = {"real_scraper": "scraper", "real_crayon": "crayon", "real_peeler": "peeler"}.get(split)
         if variant == REFERENCE and category:
-            # the frame with the most contact in the ground truth shows the field best
+            # the frame with the most contact in the ground truth shows the field best (a pseudo-label only if valid)
             gt_prob, gt_force = (
                 oracle
                 if oracle is not None
                 else (np.stack([f.prob for f in inputs]), np.stack([f.force for f in inputs]))
             )
-            k = int(np.argmax(gt_prob.sum(1)))
+            shown = valid | (oracle is not None) | (not valid.any())
+            k = int(np.argmax(np.where(shown, gt_prob.sum(1), -1.0)))
             self.frames[category] = (points[k], prob[k], force[k], gt_prob[k], gt_force[k])
 
 

@@ -94,6 +94,11 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
             assert f1 is None or 0.0 <= f1 <= 1.0
             assert metrics[f"{split}.{variant}.force_mse"] >= 0.0
     assert "real_scraper.aligned.f1_oracle" in metrics and "sim.aligned.f1_oracle" not in metrics
+    # the draw does not look at the pseudo-labels: the frames without a valid one are counted, not dropped
+    for split in ("real_scraper", "real_crayon"):
+        frames, without = metrics[f"{split}.frames"], metrics[f"{split}.frames_without_pseudo_label"]
+        assert frames > 0 and 0 <= without <= frames
+    assert metrics["sim.frames_without_pseudo_label"] == 0
     assert not any(k.startswith("real_peeler.") for k in metrics)  # qualitative only
     for split in ("sim", "real_scraper", "real_crayon"):
         for suffix in ("", "_oracle") if split != "sim" else ("",):
@@ -114,6 +119,7 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
                         assert lo <= hi and 0.0 <= p <= 1.0
     tables = (trained / "artifacts/eval/tables.md").read_text()
     assert "real_crayon — the class unseen" in tables and "Δ f1 vs aligned [interval], p" in tables
+    assert tables.count("; the oracle's table scores all ") == 2  # under each real split's pseudo-GT table
     assert "| no-prob | n/a | n/a | n/a |" in tables  # f1, f1_cal, f1_frame
     threshold = json.loads((trained / "artifacts/models/aligned/config.json").read_text()).get("threshold")
     if threshold is None:  # a training stage that writes no threshold yet: the fallback, flagged
@@ -121,10 +127,10 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     else:
         assert f"aligned {threshold:.3f}," in tables and "| aligned |" in tables
     assert "no-prob n/a (no probability head)" in tables
-    # every seed ordering is judged on the splits the tiny run has, its verdict matching its flat metrics
+    # every paper ordering is judged on the splits the tiny run has, its verdict matching its flat metrics
     from learning.orderings import ORDERINGS
 
-    assert "### The seed's orderings (paired over episodes)" in tables
+    assert "### The paper's orderings (paired over episodes)" in tables
     judged = 0
     for o in ORDERINGS:
         rows = [line for line in tables.splitlines() if line.startswith(f"| {o.claim} |")]

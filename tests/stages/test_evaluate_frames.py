@@ -1,0 +1,99 @@
+"""The evaluate stage scores every drawn frame against the oracle, and the pseudo-GT only where it is valid."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from pipeline.registry import VARIANTS as VARIANT_ORDER
+from stages.datasets import Source
+from stages.evaluate import ROWS, Views, _score_split, pseudo_label_note
+
+POINTS = 4
+EPISODE = np.array([0, 0, 1, 1, 2, 2])
+VALID = np.array([True, False, True, True, False, True])  # frames 1 and 4: the pseudo-labeller failed
+TRUTH = np.zeros((6, POINTS))
+TRUTH[:, 0] = 1.0  # the oracle: contact at point 0 in every frame
+PSEUDO = TRUTH.copy()
+PSEUDO[~VALID] = 0.0  # what a failed label holds: nothing to score against
+
+
+def _source() -> Source:
+    inputs = [
+        SimpleNamespace(prob=PSEUDO[f], force=np.zeros((POINTS, 3)), tool_points=np.zeros((POINTS, 3)))
+        for f in range(6)
+    ]
+    src = Source(
+        kind="real",
+        episode=EPISODE,
+        offsets=np.array([0, 2, 4, 6]),
+        points_tool=np.zeros((1, POINTS, 3)),
+        tool=np.zeros(6, dtype=int),
+        tool_pose=np.zeros((6, 7)),
+        hand_pose=np.zeros((6, 7)),
+        half_gap=np.zeros(3),
+        markers=np.zeros((6, 2, 63, 3)),
+        environments=[],
+        labels=None,  # type: ignore[arg-type]
+        usable=VALID,
+        episode_tool=np.zeros(3, dtype=int),
+        episode_category=np.zeros(3, dtype=int),
+    )
+    src.inputs = lambda frames: [inputs[f] for f in frames]  # type: ignore[method-assign]
+    return src
+
+
+class _Oracle:
+    def array(self, name: str) -> SimpleNamespace:
+        data = {"prob": TRUTH, "force": np.zeros((6, POINTS, 3))}[name]
+        return SimpleNamespace(get_orthogonal_selection=lambda sel: data[sel[0]])
+
+
+def _predict(name: str, inputs: list, indexed: dict) -> tuple[np.ndarray, np.ndarray]:
+    prob = np.zeros((len(inputs), POINTS))
+    prob[:, 0] = 1.0  # every model finds the contact in every frame
+    return prob, np.zeros((len(inputs), POINTS, 3))
+
+
+def _score(oracle: _Oracle | None) -> tuple[dict, dict, dict[str, list[np.ndarray]]]:
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ROWS}
+    thresholds = {name: (None, False) for name in VARIANT_ORDER}
+    frames = np.arange(6)
+    scores, scores_oracle = _score_split(
+        _predict, "real_crayon", 2, _source(), frames, oracle, thresholds, rows, Views()
+    )  # type: ignore[arg-type]
+    return scores, scores_oracle, rows
+
+
+def test_the_draw_candidates_include_frames_without_a_valid_label() -> None:
+    src = _source()
+    assert src.frames_of(np.array([0, 2])).tolist() == [0, 5]  # training: valid labels only
+    assert src.frames_of(np.array([0, 2]), labelled_only=False).tolist() == [0, 1, 4, 5]
+
+
+def test_the_oracle_scores_every_frame_and_the_pseudo_gt_only_the_valid_ones() -> None:
+    scores, scores_oracle, rows = _score(_Oracle())
+    s, so = scores["aligned"], scores_oracle["aligned"]
+    assert len(so.tp) == 6 and so.tp.tolist() == [1.0] * 6  # frames 1 and 4 scored against the oracle too
+    assert len(s.tp) == 4 and s.fp.sum() == 0  # the failed labels' empty truth would have made false positives
+    f1 = np.concatenate(rows["f1"])[:6]
+    assert np.isnan(f1[~VALID]).all() and (f1[VALID] == 1.0).all()
+    assert (np.concatenate(rows["f1_oracle"])[:6] == 1.0).all()
+    counts = np.concatenate(rows["counts"])[:6]  # the truth the tables use: the oracle, every frame
+    assert counts.tolist() == [[1.0, 0.0, 0.0]] * 6
+
+
+def test_without_an_oracle_the_rows_say_which_frames_were_not_scored() -> None:
+    scores, scores_oracle, rows = _score(None)
+    assert not scores_oracle and len(scores["aligned"].tp) == 4
+    counts = np.concatenate(rows["counts"])[:6]
+    assert np.isnan(counts[~VALID]).all() and np.isfinite(counts[VALID]).all()
+
+
+def test_the_pseudo_gt_table_counts_the_frames_it_leaves_out() -> None:
+    assert pseudo_label_note(6, 2, True) == (
+        "Frames: 2 of the 6 frames have no valid pseudo-label and are left out of this table; "
+        "the oracle's table scores all 6."
+    )
+    assert pseudo_label_note(6, 0, False) == "Frames: all 6 frames have a valid pseudo-label."
