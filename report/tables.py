@@ -118,7 +118,7 @@ def eval_table(
 def orderings_table(results: Sequence[Mapping[str, Any]], draws: int) -> list[str]:
     """Markdown lines of `learning.orderings.judge_ordering` results: one row per ordering, with its verdict."""
     rows = [
-        "### The seed's orderings (paired over episodes)",
+        "### The paper's orderings (paired over episodes)",
         "",
         f"Effect: better − worse in the claimed direction (for force nMSE: worse − better) [{draws}-draw bootstrap "
         "interval], one-sided p; ≫ also needs the better value at least twice the worse; ≥ is non-inferiority "

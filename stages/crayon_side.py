@@ -1,5 +1,5 @@
 """Stage `crayon-side`: which end of a crayon to approach, decided from its scan with and without the semantic
-field (the seed's crayon picking experiment, its directional accuracy). Two policies trained alike on the
+field (the paper's crayon picking experiment, its directional accuracy). Two policies trained alike on the
 scans of a few training crayons, scored on new crayons from the generator's ranges (`seen`) and on crayons
 with tips outside them (`sharp`, `blunt`; pooled as `unseen`): accuracy, 95 % Wilson intervals, Fisher's exact
 test. docs/crayon-side.md."""

@@ -141,7 +141,7 @@ def loop_section(rows: list[dict]) -> tuple[str, str] | None:
 
 CRAYON_NOTE = (
     "Directional accuracy (the share of trials whose chosen end is the handle's) with 95 % Wilson "
-    "intervals; Fisher's exact test, two-sided, with against without the semantic field. The seed's "
+    "intervals; Fisher's exact test, two-sided, with against without the semantic field. The paper's "
     "real-robot figures: baseline 63.3 % seen, 40.0 % unseen; with the semantic field 93.3 %, 93.3 %."
 )
 
@@ -294,7 +294,7 @@ def _torque_section(views: Path) -> tuple[str, str] | None:
 
 
 def failing_claims(metrics: dict) -> str:
-    """The seed's orderings that fail here, each with its effect and interval (the full table is in Results)."""
+    """The paper's orderings that fail here, each with its effect and interval (the full table is in Results)."""
     items = []
     for o in ORDERINGS:
         if metrics.get(f"orderings.{o.key}.holds") == 0.0:
@@ -303,11 +303,11 @@ def failing_claims(metrics: dict) -> str:
             items.append(f"<li>{html.escape(o.claim)} ({o.split}, {o.metric}){eff}</li>")
     return (
         (
-            "<p>The seed's orderings that fail on this run (effect in the claimed direction, 95 % interval; "
+            "<p>The paper's orderings that fail on this run (effect in the claimed direction, 95 % interval; "
             "docs/benchmark.md reads them one by one):</p><ul>" + "".join(items) + "</ul>"
         )
         if items
-        else "<p>Every one of the seed's orderings holds on this run.</p>"
+        else "<p>Every one of the paper's orderings holds on this run.</p>"
     )
 
 
@@ -344,7 +344,7 @@ def run(ctx: StageContext) -> None:
     frame_html = _frame_block(*frame) if frame else "<p>No real scraper frame was scored.</p>"
     answer = first_screen(metrics, VARIANTS, diagnosis, frame_html, loop_rows)
 
-    orderings = [(h, b) for h, b in tables if h.startswith("The seed's orderings")]
+    orderings = [(h, b) for h, b in tables if h.startswith("The paper's orderings")]
     results = [
         *orderings,
         *(
