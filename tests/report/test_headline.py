@@ -186,3 +186,16 @@ def test_panels_of_a_contact_view_read_back_from_json() -> None:
     np.testing.assert_allclose(panels[1].prob, 0.5 * c)
     assert [len(p.arrows) for p in panels] == [int(c.sum())] * 2
     np.testing.assert_allclose(panels[0].arrows[:, 0], pts[c > 0])  # arrows start at the points they act on
+
+
+def test_a_lowest_error_group_names_the_variants_it_is_against() -> None:
+    from learning.orderings import ORDERINGS
+
+    group = tuple(o for o in ORDERINGS if o.key.startswith("real_only_force_lowest_scraper_vs_"))
+    metrics = {f"orderings.{o.key}.holds": float(o.worse != "aligned") for o in group}
+    html_, holds, judged = Hd.orderings_summary(metrics, group)
+    assert (holds, judged) == (3, 4)
+    assert (
+        "real-only&#x27;s real-scraper force error the lowest (against 3 of 4: aligned ✗, sim-only ✓, no-tactile ✓, "
+        "no-prob ✓)" in html_
+    )
