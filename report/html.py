@@ -101,7 +101,8 @@ table.headline { font-size: .82em; margin: .2em 0; white-space: nowrap; }
 table.headline th, table.headline td { padding: .12em .4em; }
 table.headline td.paper, table.headline th.paper { color: #777; font-style: italic; }
 table.headline td.best { font-weight: bold; }
-ul.orderings { list-style: none; padding: 0; }
+/* the paper's claims scroll in their box, so the frame stays on the first screen */
+ul.orderings { list-style: none; padding: 0; max-height: 18em; overflow-y: auto; }
 ul.orderings li { margin: .05em 0; }
 .holds { color: #1b7f3b; font-weight: bold; } .fails { color: #b42318; font-weight: bold; }
 .next code { font-size: 1.05em; background: #eef3fb; }
