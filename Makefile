@@ -7,7 +7,7 @@ LOCK   := requirements.lock
 PIP_VERSION := 26.3.1
 PIP_TOOLS_VERSION := 7.6.2
 
-.PHONY: setup sysdeps browser demo test test-claims test-all bench lock clean-artifacts
+.PHONY: setup sysdeps browser demo lint format test test-claims test-all bench lock clean-artifacts
 
 setup: sysdeps $(STAMP)
 
@@ -62,7 +62,16 @@ lock:
 demo: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/scf run
 
-test: setup browser
+# the formatter and the linter (pyproject.toml [tool.ruff]); `make format` applies both where they can
+lint: setup
+	$(BIN)/ruff format --check --quiet .
+	$(BIN)/ruff check --quiet .
+
+format: setup
+	$(BIN)/ruff format --quiet .
+	$(BIN)/ruff check --quiet --fix .
+
+test: setup browser lint
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -q
 
 # the slow tests that guard the docs' claims (null worlds, a slice of the sweep, the malformed-recording corpus,

@@ -469,6 +469,7 @@ stages:
       - physics/rotations.py
       - physics/sensor.py
       - physics/sensor_state.py
+      - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py

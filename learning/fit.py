@@ -169,8 +169,8 @@ def calibrate(
     samples = build_samples(frames, variant, rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference)
     prob, force = predict_batches(model, iterate_batches(samples, batch), device)
     t = net.n_tool
-    gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)  # type: ignore[misc]
+    gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)
     scale_force_head(model, gain)
     if not variant.use_prob:
         return None, gain
-    return best_f1_threshold(prob[:, :t], np.stack([s.prob for s in samples])), gain  # type: ignore[misc]
+    return best_f1_threshold(prob[:, :t], np.stack([s.prob for s in samples])), gain

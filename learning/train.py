@@ -130,7 +130,7 @@ class _WeightAverage:
         self.avg = torch.optim.swa_utils.AveragedModel(model) if start is not None else None
 
     def update(self, step: int) -> None:
-        if self.avg is not None and step >= self.start:  # type: ignore[operator]
+        if self.avg is not None and step >= self.start:
             self.avg.update_parameters(self.model)
 
     @torch.no_grad()
@@ -314,7 +314,7 @@ def recalibrate_batchnorm(
     norms = [m for m in model.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
     saved = {
         m: (m.running_mean.clone(), m.running_var.clone(), m.num_batches_tracked.clone(), m.momentum) for m in norms
-    }  # type: ignore[union-attr]
+    }
     for m in norms:
         m.reset_running_stats()
         m.momentum = None
@@ -324,13 +324,13 @@ def recalibrate_batchnorm(
         if max_samples is not None and samples >= max_samples:
             break
         b = batch.to(device)
-        model.forward_raw(b.xyz, b.feats, b.indices, b.tactile)  # type: ignore[operator]
+        model.forward_raw(b.xyz, b.feats, b.indices, b.tactile)
         seen, samples = seen + 1, samples + b.size
     for m in norms:
         mean, var, count, momentum = saved[m]
         m.momentum = momentum
         if not seen:
-            m.running_mean.copy_(mean), m.running_var.copy_(var), m.num_batches_tracked.copy_(count)  # type: ignore[union-attr]
+            m.running_mean.copy_(mean), m.running_var.copy_(var), m.num_batches_tracked.copy_(count)
     model.eval()
     return seen
 

@@ -107,7 +107,7 @@ def sim_source(tools: Artifact, dyn: Artifact, tac: Artifact, label_prob: Artifa
         half_gap=dyn.numpy("pad")[:, PAD_FIELDS.index("half_gap")],
         markers=tac.numpy("markers"),
         environments=[Environment.from_vector(v) for v in dyn.numpy("environment")],
-        labels=_SimLabels(label_prob, label_force),  # type: ignore[arg-type]
+        labels=_SimLabels(label_prob, label_force),
         usable=np.ones(len(dyn.numpy("t")), dtype=bool),
         episode_tool=ep_tool,
         episode_category=tools.numpy("category")[ep_tool],

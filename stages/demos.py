@@ -15,23 +15,30 @@ from typing import Any
 
 import numpy as np
 
-from physics.stats import wilson_interval
-from physics.policy_env.scrape import (ScrapeConfig, ScrapeOutcome, ScrapeTrial, draw_trial, eff_norm, run_trial,
-                                      table_plan)
+from physics.policy_env.scrape import (
+    ScrapeConfig,
+    ScrapeOutcome,
+    ScrapeTrial,
+    draw_trial,
+    eff_norm,
+    run_trial,
+    table_plan,
+)
 from physics.policy_env.sensing import RigView, rig_view
 from physics.rig import ScanModel, scan_tool
 from physics.scene import SceneConfig
+from physics.stats import wilson_interval
 from physics.tools import CATEGORIES, ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import map_items
 from pipeline.store import Artifact, ArtifactWriter
+from schemas.base import config_from
 from schemas.params import MeasureParams
 from schemas.params.policy import PolicyParams
-from schemas.base import config_from
 from stages.common import scene_config
-from stages.worlds import load_world
 from stages.tools_codec import tool_geometry
+from stages.worlds import load_world
 
 #: the stage's random streams: each tool's scan, each demonstration's initial state, the order of the tables
 RNG_STREAMS = {"scan": 0, "trial": 10_000, "tables": 20_000}
@@ -46,8 +53,10 @@ def scrapers(art: Artifact) -> list[tuple[int, ToolGeometry]]:
 def policy_world(measure: MeasureParams, p: PolicyParams, root: Path) -> tuple[str, SceneConfig, RigView, ScanModel]:
     """The measurement world's scene (closed-loop solver iterations), sensor and rig, and its scan model."""
     if measure.source != "world":
-        raise UserError("demos: measure.source: expected 'world' (closed-loop trials run in a synthetic world), "
-                        f"found {measure.source!r}")
+        raise UserError(
+            "demos: measure.source: expected 'world' (closed-loop trials run in a synthetic world), "
+            f"found {measure.source!r}"
+        )
     world = load_world(measure.world, root)
     cfg = dataclasses.replace(scene_config(world.scene), solver_iterations=p.demos.solver_iterations)
     return world.name, cfg, rig_view(world), ScanModel(**world.rig.scan.model_dump())
@@ -64,8 +73,10 @@ def run(ctx: StageContext) -> None:
     task = config_from(ScrapeConfig, p.scrape)
     tools = scrapers(ctx.read("tools"))
     if len(tools) < p.demos.seen_tools:
-        raise UserError(f"demos: policy.demos.seen_tools: expected at most the {len(tools)} scrapers of tools.zarr, "
-                        f"found {p.demos.seen_tools}")
+        raise UserError(
+            f"demos: policy.demos.seen_tools: expected at most the {len(tools)} scrapers of tools.zarr, "
+            f"found {p.demos.seen_tools}"
+        )
     seen = tools[: p.demos.seen_tools]
     scans = [scan_tool(t, scan_model, ctx.rng("scan", k)) for k, (_, t) in enumerate(seen)]
     plan = []
@@ -80,9 +91,15 @@ def run(ctx: StageContext) -> None:
     ctx.write_json("policy_demo_metrics", metrics)
 
 
-def write_demos(w: ArtifactWriter, plan: list[tuple[ToolGeometry, ScrapeTrial, np.ndarray]],
-                outcomes: list[ScrapeOutcome], world: str, cfg: SceneConfig, task: ScrapeConfig,
-                seen: list[int]) -> dict[str, Any]:
+def write_demos(
+    w: ArtifactWriter,
+    plan: list[tuple[ToolGeometry, ScrapeTrial, np.ndarray]],
+    outcomes: list[ScrapeOutcome],
+    world: str,
+    cfg: SceneConfig,
+    task: ScrapeConfig,
+    seen: list[int],
+) -> dict[str, Any]:
     """The demonstrations into their artifact; returns the expert's scores (the first line of Table III)."""
     frames = np.cumsum([0] + [len(o.t) for o in outcomes])
     steps = np.cumsum([0] + [o.steps for o in outcomes])
@@ -106,13 +123,25 @@ def write_demos(w: ArtifactWriter, plan: list[tuple[ToolGeometry, ScrapeTrial, n
     for name in ("success", "reached", "slipped", "contact_share", "eff", "blade_width"):
         w.write(name, np.array([getattr(o, name) for o in outcomes]))
     success = [o.success for o in outcomes]
-    w.set_attrs(task="scrape", world=world, control_hz=task.control_hz, record_hz=cfg.record_hz, seen_tools=seen,
-                expert_success=round(float(np.mean(success)), 6))
+    w.set_attrs(
+        task="scrape",
+        world=world,
+        control_hz=task.control_hz,
+        record_hz=cfg.record_hz,
+        seen_tools=seen,
+        expert_success=round(float(np.mean(success)), 6),
+    )
     lo, hi = wilson_interval(int(np.sum(success)), len(success))
     eff = np.array([o.eff for o in outcomes])
     # the expert bounds every policy from above: its scores are the first line of Table III
-    return {"scrape": {
-        "trials": len(success), "sr": round(float(np.mean(success)), 6), "sr_lo": round(lo, 6), "sr_hi": round(hi, 6),
-        "eff": round(float(eff.mean()), 6),
-        "eff_norm": round(float(eff_norm(eff, np.array([o.blade_width for o in outcomes])).mean()), 6),
-        "slipped": int(np.sum([o.slipped for o in outcomes]))}}
+    return {
+        "scrape": {
+            "trials": len(success),
+            "sr": round(float(np.mean(success)), 6),
+            "sr_lo": round(lo, 6),
+            "sr_hi": round(hi, 6),
+            "eff": round(float(eff.mean()), 6),
+            "eff_norm": round(float(eff_norm(eff, np.array([o.blade_width for o in outcomes])).mean()), 6),
+            "slipped": int(np.sum([o.slipped for o in outcomes])),
+        }
+    }

@@ -1,4 +1,5 @@
-"""Stage `diagnose`: measured vs replayed markers — where the model fails and which effect is missing (docs/design.md 8)."""
+"""Stage `diagnose`: measured vs replayed markers — where the model fails and which effect is missing
+(docs/design.md 8)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, PadSpread, run as diagnose_run
+from physics.diagnose import DiagnoseConfig, Diagnosis, Episode, PadSpread
+from physics.diagnose import run as diagnose_run
 from physics.diagnose.geometry import compare_geometry, contact_gaps, drift_findings
 from physics.diagnose.rest import compare_rest, rest_statistics
 from physics.pads import PadModel
@@ -27,8 +29,10 @@ def episodes(m: Artifact, r: Artifact, rngs: list[np.random.Generator]) -> list[
     """Every measured episode (measured.zarr `m`) beside the model's sensor state for it (replay.zarr `r`),
     episode e's sensor drawing from rngs[e]."""
     if r.numpy("phase").shape[0] != m.numpy("t").shape[0]:
-        raise UserError("artifacts/real/replay.zarr does not match artifacts/real/measured.zarr (frame counts differ); "
-                        "rerun `scf run stage replay`")
+        raise UserError(
+            "artifacts/real/replay.zarr does not match artifacts/real/measured.zarr (frame counts differ); "
+            "rerun `scf run stage replay`"
+        )
     fields = list(r.attrs["pad_fields"])
     cats = m.attrs["category_names"]
     tool_cat = m.numpy("tool_category")
@@ -39,8 +43,13 @@ def episodes(m: Artifact, r: Artifact, rngs: list[np.random.Generator]) -> list[
     out = []
     for e in range(len(offsets) - 1):
         frames = slice(int(offsets[e]), int(offsets[e + 1]))
-        state = SensorState.of_episode(t[frames] - t[frames][0], t[frames], {k: a[frames] for k, a in arrays.items()},
-                                       PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))), rngs[e])
+        state = SensorState.of_episode(
+            t[frames] - t[frames][0],
+            t[frames],
+            {k: a[frames] for k, a in arrays.items()},
+            PadModel(**dict(zip(fields, r.attrs["pads"][e], strict=True))),
+            rngs[e],
+        )
         out.append(Episode(state, markers[frames], category=str(cats[int(tool_cat[ep_tool[e]])]), name=f"episode {e}"))
     return out
 
@@ -59,8 +68,7 @@ def rest_check(m: Artifact, dyn: Artifact, tactile: Artifact, scale: float, para
     sim = rest_statistics(tactile.reader("markers").read, dyn.numpy("frame_offsets"), n)
     measured = rest_statistics(m.reader("markers").read, m.numpy("frame_offsets"), n) * scale
     out = compare_rest(sim, measured)
-    out["applied"] = bool(out["remedy"]) and all(
-        _param(params, k) == v for k, v in out["remedy"].items())
+    out["applied"] = bool(out["remedy"]) and all(_param(params, k) == v for k, v in out["remedy"].items())
     return out
 
 
@@ -73,12 +81,25 @@ def drift_check(r: Artifact, m: Artifact, p: ReplayParams) -> dict[str, Any]:
 
 
 def geometry_check(m: Artifact, dyn: Artifact, tools: Artifact, r: Artifact) -> dict[str, Any]:
-    """The recorded tool geometry against the simulator's: contact gaps and one-sided scans (physics.diagnose.geometry)."""
+    """The recorded tool geometry against the simulator's: contact gaps and one-sided scans
+    (physics.diagnose.geometry)."""
     sim_table = dyn.numpy("table_z")[dyn.numpy("episode")]
-    sim = contact_gaps(tools.numpy("points").astype(float), dyn.numpy("tool"), dyn.numpy("tool_pose"), sim_table,
-                       dyn.numpy("phase"), dyn.numpy("frame_offsets"))
-    measured = contact_gaps(m.numpy("tool_points").astype(float), m.numpy("tool"), m.numpy("tool_pose"),
-                            m.numpy("table_z"), r.numpy("phase"), m.numpy("frame_offsets"))
+    sim = contact_gaps(
+        tools.numpy("points").astype(float),
+        dyn.numpy("tool"),
+        dyn.numpy("tool_pose"),
+        sim_table,
+        dyn.numpy("phase"),
+        dyn.numpy("frame_offsets"),
+    )
+    measured = contact_gaps(
+        m.numpy("tool_points").astype(float),
+        m.numpy("tool"),
+        m.numpy("tool_pose"),
+        m.numpy("table_z"),
+        r.numpy("phase"),
+        m.numpy("frame_offsets"),
+    )
     return compare_geometry(sim, measured, tools.numpy("normals").astype(float), m.numpy("tool_normals").astype(float))
 
 
@@ -109,14 +130,18 @@ def write_plots(out: Path, d: Diagnosis, worst: int) -> None:
     """The diagnosis's figures (where, grid, steps, the `worst` episodes' quivers) as HTML and JSON into `out`."""
     s = d.summary
     floor = s["heldout_rmse"]["noise_floor"]
-    figures = {"where": where_figure(s["where"], floor), "grid": grid_figure(s["grid"]),
-               "steps": steps_figure(s["steps"], floor)}
+    figures = {
+        "where": where_figure(s["where"], floor),
+        "grid": grid_figure(s["grid"]),
+        "steps": steps_figure(s["steps"], floor),
+    }
     for i in s["worst_episodes"][:worst]:
         err = np.mean((d.measured[i] - d.replayed[i]) ** 2, axis=(1, 2, 3))
         k = int(np.argmax(err))
         name = s["episodes"][i]["name"]
-        figures[f"quiver-{i}"] = quiver_figure(d.measured[i][k], d.replayed[i][k],
-                                               f"{name} ({s['episodes'][i]['category']}), frame {k}: worst residual")
+        figures[f"quiver-{i}"] = quiver_figure(
+            d.measured[i][k], d.replayed[i][k], f"{name} ({s['episodes'][i]['category']}), frame {k}: worst residual"
+        )
     for name, fig in figures.items():
         (out / f"{name}.html").write_text(standalone_html(fig, name))
         (out / f"{name}.json").write_text(fig.to_json())
@@ -142,8 +167,10 @@ def run(ctx: StageContext) -> None:
         raise UserError(f"diagnose: {exc}") from None
     summary = d.summary
     summary["model"] = [e.model_dump(mode="json") for e in ctx.params.sensor.effects]
-    accepted = sorted((c for c in summary["candidates"] if c["verdict"] == "accepted"),
-                      key=lambda c: summary["order"].index(c["name"]))  # the diagnosed chain's order
+    accepted = sorted(
+        (c for c in summary["candidates"] if c["verdict"] == "accepted"),
+        key=lambda c: summary["order"].index(c["name"]),
+    )  # the diagnosed chain's order
     summary["suggested_effects"] = summary["model"] + [{"name": c["name"], "params": c["params"]} for c in accepted]
     summary["rest"] = rest_check(m, dyn, ctx.read("tactile"), float(ctx.read_json("calibration")["scale"]), ctx.params)
     summary["in_hand_drift"] = drift_check(r, m, ctx.params.replay)
@@ -151,7 +178,18 @@ def run(ctx: StageContext) -> None:
     ctx.write_json("diagnose", summary)
     ctx.write_json("diagnose_metrics", metrics(summary))
     floor = summary["heldout_rmse"]["noise_floor"]
-    ctx.write_json("diagnose_steps", {"steps": [{"step": s["step"], "heldout_rmse": s["heldout_rmse"],
-                                                 "noise_floor": floor, "added": s["added"] or "model"}
-                                                for s in summary["steps"]]})
+    ctx.write_json(
+        "diagnose_steps",
+        {
+            "steps": [
+                {
+                    "step": s["step"],
+                    "heldout_rmse": s["heldout_rmse"],
+                    "noise_floor": floor,
+                    "added": s["added"] or "model",
+                }
+                for s in summary["steps"]
+            ]
+        },
+    )
     write_plots(ctx.output_dir("diagnose_plots"), d, p.worst)

@@ -1,4 +1,5 @@
-"""Stage `rollout`: every trained policy variant in closed loop on scraping → artifacts/policy/metrics.json, trials.json.
+"""Stage `rollout`: every trained policy variant in closed loop on scraping → artifacts/policy/metrics.json,
+trials.json.
 
 The trials are drawn once and met by every policy (paired): `policy.rollout.seen_trials` on the demonstrated
 scrapers and `unseen_trials` on the next `unseen_tools` scrapers of tools.zarr, at table heights the demos lack,
@@ -28,8 +29,8 @@ from physics.scene import SceneConfig
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
-from schemas.params.policy import PolicyParams
 from schemas.base import config_from
+from schemas.params.policy import PolicyParams
 from stages.demos import policy_world, scrapers
 from stages.train_policy import device_of, field_for, needs_model, scan_parts
 
@@ -39,15 +40,23 @@ RNG_STREAMS = {"scan": 0, "trial": 10_000, "field": 20_000, "tables": 30_000}
 SPLITS = ("seen", "unseen")
 
 
-def plan_trials(tools: list[tuple[int, ToolGeometry]], p: PolicyParams, cfg: SceneConfig, task: ScrapeConfig,
-                view: RigView, scan_model: ScanModel,
-                rng: Callable[[str, int], np.random.Generator]) -> list[tuple[str, ToolGeometry, ScrapeTrial, np.ndarray]]:
+def plan_trials(
+    tools: list[tuple[int, ToolGeometry]],
+    p: PolicyParams,
+    cfg: SceneConfig,
+    task: ScrapeConfig,
+    view: RigView,
+    scan_model: ScanModel,
+    rng: Callable[[str, int], np.random.Generator],
+) -> list[tuple[str, ToolGeometry, ScrapeTrial, np.ndarray]]:
     """Every trial every policy meets, (split, tool, trial, the scan's part one-hot): `rng(stream, i)` is item i of
     the stage's named stream."""
     n_seen, n_unseen = p.demos.seen_tools, p.rollout.unseen_tools
     if len(tools) < n_seen + (n_unseen if p.rollout.unseen_trials else 0):
-        raise UserError(f"rollout: policy.rollout.unseen_tools: expected at most {len(tools) - n_seen} (the scrapers "
-                        f"of tools.zarr after the {n_seen} seen ones), found {n_unseen}")
+        raise UserError(
+            f"rollout: policy.rollout.unseen_tools: expected at most {len(tools) - n_seen} (the scrapers "
+            f"of tools.zarr after the {n_seen} seen ones), found {n_unseen}"
+        )
     groups = {"seen": tools[:n_seen], "unseen": tools[n_seen : n_seen + n_unseen]}
     scans = {i: scan_tool(t, scan_model, rng("scan", k)) for k, (i, t) in enumerate(tools[: n_seen + n_unseen])}
     plan = []
@@ -55,8 +64,9 @@ def plan_trials(tools: list[tuple[int, ToolGeometry]], p: PolicyParams, cfg: Sce
         tables = table_plan(tuple(p.rollout.table_heights), count, rng("tables", n))
         for j in range(count):
             index, tool = groups[split][j % len(groups[split])]
-            trial = draw_trial(tool, int(index), tables[j], rng("trial", len(plan)), cfg, task, view,
-                               scans[index].points)
+            trial = draw_trial(
+                tool, int(index), tables[j], rng("trial", len(plan)), cfg, task, view, scans[index].points
+            )
             plan.append((split, tool, trial, scan_parts(scans[index].part)))
     return plan
 
@@ -74,22 +84,35 @@ def run(ctx: StageContext) -> None:
         blind = mean_actions(demos.numpy("action"), demos.numpy("step_start"), demos.numpy("step_stop"))
         device = device_of(ctx.options.get("device"), p)
         per_policy: dict[str, list[dict[str, Any]]] = {}
-        per_policy["expert"] = records([run_trial(t, tr, cfg, task, view) for _, t, tr, _ in plan], trials, splits,
-                                       max_blade)
+        per_policy["expert"] = records(
+            [run_trial(t, tr, cfg, task, view) for _, t, tr, _ in plan], trials, splits, max_blade
+        )
         per_policy["blind"] = records(
-            [run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr, _ in plan], trials, splits,
-            max_blade)
+            [run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr, _ in plan],
+            trials,
+            splits,
+            max_blade,
+        )
         lp = ctx.params.label_prob
         for name in p.variants:
             variant = POLICY_VARIANTS[name]
             policy, doc = load_policy(ctx.read_variant_dir("policy_model", name), device)
             outcomes = []
             for k, (_, tool, trial, parts) in enumerate(plan):
-                field = field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field", k),
-                                  ctx.params.train) if needs_model(variant) else None
+                field = (
+                    field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field", k), ctx.params.train)
+                    if needs_model(variant)
+                    else None
+                )
                 oracle = (lp.k, lp.half_gap) if variant.field == "oracle" else None
-                agent = PolicyAgent(policy, variant, live_inputs(trial, parts, tool.grasp_half_gap, scale, oracle),
-                                    field, int(doc["n_action"]), trial.seed)
+                agent = PolicyAgent(
+                    policy,
+                    variant,
+                    live_inputs(trial, parts, tool.grasp_half_gap, scale, oracle),
+                    field,
+                    int(doc["n_action"]),
+                    trial.seed,
+                )
                 outcomes.append(run_trial(tool, trial, cfg, task, view, agent))
             per_policy[name] = records(outcomes, trials, splits, max_blade)
     reference = "scfields" if "scfields" in p.variants else p.variants[0]

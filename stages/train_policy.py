@@ -15,9 +15,9 @@ import numpy as np
 
 from pipeline.context import StageContext
 from pipeline.errors import UserError
+from schemas.base import config_from
 from schemas.params import LabelProbParams, TrainParams
 from schemas.params.policy import PolicyParams
-from schemas.base import config_from
 
 # torch, diffusers and the contact-field model take about 9 s of CPU to import: a variant DVC runs that the config
 # does not ask for writes its note without them, so the policy modules are imported where they are used
@@ -69,10 +69,27 @@ def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[St
     from learning.policy.agent import StepInputs
     from physics.policy_env.scrape import oracle_contact
 
-    a = {k: demos.numpy(k) for k in ("tool_pose", "hand_pose", "markers", "true_tool_pose", "true_force",
-                                     "step_frame", "command_pose", "frame_start", "frame_stop", "step_start",
-                                     "step_stop", "scan_points", "scan_part", "table_observed", "table_z",
-                                     "grasp_half_gap")}
+    a = {
+        k: demos.numpy(k)
+        for k in (
+            "tool_pose",
+            "hand_pose",
+            "markers",
+            "true_tool_pose",
+            "true_force",
+            "step_frame",
+            "command_pose",
+            "frame_start",
+            "frame_stop",
+            "step_start",
+            "step_stop",
+            "scan_points",
+            "scan_part",
+            "table_observed",
+            "table_z",
+            "grasp_half_gap",
+        )
+    }
     out = []
     for e in range(len(a["step_start"])):
         f0 = int(a["frame_start"][e])
@@ -80,11 +97,32 @@ def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[St
         parts, scan = scan_parts(a["scan_part"][e]), a["scan_points"][e].astype(np.float64)
         for s in range(int(a["step_start"][e]), int(a["step_stop"][e])):
             f = int(a["step_frame"][s])
-            truth = None if label_prob is None else oracle_contact(
-                scan, a["true_tool_pose"][f], float(a["table_z"][e]), a["true_force"][f], label_prob.k,
-                label_prob.half_gap)
-            out.append(StepInputs(scan, parts, a["tool_pose"][f], a["hand_pose"][f], a["command_pose"][s], stream,
-                                  f - f0, float(a["table_observed"][e]), float(a["grasp_half_gap"][e]), truth))
+            truth = (
+                None
+                if label_prob is None
+                else oracle_contact(
+                    scan,
+                    a["true_tool_pose"][f],
+                    float(a["table_z"][e]),
+                    a["true_force"][f],
+                    label_prob.k,
+                    label_prob.half_gap,
+                )
+            )
+            out.append(
+                StepInputs(
+                    scan,
+                    parts,
+                    a["tool_pose"][f],
+                    a["hand_pose"][f],
+                    a["command_pose"][s],
+                    stream,
+                    f - f0,
+                    float(a["table_observed"][e]),
+                    float(a["grasp_half_gap"][e]),
+                    truth,
+                )
+            )
     return out
 
 
@@ -93,8 +131,7 @@ def net_config(p: PolicyParams, variant: PolicyVariant) -> PolicyNetConfig:
     from learning.policy.network import PolicyNetConfig
     from physics.policy_env.scrape import ACTION_DIM
 
-    return config_from(PolicyNetConfig, p.network, point_channels=variant.width, low_dim=LOW_DIM,
-                       action_dim=ACTION_DIM)
+    return config_from(PolicyNetConfig, p.network, point_channels=variant.width, low_dim=LOW_DIM, action_dim=ACTION_DIM)
 
 
 def run(ctx: StageContext) -> None:
@@ -103,8 +140,11 @@ def run(ctx: StageContext) -> None:
     # DVC runs every variant of the foreach: the ones not asked for only say so
     if name not in p.variants:
         out = ctx.output_dir("policy_model")
-        (out / "config.json").write_text(json.dumps({"variant": name, "trained": False,
-                                                     "reason": "not in policy.variants"}, indent=1, sort_keys=True))
+        (out / "config.json").write_text(
+            json.dumps(
+                {"variant": name, "trained": False, "reason": "not in policy.variants"}, indent=1, sort_keys=True
+            )
+        )
         return
     from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
     from learning.policy.features import POLICY_VARIANTS
@@ -114,19 +154,39 @@ def run(ctx: StageContext) -> None:
     with torch_threads(p.threads):
         demos = ctx.read("policy_demos")
         scale = float(ctx.read_json("calibration")["scale"])
-        field = field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field"), ctx.params.train) if \
-            needs_model(variant) else None
+        field = (
+            field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field"), ctx.params.train)
+            if needs_model(variant)
+            else None
+        )
         data = training_windows(demos, scale, variant, field, p, ctx.params.label_prob)
-        policy, losses = train_policy(net_config(p, variant), config_from(DiffusionConfig, p.diffusion), data, p.seed,
-                                      device_of(ctx.options.get("device"), p))
-        extra: dict[str, Any] = {"trained": True, "variant": variant.name, "field": variant.field,
-                                 "channels": list(variant.channels), "n_action": p.network.n_action, "samples": len(data),
-                                 "final_loss": round(float(np.mean(losses[-10:])), 6)}
+        policy, losses = train_policy(
+            net_config(p, variant),
+            config_from(DiffusionConfig, p.diffusion),
+            data,
+            p.seed,
+            device_of(ctx.options.get("device"), p),
+        )
+        extra: dict[str, Any] = {
+            "trained": True,
+            "variant": variant.name,
+            "field": variant.field,
+            "channels": list(variant.channels),
+            "n_action": p.network.n_action,
+            "samples": len(data),
+            "final_loss": round(float(np.mean(losses[-10:])), 6),
+        }
         save_policy(policy, ctx.output_dir("policy_model"), extra)
 
 
-def training_windows(demos: Artifact, scale: float, variant: PolicyVariant, field: ModelField | None,
-                     p: PolicyParams, label_prob: LabelProbParams) -> Any:
+def training_windows(
+    demos: Artifact,
+    scale: float,
+    variant: PolicyVariant,
+    field: ModelField | None,
+    p: PolicyParams,
+    label_prob: LabelProbParams,
+) -> Any:
     """The demonstrations as the variant sees them, cut into the policy's (T_obs, horizon) training windows."""
     from learning.policy.agent import step_view, windows
     from learning.policy.features import cloud, low_dim
@@ -137,5 +197,12 @@ def training_windows(demos: Artifact, scale: float, variant: PolicyVariant, fiel
         clouds.append(cloud(variant, view))
         lows.append(low_dim(view))
     n = p.network
-    return windows(np.stack(clouds), np.stack(lows), demos.numpy("action"), demos.numpy("step_start"),
-                   demos.numpy("step_stop"), n.n_obs, n.horizon)
+    return windows(
+        np.stack(clouds),
+        np.stack(lows),
+        demos.numpy("action"),
+        demos.numpy("step_start"),
+        demos.numpy("step_stop"),
+        n.n_obs,
+        n.horizon,
+    )

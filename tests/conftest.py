@@ -95,7 +95,10 @@ SLOW_ONLY = {
 # (docs/diagnose.md) and a fixed slice of the synthetic cases (by a hash of the test's id, so it does not depend on
 # collection order) stand for the whole, which `make test-all` and `python -m tests.diagnose.sweep` run.
 CLAIMS_SWEEP_SLICE = 12  # one synthetic sweep case in CLAIMS_SWEEP_SLICE (about 20 s of a core each)
-CLAIMS_SWEEP_WORLDS = ("mu0.4-seed101", "issue_32_world")  # pipeline worlds (a minute each) in the claims suite
+CLAIMS_SWEEP_WORLDS = (
+    "mu0.4-seed101",
+    "clean_world_at_mu_04_seed_202",
+)  # pipeline worlds (a minute each) in the claims suite
 
 
 def _claims(item: pytest.Item) -> bool:

@@ -32,8 +32,15 @@ class ModelField:
         self.model, self.rng, self.env_points, self.env_radius = model, rng, env_points, env_radius
         self._meshes: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
-    def __call__(self, points: np.ndarray, markers: np.ndarray, frame: int, hand_pose: np.ndarray, table_z: float,
-                 half_gap: float) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(
+        self,
+        points: np.ndarray,
+        markers: np.ndarray,
+        frame: int,
+        hand_pose: np.ndarray,
+        table_z: float,
+        half_gap: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
         if table_z not in self._meshes:
             m = Environment(table_z=table_z).mesh()
             self._meshes[table_z] = (np.asarray(m.vertices), np.asarray(m.faces))
@@ -74,11 +81,20 @@ def step_view(variant: PolicyVariant, s: StepInputs, field: ContactField | None)
         if field is None:
             raise ValueError(f"variant {variant.name} needs the contact-field model {variant.field}")
         prob, force = field(points, s.markers, s.frame, s.hand_pose, s.table_z, s.half_gap)
-    return StepView(points, s.parts, s.table_z, s.hand_pose, s.command_pose, s.markers[s.frame], s.half_gap, prob, force)
+    return StepView(
+        points, s.parts, s.table_z, s.hand_pose, s.command_pose, s.markers[s.frame], s.half_gap, prob, force
+    )
 
 
-def windows(clouds: np.ndarray, lows: np.ndarray, actions: np.ndarray, starts: np.ndarray, stops: np.ndarray,
-            n_obs: int, horizon: int) -> PolicyData:
+def windows(
+    clouds: np.ndarray,
+    lows: np.ndarray,
+    actions: np.ndarray,
+    starts: np.ndarray,
+    stops: np.ndarray,
+    n_obs: int,
+    horizon: int,
+) -> PolicyData:
     """Training samples of every step of every demo: the last n_obs observations (the first repeated before the
     start) and the next `horizon` actions (zero deltas after the end: the tool held still)."""
     idx_obs, idx_act, valid = [], [], []
@@ -95,8 +111,15 @@ def windows(clouds: np.ndarray, lows: np.ndarray, actions: np.ndarray, starts: n
 class PolicyAgent:
     """A trained policy acting in closed loop: the Policy callable of physics.policy_env.scrape.run_trial."""
 
-    def __init__(self, policy: DiffusionPolicy, variant: PolicyVariant, inputs: Callable[..., StepInputs],
-                 field: ContactField | None, n_action: int, seed: int) -> None:
+    def __init__(
+        self,
+        policy: DiffusionPolicy,
+        variant: PolicyVariant,
+        inputs: Callable[..., StepInputs],
+        field: ContactField | None,
+        n_action: int,
+        seed: int,
+    ) -> None:
         self.policy, self.variant, self.inputs, self.field = policy, variant, inputs, field
         self.n_action = n_action
         self.g = torch.Generator().manual_seed(seed)
@@ -109,8 +132,8 @@ class PolicyAgent:
         view = step_view(self.variant, self.inputs(obs, priv), self.field)
         c, d = cloud(self.variant, view), low_dim(view)
         if not self.clouds:  # the first observation stands in for the ones before the start, as in training
-            self.clouds.extend([c] * self.clouds.maxlen)  # type: ignore[operator]
-            self.lows.extend([d] * self.lows.maxlen)  # type: ignore[operator]
+            self.clouds.extend([c] * self.clouds.maxlen)
+            self.lows.extend([d] * self.lows.maxlen)
         else:
             self.clouds.append(c)
             self.lows.append(d)

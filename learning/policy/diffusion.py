@@ -73,8 +73,9 @@ class Normalizers:
 
     @classmethod
     def fit(cls, data: PolicyData) -> Normalizers:
-        return cls(MinMaxNormalizer.fit(data.points), MinMaxNormalizer.fit(data.low_dim),
-                   MinMaxNormalizer.fit(data.actions))
+        return cls(
+            MinMaxNormalizer.fit(data.points), MinMaxNormalizer.fit(data.low_dim), MinMaxNormalizer.fit(data.actions)
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k).to_dict() for k in ("points", "low_dim", "actions")}
@@ -86,14 +87,24 @@ class Normalizers:
 
 def noise_scheduler(cfg: DiffusionConfig) -> DDPMScheduler:
     """Training: diffusion_policy's DDPM settings (squared-cosine betas, ε-prediction, samples clipped to [-1, 1])."""
-    return DDPMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule=cfg.beta_schedule, clip_sample=True,
-                         prediction_type=cfg.prediction_type)
+    return DDPMScheduler(
+        num_train_timesteps=cfg.train_timesteps,
+        beta_schedule=cfg.beta_schedule,
+        clip_sample=True,
+        prediction_type=cfg.prediction_type,
+    )
 
 
 def sampling_scheduler(cfg: DiffusionConfig) -> DDIMScheduler:
     """Inference: DDIM over the same betas (set_alpha_to_one: the last step lands on the clean sample)."""
-    return DDIMScheduler(num_train_timesteps=cfg.train_timesteps, beta_schedule=cfg.beta_schedule, clip_sample=True,
-                         prediction_type=cfg.prediction_type, set_alpha_to_one=True, steps_offset=0)
+    return DDIMScheduler(
+        num_train_timesteps=cfg.train_timesteps,
+        beta_schedule=cfg.beta_schedule,
+        clip_sample=True,
+        prediction_type=cfg.prediction_type,
+        set_alpha_to_one=True,
+        steps_offset=0,
+    )
 
 
 class DiffusionPolicy:
@@ -142,8 +153,9 @@ def _batches(n: int, batch: int, g: torch.Generator) -> Iterator[np.ndarray]:
             yield perm[i : i + batch]
 
 
-def train_policy(net_cfg: PolicyNetConfig, cfg: DiffusionConfig, data: PolicyData, seed: int,
-                 device: str = "cpu") -> tuple[DiffusionPolicy, list[float]]:
+def train_policy(
+    net_cfg: PolicyNetConfig, cfg: DiffusionConfig, data: PolicyData, seed: int, device: str = "cpu"
+) -> tuple[DiffusionPolicy, list[float]]:
     """Train from scratch; returns the EMA policy (the one to act with, as diffusion_policy evaluates) and the
     per-step losses. Deterministic for a seed on the CPU."""
     torch.manual_seed(seed)  # the weights' initialisation
@@ -176,7 +188,12 @@ def save_policy(policy: DiffusionPolicy, directory: Path, extra: dict[str, Any])
     directory.mkdir(parents=True, exist_ok=True)
     save_checkpoint(policy.net.cpu(), directory / "weights.pt")
     policy.net.to(policy.device)
-    doc = {"net": asdict(policy.net.cfg), "diffusion": asdict(policy.cfg), "normalizers": policy.norms.to_dict(), **extra}
+    doc = {
+        "net": asdict(policy.net.cfg),
+        "diffusion": asdict(policy.cfg),
+        "normalizers": policy.norms.to_dict(),
+        **extra,
+    }
     (directory / "config.json").write_text(json.dumps(doc, indent=1, sort_keys=True))
 
 
@@ -185,5 +202,6 @@ def load_policy(directory: Path, device: str = "cpu") -> tuple[DiffusionPolicy, 
     net_cfg = PolicyNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["net"].items()})
     net = PolicyNet(net_cfg)
     load_checkpoint(directory / "weights.pt", net)
-    return DiffusionPolicy(net, DiffusionConfig(**doc["diffusion"]), Normalizers.from_dict(doc["normalizers"]),
-                           device), doc
+    return DiffusionPolicy(
+        net, DiffusionConfig(**doc["diffusion"]), Normalizers.from_dict(doc["normalizers"]), device
+    ), doc

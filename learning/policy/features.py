@@ -37,15 +37,18 @@ class PolicyVariant:
         return sum(CHANNELS[c] for c in ("kind", *self.channels))
 
 
-POLICY_VARIANTS: dict[str, PolicyVariant] = {v.name: v for v in (
-    PolicyVariant("scfields", "aligned", ("force", "prob", "parts")),
-    PolicyVariant("vision-only", None, ("parts",)),
-    PolicyVariant("raw-tactile", None, ("parts", "markers")),
-    PolicyVariant("sim-only-cf", "sim-only", ("force", "prob", "parts")),
-    PolicyVariant("real-only-cf", "real-only", ("force", "prob", "parts")),
-    PolicyVariant("no-force", "aligned", ("prob", "parts")),
-    PolicyVariant("oracle-cf", "oracle", ("force", "prob", "parts")),
-)}
+POLICY_VARIANTS: dict[str, PolicyVariant] = {
+    v.name: v
+    for v in (
+        PolicyVariant("scfields", "aligned", ("force", "prob", "parts")),
+        PolicyVariant("vision-only", None, ("parts",)),
+        PolicyVariant("raw-tactile", None, ("parts", "markers")),
+        PolicyVariant("sim-only-cf", "sim-only", ("force", "prob", "parts")),
+        PolicyVariant("real-only-cf", "real-only", ("force", "prob", "parts")),
+        PolicyVariant("no-force", "aligned", ("prob", "parts")),
+        PolicyVariant("oracle-cf", "oracle", ("force", "prob", "parts")),
+    )
+}
 # the registry's names and the models it declares the policy stages read (schemas) agree with the channels here
 if tuple(POLICY_VARIANTS) != VARIANT_NAMES:
     raise RuntimeError(f"policy variants {tuple(POLICY_VARIANTS)} differ from schemas.policy's {VARIANT_NAMES}")

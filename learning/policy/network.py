@@ -82,29 +82,47 @@ class ResidualFiLMBlock(nn.Module):
 class ConditionalUnet1D(nn.Module):
     """ε-prediction over an action chunk (B, T, A) at diffusion step t given a global condition (B, G)."""
 
-    def __init__(self, action_dim: int, cond_dim: int, down_dims: tuple[int, ...], kernel: int, groups: int,
-                 step_embed: int) -> None:
+    def __init__(
+        self, action_dim: int, cond_dim: int, down_dims: tuple[int, ...], kernel: int, groups: int, step_embed: int
+    ) -> None:
         super().__init__()
-        self.step = nn.Sequential(SinusoidalEmbedding(step_embed), nn.Linear(step_embed, 4 * step_embed), nn.Mish(),
-                                  nn.Linear(4 * step_embed, step_embed))
+        self.step = nn.Sequential(
+            SinusoidalEmbedding(step_embed),
+            nn.Linear(step_embed, 4 * step_embed),
+            nn.Mish(),
+            nn.Linear(4 * step_embed, step_embed),
+        )
         cond = step_embed + cond_dim
         dims = (action_dim, *down_dims)
         self.down = nn.ModuleList()
         for i, (a, b) in enumerate(zip(dims[:-1], dims[1:], strict=True)):
             last = i == len(down_dims) - 1
-            self.down.append(nn.ModuleList([ResidualFiLMBlock(a, b, cond, kernel, groups),
-                                            ResidualFiLMBlock(b, b, cond, kernel, groups),
-                                            nn.Identity() if last else nn.Conv1d(b, b, 3, stride=2, padding=1)]))
+            self.down.append(
+                nn.ModuleList(
+                    [
+                        ResidualFiLMBlock(a, b, cond, kernel, groups),
+                        ResidualFiLMBlock(b, b, cond, kernel, groups),
+                        nn.Identity() if last else nn.Conv1d(b, b, 3, stride=2, padding=1),
+                    ]
+                )
+            )
         mid = down_dims[-1]
         self.mid = nn.ModuleList([ResidualFiLMBlock(mid, mid, cond, kernel, groups) for _ in range(2)])
         self.up = nn.ModuleList()
         # every level but the deepest halves the time axis on the way down; each is doubled back on the way up
         for b, a in zip(reversed(down_dims[1:]), reversed(down_dims[:-1]), strict=True):
-            self.up.append(nn.ModuleList([ResidualFiLMBlock(2 * b, a, cond, kernel, groups),
-                                          ResidualFiLMBlock(a, a, cond, kernel, groups),
-                                          nn.ConvTranspose1d(a, a, 4, stride=2, padding=1)]))
-        self.out = nn.Sequential(_ConvBlock(down_dims[0], down_dims[0], kernel, groups),
-                                 nn.Conv1d(down_dims[0], action_dim, 1))
+            self.up.append(
+                nn.ModuleList(
+                    [
+                        ResidualFiLMBlock(2 * b, a, cond, kernel, groups),
+                        ResidualFiLMBlock(a, a, cond, kernel, groups),
+                        nn.ConvTranspose1d(a, a, 4, stride=2, padding=1),
+                    ]
+                )
+            )
+        self.out = nn.Sequential(
+            _ConvBlock(down_dims[0], down_dims[0], kernel, groups), nn.Conv1d(down_dims[0], action_dim, 1)
+        )
 
     def forward(self, sample: torch.Tensor, t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         c = torch.cat([self.step(t.expand(sample.shape[0])), cond], dim=-1)

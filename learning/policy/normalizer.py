@@ -37,7 +37,8 @@ class MinMaxNormalizer:
         scale, offset = self._scale_offset()
         if isinstance(x, torch.Tensor):
             return x * torch.as_tensor(scale, dtype=x.dtype, device=x.device) + torch.as_tensor(
-                offset, dtype=x.dtype, device=x.device)
+                offset, dtype=x.dtype, device=x.device
+            )
         return np.asarray(x) * scale + offset
 
     def unnormalize(self, y: np.ndarray | torch.Tensor) -> np.ndarray | torch.Tensor:
@@ -47,9 +48,11 @@ class MinMaxNormalizer:
         flat = self.high - self.low < RANGE_EPS
         if isinstance(y, torch.Tensor):
             x = (y - torch.as_tensor(offset, dtype=y.dtype, device=y.device)) / torch.as_tensor(
-                scale, dtype=y.dtype, device=y.device)
-            return torch.where(torch.as_tensor(flat, device=y.device), torch.as_tensor(
-                self.low, dtype=y.dtype, device=y.device), x)
+                scale, dtype=y.dtype, device=y.device
+            )
+            return torch.where(
+                torch.as_tensor(flat, device=y.device), torch.as_tensor(self.low, dtype=y.dtype, device=y.device), x
+            )
         return np.where(flat, self.low, (np.asarray(y) - offset) / scale)
 
     def to_dict(self) -> dict[str, Any]:

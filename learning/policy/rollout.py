@@ -12,14 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from physics.stats import mcnemar_exact, wilson_interval
 from learning.policy.agent import StepInputs
 from physics.policy_env.scrape import Observation, Privileged, ScrapeOutcome, ScrapeTrial, eff_norm, oracle_contact
 from physics.rotations import matrix_to_quat
+from physics.stats import mcnemar_exact, wilson_interval
 
 
-def live_inputs(trial: ScrapeTrial, parts: np.ndarray, half_gap: float, scale: float,
-                oracle: tuple[float, float] | None) -> Callable[[Observation, Privileged], StepInputs]:
+def live_inputs(
+    trial: ScrapeTrial, parts: np.ndarray, half_gap: float, scale: float, oracle: tuple[float, float] | None
+) -> Callable[[Observation, Privileged], StepInputs]:
     """What an agent reads of a live observation: the rig's view, markers at the calibrated scale; the world's
     contact field only for oracle-cf (`oracle`: the labels' (k, half_gap))."""
 
@@ -28,8 +29,18 @@ def live_inputs(trial: ScrapeTrial, parts: np.ndarray, half_gap: float, scale: f
         if oracle is not None:
             pose = np.concatenate([priv.tool_pose[:3, 3], matrix_to_quat(priv.tool_pose[:3, :3])])
             truth = oracle_contact(trial.scan_points, pose, priv.table_z, priv.force, *oracle)
-        return StepInputs(trial.scan_points, parts, obs.tool_pose, obs.hand_pose, obs.command_pose,
-                          obs.markers.astype(np.float64) * scale, obs.frame, obs.table_observed, half_gap, truth)
+        return StepInputs(
+            trial.scan_points,
+            parts,
+            obs.tool_pose,
+            obs.hand_pose,
+            obs.command_pose,
+            obs.markers.astype(np.float64) * scale,
+            obs.frame,
+            obs.table_observed,
+            half_gap,
+            truth,
+        )
 
     return inputs
 
@@ -45,26 +56,44 @@ def mean_actions(action: np.ndarray, step_start: np.ndarray, step_stop: np.ndarr
     return acc / count[:, None]
 
 
-def records(outcomes: Sequence[ScrapeOutcome], trials: Sequence[ScrapeTrial], splits: Sequence[str],
-            max_blade: float) -> list[dict[str, Any]]:
+def records(
+    outcomes: Sequence[ScrapeOutcome], trials: Sequence[ScrapeTrial], splits: Sequence[str], max_blade: float
+) -> list[dict[str, Any]]:
     """Per-trial records (Table III's columns per trial); Eff Norm against the longest blade evaluated."""
     norm = eff_norm(np.array([o.eff for o in outcomes]), np.array([o.blade_width for o in outcomes]), max_blade)
-    return [{"split": s, "tool": tr.tool_index, "table_z": round(tr.table_z, 6), "success": o.success,
-             "reached": o.reached, "slipped": o.slipped, "contact_share": round(o.contact_share, 6),
-             "eff": round(o.eff, 6), "eff_norm": round(float(n), 6), "steps": o.steps}
-            for o, tr, s, n in zip(outcomes, trials, splits, norm, strict=True)]
+    return [
+        {
+            "split": s,
+            "tool": tr.tool_index,
+            "table_z": round(tr.table_z, 6),
+            "success": o.success,
+            "reached": o.reached,
+            "slipped": o.slipped,
+            "contact_share": round(o.contact_share, 6),
+            "eff": round(o.eff, 6),
+            "eff_norm": round(float(n), 6),
+            "steps": o.steps,
+        }
+        for o, tr, s, n in zip(outcomes, trials, splits, norm, strict=True)
+    ]
 
 
 def split_metrics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     ok = np.array([r["success"] for r in rows], dtype=bool)
     lo, hi = wilson_interval(int(ok.sum()), len(ok)) if len(ok) else (0.0, 1.0)
-    return {"trials": len(ok), "sr": round(float(ok.mean()) if len(ok) else 0.0, 6), "sr_lo": round(lo, 6),
-            "sr_hi": round(hi, 6), "eff": round(float(np.mean([r["eff"] for r in rows])) if rows else 0.0, 6),
-            "eff_norm": round(float(np.mean([r["eff_norm"] for r in rows])) if rows else 0.0, 6)}
+    return {
+        "trials": len(ok),
+        "sr": round(float(ok.mean()) if len(ok) else 0.0, 6),
+        "sr_lo": round(lo, 6),
+        "sr_hi": round(hi, 6),
+        "eff": round(float(np.mean([r["eff"] for r in rows])) if rows else 0.0, 6),
+        "eff_norm": round(float(np.mean([r["eff_norm"] for r in rows])) if rows else 0.0, 6),
+    }
 
 
-def table(per_policy: Mapping[str, Sequence[Mapping[str, Any]]], reference: str,
-          splits: Sequence[str]) -> dict[str, Any]:
+def table(
+    per_policy: Mapping[str, Sequence[Mapping[str, Any]]], reference: str, splits: Sequence[str]
+) -> dict[str, Any]:
     """Per policy and split (and `all`): SR with its interval, Eff, Eff Norm, and McNemar's p against `reference`."""
     out: dict[str, Any] = {}
     for name, rows in per_policy.items():
@@ -74,7 +103,8 @@ def table(per_policy: Mapping[str, Sequence[Mapping[str, Any]]], reference: str,
             m = split_metrics(mine)
             if name != reference and reference in per_policy:
                 ref = [r for r in per_policy[reference] if split in ("all", r["split"])]
-                m["p_vs_" + reference] = round(mcnemar_exact([r["success"] for r in ref],
-                                                             [r["success"] for r in mine]), 6)
+                m["p_vs_" + reference] = round(
+                    mcnemar_exact([r["success"] for r in ref], [r["success"] for r in mine]), 6
+                )
             out[name][split] = m
     return out

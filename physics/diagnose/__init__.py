@@ -23,9 +23,18 @@ from typing import Any
 import numpy as np
 
 from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observed
-from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain, selection_stability
-from physics.diagnose.fit import (CandidateFit, EffectList, Evaluator, Stats, backfit, baseline, fit_candidate,
-                                  fit_with_pads, group_folds)
+from physics.diagnose.evidence import bootstrap_gain, paired_p, relative_gain, selection_stability
+from physics.diagnose.fit import (
+    CandidateFit,
+    EffectList,
+    Evaluator,
+    Stats,
+    backfit,
+    baseline,
+    fit_candidate,
+    fit_with_pads,
+    group_folds,
+)
 from physics.diagnose.lookalikes import lookalike
 from physics.diagnose.pads import PadSpread, at_pads, pad_dependent, pads_of
 from physics.diagnose.space import ParamSpace, name_seed
@@ -34,6 +43,7 @@ from physics.effects.base import Applied, Effect
 from physics.pads import COLS, PADS, ROWS
 from physics.sensor import FilterConfig
 from physics.sensor_state import covariates
+from physics.stats import holm
 from schemas.params.diagnose import DiagnoseParams
 
 _PARAMS = DiagnoseParams()
@@ -48,8 +58,8 @@ class DiagnoseConfig:
     """folds: grouped CV folds over episodes; alpha: family-wise level (Holm); min_gain: smallest held-out
     MSE share worth an effect; collinear: |cos| of two candidates' fitted residual shapes above which they
     are confusable when the data cannot tell them apart (the best not significantly better, or the other
-    reaching `close` of its held-out gain); max_steps: greedy additions; bins: quantile bins per covariate; max_evals: local
-    optimizer evaluations per fit; bootstrap: episode resamples; mu: friction for the shear-ratio
+    reaching `close` of its held-out gain); max_steps: greedy additions; bins: quantile bins per covariate;
+    max_evals: local optimizer evaluations per fit; bootstrap: episode resamples; mu: friction for the shear-ratio
     covariate; seed: folds, bootstrap and the noise-floor draw."""
 
     folds: int = _PARAMS.folds  # the defaults are the diagnose section's (schemas/params/diagnose.py)
@@ -80,8 +90,16 @@ def _serial(fn: Callable, items: Sequence, label: str = "", **kwargs: Any) -> li
     return [fn(item, **kwargs) for item in items]
 
 
-def _fit(effect: type[Effect], evaluator: Evaluator, folds: np.ndarray, max_evals: int, base: Stats,
-         screen: float, first: Evaluator | None = None, spread: PadSpread | None = None) -> CandidateFit:
+def _fit(
+    effect: type[Effect],
+    evaluator: Evaluator,
+    folds: np.ndarray,
+    max_evals: int,
+    base: Stats,
+    screen: float,
+    first: Evaluator | None = None,
+    spread: PadSpread | None = None,
+) -> CandidateFit:
     """A candidate's fit appended to the chain; a gel candidate also placed before the gel effects accepted
     in this run (`first`), the better held-out fit kept: gel effects do not commute, and an effect that acts
     before an accepted one (partial slip before coupling's spreading) cannot be fitted after it. With a pad
@@ -121,8 +139,14 @@ def _cosine(a: list[np.ndarray], b: list[np.ndarray]) -> float:
     return dot / (na * nb) if na > 0 and nb > 0 else 0.0
 
 
-def _shape(ev: Evaluator, registry: Mapping[str, type[Effect]], fit: CandidateFit, g0: float,
-           base_fields: list[np.ndarray], first: Evaluator | None = None) -> list[np.ndarray]:
+def _shape(
+    ev: Evaluator,
+    registry: Mapping[str, type[Effect]],
+    fit: CandidateFit,
+    g0: float,
+    base_fields: list[np.ndarray],
+    first: Evaluator | None = None,
+) -> list[np.ndarray]:
     """What a fitted candidate changes in the prediction, per episode (its residual shape), at its place
     (`first`: the model with candidates placed before the run's gel effects, for a fit placed there)."""
     ev = first if fit.placed_first and first is not None else ev
@@ -138,10 +162,18 @@ def _at_pads(ev: Evaluator, fit: CandidateFit) -> Evaluator:
     return ev.with_episodes([at_pads(e, *v) for e, v in zip(ev.episodes, fit.pads, strict=True)])
 
 
-def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[str, CandidateFit],
-                records: dict[str, dict[str, Any]], ranked: list[str], best: str, g0: float,
-                base_fields: list[np.ndarray], cfg: DiagnoseConfig,
-                first: Evaluator | None = None) -> list[dict[str, Any]]:
+def _confusable(
+    ev: Evaluator,
+    registry: Mapping[str, type[Effect]],
+    fits: dict[str, CandidateFit],
+    records: dict[str, dict[str, Any]],
+    ranked: list[str],
+    best: str,
+    g0: float,
+    base_fields: list[np.ndarray],
+    cfg: DiagnoseConfig,
+    first: Evaluator | None = None,
+) -> list[dict[str, Any]]:
     """Candidates the data cannot tell apart from `best` (physics.diagnose.lookalikes), as `lookalikes` entries:
 
     - collinear: nearly collinear fitted residual shapes, and the best is not significantly better (paired)
@@ -170,15 +202,31 @@ def _confusable(ev: Evaluator, registry: Mapping[str, type[Effect]], fits: dict[
             # inconsistent: n fits more of the error than the best when its params may serve all the episodes
             # at once, but not from some episodes to the others: the physics may be n's with params that
             # vary by episode (a friction by tool; the replay's pads against the rig's), and the best only the
-            # share of it its shape carries everywhere (a gain beside partial slip, issue 32)
-            out.append(lookalike(best, n, "inconsistent", records, registry, insample_gain=fits[n].insample_gain,
-                                 best_insample_gain=fits[best].insample_gain))
+            # share of it its shape carries everywhere (a gain beside partial slip, docs/diagnose.md)
+            out.append(
+                lookalike(
+                    best,
+                    n,
+                    "inconsistent",
+                    records,
+                    registry,
+                    insample_gain=fits[n].insample_gain,
+                    best_insample_gain=fits[best].insample_gain,
+                )
+            )
     return out
 
 
-def _misfit(s: _Search, ev: Evaluator, base: Stats, fit: CandidateFit, records: dict[str, dict[str, Any]],
-            registry: Mapping[str, type[Effect]], cfg: DiagnoseConfig) -> list[dict[str, Any]]:
-    """The best candidate as the misfit of an effect accepted before it in this run (issue 32).
+def _misfit(
+    s: _Search,
+    ev: Evaluator,
+    base: Stats,
+    fit: CandidateFit,
+    records: dict[str, dict[str, Any]],
+    registry: Mapping[str, type[Effect]],
+    cfg: DiagnoseConfig,
+) -> list[dict[str, Any]]:
+    """The best candidate as the misfit of an effect accepted before it in this run (docs/diagnose.md).
 
     One set of params per effect serves every episode; a real gel's need not (friction differs by tool, the
     model's pads by episode from the rig's), and what an accepted effect cannot fit in some episodes is
@@ -203,13 +251,14 @@ def _misfit(s: _Search, ev: Evaluator, base: Stats, fit: CandidateFit, records: 
             continue
         best_e = base.mse(g0)  # the accepted params, every episode
         for u in space.grid():
-            moved = [*s.chain[:i], Applied(effect, space.params(u)), *s.chain[i + 1:]]
+            moved = [*s.chain[:i], Applied(effect, space.params(u)), *s.chain[i + 1 :]]
             best_e = np.minimum(best_e, Evaluator(ev.episodes, ev.observed, moved, ev.filters).stats().mse(g0))
         share = (base_sse - float(best_e.sum())) / own
         records[fit.name].setdefault("misfit_of", {})[effect.name] = share
         if share >= cfg.close:
-            out.append(lookalike(fit.name, effect.name, "misfit", {**s.records, **records}, registry,
-                                 per_episode_share=share))
+            out.append(
+                lookalike(fit.name, effect.name, "misfit", {**s.records, **records}, registry, per_episode_share=share)
+            )
     return out
 
 
@@ -219,8 +268,9 @@ def _episode_covariates(ep: Episode, index: int, mu: float) -> dict[str, np.ndar
     return covs
 
 
-def _where(eps: list[Episode], measured: list[np.ndarray], replayed: list[np.ndarray], bins: int,
-           mu: float) -> dict[str, Any]:
+def _where(
+    eps: list[Episode], measured: list[np.ndarray], replayed: list[np.ndarray], bins: int, mu: float
+) -> dict[str, Any]:
     """RMSE of measured − replayed by covariate bin, on the grid, per episode and category; worst episodes."""
     sq = [np.mean((m - r) ** 2, axis=-1) for m, r in zip(measured, replayed, strict=True)]  # (T, 2, 63)
     covs = [_episode_covariates(e, i, mu) for i, e in enumerate(eps)]
@@ -229,13 +279,16 @@ def _where(eps: list[Episode], measured: list[np.ndarray], replayed: list[np.nda
     grid = np.sqrt(np.concatenate(sq).mean(axis=0)).reshape(PADS, ROWS, COLS)
     per_ep = np.sqrt([float(s.mean()) for s in sq])
     cats = sorted({e.category for e in eps})
-    by_cat = {c: float(np.sqrt(np.mean([s.mean() for s, e in zip(sq, eps, strict=True) if e.category == c]))) for c in cats}
+    by_cat = {
+        c: float(np.sqrt(np.mean([s.mean() for s, e in zip(sq, eps, strict=True) if e.category == c]))) for c in cats
+    }
     worst = [int(i) for i in np.argsort(-per_ep, kind="stable")[:3]]
     return {
         "where": where(flat, pooled, bins),
         "grid": grid.round(12).tolist(),
-        "episodes": [{"index": i, "name": e.name, "category": e.category, "rmse": float(per_ep[i])}
-                     for i, e in enumerate(eps)],
+        "episodes": [
+            {"index": i, "name": e.name, "category": e.category, "rmse": float(per_ep[i])} for i, e in enumerate(eps)
+        ],
         "categories": by_cat,
         "worst_episodes": worst,
     }
@@ -291,8 +344,16 @@ def run(
     return _diagnosis(search, eps, meas, filters, folds, cfg, floor, sigma)
 
 
-def _step(search: _Search, step: int, meas: list[np.ndarray], registry: Mapping[str, type[Effect]],
-          filters: FilterConfig, folds: np.ndarray, cfg: DiagnoseConfig, mapper: Mapper) -> bool:
+def _step(
+    search: _Search,
+    step: int,
+    meas: list[np.ndarray],
+    registry: Mapping[str, type[Effect]],
+    filters: FilterConfig,
+    folds: np.ndarray,
+    cfg: DiagnoseConfig,
+    mapper: Mapper,
+) -> bool:
     """One step of the forward selection: score the model, fit every candidate, accept the best that passes
     (or mark the confusable ones ambiguous); False when the search ends here."""
     s = search
@@ -303,14 +364,33 @@ def _step(search: _Search, step: int, meas: list[np.ndarray], registry: Mapping[
     base_fields = ev.fields()
     if s.first is None:
         s.first = (g0, base_fields)
-    s.steps.append({"step": step, "effects": [e.name for e, _ in s.chain], "added": s.accepted[-1] if step else None,
-                    "heldout_rmse": float(np.sqrt(np.mean(base))), "base_gain": g0})
+    s.steps.append(
+        {
+            "step": step,
+            "effects": [e.name for e, _ in s.chain],
+            "added": s.accepted[-1] if step else None,
+            "heldout_rmse": float(np.sqrt(np.mean(base))),
+            "base_gain": g0,
+        }
+    )
     if step == cfg.max_steps or not s.pool:
         return False
     first = ev.placed_first(s.fixed)
-    fits = {f.name: f for f in mapper(_fit, [registry[n] for n in s.pool], label=f"diagnose step {step}",
-                                      evaluator=ev, folds=folds, max_evals=cfg.max_evals, base=base_stats,
-                                      screen=cfg.min_gain, first=first, spread=s.spread)}
+    fits = {
+        f.name: f
+        for f in mapper(
+            _fit,
+            [registry[n] for n in s.pool],
+            label=f"diagnose step {step}",
+            evaluator=ev,
+            folds=folds,
+            max_evals=cfg.max_evals,
+            base=base_stats,
+            screen=cfg.min_gain,
+            first=first,
+            spread=s.spread,
+        )
+    }
     step_records = {n: _record(fits[n], base, step, cfg) for n in s.pool}
     s.records.update(step_records)
     passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
@@ -333,7 +413,8 @@ def _step(search: _Search, step: int, meas: list[np.ndarray], registry: Mapping[
         return False
     rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
     s.records[best]["stability"] = selection_stability(
-        base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng)
+        base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng
+    )
     s.records[best]["verdict"] = "accepted"
     s.accepted.append(best)
     s.chain.append(Applied(registry[best](), fits[best].params))
@@ -343,13 +424,21 @@ def _step(search: _Search, step: int, meas: list[np.ndarray], registry: Mapping[
         ev = ev.with_episodes(s.episodes)
     if len(s.chain) > s.fixed:
         s.chain = backfit(ev, s.chain, s.fixed, cfg.max_evals)
-        for effect, params in s.chain[s.fixed:]:
+        for effect, params in s.chain[s.fixed :]:
             s.records[effect.name]["params"] = params.model_dump(mode="json")
     return True
 
 
-def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: FilterConfig, folds: np.ndarray,
-               cfg: DiagnoseConfig, floor: float, sigma: float) -> Diagnosis:
+def _diagnosis(
+    s: _Search,
+    eps: list[Episode],
+    meas: list[np.ndarray],
+    filters: FilterConfig,
+    folds: np.ndarray,
+    cfg: DiagnoseConfig,
+    floor: float,
+    sigma: float,
+) -> Diagnosis:
     """The final model's fields, the structure they leave unexplained, and the summary diagnose.json holds."""
     final_ev = Evaluator(s.episodes, meas, s.chain, filters)
     g_final = final_ev.stats().gain(np.ones(len(eps), dtype=bool))
@@ -358,24 +447,47 @@ def _diagnosis(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: 
     g0, fields0 = s.first
     replayed = [g0 * f for f in fields0]
     covs = [_episode_covariates(e, i, cfg.mu) for i, e in enumerate(s.episodes)]
-    structure = unexplained([m - f for m, f in zip(meas, final, strict=True)], final, [e.state.t for e in eps], covs,
-                            folds, cfg.bins, cfg.alpha, cfg.min_gain)
+    structure = unexplained(
+        [m - f for m, f in zip(meas, final, strict=True)],
+        final,
+        [e.state.t for e in eps],
+        covs,
+        folds,
+        cfg.bins,
+        cfg.alpha,
+        cfg.min_gain,
+    )
     absorbed = _absorbed(s, s.episodes, meas, filters, folds, cfg, structure, covs) if structure["flag"] else []
     order = {"accepted": 0, "ambiguous": 1, "rejected": 2}
     accepted = s.accepted
-    candidates = sorted(s.records.values(), key=lambda r: (order[r["verdict"]],
-                                                           accepted.index(r["name"]) if r["name"] in accepted else 0,
-                                                           -r["heldout_gain"], r["name"]))
+    candidates = sorted(
+        s.records.values(),
+        key=lambda r: (
+            order[r["verdict"]],
+            accepted.index(r["name"]) if r["name"] in accepted else 0,
+            -r["heldout_gain"],
+            r["name"],
+        ),
+    )
     located = _where(eps, meas, replayed, cfg.bins, cfg.mu)
     summary = {
-        "heldout_rmse": {"model": s.steps[0]["heldout_rmse"], "noise_floor": floor, "final": s.steps[-1]["heldout_rmse"]},
+        "heldout_rmse": {
+            "model": s.steps[0]["heldout_rmse"],
+            "noise_floor": floor,
+            "final": s.steps[-1]["heldout_rmse"],
+        },
         "candidates": candidates,
         "accepted": accepted,
         "order": [e.name for e, _ in s.chain],
         "ambiguous": s.ambiguous,
         "lookalikes": s.lookalikes,
-        "unexplained": {"flag": structure["flag"], "covariates": structure["covariates"],
-                        "global": structure["global"], "tests": structure["tests"], "lookalikes": absorbed},
+        "unexplained": {
+            "flag": structure["flag"],
+            "covariates": structure["covariates"],
+            "global": structure["global"],
+            "tests": structure["tests"],
+            "lookalikes": absorbed,
+        },
         "where": located.pop("where"),
         "steps": s.steps,
         "pads": _pads_summary(s, eps),
@@ -393,9 +505,13 @@ def _pads_summary(s: _Search, eps: list[Episode]) -> dict[str, Any]:
         return {"spread": None, "fitted": False}
     values = np.array([pads_of(e) for e in s.episodes])
     fitted = any(not np.allclose(pads_of(a), pads_of(b)) for a, b in zip(eps, s.episodes, strict=True))
-    return {"spread": {"normal_ratio": list(s.spread.normal_ratio), "preload": list(s.spread.preload)},
-            "fitted": fitted, "replay": pads_of(eps[0]).tolist() if eps else [],
-            "normal_ratio": values[:, 0].tolist(), "preload": values[:, 1].tolist()}
+    return {
+        "spread": {"normal_ratio": list(s.spread.normal_ratio), "preload": list(s.spread.preload)},
+        "fitted": fitted,
+        "replay": pads_of(eps[0]).tolist() if eps else [],
+        "normal_ratio": values[:, 0].tolist(),
+        "preload": values[:, 1].tolist(),
+    }
 
 
 #: an accepted effect is reported a look-alike of the unexplained structure when the flexible model of that
@@ -403,9 +519,17 @@ def _pads_summary(s: _Search, eps: list[Episode]) -> dict[str, Any]:
 ABSORBED = 0.5
 
 
-def _absorbed(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: FilterConfig, folds: np.ndarray,
-              cfg: DiagnoseConfig, structure: dict[str, Any], covs: list[dict[str, np.ndarray]]) -> list[dict[str, Any]]:
-    """Accepted effects that mostly absorb the structure the unexplained test flags (issue 32 item 4).
+def _absorbed(
+    s: _Search,
+    eps: list[Episode],
+    meas: list[np.ndarray],
+    filters: FilterConfig,
+    folds: np.ndarray,
+    cfg: DiagnoseConfig,
+    structure: dict[str, Any],
+    covs: list[dict[str, np.ndarray]],
+) -> list[dict[str, Any]]:
+    """Accepted effects that mostly absorb the structure the unexplained test flags (docs/diagnose.md).
 
     An effect fitted beside physics no library effect has takes the share of it that its shape can carry
     (a gain the mean of a load-dependent anisotropy). Per effect accepted in this run: with it off (the others
@@ -422,25 +546,32 @@ def _absorbed(s: _Search, eps: list[Episode], meas: list[np.ndarray], filters: F
         ev = Evaluator(eps, meas, chain, filters)
         g = ev.stats().gain(np.ones(len(eps), dtype=bool))
         model = [g * f for f in ev.fields()]
-        mse, held = binned_heldout([m - f for m, f in zip(meas, model, strict=True)], model, times, covs, folds,
-                                   cfg.bins, cov)
+        mse, held = binned_heldout(
+            [m - f for m, f in zip(meas, model, strict=True)], model, times, covs, folds, cfg.bins, cov
+        )
         return float(mse.sum()), float(np.maximum(mse - held, 0.0).sum())
 
     total, removed = flexible(s.chain)
     out = []
     for i in range(s.fixed, len(s.chain)):
         name = s.chain[i][0].name
-        without, removed_without = flexible([*s.chain[:i], *s.chain[i + 1:]])
+        without, removed_without = flexible([*s.chain[:i], *s.chain[i + 1 :]])
         own = without - total  # what the effect removes in-sample
         if own <= 0:
             continue
         share = float(np.clip((removed_without - removed) / own, 0.0, 1.0))
         if share >= ABSORBED:
-            out.append({"effect": name, "covariate": cov, "share": share,
-                        "text": f"{name} is accepted, but the structure flagged along {cov} explains {share:.0%} of "
-                                f"what {name} removes: {name} may stand in for physics no library effect models "
-                                f"(a look-alike). Record episodes that vary {cov} at a fixed {name} to tell them "
-                                f"apart, or write the effect the covariates point at (docs/diagnose.md)."})
+            out.append(
+                {
+                    "effect": name,
+                    "covariate": cov,
+                    "share": share,
+                    "text": f"{name} is accepted, but the structure flagged along {cov} explains {share:.0%} of "
+                    f"what {name} removes: {name} may stand in for physics no library effect models "
+                    f"(a look-alike). Record episodes that vary {cov} at a fixed {name} to tell them "
+                    f"apart, or write the effect the covariates point at (docs/diagnose.md).",
+                }
+            )
     return out
 
 

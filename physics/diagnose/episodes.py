@@ -78,7 +78,11 @@ def noise_floor(episodes: list[Episode], sigma: float, filters: FilterConfig, se
     """
     rng = np.random.default_rng(seed)
     mse = [
-        float(np.mean(relative(apply_filters(sigma * rng.standard_normal(e.measured.shape), e.state, filters), e.rest) ** 2))
+        float(
+            np.mean(
+                relative(apply_filters(sigma * rng.standard_normal(e.measured.shape), e.state, filters), e.rest) ** 2
+            )
+        )
         for e in episodes
     ]
     return float(np.sqrt(np.mean(mse)))

@@ -1,4 +1,5 @@
-"""Episode-level statistics: paired tests of held-out errors, Holm's correction, bootstrap intervals.
+"""Episode-level statistics of held-out errors: the paired test, the gain and its bootstrap interval (the
+intervals, the resampling and Holm's correction are physics/stats.py's).
 
 The unit is the episode: per-episode held-out MSEs of two models are paired, and the test is on
 their log ratio (scale-free, so a large episode does not outvote the others), one-sided.
@@ -8,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.stats import ttest_1samp
+
+from physics.stats import percentile_interval, resample
 
 
 def log_ratios(before: np.ndarray, after: np.ndarray) -> np.ndarray:
@@ -31,35 +34,21 @@ def relative_gain(before: np.ndarray, after: np.ndarray) -> float:
     return 1.0 - float(after.sum()) / total if total > 0 else 0.0
 
 
-def bootstrap_gain(before: np.ndarray, after: np.ndarray, draws: int, rng: np.random.Generator,
-                   level: float = 0.95) -> tuple[float, float]:
+def bootstrap_gain(
+    before: np.ndarray, after: np.ndarray, draws: int, rng: np.random.Generator, level: float = 0.95
+) -> tuple[float, float]:
     """Percentile interval of `relative_gain` over episodes drawn with replacement."""
-    n = len(before)
-    idx = rng.integers(0, n, size=(draws, n))
+    idx = resample(len(before), draws, rng)
     b, a = before[idx].sum(axis=1), after[idx].sum(axis=1)
-    g = 1.0 - a / np.where(b > 0, b, 1.0)
-    lo, hi = np.quantile(g, [(1 - level) / 2, (1 + level) / 2])
-    return float(lo), float(hi)
+    return percentile_interval(1.0 - a / np.where(b > 0, b, 1.0), level)
 
 
-def selection_stability(before: np.ndarray, afters: dict[str, np.ndarray], chosen: str, draws: int,
-                        rng: np.random.Generator) -> float:
+def selection_stability(
+    before: np.ndarray, afters: dict[str, np.ndarray], chosen: str, draws: int, rng: np.random.Generator
+) -> float:
     """Fraction of episode resamples in which `chosen` still has the largest held-out gain."""
     names = sorted(afters)
-    n = len(before)
-    idx = rng.integers(0, n, size=(draws, n))
+    idx = resample(len(before), draws, rng)
     b = before[idx].sum(axis=1)
     gains = np.stack([1.0 - afters[k][idx].sum(axis=1) / b for k in names])
     return float(np.mean(np.argmax(gains, axis=0) == names.index(chosen)))
-
-
-def holm(p: dict[str, float], alpha: float) -> dict[str, bool]:
-    """Holm's step-down procedure: which hypotheses are rejected (the effect is real) at family level alpha."""
-    order = sorted(p, key=lambda k: (p[k], k))
-    m = len(order)
-    out = dict.fromkeys(p, False)
-    for i, k in enumerate(order):
-        if p[k] > alpha / (m - i):
-            break
-        out[k] = True
-    return out

@@ -72,8 +72,14 @@ class ChannelStats:
 class Evaluator:
     """The model's response on every episode for `current` + extra effects; the current gel part cached."""
 
-    def __init__(self, episodes: Sequence[Episode], observed: Sequence[np.ndarray], current: EffectList,
-                 filters: FilterConfig, after: EffectList = ()) -> None:
+    def __init__(
+        self,
+        episodes: Sequence[Episode],
+        observed: Sequence[np.ndarray],
+        current: EffectList,
+        filters: FilterConfig,
+        after: EffectList = (),
+    ) -> None:
         self.episodes = list(episodes)
         self.observed = list(observed)
         self.current = list(current)
@@ -95,8 +101,9 @@ class Evaluator:
 
     def with_episodes(self, episodes: Sequence[Episode], observed: Sequence[np.ndarray] | None = None) -> Evaluator:
         """The same model on other episodes (the same ones at other pads, or a subset with its `observed`)."""
-        return Evaluator(episodes, self.observed if observed is None else observed, self.current, self.filters,
-                         self.after)
+        return Evaluator(
+            episodes, self.observed if observed is None else observed, self.current, self.filters, self.after
+        )
 
     def placed_first(self, first: int) -> Evaluator | None:
         """The same model with a gel candidate placed before the gel effects of `current[first:]` (those
@@ -139,8 +146,15 @@ class CandidateFit:
     pads: np.ndarray | None = None  # (E, 2) each episode's profiled (normal ratio, preload), where fitted with them
 
 
-def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int,
-                  base: Stats, screen: float, profile: PadProfile | None = None) -> CandidateFit:
+def fit_candidate(
+    evaluator: Evaluator,
+    effect: type[Effect],
+    folds: np.ndarray,
+    max_evals: int,
+    base: Stats,
+    screen: float,
+    profile: PadProfile | None = None,
+) -> CandidateFit:
     """Grid start, then a bounded local search, on all episodes and per fold on its training episodes.
 
     folds: (E,) fold index of each episode. The grid is evaluated once on every episode and shared:
@@ -181,8 +195,14 @@ def fit_candidate(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray,
             return u0
         sign = np.where(u0 + step <= 1.0, 1.0, -1.0)
         simplex = np.vstack([u0, u0 + np.diag(sign * step)])
-        res = minimize(loss, u0, args=(idx,), method="Nelder-Mead", bounds=Bounds(0.0, 1.0),
-                       options={"maxfev": evals, "xatol": xtol, "fatol": 1e-6, "initial_simplex": simplex})
+        res = minimize(
+            loss,
+            u0,
+            args=(idx,),
+            method="Nelder-Mead",
+            bounds=Bounds(0.0, 1.0),
+            options={"maxfev": evals, "xatol": xtol, "fatol": 1e-6, "initial_simplex": simplex},
+        )
         return res.x if res.fun <= loss(u0, idx) else u0
 
     every = np.ones(len(folds), dtype=bool)
@@ -218,8 +238,9 @@ class PadProfile:
 
     def at(self, values: np.ndarray) -> Evaluator:
         """The evaluator's model with each episode at its pads `values` (E, 2)."""
-        return self.evaluator.with_episodes([at_pads(e, *v) for e, v in zip(self.evaluator.episodes, values,
-                                                                              strict=True)])
+        return self.evaluator.with_episodes(
+            [at_pads(e, *v) for e, v in zip(self.evaluator.episodes, values, strict=True)]
+        )
 
     def __call__(self, link: EffectList, gain: float | np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(the best pads (n, 2), their MSE (n,)) of the episodes `idx` selects."""
@@ -247,8 +268,15 @@ class PadProfile:
 PAD_ROUNDS = 3
 
 
-def fit_with_pads(evaluator: Evaluator, effect: type[Effect], folds: np.ndarray, max_evals: int, base: Stats,
-                  screen: float, spread: PadSpread) -> CandidateFit:
+def fit_with_pads(
+    evaluator: Evaluator,
+    effect: type[Effect],
+    folds: np.ndarray,
+    max_evals: int,
+    base: Stats,
+    screen: float,
+    spread: PadSpread,
+) -> CandidateFit:
     """`fit_candidate` with the rig's pads a nuisance per episode (physics.diagnose.pads): the candidate's params
     and each episode's pads in turn, then the final fit at the profiled pads, its held-out episodes profiled at
     each fold's params (their pads are no more known than the training episodes' were). `base` stays the
@@ -277,7 +305,10 @@ def _split_scales(effect: type[Effect], params: BaseModel, s: np.ndarray) -> tup
     overall scale is the base gain's to carry), the params' scales what is left, within their bounds."""
     g = float(np.sqrt(abs(s[0] * s[1]))) or 1.0
     info = {r["name"]: r for r in param_info(effect.Params)}
-    fitted = {n: float(np.clip(v / g, info[n]["lower"], info[n]["upper"])) for n, v in zip(effect.channel_scales, s)}
+    fitted = {
+        n: float(np.clip(v / g, info[n]["lower"], info[n]["upper"]))
+        for n, v in zip(effect.channel_scales, s, strict=True)
+    }
     return effect.Params(**{**params.model_dump(), **fitted}), g
 
 
@@ -324,8 +355,9 @@ def gel_orders(chain: EffectList, first: int) -> list[list[Applied]]:
     return list(orders.values())
 
 
-def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], max_evals: int,
-                regrid: Sequence[int] = ()) -> list[Applied]:
+def refit_chain(
+    evaluator: Evaluator, chain: EffectList, refit: Sequence[int], max_evals: int, regrid: Sequence[int] = ()
+) -> list[Applied]:
     """Backfitting: the params of `chain[i]`, i in `refit`, refitted one at a time (the others held) on all episodes.
 
     Greedy forward selection fits each effect once, beside the effects accepted before it; an effect that
@@ -347,7 +379,7 @@ def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], m
         u0 = space.unit(params)
 
         def loss(u: np.ndarray, i: int = i, effect: Effect = effect, space: ParamSpace = space) -> float:
-            return chain_sse(evaluator, [*out[:i], Applied(effect, space.params(u)), *out[i + 1:]])
+            return chain_sse(evaluator, [*out[:i], Applied(effect, space.params(u)), *out[i + 1 :]])
 
         if i in regrid:
             u0 = min([u0, *space.grid()], key=loss)
@@ -355,8 +387,13 @@ def refit_chain(evaluator: Evaluator, chain: EffectList, refit: Sequence[int], m
         step = space.grid_step()
         sign = np.where(u0 + step <= 1.0, 1.0, -1.0)
         simplex = np.vstack([u0, u0 + np.diag(sign * step)])
-        res = minimize(loss, u0, method="Nelder-Mead", bounds=Bounds(0.0, 1.0),
-                       options={"maxfev": max_evals, "xatol": 1e-3, "fatol": 1e-6, "initial_simplex": simplex})
+        res = minimize(
+            loss,
+            u0,
+            method="Nelder-Mead",
+            bounds=Bounds(0.0, 1.0),
+            options={"maxfev": max_evals, "xatol": 1e-3, "fatol": 1e-6, "initial_simplex": simplex},
+        )
         if res.fun < f0:
             out[i] = Applied(effect, space.params(res.x))
     return out

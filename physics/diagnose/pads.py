@@ -88,6 +88,8 @@ def pad_dependent(effect: type[Effect], episodes: Sequence[Episode], spread: Pad
     ep = max(episodes, key=lambda e: float(np.ptp(e.state.pressure)))
     link = [Applied(effect(), effect.Params())]
     field = gel_response(ep.state)
-    out = [apply_level(field, e.state, link, effect.level)
-           for e in (at_pads(ep, *spread.lower), at_pads(ep, *spread.upper))]
+    out = [
+        apply_level(field, e.state, link, effect.level)
+        for e in (at_pads(ep, *spread.lower), at_pads(ep, *spread.upper))
+    ]
     return not np.allclose(out[0], out[1], rtol=0.0, atol=1e-12)

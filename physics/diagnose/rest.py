@@ -45,11 +45,22 @@ def compare_rest(sim: np.ndarray, measured: np.ndarray) -> dict[str, Any]:
     for k, name in enumerate(REST_STATISTICS):
         lo, hi = np.quantile(sim[:, k], [lo_q, hi_q])
         outside = float(np.mean((measured[:, k] < lo) | (measured[:, k] > hi))) if len(measured) else 0.0
-        stats[name] = {"sim_range": [float(lo), float(hi)], "sim_median": float(np.median(sim[:, k])),
-                       "measured_quartiles": [float(v) for v in np.quantile(measured[:, k], [0.25, 0.5, 0.75])]
-                       if len(measured) else [], "outside": outside}
+        stats[name] = {
+            "sim_range": [float(lo), float(hi)],
+            "sim_median": float(np.median(sim[:, k])),
+            "measured_quartiles": [float(v) for v in np.quantile(measured[:, k], [0.25, 0.5, 0.75])]
+            if len(measured)
+            else [],
+            "outside": outside,
+        }
     worst = max(REST_STATISTICS, key=lambda n: stats[n]["outside"])
     flag = bool(stats[worst]["outside"] >= FLAG_SHARE)
-    return {"statistics": stats, "worst": worst, "flag": flag, "coverage": COVERAGE,
-            "sim_episodes": int(len(sim)), "measured_episodes": int(len(measured)),
-            "remedy": dict(REMEDY) if flag else {}}
+    return {
+        "statistics": stats,
+        "worst": worst,
+        "flag": flag,
+        "coverage": COVERAGE,
+        "sim_episodes": int(len(sim)),
+        "measured_episodes": int(len(measured)),
+        "remedy": dict(REMEDY) if flag else {},
+    }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
+
 import numpy as np
 from pydantic import BaseModel
 from scipy.stats import qmc
@@ -42,8 +43,11 @@ class ParamSpace:
     @classmethod
     def of(cls, effect: type[Effect], exclude: tuple[str, ...] = ()) -> ParamSpace:
         """`exclude`: params held at their defaults (those the fitter solves in closed form)."""
-        rows = [r for r in param_info(effect.Params) if r["name"] not in exclude
-                and r["type"] == "float" and r["lower"] is not None and r["upper"] is not None]
+        rows = [
+            r
+            for r in param_info(effect.Params)
+            if r["name"] not in exclude and r["type"] == "float" and r["lower"] is not None and r["upper"] is not None
+        ]
         lo = np.array([float(r["lower"]) for r in rows])
         hi = np.array([float(r["upper"]) for r in rows])
         log = (lo > 0) & (hi / np.where(lo > 0, lo, 1.0) >= LOG_RATIO)
@@ -58,7 +62,10 @@ class ParamSpace:
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         lin = self.lower + u * (self.upper - self.lower)
         with np.errstate(divide="ignore", invalid="ignore"):
-            geo = np.exp(np.log(np.where(self.log, self.lower, 1.0)) + u * np.log(np.where(self.log, self.upper / self.lower, 1.0)))
+            geo = np.exp(
+                np.log(np.where(self.log, self.lower, 1.0))
+                + u * np.log(np.where(self.log, self.upper / self.lower, 1.0))
+            )
         expo = self.upper * np.expm1(u * np.log(ZERO_RATIO)) / (ZERO_RATIO - 1.0)
         out = np.where(self.log, geo, np.where(self.expo, expo, lin))
         return np.clip(out, self.lower, self.upper)  # exp/log round-off at the bounds
@@ -92,4 +99,3 @@ class ParamSpace:
         else:
             pts = qmc.Sobol(d, scramble=True, seed=name_seed(self.effect.name)).random(32)
         return np.vstack([pts, self.unit(self.effect.Params())[None]])
-

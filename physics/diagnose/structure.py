@@ -17,8 +17,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.ndimage import laplace
 
-from physics.diagnose.evidence import holm, paired_p, relative_gain
+from physics.diagnose.evidence import paired_p, relative_gain
 from physics.pads import COLS, ROWS
+from physics.stats import holm
 
 #: covariates with few discrete values: one bin per value
 DISCRETE = ("marker_row", "marker_col", "episode")
@@ -52,8 +53,9 @@ def where(sq: np.ndarray, covs: dict[str, np.ndarray], bins: int) -> dict[str, l
         n = len(edges) - 1
         count = np.bincount(idx, minlength=n)
         total = np.bincount(idx, weights=sq, minlength=n)
-        out[name] = [[float(edges[i]), float(edges[i + 1]), float(np.sqrt(total[i] / count[i]))]
-                     for i in range(n) if count[i]]
+        out[name] = [
+            [float(edges[i]), float(edges[i + 1]), float(np.sqrt(total[i] / count[i]))] for i in range(n) if count[i]
+        ]
     return out
 
 
@@ -76,8 +78,9 @@ def _normal_equations(x: np.ndarray, y: np.ndarray, idx: np.ndarray, n_bins: int
     return xtx, xty
 
 
-def _heldout_mse(xs: Sequence[np.ndarray], ys: Sequence[np.ndarray], idxs: Sequence[np.ndarray], n_bins: int,
-                 folds: np.ndarray) -> np.ndarray:
+def _heldout_mse(
+    xs: Sequence[np.ndarray], ys: Sequence[np.ndarray], idxs: Sequence[np.ndarray], n_bins: int, folds: np.ndarray
+) -> np.ndarray:
     """Held-out MSE per episode of the binned regression fitted on the other folds."""
     eqs = [_normal_equations(x, y, i, n_bins) for x, y, i in zip(xs, ys, idxs, strict=True)]
     xtx_all = np.stack([e[0] for e in eqs])
@@ -107,9 +110,15 @@ def _design(models: Sequence[np.ndarray], times: Sequence[np.ndarray]) -> list[n
     return [x / np.where(scale > 0, scale, 1.0) for x in xs]
 
 
-def binned_heldout(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray], times: Sequence[np.ndarray],
-                   covs: Sequence[dict[str, np.ndarray]], folds: np.ndarray, bins: int,
-                   name: str) -> tuple[np.ndarray, np.ndarray]:
+def binned_heldout(
+    residuals: Sequence[np.ndarray],
+    models: Sequence[np.ndarray],
+    times: Sequence[np.ndarray],
+    covs: Sequence[dict[str, np.ndarray]],
+    folds: np.ndarray,
+    bins: int,
+    name: str,
+) -> tuple[np.ndarray, np.ndarray]:
     """(per-episode MSE of the residual, its held-out MSE after the binned model of covariate `name`)."""
     xs = _design(models, times)
     ys = [r.reshape(-1, 3) for r in residuals]
@@ -118,9 +127,16 @@ def binned_heldout(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray]
     return np.array([float(np.mean(y**2)) for y in ys]), _heldout_mse(xs, ys, split, len(edges) - 1, folds)
 
 
-def unexplained(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray], times: Sequence[np.ndarray],
-                covs: Sequence[dict[str, np.ndarray]], folds: np.ndarray, bins: int, alpha: float,
-                min_gain: float) -> dict:
+def unexplained(
+    residuals: Sequence[np.ndarray],
+    models: Sequence[np.ndarray],
+    times: Sequence[np.ndarray],
+    covs: Sequence[dict[str, np.ndarray]],
+    folds: np.ndarray,
+    bins: int,
+    alpha: float,
+    min_gain: float,
+) -> dict:
     """{"flag", "covariates" (best first), "tests": per covariate gain and p}: structure left in the residual.
 
     flag: some covariate's binned model removes a significant (Holm over covariates, paired over episodes)
@@ -139,12 +155,22 @@ def unexplained(residuals: Sequence[np.ndarray], models: Sequence[np.ndarray], t
         idx, edges = bin_index(pooled[n], n, bins)
         split = np.split(idx, np.cumsum([len(x) for x in xs])[:-1])
         mse = _heldout_mse(xs, ys, split, len(edges) - 1, folds)
-        tests[n] = {"gain": relative_gain(zero, mse), "p": paired_p(zero, mse),
-                    "gain_vs_global": relative_gain(glob, mse), "p_vs_global": paired_p(glob, mse)}
+        tests[n] = {
+            "gain": relative_gain(zero, mse),
+            "p": paired_p(zero, mse),
+            "gain_vs_global": relative_gain(glob, mse),
+            "p_vs_global": paired_p(glob, mse),
+        }
     passed = holm({n: v["p"] for n, v in tests.items()}, alpha)
     flag = any(passed[n] and tests[n]["gain"] >= min_gain for n in names)
     beats = holm({n: v["p_vs_global"] for n, v in tests.items()}, alpha)
-    carriers = sorted((n for n in names if flag and beats[n] and tests[n]["gain_vs_global"] >= min_gain),
-                      key=lambda n: (-tests[n]["gain_vs_global"], n))
-    return {"flag": bool(flag), "covariates": carriers,
-            "global": {"gain": relative_gain(zero, glob), "p": paired_p(zero, glob)}, "tests": tests}
+    carriers = sorted(
+        (n for n in names if flag and beats[n] and tests[n]["gain_vs_global"] >= min_gain),
+        key=lambda n: (-tests[n]["gain_vs_global"], n),
+    )
+    return {
+        "flag": bool(flag),
+        "covariates": carriers,
+        "global": {"gain": relative_gain(zero, glob), "p": paired_p(zero, glob)},
+        "tests": tests,
+    }

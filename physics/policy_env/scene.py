@@ -60,8 +60,9 @@ class FrameLog:
 class ClosedLoopScene:
     """One trial: the tool held at `start` (the spec's 'hold' pose), stepped by commanded gripper poses."""
 
-    def __init__(self, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig, control_hz: float,
-                 debris: Debris | None = None) -> None:
+    def __init__(
+        self, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig, control_hz: float, debris: Debris | None = None
+    ) -> None:
         if spec.task != "hold":
             raise ValueError(f"a closed-loop trial starts from a 'hold' spec (the start pose), got {spec.task!r}")
         frames_per_control = cfg.record_hz / control_hz
@@ -89,8 +90,15 @@ class ClosedLoopScene:
         for centre in d.centres:
             b = c.createMultiBody(d.mass, shape, basePosition=[float(x) for x in centre])
             # friction against the table (the table's own 1.0 multiplies): the debris' value decides
-            c.changeDynamics(b, -1, lateralFriction=d.friction, spinningFriction=1e-4, rollingFriction=1e-5,
-                             restitution=0.0, collisionMargin=self.cfg.collision_margin)
+            c.changeDynamics(
+                b,
+                -1,
+                lateralFriction=d.friction,
+                spinningFriction=1e-4,
+                rollingFriction=1e-5,
+                restitution=0.0,
+                collisionMargin=self.cfg.collision_margin,
+            )
             ids.append(b)
         return tuple(ids)
 
@@ -119,8 +127,9 @@ class ClosedLoopScene:
 
     def debris_centres(self) -> np.ndarray:
         cid = self.client._client
-        return np.array([p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in self.debris_ids],
-                        dtype=np.float64).reshape(-1, 3)
+        return np.array(
+            [p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in self.debris_ids], dtype=np.float64
+        ).reshape(-1, 3)
 
     # ------------------------------------------------------------------------------------------- stepping
     def _record(self) -> None:

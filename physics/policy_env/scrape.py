@@ -103,8 +103,16 @@ def table_plan(heights: tuple[float, ...], n: int, rng: np.random.Generator) -> 
     return rng.permutation(np.resize(np.asarray(heights, dtype=np.float64), n))
 
 
-def draw_trial(tool: ToolGeometry, tool_index: int, table_z: float, rng: np.random.Generator, cfg: SceneConfig,
-               task: ScrapeConfig, view: RigView, scan_points: np.ndarray) -> ScrapeTrial:
+def draw_trial(
+    tool: ToolGeometry,
+    tool_index: int,
+    table_z: float,
+    rng: np.random.Generator,
+    cfg: SceneConfig,
+    task: ScrapeConfig,
+    view: RigView,
+    scan_points: np.ndarray,
+) -> ScrapeTrial:
     """A trial's initial state on a table at `table_z` from rng alone, in a fixed draw order (same rng state ->
     same trial)."""
     table_z = float(table_z)
@@ -114,18 +122,25 @@ def draw_trial(tool: ToolGeometry, tool_index: int, table_z: float, rng: np.rand
     centre = (float(rng.uniform(-task.centre_jitter, task.centre_jitter)), 0.0)
     clearance = task.start_height - table_z  # the start is fixed in the world: the table's height is to be found
     if clearance < MIN_CLEARANCE:
-        raise ValueError(f"table at {table_z} m: expected it at least {MIN_CLEARANCE} m below the start height "
-                         f"{task.start_height} m")
-    spec = dataclasses.replace(spec, centre_xy=centre, heading=0.0, tilt=task.tilt, stroke_angle=0.0,
-                               approach_height=clearance)
+        raise ValueError(
+            f"table at {table_z} m: expected it at least {MIN_CLEARANCE} m below the start height {task.start_height} m"
+        )
+    spec = dataclasses.replace(
+        spec, centre_xy=centre, heading=0.0, tilt=task.tilt, stroke_angle=0.0, approach_height=clearance
+    )
     spec = dataclasses.replace(spec, duration=0.0)
     edge = _edge_start(tool, spec)
     cols = np.linspace(-0.5 * task.lane_width, 0.5 * task.lane_width, task.debris_columns)
     rows = task.debris_ahead + task.row_spacing * np.arange(task.debris_rows)
     grid = np.stack(np.meshgrid(cols, rows, indexing="xy"), axis=-1).reshape(-1, 2)
     jitter = rng.uniform(-0.001, 0.001, size=grid.shape)  # a hand-placed row is never exact
-    centres = np.column_stack([edge[0] + grid[:, 0] + jitter[:, 0], edge[1] + grid[:, 1] + jitter[:, 1],
-                               np.full(len(grid), table_z + 0.5 * task.debris_size + 1e-4)])
+    centres = np.column_stack(
+        [
+            edge[0] + grid[:, 0] + jitter[:, 0],
+            edge[1] + grid[:, 1] + jitter[:, 1],
+            np.full(len(grid), table_z + 0.5 * task.debris_size + 1e-4),
+        ]
+    )
     debris = Debris(centres, task.debris_size, task.debris_mass, task.debris_friction)
     observed = observe_table(table_z, view.table_height_error, rng)
     points = observe_points(scan_points, view.tool_point_noise, rng)
@@ -169,8 +184,15 @@ class Rig:
         t, hand, tool = log.stack("t"), log.stack("hand_pose"), log.stack("tool_pose")
         self.markers.extend(markers_so_far(t, log.stack("rel"), scene.pad, self.view, self.trial.seed)[seen:])
         self.tool_pose.extend(recorded_pose(t, hand, tool, self.view, self.trial.seed)[seen:])
-        obs = Observation(float(t[-1]), len(t) - 1, hand[-1], log.command_pose[-1], self.tool_pose[-1],
-                          np.stack(self.markers), self.trial.table_observed)
+        obs = Observation(
+            float(t[-1]),
+            len(t) - 1,
+            hand[-1],
+            log.command_pose[-1],
+            self.tool_pose[-1],
+            np.stack(self.markers),
+            self.trial.table_observed,
+        )
         return obs, Privileged(self.trial.table_z, scene.true_tool_pose(), log.force[-1], scene.lowest_point())
 
 
@@ -201,8 +223,11 @@ class ScrapeExpert:
             else:
                 a[1] = k.speed * self.dt
                 # integral force control on the commanded height, at the held edge's vertical stiffness
-                a[2] = float(np.clip(-k.force_gain * (k.target_force - fz) / k.edge_stiffness,
-                                     -k.max_press_step, k.max_press_step))
+                a[2] = float(
+                    np.clip(
+                        -k.force_gain * (k.target_force - fz) / k.edge_stiffness, -k.max_press_step, k.max_press_step
+                    )
+                )
                 return a
         if self.phase == "lift" and height < k.lift:
             a[2] = min(k.descent * self.dt, k.lift - height)
@@ -236,8 +261,14 @@ class ScrapeOutcome:
 Policy = Callable[[Observation, Privileged], np.ndarray]
 
 
-def run_trial(tool: ToolGeometry, trial: ScrapeTrial, cfg: SceneConfig, task: ScrapeConfig, view: RigView,
-              policy: Policy | None = None) -> ScrapeOutcome:
+def run_trial(
+    tool: ToolGeometry,
+    trial: ScrapeTrial,
+    cfg: SceneConfig,
+    task: ScrapeConfig,
+    view: RigView,
+    policy: Policy | None = None,
+) -> ScrapeOutcome:
     """Run a trial in closed loop: observe, act, step; the expert when no policy is given.
 
     A policy is called with the observation and the privileged state and must only read the first (the
@@ -267,9 +298,18 @@ def run_trial(tool: ToolGeometry, trial: ScrapeTrial, cfg: SceneConfig, task: Sc
     return _outcome(scene, rig, tool, trial, task, edge0, slipped, frames, commands, actions)
 
 
-def _outcome(scene: ClosedLoopScene, rig: Rig, tool: ToolGeometry, trial: ScrapeTrial, task: ScrapeConfig,
-             edge0: np.ndarray, slipped: bool, frames: list[int], commands: list[np.ndarray],
-             actions: list[np.ndarray]) -> ScrapeOutcome:
+def _outcome(
+    scene: ClosedLoopScene,
+    rig: Rig,
+    tool: ToolGeometry,
+    trial: ScrapeTrial,
+    task: ScrapeConfig,
+    edge0: np.ndarray,
+    slipped: bool,
+    frames: list[int],
+    commands: list[np.ndarray],
+    actions: list[np.ndarray],
+) -> ScrapeOutcome:
     log = scene.log
     poses = log.stack("tool_pose")
     verts = np.concatenate([h.vertices for h in tool.hulls])
@@ -286,10 +326,25 @@ def _outcome(scene: ClosedLoopScene, rig: Rig, tool: ToolGeometry, trial: Scrape
     debris = scene.debris_centres()
     eff = float(np.mean(debris[:, 1] > line_y)) if len(debris) else 0.0
     success = reached and not slipped and share >= task.contact_share
-    return ScrapeOutcome(success, reached, slipped, share, eff, float(tool.dims["blade_width"]), len(actions),
-                         np.asarray(frames, dtype=np.int64), np.asarray(commands).reshape(-1, 7),
-                         np.asarray(actions).reshape(-1, ACTION_DIM), log.stack("t"), log.stack("hand_pose"),
-                         np.stack(rig.tool_pose), np.stack(rig.markers), poses, edge, force)
+    return ScrapeOutcome(
+        success,
+        reached,
+        slipped,
+        share,
+        eff,
+        float(tool.dims["blade_width"]),
+        len(actions),
+        np.asarray(frames, dtype=np.int64),
+        np.asarray(commands).reshape(-1, 7),
+        np.asarray(actions).reshape(-1, ACTION_DIM),
+        log.stack("t"),
+        log.stack("hand_pose"),
+        np.stack(rig.tool_pose),
+        np.stack(rig.markers),
+        poses,
+        edge,
+        force,
+    )
 
 
 def eff_norm(eff: np.ndarray, blade_width: np.ndarray, longest: float | None = None) -> np.ndarray:
@@ -312,8 +367,9 @@ def scripted_policy(deltas: np.ndarray) -> Policy:
     return act
 
 
-def oracle_contact(points_tool: np.ndarray, true_pose: np.ndarray, table_z: float, force: np.ndarray,
-                   k: float, half_gap: float) -> tuple[np.ndarray, np.ndarray]:
+def oracle_contact(
+    points_tool: np.ndarray, true_pose: np.ndarray, table_z: float, force: np.ndarray, k: float, half_gap: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The world's contact field at a step, for the oracle-cf ceiling: each scanned point's contact probability
     from its true signed distance to the table plane (the sim labels' shape, physics.labels), and the table's
     true total force on the tool shared among the points by that probability."""

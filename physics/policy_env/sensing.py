@@ -56,7 +56,13 @@ def recorded_pose(t: np.ndarray, hand_pose: np.ndarray, tool_pose: np.ndarray, v
 
 def rig_view(world: WorldConfig) -> RigView:
     """A measurement world's sensor and rig, as physics.world.build_world applies them to its episodes."""
-    effects = world_effects([e.model_dump() for e in world.hidden_effects], world.gain_error, world.noise.sigma,
-                            world.noise.dropout)
-    return RigView(effects, RigSensor(**world.rig.sensor.model_dump()), PoseError(**world.rig.pose.model_dump()),
-                   world.observation.table_height_error, world.observation.tool_point_noise)
+    effects = world_effects(
+        [e.model_dump() for e in world.hidden_effects], world.gain_error, world.noise.sigma, world.noise.dropout
+    )
+    return RigView(
+        effects,
+        RigSensor(**world.rig.sensor.model_dump()),
+        PoseError(**world.rig.pose.model_dump()),
+        world.observation.table_height_error,
+        world.observation.tool_point_noise,
+    )

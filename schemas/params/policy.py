@@ -15,19 +15,27 @@ from pydantic import Field, model_validator
 from schemas.base import StrictModel
 from schemas.policy import POLICY_VARIANTS
 
-POLICY_VARIANT = Literal[POLICY_VARIANTS]  # type: ignore[valid-type]
+POLICY_VARIANT = Literal[POLICY_VARIANTS]
 MIN_CLEARANCE = 0.005  # m, the start's least height above a table: the edge must start clear of it
 
 
 class ScrapeParams(StrictModel):
     """Closed-loop scraping (physics.policy_env.scrape.ScrapeConfig takes its defaults from here)."""
 
-    control_hz: float = Field(10.0, gt=0.0, le=240.0, description="commands per second (Hz); record_hz / control_hz whole")
+    control_hz: float = Field(
+        10.0, gt=0.0, le=240.0, description="commands per second (Hz); record_hz / control_hz whole"
+    )
     steps: int = Field(40, ge=1, le=10_000, description="control steps per trial")
     tilt: float = Field(0.75, ge=0.0, le=1.5, description="lean of the tool's long axis (rad), handle trailing")
     centre_jitter: float = Field(0.02, ge=0.0, le=0.2, description="uniform start offset across the stroke (m)")
-    start_height: float = Field(0.11, ge=0.0, le=0.5, description=(
-        "the edge's height at the start, the same for every trial (m): the robot's home, above the highest table"))
+    start_height: float = Field(
+        0.11,
+        ge=0.0,
+        le=0.5,
+        description=(
+            "the edge's height at the start, the same for every trial (m): the robot's home, above the highest table"
+        ),
+    )
     debris_rows: int = Field(2, ge=0, le=20, description="rows of debris across the stroke")
     debris_columns: int = Field(3, ge=1, le=20, description="columns of debris along the lane")
     debris_size: float = Field(0.008, gt=0.0, le=0.05, description="debris cube edge (m)")
@@ -43,32 +51,63 @@ class ScrapeParams(StrictModel):
     target_force: float = Field(1.0, gt=0.0, le=50.0, description="the expert's normal force (N)")
     speed: float = Field(0.04, gt=0.0, le=1.0, description="the expert's stroke speed (m/s)")
     descent: float = Field(0.06, gt=0.0, le=1.0, description="the expert's approach speed (m/s)")
-    force_gain: float = Field(0.5, gt=0.0, le=2.0, description="the expert's integral gain (share of the error per step)")
-    edge_stiffness: float = Field(80.0, gt=0.0, le=1e5, description=(
-        "vertical stiffness at a leaning blade's edge held in the pads (N/m), the expert's model"))
-    max_press_step: float = Field(0.003, gt=0.0, le=0.05, description="the expert's largest height correction a step (m)")
+    force_gain: float = Field(
+        0.5, gt=0.0, le=2.0, description="the expert's integral gain (share of the error per step)"
+    )
+    edge_stiffness: float = Field(
+        80.0,
+        gt=0.0,
+        le=1e5,
+        description=("vertical stiffness at a leaning blade's edge held in the pads (N/m), the expert's model"),
+    )
+    max_press_step: float = Field(
+        0.003, gt=0.0, le=0.05, description="the expert's largest height correction a step (m)"
+    )
     overshoot: float = Field(0.012, ge=0.0, le=0.1, description="the expert drags the edge this far past the line (m)")
     lift: float = Field(0.02, ge=0.0, le=0.2, description="the expert's final lift (m)")
 
 
 class DemosParams(StrictModel):
-    seen_tools: int = Field(4, ge=1, le=1000, description=(
-        "scrapers of tools.zarr the demonstrations use, the first in order (the seed: 4); the next are unseen"))
-    episodes: int = Field(12, ge=1, le=100_000, description="demonstrations, round robin over the seen tools (the seed: 150)")
-    table_heights: tuple[float, ...] = Field((0.0, 0.025, 0.05, 0.075, 0.1), min_length=1, description=(
-        "table heights of the demonstrations (m), each as often, in a drawn order (the seed: 3; docs/policy.md)"))
-    solver_iterations: int = Field(10, ge=1, le=1000, description=(
-        "pybullet solver iterations of a closed-loop trial (the world's scene otherwise; docs/policy.md)"))
+    seen_tools: int = Field(
+        4,
+        ge=1,
+        le=1000,
+        description=(
+            "scrapers of tools.zarr the demonstrations use, the first in order (the paper: 4); the next are unseen"
+        ),
+    )
+    episodes: int = Field(
+        12, ge=1, le=100_000, description="demonstrations, round robin over the seen tools (the paper: 150)"
+    )
+    table_heights: tuple[float, ...] = Field(
+        (0.0, 0.025, 0.05, 0.075, 0.1),
+        min_length=1,
+        description=(
+            "table heights of the demonstrations (m), each as often, in a drawn order (the paper: 3; docs/policy.md)"
+        ),
+    )
+    solver_iterations: int = Field(
+        10,
+        ge=1,
+        le=1000,
+        description=("pybullet solver iterations of a closed-loop trial (the world's scene otherwise; docs/policy.md)"),
+    )
 
 
 class DiffusionParams(StrictModel):
     """The diffusion policy's schedule and optimisation (learning.policy.diffusion.DiffusionConfig)."""
 
-    train_timesteps: int = Field(100, ge=2, le=10_000, description="DDPM diffusion steps in training (diffusion_policy: 100)")
+    train_timesteps: int = Field(
+        100, ge=2, le=10_000, description="DDPM diffusion steps in training (diffusion_policy: 100)"
+    )
     inference_steps: int = Field(10, ge=1, le=10_000, description="DDIM denoising steps when acting")
     beta_schedule: str = Field("squaredcos_cap_v2", description="diffusers' beta schedule name")
-    prediction_type: Literal["epsilon", "sample"] = Field("sample", description=(
-        "what the denoiser predicts: the clean chunk, or the noise (diffusion_policy's default; docs/policy.md)"))
+    prediction_type: Literal["epsilon", "sample"] = Field(
+        "sample",
+        description=(
+            "what the denoiser predicts: the clean chunk, or the noise (diffusion_policy's default; docs/policy.md)"
+        ),
+    )
     steps: int = Field(1000, ge=1, le=10_000_000, description="optimiser steps (the paper: 1000 epochs of batch 128)")
     batch: int = Field(16, ge=1, le=4096, description="samples per step (the paper: 128)")
     lr: float = Field(1e-3, gt=0.0, le=1.0, description="AdamW learning rate (the paper: 1e-4 over 58 000 steps)")
@@ -82,12 +121,15 @@ class NetworkParams(StrictModel):
     """The policy network (learning.policy.network.PolicyNetConfig); the horizons are the paper's."""
 
     n_obs: int = Field(3, ge=1, le=64, description="T_obs, observations the policy conditions on (the paper's 3)")
-    horizon: int = Field(16, ge=4, le=256, description="T, actions predicted per chunk (the paper's 16; a multiple of 4)")
+    horizon: int = Field(
+        16, ge=4, le=256, description="T, actions predicted per chunk (the paper's 16; a multiple of 4)"
+    )
     n_action: int = Field(8, ge=1, le=256, description="T_action, actions executed before replanning (the paper's 8)")
     encoder_dims: tuple[int, ...] = Field((32,), min_length=1, description="the point encoder's MLP widths")
     feature_dim: int = Field(32, ge=4, le=4096, description="the point encoder's output per observation")
-    down_dims: tuple[int, ...] = Field((32, 64), min_length=2, description=(
-        "the U-Net's channel widths per level (diffusion_policy: 256, 512, 1024)"))
+    down_dims: tuple[int, ...] = Field(
+        (32, 64), min_length=2, description=("the U-Net's channel widths per level (diffusion_policy: 256, 512, 1024)")
+    )
     kernel: int = Field(5, ge=1, le=15, description="temporal convolution kernel (diffusion_policy's 5)")
     groups: int = Field(8, ge=1, le=64, description="GroupNorm groups (diffusion_policy's 8)")
     step_embed: int = Field(64, ge=4, le=4096, description="the diffusion step's embedding width")
@@ -96,17 +138,28 @@ class NetworkParams(StrictModel):
 class RolloutParams(StrictModel):
     """The closed-loop evaluation: the same initial states for every variant (paired), at heights the demos lack."""
 
-    unseen_tools: int = Field(4, ge=0, le=1000, description=(
-        "scrapers of tools.zarr after the seen ones, never demonstrated (the seed: 4)"))
-    table_heights: tuple[float, ...] = Field((0.0125, 0.0375, 0.0625, 0.0875), min_length=1, description=(
-        "table heights of the evaluation trials (m), unseen in the demos, each as often per split (the seed: 2)"))
-    seen_trials: int = Field(4, ge=0, le=100_000, description="trials on seen tools (the seed: 16)")
-    unseen_trials: int = Field(4, ge=0, le=100_000, description="trials on unseen tools (the seed: 16)")
+    unseen_tools: int = Field(
+        4, ge=0, le=1000, description=("scrapers of tools.zarr after the seen ones, never demonstrated (the paper: 4)")
+    )
+    table_heights: tuple[float, ...] = Field(
+        (0.0125, 0.0375, 0.0625, 0.0875),
+        min_length=1,
+        description=(
+            "table heights of the evaluation trials (m), unseen in the demos, each as often per split (the paper: 2)"
+        ),
+    )
+    seen_trials: int = Field(4, ge=0, le=100_000, description="trials on seen tools (the paper: 16)")
+    unseen_trials: int = Field(4, ge=0, le=100_000, description="trials on unseen tools (the paper: 16)")
 
 
 class PolicyParams(StrictModel):
-    variants: tuple[POLICY_VARIANT, ...] = Field(("scfields", "vision-only", "sim-only-cf"), min_length=1, description=(
-        "the variants trained and rolled out; train-policy@<other> writes only a config.json saying it was not"))
+    variants: tuple[POLICY_VARIANT, ...] = Field(
+        ("scfields", "vision-only", "sim-only-cf"),
+        min_length=1,
+        description=(
+            "the variants trained and rolled out; train-policy@<other> writes only a config.json saying it was not"
+        ),
+    )
     rollout: RolloutParams = RolloutParams()
     scrape: ScrapeParams = ScrapeParams()
     demos: DemosParams = DemosParams()
@@ -120,6 +173,8 @@ class PolicyParams(StrictModel):
     def _tables_below_the_start(self) -> PolicyParams:
         top = max((*self.demos.table_heights, *self.rollout.table_heights))
         if top > self.scrape.start_height - MIN_CLEARANCE:
-            raise ValueError(f"expected every table of policy.demos and policy.rollout at least {MIN_CLEARANCE} m "
-                             f"below policy.scrape.start_height ({self.scrape.start_height}), found one at {top}")
+            raise ValueError(
+                f"expected every table of policy.demos and policy.rollout at least {MIN_CLEARANCE} m "
+                f"below policy.scrape.start_height ({self.scrape.start_height}), found one at {top}"
+            )
         return self

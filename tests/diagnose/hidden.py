@@ -88,7 +88,7 @@ STYLES: dict[str, dict[str, Any]] = {
     "broad": {"sigma": (0.005, 0.006), "depth": (0.25e-3, 0.5e-3), "shear": (0.5e-3, 0.8e-3)},
     "smooth": {"sigma": (0.004, 0.006), "depth": (0.5e-3, 1.0e-3), "shear": (0.5e-3, 0.8e-3)},
     # scraping drags: F_t / F_n up to ~0.3-0.6 at the drag's peak (the preload dominates F_n), the range where
-    # a friction coefficient of 0.3-1.5 lets the rim of the patch slip (issue 32); "broad" stays below 0.05
+    # a friction coefficient of 0.3-1.5 lets the rim of the patch slip; "broad" stays below 0.05
     "drag": {"sigma": (0.004, 0.006), "depth": (0.3e-3, 0.6e-3), "shear": (1.5e-3, 3.0e-3)},
 }
 

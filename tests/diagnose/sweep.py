@@ -1,4 +1,4 @@
-"""Planted-effect sweep (issue 14 item 5): every library effect alone at 1.5x-10x the noise, and in pairs.
+"""Planted-effect sweep (docs/diagnose.md): every library effect alone at 1.5x-10x the noise, and in pairs.
 
 The worlds are the hidden worlds of `tests/diagnose/hidden.py` (generators written independently of the
 library's formulas); only the tracking noise sigma changes, so that the planted effect's RMS contribution
@@ -6,7 +6,7 @@ library's formulas); only the tracking noise sigma changes, so that the planted 
 of each effect is its hidden world's; its size relative to the noise is what the sweep varies. (The noise
 floor the engine estimates is sigma through the rest subtraction, about 1.06 sigma for 8-9 rest frames.)
 
-Cases (issue 32 added the first two: what users meet, not only what the hidden worlds' noise scaling reaches):
+Cases (the first two are what users meet, not only what the hidden worlds' noise scaling reaches):
 
 - world: pipeline worlds (`tests/diagnose/worlds.py`: worlds/clean.yaml through the `measure` and `replay`
   stages on the default params, the simulator's episodes and the replay's loads), WORLD_CASES on WORLD_SEEDS:
@@ -38,15 +38,15 @@ Outcome of a case (`classify`), from diagnose's accepted list and ambiguous pair
 - a null world (nothing planted) is correct when nothing is named.
 
 Seeds: SEEDS and WORLD_SEEDS are the reported ones; the engine's rules were worked out on hidden seeds 0-2
-and world seeds 101 and 202 (issue 32's case, in the default run's slice). `--seeds` / `--world-seeds` run
+and world seeds 101 and 202 (the mu 0.4 clean-world case, in the default run's slice). `--seeds` / `--world-seeds` run
 any others.
 
     python -m tests.diagnose.sweep --out docs/diagnose-sweep.md [--jobs N] [--quick] [--kinds world,physical]
         [--seeds 3,4,5,6,7] [--world-seeds 303,404,505,606,707]
 
 runs the full sweep (deterministic; `--jobs` processes give the same output in the same order) and writes
-the confusion matrix and the detection rates as markdown, and one JSON line per case beside it
-(`.jsonl`, written as the cases finish; `--resume` reuses it).
+the confusion matrix and the detection rates as markdown, and one JSON line per case in `data/NAME.jsonl`
+beside it (written as the cases finish; `--resume` reuses it).
 """
 
 from __future__ import annotations
@@ -67,11 +67,20 @@ import numpy as np
 from tests.diagnose import hidden as H
 
 #: the nine library effects the engine can name (noise is the floor, not a candidate)
-LIBRARY = ("stiffening", "viscoelastic", "hysteresis", "partial-slip", "coupling", "dilation", "edge-clamp",
-           "drift", "gain")
+LIBRARY = (
+    "stiffening",
+    "viscoelastic",
+    "hysteresis",
+    "partial-slip",
+    "coupling",
+    "dilation",
+    "edge-clamp",
+    "drift",
+    "gain",
+)
 STRENGTHS = (1.5, 3.0, 10.0)  # planted RMS contribution / sigma
 #: the reported sweep's seeds. Development (the engine's rules were worked out on them, nothing reported):
-#: hidden worlds 0-2, pipeline worlds 101 and 202 (issue 32's case)
+#: hidden worlds 0-2, pipeline worlds 101 and 202 (the mu 0.4 clean-world case)
 SEEDS = (3, 4, 5, 6, 7)
 WORLD_SEEDS = (303, 404, 505, 606, 707)
 PAIR_STRENGTH = 3.0  # the weaker effect of a pair, alone, in sigma
@@ -127,18 +136,25 @@ class Case:
         return f"{self.world}-x{self.strength:g}-seed{self.seed}"
 
     def spec(self) -> dict[str, Any]:
-        return {"planted": [(n, dict(p)) for n, p in self.planted], "style": self.style, "gap": self.gap,
-                "n_episodes": None}
+        return {
+            "planted": [(n, dict(p)) for n, p in self.planted],
+            "style": self.style,
+            "gap": self.gap,
+            "n_episodes": None,
+        }
 
 
-def _frozen(planted: Iterable[tuple[str, Mapping[str, float]]]) -> tuple[tuple[str, tuple[tuple[str, float], ...]], ...]:
+def _frozen(
+    planted: Iterable[tuple[str, Mapping[str, float]]],
+) -> tuple[tuple[str, tuple[tuple[str, float], ...]], ...]:
     return tuple((n, tuple(sorted(p.items()))) for n, p in planted)
 
 
 def single(world: str, strength: float, seed: int) -> Case:
     spec = SINGLES[world]
-    return Case("single", world, seed, strength, _frozen(spec["planted"]), spec["style"],
-                tuple(spec.get("gap", (20.0, 60.0))))
+    return Case(
+        "single", world, seed, strength, _frozen(spec["planted"]), spec["style"], tuple(spec.get("gap", (20.0, 60.0)))
+    )
 
 
 def physical(name: str, params: Mapping[str, float], seed: int) -> Case:
@@ -169,8 +185,14 @@ def pair(a: str, b: str, seed: int, strength: float = PAIR_STRENGTH) -> Case:
 #: coupling/edge-clamp -0.74, stiffening/coupling 0.62, viscoelastic/hysteresis 0.52, stiffening/edge-clamp
 #: -0.49, partial-slip/coupling 0.35, stiffening/drift 0.22; `lookalike_cosines` recomputes them) and the
 #: smooth-load lag pair
-LOOKALIKE_PAIRS = (("coupling", "edge-clamp"), ("stiffening", "coupling"), ("viscoelastic", "hysteresis"),
-                   ("stiffening", "edge-clamp"), ("partial-slip", "coupling"), ("stiffening", "drift"))
+LOOKALIKE_PAIRS = (
+    ("coupling", "edge-clamp"),
+    ("stiffening", "coupling"),
+    ("viscoelastic", "hysteresis"),
+    ("stiffening", "edge-clamp"),
+    ("partial-slip", "coupling"),
+    ("stiffening", "drift"),
+)
 SMOOTH_PAIR = ("viscoelastic-smooth", "hysteresis-smooth")
 
 
@@ -197,15 +219,20 @@ def full_cases(seeds: Sequence[int] = SEEDS, world_seeds: Sequence[int] = WORLD_
 def quick_cases() -> list[Case]:
     """The default run's subset: where a confident wrong name was found, or is most likely.
 
-    Issue 32's case: the clean pipeline world with partial slip at mu 0.4, world seed 101 (stiffening was
-    accepted alone; seed 202 is in the slow sweep's development cases). The smooth-load lag look-alike at the strongest strength (data clean enough to tempt a confident
-    choice between two shapes that are collinear to first order); dilation at 10 x sigma (its fit ended on
-    a bound with the 6 x 6 starting grid, and edge-clamp took the misfit); the gain at 10 x sigma (a search
-    of its four params stopped short, and stiffening took the leftover, before its scales were solved in
-    closed form). Pairs are in the slow sweep; the backfit's order search has a unit test.
+    The mu 0.4 clean-world case: the clean pipeline world with partial slip at mu 0.4, world seed 101 (stiffening
+    was accepted alone; seed 202 is in the slow sweep's development cases). The smooth-load lag look-alike at the
+    strongest strength (data clean enough to tempt a confident choice between two shapes that are collinear to
+    first order); dilation at 10 x sigma (its fit ended on a bound with the 6 x 6 starting grid, and edge-clamp
+    took the misfit); the gain at 10 x sigma (a search of its four params stopped short, and stiffening took the
+    leftover, before its scales were solved in closed form). Pairs are in the slow sweep; the backfit's order
+    search has a unit test.
     """
-    return [single("viscoelastic-smooth", 10.0, 0), single("dilation", 10.0, 0), single("gain", 10.0, 0),
-            world("mixed", [("partial-slip", {"mu": 0.4})], 101)]
+    return [
+        single("viscoelastic-smooth", 10.0, 0),
+        single("dilation", 10.0, 0),
+        single("gain", 10.0, 0),
+        world("mixed", [("partial-slip", {"mu": 0.4})], 101),
+    ]
 
 
 # --- building the world ----------------------------------------------------------------------------
@@ -245,8 +272,10 @@ def episodes(case: Case, sigma: float) -> list[Any]:
 
         return worlds.world_episodes(worlds.world_doc([(n, dict(p)) for n, p in case.planted], case.seed, case.style))
     hidden = H.make_world("null", case.seed, sigma=sigma, **case.spec())
-    return [engine.Episode(state=h.state(case.seed * 1000 + i), measured=h.measured, category=h.category, name=h.name)
-            for i, h in enumerate(hidden)]
+    return [
+        engine.Episode(state=h.state(case.seed * 1000 + i), measured=h.measured, category=h.category, name=h.name)
+        for i, h in enumerate(hidden)
+    ]
 
 
 def diagnose(eps: Sequence[Any], seed: int = 0, pads: Any = None) -> dict[str, Any]:
@@ -256,8 +285,14 @@ def diagnose(eps: Sequence[Any], seed: int = 0, pads: Any = None) -> dict[str, A
     from physics.effects import BUILTIN
     from physics.sensor import FilterConfig
 
-    return engine.diagnose(list(eps), current=[], registry=BUILTIN, filters=FilterConfig.off(),
-                           config=engine.DiagnoseConfig(seed=seed), pads=pads)
+    return engine.diagnose(
+        list(eps),
+        current=[],
+        registry=BUILTIN,
+        filters=FilterConfig.off(),
+        config=engine.DiagnoseConfig(seed=seed),
+        pads=pads,
+    )
 
 
 # --- the outcome -----------------------------------------------------------------------------------
@@ -298,13 +333,22 @@ def outcome_of(row: Mapping[str, Any]) -> Outcome:
     """An Outcome back from its JSON row (the resumable sweep's store)."""
     c = dict(row["case"])
     c.pop("id")
-    case = Case(c["kind"], c["world"], c["seed"], c["strength"],
-                tuple((n, tuple((k, v) for k, v in p)) for n, p in c["planted"]), c["style"], tuple(c["gap"]))
+    case = Case(
+        c["kind"],
+        c["world"],
+        c["seed"],
+        c["strength"],
+        tuple((n, tuple((k, v) for k, v in p)) for n, p in c["planted"]),
+        c["style"],
+        tuple(c["gap"]),
+    )
     fields = {k: v for k, v in row.items() if k not in ("case", "seconds")}
     return Outcome(case, **fields, seconds=row.get("seconds", 0.0))
 
 
-def classify(planted: Sequence[str], accepted: Sequence[str], ambiguous: Sequence[Sequence[str]]) -> tuple[str, str, list[str]]:
+def classify(
+    planted: Sequence[str], accepted: Sequence[str], ambiguous: Sequence[Sequence[str]]
+) -> tuple[str, str, list[str]]:
     """(verdict, first named, wrong names) of one diagnosis of a world with `planted` effects."""
     wrong = [n for n in accepted if n not in planted]
     if wrong:
@@ -332,8 +376,18 @@ def run_case(case: Case) -> Outcome:
     if case.kind == "world":
         contrib = world_contribution(case, res["heldout_rmse"])
     verdict, first, wrong = classify(case.names, res["accepted"], res["ambiguous"])
-    return Outcome(case, verdict, first, list(res["accepted"]), [list(p) for p in res["ambiguous"]], wrong,
-                   contrib, sigma, dict(res["heldout_rmse"]), time.perf_counter() - t0)
+    return Outcome(
+        case,
+        verdict,
+        first,
+        list(res["accepted"]),
+        [list(p) for p in res["ambiguous"]],
+        wrong,
+        contrib,
+        sigma,
+        dict(res["heldout_rmse"]),
+        time.perf_counter() - t0,
+    )
 
 
 def run_cases(cases: Sequence[Case], jobs: int = 1) -> Iterator[Outcome]:
@@ -357,29 +411,43 @@ def _table(head: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
 def report(outcomes: Sequence[Outcome], wall: float | None = None, command: str = "") -> str:
     singles = [o for o in outcomes if o.case.kind == "single"]
     pairs = [o for o in outcomes if o.case.kind == "pair"]
-    lines = ["# Planted-effect sweep: the confusion matrix", "",
-             "Generated by `tests/diagnose/sweep.py` (do not edit by hand)" + (f": `{command}`" if command else "") + "."]
+    lines = [
+        "# Planted-effect sweep: the confusion matrix",
+        "",
+        "Generated by `tests/diagnose/sweep.py` (do not edit by hand)" + (f": `{command}`" if command else "") + ".",
+    ]
     if wall is not None:
         lines.append(f"{len(outcomes)} diagnoses, {wall:.0f} s of one core in all (the sum of the cases' times).")
     verdicts = Counter(o.verdict for o in outcomes)
-    lines += ["", "Outcomes: " + ", ".join(f"{k} {verdicts[k]}" for k in
-                                           ("correct", "ambiguous", "ambiguous-other", "missed", "WRONG")) + ".", ""]
+    lines += [
+        "",
+        "Outcomes: "
+        + ", ".join(f"{k} {verdicts[k]}" for k in ("correct", "ambiguous", "ambiguous-other", "missed", "WRONG"))
+        + ".",
+        "",
+    ]
     if singles:
         cols = [*LIBRARY, "ambiguous", "none"]
         worlds = list(dict.fromkeys(o.case.world for o in singles))
         counts = {w: Counter(o.first for o in singles if o.case.world == w) for w in worlds}
         strengths = sorted({o.case.strength for o in singles})
         seeds = sorted({o.case.seed for o in singles})
-        lines += ["## One effect planted", "",
-                  f"Rows: the planted effect; columns: what diagnose named first (its first accepted effect), "
-                  f"\"ambiguous\" (the search stopped on an ambiguous step) or nothing; strengths "
-                  f"{', '.join(f'{s:g}' for s in strengths)} x sigma, seeds {', '.join(map(str, seeds))}. "
-                  f"The diagonal is right; an entry off it in a library column is a confident wrong name.", ""]
-        lines += _table(["planted \\ named first", *cols],
-                        ([w, *[counts[w][c] or "·" for c in cols]] for w in worlds))
+        lines += [
+            "## One effect planted",
+            "",
+            f"Rows: the planted effect; columns: what diagnose named first (its first accepted effect), "
+            f'"ambiguous" (the search stopped on an ambiguous step) or nothing; strengths '
+            f"{', '.join(f'{s:g}' for s in strengths)} x sigma, seeds {', '.join(map(str, seeds))}. "
+            f"The diagonal is right; an entry off it in a library column is a confident wrong name.",
+            "",
+        ]
+        lines += _table(["planted \\ named first", *cols], ([w, *[counts[w][c] or "·" for c in cols]] for w in worlds))
         amb = Counter(tuple(sorted({n for g in o.ambiguous for n in g})) for o in singles if o.first == "ambiguous")
         if amb:
-            lines += ["", "Ambiguous steps: " + "; ".join(f"{{{', '.join(k)}}} x{v}" for k, v in sorted(amb.items())) + "."]
+            lines += [
+                "",
+                "Ambiguous steps: " + "; ".join(f"{{{', '.join(k)}}} x{v}" for k, v in sorted(amb.items())) + ".",
+            ]
         lines += ["", "Detection (planted named first or ambiguous with its look-alike), by strength:", ""]
         rows = []
         for w in worlds:
@@ -388,39 +456,89 @@ def report(outcomes: Sequence[Outcome], wall: float | None = None, command: str 
                 sel = [o for o in singles if o.case.world == w and o.case.strength == s]
                 row.append(f"{sum(o.detected for o in sel)}/{len(sel)}" if sel else "·")
             rows.append(row)
-        rows.append(["all", *[f"{sum(o.detected for o in singles if o.case.strength == s)}/"
-                              f"{sum(1 for o in singles if o.case.strength == s)}" for s in strengths]])
+        rows.append(
+            [
+                "all",
+                *[
+                    f"{sum(o.detected for o in singles if o.case.strength == s)}/"
+                    f"{sum(1 for o in singles if o.case.strength == s)}"
+                    for s in strengths
+                ],
+            ]
+        )
         lines += _table(["planted", *[f"{s:g} x sigma" for s in strengths]], rows)
         extra = [o for o in singles if len(o.accepted) > 1 or o.wrong]
         if extra:
-            lines += ["", "Singles with more than one accepted effect: " +
-                      "; ".join(f"{o.case.id}: {o.accepted}" for o in extra) + "."]
+            lines += [
+                "",
+                "Singles with more than one accepted effect: "
+                + "; ".join(f"{o.case.id}: {o.accepted}" for o in extra)
+                + ".",
+            ]
     if pairs:
         worlds = list(dict.fromkeys(o.case.world for o in pairs))
-        lines += ["", "## Two effects planted at once", "",
-                  f"Both planted, the weaker alone at {PAIR_STRENGTH:g} x sigma (the other's strength in the "
-                  "last column, mean over seeds). `both`: both accepted; `one`: one accepted and nothing wrong; "
-                  "`ambiguous`: stopped ambiguous on a planted effect before accepting any; WRONG: an accepted "
-                  "effect that was not planted.", ""]
+        lines += [
+            "",
+            "## Two effects planted at once",
+            "",
+            f"Both planted, the weaker alone at {PAIR_STRENGTH:g} x sigma (the other's strength in the "
+            "last column, mean over seeds). `both`: both accepted; `one`: one accepted and nothing wrong; "
+            "`ambiguous`: stopped ambiguous on a planted effect before accepting any; WRONG: an accepted "
+            "effect that was not planted.",
+            "",
+        ]
         rows = []
         for w in worlds:
             sel = [o for o in pairs if o.case.world == w]
-            c = Counter("both" if o.verdict == "correct" and set(o.accepted) == set(o.case.names)
-                        else "one" if o.verdict == "correct" else o.verdict for o in sel)
+            c = Counter(
+                "both"
+                if o.verdict == "correct" and set(o.accepted) == set(o.case.names)
+                else "one"
+                if o.verdict == "correct"
+                else o.verdict
+                for o in sel
+            )
             ambs = sorted({"/".join(sorted(g)) for o in sel for g in o.ambiguous})
             ratio = sum(max(o.contrib.values()) / min(o.contrib.values()) for o in sel) / len(sel)
-            rows.append([w, sel[0].case.style, c["both"] or "·", c["one"] or "·", c["ambiguous"] or "·",
-                         c["ambiguous-other"] or "·", c["missed"] or "·", c["WRONG"] or "·",
-                         ", ".join(ambs) or "·", f"{PAIR_STRENGTH * ratio:.1f}"])
-        lines += _table(["planted", "style", "both", "one", "ambiguous", "ambiguous-other", "missed", "WRONG",
-                         "ambiguous pairs reported", "stronger (x sigma)"], rows)
+            rows.append(
+                [
+                    w,
+                    sel[0].case.style,
+                    c["both"] or "·",
+                    c["one"] or "·",
+                    c["ambiguous"] or "·",
+                    c["ambiguous-other"] or "·",
+                    c["missed"] or "·",
+                    c["WRONG"] or "·",
+                    ", ".join(ambs) or "·",
+                    f"{PAIR_STRENGTH * ratio:.1f}",
+                ]
+            )
+        lines += _table(
+            [
+                "planted",
+                "style",
+                "both",
+                "one",
+                "ambiguous",
+                "ambiguous-other",
+                "missed",
+                "WRONG",
+                "ambiguous pairs reported",
+                "stronger (x sigma)",
+            ],
+            rows,
+        )
     lines += _grouped(outcomes)
     required = [o for o in outcomes if o.must_detect]
     if required:
         hit = sum(o.detected for o in required)
-        lines += ["", f"**Detection where the planted effect is >= {DETECT_FROM:g} x sigma** (singles at >= "
-                  f"{DETECT_FROM:g} x sigma; physical strengths and pipeline worlds by their measured contribution): "
-                  f"{hit}/{len(required)} ({100.0 * hit / len(required):.1f} %)."]
+        lines += [
+            "",
+            f"**Detection where the planted effect is >= {DETECT_FROM:g} x sigma** (singles at >= "
+            f"{DETECT_FROM:g} x sigma; physical strengths and pipeline worlds by their measured contribution): "
+            f"{hit}/{len(required)} ({100.0 * hit / len(required):.1f} %).",
+        ]
     wrong = [o for o in outcomes if o.verdict in ("WRONG", "ambiguous-other")]
     lines += ["", "## Failures", ""]
     lines += [f"- {o.case.id}: {o.verdict}, accepted {o.accepted}, ambiguous {o.ambiguous}" for o in wrong] or ["None."]
@@ -430,12 +548,18 @@ def report(outcomes: Sequence[Outcome], wall: float | None = None, command: str 
 def _grouped(outcomes: Sequence[Outcome]) -> list[str]:
     """The physical-strength and pipeline-world cases: one row per case over its seeds."""
     lines: list[str] = []
-    heads = {"physical": ("## Physical strengths (hidden worlds, real tracking noise)",
-                          "The effect's own parameter over its physical range at sigma = 20 um; `x sigma`: the "
-                          "planted contribution (min-max over seeds)."),
-             "world": ("## Pipeline worlds (worlds/clean.yaml through measure and replay, default params)",
-                       "`tests/diagnose/worlds.py`: the simulator's episodes, the world's hidden effects, the "
-                       "replay's loads; `x floor`: the planted contribution sqrt((model / floor)^2 - 1).")}
+    heads = {
+        "physical": (
+            "## Physical strengths (hidden worlds, real tracking noise)",
+            "The effect's own parameter over its physical range at sigma = 20 um; `x sigma`: the "
+            "planted contribution (min-max over seeds).",
+        ),
+        "world": (
+            "## Pipeline worlds (worlds/clean.yaml through measure and replay, default params)",
+            "`tests/diagnose/worlds.py`: the simulator's episodes, the world's hidden effects, the "
+            "replay's loads; `x floor`: the planted contribution sqrt((model / floor)^2 - 1).",
+        ),
+    }
     for kind, (title, text) in heads.items():
         sel = [o for o in outcomes if o.case.kind == kind]
         if not sel:
@@ -451,14 +575,36 @@ def _grouped(outcomes: Sequence[Outcome]) -> list[str]:
             contrib = [min(o.contrib.values()) for o in os_ if o.contrib]
             size = f"{min(contrib):.1f}-{max(contrib):.1f}" if contrib else "·"
             params = ", ".join(f"{k} {v:g}" for _, p in planted for k, v in p) or "nothing planted"
-            rows.append([w, style, params, ", ".join(str(o.case.seed) for o in os_), size,
-                         ", ".join(f"{k} {v}" for k, v in sorted(first.items())),
-                         *[c[k] or "·" for k in ("correct", "ambiguous", "ambiguous-other", "missed", "WRONG")],
-                         ", ".join(amb) or "·"])
+            rows.append(
+                [
+                    w,
+                    style,
+                    params,
+                    ", ".join(str(o.case.seed) for o in os_),
+                    size,
+                    ", ".join(f"{k} {v}" for k, v in sorted(first.items())),
+                    *[c[k] or "·" for k in ("correct", "ambiguous", "ambiguous-other", "missed", "WRONG")],
+                    ", ".join(amb) or "·",
+                ]
+            )
         lines += ["", title, "", text, ""]
-        lines += _table(["planted", "style / tools", "params", "seeds", "x sigma" if kind == "physical" else "x floor",
-                         "named first", "correct", "ambiguous", "ambiguous-other", "missed", "WRONG",
-                         "ambiguous pairs"], rows)
+        lines += _table(
+            [
+                "planted",
+                "style / tools",
+                "params",
+                "seeds",
+                "x sigma" if kind == "physical" else "x floor",
+                "named first",
+                "correct",
+                "ambiguous",
+                "ambiguous-other",
+                "missed",
+                "WRONG",
+                "ambiguous pairs",
+            ],
+            rows,
+        )
     return lines
 
 
@@ -490,10 +636,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--kinds", default="", help="comma-separated case kinds: world, physical, single, pair")
     ap.add_argument("--seeds", default="", help="comma-separated seeds of the hidden worlds (default: SEEDS)")
     ap.add_argument("--world-seeds", default="", help="comma-separated pipeline world seeds (default: WORLD_SEEDS)")
-    ap.add_argument("--resume", action="store_true",
-                    help="reuse the outcomes already in OUT's .jsonl store (the same cases give the same outcomes)")
-    ap.add_argument("--partial", action="store_true",
-                    help="run nothing: report the cases already in the store (a sweep cut short)")
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse the outcomes already in the .jsonl store (data/ beside OUT; the same cases give the same outcomes)",
+    )
+    ap.add_argument(
+        "--partial", action="store_true", help="run nothing: report the cases already in the store (a sweep cut short)"
+    )
     args = ap.parse_args(argv)
     ints = lambda text, default: tuple(int(v) for v in text.split(",")) if text else default  # noqa: E731
     cases = quick_cases() if args.quick else full_cases(ints(args.seeds, SEEDS), ints(args.world_seeds, WORLD_SEEDS))
@@ -503,7 +653,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.only:
         keep = set(args.only.split(","))
         cases = [c for c in cases if c.world in keep]
-    store = args.out.with_suffix(".jsonl")
+    store = args.out.parent / "data" / args.out.with_suffix(".jsonl").name  # the data beside the docs, docs/data/
+    store.parent.mkdir(parents=True, exist_ok=True)
     done: dict[str, Outcome] = {}
     if args.resume and store.exists():
         for line in store.read_text().splitlines():
@@ -519,15 +670,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             done[o.case.id] = o
             fh.write(json.dumps(o.row(), sort_keys=True) + "\n")
             fh.flush()
-            print(f"{o.case.id:40s} {o.verdict:16s} accepted={o.accepted} ambiguous={o.ambiguous} {o.seconds:.1f}s",
-                  flush=True)
+            print(
+                f"{o.case.id:40s} {o.verdict:16s} accepted={o.accepted} ambiguous={o.ambiguous} {o.seconds:.1f}s",
+                flush=True,
+            )
     wall = time.perf_counter() - t0
     outcomes = [done[c.id] for c in cases]
     cpu = sum(o.seconds for o in outcomes)
     command = "python -m tests.diagnose.sweep " + " ".join(argv if argv is not None else sys.argv[1:])
     args.out.write_text(report(outcomes, cpu, command.strip()))
     bad = sum(o.verdict == "WRONG" for o in outcomes)
-    print(f"{len(outcomes)} cases ({len(todo)} run now in {wall:.0f} s, {cpu:.0f} s in all); WRONG {bad}; wrote {args.out}")
+    print(
+        f"{len(outcomes)} cases ({len(todo)} run now in {wall:.0f} s, {cpu:.0f} s in all); WRONG {bad}; "
+        f"wrote {args.out}"
+    )
     return 1 if bad else 0
 
 

@@ -55,7 +55,7 @@ def test_planted_effect_is_two_to_three_sigma(world: str, seed: int) -> None:
 
 def test_confusable_world_is_confusable() -> None:
     """On the smooth world, the short-tau relaxation residual is nearly collinear with -du/dt (gain projected out)."""
-    (name, params), = H.WORLDS["confusable"]["planted"]
+    ((name, params),) = H.WORLDS["confusable"]["planted"]
     v, d, b = [], [], []
     for ld in H.session(0, "smooth"):
         f = H.base_field(ld)

@@ -1,4 +1,4 @@
-"""Acceptance of the diagnose engine on hidden worlds (issue 8).
+"""Acceptance of the diagnose engine on hidden worlds (docs/diagnose.md).
 
 The worlds come from `tests/diagnose/hidden.py`, whose generators are deliberately independent of the
 library's effect formulas: each planted effect is implemented there from its physical description, and
@@ -92,7 +92,8 @@ def summary(result: Mapping[str, Any]) -> str:
     rm = result.get("heldout_rmse", {})
     lines = [
         f"heldout_rmse model={rm.get('model', float('nan')):.3e} floor={rm.get('noise_floor', float('nan')):.3e}",
-        f"accepted={result.get('accepted')} ambiguous={result.get('ambiguous')} unexplained={result.get('unexplained')}",
+        f"accepted={result.get('accepted')} ambiguous={result.get('ambiguous')} "
+        f"unexplained={result.get('unexplained')}",
     ]
     for c in result.get("candidates", []):
         lines.append(
@@ -127,7 +128,7 @@ def _sweep(worlds: Sequence[str]) -> list[Any]:
 # --- one library effect at a time ----------------------------------------------------------------
 @pytest.mark.parametrize(("world", "seed"), _sweep(LIBRARY_WORLDS))
 def test_planted_library_effect_is_found_and_closes_the_gap(world: str, seed: int) -> None:
-    (planted, _), = H.WORLDS[world]["planted"]
+    ((planted, _),) = H.WORLDS[world]["planted"]
     res = first_run(world, seed)
     rmse, floor = res["heldout_rmse"]["model"], res["heldout_rmse"]["noise_floor"]
     assert floor > 0, summary(res)
@@ -152,9 +153,8 @@ def test_null_world_accepts_nothing() -> None:
         if res["accepted"]:
             false[seed] = summary(res)
     assert len(false) <= NULL_MAX_FALSE, (
-        f"something accepted in {len(false)} of {NULL_SEEDS} noise-only seeds:\n" + "\n".join(
-            f"seed {s}:\n{text}" for s, text in false.items()
-        )
+        f"something accepted in {len(false)} of {NULL_SEEDS} noise-only seeds:\n"
+        + "\n".join(f"seed {s}:\n{text}" for s, text in false.items())
     )
 
 
@@ -163,7 +163,7 @@ def test_effect_outside_library_is_flagged_unexplained_by_load() -> None:
     res = first_run("load-anisotropy", 0)
     assert res["unexplained"]["flag"] is True, summary(res)
     assert res["unexplained"]["covariates"][:1] == ["load"], summary(res)
-    # the gain accepted beside it is the mean of the load-dependent anisotropy: said so (issue 32 item 4)
+    # the gain accepted beside it is the mean of the load-dependent anisotropy: said so (docs/diagnose.md, look-alikes)
     absorbed = {a["effect"]: a for a in res["unexplained"]["lookalikes"]}
     for name in res["accepted"]:
         assert name in absorbed and absorbed[name]["covariate"] == "load", summary(res)
@@ -177,7 +177,9 @@ def test_plugin_effect_is_found_and_closes_the_gap() -> None:
     current = [fitted(res, name) for name in res["accepted"]]
     again = run(episodes, current=current, registry=registry, search=False)
     new, floor = again["heldout_rmse"]["model"], again["heldout_rmse"]["noise_floor"]
-    assert new <= END_FACTOR * floor, f"after adding {res['accepted']}: {new:.3e} vs floor {floor:.3e}\n{summary(again)}"
+    assert new <= END_FACTOR * floor, (
+        f"after adding {res['accepted']}: {new:.3e} vs floor {floor:.3e}\n{summary(again)}"
+    )
 
 
 # --- a pair this data cannot tell apart ----------------------------------------------------------------

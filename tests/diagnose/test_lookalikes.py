@@ -6,7 +6,7 @@ from physics.diagnose.lookalikes import EXPERIMENTS, experiment, lookalike
 from physics.effects import BUILTIN
 
 
-def test_issue_32_pair_names_the_experiment_that_separates_them() -> None:
+def test_the_slip_stiffening_pair_names_the_experiment_that_separates_them() -> None:
     text = experiment("stiffening", "partial-slip", BUILTIN)
     assert text == experiment("partial-slip", "stiffening", BUILTIN)  # unordered
     assert "normal loads" in text and "calibration" in text

@@ -51,8 +51,11 @@ def _drag_world(mu: float, n: int = 8) -> tuple[list[Episode], np.ndarray]:
 
 def test_only_effects_that_read_the_forces_depend_on_the_pads() -> None:
     eps, _ = _drag_world(0.4, n=3)
-    dependent = {n for n in ("partial-slip", "dilation", "stiffening", "viscoelastic", "coupling", "gain", "drift")
-                 if pad_dependent(BUILTIN[n], eps, SPREAD)}
+    dependent = {
+        n
+        for n in ("partial-slip", "dilation", "stiffening", "viscoelastic", "coupling", "gain", "drift")
+        if pad_dependent(BUILTIN[n], eps, SPREAD)
+    }
     assert dependent == {"partial-slip", "dilation"}
 
 
@@ -71,8 +74,9 @@ def test_partial_slip_at_the_replays_pads_does_not_hold_out_and_with_them_profil
     """One global mu at the nominal pads does not hold out from some episodes to the others (the rig's friction
     limit is mu p_rig / k_t, its onset F_t / (mu F_n) with the rig's preload); with each episode's pads profiled
     partial slip removes most of the held-out error."""
-    base, nominal, profiled = (float(np.mean(fits[k] if k == "base" else fits[k].heldout_mse))
-                               for k in ("base", "nominal", "profiled"))
+    base, nominal, profiled = (
+        float(np.mean(fits[k] if k == "base" else fits[k].heldout_mse)) for k in ("base", "nominal", "profiled")
+    )
     assert nominal > 0.8 * base
     assert profiled < 0.2 * base
     assert abs(fits["profiled"].params.mu - 0.4) < 0.1  # mu is identified only up to the pads' scale (docs)

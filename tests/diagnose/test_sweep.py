@@ -1,7 +1,7 @@
-"""The planted-effect sweep (issue 14 item 5): never a confident wrong name.
+"""The planted-effect sweep (docs/diagnose-sweep.md): never a confident wrong name.
 
 Every library effect alone at 1.5x, 3x and 10x the noise, physical strengths (partial slip mu 0.3-1.5 in
-scraping drags), pipeline worlds (the clean world through measure and replay, three tool sets, issue 32),
+scraping drags), pipeline worlds (the clean world through measure and replay, three tool sets),
 two smooth-load look-alikes, and pairs of library effects (tests/diagnose/sweep.py builds the worlds and
 classifies the outcomes).
 The default run holds a small subset (`sweep.quick_cases`); the full sweep is marked `slow`, and
@@ -49,7 +49,7 @@ def test_world_and_physical_cases() -> None:
     assert w.id == "world-partial-slip-mixed-mu0.4-seed101" and w.names == ("partial-slip",)
     assert S.sigma_of(w, {}) == S.H.SIGMA
     # the world's contribution in floors: the model's held-out excess over the noise
-    assert S.world_contribution(w, {"model": 5.0, "noise_floor": 1.0})["partial-slip"] == pytest.approx(24 ** 0.5)
+    assert S.world_contribution(w, {"model": 5.0, "noise_floor": 1.0})["partial-slip"] == pytest.approx(24**0.5)
     assert S.world("mixed", [], 303).id == "world-null-mixed-none-seed303"
     p = S.physical("partial-slip", {"mu": 0.8}, 3)
     assert p.style == "drag" and S.sigma_of(p, {"partial-slip": 3.0}) == S.H.SIGMA
@@ -76,8 +76,9 @@ def test_sweep_subset_never_names_a_wrong_effect(case: S.Case) -> None:
 
 
 @pytest.mark.slow
-def test_issue_32_world_seed_202_names_partial_slip() -> None:
-    """The other seed of issue 32 (the default run holds seed 101, `quick_cases`): never stiffening alone, and
+def test_the_clean_world_at_mu_04_seed_202_names_partial_slip() -> None:
+    """The other seed of the mu 0.4 clean-world case (the default run holds seed 101, `quick_cases`): never
+    stiffening alone, and
     with the rig's pads profiled per episode (physics/diagnose/pads.py) partial slip is named, alone (before
     them: ambiguous with stiffening, the replay's pads leaving one global mu unable to hold out)."""
     o = _check(S.world("mixed", [("partial-slip", {"mu": 0.4})], 202))

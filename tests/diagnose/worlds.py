@@ -29,28 +29,44 @@ REPO = Path(__file__).resolve().parents[2]
 CACHE = Path(os.environ.get("SCF_WORLD_CACHE", Path(tempfile.gettempdir()) / "scf-diagnose-worlds"))
 #: tool sets of the sweep's pipeline worlds: the clean world's, scrapers only, crayons and peelers
 TOOL_SETS: dict[str, dict[str, Any]] = {
-    "mixed": {"tools": {"scraper": 2, "crayon": 2, "peeler": 1},
-              "episodes": {"scraper": {"heights": [0.0, 0.02, 0.04, 0.01, 0.03]}, "crayon": {"heights": [0.0, 0.02]},
-                           "peeler": {"heights": [0.0]}}},
+    "mixed": {
+        "tools": {"scraper": 2, "crayon": 2, "peeler": 1},
+        "episodes": {
+            "scraper": {"heights": [0.0, 0.02, 0.04, 0.01, 0.03]},
+            "crayon": {"heights": [0.0, 0.02]},
+            "peeler": {"heights": [0.0]},
+        },
+    },
     "scrapers": {"tools": {"scraper": 3}, "episodes": {"scraper": {"heights": [0.0, 0.015, 0.03, 0.045]}}},
-    "crayons-peelers": {"tools": {"crayon": 3, "peeler": 2},
-                        "episodes": {"crayon": {"heights": [0.0, 0.01, 0.02]}, "peeler": {"heights": [0.0, 0.02]}}},
+    "crayons-peelers": {
+        "tools": {"crayon": 3, "peeler": 2},
+        "episodes": {"crayon": {"heights": [0.0, 0.01, 0.02]}, "peeler": {"heights": [0.0, 0.02]}},
+    },
 }
 #: the clean world's tools with every episode's pads at the model's (the middle of the default scene ranges,
 #: what replay assumes) instead of drawn per episode: what partial slip's fit gains when the replay's forces
-#: are the world's (docs/diagnose.md, issue 32)
-TOOL_SETS["mixed-model-pads"] = {**TOOL_SETS["mixed"],
-                                 "scene": {"ranges": {"normal_ratio": [4.0, 4.0], "preload": [3.5, 3.5]}}}
+#: are the world's (docs/diagnose.md)
+TOOL_SETS["mixed-model-pads"] = {
+    **TOOL_SETS["mixed"],
+    "scene": {"ranges": {"normal_ratio": [4.0, 4.0], "preload": [3.5, 3.5]}},
+}
 
 
-def world_doc(hidden: Sequence[Mapping[str, Any]], seed: int, tools: str = "mixed",
-              base: str = "clean") -> dict[str, Any]:
+def world_doc(
+    hidden: Sequence[Mapping[str, Any]], seed: int, tools: str = "mixed", base: str = "clean"
+) -> dict[str, Any]:
     """worlds/BASE.yaml with its hidden effects, seed and tool set replaced (every other field kept)."""
     from pipeline.params import read_yaml
 
     doc = dict(read_yaml(REPO / "worlds" / f"{base}.yaml"))
-    doc.update({"name": f"{base}-{tools}-s{seed}", "seed": int(seed), **TOOL_SETS[tools],
-                "hidden_effects": [{"name": n, "params": dict(p)} for n, p in hidden]})
+    doc.update(
+        {
+            "name": f"{base}-{tools}-s{seed}",
+            "seed": int(seed),
+            **TOOL_SETS[tools],
+            "hidden_effects": [{"name": n, "params": dict(p)} for n, p in hidden],
+        }
+    )
     return doc
 
 
@@ -92,8 +108,14 @@ def _stage_episodes(root: Path) -> list[Any]:
     from stages.diagnose import episodes
 
     stage = get_stage("diagnose")
-    ctx = StageContext(stage=stage, params=load_params(root / "params.yaml"), params_path=root / "params.yaml",
-                       root=root, staging=None, streams=stage.rng_streams())  # type: ignore[arg-type]
+    ctx = StageContext(
+        stage=stage,
+        params=load_params(root / "params.yaml"),
+        params_path=root / "params.yaml",
+        root=root,
+        staging=None,
+        streams=stage.rng_streams(),
+    )
     try:
         return episodes(ctx)
     finally:
@@ -124,9 +146,16 @@ def _load(path: Path) -> list[Any]:
     meta = json.loads(str(z["meta"]))
     out = []
     for i, m in enumerate(meta):
-        state = SensorState(t=z[f"{i}_t"], session_time=z[f"{i}_session_time"], pressure=z[f"{i}_pressure"],
-                            traction=z[f"{i}_traction"], slip_velocity=z[f"{i}_slip_velocity"], phase=z[f"{i}_phase"],
-                            pad=PadModel(**m["pad"]), rng=np.random.default_rng(i))
+        state = SensorState(
+            t=z[f"{i}_t"],
+            session_time=z[f"{i}_session_time"],
+            pressure=z[f"{i}_pressure"],
+            traction=z[f"{i}_traction"],
+            slip_velocity=z[f"{i}_slip_velocity"],
+            phase=z[f"{i}_phase"],
+            pad=PadModel(**m["pad"]),
+            rng=np.random.default_rng(i),
+        )
         out.append(Episode(state, z[f"{i}_measured"], category=m["category"], name=m["name"]))
     return out
 
@@ -157,7 +186,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--mu", type=float, default=0.4)
     ap.add_argument("--seed", type=int, action="append")
     ap.add_argument("--tools", default="mixed", choices=sorted(TOOL_SETS))
-    ap.add_argument("--nominal-pads", action="store_true", help="diagnose without the pad nuisance (the replay's pads as the rig's)")
+    ap.add_argument(
+        "--nominal-pads", action="store_true", help="diagnose without the pad nuisance (the replay's pads as the rig's)"
+    )
     args = ap.parse_args(argv)
     from tests.diagnose.sweep import diagnose
 
@@ -168,11 +199,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         t1 = time.perf_counter()
         res = diagnose(eps, pads=None if args.nominal_pads else pad_spread())
         h = res["heldout_rmse"]
-        print(f"seed {seed}: accepted {res['accepted']} ambiguous {res['ambiguous']} final {h['final'] / h['noise_floor']:.2f}x, "
-              f"{h['model'] / h['noise_floor']:.2f}x floor; unexplained {res['unexplained']['flag']} "
-              f"(world {t1 - t0:.0f} s, diagnose {time.perf_counter() - t1:.0f} s)")
+        print(
+            f"seed {seed}: accepted {res['accepted']} ambiguous {res['ambiguous']} "
+            f"final {h['final'] / h['noise_floor']:.2f}x, "
+            f"{h['model'] / h['noise_floor']:.2f}x floor; unexplained {res['unexplained']['flag']} "
+            f"(world {t1 - t0:.0f} s, diagnose {time.perf_counter() - t1:.0f} s)"
+        )
         for c in res["candidates"][:4]:
-            print(f"   {c['name']:13s} {c['verdict']:9s} gain {c['heldout_gain']:.3f} p {c['p_value']:.2g} {c['params']}")
+            print(
+                f"   {c['name']:13s} {c['verdict']:9s} gain {c['heldout_gain']:.3f} p {c['p_value']:.2g} {c['params']}"
+            )
     return 0
 
 

@@ -37,8 +37,17 @@ def test_the_normaliser_round_trips_and_maps_to_the_unit_box() -> None:
 
 def _view(rng: np.random.Generator) -> StepView:
     pose = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0])
-    return StepView(rng.normal(size=(20, 3)) * 0.01, np.eye(3)[rng.integers(3, size=20)], 0.02, pose, pose,
-                    rng.normal(size=(2, 63, 3)) * 1e-4, 0.006, rng.random(20), rng.normal(size=(20, 3)))
+    return StepView(
+        rng.normal(size=(20, 3)) * 0.01,
+        np.eye(3)[rng.integers(3, size=20)],
+        0.02,
+        pose,
+        pose,
+        rng.normal(size=(2, 63, 3)) * 1e-4,
+        0.006,
+        rng.random(20),
+        rng.normal(size=(20, 3)),
+    )
 
 
 def test_the_variants_differ_only_in_their_channels() -> None:
@@ -55,9 +64,14 @@ def test_the_variants_differ_only_in_their_channels() -> None:
     np.testing.assert_array_equal(clouds["scfields"][:, 9:], clouds["no-force"][:, 6:])
     assert clouds["scfields"].shape[1] - clouds["no-force"].shape[1] == CHANNELS["force"]
     assert {POLICY_VARIANTS[n].channels for n in ("scfields", "sim-only-cf", "real-only-cf", "oracle-cf")} == {
-        ("force", "prob", "parts")}
+        ("force", "prob", "parts")
+    }
     assert {POLICY_VARIANTS[n].field for n in ("scfields", "sim-only-cf", "real-only-cf", "oracle-cf")} == {
-        "aligned", "sim-only", "real-only", "oracle"}
+        "aligned",
+        "sim-only",
+        "real-only",
+        "oracle",
+    }
     # raw-tactile: the marker field at the markers, nothing on the tool or the table
     raw = clouds["raw-tactile"][:, -3:]
     assert np.all(raw[:56] == 0) and np.allclose(raw[56:], v.markers.reshape(-1, 3))
@@ -78,8 +92,12 @@ def test_windows_repeat_the_first_observation_and_hold_after_the_end() -> None:
 def _demos(n: int = 4) -> PolicyData:
     rng = np.random.default_rng(0)
     t = np.linspace(0.0, 1.0, 16)
-    acts = np.stack([np.stack([np.sin(2 * np.pi * (t + k / n)), np.cos(np.pi * t * (k + 1)), t * k / 3,
-                               0 * t, 0 * t, 0 * t], -1) for k in range(n)])
+    acts = np.stack(
+        [
+            np.stack([np.sin(2 * np.pi * (t + k / n)), np.cos(np.pi * t * (k + 1)), t * k / 3, 0 * t, 0 * t, 0 * t], -1)
+            for k in range(n)
+        ]
+    )
     return PolicyData(rng.normal(size=(n, 3, 24, 5)), rng.normal(size=(n, 3, 4)), acts)
 
 
@@ -108,12 +126,22 @@ def test_the_agent_replans_every_n_action_steps_and_is_deterministic() -> None:
     var = POLICY_VARIANTS["vision-only"]
     v = _view(np.random.default_rng(2))
     c, d = cloud(var, v), low_dim(v)
-    train = PolicyData(np.repeat(c[None, None], 2, 0).repeat(3, 1), np.repeat(d[None, None], 2, 0).repeat(3, 1),
-                       data.actions)
+    train = PolicyData(
+        np.repeat(c[None, None], 2, 0).repeat(3, 1), np.repeat(d[None, None], 2, 0).repeat(3, 1), data.actions
+    )
     net = PolicyNetConfig(point_channels=var.width, low_dim=LOW_DIM, action_dim=6, **TINY_NET)
     policy, _ = train_policy(net, DiffusionConfig(steps=3, batch=2, warmup_steps=1), train, seed=0)
-    s = StepInputs(v.tool_points, v.parts, np.array([0, 0, 0, 0, 0, 0, 1.0]), v.hand_pose, v.command_pose,
-                   v.markers[None], 0, v.table_z, v.half_gap)
+    s = StepInputs(
+        v.tool_points,
+        v.parts,
+        np.array([0, 0, 0, 0, 0, 0, 1.0]),
+        v.hand_pose,
+        v.command_pose,
+        v.markers[None],
+        0,
+        v.table_z,
+        v.half_gap,
+    )
     calls = []
     sample = policy.sample
     policy.sample = lambda *a: calls.append(1) or sample(*a)
@@ -136,8 +164,10 @@ def test_paired_statistics_are_exact_mcnemar_and_wilson() -> None:
     b = np.array([0, 0, 0, 0, 0, 1, 0, 0], dtype=bool)
     assert mcnemar_exact(a, b) == pytest.approx(2 * 0.5**5)  # five discordant pairs, all one way
     assert mcnemar_exact(a, a) == 1.0
-    rows = {"scfields": [{"split": "seen", "success": bool(x), "eff": 0.5, "eff_norm": 0.6} for x in a],
-            "vision-only": [{"split": "seen", "success": bool(x), "eff": 0.1, "eff_norm": 0.2} for x in b]}
+    rows = {
+        "scfields": [{"split": "seen", "success": bool(x), "eff": 0.5, "eff_norm": 0.6} for x in a],
+        "vision-only": [{"split": "seen", "success": bool(x), "eff": 0.1, "eff_norm": 0.2} for x in b],
+    }
     t = table(rows, "scfields", ("seen", "unseen"))
     assert t["scfields"]["seen"]["sr"] == 0.75 and t["vision-only"]["all"]["p_vs_scfields"] == pytest.approx(0.0625)
     assert t["scfields"]["unseen"]["trials"] == 0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from physics.diagnose.episodes import Episode, noise_floor, noise_sigma
-from physics.diagnose.evidence import bootstrap_gain, holm, paired_p, relative_gain
+from physics.diagnose.evidence import bootstrap_gain, paired_p, relative_gain
 from physics.diagnose.fit import Stats, group_folds
 from physics.diagnose.space import ParamSpace
 from physics.diagnose.structure import unexplained, where
@@ -96,12 +96,6 @@ def test_wide_positive_ranges_are_searched_on_a_log_scale() -> None:
     space = ParamSpace.of(BUILTIN["coupling"])  # w in [0, 1] linear, ell in [2e-4, 2e-2] log
     assert dict(zip(space.names, space.log, strict=True)) == {"w": False, "ell": True}
     assert space.params(np.array([0.5, 0.5])).ell == pytest.approx(2e-3)
-
-
-def test_holm_step_down() -> None:
-    assert holm({"a": 0.01, "b": 0.04, "c": 0.03}, 0.05) == {"a": True, "b": False, "c": False}
-    assert holm({"a": 0.01, "b": 0.02}, 0.05) == {"a": True, "b": True}  # 0.01 <= .025, 0.02 <= .05
-    assert holm({"a": 0.2}, 0.05) == {"a": False}
 
 
 def test_paired_test_gain_and_interval() -> None:

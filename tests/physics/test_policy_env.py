@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from physics.policy_env.scrape import ScrapeConfig, draw_trial, eff_norm, run_trial, scripted_policy, table_plan
+from physics.policy_env.scrape import ScrapeConfig, draw_trial, run_trial, scripted_policy, table_plan
 from physics.policy_env.sensing import RigView
 from physics.scene import SceneConfig
 from tests.physics.test_scene import make_tool
@@ -26,8 +26,10 @@ def _trial(pick: str, seed: int, table_z: float = 0.05):
 @pytest.fixture(scope="module")
 def expert_runs():
     # the range's ends and middle: the start is fixed in the world, so the expert descends 1 to 11 cm
-    return [run_trial(*_trial(pick, seed, z), CFG, TASK, VIEW) for pick, seed, z in (("lo", 0, 0.0), ("mid", 1, 0.05),
-                                                                                    ("hi", 2, 0.1))]
+    return [
+        run_trial(*_trial(pick, seed, z), CFG, TASK, VIEW)
+        for pick, seed, z in (("lo", 0, 0.0), ("mid", 1, 0.05), ("hi", 2, 0.1))
+    ]
 
 
 def test_the_expert_keeps_contact_and_clears_debris(expert_runs):

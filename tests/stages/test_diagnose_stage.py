@@ -13,8 +13,8 @@ from ruamel.yaml import YAML
 from typer.testing import CliRunner
 
 from commands.cli import app
-from pipeline.context import run_stage
 from physics.sensor_state import COVARIATE_NAMES
+from pipeline.context import run_stage
 from tests.conftest import REPO, _synchronous, write_params
 
 CONTRACT = {"heldout_rmse", "candidates", "accepted", "ambiguous", "unexplained", "where"}
@@ -120,7 +120,9 @@ def test_same_bytes_under_the_process_scheduler(diagnosed: Path) -> None:
     finally:
         os.environ["SCF_DASK_ADDRESS"] = old or "sync"
     for name in ("diagnose.json", "metrics.json", "steps.json"):
-        assert (root / "artifacts/diagnose" / name).read_bytes() == (diagnosed / "artifacts/diagnose" / name).read_bytes()
+        assert (root / "artifacts/diagnose" / name).read_bytes() == (
+            diagnosed / "artifacts/diagnose" / name
+        ).read_bytes()
 
 
 def test_three_episodes_cross_validate_leave_one_out(tiny_pipeline: Path, tmp_path: Path) -> None:

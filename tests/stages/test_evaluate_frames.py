@@ -35,12 +35,12 @@ def _source() -> Source:
         half_gap=np.zeros(3),
         markers=np.zeros((6, 2, 63, 3)),
         environments=[],
-        labels=None,  # type: ignore[arg-type]
+        labels=None,
         usable=VALID,
         episode_tool=np.zeros(3, dtype=int),
         episode_category=np.zeros(3, dtype=int),
     )
-    src.inputs = lambda frames: [inputs[f] for f in frames]  # type: ignore[method-assign]
+    src.inputs = lambda frames: [inputs[f] for f in frames]
     return src
 
 
@@ -62,7 +62,7 @@ def _score(oracle: _Oracle | None) -> tuple[dict, dict, dict[str, list[np.ndarra
     frames = np.arange(6)
     scores, scores_oracle = _score_split(
         _predict, "real_crayon", 2, _source(), frames, oracle, thresholds, rows, Views()
-    )  # type: ignore[arg-type]
+    )
     return scores, scores_oracle, rows
 
 

@@ -18,11 +18,16 @@ from schemas.policy import DEMOS
 from tests.conftest import write_params
 
 # the range's upper tables: the fixed start is 1-3.5 cm above them, so 34 steps finish the stroke
-FAST = {"policy": {"variants": ["vision-only"], "scrape": {"steps": 34},
-                   "demos": {"seen_tools": 1, "episodes": 2, "table_heights": [0.075, 0.1]},
-                   "diffusion": {"steps": 4, "batch": 8, "warmup_steps": 1},
-                   "network": {"encoder_dims": [16], "feature_dim": 16, "down_dims": [16, 32], "step_embed": 16},
-                   "rollout": {"unseen_tools": 0, "seen_trials": 1, "unseen_trials": 0, "table_heights": [0.0875]}}}
+FAST = {
+    "policy": {
+        "variants": ["vision-only"],
+        "scrape": {"steps": 34},
+        "demos": {"seen_tools": 1, "episodes": 2, "table_heights": [0.075, 0.1]},
+        "diffusion": {"steps": 4, "batch": 8, "warmup_steps": 1},
+        "network": {"encoder_dims": [16], "feature_dim": 16, "down_dims": [16, 32], "step_embed": 16},
+        "rollout": {"unseen_tools": 0, "seen_trials": 1, "unseen_trials": 0, "table_heights": [0.0875]},
+    }
+}
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +70,7 @@ def test_train_policy_trains_the_variants_asked_for_and_marks_the_others(policy_
 def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(policy_root: Path) -> None:
     m = json.loads((policy_root / "artifacts/policy/metrics.json").read_text())["scrape"]
     assert set(m) == {"expert", "blind", "vision-only"}
-    for name, splits in m.items():
+    for splits in m.values():
         s = splits["all"]
         assert s["trials"] == 1 and 0.0 <= s["sr_lo"] <= s["sr"] <= s["sr_hi"] <= 1.0
         assert 0.0 <= s["eff"] <= 1.0 and 0.0 <= s["eff_norm"] <= 1.0
