@@ -85,12 +85,13 @@ def test_partial_slip_at_the_replays_pads_does_not_hold_out_and_with_them_profil
 
 
 def test_the_stage_passes_the_scene_ranges_whose_middle_the_replay_drives() -> None:
+    from physics.scene import middle_pad
     from schemas.params import Params
+    from stages.common import scene_config
     from stages.diagnose import pad_spread
-    from stages.replay import model_pad
 
     p = Params()
     spread = pad_spread(p)
     assert spread.normal_ratio == tuple(p.scene.ranges.normal_ratio) and spread.preload == tuple(p.scene.ranges.preload)
-    pad = model_pad(type("Ctx", (), {"params": p})(), 0.005)  # the replay's pads: the middle of the spread
+    pad = middle_pad(scene_config(p.scene).ranges, 0.005)  # the replay's pads: the middle of the spread
     np.testing.assert_allclose([pad.k_n / pad.k_t, pad.preload], (spread.lower + spread.upper) / 2)
