@@ -80,6 +80,15 @@ SLOW_ONLY = {
         "the diagnose search on a world: test_planted_library_effect_is_found_and_closes_the_gap[*], "
         "tests/stages/test_diagnose_stage.py"
     ),
+    # the policy stages on a tiny world (demos, three trainings, a rollout: a minute of one core); the claims suite
+    # runs them, the default run keeps their parts (tests/learning/test_policy.py, tests/physics/test_policy_env.py)
+    "tests/stages/test_policy_stages.py::test_demos_record_the_rig_stream_and_the_experts_actions": "the policy parts",
+    "tests/stages/test_policy_stages.py::test_train_policy_trains_the_variants_asked_for_and_marks_the_others": (
+        "the policy parts"
+    ),
+    "tests/stages/test_policy_stages.py::test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes": (
+        "the policy parts"
+    ),
     "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network": (
         "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py"
     ),
