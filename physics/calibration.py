@@ -37,6 +37,9 @@ GRAVITY = 9.81  # m/s^2
 SCALE_RANGE = (0.1, 10.0)
 #: the change of the tactile wrench must explain the weights: below this the fit is noise
 MIN_R2 = 0.5
+#: a per-pad matrix needs loads along each of the pad's axes; past this ratio of the tactile loads' largest to
+#: smallest singular value one axis is barely loaded and its column is noise (a one-leg session is ~1e3 and up)
+MAX_CONDITION = 100.0
 
 
 class CalibrationError(ValueError):
@@ -81,16 +84,10 @@ def fit_scale(
     rec = np.zeros(len(wt), dtype=np.int64) if recording is None else np.asarray(recording)
     ok = np.all(np.isfinite(wt), axis=1) & np.all(np.isfinite(wk), axis=1)
     wt, wk, unl, rec = wt[ok], wk[ok], unl[ok], rec[ok]
-    ids, inv = np.unique(rec, return_inverse=True)
-    n_ref = np.bincount(inv[unl], minlength=len(ids))
-    if np.any(n_ref == 0):
-        raise ValueError(f"recordings without an unloaded frame: {ids[n_ref == 0].tolist()}")
-    ref_t = np.stack([np.bincount(inv[unl], wt[unl, j], len(ids)) for j in range(6)], axis=1) / n_ref[:, None]
-    ref_k = np.stack([np.bincount(inv[unl], wk[unl, j], len(ids)) for j in range(6)], axis=1) / n_ref[:, None]
     cols = slice(0, 3) if force_only else slice(0, 6)
     loaded = ~unl
-    x = (wt - ref_t[inv])[loaded, cols]
-    y = (wk - ref_k[inv])[loaded, cols]
+    x = minus_reference(wt, unl, rec)[loaded, cols]
+    y = minus_reference(wk, unl, rec)[loaded, cols]
     sxx = float(np.sum(x * x))
     if not loaded.any() or sxx <= 0.0:
         raise ValueError("no loaded frame with a tactile change to fit")
@@ -106,6 +103,103 @@ def fit_scale(
         max_residual=float(np.abs(res).max()),
         rows="force" if force_only else "wrench",
     )
+
+
+@dataclass
+class PadMatrixFit:
+    """One pad's calibration matrix A (3x3, pad axes e1, e2, n: calibrated load = A · tactile load, per marker),
+    fitted by least squares over the loaded frames; r2 (uncentered), rmse and max_residual (N) of the pad's force;
+    condition: the tactile loads' largest over smallest singular value (how well the session spans the pad's
+    three axes); gains: A's singular values."""
+
+    matrix: list[list[float]]
+    r2: float
+    rmse: float
+    max_residual: float
+    condition: float
+    gains: list[float]
+    n_frames: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def pad_forces(pressure: np.ndarray, traction: np.ndarray) -> np.ndarray:
+    """Each pad's load in its own axes (..., 2, 3): the markers' summed traction along e1, e2 and pressure."""
+    return np.concatenate([traction.sum(axis=-2), pressure.sum(axis=-1)[..., None]], axis=-1)
+
+
+def known_pad_forces(w_known: np.ndarray, pad: PadModel) -> np.ndarray:
+    """The pads' share (F, 2, 3) of known grasp wrenches (F, 6): the quasi-static deflection K⁻¹ W of the
+    nominal model, read back per pad. Two pads in series split a central force evenly whatever their
+    stiffness, so the nominal model's split is the rig's."""
+    delta = np.linalg.solve(pad.stiffness(), np.asarray(w_known, dtype=np.float64).T).T
+    return pad_forces(*PadModel.nominal(pad.k_t, pad.k_n, pad.half_gap).marker_loads(delta))
+
+
+def fit_pad_matrices(tac: np.ndarray, known: np.ndarray, unloaded: np.ndarray, legs: np.ndarray) -> list[PadMatrixFit]:
+    """Per pad, A minimizing Σ ‖A Δtac − Δknown‖² over loaded frames; tac, known (F, 2, 3) pad loads (N),
+    changes taken from each leg's unloaded reference (as fit_scale does). Raises ValueError when a leg has no
+    unloaded frame or no frame is loaded."""
+    unl = np.asarray(unloaded, dtype=bool)
+    loaded = ~unl
+    if not loaded.any():
+        raise ValueError("no loaded frame to fit")
+    fits = []
+    for s in range(tac.shape[1]):
+        x = minus_reference(tac[:, s], unl, legs)[loaded]
+        y = minus_reference(known[:, s], unl, legs)[loaded]
+        at, *_ = np.linalg.lstsq(x, y, rcond=None)  # y ≈ x Aᵀ
+        sv = np.linalg.svd(x, compute_uv=False)
+        res = y - x @ at
+        syy = float(np.sum(y * y))
+        fits.append(
+            PadMatrixFit(
+                matrix=at.T.tolist(),
+                r2=1.0 - float(np.sum(res * res)) / syy if syy > 0 else float("nan"),
+                rmse=float(np.sqrt(np.mean(np.sum(res * res, axis=1)))),
+                max_residual=float(np.linalg.norm(res, axis=1).max()),
+                condition=float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
+                gains=np.linalg.svd(at, compute_uv=False).tolist(),
+                n_frames=int(loaded.sum()),
+            )
+        )
+    return fits
+
+
+def check_pad_matrices(fits: list[PadMatrixFit], stage: str = "calibrate") -> None:
+    """A matrix the session cannot determine, or one no gel and camera could have, stops here."""
+    lo, hi = SCALE_RANGE
+    for s, fit in enumerate(fits):
+        where = f"{stage}: pad_matrices[{s}]"
+        if not fit.condition <= MAX_CONDITION:
+            raise CalibrationError(
+                f"{where}.condition: expected ≤ {MAX_CONDITION:g} (loads along each of the pad's three axes), found "
+                f"{fit.condition:.4g}: the session does not load the pad along every axis (record legs at several "
+                "gripper orientations: calibration.pose_index, docs/measurement-format.md)"
+            )
+        diag = np.diag(np.asarray(fit.matrix))
+        if not (np.all(diag > 0) and all(lo <= g <= hi for g in fit.gains)):
+            raise CalibrationError(
+                f"{where}: expected positive diagonal gains and singular values in [{lo}, {hi}], found diagonal "
+                f"{np.round(diag, 4).tolist()} and singular values {np.round(fit.gains, 4).tolist()}; check the sign "
+                "convention of calibration.applied_wrench and calibration.attrs.sensor_model"
+            )
+        if not (math.isfinite(fit.r2) and fit.r2 >= MIN_R2):
+            raise CalibrationError(
+                f"{where}.r2: expected ≥ {MIN_R2} (the tactile change explains the weights), found {fit.r2:.4g}"
+            )
+
+
+def minus_reference(values: np.ndarray, unloaded: np.ndarray, recording: np.ndarray) -> np.ndarray:
+    """values (F, k) minus the mean of the unloaded frames of their own recording (or leg of a session)."""
+    ids, inv = np.unique(recording, return_inverse=True)
+    n_ref = np.bincount(inv[unloaded], minlength=len(ids))
+    if np.any(n_ref == 0):
+        raise ValueError(f"recordings without an unloaded frame: {ids[n_ref == 0].tolist()}")
+    cols = values.shape[1]
+    sums = np.stack([np.bincount(inv[unloaded], values[unloaded, j], len(ids)) for j in range(cols)], axis=1)
+    return values - (sums / n_ref[:, None])[inv]
 
 
 def loading_unloading_gap(w_z: np.ndarray, load: np.ndarray, loading: np.ndarray, scale: float) -> dict[str, object]:
@@ -126,10 +220,15 @@ def loading_unloading_gap(w_z: np.ndarray, load: np.ndarray, loading: np.ndarray
     return {"levels_kg": levels, "relative": gaps, "mean_abs_relative": float(np.mean(np.abs(gaps))) if gaps else 0.0}
 
 
-def settled_frames(loading: np.ndarray, fraction: float) -> np.ndarray:
-    """Rest frames past the first `fraction` of their hold: a viscoelastic gel must settle before it is read."""
+def settled_frames(loading: np.ndarray, fraction: float, legs: np.ndarray | None = None) -> np.ndarray:
+    """Rest frames past the first `fraction` of their hold: a viscoelastic gel must settle before it is read.
+    A new leg of the session (the gripper turned) starts a new hold."""
     rest = np.asarray(loading) == 0
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], rest.astype(np.int8), [0]])))
+    turned = np.zeros(len(rest), dtype=bool) if legs is None else np.diff(np.asarray(legs), prepend=legs[0]) != 0
+    # a hold's edges: where rest starts or stops, and where a rest run crosses into the next leg
+    starts = rest & (~np.concatenate([[False], rest[:-1]]) | turned)
+    stops = rest & (~np.concatenate([rest[1:], [False]]) | np.concatenate([turned[1:], [False]]))
+    edges = np.sort(np.concatenate([np.flatnonzero(starts), np.flatnonzero(stops) + 1]))
     mask = np.zeros(len(rest), dtype=bool)
     for start, stop in zip(edges[::2], edges[1::2], strict=True):
         mask[start + int(np.ceil(fraction * (stop - start))) : stop] = True
@@ -164,22 +263,60 @@ def fit_calibration(
     where: str = "calibrate",
 ) -> dict[str, Any]:
     """calibration.json's content from a calibration recording's arrays and attrs (the format's names): the
-    calibrate stage's, and `scf predict`'s fit of a recording's own scale when no calibration.json is given."""
+    calibrate stage's, and `scf predict`'s fit of a recording's own scale when no calibration.json is given.
+
+    Always the scalar (`scale`: what the tactile inputs of the models are multiplied by); from a format-2 session
+    also each pad's matrix (`pad_matrices`, `matrix_fit`), which the wrench of the SOCP labels is calibrated by.
+    `model` says which calibrates the wrench: "matrix", or "scalar" for a format-1 (one-leg) session."""
     model = attrs["sensor_model"]
     pad = PadModel.nominal(model["k_t"], model["k_n"], float(attrs["block"]["grasp_half_gap"]))
-    w_tac = tactile_wrench(arrays["markers"], pad)
+    markers = np.asarray(arrays["markers"], dtype=np.float64)
+    w_tac = tactile_wrench(markers, pad)
     load, loading = arrays["load_mass"], arrays["loading"]
-    ref = w_tac[load == 0].mean(axis=0)
-    use = settled_frames(loading, settle_fraction)
+    multi_axis = int(attrs.get("format_version", 1)) >= 2
+    legs = np.asarray(arrays["pose_index"]) if multi_axis else np.zeros(len(load), dtype=np.int8)
+    first = legs == legs[0]
+    ref = w_tac[first & (load == 0)].mean(axis=0)
+    use = settled_frames(loading, settle_fraction, legs)
+    unloaded = load[use] == 0
+    applied = arrays["applied_wrench"][use]
     try:
-        fit = fit_scale(w_tac[use], arrays["applied_wrench"][use], unloaded=load[use] == 0, force_only=force_only)
+        fit = fit_scale(w_tac[use], applied, unloaded=unloaded, recording=legs[use], force_only=force_only)
+        matrices = (
+            fit_pad_matrices(
+                pad_forces(*pad.loads_from_markers(markers[use])), known_pad_forces(applied, pad), unloaded, legs[use]
+            )
+            if multi_axis
+            else None
+        )
     except ValueError as exc:
         raise CalibrationError(f"{where}: the calibration recording cannot be fitted: {exc}") from None
     check_fit(fit.scale, fit.r2)
-    return {
+    out: dict[str, Any] = {
+        "model": "scalar",
         "scale": fit.scale,
         "gain": 1.0 / fit.scale,
         "fit": fit.to_dict(),
         "unloaded_reference": ref.tolist(),
-        "loading_unloading_gap": loading_unloading_gap(w_tac[:, 2], load, loading, fit.scale),
+        "loading_unloading_gap": loading_unloading_gap(w_tac[first, 2], load[first], loading[first], fit.scale),
     }
+    if matrices is not None:
+        check_pad_matrices(matrices, where)
+        out.update(
+            model="matrix",
+            pad_matrices=[m.matrix for m in matrices],
+            matrix_fit=[{k: v for k, v in m.to_dict().items() if k != "matrix"} for m in matrices],
+        )
+    return out
+
+
+def calibrated_wrench(markers: np.ndarray, pad: PadModel, pad_matrices: np.ndarray | None, scale: float) -> np.ndarray:
+    """The grasp wrench (..., 6) of a marker field through the rig's calibration: each pad's per-marker loads
+    (traction e1, e2, pressure) times its matrix, then integrated as the inverse linear model does; without
+    matrices (a format-1 session) the scalar times the nominal wrench."""
+    if pad_matrices is None:
+        return scale * tactile_wrench(markers, pad)
+    pressure, traction = pad.loads_from_markers(np.asarray(markers, dtype=np.float64))
+    loads = np.concatenate([traction, pressure[..., None]], axis=-1)  # (..., 2, 63, 3)
+    cal = np.einsum("sij,...smj->...smi", np.asarray(pad_matrices, dtype=np.float64), loads)
+    return pad.wrench_from_loads(cal[..., 2], cal[..., :2])

@@ -24,10 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from physics.calibration import calibrated_wrench
 from physics.labels import contact_probability
 from physics.pads import PadModel
 from physics.rotations import quat_to_matrix
-from physics.sensor import tactile_wrench
 from physics.socp import SocpInputs, SocpSolver
 from physics.socp_problem import SocpConfig
 from schemas.params.labels import LabelProbParams
@@ -127,18 +127,23 @@ def inward_normals(normals_tool: np.ndarray, tool: np.ndarray, poses: np.ndarray
 
 
 def zeroed_tactile_wrench(
-    markers: np.ndarray, frame_offsets: np.ndarray, pads: list[PadModel], scale: float
+    markers: np.ndarray,
+    frame_offsets: np.ndarray,
+    pads: list[PadModel],
+    scale: float,
+    pad_matrices: np.ndarray | None = None,
 ) -> np.ndarray:
     """The rig's calibrated wrench (T, 6), each episode zeroed on its first frame (the tool in the air).
 
-    Zeroing removes the tool's unknown weight and the grip preload; the scale is the calibration's.
+    Zeroing removes the tool's unknown weight and the grip preload; the calibration is the calibrate stage's:
+    each pad's matrix when the session fitted them, else the scalar (physics.calibration.calibrated_wrench).
     """
     wrench = np.zeros((len(markers), 6))
     for e, pad in enumerate(pads):  # one inverse model per episode: the gripper opening differs
         lo, hi = int(frame_offsets[e]), int(frame_offsets[e + 1])
         if hi > lo:
-            w = tactile_wrench(np.asarray(markers[lo:hi], dtype=np.float64), pad)
-            wrench[lo:hi] = scale * (w - w[0])
+            w = calibrated_wrench(np.asarray(markers[lo:hi], dtype=np.float64), pad, pad_matrices, scale)
+            wrench[lo:hi] = w - w[0]
     return wrench
 
 

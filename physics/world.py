@@ -26,7 +26,7 @@ from physics.sensor import FilterConfig, respond
 from physics.sensor_state import SensorState, deformation_loads
 from physics.session import concat_offsets, session_times
 from physics.tools import CATEGORIES, ToolGeometry, ToolRequest, generate_tool
-from schemas.measurement import FORMAT_VERSION, SENSOR_LAYOUT
+from schemas.measurement import CALIBRATION_FORMAT_VERSION, FORMAT_VERSION, SENSOR_LAYOUT
 from schemas.world import WorldConfig
 
 
@@ -73,16 +73,18 @@ def observe_table(table_z: float, sigma: float, rng: np.random.Generator) -> flo
 
 @dataclass(frozen=True)
 class Protocol:
-    """The reference-block calibration: weights stacked one by one, then taken off in reverse."""
+    """The reference-block calibration: weights stacked one by one, then taken off in reverse, once per
+    gripper orientation (`orientations`: gravity's direction in G for each leg of the session)."""
 
     block_mass: float
     weights: tuple[float, ...]
     frames_per_level: int
     ramp_frames: int
     record_hz: float
+    orientations: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, -1.0),)
 
     def load_profile(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per frame: the mass on the block (kg) and loading (+1) / unloading (-1) / rest (0)."""
+        """Per frame of one leg: the mass on the block (kg) and loading (+1) / unloading (-1) / rest (0)."""
         levels = np.concatenate([[0.0], np.cumsum(self.weights)])
         path = np.concatenate([levels, levels[-2::-1]])
         mass, sign = [np.full(self.frames_per_level, path[0])], [np.zeros(self.frames_per_level)]
@@ -92,22 +94,30 @@ class Protocol:
             sign += [np.full(self.ramp_frames, np.sign(b - a)), np.zeros(self.frames_per_level)]
         return np.maximum(np.concatenate(mass), 0.0), np.concatenate(sign).astype(np.int8)
 
+    def session(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The whole session's (load_mass, loading, pose_index): one leg per orientation, in order."""
+        load, loading = self.load_profile()
+        legs = len(self.orientations)
+        return np.tile(load, legs), np.tile(loading, legs), np.repeat(np.arange(legs, dtype=np.int8), len(load))
+
 
 def calibration_recording(
     protocol: Protocol, pad: PadModel, effects: EffectChain, rng: np.random.Generator, rig: RigSensor = RigSensor()
 ) -> dict[str, np.ndarray]:
     """Markers of a grasped block loaded with known weights (quasi-static: K delta = block + load weight).
 
-    G is held level (z up) and the block hangs below it, so each weight adds a pure downward force on
-    the gripper; `applied_wrench` is the weights' share only — the block's own weight is the unloaded
-    reference every rig zeroes out.
+    Each leg holds G in one orientation and the block's weights act along gravity's direction there, through
+    G's origin (the hook hangs below the grasp centre), so each weight adds a pure force on the gripper;
+    `applied_wrench` is the weights' share only — the block's own weight is the unloaded reference every rig
+    zeroes out, one per leg (`pose_index`).
     """
-    load, loading = protocol.load_profile()
+    load, loading, leg = protocol.session()
     t = np.arange(len(load)) / protocol.record_hz
+    down = np.asarray(protocol.orientations, dtype=np.float64)[leg]  # (F, 3) unit
     applied = np.zeros((len(load), 6))
-    applied[:, 2] = -load * GRAVITY
+    applied[:, :3] = GRAVITY * load[:, None] * down
     total = applied.copy()
-    total[:, 2] -= protocol.block_mass * GRAVITY
+    total[:, :3] += GRAVITY * protocol.block_mass * down
     delta = np.linalg.solve(pad.stiffness(), total.T).T
     loads = deformation_loads(pad, delta, np.gradient(delta, t, axis=0), np.ones(len(t), dtype=np.int8))
     state = SensorState.of_episode(t, t, loads, pad, rng)
@@ -117,6 +127,7 @@ def calibration_recording(
         "applied_wrench": applied,
         "load_mass": load,
         "loading": loading,
+        "pose_index": leg,
     }
 
 
@@ -253,7 +264,7 @@ def _attrs(world: WorldConfig) -> tuple[dict[str, Any], dict[str, Any]]:
     }
     pr = world.calibration
     calibration = {
-        "format_version": FORMAT_VERSION,
+        "format_version": CALIBRATION_FORMAT_VERSION,
         "sensor_layout": SENSOR_LAYOUT,
         "sensor_model": sensor_model,
         "block": {**pr.model_dump(mode="json"), "mass": pr.block_mass, "grasp_half_gap": pr.block_half_gap},
@@ -304,7 +315,7 @@ def build_world(
     oracle = run.map(_oracle, geos, label="world oracle", prob=label_prob, force=label_force)
     measured = _measured(world, tools, scans, plan, records, session, markers, run)
     pr = world.calibration
-    protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz)
+    protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz, pr.orientations)
     calibration = calibration_recording(
         protocol, middle_pad(cfg.ranges, pr.block_half_gap), effects, run.rng("world-calibration", 0), rig_sensor
     )

@@ -15,6 +15,11 @@ import numpy as np
 from schemas.artifacts import ArraySpec, ArtifactSpec, RaggedSpec, offsets_dim
 
 FORMAT_VERSION = 1
+#: calibration.zarr's format: 2 adds `pose_index`, the session's legs at several gripper orientations (a per-pad
+#: calibration matrix needs loads along x, y and z); a version-1 session (one leg, weights hanging along −z) still
+#: imports, and calibrates to the scalar of old
+CALIBRATION_FORMAT_VERSION = 2
+CALIBRATION_FORMAT_VERSIONS = (1, 2)
 SENSOR_LAYOUT = {
     "pads": 2,
     "rows": 7,
@@ -108,7 +113,15 @@ CALIBRATION = ArtifactSpec(
         ),
         "load_mass": _f(("frame",), "float64", "kg", "mass on the block", bounds=(0.0, 100.0)),
         "loading": _f(("frame",), "int8", "index", "1 while loading, -1 while unloading, 0 at rest", bounds=(-1, 1)),
+        "pose_index": _f(
+            ("frame",),
+            "int8",
+            "index",
+            "the session's leg (one gripper orientation, its own unloaded reference); format 2",
+            bounds=(0, 127),
+        ),
     },
+    optional=("pose_index",),
     attrs=("format_version", "sensor_layout", "sensor_model", "block"),
 )
 
@@ -219,8 +232,10 @@ def _number(value: object) -> bool:
 def check_attrs(group: str, attrs: dict, required: dict[str, tuple[str, ...]]) -> None:
     """Attributes the pipeline reads (e.g. sensor_model.k_t) must be there, with plausible numbers."""
     version = attrs.get("format_version")
-    if not _number(version) or version != FORMAT_VERSION:
-        raise MeasurementError(f"{group}.attrs.format_version: expected {FORMAT_VERSION}, found {version!r}")
+    versions = CALIBRATION_FORMAT_VERSIONS if group == "calibration" else (FORMAT_VERSION,)
+    if not _number(version) or version not in versions:
+        want = " or ".join(str(v) for v in versions)
+        raise MeasurementError(f"{group}.attrs.format_version: expected {want}, found {version!r}")
     layout = attrs.get("sensor_layout")
     if not isinstance(layout, dict):
         raise MeasurementError(
@@ -275,7 +290,7 @@ MEASURED_ATTRS = {"sensor_model": ("k_t", "k_n")}
 CALIBRATION_ATTRS = {"sensor_model": ("k_t", "k_n"), "block": ("mass", "grasp_half_gap")}
 
 
-def check_calibration(get: Callable[[str], np.ndarray]) -> None:
+def check_calibration(get: Callable[[str], np.ndarray], version: int = CALIBRATION_FORMAT_VERSION) -> None:
     t = get("t")
     if len(t) < 2:
         raise MeasurementError(f"calibration.t: expected at least 2 frames (unloaded and loaded), found {len(t)}")
@@ -285,18 +300,52 @@ def check_calibration(get: Callable[[str], np.ndarray]) -> None:
             f"calibration.t: expected strictly increasing times, found t[{i + 1}] = {t[i + 1]} after t[{i}] = {t[i]}"
         )
     load = get("load_mass")
-    if np.ptp(load) <= 0:
-        raise MeasurementError(f"calibration.load_mass: expected at least two distinct loads, found one ({load[0]} kg)")
-    if not np.any(load == 0):
+    legs = calibration_legs(get, version)
+    for leg in np.unique(legs):
+        on = legs == leg
+        where = f" in leg {leg} (pose_index)" if version >= 2 else ""
+        if np.ptp(load[on]) <= 0:
+            raise MeasurementError(
+                f"calibration.load_mass: expected at least two distinct loads{where}, found one ({load[on][0]} kg)"
+            )
+        if not np.any(load[on] == 0):
+            raise MeasurementError(
+                f"calibration.load_mass: expected unloaded frames (0 kg, the reference){where}, found loads from "
+                f"{load[on].min()} kg"
+            )
+        _check_load_slope(get("applied_wrench")[on, :3], load[on], version, where)
+
+
+def calibration_legs(get: Callable[[str], np.ndarray], version: int) -> np.ndarray:
+    """The leg of every frame: `pose_index` in format 2 (required there), one leg in format 1."""
+    if version < 2:
+        return np.zeros(len(get("t")), dtype=np.int8)
+    try:
+        legs = get("pose_index")
+    except KeyError:
         raise MeasurementError(
-            f"calibration.load_mass: expected unloaded frames (0 kg, the reference), found loads from {load.min()} kg"
-        )
-    # the weights hang below a level gripper: their force on it is −g·m along z (a flipped sign or a wrong
-    # axis would calibrate to a negative or meaningless scale and flip every label downstream)
-    fz, dm = get("applied_wrench")[:, 2], load - load.mean()
-    slope = float(dm @ (fz - fz.mean()) / (dm @ dm))
-    if abs(slope + GRAVITY) > LOAD_SLOPE_TOLERANCE * GRAVITY:
+            "calibration.pose_index: expected in format 2 (the leg of each frame), found missing"
+        ) from None
+    if len(legs) != len(get("t")):
+        raise MeasurementError(f"calibration.pose_index: expected {len(get('t'))} frames, found {len(legs)}")
+    return legs
+
+
+def _check_load_slope(force: np.ndarray, load: np.ndarray, version: int, where: str) -> None:
+    """The weights' force grows as g per kg along one direction (−z in format 1: a level gripper): a flipped sign
+    or a wrong axis would calibrate to a negative or meaningless gain and flip every label downstream."""
+    dm = load - load.mean()
+    slope = (dm @ (force - force.mean(axis=0))) / (dm @ dm)  # N/kg along x, y, z
+    if version < 2:
+        if abs(slope[2] + GRAVITY) > LOAD_SLOPE_TOLERANCE * GRAVITY:
+            raise MeasurementError(
+                f"calibration.applied_wrench: expected F_z ≈ −g·load_mass (slope −{GRAVITY} N/kg within "
+                f"{LOAD_SLOPE_TOLERANCE:.0%}: the weights pull the level gripper down), found slope {slope[2]:.4g} N/kg"
+            )
+        return
+    size = float(np.linalg.norm(slope))
+    if abs(size - GRAVITY) > LOAD_SLOPE_TOLERANCE * GRAVITY:
         raise MeasurementError(
-            f"calibration.applied_wrench: expected F_z ≈ −g·load_mass (slope −{GRAVITY} N/kg within "
-            f"{LOAD_SLOPE_TOLERANCE:.0%}: the weights pull the level gripper down), found slope {slope:.4g} N/kg"
+            f"calibration.applied_wrench: expected |F| ≈ g·load_mass{where} ({GRAVITY} N/kg within "
+            f"{LOAD_SLOPE_TOLERANCE:.0%}), found {size:.4g} N/kg"
         )

@@ -7,9 +7,10 @@ rig observes (schemas.measurement) plus the truth (oracle) that only evaluation 
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from schemas.base import StrictModel
 from schemas.params.scene import SceneParams
@@ -18,6 +19,7 @@ from schemas.params.tools import ToolsParams
 
 Category = Literal["scraper", "crayon", "peeler"]
 PadGain = Annotated[float, Field(ge=0.3, le=3.0)]
+GravityDirection = tuple[float, float, float]
 
 
 class WorldEpisodes(StrictModel):
@@ -84,6 +86,24 @@ class CalibrationProtocol(StrictModel):
     frames_per_level: int = Field(45, ge=2, le=1000, description="frames held at each load")
     ramp_frames: int = Field(6, ge=1, le=100, description="frames to load or unload one weight")
     record_hz: float = Field(30.0, ge=1.0, le=240.0)
+    orientations: tuple[GravityDirection, ...] = Field(
+        ((0.0, 0.0, -1.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)),
+        min_length=1,
+        max_length=12,
+        description=(
+            "gravity's direction in the gripper frame G for each leg of the session (the gripper held fingers "
+            "down, rolled, and with the grasp axis vertical): the loads must span x, y and z for a per-pad matrix"
+        ),
+    )
+
+    @field_validator("orientations")
+    @classmethod
+    def _unit(cls, value: tuple[GravityDirection, ...]) -> tuple[GravityDirection, ...]:
+        for i, v in enumerate(value):
+            norm = math.sqrt(sum(c * c for c in v))
+            if abs(norm - 1.0) > 1e-6:
+                raise ValueError(f"orientations[{i}]: expected a unit vector, found {list(v)} (norm {norm:.4g})")
+        return value
 
 
 class SensorModel(StrictModel):

@@ -58,6 +58,7 @@ def run(ctx: StageContext) -> None:
         raise UserError(
             f"real/calibration.json: scale: expected {SCALE_RANGE[0]} ≤ scale ≤ {SCALE_RANGE[1]}, found {scale!r}"
         )
+    matrices = pad_matrices_of(cal)
     off = m.numpy("frame_offsets")
     n = int(off[-1])
     tool_points, tool_normals = m.numpy("tool_points").astype(np.float64), m.numpy("tool_normals")
@@ -85,7 +86,7 @@ def run(ctx: StageContext) -> None:
             prob, in_contact, _ = heuristic_probability(
                 points, rows["table_z"].read(lo, hi), markers, rows["episode"].read(lo, hi), heuristic
             )
-            wrench = zeroed_tactile_wrench(markers, off[e_lo : e_hi + 1] - lo, pads[e_lo:e_hi], cal["scale"])
+            wrench = zeroed_tactile_wrench(markers, off[e_lo : e_hi + 1] - lo, pads[e_lo:e_hi], cal["scale"], matrices)
             out["prob"].append(prob)
             out["in_contact"].append(in_contact.astype(np.int8))
             out["wrench_tac"].append(wrench)
@@ -116,4 +117,31 @@ def run(ctx: StageContext) -> None:
         out["valid"].append(np.isin(status, valid).astype(np.int8))
         out["wrench_residual"].append(residual)
         reasons.update(r for r in why if r)
-    w.set_attrs(status_names=list(STATUS_NAMES), reasons=sorted(reasons), calibration_scale=cal["scale"])
+    w.set_attrs(
+        status_names=list(STATUS_NAMES),
+        reasons=sorted(reasons),
+        calibration_scale=cal["scale"],
+        calibration_model="scalar" if matrices is None else "matrix",
+    )
+
+
+def pad_matrices_of(cal: dict) -> np.ndarray | None:
+    """calibration.json's per-pad matrices (2, 3, 3), checked; None, with a warning, for a scalar calibration
+    (a format-1 session: weights along one axis cannot fit a matrix)."""
+    if cal.get("model", "scalar") == "scalar":
+        warn(
+            "label-real: the calibration is one scalar (a one-axis session, calibration format 1): the SOCP's wrench "
+            "keeps the sensor's per-pad and per-axis gain errors; record a format-2 session at several gripper "
+            "orientations for per-pad matrices (docs/measurement-format.md)"
+        )
+        return None
+    try:
+        out = np.asarray(cal["pad_matrices"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        out = np.empty(0)
+    if out.shape != (2, 3, 3) or not np.all(np.isfinite(out)):
+        found = f"shape {out.shape}" if out.size else repr(cal.get("pad_matrices"))[:80]
+        raise UserError(
+            f"real/calibration.json: pad_matrices: expected two finite 3x3 matrices (model 'matrix'), found {found}"
+        )
+    return out

@@ -199,7 +199,7 @@ def check_recording(rec: Recording) -> None:
         check_same_sensor(rec.measured_attrs, rec.calibration_attrs)
         check_present("measured", set(rec.measured))
         check_measured(rec.measured.__getitem__, rec.measured_attrs, set(rec.measured))
-        check_calibration(rec.calibration.__getitem__)
+        check_calibration(rec.calibration.__getitem__, int(rec.calibration_attrs["format_version"]))
     except MeasurementError as exc:
         raise SchemaError(str(exc)) from None
     except KeyError as exc:
