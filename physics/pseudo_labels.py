@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from physics.calibration import calibrated_wrench
+from physics.force_labels import label_forces
 from physics.labels import contact_probability
 from physics.pads import PadModel
 from physics.rotations import quat_to_matrix
@@ -163,6 +164,43 @@ class Block:
     hand_pose: np.ndarray  # (F, 7)
     wrench: np.ndarray  # (F, 6)
     solve: np.ndarray  # (F,) bool: frames in contact
+    height: np.ndarray | None = None  # (F, P) above the measured table: where the forces are spread
+
+
+@dataclass(frozen=True)
+class SpreadConfig:
+    """The sim labels' extrapolation (physics.force_labels.label_forces): kernel λ_dist (1/m), the gap d_thresh
+    (m, negative) and the clipping percentile."""
+
+    lambda_dist: float
+    d_thresh: float
+    percentile: float
+
+
+def spread_forces(points: np.ndarray, height: np.ndarray, forces: np.ndarray, cfg: SpreadConfig) -> np.ndarray:
+    """SOCP point forces (F, P, 3) carried to every tool point as the sim labels carry the contact manifold's:
+    the solved forces are the frame's contacts, each point gets the depth-modulated kernel average of them (the
+    height above the measured table as its signed distance), clipped, and the frame scaled back to the solved
+    net force (physics.force_labels.label_forces). One force-label convention for sim and real: the SOCP alone
+    puts a frame's load on the few candidates its weights favour, a profile no sim label has; like a sim label, a
+    spread point's force is its neighbours' average, so it need not lie in that point's own friction cone
+    (projecting onto each cone moved the labels away from the truth: docs/decisions.md #50)."""
+    hit = np.linalg.norm(forces, axis=-1) > 0
+    offsets = np.concatenate([[0], np.cumsum(hit.sum(axis=1))])
+    fr, pi = np.nonzero(hit)
+    return label_forces(
+        points, height, points[fr, pi], forces[fr, pi], offsets, cfg.lambda_dist, cfg.d_thresh, cfg.percentile
+    )
+
+
+def solve_and_spread(
+    block: Block, config: SocpConfig, spread: SpreadConfig | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """solve_block, then (with `spread` and the block's heights) the forces spread as the sim labels are."""
+    forces, status, residual, reasons = solve_block(block, config)
+    if spread is not None and block.height is not None:
+        forces = spread_forces(block.points, block.height, forces, spread)
+    return forces, status, residual, reasons
 
 
 def solve_block(block: Block, config: SocpConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:

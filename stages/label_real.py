@@ -11,10 +11,11 @@ from physics.pads import PadModel
 from physics.pseudo_labels import (
     Block,
     HeuristicParams,
+    SpreadConfig,
     episode_groups,
     heuristic_probability,
     inward_normals,
-    solve_block,
+    solve_and_spread,
     zeroed_tactile_wrench,
 )
 from physics.socp_problem import SocpConfig
@@ -32,7 +33,7 @@ SCALE_RANGE = (0.1, 10.0)
 class _Pending:
     """Per-frame block inputs carried across episode groups, so SOCP blocks keep their global frame ranges."""
 
-    FIELDS = ("points", "normals", "prob", "hand_pose", "wrench", "solve")
+    FIELDS = ("points", "normals", "prob", "hand_pose", "wrench", "solve", "height")
 
     def __init__(self) -> None:
         self.parts: list[tuple[np.ndarray, ...]] = []
@@ -68,6 +69,8 @@ def run(ctx: StageContext) -> None:
     pads = [PadModel.nominal(model["k_t"], model["k_n"], float(g)) for g in m.numpy("grasp_half_gap")]
     # the section holds two epsilons (the candidate band's and the SOCP's): the one rename, docs/decisions.md #27
     config = config_from(SocpConfig, p, eps=p.socp_eps)
+    lf = ctx.params.label_force
+    spread = SpreadConfig(lf.lambda_dist, lf.d_thresh, lf.percentile) if p.spread else None
     step = p.frames_per_block
     w = ctx.writer("real_labels")
     out = {
@@ -83,8 +86,9 @@ def run(ctx: StageContext) -> None:
             tool, pose = rows["tool"].read(lo, hi), rows["tool_pose"].read(lo, hi)
             points = place_points_per_frame(tool_points, tool, pose)
             markers = rows["markers"].read(lo, hi).astype(np.float64)
+            table_z = rows["table_z"].read(lo, hi)
             prob, in_contact, _ = heuristic_probability(
-                points, rows["table_z"].read(lo, hi), markers, rows["episode"].read(lo, hi), heuristic
+                points, table_z, markers, rows["episode"].read(lo, hi), heuristic
             )
             wrench = zeroed_tactile_wrench(markers, off[e_lo : e_hi + 1] - lo, pads[e_lo:e_hi], cal["scale"], matrices)
             out["prob"].append(prob)
@@ -97,6 +101,7 @@ def run(ctx: StageContext) -> None:
                 rows["hand_pose"].read(lo, hi),
                 wrench,
                 in_contact,
+                points[..., 2] - table_z[:, None],
             )
             while pending.rows >= step:
                 yield pending.take(step)
@@ -110,7 +115,7 @@ def run(ctx: StageContext) -> None:
     valid = [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]
     reasons: set[str] = set()
     for force, status, residual, why in iter_items(
-        solve_block, blocks(), label="label-real", total=-(-n // step), config=config
+        solve_and_spread, blocks(), label="label-real", total=-(-n // step), config=config, spread=spread
     ):
         out["force"].append(force)
         out["status"].append(status)

@@ -23,3 +23,10 @@ class LabelRealParams(StrictModel):
     cone_ratio: float = Field(2.0, ge=1.0, le=100.0, description="||f|| <= ratio f.n (2: a ~60 degree cone)")
     max_points: int = Field(64, ge=1, le=256, description="candidates per frame kept for the SOCP")
     frames_per_block: int = Field(256, ge=1, le=100000, description="frames per dask task")
+    spread: bool = Field(
+        True,
+        description=(
+            "carry the SOCP's point forces to every tool point as the sim labels carry the contacts' (label_force's "
+            "kernel, depth modulation and clipping; the solved net force kept)"
+        ),
+    )

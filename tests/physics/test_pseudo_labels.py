@@ -114,3 +114,22 @@ def test_episode_too_short_for_a_threshold_is_never_in_contact() -> None:
     markers = pressed_episode(rng, frames=2, onset=1)
     _, in_contact, thr = heuristic_probability(np.zeros((2, 1, 3)), 0.0, markers, np.zeros(2))
     assert np.isinf(thr[0]) and not in_contact.any()
+
+
+def test_spread_forces_carry_a_solved_force_to_its_neighbours_within_the_gap() -> None:
+    from physics.pseudo_labels import SpreadConfig, spread_forces
+
+    # a row of points 1 mm apart at heights 0, 1, ..., 7 mm above the table; one solved force on the first
+    x = np.arange(8) * 1e-3
+    points = np.stack([x, np.zeros(8), x], axis=-1)[None]  # (1, 8, 3)
+    height = points[..., 2]
+    forces = np.zeros((1, 8, 3))
+    forces[0, 0] = [0.1, 0.0, 1.0]
+    out = spread_forces(points, height, forces, SpreadConfig(lambda_dist=50.0, d_thresh=-0.005, percentile=100.0))
+    mag = np.linalg.norm(out[0], axis=-1)
+    assert np.all(mag[:5] > 0) and np.all(mag[5:] == 0)  # 5 mm gap: points at 5, 6, 7 mm carry nothing
+    assert np.all(np.diff(mag[:5]) < 0)  # farther and higher points carry less (kernel and depth modulation)
+    np.testing.assert_allclose(np.linalg.norm(out[0].sum(axis=0)), np.linalg.norm(forces[0, 0]))  # the net kept
+    np.testing.assert_allclose(np.cross(out[0, :5], forces[0, 0]), 0.0, atol=1e-12)  # one contact: its direction
+    # a frame with no solved force stays zero
+    assert np.all(spread_forces(points, height, np.zeros_like(forces), SpreadConfig(50.0, -0.005, 98.0)) == 0)

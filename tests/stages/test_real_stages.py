@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from learning.metrics import f1_pooled
-from physics.labels import quat_to_matrix
+from physics.labels import place_points_per_frame
 from pipeline.store import open_artifact
 from schemas.measurement import MEASURED
 from schemas.oracle import ORACLE
@@ -35,24 +35,29 @@ def test_calibration_recovers_the_planted_gain(tiny_real: Path) -> None:
     assert cal["loading_unloading_gap"]["mean_abs_relative"] > 0.01
 
 
-def test_real_labels_obey_the_cone_and_the_gate(tiny_real: Path) -> None:
+def test_real_labels_keep_the_solved_force_within_the_gap_and_the_gate(tiny_real: Path) -> None:
     labels = open_artifact(tiny_real / "labels.zarr", REAL_LABELS)
     m = open_artifact(tiny_real / "measured.zarr", MEASURED)
     force = labels.numpy("force").astype(float)
-    rot = quat_to_matrix(m.numpy("tool_pose")[:, 3:])
-    inward = -np.einsum("fij,fpj->fpi", rot, m.numpy("tool_normals")[m.numpy("tool")].astype(float))
-    mag = np.linalg.norm(force, axis=-1)
-    along = np.einsum("fpk,fpk->fp", force, inward)
-    assert np.all(mag <= 2 * along + 1e-5)
     off = labels.numpy("in_contact") == 0
     assert np.all(force[off] == 0) and np.all(labels.numpy("prob")[off] == 0)
     status = labels.numpy("status")
     assert np.all(status[off] == STATUS_NAMES.index("no_contact"))
     solved = status == STATUS_NAMES.index("optimal")
     assert solved.sum() > 20
-    # the forces explain the measured wrench (f = 0 would leave a relative residual of 1)
-    relative = labels.numpy("wrench_residual")[solved] / np.linalg.norm(labels.numpy("wrench_tac")[solved], axis=1)
+    # the SOCP's forces explain the measured wrench (f = 0 would leave a relative residual of 1) ...
+    w_tac = labels.numpy("wrench_tac")
+    relative = labels.numpy("wrench_residual")[solved] / np.linalg.norm(w_tac[solved], axis=1)
     assert np.median(relative) < 0.05
+    # ... and spread as the sim labels are, they keep its net force: within the residual of the measured one
+    net = np.linalg.norm(force[solved].sum(axis=1), axis=1)
+    assert np.median(np.abs(net - np.linalg.norm(w_tac[solved, :3], axis=1)) / net) < 0.1
+    assert np.median(force[solved].sum(axis=1)[:, 2]) > 0  # the table pushes the tool up
+    # only points within the gap of the measured table carry force (label_force.d_thresh: 5 mm)
+    pts = place_points_per_frame(m.numpy("tool_points").astype(float), m.numpy("tool"), m.numpy("tool_pose"))
+    height = pts[..., 2] - m.numpy("table_z")[:, None]
+    assert np.all(force[height > 0.005 + 1e-9] == 0)
+    assert np.any(np.linalg.norm(force, axis=-1) > 0)
 
 
 def test_pseudo_labels_agree_with_the_oracle(tiny_real: Path) -> None:
