@@ -99,6 +99,7 @@ measure:
   source: world
   world: default
   path:
+  world_seed:
 calibrate:
   force_only: true
   settle_fraction: 0.5

@@ -100,6 +100,7 @@ measure:
   source: world
   world: paper-gap
   path:
+  world_seed:
 calibrate:
   force_only: true
   settle_fraction: 0.5

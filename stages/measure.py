@@ -26,6 +26,8 @@ def run(ctx: StageContext) -> None:
         rec = read_recording(Path(p.path) if Path(p.path).is_absolute() else ctx.root / p.path)
     else:
         world = load_world(p.world, ctx.root)
+        if p.world_seed is not None:
+            world = world.model_copy(update={"seed": p.world_seed})
         rec = measure_world(world, ctx.params.label_prob, ctx.params.label_force)
     check_recording(rec)
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()

@@ -58,6 +58,19 @@ def test_world_writes_measured_calibration_and_oracle(workdir: Path) -> None:
     assert oracle.numpy("prob").max() > 0.5  # the scraper does touch the table
 
 
+def test_a_world_seed_draws_the_same_world_anew(workdir: Path) -> None:
+    """measure.world_seed: a development copy of a world (other tools, episodes, noise), reproducible by its seed."""
+    run_stage("measure")
+    first = _arrays_and_attrs(workdir / "artifacts/real/measured.zarr")[0]["markers"]
+    write_params(workdir / "params.yaml", {"measure": {"world": str(REPO / "worlds" / "tiny.yaml"), "world_seed": 123}})
+    run_stage("measure")
+    dev = _arrays_and_attrs(workdir / "artifacts/real/measured.zarr")[0]["markers"]
+    run_stage("measure")
+    again = _arrays_and_attrs(workdir / "artifacts/real/measured.zarr")[0]["markers"]
+    assert dev.shape != first.shape or not np.array_equal(dev, first)
+    np.testing.assert_array_equal(dev, again)
+
+
 def test_export_then_import_equals_world(workdir: Path, tmp_path: Path) -> None:
     run_stage("measure")
     world_arrays = {n: _arrays_and_attrs(workdir / f"artifacts/real/{n}.zarr") for n in ("measured", "calibration")}
