@@ -129,6 +129,14 @@ def record_step(loop: Path, new: dict[str, Any]) -> list[dict[str, Any]]:
 
     doc = load_loop(loop)
     key = (new["name"], train_seed(new))
+    others = [s for s in doc["steps"] if s["name"] == new["name"] and train_seed(s) != key[1]]
+    if others and _state(others[0]) != _state(new):
+        raise UserError(
+            f"step {new['name']}: expected the workspace in the state its runs at train.seed "
+            f"{sorted(train_seed(s) for s in others)} were recorded in (effects, remedies, training params and "
+            f"diagnosis), found {_state(new)} against {_state(others[0])}: a run of a step must be made in that "
+            "step's state; record it under a new step name, or bring the workspace back first"
+        )
     at = [i for i, s in enumerate(doc["steps"]) if (s["name"], train_seed(s)) == key]
     if at:  # in place: re-recording the first step keeps it the baseline
         doc["steps"] = [s for i, s in enumerate(doc["steps"]) if i not in at[1:]]

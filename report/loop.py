@@ -41,20 +41,36 @@ def grouped(steps: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
     return [sorted(g, key=train_seed) for g in groups.values()]
 
 
+def common_seeds(groups: list[list[dict[str, Any]]]) -> tuple[list[list[dict[str, Any]]], list[int]]:
+    """Each step's records at the training seeds every step has, in seed order, and those seeds: steps are
+    compared seed for seed, never a step at five seeds against a baseline at six."""
+    shared = set.intersection(*({train_seed(r) for r in g} for g in groups)) if groups else set()
+    return [[r for r in g if train_seed(r) in shared] for g in groups], sorted(shared)
+
+
 def step_table(steps: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per step: marker RMSE, its training runs and, per real split, sim-only and aligned F1 [interval] (the
-    mean over the step's training seeds), sim-only's recovery of its gap to aligned at the first step and
-    aligned's change from the first step [paired intervals]; a split whose frames differ between records
-    is left out (another seed or frame count: not comparable)."""
+    mean over the training seeds every step has), sim-only's recovery of its gap to aligned at the first step
+    and aligned's change from the first step [paired intervals]; a step's other seeds are listed as left out. A
+    split whose frames differ between records is left out (another seed or frame count: not comparable), and
+    so is every split when the steps share no seed."""
     import numpy as np
 
     from learning.loop import aligned_rows, compare_steps
 
-    groups = grouped(steps)
+    everything = grouped(steps)
+    groups, shared = common_seeds(everything)
     rows = [
-        {"step": g[0]["name"], "rmse": g[0]["diagnose"]["heldout_rmse"], "seeds": [train_seed(r) for r in g]}
-        for g in groups
+        {
+            "step": g[0]["name"],
+            "rmse": g[0]["diagnose"]["heldout_rmse"],
+            "seeds": shared,
+            "left_out": sorted({train_seed(r) for r in g} - set(shared)),
+        }
+        for g in everything
     ]
+    if not shared:
+        return rows
     for split in SPLITS:
         got = {v: aligned_rows(groups, split, v) for v in VARIANTS}
         if any(g is None for g in got.values()):
@@ -98,7 +114,8 @@ def markdown(rows: list[dict[str, Any]]) -> list[str]:
         h = r["rmse"]
         cells = [
             r["step"],
-            ", ".join(map(str, r["seeds"])),
+            (", ".join(map(str, r["seeds"])) or "none in common")
+            + (f" ({', '.join(map(str, r['left_out']))} left out: not in every step)" if r.get("left_out") else ""),
             f"{h['model'] * 1e6:.1f} µm ({h['model'] / h['noise_floor']:.1f}×)",
         ]
         for s in splits:

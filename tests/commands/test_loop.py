@@ -10,7 +10,7 @@ import zarr
 from typer.testing import CliRunner
 
 from commands.cli import app
-from report.loop import load_loop, markdown, step_table
+from report.loop import common_seeds, load_loop, markdown, step_table
 from tests.conftest import write_params
 
 SPLITS = ["sim", "real_scraper", "real_crayon", "real_peeler"]
@@ -83,8 +83,14 @@ def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_
         ("1-effects", 0),
         ("1-effects", 1),
     ]
-    rows = step_table(steps)
-    assert [r["seeds"] for r in rows] == [[0], [0, 1]]
+    rows = step_table(steps)  # the baseline has seed 0 only: step 1 is compared at seed 0, its seed 1 named
+    assert [(r["seeds"], r["left_out"]) for r in rows] == [([0], []), ([0], [1])]
+    assert rows[1]["real_scraper"]["sim-only"]["runs"] == 1 and rows[1]["real_scraper"]["sim-only"]["f1"] == 0.5
+    assert markdown(rows)[3].startswith("| 1-effects | 0 (1 left out: not in every step) |")
+    _artifacts(workdir, sim_only_tp=2.0, rmse=3e-4)  # the baseline repeated at seed 1: both steps at 0 and 1
+    assert runner.invoke(app, ["loop", "record", "0-baseline"]).exit_code == 0
+    rows = step_table(load_loop(workdir / "loop.json")["steps"])
+    assert [(r["seeds"], r["left_out"]) for r in rows] == [([0, 1], []), ([0, 1], [])]
     scr = rows[1]["real_scraper"]["sim-only"]
     assert scr["runs"] == 2 and abs(scr["f1"] - 0.6) < 1e-12 and abs(scr["recovery"] - 2 / 3) < 1e-12
     lo, hi = scr["f1_ci"]  # the runs resampled: the interval spans the two runs' F1s, not one value
@@ -94,6 +100,7 @@ def test_a_step_recorded_at_another_training_seed_is_a_repeat_averaged_with_its_
 
     title, html = loop_section(rows)
     assert "diagnose loop" in title and "<td>0, 1</td>" in html and "resample the runs" in html
+    assert step_table([]) == [] and common_seeds([]) == ([], [])
     from report.headline import diagnose_sentence  # the first screen's sentence: the error and F1 per step
 
     d = {"heldout_rmse": {"model": 2e-4, "noise_floor": 5e-5, "final": 1e-4}, "accepted": [], "steps": []}
@@ -147,3 +154,16 @@ def test_loop_repeat_retrains_at_each_seed_records_the_runs_and_restores(workdir
     assert [s["model"]["train_seed"] for s in steps] == [0, 1, 2]
     f1 = step_table(steps)[0]["real_scraper"]["sim-only"]
     assert f1["runs"] == 3 and abs(f1["f1"] - 0.5) < 1e-12  # the mean of 0.5, 0.4 and 0.6
+
+
+def test_a_seed_repeat_in_another_state_is_refused(workdir: Path) -> None:
+    """A step's runs at other seeds must be made in its state: a repeat after the workspace moved on is refused."""
+    runner = CliRunner()
+    _artifacts(workdir, sim_only_tp=2.0, rmse=3e-4)
+    assert runner.invoke(app, ["loop", "record", "0-baseline"]).exit_code == 0
+    write_params(workdir / "params.yaml", {"train": {"seed": 1}})
+    _artifacts(workdir, sim_only_tp=2.0, rmse=1e-4)  # another diagnosis: the next step's state
+    res = runner.invoke(app, ["loop", "record", "0-baseline"])
+    assert res.exit_code == 2 and "step 0-baseline: expected the workspace in the state its runs at" in res.output
+    assert [s["model"]["train_seed"] for s in load_loop(workdir / "loop.json")["steps"]] == [0]  # nothing written
+
