@@ -1,4 +1,9 @@
-"""Schema of artifacts/sim/dynamics.zarr: loads and motions of every simulated episode."""
+"""Schema of artifacts/sim/dynamics.zarr: loads and motions of every simulated episode.
+
+v2: each episode's plausibility (physics.plausibility, docs/decisions.md #50): `implausible` episodes held a grasp
+wrench no grip carries or one that disagrees with their pads' load; training and evaluation leave them out
+(stages/datasets.py). `implausible_reason` holds the reasons as bits in the order of attrs implausible_reasons.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +12,12 @@ from schemas.artifacts import ArraySpec, ArtifactSpec, RaggedSpec, offsets_dim
 PHASES = ("approach", "contact", "lift")
 TASKS = ("scrape", "draw", "peel", "press", "hold")  # physics.tasks.TASKS (kept in step by a test)
 PAD_FIELDS = ("k_t", "k_n", "damping", "preload", "half_gap")
+IMPLAUSIBLE_REASONS = ("grip_limit", "pad_disagreement")  # physics.plausibility's checks, in their bits' order
 
 _F = "frame"
 DYNAMICS = ArtifactSpec(
     name="dynamics",
-    version=1,
+    version=2,
     description="PyBullet dynamics at the recording rate: poses, in-hand displacement, pad loads, contact manifolds",
     sizes={
         "xyz": 3,
@@ -115,6 +121,32 @@ DYNAMICS = ArtifactSpec(
             units="N/m | N m/rad",
             description="Cartesian impedance: translational and rotational stiffness",
         ),
+        "implausible": ArraySpec(
+            dims=("episode",),
+            dtype="bool",
+            units="1",
+            description="the grasp was one no grip holds (a jammed tool): left out of training and evaluation",
+        ),
+        "implausible_reason": ArraySpec(
+            dims=("episode",),
+            dtype="int8",
+            units="index",
+            bounds=(0, 2 ** len(IMPLAUSIBLE_REASONS) - 1),
+            description="bit i set: reason i of attrs implausible_reasons held (0: plausible)",
+        ),
+        "grip_utilization": ArraySpec(
+            dims=("episode",),
+            dtype="float64",
+            units="1",
+            description="peak in-plane grasp force over the grip's friction capacity mu (2 preload - |F_normal|); "
+            "above 1 the pads would slip, inf where one would have to pull",
+        ),
+        "pad_disagreement": ArraySpec(
+            dims=("episode",),
+            dtype="float64",
+            units="N",
+            description="peak |grasp force - the pads' spring-model force K delta| (the viscous part)",
+        ),
     },
     ragged=(
         RaggedSpec(
@@ -134,5 +166,5 @@ DYNAMICS = ArtifactSpec(
         ),
         RaggedSpec(offsets="frame_offsets", over="episode", data=("t",)),
     ),
-    attrs=("phase_names", "task_names", "environment_fields", "pad_fields", "record_hz"),
+    attrs=("phase_names", "task_names", "environment_fields", "pad_fields", "record_hz", "implausible_reasons"),
 )

@@ -2,7 +2,9 @@
 
 One source per side: the simulator's (dynamics, tactile, sim labels) and the rig's (measured, real
 labels, calibration). The episode splits come from learning.splits with a generator keyed only on the
-global seed, so every train@<variant> and evaluate see the same split.
+global seed, so every train@<variant> and evaluate see the same split. The simulator's implausible episodes
+(dynamics `implausible`, physics.plausibility) are in no split: drawn first, then dropped, so a flag moves no
+other episode between splits.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from physics.environment import Environment
 from physics.labels import place_points_per_frame
 from pipeline.runtime import item_rng
 from pipeline.store import Artifact
-from schemas.dynamics import PAD_FIELDS
+from schemas.dynamics import IMPLAUSIBLE_REASONS, PAD_FIELDS
 from schemas.params import Params
 
 
@@ -43,6 +45,8 @@ class Source:
     episode_tool: np.ndarray  # (E,)
     episode_category: np.ndarray  # (E,)
     normals_tool: np.ndarray | None = None  # (tools, P, 3) outward normals (sim: the one-sided views of train.geometry)
+    excluded: np.ndarray | None = None  # (E,) bool: episodes in no split (sim: implausible ones)
+    excluded_reason: np.ndarray | None = None  # (E,) the reasons' bits (IMPLAUSIBLE_REASONS' order)
     _meshes: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     def mesh(self, e: int) -> tuple[np.ndarray, np.ndarray]:
@@ -59,6 +63,18 @@ class Source:
         """The episodes' frames: those with usable labels (training), or every one (`labelled_only` False: a score
         against the oracle, which must not select its frames by whether the pseudo-labeller succeeded)."""
         return np.flatnonzero(np.isin(self.episode, episodes) & (self.usable | (not labelled_only)))
+
+    def left_out(self) -> dict[str, Any] | None:
+        """The episodes in no split, their frames and how many each reason flagged; None when there are none."""
+        if self.excluded is None or not self.excluded.any():
+            return None
+        episodes = np.flatnonzero(self.excluded)
+        bits = self.excluded_reason[episodes] if self.excluded_reason is not None else np.zeros(len(episodes))
+        return {
+            "episodes": [int(e) for e in episodes],
+            "frames": int(np.isin(self.episode, episodes).sum()),
+            "reasons": {r: int(((bits >> i) & 1).sum()) for i, r in enumerate(IMPLAUSIBLE_REASONS)},
+        }
 
     def inputs(self, frames: np.ndarray) -> list[FrameInputs]:
         """FrameInputs of the given frames (labels read for those rows only, chunk by chunk)."""
@@ -112,6 +128,8 @@ def sim_source(tools: Artifact, dyn: Artifact, tac: Artifact, label_prob: Artifa
         episode_tool=ep_tool,
         episode_category=tools.numpy("category")[ep_tool],
         normals_tool=tools.numpy("normals").astype(np.float64),
+        excluded=dyn.numpy("implausible").astype(bool),
+        excluded_reason=dyn.numpy("implausible_reason").astype(np.int64),
     )
 
 
@@ -150,7 +168,14 @@ class _SimLabels:
 
 
 def splits(source: Source, p: Params) -> dict[str, np.ndarray]:
-    """Episode splits of a source: the same for every variant and for evaluation."""
+    """Episode splits of a source: the same for every variant and for evaluation; excluded episodes in none."""
+    drawn = _drawn_splits(source, p)
+    if source.excluded is None:
+        return drawn
+    return {name: episodes[~source.excluded[episodes]] for name, episodes in drawn.items()}
+
+
+def _drawn_splits(source: Source, p: Params) -> dict[str, np.ndarray]:
     rng = item_rng(p.seed, "splits", 0 if source.kind == "sim" else 1)
     # train.val_fraction sizes the *test* split (its name predates it; docs/decisions.md #28)
     if source.kind == "sim":

@@ -8,12 +8,13 @@ import numpy as np
 
 from physics.environment import VECTOR_FIELDS
 from physics.episode_plan import plan_episodes
+from physics.plausibility import Verdict, assess
 from physics.scene import EpisodeRecord, EpisodeSpec
 from physics.session import session_clock
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from pipeline.store import ArtifactWriter
-from schemas.dynamics import PAD_FIELDS, PHASES, TASKS
+from schemas.dynamics import IMPLAUSIBLE_REASONS, PAD_FIELDS, PHASES, TASKS
 from schemas.params import SceneParams
 from stages.common import scene_config, simulate_item
 from stages.tools_codec import tool_geometry
@@ -21,15 +22,16 @@ from stages.tools_codec import tool_geometry
 
 def write_dynamics(
     w: ArtifactWriter, plan: list[tuple[int, EpisodeSpec]], records: Iterable[EpisodeRecord], record_hz: float
-) -> None:
+) -> list[Verdict]:
     """Episode records, in plan order, into the dynamics schema as they arrive: each episode's rows are appended
-    and dropped, so memory holds a chunk per array, not the run (same bytes as concatenating them all)."""
+    and dropped, so memory holds a chunk per array, not the run (same bytes as concatenating them all).
+    Returns each episode's plausibility, also written per episode (physics.plausibility)."""
     # lengths are only known once simulated (contacts), so rows are spooled and laid out at the end
     frame = {n: w.appender(n) for n in (*EpisodeRecord.FRAME_FIELDS, "session_time", "episode", "tool")}
     contact = {n: w.appender(n) for n in EpisodeRecord.CONTACT_FIELDS}
     contact_offsets = w.appender("contact_offsets")
     contact_offsets.append(np.zeros(1, dtype=np.int64))
-    frames, pads, contact_base = [0], [], 0
+    frames, pads, contact_base, verdicts = [0], [], 0, []
     for e, ((i, _), (r, session_t)) in enumerate(zip(plan, session_clock(records, record_hz), strict=True)):
         for name in EpisodeRecord.FRAME_FIELDS:
             frame[name].append(getattr(r, name))
@@ -42,6 +44,7 @@ def write_dynamics(
             contact[name].append(getattr(r, name))
         frames.append(frames[-1] + r.n_frames)
         pads.append([getattr(r.pad, f) for f in PAD_FIELDS])
+        verdicts.append(assess(r.wrench, r.delta, r.pad))
     w.write("frame_offsets", np.array(frames))
     w.write("episode_tool", np.array([i for i, _ in plan]))
     w.write("episode_task", np.array([TASKS.index(s.task) for _, s in plan]))
@@ -49,13 +52,19 @@ def write_dynamics(
     w.write("environment", np.stack([s.environment.to_vector() for _, s in plan]))
     w.write("pad", np.array(pads))
     w.write("gains", np.array([[s.kp_trans, s.kp_rot] for _, s in plan]))
+    w.write("implausible", np.array([v.implausible for v in verdicts], dtype=bool))
+    w.write("implausible_reason", np.array([v.code for v in verdicts], dtype=np.int8))
+    w.write("grip_utilization", np.array([v.grip_utilization for v in verdicts]))
+    w.write("pad_disagreement", np.array([v.disagreement for v in verdicts]))
     w.set_attrs(
         phase_names=list(PHASES),
         task_names=list(TASKS),
         environment_fields=list(VECTOR_FIELDS),
         pad_fields=list(PAD_FIELDS),
         record_hz=record_hz,
+        implausible_reasons=list(IMPLAUSIBLE_REASONS),
     )
+    return verdicts
 
 
 def run(ctx: StageContext) -> None:
@@ -67,4 +76,8 @@ def run(ctx: StageContext) -> None:
     plan = plan_episodes(tools, cfg, episodes.table_heights, episodes.per_tool, rngs)
     items = ((tools[i], spec) for i, spec in plan)
     records = iter_items(simulate_item, items, label="simulate", total=len(plan), cfg=cfg)
-    write_dynamics(ctx.writer("dynamics"), plan, records, cfg.record_hz)
+    verdicts = write_dynamics(ctx.writer("dynamics"), plan, records, cfg.record_hz)
+    flagged = {str(e): list(v.reasons) for e, v in enumerate(verdicts) if v.implausible}
+    if flagged:  # a provenance note only when there is one: a clean run's attributes stay as they were
+        ctx.note("implausible_episodes", flagged)
+        print(f"simulate: {len(flagged)} of {len(verdicts)} episodes implausible, left out of training: {flagged}")

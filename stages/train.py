@@ -124,6 +124,8 @@ def run(ctx: StageContext) -> None:
     if device == "cuda" and not torch.cuda.is_available():
         raise UserError("train: --device cuda requested, but torch sees no CUDA device")
 
+    summary: dict = {}  # per stage, and what each side's source left out of its splits (config.json)
+
     # each side's source is read once per run, whichever of the sim stage and the rehearsal needs it
     @functools.cache
     def sides(kind: str) -> _Side:
@@ -133,6 +135,9 @@ def run(ctx: StageContext) -> None:
             else real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
         )
         draws = (ctx.rng(f"{kind}-{d}") for d in ("calibration-split", "fit", "calibration"))
+        if (left_out := source.left_out()) is not None:  # implausible sim episodes: in no split (stages/datasets.py)
+            ctx.note(f"{kind}_left_out", left_out)
+            summary[f"{kind}_left_out"] = left_out
         return _side(source, ctx.params, getattr(p, kind).frames, *draws)
 
     def fit(
@@ -162,7 +167,6 @@ def run(ctx: StageContext) -> None:
         loss = variant.loss_config(LossConfig(force_unit=p.force_unit))
         model = ContactFieldNet(net)
         curves: list[dict] = []
-        summary: dict = {}
         threshold: float | None = None
         gains: dict[str, float] = {}  # force gain folded in after each stage (learning/force_gain.py)
         if variant.init_from:  # the model carries these weights into its real stage

@@ -8,8 +8,9 @@ import numpy as np
 
 from physics.environment import VECTOR_FIELDS, Environment
 from physics.pads import PadModel
+from physics.plausibility import assess
 from pipeline.store import ArtifactWriter
-from schemas.dynamics import DYNAMICS, PAD_FIELDS, PHASES, TASKS
+from schemas.dynamics import DYNAMICS, IMPLAUSIBLE_REASONS, PAD_FIELDS, PHASES, TASKS
 
 PAD = PadModel.from_overall(stiffness=1450.0, damping=2.0, normal_ratio=2.0, preload=8.0, half_gap=0.005)
 
@@ -69,11 +70,18 @@ def write_dynamics(
     w.write("environment", np.stack([Environment(table_z=table_z).to_vector() for _ in n]))
     w.write("pad", np.tile([getattr(PAD, f) for f in PAD_FIELDS], (len(n), 1)))
     w.write("gains", np.tile([500.0, 40.0], (len(n), 1)))
+    offsets = np.concatenate([[0], np.cumsum(n)])
+    verdicts = [assess(d[a:b] @ PAD.stiffness().T, d[a:b], PAD) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    w.write("implausible", np.array([v.implausible for v in verdicts], dtype=bool))
+    w.write("implausible_reason", np.array([v.code for v in verdicts], dtype=np.int8))
+    w.write("grip_utilization", np.array([v.grip_utilization for v in verdicts]))
+    w.write("pad_disagreement", np.array([v.disagreement for v in verdicts]))
     w.set_attrs(
         phase_names=list(PHASES),
         task_names=list(TASKS),
         environment_fields=list(VECTOR_FIELDS),
         pad_fields=list(PAD_FIELDS),
         record_hz=30.0,
+        implausible_reasons=list(IMPLAUSIBLE_REASONS),
     )
     w.finalize({"stage": "fixture"})
