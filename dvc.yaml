@@ -40,6 +40,7 @@ stages:
       - physics/environment.py
       - physics/episode_plan.py
       - physics/pads.py
+      - physics/plausibility.py
       - physics/quiet.py
       - physics/rotations.py
       - physics/scene.py
@@ -1236,6 +1237,7 @@ stages:
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/dynamics.py
       - schemas/evaluation.py
       - schemas/fields.py
       - schemas/measurement.py
@@ -1252,6 +1254,7 @@ stages:
       - artifacts/eval/frames.zarr
       - artifacts/eval/views
       - artifacts/real/calibration.json
+      - artifacts/sim/dynamics.zarr
       - artifacts/diagnose/diagnose.json
       - artifacts/diagnose/plots
       - artifacts/fields/measured.zarr

@@ -325,6 +325,7 @@ STAGES: tuple[Stage, ...] = (
             "eval_frames",
             "eval_views",
             "calibration",
+            "dynamics",  # the sim episodes left out as implausible, in the data-quality chapter
             "diagnose",
             "diagnose_plots",
             "fields_measured",
