@@ -1,8 +1,8 @@
 """Whether a simulated episode's grasp is one the pads could have held (docs/decisions.md #50).
 
 The pads are a linear stick model (physics.pads): they never slip and never let go, so an episode in which
-pybullet jams the tool (it flies out of the hand and the coupling holds it at ~1 rad in the pads, spinning
-in place) is still recorded, with a grasp wrench no grip carries and labels that teach nonsense. Two checks,
+pybullet jams the tool (knocked to ~1 rad in the pads, it is reported spinning while its pose stays put) is
+still recorded, with a grasp wrench no grip carries and labels that teach nonsense. Two checks,
 each on the grasp wrench the episode recorded, in G:
 
 - grip limit: the pads hold the tool by friction. With preload P per pad, a load F_n along the pads' normal
@@ -12,11 +12,13 @@ each on the grasp wrench the episode recorded, in G:
   (that pad would have to pull). `grip_utilization` is F_t over that capacity (inf past 2 P).
 - pad disagreement: the pads' load is what their spring model implies, K delta (= pads.wrench_from_loads of the
   markers' elastic loads), and the grasp wrench is K delta + D delta_dot. The two differ by the viscous force
-  only, which a grip that sticks keeps small: `tolerance` of the grip load 2 P is a relative speed of the
-  tool in the hand of ~0.1 m/s or more, a centimetre in `min_frames`, where a held tool moves a few millimetres.
+  only, which a grip that sticks keeps small: `disagreement_tolerance` of the grip load 2 P is the tool moving
+  8-33 cm/s along the pads or 2-11 cm/s across them (the scene's pad ranges), millimetres to centimetres in
+  `min_frames`, where a held tool's delta stays within a few millimetres.
 
-A frame beyond a limit for fewer than `min_frames` in a row is an impact the episode's labels absorb; a
-sustained run is a jam. Moments are not checked: each pad's load is summarised by its force.
+A frame beyond a limit for fewer than `min_frames` in a row is a transient the episode's labels absorb (a
+crayon lifted off the table snaps back in the pads and settles); a sustained run is a jam. Moments are not
+checked: each pad's load is summarised by its force.
 """
 
 from __future__ import annotations
