@@ -69,7 +69,7 @@ class Source:
         if self.excluded is None or not self.excluded.any():
             return None
         episodes = np.flatnonzero(self.excluded)
-        bits = self.excluded_reason[episodes] if self.excluded_reason is not None else np.zeros(len(episodes))
+        bits = self.excluded_reason[episodes] if self.excluded_reason is not None else np.zeros(len(episodes), int)
         return {
             "episodes": [int(e) for e in episodes],
             "frames": int(np.isin(self.episode, episodes).sum()),

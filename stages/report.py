@@ -77,23 +77,22 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
     return out
 
 
-def sim_episodes_html(dyn: Artifact) -> str:
-    """How many sim episodes simulate flagged implausible (physics/plausibility.py), which and why: training and
-    evaluation leave them out."""
+def sim_episodes_html(dyn: Artifact) -> str | None:
+    """Which sim episodes simulate flagged implausible (physics/plausibility.py) and why: training and evaluation
+    leave them out. None when there are none (the page of a clean run keeps its bytes)."""
     flagged = dyn.numpy("implausible")
+    if not flagged.any():
+        return None
     bits, reasons = dyn.numpy("implausible_reason"), dyn.attrs["implausible_reasons"]
     util, diff = dyn.numpy("grip_utilization"), dyn.numpy("pad_disagreement")
-    head = f"{len(flagged)} simulated episodes"
-    if not flagged.any():
-        return f"<p>{head}, none implausible (physics/plausibility.py).</p>"
     items = "".join(
         f"<li>episode {e}: {', '.join(r.replace('_', ' ') for i, r in enumerate(reasons) if bits[e] >> i & 1)} "
         f"(peak grip utilization {util[e]:.2f}, peak disagreement with the pads' load {diff[e]:.2f} N)</li>"
         for e in np.flatnonzero(flagged)
     )
     return (
-        f"<p>{head}; {int(flagged.sum())} implausible (a grasp wrench no grip holds, or one the pads' load does not "
-        "explain; physics/plausibility.py), left out of training and evaluation:</p>"
+        f"<p>{int(flagged.sum())} of {len(flagged)} simulated episodes implausible (a grasp wrench no grip holds, or "
+        "one the pads' load does not explain; physics/plausibility.py), left out of training and evaluation:</p>"
         f"<ul>{items}</ul>"
     )
 
@@ -413,9 +412,10 @@ def run(ctx: StageContext) -> None:
             "Calibration",
             f"<p>gain {cal['gain']:.4f} (scale {cal['scale']:.4f}), R² {cal['fit']['r2']:.4f}; "
             f"loading/unloading gap {cal['loading_unloading_gap']['mean_abs_relative']:.1%}</p>",
-        ),
-        ("Simulated episodes", sim_episodes_html(ctx.read("dynamics"))),
+        )
     ]
+    if implausible := sim_episodes_html(ctx.read("dynamics")):
+        quality.append(("Simulated episodes left out", implausible))
     if findings := findings_html(diagnosis):
         quality.append(("What no sensor effect models: the rest field, the recorded pose, the geometry", findings))
     quality.append(

@@ -15,6 +15,7 @@ from pipeline.store import ArtifactWriter, open_artifact
 from schemas.dynamics import DYNAMICS
 from schemas.params import Params
 from stages.datasets import Source, splits
+from stages.report import sim_episodes_html
 from stages.simulate import write_dynamics
 from stages.train import _side
 from tests.fixtures import PAD
@@ -77,6 +78,10 @@ def test_the_flags_round_trip_through_the_dynamics_artifact(tmp_path: Path) -> N
     np.testing.assert_array_equal(art.numpy("grip_utilization"), [v.grip_utilization for v in again])
     np.testing.assert_array_equal(art.numpy("pad_disagreement"), [v.disagreement for v in again])
     assert art.numpy("grip_utilization")[1] > 1.0 > art.numpy("grip_utilization")[0]
+    # and what the report's data-quality chapter says of it
+    page = sim_episodes_html(art)
+    assert page is not None and "1 of 3 simulated episodes implausible" in page
+    assert "<li>episode 1: grip limit, pad disagreement (peak grip utilization 2.50" in page
 
 
 def test_the_tiny_simulate_stores_what_its_episodes_show(tiny_pipeline: Path) -> None:
@@ -88,7 +93,7 @@ def test_the_tiny_simulate_stores_what_its_episodes_show(tiny_pipeline: Path) ->
     again = [assess(wrench[a:b], delta[a:b], PadModel(*pads[e])) for e, (a, b) in enumerate(spans)]
     assert art.numpy("implausible").tolist() == [v.implausible for v in again] == [False] * (len(off) - 1)
     np.testing.assert_array_equal(art.numpy("grip_utilization"), [v.grip_utilization for v in again])
-    assert "notes" not in art.provenance  # a clean run says nothing
+    assert "notes" not in art.provenance and sim_episodes_html(art) is None  # a clean run says nothing
 
 
 def _source(excluded: np.ndarray | None) -> Source:
