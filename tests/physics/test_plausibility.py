@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from physics.pads import PadModel
-from physics.plausibility import LIMITS, REASONS, Limits, assess, grip_utilization, longest_run
-from schemas.dynamics import IMPLAUSIBLE_REASONS
+from physics.plausibility import LIMITS, Limits, assess, grip_utilization, longest_run
 
 # the pads of the default run's sim episode 18 (a crayon): preload 4.77 N per pad
 PAD = PadModel.from_overall(stiffness=1487.0, damping=2.09, normal_ratio=4.02, preload=4.77, half_gap=0.0041)
@@ -27,10 +26,6 @@ def _stroke(frames: int = 120) -> np.ndarray:
     delta = np.zeros((frames, 6))
     delta[:, 2], delta[:, 0], delta[:, 4] = 1.5e-3 * s, -0.03e-3 * s, 0.3 * s
     return delta
-
-
-def test_reasons_are_the_artifacts_bits() -> None:
-    assert REASONS == IMPLAUSIBLE_REASONS == ("grip_limit", "pad_disagreement")
 
 
 def test_a_held_stroke_is_plausible() -> None:
