@@ -77,6 +77,26 @@ def diagnose_sections(d: dict, plots: Path) -> list[tuple[str, str]]:
     return out
 
 
+def sim_episodes_html(dyn: Artifact) -> str | None:
+    """Which sim episodes simulate flagged implausible (physics/plausibility.py) and why: training and evaluation
+    leave them out. None when there are none (the page of a clean run keeps its bytes)."""
+    flagged = dyn.numpy("implausible")
+    if not flagged.any():
+        return None
+    bits, reasons = dyn.numpy("implausible_reason"), dyn.attrs["implausible_reasons"]
+    util, diff = dyn.numpy("grip_utilization"), dyn.numpy("pad_disagreement")
+    items = "".join(
+        f"<li>episode {e}: {', '.join(r.replace('_', ' ') for i, r in enumerate(reasons) if bits[e] >> i & 1)} "
+        f"(peak grip utilization {util[e]:.2f}, peak disagreement with the pads' load {diff[e]:.2f} N)</li>"
+        for e in np.flatnonzero(flagged)
+    )
+    return (
+        f"<p>{int(flagged.sum())} of {len(flagged)} simulated episodes implausible (a grasp wrench no grip holds, or "
+        "one the pads' load does not explain; physics/plausibility.py), left out of training and evaluation:</p>"
+        f"<ul>{items}</ul>"
+    )
+
+
 def findings_html(d: dict) -> str:
     """What no sensor effect models (the rest field, the recorded pose's drift, the recorded geometry) and
     the training params that make the model robust to it."""
@@ -394,6 +414,8 @@ def run(ctx: StageContext) -> None:
             f"loading/unloading gap {cal['loading_unloading_gap']['mean_abs_relative']:.1%}</p>",
         )
     ]
+    if implausible := sim_episodes_html(ctx.read("dynamics")):
+        quality.append(("Simulated episodes left out", implausible))
     if findings := findings_html(diagnosis):
         quality.append(("What no sensor effect models: the rest field, the recorded pose, the geometry", findings))
     quality.append(
