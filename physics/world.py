@@ -20,6 +20,7 @@ from physics.environment import draw_environment
 from physics.force_labels import EpisodeContacts, episode_forces
 from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
+from physics.plausibility import assess
 from physics.rig import PoseError, RigSensor, Scan, ScanModel, apply_rig_sensor, recorded_tool_pose, scan_tool
 from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, middle_pad
 from physics.sensor import FilterConfig, respond
@@ -145,6 +146,8 @@ class Recording:
     calibration: dict[str, np.ndarray]
     calibration_attrs: dict[str, Any]
     oracle: dict[str, np.ndarray] = field(default_factory=dict)
+    #: a world's planned episodes it did not record (index in its plan → the implausibility reasons)
+    left_out: dict[int, list[str]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -185,11 +188,50 @@ def _world_plan(
         eps = world.episodes.get(tool.category)
         for h in eps.heights if eps else ():
             for _ in range(eps.per_height):
-                rng = run.rng("world-episodes", len(plan))
-                plan.append(
-                    (i, draw_episode(tool.category, tool, draw_environment(tool.category, (h,), rng), rng, cfg))
-                )
+                plan.append((i, _draw(tool, h, run.rng("world-episodes", len(plan)), cfg)))
     return plan
+
+
+def _heights(world: WorldConfig, tool: ToolGeometry) -> list[float]:
+    """The table heights of a tool's planned episodes, in plan order."""
+    eps = world.episodes.get(tool.category)
+    return [h for h in (eps.heights if eps else ()) for _ in range(eps.per_height)] if eps else []
+
+
+def _draw(tool: ToolGeometry, height: float, rng: np.random.Generator, cfg: SceneConfig) -> EpisodeSpec:
+    return draw_episode(tool.category, tool, draw_environment(tool.category, (height,), rng), rng, cfg)
+
+
+#: a trial the simulator jammed is redrawn (another start, the same tool and table) up to this many times, as a
+#: rig's operator repeats a trial in which the tool turned in the hand
+RETRIES = 3
+
+
+def _simulate_plausible(
+    plan: list[tuple[int, EpisodeSpec]],
+    heights: list[float],
+    tools: list[ToolGeometry],
+    cfg: SceneConfig,
+    run: WorldServices,
+) -> tuple[list[tuple[int, EpisodeSpec]], list[EpisodeRecord], dict[int, list[str]]]:
+    """The plan's episodes simulated, each jammed one (physics.plausibility) redrawn from a stream of its own until
+    one holds; returns the plan as recorded, its records, and the planned episodes no redraw saved (→ reasons)."""
+    records = run.map(run.simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
+    plan, left_out = list(plan), {}
+    for e, r in enumerate(records):
+        verdict = assess(r.wrench, r.delta, r.pad)
+        for attempt in range(RETRIES):
+            if not verdict.implausible:
+                break
+            i = plan[e][0]
+            spec = _draw(tools[i], heights[e], run.rng("world-episodes-retry", e * RETRIES + attempt), cfg)
+            (records[e],) = run.map(run.simulate, [(tools[i], spec)], label="world episode redrawn", cfg=cfg)
+            plan[e] = (i, spec)
+            verdict = assess(records[e].wrench, records[e].delta, records[e].pad)
+        if verdict.implausible:
+            left_out[e] = list(verdict.reasons)
+    keep = [e for e in range(len(plan)) if e not in left_out]
+    return [plan[e] for e in keep], [records[e] for e in keep], left_out
 
 
 def _sense(
@@ -286,7 +328,12 @@ def build_world(
     plan = _world_plan(world, tools, cfg, run)
     if not plan:
         raise WorldError(f"world {world.name}: no episodes (check its tools and episodes sections)")
-    records = run.map(run.simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
+    # an episode the simulator jammed (physics.plausibility) is no rig's physics: redrawn, or not recorded
+    heights = [h for t in tools for h in _heights(world, t)]
+    planned = len(plan)
+    plan, records, left_out = _simulate_plausible(plan, heights, tools, cfg, run)
+    if not plan:
+        raise WorldError(f"world {world.name}: all {planned} episodes implausible ({left_out}); check its scene")
     session = session_times(records, cfg.record_hz)
     try:
         effects = world_effects(
@@ -327,4 +374,4 @@ def build_world(
         "tool_part": np.stack([s.part for s in scans]).astype(np.int8),
     }
     measured_attrs, calibration_attrs = _attrs(world)
-    return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays)
+    return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays, left_out)

@@ -29,6 +29,12 @@ def run(ctx: StageContext) -> None:
         if p.world_seed is not None:
             world = world.model_copy(update={"seed": p.world_seed})
         rec = measure_world(world, ctx.params.label_prob, ctx.params.label_force)
+        if rec.left_out:  # the simulator jammed the tool (physics.plausibility): not a rig's trial, said so
+            warn(
+                f"measure: world {world.name}: {len(rec.left_out)} planned episode(s) left out, the simulator jammed "
+                f"the tool in the pads: {rec.left_out} (planned index: reasons; docs/decisions.md #50)"
+            )
+            ctx.note("implausible_world_episodes", {str(k): v for k, v in rec.left_out.items()})
     check_recording(rec)
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
     if empty:  # legal (a trial the rig aborted): dropped here, once, so no later stage meets one; said so

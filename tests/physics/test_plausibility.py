@@ -102,3 +102,35 @@ def test_bad_inputs_are_named() -> None:
         assess(np.zeros((3, 6)), np.zeros((3, 6)), PadModel(1.0, 1.0, 0.0, 0.0, 0.005))
     with pytest.raises(ValueError, match="min_frames: expected >= 1, found 0"):
         Limits(min_frames=0)
+
+
+def test_a_world_redraws_a_jammed_trial_and_leaves_out_one_no_redraw_saves(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A world's simulator jams episode 1 once (its redraw holds) and episode 2 every time: 1 is recorded from its
+    redraw, 2 is left out with its reasons, 0 is untouched."""
+    from types import SimpleNamespace
+
+    from physics.world import RETRIES, WorldServices, _simulate_plausible
+
+    held = _stroke(144)
+    jammed_wrench = _held(held)
+    jammed_wrench[115:] = [-0.49, -23.54, -2.56, 0.02, 0.03, -0.01]
+    calls: list[tuple[int, float]] = []
+
+    def simulate(item: tuple[int, float], cfg: object) -> SimpleNamespace:
+        tool, spec = item
+        calls.append((tool, spec))
+        jam = tool == 2 or (tool == 1 and spec == 0.5)  # spec 0.5: the first draw; a redraw draws another
+        return SimpleNamespace(wrench=jammed_wrench if jam else _held(held), delta=held, pad=PAD, spec=spec)
+
+    run = WorldServices(
+        map=lambda fn, items, label, **kw: [fn(x, **kw) for x in items],
+        rng=lambda stream, i: np.random.default_rng([len(stream), i]),
+        simulate=simulate,
+    )
+    draws = iter(np.linspace(0.1, 0.4, 2 * RETRIES))
+    monkeypatch.setattr("physics.world._draw", lambda tool, h, rng, cfg: float(next(draws)))
+    plan, records, left_out = _simulate_plausible([(0, 0.5), (1, 0.5), (2, 0.5)], [0.0] * 3, [0, 1, 2], None, run)
+    assert [i for i, _ in plan] == [0, 1] and len(records) == 2
+    assert plan[1][1] != 0.5 and records[1].spec == plan[1][1]  # episode 1 as redrawn
+    assert left_out == {2: ["grip_limit", "pad_disagreement"]}
+    assert len(calls) == 3 + 1 + RETRIES  # the plan, one redraw of 1, every redraw of 2
