@@ -5,7 +5,8 @@ seeing the last observation. This module keeps simulation's pybullet world and c
 pads, hand impedance and compiled substep, so the tool is held exactly as in `simulate`) and replaces the
 precomputed targets with a segment per control step: the commanded pose moves linearly from the previous
 command to the new one over the control period (a constant-velocity target, as a Cartesian impedance
-controller at 10 Hz sees its set-point stream). Loose rigid boxes (debris) can be added to the table.
+controller at 10 Hz sees its set-point stream). Loose rigid boxes (debris) can be added to the table, and a
+static convex body on it (the peeling task's carrot).
 
 Per frame (the scene's record_hz) it records the hand pose, the in-hand displacement and its rate (what the
 gel reads), the true tool pose and the true tool-environment contact force (the privileged state an expert
@@ -41,6 +42,14 @@ class Debris:
     friction: float
 
 
+@dataclass(frozen=True)
+class Body:
+    """A static convex body on the table: the convex hull of `vertices` (V, 3) in W. Its friction is the scene's
+    convention for the environment (pybullet multiplies the pair's: 1.0 here, so the tool's value decides)."""
+
+    vertices: np.ndarray
+
+
 @dataclass
 class FrameLog:
     """What the scene recorded so far, one row per frame (lists, stacked on read)."""
@@ -52,6 +61,7 @@ class FrameLog:
     rel: list[np.ndarray] = dataclasses.field(default_factory=list)  # (12,) delta, delta_dot (G)
     force: list[np.ndarray] = dataclasses.field(default_factory=list)  # (3,) true table force on the tool, W
     debris: list[np.ndarray] = dataclasses.field(default_factory=list)  # (N, 3) debris centres
+    body_force: list[np.ndarray] = dataclasses.field(default_factory=list)  # (3,) the body's force on the tool, W
 
     def stack(self, name: str) -> np.ndarray:
         return np.asarray(getattr(self, name), dtype=np.float64)
@@ -61,7 +71,13 @@ class ClosedLoopScene:
     """One trial: the tool held at `start` (the spec's 'hold' pose), stepped by commanded gripper poses."""
 
     def __init__(
-        self, tool: ToolGeometry, spec: EpisodeSpec, cfg: SceneConfig, control_hz: float, debris: Debris | None = None
+        self,
+        tool: ToolGeometry,
+        spec: EpisodeSpec,
+        cfg: SceneConfig,
+        control_hz: float,
+        debris: Debris | None = None,
+        body: Body | None = None,
     ) -> None:
         if spec.task != "hold":
             raise ValueError(f"a closed-loop trial starts from a 'hold' spec (the start pose), got {spec.task!r}")
@@ -78,6 +94,7 @@ class ClosedLoopScene:
         self.rel = np.zeros(12)
         self.command = pose_matrix(self.setup.tgt_p[0], self.setup.tgt_r[0])
         self.debris_ids = self._add_debris(debris) if debris is not None else ()
+        self.body_id = self._add_body(body) if body is not None else None
         self.log = FrameLog()
         self.time = 0.0
         self._record()
@@ -102,6 +119,13 @@ class ClosedLoopScene:
             ids.append(b)
         return tuple(ids)
 
+    def _add_body(self, b: Body) -> int:
+        c = self.client
+        shape = c.createCollisionShape(p.GEOM_MESH, vertices=np.asarray(b.vertices, dtype=np.float64).tolist())
+        body = c.createMultiBody(0.0, shape)  # vertices given in W: the body sits at the origin
+        c.changeDynamics(body, -1, lateralFriction=1.0, spinningFriction=0.0, rollingFriction=0.0, restitution=1.0)
+        return body
+
     @property
     def tool_body(self) -> int:
         return self.setup.world.tool
@@ -118,9 +142,12 @@ class ClosedLoopScene:
 
     def table_force(self) -> np.ndarray:
         """(3,) the table's total contact force on the tool (normal and friction), W, from the last step."""
+        return self.contact_force(self.setup.world.env_bodies[0])
+
+    def contact_force(self, other: int) -> np.ndarray:
+        """(3,) body `other`'s total contact force on the tool (normal and friction), W, from the last step."""
         f = np.zeros(3)
-        table = self.setup.world.env_bodies[0]
-        for cp in p.getContactPoints(self.tool_body, table, physicsClientId=self.client._client):
+        for cp in p.getContactPoints(self.tool_body, other, physicsClientId=self.client._client):
             if cp[8] <= self.cfg.contact_distance:
                 f += cp[9] * np.asarray(cp[7]) + cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
         return f
@@ -143,6 +170,8 @@ class ClosedLoopScene:
         log.rel.append(self.rel.copy())
         log.force.append(self.table_force())
         log.debris.append(self.debris_centres())
+        if self.body_id is not None:  # only where there is one: each read of the contacts costs a step's share
+            log.body_force.append(self.contact_force(self.body_id))
 
     def step(self, delta: np.ndarray) -> None:
         """Move the commanded gripper pose by `delta` (6: world translation, world rotation vector) over one

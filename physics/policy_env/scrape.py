@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -89,7 +90,7 @@ class ScrapeTrial:
         return self.spec.environment.table_z
 
 
-def _edge_start(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
+def edge_start(tool: ToolGeometry, spec: EpisodeSpec) -> np.ndarray:
     """(3,) the middle of the blade's edge at the start pose (where the 'hold' trajectory puts the tool): the mean
     of the hull vertices within a tenth of a millimetre of the lowest (a level edge has one at each corner)."""
     tool_traj, _ = plan_trajectories(tool, spec)
@@ -129,7 +130,7 @@ def draw_trial(
         spec, centre_xy=centre, heading=0.0, tilt=task.tilt, stroke_angle=0.0, approach_height=clearance
     )
     spec = dataclasses.replace(spec, duration=0.0)
-    edge = _edge_start(tool, spec)
+    edge = edge_start(tool, spec)
     cols = np.linspace(-0.5 * task.lane_width, 0.5 * task.lane_width, task.debris_columns)
     rows = task.debris_ahead + task.row_spacing * np.arange(task.debris_rows)
     grid = np.stack(np.meshgrid(cols, rows, indexing="xy"), axis=-1).reshape(-1, 2)
@@ -169,12 +170,26 @@ class Privileged:
     tool_pose: np.ndarray  # (4, 4) true X_WT
     force: np.ndarray  # (3,) true table force on the tool, W
     edge: np.ndarray  # (3,) the tool's lowest point, W
+    body_force: np.ndarray | None = None  # (3,) a body's (peeling's carrot) true force on the tool, W, where one is
+
+
+class TrialState(Protocol):
+    """What the rig needs of a trial of any task: its sensor seed and the table, true and as measured."""
+
+    @property
+    def seed(self) -> int: ...
+
+    @property
+    def table_observed(self) -> float: ...
+
+    @property
+    def table_z(self) -> float: ...
 
 
 class Rig:
     """The rig's stream over a trial: each frame's markers and recorded tool pose as reported when it arrived."""
 
-    def __init__(self, trial: ScrapeTrial, view: RigView) -> None:
+    def __init__(self, trial: TrialState, view: RigView) -> None:
         self.trial, self.view = trial, view
         self.markers: list[np.ndarray] = []
         self.tool_pose: list[np.ndarray] = []
@@ -193,7 +208,14 @@ class Rig:
             np.stack(self.markers),
             self.trial.table_observed,
         )
-        return obs, Privileged(self.trial.table_z, scene.true_tool_pose(), log.force[-1], scene.lowest_point())
+        body = log.body_force[-1] if log.body_force else None
+        return obs, Privileged(self.trial.table_z, scene.true_tool_pose(), log.force[-1], scene.lowest_point(), body)
+
+
+def press_step(target: float, force: float, gain: float, stiffness: float, max_step: float) -> float:
+    """The experts' integral force control: the commanded height's correction (m) that removes `gain` of the
+    normal force's error at the held tool's vertical `stiffness`, at most `max_step` either way."""
+    return float(np.clip(-gain * (target - force) / stiffness, -max_step, max_step))
 
 
 # ---------------------------------------------------------------------------------------------- the expert
@@ -223,11 +245,7 @@ class ScrapeExpert:
             else:
                 a[1] = k.speed * self.dt
                 # integral force control on the commanded height, at the held edge's vertical stiffness
-                a[2] = float(
-                    np.clip(
-                        -k.force_gain * (k.target_force - fz) / k.edge_stiffness, -k.max_press_step, k.max_press_step
-                    )
-                )
+                a[2] = press_step(k.target_force, fz, k.force_gain, k.edge_stiffness, k.max_press_step)
                 return a
         if self.phase == "lift" and height < k.lift:
             a[2] = min(k.descent * self.dt, k.lift - height)
@@ -235,16 +253,11 @@ class ScrapeExpert:
 
 
 # ---------------------------------------------------------------------------------------------- a trial
-@dataclass(frozen=True)
-class ScrapeOutcome:
-    """A trial's result (Table III per trial) and its per-step record for demonstrations and plots."""
+@dataclass(frozen=True, kw_only=True)
+class TrialRecord:
+    """Every task's per-step and per-frame record of a trial, for demonstrations and plots (keyword fields: a
+    task's outcome lists its own results first)."""
 
-    success: bool
-    reached: bool
-    slipped: bool
-    contact_share: float
-    eff: float
-    blade_width: float
     steps: int
     step_frame: np.ndarray  # (S,) the frame each step's observation ended on
     command_pose: np.ndarray  # (S, 7) the commanded G each step observed
@@ -254,11 +267,82 @@ class ScrapeOutcome:
     tool_pose: np.ndarray  # (F, 7) as the rig recorded it
     markers: np.ndarray  # (F, 2, 63, 3) as the world camera reported them
     true_tool_pose: np.ndarray  # (F, 7)
-    edge_path: np.ndarray  # (F, 3) the lowest point of the tool
-    force_path: np.ndarray  # (F, 3) the table's true force on the tool, W
+    edge_path: np.ndarray  # (F, 3) the tool's working end (the task says which point)
+    force_path: np.ndarray  # (F, 3) the true force of the task's surface on the tool, W
+
+
+@dataclass(frozen=True)
+class ScrapeOutcome(TrialRecord):
+    """A trial's result (Table III per trial) and its record (edge_path: the lowest point of the tool; force_path:
+    the table's)."""
+
+    success: bool
+    reached: bool
+    slipped: bool
+    contact_share: float
+    eff: float
+    blade_width: float
 
 
 Policy = Callable[[Observation, Privileged], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Loop:
+    """What a closed-loop trial's control loop recorded: per step the observed frame, command and action, and why
+    it ended early (None: it ran every step)."""
+
+    frames: list[int]
+    commands: list[np.ndarray]
+    actions: list[np.ndarray]
+    ended: str | None  # "slip" (the grasp's friction or the pads' range), or the task's own reason
+
+
+def drive(
+    scene: ClosedLoopScene, rig: Rig, act: Policy, steps: int, stop: Callable[[ClosedLoopScene], str | None]
+) -> Loop:
+    """Observe, act, step, `steps` times or until the step leaves the pads' range (a slip) or `stop` names a
+    reason to end after a step; then observe once more, so the last step's frames are in the record."""
+    frames, commands, actions = [], [], []
+    ended = None
+    for _ in range(steps):
+        obs, priv = rig.observe(scene)
+        a = np.asarray(act(obs, priv), dtype=np.float64)
+        frames.append(obs.frame)
+        commands.append(obs.command_pose)
+        actions.append(a)
+        try:
+            scene.step(a)
+        except SimulationUnstable:
+            ended = "slip"
+            break
+        ended = stop(scene)
+        if ended is not None:
+            break
+    rig.observe(scene)
+    return Loop(frames, commands, actions, ended)
+
+
+def record_of(scene: ClosedLoopScene, rig: Rig, loop: Loop) -> dict[str, np.ndarray]:
+    """The record every task's outcome carries (TrialRecord's fields but the task's edge_path and force_path)."""
+    log = scene.log
+    return {
+        "steps": len(loop.actions),
+        "step_frame": np.asarray(loop.frames, dtype=np.int64),
+        "command_pose": np.asarray(loop.commands).reshape(-1, 7),
+        "actions": np.asarray(loop.actions).reshape(-1, ACTION_DIM),
+        "t": log.stack("t"),
+        "hand_pose": log.stack("hand_pose"),
+        "tool_pose": np.stack(rig.tool_pose),
+        "markers": np.stack(rig.markers),
+        "true_tool_pose": log.stack("tool_pose"),
+    }
+
+
+def slip_check(limit: float, force: Callable[[ClosedLoopScene], np.ndarray]) -> Callable[[ClosedLoopScene], str | None]:
+    """A stop that ends the trial as a slip once the contact force (`force` of the scene's newest frame) exceeds
+    the grasp's friction capacity `limit`."""
+    return lambda scene: "slip" if np.linalg.norm(force(scene)) > limit else None
 
 
 def run_trial(
@@ -276,26 +360,16 @@ def run_trial(
     scene = ClosedLoopScene(tool, trial.spec, cfg, task.control_hz, trial.debris)
     rig = Rig(trial, view)
     edge0 = scene.lowest_point()
-    act = policy or ScrapeExpert(task, trial.spec, edge0)
+    expert = ScrapeExpert(task, trial.spec, edge0)
     slip_force = 2.0 * task.grip_friction * trial.spec.preload
-    frames, commands, actions = [], [], []
-    slipped = False
-    for _ in range(task.steps):
-        obs, priv = rig.observe(scene)
-        a = np.asarray(act(obs, priv) if policy else act(priv), dtype=np.float64)
-        frames.append(obs.frame)
-        commands.append(obs.command_pose)
-        actions.append(a)
-        try:
-            scene.step(a)
-        except SimulationUnstable:
-            slipped = True
-            break
-        if np.linalg.norm(scene.log.force[-1]) > slip_force:
-            slipped = True
-            break
-    rig.observe(scene)  # the frames of the last step, for the record
-    return _outcome(scene, rig, tool, trial, task, edge0, slipped, frames, commands, actions)
+    loop = drive(
+        scene, rig, policy or (lambda obs, priv: expert(priv)), task.steps, slip_check(slip_force, _table_force)
+    )
+    return _outcome(scene, rig, tool, trial, task, edge0, loop)
+
+
+def _table_force(scene: ClosedLoopScene) -> np.ndarray:
+    return scene.log.force[-1]
 
 
 def _outcome(
@@ -305,16 +379,11 @@ def _outcome(
     trial: ScrapeTrial,
     task: ScrapeConfig,
     edge0: np.ndarray,
-    slipped: bool,
-    frames: list[int],
-    commands: list[np.ndarray],
-    actions: list[np.ndarray],
+    loop: Loop,
 ) -> ScrapeOutcome:
     log = scene.log
-    poses = log.stack("tool_pose")
-    verts = np.concatenate([h.vertices for h in tool.hulls])
-    world = np.einsum("fij,vj->fvi", quat_to_matrix(poses[:, 3:]), verts) + poses[:, None, :3]
-    edge = world[np.arange(len(world)), np.argmin(world[:, :, 2], axis=1)]
+    record = record_of(scene, rig, loop)
+    edge = lowest_points(tool, record["true_tool_pose"])
     force = log.stack("force")
     line_y = float(edge0[1] + task.line)
     # the stroke: from the edge's first tenth of the way to the line until it first reaches it (not the lift)
@@ -325,6 +394,7 @@ def _outcome(
     reached = bool(edge[:, 1].max() >= line_y)
     debris = scene.debris_centres()
     eff = float(np.mean(debris[:, 1] > line_y)) if len(debris) else 0.0
+    slipped = loop.ended == "slip"
     success = reached and not slipped and share >= task.contact_share
     return ScrapeOutcome(
         success,
@@ -333,18 +403,17 @@ def _outcome(
         share,
         eff,
         float(tool.dims["blade_width"]),
-        len(actions),
-        np.asarray(frames, dtype=np.int64),
-        np.asarray(commands).reshape(-1, 7),
-        np.asarray(actions).reshape(-1, ACTION_DIM),
-        log.stack("t"),
-        log.stack("hand_pose"),
-        np.stack(rig.tool_pose),
-        np.stack(rig.markers),
-        poses,
-        edge,
-        force,
+        edge_path=edge,
+        force_path=force,
+        **record,
     )
+
+
+def lowest_points(tool: ToolGeometry, poses: np.ndarray) -> np.ndarray:
+    """(F, 3) the tool's lowest hull vertex in W at each of the poses (F, 7): its working end (edge, tip)."""
+    verts = np.concatenate([h.vertices for h in tool.hulls])
+    world = np.einsum("fij,vj->fvi", quat_to_matrix(poses[:, 3:]), verts) + poses[:, None, :3]
+    return world[np.arange(len(world)), np.argmin(world[:, :, 2], axis=1)]
 
 
 def eff_norm(eff: np.ndarray, blade_width: np.ndarray, longest: float | None = None) -> np.ndarray:
