@@ -909,9 +909,12 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/policy_env/__init__.py
+      - physics/policy_env/draw.py
+      - physics/policy_env/peel.py
       - physics/policy_env/scene.py
       - physics/policy_env/scrape.py
       - physics/policy_env/sensing.py
+      - physics/policy_env/tasks.py
       - physics/quiet.py
       - physics/rig.py
       - physics/rotations.py
@@ -964,6 +967,7 @@ stages:
       - measure
     outs:
       - artifacts/policy/demos.zarr
+      - artifacts/policy/task_demos.zarr
     metrics:
       - artifacts/policy/demos.json:
           cache: false
@@ -1110,9 +1114,12 @@ stages:
       - physics/labels.py
       - physics/pads.py
       - physics/policy_env/__init__.py
+      - physics/policy_env/draw.py
+      - physics/policy_env/peel.py
       - physics/policy_env/scene.py
       - physics/policy_env/scrape.py
       - physics/policy_env/sensing.py
+      - physics/policy_env/tasks.py
       - physics/quiet.py
       - physics/rig.py
       - physics/rotations.py
@@ -1165,6 +1172,7 @@ stages:
       - artifacts/tools.zarr
       - artifacts/real/calibration.json
       - artifacts/policy/demos.zarr
+      - artifacts/policy/task_demos.zarr
       - artifacts/models/aligned
       - artifacts/models/sim-only
       - artifacts/models/real-only

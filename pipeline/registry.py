@@ -123,6 +123,7 @@ ARTIFACTS: dict[str, ArtifactRef] = {
         ArtifactRef("fields_measured", "artifacts/fields/measured.zarr", "schemas.fields:MEASURED_FIELDS"),
         ArtifactRef("policy_demos", "artifacts/policy/demos.zarr", "schemas.policy:DEMOS"),
         ArtifactRef("policy_demo_metrics", "artifacts/policy/demos.json", kind="json"),
+        ArtifactRef("policy_task_demos", "artifacts/policy/task_demos.zarr", "schemas.policy:TASK_DEMOS"),
         ArtifactRef("policy_model", "artifacts/policies/{variant}", kind="dir"),
         ArtifactRef("policy_metrics", "artifacts/policy/metrics.json", kind="json"),
         ArtifactRef("policy_trials", "artifacts/policy/trials.json", kind="json"),
@@ -287,9 +288,12 @@ STAGES: tuple[Stage, ...] = (
         module="stages.demos",
         sections=("policy", "measure"),  # measure: the world the trials run in
         inputs=("tools",),
-        outputs=("policy_demos", "policy_demo_metrics"),
+        outputs=("policy_demos", "policy_demo_metrics", "policy_task_demos"),
         metrics=("policy_demo_metrics",),
-        description="closed-loop scraping demonstrations by a force-regulating expert in the measurement world",
+        description=(
+            "closed-loop demonstrations (scraping; drawing and peeling where policy.tasks lists them) by "
+            "force-regulating experts in the measurement world"
+        ),
         extra_deps=("worlds",),
     ),
     Stage(
@@ -307,10 +311,14 @@ STAGES: tuple[Stage, ...] = (
         name="rollout",
         module="stages.rollout",
         sections=("policy", "measure", "train", "label_prob"),  # as train-policy, and the world the trials run in
-        inputs=("tools", "calibration", "policy_demos"),  # demos: the blind policy's mean actions
+        # demos: the blind policy's mean actions
+        inputs=("tools", "calibration", "policy_demos", "policy_task_demos"),
         outputs=("policy_metrics", "policy_trials"),
         metrics=("policy_metrics",),
-        description="every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar",
+        description=(
+            "every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar; the expert and "
+            "the blind baseline on drawing and peeling where policy.tasks lists them"
+        ),
         extra_deps=("worlds",),
         every_variant=("model", "policy_model"),
         some_variants={"model": POLICY_FIELD_MODELS},

@@ -119,3 +119,85 @@ DEMOS = ArtifactSpec(
     sizes={"pose": 7, "action": 6, "xyz": 3},
     attrs=("task", "world", "control_hz", "record_hz", "seen_tools", "expert_success"),
 )
+
+#: the tasks a task demonstration may be of (policy.tasks beyond scraping, whose demos are DEMOS)
+TASK_DEMO_TASKS: tuple[str, ...] = ("draw", "peel")
+_RECORD = (
+    "t",
+    "hand_pose",
+    "tool_pose",
+    "markers",
+    "true_tool_pose",
+    "step_frame",
+    "command_pose",
+    "action",
+    "frame_start",
+    "frame_stop",
+    "step_start",
+    "step_stop",
+    "tool",
+    "table_z",
+    "table_observed",
+    "grasp_half_gap",
+    "scan_points",
+    "scan_part",
+    "success",
+    "slipped",
+)
+
+TASK_DEMOS = ArtifactSpec(
+    name="policy_task_demos",
+    version=1,
+    description=(
+        "closed-loop expert demonstrations of drawing and peeling in the measurement world, as DEMOS records "
+        "scraping's; each demo's outcome columns of the other task are 0 (docs/policy.md)"
+    ),
+    arrays={
+        **{k: DEMOS.arrays[k] for k in _RECORD},
+        "true_force": ArraySpec(
+            dims=(_F, "xyz"),
+            dtype="float64",
+            units="N",
+            finite=True,
+            description="privileged: the task surface's total contact force on the tool, W (draw: the table's; "
+            "peel: the carrot's)",
+        ),
+        "task": ArraySpec(dims=(_D,), dtype="int8", units="index", description="index into TASK_DEMO_TASKS"),
+        "snapped": ArraySpec(dims=(_D,), dtype="bool", units="1", description="draw: the crayon snapped"),
+        "consistency": ArraySpec(
+            dims=(_D,), dtype="float64", units="1", bounds=(0.0, 1.0), description="draw: share of the cross traced"
+        ),
+        "cross": ArraySpec(
+            dims=(_D, "arm", "end", "xy"),
+            dtype="float64",
+            units="m",
+            finite=True,
+            description="draw: per arm of the cross its start and end, world xy",
+        ),
+        "contact": ArraySpec(dims=(_D,), dtype="bool", units="1", description="peel: the blade touched the carrot"),
+        "cut_in": ArraySpec(dims=(_D,), dtype="bool", units="1", description="peel: a sustained loaded contact"),
+        "peel_length": ArraySpec(
+            dims=(_D,),
+            dtype="float64",
+            units="m",
+            finite=True,
+            description="peel: path along the carrot's axis with the blade loaded",
+        ),
+        "carrot": ArraySpec(
+            dims=(_D, "carrot_param"),
+            dtype="float64",
+            units="m|1",
+            finite=True,
+            description="peel, privileged: thick end xy, axis xy, length, radius, taper",
+        ),
+        "carrot_points": ArraySpec(
+            dims=(_D, "carrot_point", "xyz"),
+            dtype="float32",
+            units="m",
+            finite=True,
+            description="peel: the carrot's upper surface as the rig scanned it, W",
+        ),
+    },
+    sizes={"pose": 7, "action": 6, "xyz": 3, "arm": 2, "end": 2, "xy": 2, "carrot_param": 7},
+    attrs=("tasks", "world", "control_hz", "record_hz", "seen_tools", "expert_success"),
+)

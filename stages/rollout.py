@@ -7,7 +7,10 @@ in the measurement world. Beside the variants: the expert (privileged, the upper
 mean action sequence replayed whatever the policy sees (a policy that ignores its observation). At every control
 step a contact-field variant runs its model on the rig's marker stream (the SCField the policy sees next).
 Metrics per policy and split: SR with its Wilson interval, Eff, Eff Norm (Table III), McNemar's exact p of
-scfields against each. docs/policy.md.
+scfields against each. Drawing and peeling, where policy.tasks lists them, are rolled out the same way (paired
+trials on seen and unseen crayons or peelers) by the expert and the blind baseline (their demos' mean actions):
+Table IV's and V's rates with Wilson intervals, their continuous metrics with bootstrap intervals, McNemar's p of
+blind against the expert. docs/policy.md.
 """
 
 from __future__ import annotations
@@ -24,20 +27,47 @@ from learning.policy.rollout import live_inputs, mean_actions, records, table
 from learning.train import torch_threads
 from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy, table_plan
 from physics.policy_env.sensing import RigView
+from physics.policy_env.tasks import TASKS
 from physics.rig import ScanModel, scan_tool
 from physics.scene import SceneConfig
+from physics.stats import mcnemar_exact
 from physics.tools import ToolGeometry
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from schemas.base import config_from
 from schemas.params.policy import PolicyParams
-from stages.demos import policy_world, scrapers
+from schemas.policy import TASK_DEMO_TASKS
+from stages.demos import plan_task, policy_world, scrapers, task_scores, tools_of
 from stages.train_policy import device_of, field_for, needs_model, scan_parts
 
 #: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds, the
 #: order of each split's tables
-RNG_STREAMS = {"scan": 0, "trial": 10_000, "field": 20_000, "tables": 30_000}
 SPLITS = ("seen", "unseen")
+RNG_STREAMS = {
+    "scan": 0,
+    "trial": 10_000,
+    "field": 20_000,
+    "tables": 30_000,
+    "bootstrap": 35_000,
+    # per task beyond scraping and split: its tools' scans, its trials, its tables' order
+    **{
+        f"{t}_{split}_{s}": 40_000 * (1 + n) + 20_000 * m + 5_000 * k
+        for n, t in enumerate(TASK_DEMO_TASKS)
+        for m, split in enumerate(SPLITS)
+        for k, s in enumerate(("scan", "trial", "tables"))
+    },
+}
+
+
+def split_tools(tools: list[tuple[int, ToolGeometry]], p: PolicyParams, category: str) -> dict[str, list[Any]]:
+    """The seen tools (the demos' first `seen_tools`) and the unseen ones (the next `unseen_tools`) of a category."""
+    n_seen, n_unseen = p.demos.seen_tools, p.rollout.unseen_tools
+    if len(tools) < n_seen + (n_unseen if p.rollout.unseen_trials else 0):
+        raise UserError(
+            f"rollout: policy.rollout.unseen_tools: expected at most {len(tools) - n_seen} (the {category}s "
+            f"of tools.zarr after the {n_seen} seen ones), found {n_unseen}"
+        )
+    return {"seen": tools[:n_seen], "unseen": tools[n_seen : n_seen + n_unseen]}
 
 
 def plan_trials(
@@ -52,12 +82,7 @@ def plan_trials(
     """Every trial every policy meets, (split, tool, trial, the scan's part one-hot): `rng(stream, i)` is item i of
     the stage's named stream."""
     n_seen, n_unseen = p.demos.seen_tools, p.rollout.unseen_tools
-    if len(tools) < n_seen + (n_unseen if p.rollout.unseen_trials else 0):
-        raise UserError(
-            f"rollout: policy.rollout.unseen_tools: expected at most {len(tools) - n_seen} (the scrapers "
-            f"of tools.zarr after the {n_seen} seen ones), found {n_unseen}"
-        )
-    groups = {"seen": tools[:n_seen], "unseen": tools[n_seen : n_seen + n_unseen]}
+    groups = split_tools(tools, p, "scraper")
     scans = {i: scan_tool(t, scan_model, rng("scan", k)) for k, (i, t) in enumerate(tools[: n_seen + n_unseen])}
     plan = []
     for n, (split, count) in enumerate((("seen", p.rollout.seen_trials), ("unseen", p.rollout.unseen_trials))):
@@ -116,5 +141,69 @@ def run(ctx: StageContext) -> None:
                 outcomes.append(run_trial(tool, trial, cfg, task, view, agent))
             per_policy[name] = records(outcomes, trials, splits, max_blade)
     reference = "scfields" if "scfields" in p.variants else p.variants[0]
-    ctx.write_json("policy_metrics", {"scrape": table(per_policy, reference, SPLITS)})
-    ctx.write_json("policy_trials", {"scrape": per_policy})
+    metrics, per_trial = {"scrape": table(per_policy, reference, SPLITS)}, {"scrape": per_policy}
+    for n, name in enumerate(p.tasks[1:]):
+        metrics[name], per_trial[name] = roll_task(ctx, p, name, cfg, view, scan_model, n)
+    ctx.write_json("policy_metrics", metrics)
+    ctx.write_json("policy_trials", per_trial)
+
+
+def task_record(name: str, split: str, trial: Any, o: Any) -> dict[str, Any]:
+    """A drawing or peeling trial's record (Table IV's or V's columns per trial)."""
+    row = {"split": split, "tool": trial.tool_index, "table_z": round(trial.table_z, 6), "success": o.success}
+    if name == "draw":
+        row |= {"snapped": o.snapped, "consistency": round(o.consistency, 6)}
+    else:
+        row |= {"contact": o.contact, "cut_in": o.cut_in, "peel_length": round(o.peel_length, 6)}
+    return row | {"slipped": o.slipped, "steps": o.steps}
+
+
+def roll_task(
+    ctx: StageContext,
+    p: PolicyParams,
+    name: str,
+    cfg: SceneConfig,
+    view: RigView,
+    scan_model: ScanModel,
+    n: int,
+) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
+    """A task beyond scraping on paired trials by the expert and the blind baseline: (metrics per policy and split,
+    per-trial records per policy)."""
+    kind = TASKS[name]
+    task = config_from(kind.config, getattr(p, name))
+    tools = tools_of(ctx.read("tools"), kind.category)
+    groups = split_tools(tools, p, kind.category)
+    counts = {"seen": p.rollout.seen_trials, "unseen": p.rollout.unseen_trials}
+    heights = tuple(p.rollout.table_heights)
+    plan = [
+        (split, tool, trial)
+        for split in SPLITS
+        if counts[split]
+        for tool, trial, _ in plan_task(
+            name, groups[split], counts[split], heights, p, cfg, view, scan_model, ctx.rng, f"{name}_{split}_"
+        )
+    ]
+    demos = ctx.read("policy_task_demos")
+    mine = demos.numpy("task") == TASK_DEMO_TASKS.index(name)
+    blind = mean_actions(demos.numpy("action"), demos.numpy("step_start")[mine], demos.numpy("step_stop")[mine])
+    outcomes = {
+        "expert": [kind.run_trial(t, tr, cfg, task, view) for _, t, tr in plan],
+        "blind": [kind.run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr in plan],
+    }
+    metrics: dict[str, Any] = {}
+    for k, (policy, outs) in enumerate(outcomes.items()):
+        metrics[policy] = {}
+        for m, split in enumerate((*SPLITS, "all")):
+            pick = [i for i, (s, _, _) in enumerate(plan) if split in ("all", s)]
+            scores = task_scores(name, [outs[i] for i in pick], ctx.rng("bootstrap", 100 * n + 10 * k + m))
+            if policy != "expert":
+                scores["p_vs_expert"] = round(
+                    mcnemar_exact([outcomes["expert"][i].success for i in pick], [outs[i].success for i in pick]),
+                    6,
+                )
+            metrics[policy][split] = scores
+    records = {
+        policy: [task_record(name, s, tr, o) for (s, _, tr), o in zip(plan, outs, strict=True)]
+        for policy, outs in outcomes.items()
+    }
+    return metrics, records

@@ -14,14 +14,17 @@ import pytest
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.params.policy import DiffusionParams
-from schemas.policy import DEMOS
+from schemas.policy import DEMOS, TASK_DEMOS
 from tests.conftest import write_params
 
 # the range's upper tables: the fixed start is 1-3.5 cm above them, so 34 steps finish the stroke
 FAST = {
     "policy": {
+        "tasks": ["scrape", "draw", "peel"],
         "variants": ["vision-only"],
         "scrape": {"steps": 34},
+        "draw": {"episodes": 2},
+        "peel": {"episodes": 2},
         "demos": {"seen_tools": 1, "episodes": 2, "table_heights": [0.075, 0.1]},
         "diffusion": {"steps": 4, "batch": 8, "warmup_steps": 1},
         "network": {"encoder_dims": [16], "feature_dim": 16, "down_dims": [16, 32], "step_embed": 16},
@@ -82,3 +85,22 @@ def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(po
     before = (policy_root / "artifacts/policy/trials.json").read_bytes()
     run_stage("rollout", "params.yaml", root=policy_root)
     assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
+
+
+def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_and_blind(policy_root: Path) -> None:
+    art = open_artifact(policy_root / "artifacts/policy/task_demos.zarr", TASK_DEMOS)
+    n = art.numpy
+    np.testing.assert_array_equal(n("task"), [0, 0, 1, 1])  # draw's two, then peel's
+    assert art.attrs["tasks"] == ["draw", "peel"] and art.attrs["expert_success"] == {"draw": 1.0, "peel": 1.0}
+    assert np.all(n("consistency")[:2] >= 0.9) and np.all(n("consistency")[2:] == 0.0)
+    assert np.all(n("peel_length")[2:] > 0.8 * 0.06) and np.all(n("cut_in")[2:]) and not np.any(n("cut_in")[:2])
+    assert n("frame_stop")[-1] == len(n("t")) and n("step_stop")[-1] == len(n("action"))
+    m = json.loads((policy_root / "artifacts/policy/demos.json").read_text())
+    assert m["draw"]["success"]["rate"] == 1.0 and m["draw"]["snap"]["rate"] == 0.0
+    assert m["peel"]["cut_in"]["rate"] == 1.0 and m["peel"]["peel_length"]["lo"] <= m["peel"]["peel_length"]["mean"]
+    rolled = json.loads((policy_root / "artifacts/policy/metrics.json").read_text())
+    for task, key in (("draw", "consistency"), ("peel", "peel_length")):
+        assert set(rolled[task]) == {"expert", "blind"}
+        a = rolled[task]["blind"]["all"]
+        assert a["trials"] == 1 and "p_vs_expert" in a and a[key]["lo"] <= a[key]["mean"] <= a[key]["hi"]
+    assert rolled["draw"]["expert"]["all"]["success"]["rate"] == 1.0
