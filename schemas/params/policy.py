@@ -81,7 +81,7 @@ class DrawParams(StrictModel):
     control_hz: float = Field(
         10.0, gt=0.0, le=240.0, description="commands per second (Hz); record_hz / control_hz whole"
     )
-    steps: int = Field(72, ge=1, le=10_000, description="control steps per trial")
+    steps: int = Field(100, ge=1, le=10_000, description="control steps per trial")
     tilt: float = Field(0.3, ge=0.0, le=1.2, description="lean of the crayon's axis from vertical (rad), pen-like")
     start_height: float = Field(
         0.11, ge=0.0, le=0.5, description="the tip's height at the start, the same every trial (m): the robot's home"
