@@ -216,6 +216,7 @@ crayon_side:
     tip_offset_ratio: [0.0, 0.1]
   threads: 1
 policy:
+  tasks: [scrape]
   variants: [scfields, vision-only, sim-only-cf]
   rollout:
     unseen_tools: 4
@@ -247,6 +248,57 @@ policy:
     edge_stiffness: 80.0
     max_press_step: 0.003
     overshoot: 0.012
+    lift: 0.02
+  draw:
+    episodes: 8
+    control_hz: 10.0
+    steps: 100
+    tilt: 0.3
+    start_height: 0.11
+    arm: 0.03
+    contact_force: 0.05
+    band_low: 0.3
+    band_high: 2.0
+    break_force: 3.5
+    trace_radius: 0.002
+    path_spacing: 0.001
+    success_consistency: 0.9
+    grip_friction: 1.0
+    target_force: 1.0
+    speed: 0.03
+    travel_speed: 0.06
+    descent: 0.06
+    force_gain: 0.5
+    tip_stiffness: 300.0
+    max_press_step: 0.002
+    overshoot: 0.002
+    hop: 0.01
+    turn_rate: 3.0
+    lift: 0.02
+  peel:
+    episodes: 8
+    control_hz: 10.0
+    steps: 56
+    tilt: 0.7
+    start_height: 0.16
+    carrot_radius: [0.012, 0.02]
+    carrot_taper: [0.5, 0.8]
+    carrot_length: [0.14, 0.2]
+    yaw_jitter: 0.15
+    offset_jitter: 0.01
+    stroke: 0.06
+    start_along: 0.02
+    contact_force: 0.05
+    load_force: 0.5
+    cut_in_time: 0.3
+    success_share: 0.8
+    grip_friction: 1.0
+    target_force: 1.5
+    speed: 0.03
+    descent: 0.06
+    force_gain: 0.5
+    blade_stiffness: 80.0
+    max_press_step: 0.003
     lift: 0.02
   demos:
     seen_tools: 4

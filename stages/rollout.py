@@ -40,9 +40,10 @@ from schemas.policy import TASK_DEMO_TASKS
 from stages.demos import plan_task, policy_world, scrapers, task_scores, tools_of
 from stages.train_policy import device_of, field_for, needs_model, scan_parts
 
-#: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds, the
-#: order of each split's tables
 SPLITS = ("seen", "unseen")
+#: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds, the
+#: order of each split's tables, the continuous metrics' bootstrap; per task beyond scraping and split the first
+#: three
 RNG_STREAMS = {
     "scan": 0,
     "trial": 10_000,
