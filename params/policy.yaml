@@ -101,6 +101,7 @@ measure:
   source: world
   world: paper-gap
   path:
+  world_seed:
 calibrate:
   force_only: true
   settle_fraction: 0.5
@@ -113,6 +114,7 @@ label_real:
   cone_ratio: 2.0
   max_points: 64
   frames_per_block: 256
+  spread: true
 train:
   device: cpu
   sim:
