@@ -627,6 +627,7 @@ stages:
       - learning/losses.py
       - learning/metrics.py
       - learning/model_dir.py
+      - learning/near_surface.py
       - learning/net_config.py
       - learning/ops.py
       - learning/orderings.py

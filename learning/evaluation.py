@@ -87,6 +87,11 @@ def frame_scores(
     )
 
 
+def subset_scores(s: FrameScores, mask: np.ndarray) -> FrameScores:
+    """The scores of the frames where mask (F,) holds, in their order."""
+    return FrameScores(**{k: getattr(s, k)[mask] for k in FrameScores.__dataclass_fields__})
+
+
 def weighted_metrics(s: FrameScores, w: np.ndarray) -> dict[str, np.ndarray]:
     """Metrics under frame weights w (..., F): 1 for the data itself, episode counts for a bootstrap draw."""
     f1 = f1_from_counts(w @ s.tp, w @ s.fp, w @ s.fn)
@@ -138,4 +143,22 @@ def compare(
                 if d.size:
                     row["p"] = float(min(1.0, 2 * min(np.mean(d <= 0), np.mean(d >= 0))))
             out[v][m] = row
+    return out
+
+
+#: the comparison entries beside each value in the flat metrics, for every variant but the reference
+COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
+
+
+def flat_metrics(
+    prefix: str, results: dict[str, dict[str, dict[str, float]]], suffix: str, reference: str
+) -> dict[str, float]:
+    """`compare`'s results as metrics.json keys: `{prefix}.{variant}.{metric}{suffix}` (the value) and, for every
+    variant but the reference, `...{suffix}.diff`, `.diff_lo`, `.diff_hi`, `.p`."""
+    out: dict[str, float] = {}
+    for v, m in results.items():
+        for k in METRICS:
+            out[f"{prefix}.{v}.{k}{suffix}"] = m[k]["value"]
+            if v != reference:
+                out.update({f"{prefix}.{v}.{k}{suffix}.{c}": m[k][c] for c in COMPARISON})
     return out

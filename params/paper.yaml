@@ -152,6 +152,7 @@ evaluate:
   bootstrap: 1000
   level: 0.95
   batch: 16
+  near_surface_band: 0.005
 replay:
   rest_frames: 5
   noise_frames: 10

@@ -140,6 +140,64 @@ def orderings_table(results: Sequence[Mapping[str, Any]], draws: int) -> list[st
     return rows + [""]
 
 
+NEAR_SURFACE_HEADING = "Near-surface frames: where the rig's geometry cannot decide"
+
+
+def near_surface_table(
+    metrics: Mapping[str, float | None],
+    splits: Sequence[str],
+    subsets: Sequence[str],
+    variants: Sequence[str],
+    contrast: tuple[str, str],
+    draws: int,
+) -> list[str]:
+    """Markdown lines: per split and subset (evaluate's `{split}.{subset}.*` metrics.json keys) its frames and
+    episodes, the truth's contact (points, and frames with any), each variant's F1, and `better − worse` of
+    `contrast` with its interval and paired p — the stored comparison is worse − better, so it is negated here."""
+    better, worse = contrast
+    band = metrics.get("near_surface.band")
+    band_text = f"{1000 * band:g} mm" if _finite(band) else NA
+    rows = [
+        f"### {NEAR_SURFACE_HEADING}",
+        "",
+        f"A frame is near-surface when the lowest observed tool point, in its recorded pose, is within {band_text} of"
+        " the surface as the rig measures it (real: the recorded table; sim: the true environment), above or"
+        " below: a tool hovering or lightly touching, where only touch can tell. The far frames are the rest,"
+        " where the geometry decides. F1 at c >= 0.5 against the truth the orderings use (real: the world's"
+        " oracle where it has one); base rate: the truth's share of contact points; contact frames: the share of"
+        " frames with any. Intervals and p: the episode bootstrap, paired.",
+        "",
+        "| split | subset | frames (episodes) | base rate | contact frames | "
+        + " | ".join(f"{v} F1" for v in variants)
+        + f" | {better} − {worse} F1 [interval], p |",
+        "|---" * (6 + len(variants)) + "|",
+    ]
+    for split in splits:
+        suffix = "_oracle" if f"{split}.{subsets[0]}.base_rate_oracle" in metrics else ""
+        for subset in subsets:
+            key = f"{split}.{subset}"
+            if f"{key}.frames" not in metrics:
+                continue
+            frames, episodes = metrics[f"{key}.frames"], metrics.get(f"{key}.episodes")
+            cells = [fmt_number(metrics.get(f"{key}.{v}.f1{suffix}")) for v in variants]
+            c = f"{key}.{worse}.f1{suffix}"
+            diff, lo, hi = (metrics.get(f"{c}.{e}") for e in ("diff", "diff_lo", "diff_hi"))
+            p = fmt_p(metrics.get(f"{c}.p"), draws)
+            touch = fmt_interval(_neg(diff), _neg(hi), _neg(lo), sign=True)
+            contrast_cell = NA if not _finite(diff) else f"{touch} ({p})"
+            rates = [fmt_number(metrics.get(f"{key}.{r}{suffix}")) for r in ("base_rate", "contact_frames")]
+            rows.append(
+                f"| {split} | {subset.replace('_', '-')} | {int(frames or 0)} ({int(episodes or 0)}) | "
+                + " | ".join([*rates, *cells, contrast_cell])
+                + " |"
+            )
+    return rows + [""]
+
+
+def _neg(x: float | None) -> float | None:
+    return 0.0 - x if _finite(x) else None  # 0.0 - x: a zero difference stays +0, not -0
+
+
 #: the semantic stage's scored sets: metrics key -> row label
 SEMANTIC_SETS = {"sim_held_out": "held-out sim tools", "measured": "measured tools"}
 _NOT_CATEGORIES = {"miou", "tools", "available"}

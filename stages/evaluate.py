@@ -11,6 +11,13 @@ p,ratio,holds}`: the paper's orderings (learning/orderings.py), on the oracle wh
 `{split}.frames`, `{split}.frames_without_pseudo_label`: the split's drawn frames, and how many of them the
 pseudo-labeller gave no valid label. The draw does not look at the labels: the oracle scores every drawn frame,
 the pseudo-GT table only those with a valid label, and says how many it leaves out.
+
+Near-surface frames (learning/near_surface.py): each scored split (not the peelers) is cut by the tool's clearance
+as the rig sees it — real: the recorded tool points above the recorded table; sim: the signed distances of
+label-prob — into the frames within `evaluate.near_surface_band` of the surface and the rest, each scored against
+the truth the orderings use (the oracle where the world has one): `{split}.near_surface.*` and
+`{split}.far_surface.*` (`.frames`, `.episodes`, `.base_rate{suffix}`, `.contact_frames{suffix}`, and every
+variant's metrics and comparisons as above), `near_surface.band` the band they were cut at.
 """
 
 from __future__ import annotations
@@ -24,22 +31,24 @@ import numpy as np
 import torch
 
 from learning.clouds import Augment, Sample, index_samples, iterate_batches
-from learning.evaluation import METRICS, FrameScores, compare, frame_scores
+from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores
 from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
 from learning.model_dir import ModelConfig, ModelDirError, load_weights
+from learning.near_surface import SUBSETS, near_surface_mask, sdf_clearance, surface_metrics, table_clearance
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import ContactFieldNet, NetConfig
-from learning.predict import EVALUATE_STREAMS as RNG_STREAMS  # noqa: F401 - the stage's random streams (ctx.rng)
+from learning.predict import EVALUATE_STREAMS
 from learning.samples import FrameInputs, compose_sample
 from learning.train import predict_batches
 from learning.variants import VARIANTS
+from physics.labels import place_points_per_frame
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.registry import VARIANTS as VARIANT_ORDER
 from pipeline.store import Artifact
 from report.figures import contact_view, torque_figure
 from report.html import standalone_html
-from report.tables import NA, eval_table, orderings_table, threshold_notes
+from report.tables import NA, eval_table, near_surface_table, orderings_table, threshold_notes
 from schemas.evaluation import SPLITS
 from schemas.params import Params, TrainParams
 from schemas.params.evaluate import EvaluateParams
@@ -48,9 +57,12 @@ from stages.datasets import SIM_INPUTS, Source, draw_frames, real_source, sim_so
 #: one variant's predictions on frames: (variant name, frames, clouds indexed by size) -> (prob, force)
 Predictor = Callable[[str, list[FrameInputs], dict[int, list[Sample]]], tuple[np.ndarray, np.ndarray]]
 
+#: the stage's random streams (ctx.rng): scf predict's, and the near-surface split's bootstrap (i: the split's place)
+RNG_STREAMS = {**EVALUATE_STREAMS, "near-surface": 400}
 REFERENCE = "aligned"
-#: the comparison entries stored in metrics.json beside each value, for every variant but the reference
-COMPARISON = ("diff", "diff_lo", "diff_hi", "p")
+#: the variants of the near-surface summary table, and the contrast it states (touch: aligned − no-tactile)
+NEAR_SHOWN = ("aligned", "no-tactile", "sim-only", "real-only")
+TOUCH = ("aligned", "no-tactile")
 #: the per-frame rows of eval_frames.zarr (schemas/evaluation.py), in its order
 ROWS = ("split", "variant", "frame", "episode", "f1", "force_sq_err", "f1_oracle", "force_sq_err_oracle", "counts")
 
@@ -188,6 +200,15 @@ def _score_split(
     return scores, scores_oracle
 
 
+def _clearance(src: Source, frames: np.ndarray, measured: Artifact, label_prob: Artifact) -> np.ndarray:
+    """(frames,) the tool's clearance as the side's own geometry gives it: a rig's recorded tool points above its
+    recorded table (per frame, as the pseudo-labeller reads it); the simulator's exact signed distances."""
+    if src.kind == "sim":
+        return sdf_clearance(label_prob.array("sdf").get_orthogonal_selection((frames,)))
+    points = place_points_per_frame(src.points_tool, src.tool[frames], src.tool_pose[frames])
+    return table_clearance(points, measured.numpy("table_z")[frames])
+
+
 def _on_valid(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Per-frame values of the valid frames spread back over every frame, NaN where a frame has no valid label."""
     out = np.full((len(valid), *values.shape[1:]), np.nan)
@@ -209,7 +230,8 @@ def run(ctx: StageContext) -> None:
     p = ctx.section_as(EvaluateParams)
     torch.manual_seed(ctx.seed)
     sim = sim_source(*map(ctx.read, SIM_INPUTS))
-    real = real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
+    measured = ctx.read("measured")
+    real = real_source(measured, ctx.read("real_labels"), ctx.read_json("calibration"))
     oracle = ctx.read("oracle")
     has_oracle = bool(oracle.attrs.get("available"))
     metrics: dict[str, float] = {}
@@ -225,6 +247,8 @@ def run(ctx: StageContext) -> None:
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ROWS}
     views = Views()
     judged: dict[str, tuple[dict[str, FrameScores], np.ndarray]] = {}  # what the orderings are tested on
+    near_tables: list[str] = []
+    metrics["near_surface.band"] = p.near_surface_band
     for si, (split, (src, frames)) in enumerate(
         _split_frames(sim, real, ctx.params, lambda i: ctx.rng("split-frames", i)).items()
     ):
@@ -238,8 +262,25 @@ def run(ctx: StageContext) -> None:
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
         valid = src.usable[frames]
         episode = src.episode[frames]
+        near = near_surface_mask(_clearance(src, frames, measured, ctx.read("label_prob")), p.near_surface_band)
         if scores_oracle or valid.any():
             judged[split] = (scores_oracle, episode) if scores_oracle else (scores, episode[valid])
+            suffix = "_oracle" if scores_oracle else ""
+            cut, cut_results = surface_metrics(
+                split,
+                *judged[split],
+                near if scores_oracle else near[valid],
+                suffix,
+                REFERENCE,
+                p.bootstrap,
+                ctx.rng("near-surface", si),
+                p.level,
+            )
+            metrics.update(cut)
+            for subset, res in cut_results.items():
+                against = " (against the world's oracle)" if suffix else ""
+                title = f"{TITLES[split]} · {subset.replace('_', '-')} frames{against}"
+                near_tables += eval_table(title, res, METRICS, REFERENCE, p.bootstrap, labels)
         metrics[f"{split}.frames"] = float(len(frames))
         metrics[f"{split}.frames_without_pseudo_label"] = float(np.sum(~valid))
         for suffix, sc, ep in (("", scores, episode[valid]), ("_oracle", scores_oracle, episode)):
@@ -253,17 +294,15 @@ def run(ctx: StageContext) -> None:
             if src.kind == "real" and not suffix:
                 split_notes.append(pseudo_label_note(len(frames), int(np.sum(~valid)), bool(scores_oracle)))
             tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, split_notes)
-            for v, m in res.items():
-                for k in METRICS:
-                    metrics[f"{split}.{v}.{k}{suffix}"] = m[k]["value"]
-                    if v != REFERENCE:
-                        metrics.update({f"{split}.{v}.{k}{suffix}.{c}": m[k][c] for c in COMPARISON})
+            metrics.update(flat_metrics(split, res, suffix, REFERENCE))
     results = [
         judge_ordering(o, *judged[o.split], p.bootstrap, ctx.rng("orderings", i), p.level)
         for i, o in enumerate(ORDERINGS)
         if o.split in judged
     ]
     tables += orderings_table(results, p.bootstrap)
+    tables += near_surface_table(metrics, list(judged), SUBSETS, NEAR_SHOWN, TOUCH, p.bootstrap)
+    tables += near_tables
     for r in results:
         for k in ("effect", "effect_lo", "effect_hi", "p", "ratio"):
             metrics[f"orderings.{r['key']}.{k}"] = r.get(k, float("nan"))

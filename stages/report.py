@@ -26,7 +26,7 @@ from report.frame_svg import Panel, force_arrows, frame_svg, panels_of_contact_v
 from report.headline import first_screen
 from report.html import Chapter, folded_markdown, markdown_to_html, render_report, report_figure
 from report.loop import LOOP, load_loop, markdown, step_table
-from report.tables import crayon_side_table, semantic_table
+from report.tables import NEAR_SURFACE_HEADING, crayon_side_table, semantic_table
 from schemas.params import TrainParams
 
 
@@ -345,8 +345,10 @@ def run(ctx: StageContext) -> None:
     answer = first_screen(metrics, VARIANTS, diagnosis, frame_html, loop_rows)
 
     orderings = [(h, b) for h, b in tables if h.startswith("The paper's orderings")]
+    near = [(h, b) for h, b in tables if h == NEAR_SURFACE_HEADING]
     results = [
         *orderings,
+        *near,
         *(
             s
             for s in [

@@ -8,7 +8,7 @@ import numpy as np
 
 from pipeline.registry import VARIANTS as VARIANT_ORDER
 from stages.datasets import Source
-from stages.evaluate import ROWS, Views, _score_split, pseudo_label_note
+from stages.evaluate import ROWS, Views, _clearance, _score_split, pseudo_label_note
 
 POINTS = 4
 EPISODE = np.array([0, 0, 1, 1, 2, 2])
@@ -97,3 +97,22 @@ def test_the_pseudo_gt_table_counts_the_frames_it_leaves_out() -> None:
         "the oracle's table scores all 6."
     )
     assert pseudo_label_note(6, 0, False) == "Frames: all 6 frames have a valid pseudo-label."
+
+
+def test_a_real_frame_s_clearance_is_its_recorded_points_above_its_recorded_table() -> None:
+    """The points in the tool frame, placed by the recorded pose (frame 0 turned 90 degrees about y, which takes
+    the tool's +x down), above the table the recording gives each frame; the sim side reads label-prob's sdf."""
+    src = _source()
+    src.points_tool = np.array([[[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.0, 0.05], [0.0, 0.0, 0.05]]])
+    s = np.sqrt(0.5)
+    src.tool_pose = np.array([[0.0, 0.0, 0.03, 0.0, s, 0.0, s]] + [[0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 1.0]] * 5)
+    table = np.array([0.015, 0.025, 0.0, 0.0, 0.0, 0.0])
+    measured = SimpleNamespace(numpy=lambda name: {"table_z": table}[name])
+    np.testing.assert_allclose(_clearance(src, np.array([0, 1]), measured, None), [0.005, -0.005], atol=1e-12)
+    sim = _source()
+    sim.kind = "sim"
+    sdf = np.array([[0.02, 0.003], [-0.001, 0.04], [0.5, 0.6]])
+    label_prob = SimpleNamespace(
+        array=lambda name: SimpleNamespace(get_orthogonal_selection=lambda sel: {"sdf": sdf}[name][sel[0]])
+    )
+    np.testing.assert_allclose(_clearance(sim, np.array([0, 2]), None, label_prob), [0.003, 0.5])

@@ -99,6 +99,14 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
         frames, without = metrics[f"{split}.frames"], metrics[f"{split}.frames_without_pseudo_label"]
         assert frames > 0 and 0 <= without <= frames
     assert metrics["sim.frames_without_pseudo_label"] == 0
+    # every scored frame falls on one side of the near-surface band, scored against the orderings' truth
+    assert metrics["near_surface.band"] == 0.005
+    for split, suffix in (("sim", ""), ("real_scraper", "_oracle"), ("real_crayon", "_oracle")):
+        near, far = metrics[f"{split}.near_surface.frames"], metrics[f"{split}.far_surface.frames"]
+        assert near + far == metrics[f"{split}.frames"]
+        for subset, n in (("near_surface", near), ("far_surface", far)):
+            assert (f"{split}.{subset}.aligned.f1{suffix}" in metrics) == (n > 0)
+            assert (f"{split}.{subset}.no-tactile.f1{suffix}.p" in metrics) == (n > 0)
     assert not any(k.startswith("real_peeler.") for k in metrics)  # qualitative only
     for split in ("sim", "real_scraper", "real_crayon"):
         for suffix in ("", "_oracle") if split != "sim" else ("",):
@@ -121,6 +129,7 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     assert "real_crayon — the class unseen" in tables and "Δ f1 vs aligned [interval], p" in tables
     assert tables.count("; the oracle's table scores all ") == 2  # under each real split's pseudo-GT table
     assert "| no-prob | n/a | n/a | n/a |" in tables  # f1, f1_cal, f1_frame
+    assert "### Near-surface frames: where the rig's geometry cannot decide" in tables
     threshold = json.loads((trained / "artifacts/models/aligned/config.json").read_text()).get("threshold")
     if threshold is None:  # a training stage that writes no threshold yet: the fallback, flagged
         assert "aligned 0.500 †" in tables and "| aligned † |" in tables
