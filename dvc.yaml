@@ -335,12 +335,14 @@ stages:
     cmd: scf run stage label-real
     deps:
       - physics/__init__.py
+      - physics/calibration.py
       - physics/effects/__init__.py
       - physics/effects/base.py
       - physics/effects/camera.py
       - physics/effects/material.py
       - physics/effects/spatial.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/pseudo_labels.py
@@ -386,6 +388,7 @@ stages:
     cmd: scf run stage replay
     deps:
       - physics/__init__.py
+      - physics/calibration.py
       - physics/coupling.py
       - physics/effects/__init__.py
       - physics/effects/base.py
@@ -393,6 +396,7 @@ stages:
       - physics/effects/material.py
       - physics/effects/spatial.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/pseudo_labels.py
