@@ -187,6 +187,9 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     assert "The semantic field: part IoU and mIoU" in page and "<td>crayon</td><td>tip</td>" in page
     assert "Crayon side: which end to approach" in page and "unseen tips: blunt" in page and "Fisher" in page
+    # the near-surface summary among the results, before the claims that fail, and again in the full tables
+    near = page.index("Near-surface frames: where the rig")
+    assert near < page.index("The claims that fail") < page.rindex("Near-surface frames: where the rig")
     # the first screen's frame: aligned and sim-only predicted on the evaluation's real scraper frame, beside the truth
     svg = page[page.index('<svg xmlns="http://www.w3.org/2000/svg"') :]
     svg = svg[: svg.index("</svg>")]
