@@ -239,6 +239,7 @@ stages:
       - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
+      - physics/plausibility.py
       - physics/quiet.py
       - physics/rig.py
       - physics/rotations.py
@@ -267,6 +268,7 @@ stages:
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/dynamics.py
       - schemas/measurement.py
       - schemas/oracle.py
       - schemas/params/labels.py
@@ -914,6 +916,7 @@ stages:
       - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
+      - physics/plausibility.py
       - physics/policy_env/__init__.py
       - physics/policy_env/draw.py
       - physics/policy_env/peel.py
@@ -950,6 +953,7 @@ stages:
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/dynamics.py
       - schemas/measurement.py
       - schemas/params/labels.py
       - schemas/params/measure.py
@@ -1027,6 +1031,7 @@ stages:
         - physics/force_labels.py
         - physics/labels.py
         - physics/pads.py
+        - physics/plausibility.py
         - physics/policy_env/__init__.py
         - physics/policy_env/scene.py
         - physics/policy_env/scrape.py
@@ -1059,6 +1064,7 @@ stages:
         - schemas/__init__.py
         - schemas/artifacts.py
         - schemas/base.py
+        - schemas/dynamics.py
         - schemas/measurement.py
         - schemas/params/labels.py
         - schemas/params/policy.py
@@ -1119,6 +1125,7 @@ stages:
       - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
+      - physics/plausibility.py
       - physics/policy_env/__init__.py
       - physics/policy_env/draw.py
       - physics/policy_env/peel.py
@@ -1155,6 +1162,7 @@ stages:
       - schemas/__init__.py
       - schemas/artifacts.py
       - schemas/base.py
+      - schemas/dynamics.py
       - schemas/measurement.py
       - schemas/params/labels.py
       - schemas/params/measure.py

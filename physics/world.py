@@ -148,6 +148,8 @@ class Recording:
     oracle: dict[str, np.ndarray] = field(default_factory=dict)
     #: a world's planned episodes it did not record (index in its plan → the implausibility reasons)
     left_out: dict[int, list[str]] = field(default_factory=dict)
+    #: the planned episodes recorded from a redraw (index in its plan → redraws it took)
+    redrawn: dict[int, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -213,25 +215,26 @@ def _simulate_plausible(
     tools: list[ToolGeometry],
     cfg: SceneConfig,
     run: WorldServices,
-) -> tuple[list[tuple[int, EpisodeSpec]], list[EpisodeRecord], dict[int, list[str]]]:
+) -> tuple[list[tuple[int, EpisodeSpec]], list[EpisodeRecord], dict[int, list[str]], dict[int, int]]:
     """The plan's episodes simulated, each jammed one (physics.plausibility) redrawn from a stream of its own until
-    one holds; returns the plan as recorded, its records, and the planned episodes no redraw saved (→ reasons)."""
+    one holds; returns the plan as recorded, its records, the planned episodes no redraw saved (→ reasons) and the
+    ones a redraw saved (→ redraws it took)."""
     records = run.map(run.simulate, [(tools[i], s) for i, s in plan], label="world episodes", cfg=cfg)
-    plan, left_out = list(plan), {}
+    plan, left_out, redrawn = list(plan), {}, {}
     for e, r in enumerate(records):
-        verdict = assess(r.wrench, r.delta, r.pad)
-        for attempt in range(RETRIES):
-            if not verdict.implausible:
-                break
+        verdict, tries = assess(r.wrench, r.delta, r.pad), 0
+        while verdict.implausible and tries < RETRIES:
             i = plan[e][0]
-            spec = _draw(tools[i], heights[e], run.rng("world-episodes-retry", e * RETRIES + attempt), cfg)
+            spec = _draw(tools[i], heights[e], run.rng("world-episodes-retry", e * RETRIES + tries), cfg)
             (records[e],) = run.map(run.simulate, [(tools[i], spec)], label="world episode redrawn", cfg=cfg)
-            plan[e] = (i, spec)
+            plan[e], tries = (i, spec), tries + 1
             verdict = assess(records[e].wrench, records[e].delta, records[e].pad)
         if verdict.implausible:
             left_out[e] = list(verdict.reasons)
+        elif tries:
+            redrawn[e] = tries
     keep = [e for e in range(len(plan)) if e not in left_out]
-    return [plan[e] for e in keep], [records[e] for e in keep], left_out
+    return [plan[e] for e in keep], [records[e] for e in keep], left_out, redrawn
 
 
 def _sense(
@@ -331,7 +334,7 @@ def build_world(
     # an episode the simulator jammed (physics.plausibility) is no rig's physics: redrawn, or not recorded
     heights = [h for t in tools for h in _heights(world, t)]
     planned = len(plan)
-    plan, records, left_out = _simulate_plausible(plan, heights, tools, cfg, run)
+    plan, records, left_out, redrawn = _simulate_plausible(plan, heights, tools, cfg, run)
     if not plan:
         raise WorldError(f"world {world.name}: all {planned} episodes implausible ({left_out}); check its scene")
     session = session_times(records, cfg.record_hz)
@@ -374,4 +377,4 @@ def build_world(
         "tool_part": np.stack([s.part for s in scans]).astype(np.int8),
     }
     measured_attrs, calibration_attrs = _attrs(world)
-    return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays, left_out)
+    return Recording(measured, measured_attrs, calibration, calibration_attrs, oracle_arrays, left_out, redrawn)

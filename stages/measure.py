@@ -35,6 +35,12 @@ def run(ctx: StageContext) -> None:
                 f"the tool in the pads: {rec.left_out} (planned index: reasons; docs/decisions.md #50)"
             )
             ctx.note("implausible_world_episodes", {str(k): v for k, v in rec.left_out.items()})
+        if rec.redrawn:
+            print(
+                f"measure: world {world.name}: {len(rec.redrawn)} planned episode(s) redrawn after the simulator "
+                f"jammed the tool (planned index: redraws): {rec.redrawn}"
+            )
+            ctx.note("redrawn_world_episodes", {str(k): v for k, v in rec.redrawn.items()})
     check_recording(rec)
     empty = np.flatnonzero(np.diff(rec.measured["frame_offsets"]) == 0).tolist()
     if empty:  # legal (a trial the rig aborted): dropped here, once, so no later stage meets one; said so

@@ -129,8 +129,10 @@ def test_a_world_redraws_a_jammed_trial_and_leaves_out_one_no_redraw_saves(monke
     )
     draws = iter(np.linspace(0.1, 0.4, 2 * RETRIES))
     monkeypatch.setattr("physics.world._draw", lambda tool, h, rng, cfg: float(next(draws)))
-    plan, records, left_out = _simulate_plausible([(0, 0.5), (1, 0.5), (2, 0.5)], [0.0] * 3, [0, 1, 2], None, run)
+    plan, records, left_out, redrawn = _simulate_plausible(
+        [(0, 0.5), (1, 0.5), (2, 0.5)], [0.0] * 3, [0, 1, 2], None, run
+    )
     assert [i for i, _ in plan] == [0, 1] and len(records) == 2
     assert plan[1][1] != 0.5 and records[1].spec == plan[1][1]  # episode 1 as redrawn
-    assert left_out == {2: ["grip_limit", "pad_disagreement"]}
+    assert left_out == {2: ["grip_limit", "pad_disagreement"]} and redrawn == {1: 1}
     assert len(calls) == 3 + 1 + RETRIES  # the plan, one redraw of 1, every redraw of 2
