@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from learning.clouds import Augment, Sample, index_samples, iterate_batches
-from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores
+from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores, point_estimates
 from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
 from learning.model_dir import ModelConfig, ModelDirError, load_weights
 from learning.near_surface import SUBSETS, near_surface_mask, sdf_clearance, surface_metrics, table_clearance
@@ -216,6 +216,20 @@ def _on_valid(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return out
 
 
+def pseudo_label_scores(split: str, src: Source, frames: np.ndarray, oracle: Artifact) -> dict[str, float]:
+    """The pseudo-labels' own F1 and force nMSE against the oracle on a split's evaluated frames with a valid label:
+    what the real targets the aligned models learn are worth (which label-real, blind to the oracle, cannot say)."""
+    inputs = src.inputs(frames)
+    scores = frame_scores(
+        np.stack([f.prob for f in inputs]),
+        oracle.array("prob").get_orthogonal_selection((frames,)),
+        np.stack([f.force for f in inputs]),
+        oracle.array("force").get_orthogonal_selection((frames,)),
+    )
+    est = point_estimates(scores)
+    return {f"{split}.pseudo_labels.{m}_oracle": est[m] for m in ("f1", "force_nmse")}
+
+
 def pseudo_label_note(frames: int, without: int, oracle: bool) -> str:
     """The line under a real split's pseudo-GT table: how many of its frames it scores, and why not the rest."""
     left = (
@@ -281,6 +295,8 @@ def run(ctx: StageContext) -> None:
                 against = " (against the world's oracle)" if suffix else ""
                 title = f"{TITLES[split]} · {subset.replace('_', '-')} frames{against}"
                 near_tables += eval_table(title, res, METRICS, REFERENCE, p.bootstrap, labels)
+        quality = pseudo_label_scores(split, src, frames[valid], oracle) if use_oracle and valid.any() else {}
+        metrics.update(quality)
         metrics[f"{split}.frames"] = float(len(frames))
         metrics[f"{split}.frames_without_pseudo_label"] = float(np.sum(~valid))
         for suffix, sc, ep in (("", scores, episode[valid]), ("_oracle", scores_oracle, episode)):
@@ -293,6 +309,12 @@ def run(ctx: StageContext) -> None:
             split_notes = list(notes)
             if src.kind == "real" and not suffix:
                 split_notes.append(pseudo_label_note(len(frames), int(np.sum(~valid)), bool(scores_oracle)))
+            if quality and suffix:
+                split_notes.append(
+                    f"The pseudo-labels themselves against the oracle, on the {int(valid.sum())} frames they label: "
+                    f"F1 {quality[f'{split}.pseudo_labels.f1_oracle']:.3f}, force nMSE "
+                    f"{quality[f'{split}.pseudo_labels.force_nmse_oracle']:.3f}."
+                )
             tables += eval_table(TITLES[split] + against, res, METRICS, REFERENCE, p.bootstrap, labels, split_notes)
             metrics.update(flat_metrics(split, res, suffix, REFERENCE))
     results = [

@@ -116,3 +116,21 @@ def test_a_real_frame_s_clearance_is_its_recorded_points_above_its_recorded_tabl
         array=lambda name: SimpleNamespace(get_orthogonal_selection=lambda sel: {"sdf": sdf}[name][sel[0]])
     )
     np.testing.assert_allclose(_clearance(sim, np.array([0, 2]), None, label_prob), [0.003, 0.5])
+
+
+def test_the_pseudo_labels_own_scores_against_the_oracle() -> None:
+    """On the frames they label, the fixture's pseudo-labels are the oracle's contact (F1 1) with no force beside
+    the oracle's none (nMSE undefined: nothing to normalise by); a pseudo-label that misses the contact in half of
+    its frames scores F1 2/3."""
+    from stages.evaluate import pseudo_label_scores
+
+    src = _source()
+    frames = np.flatnonzero(VALID)
+    got = pseudo_label_scores("real_scraper", src, frames, _Oracle())
+    assert got["real_scraper.pseudo_labels.f1_oracle"] == 1.0
+    assert np.isnan(got["real_scraper.pseudo_labels.force_nmse_oracle"])
+    missed = PSEUDO.copy()
+    missed[[0, 2]] = 0.0  # two of the four labelled frames call nothing a contact
+    src.inputs = lambda fr: [SimpleNamespace(prob=missed[f], force=np.zeros((POINTS, 3))) for f in fr]
+    got = pseudo_label_scores("real_scraper", src, frames, _Oracle())
+    assert got["real_scraper.pseudo_labels.f1_oracle"] == 2 * 2 / (2 * 2 + 0 + 2)
