@@ -35,3 +35,47 @@ def world_export_cmd(
     cfg = load_world(world if world is not None else str(config), Path.cwd())
     for path in export_recording(measure_world(cfg, p.label_prob, p.label_force), out_dir):
         out.print(f"[green]wrote[/] {path}")
+
+
+@world_app.command("labels")
+@user_errors
+def world_labels_cmd(
+    real: Annotated[Path, typer.Option("--real", help="the measure and label-real outputs")] = Path("artifacts/real"),
+) -> None:
+    """The pseudo-labels of a synthetic world's recording against its oracle, per tool category: F1 and force nMSE
+    on every frame and on the frames label-real marked valid (after `scf run stage label-real`)."""
+    from rich.table import Table
+
+    from learning.label_quality import label_quality
+    from pipeline.store import open_artifact
+    from schemas.measurement import MEASURED
+    from schemas.oracle import ORACLE
+    from schemas.real import REAL_LABELS
+
+    try:
+        m, labels, oracle = (
+            open_artifact(real / name, spec)
+            for name, spec in (("measured.zarr", MEASURED), ("labels.zarr", REAL_LABELS), ("oracle.zarr", ORACLE))
+        )
+    except FileNotFoundError as exc:
+        raise UserError(f"--real: expected measured, labels and oracle under {real}, found {exc}") from None
+    if not oracle.attrs.get("available"):
+        raise UserError(f"{real / 'oracle.zarr'}: expected a world's oracle, found none (an imported recording)")
+    rows = label_quality(
+        labels.numpy("prob"),
+        labels.numpy("force"),
+        labels.numpy("valid") == 1,
+        oracle.numpy("prob"),
+        oracle.numpy("force"),
+        m.numpy("tool_category")[m.numpy("tool")],
+        m.attrs["category_names"],
+    )
+    table = Table("category", "frames", "valid", "F1 all", "F1 valid", "nMSE all", "nMSE valid")
+    for r in rows:
+        table.add_row(
+            r["category"],
+            str(r["frames"]),
+            str(r["valid"]),
+            *(f"{r[k]:.3f}" for k in ("f1_all", "f1_valid", "force_nmse_all", "force_nmse_valid")),
+        )
+    out.print(table)

@@ -74,3 +74,13 @@ def test_label_real_needs_calibration(workdir: Path, tiny_real: Path) -> None:
 
     res = CliRunner().invoke(app, ["run", "stage", "label-real"])
     assert res.exit_code == 2 and "artifacts/real/calibration.json: input of stage label-real is missing" in res.output
+
+
+def test_world_labels_scores_the_tiny_world_s_pseudo_labels(tiny_real: Path) -> None:
+    from typer.testing import CliRunner
+
+    from commands.cli import app
+
+    res = CliRunner().invoke(app, ["world", "labels", "--real", str(tiny_real)])
+    assert res.exit_code == 0, res.output
+    assert "scraper" in res.output and "crayon" in res.output
