@@ -1254,6 +1254,7 @@ stages:
       - report/headline.py
       - report/html.py
       - report/loop.py
+      - report/policy.py
       - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
@@ -1284,6 +1285,9 @@ stages:
       - artifacts/real/measured.zarr
       - artifacts/real/oracle.zarr
       - artifacts/real/labels.zarr
+      - artifacts/policy/metrics.json
+      - artifacts/policy/trials.json
+      - artifacts/policy/demos.json
       - artifacts/plots/train-aligned.json
       - artifacts/plots/train-sim-only.json
       - artifacts/plots/train-real-only.json

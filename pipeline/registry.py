@@ -342,11 +342,14 @@ STAGES: tuple[Stage, ...] = (
             "measured",
             "oracle",
             "real_labels",
+            "policy_metrics",  # the policy chapter: Tables III–V and a rollout per task
+            "policy_trials",
+            "policy_demo_metrics",
         ),
         outputs=("report",),
         description="one offline HTML page that opens with the answer (headline vs the paper, a real frame by aligned "
         "and sim-only, the diagnosis, the next command), then results, failures, diagnose and the loop, "
-        "the SCField and semantic field, calibration, the full tables",
+        "the SCField and semantic field, the policy's Tables III–V, calibration, the full tables",
         extra_deps=("loop.json",),  # `scf loop record` writes it; the report draws its steps
         every_variant=("curves", "model"),  # model: aligned and sim-only predict the first screen's frame
     ),

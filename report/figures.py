@@ -5,6 +5,8 @@
   c on a fixed [0, 1] scale, cones for forces, equal aspect.
 - `curves_figure`: training / validation loss per variant, stage 2 continuing after stage 1.
 - `history_figure`: `scf diagnose history`'s held-out RMSE per commit or experiment.
+- `rollout_figure`: closed-loop trials of several policies: the tool's working end in a task's plane and the
+  surface's normal force over time.
 """
 
 from __future__ import annotations
@@ -372,4 +374,70 @@ def loop_figure(rows: Sequence[dict[str, Any]]) -> go.Figure:
         yaxis2={"title": "contact F1 (95 % interval)", "overlaying": "y", "side": "right", "range": [0, 1]},
         legend={"orientation": "h", "y": -0.2},
     )
+    return fig
+
+
+#: the plane a task's path is drawn in (world axes, cm): scraping and peeling seen from the side along the stroke,
+#: drawing from above (the cross lies in the table's plane)
+ROLLOUT_PLANES = {"scrape": (1, 2), "draw": (0, 1), "peel": (1, 2)}
+
+
+def rollout_figure(task: str, traces: Mapping[str, Mapping[str, Sequence[Any]]], title: str | None = None) -> go.Figure:
+    """Policies' trials side by side: left the working end's path (trials.json's trace "path", m) in the task's
+    plane, right the surface's normal force ("force", N) against time ("t", s); one colour per policy, the expert
+    (when given) thin grey and dotted, the reference line it bounds."""
+    if task not in ROLLOUT_PLANES:
+        raise ValueError(f"rollout_figure: task: expected one of {sorted(ROLLOUT_PLANES)}, found {task!r}")
+    h, v = ROLLOUT_PLANES[task]
+    names = "xyz"
+    fig = make_subplots(
+        rows=1,
+        cols=2,
+        subplot_titles=(f"the tool's path ({names[h]}–{names[v]}, cm)", "normal force (N)"),
+        horizontal_spacing=0.1,
+    )
+    colors = list(pio.templates[TEMPLATE].layout.colorway or ()) or ["#636efa", "#EF553B"]
+    k = 0
+    for name, tr in traces.items():
+        path = np.asarray(tr["path"], dtype=np.float64).reshape(-1, 3) * 100.0
+        if name == "expert":
+            line = {"color": "grey", "width": 1, "dash": "dot"}
+        else:
+            line = {"color": colors[k % len(colors)], "width": 2}
+            k += 1
+        extra = "<extra>" + html.escape(str(name)) + "</extra>"
+        fig.add_trace(
+            go.Scatter(
+                x=path[:, h],
+                y=path[:, v],
+                mode="lines",
+                name=str(name),
+                legendgroup=str(name),
+                line=line,
+                hovertemplate=f"{names[h]} %{{x:.2f}} cm<br>{names[v]} %{{y:.2f}} cm" + extra,
+            ),
+            row=1,
+            col=1,
+        )
+        fig.add_trace(
+            go.Scatter(
+                x=list(tr["t"]),
+                y=list(tr["force"]),
+                mode="lines",
+                name=str(name),
+                legendgroup=str(name),
+                showlegend=False,
+                line=line,
+                hovertemplate="t %{x:.2f} s<br>%{y:.3f} N" + extra,
+            ),
+            row=1,
+            col=2,
+        )
+    fig.update_xaxes(title_text=f"{names[h]} (cm)", row=1, col=1)
+    fig.update_yaxes(title_text=f"{names[v]} (cm)", row=1, col=1)
+    if task == "draw":  # a top view: the cross's arms keep their lengths
+        fig.update_yaxes(scaleanchor="x", scaleratio=1, row=1, col=1)
+    fig.update_xaxes(title_text="t (s)", row=1, col=2)
+    fig.update_yaxes(title_text="N", row=1, col=2)
+    fig.update_layout(template=TEMPLATE, title=title, height=380, margin={"t": 70, "b": 40})
     return fig

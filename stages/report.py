@@ -1,7 +1,8 @@
 """Stage `report`: one static, offline HTML page that opens with the answer (the headline against the paper's
 Tables I–II, a real scraper frame by aligned and sim-only, the diagnosis, the next command) and then goes question
-by question: results, where it fails, the diagnosis and the loop, the SCField and the semantic field, calibration
-and data quality, the full tables (folded)."""
+by question: results, where it fails, the diagnosis and the loop, the SCField and the semantic field, the policy
+half (the paper's Tables III–V and a rollout per task, report/policy.py), calibration and data quality, the full
+tables (folded)."""
 
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from report.frame_svg import Panel, force_arrows, frame_svg, panels_of_contact_v
 from report.headline import first_screen
 from report.html import Chapter, folded_markdown, markdown_to_html, render_report, report_figure
 from report.loop import LOOP, load_loop, markdown, step_table
+from report.policy import policy_sections
 from report.tables import NEAR_SURFACE_HEADING, crayon_side_table, semantic_table
 from schemas.params import TrainParams
 
@@ -409,6 +411,9 @@ def run(ctx: StageContext) -> None:
             markdown_to_html("\n".join([*crayon_side_table(ctx.read_json("crayon_side_metrics")), CRAYON_NOTE])),
         ),
     ]
+    policy = policy_sections(
+        ctx.read_json("policy_metrics"), ctx.read_json("policy_trials"), ctx.read_json("policy_demo_metrics")
+    )
     quality = [
         (
             "Calibration",
@@ -442,6 +447,12 @@ def run(ctx: StageContext) -> None:
             "The SCField and the semantic field",
             "What does a policy get: the exported field, the parts, and the crayon-side decision they drive?",
             tuple(fields),
+        ),
+        Chapter(
+            "policy",
+            "The policy half: SCFields in closed loop",
+            "Does a better contact field make a better robot: the paper's Tables III–V (docs/policy.md)?",
+            tuple(policy),
         ),
         Chapter(
             "quality",

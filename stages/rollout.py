@@ -23,7 +23,7 @@ import numpy as np
 from learning.policy.agent import PolicyAgent
 from learning.policy.diffusion import load_policy
 from learning.policy.features import POLICY_VARIANTS
-from learning.policy.rollout import live_inputs, mean_actions, records, table
+from learning.policy.rollout import live_inputs, mean_actions, records, table, trace
 from learning.train import torch_threads
 from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy, table_plan
 from physics.policy_env.sensing import RigView
@@ -156,7 +156,7 @@ def task_record(name: str, split: str, trial: Any, o: Any) -> dict[str, Any]:
         row |= {"snapped": o.snapped, "consistency": round(o.consistency, 6)}
     else:
         row |= {"contact": o.contact, "cut_in": o.cut_in, "peel_length": round(o.peel_length, 6)}
-    return row | {"slipped": o.slipped, "steps": o.steps}
+    return row | {"slipped": o.slipped, "steps": o.steps, "trace": trace(o)}
 
 
 def roll_task(

@@ -13,7 +13,15 @@ from typing import Any
 import numpy as np
 
 from learning.policy.agent import StepInputs
-from physics.policy_env.scrape import Observation, Privileged, ScrapeOutcome, ScrapeTrial, eff_norm, oracle_contact
+from physics.policy_env.scrape import (
+    Observation,
+    Privileged,
+    ScrapeOutcome,
+    ScrapeTrial,
+    TrialRecord,
+    eff_norm,
+    oracle_contact,
+)
 from physics.rotations import matrix_to_quat
 from physics.stats import mcnemar_exact, wilson_interval
 
@@ -56,6 +64,18 @@ def mean_actions(action: np.ndarray, step_start: np.ndarray, step_stop: np.ndarr
     return acc / count[:, None]
 
 
+def trace(o: TrialRecord) -> dict[str, list[Any]]:
+    """The trial's working end and its surface's normal force at each control step's observed frame and the last
+    frame (the report's rollout figure): times in s, positions in m to 10 µm, the force in N to 1 mN. Per step, not
+    per frame, so trials.json stays small: a third of the frames shows the same stroke."""
+    frames = np.unique(np.append(o.step_frame, len(o.t) - 1))
+    return {
+        "t": [round(float(v), 4) for v in o.t[frames]],
+        "path": [[round(float(v), 5) for v in p] for p in o.edge_path[frames]],
+        "force": [round(float(v), 3) for v in o.force_path[frames, 2]],
+    }
+
+
 def records(
     outcomes: Sequence[ScrapeOutcome], trials: Sequence[ScrapeTrial], splits: Sequence[str], max_blade: float
 ) -> list[dict[str, Any]]:
@@ -73,6 +93,7 @@ def records(
             "eff": round(o.eff, 6),
             "eff_norm": round(float(n), 6),
             "steps": o.steps,
+            "trace": trace(o),
         }
         for o, tr, s, n in zip(outcomes, trials, splits, norm, strict=True)
     ]

@@ -166,4 +166,3 @@ def test_a_seed_repeat_in_another_state_is_refused(workdir: Path) -> None:
     res = runner.invoke(app, ["loop", "record", "0-baseline"])
     assert res.exit_code == 2 and "step 0-baseline: expected the workspace in the state its runs at" in res.output
     assert [s["model"]["train_seed"] for s in load_loop(workdir / "loop.json")["steps"]] == [0]  # nothing written
-

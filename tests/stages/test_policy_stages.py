@@ -82,6 +82,12 @@ def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(po
     trials = json.loads((policy_root / "artifacts/policy/trials.json").read_text())["scrape"]
     assert [r["table_z"] for r in trials["expert"]] == [r["table_z"] for r in trials["vision-only"]]  # paired
     assert all(r["table_z"] == 0.0875 for r in trials["expert"])  # a height the demos lack
+    # the report's rollout figure: the working end and the table's force at each step's frame and the last frame
+    tr = trials["expert"][0]["trace"]
+    assert len(tr["t"]) == len(tr["path"]) == len(tr["force"]) == trials["expert"][0]["steps"] + 1
+    assert (
+        max(tr["force"]) > 0.05 and tr["path"][0][2] > tr["path"][len(tr["path"]) // 2][2]
+    )  # it came down and touched
     before = (policy_root / "artifacts/policy/trials.json").read_bytes()
     run_stage("rollout", "params.yaml", root=policy_root)
     assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
@@ -104,3 +110,15 @@ def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_and_blind(polic
         a = rolled[task]["blind"]["all"]
         assert a["trials"] == 1 and "p_vs_expert" in a and a[key]["lo"] <= a[key]["mean"] <= a[key]["hi"]
     assert rolled["draw"]["expert"]["all"]["success"]["rate"] == 1.0
+    # the report's chapter reads what the stages wrote: every task's table, and a figure where two policies ran
+    from report.policy import policy_sections
+
+    trials = json.loads((policy_root / "artifacts/policy/trials.json").read_text())
+    sections = dict(policy_sections(rolled, trials, m))
+    for heading in ("Table III: scraping", "Table IV: crayon drawing", "Table V: peeling"):
+        assert "<td>expert</td>" in sections[heading] and "<td>blind</td>" in sections[heading]
+    assert (
+        "A crayon drawing rollout: expert beside blind" in sections
+        and "A peeling rollout: expert beside blind" in sections
+    )
+    assert "A scraping rollout: expert beside blind" in sections  # vision-only alone: no scfields to set it beside

@@ -179,6 +179,9 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
         run_stage("evaluate", "params.yaml", root=trained)
     for stage in ("replay", "diagnose", "semantic", "fields", "crayon-side"):
         run_stage(stage, "params.yaml", root=trained)
+    from tests.report.test_policy_section import write_policy_fixture
+
+    write_policy_fixture(trained)  # the policy stages' JSON (tests/stages/test_policy_stages.py runs them)
     run_stage("report", "params.yaml", root=trained)
     page = (trained / "artifacts/report/index.html").read_text()
     assert "<table>" in page and "real_crayon" in page and "Training curves" in page
@@ -187,6 +190,7 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     assert "Diagnose: model vs measurements" in page and "Held-out RMSE by step" in page
     assert "The semantic field: part IoU and mIoU" in page and "<td>crayon</td><td>tip</td>" in page
     assert "Crayon side: which end to approach" in page and "unseen tips: blunt" in page and "Fisher" in page
+    assert "Table III: scraping" in page and 'id="rollout-scrape"' in page and "Table IV: crayon drawing" in page
     # the near-surface summary among the results, before the claims that fail, and again in the full tables
     near = page.index("Near-surface frames: where the rig")
     assert near < page.index("The claims that fail") < page.rindex("Near-surface frames: where the rig")
