@@ -1078,6 +1078,7 @@ stages:
         - stages/__init__.py
         - stages/train_policy.py
         - artifacts/policy/demos.zarr
+        - artifacts/policy/task_demos.zarr
         - artifacts/real/calibration.json
         - artifacts/models/aligned
         - artifacts/models/sim-only

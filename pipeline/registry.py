@@ -300,9 +300,10 @@ STAGES: tuple[Stage, ...] = (
         name="train-policy",
         module="stages.train_policy",
         sections=("policy", "train", "label_prob"),  # train: the contact field's clouds; label_prob: the oracle's
-        inputs=("policy_demos", "calibration"),
+        inputs=("policy_demos", "policy_task_demos", "calibration"),  # task demos: drawing's policy
         outputs=("policy_model",),
-        description="diffusion policy on the demonstrations, one observation variant per run (per-point channels)",
+        description="diffusion policy on the demonstrations, one observation variant per run (per-point channels); "
+        "a drawing policy beside it where policy.tasks lists draw",
         variants=POLICY_VARIANTS,
         every_variant=("model",),  # a contact-field variant runs its train@<model> on every demonstration step
         some_variants={"model": POLICY_FIELD_MODELS},

@@ -8,9 +8,10 @@ mean action sequence replayed whatever the policy sees (a policy that ignores it
 step a contact-field variant runs its model on the rig's marker stream (the SCField the policy sees next).
 Metrics per policy and split: SR with its Wilson interval, Eff, Eff Norm (Table III), McNemar's exact p of
 scfields against each. Drawing and peeling, where policy.tasks lists them, are rolled out the same way (paired
-trials on seen and unseen crayons or peelers) by the expert and the blind baseline (their demos' mean actions):
-Table IV's and V's rates with Wilson intervals, their continuous metrics with bootstrap intervals, McNemar's p of
-blind against the expert. docs/policy.md.
+trials on seen and unseen crayons or peelers) by the expert, the blind baseline (their demos' mean actions) and,
+on drawing, every variant's drawing policy (train-policy's <variant>/draw): Table IV's and V's rates with Wilson
+intervals, their continuous metrics with bootstrap intervals, McNemar's p against scfields (the first variant
+without it), or against the expert on peeling, where no policy is trained. docs/policy.md.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from schemas.base import config_from
 from schemas.params.policy import PolicyParams
 from schemas.policy import TASK_DEMO_TASKS
 from stages.demos import plan_task, policy_world, scrapers, task_scores, tools_of
-from stages.train_policy import device_of, field_for, needs_model, scan_parts
+from stages.train_policy import POLICY_TASKS, device_of, field_for, needs_model, scan_parts
 
 SPLITS = ("seen", "unseen")
 #: the stage's random streams: each tool's scan, each trial's initial state, each trial's contact-field clouds, the
@@ -57,6 +58,8 @@ RNG_STREAMS = {
         for m, split in enumerate(SPLITS)
         for k, s in enumerate(("scan", "trial", "tables"))
     },
+    # per task beyond scraping: each trial's contact-field clouds (a trained policy's, train_policy.POLICY_TASKS)
+    **{f"{t}_field": 40_000 * (1 + n) + 15_000 for n, t in enumerate(TASK_DEMO_TASKS)},
 }
 
 
@@ -105,7 +108,6 @@ def run(ctx: StageContext) -> None:
         plan = plan_trials(scrapers(ctx.read("tools")), p, cfg, task, view, scan_model, ctx.rng)
         trials, splits = [tr for _, _, tr, _ in plan], [s for s, _, _, _ in plan]
         max_blade = max(float(t.dims["blade_width"]) for _, t, _, _ in plan)
-        scale = float(ctx.read_json("calibration")["scale"])
         demos = ctx.read("policy_demos")
         blind = mean_actions(demos.numpy("action"), demos.numpy("step_start"), demos.numpy("step_stop"))
         device = device_of(ctx.options.get("device"), p)
@@ -119,34 +121,44 @@ def run(ctx: StageContext) -> None:
             splits,
             max_blade,
         )
-        lp = ctx.params.label_prob
         for name in p.variants:
-            variant = POLICY_VARIANTS[name]
-            policy, doc = load_policy(ctx.read_variant_dir("policy_model", name), device)
-            outcomes = []
-            for k, (_, tool, trial, parts) in enumerate(plan):
-                field = (
-                    field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field", k), ctx.params.train)
-                    if needs_model(variant)
-                    else None
-                )
-                oracle = (lp.k, lp.half_gap) if variant.field == "oracle" else None
-                agent = PolicyAgent(
-                    policy,
-                    variant,
-                    live_inputs(trial, parts, tool.grasp_half_gap, scale, oracle),
-                    field,
-                    int(doc["n_action"]),
-                    trial.seed,
-                )
-                outcomes.append(run_trial(tool, trial, cfg, task, view, agent))
+            policy = load_policy(ctx.read_variant_dir("policy_model", name), device)
+            outcomes = [
+                run_trial(tool, trial, cfg, task, view, agent_for(ctx, name, policy, tool, trial, parts, "field", k))
+                for k, (_, tool, trial, parts) in enumerate(plan)
+            ]
             per_policy[name] = records(outcomes, trials, splits, max_blade)
-    reference = "scfields" if "scfields" in p.variants else p.variants[0]
-    metrics, per_trial = {"scrape": table(per_policy, reference, SPLITS)}, {"scrape": per_policy}
-    for n, name in enumerate(p.tasks[1:]):
-        metrics[name], per_trial[name] = roll_task(ctx, p, name, cfg, view, scan_model, n)
+        reference = "scfields" if "scfields" in p.variants else p.variants[0]
+        metrics, per_trial = {"scrape": table(per_policy, reference, SPLITS)}, {"scrape": per_policy}
+        for n, name in enumerate(p.tasks[1:]):  # a drawing policy acts under the same thread count
+            metrics[name], per_trial[name] = roll_task(ctx, p, name, cfg, view, scan_model, n)
     ctx.write_json("policy_metrics", metrics)
     ctx.write_json("policy_trials", per_trial)
+
+
+def agent_for(
+    ctx: StageContext,
+    name: str,
+    policy: tuple[Any, dict[str, Any]],
+    tool: ToolGeometry,
+    trial: Any,
+    parts: np.ndarray,
+    stream: str,
+    k: int,
+) -> PolicyAgent:
+    """Variant `name`'s trained policy (load_policy's (policy, config)) as the agent of trial `k`: its contact-field
+    model drawing its clouds from item k of `stream`, the world's truth for oracle-cf."""
+    variant = POLICY_VARIANTS[name]
+    field = (
+        field_for(ctx.read_variant_dir("model", variant.field), ctx.rng(stream, k), ctx.params.train)
+        if needs_model(variant)
+        else None
+    )
+    lp = ctx.params.label_prob
+    oracle = (lp.k, lp.half_gap) if variant.field == "oracle" else None
+    scale = float(ctx.read_json("calibration")["scale"])
+    inputs = live_inputs(trial, parts, tool.grasp_half_gap, scale, oracle)
+    return PolicyAgent(policy[0], variant, inputs, field, int(policy[1]["n_action"]), trial.seed)
 
 
 def task_record(name: str, split: str, trial: Any, o: Any) -> dict[str, Any]:
@@ -177,10 +189,10 @@ def roll_task(
     counts = {"seen": p.rollout.seen_trials, "unseen": p.rollout.unseen_trials}
     heights = tuple(p.rollout.table_heights)
     plan = [
-        (split, tool, trial)
+        (split, tool, trial, part)
         for split in SPLITS
         if counts[split]
-        for tool, trial, _ in plan_task(
+        for tool, trial, part in plan_task(
             name, groups[split], counts[split], heights, p, cfg, view, scan_model, ctx.rng, f"{name}_{split}_"
         )
     ]
@@ -188,23 +200,42 @@ def roll_task(
     mine = demos.numpy("task") == TASK_DEMO_TASKS.index(name)
     blind = mean_actions(demos.numpy("action"), demos.numpy("step_start")[mine], demos.numpy("step_stop")[mine])
     outcomes = {
-        "expert": [kind.run_trial(t, tr, cfg, task, view) for _, t, tr in plan],
-        "blind": [kind.run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr in plan],
+        "expert": [kind.run_trial(t, tr, cfg, task, view) for _, t, tr, _ in plan],
+        "blind": [kind.run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr, _ in plan],
     }
+    if name in POLICY_TASKS:
+        device = device_of(ctx.options.get("device"), p)
+        for variant in p.variants:
+            policy = load_policy(ctx.read_variant_dir("policy_model", variant) / name, device)
+            outcomes[variant] = [
+                kind.run_trial(
+                    tool,
+                    trial,
+                    cfg,
+                    task,
+                    view,
+                    agent_for(
+                        ctx, variant, policy, tool, trial, scan_parts(part, POLICY_TASKS[name]), f"{name}_field", k
+                    ),
+                )
+                for k, (_, tool, trial, part) in enumerate(plan)
+            ]
+    # McNemar's p against scfields (or the first variant) as on scraping; against the expert where none was trained
+    trained = [v for v in outcomes if v not in ("expert", "blind")]
+    ref = ("scfields" if "scfields" in trained else trained[0]) if trained else "expert"
     metrics: dict[str, Any] = {}
     for k, (policy, outs) in enumerate(outcomes.items()):
         metrics[policy] = {}
         for m, split in enumerate((*SPLITS, "all")):
-            pick = [i for i, (s, _, _) in enumerate(plan) if split in ("all", s)]
+            pick = [i for i, (s, *_) in enumerate(plan) if split in ("all", s)]
             scores = task_scores(name, [outs[i] for i in pick], ctx.rng("bootstrap", 100 * n + 10 * k + m))
-            if policy != "expert":
-                scores["p_vs_expert"] = round(
-                    mcnemar_exact([outcomes["expert"][i].success for i in pick], [outs[i].success for i in pick]),
-                    6,
+            if policy != ref:
+                scores[f"p_vs_{ref}"] = round(
+                    mcnemar_exact([outcomes[ref][i].success for i in pick], [outs[i].success for i in pick]), 6
                 )
             metrics[policy][split] = scores
     records = {
-        policy: [task_record(name, s, tr, o) for (s, _, tr), o in zip(plan, outs, strict=True)]
+        policy: [task_record(name, s, tr, o) for (s, _, tr, _), o in zip(plan, outs, strict=True)]
         for policy, outs in outcomes.items()
     }
     return metrics, records

@@ -41,13 +41,20 @@ def device_of(option: str | None, p: PolicyParams) -> str:
     return str(device)
 
 
-def scan_parts(part: np.ndarray) -> np.ndarray:
-    """(P, 3) one-hot of each scanned point's part over the scraper's parts (docs/policy.md: every variant sees
-    the same semantic field, so it cannot decide a comparison)."""
+#: the tasks beyond scraping a policy is trained on (where policy.tasks lists them), and the category of their tools.
+#: Not peel: its observation would need the carrot's scan in the cloud (docs/policy.md, "Not done")
+POLICY_TASKS = {"draw": "crayon"}
+
+
+def scan_parts(part: np.ndarray, category: str = "scraper") -> np.ndarray:
+    """(P, 3) one-hot of each scanned point's part over its category's parts, in the order physics.tools lists them
+    (a crayon's two fill the first two columns), so every task's cloud has the same channels (docs/policy.md:
+    every variant sees the same semantic field, so it cannot decide a comparison)."""
     from physics.tools import CATEGORY_PARTS, PART_NAMES
 
-    scraper = [PART_NAMES.index(p) for p in CATEGORY_PARTS["scraper"]]
-    return (np.asarray(part)[:, None] == np.array(scraper)[None, :]).astype(np.float64)
+    names = [PART_NAMES.index(p) for p in CATEGORY_PARTS[category]]
+    onehot = (np.asarray(part)[:, None] == np.array(names)[None, :]).astype(np.float64)
+    return np.pad(onehot, ((0, 0), (0, 3 - len(names))))
 
 
 def needs_model(variant: PolicyVariant) -> bool:
@@ -63,9 +70,12 @@ def field_for(model_dir: Path, rng: np.random.Generator, train: TrainParams) -> 
     return ModelField(load_model(model_dir), rng, train.env_points, train.env_radius)
 
 
-def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[StepInputs]:
-    """Every demonstration step as the rig reported it, in row order (markers calibrated to the simulator's
-    scale); with `label_prob` (oracle-cf) each carries the world's contact field from the truth recorded apart."""
+def demo_steps(
+    demos: Artifact, scale: float, label_prob: Any | None, rows: range | None = None, category: str = "scraper"
+) -> list[StepInputs]:
+    """Every step of the demonstrations `rows` (all by default) as the rig reported it, in row order (markers
+    calibrated to the simulator's scale); with `label_prob` (oracle-cf) each carries the world's contact field
+    from the truth recorded apart."""
     from learning.policy.agent import StepInputs
     from physics.policy_env.scrape import oracle_contact
 
@@ -91,10 +101,10 @@ def demo_steps(demos: Artifact, scale: float, label_prob: Any | None) -> list[St
         )
     }
     out = []
-    for e in range(len(a["step_start"])):
+    for e in range(len(a["step_start"])) if rows is None else rows:
         f0 = int(a["frame_start"][e])
         stream = a["markers"][f0 : int(a["frame_stop"][e])].astype(np.float64) * scale
-        parts, scan = scan_parts(a["scan_part"][e]), a["scan_points"][e].astype(np.float64)
+        parts, scan = scan_parts(a["scan_part"][e], category), a["scan_points"][e].astype(np.float64)
         for s in range(int(a["step_start"][e]), int(a["step_stop"][e])):
             f = int(a["step_frame"][s])
             truth = (
@@ -159,24 +169,45 @@ def run(ctx: StageContext) -> None:
             if needs_model(variant)
             else None
         )
-        data = training_windows(demos, scale, variant, field, p, ctx.params.label_prob)
-        policy, losses = train_policy(
-            net_config(p, variant),
-            config_from(DiffusionConfig, p.diffusion),
-            data,
-            p.seed,
-            device_of(ctx.options.get("device"), p),
-        )
-        extra: dict[str, Any] = {
-            "trained": True,
-            "variant": variant.name,
-            "field": variant.field,
-            "channels": list(variant.channels),
-            "n_action": p.network.n_action,
-            "samples": len(data),
-            "final_loss": round(float(np.mean(losses[-10:])), 6),
-        }
-        save_policy(policy, ctx.output_dir("policy_model"), extra)
+        tasks = [t for t in p.tasks[1:] if t in POLICY_TASKS]
+        # scraping's policy in the directory itself, a task's beside it in <variant>/<task>: the same network,
+        # schedule and seed, so a task's policy differs from scraping's in its demonstrations only
+        jobs: list[tuple[str | None, Artifact, range | None, str]] = [(None, demos, None, "scraper")]
+        if tasks:
+            task_demos = ctx.read("policy_task_demos")
+            jobs += [(t, task_demos, task_rows(task_demos, t), POLICY_TASKS[t]) for t in tasks]
+        out = ctx.output_dir("policy_model")
+        for task, source, rows, category in jobs:
+            data = training_windows(source, scale, variant, field, p, ctx.params.label_prob, rows, category)
+            policy, losses = train_policy(
+                net_config(p, variant),
+                config_from(DiffusionConfig, p.diffusion),
+                data,
+                p.seed,
+                device_of(ctx.options.get("device"), p),
+            )
+            extra: dict[str, Any] = {
+                "trained": True,
+                "variant": variant.name,
+                "field": variant.field,
+                "channels": list(variant.channels),
+                "n_action": p.network.n_action,
+                "samples": len(data),
+                "final_loss": round(float(np.mean(losses[-10:])), 6),
+            }
+            save_policy(policy, out if task is None else out / task, extra | ({} if task is None else {"task": task}))
+
+
+def task_rows(task_demos: Artifact, task: str) -> range:
+    """The demonstrations of `task` in task_demos.zarr, which the demos stage writes task after task."""
+    from schemas.policy import TASK_DEMO_TASKS
+
+    rows = np.flatnonzero(task_demos.numpy("task") == TASK_DEMO_TASKS.index(task))
+    if not len(rows):
+        raise UserError(f"train-policy: policy_task_demos: expected demonstrations of {task}, found none")
+    if np.any(np.diff(rows) != 1):
+        raise UserError(f"train-policy: policy_task_demos: expected {task}'s demonstrations in one run of rows")
+    return range(int(rows[0]), int(rows[-1]) + 1)
 
 
 def training_windows(
@@ -186,23 +217,31 @@ def training_windows(
     field: ModelField | None,
     p: PolicyParams,
     label_prob: LabelProbParams,
+    rows: range | None = None,
+    category: str = "scraper",
 ) -> Any:
-    """The demonstrations as the variant sees them, cut into the policy's (T_obs, horizon) training windows."""
+    """The demonstrations `rows` (all by default) as the variant sees them, cut into the policy's (T_obs, horizon)
+    training windows."""
     from learning.policy.agent import step_view, windows
     from learning.policy.features import cloud, low_dim
 
     clouds, lows = [], []
-    for s in demo_steps(demos, scale, label_prob if variant.field == "oracle" else None):
+    for s in demo_steps(demos, scale, label_prob if variant.field == "oracle" else None, rows, category):
         view = step_view(variant, s, field)
         clouds.append(cloud(variant, view))
         lows.append(low_dim(view))
+    starts, stops = demos.numpy("step_start"), demos.numpy("step_stop")
+    if rows is not None:
+        starts, stops = starts[rows.start : rows.stop], stops[rows.start : rows.stop]
+    # the clouds are the rows' steps only: index the actions and windows from the rows' first step
+    s0 = int(starts[0])
     n = p.network
     return windows(
         np.stack(clouds),
         np.stack(lows),
-        demos.numpy("action"),
-        demos.numpy("step_start"),
-        demos.numpy("step_stop"),
+        demos.numpy("action")[s0 : int(stops[-1])],
+        starts - s0,
+        stops - s0,
         n.n_obs,
         n.horizon,
     )

@@ -65,6 +65,13 @@ def test_train_policy_trains_the_variants_asked_for_and_marks_the_others(policy_
     assert asked["net"]["n_obs"] == 3 and asked["net"]["horizon"] == 16
     assert asked["diffusion"]["lr"] == DiffusionParams().lr and asked["diffusion"]["prediction_type"] == "sample"
     assert set(asked["normalizers"]) == {"points", "low_dim", "actions"}
+    # policy.tasks lists draw: a drawing policy beside it, the same network and schedule on drawing's demos
+    drawing = json.loads((policy_root / "artifacts/policies/vision-only/draw/config.json").read_text())
+    assert drawing["task"] == "draw" and drawing["samples"] > asked["samples"]  # 2 × 100 steps against 2 × 34
+    assert {k: v for k, v in drawing.items() if k not in ("task", "samples", "final_loss", "normalizers")} == {
+        k: v for k, v in asked.items() if k not in ("samples", "final_loss", "normalizers")
+    }
+    assert not (policy_root / "artifacts/policies/vision-only/peel").exists()  # no peeling policy (docs/policy.md)
     assert (policy_root / "artifacts/policies/vision-only/weights.pt").is_file()
     other = json.loads((policy_root / "artifacts/policies/scfields/config.json").read_text())
     assert other["trained"] is False and not (policy_root / "artifacts/policies/scfields/weights.pt").exists()
@@ -105,10 +112,13 @@ def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_and_blind(polic
     assert m["draw"]["success"]["rate"] == 1.0 and m["draw"]["snap"]["rate"] == 0.0
     assert m["peel"]["cut_in"]["rate"] == 1.0 and m["peel"]["peel_length"]["lo"] <= m["peel"]["peel_length"]["mean"]
     rolled = json.loads((policy_root / "artifacts/policy/metrics.json").read_text())
-    for task, key in (("draw", "consistency"), ("peel", "peel_length")):
-        assert set(rolled[task]) == {"expert", "blind"}
+    for task, key, policies, ref in (
+        ("draw", "consistency", {"expert", "blind", "vision-only"}, "vision-only"),  # a drawing policy, trained
+        ("peel", "peel_length", {"expert", "blind"}, "expert"),
+    ):
+        assert set(rolled[task]) == policies
         a = rolled[task]["blind"]["all"]
-        assert a["trials"] == 1 and "p_vs_expert" in a and a[key]["lo"] <= a[key]["mean"] <= a[key]["hi"]
+        assert a["trials"] == 1 and f"p_vs_{ref}" in a and a[key]["lo"] <= a[key]["mean"] <= a[key]["hi"]
     assert rolled["draw"]["expert"]["all"]["success"]["rate"] == 1.0
     # the report's chapter reads what the stages wrote: every task's table, and a figure where two policies ran
     from report.policy import policy_sections
