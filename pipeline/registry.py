@@ -317,8 +317,9 @@ STAGES: tuple[Stage, ...] = (
         outputs=("policy_metrics", "policy_trials"),
         metrics=("policy_metrics",),
         description=(
-            "every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar; the expert and "
-            "the blind baseline on drawing and peeling where policy.tasks lists them"
+            "every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar; the expert, "
+            "the blind baseline and (on drawing) the variants' drawing policies on drawing and peeling where "
+            "policy.tasks lists them"
         ),
         extra_deps=("worlds",),
         every_variant=("model", "policy_model"),

@@ -2,7 +2,9 @@
 
 Every variant reads the same demonstrations and trains the same network with the same schedule and seed; only
 the per-point channels differ (learning.policy.features). A contact-field variant runs its model (train@<model>)
-on every demonstration step's marker stream, as it will at every control step in closed loop. docs/policy.md.
+on every demonstration step's marker stream, as it will at every control step in closed loop. Where policy.tasks
+lists draw, the variant's drawing policy is trained beside it on task_demos.zarr's drawing rows (<variant>/draw).
+docs/policy.md.
 """
 
 from __future__ import annotations

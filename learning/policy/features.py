@@ -62,7 +62,7 @@ class StepView:
     """What one control step's observation gives the cloud, before the variant's channels."""
 
     tool_points: np.ndarray  # (P, 3) W: the scan placed at the recorded tool pose
-    parts: np.ndarray  # (P, 3) part probabilities over the scraper's parts (handle, blade, edge)
+    parts: np.ndarray  # (P, 3) part probabilities over the tool's parts (a scraper's handle, blade, edge)
     table_z: float  # the rig's measurement
     hand_pose: np.ndarray  # (7,)
     command_pose: np.ndarray  # (7,)
