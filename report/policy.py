@@ -165,7 +165,7 @@ def pick_trial(trials: Mapping[str, Sequence[Mapping[str, Any]]], pair: tuple[st
 
 
 def figure_pair(policies: Sequence[str]) -> tuple[str, str] | None:
-    """scfields beside vision-only; on a task no policy was trained on, the expert beside blind."""
+    """scfields beside vision-only; where the rollout lacks either of them, the expert beside blind."""
     for pair in (FIGURE_PAIR, REFERENCE_ROWS):
         if all(p in policies for p in pair):
             return pair
@@ -222,8 +222,8 @@ def policy_sections(
         n = {s: next(iter(metrics[task].values()))[s]["trials"] for s in SPLITS}
         intro = (
             f"The rollout's paired trials ({n['seen']} on seen tools, {n['unseen']} on unseen ones, at table "
-            f"heights the demos lack), beside the paper's {spec.paper}. Rates: successes / trials (Wilson 95 %); "
-            "means: bootstrap 95 %. " + demos_line(task, demos)
+            f"heights the demos lack), in the shape of the paper's {spec.paper}. Rates: successes / trials "
+            "(Wilson 95 %); means: bootstrap 95 %. " + demos_line(task, demos)
         )
         body = markdown_to_html("\n".join([intro, "", *task_table(task, metrics[task])]))
         out.append((spec.heading, body))
