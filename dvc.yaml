@@ -1078,6 +1078,7 @@ stages:
         - stages/__init__.py
         - stages/train_policy.py
         - artifacts/policy/demos.zarr
+        - artifacts/policy/task_demos.zarr
         - artifacts/real/calibration.json
         - artifacts/models/aligned
         - artifacts/models/sim-only
@@ -1254,6 +1255,7 @@ stages:
       - report/headline.py
       - report/html.py
       - report/loop.py
+      - report/policy.py
       - report/tables.py
       - schemas/__init__.py
       - schemas/artifacts.py
@@ -1284,6 +1286,9 @@ stages:
       - artifacts/real/measured.zarr
       - artifacts/real/oracle.zarr
       - artifacts/real/labels.zarr
+      - artifacts/policy/metrics.json
+      - artifacts/policy/trials.json
+      - artifacts/policy/demos.json
       - artifacts/plots/train-aligned.json
       - artifacts/plots/train-sim-only.json
       - artifacts/plots/train-real-only.json

@@ -300,9 +300,10 @@ STAGES: tuple[Stage, ...] = (
         name="train-policy",
         module="stages.train_policy",
         sections=("policy", "train", "label_prob"),  # train: the contact field's clouds; label_prob: the oracle's
-        inputs=("policy_demos", "calibration"),
+        inputs=("policy_demos", "policy_task_demos", "calibration"),  # task demos: drawing's policy
         outputs=("policy_model",),
-        description="diffusion policy on the demonstrations, one observation variant per run (per-point channels)",
+        description="diffusion policy on the demonstrations, one observation variant per run (per-point channels); "
+        "a drawing policy beside it where policy.tasks lists draw",
         variants=POLICY_VARIANTS,
         every_variant=("model",),  # a contact-field variant runs its train@<model> on every demonstration step
         some_variants={"model": POLICY_FIELD_MODELS},
@@ -316,8 +317,9 @@ STAGES: tuple[Stage, ...] = (
         outputs=("policy_metrics", "policy_trials"),
         metrics=("policy_metrics",),
         description=(
-            "every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar; the expert and "
-            "the blind baseline on drawing and peeling where policy.tasks lists them"
+            "every policy variant in closed loop on paired scraping trials: SR, Eff, Eff Norm, McNemar; the expert, "
+            "the blind baseline and (on drawing) the variants' drawing policies on drawing and peeling where "
+            "policy.tasks lists them"
         ),
         extra_deps=("worlds",),
         every_variant=("model", "policy_model"),
@@ -342,11 +344,14 @@ STAGES: tuple[Stage, ...] = (
             "measured",
             "oracle",
             "real_labels",
+            "policy_metrics",  # the policy chapter: Tables III–V and a rollout per task
+            "policy_trials",
+            "policy_demo_metrics",
         ),
         outputs=("report",),
         description="one offline HTML page that opens with the answer (headline vs the paper, a real frame by aligned "
         "and sim-only, the diagnosis, the next command), then results, failures, diagnose and the loop, "
-        "the SCField and semantic field, calibration, the full tables",
+        "the SCField and semantic field, the policy's Tables III–V, calibration, the full tables",
         extra_deps=("loop.json",),  # `scf loop record` writes it; the report draws its steps
         every_variant=("curves", "model"),  # model: aligned and sim-only predict the first screen's frame
     ),

@@ -65,6 +65,13 @@ def test_train_policy_trains_the_variants_asked_for_and_marks_the_others(policy_
     assert asked["net"]["n_obs"] == 3 and asked["net"]["horizon"] == 16
     assert asked["diffusion"]["lr"] == DiffusionParams().lr and asked["diffusion"]["prediction_type"] == "sample"
     assert set(asked["normalizers"]) == {"points", "low_dim", "actions"}
+    # policy.tasks lists draw: a drawing policy beside it, the same network and schedule on drawing's demos
+    drawing = json.loads((policy_root / "artifacts/policies/vision-only/draw/config.json").read_text())
+    assert drawing["task"] == "draw" and drawing["samples"] > asked["samples"]  # 2 × 100 steps against 2 × 34
+    assert {k: v for k, v in drawing.items() if k not in ("task", "samples", "final_loss", "normalizers")} == {
+        k: v for k, v in asked.items() if k not in ("samples", "final_loss", "normalizers")
+    }
+    assert not (policy_root / "artifacts/policies/vision-only/peel").exists()  # no peeling policy (docs/policy.md)
     assert (policy_root / "artifacts/policies/vision-only/weights.pt").is_file()
     other = json.loads((policy_root / "artifacts/policies/scfields/config.json").read_text())
     assert other["trained"] is False and not (policy_root / "artifacts/policies/scfields/weights.pt").exists()
@@ -82,6 +89,12 @@ def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(po
     trials = json.loads((policy_root / "artifacts/policy/trials.json").read_text())["scrape"]
     assert [r["table_z"] for r in trials["expert"]] == [r["table_z"] for r in trials["vision-only"]]  # paired
     assert all(r["table_z"] == 0.0875 for r in trials["expert"])  # a height the demos lack
+    # the report's rollout figure: the working end and the table's force at each step's frame and the last frame
+    tr = trials["expert"][0]["trace"]
+    assert len(tr["t"]) == len(tr["path"]) == len(tr["force"]) == trials["expert"][0]["steps"] + 1
+    assert (
+        max(tr["force"]) > 0.05 and tr["path"][0][2] > tr["path"][len(tr["path"]) // 2][2]
+    )  # it came down and touched
     before = (policy_root / "artifacts/policy/trials.json").read_bytes()
     run_stage("rollout", "params.yaml", root=policy_root)
     assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
@@ -99,8 +112,23 @@ def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_and_blind(polic
     assert m["draw"]["success"]["rate"] == 1.0 and m["draw"]["snap"]["rate"] == 0.0
     assert m["peel"]["cut_in"]["rate"] == 1.0 and m["peel"]["peel_length"]["lo"] <= m["peel"]["peel_length"]["mean"]
     rolled = json.loads((policy_root / "artifacts/policy/metrics.json").read_text())
-    for task, key in (("draw", "consistency"), ("peel", "peel_length")):
-        assert set(rolled[task]) == {"expert", "blind"}
+    for task, key, policies, ref in (
+        ("draw", "consistency", {"expert", "blind", "vision-only"}, "vision-only"),  # a drawing policy, trained
+        ("peel", "peel_length", {"expert", "blind"}, "expert"),
+    ):
+        assert set(rolled[task]) == policies
         a = rolled[task]["blind"]["all"]
-        assert a["trials"] == 1 and "p_vs_expert" in a and a[key]["lo"] <= a[key]["mean"] <= a[key]["hi"]
+        assert a["trials"] == 1 and f"p_vs_{ref}" in a and a[key]["lo"] <= a[key]["mean"] <= a[key]["hi"]
     assert rolled["draw"]["expert"]["all"]["success"]["rate"] == 1.0
+    # the report's chapter reads what the stages wrote: every task's table, and a figure where two policies ran
+    from report.policy import policy_sections
+
+    trials = json.loads((policy_root / "artifacts/policy/trials.json").read_text())
+    sections = dict(policy_sections(rolled, trials, m))
+    for heading in ("Table III: scraping", "Table IV: crayon drawing", "Table V: peeling"):
+        assert "<td>expert</td>" in sections[heading] and "<td>blind</td>" in sections[heading]
+    assert (
+        "A crayon drawing rollout: expert beside blind" in sections
+        and "A peeling rollout: expert beside blind" in sections
+    )
+    assert "A scraping rollout: expert beside blind" in sections  # vision-only alone: no scfields to set it beside
