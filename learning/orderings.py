@@ -15,7 +15,7 @@ other variant (`against_each`); it holds where every one of them does.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -280,17 +280,29 @@ ORDERINGS: tuple[Ordering, ...] = (
 )
 
 
+def _runs(s: FrameScores | Sequence[FrameScores]) -> tuple[FrameScores, ...]:
+    return (s,) if isinstance(s, FrameScores) else tuple(s)
+
+
 def judge_ordering(
     o: Ordering,
-    scores: Mapping[str, FrameScores],
+    scores: Mapping[str, FrameScores | Sequence[FrameScores]],
     episode: np.ndarray,
     draws: int,
     rng: np.random.Generator,
     level: float = 0.95,
     alpha: float = 0.05,
     margin: float = 0.05,
+    seeds: Mapping[str, Sequence[int]] | None = None,
 ) -> dict[str, Any]:
-    """One ordering on one split's scores: values, the signed effect, its interval, p, ratio and the verdict."""
+    """One ordering on one split's scores: values, the signed effect, its interval, p, ratio and the verdict.
+
+    A variant given as several training runs (one FrameScores per training seed, the same frames in the same
+    order) is valued at the mean over its runs of the metric, and each bootstrap draw resamples its runs with
+    replacement on top of the episodes, so the interval and p carry the training's spread as well as the
+    episodes' (as learning/loop.py `compare_steps`). Both sides share the episode draws; where their seed lists
+    are the same (`seeds`: variant -> its runs' training seeds; by default the runs' positions) they share the
+    seed picks too, paired by seed as by episode. One run per side draws nothing more: today's figures."""
     row: dict[str, Any] = {
         "key": o.key,
         "claim": o.claim,
@@ -302,14 +314,31 @@ def judge_ordering(
     }
     if o.better not in scores or o.worse not in scores:
         return {**row, "verdict": "n/a"}
+    runs = {v: _runs(scores[v]) for v in (o.better, o.worse)}
+    for v, rs in runs.items():
+        if not rs or any(len(r.tp) != len(episode) for r in rs):
+            raise ValueError(
+                f"{o.key}: {v}: expected every run scored on the {len(episode)} frames of `episode`, "
+                f"found {[len(r.tp) for r in rs]}"
+            )
     sign = -1.0 if o.metric in LOWER_IS_BETTER else 1.0
-    b, w = (point_estimates(scores[v])[o.metric] for v in (o.better, o.worse))
+    b, w = (float(np.mean([point_estimates(r)[o.metric] for r in runs[v]])) for v in (o.better, o.worse))
     if not (math.isfinite(b) and math.isfinite(w)):
         return {**row, "better_value": b, "worse_value": w, "verdict": "n/a"}
     weights = unit_weights(episode, draws, rng)
-    d = sign * (
-        weighted_metrics(scores[o.better], weights)[o.metric] - weighted_metrics(scores[o.worse], weights)[o.metric]
-    )
+    order = {v: tuple((seeds or {}).get(v, range(len(runs[v])))) for v in runs}
+    picks: dict[tuple[int, ...], np.ndarray] = {}
+    boot: dict[str, np.ndarray] = {}
+    for v, rs in runs.items():
+        per_run = np.stack([weighted_metrics(r, weights)[o.metric] for r in rs])  # (runs, draws)
+        if len(rs) > 1:
+            if len(order[v]) != len(rs):
+                raise ValueError(f"{o.key}: seeds[{v!r}]: expected {len(rs)} seeds, found {len(order[v])}")
+            # the same seed list draws the same seeds: a seed's runs of both variants stay together
+            at = picks.setdefault(order[v], rng.integers(0, len(rs), size=(len(rs), draws)))
+            per_run = np.take_along_axis(per_run, at, axis=0)
+        boot[v] = per_run.mean(axis=0)
+    d = sign * (boot[o.better] - boot[o.worse])
     d = d[np.isfinite(d)]
     lo, hi = percentile_interval(d, level)
     p = float(np.mean(d <= 0)) if d.size else float("nan")
@@ -329,6 +358,7 @@ def judge_ordering(
         "effect_hi": hi,
         "p": p,
         "ratio": ratio,
+        "runs": min(len(r) for r in runs.values()),
         "verdict": "holds" if holds else "fails",
     }
 

@@ -166,3 +166,64 @@ def test_the_orderings_are_the_paper_claims_in_its_form() -> None:
             continue
         good, bad = vals if o.metric not in LOWER_IS_BETTER else vals[::-1]
         assert good >= bad, o.key
+
+
+# --- over training seeds as well as episodes: one FrameScores per seed, the same frames in the same order
+
+
+def _seeds(o: Ordering, runs: dict, seeds: dict | None = None) -> dict:
+    return judge_ordering(o, runs, EPISODE, 400, np.random.default_rng(5), seeds=seeds)
+
+
+def _f1(better: str, worse: str) -> Ordering:
+    return Ordering("k", "claim", "sim", "f1", better, worse, ">")
+
+
+def test_one_run_in_a_list_is_the_single_run() -> None:
+    o = _f1("good", "bad")
+    single = judge_ordering(o, SCORES, EPISODE, 400, np.random.default_rng(5))
+    listed = _seeds(o, {"good": [SCORES["good"]], "bad": (SCORES["bad"],)})
+    assert listed == single and single["runs"] == 1
+
+
+def test_a_direction_on_every_seed_holds_over_seeds_and_its_reverse_fails() -> None:
+    runs = {"a": [_model(0.05, 0.3, 10 + s) for s in range(4)], "b": [_model(0.3, 0.3, 20 + s) for s in range(4)]}
+    r = _seeds(_f1("a", "b"), runs)
+    assert r["verdict"] == "holds" and r["runs"] == 4 and r["effect_lo"] > 0 and r["p"] < 0.01
+    assert _seeds(_f1("b", "a"), runs)["verdict"] == "fails"
+
+
+def test_an_effect_of_one_seed_that_flips_on_others_fails_over_seeds() -> None:
+    """Seed 0 alone holds a clear difference; over four seeds (two good, two poor runs of `a`) the mean effect is
+    small against the seeds' spread, so the seed resampling puts it in doubt."""
+    runs = {
+        "a": [_model(f, 0.3, 30 + s) for s, f in enumerate((0.05, 0.25, 0.25, 0.05))],
+        "b": [_model(0.15, 0.3, 40 + s) for s in range(4)],
+    }
+    o = _f1("a", "b")
+    assert _seeds(o, {k: v[:1] for k, v in runs.items()})["verdict"] == "holds"
+    r = _seeds(o, runs)
+    assert r["effect"] > 0 and r["verdict"] == "fails" and r["p"] > 0.1 and r["effect_lo"] < 0
+
+
+def test_pairing_by_seed_narrows_the_interval_when_seeds_are_correlated() -> None:
+    """A seed's quality moves both variants (b a little worse at every seed): paired by seed the difference is
+    that little; with other seed lists the two sides are drawn apart and the seeds' spread enters twice."""
+    quality = (0.05, 0.3, 0.1, 0.25)
+    runs = {
+        "a": [_model(q, 0.3, 50 + s) for s, q in enumerate(quality)],
+        "b": [_model(q + 0.04, 0.3, 60 + s) for s, q in enumerate(quality)],
+    }
+    o = _f1("a", "b")
+    paired = _seeds(o, runs)
+    unpaired = _seeds(o, runs, seeds={"a": [0, 1, 2, 3], "b": [10, 11, 12, 13]})
+    assert paired["effect"] == pytest.approx(unpaired["effect"])
+    width = {k: r["effect_hi"] - r["effect_lo"] for k, r in (("paired", paired), ("unpaired", unpaired))}
+    assert width["paired"] < 0.5 * width["unpaired"]
+    assert paired["verdict"] == "holds" and unpaired["verdict"] == "fails"
+
+
+def test_runs_on_other_frames_are_refused() -> None:
+    short = frame_scores(TRUTH[:30], TRUTH[:30], FORCE[:30], FORCE[:30])
+    with pytest.raises(ValueError, match="frames"):
+        _seeds(_f1("good", "bad"), {"good": [SCORES["good"], short], "bad": [SCORES["bad"]] * 2})
