@@ -13,6 +13,7 @@ from commands.effects import effects_app
 from commands.loop import loop_app
 from commands.predict import predict_cmd
 from commands.report import report_cmd
+from commands.seeds import seeds_app
 from commands.world import world_app
 from pipeline.cli import app
 
@@ -20,6 +21,7 @@ app.add_typer(effects_app, name="effects")
 app.add_typer(world_app, name="world")
 app.add_typer(diagnose_app, name="diagnose")
 app.add_typer(loop_app, name="loop")
+app.add_typer(seeds_app, name="seeds")
 app.command("report")(report_cmd)
 app.command("predict")(predict_cmd)
 

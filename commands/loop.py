@@ -11,8 +11,10 @@ step) each step recovers; the report stage draws the same as its before/after pa
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.table import Table
@@ -33,6 +35,9 @@ from report.loop import (
 from report.loop import (
     load_loop as _load_loop,
 )
+
+if TYPE_CHECKING:
+    from schemas.params import Params
 
 loop_app = typer.Typer(help="The diagnose loop's steps: marker RMSE and contact F1, before and after.")
 
@@ -161,7 +166,7 @@ def loop_repeat_cmd(
     import tempfile
 
     from pipeline.context import run_stage
-    from pipeline.params import load_params, params_yaml
+    from pipeline.params import load_params
 
     records = load_loop(loop)["steps"]
     recorded = [s for s in records if s["name"] == step]
@@ -185,31 +190,46 @@ def loop_repeat_cmd(
                 f"--seed: expected a training seed in 0..99 other than params.yaml's "
                 f"train.seed {params.train.seed}, found {s}"
             )
+    with restoring(REPEAT_STAGES, restore, seed[-1]), tempfile.TemporaryDirectory(prefix="scf-repeat-") as tmp:
+        for s in seed:
+            path = seed_params(params, s, Path(tmp))
+            for name in REPEAT_STAGES:
+                out.print(f"[bold]{step}[/] train.seed {s}: {name}")
+                run_stage(name, path)
+            runs = sum(r["name"] == step for r in record_step(loop, current_step(step, "", Path.cwd(), path)))
+            out.print(f"[green]recorded[/] step {step} at train.seed {s} ({runs} runs of this step)")
+
+
+def seed_params(params: Params, seed: int, tmp: Path) -> Path:
+    """A params file in `tmp` of `params` at train.seed `seed`: what a seed repeat's stages run at."""
+    from pipeline.params import params_yaml
+
     doc = params.model_dump(mode="json")
+    path = tmp / f"params-seed-{seed}.yaml"
+    path.write_text(params_yaml({**doc, "train": {**doc["train"], "seed": seed}}))
+    return path
+
+
+@contextmanager
+def restoring(stages: tuple[str, ...], restore: bool, last_seed: int) -> Iterator[None]:
+    """Rerun `stages` inside; afterwards (and on a failure, best effort) their outputs back from the DVC cache,
+    so the workspace is again what dvc.lock records, not the last seed's."""
     try:
-        with tempfile.TemporaryDirectory(prefix="scf-repeat-") as tmp:
-            for s in seed:
-                path = Path(tmp) / f"params-seed-{s}.yaml"
-                path.write_text(params_yaml({**doc, "train": {**doc["train"], "seed": s}}))
-                for name in REPEAT_STAGES:
-                    out.print(f"[bold]{step}[/] train.seed {s}: {name}")
-                    run_stage(name, path)
-                runs = sum(r["name"] == step for r in record_step(loop, current_step(step, "", Path.cwd(), path)))
-                out.print(f"[green]recorded[/] step {step} at train.seed {s} ({runs} runs of this step)")
+        yield
     except BaseException:
         if restore and Path("dvc.lock").is_file():  # best effort: the failure itself is what the user sees
             try:
-                _checkout(REPEAT_STAGES)
+                _checkout(stages)
             except UserError as exc:
                 err.print(f"[yellow]note:[/] {exc}")
         raise
     if not restore:
         return
     if Path("dvc.lock").is_file():
-        _checkout(REPEAT_STAGES)
+        _checkout(stages)
     else:
         out.print(
-            f"[yellow]note:[/] no dvc.lock: {', '.join(REPEAT_STAGES)} keep train.seed {seed[-1]}'s outputs; "
+            f"[yellow]note:[/] no dvc.lock: {', '.join(stages)} keep train.seed {last_seed}'s outputs; "
             f"`scf run` reruns them at params.yaml's"
         )
 

@@ -115,10 +115,12 @@ def eval_table(
     return rows + [""]
 
 
-def orderings_table(results: Sequence[Mapping[str, Any]], draws: int) -> list[str]:
+def orderings_table(
+    results: Sequence[Mapping[str, Any]], draws: int, title: str = "The paper's orderings (paired over episodes)"
+) -> list[str]:
     """Markdown lines of `learning.orderings.judge_ordering` results: one row per ordering, with its verdict."""
     rows = [
-        "### The paper's orderings (paired over episodes)",
+        f"### {title}",
         "",
         f"Effect: better − worse in the claimed direction (for force nMSE: worse − better) [{draws}-draw bootstrap "
         "interval], one-sided p; ≫ also needs the better value at least twice the worse; ≥ is non-inferiority "

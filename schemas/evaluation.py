@@ -8,7 +8,8 @@ SPLITS = ("sim", "real_scraper", "real_crayon", "real_peeler")
 
 EVAL_FRAMES = ArtifactSpec(
     name="eval_frames",
-    version=1,
+    # 2: counts_cal, force_gt_sq and points, so a run's FrameScores (and its orderings) rebuild from its rows
+    version=2,
     description="One row per (split, variant, frame): contact counts and squared force errors",
     arrays={
         "split": ArraySpec(dims=("row",), dtype="int8", units="index", description="index into attrs split_names"),
@@ -40,6 +41,25 @@ EVAL_FRAMES = ArtifactSpec(
             "truth the tables use (the oracle on a real split when it exists): the pooled "
             "F1 of any set of rows, for paired comparisons across runs (`scf loop`); NaN where the truth "
             "is the pseudo-GT and the frame has no valid pseudo-label",
+        ),
+        "counts_cal": ArraySpec(
+            dims=("row", "count"),
+            dtype="float64",
+            units="1",
+            description="as counts, the prediction at the model's calibrated decision threshold (f1_cal)",
+        ),
+        "force_gt_sq": ArraySpec(
+            dims=("row",),
+            dtype="float64",
+            units="N^2",
+            description="sum over points of the squared force of the truth the tables use (the oracle where "
+            "force_sq_err_oracle is finite, else the pseudo-GT of force_sq_err); NaN where the frame has none",
+        ),
+        "points": ArraySpec(
+            dims=("row",),
+            dtype="float64",
+            units="1",
+            description="tool points scored in the frame (NaN where the truth the tables use has none)",
         ),
     },
     sizes={"count": 3},

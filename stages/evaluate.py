@@ -64,7 +64,20 @@ REFERENCE = "aligned"
 NEAR_SHOWN = ("aligned", "no-tactile", "sim-only", "real-only")
 TOUCH = ("aligned", "no-tactile")
 #: the per-frame rows of eval_frames.zarr (schemas/evaluation.py), in its order
-ROWS = ("split", "variant", "frame", "episode", "f1", "force_sq_err", "f1_oracle", "force_sq_err_oracle", "counts")
+ROWS = (
+    "split",
+    "variant",
+    "frame",
+    "episode",
+    "f1",
+    "force_sq_err",
+    "f1_oracle",
+    "force_sq_err_oracle",
+    "counts",
+    "counts_cal",
+    "force_gt_sq",
+    "points",
+)
 
 
 def _predict(
@@ -197,6 +210,13 @@ def _score_split(
             np.stack([so.tp, so.fp, so.fn], axis=1) if so else _on_valid(np.stack([s.tp, s.fp, s.fn], axis=1), valid)
         )
         rows["counts"].append(counts)
+        # the rest of the FrameScores against that truth: a run's orderings rebuilt from its rows (`scf seeds`)
+        truth = (
+            so if so else replace(s, **{k: _on_valid(getattr(s, k), valid) for k in FrameScores.__dataclass_fields__})
+        )
+        rows["counts_cal"].append(np.stack([truth.tp_cal, truth.fp_cal, truth.fn_cal], axis=1))
+        rows["force_gt_sq"].append(truth.gt_sq)
+        rows["points"].append(truth.points)
     return scores, scores_oracle
 
 
