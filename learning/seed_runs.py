@@ -117,6 +117,8 @@ def spread(values: Sequence[float]) -> dict[str, float]:
     if not v.size or not np.isfinite(v).all():
         return {"mean": nan, "sd": nan, "min": nan, "max": nan, "n": float(v.size)}
     sd = float(np.std(v, ddof=1)) if v.size > 1 else nan
+    if sd < 1e-12 * max(1.0, float(np.abs(v).max())):  # equal runs: the mean's rounding is no spread
+        sd = 0.0
     return {"mean": float(v.mean()), "sd": sd, "min": float(v.min()), "max": float(v.max()), "n": float(v.size)}
 
 

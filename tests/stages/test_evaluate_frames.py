@@ -134,3 +134,22 @@ def test_the_pseudo_labels_own_scores_against_the_oracle() -> None:
     src.inputs = lambda fr: [SimpleNamespace(prob=missed[f], force=np.zeros((POINTS, 3))) for f in fr]
     got = pseudo_label_scores("real_scraper", src, frames, _Oracle())
     assert got["real_scraper.pseudo_labels.f1_oracle"] == 2 * 2 / (2 * 2 + 0 + 2)
+
+
+def test_a_run_s_scores_rebuild_from_its_rows_against_the_truth_the_orderings_use() -> None:
+    """What `scf seeds report` judges is what evaluate judged: the oracle's scores of every frame where the world
+    has one, else the pseudo-GT's of the valid frames."""
+    from learning.evaluation import FrameScores
+    from learning.seed_runs import split_runs
+    from schemas.evaluation import SPLITS
+
+    for oracle in (_Oracle(), None):
+        scores, scores_oracle, rows = _score(oracle)
+        flat = {k: np.concatenate(v) for k, v in rows.items()}
+        run = split_runs(flat, list(SPLITS), list(VARIANT_ORDER))["real_crayon"]
+        judged = scores_oracle if oracle else scores
+        assert run.truth == ("oracle" if oracle else "labels") and set(run.scores) == set(VARIANT_ORDER)
+        assert run.frame.tolist() == ([0, 1, 2, 3, 4, 5] if oracle else [0, 2, 3, 5])
+        for v in VARIANT_ORDER:
+            for k in FrameScores.__dataclass_fields__:
+                np.testing.assert_array_equal(getattr(run.scores[v], k), getattr(judged[v], k), err_msg=f"{v} {k}")

@@ -1,0 +1,134 @@
+"""`scf seeds run / report`: runs kept per training seed, their spread and orderings over seeds, mismatches refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import zarr
+from typer.testing import CliRunner
+
+from commands.cli import app
+from pipeline.params import load_params
+from report.seeds import BEGIN, END
+from schemas.variants import VARIANTS as ALL_VARIANTS
+
+SPLITS = ["sim", "real_scraper", "real_crayon", "real_peeler"]
+VARIANTS = ["aligned", "sim-only"]
+FRAMES = 12  # 4 episodes x 3 frames, real scrapers only, against the oracle
+
+
+def _frames(path: Path, aligned_tp: float, aligned_sq: float, frames: np.ndarray | None = None) -> None:
+    """An evaluation's rows: aligned at F1 tp/10 and force nMSE aligned_sq (each frame: 10 truth points' worth
+    of counts, gt_sq 1, one point), sim-only at F1 0.1 and nMSE 4."""
+    frame = np.arange(FRAMES) if frames is None else frames
+    rows: dict[str, list] = {k: [] for k in ("split", "variant", "frame", "episode", "counts", "counts_cal")}
+    rows |= {k: [] for k in ("force_sq_err", "force_sq_err_oracle", "force_gt_sq", "points")}
+    for vi, (tp, sq) in enumerate(((aligned_tp, aligned_sq), (1.0, 4.0))):
+        for f in frame:
+            rows["split"].append(1), rows["variant"].append(vi), rows["frame"].append(int(f))
+            rows["episode"].append(int(f) // 3), rows["counts"].append([tp, 10.0 - tp, 10.0 - tp])
+            rows["counts_cal"].append([tp, 10.0 - tp, 10.0 - tp]), rows["force_sq_err"].append(np.nan)
+            rows["force_sq_err_oracle"].append(sq), rows["force_gt_sq"].append(1.0), rows["points"].append(1.0)
+    g = zarr.open_group(str(path), mode="w")
+    for k, v in rows.items():
+        g.create_array(k, data=np.asarray(v))
+    g.attrs.update({"split_names": SPLITS, "variant_names": VARIANTS})
+
+
+def _run(runs: Path, seed: int, tp: float, sq: float, commit: str = "abc123", **kw) -> None:
+    keep = runs / f"seed-{seed}"
+    keep.mkdir(parents=True)
+    _frames(keep / "frames.zarr", tp, sq, **kw)
+    params = load_params(Path("params.yaml")).model_dump(mode="json")
+    params["train"]["seed"] = seed
+    params["evaluate"]["bootstrap"] = 200
+    meta = {"seed": seed, "commit": commit, "params_file": "params/bench.yaml", "params": params}
+    (keep / "run.json").write_text(json.dumps(meta))
+
+
+def _three(workdir: Path) -> Path:
+    runs = workdir / "runs"
+    for seed, tp, sq in ((0, 6.0, 0.5), (1, 7.0, 1.0), (2, 8.0, 1.5)):
+        _run(runs, seed, tp, sq)
+    return runs
+
+
+def test_the_report_gives_each_variant_s_mean_sd_and_range_over_the_seeds(workdir: Path) -> None:
+    runs = _three(workdir)
+    doc = workdir / "bench.md"
+    doc.write_text(f"# Bench\n\nabove\n{BEGIN}\nold tables\n{END}\nbelow\n")
+    res = CliRunner().invoke(app, ["seeds", "report", "--runs", str(runs), "--into", str(doc), "--out", "t.md"])
+    assert res.exit_code == 0, res.output
+    text = doc.read_text()
+    assert "old tables" not in text and text.startswith("# Bench\n\nabove\n") and text.endswith(f"{END}\nbelow\n")
+    table = (workdir / "t.md").read_text()
+    assert table.strip() in text
+    assert "commit `abc123`, params `params/bench.yaml`" in table and "3 training seeds (0, 1, 2)" in table
+    assert "| aligned | 0.700 ± 0.100 [0.600, 0.800] | 1.000 ± 0.500 [0.500, 1.500] | 3 |" in table
+    assert "| sim-only | 0.100 ± 0.000 [0.100, 0.100] | 4.000 ± 0.000 [4.000, 4.000] | 3 |" in table
+    # aligned ≫ sim-only on real scrapers: +0.6 at every seed, so over seeds × episodes it holds
+    row = next(line for line in table.splitlines() if line.startswith("| aligned ≫ sim-only on real scrapers"))
+    assert row.endswith("| holds |") and "+0.600" in row
+    assert "orderings judged hold" in table
+
+
+def test_runs_on_other_frames_or_another_commit_are_refused(workdir: Path) -> None:
+    runs = _three(workdir)
+    _run(runs, 3, 7.0, 1.0, frames=np.arange(1, FRAMES + 1))
+    res = CliRunner().invoke(app, ["seeds", "report", "--runs", str(runs), "--out", "t.md"])
+    assert res.exit_code == 2 and "seed-3: real_scraper: frame (row 0): expected 0" in res.output
+    assert "found 1" in res.output and not (workdir / "t.md").exists()
+    (runs / "seed-3/run.json").unlink()
+    _run(runs, 4, 7.0, 1.0, frames=np.arange(9))
+    res = CliRunner().invoke(app, ["seeds", "report", "--runs", str(runs), "--out", "t.md"])
+    assert res.exit_code == 2 and "seed-4: real_scraper: frames: expected 12" in res.output and "found 9" in res.output
+    (runs / "seed-4/run.json").unlink()
+    _run(runs, 5, 7.0, 1.0, commit="def456")
+    res = CliRunner().invoke(app, ["seeds", "report", "--runs", str(runs), "--out", "t.md"])
+    assert res.exit_code == 2 and "commit: expected seed-0's (abc123), found another (def456)" in res.output
+
+
+def test_a_file_without_the_markers_is_refused(workdir: Path) -> None:
+    runs = _three(workdir)
+    (workdir / "bench.md").write_text("# no markers\n")
+    res = CliRunner().invoke(app, ["seeds", "report", "--runs", str(runs), "--into", "bench.md"])
+    assert res.exit_code == 2 and "expected the markers" in res.output
+    assert (workdir / "bench.md").read_text() == "# no markers\n"
+
+
+def test_seeds_run_retrains_every_variant_keeps_each_run_and_restores(workdir: Path, monkeypatch) -> None:
+    import pipeline.context
+    from commands import loop as loop_cmd
+    from commands import seeds as seeds_cmd
+
+    calls: list[tuple[str, int]] = []
+
+    def fake_run_stage(name: str, params_path: Path) -> list[Path]:
+        seed = load_params(params_path).train.seed
+        calls.append((name, seed))
+        if name == "evaluate":  # seed 9 scores other frames: another frame count, as after an edited params
+            frames = np.arange(9) if seed == 9 else None
+            _frames(workdir / "artifacts/eval/frames.zarr", 5.0 + seed, 1.0, frames=frames)
+            (workdir / "artifacts/eval/metrics.json").write_text('{"real_scraper.frames": 12}\n')
+        return []
+
+    restored: list[tuple[str, ...]] = []
+    monkeypatch.setattr(pipeline.context, "run_stage", fake_run_stage)
+    monkeypatch.setattr(loop_cmd, "_checkout", restored.append)
+    (workdir / "dvc.lock").write_text("schema: '2.0'\n")
+    runner = CliRunner()
+    res = runner.invoke(app, ["seeds", "run", "--seed", "0", "--seed", "2", "--runs", "runs"])
+    assert res.exit_code == 0, res.output
+    assert calls == [(n, s) for s in (0, 2) for n in seeds_cmd.STAGES]
+    assert calls[0] == ("train@sim-only", 0) and seeds_cmd.STAGES.index("train@aligned") > 0  # aligned starts from it
+    assert set(seeds_cmd.STAGES) == {f"train@{v}" for v in ALL_VARIANTS} | {"evaluate"}
+    assert restored == [seeds_cmd.STAGES]
+    meta = json.loads((workdir / "runs/seed-2/run.json").read_text())
+    assert meta["seed"] == 2 and meta["params"]["train"]["seed"] == 2 and meta["params_file"] == "params.yaml"
+    assert (workdir / "runs/seed-2/metrics.json").is_file() and (workdir / "runs/seed-2/frames.zarr").is_dir()
+    restored.clear()
+    res = runner.invoke(app, ["seeds", "run", "--seed", "9", "--runs", "runs"])
+    assert res.exit_code == 2 and "frames: expected 12" in res.output and "not kept" in res.output
+    assert not (workdir / "runs/seed-9").exists() and restored == [seeds_cmd.STAGES]
