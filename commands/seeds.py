@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -47,6 +48,20 @@ def _without_seed(params: dict[str, Any]) -> dict[str, Any]:
     return {**params, "train": {k: v for k, v in params["train"].items() if k != "seed"}}
 
 
+def same_setup(ref_name: str, ref: Mapping[str, Any], name: str, meta: Mapping[str, Any]) -> None:
+    """A run (its run.json) made at the reference run's commit and params, train.seed aside; else UserError."""
+    for field, want, got in (
+        ("commit", ref["commit"], meta["commit"]),
+        ("params (train.seed aside)", _without_seed(ref["params"]), _without_seed(meta["params"])),
+    ):
+        if want != got:
+            shown = (want, got) if field == "commit" else (ref["params_file"], meta["params_file"])
+            raise UserError(
+                f"{name}: {field}: expected {ref_name}'s ({shown[0]}), found another ({shown[1]}); run the "
+                "seeds at one commit and params (another --runs keeps them apart)"
+            )
+
+
 def load_runs(runs: Path) -> dict[int, tuple[dict[str, Any], dict[str, Any]]]:
     """{seed: (run.json, split runs)} of the runs under `runs`, in seed order; every run's frames, commit and
     params (train.seed aside) checked against the first's."""
@@ -68,23 +83,15 @@ def load_runs(runs: Path) -> dict[int, tuple[dict[str, Any], dict[str, Any]]]:
                 f"{', '.join(missing)} missing; rerun it with `scf seeds run --seed {meta['seed']}`"
             )
         rows = {k: g[k][:] for k in NEEDED}
-        loaded[int(meta["seed"])] = (
-            meta,
-            split_runs(rows, list(g.attrs["split_names"]), list(g.attrs["variant_names"])),
-        )
+        try:
+            scored = split_runs(rows, list(g.attrs["split_names"]), list(g.attrs["variant_names"]))
+        except ValueError as exc:
+            raise UserError(f"{frames}: {exc}") from None
+        loaded[int(meta["seed"])] = (meta, scored)
     loaded = dict(sorted(loaded.items()))
     first_seed, (first, _) = next(iter(loaded.items()))
     for seed, (meta, _) in loaded.items():
-        for field, want, got in (
-            ("commit", first["commit"], meta["commit"]),
-            ("params (train.seed aside)", _without_seed(first["params"]), _without_seed(meta["params"])),
-        ):
-            if want != got:
-                shown = (want, got) if field == "commit" else (first["params_file"], meta["params_file"])
-                raise UserError(
-                    f"{runs}/seed-{seed}: {field}: expected seed-{first_seed}'s ({shown[0]}), found another "
-                    f"({shown[1]}); rerun the seeds at one commit and params"
-                )
+        same_setup(f"seed-{first_seed}", first, f"{runs}/seed-{seed}", meta)
     try:
         check_same_frames({f"{runs}/seed-{s}": r for s, (_, r) in loaded.items()})
     except ValueError as exc:
@@ -117,6 +124,10 @@ def seeds_run_cmd(
         raise UserError(f"--seed: expected distinct training seeds in 0..99, found {seed}")
     params = load_params(params_file)
     commit = _commit()
+    if list(runs.glob("seed-*/run.json")):  # refused before the hours of training, not after
+        kept_seed, (kept, _) = next(iter(load_runs(runs).items()))
+        here = {"commit": commit, "params_file": str(params_file), "params": params.model_dump(mode="json")}
+        same_setup(f"{runs}/seed-{kept_seed}", kept, "this run", here)
     with restoring(STAGES, restore, seed[-1]), tempfile.TemporaryDirectory(prefix="scf-seeds-") as tmp:
         for s in seed:
             path = seed_params(params, s, Path(tmp))
@@ -153,7 +164,7 @@ def seeds_report_cmd(
         typer.Option("--into", help="a markdown file whose marker comments enclose the tables; repeatable"),
     ] = None,
     write: Annotated[Path | None, typer.Option("--out", help="also write the tables alone to this file")] = None,
-    seed: Annotated[int, typer.Option(help="the bootstrap's random seed")] = 0,
+    bootstrap_seed: Annotated[int, typer.Option(help="the bootstrap's random seed")] = 0,
 ) -> None:
     """The tables over the kept runs' seeds, into docs/benchmark.md's generated section (or the --into files)
     and/or --out; the draws and interval level are the runs' evaluate.bootstrap and evaluate.level."""
@@ -169,7 +180,7 @@ def seeds_report_cmd(
     lines = seeds_markdown(
         seed_summary(split_runs),
         {k: r.truth for k, r in split_runs[0].items()},
-        judge_over_seeds(split_runs, draws, seed, level),
+        judge_over_seeds(split_runs, draws, bootstrap_seed, level),
         list(loaded),
         meta["commit"],
         meta["params_file"],

@@ -37,7 +37,9 @@ class SplitRun:
     scores: dict[str, FrameScores]
 
 
-def split_runs(rows: Mapping[str, np.ndarray], split_names: Sequence[str], variant_names: Sequence[str]) -> dict:
+def split_runs(
+    rows: Mapping[str, np.ndarray], split_names: Sequence[str], variant_names: Sequence[str]
+) -> dict[str, SplitRun]:
     """{split: SplitRun} of one run's frames.zarr rows. A row scored against the oracle has a finite
     force_sq_err_oracle; a row without any truth (no valid pseudo-label, no oracle) a NaN force_gt_sq."""
     missing = [k for k in NEEDED if k not in rows]

@@ -64,7 +64,8 @@ def seeds_markdown(
         f"and the episodes (the same episodes for both sides): the {level:.0%} interval and the one-sided p carry "
         "the training's spread as well as the episodes'. The value of a side is its mean over the seeds.",
         "",
-        f"**{holding} of the {len(judged)} orderings judged hold** ({len(results) - len(judged)} n/a).",
+        f"**{holding} of the {len(judged)} orderings judged hold** over seeds × episodes (> and ≫: one-sided "
+        f"p < 0.05; ≥: the interval's lower end above −0.05); {len(results) - len(judged)} n/a.",
     ]
     return lines
 

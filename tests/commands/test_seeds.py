@@ -132,3 +132,13 @@ def test_seeds_run_retrains_every_variant_keeps_each_run_and_restores(workdir: P
     res = runner.invoke(app, ["seeds", "run", "--seed", "9", "--runs", "runs"])
     assert res.exit_code == 2 and "frames: expected 12" in res.output and "not kept" in res.output
     assert not (workdir / "runs/seed-9").exists() and restored == [seeds_cmd.STAGES]
+
+
+def test_seeds_run_refuses_before_training_when_the_kept_runs_are_of_another_commit(workdir: Path, monkeypatch) -> None:
+    import pipeline.context
+
+    _three(workdir)  # commit abc123: not this checkout's
+    calls: list[str] = []
+    monkeypatch.setattr(pipeline.context, "run_stage", lambda name, path: calls.append(name) or [])
+    res = CliRunner().invoke(app, ["seeds", "run", "--seed", "3", "--runs", "runs", "--no-restore"])
+    assert res.exit_code == 2 and "this run: commit: expected runs/seed-0's (abc123)" in res.output and not calls
