@@ -34,11 +34,20 @@ STAGES = (*(f"train@{v}" for v in sorted(VARIANTS, key=lambda v: v in INIT_FROM)
 EVAL_FRAMES, EVAL_METRICS = Path("artifacts/eval/frames.zarr"), Path("artifacts/eval/metrics.json")
 
 
+#: tracked files a run itself moves (`scf run --params` writes params.yaml, DVC its lock): no code change
+RUN_STATE = (":!params.yaml", ":!dvc.lock", ":!loop.json")
+
+
 def _commit() -> str:
-    """HEAD's commit, suffixed "+dirty" where tracked files differ from it; "unknown" outside a git checkout."""
+    """HEAD's commit, suffixed "+dirty" where other tracked files differ from it; "unknown" outside a git
+    checkout. The config is recorded beside it (run.json's params), so the params files do not count."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", *RUN_STATE],
+            capture_output=True,
+            text=True,
+        )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("+dirty" if dirty.stdout.strip() else "")
