@@ -335,8 +335,9 @@ def judge_ordering(
             if len(order[v]) != len(rs):
                 raise ValueError(f"{o.key}: seeds[{v!r}]: expected {len(rs)} seeds, found {len(order[v])}")
             # the same seed list draws the same seeds: a seed's runs of both variants stay together
-            at = picks.setdefault(order[v], rng.integers(0, len(rs), size=(len(rs), draws)))
-            per_run = np.take_along_axis(per_run, at, axis=0)
+            if order[v] not in picks:
+                picks[order[v]] = rng.integers(0, len(rs), size=(len(rs), draws))
+            per_run = np.take_along_axis(per_run, picks[order[v]], axis=0)
         boot[v] = per_run.mean(axis=0)
     d = sign * (boot[o.better] - boot[o.worse])
     d = d[np.isfinite(d)]
