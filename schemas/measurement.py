@@ -118,7 +118,7 @@ CALIBRATION = ArtifactSpec(
             "int8",
             "index",
             "the session's leg (one gripper orientation, its own unloaded reference); format 2",
-            bounds=(0, 127),
+            bounds=(0, 63),
         ),
     },
     optional=("pose_index",),

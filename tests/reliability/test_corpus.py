@@ -8,6 +8,7 @@ names the right array or field, no traceback, and artifacts/ exactly as it was (
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -92,6 +93,12 @@ def _dims(where: str, name: str, dims: tuple[str, ...] | None) -> Callable[[Rec]
     return lambda rec: rec.dims.__setitem__(f"{where}.{name}", dims)
 
 
+def _format_2(rec: Rec) -> None:
+    """The base session as a format-2 one leg long (`pose_index` all 0): what the cases of format 2's array break."""
+    rec.calibration["pose_index"] = np.zeros(len(rec.calibration["t"]), dtype=np.int8)
+    rec.calibration_attrs["format_version"] = 2
+
+
 def _both(*fns: Callable[[Rec], None]) -> Callable[[Rec], None]:
     def f(rec: Rec) -> None:
         for fn in fns:
@@ -109,6 +116,7 @@ def _array_cases() -> list[Case]:
         spec = _spec(where)
         for name, a in spec.arrays.items():
             tag = f"{where}.{name}"
+            n_before = len(cases)
             if name not in spec.optional:
                 cases.append(Case(f"{tag} missing", f"array {name!r} missing", rec=_del(where, name)))
             other = "int64" if np.dtype(a.dtype).kind == "f" else "float64"
@@ -158,6 +166,10 @@ def _array_cases() -> list[Case]:
                             rec=_set(where, name, lambda v, ax=axis: np.delete(v, 0, axis=ax)),
                         )
                     )
+            if (where, name) == ("calibration", "pose_index"):  # the base session is format 1: make it 2 first
+                cases[n_before:] = [
+                    dataclasses.replace(c, rec=_both(_format_2, c.rec)) if c.rec else c for c in cases[n_before:]
+                ]
     return cases
 
 
@@ -306,6 +318,25 @@ SEMANTIC = [
         "calibration no unloaded frame",
         "calibration.load_mass: expected unloaded frames",
         rec=_set("calibration", "load_mass", lambda a: a + 0.05),
+    ),
+    Case(
+        "calibration format 2 without its legs",
+        "calibration.pose_index: expected in format 2 (the leg of each frame), found missing",
+        rec=_attr("calibration", "format_version", 2),
+    ),
+    Case(
+        "calibration format 2, a leg without its reference",
+        "calibration.load_mass: expected unloaded frames (0 kg, the reference) in leg 1 (pose_index)",
+        rec=_both(
+            _format_2,
+            _set("calibration", "pose_index", lambda a: (np.arange(len(a)) >= 10).astype(np.int8)),
+            _set("calibration", "load_mass", lambda a: np.where(np.arange(len(a)) >= 10, a + 0.05, a)),
+        ),
+    ),
+    Case(
+        "calibration format 3",
+        "calibration.attrs.format_version: expected 1 or 2, found 3",
+        rec=_attr("calibration", "format_version", 3),
     ),
     Case(
         "calibration wrench sign flipped", "calibration.applied_wrench: expected F_z ≈ −g·load_mass", rec=_flip_wrench
