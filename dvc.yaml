@@ -631,6 +631,7 @@ stages:
       - learning/clouds.py
       - learning/evaluation.py
       - learning/kernels.py
+      - learning/label_quality.py
       - learning/losses.py
       - learning/metrics.py
       - learning/model_dir.py

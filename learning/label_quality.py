@@ -15,6 +15,16 @@ import numpy as np
 from learning.evaluation import frame_scores, point_estimates
 
 
+def label_scores(
+    prob: np.ndarray, force: np.ndarray, oracle_prob: np.ndarray, oracle_force: np.ndarray
+) -> dict[str, float]:
+    """Pooled F1 and force nMSE of pseudo-labels (F, P) / (F, P, 3) against the oracle's; NaN without frames."""
+    if not len(prob):
+        return {"f1": float("nan"), "force_nmse": float("nan")}
+    est = point_estimates(frame_scores(prob, oracle_prob, force, oracle_force))
+    return {"f1": est["f1"], "force_nmse": est["force_nmse"]}
+
+
 def label_quality(
     prob: np.ndarray,
     force: np.ndarray,
@@ -33,11 +43,7 @@ def label_quality(
             continue
         row: dict[str, Any] = {"category": name, "frames": int(on.sum()), "valid": int((on & valid).sum())}
         for tag, sel in (("all", on), ("valid", on & valid)):
-            est = (
-                point_estimates(frame_scores(prob[sel], oracle_prob[sel], force[sel], oracle_force[sel]))
-                if sel.any()
-                else {"f1": float("nan"), "force_nmse": float("nan")}
-            )
+            est = label_scores(prob[sel], force[sel], oracle_prob[sel], oracle_force[sel])
             row[f"f1_{tag}"], row[f"force_nmse_{tag}"] = est["f1"], est["force_nmse"]
         rows.append(row)
     return rows

@@ -184,20 +184,17 @@ def _world_tools(world: WorldConfig, run: WorldServices) -> list[ToolGeometry]:
 
 def _world_plan(
     world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig, run: WorldServices
-) -> list[tuple[int, EpisodeSpec]]:
+) -> tuple[list[tuple[int, EpisodeSpec]], list[float]]:
+    """The planned episodes (tool index, spec) and each one's table height, in plan order."""
     plan: list[tuple[int, EpisodeSpec]] = []
+    heights: list[float] = []
     for i, tool in enumerate(tools):
         eps = world.episodes.get(tool.category)
         for h in eps.heights if eps else ():
             for _ in range(eps.per_height):
                 plan.append((i, _draw(tool, h, run.rng("world-episodes", len(plan)), cfg)))
-    return plan
-
-
-def _heights(world: WorldConfig, tool: ToolGeometry) -> list[float]:
-    """The table heights of a tool's planned episodes, in plan order."""
-    eps = world.episodes.get(tool.category)
-    return [h for h in (eps.heights if eps else ()) for _ in range(eps.per_height)] if eps else []
+                heights.append(h)
+    return plan, heights
 
 
 def _draw(tool: ToolGeometry, height: float, rng: np.random.Generator, cfg: SceneConfig) -> EpisodeSpec:
@@ -328,11 +325,10 @@ def build_world(
     scan = ScanModel(**world.rig.scan.model_dump())
     scans = [scan_tool(t, scan, run.rng("world-rig-scan", i)) for i, t in enumerate(tools)]
     rig_sensor = RigSensor(**world.rig.sensor.model_dump())
-    plan = _world_plan(world, tools, cfg, run)
+    plan, heights = _world_plan(world, tools, cfg, run)
     if not plan:
         raise WorldError(f"world {world.name}: no episodes (check its tools and episodes sections)")
     # an episode the simulator jammed (physics.plausibility) is no rig's physics: redrawn, or not recorded
-    heights = [h for t in tools for h in _heights(world, t)]
     planned = len(plan)
     plan, records, left_out, redrawn = _simulate_plausible(plan, heights, tools, cfg, run)
     if not plan:

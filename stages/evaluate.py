@@ -31,7 +31,8 @@ import numpy as np
 import torch
 
 from learning.clouds import Augment, Sample, index_samples, iterate_batches
-from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores, point_estimates
+from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores
+from learning.label_quality import label_scores
 from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
 from learning.model_dir import ModelConfig, ModelDirError, load_weights
 from learning.near_surface import SUBSETS, near_surface_mask, sdf_clearance, surface_metrics, table_clearance
@@ -240,14 +241,13 @@ def pseudo_label_scores(split: str, src: Source, frames: np.ndarray, oracle: Art
     """The pseudo-labels' own F1 and force nMSE against the oracle on a split's evaluated frames with a valid label:
     what the real targets the aligned models learn are worth (which label-real, blind to the oracle, cannot say)."""
     inputs = src.inputs(frames)
-    scores = frame_scores(
+    est = label_scores(
         np.stack([f.prob for f in inputs]),
-        oracle.array("prob").get_orthogonal_selection((frames,)),
         np.stack([f.force for f in inputs]),
+        oracle.array("prob").get_orthogonal_selection((frames,)),
         oracle.array("force").get_orthogonal_selection((frames,)),
     )
-    est = point_estimates(scores)
-    return {f"{split}.pseudo_labels.{m}_oracle": est[m] for m in ("f1", "force_nmse")}
+    return {f"{split}.pseudo_labels.{m}_oracle": v for m, v in est.items()}
 
 
 def pseudo_label_note(frames: int, without: int, oracle: bool) -> str:

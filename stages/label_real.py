@@ -6,6 +6,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from physics.calibration import SCALE_RANGE  # calibrate's; a hand-edited calibration.json is checked again
 from physics.labels import place_points_per_frame
 from physics.pads import PadModel
 from physics.pseudo_labels import (
@@ -25,9 +26,6 @@ from pipeline.runtime import iter_items
 from schemas.base import config_from
 from schemas.params import LabelRealParams
 from schemas.real import STATUS_NAMES
-
-#: calibrate refuses a scale outside this range; a hand-edited calibration.json is checked again here
-SCALE_RANGE = (0.1, 10.0)
 
 
 class _Pending:
