@@ -203,6 +203,12 @@ class EpisodeContacts:
     normal: np.ndarray  # (C, 3)
     normal_force: np.ndarray  # (C,)
 
+    def frame_loads(self) -> np.ndarray:
+        """(F,) each frame's summed contact normal force (N): the load the environment carries."""
+        frames = len(self.offsets) - 1
+        owner = np.repeat(np.arange(frames), np.diff(self.offsets))
+        return np.bincount(owner, weights=self.normal_force, minlength=frames)
+
 
 def episode_forces(
     geo: EpisodeGeometry,

@@ -173,6 +173,7 @@ class EpisodeSpec:
     press_depth: float = 0.003  # m below touching
     approach_height: float = 0.02  # m
     lift_height: float = 0.03  # m
+    hover_height: float = 0.0  # m; > 0: the stroke glides at this clearance before and after its press
     duration: float = 0.0  # s; 0 means the trajectory's own length
 
     def pad_model(self, tool: ToolGeometry) -> PadModel:
@@ -329,6 +330,11 @@ def _with_duration(spec: EpisodeSpec, tool: ToolGeometry) -> EpisodeSpec:
     return dataclasses.replace(spec, duration=plan_trajectories(tool, spec)[1].duration)
 
 
+def with_hover(spec: EpisodeSpec, tool: ToolGeometry, hover_height: float) -> EpisodeSpec:
+    """The episode with a stroke that hovers at `hover_height` before and after its press (physics.tasks)."""
+    return _with_duration(dataclasses.replace(spec, hover_height=hover_height), tool)
+
+
 # ---------------------------------------------------------------------------------------------
 # geometry helpers
 # ---------------------------------------------------------------------------------------------
@@ -372,6 +378,7 @@ def plan_trajectories(tool: ToolGeometry, spec: EpisodeSpec) -> tuple[Trajectory
         spec.press_depth,
         spec.approach_height,
         spec.lift_height,
+        spec.hover_height,
     )
     return tool_traj, hand_trajectory(tool_traj, rest_grasp(tool, spec))
 

@@ -111,10 +111,16 @@ def tool_trajectory(
     press_depth: float,
     approach_height: float,
     lift_height: float,
+    hover_height: float = 0.0,
 ) -> Trajectory:
-    """Nominal tool-frame trajectory (world) for one task; see the module docstring for the geometry."""
+    """Nominal tool-frame trajectory (world) for one task; see the module docstring for the geometry.
+
+    hover_height > 0 (scrape and peel): the stroke glides at that clearance over its first and last third and
+    presses only in the middle one, so the episode holds frames near the surface without touch."""
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; expected one of {TASKS}")
+    if hover_height < 0.0:
+        raise ValueError(f"hover_height must be >= 0 (a clearance), got {hover_height}")
     rot = rot_z(heading) @ rot_x(tilt)
     z_low = float((hull_vertices @ rot.T)[:, 2].min())
     b = _Builder(surface_z, z_low, rot)
@@ -141,19 +147,44 @@ def tool_trajectory(
         b.hold(HOLD_S)
         return Trajectory(*b.build())
     start = c - 0.5 * stroke_length * d if task != "press" else c
+    end = c + 0.5 * stroke_length * d
     b.to(0.0, start, approach_height)
     b.hold(HOLD_S)
+    if hover_height > 0.0 and task != "press":
+        _hovering_stroke(b, start, end, stroke_s, press_depth, hover_height, lift_height)
+        return Trajectory(*b.build())
     b.to(APPROACH_S, start, 0.0)
     b.to(PRESS_S, start, -press_depth)
     if task == "press":  # a static press, held: for statics and calibration-like checks
         b.hold(stroke_s)
         return Trajectory(*b.build())
     # scrape and peel: approach, press, drag along d, lift
-    end = c + 0.5 * stroke_length * d
     b.to(stroke_s, end, -press_depth)
     b.to(LIFT_S, end, lift_height)
     b.hold(HOLD_S)
     return Trajectory(*b.build())
+
+
+def _hovering_stroke(
+    b: _Builder,
+    start: np.ndarray,
+    end: np.ndarray,
+    stroke_s: float,
+    press_depth: float,
+    hover: float,
+    lift_height: float,
+) -> None:
+    """A stroke that lifts and hovers: down to the hover clearance, glide a third, press, drag a third, rise back
+    to the hover clearance, glide the last third, lift."""
+    a, z = start + (end - start) / 3.0, start + 2.0 * (end - start) / 3.0
+    b.to(APPROACH_S, start, hover)
+    b.to(stroke_s / 3.0, a, hover)
+    b.to(PRESS_S, a, -press_depth)
+    b.to(stroke_s / 3.0, z, -press_depth)
+    b.to(PRESS_S, z, hover)
+    b.to(stroke_s / 3.0, end, hover)
+    b.to(LIFT_S, end, lift_height)
+    b.hold(HOLD_S)
 
 
 def hand_trajectory(tool_traj: Trajectory, grasp_in_tool: np.ndarray) -> Trajectory:

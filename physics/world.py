@@ -22,7 +22,7 @@ from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
 from physics.plausibility import assess
 from physics.rig import PoseError, RigSensor, Scan, ScanModel, apply_rig_sensor, recorded_tool_pose, scan_tool
-from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, middle_pad
+from physics.scene import EpisodeRecord, EpisodeSpec, SceneConfig, draw_episode, middle_pad, with_hover
 from physics.sensor import FilterConfig, respond
 from physics.sensor_state import SensorState, deformation_loads
 from physics.session import concat_offsets, session_times
@@ -184,21 +184,26 @@ def _world_tools(world: WorldConfig, run: WorldServices) -> list[ToolGeometry]:
 
 def _world_plan(
     world: WorldConfig, tools: list[ToolGeometry], cfg: SceneConfig, run: WorldServices
-) -> tuple[list[tuple[int, EpisodeSpec]], list[float]]:
-    """The planned episodes (tool index, spec) and each one's table height, in plan order."""
+) -> tuple[list[tuple[int, EpisodeSpec]], list[float], list[float]]:
+    """The planned episodes (tool index, spec), each one's table height and hover clearance, in plan order."""
     plan: list[tuple[int, EpisodeSpec]] = []
     heights: list[float] = []
+    hovers: list[float] = []
     for i, tool in enumerate(tools):
         eps = world.episodes.get(tool.category)
         for h in eps.heights if eps else ():
             for _ in range(eps.per_height):
-                plan.append((i, _draw(tool, h, run.rng("world-episodes", len(plan)), cfg)))
+                # the hover from a stream of its own: a world without hover keeps every other draw
+                hover = 0.0 if eps.hover is None else float(run.rng("world-hover", len(plan)).uniform(*eps.hover))
+                plan.append((i, _draw(tool, h, hover, run.rng("world-episodes", len(plan)), cfg)))
                 heights.append(h)
-    return plan, heights
+                hovers.append(hover)
+    return plan, heights, hovers
 
 
-def _draw(tool: ToolGeometry, height: float, rng: np.random.Generator, cfg: SceneConfig) -> EpisodeSpec:
-    return draw_episode(tool.category, tool, draw_environment(tool.category, (height,), rng), rng, cfg)
+def _draw(tool: ToolGeometry, height: float, hover: float, rng: np.random.Generator, cfg: SceneConfig) -> EpisodeSpec:
+    spec = draw_episode(tool.category, tool, draw_environment(tool.category, (height,), rng), rng, cfg)
+    return with_hover(spec, tool, hover) if hover > 0.0 else spec
 
 
 #: a trial the simulator jammed is redrawn (another start, the same tool and table) up to this many times, as a
@@ -209,6 +214,7 @@ RETRIES = 3
 def _simulate_plausible(
     plan: list[tuple[int, EpisodeSpec]],
     heights: list[float],
+    hovers: list[float],
     tools: list[ToolGeometry],
     cfg: SceneConfig,
     run: WorldServices,
@@ -222,7 +228,8 @@ def _simulate_plausible(
         verdict, tries = assess(r.wrench, r.delta, r.pad), 0
         while verdict.implausible and tries < RETRIES:
             i = plan[e][0]
-            spec = _draw(tools[i], heights[e], run.rng("world-episodes-retry", e * RETRIES + tries), cfg)
+            # the trial repeated as planned (its table, its hover) from another start
+            spec = _draw(tools[i], heights[e], hovers[e], run.rng("world-episodes-retry", e * RETRIES + tries), cfg)
             (records[e],) = run.map(run.simulate, [(tools[i], spec)], label="world episode redrawn", cfg=cfg)
             plan[e], tries = (i, spec), tries + 1
             verdict = assess(records[e].wrench, records[e].delta, records[e].pad)
@@ -244,9 +251,21 @@ def _sense(
     return measured_markers(state, effects, rig, rig_rng)
 
 
-def _oracle(item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict) -> tuple[np.ndarray, np.ndarray]:
+#: the oracle's touch (N): a frame is in contact when the environment carries more than this of the tool. The truth
+#: of touch, well below what a GelSight Mini resolves (~0.05 N), not the sensor's verdict
+TOUCH_LOAD = 0.01
+
+
+def oracle_labels(
+    item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict
+) -> tuple[np.ndarray, np.ndarray]:
+    """The truth of one episode as the paper's real labels define contact: the soft SDF label of every point, in
+    the frames where the tool touches (its real labels gate hovering frames out by the tactile signal; here the
+    truth gates them), and the extrapolated true forces."""
     geo, contacts = item
-    return episode_probabilities(geo, **prob)[0], episode_forces(geo, contacts, **force)[0]
+    touching = contacts.frame_loads() > TOUCH_LOAD
+    prob = episode_probabilities(geo, **prob)[0] * touching[:, None]
+    return prob, episode_forces(geo, contacts, **force)[0]
 
 
 def _measured(
@@ -325,12 +344,12 @@ def build_world(
     scan = ScanModel(**world.rig.scan.model_dump())
     scans = [scan_tool(t, scan, run.rng("world-rig-scan", i)) for i, t in enumerate(tools)]
     rig_sensor = RigSensor(**world.rig.sensor.model_dump())
-    plan, heights = _world_plan(world, tools, cfg, run)
+    plan, heights, hovers = _world_plan(world, tools, cfg, run)
     if not plan:
         raise WorldError(f"world {world.name}: no episodes (check its tools and episodes sections)")
     # an episode the simulator jammed (physics.plausibility) is no rig's physics: redrawn, or not recorded
     planned = len(plan)
-    plan, records, left_out, redrawn = _simulate_plausible(plan, heights, tools, cfg, run)
+    plan, records, left_out, redrawn = _simulate_plausible(plan, heights, hovers, tools, cfg, run)
     if not plan:
         raise WorldError(f"world {world.name}: all {planned} episodes implausible ({left_out}); check its scene")
     session = session_times(records, cfg.record_hz)
@@ -358,7 +377,7 @@ def build_world(
         )
         for (i, s), r in zip(plan, records, strict=True)
     ]
-    oracle = run.map(_oracle, geos, label="world oracle", prob=label_prob, force=label_force)
+    oracle = run.map(oracle_labels, geos, label="world oracle", prob=label_prob, force=label_force)
     measured = _measured(world, tools, scans, plan, records, session, markers, run)
     pr = world.calibration
     protocol = Protocol(pr.block_mass, pr.weights, pr.frames_per_level, pr.ramp_frames, pr.record_hz, pr.orientations)

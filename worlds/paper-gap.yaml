@@ -8,10 +8,10 @@ seed: 20261218
 description: >-
   paper-scale sim-to-real gap: gel effects, anisotropic rotated camera gain, per-pad gain and vignetting,
   depth baseline, tracking outliers, tool-pose error and slip, one-sided occluded scans, table-height error,
-  softer pads at a higher preload
+  softer pads at a higher preload, scraper strokes that lift and hover
 tools: {scraper: 3, crayon: 3, peeler: 1}
 episodes:
-  scraper: {heights: [0.0, 0.02, 0.04, 0.01, 0.03]}
+  scraper: {heights: [0.0, 0.02, 0.04, 0.01, 0.03], hover: [0.006, 0.012]}
   crayon: {heights: [0.0, 0.02]}
   peeler: {heights: [0.0]}
 hidden_effects:

@@ -128,9 +128,9 @@ def test_a_world_redraws_a_jammed_trial_and_leaves_out_one_no_redraw_saves(monke
         simulate=simulate,
     )
     draws = iter(np.linspace(0.1, 0.4, 2 * RETRIES))
-    monkeypatch.setattr("physics.world._draw", lambda tool, h, rng, cfg: float(next(draws)))
+    monkeypatch.setattr("physics.world._draw", lambda tool, h, hover, rng, cfg: float(next(draws)))
     plan, records, left_out, redrawn = _simulate_plausible(
-        [(0, 0.5), (1, 0.5), (2, 0.5)], [0.0] * 3, [0, 1, 2], None, run
+        [(0, 0.5), (1, 0.5), (2, 0.5)], [0.0] * 3, [0.0] * 3, [0, 1, 2], None, run
     )
     assert [i for i, _ in plan] == [0, 1] and len(records) == 2
     assert plan[1][1] != 0.5 and records[1].spec == plan[1][1]  # episode 1 as redrawn
