@@ -177,7 +177,7 @@ def seeds_report_cmd(
 ) -> None:
     """The tables over the kept runs' seeds, into docs/benchmark.md's generated section (or the --into files)
     and/or --out; the draws and interval level are the runs' evaluate.bootstrap and evaluate.level."""
-    from learning.seed_runs import judge_over_seeds, seed_summary
+    from learning.seed_runs import judge_near_surface, judge_over_seeds, seed_summary
     from pipeline.files import write_atomic
     from report.seeds import replace_section, seeds_markdown
 
@@ -195,6 +195,7 @@ def seeds_report_cmd(
         meta["params_file"],
         draws,
         level,
+        judge_near_surface(split_runs, draws, bootstrap_seed, level),
     )
     targets = [DOCS] if into is None and write is None else list(into or [])
     updated = {}

@@ -15,13 +15,28 @@ from typing import Any
 
 import numpy as np
 
-from learning.evaluation import FrameScores, point_estimates
-from learning.orderings import ORDERINGS, judge_ordering
+from learning.evaluation import FrameScores, point_estimates, subset_scores
+from learning.orderings import ORDERINGS, Ordering, judge_ordering
 
 #: the splits the tables and the orderings score (the peelers are qualitative)
 SCORED = ("sim", "real_scraper", "real_crayon")
-#: the per-seed summary's metrics
-SUMMARY = ("f1", "force_nmse")
+#: the per-seed summary's metrics (f1_cal beside f1: how much of the spread the threshold makes)
+SUMMARY = ("f1", "f1_cal", "force_nmse")
+#: where touch alone can tell (learning/near_surface.py): aligned against the models without touch or without sim
+NEAR_SURFACE: tuple[Ordering, ...] = tuple(
+    Ordering(
+        f"near_surface_{worse.replace('-', '_')}_{split.removeprefix('real_')}",
+        f"aligned > {worse} on the near-surface frames of {split.replace('_', ' ')}s",
+        split,
+        "f1",
+        "aligned",
+        worse,
+        ">",
+        "the benchmark's own test: only touch tells a light touch from a hover there",
+    )
+    for split in ("real_scraper", "real_crayon")
+    for worse in ("no-tactile", "real-only")
+)
 #: the frames.zarr rows a run's scores rebuild from
 NEEDED = ("split", "variant", "frame", "episode", "counts", "counts_cal", "force_sq_err", "force_sq_err_oracle")
 NEEDED += ("force_gt_sq", "points")
@@ -35,6 +50,7 @@ class SplitRun:
     episode: np.ndarray
     truth: str  # "oracle" or "labels" (the pseudo-GT on a real split, the simulator's labels on sim)
     scores: dict[str, FrameScores]
+    near: np.ndarray | None = None  # (F,) bool: the near-surface frames (runs whose rows predate the cut: None)
 
 
 def split_runs(
@@ -51,6 +67,7 @@ def split_runs(
             continue
         at_split = rows["split"] == split_names.index(split)
         first: tuple[np.ndarray, np.ndarray] | None = None
+        near: np.ndarray | None = None
         scores: dict[str, FrameScores] = {}
         truth = "labels"
         for vi, variant in enumerate(variant_names):
@@ -75,10 +92,12 @@ def split_runs(
             here = (rows["frame"][sel], rows["episode"][sel])
             if first is None:
                 first = here
+                cut = rows["near_surface"][sel] if "near_surface" in rows else None
+                near = None if cut is None or np.any(cut < 0) else cut == 1
             elif len(here[0]) != len(first[0]) or np.any(here[0] != first[0]):
                 raise ValueError(f"{split}: {variant}: expected the frames of {variant_names[0]}, found others")
         if first is not None:
-            out[split] = SplitRun(frame=first[0], episode=first[1], truth=truth, scores=scores)
+            out[split] = SplitRun(frame=first[0], episode=first[1], truth=truth, scores=scores, near=near)
     return out
 
 
@@ -99,10 +118,18 @@ def check_same_frames(runs: Mapping[str, Mapping[str, SplitRun]]) -> None:
                 ("frames", len(e.frame), len(r.frame)),
                 ("truth", e.truth, r.truth),
                 ("variants", sorted(e.scores), sorted(r.scores)),
+                (
+                    "near-surface cut",
+                    "absent" if e.near is None else "present",
+                    "absent" if r.near is None else "present",
+                ),
             ):
                 if want != got:
                     raise ValueError(f"{name}: {split}: {field}: expected {want} (as {ref_name}), found {got}")
-            for field, want_a, got_a in (("frame", e.frame, r.frame), ("episode", e.episode, r.episode)):
+            pairs = [("frame", e.frame, r.frame), ("episode", e.episode, r.episode)]
+            if e.near is not None and r.near is not None:
+                pairs.append(("near_surface", e.near.astype(int), r.near.astype(int)))
+            for field, want_a, got_a in pairs:
                 if np.any(want_a != got_a):
                     k = int(np.argmax(want_a != got_a))
                     raise ValueError(
@@ -146,4 +173,21 @@ def judge_over_seeds(
             continue
         scores = {v: [r[o.split].scores[v] for r in runs] for v in runs[0][o.split].scores}
         out.append(judge_ordering(o, scores, runs[0][o.split].episode, draws, np.random.default_rng([seed, i]), level))
+    return out
+
+
+def judge_near_surface(
+    runs: Sequence[Mapping[str, SplitRun]], draws: int, seed: int, level: float
+) -> list[dict[str, Any]]:
+    """NEAR_SURFACE's contrasts on each split's near-surface frames, over seeds × episodes as judge_over_seeds;
+    none where the runs carry no near-surface cut or a split has no near frame."""
+    out = []
+    for i, o in enumerate(NEAR_SURFACE):
+        first = runs[0].get(o.split) if runs else None
+        if first is None or first.near is None or not first.near.any():
+            continue
+        mask = first.near
+        scores = {v: [subset_scores(r[o.split].scores[v], mask) for r in runs] for v in first.scores}
+        rng = np.random.default_rng([seed, len(ORDERINGS) + i])
+        out.append(judge_ordering(o, scores, first.episode[mask], draws, rng, level))
     return out

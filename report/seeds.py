@@ -36,8 +36,10 @@ def seeds_markdown(
     params: str,
     draws: int,
     level: float,
+    near_surface: Sequence[Mapping[str, Any]] = (),
 ) -> list[str]:
-    """The generated section's lines: its provenance, one table per split, the orderings and their count."""
+    """The generated section's lines: its provenance, one table per split, the orderings and their count, and the
+    near-surface contrasts where the runs carry the cut."""
     judged = [r for r in results if r["verdict"] != "n/a"]
     holding = sum(r["verdict"] == "holds" for r in judged)
     lines = [
@@ -45,18 +47,20 @@ def seeds_markdown(
         f"`{commit}`, params `{params}`.",
         "",
         "Each cell: the mean ± SD over the training seeds (n − 1) [the seeds' range: min, max] of the run's value "
-        "on the split's frames (the same frames in every run).",
+        "on the split's frames (the same frames in every run). f1 is at the paper's c ≥ 0.5, f1_cal at the "
+        "model's calibrated threshold (chosen on its calibration episodes).",
         "",
     ]
     for split, variants in summary.items():
         lines += [
             f"#### {TITLES.get(split, split)} ({TRUTHS.get(truths[split], truths[split])})",
             "",
-            "| variant | f1 | force_nmse | seeds |",
-            "|---|---|---|---|",
+            "| variant | f1 | f1_cal | force_nmse | seeds |",
+            "|---|---|---|---|---|",
         ]
         for v, m in variants.items():
-            lines.append(f"| {v} | {fmt_spread(m['f1'])} | {fmt_spread(m['force_nmse'])} | {int(m['f1']['n'])} |")
+            cells = " | ".join(fmt_spread(m[k]) for k in ("f1", "f1_cal", "force_nmse"))
+            lines.append(f"| {v} | {cells} | {int(m['f1']['n'])} |")
         lines.append("")
     lines += orderings_table(results, draws, title="The paper's orderings (paired over training seeds and episodes)")
     lines += [
@@ -66,7 +70,18 @@ def seeds_markdown(
         "",
         f"**{holding} of the {len(judged)} orderings judged hold** over seeds × episodes (> and ≫: one-sided "
         f"p < 0.05; ≥: the interval's lower end above −0.05); {len(results) - len(judged)} n/a.",
+        "",
     ]
+    if near_surface:
+        lines += orderings_table(
+            near_surface, draws, title="Where only touch can tell: the near-surface frames (seeds × episodes)"
+        )
+        lines += [
+            "The frames whose clearance as the rig records it lies within evaluate.near_surface_band of the "
+            "measured surface (learning/near_surface.py), scored against the world's oracle, which labels contact "
+            "only where the tool touches (docs/decisions.md #54).",
+            "",
+        ]
     return lines
 
 

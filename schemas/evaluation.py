@@ -8,8 +8,9 @@ SPLITS = ("sim", "real_scraper", "real_crayon", "real_peeler")
 
 EVAL_FRAMES = ArtifactSpec(
     name="eval_frames",
-    # 2: counts_cal, force_gt_sq and points, so a run's FrameScores (and its orderings) rebuild from its rows
-    version=2,
+    # 2: counts_cal, force_gt_sq and points, so a run's FrameScores (and its orderings) rebuild from its rows;
+    # 3: near_surface, so the near-surface contrasts rebuild from them too
+    version=3,
     description="One row per (split, variant, frame): contact counts and squared force errors",
     arrays={
         "split": ArraySpec(dims=("row",), dtype="int8", units="index", description="index into attrs split_names"),
@@ -60,6 +61,14 @@ EVAL_FRAMES = ArtifactSpec(
             dtype="float64",
             units="1",
             description="tool points scored in the frame (NaN where the truth the tables use has none)",
+        ),
+        "near_surface": ArraySpec(
+            dims=("row",),
+            dtype="int8",
+            units="1",
+            description="1 where the frame's clearance as the side's own geometry gives it lies within "
+            "evaluate.near_surface_band of the surface (learning/near_surface.py), 0 beyond it, -1 where the split "
+            "is not cut (the peelers)",
         ),
     },
     sizes={"count": 3},

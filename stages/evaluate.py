@@ -78,6 +78,7 @@ ROWS = (
     "counts_cal",
     "force_gt_sq",
     "points",
+    "near_surface",
 )
 
 
@@ -172,10 +173,11 @@ def _score_split(
     thresholds: dict[str, tuple[float | None, bool]],
     rows: dict[str, list[np.ndarray]],
     views: Views,
+    near: np.ndarray | None,
 ) -> tuple[dict[str, FrameScores], dict[str, FrameScores]]:
     """Every variant's scores on one split's frames: against the pseudo-GT on the frames with a valid label
     (`src.usable`), against the oracle (when given) on every frame; rows and views grow (the pseudo-GT columns
-    NaN on a frame without a valid label)."""
+    NaN on a frame without a valid label; near_surface -1 where the split is not cut, `near` None)."""
     inputs = src.inputs(frames)
     valid = src.usable[frames]
     gt_prob = np.stack([f.prob for f in inputs])[valid]
@@ -218,6 +220,7 @@ def _score_split(
         rows["counts_cal"].append(np.stack([truth.tp_cal, truth.fp_cal, truth.fn_cal], axis=1))
         rows["force_gt_sq"].append(truth.gt_sq)
         rows["points"].append(truth.points)
+        rows["near_surface"].append(np.full(len(frames), -1, np.int8) if near is None else near.astype(np.int8))
     return scores, scores_oracle
 
 
@@ -289,14 +292,18 @@ def run(ctx: StageContext) -> None:
         if not len(frames):
             continue
         use_oracle = has_oracle and src.kind == "real"
-        scores, scores_oracle = _score_split(
-            predictor, split, si, src, frames, oracle if use_oracle else None, thresholds, rows, views
+        near = (  # the peelers are qualitative: not cut (the table is not their surface)
+            None
+            if split == "real_peeler"
+            else near_surface_mask(_clearance(src, frames, measured, ctx.read("label_prob")), p.near_surface_band)
         )
-        if split == "real_peeler":
+        scores, scores_oracle = _score_split(
+            predictor, split, si, src, frames, oracle if use_oracle else None, thresholds, rows, views, near
+        )
+        if near is None:
             continue  # qualitative: no pseudo-GT metric (the heuristic knows no carrot), views only
         valid = src.usable[frames]
         episode = src.episode[frames]
-        near = near_surface_mask(_clearance(src, frames, measured, ctx.read("label_prob")), p.near_surface_band)
         if scores_oracle or valid.any():
             judged[split] = (scores_oracle, episode) if scores_oracle else (scores, episode[valid])
             suffix = "_oracle" if scores_oracle else ""

@@ -66,8 +66,11 @@ def test_the_report_gives_each_variant_s_mean_sd_and_range_over_the_seeds(workdi
     table = (workdir / "t.md").read_text()
     assert table.strip() in text
     assert "commit `abc123`, params `params/bench.yaml`" in table and "3 training seeds (0, 1, 2)" in table
-    assert "| aligned | 0.700 ± 0.100 [0.600, 0.800] | 1.000 ± 0.500 [0.500, 1.500] | 3 |" in table
-    assert "| sim-only | 0.100 ± 0.000 [0.100, 0.100] | 4.000 ± 0.000 [4.000, 4.000] | 3 |" in table
+    f1, f1_cal, nmse = "0.700 ± 0.100 [0.600, 0.800]", "0.700 ± 0.100 [0.600, 0.800]", "1.000 ± 0.500 [0.500, 1.500]"
+    assert f"| aligned | {f1} | {f1_cal} | {nmse} | 3 |" in table
+    same = "0.100 ± 0.000 [0.100, 0.100]"
+    assert f"| sim-only | {same} | {same} | 4.000 ± 0.000 [4.000, 4.000] | 3 |" in table
+    assert "near-surface frames" not in table  # these rows carry no near-surface cut
     # aligned ≫ sim-only on real scrapers: +0.6 at every seed, so over seeds × episodes it holds
     row = next(line for line in table.splitlines() if line.startswith("| aligned ≫ sim-only on real scrapers"))
     assert row.endswith("| holds |") and "+0.600" in row

@@ -56,14 +56,26 @@ def _predict(name: str, inputs: list, indexed: dict) -> tuple[np.ndarray, np.nda
     return prob, np.zeros((len(inputs), POINTS, 3))
 
 
+NEAR = np.array([True, False, True, True, False, False])  # the split's near-surface cut, as evaluate draws it
+
+
 def _score(oracle: _Oracle | None) -> tuple[dict, dict, dict[str, list[np.ndarray]]]:
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ROWS}
     thresholds = {name: (None, False) for name in VARIANT_ORDER}
     frames = np.arange(6)
     scores, scores_oracle = _score_split(
-        _predict, "real_crayon", 2, _source(), frames, oracle, thresholds, rows, Views()
+        _predict, "real_crayon", 2, _source(), frames, oracle, thresholds, rows, Views(), NEAR
     )
     return scores, scores_oracle, rows
+
+
+def test_every_row_carries_its_frame_s_near_surface_cut() -> None:
+    _, _, rows = _score(None)
+    cut = np.concatenate(rows["near_surface"])
+    assert cut.dtype == np.int8 and len(cut) == 6 * len(VARIANT_ORDER)
+    np.testing.assert_array_equal(
+        cut.reshape(len(VARIANT_ORDER), 6), np.tile(NEAR.astype(np.int8), (len(VARIANT_ORDER), 1))
+    )
 
 
 def test_the_draw_candidates_include_frames_without_a_valid_label() -> None:
