@@ -153,6 +153,7 @@ train:
     table: 0.0
     one_sided: 0.0
   seed: 0
+  data_seed:
   threads: 1
 evaluate:
   frames: 32

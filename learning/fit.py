@@ -26,7 +26,7 @@ from schemas.params.train import StageSchedule, TrainParams
 
 #: each training stage's torch seed is the global seed plus this (chosen with the train stage's random streams)
 TORCH_SEED_OFFSET = {"sim": 11, "real": 12}
-#: train.seed s moves a stage's epoch streams by s x this (more than any stage's epochs, fewer than the gap
+#: train.seed (or train.data_seed) s moves a stage's epoch streams by s x this (more than any stage's epochs, fewer than the gap
 #: between the sim and real epoch streams for every allowed s)
 EPOCH_SPAN = 10_000
 
@@ -35,6 +35,12 @@ def torch_seed(base: int, train_seed: int) -> int:
     """The torch seed of a draw at `base` (the pipeline seed plus an offset); at train.seed 0 that seed itself,
     so the default run keeps its bytes, else one derived from both seeds."""
     return base if train_seed == 0 else int(np.random.SeedSequence([base, train_seed]).generate_state(1)[0])
+
+
+def epoch_index(p: TrainParams, epoch: int) -> int:
+    """The item of a stage's epoch stream (augmentations, batch order) that draws `epoch`: moved by train.data_seed,
+    or by train.seed where no data seed is given."""
+    return epoch + (p.seed if p.data_seed is None else p.data_seed) * EPOCH_SPAN
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +99,7 @@ def fit_stage(
         frames, variant, samples_rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference
     )
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
-    loader = _loader(base, sched, aug, lambda epoch: epoch_rng(epoch + p.seed * EPOCH_SPAN))
+    loader = _loader(base, sched, aug, lambda epoch: epoch_rng(epoch_index(p, epoch)))
     optim = OptimConfig(
         lr=plan.lr,
         weight_decay=p.weight_decay,

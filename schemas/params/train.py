@@ -133,6 +133,16 @@ class TrainParams(StrictModel):
             "train.seed=1`, docs/closing-the-gap.md)"
         ),
     )
+    data_seed: int | None = Field(
+        None,
+        ge=0,
+        le=99,
+        description=(
+            "the seed of the augmentations and the batch order alone, where it differs from train.seed (which then "
+            "moves the initial weights and torch's draws only): one source of the training's spread at a time "
+            "(docs/benchmark.md); None: train.seed"
+        ),
+    )
     threads: int = Field(
         1,
         ge=0,
