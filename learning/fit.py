@@ -26,8 +26,8 @@ from schemas.params.train import StageSchedule, TrainParams
 
 #: each training stage's torch seed is the global seed plus this (chosen with the train stage's random streams)
 TORCH_SEED_OFFSET = {"sim": 11, "real": 12}
-#: train.seed (or train.data_seed) s moves a stage's epoch streams by s x this (more than any stage's epochs, fewer than the gap
-#: between the sim and real epoch streams for every allowed s)
+#: train.seed (or train.data_seed) s moves a stage's epoch streams by s x this (more than any stage's epochs,
+#: fewer than the gap between the sim and real epoch streams for every allowed s)
 EPOCH_SPAN = 10_000
 
 
