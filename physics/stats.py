@@ -79,3 +79,10 @@ def holm(p: dict[str, float], alpha: float) -> dict[str, bool]:
             break
         out[k] = True
     return out
+
+
+def holm_thresholds(p: dict[str, float], alpha: float) -> dict[str, float]:
+    """The level Holm's procedure holds each hypothesis to: alpha / (m - rank) at its rank in the p order
+    (passing it is necessary, not sufficient: the step-down stops at the first failure)."""
+    order = sorted(p, key=lambda k: (p[k], k))
+    return {k: alpha / (len(order) - i) for i, k in enumerate(order)}

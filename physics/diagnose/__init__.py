@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from physics.diagnose.episodes import Episode, noise_floor, noise_sigma, observed
+from physics.diagnose.episodes import Episode, episode_sigmas, floor_mse, noise_floor, noise_sigma, observed
 from physics.diagnose.evidence import bootstrap_gain, paired_p, relative_gain, selection_stability
 from physics.diagnose.fit import (
     CandidateFit,
@@ -37,6 +37,7 @@ from physics.diagnose.fit import (
 )
 from physics.diagnose.lookalikes import lookalike
 from physics.diagnose.pads import PadSpread, at_pads, pad_dependent, pads_of
+from physics.diagnose.residual import floor_interval, near_misses, step_tests, verdict
 from physics.diagnose.space import ParamSpace, name_seed
 from physics.diagnose.structure import binned_heldout, finite, unexplained, where
 from physics.effects.base import Applied, Effect
@@ -309,6 +310,12 @@ class _Search:
     lookalikes: list[dict[str, Any]] = field(default_factory=list)  # why each ambiguous pair is, and the experiment
     steps: list[dict[str, Any]] = field(default_factory=list)
     first: tuple[float, list[np.ndarray]] | None = None  # the model's gain and fields before any step
+    tests: dict[str, dict[str, Any]] = field(default_factory=dict)  # the last fitted step's, per candidate
+    stopped: str = ""  # why the search ended (physics.diagnose.residual)
+
+    def stop(self, why: str) -> bool:
+        self.stopped = why
+        return False
 
 
 def run(
@@ -337,11 +344,13 @@ def run(
     folds = group_folds(len(eps), cfg.folds, cfg.seed)
     sigma = noise_sigma(eps)
     floor = noise_floor(eps, sigma, filters, cfg.seed)
+    # each episode's floor with its own σ, a draw of its own: the floor's spread (physics.diagnose.residual)
+    floors = floor_mse(eps, episode_sigmas(eps, sigma), filters, np.random.default_rng([cfg.seed, name_seed("floor")]))
     search = _Search(chain, pool, list(eps), pads, fixed=len(chain))
     for step in range(cfg.max_steps + 1):
         if not _step(search, step, meas, registry, filters, folds, cfg, mapper):
             break
-    return _diagnosis(search, eps, meas, filters, folds, cfg, floor, sigma)
+    return _diagnosis(search, eps, meas, filters, folds, cfg, (floor, floors), sigma)
 
 
 def _step(
@@ -374,7 +383,7 @@ def _step(
         }
     )
     if step == cfg.max_steps or not s.pool:
-        return False
+        return s.stop("max_steps" if s.pool else "no candidates")
     first = ev.placed_first(s.fixed)
     fits = {
         f.name: f
@@ -394,10 +403,11 @@ def _step(
     step_records = {n: _record(fits[n], base, step, cfg) for n in s.pool}
     s.records.update(step_records)
     passed = holm({n: r["p_value"] for n, r in step_records.items()}, cfg.alpha)
+    s.tests = step_tests(step_records, passed, cfg.alpha, cfg.min_gain)
     ranked = sorted(s.pool, key=lambda n: (-step_records[n]["heldout_gain"], n))
     eligible = [n for n in ranked if passed[n] and step_records[n]["heldout_gain"] >= cfg.min_gain]
     if not eligible:
-        return False
+        return s.stop("nothing passed")
     best = eligible[0]
     partners = _confusable(ev, registry, fits, step_records, ranked, best, g0, base_fields, cfg, first)
     if not partners:
@@ -410,7 +420,7 @@ def _step(
             entry["step"] = step
         s.ambiguous += [entry["pair"] for entry in partners]
         s.lookalikes += partners
-        return False
+        return s.stop("ambiguous")
     rng = np.random.default_rng([cfg.seed, name_seed(best), 1000 + step])
     s.records[best]["stability"] = selection_stability(
         base, {n: fits[n].heldout_mse for n in eligible}, best, cfg.bootstrap, rng
@@ -436,10 +446,12 @@ def _diagnosis(
     filters: FilterConfig,
     folds: np.ndarray,
     cfg: DiagnoseConfig,
-    floor: float,
+    floors: tuple[float, np.ndarray],
     sigma: float,
 ) -> Diagnosis:
-    """The final model's fields, the structure they leave unexplained, and the summary diagnose.json holds."""
+    """The final model's fields, the structure they leave unexplained, what is left of the error (`floors`: the
+    noise floor and each episode's floor MSE), and the summary diagnose.json holds."""
+    floor = floors[0]
     final_ev = Evaluator(s.episodes, meas, s.chain, filters)
     g_final = final_ev.stats().gain(np.ones(len(eps), dtype=bool))
     final = [g_final * f for f in final_ev.fields()]
@@ -470,17 +482,23 @@ def _diagnosis(
         ),
     )
     located = _where(eps, meas, replayed, cfg.bins, cfg.mu)
+    final_rmse = s.steps[-1]["heldout_rmse"]
+    misses = near_misses(candidates, s.tests, s.lookalikes, final_rmse, s.steps[-1]["step"])
+    rng = np.random.default_rng([cfg.seed, name_seed("floor"), 1])
+    interval = floor_interval(floors[1], floor, cfg.bootstrap, rng)
     summary = {
         "heldout_rmse": {
             "model": s.steps[0]["heldout_rmse"],
             "noise_floor": floor,
-            "final": s.steps[-1]["heldout_rmse"],
+            "final": final_rmse,
         },
+        "residual": verdict(final_rmse, floor, interval, s.stopped, misses),
         "candidates": candidates,
         "accepted": accepted,
         "order": [e.name for e, _ in s.chain],
         "ambiguous": s.ambiguous,
         "lookalikes": s.lookalikes,
+        "near_misses": misses,
         "unexplained": {
             "flag": structure["flag"],
             "covariates": structure["covariates"],

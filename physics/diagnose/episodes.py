@@ -57,17 +57,49 @@ def observed(episode: Episode, filters: FilterConfig) -> np.ndarray:
     return relative(apply_filters(episode.measured, episode.state, filters), episode.rest)
 
 
+def _mad_sigma(diffs: np.ndarray) -> float:
+    """The Gaussian std of white noise from its frame-to-frame differences (robust: MAD; a difference of
+    white noise has std sigma sqrt(2))."""
+    return float(MAD_TO_SIGMA * np.median(np.abs(diffs - np.median(diffs))) / np.sqrt(2.0))
+
+
+def _rest_diffs(episode: Episode) -> np.ndarray:
+    return np.diff(episode.measured[episode.rest], axis=0).ravel()
+
+
 def noise_sigma(episodes: list[Episode]) -> float:
     """Tracking noise std from frame-to-frame differences of the raw rest frames (robust: MAD).
 
     Differences cancel a constant rest and halve a slow trend; a difference of white noise has std
     sigma sqrt(2). Frames that are not at rest (contact) never enter: their change is signal.
     """
-    diffs = [np.diff(e.measured[e.rest], axis=0).ravel() for e in episodes if e.rest.stop >= 3]
+    diffs = [_rest_diffs(e) for e in episodes if e.rest.stop >= 3]
     if not diffs:
         raise ValueError("noise floor: no episode has 3 or more approach frames (phase 0) before contact")
-    d = np.concatenate(diffs)
-    return float(MAD_TO_SIGMA * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0))
+    return _mad_sigma(np.concatenate(diffs))
+
+
+def episode_sigmas(episodes: list[Episode], pooled: float) -> np.ndarray:
+    """(E,) each episode's tracking std from its own rest frames (`noise_sigma` of it alone); the `pooled`
+    one for an episode with fewer than 3 rest frames."""
+    return np.array([_mad_sigma(_rest_diffs(e)) if e.rest.stop >= 3 else pooled for e in episodes])
+
+
+def floor_mse(
+    episodes: list[Episode], sigmas: np.ndarray, filters: FilterConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """(E,) per episode, the MSE of white noise of std `sigmas[e]` drawn through the same filters and rest
+    subtraction as the data: what a perfect model would leave in that episode."""
+    return np.array(
+        [
+            float(
+                np.mean(
+                    relative(apply_filters(s * rng.standard_normal(e.measured.shape), e.state, filters), e.rest) ** 2
+                )
+            )
+            for e, s in zip(episodes, sigmas, strict=True)
+        ]
+    )
 
 
 def noise_floor(episodes: list[Episode], sigma: float, filters: FilterConfig, seed: int) -> float:
@@ -76,13 +108,5 @@ def noise_floor(episodes: list[Episode], sigma: float, filters: FilterConfig, se
     Drawn once per episode through the same filters and rest subtraction as the data (so the rest
     reference's own noise and any smoothing are accounted for), averaged like the held-out RMSE.
     """
-    rng = np.random.default_rng(seed)
-    mse = [
-        float(
-            np.mean(
-                relative(apply_filters(sigma * rng.standard_normal(e.measured.shape), e.state, filters), e.rest) ** 2
-            )
-        )
-        for e in episodes
-    ]
+    mse = floor_mse(episodes, np.full(len(episodes), sigma), filters, np.random.default_rng(seed))
     return float(np.sqrt(np.mean(mse)))
