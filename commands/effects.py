@@ -89,10 +89,16 @@ def effects_add_cmd(
     params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
 ) -> None:
     """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
-    from commands.effects_edit import add_effect, calibrated_params, candidate_from, order_from
+    from commands.effects_edit import add_effect, calibrated_params, candidate_from, near_miss_from, order_from
 
     cand = candidate_from(source, name)
-    if cand.get("verdict") != "accepted":
+    miss = near_miss_from(source, name)
+    if miss is not None:
+        err.print(
+            f"note: {name} is a near-miss of the diagnosis (held-out RMSE {miss['heldout_change_pct']:+.1f} %; "
+            f"{miss['why']}); adding it to try"
+        )
+    elif cand.get("verdict") != "accepted":
         err.print(f"note: diagnose did not accept {name} (verdict: {cand.get('verdict')}); adding it as asked")
     fitted = calibrated_params(name, cand["params"])
     if fitted != cand["params"]:

@@ -85,6 +85,13 @@ def candidate_from(diagnosis: Path, name: str) -> dict[str, Any]:
     return found[name]
 
 
+def near_miss_from(diagnosis: Path, name: str) -> dict[str, Any] | None:
+    """The near-miss `name` of a diagnose.json (a candidate that lowers the final held-out error but missed a
+    test), or None (not one, or a diagnosis written before near-misses were listed)."""
+    misses = json.loads(diagnosis.read_text()).get("near_misses", [])
+    return next((m for m in misses if isinstance(m, dict) and m.get("name") == name), None)
+
+
 def order_from(diagnosis: Path) -> list[str]:
     """The diagnosed chain's order (diagnose.json `order`), or [] for a diagnosis written before it was kept."""
     order = json.loads(diagnosis.read_text()).get("order", [])
