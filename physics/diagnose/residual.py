@@ -36,6 +36,8 @@ def floor_interval(
 ) -> tuple[float, float]:
     """The noise floor's interval: `floor` times the percentile interval of sqrt(mean floor MSE of the episodes
     drawn with replacement / mean floor MSE), `floor_mse` (E,) each episode's floor drawn with its own σ."""
+    if floor_mse.mean() <= 0:  # noise-free data: the floor is 0, exactly
+        return floor, floor
     idx = resample(len(floor_mse), draws, rng)
     spread = np.sqrt(floor_mse[idx].mean(axis=1) / floor_mse.mean())
     lo, hi = percentile_interval(spread, level)

@@ -43,6 +43,7 @@ def test_the_floor_interval_holds_the_floor_and_grows_with_the_episodes_spread()
     narrow = floor_interval(FLOOR**2 * rng.uniform(0.98, 1.02, 10), FLOOR, 500, np.random.default_rng(1))
     wide = floor_interval(FLOOR**2 * rng.uniform(0.7, 1.3, 10), FLOOR, 500, np.random.default_rng(1))
     assert narrow[0] < FLOOR < narrow[1] and wide[0] < narrow[0] and wide[1] > narrow[1]
+    assert floor_interval(np.zeros(4), 0.0, 100, rng) == (0.0, 0.0)  # noise-free data: no spread, no NaN
 
 
 def _record(name: str, gain: float, p: float, step: int = 2, verdict: str = "rejected") -> dict[str, Any]:
