@@ -161,8 +161,16 @@ class _Committer:
         res = subprocess.run(
             [self.dvc, "commit", "--force", "--quiet", *names], capture_output=True, text=True, env=dict(self.env)
         )
-        if res.returncode != 0:
-            self.failed.append(f"dvc commit {' '.join(names)}: {res.stderr.strip() or res.stdout.strip()}")
+        if res.returncode != 0:  # --quiet keeps DVC's own error to itself: ask again without it for the reason
+            why = res.stderr.strip() or res.stdout.strip() or self._reason(names)
+            self.failed.append(f"dvc commit {' '.join(names)}: {why}")
+
+    def _reason(self, names: list[str]) -> str:
+        res = subprocess.run(
+            [self.dvc, "commit", "--force", *names], capture_output=True, text=True, env=dict(self.env)
+        )
+        lines = [ln for ln in (res.stderr + res.stdout).splitlines() if ln.startswith("ERROR")]
+        return lines[0] if lines else f"exit {res.returncode}, no message"
 
     def close(self) -> None:
         self.jobs.put(None)
