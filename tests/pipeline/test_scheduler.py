@@ -115,9 +115,8 @@ def test_a_failed_commit_is_an_error(tmp_path: Path) -> None:
 def test_a_failed_commit_says_why_though_dvc_was_quiet(tmp_path: Path) -> None:
     """DVC's --quiet keeps its error to itself: the commit is asked again without it, for the reason."""
     dvc = tmp_path / "dvc"
-    dvc.write_text(
-        '#!/bin/sh\ncase " $* " in *" --quiet "*) exit 1;; esac\necho "ERROR: failed to commit a - no policy" >&2\nexit 1\n'
-    )
+    script = 'case " $* " in *" --quiet "*) exit 1;; esac\necho "ERROR: failed to commit a - no policy" >&2\nexit 1\n'
+    dvc.write_text("#!/bin/sh\n" + script)
     dvc.chmod(0o755)
     with pytest.raises(scheduler.UserError, match="dvc commit a: ERROR: failed to commit a - no policy"):
         scheduler.run_parallel({"a"}, GRAPH, ORDER, 2, _runner(tmp_path / "log", seconds=0.0), str(dvc), {}, print)
