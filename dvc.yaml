@@ -464,6 +464,7 @@ stages:
       - physics/diagnose/geometry.py
       - physics/diagnose/lookalikes.py
       - physics/diagnose/pads.py
+      - physics/diagnose/residual.py
       - physics/diagnose/rest.py
       - physics/diagnose/space.py
       - physics/diagnose/structure.py
