@@ -8,10 +8,10 @@ mean action sequence replayed whatever the policy sees (a policy that ignores it
 step a contact-field variant runs its model on the rig's marker stream (the SCField the policy sees next).
 Metrics per policy and split: SR with its Wilson interval, Eff, Eff Norm (Table III), McNemar's exact p of
 scfields against each. Drawing and peeling, where policy.tasks lists them, are rolled out the same way (paired
-trials on seen and unseen crayons or peelers) by the expert, the blind baseline (their demos' mean actions) and,
-on drawing, every variant's drawing policy (train-policy's <variant>/draw): Table IV's and V's rates with Wilson
-intervals, their continuous metrics with bootstrap intervals, McNemar's p against scfields (the first variant
-without it), or against the expert on peeling, where no policy is trained. docs/policy.md.
+trials on seen and unseen crayons or peelers) by the expert, the blind baseline (their demos' mean actions) and
+every variant's drawing or peeling policy (train-policy's <variant>/draw, <variant>/peel): Table IV's and V's rates
+with Wilson intervals, their continuous metrics with bootstrap intervals, McNemar's p against scfields (the first
+variant without it). docs/policy.md.
 """
 
 from __future__ import annotations
@@ -180,8 +180,8 @@ def roll_task(
     scan_model: ScanModel,
     n: int,
 ) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
-    """A task beyond scraping on paired trials by the expert and the blind baseline: (metrics per policy and split,
-    per-trial records per policy)."""
+    """A task beyond scraping on paired trials by the expert, the blind baseline and every variant's policy of the
+    task: (metrics per policy and split, per-trial records per policy)."""
     kind = TASKS[name]
     task = config_from(kind.config, getattr(p, name))
     tools = tools_of(ctx.read("tools"), kind.category)

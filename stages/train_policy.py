@@ -3,7 +3,8 @@
 Every variant reads the same demonstrations and trains the same network with the same schedule and seed; only
 the per-point channels differ (learning.policy.features). A contact-field variant runs its model (train@<model>)
 on every demonstration step's marker stream, as it will at every control step in closed loop. Where policy.tasks
-lists draw, the variant's drawing policy is trained beside it on task_demos.zarr's drawing rows (<variant>/draw).
+lists draw or peel, the variant's drawing or peeling policy is trained beside it on task_demos.zarr's rows of the
+task (<variant>/draw, <variant>/peel).
 docs/policy.md.
 """
 
@@ -43,9 +44,9 @@ def device_of(option: str | None, p: PolicyParams) -> str:
     return str(device)
 
 
-#: the tasks beyond scraping a policy is trained on (where policy.tasks lists them), and the category of their tools.
-#: Not peel: its observation would need the carrot's scan in the cloud (docs/policy.md, "Not done")
-POLICY_TASKS = {"draw": "crayon"}
+#: the tasks beyond scraping a policy is trained on (where policy.tasks lists them), and the category of their tools
+#: (peeling's cloud holds the rig's scan of the carrot in the table patch's place: learning.policy.features)
+POLICY_TASKS = {"draw": "crayon", "peel": "peeler"}
 
 
 def scan_parts(part: np.ndarray, category: str = "scraper") -> np.ndarray:
@@ -76,9 +77,12 @@ def demo_steps(
     demos: Artifact, scale: float, label_prob: Any | None, rows: range | None = None, category: str = "scraper"
 ) -> list[StepInputs]:
     """Every step of the demonstrations `rows` (all by default) as the rig reported it, in row order (markers
-    calibrated to the simulator's scale); with `label_prob` (oracle-cf) each carries the world's contact field
-    from the truth recorded apart."""
+    calibrated to the simulator's scale), a peeler's with its demo's scan of the carrot; with `label_prob`
+    (oracle-cf) each carries the world's contact field from the truth recorded apart (on peeling the carrot's
+    true body and force)."""
     from learning.policy.agent import StepInputs
+    from physics.policy_env.peel import Carrot, carrot_sdf
+    from physics.policy_env.peel import oracle_contact as peel_oracle
     from physics.policy_env.scrape import oracle_contact
 
     a = {
@@ -100,6 +104,8 @@ def demo_steps(
             "table_observed",
             "table_z",
             "grasp_half_gap",
+            # peeling's carrot: the rig's scan and the true body (task_demos.zarr only)
+            *(("carrot_points", "carrot") if category == "peeler" else ()),
         )
     }
     out = []
@@ -107,12 +113,22 @@ def demo_steps(
         f0 = int(a["frame_start"][e])
         stream = a["markers"][f0 : int(a["frame_stop"][e])].astype(np.float64) * scale
         parts, scan = scan_parts(a["scan_part"][e], category), a["scan_points"][e].astype(np.float64)
+        carrot = a["carrot_points"][e].astype(np.float64) if category == "peeler" else None
+        sdf = (
+            carrot_sdf(Carrot.from_params(a["carrot"][e], float(a["table_z"][e])))
+            if carrot is not None and label_prob is not None
+            else None
+        )
         for s in range(int(a["step_start"][e]), int(a["step_stop"][e])):
             f = int(a["step_frame"][s])
-            truth = (
-                None
-                if label_prob is None
-                else oracle_contact(
+            if label_prob is None:
+                truth = None
+            elif sdf is not None:
+                truth = peel_oracle(
+                    scan, a["true_tool_pose"][f], sdf, a["true_force"][f], label_prob.k, label_prob.half_gap
+                )
+            else:
+                truth = oracle_contact(
                     scan,
                     a["true_tool_pose"][f],
                     float(a["table_z"][e]),
@@ -120,7 +136,6 @@ def demo_steps(
                     label_prob.k,
                     label_prob.half_gap,
                 )
-            )
             out.append(
                 StepInputs(
                     scan,
@@ -133,6 +148,7 @@ def demo_steps(
                     float(a["table_observed"][e]),
                     float(a["grasp_half_gap"][e]),
                     truth,
+                    carrot,
                 )
             )
     return out

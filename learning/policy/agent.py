@@ -20,17 +20,36 @@ from learning.samples import frame_inputs
 from physics.environment import Environment
 from physics.rotations import quat_to_matrix
 
-#: (tool points W (P, 3), calibrated marker stream (F, 2, 63, 3), newest frame, hand pose (7,), table z, half gap)
-#: -> (prob (P,), force (P, 3)): one contact field per control step
-ContactField = Callable[[np.ndarray, np.ndarray, int, np.ndarray, float, float], tuple[np.ndarray, np.ndarray]]
+#: (tool points W (P, 3), calibrated marker stream (F, 2, 63, 3), newest frame, hand pose (7,), table z, half gap,
+#: the carrot's scan W (C, 3) on peeling else None) -> (prob (P,), force (P, 3)): one contact field per control step
+ContactField = Callable[
+    [np.ndarray, np.ndarray, int, np.ndarray, float, float, np.ndarray | None], tuple[np.ndarray, np.ndarray]
+]
 
 
 class ModelField:
-    """A trained contact-field model (learning.predict) as a ContactField; the rig knows the table only."""
+    """A trained contact-field model (learning.predict) as a ContactField on the environment the rig measured:
+    the table at its measured height, and on peeling the carrot fitted to the rig's scan of it."""
 
     def __init__(self, model: Model, rng: np.random.Generator, env_points: int, env_radius: float) -> None:
         self.model, self.rng, self.env_points, self.env_radius = model, rng, env_points, env_radius
         self._meshes: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._carrot: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None  # the latest scan's mesh
+
+    def mesh(self, table_z: float, carrot: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices, faces) of the measured environment; a trial's or a demo's steps share one carrot scan, so
+        the latest one's mesh is kept."""
+        if carrot is not None:
+            from physics.policy_env.peel import scanned_mesh
+
+            key = np.float64(table_z).tobytes() + np.ascontiguousarray(carrot, dtype=np.float64).tobytes()
+            if self._carrot is None or self._carrot[0] != key:
+                self._carrot = (key, scanned_mesh(carrot, table_z))
+            return self._carrot[1]
+        if table_z not in self._meshes:
+            m = Environment(table_z=table_z).mesh()
+            self._meshes[table_z] = (np.asarray(m.vertices), np.asarray(m.faces))
+        return self._meshes[table_z]
 
     def __call__(
         self,
@@ -40,11 +59,9 @@ class ModelField:
         hand_pose: np.ndarray,
         table_z: float,
         half_gap: float,
+        carrot: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        if table_z not in self._meshes:
-            m = Environment(table_z=table_z).mesh()
-            self._meshes[table_z] = (np.asarray(m.vertices), np.asarray(m.faces))
-        f = frame_inputs(points, self._meshes[table_z], half_gap, hand_pose, markers[: frame + 1], frame)
+        f = frame_inputs(points, self.mesh(table_z, carrot), half_gap, hand_pose, markers[: frame + 1], frame)
         out = predict(self.model, [f], self.rng, env_points=self.env_points, env_radius=self.env_radius, batch=1)
         return out.prob[0], out.force[0]
 
@@ -68,6 +85,7 @@ class StepInputs:
     table_z: float  # measured
     half_gap: float
     truth: tuple[np.ndarray, np.ndarray] | None = None  # (prob, force): the world's, for oracle-cf only
+    carrot_points: np.ndarray | None = None  # (C, 3) W: the rig's scan of the carrot, on peeling only
 
 
 def step_view(variant: PolicyVariant, s: StepInputs, field: ContactField | None) -> StepView:
@@ -80,9 +98,18 @@ def step_view(variant: PolicyVariant, s: StepInputs, field: ContactField | None)
     elif variant.field is not None:
         if field is None:
             raise ValueError(f"variant {variant.name} needs the contact-field model {variant.field}")
-        prob, force = field(points, s.markers, s.frame, s.hand_pose, s.table_z, s.half_gap)
+        prob, force = field(points, s.markers, s.frame, s.hand_pose, s.table_z, s.half_gap, s.carrot_points)
     return StepView(
-        points, s.parts, s.table_z, s.hand_pose, s.command_pose, s.markers[s.frame], s.half_gap, prob, force
+        points,
+        s.parts,
+        s.table_z,
+        s.hand_pose,
+        s.command_pose,
+        s.markers[s.frame],
+        s.half_gap,
+        prob,
+        force,
+        s.carrot_points,
     )
 
 

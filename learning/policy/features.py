@@ -2,7 +2,8 @@
 variants, which differ only in the per-point channels (the network, the demos and the schedule are shared).
 
 The cloud of every variant has the same points in the same order — the tool's scanned points placed at the pose
-the rig records, a patch of the table at its measured height under the tool, and the pads' markers at the
+the rig records, the task's surface (a patch of the table at its measured height under the tool; on peeling the
+rig's scan of the carrot's upper surface, the same points at every step of a trial) and the pads' markers at the
 joints' hand pose — and the same first channels (a one-hot of the point's kind). What follows is the
 variant's: the contact field (force ‖ probability, from the named contact-field model, or the world's truth
 for `oracle-cf`), the part probabilities (every variant: GenDP's semantic field), and for `raw-tactile` the
@@ -20,7 +21,7 @@ from physics.pads import MARKERS, PADS, PadModel
 from schemas.policy import POLICY_FIELD_MODELS as FIELD_MODELS
 from schemas.policy import POLICY_VARIANTS as VARIANT_NAMES
 
-#: channel groups and their widths; `kind` (tool, table, marker) leads every variant's cloud
+#: channel groups and their widths; `kind` (tool, surface: the table or the carrot, marker) leads every variant's cloud
 CHANNELS: dict[str, int] = {"kind": 3, "force": 3, "prob": 1, "parts": 3, "markers": 3}
 TABLE_GRID = 6  # table points per side of the patch under the tool
 TABLE_HALF = 0.05  # m, half the patch's side
@@ -70,6 +71,7 @@ class StepView:
     half_gap: float
     prob: np.ndarray | None = None  # (P,) the contact field, when the variant has one
     force: np.ndarray | None = None  # (P, 3) N, W
+    carrot_points: np.ndarray | None = None  # (C, 3) W: the rig's scan of the carrot on peeling; else the table
 
 
 def table_patch(centre_xy: np.ndarray, table_z: float) -> np.ndarray:
@@ -82,7 +84,13 @@ def table_patch(centre_xy: np.ndarray, table_z: float) -> np.ndarray:
 def cloud(variant: PolicyVariant, v: StepView) -> np.ndarray:
     """(N, 3 + width) the step's point cloud with the variant's channels; every variant has the same N and xyz."""
     markers_world = PadModel.nominal(1.0, 1.0, v.half_gap).marker_positions_world(v.hand_pose).reshape(-1, 3)
-    table = table_patch(v.tool_points[:, :2].mean(axis=0), v.table_z)
+    # the surface the tool works on: peeling's carrot as the rig scanned it (all of it: a fixed count in a fixed
+    # place for the trial), else the table under the tool
+    table = (
+        table_patch(v.tool_points[:, :2].mean(axis=0), v.table_z)
+        if v.carrot_points is None
+        else np.asarray(v.carrot_points, dtype=np.float64)
+    )
     n_tool, n_table, n_marker = len(v.tool_points), len(table), PADS * MARKERS
     xyz = np.concatenate([v.tool_points, table, markers_world])
     kind = np.zeros((len(xyz), 3))

@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 
 from learning.policy.agent import StepInputs
+from physics.policy_env.peel import PeelTrial, carrot_sdf
+from physics.policy_env.peel import oracle_contact as peel_oracle
 from physics.policy_env.scrape import (
     Observation,
     Privileged,
@@ -27,16 +29,27 @@ from physics.stats import mcnemar_exact, wilson_interval
 
 
 def live_inputs(
-    trial: ScrapeTrial, parts: np.ndarray, half_gap: float, scale: float, oracle: tuple[float, float] | None
+    trial: ScrapeTrial | PeelTrial,
+    parts: np.ndarray,
+    half_gap: float,
+    scale: float,
+    oracle: tuple[float, float] | None,
 ) -> Callable[[Observation, Privileged], StepInputs]:
-    """What an agent reads of a live observation: the rig's view, markers at the calibrated scale; the world's
-    contact field only for oracle-cf (`oracle`: the labels' (k, half_gap))."""
+    """What an agent reads of a live observation: the rig's view, markers at the calibrated scale, on peeling the
+    rig's scan of the carrot; the world's contact field only for oracle-cf (`oracle`: the labels' (k, half_gap)):
+    the table's, or on peeling the carrot's true body and force."""
+    peeling = isinstance(trial, PeelTrial)
+    sdf = carrot_sdf(trial.carrot) if peeling and oracle is not None else None
 
     def inputs(obs: Observation, priv: Privileged) -> StepInputs:
         truth = None
         if oracle is not None:
             pose = np.concatenate([priv.tool_pose[:3, 3], matrix_to_quat(priv.tool_pose[:3, :3])])
-            truth = oracle_contact(trial.scan_points, pose, priv.table_z, priv.force, *oracle)
+            if sdf is not None:
+                force = priv.body_force if priv.body_force is not None else np.zeros(3)
+                truth = peel_oracle(trial.scan_points, pose, sdf, force, *oracle)
+            else:
+                truth = oracle_contact(trial.scan_points, pose, priv.table_z, priv.force, *oracle)
         return StepInputs(
             trial.scan_points,
             parts,
@@ -48,6 +61,7 @@ def live_inputs(
             obs.table_observed,
             half_gap,
             truth,
+            trial.carrot_points.astype(np.float64) if peeling else None,
         )
 
     return inputs

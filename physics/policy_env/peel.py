@@ -25,8 +25,10 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 
 from physics.environment import Environment
+from physics.labels import EnvironmentSDF, contact_probability
 from physics.policy_env.scene import Body, ClosedLoopScene
 from physics.policy_env.scrape import (
     ACTION_DIM,
@@ -40,6 +42,7 @@ from physics.policy_env.scrape import (
     slip_check,
 )
 from physics.policy_env.sensing import RigView
+from physics.rotations import quat_to_matrix
 from physics.scene import EpisodeSpec, SceneConfig, draw_episode, plan_trajectories
 from physics.tools import ToolGeometry
 from physics.world import observe_points, observe_table
@@ -130,6 +133,72 @@ class Carrot:
         xy = self.start + s[:, None, None] * self.axis + (r * np.cos(a))[..., None] * normal
         z = self.table_z + r * (1.0 + np.sin(a))
         return np.concatenate([xy, z[..., None]], axis=-1).reshape(-1, 3)
+
+    def params(self) -> np.ndarray:
+        """(7,) thick end xy, axis xy, length, radius, taper: task_demos.zarr's `carrot` row."""
+        return np.array([*self.start, *self.axis, self.length, self.radius, self.taper], dtype=np.float64)
+
+    @classmethod
+    def from_params(cls, v: np.ndarray, table_z: float) -> Carrot:
+        v = np.asarray(v, dtype=np.float64)
+        return cls(v[0:2], v[2:4], float(v[4]), float(v[5]), float(v[6]), float(table_z))
+
+    @classmethod
+    def from_scan(cls, points: np.ndarray, table_z: float) -> Carrot:
+        """The carrot as the rig measures it: fitted to its scan of the upper surface (C, 3), W, on the table
+        at the rig's measured height. The axis is the scan's principal direction in the plane; each point's
+        radius is that of the circle resting on the table through it (across² + h² = 2 h r, h its height
+        above the table), and the radius is fitted linear along the axis, the thick end first."""
+        pts = np.asarray(points, dtype=np.float64)
+        xy = pts[:, :2]
+        centre = xy.mean(axis=0)
+        _, vecs = np.linalg.eigh(np.cov((xy - centre).T))
+        axis = vecs[:, -1]
+        s = (xy - centre) @ axis
+        across = (xy - centre) @ np.array([axis[1], -axis[0]])
+        h = np.maximum(pts[:, 2] - table_z, 1e-4)  # a point at or below the measured table: the scan's noise
+        r = (across**2 + h**2) / (2.0 * h)
+        slope, r0 = np.polyfit(s, r, 1)
+        if slope > 0:  # the thick end first
+            axis, s, slope = -axis, -s, -slope
+        lo, hi = float(s.min()), float(s.max())
+        thick = max(float(r0 + slope * lo), 1e-4)
+        taper = float(np.clip((r0 + slope * hi) / thick, 1e-3, 1.0))
+        return cls(centre + lo * axis, axis, hi - lo, thick, taper, float(table_z))
+
+    def hull(self) -> trimesh.Trimesh:
+        """The body's closed convex mesh, W (the same hull pybullet collides with)."""
+        return trimesh.convex.convex_hull(self.vertices())
+
+
+def scanned_mesh(points: np.ndarray, table_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of the environment the rig measured on peeling: the table at its measured height and
+    the carrot fitted to its scan. The contact-field model samples this surface near the tool, so the two
+    meshes side by side do (the union's only difference is the carrot's underside along the table)."""
+    m = trimesh.util.concatenate([Environment(table_z=table_z).mesh(), Carrot.from_scan(points, table_z).hull()])
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def carrot_sdf(carrot: Carrot) -> EnvironmentSDF:
+    """The signed distance to the carrot's true body (the world's truth, for oracle-cf)."""
+    return EnvironmentSDF(carrot.hull())
+
+
+def oracle_contact(
+    points_tool: np.ndarray,
+    true_pose: np.ndarray,
+    sdf: EnvironmentSDF,
+    force: np.ndarray,
+    k: float,
+    half_gap: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The world's contact field on a carrot (scraping's oracle_contact with the carrot for the table): each
+    scanned point's contact probability from its true signed distance to the carrot's body (`carrot_sdf`), and
+    the carrot's true total force on the tool shared among the points by that probability."""
+    world = points_tool @ quat_to_matrix(true_pose[3:]).T + true_pose[:3]
+    prob = contact_probability(sdf.signed_distance(world), k=k, half_gap=half_gap)
+    share = prob / prob.sum() if prob.sum() > 1e-9 else np.zeros_like(prob)
+    return prob, share[:, None] * np.asarray(force)[None, :]
 
 
 @dataclass(frozen=True)

@@ -290,8 +290,8 @@ class PolicyParams(StrictModel):
         ("scrape",),
         min_length=1,
         description=(
-            "the tasks demonstrated and rolled out (scrape first: the variants are trained on scraping; draw and peel "
-            "run the expert and the blind baseline)"
+            "the tasks demonstrated and rolled out (scrape first; every variant trains a policy per task, rolled out "
+            "beside the expert and the blind baseline)"
         ),
     )
     variants: tuple[POLICY_VARIANT, ...] = Field(

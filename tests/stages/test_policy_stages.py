@@ -71,7 +71,9 @@ def test_train_policy_trains_the_variants_asked_for_and_marks_the_others(policy_
     assert {k: v for k, v in drawing.items() if k not in ("task", "samples", "final_loss", "normalizers")} == {
         k: v for k, v in asked.items() if k not in ("samples", "final_loss", "normalizers")
     }
-    assert not (policy_root / "artifacts/policies/vision-only/peel").exists()  # no peeling policy (docs/policy.md)
+    # and a peeling policy, its cloud the carrot's scan in the table patch's place
+    peeling = json.loads((policy_root / "artifacts/policies/vision-only/peel/config.json").read_text())
+    assert peeling["task"] == "peel" and peeling["net"] == asked["net"]
     assert (policy_root / "artifacts/policies/vision-only/weights.pt").is_file()
     other = json.loads((policy_root / "artifacts/policies/scfields/config.json").read_text())
     assert other["trained"] is False and not (policy_root / "artifacts/policies/scfields/weights.pt").exists()
@@ -100,7 +102,7 @@ def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(po
     assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
 
 
-def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_and_blind(policy_root: Path) -> None:
+def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_blind_and_the_policies(policy_root: Path) -> None:
     art = open_artifact(policy_root / "artifacts/policy/task_demos.zarr", TASK_DEMOS)
     n = art.numpy
     np.testing.assert_array_equal(n("task"), [0, 0, 1, 1])  # draw's two, then peel's
@@ -114,7 +116,7 @@ def test_demos_and_rollout_run_drawing_and_peeling_by_the_expert_and_blind(polic
     rolled = json.loads((policy_root / "artifacts/policy/metrics.json").read_text())
     for task, key, policies, ref in (
         ("draw", "consistency", {"expert", "blind", "vision-only"}, "vision-only"),  # a drawing policy, trained
-        ("peel", "peel_length", {"expert", "blind"}, "expert"),
+        ("peel", "peel_length", {"expert", "blind", "vision-only"}, "vision-only"),  # a peeling policy too
     ):
         assert set(rolled[task]) == policies
         a = rolled[task]["blind"]["all"]
