@@ -5,8 +5,8 @@ Rows are only what the rollout ran (a policy absent from metrics.json has no row
 run"), in a fixed order: scfields, the other trained variants as the rollout lists them, then the expert (the
 upper bound, privileged state) and blind (the demos' mean actions whatever it sees). Success rates carry their
 Wilson 95 % intervals and continuous metrics their bootstrap intervals, as the rollout wrote them; the McNemar p is
-the rollout's own, against the policy its keys name (scfields on scraping; the expert on drawing and peeling
-until a policy is trained on them). docs/policy.md.
+the rollout's own, against the policy its keys name (scfields, or the first trained variant without it, on every
+task; the expert where a task's rollout trained none). docs/policy.md.
 """
 
 from __future__ import annotations
