@@ -1035,6 +1035,7 @@ stages:
         - physics/pads.py
         - physics/plausibility.py
         - physics/policy_env/__init__.py
+        - physics/policy_env/peel.py
         - physics/policy_env/scene.py
         - physics/policy_env/scrape.py
         - physics/policy_env/sensing.py
