@@ -7,6 +7,7 @@ command imports its domain modules (pybullet, torch, open3d through them) only w
 
 from __future__ import annotations
 
+from commands import loop_run as _loop_run  # noqa: F401 - registers `scf loop run` on the loop group
 from commands import params as _params  # noqa: F401 - registers `scf params check` on the engine's params group
 from commands.diagnose import diagnose_app
 from commands.effects import effects_app

@@ -89,6 +89,17 @@ def effects_add_cmd(
     params: Annotated[Path, typer.Option("--params", "-p", help="params file to edit")] = Path("params.yaml"),
 ) -> None:
     """Switch an effect on in params.yaml with the params diagnose fitted (comments and order kept)."""
+    what, fitted = add_from_diagnosis(name, source, params)
+    shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fitted.items())
+    out.print(
+        f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
+        "training and what follows"
+    )
+
+
+def add_from_diagnosis(name: str, source: Path, params: Path) -> tuple[str, dict[str, Any]]:
+    """`name` switched on in `params` with the params `source` (a diagnose.json) fitted, notes on stderr;
+    ('added' or 'updated', the params written)."""
     from commands.effects_edit import add_effect, calibrated_params, candidate_from, near_miss_from, order_from
 
     cand = candidate_from(source, name)
@@ -106,12 +117,7 @@ def effects_add_cmd(
             "note: the gain is normalized to a unit response on the calibrated axis (s_y cos θ = 1): the "
             "calibration stage already sets the overall scale"
         )
-    what = add_effect(params, name, fitted, _effect_registry(params), order_from(source))
-    shown = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in fitted.items())
-    out.print(
-        f"[green]{what}[/] {name} ({shown}) in {params}:sensor.effects; `dvc repro` reruns tactile, replay, "
-        "training and what follows"
-    )
+    return add_effect(params, name, fitted, _effect_registry(params), order_from(source)), fitted
 
 
 @effects_app.command("remedies")

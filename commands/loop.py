@@ -163,11 +163,6 @@ def loop_repeat_cmd(
     """Repeat a step at other training seeds: retrain sim-only and aligned and evaluate at each seed (the same
     data, other initial weights, augmentations and batch order), record each run, then restore the workspace's
     outputs from the DVC cache. One run after another, one core each (a bench-scale pair: about 7 min)."""
-    import tempfile
-
-    from pipeline.context import run_stage
-    from pipeline.params import load_params
-
     records = load_loop(loop)["steps"]
     recorded = [s for s in records if s["name"] == step]
     if not recorded:
@@ -176,22 +171,38 @@ def loop_repeat_cmd(
             f"step: expected a step recorded in {loop} ({', '.join(names) or 'none yet'}), "
             f"found {step!r}; `scf loop record {step}` first"
         )
+    check_state(step, recorded[0])
+    repeat_runs(step, seed, loop, restore)
+
+
+def check_state(step: str, record: dict[str, Any]) -> None:
+    """UserError unless the workspace is in the state `record` (a run of `step`) was recorded in."""
     here = _state(current_step(step, "", Path.cwd()))
-    if here != _state(recorded[0]):
+    if here != _state(record):
         raise UserError(
             f"step {step}: expected the workspace in the step's state (its effects, remedies, training "
-            f"params and diagnosis as recorded), found {here} against {_state(recorded[0])}; bring the "
+            f"params and diagnosis as recorded), found {here} against {_state(record)}; bring the "
             f"workspace back to that step first"
         )
+
+
+def repeat_runs(step: str, seeds: list[int], loop: Path, restore: bool) -> None:
+    """Runs of `step` (in its state) at the training seeds `seeds`, each recorded in `loop`; the rerun stages'
+    outputs restored from the DVC cache afterwards (with `restore`)."""
+    import tempfile
+
+    from pipeline.context import run_stage
+    from pipeline.params import load_params
+
     params = load_params(Path("params.yaml"))
-    for s in seed:
+    for s in seeds:
         if not 0 <= s <= 99 or s == params.train.seed:
             raise UserError(
                 f"--seed: expected a training seed in 0..99 other than params.yaml's "
                 f"train.seed {params.train.seed}, found {s}"
             )
-    with restoring(REPEAT_STAGES, restore, seed[-1]), tempfile.TemporaryDirectory(prefix="scf-repeat-") as tmp:
-        for s in seed:
+    with restoring(REPEAT_STAGES, restore, seeds[-1]), tempfile.TemporaryDirectory(prefix="scf-repeat-") as tmp:
+        for s in seeds:
             path = seed_params(params, s, Path(tmp))
             for name in REPEAT_STAGES:
                 out.print(f"[bold]{step}[/] train.seed {s}: {name}")
@@ -274,10 +285,15 @@ def loop_show_cmd(
     if as_markdown:
         print("\n".join(lines))
         return
+    out.print(rich_table(lines))
+
+
+def rich_table(lines: list[str]) -> Table:
+    """A markdown table's lines (report.loop.markdown) as a rich table for the terminal."""
     cells = [[c.strip() for c in line.strip("|").split("|")] for line in lines]
     table = Table(show_header=True)
     for col in cells[0]:
         table.add_column(col, overflow="fold")
     for row in cells[2:]:
         table.add_row(*row)
-    out.print(table)
+    return table

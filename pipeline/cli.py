@@ -156,27 +156,34 @@ def run_all(
     scheduler.check_targets(targets)
     if params is not None:
         _use_params(params)
-    if jobs == 1:
-        code = subprocess.call([_tool("dvc"), "repro", *(["--force"] if force else []), *targets], env=_env())
-    else:
-        todo, graph, order = scheduler.plan(targets, force, _tool("dvc"), _env())
-        if not todo:
-            out.print("Data and pipelines are up to date.")
-        with out.status("starting", spinner="dots") as status:
-            code = scheduler.run_parallel(
-                todo,
-                graph,
-                order,
-                jobs,
-                scheduler.scf_stage_runner(_env()),
-                _tool("dvc"),
-                _env(),
-                lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True),
-                show=(lambda line: status.update(f"running: {line}")) if out.is_terminal else None,
-            )
+    code = reproduce(targets, force, jobs)
     if code != 0:
         raise typer.Exit(code)
     _print_artifacts()
+
+
+def reproduce(targets: list[str], force: bool, jobs: int) -> int:
+    """The stale stages of the DAG (those `targets` need; all with `force`), `jobs` side by side, each recorded
+    in dvc.lock when it ends; returns the exit code (`scf run`'s body, which `scf loop run` calls too)."""
+    from pipeline import scheduler
+
+    if jobs == 1:
+        return subprocess.call([_tool("dvc"), "repro", *(["--force"] if force else []), *targets], env=_env())
+    todo, graph, order = scheduler.plan(targets, force, _tool("dvc"), _env())
+    if not todo:
+        out.print("Data and pipelines are up to date.")
+    with out.status("starting", spinner="dots") as status:
+        return scheduler.run_parallel(
+            todo,
+            graph,
+            order,
+            jobs,
+            scheduler.scf_stage_runner(_env()),
+            _tool("dvc"),
+            _env(),
+            lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True),
+            show=(lambda line: status.update(f"running: {line}")) if out.is_terminal else None,
+        )
 
 
 @run_app.command("stage")
