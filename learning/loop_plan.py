@@ -98,11 +98,12 @@ class Score:
 def keep_near_miss(before: Score, after: Score) -> tuple[bool, str]:
     """Whether a near-miss step is kept, and why: its held-out marker error must fall and the contact field
     improve, the loop's criterion: sim-only's real-scraper F1 rises and aligned's does not fall."""
-    if after.sim_only_f1 is None or after.aligned_f1 is None or before.sim_only_f1 is None or before.aligned_f1 is None:
+    if None in (before.sim_only_f1, before.aligned_f1, after.sim_only_f1, after.aligned_f1):
         return False, "no real-scraper F1 to judge the contact field by"
     why = (
         f"held-out RMSE {before.heldout_rmse * 1e6:.1f} → {after.heldout_rmse * 1e6:.1f} µm, sim-only F1 "
-        f"{before.sim_only_f1:.3f} → {after.sim_only_f1:.3f}, aligned F1 {before.aligned_f1:.3f} → {after.aligned_f1:.3f}"
+        f"{before.sim_only_f1:.3f} → {after.sim_only_f1:.3f}, aligned F1 "
+        f"{before.aligned_f1:.3f} → {after.aligned_f1:.3f}"
     )
     ok = (
         after.heldout_rmse < before.heldout_rmse
