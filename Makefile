@@ -7,7 +7,7 @@ LOCK   := requirements.lock
 PIP_VERSION := 26.3.1
 PIP_TOOLS_VERSION := 7.6.2
 
-.PHONY: setup sysdeps browser demo lint format test test-claims test-all bench lock clean-artifacts
+.PHONY: setup sysdeps browser demo loop lint format test test-claims test-all bench lock clean-artifacts
 
 setup: sysdeps $(STAMP)
 
@@ -61,6 +61,13 @@ lock:
 
 demo: setup
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/scf run
+
+# the diagnose loop in one command on the current params (the demo world): step 0 recorded (or the last step of
+# loop.json resumed), then diagnose's accepted effects and sized remedies switched on, the pipeline rerun and each
+# step recorded until diagnose finds nothing new or 4 steps; the table in the terminal, the figure in
+# artifacts/loop-run.html, the report's loop panel (docs/closing-the-gap.md "The loop in one command")
+loop: setup
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/scf loop run
 
 # the formatter and the linter (pyproject.toml [tool.ruff]); `make format` applies both where they can
 lint: setup

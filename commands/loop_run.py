@@ -244,6 +244,7 @@ def run_loop(loop: Path, max_steps: int, seeds: list[int], try_near_misses: bool
                 kept, why = keep_near_miss(*scores(loop, last, name))
                 if not kept:
                     guard.restore()
+                    out.print(f"[yellow]dropped[/] {name} ({why}): undone, the workspace is at {last} again")
         log.append(Logged(name, step.kind, step.note(), kept, why))
         taken += 1
         remedied |= set(step.remedies)

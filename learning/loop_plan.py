@@ -98,16 +98,12 @@ class Score:
 def keep_near_miss(before: Score, after: Score) -> tuple[bool, str]:
     """Whether a near-miss step is kept, and why: its held-out marker error must fall and the contact field
     improve, the loop's criterion: sim-only's real-scraper F1 rises and aligned's does not fall."""
-    if None in (before.sim_only_f1, before.aligned_f1, after.sim_only_f1, after.aligned_f1):
+    b_sim, b_al, a_sim, a_al = before.sim_only_f1, before.aligned_f1, after.sim_only_f1, after.aligned_f1
+    if b_sim is None or b_al is None or a_sim is None or a_al is None:
         return False, "no real-scraper F1 to judge the contact field by"
     why = (
         f"held-out RMSE {before.heldout_rmse * 1e6:.1f} → {after.heldout_rmse * 1e6:.1f} µm, sim-only F1 "
-        f"{before.sim_only_f1:.3f} → {after.sim_only_f1:.3f}, aligned F1 "
-        f"{before.aligned_f1:.3f} → {after.aligned_f1:.3f}"
+        f"{b_sim:.3f} → {a_sim:.3f}, aligned F1 {b_al:.3f} → {a_al:.3f}"
     )
-    ok = (
-        after.heldout_rmse < before.heldout_rmse
-        and after.sim_only_f1 > before.sim_only_f1
-        and after.aligned_f1 >= before.aligned_f1
-    )
+    ok = after.heldout_rmse < before.heldout_rmse and a_sim > b_sim and a_al >= b_al
     return ok, why

@@ -332,7 +332,9 @@ def loop_figure(rows: Sequence[dict[str, Any]]) -> go.Figure:
             go.Bar(
                 x=x,
                 y=[r["rmse"]["model"] * 1e6 for r in rows],
-                name="held-out marker RMSE (µm)",
+                text=[f"{r['rmse']['model'] / r['rmse']['noise_floor']:.1f}× floor" for r in rows],
+                textposition="outside",
+                name="held-out marker RMSE (µm; × the noise floor above each bar)",
                 marker_color="lightgrey",
                 yaxis="y",
             ),

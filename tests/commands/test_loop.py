@@ -29,6 +29,11 @@ def _artifacts(root: Path, sim_only_tp: float, rmse: float) -> None:
             }
         )
     )
+    write_frames(root, sim_only_tp)
+
+
+def write_frames(root: Path, sim_only_tp: float) -> None:
+    """An evaluation's frames: 4 episodes x 3 frames per real split, 10 points each; aligned at F1 0.8."""
     rows: dict[str, list] = {k: [] for k in ("split", "variant", "frame", "episode", "counts")}
     for si in (1, 2):
         for vi, tp in ((0, 8.0), (1, sim_only_tp)):
