@@ -33,7 +33,7 @@ from pipeline.cli import out, user_errors
 from pipeline.errors import UserError
 from report.loop import grouped, markdown, step_table
 
-PARAMS = Path("params.yaml")
+PARAMS, LOCK = Path("params.yaml"), Path("dvc.lock")
 DIAGNOSIS = Path("artifacts/diagnose/diagnose.json")
 #: what the run writes beside the report: its steps' log and the loop's figure (offline HTML)
 RUN_LOG, FIGURE = Path("artifacts/loop-run.json"), Path("artifacts/loop-run.html")
@@ -94,23 +94,23 @@ class Guard:
                 path.unlink(missing_ok=True)
             else:
                 write_atomic(path, data)
-        if Path("dvc.lock").is_file():  # the outputs dvc.lock now records again, from the cache
+        if LOCK in self.saved and LOCK.is_file():  # the outputs dvc.lock now records again, from the cache
             from pipeline.registry import stage_names
 
             _checkout(tuple(stage_names()))
 
 
 @contextmanager
-def guarded(loop: Path) -> Iterator[Guard]:
-    """A step inside: on any failure params.yaml, the loop file and dvc.lock back as they were, the outputs
-    checked out to match, and the failure raised (the workspace is at the last recorded step)."""
-    guard = Guard((PARAMS, loop, Path("dvc.lock")))
+def guarded(paths: tuple[Path, ...]) -> Iterator[Guard]:
+    """A step inside: on any failure `paths` back as they were (with dvc.lock among them, the outputs checked
+    out to match), and the failure raised, so the workspace is at the last recorded step."""
+    guard = Guard(paths)
     try:
         yield guard
     except BaseException:
         try:
             guard.restore()
-            out.print("[yellow]restored[/] params.yaml, the loop file and dvc.lock: the last recorded step")
+            out.print(f"[yellow]restored[/] {', '.join(map(str, paths))}: the workspace is at the last recorded step")
         except UserError as exc:  # best effort: the step's own failure is what the user must see
             out.print(f"[yellow]note:[/] {exc}")
         raise
@@ -220,7 +220,7 @@ def run_loop(loop: Path, max_steps: int, seeds: list[int], try_near_misses: bool
     log: list[Logged] = []
     if last is None:
         last = "0-start"
-        with guarded(loop):
+        with guarded((loop,)):  # step 0 changes no params: the stages that ran are valid and stay
             run_dag()
             record(last, "the workspace's params as they were", seeds, loop)
         log.append(Logged(last, "start", "-", True, "step 0"))
@@ -235,7 +235,7 @@ def run_loop(loop: Path, max_steps: int, seeds: list[int], try_near_misses: bool
             return log, step
         name = step.name(index)
         out.rule(f"step {name}: {step.note()}")
-        with guarded(loop) as guard:
+        with guarded((PARAMS, loop, LOCK)) as guard:
             apply(step)
             run_dag()
             record(name, step.note(), seeds, loop)
