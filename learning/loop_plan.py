@@ -88,7 +88,8 @@ def next_step(diagnosis: Diagnosis, ws: Workspace, taken: int, max_steps: int, t
 class Score:
     """A step's figures the keep rule reads: diagnose's held-out marker RMSE of the model (m) and the real
     scrapers' contact F1 of sim-only and aligned (mean over the training seeds both steps have; None where
-    the step has no such frames)."""
+    the step has no such frames), against the truth loop.json records: the world's oracle where it has one,
+    else the pseudo-labels, the truth the loop's table is judged by, so a trial is kept by the same measure."""
 
     heldout_rmse: float
     sim_only_f1: float | None
