@@ -12,7 +12,8 @@ from report.loop import load_loop
 from tests.integration.test_dvc_repro import SCF, _sh, scratch_repo  # noqa: F401 - the fixture, by its name
 
 
-@pytest.mark.slow  # the whole tiny DAG twice (every training, evaluate, report): minutes on 2 cores
+@pytest.mark.slow  # the whole tiny DAG twice, policy trainings included: over 10 min on 2 shared cores
+@pytest.mark.timeout(1800)
 def test_the_loop_runs_step_0_and_one_step_at_tiny_size(scratch_repo: Path) -> None:  # noqa: F811
     out = _sh([*SCF, "loop", "run", "--max-steps", "1"], scratch_repo)
     steps = load_loop(scratch_repo / "loop.json")["steps"]
