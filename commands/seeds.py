@@ -76,7 +76,7 @@ def load_runs(runs: Path) -> dict[int, tuple[dict[str, Any], dict[str, Any]]]:
     params (train.seed aside) checked against the first's."""
     import zarr
 
-    from learning.seed_runs import NEEDED, check_same_frames, split_runs
+    from learning.seed_runs import NEEDED, OPTIONAL, check_same_frames, split_runs
 
     dirs = sorted(runs.glob("seed-*/run.json")) if runs.is_dir() else []
     if not dirs:
@@ -91,7 +91,7 @@ def load_runs(runs: Path) -> dict[int, tuple[dict[str, Any], dict[str, Any]]]:
                 f"{frames}: expected the rows {', '.join(NEEDED)} (eval_frames version 2), found "
                 f"{', '.join(missing)} missing; rerun it with `scf seeds run --seed {meta['seed']}`"
             )
-        rows = {k: g[k][:] for k in NEEDED}
+        rows = {k: g[k][:] for k in (*NEEDED, *OPTIONAL) if k in g}
         try:
             scored = split_runs(rows, list(g.attrs["split_names"]), list(g.attrs["variant_names"]))
         except ValueError as exc:

@@ -40,6 +40,8 @@ NEAR_SURFACE: tuple[Ordering, ...] = tuple(
 #: the frames.zarr rows a run's scores rebuild from
 NEEDED = ("split", "variant", "frame", "episode", "counts", "counts_cal", "force_sq_err", "force_sq_err_oracle")
 NEEDED += ("force_gt_sq", "points")
+#: rows read where a run has them (runs of eval_frames version 2 lack the near-surface cut)
+OPTIONAL = ("near_surface",)
 
 
 @dataclass(frozen=True)

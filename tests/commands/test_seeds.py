@@ -19,7 +19,9 @@ VARIANTS = ["aligned", "sim-only"]
 FRAMES = 12  # 4 episodes x 3 frames, real scrapers only, against the oracle
 
 
-def _frames(path: Path, aligned_tp: float, aligned_sq: float, frames: np.ndarray | None = None) -> None:
+def _frames(
+    path: Path, aligned_tp: float, aligned_sq: float, frames: np.ndarray | None = None, near: bool = False
+) -> None:
     """An evaluation's rows: aligned at F1 tp/10 and force nMSE aligned_sq (each frame: 10 truth points' worth
     of counts, gt_sq 1, one point), sim-only at F1 0.1 and nMSE 4."""
     frame = np.arange(FRAMES) if frames is None else frames
@@ -31,6 +33,8 @@ def _frames(path: Path, aligned_tp: float, aligned_sq: float, frames: np.ndarray
             rows["episode"].append(int(f) // 3), rows["counts"].append([tp, 10.0 - tp, 10.0 - tp])
             rows["counts_cal"].append([tp, 10.0 - tp, 10.0 - tp]), rows["force_sq_err"].append(np.nan)
             rows["force_sq_err_oracle"].append(sq), rows["force_gt_sq"].append(1.0), rows["points"].append(1.0)
+    if near:  # the near-surface cut: the first two frames of every episode
+        rows["near_surface"] = [int(f % 3 < 2) for _ in range(2) for f in frame]
     g = zarr.open_group(str(path), mode="w")
     for k, v in rows.items():
         g.create_array(k, data=np.asarray(v))
@@ -75,6 +79,19 @@ def test_the_report_gives_each_variant_s_mean_sd_and_range_over_the_seeds(workdi
     row = next(line for line in table.splitlines() if line.startswith("| aligned ≫ sim-only on real scrapers"))
     assert row.endswith("| holds |") and "+0.600" in row
     assert "orderings judged hold" in table
+
+
+def test_runs_with_the_near_surface_cut_are_judged_there_too(workdir: Path) -> None:
+    runs = workdir / "runs"
+    for seed, tp in ((0, 6.0), (1, 7.0), (2, 8.0)):
+        _run(runs, seed, tp, 1.0, near=True)
+    res = CliRunner().invoke(app, ["seeds", "report", "--runs", str(runs), "--out", "t.md"])
+    assert res.exit_code == 0, res.output
+    table = (workdir / "t.md").read_text()
+    assert "Where only touch can tell: the near-surface frames" in table
+    # the fakes have no no-tactile or real-only model: each contrast is listed, and n/a
+    row = next(line for line in table.splitlines() if line.startswith("| aligned > no-tactile on the near-surface"))
+    assert row.endswith("| n/a |")
 
 
 def test_runs_on_other_frames_or_another_commit_are_refused(workdir: Path) -> None:
