@@ -110,13 +110,7 @@ CLAIMS_SWEEP_WORLDS = (
 )  # pipeline worlds (a minute each) in the claims suite
 
 
-#: slow tests too long for the claims suite's 30 minutes: `make test-all` runs them
-ALL_ONLY = ("tests/integration/test_loop_run.py",)  # the tiny DAG twice: about 15 min on 2 cores
-
-
 def _claims(item: pytest.Item) -> bool:
-    if item.nodeid.split("::")[0] in ALL_ONLY:
-        return False
     if item.path.name != "test_sweep.py":
         return True
     if "world" in item.nodeid:

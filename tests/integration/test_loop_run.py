@@ -12,7 +12,7 @@ from report.loop import load_loop
 from tests.integration.test_dvc_repro import SCF, _sh, scratch_repo  # noqa: F401 - the fixture, by its name
 
 
-@pytest.mark.slow  # the whole tiny DAG twice, policy trainings included: over 10 min on 2 shared cores
+@pytest.mark.slow  # the whole tiny DAG twice, policy trainings included: 6.5 min on 2 quiet cores, ~15 loaded
 @pytest.mark.timeout(1800)
 def test_the_loop_runs_step_0_and_one_step_at_tiny_size(scratch_repo: Path) -> None:  # noqa: F811
     out = _sh([*SCF, "loop", "run", "--max-steps", "1"], scratch_repo)
