@@ -556,6 +556,7 @@ stages:
       deps:
         - learning/__init__.py
         - learning/clouds.py
+        - learning/ensemble.py
         - learning/fit.py
         - learning/force_gain.py
         - learning/kernels.py
@@ -630,6 +631,7 @@ stages:
     deps:
       - learning/__init__.py
       - learning/clouds.py
+      - learning/ensemble.py
       - learning/evaluation.py
       - learning/kernels.py
       - learning/label_quality.py
@@ -829,6 +831,7 @@ stages:
     deps:
       - learning/__init__.py
       - learning/clouds.py
+      - learning/ensemble.py
       - learning/fields.py
       - learning/kernels.py
       - learning/losses.py
@@ -1004,6 +1007,7 @@ stages:
       deps:
         - learning/__init__.py
         - learning/clouds.py
+        - learning/ensemble.py
         - learning/kernels.py
         - learning/losses.py
         - learning/metrics.py
@@ -1099,6 +1103,7 @@ stages:
     deps:
       - learning/__init__.py
       - learning/clouds.py
+      - learning/ensemble.py
       - learning/kernels.py
       - learning/losses.py
       - learning/metrics.py
@@ -1217,6 +1222,7 @@ stages:
     deps:
       - learning/__init__.py
       - learning/clouds.py
+      - learning/ensemble.py
       - learning/evaluation.py
       - learning/kernels.py
       - learning/loop.py

@@ -137,6 +137,7 @@ train:
   scratch_epochs: 4
   rehearsal_frames: 128
   fine_tune_weight: 0.5
+  fold_threshold: true
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -154,6 +155,7 @@ train:
     one_sided: 0.0
   seed: 0
   data_seed:
+  members: 1
   threads: 1
 evaluate:
   frames: 32

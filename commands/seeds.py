@@ -117,6 +117,9 @@ def seeds_run_cmd(
     ),
     runs: Annotated[Path, typer.Option("--runs", help="where each seed's run is kept (seed-S/)")] = RUNS,
     restore: Annotated[bool, typer.Option(help="`dvc checkout` the rerun stages' outputs afterwards")] = True,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", help="stages side by side (default: the usable cores; 1: in turn)")
+    ] = None,
 ) -> None:
     """Retrain every variant and evaluate at each training seed, keeping each run under RUNS/seed-S/, then
     restore the workspace. The workspace's data artifacts must be those of --params (`scf run --params ...`
@@ -124,15 +127,20 @@ def seeds_run_cmd(
     import tempfile
 
     from commands.loop import restoring, seed_params
-    from pipeline.context import run_stage
+    from pipeline import scheduler
+    from pipeline.cli import _env
     from pipeline.params import load_params
 
     if not params_file.is_file():
         raise UserError(f"--params: expected a params file, found no {params_file}")
     if len(set(seed)) != len(seed) or any(not 0 <= s <= 99 for s in seed):
         raise UserError(f"--seed: expected distinct training seeds in 0..99, found {seed}")
+    jobs = scheduler.usable_cores() if jobs is None else jobs
+    if jobs < 1:
+        raise UserError(f"--jobs: expected a number of stages >= 1, found {jobs}")
     params = load_params(params_file)
     commit = _commit()
+    graph = scheduler.upstream(STAGES)  # the variants that start from another wait for it; evaluate for all
     if list(runs.glob("seed-*/run.json")):  # refused before the hours of training, not after
         kept_seed, (kept, _) = next(iter(load_runs(runs).items()))
         here = {"commit": commit, "params_file": str(params_file), "params": params.model_dump(mode="json")}
@@ -140,9 +148,19 @@ def seeds_run_cmd(
     with restoring(STAGES, restore, seed[-1]), tempfile.TemporaryDirectory(prefix="scf-seeds-") as tmp:
         for s in seed:
             path = seed_params(params, s, Path(tmp))
-            for name in STAGES:
-                out.print(f"[bold]train.seed {s}[/]: {name}")
-                run_stage(name, path)
+            out.print(f"[bold]train.seed {s}[/]: {', '.join(STAGES)} ({jobs} side by side)")
+            code = scheduler.run_parallel(
+                set(STAGES),
+                graph,
+                scheduler.critical_order(STAGES, graph),
+                jobs,
+                scheduler.scf_stage_runner(_env(), path),
+                None,  # a seed's outputs are not dvc.lock's: restored from the cache afterwards
+                _env(),
+                lambda text: out.print(text, markup=False, highlight=False, soft_wrap=True),
+            )
+            if code != 0:
+                raise UserError(f"train.seed {s}: a stage failed (exit {code}); its output is above")
             keep = runs / f"seed-{s}"
             if keep.exists():
                 shutil.rmtree(keep)

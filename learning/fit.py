@@ -3,20 +3,24 @@
 What stages/train.py runs between reading the frames and writing the model directory: a stage's samples are
 composed and indexed once, every epoch then draws fresh augmentations of them (rigid motions keep the indices,
 learning/clouds.py) under the stage's schedule and torch seed (`fit_stage`); the calibration frames, held out of the
-fitting, then give the decision threshold and the force gain folded into the force head (`calibrate`).
+fitting, then give the force gain folded into the force head and the decision threshold, folded into the probability
+head as a logit offset unless train.fold_threshold is off (`calibrate`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
+import torch
 
 from learning.clouds import Augment, Batch, Sample, augment, iterate_batches
 from learning.force_gain import median_gain, scale_force_head
 from learning.losses import LossConfig, optimal_constant
+from learning.metrics import THRESHOLD
 from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.samples import FrameInputs, build_samples
 from learning.threshold import best_f1_threshold
@@ -35,6 +39,18 @@ def torch_seed(base: int, train_seed: int) -> int:
     """The torch seed of a draw at `base` (the pipeline seed plus an offset); at train.seed 0 that seed itself,
     so the default run keeps its bytes, else one derived from both seeds."""
     return base if train_seed == 0 else int(np.random.SeedSequence([base, train_seed]).generate_state(1)[0])
+
+
+def member_seed(seed: int, member: int) -> int:
+    """An ensemble member's torch seed: member 0 the seed itself (a one-network model keeps its bytes), another
+    one derived from both."""
+    return seed if member == 0 else int(np.random.SeedSequence([seed, member]).generate_state(1)[0])
+
+
+def member_stream(rng: np.random.Generator, member: int) -> np.random.Generator:
+    """An ensemble member's item of a random stream: member 0 the item itself, another a generator seeded by the
+    item's first draw and the member (its augmentations and batch order its own)."""
+    return rng if member == 0 else np.random.default_rng([int(rng.integers(2**63)), member])
 
 
 def epoch_index(p: TrainParams, epoch: int) -> int:
@@ -91,15 +107,17 @@ def fit_stage(
     samples_rng: np.random.Generator,
     epoch_rng: Callable[[int], np.random.Generator],
     log_fn: LogFn | None = None,
+    member: int = 0,
 ) -> tuple[list[dict], dict]:
     """(curves, summary) of training `model` in place on the frames: stage `name` ("sim" or "real") of the run of
-    pipeline seed `seed`. samples_rng composes the samples; epoch_rng(i) is item i of the stage's epoch stream."""
+    pipeline seed `seed`, as ensemble member `member`. samples_rng composes the samples (every member's the same);
+    epoch_rng(i) is item i of the stage's epoch stream."""
     sched = plan.sched
     base = build_samples(
         frames, variant, samples_rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference
     )
     aug = Augment(sched.translation, sched.rotation_deg, p.jitter, p.tactile_noise)
-    loader = _loader(base, sched, aug, lambda epoch: epoch_rng(epoch_index(p, epoch)))
+    loader = _loader(base, sched, aug, lambda epoch: member_stream(epoch_rng(epoch_index(p, epoch)), member))
     optim = OptimConfig(
         lr=plan.lr,
         weight_decay=p.weight_decay,
@@ -117,7 +135,7 @@ def fit_stage(
         optim,
         plan.epochs,
         device=device,
-        seed=torch_seed(seed + TORCH_SEED_OFFSET[name], p.seed),
+        seed=member_seed(torch_seed(seed + TORCH_SEED_OFFSET[name], p.seed), member),
         log_fn=log_fn,
     )
     seconds = time.perf_counter() - t0
@@ -154,6 +172,26 @@ def start_at_prior(model: ContactFieldNet, net: NetConfig, loss: LossConfig, fra
     return dataclasses.replace(net, prob_prior=prior)
 
 
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """What a stage's calibration frames gave: the threshold the saved model's probabilities are cut at (0.5 once
+    the chosen one is folded in; None without a probability head), the max-F1 threshold chosen on those frames
+    (None: no probability head), and the force gain folded into the force head."""
+
+    threshold: float | None
+    chosen: float | None
+    gain: float
+
+
+@torch.no_grad()
+def fold_threshold(model: ContactFieldNet, threshold: float) -> None:
+    """Shift the probability head's last bias by -logit(threshold): sigmoid(z) >= threshold becomes
+    sigmoid(z') >= 0.5, every prediction's order kept (the head's output is a logit)."""
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"a decision threshold must lie in (0, 1), got {threshold}")
+    model.prob_head.out.bias.sub_(math.log(threshold / (1.0 - threshold)))
+
+
 def calibrate(
     model: ContactFieldNet,
     variant: Variant,
@@ -164,19 +202,25 @@ def calibrate(
     device: str,
     p: TrainParams,
     rng: np.random.Generator,
-) -> tuple[float | None, float]:
-    """(decision threshold, force gain) on the calibration frames, the gain folded into the model.
+    previous: float | None = None,
+) -> Calibration:
+    """The calibration on these frames, the gain (and, under train.fold_threshold, the threshold) folded into
+    the model.
 
-    The threshold is the max-F1 one (None without a probability head); the gain the median over `groups`
-    (the held-out tools or episodes, one per frame) of their least-squares scales of the predicted forces
-    (learning/force_gain.py; 1 without frames). rng draws the frames' environment points."""
+    The threshold is the max-F1 one; the gain the median over `groups` (the held-out tools or episodes, one per
+    frame) of their least-squares scales of the predicted forces (learning/force_gain.py). Without frames nothing
+    changes: gain 1 and the `previous` stage's threshold. rng draws the frames' environment points."""
     if not frames:
-        return None, 1.0
+        return Calibration(previous, None, 1.0)
     samples = build_samples(frames, variant, rng, Augment.none(), net, p.env_points, p.env_radius, p.tactile_reference)
     prob, force = predict_batches(model, iterate_batches(samples, batch), device)
     t = net.n_tool
     gain = median_gain(force[:, :t], np.stack([s.force for s in samples]), groups)
     scale_force_head(model, gain)
     if not variant.use_prob:
-        return None, gain
-    return best_f1_threshold(prob[:, :t], np.stack([s.prob for s in samples])), gain
+        return Calibration(None, None, gain)
+    chosen = best_f1_threshold(prob[:, :t], np.stack([s.prob for s in samples]))
+    if not p.fold_threshold:
+        return Calibration(chosen, chosen, gain)
+    fold_threshold(model, chosen)
+    return Calibration(THRESHOLD, chosen, gain)

@@ -3,11 +3,14 @@ only: the train stage writes it (`ModelConfig.write`); evaluate, fields, the nex
 `scf predict` read it (`ModelConfig.read`, `load_weights`).
 
 config.json, format 1: the fields of `ModelConfig`, one top-level key each: `variant` (learning/variants.py, field for
-field), `net` (NetConfig), `threshold` (the calibrated decision threshold, null without a probability head),
-`force_gain` (the gain folded into the force head after each training stage), `loss` (LossConfig), `parameters`,
-`device`, `cloud` (how the input clouds are built: env_points, env_radius, tactile_reference) and `summary` (per
-training stage). The first four are required; the others are read where present (a model written before a key
-existed lacks it). Written as `json.dumps(indent=2, sort_keys=True, default=str)` and a newline.
+field), `net` (NetConfig), `threshold` (the decision threshold the probabilities are cut at, null without a
+probability head: 0.5 where the calibrated one is folded into the head, `train.fold_threshold`, each stage's
+summary then holding the one chosen as `chosen_threshold`), `force_gain` (the gain folded into the force head after
+each training stage), `loss` (LossConfig), `parameters`, `device`, `cloud` (how the input clouds are built:
+env_points, env_radius, tactile_reference), `summary` (per training stage; an ensemble's member m > 0 under `sim@m`,
+`real@m`) and `members` (an ensemble's member count, learning/ensemble.py; no key: one network). The first four are
+required; the others are read where present (a model written before a key existed lacks it). Written as
+`json.dumps(indent=2, sort_keys=True, default=str)` and a newline.
 
 The format is versioned by a top-level `format` key, and a file without one is format 1: every model so far, so
 format 1 is written without the key and its bytes stay as they were; a later layout writes `format`. `read`
@@ -67,6 +70,7 @@ class ModelConfig:
     device: str | None = None
     cloud: Cloud | None = None
     summary: Mapping[str, Mapping[str, Any]] | None = None
+    members: int | None = None  # an ensemble's member count (learning/ensemble.py); None: one network
 
     @property
     def decision_threshold(self) -> tuple[float | None, bool]:
@@ -149,6 +153,9 @@ class ModelConfig:
         for key in ("force_gain", "summary"):
             if doc.get(key) is not None and not isinstance(doc[key], dict):
                 raise ModelDirError(f"{CONFIG}: {key}: expected a mapping, found {type(doc[key]).__name__}")
+        k = doc.get("members")
+        if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 2):
+            raise ModelDirError(f"{CONFIG}: members: expected an integer >= 2 or no key (one network), found {k!r}")
         cloud = _fields(Cloud, doc["cloud"], "cloud") if doc.get("cloud") is not None else None
         if cloud is not None and cloud.tactile_reference not in (None, "absolute", "rest"):
             raise ModelDirError(

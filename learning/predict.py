@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from learning.clouds import Augment, index_samples, iterate_batches
+from learning.ensemble import ContactFieldEnsemble
+from learning.ensemble import network as build_network
 from learning.metrics import THRESHOLD
 from learning.model_dir import CONFIG, WEIGHTS, ModelConfig, ModelDirError, load_weights
 from learning.pointnet2 import ContactFieldNet, NetConfig
@@ -57,7 +59,7 @@ class Model:
     path: Path
     variant: Variant
     net: NetConfig
-    network: ContactFieldNet
+    network: ContactFieldNet | ContactFieldEnsemble
     threshold: float | None  # the calibrated decision threshold; None without a probability head
     calibrated: bool  # False: config.json had no threshold, the paper's 0.5 stands in
     config: ModelConfig  # config.json as written by the train stage
@@ -84,7 +86,7 @@ def load_model(path: str | Path) -> Model:
         config = ModelConfig.read(path)
     except ModelDirError as exc:
         raise PredictError(str(exc)) from None
-    network = ContactFieldNet(config.net)
+    network = build_network(config.net, config.members)
     try:
         state = load_weights(path)
     except Exception as exc:  # noqa: BLE001 - a pickle with code (refused by weights_only), a truncated file

@@ -337,7 +337,7 @@ def recalibrate_batchnorm(
 
 @torch.no_grad()
 def predict_batches(
-    model: ContactFieldNet, batches: Iterable[Batch], device: str | torch.device = "cpu"
+    model: nn.Module, batches: Iterable[Batch], device: str | torch.device = "cpu"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eval-mode predictions on every point: prob (F, N) and force (F, N, 3), numpy."""
     model.eval()

@@ -1,6 +1,7 @@
 # The benchmark config (docs/benchmark.md): the paper-gap world, 36 sim tools, 3072 sim frames per variant,
 # 256 real frames, 128 evaluation frames per split. `scf run --params params/bench.yaml`; ≤ 60 min on 2 cores.
-# Everything else as params.yaml.
+# train.fine_tune_weight 1.0 (the paper's pure fine-tune, not the default's WiSE-FT 0.5) was chosen on its development
+# copy, params/dev.yaml (docs/decisions.md #58). Everything else as params.yaml.
 seed: 0
 tools:
   per_category: 12
@@ -137,7 +138,8 @@ train:
   scratch_lr: 0.0005
   scratch_epochs: 4
   rehearsal_frames: 128
-  fine_tune_weight: 0.5
+  fine_tune_weight: 1.0
+  fold_threshold: true
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -147,6 +149,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
+  members: 1
   threads: 1
 evaluate:
   frames: 128

@@ -137,6 +137,7 @@ train:
   scratch_epochs:
   rehearsal_frames: 0
   fine_tune_weight: 1.0
+  fold_threshold: true
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -146,6 +147,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 1.0
+  members: 1
   threads: 0
 evaluate:
   frames: 4000

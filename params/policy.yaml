@@ -138,7 +138,8 @@ train:
   scratch_lr: 0.0005
   scratch_epochs: 4
   rehearsal_frames: 128
-  fine_tune_weight: 0.5
+  fine_tune_weight: 1.0
+  fold_threshold: true
   val_fraction: 0.2
   jitter: 0.001
   tactile_noise: 0.001
@@ -148,6 +149,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
+  members: 1
   threads: 1
 evaluate:
   frames: 128

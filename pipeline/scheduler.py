@@ -200,16 +200,17 @@ def run_parallel(
     order: Sequence[str],
     jobs: int,
     run: Runner,
-    dvc: str,
+    dvc: str | None,
     env: Mapping[str, str],
     log: Callable[[str], None],
     show: Callable[[str], None] | None = None,
 ) -> int:
-    """Run `todo` in dependency order, up to `jobs` at once (ties in `order`), committing each as it ends.
+    """Run `todo` in dependency order, up to `jobs` at once (ties in `order`), committing each to DVC as it ends
+    (dvc None: no commit, for runs whose outputs are not dvc.lock's, e.g. a seed repeat's).
     A stage's output is logged when it ends (side by side, live lines would interleave); `show` gets a
     one-line summary of what is running, about once a second. Returns 0, or the exit code of the first
     stage that failed (nothing downstream of it starts)."""
-    committer = _Committer(dvc, env)
+    committer = _Committer(dvc, env) if dvc else None
     cores = usable_cores()
     done: set[str] = set()
     running: dict[str, _Running] = {}
@@ -248,7 +249,8 @@ def run_parallel(
                 log("".join(job.output).rstrip("\n"))
                 if code == 0:
                     done.add(name)
-                    committer.jobs.put(name)
+                    if committer is not None:
+                        committer.jobs.put(name)
                     log(f"done '{name}' in {seconds:.1f} s")
                 elif failed is None:
                     failed = (name, code)
@@ -258,19 +260,22 @@ def run_parallel(
             job.proc.terminate()
         raise
     finally:
-        committer.close()
-    if committer.failed:
+        if committer is not None:
+            committer.close()
+    if committer is not None and committer.failed:
         raise UserError("; ".join(committer.failed))
     return failed[1] if failed else 0
 
 
-def scf_stage_runner(env: Mapping[str, str]) -> Runner:
-    """`scf run stage NAME` (the command dvc.yaml runs) as a child process, stdout and stderr merged."""
+def scf_stage_runner(env: Mapping[str, str], params: Path | None = None) -> Runner:
+    """`scf run stage NAME` (the command dvc.yaml runs; `--params params` where given) as a child process, stdout
+    and stderr merged."""
     scf = [sys.executable, "-m", "commands.cli"]
+    extra = ["--params", str(params)] if params is not None else []
 
     def run(name: str, workers: int) -> subprocess.Popen[str]:
         return subprocess.Popen(
-            [*scf, "run", "stage", name],
+            [*scf, "run", "stage", name, *extra],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

@@ -31,13 +31,14 @@ import numpy as np
 import torch
 
 from learning.clouds import Augment, Sample, index_samples, iterate_batches
+from learning.ensemble import network
 from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores
 from learning.label_quality import label_scores
 from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
 from learning.model_dir import ModelConfig, ModelDirError, load_weights
 from learning.near_surface import SUBSETS, near_surface_mask, sdf_clearance, surface_metrics, table_clearance
 from learning.orderings import ORDERINGS, judge_ordering
-from learning.pointnet2 import ContactFieldNet, NetConfig
+from learning.pointnet2 import NetConfig
 from learning.predict import EVALUATE_STREAMS
 from learning.samples import FrameInputs, compose_sample
 from learning.train import predict_batches
@@ -98,7 +99,7 @@ def _predict(
     """
     variant = config.variant
     net = variant.net_config(NetConfig())
-    model = ContactFieldNet(net)
+    model = network(net, config.members)
     model.load_state_dict(load_weights(model_dir))
     reference = config.tactile_reference  # the tactile reference the model was trained with
     samples = [

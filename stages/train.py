@@ -4,9 +4,10 @@ Samples are composed and indexed once per stage; every epoch then draws fresh au
 (rigid motions keep the indices, learning/clouds.py; a stage's fitting is learning/fit.py). What is saved is what
 `evaluate` scores: the best epoch's weights (or their average over the last steps) with recalibrated BatchNorm
 statistics (for a pre-trained model's real stage, interpolated back towards the pre-trained weights by
-`train.fine_tune_weight`), the force gain folded into the force head, and the decision threshold, both
-chosen on the calibration episodes of each stage, held out of its fitting (`threshold` and `force_gain`
-in config.json, learning/model_dir.py).
+`train.fine_tune_weight`), the force gain folded into the force head, and the decision threshold folded into the
+probability head (so c >= 0.5 is the calibrated decision; `train.fold_threshold`), both chosen on the calibration
+episodes of each stage, held out of its fitting (`threshold`, `force_gain` and each stage's `chosen_threshold` in
+config.json, learning/model_dir.py).
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import numpy as np
 import torch
 
 from learning.clouds import GeometryAugment
-from learning.fit import Schedule, calibrate, fit_stage, real_schedule, start_at_prior, torch_seed
+from learning.ensemble import ContactFieldEnsemble, member_states
+from learning.fit import Schedule, calibrate, fit_stage, member_seed, real_schedule, start_at_prior, torch_seed
 from learning.losses import LossConfig
 from learning.model_dir import Cloud, ModelConfig, ModelDirError, load_weights
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
@@ -71,6 +73,18 @@ class _Side:
         """The held-out group of every calibration frame: its tool (sim) or its episode (real), as split."""
         episodes = self.source.episode[self.calibration]
         return self.source.episode_tool[episodes] if self.source.kind == "sim" else episodes
+
+
+@dataclasses.dataclass(frozen=True)
+class _Member:
+    """One trained network of a model (an ensemble's member, or the model itself)."""
+
+    network: ContactFieldNet
+    net: NetConfig
+    loss: LossConfig
+    curves: list[dict]
+    threshold: float | None
+    gains: dict[str, float]
 
 
 def _side(
@@ -141,10 +155,17 @@ def run(ctx: StageContext) -> None:
         return _side(source, ctx.params, getattr(p, kind).frames, *draws)
 
     def fit(
-        name: str, model: ContactFieldNet, net: NetConfig, loss: LossConfig, frames: list[FrameInputs], plan: Schedule
+        name: str,
+        model: ContactFieldNet,
+        net: NetConfig,
+        loss: LossConfig,
+        frames: list[FrameInputs],
+        plan: Schedule,
+        member: int,
     ) -> tuple[list[dict], dict]:
         with progress_bar() as bar:
-            task = bar.add_task(f"{ctx.stage.run_name} {name}", total=plan.epochs)
+            label = ctx.stage.run_name + (f" member {member + 1}/{p.members}" if p.members > 1 else "")
+            task = bar.add_task(f"{label} {name}", total=plan.epochs)
             return fit_stage(
                 name,
                 model,
@@ -159,21 +180,24 @@ def run(ctx: StageContext) -> None:
                 ctx.rng(f"{name}-samples"),
                 lambda i: ctx.rng(f"{name}-epoch", i),
                 log_fn=lambda _: bar.advance(task),
+                member=member,
             )
 
-    with torch_threads(p.threads):
-        torch.manual_seed(torch_seed(ctx.seed, p.seed))  # the initial weights
+    def train_member(m: int, prior: list[dict[str, torch.Tensor]] | None, prior_threshold: float | None) -> _Member:
+        """Ensemble member m (0: the only one of a one-network model), from the prior model's member m where the
+        variant starts from one; its summary goes into `summary` under each stage's name (@m for m > 0)."""
+        at = "" if m == 0 else f"@{m}"
+        torch.manual_seed(member_seed(torch_seed(ctx.seed, p.seed), m))  # the initial weights
         net = variant.net_config(NetConfig())
         loss = variant.loss_config(LossConfig(force_unit=p.force_unit))
         model = ContactFieldNet(net)
         curves: list[dict] = []
         threshold: float | None = None
         gains: dict[str, float] = {}  # force gain folded in after each stage (learning/force_gain.py)
-        if variant.init_from:  # the model carries these weights into its real stage
-            prior_dir = ctx.read_variant_dir("model", variant.init_from)
-            model.load_state_dict(load_weights(prior_dir))
-            threshold = _prior(prior_dir, variant.name, variant.init_from, p).threshold
-            summary["sim"] = {"from": variant.init_from}
+        if prior is not None:  # the model carries these weights into its real stage
+            model.load_state_dict(prior[m])
+            threshold = prior_threshold
+            summary[f"sim{at}"] = {"from": variant.init_from}
         elif variant.sim_stage:
             sim = sides("sim")
             # geometric domain randomisation (off by default): once per sample, before the indices are computed
@@ -181,9 +205,9 @@ def run(ctx: StageContext) -> None:
                 sim.source.inputs(sim.fit), GeometryAugment(**p.geometry.model_dump()), ctx.rng("sim-geometry")
             )
             net = start_at_prior(model, net, loss, frames)
-            c, summary["sim"] = fit("sim", model, net, loss, frames, Schedule(p.sim, p.sim.lr, p.sim.epochs))
+            c, summary[f"sim{at}"] = fit("sim", model, net, loss, frames, Schedule(p.sim, p.sim.lr, p.sim.epochs), m)
             curves += c
-            threshold, gains["sim"] = calibrate(
+            cal = calibrate(
                 model,
                 variant,
                 net,
@@ -194,6 +218,8 @@ def run(ctx: StageContext) -> None:
                 p,
                 ctx.rng("sim-threshold"),
             )
+            threshold, gains[f"sim{at}"] = cal.threshold, cal.gain
+            summary[f"sim{at}"]["chosen_threshold"] = cal.chosen
         if variant.real_stage:
             pretrained = variant.sim_stage or variant.init_from is not None
             real = sides("real")
@@ -205,10 +231,10 @@ def run(ctx: StageContext) -> None:
             frames = real.source.inputs(real.fit) + rehearsal
             if not pretrained:
                 net = start_at_prior(model, net, loss, frames)
-            c, summary["real"] = fit("real", model, net, loss, frames, real_schedule(p, pretrained))
-            summary["real"]["rehearsal_frames"] = len(rehearsal)
+            c, summary[f"real{at}"] = fit("real", model, net, loss, frames, real_schedule(p, pretrained), m)
+            summary[f"real{at}"]["rehearsal_frames"] = len(rehearsal)
             curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
-            threshold, gains["real"] = calibrate(
+            cal = calibrate(
                 model,
                 variant,
                 net,
@@ -218,21 +244,47 @@ def run(ctx: StageContext) -> None:
                 device,
                 p,
                 ctx.rng("real-threshold"),
+                previous=threshold,
             )
+            threshold, gains[f"real{at}"] = cal.threshold, cal.gain
+            summary[f"real{at}"]["chosen_threshold"] = cal.chosen
+        if m:
+            curves = [{**r, "member": m} for r in curves]
+        return _Member(model, net, loss, curves, threshold, gains)
+
+    with torch_threads(p.threads):
+        prior, prior_threshold = None, None
+        if variant.init_from:
+            prior_dir = ctx.read_variant_dir("model", variant.init_from)
+            prior_config = _prior(prior_dir, variant.name, variant.init_from, p)
+            prior, prior_threshold = (
+                member_states(load_weights(prior_dir), prior_config.members),
+                prior_config.threshold,
+            )
+            if len(prior) != p.members:
+                raise UserError(
+                    f"train@{variant.name}: train.members: expected the {len(prior)} member(s) of "
+                    f"models/{variant.init_from}, found {p.members}; retrain it"
+                )
+        members = [train_member(m, prior, prior_threshold) for m in range(p.members)]
+        first = members[0]
+        model = first.network if p.members == 1 else ContactFieldEnsemble.of([m.network for m in members])
         config = ModelConfig(
             variant=variant,
-            net=net,
-            threshold=threshold,
-            force_gain=gains,
-            loss=loss,
+            net=first.net,
+            threshold=first.threshold,
+            force_gain={k: v for m in members for k, v in m.gains.items()},
+            loss=first.loss,
             parameters=count_parameters(model),
             device=device,
             # how the model's input clouds are built around the tool, so a model directory alone can be run
             # (scf predict)
             cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference),
             summary={k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
+            members=p.members if p.members > 1 else None,
         )
         config.write(ctx.output_dir("model"), model)
+    curves = [r for m in members for r in m.curves]
     ctx.write_json("curves", {"variant": variant.name, "curves": curves})
     for k, v in summary.items():  # wall time goes to the console, never into an artifact (bytes must repeat)
         if "seconds" in v:

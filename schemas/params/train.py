@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.base import StrictModel
 
@@ -93,6 +93,14 @@ class TrainParams(StrictModel):
             "fine-tuned weights, the paper's"
         ),
     )
+    fold_threshold: bool = Field(
+        True,
+        description=(
+            "fold each stage's calibrated decision threshold into the probability head (a logit offset, as the force "
+            "gain is folded into the force head), so the paper's c >= 0.5 is the calibrated decision and F1 equals "
+            "f1_cal (docs/decisions.md #58); false: the head as trained, the threshold beside it"
+        ),
+    )
     val_fraction: float = Field(
         0.2,
         ge=0.0,
@@ -143,6 +151,16 @@ class TrainParams(StrictModel):
             "(docs/benchmark.md); None: train.seed"
         ),
     )
+    members: int = Field(
+        1,
+        ge=1,
+        le=16,
+        description=(
+            "contact-field networks per model, each trained from its own seeds (initial weights, augmentations, "
+            "batch order) on the same frames, their probabilities and forces averaged: an ensemble that spreads "
+            "less over training seeds than one network, at members x the training time (docs/decisions.md #58)"
+        ),
+    )
     threads: int = Field(
         1,
         ge=0,
@@ -153,3 +171,13 @@ class TrainParams(StrictModel):
             "stages side by side instead (docs/decisions.md #36)"
         ),
     )
+
+    @model_validator(mode="after")
+    def _ensemble_decides_at_half(self) -> TrainParams:
+        # the members' mean is cut at 0.5 only where each member's threshold is folded into its head
+        if self.members > 1 and not self.fold_threshold:
+            raise ValueError(
+                f"members: expected 1 unless train.fold_threshold is true (an ensemble decides at 0.5), "
+                f"found {self.members} with fold_threshold false"
+            )
+        return self

@@ -118,31 +118,51 @@ def test_a_file_without_the_markers_is_refused(workdir: Path) -> None:
     assert (workdir / "bench.md").read_text() == "# no markers\n"
 
 
+def _fake_stages(monkeypatch, calls: list[tuple[str, int]], effect=lambda name, seed: None) -> None:
+    """The scheduler's stage runner replaced: each stage recorded (name, train.seed) and `effect` run in-process
+    when it starts, then a child that exits 0 (a failing one for a stage `effect` returns a code for)."""
+    import subprocess
+    import sys
+
+    from pipeline import scheduler
+
+    def runner(env, params):
+        def run(name: str, workers: int) -> subprocess.Popen[str]:
+            seed = load_params(params).train.seed
+            calls.append((name, seed))
+            code = effect(name, seed) or 0
+            cmd = [sys.executable, "-c", f"print('stage {name}'); raise SystemExit({code})"]
+            return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+        return run
+
+    monkeypatch.setattr(scheduler, "scf_stage_runner", runner)
+
+
 def test_seeds_run_retrains_every_variant_keeps_each_run_and_restores(workdir: Path, monkeypatch) -> None:
-    import pipeline.context
     from commands import loop as loop_cmd
     from commands import seeds as seeds_cmd
 
     calls: list[tuple[str, int]] = []
 
-    def fake_run_stage(name: str, params_path: Path) -> list[Path]:
-        seed = load_params(params_path).train.seed
-        calls.append((name, seed))
+    def evaluate(name: str, seed: int) -> None:
         if name == "evaluate":  # seed 9 scores other frames: another frame count, as after an edited params
             frames = np.arange(9) if seed == 9 else None
             _frames(workdir / "artifacts/eval/frames.zarr", 5.0 + seed, 1.0, frames=frames)
             (workdir / "artifacts/eval/metrics.json").write_text('{"real_scraper.frames": 12}\n')
-        return []
 
     restored: list[tuple[str, ...]] = []
-    monkeypatch.setattr(pipeline.context, "run_stage", fake_run_stage)
+    _fake_stages(monkeypatch, calls, evaluate)
     monkeypatch.setattr(loop_cmd, "_checkout", restored.append)
     (workdir / "dvc.lock").write_text("schema: '2.0'\n")
     runner = CliRunner()
-    res = runner.invoke(app, ["seeds", "run", "--seed", "0", "--seed", "2", "--runs", "runs"])
+    res = runner.invoke(app, ["seeds", "run", "--seed", "0", "--seed", "2", "--runs", "runs", "--jobs", "2"])
     assert res.exit_code == 0, res.output
-    assert calls == [(n, s) for s in (0, 2) for n in seeds_cmd.STAGES]
-    assert calls[0] == ("train@sim-only", 0) and seeds_cmd.STAGES.index("train@aligned") > 0  # aligned starts from it
+    for s, half in zip((0, 2), (calls[: len(calls) // 2], calls[len(calls) // 2 :]), strict=True):
+        names = [n for n, seed in half if seed == s]
+        assert sorted(names) == sorted(seeds_cmd.STAGES) and len(half) == len(names)  # every stage, once per seed
+        assert names.index("train@sim-only") < names.index("train@aligned")  # aligned starts from sim-only
+        assert names[-1] == "evaluate"  # after every model
     assert set(seeds_cmd.STAGES) == {f"train@{v}" for v in ALL_VARIANTS} | {"evaluate"}
     assert restored == [seeds_cmd.STAGES]
     meta = json.loads((workdir / "runs/seed-2/run.json").read_text())
@@ -155,10 +175,20 @@ def test_seeds_run_retrains_every_variant_keeps_each_run_and_restores(workdir: P
 
 
 def test_seeds_run_refuses_before_training_when_the_kept_runs_are_of_another_commit(workdir: Path, monkeypatch) -> None:
-    import pipeline.context
-
     _three(workdir)  # commit abc123: not this checkout's
-    calls: list[str] = []
-    monkeypatch.setattr(pipeline.context, "run_stage", lambda name, path: calls.append(name) or [])
+    calls: list[tuple[str, int]] = []
+    _fake_stages(monkeypatch, calls)
     res = CliRunner().invoke(app, ["seeds", "run", "--seed", "3", "--runs", "runs", "--no-restore"])
     assert res.exit_code == 2 and "this run: commit: expected runs/seed-0's (abc123)" in res.output and not calls
+
+
+def test_a_failed_stage_stops_the_seeds_run_with_one_error_and_keeps_nothing(workdir: Path, monkeypatch) -> None:
+    from commands import loop as loop_cmd
+
+    calls: list[tuple[str, int]] = []
+    _fake_stages(monkeypatch, calls, lambda name, seed: 3 if name == "train@sim-only" else None)
+    monkeypatch.setattr(loop_cmd, "_checkout", lambda stages: None)
+    res = CliRunner().invoke(app, ["seeds", "run", "--seed", "1", "--runs", "runs", "--jobs", "1"])
+    assert res.exit_code == 2 and "train.seed 1: a stage failed (exit 3)" in res.output, res.output
+    assert ("train@aligned", 1) not in calls and ("evaluate", 1) not in calls  # nothing downstream started
+    assert not (workdir / "runs/seed-1").exists()

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from learning.force_gain import least_squares_gain, median_gain, scale_force_head
-from learning.net_config import NetConfig, SAConfig
 from learning.pointnet2 import ContactFieldNet
+from tests.learning.nets import SMALL_NET
 
 
 def test_gain_recovers_a_known_scale_and_never_raises_the_error() -> None:
@@ -47,17 +47,7 @@ def test_median_gain_is_not_set_by_one_tool_with_huge_predictions() -> None:
 
 
 def test_scaling_the_head_scales_every_prediction() -> None:
-    cfg = NetConfig(
-        sa1=SAConfig(32, 0.01, 16, (16, 16)),
-        sa2=SAConfig(8, 0.03, 16, (16, 32)),
-        sa3_mlp=(32,),
-        fp1_mlp=(32,),
-        fp2_mlp=(32,),
-        fp3_mlp=(32,),
-        prob_head=(16, 1),
-        force_head=(16, 3),
-        n_tool=32,
-    )
+    cfg = SMALL_NET
     torch.manual_seed(0)
     model = ContactFieldNet(cfg).eval()
     torch.nn.init.normal_(model.force_head.out.bias)  # a nonzero bias must scale too

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from learning.ensemble import network
 from learning.losses import LossConfig
 from learning.model_dir import CONFIG, FORMAT, WEIGHTS, Cloud, ModelConfig, ModelDirError, load_weights
 from learning.pointnet2 import ContactFieldNet, NetConfig
@@ -45,8 +46,8 @@ def test_every_field_round_trips_through_the_directory(tmp_path: Path) -> None:
 
 
 def test_the_fields_are_exactly_the_keys_written(tmp_path: Path) -> None:
-    config = _config()
-    config.write(tmp_path, ContactFieldNet(config.net))
+    config = _config(members=2)  # an ensemble's: every optional field set
+    config.write(tmp_path, network(config.net, 2))
     doc = json.loads((tmp_path / CONFIG).read_text())
     assert FORMAT == 1 and "format" not in doc  # format 1 is written without the key: its bytes predate it
     assert sorted(doc) == sorted(f.name for f in dataclasses.fields(ModelConfig))
@@ -158,3 +159,12 @@ def test_the_decision_threshold_of_a_model() -> None:
 def test_a_threshold_outside_0_1_is_refused(tmp_path: Path, bad: object) -> None:
     with pytest.raises(ModelDirError, match=r"config.json: threshold must be a number in \(0, 1\) or null, found"):
         ModelConfig.read(_write_doc(tmp_path, lambda d: d.update(threshold=bad)))
+
+
+@pytest.mark.parametrize("members", [1, 0, 2.0, True, "2"])
+def test_a_member_count_other_than_an_integer_above_one_is_refused(tmp_path: Path, members: object) -> None:
+    _config().write(tmp_path, ContactFieldNet(_config().net))
+    doc = json.loads((tmp_path / CONFIG).read_text())
+    (tmp_path / CONFIG).write_text(json.dumps({**doc, "members": members}))
+    with pytest.raises(ModelDirError, match=r"config.json: members: expected an integer >= 2 or no key"):
+        ModelConfig.read(tmp_path)

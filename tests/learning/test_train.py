@@ -11,7 +11,6 @@ import torch
 from learning.clouds import Batch, Sample, iterate_batches, with_indices
 from learning.losses import LossConfig
 from learning.metrics import f1_pooled
-from learning.net_config import NetConfig, SAConfig
 from learning.pointnet2 import ContactFieldNet
 from learning.train import (
     History,
@@ -24,18 +23,9 @@ from learning.train import (
     save_checkpoint,
     train,
 )
+from tests.learning.nets import SMALL_NET
 
-CFG = NetConfig(
-    sa1=SAConfig(32, 0.01, 16, (16, 16)),
-    sa2=SAConfig(8, 0.03, 16, (16, 32)),
-    sa3_mlp=(32,),
-    fp1_mlp=(32,),
-    fp2_mlp=(32,),
-    fp3_mlp=(32,),
-    prob_head=(16, 1),
-    force_head=(16, 3),
-    n_tool=32,
-)
+CFG = SMALL_NET
 N_TOOL = 32
 EPOCHS = 50
 

@@ -51,6 +51,10 @@ CASES = {
     "NaN effect param": (b"sensor: {effects: [{name: viscoelastic, params: {tau_r: .nan}}]}\n", "params.tau_r"),
     "huge effect param": (b"sensor: {effects: [{name: viscoelastic, params: {tau_r: 1e300}}]}\n", "params.tau_r"),
     "missing plugin": (b"sensor: {plugins: [no_such_plugin_module_xyz]}\n", "no_such_plugin_module_xyz"),
+    "an ensemble without the folded threshold": (
+        b"train: {members: 3, fold_threshold: false}\n",
+        "train: members: expected 1 unless train.fold_threshold is true",
+    ),
     "unknown world": (b"measure: {world: atlantis}\n", "measure.world: expected a world name"),
     "import path missing": (
         b"measure: {source: import, path: /no/such/recording}\n",
@@ -76,7 +80,7 @@ def test_bad_params_files_get_one_bounded_error(case: str, tmp_path: Path, monke
 def test_the_committed_params_files_pass(monkeypatch: pytest.MonkeyPatch) -> None:
     repo = Path(__file__).resolve().parents[2]
     monkeypatch.chdir(repo)
-    for name in ("params.yaml", "params/paper.yaml", "params/bench.yaml"):
+    for name in ("params.yaml", "params/paper.yaml", "params/bench.yaml", "params/dev.yaml", "params/policy.yaml"):
         code, out = _check(repo / name)
         assert code == 0 and "valid" in out, out
 

@@ -169,7 +169,9 @@ def test_every_model_directory_reads_back_to_its_bytes(trained: Path) -> None:
         config = ModelConfig.read(path)
         assert config.variant.name == variant
         assert config.text() == (path / "config.json").read_text()
-        assert sorted(json.loads(config.text())) == sorted(f.name for f in dataclasses.fields(ModelConfig))
+        # every field written (`members` only by an ensemble: a one-network model's bytes stay as they were)
+        fields = sorted(f.name for f in dataclasses.fields(ModelConfig) if f.name != "members")
+        assert sorted(json.loads(config.text())) == fields
 
 
 def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: Path, tmp_path: Path) -> None:
@@ -208,3 +210,36 @@ def test_report_of_the_pipeline_renders_offline_without_console_errors(trained: 
     assert len(page.encode()) < 3_000_000
     layout, dom = render_first_screen(_chromium(), tmp_path, page, name="report", shot=False)  # every <details> open
     assert_first_screen(layout, dom)
+
+
+def test_an_ensemble_model_trains_evaluates_and_aligns_member_by_member(trained: Path, tmp_path: Path) -> None:
+    """train.members 2: each member its own weights, the model dir one ensemble that evaluate runs; aligned
+    fine-tunes sim-only's members one by one and refuses a member count other than its prior's."""
+    import shutil
+
+    from learning.ensemble import member_states
+    from learning.model_dir import ModelConfig, load_weights
+
+    root = tmp_path / "root"
+    shutil.copytree(trained, root)
+    doc = read_yaml(root / "params.yaml")
+    two = tmp_path / "params-members-2.yaml"
+    two.write_text(params_yaml({**doc, "train": {**doc["train"], "members": 2}}))
+    single = load_weights(root / "artifacts/models/sim-only")
+    run_stage("train@sim-only", two, root=root)
+    config = ModelConfig.read(root / "artifacts/models/sim-only")
+    first, second = member_states(load_weights(root / "artifacts/models/sim-only"), config.members)
+    assert config.members == 2 and config.threshold == 0.5
+    assert all(torch.equal(first[k], v) for k, v in single.items()), "member 0 is the one-network model"
+    assert not all(torch.equal(second[k], v) for k, v in single.items())
+    assert {"sim", "sim@1"} <= set(config.summary) and {"sim", "sim@1"} <= set(config.force_gain)
+    run_stage("train@aligned", two, root=root)
+    aligned = ModelConfig.read(root / "artifacts/models/aligned")
+    assert aligned.members == 2 and {"real", "real@1"} <= set(aligned.summary)
+    run_stage("evaluate", two, root=root)
+    metrics = json.loads((root / "artifacts/eval/metrics.json").read_text())
+    assert 0.0 <= metrics["sim.aligned.f1"] <= 1.0 and metrics["sim.sim-only.force_nmse"] > 0.0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(root)
+        res = CliRunner().invoke(app, ["run", "stage", "train@aligned"])
+    assert res.exit_code == 2 and "train.members: expected the 2 member(s) of models/sim-only, found 1" in res.output
