@@ -1,7 +1,8 @@
 # The benchmark config (docs/benchmark.md): the paper-gap world, 36 sim tools, 3072 sim frames per variant,
-# 256 real frames, 128 evaluation frames per split. `scf run --params params/bench.yaml`; ≤ 60 min on 2 cores.
-# train.fine_tune_weight 1.0 (the paper's pure fine-tune, not the default's WiSE-FT 0.5) was chosen on its development
-# copy, params/dev.yaml (docs/decisions.md #58). Everything else as params.yaml.
+# 256 real frames, 128 evaluation frames per split. `scf run --params params/bench.yaml` (its time on 2 cores: docs/benchmark.md).
+# Chosen on its development copy, params/dev.yaml (docs/decisions.md #58): train.members 3 (an ensemble of three
+# networks per model: 3x the training time) and train.fine_tune_weight 1.0 (the paper's pure fine-tune, not the
+# default's WiSE-FT 0.5). Everything else as params.yaml.
 seed: 0
 tools:
   per_category: 12
@@ -149,7 +150,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
-  members: 1
+  members: 3
   threads: 1
 evaluate:
   frames: 128

@@ -149,7 +149,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
-  members: 1
+  members: 3
   threads: 1
 evaluate:
   frames: 128

@@ -91,3 +91,14 @@ def test_a_stage_refuses_the_same_file(tmp_path: Path, monkeypatch: pytest.Monke
     res = runner.invoke(app, ["run", "stage", "tools"])
     assert res.exit_code == 2 and "seed: Input should be a valid integer" in res.output
     assert not (tmp_path / "artifacts" / "tools.zarr").exists()
+
+
+def test_the_development_copy_is_the_benchmark_at_another_world_seed() -> None:
+    """Choices made on params/dev.yaml hold for params/bench.yaml only if nothing else differs."""
+    from pipeline.params import load_params
+
+    repo = Path(__file__).resolve().parents[2]
+    bench = load_params(repo / "params/bench.yaml").model_dump(mode="json")
+    dev = load_params(repo / "params/dev.yaml").model_dump(mode="json")
+    assert dev["measure"].pop("world_seed") not in (None, bench["measure"].pop("world_seed"))
+    assert dev == bench
