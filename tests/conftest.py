@@ -89,6 +89,12 @@ SLOW_ONLY = {
     "tests/stages/test_policy_stages.py::test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes": (
         "the policy parts"
     ),
+    "tests/stages/test_train_stage.py::test_an_ensemble_model_trains_evaluates_and_aligns_member_by_member": (
+        "the ensemble's parts: tests/learning/test_ensemble.py, tests/learning/test_model_dir.py"
+    ),
+    "tests/diagnose/test_hidden_effects.py::test_registry_order_does_not_change_the_ranking": (
+        "the ranking itself: test_planted_library_effect_is_found_and_closes_the_gap[*]"
+    ),
     "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network": (
         "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py"
     ),
