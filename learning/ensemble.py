@@ -56,8 +56,13 @@ def member_states(state: dict[str, torch.Tensor], members: int | None) -> list[d
     """Each member's state_dict from a model directory's (a single network's is its one member's)."""
     if members in (None, 1):
         return [state]
-    out: list[dict[str, torch.Tensor]] = [{} for _ in range(int(members))]
+    k = int(members)
+    out: list[dict[str, torch.Tensor]] = [{} for _ in range(k)]
     for key, value in state.items():
         index, _, rest = key.removeprefix(PREFIX).partition(".")
+        if not key.startswith(PREFIX) or not index.isdigit() or int(index) >= k:
+            raise ValueError(f"weights.pt: {key}: expected the parameters of {k} members ({PREFIX}0 ..), found this")
         out[int(index)][rest] = value
+    if not all(out):
+        raise ValueError(f"weights.pt: expected the parameters of {k} members, found {sum(map(bool, out))}")
     return out

@@ -41,10 +41,17 @@ def torch_seed(base: int, train_seed: int) -> int:
     return base if train_seed == 0 else int(np.random.SeedSequence([base, train_seed]).generate_state(1)[0])
 
 
+#: the spawn key of ensemble members' seeds: a domain of their own, so member m of train.seed 0 never draws
+#: train.seed m's seeds (torch_seed derives those from the same two numbers, without a key)
+MEMBER_KEY = 0x6D656D62
+
+
 def member_seed(seed: int, member: int) -> int:
     """An ensemble member's torch seed: member 0 the seed itself (a one-network model keeps its bytes), another
-    one derived from both."""
-    return seed if member == 0 else int(np.random.SeedSequence([seed, member]).generate_state(1)[0])
+    one derived from both in the members' own domain."""
+    if member == 0:
+        return seed
+    return int(np.random.SeedSequence(seed, spawn_key=(MEMBER_KEY, member)).generate_state(1)[0])
 
 
 def member_stream(rng: np.random.Generator, member: int) -> np.random.Generator:

@@ -60,7 +60,7 @@ class Model:
     variant: Variant
     net: NetConfig
     network: ContactFieldNet | ContactFieldEnsemble
-    threshold: float | None  # the calibrated decision threshold; None without a probability head
+    threshold: float | None  # the decision threshold (0.5 where the calibrated one is folded in); None: no prob head
     calibrated: bool  # False: config.json had no threshold, the paper's 0.5 stands in
     config: ModelConfig  # config.json as written by the train stage
 

@@ -248,8 +248,8 @@ def run(ctx: StageContext) -> None:
             )
             threshold, gains[f"real{at}"] = cal.threshold, cal.gain
             summary[f"real{at}"]["chosen_threshold"] = cal.chosen
-        if m:
-            curves = [{**r, "member": m} for r in curves]
+        if m:  # a member's own curve (the plots draw one line per stage name)
+            curves = [{**r, "stage": f"{r['stage']}{at}", "member": m} for r in curves]
         return _Member(model, net, loss, curves, threshold, gains)
 
     with torch_threads(p.threads):
@@ -257,14 +257,16 @@ def run(ctx: StageContext) -> None:
         if variant.init_from:
             prior_dir = ctx.read_variant_dir("model", variant.init_from)
             prior_config = _prior(prior_dir, variant.name, variant.init_from, p)
-            prior, prior_threshold = (
-                member_states(load_weights(prior_dir), prior_config.members),
-                prior_config.threshold,
-            )
+            try:
+                prior = member_states(load_weights(prior_dir), prior_config.members)
+            except ValueError as exc:
+                raise UserError(f"train@{variant.name}: models/{variant.init_from}: {exc}") from None
+            prior_threshold = prior_config.threshold
             if len(prior) != p.members:
                 raise UserError(
                     f"train@{variant.name}: train.members: expected the {len(prior)} member(s) of "
-                    f"models/{variant.init_from}, found {p.members}; retrain it"
+                    f"models/{variant.init_from}, found {p.members}; retrain {variant.init_from} at "
+                    f"train.members {p.members}, or set train.members to {len(prior)}"
                 )
         members = [train_member(m, prior, prior_threshold) for m in range(p.members)]
         first = members[0]
