@@ -3,11 +3,13 @@
 `run --seed S ...` retrains every variant at train.seed S (the same data: other initial weights, augmentations
 and batch order) and reruns evaluate, keeps that run's frames.zarr and metrics.json under RUNS/seed-S/ with a
 run.json (the seed, the commit, the params file and its contents), and restores the workspace's outputs from
-the DVC cache afterwards (as `scf loop repeat`). `report` reads the runs and writes the tables: per split every
-variant's F1 and force nMSE as mean ± SD over the seeds with their range, and every ordering of the paper
-judged over seeds × episodes (learning/seed_runs.py, docs/decisions.md #53), into docs/benchmark.md between
-its marker comments and/or a file. Runs that scored other frames, or were made at another commit or other
-params (train.seed aside), are refused: their spread would not be the training's.
+the DVC cache afterwards (as `scf loop repeat`); a seed the workspace's outputs already are (params.yaml at
+that seed, and DVC finds the stages unchanged: the run `scf run --params` made) is kept without retraining.
+`report` reads the runs and writes the tables: per split every variant's F1 and force nMSE as mean ± SD over
+the seeds with their range, and every ordering of the paper judged over seeds × episodes (learning/seed_runs.py,
+docs/decisions.md #53), into docs/benchmark.md between its marker comments and/or a file. Runs that scored
+other frames, or were made at another commit or other params (train.seed aside), are refused: their spread
+would not be the training's.
 """
 
 from __future__ import annotations
@@ -17,13 +19,16 @@ import shutil
 import subprocess
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from pipeline.cli import out, user_errors
 from pipeline.errors import UserError
 from schemas.variants import INIT_FROM, VARIANTS
+
+if TYPE_CHECKING:
+    from schemas.params import Params
 
 seeds_app = typer.Typer(help="The benchmark at several training seeds: run them, and the tables over them.")
 
@@ -148,6 +153,10 @@ def seeds_run_cmd(
     with restoring(STAGES, restore, seed[-1]), tempfile.TemporaryDirectory(prefix="scf-seeds-") as tmp:
         for s in seed:
             path = seed_params(params, s, Path(tmp))
+            if _workspace_is(load_params(path)):
+                out.print(f"[bold]train.seed {s}[/]: the workspace's {', '.join(STAGES)} are this run (dvc.lock): kept")
+                _keep(runs, s, commit, params_file, path)
+                continue
             out.print(f"[bold]train.seed {s}[/]: {', '.join(STAGES)} ({jobs} side by side)")
             code = scheduler.run_parallel(
                 set(STAGES),
@@ -161,25 +170,46 @@ def seeds_run_cmd(
             )
             if code != 0:
                 raise UserError(f"train.seed {s}: a stage failed (exit {code}); its output is above")
-            keep = runs / f"seed-{s}"
-            if keep.exists():
-                shutil.rmtree(keep)
-            keep.mkdir(parents=True)
-            shutil.copytree(EVAL_FRAMES, keep / "frames.zarr")
-            shutil.copy2(EVAL_METRICS, keep / "metrics.json")
-            meta = {
-                "seed": s,
-                "commit": commit,
-                "params_file": str(params_file),
-                "params": load_params(path).model_dump(mode="json"),
-            }
-            (keep / "run.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-            try:  # refused now, not after the remaining seeds' hours; the runs kept stay one comparable set
-                loaded = load_runs(runs)
-            except UserError as exc:
-                shutil.rmtree(keep)
-                raise UserError(f"{exc} (train.seed {s}'s run not kept)") from None
-            out.print(f"[green]kept[/] train.seed {s} in {keep} ({len(loaded)} runs in {runs})")
+            _keep(runs, s, commit, params_file, path)
+
+
+def _workspace_is(params: Params) -> bool:
+    """Whether the workspace's training and evaluation outputs are already the run at `params`: params.yaml is
+    them and DVC finds those stages unchanged, so the run `scf run` made is kept instead of trained again."""
+    from pipeline import scheduler
+    from pipeline.cli import _env, _tool
+    from pipeline.params import load_params
+
+    here = Path("params.yaml")
+    if not (here.is_file() and Path("dvc.lock").is_file()) or load_params(here) != params:
+        return False
+    return not scheduler.dvc_changed(_tool("dvc"), _env(), STAGES)
+
+
+def _keep(runs: Path, s: int, commit: str, params_file: Path, path: Path) -> None:
+    """The workspace's evaluation kept as train.seed `s`'s run, or refused (and not kept) where its frames or
+    setup differ from the runs already kept."""
+    from pipeline.params import load_params
+
+    keep = runs / f"seed-{s}"
+    if keep.exists():
+        shutil.rmtree(keep)
+    keep.mkdir(parents=True)
+    shutil.copytree(EVAL_FRAMES, keep / "frames.zarr")
+    shutil.copy2(EVAL_METRICS, keep / "metrics.json")
+    meta = {
+        "seed": s,
+        "commit": commit,
+        "params_file": str(params_file),
+        "params": load_params(path).model_dump(mode="json"),
+    }
+    (keep / "run.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    try:  # refused now, not after the remaining seeds' hours; the runs kept stay one comparable set
+        loaded = load_runs(runs)
+    except UserError as exc:
+        shutil.rmtree(keep)
+        raise UserError(f"{exc} (train.seed {s}'s run not kept)") from None
+    out.print(f"[green]kept[/] train.seed {s} in {keep} ({len(loaded)} runs in {runs})")
 
 
 @seeds_app.command("report")

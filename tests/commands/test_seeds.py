@@ -118,9 +118,12 @@ def test_a_file_without_the_markers_is_refused(workdir: Path) -> None:
     assert (workdir / "bench.md").read_text() == "# no markers\n"
 
 
-def _fake_stages(monkeypatch, calls: list[tuple[str, int]], effect=lambda name, seed: None) -> None:
+def _fake_stages(
+    monkeypatch, calls: list[tuple[str, int]], effect=lambda name, seed: None, fresh: bool = False
+) -> None:
     """The scheduler's stage runner replaced: each stage recorded (name, train.seed) and `effect` run in-process
-    when it starts, then a child that exits 0 (a failing one for a stage `effect` returns a code for)."""
+    when it starts, then a child that exits 0 (a failing one for a stage `effect` returns a code for); DVC finds
+    the workspace's stages unchanged where `fresh`, else all changed."""
     import subprocess
     import sys
 
@@ -137,6 +140,7 @@ def _fake_stages(monkeypatch, calls: list[tuple[str, int]], effect=lambda name, 
         return run
 
     monkeypatch.setattr(scheduler, "scf_stage_runner", runner)
+    monkeypatch.setattr(scheduler, "dvc_changed", lambda dvc, env, names: set() if fresh else set(names))
 
 
 def test_seeds_run_retrains_every_variant_keeps_each_run_and_restores(workdir: Path, monkeypatch) -> None:
@@ -172,6 +176,23 @@ def test_seeds_run_retrains_every_variant_keeps_each_run_and_restores(workdir: P
     res = runner.invoke(app, ["seeds", "run", "--seed", "9", "--runs", "runs"])
     assert res.exit_code == 2 and "frames: expected 12" in res.output and "not kept" in res.output
     assert not (workdir / "runs/seed-9").exists() and restored == [seeds_cmd.STAGES]
+
+
+def test_a_seed_the_workspace_already_is_kept_without_retraining(workdir: Path, monkeypatch) -> None:
+    from commands import loop as loop_cmd
+
+    calls: list[tuple[str, int]] = []
+    _fake_stages(monkeypatch, calls, fresh=True)
+    monkeypatch.setattr(loop_cmd, "_checkout", lambda stages: None)
+    _frames(workdir / "artifacts/eval/frames.zarr", 6.0, 1.0)  # the run `scf run` made, at params.yaml's seed
+    (workdir / "artifacts/eval/metrics.json").write_text('{"real_scraper.frames": 12}\n')
+    (workdir / "dvc.lock").write_text("schema: '2.0'\n")
+    assert load_params(workdir / "params.yaml").train.seed == 0
+    res = CliRunner().invoke(app, ["seeds", "run", "--seed", "0", "--seed", "1", "--runs", "runs"])
+    assert res.exit_code == 0, res.output
+    assert {seed for _, seed in calls} == {1}  # seed 0 not trained again; seed 1 (not the workspace's) is
+    assert "kept" in res.output and (workdir / "runs/seed-0/frames.zarr").is_dir()
+    assert json.loads((workdir / "runs/seed-0/run.json").read_text())["params"]["train"]["seed"] == 0
 
 
 def test_seeds_run_refuses_before_training_when_the_kept_runs_are_of_another_commit(workdir: Path, monkeypatch) -> None:

@@ -3,6 +3,8 @@ model's c >= t on every point, the forces and the points' order by probability u
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -64,3 +66,34 @@ def test_folding_the_chosen_threshold_makes_half_the_max_f1_cut() -> None:
 def test_threshold_outside_the_unit_interval_refused() -> None:
     with pytest.raises(ValueError, match="decision threshold"):
         fold_threshold(_model(), 1.0)
+
+
+@pytest.mark.parametrize("fold", [True, False])
+def test_calibrate_folds_the_chosen_cut_only_when_asked(monkeypatch, fold: bool) -> None:
+    """train.fold_threshold on: the head shifted by -logit(chosen), the model decides at 0.5; off: the head as it
+    was, the model decides at the chosen cut. Either way the chosen cut is the max-F1 one of these frames."""
+    from learning import fit
+    from learning.clouds import Sample
+    from learning.variants import VARIANTS
+    from schemas.params.train import TrainParams
+
+    rng = np.random.default_rng(0)
+    prob = rng.uniform(0.0, 1.0, (6, CFG.n_tool)).astype(np.float32)
+    gt = (prob + rng.normal(0.0, 0.2, prob.shape) > 0.7).astype(np.float32)
+    samples = [
+        Sample(np.zeros((CFG.n_tool, 3), np.float32), None, g, np.zeros((CFG.n_tool, 3), np.float32)) for g in gt
+    ]
+    monkeypatch.setattr(fit, "build_samples", lambda *a, **k: samples)
+    monkeypatch.setattr(fit, "iterate_batches", lambda s, b: None)
+    monkeypatch.setattr(fit, "predict_batches", lambda m, b, d: (prob, np.zeros((6, CFG.n_tool, 3), np.float32)))
+    model = _model()
+    bias = model.prob_head.out.bias.detach().clone()
+    p = TrainParams(fold_threshold=fold)
+    cal = fit.calibrate(model, VARIANTS["aligned"], CFG, [None] * 6, np.arange(6), 2, "cpu", p, rng)  # type: ignore[list-item]
+    chosen = best_f1_threshold(prob, gt)
+    assert cal.chosen == pytest.approx(chosen) and 0.0 < chosen < 1.0
+    shift = float(bias - model.prob_head.out.bias.detach())
+    if fold:
+        assert cal.threshold == 0.5 and shift == pytest.approx(math.log(chosen / (1.0 - chosen)), abs=1e-6)
+    else:
+        assert cal.threshold == pytest.approx(chosen) and shift == 0.0
