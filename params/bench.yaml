@@ -115,6 +115,7 @@ label_real:
   cone_ratio: 2.0
   max_points: 64
   frames_per_block: 256
+  normal_only: true
   spread: true
 train:
   device: cpu

@@ -193,11 +193,24 @@ def spread_forces(points: np.ndarray, height: np.ndarray, forces: np.ndarray, cf
     )
 
 
+def normal_part(forces: np.ndarray) -> np.ndarray:
+    """(..., 3) the forces' component along the measured table's normal (world +z), never pulling: the part of a
+    solved contact force that the sim labels and the world oracle carry. Those are the contact manifold's normal
+    forces (physics.force_labels); the SOCP's friction explains the wrench's shear and torque but is no part of
+    the label convention, and scored against a normal-only truth it is error (docs/decisions.md #59)."""
+    out = np.zeros_like(forces)
+    out[..., 2] = np.maximum(forces[..., 2], 0.0)
+    return out
+
+
 def solve_and_spread(
-    block: Block, config: SocpConfig, spread: SpreadConfig | None = None
+    block: Block, config: SocpConfig, spread: SpreadConfig | None = None, normal_only: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-    """solve_block, then (with `spread` and the block's heights) the forces spread as the sim labels are."""
+    """solve_block; the solved forces' normal part (`normal_only`, the sim labels' convention); then (with `spread`
+    and the block's heights) the forces spread as the sim labels are. The residual stays the SOCP's own."""
     forces, status, residual, reasons = solve_block(block, config)
+    if normal_only:
+        forces = normal_part(forces)
     if spread is not None and block.height is not None:
         forces = spread_forces(block.points, block.height, forces, spread)
     return forces, status, residual, reasons

@@ -113,7 +113,13 @@ def run(ctx: StageContext) -> None:
     valid = [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]
     reasons: set[str] = set()
     for force, status, residual, why in iter_items(
-        solve_and_spread, blocks(), label="label-real", total=-(-n // step), config=config, spread=spread
+        solve_and_spread,
+        blocks(),
+        label="label-real",
+        total=-(-n // step),
+        config=config,
+        spread=spread,
+        normal_only=p.normal_only,
     ):
         out["force"].append(force)
         out["status"].append(status)

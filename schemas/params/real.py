@@ -23,6 +23,13 @@ class LabelRealParams(StrictModel):
     cone_ratio: float = Field(2.0, ge=1.0, le=100.0, description="||f|| <= ratio f.n (2: a ~60 degree cone)")
     max_points: int = Field(64, ge=1, le=256, description="candidates per frame kept for the SOCP")
     frames_per_block: int = Field(256, ge=1, le=100000, description="frames per dask task")
+    normal_only: bool = Field(
+        True,
+        description=(
+            "keep the solved forces' component along the table's normal, as the sim labels and the oracle carry the "
+            "contacts' normal forces only (false: the SOCP's friction too)"
+        ),
+    )
     spread: bool = Field(
         True,
         description=(

@@ -133,3 +133,42 @@ def test_spread_forces_carry_a_solved_force_to_its_neighbours_within_the_gap() -
     np.testing.assert_allclose(np.cross(out[0, :5], forces[0, 0]), 0.0, atol=1e-12)  # one contact: its direction
     # a frame with no solved force stays zero
     assert np.all(spread_forces(points, height, np.zeros_like(forces), SpreadConfig(50.0, -0.005, 98.0)) == 0)
+
+
+def test_pseudo_forces_keep_the_normal_load_the_sim_labels_carry_and_leave_the_friction_out() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from physics.pseudo_labels import Block, SpreadConfig, solve_and_spread
+    from physics.socp import grasp_matrix
+    from physics.socp_problem import SocpConfig
+
+    # three known contacts on the table (z = 0) pushed with friction: shear 0.3-0.5 of the normal load
+    rng = np.random.default_rng(0)
+    n, idx = 20, [2, 7, 13]
+    pts = np.c_[rng.uniform(-0.03, 0.03, (n, 2)), np.zeros(n)]
+    prob = np.zeros(n)
+    prob[idx] = 1.0
+    f_true = np.zeros((n, 3))
+    f_true[idx] = [[0.6, 0.2, 2.0], [-0.4, 0.5, 1.5], [0.9, -0.6, 3.0]]
+    pose = np.concatenate([[0.01, 0.02, 0.15], Rotation.from_euler("xyz", (0.3, -0.2, 0.5)).as_quat()])
+    block = Block(
+        points=pts[None],
+        normals=np.tile([0.0, 0.0, 1.0], (1, n, 1)),
+        prob=prob[None],
+        hand_pose=pose[None],
+        wrench=(grasp_matrix(pts, pose) @ f_true.ravel())[None],
+        solve=np.array([True]),
+        height=pts[None, :, 2],
+    )
+    config = SocpConfig(lam=3e-8)
+    full, status, residual, _ = solve_and_spread(block, config, normal_only=False)
+    normal, status_n, residual_n, _ = solve_and_spread(block, config)
+    np.testing.assert_allclose(full[0].sum(0), f_true.sum(0), rtol=1e-5)  # the SOCP explains shear and all
+    assert np.all(normal[..., :2] == 0)  # the label is the table's normal push ...
+    np.testing.assert_allclose(normal[0, :, 2], np.maximum(full[0, :, 2], 0))  # ... at the solved points
+    np.testing.assert_allclose(normal[0].sum(0)[2], f_true.sum(0)[2], rtol=1e-5)  # ... with the true normal load
+    assert status_n[0] == status[0] and residual_n[0] == residual[0]  # the solve itself (its fit, its verdict) kept
+    # spread as the sim labels are, the frame's net stays the normal load
+    spread = solve_and_spread(block, config, SpreadConfig(50.0, -0.005, 100.0))[0]
+    assert np.all(spread[..., :2] == 0)
+    np.testing.assert_allclose(spread[0].sum(0)[2], f_true.sum(0)[2], rtol=1e-5)

@@ -11,6 +11,7 @@ import pytest
 
 from learning.metrics import f1_pooled
 from physics.labels import place_points_per_frame
+from physics.rotations import quat_to_matrix
 from pipeline.store import open_artifact
 from schemas.measurement import MEASURED
 from schemas.oracle import ORACLE
@@ -49,10 +50,13 @@ def test_real_labels_keep_the_solved_force_within_the_gap_and_the_gate(tiny_real
     w_tac = labels.numpy("wrench_tac")
     relative = labels.numpy("wrench_residual")[solved] / np.linalg.norm(w_tac[solved], axis=1)
     assert np.median(relative) < 0.05
-    # ... and spread as the sim labels are, they keep its net force: within the residual of the measured one
-    net = np.linalg.norm(force[solved].sum(axis=1), axis=1)
-    assert np.median(np.abs(net - np.linalg.norm(w_tac[solved, :3], axis=1)) / net) < 0.1
-    assert np.median(force[solved].sum(axis=1)[:, 2]) > 0  # the table pushes the tool up
+    # ... and the labels, the solved forces' normal part spread as the sim labels are, keep the measured force's
+    # normal part (the measured wrench is in the gripper's frame: its force turned into the world), no friction
+    net = force[solved].sum(axis=1)
+    rot = quat_to_matrix(m.numpy("hand_pose")[solved][:, 3:])
+    measured_normal = np.einsum("fij,fj->fi", rot, w_tac[solved, :3])[:, 2]
+    assert np.all(net[:, :2] == 0) and np.median(net[:, 2]) > 0  # the table pushes the tool up
+    assert np.median(np.abs(net[:, 2] - measured_normal) / net[:, 2]) < 0.1
     # only points within the gap of the measured table carry force (label_force.d_thresh: 5 mm)
     pts = place_points_per_frame(m.numpy("tool_points").astype(float), m.numpy("tool"), m.numpy("tool_pose"))
     height = pts[..., 2] - m.numpy("table_z")[:, None]
