@@ -1115,6 +1115,7 @@ stages:
       - learning/policy/agent.py
       - learning/policy/diffusion.py
       - learning/policy/features.py
+      - learning/policy/frames.py
       - learning/policy/network.py
       - learning/policy/normalizer.py
       - learning/policy/rollout.py
@@ -1233,6 +1234,9 @@ stages:
       - learning/ops.py
       - learning/orderings.py
       - learning/pointnet2.py
+      - learning/policy/__init__.py
+      - learning/policy/features.py
+      - learning/policy/frames.py
       - learning/predict.py
       - learning/samples.py
       - learning/train.py
@@ -1276,6 +1280,7 @@ stages:
       - schemas/oracle.py
       - schemas/params/labels.py
       - schemas/params/train.py
+      - schemas/policy.py
       - schemas/real.py
       - schemas/variants.py
       - stages/__init__.py

@@ -5,8 +5,8 @@
   c on a fixed [0, 1] scale, cones for forces, equal aspect.
 - `curves_figure`: training / validation loss per variant, stage 2 continuing after stage 1.
 - `history_figure`: `scf diagnose history`'s held-out RMSE per commit or experiment.
-- `rollout_figure`: closed-loop trials of several policies: the tool's working end in a task's plane and the
-  surface's normal force over time.
+- `rollout_figure`: closed-loop trials of several policies: the tool's working end in a task's plane, the
+  surface's normal force over time and, per policy, the cloud it was fed at a few steps (the SCField on the tool).
 """
 
 from __future__ import annotations
@@ -382,31 +382,153 @@ def loop_figure(rows: Sequence[dict[str, Any]]) -> go.Figure:
 #: the plane a task's path is drawn in (world axes, cm): scraping and peeling seen from the side along the stroke,
 #: drawing from above (the cross lies in the table's plane)
 ROLLOUT_PLANES = {"scrape": (1, 2), "draw": (0, 1), "peel": (1, 2)}
+#: the side view of a task's SCField panels (world axes, cm): the tool against the surface it touches
+FIELD_PLANES = {"scrape": (1, 2), "draw": (0, 2), "peel": (1, 2)}
+SURFACE_COLOR = "lightgrey"
+PAD_COLOR = "dimgrey"
+#: a tool point's marker size (px) without force and at the largest force the figure's frames show
+FIELD_SIZES = (3.0, 12.0)
+#: px: the path and force row, each row of frames below it, the gap between rows (an axis title and a panel's title)
+ROLLOUT_HEIGHT, FIELD_ROW_HEIGHT, FIELD_GAP = 380, 260, 90
 
 
-def rollout_figure(task: str, traces: Mapping[str, Mapping[str, Sequence[Any]]], title: str | None = None) -> go.Figure:
+def _policy_lines(names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Each policy's line: a colour of the template's per trained policy, the expert thin grey and dotted."""
+    colors = list(pio.templates[TEMPLATE].layout.colorway or ()) or ["#636efa", "#EF553B"]
+    lines, k = {}, 0
+    for name in names:
+        if name == "expert":
+            lines[name] = {"color": "grey", "width": 1, "dash": "dot"}
+        else:
+            lines[name] = {"color": colors[k % len(colors)], "width": 2}
+            k += 1
+    return lines
+
+
+def _field_layout(task: str, frames: Mapping[str, Sequence[Mapping[str, Any]]]) -> tuple[int, list, list[str]]:
+    """(frames per row F, make_subplots specs, subplot titles): the path and the force over F columns each on top,
+    then a row per policy of its frames, two columns each (a row with fewer frames leaves its last ones empty)."""
+    n = max(len(f) for f in frames.values())
+    h, v = ROLLOUT_PLANES[task]
+    specs: list = [[{"colspan": n}, *[None] * (n - 1), {"colspan": n}, *[None] * (n - 1)]]
+    titles = [f"the tool's path ({'xyz'[h]}–{'xyz'[v]}, cm)", "normal force (N)"]
+    for name, rows in frames.items():
+        specs.append([c for k in range(n) for c in (({"colspan": 2}, None) if k < len(rows) else (None, None))])
+        titles += [f"{name}, step {r['step']} ({r['t']:.2f} s)" for r in rows]
+    return n, specs, titles
+
+
+def _field_panel(
+    fig: go.Figure,
+    task: str,
+    frame: Mapping[str, Any],
+    where: tuple[int, int],
+    color: str,
+    fmax: float,
+    legend: bool,
+    colorbar: bool,
+) -> None:
+    """One recorded cloud in the task's side view (cm): the surface's points grey, the pads' markers dark grey,
+    the tool's points coloured by contact probability on [0, 1] and sized by force magnitude where the policy saw
+    a field (drawn in order of probability, so contact lies on top), else in the policy's colour."""
+    h, v = FIELD_PLANES[task]
+    xyz = frame["xyz"] * 100.0
+    n_tool, n_surface, _ = frame["kind"]
+    tool, surface, pads = xyz[:n_tool], xyz[n_tool : n_tool + n_surface], xyz[n_tool + n_surface :]
+    row, col = where
+    for pts, name, shade in ((surface, "surface points", SURFACE_COLOR), (pads, "pad markers", PAD_COLOR)):
+        fig.add_trace(
+            go.Scatter(
+                x=pts[:, h],
+                y=pts[:, v],
+                mode="markers",
+                name=name,
+                legendgroup=name,
+                showlegend=legend,
+                marker={"size": 3, "color": shade},
+                hoverinfo="skip",
+            ),
+            row=row,
+            col=col,
+        )
+    prob, force = frame["prob"], frame["force"]
+    if prob is None:
+        marker: dict[str, Any] = {"size": FIELD_SIZES[0], "color": color}
+        order, hover, custom = np.arange(n_tool), "%{x:.2f}, %{y:.2f} cm<extra>tool</extra>", None
+    else:
+        f = np.zeros(n_tool) if force is None else force
+        order = np.argsort(prob, kind="stable")
+        lo, hi = FIELD_SIZES
+        marker = {
+            "size": lo + (hi - lo) * np.minimum(f[order] / fmax, 1.0),
+            "color": prob[order],
+            "cmin": 0.0,
+            "cmax": 1.0,
+            "colorscale": PROB_COLORSCALE,
+            "showscale": colorbar,
+            "colorbar": {"title": {"text": "c (size: |f|)"}, "len": 0.3, "y": 0.0, "yanchor": "bottom"},
+        }
+        custom = np.stack([prob[order], f[order]], axis=1)
+        hover = "c = %{customdata[0]:.3f}<br>|f| = %{customdata[1]:.3f} N<extra>tool</extra>"
+    fig.add_trace(
+        go.Scatter(
+            x=tool[order, h],
+            y=tool[order, v],
+            mode="markers",
+            name="tool points",
+            showlegend=False,
+            marker=marker,
+            customdata=custom,
+            hovertemplate=hover,
+        ),
+        row=row,
+        col=col,
+    )
+    names = "xyz"
+    fig.update_xaxes(title_text=f"{names[h]} (cm)", row=row, col=col)
+    axis = fig.get_subplot(row, col).yaxis.anchor  # equal aspect: the tool keeps its shape
+    fig.update_yaxes(title_text=f"{names[v]} (cm)", scaleanchor=axis, scaleratio=1, row=row, col=col)
+
+
+def rollout_figure(
+    task: str,
+    traces: Mapping[str, Mapping[str, Sequence[Any]]],
+    title: str | None = None,
+    frames: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
+) -> go.Figure:
     """Policies' trials side by side: left the working end's path (trials.json's trace "path", m) in the task's
     plane, right the surface's normal force ("force", N) against time ("t", s); one colour per policy, the expert
-    (when given) thin grey and dotted, the reference line it bounds."""
+    (when given) thin grey and dotted, the reference line it bounds. `frames`: per policy the clouds it was fed
+    at a few steps (learning.policy.frames.frame_arrays of trials.json's `frames`), a row of side views below,
+    each step's time dotted on the force panel."""
     if task not in ROLLOUT_PLANES:
         raise ValueError(f"rollout_figure: task: expected one of {sorted(ROLLOUT_PLANES)}, found {task!r}")
     h, v = ROLLOUT_PLANES[task]
     names = "xyz"
-    fig = make_subplots(
-        rows=1,
-        cols=2,
-        subplot_titles=(f"the tool's path ({names[h]}–{names[v]}, cm)", "normal force (N)"),
-        horizontal_spacing=0.1,
-    )
-    colors = list(pio.templates[TEMPLATE].layout.colorway or ()) or ["#636efa", "#EF553B"]
-    k = 0
+    frames = {name: rows for name, rows in (frames or {}).items() if rows}
+    if frames:
+        n, specs, titles = _field_layout(task, frames)
+        fig = make_subplots(
+            rows=len(specs),
+            cols=2 * n,
+            specs=specs,
+            subplot_titles=titles,
+            row_heights=[1.4, *[1.0] * len(frames)],
+            horizontal_spacing=0.05,
+            vertical_spacing=FIELD_GAP / (ROLLOUT_HEIGHT + FIELD_ROW_HEIGHT * len(frames)),
+        )
+    else:
+        n = 1
+        fig = make_subplots(
+            rows=1,
+            cols=2,
+            subplot_titles=(f"the tool's path ({names[h]}–{names[v]}, cm)", "normal force (N)"),
+            horizontal_spacing=0.1,
+        )
+    lines = _policy_lines(list(traces))
     for name, tr in traces.items():
         path = np.asarray(tr["path"], dtype=np.float64).reshape(-1, 3) * 100.0
-        if name == "expert":
-            line = {"color": "grey", "width": 1, "dash": "dot"}
-        else:
-            line = {"color": colors[k % len(colors)], "width": 2}
-            k += 1
+        line = lines[name]
         extra = "<extra>" + html.escape(str(name)) + "</extra>"
         fig.add_trace(
             go.Scatter(
@@ -433,13 +555,39 @@ def rollout_figure(task: str, traces: Mapping[str, Mapping[str, Sequence[Any]]],
                 hovertemplate="t %{x:.2f} s<br>%{y:.3f} N" + extra,
             ),
             row=1,
-            col=2,
+            col=n + 1,
         )
     fig.update_xaxes(title_text=f"{names[h]} (cm)", row=1, col=1)
     fig.update_yaxes(title_text=f"{names[v]} (cm)", row=1, col=1)
     if task == "draw":  # a top view: the cross's arms keep their lengths
         fig.update_yaxes(scaleanchor="x", scaleratio=1, row=1, col=1)
-    fig.update_xaxes(title_text="t (s)", row=1, col=2)
-    fig.update_yaxes(title_text="N", row=1, col=2)
-    fig.update_layout(template=TEMPLATE, title=title, height=380, margin={"t": 70, "b": 40})
+    fig.update_xaxes(title_text="t (s)", row=1, col=n + 1)
+    fig.update_yaxes(title_text="N", row=1, col=n + 1)
+    height = ROLLOUT_HEIGHT
+    if frames:
+        _field_rows(fig, task, frames, lines, n)
+        height += FIELD_ROW_HEIGHT * len(frames)
+    fig.update_layout(template=TEMPLATE, title=title, height=height, margin={"t": 70, "b": 40})
     return fig
+
+
+def _field_rows(
+    fig: go.Figure,
+    task: str,
+    frames: Mapping[str, Sequence[Mapping[str, Any]]],
+    lines: Mapping[str, Mapping[str, Any]],
+    n: int,
+) -> None:
+    """The frames' rows below the path and the force (their layout: _field_layout), one force scale for all, and
+    each recorded step's time dotted on the force panel."""
+    forces = [r["force"] for rows in frames.values() for r in rows if r["force"] is not None and len(r["force"])]
+    fmax = max([FORCE_THRESHOLD, *(float(f.max()) for f in forces)])
+    legend, colorbar = True, True  # the surface's and pads' key once, the scale of c once
+    for k, (name, rows) in enumerate(frames.items()):
+        color = lines.get(name, {}).get("color", "grey")
+        for j, r in enumerate(rows):
+            field = r["prob"] is not None
+            _field_panel(fig, task, r, (k + 2, 2 * j + 1), color, fmax, legend, colorbar and field)
+            legend, colorbar = False, colorbar and not field
+    for t in sorted({float(r["t"]) for rows in frames.values() for r in rows}):
+        fig.add_vline(x=t, line={"dash": "dot", "color": "grey", "width": 1}, row=1, col=n + 1)

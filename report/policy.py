@@ -17,6 +17,7 @@ from typing import Any
 
 import plotly.graph_objects as go
 
+from learning.policy.frames import FRAME_POLICIES, frame_arrays
 from report.figures import rollout_figure
 from report.html import markdown_to_html, report_figure
 
@@ -24,8 +25,9 @@ TASKS = ("scrape", "draw", "peel")
 SPLITS = ("seen", "unseen")
 #: the rows after the trained variants: the upper bound and the baseline that ignores its observation
 REFERENCE_ROWS = ("expert", "blind")
-#: the two policies a task's rollout figure sets side by side (the paper's comparison)
-FIGURE_PAIR = ("scfields", "vision-only")
+#: the two policies a task's rollout figure sets side by side (the paper's comparison): the ones the rollout
+#: records clouds of
+FIGURE_PAIR = FRAME_POLICIES
 
 
 @dataclass(frozen=True)
@@ -191,12 +193,26 @@ def rollout_section(task: str, trials: Mapping[str, Sequence[Mapping[str, Any]]]
         f"{TASK_NAMES[task]}, trial {k} ({r0['split']} tool {r0['tool']}, table at {r0['table_z'] * 100:.2f} cm): "
         f"{verdict}"
     )
-    fig: go.Figure = rollout_figure(task, {p: r["trace"] for p, r in rows.items()}, title=title)
+    frames = {p: [frame_arrays(f) for f in r["frames"]] for p, r in rows.items() if r.get("frames")}
+    fig: go.Figure = rollout_figure(task, {p: r["trace"] for p, r in rows.items()}, title=title, frames=frames)
     trained = [p for p in trials if p not in REFERENCE_ROWS]
     missing = (
         "no policy was trained on it" if not trained else f"of {', '.join(FIGURE_PAIR)} it ran {', '.join(trained)}"
     )
-    note = "" if pair == FIGURE_PAIR else f"<p>The expert beside blind: {missing}.</p>"
+    if pair != FIGURE_PAIR:
+        note = f"<p>The expert beside blind: {missing}.</p>"
+    elif not frames:
+        note = (
+            "<p>trials.json records no clouds (written before the rollout recorded them): "
+            "<code>dvc repro rollout</code> records them.</p>"
+        )
+    else:
+        note = (
+            "<p>Below the path and the force: the cloud each policy was fed at fixed steps of the trial, seen from "
+            "the side (cm): the tool's points coloured by the SCField's contact probability c and sized by its "
+            "force magnitude where the policy sees a field, in the policy's colour where it does not; the "
+            "surface's points light grey, the pads' markers dark grey; each step's time dotted on the force.</p>"
+        )
     return (
         f"A {TASK_NAMES[task]} rollout: {pair[0]} beside {pair[1]}",
         note + report_figure(fig, div_id=f"rollout-{task}"),

@@ -5,7 +5,8 @@ The trials are drawn once and met by every policy (paired): `policy.rollout.seen
 scrapers and `unseen_trials` on the next `unseen_tools` scrapers of tools.zarr, at table heights the demos lack,
 in the measurement world. Beside the variants: the expert (privileged, the upper bound) and `blind`, the demos'
 mean action sequence replayed whatever the policy sees (a policy that ignores its observation). At every control
-step a contact-field variant runs its model on the rig's marker stream (the SCField the policy sees next).
+step a contact-field variant runs its model on the rig's marker stream (the SCField the policy sees next); the
+report's pair (scfields, vision-only) keeps its cloud at three fixed steps of every trial (trials.json's `frames`).
 Metrics per policy and split: SR with its Wilson interval, Eff, Eff Norm (Table III), McNemar's exact p of
 scfields against each. Drawing and peeling, where policy.tasks lists them, are rolled out the same way (paired
 trials on seen and unseen crayons or peelers) by the expert, the blind baseline (their demos' mean actions) and
@@ -17,6 +18,7 @@ variant without it). docs/policy.md.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,7 @@ import numpy as np
 from learning.policy.agent import PolicyAgent
 from learning.policy.diffusion import load_policy
 from learning.policy.features import POLICY_VARIANTS
+from learning.policy.frames import FRAME_POLICIES, field_frames, frame_steps
 from learning.policy.rollout import live_inputs, mean_actions, records, table, trace
 from learning.train import torch_threads
 from physics.policy_env.scrape import ScrapeConfig, ScrapeTrial, draw_trial, run_trial, scripted_policy, table_plan
@@ -123,11 +126,16 @@ def run(ctx: StageContext) -> None:
         )
         for name in p.variants:
             policy = load_policy(ctx.read_variant_dir("policy_model", name), device)
-            outcomes = [
-                run_trial(tool, trial, cfg, task, view, agent_for(ctx, name, policy, tool, trial, parts, "field", k))
+            steps = frame_steps(task.steps) if name in FRAME_POLICIES else ()
+            runs = [
+                run_agent(
+                    agent_for(ctx, name, policy, tool, trial, parts, "field", k, steps),
+                    partial(run_trial, tool, trial, cfg, task, view),
+                )
                 for k, (_, tool, trial, parts) in enumerate(plan)
             ]
-            per_policy[name] = records(outcomes, trials, splits, max_blade)
+            frames = [f for _, f in runs] if steps else None
+            per_policy[name] = records([o for o, _ in runs], trials, splits, max_blade, frames)
         reference = "scfields" if "scfields" in p.variants else p.variants[0]
         metrics, per_trial = {"scrape": table(per_policy, reference, SPLITS)}, {"scrape": per_policy}
         for n, name in enumerate(p.tasks[1:]):  # a drawing policy acts under the same thread count
@@ -145,9 +153,11 @@ def agent_for(
     parts: np.ndarray,
     stream: str,
     k: int,
+    record: tuple[int, ...] = (),
 ) -> PolicyAgent:
     """Variant `name`'s trained policy (load_policy's (policy, config)) as the agent of trial `k`: its contact-field
-    model drawing its clouds from item k of `stream`, the world's truth for oracle-cf."""
+    model drawing its clouds from item k of `stream`, the world's truth for oracle-cf; keeping its cloud at the
+    control steps `record`."""
     variant = POLICY_VARIANTS[name]
     field = (
         field_for(ctx.read_variant_dir("model", variant.field), ctx.rng(stream, k), ctx.params.train)
@@ -158,17 +168,27 @@ def agent_for(
     oracle = (lp.k, lp.half_gap) if variant.field == "oracle" else None
     scale = float(ctx.read_json("calibration")["scale"])
     inputs = live_inputs(trial, parts, tool.grasp_half_gap, scale, oracle)
-    return PolicyAgent(policy[0], variant, inputs, field, int(policy[1]["n_action"]), trial.seed)
+    return PolicyAgent(policy[0], variant, inputs, field, int(policy[1]["n_action"]), trial.seed, record)
 
 
-def task_record(name: str, split: str, trial: Any, o: Any) -> dict[str, Any]:
-    """A drawing or peeling trial's record (Table IV's or V's columns per trial)."""
+def run_agent(agent: PolicyAgent, run: Callable[[PolicyAgent], Any]) -> tuple[Any, list[dict[str, Any]]]:
+    """A trial run by `agent` (`run` gives its outcome): (the outcome, the clouds the agent recorded as frames)."""
+    outcome = run(agent)
+    return outcome, field_frames(agent.variant, agent.frames, outcome.t[outcome.step_frame])
+
+
+def task_record(
+    name: str, split: str, trial: Any, o: Any, frames: list[dict[str, Any]] | None = None
+) -> dict[str, Any]:
+    """A drawing or peeling trial's record (Table IV's or V's columns per trial); `frames`: its recorded clouds,
+    for the policies that record them."""
     row = {"split": split, "tool": trial.tool_index, "table_z": round(trial.table_z, 6), "success": o.success}
     if name == "draw":
         row |= {"snapped": o.snapped, "consistency": round(o.consistency, 6)}
     else:
         row |= {"contact": o.contact, "cut_in": o.cut_in, "peel_length": round(o.peel_length, 6)}
-    return row | {"slipped": o.slipped, "steps": o.steps, "trace": trace(o)}
+    row |= {"slipped": o.slipped, "steps": o.steps, "trace": trace(o)}
+    return row if frames is None else row | {"frames": frames}
 
 
 def roll_task(
@@ -203,23 +223,32 @@ def roll_task(
         "expert": [kind.run_trial(t, tr, cfg, task, view) for _, t, tr, _ in plan],
         "blind": [kind.run_trial(t, tr, cfg, task, view, scripted_policy(blind)) for _, t, tr, _ in plan],
     }
+    frames: dict[str, list[list[dict[str, Any]]]] = {}
     if name in POLICY_TASKS:
         device = device_of(ctx.options.get("device"), p)
         for variant in p.variants:
             policy = load_policy(ctx.read_variant_dir("policy_model", variant) / name, device)
-            outcomes[variant] = [
-                kind.run_trial(
-                    tool,
-                    trial,
-                    cfg,
-                    task,
-                    view,
+            steps = frame_steps(task.steps) if variant in FRAME_POLICIES else ()
+            runs = [
+                run_agent(
                     agent_for(
-                        ctx, variant, policy, tool, trial, scan_parts(part, POLICY_TASKS[name]), f"{name}_field", k
+                        ctx,
+                        variant,
+                        policy,
+                        tool,
+                        trial,
+                        scan_parts(part, POLICY_TASKS[name]),
+                        f"{name}_field",
+                        k,
+                        steps,
                     ),
+                    partial(kind.run_trial, tool, trial, cfg, task, view),
                 )
                 for k, (_, tool, trial, part) in enumerate(plan)
             ]
+            outcomes[variant] = [o for o, _ in runs]
+            if steps:
+                frames[variant] = [f for _, f in runs]
     # McNemar's p against scfields (or the first variant) as on scraping; against the expert where none was trained
     trained = [v for v in outcomes if v not in ("expert", "blind")]
     ref = ("scfields" if "scfields" in trained else trained[0]) if trained else "expert"
@@ -235,7 +264,10 @@ def roll_task(
                 )
             metrics[policy][split] = scores
     records = {
-        policy: [task_record(name, s, tr, o) for (s, _, tr, _), o in zip(plan, outs, strict=True)]
+        policy: [
+            task_record(name, s, tr, o, frames[policy][i] if policy in frames else None)
+            for i, ((s, _, tr, _), o) in enumerate(zip(plan, outs, strict=True))
+        ]
         for policy, outs in outcomes.items()
     }
     return metrics, records

@@ -146,7 +146,10 @@ class PolicyAgent:
         field: ContactField | None,
         n_action: int,
         seed: int,
+        record: tuple[int, ...] = (),
     ) -> None:
+        """`record`: the control steps (0-based) whose cloud is kept in `frames`, the cloud the policy was fed
+        (the report's SCField panels); keeping it changes no action."""
         self.policy, self.variant, self.inputs, self.field = policy, variant, inputs, field
         self.n_action = n_action
         self.g = torch.Generator().manual_seed(seed)
@@ -154,10 +157,16 @@ class PolicyAgent:
         self.clouds: deque[np.ndarray] = deque(maxlen=n_obs)
         self.lows: deque[np.ndarray] = deque(maxlen=n_obs)
         self.queue: list[np.ndarray] = []
+        self.record = frozenset(record)
+        self.step = 0
+        self.frames: dict[int, np.ndarray] = {}
 
     def __call__(self, obs: object, priv: object) -> np.ndarray:
         view = step_view(self.variant, self.inputs(obs, priv), self.field)
         c, d = cloud(self.variant, view), low_dim(view)
+        if self.step in self.record:
+            self.frames[self.step] = c  # nothing writes to a step's cloud after this
+        self.step += 1
         if not self.clouds:  # the first observation stands in for the ones before the start, as in training
             self.clouds.extend([c] * self.clouds.maxlen)
             self.lows.extend([d] * self.lows.maxlen)

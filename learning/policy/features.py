@@ -110,5 +110,16 @@ def cloud(variant: PolicyVariant, v: StepView) -> np.ndarray:
     return np.concatenate(cols, axis=1)
 
 
+def channel_columns(variant: PolicyVariant, name: str) -> slice:
+    """The columns of channel group `name` (`xyz`, `kind` or one of the variant's channels) in its cloud."""
+    groups = [("xyz", 3), ("kind", CHANNELS["kind"]), *((c, CHANNELS[c]) for c in variant.channels)]
+    start = 0
+    for group, width in groups:
+        if group == name:
+            return slice(start, start + width)
+        start += width
+    raise ValueError(f"variant {variant.name}: channel: expected one of {[g for g, _ in groups]}, found {name!r}")
+
+
 def low_dim(v: StepView) -> np.ndarray:
     return np.concatenate([v.hand_pose, v.command_pose, [v.table_z]])

@@ -91,11 +91,16 @@ def trace(o: TrialRecord) -> dict[str, list[Any]]:
 
 
 def records(
-    outcomes: Sequence[ScrapeOutcome], trials: Sequence[ScrapeTrial], splits: Sequence[str], max_blade: float
+    outcomes: Sequence[ScrapeOutcome],
+    trials: Sequence[ScrapeTrial],
+    splits: Sequence[str],
+    max_blade: float,
+    frames: Sequence[list[dict[str, Any]]] | None = None,
 ) -> list[dict[str, Any]]:
-    """Per-trial records (Table III's columns per trial); Eff Norm against the longest blade evaluated."""
+    """Per-trial records (Table III's columns per trial); Eff Norm against the longest blade evaluated; `frames`:
+    each trial's recorded clouds (field_frames), for the policies that record them."""
     norm = eff_norm(np.array([o.eff for o in outcomes]), np.array([o.blade_width for o in outcomes]), max_blade)
-    return [
+    rows = [
         {
             "split": s,
             "tool": tr.tool_index,
@@ -111,6 +116,10 @@ def records(
         }
         for o, tr, s, n in zip(outcomes, trials, splits, norm, strict=True)
     ]
+    if frames is not None:
+        for row, f in zip(rows, frames, strict=True):
+            row["frames"] = f
+    return rows
 
 
 def split_metrics(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -4,6 +4,8 @@ windows, a denoiser that overfits a handful of demos and whose DDIM samples repr
 from __future__ import annotations
 
 import dataclasses
+import json
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -173,3 +175,73 @@ def test_paired_statistics_are_exact_mcnemar_and_wilson() -> None:
     assert t["scfields"]["unseen"]["trials"] == 0
     lo, hi = t["scfields"]["seen"]["sr_lo"], t["scfields"]["seen"]["sr_hi"]
     assert lo == pytest.approx(0.409, abs=1e-3) and hi == pytest.approx(0.929, abs=1e-3)  # Wilson, 6 of 8
+
+
+def _moving_inputs(v: StepView) -> Callable[[int, None], StepInputs]:
+    """Step k's rig view: the tool 2 mm lower and 1 mm further along each step, its marker stream k + 1 frames."""
+
+    def inputs(k: int, _: None) -> StepInputs:
+        pose = np.array([0.0, 0.001 * k, 0.1 - 0.002 * k, 0.0, 0.0, 0.0, 1.0])
+        return StepInputs(v.tool_points, v.parts, pose, v.hand_pose, v.command_pose,
+                          np.repeat(v.markers[None], k + 1, 0) * (k + 1), k, v.table_z, v.half_gap)  # fmt: skip
+
+    return inputs
+
+
+def _field(points: np.ndarray, markers: np.ndarray, frame: int, *_: object) -> tuple[np.ndarray, np.ndarray]:
+    """A stand-in contact field that changes with the step: contact below 9 cm, a force growing with the frame."""
+    prob = 1.0 / (1.0 + np.exp((points[:, 2] - 0.09) * 500.0))
+    return prob, np.outer(prob, [0.1, -0.2, 1.0]) * (frame + 1) * 0.37
+
+
+def test_the_agent_records_the_cloud_it_fed_the_policy_at_the_fixed_steps_without_changing_an_action() -> None:
+    from learning.policy.agent import step_view
+    from learning.policy.frames import FRAME_UNITS, field_frames, frame_arrays, frame_steps
+
+    var = POLICY_VARIANTS["scfields"]
+    v = _view(np.random.default_rng(4))
+    inputs = _moving_inputs(v)
+    c0, d0 = cloud(var, step_view(var, inputs(0, None), _field)), low_dim(v)
+    train = PolicyData(np.repeat(c0[None, None], 2, 0).repeat(3, 1), np.repeat(d0[None, None], 2, 0).repeat(3, 1),
+                       _demos(2).actions)  # fmt: skip
+    net = PolicyNetConfig(point_channels=var.width, low_dim=LOW_DIM, action_dim=6, **TINY_NET)
+    policy, _ = train_policy(net, DiffusionConfig(steps=3, batch=2, warmup_steps=1), train, seed=0)
+    fed: list[np.ndarray] = []
+    sample = policy.sample
+    policy.sample = lambda clouds, *a: fed.append(clouds[0, -1].copy()) or sample(clouds, *a)
+    steps = frame_steps(12)
+    assert steps == (3, 6, 9)  # a quarter, a half and three quarters of the steps, whatever the trial shows
+
+    def run(record: tuple[int, ...]) -> tuple[np.ndarray, PolicyAgent]:
+        agent = PolicyAgent(policy, var, inputs, _field, n_action=1, seed=5, record=record)
+        return np.stack([agent(k, None) for k in range(12)]), agent
+
+    bare, _ = run(())
+    fed.clear()
+    acts, agent = run(steps)
+    np.testing.assert_array_equal(acts, bare)  # recording changes no action
+    assert sorted(agent.frames) == list(steps)
+    for k in steps:
+        direct = cloud(var, step_view(var, inputs(k, None), _field))
+        np.testing.assert_array_equal(agent.frames[k], fed[k])  # the newest cloud of step k's sample
+        np.testing.assert_array_equal(agent.frames[k], direct)
+    times = np.arange(12) * 0.1 + 1 / 30
+    rows = json.loads(json.dumps(field_frames(var, agent.frames, times)))  # as trials.json holds them
+    assert [r["step"] for r in rows] == list(steps) and [r["t"] for r in rows] == [0.3333, 0.6333, 0.9333]
+    tool = len(v.tool_points)
+    for r in rows:
+        c, got = agent.frames[r["step"]], frame_arrays(r)
+        assert got["kind"] == [tool, 36, 126] and got["xyz"].shape == (len(c), 3)
+        # each channel within half its step of the cloud's value
+        assert np.abs(got["xyz"] - c[:, :3]).max() <= FRAME_UNITS["xyz_10um"] / 2 + 1e-12
+        assert np.abs(got["prob"] - c[:tool, 9]).max() <= FRAME_UNITS["prob_permille"] / 2 + 1e-12
+        force = np.linalg.norm(c[:tool, 6:9], axis=1)
+        assert np.abs(got["force"] - force).max() <= FRAME_UNITS["force_mN"] / 2 + 1e-12
+        assert np.all(c[tool:, 6:10] == 0)  # the field lives on the tool's points: nothing else to record
+    early, late = (frame_arrays(r) for r in (rows[0], rows[-1]))
+    assert late["force"].max() > early["force"].max() > 0  # the frames differ: each is its own step's
+    # a variant without a field records its points only; one without force its probability only
+    for name, keys in (("vision-only", set()), ("no-force", {"prob_permille"})):
+        other = POLICY_VARIANTS[name]
+        row = field_frames(other, {3: cloud(other, step_view(other, inputs(3, None), _field))}, times)[0]
+        assert set(row) - {"step", "t", "kind", "xyz_10um"} == keys

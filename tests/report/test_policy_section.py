@@ -7,9 +7,12 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import plotly.io as pio
 import pytest
 
+from learning.policy.features import POLICY_VARIANTS, StepView, cloud
+from learning.policy.frames import field_frame, frame_arrays
 from report import policy as P
 from report.figures import rollout_figure
 
@@ -28,7 +31,23 @@ def _record(split: str, success: bool, z0: float = 0.11, force: float = 1.0) -> 
             "trace": _trace(z0, force)}  # fmt: skip
 
 
-#: scraping by scfields, vision-only, the expert and blind on 2 + 2 paired trials (the rollout's shape)
+def _frames(variant: str, seed: int) -> list[dict[str, Any]]:
+    """Steps 1, 2 of a trial as the rollout records them (the project's encoder on a cloud of 12 tool points): the
+    tool 1 cm lower at step 2, its lowest points in contact with a force of up to 2 N."""
+    rng = np.random.default_rng(seed)
+    pts, parts = rng.uniform(-0.01, 0.01, (12, 3)), np.eye(3)[rng.integers(3, size=12)]
+    pose = np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0])
+    out = []
+    for step in (1, 2):
+        tool = pts + [0.0, 0.01 * step, 0.06 - 0.01 * step]
+        prob = (tool[:, 2] < 0.045).astype(float)
+        view = StepView(tool, parts, 0.04, pose, pose, np.zeros((2, 63, 3)), 0.006, prob, np.outer(prob, [0, 0, 2.0]))
+        out.append(field_frame(POLICY_VARIANTS[variant], step, 0.1 * step, cloud(POLICY_VARIANTS[variant], view)))
+    return out
+
+
+#: scraping by scfields, vision-only, the expert and blind on 2 + 2 paired trials (the rollout's shape); the two
+#: trained policies' trial 2 with its recorded clouds
 METRICS = {
     "scrape": {
         "blind": {
@@ -53,7 +72,7 @@ METRICS = {
         },
     }
 }
-TRIALS = {
+TRIALS: dict[str, dict[str, list[dict[str, Any]]]] = {
     "scrape": {
         "scfields": [_record("seen", True), _record("seen", True), _record("unseen", True), _record("unseen", True)],
         "vision-only": [
@@ -66,6 +85,8 @@ TRIALS = {
         "blind": [_record("seen", True), _record("seen", False), _record("unseen", False), _record("unseen", False)],
     }
 }
+TRIALS["scrape"]["scfields"][2] = TRIALS["scrape"]["scfields"][2] | {"frames": _frames("scfields", 0)}
+TRIALS["scrape"]["vision-only"][2] = TRIALS["scrape"]["vision-only"][2] | {"frames": _frames("vision-only", 0)}
 DEMOS = {"scrape": {"trials": 12, "sr": 1.0, "sr_lo": 0.7575, "sr_hi": 1.0, "slipped": 0}}
 
 
@@ -136,6 +157,40 @@ def test_the_figure_sets_scfields_beside_vision_only_on_the_trial_they_differ() 
     assert pio.to_json(fig) == pio.to_json(
         rollout_figure("scrape", {p: TRIALS["scrape"][p][2]["trace"] for p in ("scfields", "vision-only")})
     )
+    assert "the cloud each policy was fed at fixed steps" in body
+
+
+def test_the_figure_shows_each_policys_cloud_at_the_recorded_steps() -> None:
+    _, body = P.rollout_section("scrape", TRIALS["scrape"])
+    pair = ("scfields", "vision-only")
+    frames = {p: [frame_arrays(f) for f in TRIALS["scrape"][p][2]["frames"]] for p in pair}
+    fig = rollout_figure("scrape", {p: TRIALS["scrape"][p][2]["trace"] for p in pair}, frames=frames)
+    assert "scfields, step 1 (0.10 s)" in body and "tool points" in body  # the section's figure has them
+    titles = [a.text for a in fig.layout.annotations]
+    assert titles[2:] == ["scfields, step 1 (0.10 s)", "scfields, step 2 (0.20 s)",
+                          "vision-only, step 1 (0.10 s)", "vision-only, step 2 (0.20 s)"]  # fmt: skip
+    # after the path and the force of each policy: per panel the surface, the pads' markers, the tool
+    panels = fig.data[4:]
+    assert len(panels) == 3 * 4 and [t.name for t in panels[:3]] == ["surface points", "pad markers", "tool points"]
+    tool = panels[2]  # scfields at step 1, side view (y, z) in cm, ordered by contact probability
+    f0 = frames["scfields"][0]
+    order = np.argsort(f0["prob"], kind="stable")
+    np.testing.assert_allclose(tool.y, f0["xyz"][:12][order, 2] * 100.0)
+    np.testing.assert_array_equal(tool.marker.color, f0["prob"][order])
+    assert tool.marker.colorscale is not None and tool.marker.showscale
+    sizes = np.asarray(tool.marker.size)
+    assert sizes[f0["prob"][order] == 1].min() > sizes[f0["prob"][order] == 0].max()  # force as the marker's size
+    assert 0 < f0["prob"].sum() < 12 and f0["force"].max() == pytest.approx(2.0)
+    surface = panels[0]
+    assert len(surface.x) == 36 and np.allclose(surface.y, 4.0)  # the measured table's patch, at 4 cm
+    seen = panels[8]  # vision-only at step 1: its points, no field
+    assert isinstance(seen.marker.color, str) and seen.customdata is None
+    np.testing.assert_allclose(seen.y, frames["vision-only"][0]["xyz"][:12, 2] * 100.0)
+    assert [s.x0 for s in fig.layout.shapes] == [0.1, 0.2]  # each step's time on the force panel
+    # a trials.json written before the rollout recorded clouds: the path and the force alone, and a note
+    old = {p: [r | {"frames": []} for r in rows] for p, rows in TRIALS["scrape"].items()}
+    _, body = P.rollout_section("scrape", old)
+    assert "records no clouds" in body and "tool points" not in body
 
 
 def test_without_trained_policies_the_figure_shows_the_expert_beside_blind() -> None:

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learning.policy.frames import frame_arrays
 from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.params.policy import DiffusionParams
@@ -97,6 +98,13 @@ def test_rollout_scores_every_policy_on_the_same_trials_and_repeats_its_bytes(po
     assert (
         max(tr["force"]) > 0.05 and tr["path"][0][2] > tr["path"][len(tr["path"]) // 2][2]
     )  # it came down and touched
+    # and the figure's clouds: vision-only's at a quarter, a half and three quarters of the 34 steps, every point
+    frames = trials["vision-only"][0]["frames"]
+    assert [f["step"] for f in frames] == [8, 17, 25] and "frames" not in trials["expert"][0]
+    for f in frames:
+        got = frame_arrays(f)
+        assert sum(got["kind"]) == len(got["xyz"]) and got["kind"][1:] == [36, 126] and got["prob"] is None
+        assert got["t"] == tr["t"][f["step"]]  # the step's observed frame, as the trace has it
     before = (policy_root / "artifacts/policy/trials.json").read_bytes()
     run_stage("rollout", "params.yaml", root=policy_root)
     assert (policy_root / "artifacts/policy/trials.json").read_bytes() == before
