@@ -136,6 +136,7 @@ stages:
       - physics/__init__.py
       - physics/coupling.py
       - physics/environment.py
+      - physics/force_labels.py
       - physics/labels.py
       - physics/pads.py
       - physics/quiet.py

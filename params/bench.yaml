@@ -81,6 +81,7 @@ episodes:
   per_tool: 2
   table_heights: [0.0, 0.02, 0.04]
   held_out_heights: [0.01, 0.03]
+  scraper_hover:
 sensor:
   filters:
     spatial_sigma: 0.25
@@ -93,6 +94,7 @@ label_prob:
   k: 1.7
   half_gap: 0.005
   frames_per_call: 4096
+  touch_gate: false
 label_force:
   lambda_dist: 50.0
   d_thresh: -0.005

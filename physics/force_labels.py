@@ -3,8 +3,9 @@ extrapolated to every tool point, clipped, and scaled so a frame's labels add up
 
 Force labels follow one convention wherever they are made: a frame's labels add up to the net contact
 force. Here (label-force and the world oracle of measure) that is ‖Σ_i f_i‖ = ‖Σ_j F_j n_j‖
-(conserve_total; paper erratum 4); the SOCP pseudo-labels of label-real meet it by construction, with
-the measured wrench's force (friction included) as the total. Signed distances follow physics.labels.
+(conserve_total; paper erratum 4); the SOCP pseudo-labels of label-real meet it with the solved forces'
+normal part (`label_real.normal_only`, docs/decisions.md #59; without it, the measured wrench's force,
+friction included). Signed distances follow physics.labels.
 """
 
 from __future__ import annotations
@@ -139,8 +140,9 @@ def clip_magnitudes(forces: np.ndarray, percentile: float = _FORCE.percentile) -
 def frame_totals(forces: np.ndarray, contact_force: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(manifold total (F,), label total (F,)): ‖Σ_j F_j n_j‖ over a frame's contacts, ‖Σ_i f_i‖ over its points.
 
-    "Total" is the norm of the vector sum, the net force a wrench sensor reads (the SOCP pseudo-labels
-    of physics.socp explain exactly that: Σ_i f_i is the measured wrench's force part). forces (F, P, 3),
+    "Total" is the norm of the vector sum, the net force a wrench sensor reads (the SOCP of physics.socp
+    explains exactly that: its Σ_i f_i is the measured wrench's force part; the pseudo-labels keep its normal
+    part, docs/decisions.md #59). forces (F, P, 3),
     contact_force (C, 3) = F_j n_j, offsets (F+1,) ragged contacts per frame; a frame without
     contacts has manifold total 0.
     """
@@ -160,10 +162,10 @@ def conserve_total(forces: np.ndarray, contact_force: np.ndarray, offsets: np.nd
     weighted *average* of the contact forces (with one contact, f_i = S(d_i) F n), so a frame's labels
     add up to about Σ_i S(d_i) times the manifold's force (median 4.05x on the default run,
     docs/paper-errata.md §4). The SOCP pseudo-labels of real frames are scaled by the wrench they
-    explain (their Σ_i f_i is the measured net force), and the model is trained on both; so the sim
-    labels (and the world oracle, made by the same function) carry the manifold's net normal force.
-    The SOCP's total also holds the friction the normal-only manifold forces leave out: on a flat
-    table up to sqrt(1 + μ²) more (1.118 when sliding at μ = 0.5).
+    explain, and the model is trained on both; so the sim labels (and the world oracle, made by the same
+    function) carry the manifold's net normal force, and the pseudo-labels the normal part of the solved
+    forces (docs/decisions.md #59: the SOCP's own total also holds the friction the normal-only manifold
+    forces leave out, on a flat table up to sqrt(1 + μ²) more, 1.118 when sliding at μ = 0.5).
 
     One scalar per frame keeps the paper's spatial profile (every ratio between two points of a frame,
     directions included) and commutes with the percentile clipping (the cap scales with it). Frames
@@ -208,6 +210,18 @@ class EpisodeContacts:
         frames = len(self.offsets) - 1
         owner = np.repeat(np.arange(frames), np.diff(self.offsets))
         return np.bincount(owner, weights=self.normal_force, minlength=frames)
+
+
+#: the load (N) the environment must carry for a frame to count as touching: the world oracle's gate, and the sim
+#: labels' where `label_prob.touch_gate` is on (docs/decisions.md #54, #61). The truth of touch, well below what a
+#: GelSight Mini resolves (~0.05 N), not the sensor's verdict
+TOUCH_LOAD = 0.01
+
+
+def touch_gated(prob: np.ndarray, contacts: EpisodeContacts) -> np.ndarray:
+    """Contact probabilities (F, P) kept in the frames where the environment carries more than TOUCH_LOAD of the
+    tool, zero in the others: contact means touch, as the paper's real labels define it (their tactile gate)."""
+    return prob * (contacts.frame_loads() > TOUCH_LOAD)[:, None]
 
 
 def episode_forces(

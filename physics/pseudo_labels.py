@@ -179,12 +179,13 @@ class SpreadConfig:
 
 def spread_forces(points: np.ndarray, height: np.ndarray, forces: np.ndarray, cfg: SpreadConfig) -> np.ndarray:
     """SOCP point forces (F, P, 3) carried to every tool point as the sim labels carry the contact manifold's:
-    the solved forces are the frame's contacts, each point gets the depth-modulated kernel average of them (the
-    height above the measured table as its signed distance), clipped, and the frame scaled back to the solved
-    net force (physics.force_labels.label_forces). One force-label convention for sim and real: the SOCP alone
-    puts a frame's load on the few candidates its weights favour, a profile no sim label has; like a sim label, a
-    spread point's force is its neighbours' average, so it need not lie in that point's own friction cone
-    (projecting onto each cone moved the labels away from the truth: docs/decisions.md #50)."""
+    the given forces (the solved ones, or their normal part) are the frame's contacts, each point gets the
+    depth-modulated kernel average of them (the height above the measured table as its signed distance), clipped,
+    and the frame scaled back to their net force (physics.force_labels.label_forces). One force-label convention for
+    sim and real: the SOCP alone puts a frame's load on the few candidates its weights favour, a profile no sim
+    label has; like a sim label, a spread point's force is its neighbours' average, so it need not lie in that
+    point's own friction cone (projecting onto each cone moved the labels away from the truth: docs/decisions.md
+    #50)."""
     hit = np.linalg.norm(forces, axis=-1) > 0
     offsets = np.concatenate([[0], np.cumsum(hit.sum(axis=1))])
     fr, pi = np.nonzero(hit)

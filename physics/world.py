@@ -17,7 +17,7 @@ import numpy as np
 from physics.calibration import GRAVITY
 from physics.effects import BUILTIN, EffectChain, EffectError, resolve
 from physics.environment import draw_environment
-from physics.force_labels import EpisodeContacts, episode_forces
+from physics.force_labels import EpisodeContacts, episode_forces, touch_gated
 from physics.labels import EpisodeGeometry, episode_probabilities
 from physics.pads import PadModel
 from physics.plausibility import assess
@@ -251,11 +251,6 @@ def _sense(
     return measured_markers(state, effects, rig, rig_rng)
 
 
-#: the oracle's touch (N): a frame is in contact when the environment carries more than this of the tool. The truth
-#: of touch, well below what a GelSight Mini resolves (~0.05 N), not the sensor's verdict
-TOUCH_LOAD = 0.01
-
-
 def oracle_labels(
     item: tuple[EpisodeGeometry, EpisodeContacts], prob: dict, force: dict
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -263,8 +258,7 @@ def oracle_labels(
     the frames where the tool touches (its real labels gate hovering frames out by the tactile signal; here the
     truth gates them), and the extrapolated true forces."""
     geo, contacts = item
-    touching = contacts.frame_loads() > TOUCH_LOAD
-    prob = episode_probabilities(geo, **prob)[0] * touching[:, None]
+    prob = touch_gated(episode_probabilities(geo, **prob)[0], contacts)
     return prob, episode_forces(geo, contacts, **force)[0]
 
 

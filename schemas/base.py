@@ -34,6 +34,18 @@ def Range(lo: float, hi: float, unit: str, default: tuple[float, float], descrip
     ]
 
 
+def _hover_ordered(value: tuple[float, float]) -> tuple[float, float]:
+    if value[0] > value[1]:
+        raise ValueError(f"hover must be (low, high) with low <= high, got {value}")
+    return value
+
+
+#: a stroke's hover clearance range (m): each episode draws its glide clearance from it (physics.tasks)
+HoverRange = Annotated[
+    tuple[Annotated[float, Field(gt=0.0, le=0.02)], Annotated[float, Field(gt=0.0, le=0.02)]],
+    AfterValidator(_hover_ordered),
+]
+
 T = TypeVar("T")
 
 

@@ -17,7 +17,10 @@ REAL_LABELS = ArtifactSpec(
             dims=("frame", "point", "xyz"),
             dtype="float32",
             units="N",
-            description="force of the environment on the tool at the point, world frame",
+            description=(
+                "force of the environment on the tool at the point, world frame: the solved forces' normal part "
+                "where attrs normal_only is true (the sim labels' convention), friction included where false"
+            ),
         ),
         "in_contact": ArraySpec(dims=("frame",), dtype="int8", units="1", bounds=(0, 1), description="contact gate"),
         "valid": ArraySpec(dims=("frame",), dtype="int8", units="1", bounds=(0, 1), description="labels usable"),

@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 
-from schemas.base import StrictModel
+from schemas.base import HoverRange, StrictModel
 from schemas.params.scene import SceneParams
 from schemas.params.sensor import EffectSpec
 from schemas.params.tools import ToolsParams
@@ -25,18 +25,11 @@ GravityDirection = tuple[float, float, float]
 class WorldEpisodes(StrictModel):
     heights: tuple[float, ...] = Field(min_length=1, description="table-top heights (m); one episode set per height")
     per_height: int = Field(1, ge=1, le=100, description="episodes per tool and height")
-    hover: tuple[Annotated[float, Field(gt=0.0, le=0.02)], Annotated[float, Field(gt=0.0, le=0.02)]] | None = Field(
+    hover: HoverRange | None = Field(
         None,
         description="range (m) of each episode's hover clearance: the stroke glides at it before and after its "
         "press (scrape, peel; None: no hover)",
     )
-
-    @field_validator("hover")
-    @classmethod
-    def _hover_ordered(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
-        if v is not None and v[0] > v[1]:
-            raise ValueError(f"hover must be (low, high) with low <= high, got {v}")
-        return v
 
 
 class NoiseModel(StrictModel):

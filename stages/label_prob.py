@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from physics.force_labels import EpisodeContacts, touch_gated
 from physics.labels import EpisodeGeometry, episode_probabilities
 from pipeline.context import StageContext
 from pipeline.runtime import iter_items
 from schemas.params import LabelProbParams
-from stages.common import episode_slices
+from stages.common import ContactReader, episode_slices
 
 
 def run(ctx: StageContext) -> None:
@@ -22,6 +23,7 @@ def run(ctx: StageContext) -> None:
     )
     w = ctx.writer("label_prob")
     prob, sdf = w.appender("prob", n), w.appender("sdf", n)
+    contacts, slices = ContactReader(dyn), episode_slices(dyn)
     for pr, sd in iter_items(
         episode_probabilities,
         geos,
@@ -31,5 +33,6 @@ def run(ctx: StageContext) -> None:
         half_gap=p.half_gap,
         frames_per_call=p.frames_per_call,
     ):
-        prob.append(pr)
+        _, frames = next(slices)
+        prob.append(touch_gated(pr, EpisodeContacts(**contacts.read(frames))) if p.touch_gate else pr)
         sdf.append(sd)

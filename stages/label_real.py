@@ -131,6 +131,8 @@ def run(ctx: StageContext) -> None:
         reasons=sorted(reasons),
         calibration_scale=cal["scale"],
         calibration_model="scalar" if matrices is None else "matrix",
+        normal_only=p.normal_only,
+        spread=p.spread,
     )
 
 

@@ -7,7 +7,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from physics.environment import VECTOR_FIELDS
-from physics.episode_plan import plan_episodes
+from physics.episode_plan import hovering_scrapers, plan_episodes
 from physics.plausibility import Verdict, assess
 from physics.scene import EpisodeRecord, EpisodeSpec
 from physics.session import session_clock
@@ -18,6 +18,9 @@ from schemas.dynamics import IMPLAUSIBLE_REASONS, PAD_FIELDS, PHASES, TASKS
 from schemas.params import SceneParams
 from stages.common import scene_config, simulate_item
 from stages.tools_codec import tool_geometry
+
+#: per-episode streams are ctx.rng(e); the hover clearance of episode e is item e of its own stream
+RNG_STREAMS = {"hover": 1_000_000}
 
 
 def write_dynamics(
@@ -74,6 +77,8 @@ def run(ctx: StageContext) -> None:
     tools = [tool_geometry(art, i) for i in range(len(art.numpy("category")))]
     rngs = [ctx.rng(e) for e in range(len(tools) * episodes.per_tool)]  # episode e's own stream
     plan = plan_episodes(tools, cfg, episodes.table_heights, episodes.per_tool, rngs)
+    if episodes.scraper_hover is not None:  # each hover from a stream of its own: every other draw keeps its bytes
+        plan = hovering_scrapers(plan, tools, episodes.scraper_hover, [ctx.rng("hover", e) for e in range(len(plan))])
     items = ((tools[i], spec) for i, spec in plan)
     records = iter_items(simulate_item, items, label="simulate", total=len(plan), cfg=cfg)
     verdicts = write_dynamics(ctx.writer("dynamics"), plan, records, cfg.record_hz)

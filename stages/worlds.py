@@ -40,7 +40,11 @@ def measure_world(world: WorldConfig, label_prob: LabelProbParams, label_force: 
     """`physics.world.build_world` run by the engine (`world_services`), its oracle labelled as the sim labels are."""
     try:
         return build_world(
-            world, scene_config(world.scene), label_prob.model_dump(), label_force.model_dump(), world_services(world)
+            world,
+            scene_config(world.scene),
+            label_prob.model_dump(exclude={"touch_gate"}),
+            label_force.model_dump(),
+            world_services(world),
         )
     except WorldError as exc:
         raise ParamsError(str(exc)) from None

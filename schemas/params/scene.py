@@ -11,7 +11,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from schemas.base import Range, StrictModel
+from schemas.base import HoverRange, Range, StrictModel
 
 
 class EpisodeRanges(StrictModel):
@@ -80,3 +80,11 @@ class EpisodesParams(StrictModel):
         (0.0, 0.02, 0.04), min_length=1, description="training table-top heights (m)"
     )
     held_out_heights: tuple[float, ...] = Field((0.01, 0.03), description="heights kept for evaluation worlds (m)")
+    scraper_hover: HoverRange | None = Field(
+        None,
+        description=(
+            "range (m) of the sim scraper strokes' hover clearance, drawn per episode from a stream of its own: the "
+            "stroke glides at it before and after its press, as a benchmark world's do (None: every stroke presses, "
+            "the paper's episodes)"
+        ),
+    )

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from physics.force_labels import EpisodeContacts
+from physics.force_labels import TOUCH_LOAD, EpisodeContacts
 from physics.labels import EpisodeGeometry, contact_probability, episode_sdf
 from physics.scene import SceneConfig, plan_trajectories, with_hover
 from physics.simulation import simulate_episode
 from physics.tasks import APPROACH_S, HOLD_S, LIFT_S, PRESS_S, tool_trajectory
-from physics.world import TOUCH_LOAD, oracle_labels
+from physics.world import oracle_labels
 from schemas.world import WorldEpisodes
 from tests.physics.test_scene import TABLE, make_tool, spec_for
 
@@ -121,3 +121,16 @@ def test_with_hover_keeps_every_other_draw():
     spec = spec_for(tool, "scrape")
     hov = with_hover(spec, tool, 0.005)
     assert dataclasses.replace(hov, hover_height=0.0, duration=spec.duration) == spec
+
+
+def test_touch_gated_labels_keep_the_touching_frames_and_zero_the_rest():
+    from physics.force_labels import touch_gated
+
+    c = EpisodeContacts(
+        offsets=np.array([0, 0, 1, 3, 4]),
+        pos_world=np.zeros((4, 3)),
+        normal=np.zeros((4, 3)),
+        normal_force=np.array([TOUCH_LOAD / 2, 0.004, 0.007, 0.3]),  # loads 0, 0.005, 0.011, 0.3 N
+    )
+    prob = np.full((4, 5), 0.8)
+    np.testing.assert_array_equal(touch_gated(prob, c), prob * np.array([0, 0, 1, 1])[:, None])

@@ -172,3 +172,10 @@ def test_pseudo_forces_keep_the_normal_load_the_sim_labels_carry_and_leave_the_f
     spread = solve_and_spread(block, config, SpreadConfig(50.0, -0.005, 100.0))[0]
     assert np.all(spread[..., :2] == 0)
     np.testing.assert_allclose(spread[0].sum(0)[2], f_true.sum(0)[2], rtol=1e-5)
+
+
+def test_the_normal_part_is_the_table_normals_push_and_never_a_pull() -> None:
+    from physics.pseudo_labels import normal_part
+
+    forces = np.array([[[0.3, -0.2, 1.5], [0.4, 0.1, -0.2], [0.0, 0.0, 0.0]]])  # a push, a pull, nothing
+    np.testing.assert_array_equal(normal_part(forces), [[[0.0, 0.0, 1.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])

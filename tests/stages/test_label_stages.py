@@ -14,6 +14,7 @@ from pipeline.context import run_stage
 from pipeline.store import open_artifact
 from schemas.labels import LABEL_FORCE, LABEL_PROB
 from schemas.tools import TOOLS
+from tests.conftest import write_params
 from tests.fixtures import write_dynamics
 
 HEIGHTS = [np.array([0.05, 0.004, 0.0, -0.001]), np.array([0.002, 0.02])]
@@ -73,3 +74,27 @@ def test_label_force_follows_the_single_contact(labelled: tuple[Path, np.ndarray
         # the paper's spatial profile, times one scalar: 1 N over the paper's sum
         np.testing.assert_allclose(force[f][on, 2], seed[f, on, 2] / seed[f, :, 2].sum(), rtol=1e-6)
     assert seed[3, :, 2].sum() > 2.0  # the penetrating frame: the paper's labels would add up to over 2 N
+
+
+def test_touch_gated_sim_labels_call_a_hovering_frame_no_contact(workdir: Path, tiny_tools: Path) -> None:
+    """label_prob.touch_gate: a frame whose tool hovers within the label's gap but carries no load is no contact;
+    a touching frame keeps its gap label, as the world oracle defines it."""
+    shutil.copytree(tiny_tools, workdir / "artifacts" / "tools.zarr")
+    points = open_artifact(workdir / "artifacts" / "tools.zarr", TOOLS).numpy("points")
+    contacts = []
+    for e, hs in enumerate(HEIGHTS):  # a contact only where the tool reaches the table: 4 and 2 mm are hovers
+        lowest = points[e][np.argmin(points[e][:, 2])].astype(float)
+        contacts.append([np.array([lowest + [0.0, 0.0, 0.02 + h]]) if h <= 0.0 else np.zeros((0, 3)) for h in hs])
+    write_dynamics(workdir / "artifacts" / "sim" / "dynamics.zarr", HEIGHTS, [0, 1], table_z=0.02, contacts=contacts)
+    run_stage("label-prob")
+    before = open_artifact(workdir / "artifacts/sim/label_prob.zarr", LABEL_PROB)
+    ungated, sdf = before.numpy("prob"), before.numpy("sdf")
+    write_params(workdir / "params.yaml", {"label_prob": {"touch_gate": True}})
+    run_stage("label-prob")
+    art = open_artifact(workdir / "artifacts/sim/label_prob.zarr", LABEL_PROB)
+    gated = art.numpy("prob")
+    hovering, touching = [1, 4], [2, 3]
+    assert ungated[hovering].max() > 0.5  # what the gap alone calls them
+    np.testing.assert_array_equal(gated[hovering], 0.0)
+    np.testing.assert_array_equal(gated[touching], ungated[touching])
+    np.testing.assert_array_equal(art.numpy("sdf"), sdf)  # the distances label-force reads are the same
