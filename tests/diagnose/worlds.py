@@ -117,7 +117,9 @@ def _stage_episodes(root: Path) -> list[Any]:
         streams=stage.rng_streams(),
     )
     try:
-        return episodes(ctx)
+        m = ctx.read("measured")
+        rngs = [ctx.rng(e) for e in range(len(m.numpy("frame_offsets")) - 1)]  # as the stage's run() draws them
+        return episodes(m, ctx.read("replay"), rngs)
     finally:
         ctx.unpin()
 
