@@ -13,19 +13,17 @@ from pipeline.errors import UserError
 
 def _table(readme: Path | None) -> None:
     import json
-    import subprocess
 
+    from commands import git_state
     from report.readme import metrics_table, replace_block
     from schemas.variants import VARIANTS
 
     path = Path("artifacts/eval/metrics.json")
     if not path.is_file():
         raise UserError(f"{path}: no metrics yet; run `scf run` (or `scf run --stage evaluate`)")
-    rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    rev = git_state.commit(short=True)
     table = metrics_table(json.loads(path.read_text()), VARIANTS)
-    block = (
-        f"{table}\n\n(written by `scf report --table` from {path} of a run of commit {rev or 'unknown'} on params.yaml)"
-    )
+    block = f"{table}\n\n(written by `scf report --table` from {path} at commit {rev} on params.yaml)"
     if readme is None:
         out.print(block, markup=False, highlight=False)
         return

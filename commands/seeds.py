@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from commands import git_state
 from pipeline.cli import out, user_errors
 from pipeline.errors import UserError
 from schemas.variants import INIT_FROM, VARIANTS
@@ -37,25 +37,6 @@ DOCS = Path("docs/benchmark.md")
 #: every trained variant, a variant after the one it starts from, then the evaluation
 STAGES = (*(f"train@{v}" for v in sorted(VARIANTS, key=lambda v: v in INIT_FROM)), "evaluate")
 EVAL_FRAMES, EVAL_METRICS = Path("artifacts/eval/frames.zarr"), Path("artifacts/eval/metrics.json")
-
-
-#: tracked files a run itself moves (`scf run --params` writes params.yaml, DVC its lock): no code change
-RUN_STATE = (":!params.yaml", ":!dvc.lock", ":!loop.json")
-
-
-def _commit() -> str:
-    """HEAD's commit, suffixed "+dirty" where other tracked files differ from it; "unknown" outside a git
-    checkout. The config is recorded beside it (run.json's params), so the params files do not count."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", *RUN_STATE],
-            capture_output=True,
-            text=True,
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def _without_seed(params: dict[str, Any]) -> dict[str, Any]:
@@ -144,7 +125,7 @@ def seeds_run_cmd(
     if jobs < 1:
         raise UserError(f"--jobs: expected a number of stages >= 1, found {jobs}")
     params = load_params(params_file)
-    commit = _commit()
+    commit = git_state.commit()
     graph = scheduler.upstream(STAGES)  # the variants that start from another wait for it; evaluate for all
     if list(runs.glob("seed-*/run.json")):  # refused before the hours of training, not after
         kept_seed, (kept, _) = next(iter(load_runs(runs).items()))
