@@ -46,14 +46,23 @@ def fmt_p(p: float | None, draws: int) -> str:
 FALLBACK_MARK = "†"
 
 
-def threshold_notes(thresholds: Mapping[str, tuple[float | None, bool]]) -> tuple[str, dict[str, str], list[str]]:
+def threshold_notes(
+    thresholds: Mapping[str, tuple[float | None, bool]], chosen: Mapping[str, Sequence[float]] | None = None
+) -> tuple[str, dict[str, str], list[str]]:
     """From {variant: (f1_cal threshold or None, calibrated)}: the header line naming each variant's threshold,
-    the row labels that mark a fallback to 0.5 (for `eval_table`), and the footnotes explaining the marks."""
+    the row labels that mark a fallback to 0.5 (for `eval_table`), and the footnotes explaining the marks.
+    `chosen`: {variant: the thresholds its members chose}, shown beside a 0.5 that holds them folded."""
 
     def entry(v: str, t: float | None, calibrated: bool) -> str:
         if t is None:
             return f"{v} {NA} (no probability head)"
-        return f"{v} {fmt_number(t)}" + ("" if calibrated else f" {FALLBACK_MARK}")
+        picked = (chosen or {}).get(v, ())
+        folded = (
+            f" (folded: {', '.join(fmt_number(c) for c in picked)} chosen)"
+            if calibrated and t == 0.5 and picked
+            else ""
+        )
+        return f"{v} {fmt_number(t)}" + ("" if calibrated else f" {FALLBACK_MARK}") + folded
 
     header = (
         "Decision threshold of f1_cal per variant: " + ", ".join(entry(v, *tc) for v, tc in thresholds.items()) + "."

@@ -264,6 +264,21 @@ def pseudo_label_note(frames: int, without: int, oracle: bool) -> str:
     return f"Frames: {left}" + (f"; the oracle's table scores all {frames}." if oracle else ".")
 
 
+def chosen_thresholds(config: ModelConfig) -> tuple[float, ...]:
+    """Each member's threshold as its last calibrated stage chose it on its calibration episodes (the summary's
+    `chosen_threshold`, the real stage's over the sim stage's), member 0 first: what a folded head holds as a logit
+    offset behind its 0.5. Empty where the summary records none (a model trained before the key)."""
+    out = []
+    for m in range(config.members or 1):
+        at = "" if m == 0 else f"@{m}"
+        for stage in ("real", "sim"):
+            t = ((config.summary or {}).get(f"{stage}{at}") or {}).get("chosen_threshold")
+            if t is not None:
+                out.append(float(t))
+                break
+    return tuple(out)
+
+
 def run(ctx: StageContext) -> None:
     p = ctx.section_as(EvaluateParams)
     torch.manual_seed(ctx.seed)
@@ -280,7 +295,9 @@ def run(ctx: StageContext) -> None:
     def predictor(name: str, inputs: list[FrameInputs], indexed: dict[int, list[Sample]]) -> tuple[np.ndarray, ...]:
         return _predict(dirs[name], configs[name], inputs, indexed, ctx.rng("clouds"), ctx.params.train, p.batch)
 
-    header, labels, notes = threshold_notes(thresholds)
+    header, labels, notes = threshold_notes(
+        thresholds, {name: chosen_thresholds(configs[name]) for name in VARIANT_ORDER}
+    )
     tables = _header(p, header)
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ROWS}
     views = Views()

@@ -436,6 +436,15 @@ def test_threshold_notes_name_each_threshold_and_explain_the_marks() -> None:
     assert notes[1] == "n/a for no-prob: no probability head is trained, so no F1 is scored."
     header, labels, notes = T.threshold_notes({"aligned": (0.3, True)})
     assert "†" not in header and labels == {} and notes == []
+    # a head holding its chosen thresholds folded behind 0.5 says which; an unfolded or fallback one does not
+    header, _, _ = T.threshold_notes(
+        {"aligned": (0.5, True), "bce": (0.3, True), "old": (0.5, False)},
+        {"aligned": (0.4166, 0.43, 0.391), "bce": (0.3,), "old": (0.2,)},
+    )
+    assert header == (
+        "Decision threshold of f1_cal per variant: aligned 0.500 (folded: 0.417, 0.430, 0.391 chosen), bce 0.300,"
+        " old 0.500 †."
+    )
 
 
 def test_semantic_table_rows_per_part_and_n_a_where_unmeasured() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 
 from pipeline.registry import VARIANTS as VARIANT_ORDER
 from stages.datasets import Source
-from stages.evaluate import ROWS, Views, _clearance, _score_split, pseudo_label_note
+from stages.evaluate import ROWS, Views, _clearance, _score_split, chosen_thresholds, pseudo_label_note
 
 POINTS = 4
 EPISODE = np.array([0, 0, 1, 1, 2, 2])
@@ -165,3 +165,18 @@ def test_a_run_s_scores_rebuild_from_its_rows_against_the_truth_the_orderings_us
         for v in VARIANT_ORDER:
             for k in FrameScores.__dataclass_fields__:
                 np.testing.assert_array_equal(getattr(run.scores[v], k), getattr(judged[v], k), err_msg=f"{v} {k}")
+
+
+def test_chosen_thresholds_are_each_members_last_calibrated_stages() -> None:
+    summary = {
+        "sim": {"chosen_threshold": 0.61},
+        "real": {"chosen_threshold": 0.42},  # the real stage chose last: its threshold is the head's
+        "sim@1": {"chosen_threshold": 0.58},  # member 1 had no real stage (a sim-only ensemble)
+        "sim@2": {"chosen_threshold": None},
+        "real@2": {"chosen_threshold": 0.39},
+    }
+    assert chosen_thresholds(SimpleNamespace(summary=summary, members=3)) == (0.42, 0.58, 0.39)
+    assert (
+        chosen_thresholds(SimpleNamespace(summary={"sim": {"from": "sim-only"}}, members=None)) == ()
+    )  # a model from before the key
+    assert chosen_thresholds(SimpleNamespace(summary=None, members=None)) == ()
