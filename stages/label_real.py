@@ -112,6 +112,7 @@ def run(ctx: StageContext) -> None:
         ctx.note("empty_episodes", empty)
     valid = [STATUS_NAMES.index(s) for s in ("no_contact", "optimal", "optimal_inaccurate")]
     reasons: set[str] = set()
+    forceless = 0
     for force, status, residual, why in iter_items(
         solve_and_spread,
         blocks(),
@@ -126,6 +127,10 @@ def run(ctx: StageContext) -> None:
         out["valid"].append(np.isin(status, valid).astype(np.int8))
         out["wrench_residual"].append(residual)
         reasons.update(r for r in why if r)
+        forceless += solved_without_force(force, status)
+    if forceless:  # a label of no force on a frame the gate calls contact and the SOCP solved: say so
+        warn(f"label-real: {forceless} solved frame(s) in contact carry no force (every solved force pulled)")
+        ctx.note("solved_frames_without_force", forceless)
     w.set_attrs(
         status_names=list(STATUS_NAMES),
         reasons=sorted(reasons),
@@ -134,6 +139,13 @@ def run(ctx: StageContext) -> None:
         normal_only=p.normal_only,
         spread=p.spread,
     )
+
+
+def solved_without_force(force: np.ndarray, status: np.ndarray) -> int:
+    """Frames (force (F, P, 3), status (F,)) the SOCP solved whose label carries no force at all: where every
+    solved force pulled, the normal part (`label_real.normal_only`) leaves nothing; valid, but worth a count."""
+    solved = np.isin(status, [STATUS_NAMES.index(s) for s in ("optimal", "optimal_inaccurate")])
+    return int((solved & ~np.abs(force).reshape(len(force), -1).any(axis=1)).sum())
 
 
 def pad_matrices_of(cal: dict) -> np.ndarray | None:

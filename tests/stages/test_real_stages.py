@@ -88,3 +88,12 @@ def test_world_labels_scores_the_tiny_world_s_pseudo_labels(tiny_real: Path) -> 
     res = CliRunner().invoke(app, ["world", "labels", "--real", str(tiny_real)])
     assert res.exit_code == 0, res.output
     assert "scraper" in res.output and "crayon" in res.output
+
+
+def test_solved_frames_left_without_force_are_counted() -> None:
+    from stages.label_real import solved_without_force
+
+    force = np.zeros((4, 3, 3))
+    force[0, 1] = [0.0, 0.0, 1.0]  # solved, with force
+    status = np.array([STATUS_NAMES.index(s) for s in ("optimal", "optimal", "no_contact", "optimal_inaccurate")])
+    assert solved_without_force(force, status) == 2  # frames 1 and 3; frame 2 was never in contact
