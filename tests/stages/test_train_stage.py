@@ -134,7 +134,14 @@ def test_evaluate_scores_every_variant_on_every_split(trained: Path) -> None:
     if threshold is None:  # a training stage that writes no threshold yet: the fallback, flagged
         assert "aligned 0.500 †" in tables and "| aligned † |" in tables
     else:
-        assert f"aligned {threshold:.3f}," in tables and "| aligned |" in tables
+        config = json.loads((trained / "artifacts/models/aligned/config.json").read_text())
+        chosen = config["summary"]["real"]["chosen_threshold"]  # the one its head holds folded behind a 0.5
+        named = (
+            f"aligned {threshold:.3f} (folded: {chosen:.3f} chosen),"
+            if threshold == 0.5
+            else f"aligned {threshold:.3f},"
+        )
+        assert named in tables and "| aligned |" in tables
     assert "no-prob n/a (no probability head)" in tables
     # every paper ordering is judged on the splits the tiny run has, its verdict matching its flat metrics
     from learning.orderings import ORDERINGS
