@@ -150,6 +150,7 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
+  tactile_calibration: scalar
   tactile_reference: absolute
   geometry:
     rotation_deg: 0.0

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from bench._common import SEED, compare, measure, row, tool
+from physics.calibration import MarkerCalibration
 
 REPO = Path(__file__).resolve().parent.parent
 VARIANT = "scfields"
@@ -175,8 +176,8 @@ def run() -> dict[str, Any]:
         scan = scan_tool(scraper, scan_model, rng("scan"))
         table_z = float(table_plan(tuple(p.rollout.table_heights), p.rollout.seen_trials, rng("tables"))[0])
         trial = draw_trial(scraper, index, table_z, rng("trial"), cfg, task, view, scan.points)
-        scale = 1.0 / load_world(params.measure.world, REPO).gain_error
-        inputs = live_inputs(trial, scan_parts(scan.part), scraper.grasp_half_gap, scale, None)
+        markers = MarkerCalibration(1.0 / load_world(params.measure.world, REPO).gain_error)
+        inputs = live_inputs(trial, scan_parts(scan.part), scraper.grasp_half_gap, markers, None)
         write_model(Path(tmp) / "aligned")
         field = field_for(Path(tmp) / "aligned", rng("field"), params.train)
 

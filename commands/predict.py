@@ -24,6 +24,7 @@ from pipeline.errors import UserError
 
 if TYPE_CHECKING:
     from learning.predict import Model
+    from physics.calibration import MarkerCalibration
     from physics.world import Recording
     from schemas.params import Params
 
@@ -59,8 +60,8 @@ def parse_frames(spec: str | None, n: int) -> np.ndarray:
     return np.unique(np.concatenate(picked))
 
 
-def _scale(path: Path) -> float:
-    """calibration.json's `scale` (the calibrate stage's), within the range that stage accepts."""
+def _calibration_json(path: Path) -> dict[str, Any]:
+    """calibration.json (the calibrate stage's), its `scale` within the range that stage accepts."""
     from physics.calibration import SCALE_RANGE
 
     if not path.is_file():
@@ -68,7 +69,8 @@ def _scale(path: Path) -> float:
             f"--calibration: expected a calibration.json file (scf run stage calibrate), found {path} (missing)"
         )
     try:
-        scale = json.loads(path.read_text()).get("scale")
+        doc = json.loads(path.read_text())
+        scale = doc.get("scale")
     except (ValueError, AttributeError, UnicodeDecodeError):
         raise UserError(
             f"--calibration: {path}: expected a JSON object with a number 'scale', found invalid JSON"
@@ -80,14 +82,14 @@ def _scale(path: Path) -> float:
         or not (math.isfinite(scale) and lo <= scale <= hi)
     ):
         raise UserError(f"--calibration: {path}: scale: expected a number in [{lo}, {hi}], found {scale!r}")
-    return float(scale)
+    return doc
 
 
-def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) -> tuple[float, Path]:
-    """(scale, its source): calibration.json's, or fitted from the recording's own loading protocol with the
-    calibrate stage's code and params, so a recording and a model are all a user needs."""
+def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) -> tuple[dict[str, Any], Path]:
+    """(calibration.json's content, its source): the file's, or fitted from the recording's own loading protocol
+    with the calibrate stage's code and params, so a recording and a model are all a user needs."""
     if path is not None:
-        return _scale(path), path
+        return _calibration_json(path), path
     from physics.calibration import CalibrationError, fit_calibration
 
     try:
@@ -100,7 +102,17 @@ def _calibration(path: Path | None, rec: Recording, recording: Path, p: Params) 
         )
     except CalibrationError as exc:
         raise UserError(str(exc)) from None
-    return float(fit["scale"]), recording / "calibration.zarr"
+    return fit, recording / "calibration.zarr"
+
+
+def _markers(calibration: dict[str, Any], model: Model, source: Path) -> MarkerCalibration:
+    """The markers as the model saw them in training (its config's `cloud.tactile_calibration`)."""
+    from physics.calibration import CalibrationError, MarkerCalibration
+
+    try:
+        return MarkerCalibration.of(calibration, model.config.tactile_calibration)
+    except CalibrationError as exc:
+        raise UserError(f"--calibration {source}: {exc}") from None
 
 
 def _recording(path: Path) -> tuple[Recording, list[int]]:
@@ -134,7 +146,7 @@ def _write(
     model: Model,
     measured: dict[str, np.ndarray],
     frames: np.ndarray,
-    scale: float,
+    markers: MarkerCalibration,
     settings: dict[str, Any],
     provenance: dict[str, Any],
 ) -> None:
@@ -154,7 +166,7 @@ def _write(
     with progress_bar() as progress:
         task = progress.add_task(f"predict {model.variant.name}", total=len(frames))
         for lo in range(0, len(frames), step):
-            inputs = list(recording_inputs(measured, scale, frames[lo : lo + step]))
+            inputs = list(recording_inputs(measured, markers, frames[lo : lo + step]))
             pred = predict(
                 model,
                 inputs,
@@ -246,7 +258,8 @@ def predict_cmd(
         "device": device,
     }
     rec, empty = _recording(recording)
-    scale, calibration_source = _calibration(calibration, rec, recording, p)
+    cal, calibration_source = _calibration(calibration, rec, recording, p)
+    markers = _markers(cal, loaded, calibration_source)
     try:
         check_recording_shapes(loaded, rec.measured)
     except PredictError as exc:
@@ -264,14 +277,19 @@ def predict_cmd(
             hash=None if manifest.is_file() else content_hash(recording),
             dropped_empty_episodes=empty,
         ),
-        calibration=CalibrationSource(path=str(calibration_source), hash=content_hash(calibration_source), scale=scale),
+        calibration=CalibrationSource(
+            path=str(calibration_source),
+            hash=content_hash(calibration_source),
+            scale=markers.scale,
+            tactile_calibration=loaded.config.tactile_calibration,
+        ),
         frames=frames or "all",
         **settings,
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
-        _write(tmp_dir / out.name, loaded, rec.measured, chosen, scale, settings, provenance.model_dump(mode="json"))
+        _write(tmp_dir / out.name, loaded, rec.measured, chosen, markers, settings, provenance.model_dump(mode="json"))
         _commit(tmp_dir / out.name, out)
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)

@@ -7,10 +7,10 @@ field), `net` (NetConfig), `threshold` (the decision threshold the probabilities
 probability head: 0.5 where the calibrated one is folded into the head, `train.fold_threshold`, each stage's
 summary then holding the one chosen as `chosen_threshold`), `force_gain` (the gain folded into the force head after
 each training stage), `loss` (LossConfig), `parameters`, `device`, `cloud` (how the input clouds are built:
-env_points, env_radius, tactile_reference), `summary` (per training stage; an ensemble's member m > 0 under `sim@m`,
-`real@m`) and `members` (an ensemble's member count, learning/ensemble.py; no key: one network). The first four are
-required; the others are read where present (a model written before a key existed lacks it). Written as
-`json.dumps(indent=2, sort_keys=True, default=str)` and a newline.
+env_points, env_radius, tactile_reference, tactile_calibration), `summary` (per training stage; an ensemble's member
+m > 0 under `sim@m`, `real@m`) and `members` (an ensemble's member count, learning/ensemble.py; no key: one
+network). The first four are required; the others are read where present (a model written before a key existed lacks
+it). Written as `json.dumps(indent=2, sort_keys=True, default=str)` and a newline.
 
 The format is versioned by a top-level `format` key, and a file without one is format 1: every model so far, so
 format 1 is written without the key and its bytes stay as they were; a later layout writes `format`. `read`
@@ -36,6 +36,7 @@ from learning.pointnet2 import NetConfig, SAConfig
 from learning.samples import TactileReference
 from learning.train import load_checkpoint, save_checkpoint
 from learning.variants import VARIANTS, Variant
+from physics.calibration import TactileCalibration
 
 #: the layout `write` writes and the only one `read` knows (a file without `format` is 1)
 FORMAT = 1
@@ -55,6 +56,7 @@ class Cloud:
     env_points: int
     env_radius: float
     tactile_reference: TactileReference | None = None  # None: a model written before the key, which saw absolute fields
+    tactile_calibration: TactileCalibration | None = None  # None: a model written before the key: the scalar
 
 
 @dataclass(frozen=True)
@@ -85,6 +87,11 @@ class ModelConfig:
     def tactile_reference(self) -> TactileReference:
         """The tactile reference the model was trained with (absolute for a model written before the key)."""
         return (self.cloud.tactile_reference if self.cloud else None) or "absolute"
+
+    @property
+    def tactile_calibration(self) -> TactileCalibration:
+        """How the rig's markers reached the model in training (the scalar for a model written before the key)."""
+        return (self.cloud.tactile_calibration if self.cloud else None) or "scalar"
 
     def document(self) -> dict[str, Any]:
         """config.json's content, as JSON reads it back."""
@@ -160,6 +167,11 @@ class ModelConfig:
         if cloud is not None and cloud.tactile_reference not in (None, "absolute", "rest"):
             raise ModelDirError(
                 f"{CONFIG}: cloud.tactile_reference: expected 'absolute' or 'rest', found {cloud.tactile_reference!r}"
+            )
+        if cloud is not None and cloud.tactile_calibration not in (None, "scalar", "matrix"):
+            raise ModelDirError(
+                f"{CONFIG}: cloud.tactile_calibration: expected 'scalar' or 'matrix', "
+                f"found {cloud.tactile_calibration!r}"
             )
         loss = _fields(LossConfig, doc["loss"], "loss") if doc.get("loss") is not None else None
         # a field JSON holds as it is needs no line here: a new one is one edit, in the class

@@ -27,6 +27,7 @@ from learning.pointnet2 import ContactFieldNet, NetConfig
 from learning.samples import FrameInputs, compose_sample, frame_inputs
 from learning.train import predict_batches
 from learning.variants import Variant
+from physics.calibration import MarkerCalibration
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
 
@@ -116,12 +117,15 @@ def check_recording_shapes(model: Model, measured: Mapping[str, np.ndarray]) -> 
         )
 
 
-def recording_inputs(measured: Mapping[str, np.ndarray], scale: float, frames: Sequence[int]) -> Iterator[FrameInputs]:
+def recording_inputs(
+    measured: Mapping[str, np.ndarray], markers: MarkerCalibration, frames: Sequence[int]
+) -> Iterator[FrameInputs]:
     """FrameInputs of the given frames of a recording's measured arrays (the format's names), in order.
 
     What evaluate feeds the model of a real frame (stages/datasets.py): tool points placed by `tool_pose`, the
-    table of the episode's first frame as the environment, the markers times the calibrated `scale`
-    (calibration.json), the 5-step marker history of the frame's episode, nominal pad marker positions.
+    table of the episode's first frame as the environment, the markers through `markers` (calibration.json as
+    the model was trained with it, `MarkerCalibration`), the 5-step marker history of the frame's episode, nominal
+    pad marker positions.
     Lazy: one frame at a time, so a caller streams over a long recording.
     """
     frames = np.asarray(frames, dtype=np.int64)
@@ -135,10 +139,10 @@ def recording_inputs(measured: Mapping[str, np.ndarray], scale: float, frames: S
             m = Environment(table_z=float(measured["table_z"][lo])).mesh()  # the rig knows the table only
             meshes[e] = (np.asarray(m.vertices), np.asarray(m.faces))
         points = place_points_per_frame(points_tool, measured["tool"][f : f + 1], measured["tool_pose"][f : f + 1])[0]
-        # the calibrated scale on the float64 markers, as real_source scales them, before the history is cut
-        markers = measured["markers"][lo:hi].astype(np.float64) * scale
+        # calibrated on the float64 markers, as real_source does, before the history is cut
+        field = markers(measured["markers"][lo:hi])
         yield frame_inputs(
-            points, meshes[e], float(measured["grasp_half_gap"][e]), measured["hand_pose"][f], markers, int(f - lo)
+            points, meshes[e], float(measured["grasp_half_gap"][e]), measured["hand_pose"][f], field, int(f - lo)
         )
 
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -298,6 +298,7 @@ def fit_calibration(
         "gain": 1.0 / fit.scale,
         "fit": fit.to_dict(),
         "unloaded_reference": ref.tolist(),
+        "sensor_model": {"k_t": float(model["k_t"]), "k_n": float(model["k_n"])},
         "loading_unloading_gap": loading_unloading_gap(w_tac[first, 2], load[first], loading[first], fit.scale),
     }
     if matrices is not None:
@@ -316,7 +317,65 @@ def calibrated_wrench(markers: np.ndarray, pad: PadModel, pad_matrices: np.ndarr
     matrices (a format-1 session) the scalar times the nominal wrench."""
     if pad_matrices is None:
         return scale * tactile_wrench(markers, pad)
-    pressure, traction = pad.loads_from_markers(np.asarray(markers, dtype=np.float64))
-    loads = np.concatenate([traction, pressure[..., None]], axis=-1)  # (..., 2, 63, 3)
-    cal = np.einsum("sij,...smj->...smi", np.asarray(pad_matrices, dtype=np.float64), loads)
+    cal = calibrated_loads(markers, pad, pad_matrices)
     return pad.wrench_from_loads(cal[..., 2], cal[..., :2])
+
+
+def calibrated_loads(markers: np.ndarray, pad: PadModel, pad_matrices: np.ndarray) -> np.ndarray:
+    """Each marker's load (..., 2, 63, 3: traction e1, e2, pressure) through its pad's calibration matrix."""
+    pressure, traction = pad.loads_from_markers(np.asarray(markers, dtype=np.float64))
+    loads = np.concatenate([traction, pressure[..., None]], axis=-1)
+    return np.einsum("sij,...smj->...smi", np.asarray(pad_matrices, dtype=np.float64), loads)
+
+
+#: how the rig's markers reach the contact-field models (`train.tactile_calibration`)
+TactileCalibration = Literal["scalar", "matrix"]
+
+
+@dataclass(frozen=True)
+class MarkerCalibration:
+    """The rig's marker field in the simulator's units, as the models see it: times the scalar, or (with
+    `pad_matrices`) as the simulator's nominal sensor would show each pad's calibrated loads, D⁻¹ A D m with D the
+    nominal per-marker stiffness, so a weaker camera or a turned shear axis reaches the models corrected as it
+    reaches the SOCP's wrench."""
+
+    scale: float
+    pad_matrices: np.ndarray | None = None  # (2, 3, 3)
+    pad: PadModel | None = None  # the nominal model the matrices are relative to
+
+    def __call__(self, markers: np.ndarray) -> np.ndarray:
+        markers = np.asarray(markers, dtype=np.float64)
+        if self.pad_matrices is None or self.pad is None:
+            return markers * self.scale
+        cal = calibrated_loads(markers, self.pad, self.pad_matrices)
+        return self.pad.markers_from_loads(cal[..., 2], cal[..., :2])
+
+    @classmethod
+    def of(cls, calibration: Mapping[str, Any], how: TactileCalibration) -> MarkerCalibration:
+        """calibration.json's scalar, or its matrices for `how` "matrix"; a scalar session (format 1) has none and
+        gives the scalar. Raises CalibrationError for matrices without the nominal model they are relative to."""
+        scale = float(calibration["scale"])
+        if how == "scalar" or calibration.get("model", "scalar") == "scalar":
+            return cls(scale)
+        model = calibration.get("sensor_model")
+        if not isinstance(model, Mapping) or not {"k_t", "k_n"} <= set(model):
+            raise CalibrationError(
+                "calibration.json: sensor_model: expected the nominal model's k_t and k_n the pad matrices are "
+                f"relative to, found {model!r}; rerun calibrate"
+            )
+        pad = PadModel.nominal(float(model["k_t"]), float(model["k_n"]), 0.0)
+        return cls(scale, checked_pad_matrices(calibration), pad)
+
+
+def checked_pad_matrices(calibration: Mapping[str, Any]) -> np.ndarray:
+    """calibration.json's per-pad matrices (2, 3, 3); CalibrationError unless two finite 3x3 matrices."""
+    try:
+        out = np.asarray(calibration["pad_matrices"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        out = np.empty(0)
+    if out.shape != (2, 3, 3) or not np.all(np.isfinite(out)):
+        found = f"shape {out.shape}" if out.size else repr(calibration.get("pad_matrices"))[:80]
+        raise CalibrationError(
+            f"real/calibration.json: pad_matrices: expected two finite 3x3 matrices (model 'matrix'), found {found}"
+        )
+    return out

@@ -6,7 +6,7 @@ Not a pipeline artifact (no stage writes it; docs/predict.md): the same store la
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field
 
@@ -71,6 +71,11 @@ class CalibrationSource(StrictModel):
     path: str
     hash: str
     scale: float = Field(description="the markers are multiplied by it (calibration.json `scale`), as evaluate does")
+    tactile_calibration: Literal["scalar", "matrix"] = Field(
+        "scalar",
+        description="how the markers reached the model: times `scale`, or through each pad's calibration matrix "
+        "(the model's config.json `cloud.tactile_calibration`)",
+    )
 
 
 class PredictProvenance(StrictModel):

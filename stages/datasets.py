@@ -18,12 +18,14 @@ import numpy as np
 
 from learning.samples import FrameInputs, frame_inputs
 from learning.splits import real_splits, sim_splits
+from physics.calibration import CalibrationError, MarkerCalibration
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
+from pipeline.errors import UserError
 from pipeline.runtime import item_rng
 from pipeline.store import Artifact
 from schemas.dynamics import IMPLAUSIBLE_REASONS, PAD_FIELDS
-from schemas.params import Params
+from schemas.params import Params, TrainParams
 
 
 @dataclass
@@ -133,9 +135,16 @@ def sim_source(tools: Artifact, dyn: Artifact, tac: Artifact, label_prob: Artifa
     )
 
 
-def real_source(m: Artifact, labels: Artifact, calibration: Mapping[str, Any]) -> Source:
-    """The rig's frames: `measured`, `real_labels` and calibration.json (its scale)."""
-    scale = calibration["scale"]
+def marker_calibration(calibration: Mapping[str, Any], p: TrainParams) -> MarkerCalibration:
+    """How the rig's markers reach the models (`train.tactile_calibration`), from calibration.json."""
+    try:
+        return MarkerCalibration.of(calibration, p.tactile_calibration)
+    except CalibrationError as exc:
+        raise UserError(str(exc)) from None
+
+
+def real_source(m: Artifact, labels: Artifact, markers: MarkerCalibration) -> Source:
+    """The rig's frames: `measured`, `real_labels`, the markers through calibration.json (`marker_calibration`)."""
     off = m.numpy("frame_offsets")
     table = m.numpy("table_z")
     ep_tool = m.numpy("episode_tool")
@@ -148,7 +157,7 @@ def real_source(m: Artifact, labels: Artifact, calibration: Mapping[str, Any]) -
         tool_pose=m.numpy("tool_pose"),
         hand_pose=m.numpy("hand_pose"),
         half_gap=m.numpy("grasp_half_gap"),
-        markers=m.numpy("markers").astype(np.float64) * scale,  # calibrated to the simulator's scale
+        markers=markers(m.numpy("markers")),  # calibrated to the simulator's scale
         environments=[Environment(table_z=float(table[lo])) for lo in off[:-1]],  # the rig knows the table only
         labels=labels,
         usable=labels.numpy("valid") == 1,

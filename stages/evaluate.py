@@ -54,7 +54,7 @@ from report.tables import NA, eval_table, near_surface_table, orderings_table, t
 from schemas.evaluation import SPLITS
 from schemas.params import Params, TrainParams
 from schemas.params.evaluate import EvaluateParams
-from stages.datasets import SIM_INPUTS, Source, draw_frames, real_source, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, draw_frames, marker_calibration, real_source, sim_source, splits
 
 #: one variant's predictions on frames: (variant name, frames, clouds indexed by size) -> (prob, force)
 Predictor = Callable[[str, list[FrameInputs], dict[int, list[Sample]]], tuple[np.ndarray, np.ndarray]]
@@ -284,7 +284,8 @@ def run(ctx: StageContext) -> None:
     torch.manual_seed(ctx.seed)
     sim = sim_source(*map(ctx.read, SIM_INPUTS))
     measured = ctx.read("measured")
-    real = real_source(measured, ctx.read("real_labels"), ctx.read_json("calibration"))
+    markers = marker_calibration(ctx.read_json("calibration"), ctx.params.train)
+    real = real_source(measured, ctx.read("real_labels"), markers)
     oracle = ctx.read("oracle")
     has_oracle = bool(oracle.attrs.get("available"))
     metrics: dict[str, float] = {}

@@ -19,7 +19,7 @@ from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
 from pipeline.store import Artifact, ArtifactWriter
 from schemas.params import FieldsParams, TrainParams
-from stages.datasets import SIM_INPUTS, Source, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, marker_calibration, sim_source, splits
 
 #: the stage's random streams (ctx.rng(name)): the environment points of the sim frames, of the measured frames
 RNG_STREAMS = {"sim": 0, "measured": 1}
@@ -61,11 +61,11 @@ def run(ctx: StageContext) -> None:
             measured["tool_points"],
             prob,
         )
-        scale = float(ctx.read_json("calibration")["scale"])
+        markers = marker_calibration(ctx.read_json("calibration"), ctx.params.train)
         field = _field(
             "measured",
             model,
-            recording_inputs(measured, scale, frames),
+            recording_inputs(measured, markers, frames),
             len(frames),
             ctx.rng("measured"),
             ctx.params.train,

@@ -6,7 +6,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from physics.calibration import SCALE_RANGE  # calibrate's; a hand-edited calibration.json is checked again
+from physics.calibration import SCALE_RANGE, CalibrationError, checked_pad_matrices
 from physics.labels import place_points_per_frame
 from physics.pads import PadModel
 from physics.pseudo_labels import (
@@ -159,12 +159,6 @@ def pad_matrices_of(cal: dict) -> np.ndarray | None:
         )
         return None
     try:
-        out = np.asarray(cal["pad_matrices"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError):
-        out = np.empty(0)
-    if out.shape != (2, 3, 3) or not np.all(np.isfinite(out)):
-        found = f"shape {out.shape}" if out.size else repr(cal.get("pad_matrices"))[:80]
-        raise UserError(
-            f"real/calibration.json: pad_matrices: expected two finite 3x3 matrices (model 'matrix'), found {found}"
-        )
-    return out
+        return checked_pad_matrices(cal)
+    except CalibrationError as exc:
+        raise UserError(str(exc)) from None

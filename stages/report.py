@@ -17,6 +17,7 @@ from learning.metrics import f1_pooled
 from learning.orderings import ORDERINGS
 from learning.predict import MEASURED_KEYS, PredictError, load_model, predict, recording_inputs
 from learning.train import torch_threads
+from physics.calibration import MarkerCalibration
 from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.registry import VARIANTS
@@ -30,6 +31,7 @@ from report.loop import LOOP, load_loop, markdown, step_table
 from report.policy import policy_sections
 from report.tables import NEAR_SURFACE_HEADING, crayon_side_table, semantic_table
 from schemas.params import TrainParams
+from stages.datasets import marker_calibration
 
 
 def _um(x: float) -> str:
@@ -237,7 +239,7 @@ def scraper_frame(
     truth: Artifact,
     truth_name: str,
     m: Artifact,
-    scale: float,
+    markers: MarkerCalibration,
     models: dict[str, Path],
     t: TrainParams,
     rngs: dict[str, np.random.Generator],
@@ -250,7 +252,7 @@ def scraper_frame(
     frame, t_prob = int(rows[k]), np.asarray(t_prob[k], dtype=np.float64)
     t_force = np.asarray(truth.array("force").get_orthogonal_selection(([frame],))[0], dtype=np.float64)
     measured = {key: m.numpy(key) for key in MEASURED_KEYS}
-    inputs = list(recording_inputs(measured, scale, [frame]))
+    inputs = list(recording_inputs(measured, markers, [frame]))
     preds = {}
     with torch_threads(1):
         for v in FRAME_VARIANTS:
@@ -358,7 +360,7 @@ def run(ctx: StageContext) -> None:
             truth,
             truth_name,
             ctx.read("measured"),
-            float(cal["scale"]),
+            marker_calibration(cal, ctx.params.train),
             models,
             ctx.section_as(TrainParams),
             rngs,

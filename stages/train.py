@@ -33,7 +33,7 @@ from pipeline.context import StageContext
 from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
 from schemas.params import Params, TrainParams
-from stages.datasets import SIM_INPUTS, Source, draw_frames, real_source, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, draw_frames, marker_calibration, real_source, sim_source, splits
 
 #: frames of the calibration episodes the threshold is chosen on (inference only: cheap beside training)
 CALIBRATION_FRAMES = 128
@@ -146,7 +146,9 @@ def run(ctx: StageContext) -> None:
         source = (
             sim_source(*map(ctx.read, SIM_INPUTS))
             if kind == "sim"
-            else real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
+            else real_source(
+                ctx.read("measured"), ctx.read("real_labels"), marker_calibration(ctx.read_json("calibration"), p)
+            )
         )
         draws = (ctx.rng(f"{kind}-{d}") for d in ("calibration-split", "fit", "calibration"))
         if (left_out := source.left_out()) is not None:  # implausible sim episodes: in no split (stages/datasets.py)
@@ -281,7 +283,7 @@ def run(ctx: StageContext) -> None:
             device=device,
             # how the model's input clouds are built around the tool, so a model directory alone can be run
             # (scf predict)
-            cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference),
+            cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference, p.tactile_calibration),
             summary={k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
             members=p.members if p.members > 1 else None,
         )

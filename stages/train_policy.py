@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from learning.policy.agent import ModelField, StepInputs
     from learning.policy.features import PolicyVariant
     from learning.policy.network import PolicyNetConfig
+    from physics.calibration import MarkerCalibration
     from pipeline.store import Artifact
 
 #: the stage's random streams: the contact-field model's environment points on the demonstrations
@@ -74,10 +75,14 @@ def field_for(model_dir: Path, rng: np.random.Generator, train: TrainParams) -> 
 
 
 def demo_steps(
-    demos: Artifact, scale: float, label_prob: Any | None, rows: range | None = None, category: str = "scraper"
+    demos: Artifact,
+    markers: MarkerCalibration,
+    label_prob: Any | None,
+    rows: range | None = None,
+    category: str = "scraper",
 ) -> list[StepInputs]:
     """Every step of the demonstrations `rows` (all by default) as the rig reported it, in row order (markers
-    calibrated to the simulator's scale), a peeler's with its demo's scan of the carrot; with `label_prob`
+    calibrated to the simulator's scale by `markers`), a peeler's with its demo's scan of the carrot; with `label_prob`
     (oracle-cf) each carries the world's contact field from the truth recorded apart (on peeling the carrot's
     true body and force)."""
     from learning.policy.agent import StepInputs
@@ -111,7 +116,7 @@ def demo_steps(
     out = []
     for e in range(len(a["step_start"])) if rows is None else rows:
         f0 = int(a["frame_start"][e])
-        stream = a["markers"][f0 : int(a["frame_stop"][e])].astype(np.float64) * scale
+        stream = markers(a["markers"][f0 : int(a["frame_stop"][e])])
         parts, scan = scan_parts(a["scan_part"][e], category), a["scan_points"][e].astype(np.float64)
         carrot = a["carrot_points"][e].astype(np.float64) if category == "peeler" else None
         sdf = (
@@ -177,11 +182,12 @@ def run(ctx: StageContext) -> None:
     from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
     from learning.policy.features import POLICY_VARIANTS
     from learning.train import torch_threads
+    from stages.datasets import marker_calibration
 
     variant = POLICY_VARIANTS[name]
     with torch_threads(p.threads):
         demos = ctx.read("policy_demos")
-        scale = float(ctx.read_json("calibration")["scale"])
+        markers = marker_calibration(ctx.read_json("calibration"), ctx.params.train)
         field = (
             field_for(ctx.read_variant_dir("model", variant.field), ctx.rng("field"), ctx.params.train)
             if needs_model(variant)
@@ -196,7 +202,7 @@ def run(ctx: StageContext) -> None:
             jobs += [(t, task_demos, task_rows(task_demos, t), POLICY_TASKS[t]) for t in tasks]
         out = ctx.output_dir("policy_model")
         for task, source, rows, category in jobs:
-            data = training_windows(source, scale, variant, field, p, ctx.params.label_prob, rows, category)
+            data = training_windows(source, markers, variant, field, p, ctx.params.label_prob, rows, category)
             policy, losses = train_policy(
                 net_config(p, variant),
                 config_from(DiffusionConfig, p.diffusion),
@@ -230,7 +236,7 @@ def task_rows(task_demos: Artifact, task: str) -> range:
 
 def training_windows(
     demos: Artifact,
-    scale: float,
+    markers: MarkerCalibration,
     variant: PolicyVariant,
     field: ModelField | None,
     p: PolicyParams,
@@ -244,7 +250,7 @@ def training_windows(
     from learning.policy.features import cloud, low_dim
 
     clouds, lows = [], []
-    for s in demo_steps(demos, scale, label_prob if variant.field == "oracle" else None, rows, category):
+    for s in demo_steps(demos, markers, label_prob if variant.field == "oracle" else None, rows, category):
         view = step_view(variant, s, field)
         clouds.append(cloud(variant, view))
         lows.append(low_dim(view))

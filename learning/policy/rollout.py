@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from learning.policy.agent import StepInputs
+from physics.calibration import MarkerCalibration
 from physics.policy_env.peel import PeelTrial, carrot_sdf
 from physics.policy_env.peel import oracle_contact as peel_oracle
 from physics.policy_env.scrape import (
@@ -32,10 +33,11 @@ def live_inputs(
     trial: ScrapeTrial | PeelTrial,
     parts: np.ndarray,
     half_gap: float,
-    scale: float,
+    markers: MarkerCalibration,
     oracle: tuple[float, float] | None,
 ) -> Callable[[Observation, Privileged], StepInputs]:
-    """What an agent reads of a live observation: the rig's view, markers at the calibrated scale, on peeling the
+    """What an agent reads of a live observation: the rig's view, markers calibrated as the models saw them in
+    training (`markers`), on peeling the
     rig's scan of the carrot; the world's contact field only for oracle-cf (`oracle`: the labels' (k, half_gap)):
     the table's, or on peeling the carrot's true body and force."""
     peeling = isinstance(trial, PeelTrial)
@@ -56,7 +58,7 @@ def live_inputs(
             obs.tool_pose,
             obs.hand_pose,
             obs.command_pose,
-            obs.markers.astype(np.float64) * scale,
+            markers(obs.markers),
             obs.frame,
             obs.table_observed,
             half_gap,

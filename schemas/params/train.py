@@ -122,6 +122,14 @@ class TrainParams(StrictModel):
     force_unit: float = Field(
         0.01, gt=0.0, le=10.0, description="N: the force-magnitude loss compares |f| / force_unit (the paper's is 1 N)"
     )
+    tactile_calibration: Literal["scalar", "matrix"] = Field(
+        "scalar",
+        description=(
+            "how the rig's markers reach the models in the simulator's units: times calibrate's scalar, or through "
+            "each pad's calibration matrix (a format-2 session; a format-1 one has only the scalar), as the SOCP's "
+            "wrench is; recorded in the model's config.json (docs/decisions.md #62)"
+        ),
+    )
     tactile_reference: Literal["absolute", "rest"] = Field(
         "absolute",
         description=(

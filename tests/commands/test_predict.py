@@ -79,7 +79,7 @@ def _predict(
 def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(frames, prob, force) of `aligned` on each real split, through the evaluate stage's own functions."""
     from learning.model_dir import ModelConfig
-    from stages.datasets import SIM_INPUTS, real_source, sim_source
+    from stages.datasets import SIM_INPUTS, marker_calibration, real_source, sim_source
     from stages.evaluate import _predict as evaluate_predict
     from stages.evaluate import _split_frames
 
@@ -93,7 +93,8 @@ def _evaluate_predictions(root: Path) -> dict[str, tuple[np.ndarray, np.ndarray,
         streams=stage.rng_streams(),
     )
     try:
-        real = real_source(ctx.read("measured"), ctx.read("real_labels"), ctx.read_json("calibration"))
+        markers = marker_calibration(ctx.read_json("calibration"), ctx.params.train)
+        real = real_source(ctx.read("measured"), ctx.read("real_labels"), markers)
         splits = _split_frames(
             sim_source(*map(ctx.read, SIM_INPUTS)), real, ctx.params, lambda i: ctx.rng("split-frames", i)
         )

@@ -28,7 +28,7 @@ def _config(**over: object) -> ModelConfig:
         loss=variant.loss_config(LossConfig(force_unit=2.0)),
         parameters=441252,
         device="cpu",
-        cloud=Cloud(512, 0.1, "rest"),
+        cloud=Cloud(512, 0.1, "rest", "matrix"),
         summary={"sim": {"from": "sim-only"}, "real": {"train_frames": 8, "best_loss": 0.123456789}},
     )
     return dataclasses.replace(full, **over)
@@ -80,7 +80,7 @@ def test_the_layout_is_the_train_stages(tmp_path: Path) -> None:
         "device": "cpu",
         "threshold": 0.37,
         "force_gain": {"sim": 1.25, "real": 0.8},
-        "cloud": {"env_points": 512, "env_radius": 0.1, "tactile_reference": "rest"},
+        "cloud": {"env_points": 512, "env_radius": 0.1, "tactile_reference": "rest", "tactile_calibration": "matrix"},
         "summary": {"sim": {"from": "sim-only"}, "real": {"train_frames": 8, "best_loss": 0.123456789}},
     }
     assert config.text() == json.dumps(want, indent=2, sort_keys=True, default=str) + "\n"
@@ -98,9 +98,11 @@ def test_an_older_model_without_the_optional_keys_reads_and_keeps_its_keys(tmp_p
         for k in ("loss", "parameters", "device", "summary"):
             doc.pop(k)
         doc["cloud"].pop("tactile_reference")
+        doc["cloud"].pop("tactile_calibration")
 
     config = ModelConfig.read(_write_doc(tmp_path, old))
     assert config.loss is None and config.cloud == Cloud(512, 0.1) and config.tactile_reference == "absolute"
+    assert config.tactile_calibration == "scalar"  # what every model before the key saw
     assert config.document() == json.loads((tmp_path / CONFIG).read_text())  # nothing added on the way
     no_cloud = ModelConfig.read(_write_doc(tmp_path, lambda d: d.pop("cloud")))
     assert no_cloud.cloud is None and no_cloud.tactile_reference == "absolute"
@@ -123,6 +125,10 @@ def test_a_missing_format_is_1_and_an_unknown_one_is_refused(tmp_path: Path) -> 
         (
             lambda d: d["cloud"].update(tactile_reference="first"),
             "config.json: cloud.tactile_reference: expected 'absolute' or 'rest', found 'first'",
+        ),
+        (
+            lambda d: d["cloud"].update(tactile_calibration="per-pad"),
+            "config.json: cloud.tactile_calibration: expected 'scalar' or 'matrix', found 'per-pad'",
         ),
         (lambda d: d["variant"].update(tactile="grid"), "config.json: variant.tactile: expected 'cloud'"),
         (lambda d: d["variant"].update(name="semantic"), "config.json: variant.name"),

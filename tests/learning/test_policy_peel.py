@@ -15,6 +15,7 @@ from learning.policy.agent import ModelField, PolicyAgent, StepInputs, step_view
 from learning.policy.diffusion import DiffusionConfig, train_policy
 from learning.policy.features import POLICY_VARIANTS, cloud
 from learning.policy.rollout import live_inputs
+from physics.calibration import MarkerCalibration
 from physics.labels import contact_probability
 from physics.policy_env import peel
 from physics.policy_env.scrape import Observation, Privileged
@@ -42,7 +43,7 @@ def _trial(seed: int, table_z: float) -> tuple[Any, peel.PeelTrial]:
 
 def _inputs(tool: Any, trial: peel.PeelTrial, oracle: bool = False) -> Any:
     oracle_k = (LP.k, LP.half_gap) if oracle else None
-    return live_inputs(trial, scan_parts(tool.part, "peeler"), tool.grasp_half_gap, 1.0, oracle_k)
+    return live_inputs(trial, scan_parts(tool.part, "peeler"), tool.grasp_half_gap, MarkerCalibration(1.0), oracle_k)
 
 
 def test_peel_is_a_policy_task_with_the_peelers_parts() -> None:
@@ -137,7 +138,7 @@ def demos(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, list[tuple[Any
 
 def test_demo_steps_carry_the_carrot_scan_and_a_live_step_reads_the_trials(demos) -> None:
     art, items = demos
-    steps = demo_steps(art, 1.0, LP, range(0, 2), "peeler")
+    steps = demo_steps(art, MarkerCalibration(1.0), LP, range(0, 2), "peeler")
     per_demo = np.diff(np.concatenate([art.numpy("step_start")[:1], art.numpy("step_stop")]))
     assert len(steps) == per_demo.sum()
     for e, (_, trial) in enumerate(items):
@@ -175,7 +176,7 @@ def test_a_tiny_peeling_policy_trains_and_rolls_out_deterministically(demos) -> 
     art, items = demos
     p = PolicyParams(tasks=("scrape", "peel"), network=TINY_NET, diffusion={"steps": 3, "batch": 8, "warmup_steps": 1})
     var = POLICY_VARIANTS["oracle-cf"]
-    data = training_windows(art, 1.0, var, None, p, LP, range(0, 2), "peeler")
+    data = training_windows(art, MarkerCalibration(1.0), var, None, p, LP, range(0, 2), "peeler")
     assert data.points.shape[1] == len(items[0][1].scan_points) + N_CARROT + 2 * 63
     with torch.random.fork_rng():
         torch.set_num_threads(1)

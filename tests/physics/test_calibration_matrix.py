@@ -148,3 +148,36 @@ def test_label_real_reads_the_matrices_and_warns_on_a_scalar(capsys: pytest.Capt
     assert "warning: label-real: the calibration is one scalar" in capsys.readouterr().err
     with pytest.raises(UserError, match=r"pad_matrices: expected two finite 3x3 matrices .* found shape \(2, 3\)"):
         pad_matrices_of({"model": "matrix", "pad_matrices": [[1, 0, 0], [0, 1, 0]]})
+
+
+def test_the_models_markers_through_the_matrices_are_the_nominal_sensors() -> None:
+    """`train.tactile_calibration: matrix`: the rig's markers, through each pad's fitted matrix, are what the nominal
+    sensor shows of the true loads (the simulator's view); the scalar leaves the per-pad gains in."""
+    from physics.calibration import MarkerCalibration
+
+    arrays, attrs, total = _session(THREE_AXES, PLANTED)
+    cal = fit_calibration(arrays, attrs, settle_fraction=0.0, force_only=True)
+    assert cal["sensor_model"] == {"k_t": K_T, "k_n": K_N}  # what the matrices are relative to, in the file itself
+    delta = np.linalg.solve(NOMINAL.stiffness(), total.T).T
+    pressure, traction = PadModel(K_T, K_N, 0.0, 2.0, HALF_GAP).marker_loads(delta)
+    nominal = NOMINAL.markers_from_loads(pressure, traction)
+    matrix = MarkerCalibration.of(cal, "matrix")
+    np.testing.assert_allclose(matrix(arrays["markers"]), nominal, rtol=1e-9, atol=1e-15)
+    scalar = MarkerCalibration.of(cal, "scalar")
+    np.testing.assert_array_equal(scalar(arrays["markers"]), arrays["markers"] * cal["scale"])
+    err = np.abs(scalar(arrays["markers"]) - nominal).max()
+    assert err > 0.1 * np.abs(nominal).max()  # one number cannot undo a weak camera and a turned shear axis
+
+
+def test_a_matrix_calibration_without_its_nominal_model_is_refused() -> None:
+    from physics.calibration import MarkerCalibration
+
+    cal = {"model": "matrix", "scale": 1.0, "pad_matrices": PLANTED.tolist()}
+    with pytest.raises(CalibrationError, match=r"sensor_model: expected the nominal model's k_t and k_n"):
+        MarkerCalibration.of(cal, "matrix")
+    assert MarkerCalibration.of(cal, "scalar").pad_matrices is None  # the scalar needs no model
+    # a format-1 session has only the scalar, whatever was asked
+    assert MarkerCalibration.of({"model": "scalar", "scale": 1.2}, "matrix") == MarkerCalibration(1.2)
+    bad = dict(cal, sensor_model={"k_t": K_T, "k_n": K_N}, pad_matrices=[[1, 0, 0]])
+    with pytest.raises(CalibrationError, match=r"pad_matrices: expected two finite 3x3 matrices"):
+        MarkerCalibration.of(bad, "matrix")

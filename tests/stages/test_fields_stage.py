@@ -21,7 +21,7 @@ from pipeline.registry import get_stage
 from pipeline.store import open_artifact
 from schemas.fields import MEASURED_FIELDS, SIM_FIELDS
 from schemas.semantic import PARTS
-from stages.datasets import SIM_INPUTS, sim_source, splits
+from stages.datasets import SIM_INPUTS, marker_calibration, sim_source, splits
 from tests.conftest import REPO, write_params
 
 runner = CliRunner()
@@ -93,10 +93,10 @@ def test_the_export_is_predicts_prediction_bit_for_bit(root: Path) -> None:
         out = _open(root, "measured")
         assert np.array_equal(np.unique(out["episode"]), np.arange(len(measured["frame_offsets"]) - 1))
         assert np.all(out["frame_in_episode"] % 2 == 0) and np.all(out["frame_in_episode"][out["episode_start"]] == 0)
-        scale = ctx.read_json("calibration")["scale"]
+        markers = marker_calibration(ctx.read_json("calibration"), p.train)
         pred = predict(
             model,
-            list(recording_inputs(measured, scale, out["frame"])),
+            list(recording_inputs(measured, markers, out["frame"])),
             ctx.rng("measured"),
             env_points=p.train.env_points,
             env_radius=p.train.env_radius,
