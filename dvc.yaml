@@ -573,10 +573,18 @@ stages:
         - learning/train.py
         - learning/variants.py
         - physics/__init__.py
+        - physics/calibration.py
+        - physics/effects/__init__.py
+        - physics/effects/base.py
+        - physics/effects/camera.py
+        - physics/effects/material.py
+        - physics/effects/spatial.py
         - physics/environment.py
         - physics/labels.py
         - physics/pads.py
         - physics/rotations.py
+        - physics/sensor.py
+        - physics/sensor_state.py
         - pipeline/__init__.py
         - pipeline/context.py
         - pipeline/errors.py
@@ -599,6 +607,7 @@ stages:
         - schemas/measurement.py
         - schemas/params/labels.py
         - schemas/params/scene.py
+        - schemas/params/sensor.py
         - schemas/params/train.py
         - schemas/real.py
         - schemas/tactile.py
@@ -650,10 +659,18 @@ stages:
       - learning/train.py
       - learning/variants.py
       - physics/__init__.py
+      - physics/calibration.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
+      - physics/sensor.py
+      - physics/sensor_state.py
       - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -684,6 +701,7 @@ stages:
       - schemas/params/evaluate.py
       - schemas/params/labels.py
       - schemas/params/scene.py
+      - schemas/params/sensor.py
       - schemas/params/train.py
       - schemas/real.py
       - schemas/tactile.py
@@ -847,10 +865,18 @@ stages:
       - learning/train.py
       - learning/variants.py
       - physics/__init__.py
+      - physics/calibration.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
+      - physics/sensor.py
+      - physics/sensor_state.py
       - pipeline/__init__.py
       - pipeline/context.py
       - pipeline/errors.py
@@ -875,6 +901,7 @@ stages:
       - schemas/params/fields.py
       - schemas/params/labels.py
       - schemas/params/scene.py
+      - schemas/params/sensor.py
       - schemas/params/train.py
       - schemas/semantic.py
       - schemas/tactile.py
@@ -1024,6 +1051,7 @@ stages:
         - learning/policy/normalizer.py
         - learning/predict.py
         - learning/samples.py
+        - learning/splits.py
         - learning/train.py
         - learning/variants.py
         - physics/__init__.py
@@ -1084,6 +1112,7 @@ stages:
         - schemas/variants.py
         - schemas/world.py
         - stages/__init__.py
+        - stages/datasets.py
         - stages/train_policy.py
         - artifacts/policy/demos.zarr
         - artifacts/policy/task_demos.zarr
@@ -1122,6 +1151,7 @@ stages:
       - learning/policy/rollout.py
       - learning/predict.py
       - learning/samples.py
+      - learning/splits.py
       - learning/train.py
       - learning/variants.py
       - physics/__init__.py
@@ -1188,6 +1218,7 @@ stages:
       - schemas/world.py
       - stages/__init__.py
       - stages/common.py
+      - stages/datasets.py
       - stages/demos.py
       - stages/rollout.py
       - stages/tools_codec.py
@@ -1240,13 +1271,22 @@ stages:
       - learning/policy/frames.py
       - learning/predict.py
       - learning/samples.py
+      - learning/splits.py
       - learning/train.py
       - learning/variants.py
       - physics/__init__.py
+      - physics/calibration.py
+      - physics/effects/__init__.py
+      - physics/effects/base.py
+      - physics/effects/camera.py
+      - physics/effects/material.py
+      - physics/effects/spatial.py
       - physics/environment.py
       - physics/labels.py
       - physics/pads.py
       - physics/rotations.py
+      - physics/sensor.py
+      - physics/sensor_state.py
       - physics/stats.py
       - pipeline/__init__.py
       - pipeline/context.py
@@ -1280,11 +1320,13 @@ stages:
       - schemas/measurement.py
       - schemas/oracle.py
       - schemas/params/labels.py
+      - schemas/params/sensor.py
       - schemas/params/train.py
       - schemas/policy.py
       - schemas/real.py
       - schemas/variants.py
       - stages/__init__.py
+      - stages/datasets.py
       - stages/report.py
       - loop.json
       - artifacts/eval/metrics.json
