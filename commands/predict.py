@@ -110,9 +110,15 @@ def _markers(calibration: dict[str, Any], model: Model, source: Path) -> MarkerC
     from physics.calibration import CalibrationError, MarkerCalibration
 
     try:
-        return MarkerCalibration.of(calibration, model.config.tactile_calibration)
+        out = MarkerCalibration.of(calibration, model.config.tactile_calibration)
     except CalibrationError as exc:
         raise UserError(f"--calibration {source}: {exc}") from None
+    if out.how != model.config.tactile_calibration:
+        raise UserError(
+            f"--calibration {source}: model: expected a calibration with per-pad matrices (the model's "
+            "cloud.tactile_calibration is 'matrix'), found a scalar one (a one-axis session)"
+        )
+    return out
 
 
 def _recording(path: Path) -> tuple[Recording, list[int]]:
@@ -281,7 +287,7 @@ def predict_cmd(
             path=str(calibration_source),
             hash=content_hash(calibration_source),
             scale=markers.scale,
-            tactile_calibration=loaded.config.tactile_calibration,
+            tactile_calibration=markers.how,
         ),
         frames=frames or "all",
         **settings,

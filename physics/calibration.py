@@ -265,7 +265,8 @@ def fit_calibration(
     """calibration.json's content from a calibration recording's arrays and attrs (the format's names): the
     calibrate stage's, and `scf predict`'s fit of a recording's own scale when no calibration.json is given.
 
-    Always the scalar (`scale`: what the tactile inputs of the models are multiplied by); from a format-2 session
+    Always the scalar (`scale`: the models' tactile inputs are multiplied by it unless `train.tactile_calibration`
+    is `matrix`), and the session's nominal `sensor_model`; from a format-2 session
     also each pad's matrix (`pad_matrices`, `matrix_fit`), which the wrench of the SOCP labels is calibrated by.
     `model` says which calibrates the wrench: "matrix", or "scalar" for a format-1 (one-leg) session."""
     model = attrs["sensor_model"]
@@ -332,7 +333,7 @@ def calibrated_loads(markers: np.ndarray, pad: PadModel, pad_matrices: np.ndarra
 TactileCalibration = Literal["scalar", "matrix"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # an ndarray field: compared by `how` and values, never hashed
 class MarkerCalibration:
     """The rig's marker field in the simulator's units, as the models see it: times the scalar, or (with
     `pad_matrices`) as the simulator's nominal sensor would show each pad's calibrated loads, D⁻¹ A D m with D the
@@ -342,6 +343,17 @@ class MarkerCalibration:
     scale: float
     pad_matrices: np.ndarray | None = None  # (2, 3, 3)
     pad: PadModel | None = None  # the nominal model the matrices are relative to
+
+    def __post_init__(self) -> None:
+        if (self.pad_matrices is None) != (self.pad is None):
+            raise ValueError(
+                "MarkerCalibration: pad_matrices and pad come together (the nominal model they are relative to)"
+            )
+
+    @property
+    def how(self) -> TactileCalibration:
+        """What the markers actually go through: "matrix" only with matrices (a format-1 session has none)."""
+        return "scalar" if self.pad_matrices is None else "matrix"
 
     def __call__(self, markers: np.ndarray) -> np.ndarray:
         markers = np.asarray(markers, dtype=np.float64)
@@ -358,10 +370,13 @@ class MarkerCalibration:
         if how == "scalar" or calibration.get("model", "scalar") == "scalar":
             return cls(scale)
         model = calibration.get("sensor_model")
-        if not isinstance(model, Mapping) or not {"k_t", "k_n"} <= set(model):
+        stiffness = [model.get(k) for k in ("k_t", "k_n")] if isinstance(model, Mapping) else [None]
+        if not all(
+            isinstance(k, int | float) and not isinstance(k, bool) and math.isfinite(k) and k > 0 for k in stiffness
+        ):
             raise CalibrationError(
-                "calibration.json: sensor_model: expected the nominal model's k_t and k_n the pad matrices are "
-                f"relative to, found {model!r}; rerun calibrate"
+                "real/calibration.json: sensor_model: expected the nominal model's k_t and k_n (positive N/m per "
+                f"marker) the pad matrices are relative to, found {model!r}; rerun calibrate"
             )
         pad = PadModel.nominal(float(model["k_t"]), float(model["k_n"]), 0.0)
         return cls(scale, checked_pad_matrices(calibration), pad)

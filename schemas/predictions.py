@@ -70,11 +70,13 @@ class RecordingSource(StrictModel):
 class CalibrationSource(StrictModel):
     path: str
     hash: str
-    scale: float = Field(description="the markers are multiplied by it (calibration.json `scale`), as evaluate does")
+    scale: float = Field(
+        description="calibration.json `scale`: the markers are multiplied by it unless tactile_calibration is matrix"
+    )
     tactile_calibration: Literal["scalar", "matrix"] = Field(
         "scalar",
         description="how the markers reached the model: times `scale`, or through each pad's calibration matrix "
-        "(the model's config.json `cloud.tactile_calibration`)",
+        "(the model's config.json `cloud.tactile_calibration`, which the calibration must be able to give)",
     )
 
 

@@ -16,12 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from learning.model_dir import ModelConfig
 from learning.samples import FrameInputs, frame_inputs
 from learning.splits import real_splits, sim_splits
 from physics.calibration import CalibrationError, MarkerCalibration
 from physics.environment import Environment
 from physics.labels import place_points_per_frame
-from pipeline.errors import UserError
+from pipeline.errors import UserError, warn
 from pipeline.runtime import item_rng
 from pipeline.store import Artifact
 from schemas.dynamics import IMPLAUSIBLE_REASONS, PAD_FIELDS
@@ -136,11 +137,27 @@ def sim_source(tools: Artifact, dyn: Artifact, tac: Artifact, label_prob: Artifa
 
 
 def marker_calibration(calibration: Mapping[str, Any], p: TrainParams) -> MarkerCalibration:
-    """How the rig's markers reach the models (`train.tactile_calibration`), from calibration.json."""
+    """How the rig's markers reach the models (`train.tactile_calibration`), from calibration.json; a scalar
+    session asked for its matrices gives the scalar, with a warning."""
     try:
-        return MarkerCalibration.of(calibration, p.tactile_calibration)
+        out = MarkerCalibration.of(calibration, p.tactile_calibration)
     except CalibrationError as exc:
         raise UserError(str(exc)) from None
+    if out.how != p.tactile_calibration:
+        warn(
+            "train.tactile_calibration: matrix asked, but real/calibration.json is a scalar calibration (a one-axis "
+            "session, format 1): the models see the markers times the scalar"
+        )
+    return out
+
+
+def check_model_calibration(config: ModelConfig, markers: MarkerCalibration, where: str) -> None:
+    """A model fed markers calibrated otherwise than in its training reads another sensor: refused."""
+    if config.tactile_calibration != markers.how:
+        raise UserError(
+            f"{where}: cloud.tactile_calibration: expected {markers.how!r} (train.tactile_calibration with this "
+            f"calibration), found {config.tactile_calibration!r} in the model's config.json; retrain it"
+        )
 
 
 def real_source(m: Artifact, labels: Artifact, markers: MarkerCalibration) -> Source:

@@ -61,7 +61,7 @@ def pad_spread(params: Params) -> PadSpread:
 
 
 def rest_check(m: Artifact, dyn: Artifact, tactile: Artifact, scale: float, params: Params) -> dict[str, Any]:
-    """The measured rest fields (at the calibration's `scale`, as the contact model reads them) against the
+    """The measured rest fields (at the calibration's `scale`, as the contact model reads them by default) against the
     simulator's (physics.diagnose.rest); the remedy is marked applied when the model already reads fields
     relative to the rest (its dotted keys looked up in `params`)."""
     n = params.replay.rest_frames

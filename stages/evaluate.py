@@ -54,7 +54,16 @@ from report.tables import NA, eval_table, near_surface_table, orderings_table, t
 from schemas.evaluation import SPLITS
 from schemas.params import Params, TrainParams
 from schemas.params.evaluate import EvaluateParams
-from stages.datasets import SIM_INPUTS, Source, draw_frames, marker_calibration, real_source, sim_source, splits
+from stages.datasets import (
+    SIM_INPUTS,
+    Source,
+    check_model_calibration,
+    draw_frames,
+    marker_calibration,
+    real_source,
+    sim_source,
+    splits,
+)
 
 #: one variant's predictions on frames: (variant name, frames, clouds indexed by size) -> (prob, force)
 Predictor = Callable[[str, list[FrameInputs], dict[int, list[Sample]]], tuple[np.ndarray, np.ndarray]]
@@ -291,6 +300,8 @@ def run(ctx: StageContext) -> None:
     metrics: dict[str, float] = {}
     dirs = {name: ctx.read_variant_dir("model", name) for name in VARIANT_ORDER}
     configs = {name: _model_config(name, d) for name, d in dirs.items()}
+    for name, config in configs.items():
+        check_model_calibration(config, markers, f"evaluate: models/{name}")
     thresholds = {name: configs[name].decision_threshold for name in VARIANT_ORDER}
 
     def predictor(name: str, inputs: list[FrameInputs], indexed: dict[int, list[Sample]]) -> tuple[np.ndarray, ...]:

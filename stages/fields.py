@@ -19,7 +19,7 @@ from pipeline.errors import UserError
 from pipeline.runtime import progress_bar
 from pipeline.store import Artifact, ArtifactWriter
 from schemas.params import FieldsParams, TrainParams
-from stages.datasets import SIM_INPUTS, Source, marker_calibration, sim_source, splits
+from stages.datasets import SIM_INPUTS, Source, check_model_calibration, marker_calibration, sim_source, splits
 
 #: the stage's random streams (ctx.rng(name)): the environment points of the sim frames, of the measured frames
 RNG_STREAMS = {"sim": 0, "measured": 1}
@@ -62,6 +62,7 @@ def run(ctx: StageContext) -> None:
             prob,
         )
         markers = marker_calibration(ctx.read_json("calibration"), ctx.params.train)
+        check_model_calibration(model.config, markers, f"fields: models/{p.variant}")
         field = _field(
             "measured",
             model,

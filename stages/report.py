@@ -31,7 +31,7 @@ from report.loop import LOOP, load_loop, markdown, step_table
 from report.policy import policy_sections
 from report.tables import NEAR_SURFACE_HEADING, crayon_side_table, semantic_table
 from schemas.params import TrainParams
-from stages.datasets import marker_calibration
+from stages.datasets import check_model_calibration, marker_calibration
 
 
 def _um(x: float) -> str:
@@ -260,6 +260,7 @@ def scraper_frame(
                 model = load_model(models[v])
             except PredictError as exc:
                 raise UserError(f"report: models/{v}: {exc}") from None
+            check_model_calibration(model.config, markers, f"report: models/{v}")
             got = predict(model, inputs, rngs[v], env_points=t.env_points, env_radius=t.env_radius, batch=1)
             preds[v] = (got.prob[0].astype(np.float64), got.force[0].astype(np.float64))
     points = inputs[0].tool_points

@@ -41,7 +41,7 @@ from pipeline.errors import UserError
 from schemas.base import config_from
 from schemas.params.policy import PolicyParams
 from schemas.policy import TASK_DEMO_TASKS
-from stages.datasets import marker_calibration
+from stages.datasets import check_model_calibration, marker_calibration
 from stages.demos import plan_task, policy_world, scrapers, task_scores, tools_of
 from stages.train_policy import POLICY_TASKS, device_of, field_for, needs_model, scan_parts
 
@@ -168,6 +168,8 @@ def agent_for(
     lp = ctx.params.label_prob
     oracle = (lp.k, lp.half_gap) if variant.field == "oracle" else None
     markers = marker_calibration(ctx.read_json("calibration"), ctx.params.train)
+    if field is not None:
+        check_model_calibration(field.model.config, markers, f"rollout: models/{variant.field}")
     inputs = live_inputs(trial, parts, tool.grasp_half_gap, markers, oracle)
     return PolicyAgent(policy[0], variant, inputs, field, int(policy[1]["n_action"]), trial.seed, record)
 

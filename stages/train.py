@@ -283,7 +283,10 @@ def run(ctx: StageContext) -> None:
             device=device,
             # how the model's input clouds are built around the tool, so a model directory alone can be run
             # (scf predict)
-            cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference, p.tactile_calibration),
+            # what the rig's markers go through: the matrices only where the session fitted them
+            cloud=Cloud(
+                p.env_points, p.env_radius, p.tactile_reference, marker_calibration(ctx.read_json("calibration"), p).how
+            ),
             summary={k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
             members=p.members if p.members > 1 else None,
         )

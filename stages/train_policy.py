@@ -182,7 +182,7 @@ def run(ctx: StageContext) -> None:
     from learning.policy.diffusion import DiffusionConfig, save_policy, train_policy
     from learning.policy.features import POLICY_VARIANTS
     from learning.train import torch_threads
-    from stages.datasets import marker_calibration
+    from stages.datasets import check_model_calibration, marker_calibration
 
     variant = POLICY_VARIANTS[name]
     with torch_threads(p.threads):
@@ -193,6 +193,8 @@ def run(ctx: StageContext) -> None:
             if needs_model(variant)
             else None
         )
+        if field is not None:
+            check_model_calibration(field.model.config, markers, f"train-policy: models/{variant.field}")
         tasks = [t for t in p.tasks[1:] if t in POLICY_TASKS]
         # scraping's policy in the directory itself, a task's beside it in <variant>/<task>: the same network,
         # schedule and seed, so a task's policy differs from scraping's in its demonstrations only

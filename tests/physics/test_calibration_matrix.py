@@ -175,9 +175,35 @@ def test_a_matrix_calibration_without_its_nominal_model_is_refused() -> None:
     cal = {"model": "matrix", "scale": 1.0, "pad_matrices": PLANTED.tolist()}
     with pytest.raises(CalibrationError, match=r"sensor_model: expected the nominal model's k_t and k_n"):
         MarkerCalibration.of(cal, "matrix")
-    assert MarkerCalibration.of(cal, "scalar").pad_matrices is None  # the scalar needs no model
+    with pytest.raises(CalibrationError, match=r"sensor_model: expected the nominal model's k_t and k_n"):
+        MarkerCalibration.of(dict(cal, sensor_model={"k_t": 0.0, "k_n": K_N}), "matrix")  # no stiffness to divide by
+    assert MarkerCalibration.of(cal, "scalar").how == "scalar"  # the scalar needs no model
     # a format-1 session has only the scalar, whatever was asked
-    assert MarkerCalibration.of({"model": "scalar", "scale": 1.2}, "matrix") == MarkerCalibration(1.2)
+    fallback = MarkerCalibration.of({"model": "scalar", "scale": 1.2}, "matrix")
+    assert fallback.how == "scalar" and fallback.scale == 1.2
     bad = dict(cal, sensor_model={"k_t": K_T, "k_n": K_N}, pad_matrices=[[1, 0, 0]])
     with pytest.raises(CalibrationError, match=r"pad_matrices: expected two finite 3x3 matrices"):
         MarkerCalibration.of(bad, "matrix")
+
+
+def test_a_model_fed_markers_calibrated_otherwise_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    """The stages read train.tactile_calibration, the model its config.json: a mismatch (a param edited after
+    training, `scf run stage evaluate` alone) is one error, and a scalar session asked for matrices warns."""
+    from learning.model_dir import Cloud, ModelConfig
+    from learning.pointnet2 import NetConfig
+    from learning.variants import VARIANTS
+    from physics.calibration import MarkerCalibration
+    from pipeline.errors import UserError
+    from schemas.params import TrainParams
+    from stages.datasets import check_model_calibration, marker_calibration
+
+    cal = {"model": "matrix", "scale": 1.0, "pad_matrices": PLANTED.tolist(), "sensor_model": {"k_t": K_T, "k_n": K_N}}
+    matrix = marker_calibration(cal, TrainParams(tactile_calibration="matrix"))
+    config = ModelConfig(VARIANTS["aligned"], NetConfig(), 0.5, {}, cloud=Cloud(512, 0.1, None, "scalar"))
+    check_model_calibration(config, MarkerCalibration(1.0), "evaluate: models/aligned")  # as trained
+    with pytest.raises(UserError, match=r"evaluate: models/aligned: cloud.tactile_calibration: expected 'matrix'"):
+        check_model_calibration(config, matrix, "evaluate: models/aligned")
+    assert capsys.readouterr().err == ""
+    scalar = marker_calibration({"model": "scalar", "scale": 1.1}, TrainParams(tactile_calibration="matrix"))
+    assert scalar.how == "scalar"
+    assert "warning: train.tactile_calibration: matrix asked" in capsys.readouterr().err
