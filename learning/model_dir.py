@@ -178,6 +178,25 @@ class ModelConfig:
         return cls(**{**doc, "variant": variant, "net": net, "loss": loss, "cloud": cloud})
 
 
+def summary_key(stage: str, member: int) -> str:
+    """config.json's `summary` key of a training stage ("sim", "real") of ensemble member `member` (0: no suffix)."""
+    return stage if member == 0 else f"{stage}@{member}"
+
+
+def chosen_thresholds(config: ModelConfig) -> tuple[float, ...]:
+    """Each member's threshold as its last calibrated stage chose it on its calibration episodes (the summary's
+    `chosen_threshold`, the real stage's over the sim stage's), member 0 first: what a folded head holds as a logit
+    offset behind its 0.5. Empty where the summary records none (a model trained before the key)."""
+    out = []
+    for m in range(config.members or 1):
+        for stage in ("real", "sim"):
+            t = ((config.summary or {}).get(summary_key(stage, m)) or {}).get("chosen_threshold")
+            if t is not None:
+                out.append(float(t))
+                break
+    return tuple(out)
+
+
 def load_weights(directory: str | Path) -> dict[str, torch.Tensor]:
     """The state_dict of a model directory (weights only: no pickled code runs)."""
     return load_checkpoint(Path(directory) / WEIGHTS)

@@ -35,7 +35,7 @@ from learning.ensemble import network
 from learning.evaluation import METRICS, FrameScores, compare, flat_metrics, frame_scores
 from learning.label_quality import label_scores
 from learning.metrics import f1_from_counts, torque_correlation, torque_from_forces
-from learning.model_dir import ModelConfig, ModelDirError, load_weights
+from learning.model_dir import ModelConfig, ModelDirError, chosen_thresholds, load_weights
 from learning.near_surface import SUBSETS, near_surface_mask, sdf_clearance, surface_metrics, table_clearance
 from learning.orderings import ORDERINGS, judge_ordering
 from learning.pointnet2 import NetConfig
@@ -271,21 +271,6 @@ def pseudo_label_note(frames: int, without: int, oracle: bool) -> str:
         else f"all {frames} frames have a valid pseudo-label"
     )
     return f"Frames: {left}" + (f"; the oracle's table scores all {frames}." if oracle else ".")
-
-
-def chosen_thresholds(config: ModelConfig) -> tuple[float, ...]:
-    """Each member's threshold as its last calibrated stage chose it on its calibration episodes (the summary's
-    `chosen_threshold`, the real stage's over the sim stage's), member 0 first: what a folded head holds as a logit
-    offset behind its 0.5. Empty where the summary records none (a model trained before the key)."""
-    out = []
-    for m in range(config.members or 1):
-        at = "" if m == 0 else f"@{m}"
-        for stage in ("real", "sim"):
-            t = ((config.summary or {}).get(f"{stage}{at}") or {}).get("chosen_threshold")
-            if t is not None:
-                out.append(float(t))
-                break
-    return tuple(out)
 
 
 def run(ctx: StageContext) -> None:

@@ -23,7 +23,7 @@ from learning.clouds import GeometryAugment
 from learning.ensemble import ContactFieldEnsemble, member_states
 from learning.fit import Schedule, calibrate, fit_stage, member_seed, real_schedule, start_at_prior, torch_seed
 from learning.losses import LossConfig
-from learning.model_dir import Cloud, ModelConfig, ModelDirError, load_weights
+from learning.model_dir import Cloud, ModelConfig, ModelDirError, load_weights, summary_key
 from learning.pointnet2 import ContactFieldNet, NetConfig, count_parameters
 from learning.samples import FrameInputs, perturb_frames
 from learning.splits import calibration_split
@@ -139,6 +139,7 @@ def run(ctx: StageContext) -> None:
         raise UserError("train: --device cuda requested, but torch sees no CUDA device")
 
     summary: dict = {}  # per stage, and what each side's source left out of its splits (config.json)
+    markers = marker_calibration(ctx.read_json("calibration"), p)  # the rig's markers as this model sees them
 
     # each side's source is read once per run, whichever of the sim stage and the rehearsal needs it
     @functools.cache
@@ -146,9 +147,7 @@ def run(ctx: StageContext) -> None:
         source = (
             sim_source(*map(ctx.read, SIM_INPUTS))
             if kind == "sim"
-            else real_source(
-                ctx.read("measured"), ctx.read("real_labels"), marker_calibration(ctx.read_json("calibration"), p)
-            )
+            else real_source(ctx.read("measured"), ctx.read("real_labels"), markers)
         )
         draws = (ctx.rng(f"{kind}-{d}") for d in ("calibration-split", "fit", "calibration"))
         if (left_out := source.left_out()) is not None:  # implausible sim episodes: in no split (stages/datasets.py)
@@ -188,7 +187,7 @@ def run(ctx: StageContext) -> None:
     def train_member(m: int, prior: list[dict[str, torch.Tensor]] | None, prior_threshold: float | None) -> _Member:
         """Ensemble member m (0: the only one of a one-network model), from the prior model's member m where the
         variant starts from one; its summary goes into `summary` under each stage's name (@m for m > 0)."""
-        at = "" if m == 0 else f"@{m}"
+        sim_key, real_key = summary_key("sim", m), summary_key("real", m)
         torch.manual_seed(member_seed(torch_seed(ctx.seed, p.seed), m))  # the initial weights
         net = variant.net_config(NetConfig())
         loss = variant.loss_config(LossConfig(force_unit=p.force_unit))
@@ -199,7 +198,7 @@ def run(ctx: StageContext) -> None:
         if prior is not None:  # the model carries these weights into its real stage
             model.load_state_dict(prior[m])
             threshold = prior_threshold
-            summary[f"sim{at}"] = {"from": variant.init_from}
+            summary[sim_key] = {"from": variant.init_from}
         elif variant.sim_stage:
             sim = sides("sim")
             # geometric domain randomisation (off by default): once per sample, before the indices are computed
@@ -207,7 +206,7 @@ def run(ctx: StageContext) -> None:
                 sim.source.inputs(sim.fit), GeometryAugment(**p.geometry.model_dump()), ctx.rng("sim-geometry")
             )
             net = start_at_prior(model, net, loss, frames)
-            c, summary[f"sim{at}"] = fit("sim", model, net, loss, frames, Schedule(p.sim, p.sim.lr, p.sim.epochs), m)
+            c, summary[sim_key] = fit("sim", model, net, loss, frames, Schedule(p.sim, p.sim.lr, p.sim.epochs), m)
             curves += c
             cal = calibrate(
                 model,
@@ -220,8 +219,8 @@ def run(ctx: StageContext) -> None:
                 p,
                 ctx.rng("sim-threshold"),
             )
-            threshold, gains[f"sim{at}"] = cal.threshold, cal.gain
-            summary[f"sim{at}"]["chosen_threshold"] = cal.chosen
+            threshold, gains[sim_key] = cal.threshold, cal.gain
+            summary[sim_key]["chosen_threshold"] = cal.chosen
         if variant.real_stage:
             pretrained = variant.sim_stage or variant.init_from is not None
             real = sides("real")
@@ -233,8 +232,8 @@ def run(ctx: StageContext) -> None:
             frames = real.source.inputs(real.fit) + rehearsal
             if not pretrained:
                 net = start_at_prior(model, net, loss, frames)
-            c, summary[f"real{at}"] = fit("real", model, net, loss, frames, real_schedule(p, pretrained), m)
-            summary[f"real{at}"]["rehearsal_frames"] = len(rehearsal)
+            c, summary[real_key] = fit("real", model, net, loss, frames, real_schedule(p, pretrained), m)
+            summary[real_key]["rehearsal_frames"] = len(rehearsal)
             curves += [{**r, "epoch": r["epoch"] + (p.sim.epochs if variant.sim_stage else 0)} for r in c]
             cal = calibrate(
                 model,
@@ -248,10 +247,10 @@ def run(ctx: StageContext) -> None:
                 ctx.rng("real-threshold"),
                 previous=threshold,
             )
-            threshold, gains[f"real{at}"] = cal.threshold, cal.gain
-            summary[f"real{at}"]["chosen_threshold"] = cal.chosen
+            threshold, gains[real_key] = cal.threshold, cal.gain
+            summary[real_key]["chosen_threshold"] = cal.chosen
         if m:  # a member's own curve (the plots draw one line per stage name)
-            curves = [{**r, "stage": f"{r['stage']}{at}", "member": m} for r in curves]
+            curves = [{**r, "stage": summary_key(r["stage"], m), "member": m} for r in curves]
         return _Member(model, net, loss, curves, threshold, gains)
 
     with torch_threads(p.threads):
@@ -284,9 +283,7 @@ def run(ctx: StageContext) -> None:
             # how the model's input clouds are built around the tool, so a model directory alone can be run
             # (scf predict)
             # what the rig's markers go through: the matrices only where the session fitted them
-            cloud=Cloud(
-                p.env_points, p.env_radius, p.tactile_reference, marker_calibration(ctx.read_json("calibration"), p).how
-            ),
+            cloud=Cloud(p.env_points, p.env_radius, p.tactile_reference, markers.how),
             summary={k: {kk: vv for kk, vv in v.items() if kk != "seconds"} for k, v in summary.items()},
             members=p.members if p.members > 1 else None,
         )
