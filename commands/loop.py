@@ -99,6 +99,7 @@ def current_step(name: str, note: str, root: Path, params_path: Path | None = No
             "effects": [e.name for e in params.sensor.effects],
             "in_hand_drift": params.replay.in_hand_drift,
             "tactile_reference": params.train.tactile_reference,
+            "tactile_calibration": params.train.tactile_calibration,
             "train_seed": params.train.seed,
             "geometry": params.train.geometry.model_dump(mode="json"),
         },
@@ -245,9 +246,13 @@ def restoring(stages: tuple[str, ...], restore: bool, last_seed: int) -> Iterato
         )
 
 
+#: the model keys a loop file written before they existed lacks, with the value every such run had
+_LEGACY_MODEL = {"tactile_calibration": "scalar"}
+
+
 def _state(record: dict[str, Any]) -> dict[str, Any]:
     """What makes a workspace a given step: the model's params (all but its training seed) and the diagnosis."""
-    model = {k: v for k, v in record["model"].items() if k != "train_seed"}
+    model = {**_LEGACY_MODEL, **{k: v for k, v in record["model"].items() if k != "train_seed"}}
     return {"model": model, "heldout_rmse": record["diagnose"]["heldout_rmse"]}
 
 

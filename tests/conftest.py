@@ -98,6 +98,11 @@ SLOW_ONLY = {
     "tests/learning/test_overfit.py::test_four_frames_overfit_with_the_appendix_network": (
         "training the appendix network: tests/stages/test_train_stage.py, tests/learning/test_train.py"
     ),
+    # the eight data stages twice, under sync and a two-worker LocalCluster (about 20 s of a core)
+    "tests/integration/test_schedulers.py::test_sync_and_local_cluster_give_identical_bytes": (
+        "the scheduler as a runtime setting: tests/pipeline/test_determinism.py (a process pool), "
+        "tests/stages/test_diagnose_stage.py::test_same_bytes_under_the_process_scheduler"
+    ),
     # a pipeline world (measure + replay, about a minute of one core): in the claims suite with its seed-202 twin
     "tests/diagnose/test_sweep.py::test_sweep_subset_never_names_a_wrong_effect[world-partial-slip-mixed-mu0.4-seed101]": (  # noqa: E501 - a test id is one string
         "the diagnose rules it exercises: tests/diagnose/test_lookalikes.py, the synthetic sweep subset"

@@ -171,3 +171,21 @@ def test_a_seed_repeat_in_another_state_is_refused(workdir: Path) -> None:
     res = runner.invoke(app, ["loop", "record", "0-baseline"])
     assert res.exit_code == 2 and "step 0-baseline: expected the workspace in the state its runs at" in res.output
     assert [s["model"]["train_seed"] for s in load_loop(workdir / "loop.json")["steps"]] == [0]  # nothing written
+
+
+def test_the_marker_calibration_is_part_of_a_step_s_state_and_old_records_read_as_scalar(workdir: Path) -> None:
+    """A repeat trained with the per-pad matrices is another state than a step recorded with the scalar; a record
+    written before the key existed (every such run saw the scalar) is the scalar's state."""
+    runner = CliRunner()
+    _artifacts(workdir, sim_only_tp=2.0, rmse=3e-4)
+    assert runner.invoke(app, ["loop", "record", "0-baseline"]).exit_code == 0
+    doc = load_loop(workdir / "loop.json")
+    assert doc["steps"][0]["model"]["tactile_calibration"] == "scalar"
+    del doc["steps"][0]["model"]["tactile_calibration"]  # as a loop file of before the key
+    (workdir / "loop.json").write_text(json.dumps(doc))
+    write_params(workdir / "params.yaml", {"train": {"seed": 1}})
+    assert runner.invoke(app, ["loop", "record", "0-baseline"]).exit_code == 0  # the same state: a seed repeat
+    write_params(workdir / "params.yaml", {"train": {"seed": 2, "tactile_calibration": "matrix"}})
+    res = runner.invoke(app, ["loop", "record", "0-baseline"])
+    assert res.exit_code == 2 and "'tactile_calibration': 'matrix'" in res.output
+    assert [s["model"]["train_seed"] for s in load_loop(workdir / "loop.json")["steps"]] == [0, 1]

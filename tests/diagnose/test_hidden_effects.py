@@ -110,11 +110,10 @@ def fitted(result: Mapping[str, Any], name: str) -> dict[str, Any]:
     raise AssertionError(f"no candidate {name!r}\n{summary(result)}")
 
 
-#: seed 0 of these runs in the default suite (at least six effects); the rest of the sweep is `slow`
 #: seed 0 of these in the default run; the rest (and every effect at three strengths and seeds) in the slow
-#: planted-effect sweep (tests/diagnose/test_sweep.py). Viscoelastic is also found end to end by the diagnose
-#: stage's test, dilation and the gain by the sweep's default subset.
-DEFAULT_RUN = ("partial-slip", "coupling", "edge-clamp")
+#: planted-effect sweep (tests/diagnose/test_sweep.py) and the claims suite. Viscoelastic is also found end to end
+#: by the diagnose stage's test, dilation and the gain by the sweep's default subset.
+DEFAULT_RUN = ("partial-slip", "edge-clamp")
 
 
 def _sweep(worlds: Sequence[str]) -> list[Any]:
