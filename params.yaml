@@ -109,6 +109,7 @@ label_real:
   eps: 0.005
   noise_frames: 10
   noise_k: 3.0
+  gate: markers
   lam: 0.001
   socp_eps: 0.001
   cone_ratio: 2.0

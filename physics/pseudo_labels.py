@@ -2,10 +2,11 @@
 Probability") below, and the SOCP forces by block of frames (`solve_block`, the label-real stage's per-block work).
 
 1. Candidates: tool points with p_z < z_table + ε (world frame; a flat table of known height).
-2. Gate: a frame is in contact only if its contact signal — the mean over all 2 x 63 markers of
-   ‖m_f − m_first‖ (the full (u_x, u_y, e) vector, relative to the episode's first frame) — exceeds
-   the episode's noise threshold  mean + k·std  of that signal over the episode's pre-contact frames
-   1..N (frame 0 is the reference itself, identically 0, so it is left out). For Gaussian noise and
+2. Gate: a frame is in contact only if its contact signal — the paper's: the mean over all 2 x 63 markers of
+   ‖m_f − m_first‖ (the full (u_x, u_y, e) vector, relative to the episode's first frame); or, with
+   `label_real.gate: wrench`, the magnitude of the calibrated wrench's net force relative to the first frame
+   (`wrench_signal`) — exceeds the episode's noise threshold  mean + k·std  of that signal over the episode's
+   pre-contact frames 1..N (frame 0 is the reference itself, identically 0, so it is left out). For Gaussian noise and
    large N the gate's false-positive rate is 1 − Φ(k) (k = 3: 0.13 %); with N samples the exact rate
    is P(t_{N−1} > k / sqrt(1 + 1/N)), a little higher. An episode with fewer than 2 pre-contact frames
    gets an infinite threshold: no frame of it is called in contact rather than a guess.
@@ -81,6 +82,16 @@ def contact_signal(markers: np.ndarray, episode: np.ndarray) -> np.ndarray:
     return np.linalg.norm(d, axis=-1).reshape(len(m), -1).mean(axis=1)
 
 
+def wrench_signal(wrench: np.ndarray) -> np.ndarray:
+    """(F,) the net force magnitude of zeroed grasp wrenches (F, 6) (`zeroed_tactile_wrench`), the other gate's signal.
+
+    Only a net load is evidence that something outside the hand pushes the tool: a marker pattern that carries
+    none (gel creep, a dilation, a pad's gain drift at rest) moves every marker's magnitude, but its loads cancel in
+    the sum over the pads, and the markers' independent noise averages down in it instead of rectifying
+    (docs/decisions.md #64). A norm: the same in the gripper's frame as in the world's."""
+    return np.linalg.norm(np.asarray(wrench, dtype=np.float64)[:, :3], axis=1)
+
+
 def noise_thresholds(
     signal: np.ndarray, episode: np.ndarray, noise_frames: int = 10, noise_k: float = 3.0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -103,14 +114,16 @@ def heuristic_probability(
     markers: np.ndarray,
     episode: np.ndarray,
     params: HeuristicParams | None = None,
+    signal: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(prob (F, P), in_contact (F,), threshold (E,) aligned with np.unique(episode)).
 
-    points_world (F, P, 3), table_z scalar or (F,), markers (F, 2, 63, 3), episode (F,) ids.
+    points_world (F, P, 3), table_z scalar or (F,), markers (F, 2, 63, 3), episode (F,) ids; signal (F,): the
+    gate's, by default the paper's mean marker displacement (`contact_signal`), else e.g. `wrench_signal`.
     """
     p = params or HeuristicParams()
     pts = np.asarray(points_world, dtype=np.float64)
-    signal = contact_signal(markers, episode)
+    signal = contact_signal(markers, episode) if signal is None else np.asarray(signal, dtype=np.float64)
     _, thresholds = noise_thresholds(signal, episode, p.noise_frames, p.noise_k)
     _, inv, _ = _episode_rank(episode)
     in_contact = signal > thresholds[inv]

@@ -17,6 +17,7 @@ from physics.pseudo_labels import (
     heuristic_probability,
     inward_normals,
     solve_and_spread,
+    wrench_signal,
     zeroed_tactile_wrench,
 )
 from physics.socp_problem import SocpConfig
@@ -85,10 +86,11 @@ def run(ctx: StageContext) -> None:
             points = place_points_per_frame(tool_points, tool, pose)
             markers = rows["markers"].read(lo, hi).astype(np.float64)
             table_z = rows["table_z"].read(lo, hi)
-            prob, in_contact, _ = heuristic_probability(
-                points, table_z, markers, rows["episode"].read(lo, hi), heuristic
-            )
             wrench = zeroed_tactile_wrench(markers, off[e_lo : e_hi + 1] - lo, pads[e_lo:e_hi], cal["scale"], matrices)
+            signal = wrench_signal(wrench) if p.gate == "wrench" else None
+            prob, in_contact, _ = heuristic_probability(
+                points, table_z, markers, rows["episode"].read(lo, hi), heuristic, signal
+            )
             out["prob"].append(prob)
             out["in_contact"].append(in_contact.astype(np.int8))
             out["wrench_tac"].append(wrench)
@@ -138,6 +140,7 @@ def run(ctx: StageContext) -> None:
         calibration_model="scalar" if matrices is None else "matrix",
         normal_only=p.normal_only,
         spread=p.spread,
+        gate=p.gate,
     )
 
 

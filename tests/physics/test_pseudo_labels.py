@@ -7,12 +7,15 @@ import pytest
 from scipy import stats
 
 from physics.labels import contact_probability
+from physics.pads import PadModel, marker_grid
 from physics.pseudo_labels import (
     HeuristicParams,
     candidate_mask,
     contact_signal,
     heuristic_probability,
     noise_thresholds,
+    wrench_signal,
+    zeroed_tactile_wrench,
 )
 
 TABLE_Z = 0.1
@@ -179,3 +182,36 @@ def test_the_normal_part_is_the_table_normals_push_and_never_a_pull() -> None:
 
     forces = np.array([[[0.3, -0.2, 1.5], [0.4, 0.1, -0.2], [0.0, 0.0, 0.0]]])  # a push, a pull, nothing
     np.testing.assert_array_equal(normal_part(forces), [[[0.0, 0.0, 1.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])
+
+
+def _gates(markers: np.ndarray, pad: PadModel) -> tuple[np.ndarray, np.ndarray]:
+    """(in_contact by the marker gate, by the wrench gate) of one episode."""
+    episode, points = np.zeros(len(markers)), np.zeros((len(markers), 1, 3))
+    by_markers = heuristic_probability(points, 0.0, markers, episode)[1]
+    wrench = zeroed_tactile_wrench(markers, np.array([0, len(markers)]), [pad], 1.0)
+    by_wrench = heuristic_probability(points, 0.0, markers, episode, signal=wrench_signal(wrench))[1]
+    return by_markers, by_wrench
+
+
+def test_the_wrench_gate_ignores_a_pattern_without_net_load_that_the_marker_gate_calls_contact() -> None:
+    """A dilation of both pads' shear field (gel creep, a swelling gel) moves every marker well past the noise but
+    carries no net force: the paper's mean-displacement gate calls it contact, the net-force gate does not. A push
+    along the pads' shared e2 axis (the table lifting the tool) is contact by both."""
+    rng = np.random.default_rng(6)
+    pad = PadModel.nominal(k_t=2.0e4, k_n=4.0e4, half_gap=0.01)
+    onset, frames = 30, 60
+    dilation = noisy_markers(rng, frames)
+    grid = marker_grid()  # (63, 2) centred: its sum over a pad is zero
+    dilation[onset:, :, :, :2] += 20 * SIGMA * grid / np.abs(grid).max()
+    by_markers, by_wrench = _gates(dilation, pad)
+    assert by_markers[onset:].all() and not by_wrench[onset:].any()
+    net = zeroed_tactile_wrench(dilation, np.array([0, frames]), [pad], 1.0)[onset:, :3]
+    assert np.abs(net).max() < 1e-9 + 10 * SIGMA * pad.k_t * np.sqrt(126)  # no more than the noise's sum
+
+    push = noisy_markers(rng, frames)
+    push[onset:, :, :, 1] += 2 * SIGMA  # 0.1x the dilation's largest marker move, on every marker alike
+    by_markers, by_wrench = _gates(push, pad)
+    assert by_wrench[onset:].all()
+    force = zeroed_tactile_wrench(push, np.array([0, frames]), [pad], 1.0)[onset:, :3].mean(0)
+    lift = 126 * 2 * SIGMA * pad.k_t  # every marker's shear times its stiffness, along G's z
+    assert force[2] == pytest.approx(lift, rel=0.05) and np.linalg.norm(force[:2]) < 0.1 * lift

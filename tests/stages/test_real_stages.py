@@ -97,3 +97,27 @@ def test_solved_frames_left_without_force_are_counted() -> None:
     force[0, 1] = [0.0, 0.0, 1.0]  # solved, with force
     status = np.array([STATUS_NAMES.index(s) for s in ("optimal", "optimal", "no_contact", "optimal_inaccurate")])
     assert solved_without_force(force, status) == 2  # frames 1 and 3; frame 2 was never in contact
+
+
+def test_the_wrench_gate_calls_contact_where_the_calibrated_net_force_leaves_the_noise(
+    workdir: Path, tiny_real: Path
+) -> None:
+    """`label_real.gate: wrench`: a frame is in contact where the stored calibrated wrench's net force, against the
+    episode's first frame, exceeds mean + k sd of its frames 1..N (physics.pseudo_labels.wrench_signal); the labels
+    say which gate made them."""
+    from physics.pseudo_labels import noise_thresholds, wrench_signal
+    from pipeline.context import run_stage
+    from tests.conftest import write_params
+
+    shutil.copytree(tiny_real, workdir / "artifacts" / "real", ignore=shutil.ignore_patterns("labels.zarr"))
+    write_params(workdir / "params.yaml", {"label_real": {"gate": "wrench", "noise_k": 5.0}})
+    run_stage("label-real")
+    labels = open_artifact(workdir / "artifacts/real/labels.zarr", REAL_LABELS)
+    episode = open_artifact(tiny_real / "measured.zarr", MEASURED).numpy("episode")
+    signal = wrench_signal(labels.numpy("wrench_tac"))
+    ids, thr = noise_thresholds(signal, episode, 10, 5.0)
+    expected = signal > thr[np.searchsorted(ids, episode)]
+    assert labels.attrs["gate"] == "wrench"
+    np.testing.assert_array_equal(labels.numpy("in_contact") == 1, expected)
+    by_markers = open_artifact(tiny_real / "labels.zarr", REAL_LABELS)
+    assert by_markers.attrs["gate"] == "markers" and 0 < expected.sum() < len(expected)
