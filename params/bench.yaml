@@ -2,7 +2,10 @@
 # 256 real frames, 128 evaluation frames per split. `scf run --params params/bench.yaml` (its time on 2 cores: docs/benchmark.md).
 # Chosen on its development copy, params/dev.yaml (docs/decisions.md #58): train.members 3 (an ensemble of three
 # networks per model: 3x the training time) and train.fine_tune_weight 1.0 (the paper's pure fine-tune, not the
-# default's WiSE-FT 0.5). Everything else as params.yaml.
+# default's WiSE-FT 0.5); and, on the same copy (docs/decisions.md #64, arm J), the contact gate on the calibrated
+# wrench (label_real.gate wrench, noise_k 8), the markers through the per-pad matrices and relative to their rest
+# (train.tactile_calibration, tactile_reference), 16 real epochs, hovering touch-gated sim scraper strokes
+# (episodes.scraper_hover, label_prob.touch_gate). Everything else as params.yaml.
 seed: 0
 tools:
   per_category: 12
@@ -81,7 +84,7 @@ episodes:
   per_tool: 2
   table_heights: [0.0, 0.02, 0.04]
   held_out_heights: [0.01, 0.03]
-  scraper_hover:
+  scraper_hover: [0.004, 0.01]
 sensor:
   filters:
     spatial_sigma: 0.25
@@ -94,7 +97,7 @@ label_prob:
   k: 1.7
   half_gap: 0.005
   frames_per_call: 4096
-  touch_gate: false
+  touch_gate: true
 label_force:
   lambda_dist: 50.0
   d_thresh: -0.005
@@ -111,7 +114,8 @@ calibrate:
 label_real:
   eps: 0.005
   noise_frames: 10
-  noise_k: 3.0
+  noise_k: 8.0
+  gate: wrench
   lam: 0.001
   socp_eps: 0.001
   cone_ratio: 2.0
@@ -132,7 +136,7 @@ train:
     average: 0.5
   real:
     frames: 256
-    epochs: 1
+    epochs: 16
     batch: 8
     lr: 0.0001
     translation: 0.05
@@ -153,6 +157,8 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
+  tactile_reference: rest
+  tactile_calibration: matrix
   members: 3
   threads: 1
 evaluate:

@@ -1,5 +1,6 @@
-# The benchmark's development copy: params/bench.yaml with the paper-gap world drawn at another world seed (its
-# tools, episodes, table heights and rig errors; the same physics and effects). Choices are tuned here and only
+# The benchmark's development copy: params/bench.yaml (its header says what was chosen here) with the paper-gap
+# world drawn at another world seed (its tools, episodes, table heights and rig errors; the same physics and
+# effects). Choices are tuned here and only
 # measured on params/bench.yaml (docs/benchmark.md); no table reports this copy. `scf run --params params/dev.yaml`.
 seed: 0
 tools:
@@ -79,7 +80,7 @@ episodes:
   per_tool: 2
   table_heights: [0.0, 0.02, 0.04]
   held_out_heights: [0.01, 0.03]
-  scraper_hover:
+  scraper_hover: [0.004, 0.01]
 sensor:
   filters:
     spatial_sigma: 0.25
@@ -92,7 +93,7 @@ label_prob:
   k: 1.7
   half_gap: 0.005
   frames_per_call: 4096
-  touch_gate: false
+  touch_gate: true
 label_force:
   lambda_dist: 50.0
   d_thresh: -0.005
@@ -109,7 +110,8 @@ calibrate:
 label_real:
   eps: 0.005
   noise_frames: 10
-  noise_k: 3.0
+  noise_k: 8.0
+  gate: wrench
   lam: 0.001
   socp_eps: 0.001
   cone_ratio: 2.0
@@ -130,7 +132,7 @@ train:
     average: 0.5
   real:
     frames: 256
-    epochs: 1
+    epochs: 16
     batch: 8
     lr: 0.0001
     translation: 0.05
@@ -151,6 +153,8 @@ train:
   plateau_patience: 10
   plateau_factor: 0.5
   force_unit: 0.01
+  tactile_reference: rest
+  tactile_calibration: matrix
   members: 3
   threads: 1
 evaluate:
