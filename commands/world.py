@@ -43,7 +43,8 @@ def world_labels_cmd(
     real: Annotated[Path, typer.Option("--real", help="the measure and label-real outputs")] = Path("artifacts/real"),
 ) -> None:
     """The pseudo-labels of a synthetic world's recording against its oracle, per tool category: F1 and force nMSE
-    on every frame and on the frames label-real marked valid (after `scf run stage label-real`)."""
+    on every frame and on the frames label-real marked valid, and the contact gate's frame-level precision and
+    recall (after `scf run stage label-real`)."""
     from rich.table import Table
 
     from learning.label_quality import label_quality
@@ -69,13 +70,26 @@ def world_labels_cmd(
         oracle.numpy("force"),
         m.numpy("tool_category")[m.numpy("tool")],
         m.attrs["category_names"],
+        labels.numpy("in_contact") == 1,
     )
-    table = Table("category", "frames", "valid", "F1 all", "F1 valid", "nMSE all", "nMSE valid")
+    gate = labels.attrs.get("gate", "markers")
+    table = Table(
+        "category",
+        "frames",
+        "valid",
+        "F1 all",
+        "F1 valid",
+        "nMSE all",
+        "nMSE valid",
+        "gate P",
+        "gate R",
+        title=f"pseudo-labels against the oracle (contact gate: {gate})",
+        padding=(0, 1),
+        pad_edge=False,
+    )
+    for column in table.columns:
+        column.no_wrap = True
+    keys = ("f1_all", "f1_valid", "force_nmse_all", "force_nmse_valid", "gate_precision", "gate_recall")
     for r in rows:
-        table.add_row(
-            r["category"],
-            str(r["frames"]),
-            str(r["valid"]),
-            *(f"{r[k]:.3f}" for k in ("f1_all", "f1_valid", "force_nmse_all", "force_nmse_valid")),
-        )
+        table.add_row(r["category"], str(r["frames"]), str(r["valid"]), *(f"{r[k]:.3f}" for k in keys))
     out.print(table)

@@ -1,5 +1,8 @@
 """How good a world's pseudo-labels are: label-real's contact probability and SOCP forces scored against the world's
-oracle, per tool category, on every frame and on the frames the labeller marked valid (`scf world labels`).
+oracle, per tool category, on every frame and on the frames the labeller marked valid (`scf world labels`), and the
+touch gate frame by frame: of the frames it calls contact, the share where the oracle has contact (precision), and of
+the oracle's contact frames, the share it calls (recall); a gate that calls hovering frames contact teaches the models
+that touch does not matter (docs/decisions.md #64).
 
 The same pooled metrics as the evaluation (learning/evaluation.py): F1 at c >= 0.5 on both sides, force nMSE
 against the oracle's forces (1 = labelling no force at all).
@@ -33,9 +36,13 @@ def label_quality(
     oracle_force: np.ndarray,
     category: np.ndarray,
     names: Sequence[str],
+    in_contact: np.ndarray | None = None,
 ) -> list[dict[str, Any]]:
-    """Per category present: frames, valid frames, F1 and force nMSE on all frames and on the valid ones.
-    prob (F, P), force (F, P, 3) the pseudo-labels; valid, category (F,); the oracle's alike."""
+    """Per category present: frames, valid frames, F1 and force nMSE on all frames and on the valid ones, and with
+    `in_contact` (F,) the gate's frame-level precision and recall against the oracle's contact frames (any point at
+    c >= 0.5; NaN where nothing is called or nothing touches). prob (F, P), force (F, P, 3) the pseudo-labels; valid,
+    category (F,); the oracle's alike."""
+    touching = (np.asarray(oracle_prob) >= 0.5).any(axis=1)
     rows = []
     for c, name in enumerate(names):
         on = np.asarray(category) == c
@@ -45,5 +52,10 @@ def label_quality(
         for tag, sel in (("all", on), ("valid", on & valid)):
             est = label_scores(prob[sel], force[sel], oracle_prob[sel], oracle_force[sel])
             row[f"f1_{tag}"], row[f"force_nmse_{tag}"] = est["f1"], est["force_nmse"]
+        if in_contact is not None:
+            called, truth = np.asarray(in_contact, dtype=bool)[on], touching[on]
+            hits = float((called & truth).sum())
+            row["gate_precision"] = hits / called.sum() if called.any() else float("nan")
+            row["gate_recall"] = hits / truth.sum() if truth.any() else float("nan")
         rows.append(row)
     return rows

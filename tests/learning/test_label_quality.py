@@ -25,6 +25,21 @@ def test_label_quality_per_category_on_all_and_valid_frames() -> None:
     assert scr["f1_all"] == pytest.approx(2 / 3) and scr["f1_valid"] == 1.0
     assert scr["force_nmse_all"] == pytest.approx(0.5) and scr["force_nmse_valid"] == 0.0  # one of two missed
     assert cray["f1_all"] == 1.0 and cray["force_nmse_all"] == pytest.approx(0.5)  # (2 - 1)² / mean of 1 over 2
+    assert "gate_precision" not in scr  # without the gate's calls
+
+
+def test_the_gate_is_scored_frame_by_frame_against_the_oracle_s_contact() -> None:
+    """6 scraper frames, the oracle touching on 0-2; the gate calls 1-4: precision 2 / 4, recall 2 / 3. A category
+    the gate never calls has no precision."""
+    o_prob = np.zeros((8, 2))
+    o_prob[:3, 0] = 1.0
+    o_prob[6, 1] = 0.7
+    called = np.array([False, True, True, True, True, False, False, False])
+    zeros = np.zeros((8, 2, 3))
+    cat = np.array([0] * 6 + [1] * 2)
+    scr, cray = label_quality(o_prob, zeros, np.ones(8, bool), o_prob, zeros, cat, ["scraper", "crayon"], called)
+    assert scr["gate_precision"] == pytest.approx(0.5) and scr["gate_recall"] == pytest.approx(2 / 3)
+    assert np.isnan(cray["gate_precision"]) and cray["gate_recall"] == 0.0
 
 
 def test_world_labels_needs_a_world_oracle(tmp_path, monkeypatch) -> None:
